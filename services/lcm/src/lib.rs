@@ -1,0 +1,1 @@
+//! Pure-Rust LCM runtime.

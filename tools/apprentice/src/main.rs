@@ -1,0 +1,35 @@
+//! `apprentice`: the one user-facing command-line tool.
+//!
+//! Each subcommand family lives in its own module (`lcm.rs`, `robot.rs`, ...) that exposes a clap
+//! `Args` type and a `run(args) -> anyhow::Result<()>` function; this file only dispatches.
+
+use clap::{Parser, Subcommand};
+
+mod lcm;
+
+#[derive(Parser)]
+#[command(name = "apprentice", version, about = "Shared-autonomy LfD on LCM", long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// LCM tools: code generation, fingerprints, spy, publish.
+    Lcm(lcm::Args),
+}
+
+fn main() -> anyhow::Result<()> {
+    env_logger_init();
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Lcm(args) => lcm::run(args),
+    }
+}
+
+fn env_logger_init() {
+    // Logging goes to stderr; RUST_LOG selects the level (default: warnings).
+    let _ = env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn"))
+        .try_init();
+}

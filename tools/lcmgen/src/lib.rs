@@ -1,0 +1,1 @@
+//! LCM code generator.
