@@ -1,0 +1,351 @@
+//! 8-bit grey images: the detector's input and the renderer's output; PGM/PNG/JPEG decoding.
+
+use crate::error::ImageError;
+use std::path::Path;
+
+/// A grey image, row-major, no padding (stride = width).
+#[derive(Clone, PartialEq, Eq)]
+pub struct GrayImage {
+    width: usize,
+    height: usize,
+    data: Vec<u8>,
+}
+
+impl std::fmt::Debug for GrayImage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "GrayImage({}x{})", self.width, self.height)
+    }
+}
+
+impl GrayImage {
+    /// An image filled with one value.
+    pub fn filled(width: usize, height: usize, value: u8) -> Self {
+        Self {
+            width,
+            height,
+            data: vec![value; width * height],
+        }
+    }
+
+    /// Wrap a row-major buffer of exactly `width * height` bytes.
+    pub fn from_vec(width: usize, height: usize, data: Vec<u8>) -> Result<Self, ImageError> {
+        let needed = width * height;
+        if data.len() != needed {
+            return Err(ImageError::BufferSize {
+                width,
+                height,
+                len: data.len(),
+                needed,
+            });
+        }
+        Ok(Self {
+            width,
+            height,
+            data,
+        })
+    }
+
+    /// Copy a buffer with row stride `stride >= width` (bytes per row).
+    pub fn from_strided(
+        width: usize,
+        height: usize,
+        stride: usize,
+        data: &[u8],
+    ) -> Result<Self, ImageError> {
+        let needed = if height == 0 {
+            0
+        } else {
+            stride * (height - 1) + width
+        };
+        if stride < width || data.len() < needed {
+            return Err(ImageError::BufferSize {
+                width,
+                height,
+                len: data.len(),
+                needed,
+            });
+        }
+        let mut out = Vec::with_capacity(width * height);
+        for row in 0..height {
+            out.extend_from_slice(&data[row * stride..row * stride + width]);
+        }
+        Ok(Self {
+            width,
+            height,
+            data: out,
+        })
+    }
+
+    /// Convert interleaved RGB (3 bytes per pixel) to grey with the integer BT.601 luma weights
+    /// (the Y of JPEG): `(77 R + 150 G + 29 B + 128) >> 8`.
+    pub fn from_rgb(width: usize, height: usize, rgb: &[u8]) -> Result<Self, ImageError> {
+        let needed = width * height * 3;
+        if rgb.len() != needed {
+            return Err(ImageError::BufferSize {
+                width,
+                height,
+                len: rgb.len(),
+                needed,
+            });
+        }
+        let data = rgb
+            .chunks_exact(3)
+            .map(|p| luma(p[0], p[1], p[2]))
+            .collect();
+        Ok(Self {
+            width,
+            height,
+            data,
+        })
+    }
+
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    /// Row-major pixels, `width * height` bytes.
+    pub fn as_bytes(&self) -> &[u8] {
+        &self.data
+    }
+
+    pub fn into_vec(self) -> Vec<u8> {
+        self.data
+    }
+
+    /// Pixel at column `u`, row `v`; `None` outside the image.
+    pub fn get(&self, u: usize, v: usize) -> Option<u8> {
+        if u < self.width && v < self.height {
+            self.data.get(v * self.width + u).copied()
+        } else {
+            None
+        }
+    }
+
+    /// Read a PGM/PPM (binary P5/P6, 8-bit), PNG or JPEG file as grey.
+    pub fn open(path: impl AsRef<Path>) -> Result<Self, ImageError> {
+        let path = path.as_ref();
+        let bytes = std::fs::read(path).map_err(|source| ImageError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::decode(&bytes)
+    }
+
+    /// Decode PGM/PPM, PNG or JPEG bytes (format from the magic number). Colour is reduced to
+    /// luma; JPEG is decoded straight to its Y plane.
+    pub fn decode(bytes: &[u8]) -> Result<Self, ImageError> {
+        match bytes {
+            [b'P', b'5' | b'6', ..] => decode_pnm(bytes),
+            [0x89, b'P', b'N', b'G', ..] => decode_png(bytes),
+            [0xff, 0xd8, ..] => decode_jpeg(bytes),
+            _ => Err(ImageError::UnknownFormat {
+                magic: bytes.iter().take(4).copied().collect(),
+            }),
+        }
+    }
+
+    /// Encode as binary PGM (P5, maxval 255).
+    pub fn to_pgm(&self) -> Vec<u8> {
+        let mut out = format!("P5\n{} {}\n255\n", self.width, self.height).into_bytes();
+        out.extend_from_slice(&self.data);
+        out
+    }
+}
+
+fn luma(r: u8, g: u8, b: u8) -> u8 {
+    let y = (77 * u32::from(r) + 150 * u32::from(g) + 29 * u32::from(b) + 128) >> 8;
+    // 77 + 150 + 29 = 256, so y <= 255.
+    y.min(255) as u8
+}
+
+fn decode_pnm(bytes: &[u8]) -> Result<GrayImage, ImageError> {
+    let channels = if bytes.get(1) == Some(&b'6') { 3 } else { 1 };
+    // Header: magic, width, height, maxval, separated by whitespace; '#' comments to end of line;
+    // exactly one whitespace byte before the raster.
+    let mut pos = 2;
+    let mut fields = [0usize; 3];
+    for field in &mut fields {
+        loop {
+            match bytes.get(pos) {
+                Some(b'#') => {
+                    while let Some(&c) = bytes.get(pos) {
+                        pos += 1;
+                        if c == b'\n' {
+                            break;
+                        }
+                    }
+                }
+                Some(c) if c.is_ascii_whitespace() => pos += 1,
+                Some(_) => break,
+                None => {
+                    return Err(ImageError::PnmHeader {
+                        reason: "header ends early",
+                    })
+                }
+            }
+        }
+        let start = pos;
+        while bytes.get(pos).is_some_and(u8::is_ascii_digit) {
+            pos += 1;
+        }
+        let text = std::str::from_utf8(&bytes[start..pos]).map_err(|_| ImageError::PnmHeader {
+            reason: "non-ASCII number",
+        })?;
+        *field = text.parse().map_err(|_| ImageError::PnmHeader {
+            reason: "expected a decimal number",
+        })?;
+    }
+    if !bytes.get(pos).is_some_and(u8::is_ascii_whitespace) {
+        return Err(ImageError::PnmHeader {
+            reason: "no whitespace after maxval",
+        });
+    }
+    pos += 1;
+    let [width, height, maxval] = fields;
+    if maxval != 255 {
+        return Err(ImageError::Unsupported {
+            what: format!("PNM maxval {maxval} (only 255 is supported)"),
+        });
+    }
+    let needed = width
+        .checked_mul(height)
+        .and_then(|n| n.checked_mul(channels))
+        .ok_or(ImageError::PnmHeader {
+            reason: "image dimensions overflow",
+        })?;
+    let raster = &bytes[pos..];
+    if raster.len() < needed {
+        return Err(ImageError::PnmTruncated {
+            needed,
+            available: raster.len(),
+        });
+    }
+    let raster = &raster[..needed];
+    if channels == 3 {
+        GrayImage::from_rgb(width, height, raster)
+    } else {
+        GrayImage::from_vec(width, height, raster.to_vec())
+    }
+}
+
+fn decode_png(bytes: &[u8]) -> Result<GrayImage, ImageError> {
+    let png_err = |e: png::DecodingError| ImageError::Png {
+        message: e.to_string(),
+    };
+    let mut decoder = png::Decoder::new(std::io::Cursor::new(bytes));
+    // Expand palettes and low bit depths to 8 bits; strip 16-bit to 8.
+    decoder.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
+    let mut reader = decoder.read_info().map_err(png_err)?;
+    let size = reader.output_buffer_size().ok_or(ImageError::Unsupported {
+        what: "PNG too large".to_string(),
+    })?;
+    let mut buf = vec![0u8; size];
+    let info = reader.next_frame(&mut buf).map_err(png_err)?;
+    let (width, height) = (info.width as usize, info.height as usize);
+    let pixels = &buf[..info.buffer_size()];
+    let stride = info.line_size;
+    let row_pixels = |row: usize| &pixels[row * stride..row * stride + stride];
+    let mut data = Vec::with_capacity(width * height);
+    let step = match info.color_type {
+        png::ColorType::Grayscale => 1,
+        png::ColorType::GrayscaleAlpha => 2,
+        png::ColorType::Rgb => 3,
+        png::ColorType::Rgba => 4,
+        png::ColorType::Indexed => {
+            return Err(ImageError::Unsupported {
+                what: "indexed PNG after expansion".to_string(),
+            })
+        }
+    };
+    for row in 0..height {
+        for p in row_pixels(row).chunks_exact(step).take(width) {
+            data.push(if step >= 3 {
+                luma(p[0], p[1], p[2])
+            } else {
+                p[0]
+            });
+        }
+    }
+    GrayImage::from_vec(width, height, data)
+}
+
+fn decode_jpeg(bytes: &[u8]) -> Result<GrayImage, ImageError> {
+    use zune_jpeg::zune_core::bytestream::ZCursor;
+    use zune_jpeg::zune_core::colorspace::ColorSpace;
+    use zune_jpeg::zune_core::options::DecoderOptions;
+    let jpeg_err = |e: zune_jpeg::errors::DecodeErrors| ImageError::Jpeg {
+        message: format!("{e:?}"),
+    };
+    let options = DecoderOptions::default().jpeg_set_out_colorspace(ColorSpace::Luma);
+    let mut decoder = zune_jpeg::JpegDecoder::new_with_options(ZCursor::new(bytes), options);
+    decoder.decode_headers().map_err(jpeg_err)?;
+    let info = decoder.info().ok_or(ImageError::Jpeg {
+        message: "no image header".to_string(),
+    })?;
+    let (width, height) = (usize::from(info.width), usize::from(info.height));
+    let size = decoder.output_buffer_size().ok_or(ImageError::Jpeg {
+        message: "no output size".to_string(),
+    })?;
+    let mut data = vec![0u8; size];
+    decoder.decode_into(&mut data).map_err(jpeg_err)?;
+    if data.len() != width * height {
+        return Err(ImageError::Unsupported {
+            what: format!("JPEG decoded to {} bytes for {width}x{height}", data.len()),
+        });
+    }
+    GrayImage::from_vec(width, height, data)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pgm_round_trip_with_comment() {
+        let img = GrayImage::from_vec(3, 2, vec![0, 1, 2, 250, 254, 255]).unwrap();
+        let pgm = img.to_pgm();
+        assert_eq!(&pgm[..11], b"P5\n3 2\n255\n");
+        assert_eq!(GrayImage::decode(&pgm).unwrap(), img);
+        let commented = b"P5 # made by hand\n3\n2 255\n\x00\x01\x02\xfa\xfe\xff".to_vec();
+        assert_eq!(GrayImage::decode(&commented).unwrap(), img);
+    }
+
+    #[test]
+    fn errors_name_the_problem() {
+        assert!(matches!(
+            GrayImage::decode(b"GIF89a"),
+            Err(ImageError::UnknownFormat { .. })
+        ));
+        assert!(matches!(
+            GrayImage::decode(b"P5\n4 4\n255\n\x00\x01"),
+            Err(ImageError::PnmTruncated {
+                needed: 16,
+                available: 2
+            })
+        ));
+        assert!(matches!(
+            GrayImage::decode(b"P5\n4 4\n65535\n"),
+            Err(ImageError::Unsupported { .. })
+        ));
+        assert!(matches!(
+            GrayImage::from_vec(2, 2, vec![0; 3]),
+            Err(ImageError::BufferSize { needed: 4, .. })
+        ));
+    }
+
+    #[test]
+    fn rgb_to_luma_weights() {
+        let img = GrayImage::from_rgb(3, 1, &[255, 0, 0, 0, 255, 0, 255, 255, 255]).unwrap();
+        assert_eq!(img.as_bytes(), &[77, 149, 255]);
+    }
+
+    #[test]
+    fn strided_copy_drops_padding() {
+        let img = GrayImage::from_strided(2, 2, 4, &[1, 2, 9, 9, 3, 4]).unwrap();
+        assert_eq!(img.as_bytes(), &[1, 2, 3, 4]);
+    }
+}
