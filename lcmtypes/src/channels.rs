@@ -1,0 +1,46 @@
+//! The one table of channel names and their message types. Services subscribe and publish
+//! through these constants, never through string literals.
+
+use apprentice_lcm::Channel;
+
+use crate::apprentice::{bench_t, error_reply_t, heartbeat_t};
+use crate::bot_core::{image_t, pose_t, robot_state_t};
+
+/// Every service publishes a heartbeat here at 1 Hz.
+pub const HEARTBEAT: Channel<heartbeat_t> = Channel::new("HEARTBEAT");
+/// Error replies to requests that could not be served (request id echoed).
+pub const ERROR_REPLY: Channel<error_reply_t> = Channel::new("ERROR_REPLY");
+/// Camera images (bot_core-compatible).
+pub const CAMERA_IMAGE: Channel<image_t> = Channel::new("CAMERA_IMAGE");
+/// Robot joint state (bot_core-compatible), from the robot driver or the simulator.
+pub const ROBOT_STATE: Channel<robot_state_t> = Channel::new("EST_ROBOT_STATE");
+/// Camera pose in the robot base frame.
+pub const CAMERA_POSE: Channel<pose_t> = Channel::new("CAMERA_POSE");
+/// `apprentice bench lcm` traffic.
+pub const BENCH_PING: Channel<bench_t> = Channel::new("BENCH_PING");
+pub const BENCH_PONG: Channel<bench_t> = Channel::new("BENCH_PONG");
+
+/// Every channel in this table with its type name, for tools and tests.
+pub const ALL: &[(&str, &str)] = &[
+    (HEARTBEAT.name(), HEARTBEAT.type_name()),
+    (ERROR_REPLY.name(), ERROR_REPLY.type_name()),
+    (CAMERA_IMAGE.name(), CAMERA_IMAGE.type_name()),
+    (ROBOT_STATE.name(), ROBOT_STATE.type_name()),
+    (CAMERA_POSE.name(), CAMERA_POSE.type_name()),
+    (BENCH_PING.name(), BENCH_PING.type_name()),
+    (BENCH_PONG.name(), BENCH_PONG.type_name()),
+];
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn channel_names_are_unique_and_valid() {
+        let mut names: Vec<&str> = super::ALL.iter().map(|(n, _)| *n).collect();
+        names.sort();
+        names.dedup();
+        assert_eq!(names.len(), super::ALL.len());
+        assert!(names
+            .iter()
+            .all(|n| apprentice_lcm::packet::valid_channel(n)));
+    }
+}

@@ -1,0 +1,98 @@
+"""Reference peer: generate Python with the real lcm-gen and report fingerprints / encodings.
+
+    python lcm_gen_python.py fingerprints OUTDIR FILE.lcm...
+        prints `package.type 0x<16 hex>` for every struct lcm-gen generated.
+    python lcm_gen_python.py encode OUTDIR TYPE JSON
+        builds the message from JSON (nested dicts / lists) and prints its encoding as hex.
+    python lcm_gen_python.py decode OUTDIR TYPE HEX
+        decodes and prints the message as JSON.
+
+Run only inside a private network namespace (tools/netns-run): it imports the lcm module.
+"""
+import importlib
+import json
+import os
+import subprocess
+import sys
+
+
+def generate(outdir, files):
+    lcm_gen = os.path.join(os.path.dirname(sys.executable), "lcm-gen")
+    subprocess.run([lcm_gen, "--python", "--ppath", outdir] + files, check=True, stdout=subprocess.DEVNULL)
+
+
+def load(outdir, full):
+    sys.path.insert(0, outdir)
+    pkg, _, short = full.rpartition(".")
+    mod = importlib.import_module(f"{pkg}.{short}" if pkg else short)
+    return getattr(mod, short)
+
+
+def build(cls, value):
+    """Fill an lcm-gen Python object from JSON using the class's own slot/type tables."""
+    obj = cls()
+    for name, typ, dims in zip(cls.__slots__, cls.__typenames__, cls.__dimensions__):
+        if name not in value:
+            continue
+        setattr(obj, name, convert(typ, dims, value[name], cls.__module__))
+    return obj
+
+
+def convert(typ, dims, v, module):
+    if dims:
+        return [convert(typ, dims[1:], x, module) for x in v]
+    if typ in ("int8_t", "int16_t", "int32_t", "int64_t"):
+        return int(v)
+    if typ in ("float", "double"):
+        return float(v)
+    if typ == "boolean":
+        return bool(v)
+    if typ == "byte":
+        return int(v)
+    if typ == "string":
+        return v
+    pkg = module.rpartition(".")[0].rpartition(".")[0]
+    full = typ if "." in typ else (f"{pkg}.{typ}" if pkg else typ)
+    p, _, s = full.rpartition(".")
+    return build(getattr(importlib.import_module(f"{p}.{s}" if p else s), s), v)
+
+
+def to_json(obj):
+    if hasattr(obj, "__slots__"):
+        return {k: to_json(getattr(obj, k)) for k in obj.__slots__}
+    if isinstance(obj, (list, tuple)):
+        return [to_json(x) for x in obj]
+    if isinstance(obj, bytes):
+        return list(obj)
+    return obj
+
+
+def main():
+    cmd, outdir = sys.argv[1], sys.argv[2]
+    if cmd == "fingerprints":
+        files = sys.argv[3:]
+        generate(outdir, files)
+        sys.path.insert(0, outdir)
+        for root, _, names in sorted(os.walk(outdir)):
+            for n in sorted(names):
+                if not n.endswith(".py") or n == "__init__.py":
+                    continue
+                rel = os.path.relpath(os.path.join(root, n[:-3]), outdir).replace(os.sep, ".")
+                short = rel.rpartition(".")[2]
+                cls = getattr(importlib.import_module(rel), short, None)
+                if cls is not None and hasattr(cls, "_get_packed_fingerprint"):
+                    fp = int.from_bytes(cls._get_packed_fingerprint(), "big")
+                    print(f"{rel} 0x{fp:016x}")
+    elif cmd == "encode":
+        cls = load(outdir, sys.argv[3])
+        obj = build(cls, json.loads(sys.argv[4]))
+        print(obj.encode().hex())
+    elif cmd == "decode":
+        cls = load(outdir, sys.argv[3])
+        print(json.dumps(to_json(cls.decode(bytes.fromhex(sys.argv[4])))))
+    else:
+        sys.exit(f"unknown command {cmd}")
+
+
+if __name__ == "__main__":
+    main()
