@@ -212,12 +212,12 @@ impl Ctx<'_> {
         )
     }
 
-    fn default_member(&self, m: &Member, dims: &[Dim]) -> String {
+    fn default_member(dims: &[Dim]) -> String {
         match dims.split_first() {
             None => "Default::default()".into(),
             Some((Dim::Var { .. }, _)) => "Vec::new()".into(),
             Some((Dim::Const { size, .. }, rest)) => {
-                format!("vec![{}; {size}]", self.default_member(m, rest))
+                format!("vec![{}; {size}]", Self::default_member(rest))
             }
         }
     }
@@ -276,7 +276,7 @@ impl Ctx<'_> {
                 out,
                 "            {}: {},",
                 ident(&m.name).0,
-                self.default_member(m, &m.dims)
+                Self::default_member(&m.dims)
             );
         }
         let _ = writeln!(out, "        }}\n    }}\n}}\n");

@@ -12,6 +12,7 @@ pub mod ast;
 pub mod emit_rust;
 pub mod hash;
 pub mod parse;
+pub mod sample;
 
 use ast::*;
 use std::collections::BTreeMap;

@@ -112,7 +112,7 @@ fn tokenize(file: &Path, text: &str) -> Result<Vec<Token>, ParseError> {
         while i < chars.len()
             && !chars[i].is_whitespace()
             && !PUNCT.contains(&chars[i])
-            && !(chars[i] == '/' && matches!(chars.get(i + 1), Some('/') | Some('*')))
+            && (chars[i] != '/' || !matches!(chars.get(i + 1), Some('/') | Some('*')))
         {
             let ch = chars[i];
             s.push(ch);
