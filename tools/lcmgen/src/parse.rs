@@ -652,7 +652,7 @@ mod tests {
     #[test]
     fn parses_package_struct_consts_and_arrays() {
         let f = parse(
-            "package p;\n/// doc\nstruct s_t {\n  const int32_t N = 0x3, M = 2;\n  const double PI = 3.14;\n  int32_t n;\n  double a[N][n], b[2];\n  q.r_t other;\n  // trailing\n}\n",
+            "package p;\n/// doc\nstruct s_t {\n  const int32_t N = 0x3, M = 2;\n  const double E2 = 2.5;\n  int32_t n;\n  double a[N][n], b[2];\n  q.r_t other;\n  // trailing\n}\n",
         )
         .unwrap();
         let s = &f.structs[0];
@@ -660,7 +660,7 @@ mod tests {
         assert_eq!(s.comment.as_deref(), Some("doc"));
         assert_eq!(s.constants.len(), 3);
         assert_eq!(s.constants[0].value, ConstValue::Int(3));
-        assert_eq!(s.constants[2].value, ConstValue::Float(3.14));
+        assert_eq!(s.constants[2].value, ConstValue::Float(2.5));
         assert_eq!(
             s.members[1].dims,
             vec![
