@@ -1,0 +1,100 @@
+//! `apprentice-kb`: the C-LEARN knowledge base (Pérez-D'Arpino & Shah, sections IV-V).
+//!
+//! - [`demo`]: keyframe demonstrations and their JSON form.
+//! - [`features`], [`kmeans`], [`learn`]: learning a KB entry for (object type, mode).
+//! - [`constraints`]: the constraint catalogue shared with the planner.
+//! - [`task`]: learning a multi-step task model from one demonstration, and turning it into planner
+//!   requests for a given robot and scene.
+//! - [`generator`]: synthetic teleoperation-like demos of the paper's four tasks, with ground truth.
+//! - [`store`]: the crash-safe append-only store.
+//!
+//! Randomness and time are inputs: functions that need them take a seeded RNG or a `utime`.
+
+pub mod constraints;
+pub mod demo;
+pub mod features;
+pub mod generator;
+pub mod geom;
+pub mod kmeans;
+pub mod learn;
+pub mod store;
+pub mod task;
+
+pub use constraints::{
+    AxisLock, AxisRelation, Constraint, FrameRef, GoalFrame, Gripper, Interval, MoveInLine,
+    PoseTarget, Residual, Role, Tsr,
+};
+pub use demo::{DemoLabel, Demonstration, EffectorState, Keyframe, ObjectState};
+pub use geom::Pose;
+pub use learn::{learn_entry, Ablation, KbEntry, LearnConfig, LearnedEffector, LearnedKeyframe};
+pub use task::{learn_task, EffectorMap, TaskModel, TaskStep};
+
+/// Errors of the KB library.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum KbError {
+    #[error("demonstration {demo} has no keyframes")]
+    EmptyDemo { demo: String },
+    #[error("demonstration {demo} is labelled with no effector roles")]
+    NoRoles { demo: String },
+    #[error("demonstration {demo}, keyframe {keyframe}: object {object} missing")]
+    MissingObject {
+        demo: String,
+        keyframe: usize,
+        object: String,
+    },
+    #[error("demonstration {demo}, keyframe {keyframe}: effector {role} missing")]
+    MissingEffector {
+        demo: String,
+        keyframe: usize,
+        role: String,
+    },
+    #[error("demonstration {demo} has no (object, mode) label")]
+    Unlabelled { demo: String },
+    #[error("demonstration {demo} is labelled {found}, expected {expected}")]
+    LabelMismatch {
+        demo: String,
+        expected: String,
+        found: String,
+    },
+    #[error("no demonstrations given")]
+    NoDemos,
+    #[error("k-means needs at least k = {k} points, got {points}")]
+    TooFewPoints { points: usize, k: usize },
+    #[error("point {index} has dimension {found}, expected {expected}")]
+    DimensionMismatch {
+        index: usize,
+        expected: usize,
+        found: usize,
+    },
+    #[error("invalid {what} JSON: {message}")]
+    Json { what: String, message: String },
+    #[error("invalid learner configuration: {message}")]
+    Config { message: String },
+    #[error("task demo {demo}: {message}")]
+    Task { demo: String, message: String },
+    #[error("cannot resolve frame for step {step}, role {role}: {missing} not available")]
+    Unresolved {
+        step: usize,
+        role: String,
+        missing: String,
+    },
+    #[error("robot {robot} has no end effector for role {role}")]
+    UnmappedRole { robot: String, role: String },
+    #[error("unknown generator task {name:?} (expected one of {expected})")]
+    UnknownTask { name: String, expected: String },
+    #[error("store {path}: {op}: {message}")]
+    Io {
+        path: String,
+        op: &'static str,
+        message: String,
+    },
+    #[error("store {path}: unsupported schema version {found} (this build reads {supported})")]
+    SchemaVersion {
+        path: String,
+        found: u32,
+        supported: u32,
+    },
+    #[error("store {path}: not a KB log (bad magic)")]
+    BadMagic { path: String },
+}
