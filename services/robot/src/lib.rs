@@ -1,0 +1,40 @@
+//! `apprentice-robot`: robot models and kinematics.
+//!
+//! A robot is a URDF (kinematics, limits, inertials) plus a TOML (end effectors, joint groups,
+//! postures, camera mount, support contacts), found under `robots/<name>/`. [`Robot::load`] reads
+//! both and checks every TOML reference against the URDF.
+//!
+//! The kinematics ([`Model`], [`KinematicState`]) evaluate forward kinematics of all frames,
+//! 6xN frame Jacobians, the centre of mass and its 3xN Jacobian without allocating, so that a
+//! planner can call them in its inner loop:
+//!
+//! ```
+//! use apprentice_robot::{Robot, nalgebra::Matrix6xX};
+//! let robot = Robot::load("iiwa14")?;
+//! let model = &robot.model;
+//! let ee = model.frame_id("iiwa_link_ee").ok_or("no frame")?;
+//! let mut state = model.new_state();
+//! let mut jac = Matrix6xX::zeros(model.dof_count());
+//! model.forward_kinematics(&robot.nominal, &mut state)?;
+//! model.frame_jacobian(&state, ee, &mut jac)?;
+//! let pose = state.pose(ee)?;
+//! assert!(pose.translation.norm() > 0.1);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+mod config;
+mod error;
+mod kinematics;
+mod model;
+mod robot;
+
+pub use nalgebra;
+
+pub use config::{EndEffectorConfig, RobotConfig, SupportContactConfig};
+pub use error::{ConfigError, KinematicsError, ModelError, RobotError};
+pub use kinematics::{KinematicState, Pose};
+pub use model::{Dof, DofKind, Frame, FrameId, LimitViolation, Model};
+pub use robot::{
+    builtin_robots_dir, list_robots, resolve_robot, robot_search_dirs, EndEffector, JointGroup,
+    NamedPose, Robot, SupportContact, ROBOTS_DIR_ENV,
+};
