@@ -856,8 +856,12 @@ pub struct EntryScore {
     pub locks_ok: usize,
     /// Effector-keyframes with the right TSR-vs-pose-target decision.
     pub tsr_decision_ok: usize,
-    /// Effector-keyframes whose position constraint contains the true region.
-    pub region_contained: usize,
+    /// Position dimensions (3 per effector-keyframe) whose learned bounds contain the true interval.
+    pub region_dims_contained: usize,
+    pub region_dims_total: usize,
+    /// Sum over free dimensions of learned width / true width, and their count.
+    pub free_width_ratio_sum: f64,
+    pub free_dims: usize,
     /// Move-in-line decisions that match the truth.
     pub line_ok: usize,
     pub total: usize,
@@ -865,11 +869,11 @@ pub struct EntryScore {
 }
 
 impl EntryScore {
-    pub fn perfect(&self) -> bool {
+    /// Structure right: keyframe count, every CAD lock set, TSR-vs-pose decision and move-in-line.
+    pub fn structure_ok(&self) -> bool {
         self.keyframe_count_ok
             && self.locks_ok == self.total
             && self.tsr_decision_ok == self.total
-            && self.region_contained == self.total
             && self.line_ok == self.total
     }
 }
@@ -902,7 +906,10 @@ pub fn score_entry(entry: &KbEntry, spec: &EntrySpec) -> EntryScore {
         keyframe_count_ok: entry.keyframes.len() == spec.keyframes.len(),
         locks_ok: 0,
         tsr_decision_ok: 0,
-        region_contained: 0,
+        region_dims_contained: 0,
+        region_dims_total: 0,
+        free_width_ratio_sum: 0.0,
+        free_dims: 0,
         line_ok: 0,
         total: spec.keyframes.iter().map(Vec::len).sum(),
         problems: Vec::new(),
@@ -947,14 +954,23 @@ pub fn score_entry(entry: &KbEntry, spec: &EntrySpec) -> EntryScore {
                     "keyframe {k} slot {slot}: tsr {got_tsr}, truth {want_tsr}"
                 ));
             }
-            match learned_box(&le.constraints) {
-                Some(b) if (0..3).all(|i| b[i].contains(&es.region()[i])) => {
-                    s.region_contained += 1
+            let truth = es.region();
+            s.region_dims_total += 3;
+            if let Some(b) = learned_box(&le.constraints) {
+                for i in 0..3 {
+                    if b[i].contains(&truth[i]) {
+                        s.region_dims_contained += 1;
+                    } else {
+                        s.problems.push(format!(
+                            "keyframe {k} slot {slot} axis {i}: [{:.3}, {:.3}] misses truth [{:.3}, {:.3}]",
+                            b[i].lo, b[i].hi, truth[i].lo, truth[i].hi
+                        ));
+                    }
+                    if es.free_position_m[i] > 0.0 {
+                        s.free_dims += 1;
+                        s.free_width_ratio_sum += (b[i].hi - b[i].lo) / (truth[i].hi - truth[i].lo);
+                    }
                 }
-                b => s.problems.push(format!(
-                    "keyframe {k} slot {slot}: box {b:?} misses truth {:?}",
-                    es.region()
-                )),
             }
             let want_line = spec.line_truth(k, slot);
             if want_line == le.move_in_line.is_some() {

@@ -42,12 +42,12 @@ pub struct Ablation {
 #[serde(deny_unknown_fields, default)]
 pub struct LearnConfig {
     /// T_TSR: a keyframe gets a TSR when the standard deviation of the effector position along any
-    /// object axis exceeds this [0.01 m].
+    /// object axis exceeds this [0.006 m].
     pub tsr_position_std_m: f64,
     /// T_CAD: an axis pairing becomes a CAD lock when the RMS deviation from exact parallel /
     /// perpendicular over the cluster is below this [0.105 rad = 6°].
     pub cad_rms_rad: f64,
-    /// TSR bounds: `[min(mean - f·σ, min - margin), max(mean + f·σ, max + margin)]`, f [2.5].
+    /// TSR bounds: `[min(mean - f·σ, min - margin), max(mean + f·σ, max + margin)]`, f [3.5].
     pub tsr_sigma_factor: f64,
     /// Position margin added beyond the extreme members [0.005 m].
     pub tsr_margin_m: f64,
@@ -79,9 +79,9 @@ pub struct LearnConfig {
 impl Default for LearnConfig {
     fn default() -> Self {
         LearnConfig {
-            tsr_position_std_m: 0.01,
+            tsr_position_std_m: 0.006,
             cad_rms_rad: 0.105,
-            tsr_sigma_factor: 2.5,
+            tsr_sigma_factor: 3.5,
             tsr_margin_m: 0.005,
             tsr_rotation_margin_rad: 0.035,
             pose_position_tolerance_m: 0.005,
@@ -367,6 +367,7 @@ pub fn select_constraints(stats: &EffectorStats, cfg: &LearnConfig) -> Vec<Const
 }
 
 struct Sample {
+    demo: usize,
     seq: usize,
     poses: Vec<Pose>,
     grippers: Vec<Gripper>,
@@ -385,7 +386,7 @@ pub fn learn_entry<R: Rng>(
     let mut samples = Vec::new();
     let mut points = Vec::new();
     let mut free_axis = None;
-    for demo in demos {
+    for (di, demo) in demos.iter().enumerate() {
         demo.validate()?;
         let l = demo.label.as_ref().ok_or_else(|| KbError::Unlabelled {
             demo: demo.id.clone(),
@@ -412,6 +413,7 @@ pub fn learn_entry<R: Rng>(
                 .map(|r| kf.effectors.get(r).map_or(Gripper::Open, |e| e.gripper))
                 .collect();
             samples.push(Sample {
+                demo: di,
                 seq,
                 poses: f.relative,
                 grippers,
@@ -421,7 +423,30 @@ pub fn learn_entry<R: Rng>(
     let mean_len =
         demos.iter().map(|d| d.keyframes.len()).sum::<usize>() as f64 / demos.len() as f64;
     let k = (mean_len.round() as usize).clamp(1, points.len());
-    let clustering = kmeans(&points, k, cfg.kmeans_restarts, cfg.kmeans_max_iter, rng)?;
+    let mut clustering = kmeans(&points, k, cfg.kmeans_restarts, cfg.kmeans_max_iter, rng)?;
+    // A demo contributes at most one keyframe per cluster: an extra keyframe (marked twice, or an
+    // intermediate one) is the member farther from the centroid and is left out of the statistics.
+    let mut best: BTreeMap<(usize, usize), (usize, f64)> = BTreeMap::new();
+    for (i, (s, &c)) in samples.iter().zip(&clustering.assignment).enumerate() {
+        let d: f64 = points[i]
+            .iter()
+            .zip(&clustering.centroids[c])
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum();
+        let slot = best.entry((s.demo, c)).or_insert((i, d));
+        if d < slot.1 {
+            *slot = (i, d);
+        }
+    }
+    for (i, (s, a)) in samples
+        .iter()
+        .zip(clustering.assignment.iter_mut())
+        .enumerate()
+    {
+        if best.get(&(s.demo, *a)).is_some_and(|b| b.0 != i) {
+            *a = usize::MAX;
+        }
+    }
 
     // Order clusters by the most common sequence index of their members (ties: mean index).
     let mut order: Vec<(usize, f64, usize)> = Vec::new();

@@ -10,8 +10,9 @@
 //! 2. Matched keyframes take the entry's learned keyframes (goal frame = the matched object).
 //!    Every other keyframe is expressed relative to the previous keyframe of the same effector (or, for
 //!    a release near an object, relative to that object), and an effector that does not move holds.
-//! 3. A later keyframe with constant orientation whose displacement runs along an axis of the hand
-//!    frame or the world vertical gets a move-in-line path constraint (kept from the previous one).
+//! 3. A later keyframe with constant orientation whose displacement runs along the hand's approach
+//!    axis or the world vertical (a push/pull, a lift, an extraction) gets a move-in-line path
+//!    constraint.
 //!
 //! A [`TaskModel`] names effectors by role only; [`TaskModel::plan_requests`] maps roles to a robot's
 //! end-effector frames ([`EffectorMap`]) and resolves frames against the objects' current poses.
@@ -43,8 +44,8 @@ pub struct TaskConfig {
     pub hold_rotation_rad: f64,
     /// Orientation change below which a later keyframe counts as constant-orientation [0.087 rad = 5°].
     pub line_orientation_rad: f64,
-    /// Maximum angle between the displacement and a hand axis / the world vertical for a straight
-    /// move [0.175 rad = 10°].
+    /// Maximum angle between the displacement and the hand's approach axis or the world vertical
+    /// for a straight move [0.175 rad = 10°].
     pub line_axis_rad: f64,
     /// Minimum displacement of a move-in-line segment [0.02 m].
     pub line_min_displacement_m: f64,
@@ -218,10 +219,7 @@ fn is_straight(rel: &Pose, prev_world: &Pose, cur_world: &Pose, tc: &TaskConfig)
         let a = angle_between(d, &axis);
         a.min(std::f64::consts::PI - a) < tc.line_axis_rad
     };
-    along(&d_hand, Vector3::x())
-        || along(&d_hand, Vector3::y())
-        || along(&d_hand, Vector3::z())
-        || along(&d_world, Vector3::z())
+    along(&d_hand, Vector3::z()) || along(&d_world, Vector3::z())
 }
 
 fn pose_target_or_tsr(pose: Pose, pos_tol: f64, rot_tol: f64, tsr_only: bool) -> Constraint {
