@@ -1024,3 +1024,47 @@ pub fn score_task(model: &TaskModel, truth: &TaskTruth) -> TaskScore {
         problems,
     }
 }
+
+/// Output of [`generate`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Generated {
+    /// Reaching demos of all six entries, `(object_type/mode, demos)`.
+    pub entry_demos: Vec<(String, Vec<Demonstration>)>,
+    pub task_demos: Vec<Demonstration>,
+    pub truth: GroundTruth,
+}
+
+/// `n` reaching demos for each of the six KB entries and `task_demos` demos of each task in `tasks`,
+/// all drawn from one ChaCha8 stream seeded with `seed`; keyframe times start at `utime0`.
+pub fn generate(
+    tasks: &[PaperTask],
+    n: usize,
+    task_demos: usize,
+    seed: u64,
+    noise: &NoiseModel,
+    utime0: i64,
+) -> Result<Generated, KbError> {
+    use rand::SeedableRng;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let specs = entry_specs();
+    let entry_demos = specs
+        .iter()
+        .map(|s| (s.key(), generate_entry_demos(s, n, noise, &mut rng, utime0)))
+        .collect();
+    let mut demos = Vec::new();
+    for &t in tasks {
+        for i in 0..task_demos {
+            demos.push(generate_task_demo(t, i, noise, &mut rng, utime0)?);
+        }
+    }
+    Ok(Generated {
+        entry_demos,
+        task_demos: demos,
+        truth: GroundTruth {
+            seed,
+            noise: noise.clone(),
+            entries: specs,
+            tasks: tasks.iter().map(|t| t.truth()).collect(),
+        },
+    })
+}

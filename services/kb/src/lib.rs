@@ -29,6 +29,14 @@ pub use geom::Pose;
 pub use learn::{learn_entry, Ablation, KbEntry, LearnConfig, LearnedEffector, LearnedKeyframe};
 pub use task::{learn_task, EffectorMap, TaskModel, TaskStep};
 
+pub use rand_chacha::ChaCha8Rng;
+
+/// The RNG every randomised function of this crate is driven with, from a seed.
+pub fn seeded_rng(seed: u64) -> ChaCha8Rng {
+    use rand::SeedableRng;
+    ChaCha8Rng::seed_from_u64(seed)
+}
+
 /// Errors of the KB library.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]

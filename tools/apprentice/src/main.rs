@@ -5,6 +5,8 @@
 
 use clap::{Parser, Subcommand};
 
+mod demos;
+mod kb;
 mod lcm;
 
 #[derive(Parser)]
@@ -18,6 +20,10 @@ struct Cli {
 enum Command {
     /// LCM tools: code generation, fingerprints, spy, publish.
     Lcm(lcm::Args),
+    /// C-LEARN knowledge base: learn entries and task models, score, planner requests, store.
+    Kb(kb::Args),
+    /// Synthetic keyframe demonstrations of the four C-LEARN tasks, with ground truth.
+    Demos(demos::Args),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -25,6 +31,8 @@ fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.command {
         Command::Lcm(args) => lcm::run(args),
+        Command::Kb(args) => kb::run(args),
+        Command::Demos(args) => demos::run(args),
     }
 }
 
