@@ -1,0 +1,31 @@
+//! `apprentice bench ...`: benchmarks. Each target is a subcommand (`lcm` first; `robot` etc.
+//! can join later as further variants with their own module under `bench/`).
+
+use clap::Subcommand;
+
+mod lcm;
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(subcommand)]
+    command: BenchCommand,
+}
+
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// LCM over udpm: publish->receive latency (p50, p99) and throughput, Rust against C liblcm.
+    ///
+    /// Must run inside a private network namespace:
+    /// `tools/netns-run target/release/apprentice bench lcm`.
+    Lcm(lcm::LcmArgs),
+    /// One side of the LCM benchmark (used by `bench lcm`; the C twin is tools/bench/lcm_peer.c).
+    #[command(hide = true)]
+    LcmPeer(lcm::PeerArgs),
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    match args.command {
+        BenchCommand::Lcm(a) => lcm::run(a),
+        BenchCommand::LcmPeer(a) => lcm::peer(a),
+    }
+}
