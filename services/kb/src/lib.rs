@@ -7,6 +7,7 @@
 //!   requests for a given robot and scene.
 //! - [`generator`]: synthetic teleoperation-like demos of the paper's four tasks, with ground truth.
 //! - [`store`]: the crash-safe append-only store.
+//! - [`service`]: the KB service's request handling, independent of the transport.
 //!
 //! Randomness and time are inputs: functions that need them take a seeded RNG or a `utime`.
 
@@ -17,6 +18,7 @@ pub mod generator;
 pub mod geom;
 pub mod kmeans;
 pub mod learn;
+pub mod service;
 pub mod store;
 pub mod task;
 
@@ -103,6 +105,8 @@ pub enum KbError {
         found: u32,
         supported: u32,
     },
+    #[error("no {kind} {key:?}")]
+    NotFound { kind: String, key: String },
     #[error("store {path}: not a KB log (bad magic)")]
     BadMagic { path: String },
 }

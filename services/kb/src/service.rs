@@ -1,0 +1,189 @@
+//! The KB service's request handling, independent of the transport: the LCM binary decodes a request
+//! message, calls one of these methods and encodes the result (or an error reply with
+//! [`KbError::reply_code`]). Every method that changes state returns only after the store has made the
+//! change durable.
+
+use crate::demo::Demonstration;
+use crate::learn::{learn_entry, KbEntry, LearnConfig};
+use crate::store::{Kind, Store};
+use crate::task::{learn_task, TaskConfig, TaskModel};
+use crate::KbError;
+
+/// Error codes of `apprentice.error_reply_t` (kept numerically identical to its constants).
+pub mod codes {
+    pub const MALFORMED: i32 = 1;
+    pub const INTERNAL: i32 = 5;
+    pub const NOT_FOUND: i32 = 7;
+}
+
+impl KbError {
+    /// The `error_reply_t` code for a request that failed with this error.
+    pub fn reply_code(&self) -> i32 {
+        match self {
+            KbError::NotFound { .. } => codes::NOT_FOUND,
+            KbError::Io { .. } | KbError::SchemaVersion { .. } | KbError::BadMagic { .. } => {
+                codes::INTERNAL
+            }
+            _ => codes::MALFORMED,
+        }
+    }
+}
+
+#[derive(Debug)]
+pub struct KbService {
+    store: Store,
+    learn: LearnConfig,
+    task: TaskConfig,
+}
+
+impl KbService {
+    pub fn new(store: Store, learn: LearnConfig, task: TaskConfig) -> KbService {
+        KbService { store, learn, task }
+    }
+
+    pub fn store(&self) -> &Store {
+        &self.store
+    }
+
+    /// Validates and stores a demonstration (JSON); returns its id.
+    pub fn submit_demo(&mut self, json: &str) -> Result<String, KbError> {
+        let demo = Demonstration::from_json(json)?;
+        self.store.put_demo(&demo)?;
+        Ok(demo.id)
+    }
+
+    /// Learns (or re-learns) the entry for (object type, mode) from every stored demo with that label.
+    pub fn learn_entry(
+        &mut self,
+        object_type: &str,
+        mode: &str,
+        seed: u64,
+    ) -> Result<KbEntry, KbError> {
+        let mut demos = Vec::new();
+        for id in self.store.keys(Kind::Demo) {
+            if let Some(d) = self.store.get_demo(&id)? {
+                if d.label
+                    .as_ref()
+                    .is_some_and(|l| l.object_type == object_type && l.mode == mode)
+                {
+                    demos.push(d);
+                }
+            }
+        }
+        if demos.is_empty() {
+            return Err(KbError::NotFound {
+                kind: "demos labelled".into(),
+                key: format!("{object_type}/{mode}"),
+            });
+        }
+        let entry = learn_entry(&demos, &self.learn, &mut crate::seeded_rng(seed))?;
+        self.store.put_entry(&entry)?;
+        Ok(entry)
+    }
+
+    /// Stored entries, optionally only those of one object type.
+    pub fn query_entries(&self, object_type: Option<&str>) -> Result<Vec<KbEntry>, KbError> {
+        Ok(self
+            .store
+            .entries()?
+            .into_iter()
+            .filter(|e| object_type.is_none_or(|t| e.object_type == t))
+            .collect())
+    }
+
+    /// Learns a task model from stored demo `demo_id` against every stored entry and stores it under
+    /// `name` (default: the demo's task name).
+    pub fn learn_task(&mut self, demo_id: &str, name: Option<&str>) -> Result<TaskModel, KbError> {
+        let demo = self
+            .store
+            .get_demo(demo_id)?
+            .ok_or_else(|| KbError::NotFound {
+                kind: "demo".into(),
+                key: demo_id.to_string(),
+            })?;
+        let entries = self.store.entries()?;
+        let mut model = learn_task(&demo, &entries, &self.learn, &self.task)?;
+        if let Some(n) = name {
+            model.name = n.to_string();
+        }
+        self.store.put_task(&model)?;
+        Ok(model)
+    }
+
+    pub fn task_model(&self, name: &str) -> Result<TaskModel, KbError> {
+        self.store.get_task(name)?.ok_or_else(|| KbError::NotFound {
+            kind: "task".into(),
+            key: name.to_string(),
+        })
+    }
+
+    pub fn list(&self, kind: Kind) -> Vec<String> {
+        self.store.keys(kind)
+    }
+
+    pub fn delete(&mut self, kind: Kind, key: &str) -> Result<(), KbError> {
+        if self.store.delete(kind, key)? {
+            Ok(())
+        } else {
+            Err(KbError::NotFound {
+                kind: format!("{kind:?}").to_lowercase(),
+                key: key.to_string(),
+            })
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::generator::{
+        entry_specs, generate_entry_demos, generate_task_demo, NoiseModel, PaperTask,
+    };
+
+    #[test]
+    fn requests_round_trip_through_a_reopened_store() {
+        let dir =
+            std::env::temp_dir().join(format!("apprentice-kb-service-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let noise = NoiseModel::default();
+        let mut rng = crate::seeded_rng(5);
+        let mut svc = KbService::new(
+            Store::open(&dir).unwrap(),
+            LearnConfig::default(),
+            TaskConfig::default(),
+        );
+        for spec in entry_specs() {
+            for d in generate_entry_demos(&spec, 7, &noise, &mut rng, 0) {
+                svc.submit_demo(&d.to_json().unwrap()).unwrap();
+            }
+            let e = svc.learn_entry(&spec.object_type, &spec.mode, 1).unwrap();
+            assert_eq!(e.keyframes.len(), 2);
+        }
+        let task = generate_task_demo(PaperTask::Extract, 0, &noise, &mut rng, 0).unwrap();
+        svc.submit_demo(&task.to_json().unwrap()).unwrap();
+        let model = svc.learn_task(&task.id, Some("extract-a")).unwrap();
+        assert_eq!(model.matches.len(), 2);
+        assert_eq!(svc.query_entries(Some("cylinder")).unwrap().len(), 2);
+        drop(svc);
+
+        let mut svc = KbService::new(
+            Store::open(&dir).unwrap(),
+            LearnConfig::default(),
+            TaskConfig::default(),
+        );
+        assert_eq!(svc.task_model("extract-a").unwrap(), model);
+        assert_eq!(svc.list(Kind::Demo).len(), 6 * 7 + 1);
+        assert_eq!(svc.list(Kind::Entry).len(), 6);
+        svc.delete(Kind::Task, "extract-a").unwrap();
+        let err = svc.task_model("extract-a").unwrap_err();
+        assert_eq!(err.reply_code(), codes::NOT_FOUND);
+        let err = svc.learn_entry("teapot", "handle", 0).unwrap_err();
+        assert_eq!(err.reply_code(), codes::NOT_FOUND);
+        let err = svc
+            .submit_demo("{\"id\": \"x\", \"keyframes\": []}")
+            .unwrap_err();
+        assert!(matches!(err, KbError::EmptyDemo { .. }));
+        assert_eq!(err.reply_code(), codes::MALFORMED);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
