@@ -5,6 +5,7 @@
 
 use clap::{Parser, Subcommand};
 
+mod bench;
 mod demos;
 mod kb;
 mod lcm;
@@ -20,6 +21,8 @@ struct Cli {
 enum Command {
     /// LCM tools: code generation, fingerprints, spy, publish.
     Lcm(lcm::Args),
+    /// Benchmarks: `bench lcm` (Rust LCM against C liblcm), more targets later.
+    Bench(bench::Args),
     /// C-LEARN knowledge base: learn entries and task models, score, planner requests, store.
     Kb(kb::Args),
     /// Synthetic keyframe demonstrations of the four C-LEARN tasks, with ground truth.
@@ -31,6 +34,7 @@ fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.command {
         Command::Lcm(args) => lcm::run(args),
+        Command::Bench(args) => bench::run(args),
         Command::Kb(args) => kb::run(args),
         Command::Demos(args) => demos::run(args),
     }
