@@ -568,3 +568,101 @@ fn reprojection_rms(
     }
     (sum / 4.0).sqrt()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tag_image::{tag36h11_cells, TAG36H11_COUNT};
+
+    #[test]
+    fn rendered_cells_match_the_c_library_tag_images() {
+        // The project's tag36h11 table + layout must give the same 10x10 images as C's
+        // apriltag_to_image for every id.
+        let fam = Family::Tag36h11.create();
+        assert!(!fam.is_null());
+        for id in 0..TAG36H11_COUNT as u32 {
+            let cells = tag36h11_cells(id).unwrap();
+            // SAFETY: fam is a valid family; the returned image is checked and freed.
+            unsafe {
+                let im = sys::apriltag_to_image(fam, id);
+                assert!(!im.is_null());
+                assert_eq!(((*im).width, (*im).height), (10, 10));
+                for (row, cell_row) in cells.iter().enumerate() {
+                    for (col, cell) in cell_row.iter().enumerate() {
+                        let px = *(*im).buf.add(row * (*im).stride as usize + col);
+                        assert_eq!(px == 255, *cell, "id {id} cell ({col}, {row})");
+                    }
+                }
+                sys::image_u8_destroy(im);
+            }
+        }
+        // SAFETY: created above, no longer used.
+        unsafe { Family::Tag36h11.destroy(fam) };
+    }
+
+    #[test]
+    fn config_and_image_errors() {
+        let bad = DetectorConfig {
+            decimate: 0.5,
+            ..DetectorConfig::default()
+        };
+        assert!(matches!(
+            Detector::new(bad),
+            Err(DetectError::Config {
+                name: "decimate",
+                ..
+            })
+        ));
+        let mut det = Detector::new(DetectorConfig::default()).unwrap();
+        assert!(matches!(
+            det.detect(&GrayImage::filled(4, 100, 0)),
+            Err(DetectError::ImageSize {
+                width: 4,
+                height: 100
+            })
+        ));
+        assert_eq!(det.detect(&GrayImage::filled(8, 8, 128)).unwrap(), vec![]);
+        assert!(matches!(
+            "tag99".parse::<Family>(),
+            Err(DetectError::UnknownFamily { .. })
+        ));
+        for f in Family::ALL {
+            assert_eq!(f.name().parse::<Family>().unwrap(), f);
+            // Every family can be created and registered.
+            let d = Detector::new(DetectorConfig {
+                families: vec![f],
+                max_hamming: 1,
+                ..DetectorConfig::default()
+            });
+            assert!(d.is_ok(), "{f}");
+        }
+    }
+
+    #[test]
+    fn pose_rejects_bad_inputs() {
+        let det = Detection {
+            family: Family::Tag36h11,
+            id: 3,
+            hamming: 0,
+            margin: 50.0,
+            center: Point2::new(10.0, 10.0),
+            corners: [Point2::new(0.0, 0.0); 4],
+            homography: Matrix3::identity(),
+        };
+        let k = Intrinsics {
+            fx: 0.0,
+            fy: 1.0,
+            cx: 0.0,
+            cy: 0.0,
+        };
+        assert!(matches!(
+            estimate_tag_pose(&det, &k, 0.05),
+            Err(PoseError::Intrinsics { .. })
+        ));
+        let k = Intrinsics::new(500.0, 500.0, 320.0, 240.0).unwrap();
+        assert!(matches!(
+            estimate_tag_pose(&det, &k, -1.0),
+            Err(PoseError::TagSize { .. })
+        ));
+    }
+}
