@@ -352,6 +352,21 @@ impl Model {
         self.joint_dofs.get(joint).map(Vec::as_slice)
     }
 
+    /// The coordinates that move `frame` (those on its path from the base), in `q` order, which
+    /// is base-to-tip order. Empty for a foreign id.
+    pub fn chain_dofs(&self, frame: FrameId) -> Vec<usize> {
+        let mut out = Vec::new();
+        let mut b = self.frame_body.get(frame.0).copied().unwrap_or(NO_PARENT);
+        while b != NO_PARENT {
+            if let Some(d) = self.bodies[b].dof {
+                out.push(d);
+            }
+            b = self.bodies[b].parent;
+        }
+        out.sort_unstable();
+        out
+    }
+
     /// Lower position limits, in `q` order.
     pub fn lower_limits(&self) -> &[f64] {
         &self.lower
@@ -862,6 +877,25 @@ mod tests {
             Model::from_urdf_str("<robot"),
             Err(ModelError::Parse { .. })
         ));
+    }
+
+    #[test]
+    fn chain_dofs_are_the_ancestors_in_q_order() {
+        let branch = chain(["revolute", "revolute", "revolute"]).replace(
+            r#"<parent link="c"/><child link="d"/>"#,
+            r#"<parent link="b"/><child link="d"/>"#,
+        );
+        let m = Model::from_urdf_str(&branch).unwrap();
+        let idx = |j: &str| m.dof_index(j).unwrap();
+        assert_eq!(
+            m.chain_dofs(m.frame_id("c").unwrap()),
+            vec![idx("j0"), idx("j1")]
+        );
+        assert_eq!(
+            m.chain_dofs(m.frame_id("d").unwrap()),
+            vec![idx("j0"), idx("j2")]
+        );
+        assert_eq!(m.chain_dofs(m.frame_id("a").unwrap()), Vec::<usize>::new());
     }
 
     #[test]

@@ -9,6 +9,7 @@ mod bench;
 mod demos;
 mod kb;
 mod lcm;
+mod robot;
 
 #[derive(Parser)]
 #[command(name = "apprentice", version, about = "Shared-autonomy LfD on LCM", long_about = None)]
@@ -21,6 +22,8 @@ struct Cli {
 enum Command {
     /// LCM tools: code generation, fingerprints, spy, publish.
     Lcm(lcm::Args),
+    /// Robot models: list, show, forward kinematics.
+    Robot(robot::Args),
     /// Benchmarks: `bench lcm` (Rust LCM against C liblcm), more targets later.
     Bench(bench::Args),
     /// C-LEARN knowledge base: learn entries and task models, score, planner requests, store.
@@ -34,6 +37,7 @@ fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.command {
         Command::Lcm(args) => lcm::run(args),
+        Command::Robot(args) => robot::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Kb(args) => kb::run(args),
         Command::Demos(args) => demos::run(args),
