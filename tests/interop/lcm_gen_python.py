@@ -6,6 +6,14 @@
         builds the message from JSON (nested dicts / lists) and prints its encoding as hex.
     python lcm_gen_python.py decode OUTDIR TYPE HEX
         decodes and prints the message as JSON.
+    python lcm_gen_python.py batch OUTDIR
+        reads lines `{"type": T, "value": V, "hex": H}` on stdin; for each prints a line
+        `{"hex": <Python's encoding of V>, "decoded": <Python's decoding of H as JSON>}`.
+    python lcm_gen_python.py sub OUTDIR CHANNEL N
+        subscribes on the default LCM URL, prints READY, then one JSON line per message
+        (`{"channel", "type", "msg"}`, decoded by fingerprint) until N messages arrived.
+    python lcm_gen_python.py pub OUTDIR CHANNEL
+        reads lines `{"type": T, "value": V}` on stdin and publishes each on CHANNEL.
 
 Run only inside a private network namespace (tools/netns-run): it imports the lcm module.
 """
@@ -51,7 +59,7 @@ def convert(typ, dims, v, module):
         return int(v)
     if typ == "string":
         return v
-    pkg = module.rpartition(".")[0].rpartition(".")[0]
+    pkg = module.rpartition(".")[0]
     full = typ if "." in typ else (f"{pkg}.{typ}" if pkg else typ)
     p, _, s = full.rpartition(".")
     return build(getattr(importlib.import_module(f"{p}.{s}" if p else s), s), v)
@@ -65,6 +73,20 @@ def to_json(obj):
     if isinstance(obj, bytes):
         return list(obj)
     return obj
+
+
+def all_types(outdir):
+    sys.path.insert(0, outdir)
+    found = {}
+    for root, _, names in sorted(os.walk(outdir)):
+        for n in sorted(names):
+            if not n.endswith(".py") or n == "__init__.py":
+                continue
+            rel = os.path.relpath(os.path.join(root, n[:-3]), outdir).replace(os.sep, ".")
+            cls = getattr(importlib.import_module(rel), rel.rpartition(".")[2], None)
+            if cls is not None and hasattr(cls, "_get_packed_fingerprint"):
+                found[cls._get_packed_fingerprint()] = (rel, cls)
+    return found
 
 
 def main():
@@ -90,6 +112,40 @@ def main():
     elif cmd == "decode":
         cls = load(outdir, sys.argv[3])
         print(json.dumps(to_json(cls.decode(bytes.fromhex(sys.argv[4])))))
+    elif cmd == "batch":
+        for line in sys.stdin:
+            req = json.loads(line)
+            cls = load(outdir, req["type"])
+            out = {"hex": build(cls, req["value"]).encode().hex()}
+            out["decoded"] = to_json(cls.decode(bytes.fromhex(req["hex"])))
+            print(json.dumps(out), flush=True)
+    elif cmd == "sub":
+        import lcm
+
+        channel, n = sys.argv[3], int(sys.argv[4])
+        types = all_types(outdir)
+        lc = lcm.LCM()
+        got = []
+
+        def handle(ch, data):
+            name, cls = types.get(data[:8], (None, None))
+            msg = to_json(cls.decode(data)) if cls else None
+            got.append(1)
+            print(json.dumps({"channel": ch, "type": name, "size": len(data), "msg": msg}), flush=True)
+
+        lc.subscribe(channel, handle)
+        print("READY", flush=True)
+        while len(got) < n:
+            lc.handle_timeout(10000) or sys.exit("timed out waiting for messages")
+    elif cmd == "pub":
+        import lcm
+
+        channel = sys.argv[3]
+        lc = lcm.LCM()
+        for line in sys.stdin:
+            req = json.loads(line)
+            lc.publish(channel, build(load(outdir, req["type"]), req["value"]).encode())
+            print("SENT", flush=True)
     else:
         sys.exit(f"unknown command {cmd}")
 

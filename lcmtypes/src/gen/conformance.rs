@@ -39,7 +39,10 @@ struct primitives_t
 struct arrays_t
 {
     const int32_t ROWS = 3;
-    const int8_t  COLS = 0x2;
+    // (lcm-gen 1.5.3's Python emitter breaks on hex constants used as dimensions, so COLS is
+    // decimal; HEX checks hex parsing.)
+    const int8_t  COLS = 2;
+    const int16_t HEX = 0x7f;
     const int64_t BIG = 9223372036854775807;
     const double  HALF = 0.5, TINY = -1.5e-7;
     const float   F = 2.5;
@@ -226,7 +229,10 @@ pub struct arrays_t {
 
 impl arrays_t {
     pub const ROWS: i32 = 3;
+    /// (lcm-gen 1.5.3's Python emitter breaks on hex constants used as dimensions, so COLS is
+    /// decimal; HEX checks hex parsing.)
     pub const COLS: i8 = 2;
+    pub const HEX: i16 = 127;
     pub const BIG: i64 = 9223372036854775807;
     pub const HALF: f64 = 0.5;
     pub const TINY: f64 = -1.5e-7;
@@ -251,7 +257,7 @@ impl Default for arrays_t {
 
 impl Message for arrays_t {
     const TYPE_NAME: &'static str = "conformance.arrays_t";
-    const FINGERPRINT: u64 = 0x6aa0a3ffad0a5b7c;
+    const FINGERPRINT: u64 = 0x56db0b1d2127ddc4;
     const SOURCE: &'static str = LCM_SOURCE_0;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
@@ -261,7 +267,7 @@ impl Message for arrays_t {
         w.f64_slice(&self.fixed);
         codec::check_len(Self::TYPE_NAME, "named", "3", 3, (&self.named).len())?;
         for v0 in (&self.named).iter() {
-            codec::check_len(Self::TYPE_NAME, "named", "0x2", 2, (v0).len())?;
+            codec::check_len(Self::TYPE_NAME, "named", "2", 2, (v0).len())?;
             w.f64_slice(v0);
         }
         codec::check_len(Self::TYPE_NAME, "grid", "rows", self.rows as i64, (&self.grid).len())?;
@@ -357,7 +363,7 @@ impl Default for tree_t {
 
 impl Message for tree_t {
     const TYPE_NAME: &'static str = "conformance.tree_t";
-    const FINGERPRINT: u64 = 0x592ff8e15b92ad7f;
+    const FINGERPRINT: u64 = 0x31a4c71c43cdb20f;
     const SOURCE: &'static str = LCM_SOURCE_0;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {

@@ -13,6 +13,8 @@ use std::time::Duration;
 pub const MAX_MESSAGE_SIZE: usize = 64 << 20;
 /// Memory held by incomplete fragmented messages, all senders together.
 pub const REASSEMBLY_BUDGET: usize = 128 << 20;
+/// Receive buffer requested when the URL gives no `recv_buf_size`.
+pub const DEFAULT_RECV_BUF: usize = 8 << 20;
 /// Incomplete fragmented messages kept at once (liblcm keeps 1000).
 pub const MAX_PENDING: usize = 1000;
 
@@ -73,10 +75,10 @@ impl Udpm {
         #[cfg(unix)]
         recv.set_reuse_port(true)
             .map_err(sock_err("SO_REUSEPORT"))?;
-        if let Some(n) = recv_buf_size {
-            recv.set_recv_buffer_size(n)
-                .map_err(sock_err("SO_RCVBUF"))?;
-        }
+        // Unlike liblcm, ask for a buffer that holds a few megabytes of fragments by default (the
+        // kernel caps it at net.core.rmem_max); the kernel default drops bursts over ~200 KB.
+        recv.set_recv_buffer_size(recv_buf_size.unwrap_or(DEFAULT_RECV_BUF))
+            .map_err(sock_err("SO_RCVBUF"))?;
         recv.bind(&SocketAddr::V4(SocketAddrV4::new(Ipv4Addr::UNSPECIFIED, port)).into())
             .map_err(sock_err("bind"))?;
         recv.join_multicast_v4(&group, &Ipv4Addr::UNSPECIFIED)

@@ -1,0 +1,78 @@
+//! Shared helpers for cross-process tests.
+//!
+//! Tests that use UDP multicast call [`isolated`] first: outside a private network namespace it
+//! re-runs the same test inside one (through `tools/netns-run`) and reports that run's result,
+//! so multicast never leaves the machine whichever way the suite is started.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+pub fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
+}
+
+/// Returns true when the caller should run the test body (we are in an isolated namespace);
+/// otherwise runs `test_name` of the current test binary inside one, asserts it passed, and
+/// returns false.
+pub fn isolated(test_name: &str) -> bool {
+    if apprentice_lcm::namespace_is_isolated() {
+        return true;
+    }
+    let exe = std::env::current_exe().unwrap();
+    let out = Command::new(repo_root().join("tools/netns-run"))
+        .arg(&exe)
+        .args([test_name, "--exact", "--nocapture", "--test-threads", "1"])
+        .output()
+        .expect("run tools/netns-run (needs unshare and ip from util-linux and iproute2)");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.success(),
+        "{test_name} failed inside the network namespace:\n{stdout}\n{stderr}"
+    );
+    assert!(
+        stdout.contains("1 passed"),
+        "{test_name} did not run inside the namespace:\n{stdout}\n{stderr}"
+    );
+    false
+}
+
+/// The Python interpreter of the reference-peer venv (created by tools/setup-python.sh).
+pub fn python() -> PathBuf {
+    let p = repo_root().join(".venv/bin/python");
+    assert!(
+        p.exists(),
+        "reference peers missing: run tools/setup-python.sh (creates .venv with lcm==1.5.3)"
+    );
+    p
+}
+
+/// A fresh temporary directory for one test.
+pub fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("apprentice-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Every .lcm file of the project, relative to the repository root, sorted.
+pub fn lcm_files() -> Vec<PathBuf> {
+    fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
+        for e in std::fs::read_dir(dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                walk(&p, out);
+            } else if p.extension().is_some_and(|x| x == "lcm") {
+                out.push(p);
+            }
+        }
+    }
+    let mut v = Vec::new();
+    walk(&repo_root().join("lcmtypes/lcm"), &mut v);
+    v.sort();
+    v
+}
