@@ -4,4 +4,4 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 mapfile -t files < <(find lcmtypes/lcm -name '*.lcm' | LC_ALL=C sort)
-cargo run -q -p apprentice-lcmgen --bin apprentice-lcmgen -- --out lcmtypes/src/gen "${files[@]}" "$@"
+cargo run -q -p apprentice-lcmgen --bin apprentice-lcmgen -- "$@" --out lcmtypes/src/gen "${files[@]}"

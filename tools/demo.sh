@@ -1,0 +1,28 @@
+#!/usr/bin/env bash
+# The main job, as far as it exists today (the simulated end-to-end loop is issue 7):
+#  1. teach: generate teleoperation-like demos for the four C-LEARN tasks, learn the KB, learn a
+#     multi-step task from one demo and turn it into planner requests for a robot;
+#  2. perceive: render a tagged scene and detect the tags on its pixels;
+#  3. bus: inside a private network namespace, a Python (reference liblcm) peer and the Rust
+#     tools exchange bot_core messages while `apprentice lcm spy` decodes them.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+tools/setup.sh
+cargo build --release -q -p apprentice
+A=$PWD/target/release/apprentice
+out=${DEMO_OUT:-$(mktemp -d /tmp/apprentice-demo.XXXX)}
+echo "== 1. teach (output in $out)"
+$A demos generate --task all --n 7 --seed 1 --out "$out/kbdemo"
+$A kb learn --demos "$out/kbdemo/kb" --out "$out/kbdemo/kb.json" --seed 1
+$A kb learn-task --kb "$out/kbdemo/kb.json" --demo "$out/kbdemo/tasks/extract__000.json" --out "$out/kbdemo/extract.model.json"
+$A kb score --dir "$out/kbdemo" --seed 1
+echo "== 2. robots"
+$A robot fk sawyer --frame right_hand --q 0,-1.18,0,2.18,0,0.57,3.3161 --json
+echo "== 3. bus (private network namespace, only lo)"
+tools/netns-run bash -c "
+  $A lcm spy --json --count 3 --duration 10 &
+  sleep 0.5
+  $A lcm pub EST_ROBOT_STATE bot_core.robot_state_t '{\"utime\": 1, \"num_joints\": 2, \"joint_name\": [\"j1\", \"j2\"], \"joint_position\": [0.1, 0.2], \"joint_velocity\": [0, 0], \"joint_effort\": [0, 0]}'
+  $A lcm pub HEARTBEAT apprentice.heartbeat_t '{\"service\": \"demo\", \"state\": 1}'
+  .venv/bin/python -c 'import lcm; lcm.LCM().publish(\"FROM_PYTHON\", b\"raw bytes from liblcm\")'
+  wait"
