@@ -56,6 +56,15 @@ pub struct LcmArgs {
     /// Print one JSON object instead of the table.
     #[arg(long)]
     json: bool,
+    #[arg(skip)]
+    load_before: String,
+}
+
+fn loadavg() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .ok()
+        .and_then(|s| s.split_whitespace().next().map(str::to_string))
+        .unwrap_or_else(|| "?".into())
 }
 
 #[derive(clap::Args)]
@@ -204,10 +213,14 @@ pub fn peer(a: PeerArgs) -> anyhow::Result<()> {
                     errors += 1;
                 }
             }
+            let elapsed = t0.elapsed().as_nanos();
+            // Our own receive socket hears our own multicast (liblcm opens none until the first
+            // subscribe): count what it took in, to make that cost visible.
+            std::thread::sleep(Duration::from_millis(200));
             writeln!(
                 out,
-                "flood sent {n} errors {errors} elapsed_ns {}",
-                t0.elapsed().as_nanos()
+                "flood sent {n} errors {errors} elapsed_ns {elapsed} self_received {}",
+                lcm.stats().received
             )?;
         }
     }
@@ -352,6 +365,8 @@ struct Throughput {
     loss_pct: f64,
     /// Dropped at the subscription queue (Rust only; liblcm does not expose it).
     queue_dropped: i64,
+    /// Messages the flooding process received from its own publishing (-1: not reported).
+    self_received: i64,
     rejected: String,
 }
 
@@ -474,6 +489,7 @@ impl Ctx {
             send_msgs_per_s: sent as f64 / (send_ns / 1e9),
             loss_pct: 100.0 * (1.0 - received as f64 / sent.max(1) as f64),
             queue_dropped: field(sl, "dropped").unwrap_or(-1),
+            self_received: field(fl, "self_received").unwrap_or(-1),
             rejected: field_str(sl, "rejected").to_string(),
         })
     }
@@ -489,14 +505,18 @@ fn repo_root() -> Option<PathBuf> {
             break;
         }
     }
-    // The binary normally lives in <repo>/target/release.
+    // The binary normally lives in <repo>/target/release; else the checkout it was built from.
     let mut d = std::env::current_exe().ok()?;
     while d.pop() {
         if d.join("tools/bench/lcm_peer.c").is_file() {
             return Some(d);
         }
     }
-    None
+    let built = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    built
+        .join("tools/bench/lcm_peer.c")
+        .is_file()
+        .then_some(built)
 }
 
 fn site_packages(venv: &Path) -> Option<PathBuf> {
@@ -549,9 +569,9 @@ fn default_flood_count(size: usize) -> usize {
 }
 
 fn human_size(s: usize) -> String {
-    if s >= 1_000_000 && s % 1_000_000 == 0 {
+    if s >= 1_000_000 && s.is_multiple_of(1_000_000) {
         format!("{} MB", s / 1_000_000)
-    } else if s >= 1000 && s % 1000 == 0 {
+    } else if s >= 1000 && s.is_multiple_of(1000) {
         format!("{} KB", s / 1000)
     } else {
         format!("{s} B")
@@ -587,6 +607,11 @@ fn median_throughput(v: &[Throughput]) -> Throughput {
         } else {
             v.iter().map(|t| t.queue_dropped).sum()
         },
+        self_received: if v.iter().any(|t| t.self_received < 0) {
+            -1
+        } else {
+            v.iter().map(|t| t.self_received).sum()
+        },
         rejected: v
             .iter()
             .map(|t| t.rejected.as_str())
@@ -596,7 +621,8 @@ fn median_throughput(v: &[Throughput]) -> Throughput {
     }
 }
 
-pub fn run(args: LcmArgs) -> anyhow::Result<()> {
+pub fn run(mut args: LcmArgs) -> anyhow::Result<()> {
+    args.load_before = loadavg();
     if !namespace_is_isolated() {
         let real: Vec<String> = apprentice_lcm::interfaces()
             .into_iter()
@@ -700,7 +726,7 @@ fn print_json(results: &[SizeResult], a: &LcmArgs, rounds: usize) {
                 "\"{}\":{{\"latency_p50_us\":{},\"latency_p99_us\":{},\"latency_max_us\":{},\
                  \"pings\":{},\"pings_lost\":{},\"sent\":{},\"received\":{},\"msgs_per_s\":{},\
                  \"mb_per_s\":{},\"send_msgs_per_s\":{},\"loss_pct\":{},\"queue_dropped\":{},\
-                 \"rejected\":\"{}\"}}",
+                 \"self_received\":{},\"rejected\":\"{}\"}}",
                 which.name(),
                 num(l.p50_us),
                 num(l.p99_us),
@@ -718,6 +744,7 @@ fn print_json(results: &[SizeResult], a: &LcmArgs, rounds: usize) {
                 } else {
                     t.queue_dropped.to_string()
                 },
+                t.self_received,
                 t.rejected
             ));
         }
@@ -745,6 +772,12 @@ fn print_table(results: &[SizeResult], a: &LcmArgs, rounds: usize) {
         "LCM udpm benchmark, Rust (apprentice-lcm) vs C (liblcm 1.5.3); median of {rounds} \
          round(s); recv_buf_size={} capacity={}",
         a.recv_buf_size, a.capacity
+    );
+    println!(
+        "load average before/after: {} / {} on {} cpu(s)",
+        a.load_before,
+        loadavg(),
+        std::thread::available_parallelism().map_or(0, |n| n.get())
     );
     println!("latency = round trip / 2 (ping <-> echo, same implementation both ends)");
     println!("throughput = messages received by the sink / (last - first arrival), flood as fast as possible");
@@ -816,6 +849,14 @@ fn print_table(results: &[SizeResult], a: &LcmArgs, rounds: usize) {
                 "note: {} rust sink rejected datagrams: {}",
                 human_size(r.size),
                 r.thr[0].rejected
+            );
+        }
+        if r.thr[0].self_received > 0 {
+            println!(
+                "note: {} the rust flood process also received and reassembled {} of its own \
+                 messages (its udpm receive socket is open without any subscription)",
+                human_size(r.size),
+                r.thr[0].self_received
             );
         }
         for (i, which) in [Impl::Rust, Impl::C].into_iter().enumerate() {
