@@ -69,11 +69,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let mut ours = Vec::new();
     let mut peers_k = Vec::new();
-    println!("apprentice-robot kinematics benchmark ({rounds} rounds x {iters} calls, best round)");
+    println!(
+        "apprentice-robot kinematics benchmark ({rounds} rounds x {iters} calls (atlas: {}), best round)",
+        iters / 8
+    );
     for case in &CASES {
         let robot = Robot::load(case.robot)?;
         let model = &robot.model;
         let n = model.dof_count();
+        // About the same wall time per row for both robots (atlas has ~6x the bodies).
+        let iters = if model.frame_count() > 20 {
+            iters / 8
+        } else {
+            iters
+        };
         let frame = model.frame_id(case.frame).ok_or("frame missing")?;
         let configs: Vec<Vec<f64>> = (0..CONFIGS)
             .map(|_| {
