@@ -57,7 +57,7 @@ pub enum RecvError {
 #[derive(Debug, Clone)]
 pub struct RawMessage {
     pub channel: String,
-    pub data: Arc<[u8]>,
+    pub data: Arc<Vec<u8>>,
     /// Receive time (microseconds since the epoch); for log playback, the logged time.
     pub recv_utime: i64,
 }
@@ -116,10 +116,19 @@ pub(crate) struct Dispatcher {
 }
 
 impl Dispatcher {
-    pub(crate) fn deliver(&self, channel: &str, data: Arc<[u8]>, recv_utime: i64) {
+    /// Whether any subscription wants `channel` (checked before reassembling or copying).
+    pub(crate) fn wants(&self, channel: &str) -> bool {
+        lock(&self.subs).iter().any(|s| s.regex.is_match(channel))
+    }
+
+    pub(crate) fn deliver(&self, channel: &str, data: Arc<Vec<u8>>, recv_utime: i64) {
         self.received.fetch_add(1, Ordering::Relaxed);
-        let subs = lock(&self.subs).clone();
-        for s in subs.iter().filter(|s| s.regex.is_match(channel)) {
+        let subs: Vec<Arc<SubShared>> = lock(&self.subs)
+            .iter()
+            .filter(|s| s.regex.is_match(channel))
+            .cloned()
+            .collect();
+        for s in subs {
             let mut q = lock(&s.queue);
             if q.len() >= s.capacity {
                 s.dropped.fetch_add(1, Ordering::Relaxed);
@@ -187,7 +196,7 @@ struct Inner {
 impl Drop for Inner {
     fn drop(&mut self) {
         self.dispatcher.close();
-        if let Provider::Udpm(u) = &mut self.provider {
+        if let Provider::Udpm(u) = &self.provider {
             u.stop();
         }
     }
@@ -245,7 +254,6 @@ impl Lcm {
                 *port,
                 *ttl,
                 *recv_buf_size,
-                dispatcher.clone(),
             )?),
             Url::File {
                 path,
@@ -290,7 +298,7 @@ impl Lcm {
         }
         match &self.inner.provider {
             Provider::Memq(bus) => {
-                let data: Arc<[u8]> = Arc::from(data);
+                let data = Arc::new(data.to_vec());
                 let t = now_utime();
                 let members: Vec<Arc<Dispatcher>> = lock(&bus.members)
                     .iter()
@@ -341,6 +349,11 @@ impl Lcm {
             dropped: AtomicU64::new(0),
         });
         lock(&self.inner.dispatcher.subs).push(shared.clone());
+        // Like liblcm, a udpm handle only listens once something subscribes: a pure publisher
+        // does not receive (and reassemble) its own traffic.
+        if let Provider::Udpm(u) = &self.inner.provider {
+            u.start_receiving(self.inner.dispatcher.clone())?;
+        }
         Ok(Subscription {
             shared,
             inner: self.inner.clone(),

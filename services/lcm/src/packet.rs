@@ -244,7 +244,12 @@ pub struct Reassembler {
     used: usize,
     clock: u64,
     pending: HashMap<(SocketAddr, u32), Partial>,
+    /// Messages whose channel nobody wants: their remaining fragments are dropped unread.
+    ignored: std::collections::VecDeque<(SocketAddr, u32)>,
 }
+
+/// How many unwanted messages are remembered (their later fragments are skipped).
+const IGNORED_MEMORY: usize = 256;
 
 /// What feeding a fragment produced.
 #[derive(Debug, PartialEq, Eq)]
@@ -267,6 +272,7 @@ impl Reassembler {
             used: 0,
             clock: 0,
             pending: HashMap::new(),
+            ignored: std::collections::VecDeque::new(),
         }
     }
 
@@ -294,11 +300,13 @@ impl Reassembler {
         true
     }
 
-    /// Feed one fragment. `evicted` is incremented for every incomplete message dropped.
+    /// Feed one fragment. `wanted` tells whether anyone subscribes to a channel (asked when
+    /// fragment 0 names it); `evicted` is incremented for every incomplete message dropped.
     pub fn feed(
         &mut self,
         sender: SocketAddr,
         f: &Fragment<'_>,
+        wanted: &dyn Fn(&str) -> bool,
         evicted: &mut u64,
     ) -> Result<Assembled, Reject> {
         let size = f.msg_size as usize;
@@ -307,6 +315,21 @@ impl Reassembler {
         }
         self.clock += 1;
         let key = (sender, f.seqno);
+        if self.ignored.contains(&key) {
+            return Ok(Assembled::Pending);
+        }
+        if let Some(c) = f.channel {
+            if !wanted(c) {
+                if let Some(p) = self.pending.remove(&key) {
+                    self.used -= p.bytes;
+                }
+                if self.ignored.len() >= IGNORED_MEMORY {
+                    self.ignored.pop_front();
+                }
+                self.ignored.push_back(key);
+                return Ok(Assembled::Pending);
+            }
+        }
         // A sender that moved on to a new sequence number abandons its older partial messages
         // only when memory runs short; keeping them costs nothing until then.
         if let Some(p) = self.pending.get(&key) {
@@ -425,7 +448,8 @@ mod tests {
             let Datagram::Fragment(f) = parse_datagram(p).unwrap() else {
                 panic!()
             };
-            if let Assembled::Complete { channel, payload } = r.feed(addr(1), &f, &mut ev).unwrap()
+            if let Assembled::Complete { channel, payload } =
+                r.feed(addr(1), &f, &|_| true, &mut ev).unwrap()
             {
                 result = Some((channel, payload));
             }
@@ -478,13 +502,36 @@ mod tests {
             panic!()
         };
         let mut r = Reassembler::new(1 << 20, 1 << 22, 4);
-        assert_eq!(r.feed(addr(1), &fr, &mut 0), Err(Reject::BadFragment));
+        assert_eq!(
+            r.feed(addr(1), &fr, &|_| true, &mut 0),
+            Err(Reject::BadFragment)
+        );
         // Over the size limit.
         let big = encode_datagrams(1, "C", &vec![5; 2 << 20]);
         let Datagram::Fragment(fr) = parse_datagram(&big[1]).unwrap() else {
             panic!()
         };
-        assert_eq!(r.feed(addr(1), &fr, &mut 0), Err(Reject::MessageTooLarge));
+        assert_eq!(
+            r.feed(addr(1), &fr, &|_| true, &mut 0),
+            Err(Reject::MessageTooLarge)
+        );
+    }
+
+    #[test]
+    fn fragments_of_unwanted_channels_are_not_reassembled() {
+        let mut r = Reassembler::new(1 << 22, 1 << 23, 8);
+        let d = encode_datagrams(3, "NOBODY", &vec![1; 500_000]);
+        for p in &d {
+            let Datagram::Fragment(f) = parse_datagram(p).unwrap() else {
+                panic!()
+            };
+            assert_eq!(
+                r.feed(addr(1), &f, &|c| c != "NOBODY", &mut 0),
+                Ok(Assembled::Pending)
+            );
+            assert_eq!(r.memory_used(), 0);
+        }
+        assert_eq!(r.pending_count(), 0);
     }
 
     #[test]
@@ -496,7 +543,10 @@ mod tests {
             let Datagram::Fragment(f) = parse_datagram(&d[1]).unwrap() else {
                 panic!()
             };
-            assert_eq!(r.feed(addr(2), &f, &mut ev), Ok(Assembled::Pending));
+            assert_eq!(
+                r.feed(addr(2), &f, &|_| true, &mut ev),
+                Ok(Assembled::Pending)
+            );
             assert!(r.memory_used() <= 1_000_000);
         }
         assert_eq!(r.pending_count(), 4);
@@ -508,7 +558,10 @@ mod tests {
             let Datagram::Fragment(f) = parse_datagram(p).unwrap() else {
                 panic!()
             };
-            done |= matches!(r.feed(addr(3), &f, &mut ev), Ok(Assembled::Complete { .. }));
+            done |= matches!(
+                r.feed(addr(3), &f, &|_| true, &mut ev),
+                Ok(Assembled::Complete { .. })
+            );
         }
         assert!(done);
     }

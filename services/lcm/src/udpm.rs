@@ -1,11 +1,17 @@
 //! UDP multicast provider, wire-compatible with liblcm's `udpm`.
+//!
+//! Sending uses one socket and vectored writes (header, channel, a slice of the payload: no
+//! copy of the message). Receiving starts with the first subscription, as in liblcm, on its own
+//! thread; datagrams of channels nobody subscribed to are dropped before any copy, and fragments
+//! of such messages are not reassembled.
 
 use crate::bus::{now_utime, Dispatcher, LcmError};
 use crate::packet::{self, Assembled, Datagram, Reassembler};
-use socket2::{Domain, Protocol, Socket, Type};
+use socket2::{Domain, Protocol, SockAddr, Socket, Type};
+use std::io::IoSlice;
 use std::net::{Ipv4Addr, SocketAddr, SocketAddrV4, UdpSocket};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
@@ -35,11 +41,18 @@ pub fn namespace_is_isolated() -> bool {
     interfaces().iter().all(|i| i == "lo")
 }
 
-pub(crate) struct Udpm {
-    send: UdpSocket,
-    dest: SocketAddr,
+struct Receiver {
     stop: Arc<AtomicBool>,
-    thread: Option<JoinHandle<()>>,
+    thread: JoinHandle<()>,
+}
+
+pub(crate) struct Udpm {
+    send: Socket,
+    dest: SockAddr,
+    group: Ipv4Addr,
+    port: u16,
+    recv_buf_size: usize,
+    receiver: Mutex<Option<Receiver>>,
 }
 
 fn sock_err(what: &'static str) -> impl FnOnce(std::io::Error) -> LcmError {
@@ -52,7 +65,6 @@ impl Udpm {
         port: u16,
         ttl: u32,
         recv_buf_size: Option<usize>,
-        dispatcher: Arc<Dispatcher>,
     ) -> Result<Udpm, LcmError> {
         if !namespace_is_isolated()
             && std::env::var("APPRENTICE_ALLOW_NETWORK_BUS").as_deref() != Ok("1")
@@ -66,8 +78,25 @@ impl Udpm {
             .map_err(sock_err("IP_MULTICAST_TTL"))?;
         send.set_multicast_loop_v4(true)
             .map_err(sock_err("IP_MULTICAST_LOOP"))?;
-        let send: UdpSocket = send.into();
+        Ok(Udpm {
+            send,
+            dest: SockAddr::from(SocketAddrV4::new(group, port)),
+            group,
+            port,
+            // Unlike liblcm, ask for a buffer that holds a few megabytes of fragments by default
+            // (the kernel caps it at net.core.rmem_max); the kernel default drops bursts over
+            // ~200 KB.
+            recv_buf_size: recv_buf_size.unwrap_or(DEFAULT_RECV_BUF),
+            receiver: Mutex::new(None),
+        })
+    }
 
+    /// Bind the receive socket and start the receive thread, once.
+    pub(crate) fn start_receiving(&self, dispatcher: Arc<Dispatcher>) -> Result<(), LcmError> {
+        let mut r = self.receiver.lock().unwrap_or_else(|p| p.into_inner());
+        if r.is_some() {
+            return Ok(());
+        }
         let recv = Socket::new(Domain::IPV4, Type::DGRAM, Some(Protocol::UDP))
             .map_err(sock_err("recv socket"))?;
         recv.set_reuse_address(true)
@@ -75,52 +104,102 @@ impl Udpm {
         #[cfg(unix)]
         recv.set_reuse_port(true)
             .map_err(sock_err("SO_REUSEPORT"))?;
-        // Unlike liblcm, ask for a buffer that holds a few megabytes of fragments by default (the
-        // kernel caps it at net.core.rmem_max); the kernel default drops bursts over ~200 KB.
-        recv.set_recv_buffer_size(recv_buf_size.unwrap_or(DEFAULT_RECV_BUF))
+        recv.set_recv_buffer_size(self.recv_buf_size)
             .map_err(sock_err("SO_RCVBUF"))?;
-        recv.bind(&SocketAddr::V4(SocketAddrV4::new(Ipv4Addr::UNSPECIFIED, port)).into())
+        recv.bind(&SocketAddr::V4(SocketAddrV4::new(Ipv4Addr::UNSPECIFIED, self.port)).into())
             .map_err(sock_err("bind"))?;
-        recv.join_multicast_v4(&group, &Ipv4Addr::UNSPECIFIED)
+        recv.join_multicast_v4(&self.group, &Ipv4Addr::UNSPECIFIED)
             .map_err(sock_err("IP_ADD_MEMBERSHIP"))?;
         recv.set_read_timeout(Some(Duration::from_millis(50)))
             .map_err(sock_err("SO_RCVTIMEO"))?;
         let recv: UdpSocket = recv.into();
-
         let stop = Arc::new(AtomicBool::new(false));
         let stop2 = stop.clone();
         let thread = std::thread::Builder::new()
-            .name(format!("lcm-udpm-{port}"))
+            .name(format!("lcm-udpm-{}", self.port))
             .spawn(move || receive_loop(recv, dispatcher, stop2))
             .map_err(sock_err("spawn receive thread"))?;
-        Ok(Udpm {
-            send,
-            dest: SocketAddr::V4(SocketAddrV4::new(group, port)),
-            stop,
-            thread: Some(thread),
-        })
+        *r = Some(Receiver { stop, thread });
+        Ok(())
     }
 
     pub(crate) fn publish(&self, seqno: u32, channel: &str, data: &[u8]) -> Result<(), LcmError> {
-        let n = packet::fragment_count(channel.len(), data.len());
-        if n > u16::MAX as usize {
+        let ch = channel.as_bytes();
+        let total = ch.len() + 1 + data.len();
+        let sent = |n: std::io::Result<usize>, want: usize| match n {
+            Ok(n) if n == want => Ok(()),
+            Ok(n) => Err(LcmError::Socket {
+                what: "sendmsg",
+                source: std::io::Error::other(format!("sent {n} of {want} bytes")),
+            }),
+            Err(e) => Err(LcmError::Socket {
+                what: "sendmsg",
+                source: e,
+            }),
+        };
+        if total <= packet::SHORT_MESSAGE_MAX_SIZE {
+            let mut h = [0u8; 8];
+            h[..4].copy_from_slice(&packet::MAGIC_SHORT.to_be_bytes());
+            h[4..].copy_from_slice(&seqno.to_be_bytes());
+            let iov = [
+                IoSlice::new(&h),
+                IoSlice::new(ch),
+                IoSlice::new(&[0]),
+                IoSlice::new(data),
+            ];
+            return sent(self.send.send_to_vectored(&iov, &self.dest), 8 + total);
+        }
+        let nfrag = total.div_ceil(packet::FRAGMENT_MAX_PAYLOAD);
+        if nfrag > u16::MAX as usize {
             return Err(LcmError::TooLarge {
                 size: data.len(),
-                max: u16::MAX as usize * packet::FRAGMENT_MAX_PAYLOAD,
+                max: u16::MAX as usize * packet::FRAGMENT_MAX_PAYLOAD - ch.len() - 1,
             });
         }
-        for d in packet::encode_datagrams(seqno, channel, data) {
-            self.send
-                .send_to(&d, self.dest)
-                .map_err(sock_err("sendto"))?;
+        let header = |offset: usize, no: usize| {
+            let mut h = [0u8; 20];
+            h[..4].copy_from_slice(&packet::MAGIC_LONG.to_be_bytes());
+            h[4..8].copy_from_slice(&seqno.to_be_bytes());
+            h[8..12].copy_from_slice(&(data.len() as u32).to_be_bytes());
+            h[12..16].copy_from_slice(&(offset as u32).to_be_bytes());
+            h[16..18].copy_from_slice(&(no as u16).to_be_bytes());
+            h[18..20].copy_from_slice(&(nfrag as u16).to_be_bytes());
+            h
+        };
+        let first = packet::FRAGMENT_MAX_PAYLOAD - (ch.len() + 1);
+        let h = header(0, 0);
+        let iov = [
+            IoSlice::new(&h),
+            IoSlice::new(ch),
+            IoSlice::new(&[0]),
+            IoSlice::new(&data[..first]),
+        ];
+        sent(
+            self.send.send_to_vectored(&iov, &self.dest),
+            20 + ch.len() + 1 + first,
+        )?;
+        let mut offset = first;
+        let mut no = 1;
+        while offset < data.len() {
+            let len = packet::FRAGMENT_MAX_PAYLOAD.min(data.len() - offset);
+            let h = header(offset, no);
+            let iov = [IoSlice::new(&h), IoSlice::new(&data[offset..offset + len])];
+            sent(self.send.send_to_vectored(&iov, &self.dest), 20 + len)?;
+            offset += len;
+            no += 1;
         }
         Ok(())
     }
 
-    pub(crate) fn stop(&mut self) {
-        self.stop.store(true, Ordering::SeqCst);
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
+    pub(crate) fn stop(&self) {
+        let r = self
+            .receiver
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .take();
+        if let Some(r) = r {
+            r.stop.store(true, Ordering::SeqCst);
+            let _ = r.thread.join();
         }
     }
 }
@@ -151,12 +230,17 @@ fn receive_loop(sock: UdpSocket, dispatcher: Arc<Dispatcher>, stop: Arc<AtomicBo
         match packet::parse_datagram(&buf[..n]) {
             Ok(Datagram::Short {
                 channel, payload, ..
-            }) => dispatcher.deliver(channel, Arc::from(payload), t),
+            }) => {
+                if dispatcher.wants(channel) {
+                    dispatcher.deliver(channel, Arc::new(payload.to_vec()), t);
+                }
+            }
             Ok(Datagram::Fragment(f)) => {
                 let mut evicted = 0;
-                match reasm.feed(from, &f, &mut evicted) {
+                let wanted = |c: &str| dispatcher.wants(c);
+                match reasm.feed(from, &f, &wanted, &mut evicted) {
                     Ok(Assembled::Complete { channel, payload }) => {
-                        dispatcher.deliver(&channel, Arc::from(payload), t)
+                        dispatcher.deliver(&channel, Arc::new(payload), t)
                     }
                     Ok(Assembled::Pending) => {}
                     Err(r) => dispatcher.reject(r),

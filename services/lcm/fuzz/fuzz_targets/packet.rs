@@ -11,7 +11,7 @@ fuzz_target!(|data: &[u8]| {
     for chunk in data.split(|&b| b == 0xFE) {
         let sender = SocketAddr::from(([127, 0, 0, 1], chunk.first().copied().unwrap_or(0) as u16 % 4));
         if let Ok(Datagram::Fragment(f)) = parse_datagram(chunk) {
-            let _ = r.feed(sender, &f, &mut evicted);
+            let _ = r.feed(sender, &f, &|c| !c.starts_with('X'), &mut evicted);
         }
         assert!(r.memory_used() <= 4 << 20);
     }
