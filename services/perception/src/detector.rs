@@ -3,7 +3,8 @@
 //! Every call into C happens in this module. Ownership rules kept here:
 //! - the detector owns its `apriltag_detector_t` and the family structs it registered, and frees
 //!   them in `Drop` (detector first, then families);
-//! - every image handed to C is a fresh C-allocated copy: C 3.4.5 blurs the input buffer in place
+//! - every image handed to C is a copy in a C-allocated buffer that the detector owns (reused while
+//!   the size stays the same, refilled on every call): C 3.4.5 blurs the input buffer in place
 //!   when `quad_sigma > 0` and `quad_decimate == 1`, so a caller's buffer is never lent to it;
 //! - detections and pose matrices are copied into Rust values and the C allocations freed before
 //!   returning.
@@ -258,6 +259,9 @@ pub struct Detector {
     td: *mut sys::apriltag_detector_t,
     families: Vec<(Family, *mut sys::apriltag_family_t)>,
     config: DetectorConfig,
+    /// C-owned input buffer, reused while the image size stays the same; refilled from the
+    /// caller's image on every call (C may blur it in place).
+    scratch: *mut sys::image_u8_t,
 }
 
 impl std::fmt::Debug for Detector {
@@ -286,6 +290,7 @@ impl Detector {
             td,
             families: Vec::new(),
             config: config.clone(),
+            scratch: std::ptr::null_mut(),
         };
         // SAFETY: td is a valid detector we own; these are plain fields.
         unsafe {
@@ -320,7 +325,8 @@ impl Detector {
         &self.config
     }
 
-    /// Detect tags. The image is copied into a C-owned buffer first (the C code may modify it).
+    /// Detect tags. The image is copied into a C-owned buffer first (the C code may modify it), so
+    /// `image` is never changed and repeated calls on the same image give the same result.
     pub fn detect(&mut self, image: &GrayImage) -> Result<Vec<Detection>, DetectError> {
         let (w, h) = (image.width(), image.height());
         if !(8..=32767).contains(&w) || !(8..=32767).contains(&h) {
@@ -329,14 +335,8 @@ impl Detector {
                 height: h,
             });
         }
-        // SAFETY: dimensions are positive and small enough for c_int arithmetic in C.
-        let im = unsafe { sys::image_u8_create(w as u32, h as u32) };
-        if im.is_null() {
-            return Err(DetectError::Null {
-                call: "image_u8_create",
-            });
-        }
-        // SAFETY: `im` was just allocated with width w, height h and stride >= w; each row copy
+        let im = self.scratch_image(w, h)?;
+        // SAFETY: `im` is our scratch image of width w, height h and stride >= w; each row copy
         // stays within row `v` of both buffers.
         unsafe {
             let stride = (*im).stride as usize;
@@ -349,10 +349,9 @@ impl Detector {
                 );
             }
         }
-        // SAFETY: td is valid and `im` is ours to lend (it is destroyed right after).
+        // SAFETY: td is valid and `im` is ours to lend: C may modify it, it keeps no reference
+        // after returning, and we overwrite it before every use.
         let arr = unsafe { sys::apriltag_detector_detect(self.td, im) };
-        // SAFETY: `im` came from image_u8_create and C holds no reference after detect returns.
-        unsafe { sys::image_u8_destroy(im) };
         if arr.is_null() {
             return Err(DetectError::Null {
                 call: "apriltag_detector_detect",
@@ -394,8 +393,37 @@ impl Detector {
     }
 }
 
+impl Detector {
+    /// The C-owned scratch image, (re)allocated for a `w` x `h` input.
+    fn scratch_image(&mut self, w: usize, h: usize) -> Result<*mut sys::image_u8_t, DetectError> {
+        if !self.scratch.is_null() {
+            // SAFETY: scratch is a live image we allocated.
+            let (sw, sh) = unsafe { ((*self.scratch).width, (*self.scratch).height) };
+            if sw as usize == w && sh as usize == h {
+                return Ok(self.scratch);
+            }
+            // SAFETY: allocated by image_u8_create, not referenced by C.
+            unsafe { sys::image_u8_destroy(self.scratch) };
+            self.scratch = std::ptr::null_mut();
+        }
+        // SAFETY: dimensions were checked to be in 8..=32767 by the caller.
+        let im = unsafe { sys::image_u8_create(w as u32, h as u32) };
+        if im.is_null() {
+            return Err(DetectError::Null {
+                call: "image_u8_create",
+            });
+        }
+        self.scratch = im;
+        Ok(im)
+    }
+}
+
 impl Drop for Detector {
     fn drop(&mut self) {
+        if !self.scratch.is_null() {
+            // SAFETY: allocated by image_u8_create and only referenced by us.
+            unsafe { sys::image_u8_destroy(self.scratch) };
+        }
         // SAFETY: td is valid and owned; it is destroyed once, before the families it references.
         unsafe { sys::apriltag_detector_destroy(self.td) };
         for (family, fam) in self.families.drain(..) {

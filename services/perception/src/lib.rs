@@ -85,3 +85,37 @@ impl Perception {
         Ok(Frame { tags, objects })
     }
 }
+
+/// The `--json` form of detections used by `apprentice perceive`:
+/// `{"detections": [{"id", "family", "hamming", "corners": [[u, v] x4], "margin",
+/// "pose": {"t": [x, y, z], "R": [[..], [..], [..]]} | null, "error": f64 | null}]}`,
+/// corners in the detector's order, pose camera-from-tag in metres.
+pub fn detections_json(detections: &[(Detection, Option<TagPose>)]) -> serde_json::Value {
+    use serde_json::json;
+    let list: Vec<serde_json::Value> = detections
+        .iter()
+        .map(|(d, pose)| {
+            let corners: Vec<[f64; 2]> = d.corners.iter().map(|p| [p.x, p.y]).collect();
+            let (pose_json, error) = match pose {
+                Some(p) => {
+                    let r: Vec<[f64; 3]> = (0..3)
+                        .map(|i| [p.rotation[(i, 0)], p.rotation[(i, 1)], p.rotation[(i, 2)]])
+                        .collect();
+                    let t = [p.translation.x, p.translation.y, p.translation.z];
+                    (json!({ "t": t, "R": r }), json!(p.error))
+                }
+                None => (serde_json::Value::Null, serde_json::Value::Null),
+            };
+            json!({
+                "id": d.id,
+                "family": d.family.name(),
+                "hamming": d.hamming,
+                "corners": corners,
+                "margin": d.margin,
+                "pose": pose_json,
+                "error": error,
+            })
+        })
+        .collect();
+    json!({ "detections": list })
+}

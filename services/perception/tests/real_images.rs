@@ -112,3 +112,36 @@ fn jpeg_decodes_to_nearly_the_reference_grey() {
         );
     }
 }
+
+#[test]
+fn json_output_shape() {
+    use apprentice_perception::{detections_json, estimate_tag_pose, Intrinsics};
+    let img = GrayImage::open(data("34139872896_defdb2f8d9_c.pgm")).unwrap();
+    let mut det = Detector::new(reference_config()).unwrap();
+    let k = Intrinsics::new(700.0, 700.0, 399.5, 266.5).unwrap();
+    let list: Vec<_> = det
+        .detect(&img)
+        .unwrap()
+        .into_iter()
+        .map(|d| {
+            let p = estimate_tag_pose(&d, &k, 0.1).ok();
+            (d, p)
+        })
+        .collect();
+    let v = detections_json(&list);
+    let dets = v["detections"].as_array().unwrap();
+    assert_eq!(dets.len(), 10);
+    for d in dets {
+        assert_eq!(d["id"], 0);
+        let corners = d["corners"].as_array().unwrap();
+        assert_eq!(corners.len(), 4);
+        assert!(corners.iter().all(|c| c.as_array().unwrap().len() == 2));
+        assert!(d["margin"].as_f64().unwrap() > 0.0);
+        let r = d["pose"]["R"].as_array().unwrap();
+        assert_eq!(r.len(), 3);
+        let t = d["pose"]["t"].as_array().unwrap();
+        // In front of the camera, metres.
+        assert!(t[2].as_f64().unwrap() > 0.5 && t[2].as_f64().unwrap() < 5.0);
+        assert!(d["error"].as_f64().unwrap() < 1e-3);
+    }
+}

@@ -321,3 +321,29 @@ fn three_object_scene_object_poses() {
         }
     }
 }
+
+#[test]
+fn in_place_blur_does_not_leak_between_calls() {
+    // C 3.4.5 blurs its input in place when sigma > 0 at decimate 1. The wrapper refills its own
+    // buffer every call, so repeated calls agree exactly, also across image-size changes.
+    let r = Renderer::new(settings(0.5, 1.0)).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let big = render_one(&r, 3, random_pose(&mut rng, 0.6), &mut rng);
+    let small =
+        GrayImage::from_strided(640, 360, 1280, &big.as_bytes()[180 * 1280 + 320..]).unwrap();
+    let before = big.clone();
+    let mut det = Detector::new(DetectorConfig {
+        decimate: 1.0,
+        sigma: 1.5,
+        ..DetectorConfig::default()
+    })
+    .unwrap();
+    let first = det.detect(&big).unwrap();
+    assert_eq!(first.len(), 1);
+    let small_first = det.detect(&small).unwrap();
+    for _ in 0..3 {
+        assert_eq!(det.detect(&big).unwrap(), first);
+        assert_eq!(det.detect(&small).unwrap(), small_first);
+    }
+    assert_eq!(big, before);
+}

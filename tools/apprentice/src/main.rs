@@ -9,6 +9,7 @@ mod bench;
 mod demos;
 mod kb;
 mod lcm;
+mod perceive;
 mod robot;
 
 #[derive(Parser)]
@@ -20,6 +21,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// AprilTag detection and tag poses for one image file (PGM/PNG/JPEG).
+    Perceive(perceive::Args),
     /// LCM tools: code generation, fingerprints, spy, publish.
     Lcm(lcm::Args),
     /// Robot models: list, show, forward kinematics.
@@ -36,6 +39,7 @@ fn main() -> anyhow::Result<()> {
     env_logger_init();
     let cli = Cli::parse();
     match cli.command {
+        Command::Perceive(args) => perceive::run(args),
         Command::Lcm(args) => lcm::run(args),
         Command::Robot(args) => robot::run(args),
         Command::Bench(args) => bench::run(args),
