@@ -148,12 +148,86 @@ impl GrayImage {
         }
     }
 
+    /// Convert a camera frame as carried by bot_core `image_t` (`width`, `height`, `row_stride`,
+    /// `pixelformat`, `data`): GRAY, RGB, BGR, RGBA, BGRA and MJPEG (JPEG bytes) are supported.
+    pub fn from_camera_frame(
+        width: usize,
+        height: usize,
+        row_stride: usize,
+        pixelformat: i32,
+        data: &[u8],
+    ) -> Result<Self, ImageError> {
+        let channels = match pixelformat {
+            pixel_format::GRAY => 1,
+            pixel_format::RGB | pixel_format::BGR => 3,
+            pixel_format::RGBA | pixel_format::BGRA => 4,
+            pixel_format::MJPEG => {
+                let img = decode_jpeg(data)?;
+                if (img.width, img.height) != (width, height) {
+                    return Err(ImageError::Unsupported {
+                        what: format!(
+                            "JPEG is {}x{}, message says {width}x{height}",
+                            img.width, img.height
+                        ),
+                    });
+                }
+                return Ok(img);
+            }
+            other => {
+                return Err(ImageError::Unsupported {
+                    what: format!("image_t pixelformat {other}"),
+                })
+            }
+        };
+        let row_bytes = width * channels;
+        let needed = if height == 0 {
+            0
+        } else {
+            row_stride * (height - 1) + row_bytes
+        };
+        if row_stride < row_bytes || data.len() < needed {
+            return Err(ImageError::BufferSize {
+                width,
+                height,
+                len: data.len(),
+                needed,
+            });
+        }
+        if channels == 1 {
+            return Self::from_strided(width, height, row_stride, data);
+        }
+        let bgr = matches!(pixelformat, pixel_format::BGR | pixel_format::BGRA);
+        let mut out = Vec::with_capacity(width * height);
+        for v in 0..height {
+            let row = &data[v * row_stride..v * row_stride + row_bytes];
+            for p in row.chunks_exact(channels) {
+                let (r, g, b) = if bgr {
+                    (p[2], p[1], p[0])
+                } else {
+                    (p[0], p[1], p[2])
+                };
+                out.push(luma(r, g, b));
+            }
+        }
+        Self::from_vec(width, height, out)
+    }
+
     /// Encode as binary PGM (P5, maxval 255).
     pub fn to_pgm(&self) -> Vec<u8> {
         let mut out = format!("P5\n{} {}\n255\n", self.width, self.height).into_bytes();
         out.extend_from_slice(&self.data);
         out
     }
+}
+
+/// bot_core `image_t` pixel format codes (the Camunits FourCC values) that the converter accepts.
+pub mod pixel_format {
+    pub const GRAY: i32 = 1497715271;
+    pub const RGB: i32 = 859981650;
+    pub const BGR: i32 = 861030210;
+    pub const RGBA: i32 = 876758866;
+    pub const BGRA: i32 = 877807426;
+    pub const MJPEG: i32 = 1196444237;
 }
 
 fn luma(r: u8, g: u8, b: u8) -> u8 {
@@ -341,6 +415,25 @@ mod tests {
     fn rgb_to_luma_weights() {
         let img = GrayImage::from_rgb(3, 1, &[255, 0, 0, 0, 255, 0, 255, 255, 255]).unwrap();
         assert_eq!(img.as_bytes(), &[77, 149, 255]);
+    }
+
+    #[test]
+    fn camera_frames() {
+        let gray = GrayImage::from_camera_frame(2, 2, 3, pixel_format::GRAY, &[1, 2, 0, 3, 4]);
+        assert_eq!(gray.unwrap().as_bytes(), &[1, 2, 3, 4]);
+        let rgb = [255, 0, 0, 0, 0, 255];
+        let a = GrayImage::from_camera_frame(2, 1, 6, pixel_format::RGB, &rgb).unwrap();
+        let b = GrayImage::from_camera_frame(2, 1, 6, pixel_format::BGR, &rgb).unwrap();
+        assert_eq!(a.as_bytes(), &[77, 29]);
+        assert_eq!(b.as_bytes(), &[29, 77]);
+        assert!(matches!(
+            GrayImage::from_camera_frame(2, 2, 2, pixel_format::GRAY, &[0; 3]),
+            Err(ImageError::BufferSize { needed: 4, .. })
+        ));
+        assert!(matches!(
+            GrayImage::from_camera_frame(2, 2, 2, 1498831189, &[0; 8]),
+            Err(ImageError::Unsupported { .. })
+        ));
     }
 
     #[test]

@@ -518,3 +518,24 @@ tags = [{ id = 1 }]
         assert!((x - Vector3::y()).norm() < 1e-12);
     }
 }
+
+#[cfg(test)]
+mod shipped {
+    use super::*;
+
+    #[test]
+    fn every_shipped_scene_loads() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes");
+        let mut n = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_some_and(|e| e == "toml") {
+                let scene = SceneConfig::load(&path).unwrap();
+                assert!(!scene.objects.is_empty(), "{}", path.display());
+                assert_eq!(scene.render_objects().len(), scene.objects.len());
+                n += 1;
+            }
+        }
+        assert!(n >= 1);
+    }
+}
