@@ -109,26 +109,63 @@ struct SubShared {
 /// Routes received messages to matching subscriptions. Shared with receive threads.
 #[derive(Default)]
 pub(crate) struct Dispatcher {
-    subs: Mutex<Vec<Arc<SubShared>>>,
+    subs: Mutex<Subs>,
     received: AtomicU64,
     rejected: [AtomicU64; Reject::ALL.len()],
     closed: AtomicBool,
 }
 
-impl Dispatcher {
-    /// Whether any subscription wants `channel` (checked before reassembling or copying).
-    pub(crate) fn wants(&self, channel: &str) -> bool {
-        lock(&self.subs).iter().any(|s| s.regex.is_match(channel))
-    }
+/// The subscriptions, and per channel name the ones whose pattern matches it (so each pattern
+/// runs once per channel, not once per message; cleared whenever subscriptions change).
+#[derive(Default)]
+struct Subs {
+    all: Vec<Arc<SubShared>>,
+    by_channel: HashMap<String, Arc<[Arc<SubShared>]>>,
+}
 
-    pub(crate) fn deliver(&self, channel: &str, data: Arc<Vec<u8>>, recv_utime: i64) {
-        self.received.fetch_add(1, Ordering::Relaxed);
-        let subs: Vec<Arc<SubShared>> = lock(&self.subs)
+/// Channels remembered in the match cache before it is cleared (bounds memory when a peer
+/// publishes on ever-new channel names).
+const MATCH_CACHE_CHANNELS: usize = 4096;
+
+impl Subs {
+    fn matching(&mut self, channel: &str) -> Arc<[Arc<SubShared>]> {
+        if let Some(m) = self.by_channel.get(channel) {
+            return m.clone();
+        }
+        let m: Arc<[Arc<SubShared>]> = self
+            .all
             .iter()
             .filter(|s| s.regex.is_match(channel))
             .cloned()
             .collect();
-        for s in subs {
+        if self.by_channel.len() >= MATCH_CACHE_CHANNELS {
+            self.by_channel.clear();
+        }
+        self.by_channel.insert(channel.to_string(), m.clone());
+        m
+    }
+
+    fn add(&mut self, s: Arc<SubShared>) {
+        self.all.push(s);
+        self.by_channel.clear();
+    }
+
+    fn remove(&mut self, s: &Arc<SubShared>) {
+        self.all.retain(|x| !Arc::ptr_eq(x, s));
+        self.by_channel.clear();
+    }
+}
+
+impl Dispatcher {
+    /// Whether any subscription wants `channel` (checked before reassembling or copying).
+    pub(crate) fn wants(&self, channel: &str) -> bool {
+        !lock(&self.subs).matching(channel).is_empty()
+    }
+
+    pub(crate) fn deliver(&self, channel: &str, data: Arc<Vec<u8>>, recv_utime: i64) {
+        self.received.fetch_add(1, Ordering::Relaxed);
+        let subs = lock(&self.subs).matching(channel);
+        for s in subs.iter() {
             let mut q = lock(&s.queue);
             if q.len() >= s.capacity {
                 s.dropped.fetch_add(1, Ordering::Relaxed);
@@ -151,7 +188,7 @@ impl Dispatcher {
 
     fn close(&self) {
         self.closed.store(true, Ordering::SeqCst);
-        for s in lock(&self.subs).iter() {
+        for s in lock(&self.subs).all.iter() {
             let _guard = lock(&s.queue);
             s.ready.notify_all();
         }
@@ -348,7 +385,7 @@ impl Lcm {
             ready: Condvar::new(),
             dropped: AtomicU64::new(0),
         });
-        lock(&self.inner.dispatcher.subs).push(shared.clone());
+        lock(&self.inner.dispatcher.subs).add(shared.clone());
         // Like liblcm, a udpm handle only listens once something subscribes: a pure publisher
         // does not receive (and reassemble) its own traffic.
         if let Provider::Udpm(u) = &self.inner.provider {
@@ -506,7 +543,7 @@ impl Subscription {
 
 impl Drop for Subscription {
     fn drop(&mut self) {
-        lock(&self.inner.dispatcher.subs).retain(|s| !Arc::ptr_eq(s, &self.shared));
+        lock(&self.inner.dispatcher.subs).remove(&self.shared);
     }
 }
 

@@ -351,6 +351,20 @@ impl Reassembler {
             if (f.count as usize) < min || (f.count as usize) > max {
                 return Err(Reject::BadFragment);
             }
+            // liblcm senders transmit all fragments of a message before the next one, so a new
+            // message from a sender abandons its incomplete earlier ones (lost fragments).
+            let abandoned: Vec<(SocketAddr, u32)> = self
+                .pending
+                .keys()
+                .filter(|(s, _)| *s == sender)
+                .copied()
+                .collect();
+            for k in abandoned {
+                if let Some(p) = self.pending.remove(&k) {
+                    self.used -= p.bytes;
+                    *evicted += 1;
+                }
+            }
             while self.pending.len() >= self.max_pending || self.used + size > self.budget {
                 if !self.evict_oldest() {
                     break;
@@ -518,6 +532,31 @@ mod tests {
     }
 
     #[test]
+    fn a_new_message_abandons_the_senders_incomplete_one() {
+        let mut r = Reassembler::new(1 << 22, 1 << 23, 8);
+        let mut ev = 0;
+        let a = encode_datagrams(1, "C", &vec![1; 200_000]);
+        let b = encode_datagrams(2, "C", &vec![2; 200_000]);
+        let Datagram::Fragment(f) = parse_datagram(&a[0]).unwrap() else {
+            panic!()
+        };
+        r.feed(addr(1), &f, &|_| true, &mut ev).unwrap();
+        let mut done = None;
+        for p in &b {
+            let Datagram::Fragment(f) = parse_datagram(p).unwrap() else {
+                panic!()
+            };
+            if let Assembled::Complete { payload, .. } =
+                r.feed(addr(1), &f, &|_| true, &mut ev).unwrap()
+            {
+                done = Some(payload);
+            }
+        }
+        assert_eq!(done.unwrap(), vec![2; 200_000]);
+        assert_eq!((ev, r.pending_count(), r.memory_used()), (1, 0, 0));
+    }
+
+    #[test]
     fn fragments_of_unwanted_channels_are_not_reassembled() {
         let mut r = Reassembler::new(1 << 22, 1 << 23, 8);
         let d = encode_datagrams(3, "NOBODY", &vec![1; 500_000]);
@@ -544,7 +583,7 @@ mod tests {
                 panic!()
             };
             assert_eq!(
-                r.feed(addr(2), &f, &|_| true, &mut ev),
+                r.feed(addr(2 + seq as u16), &f, &|_| true, &mut ev),
                 Ok(Assembled::Pending)
             );
             assert!(r.memory_used() <= 1_000_000);
