@@ -1,3 +1,4 @@
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may unwrap
 //! `apprentice robot ...` end to end: the binary's output for shipped robots.
 
 use std::process::Command;
