@@ -3,7 +3,10 @@
 
 use apprentice_lcm::Channel;
 
-use crate::apprentice::{bench_t, error_reply_t, heartbeat_t};
+use crate::apprentice::{
+    bench_t, error_reply_t, heartbeat_t, kb_delete_t, kb_demo_t, kb_fetch_task_t, kb_learn_entry_t,
+    kb_learn_task_t, kb_query_t, kb_reply_t, kb_task_model_t, object_poses_t, tag_detections_t,
+};
 use crate::bot_core::{image_t, pose_t, robot_state_t};
 
 /// Every service publishes a heartbeat here at 1 Hz.
@@ -16,6 +19,19 @@ pub const CAMERA_IMAGE: Channel<image_t> = Channel::new("CAMERA_IMAGE");
 pub const ROBOT_STATE: Channel<robot_state_t> = Channel::new("EST_ROBOT_STATE");
 /// Camera pose in the robot base frame.
 pub const CAMERA_POSE: Channel<pose_t> = Channel::new("CAMERA_POSE");
+/// AprilTag detections per camera image (apprentice-perception).
+pub const TAG_DETECTIONS: Channel<tag_detections_t> = Channel::new("TAG_DETECTIONS");
+/// Tracked object poses in the robot base frame (apprentice-perception).
+pub const OBJECT_POSES: Channel<object_poses_t> = Channel::new("OBJECT_POSES");
+/// Knowledge base requests (apprentice-kb) and replies.
+pub const KB_DEMO: Channel<kb_demo_t> = Channel::new("KB_DEMO");
+pub const KB_LEARN_ENTRY: Channel<kb_learn_entry_t> = Channel::new("KB_LEARN_ENTRY");
+pub const KB_QUERY: Channel<kb_query_t> = Channel::new("KB_QUERY");
+pub const KB_TASK_LEARN: Channel<kb_learn_task_t> = Channel::new("KB_TASK_LEARN");
+pub const KB_TASK_FETCH: Channel<kb_fetch_task_t> = Channel::new("KB_TASK_FETCH");
+pub const KB_DELETE: Channel<kb_delete_t> = Channel::new("KB_DELETE");
+pub const KB_REPLY: Channel<kb_reply_t> = Channel::new("KB_REPLY");
+pub const KB_TASK_MODEL: Channel<kb_task_model_t> = Channel::new("KB_TASK_MODEL");
 /// `apprentice bench lcm` traffic.
 pub const BENCH_PING: Channel<bench_t> = Channel::new("BENCH_PING");
 pub const BENCH_PONG: Channel<bench_t> = Channel::new("BENCH_PONG");
@@ -27,6 +43,16 @@ pub const ALL: &[(&str, &str)] = &[
     (CAMERA_IMAGE.name(), CAMERA_IMAGE.type_name()),
     (ROBOT_STATE.name(), ROBOT_STATE.type_name()),
     (CAMERA_POSE.name(), CAMERA_POSE.type_name()),
+    (TAG_DETECTIONS.name(), TAG_DETECTIONS.type_name()),
+    (OBJECT_POSES.name(), OBJECT_POSES.type_name()),
+    (KB_DEMO.name(), KB_DEMO.type_name()),
+    (KB_LEARN_ENTRY.name(), KB_LEARN_ENTRY.type_name()),
+    (KB_QUERY.name(), KB_QUERY.type_name()),
+    (KB_TASK_LEARN.name(), KB_TASK_LEARN.type_name()),
+    (KB_TASK_FETCH.name(), KB_TASK_FETCH.type_name()),
+    (KB_DELETE.name(), KB_DELETE.type_name()),
+    (KB_REPLY.name(), KB_REPLY.type_name()),
+    (KB_TASK_MODEL.name(), KB_TASK_MODEL.type_name()),
     (BENCH_PING.name(), BENCH_PING.type_name()),
     (BENCH_PONG.name(), BENCH_PONG.type_name()),
 ];

@@ -17,6 +17,7 @@ pub mod fusion;
 pub mod image;
 pub mod render;
 pub mod scene;
+pub mod service;
 #[rustfmt::skip]
 pub mod tag36h11;
 pub mod tag_image;

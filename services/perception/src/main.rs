@@ -1,0 +1,38 @@
+//! `apprentice-perception --scene FILE`: AprilTag detection on camera images from the bus.
+use anyhow::Context;
+use apprentice_perception::service::{run, PerceptionService};
+use apprentice_perception::SceneConfig;
+use apprentice_service::{BusArgs, Heartbeat, ServiceStats, Shutdown, SystemClock};
+use clap::Parser;
+use std::sync::Arc;
+
+#[derive(Parser)]
+#[command(
+    name = "apprentice-perception",
+    version,
+    about = "AprilTag perception service"
+)]
+struct Args {
+    /// Scene file (TOML): camera, tag family and sizes, tag-to-object map.
+    #[arg(long)]
+    scene: std::path::PathBuf,
+    #[command(flatten)]
+    bus: BusArgs,
+}
+
+fn main() -> anyhow::Result<()> {
+    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("info")).init();
+    let args = Args::parse();
+    let scene = SceneConfig::load(&args.scene)
+        .with_context(|| format!("scene {}", args.scene.display()))?;
+    let lcm = args.bus.open()?;
+    let clock = Arc::new(SystemClock);
+    let mut service = PerceptionService::new(scene, clock.clone())?;
+    let stats = Arc::new(ServiceStats::default());
+    let _heartbeat = Heartbeat::start(lcm.clone(), "perception", stats.clone(), clock);
+    let shutdown = Shutdown::install()?;
+    log::info!("perception: serving {:?}", lcm.url());
+    run(&lcm, &mut service, &stats, &shutdown)?;
+    log::info!("perception: stopped");
+    Ok(())
+}

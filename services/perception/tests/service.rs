@@ -1,0 +1,150 @@
+//! The perception service: rendered camera images in over the bus, object poses out; bad images
+//! are rejected with a reason and the service goes on.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use apprentice_lcm::Lcm;
+use apprentice_lcmtypes::bot_core::image_t;
+use apprentice_lcmtypes::channels;
+use apprentice_perception::service::{run, ImageRejected, PerceptionService};
+use apprentice_perception::{GrayImage, Renderer, SceneConfig};
+use apprentice_service::{ManualClock, ServiceStats, Shutdown};
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use rand::SeedableRng;
+use std::sync::Arc;
+use std::time::Duration;
+
+fn scene() -> SceneConfig {
+    SceneConfig::load(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scenes/three_objects.toml"
+    ))
+    .unwrap()
+}
+
+fn camera_image(img: &GrayImage, utime: i64) -> image_t {
+    image_t {
+        utime,
+        width: img.width() as i32,
+        height: img.height() as i32,
+        row_stride: img.width() as i32,
+        pixelformat: image_t::PIXEL_FORMAT_GRAY,
+        size: img.as_bytes().len() as i32,
+        data: img.as_bytes().to_vec(),
+        nmetadata: 0,
+        metadata: vec![],
+    }
+}
+
+fn rendered(scene: &SceneConfig, seed: u64) -> GrayImage {
+    let mut settings = scene.render_settings();
+    settings.blur_sigma = 0.8;
+    settings.noise_sigma = 2.0;
+    Renderer::new(settings)
+        .unwrap()
+        .render(
+            &scene.render_objects(),
+            &mut rand_chacha::ChaCha8Rng::seed_from_u64(seed),
+        )
+        .unwrap()
+}
+
+#[test]
+fn images_over_the_bus_give_object_poses_in_the_base_frame() {
+    let scene = scene();
+    let truth: Vec<(String, nalgebra::Isometry3<f64>)> = scene
+        .objects
+        .iter()
+        .map(|o| (o.name.clone(), o.pose.unwrap().isometry()))
+        .collect();
+    let img = rendered(&scene, 1);
+    let lcm = Lcm::new("memq://perception-service-test").unwrap();
+    let poses = lcm.subscribe_on(channels::OBJECT_POSES, 10).unwrap();
+    let tags = lcm.subscribe_on(channels::TAG_DETECTIONS, 10).unwrap();
+    let shutdown = Shutdown::manual();
+    let stats = Arc::new(ServiceStats::default());
+    let server = {
+        let (lcm, shutdown, stats) = (lcm.clone(), shutdown.clone(), stats.clone());
+        let mut svc =
+            PerceptionService::new(scene.clone(), Arc::new(ManualClock::new(77))).unwrap();
+        std::thread::spawn(move || run(&lcm, &mut svc, &stats, &shutdown))
+    };
+    std::thread::sleep(Duration::from_millis(100));
+    // A garbage image first: rejected, counted, service keeps going.
+    let mut bad = camera_image(&img, 1);
+    bad.height = -3;
+    lcm.publish_on(channels::CAMERA_IMAGE, &bad).unwrap();
+    lcm.publish_raw(channels::CAMERA_IMAGE.name(), b"not an image_t")
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(100));
+    lcm.publish_on(channels::CAMERA_IMAGE, &camera_image(&img, 123))
+        .unwrap();
+    let p = poses.recv_timeout(Duration::from_secs(20)).unwrap().msg;
+    let t = tags.recv_timeout(Duration::from_secs(1)).unwrap().msg;
+    shutdown.request();
+    server.join().unwrap().unwrap();
+    assert_eq!(
+        (p.image_utime, p.utime, p.frame.as_str(), p.nobjects),
+        (123, 77, "base", 3)
+    );
+    assert_eq!(t.ndetections, 6);
+    assert!(t
+        .detections
+        .iter()
+        .all(|d| d.has_pose && !d.low_margin && d.corners.len() == 4));
+    for o in &p.objects {
+        let (_, want) = truth.iter().find(|(n, _)| *n == o.name).unwrap();
+        let pos = Vector3::new(o.position[0], o.position[1], o.position[2]);
+        let q = UnitQuaternion::from_quaternion(Quaternion::new(
+            o.orientation[0],
+            o.orientation[1],
+            o.orientation[2],
+            o.orientation[3],
+        ));
+        let dt = (pos - want.translation.vector).norm();
+        let dr = q.angle_to(&want.rotation).to_degrees();
+        assert!(dt < 3e-3 && dr < 0.5, "{}: {dt} m, {dr} deg", o.name);
+        assert!(!o.stale);
+        assert_eq!(o.ntags, 2);
+    }
+    assert_eq!(stats.errors.load(std::sync::atomic::Ordering::Relaxed), 1);
+}
+
+#[test]
+fn objects_out_of_view_are_flagged_stale_with_their_last_pose() {
+    let scene = scene();
+    let mut svc = PerceptionService::new(scene.clone(), Arc::new(ManualClock::new(0))).unwrap();
+    let (_, first) = svc
+        .handle_image(&camera_image(&rendered(&scene, 2), 10))
+        .unwrap();
+    let blank = GrayImage::filled(1280, 720, 128);
+    let (tags, second) = svc.handle_image(&camera_image(&blank, 20)).unwrap();
+    assert_eq!(tags.ndetections, 0);
+    assert_eq!(second.nobjects, 3);
+    for (a, b) in first.objects.iter().zip(&second.objects) {
+        assert!(b.stale && !a.stale);
+        assert_eq!((b.last_seen_utime, &b.position), (10, &a.position));
+    }
+}
+
+#[test]
+fn inconsistent_images_are_rejected_with_a_reason() {
+    let scene = scene();
+    let mut svc = PerceptionService::new(scene, Arc::new(ManualClock::new(0))).unwrap();
+    let mut img = camera_image(&GrayImage::filled(64, 48, 0), 1);
+    img.row_stride = 10; // shorter than a row
+    assert!(matches!(
+        svc.handle_image(&img),
+        Err(ImageRejected::Decode(_))
+    ));
+    img.width = 0;
+    assert!(matches!(
+        svc.handle_image(&img),
+        Err(ImageRejected::Geometry { .. })
+    ));
+    let mut img = camera_image(&GrayImage::filled(64, 48, 0), 1);
+    img.pixelformat = image_t::PIXEL_FORMAT_BAYER_RGGB;
+    assert!(matches!(
+        svc.handle_image(&img),
+        Err(ImageRejected::Decode(_))
+    ));
+}
