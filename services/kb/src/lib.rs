@@ -11,6 +11,7 @@
 //!
 //! Randomness and time are inputs: functions that need them take a seeded RNG or a `utime`.
 
+pub mod bus;
 pub mod constraints;
 pub mod demo;
 pub mod features;

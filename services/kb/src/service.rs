@@ -9,11 +9,12 @@ use crate::store::{Kind, Store};
 use crate::task::{learn_task, TaskConfig, TaskModel};
 use crate::KbError;
 
-/// Error codes of `apprentice.error_reply_t` (kept numerically identical to its constants).
+/// Error codes of `apprentice.error_reply_t`.
 pub mod codes {
-    pub const MALFORMED: i32 = 1;
-    pub const INTERNAL: i32 = 5;
-    pub const NOT_FOUND: i32 = 7;
+    use apprentice_lcmtypes::apprentice::error_reply_t;
+    pub const MALFORMED: i32 = error_reply_t::CODE_MALFORMED;
+    pub const INTERNAL: i32 = error_reply_t::CODE_INTERNAL;
+    pub const NOT_FOUND: i32 = error_reply_t::CODE_NOT_FOUND;
 }
 
 impl KbError {

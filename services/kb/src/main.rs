@@ -1,0 +1,43 @@
+//! `apprentice-kb --store DIR`: the C-LEARN knowledge base service on the bus.
+use anyhow::Context;
+use apprentice_kb::bus::{run, KbBus};
+use apprentice_kb::service::KbService;
+use apprentice_kb::store::Store;
+use apprentice_kb::{learn::LearnConfig, task::TaskConfig};
+use apprentice_service::{BusArgs, Heartbeat, ServiceStats, Shutdown, SystemClock};
+use clap::Parser;
+use std::sync::Arc;
+
+#[derive(Parser)]
+#[command(
+    name = "apprentice-kb",
+    version,
+    about = "C-LEARN knowledge base service"
+)]
+struct Args {
+    /// Store directory (created if missing; survives crashes at any instant).
+    #[arg(long)]
+    store: std::path::PathBuf,
+    #[command(flatten)]
+    bus: BusArgs,
+}
+
+fn main() -> anyhow::Result<()> {
+    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("info")).init();
+    let args = Args::parse();
+    let store =
+        Store::open(&args.store).with_context(|| format!("store {}", args.store.display()))?;
+    let lcm = args.bus.open()?;
+    let clock = Arc::new(SystemClock);
+    let mut kb = KbBus::new(
+        KbService::new(store, LearnConfig::default(), TaskConfig::default()),
+        clock.clone(),
+    );
+    let stats = Arc::new(ServiceStats::default());
+    let _heartbeat = Heartbeat::start(lcm.clone(), "kb", stats.clone(), clock);
+    let shutdown = Shutdown::install()?;
+    log::info!("kb: serving {:?} from {}", lcm.url(), args.store.display());
+    run(&lcm, &mut kb, &stats, &shutdown)?;
+    log::info!("kb: stopped");
+    Ok(())
+}

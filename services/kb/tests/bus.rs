@@ -1,0 +1,215 @@
+//! The KB service over the bus (memq): every request kind, replies echo request ids, bad requests
+//! get error replies, undecodable bytes do not stop the service.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use apprentice_kb::bus::{run, KbBus};
+use apprentice_kb::generator::{
+    entry_specs, generate_entry_demos, generate_task_demo, NoiseModel, PaperTask,
+};
+use apprentice_kb::service::KbService;
+use apprentice_kb::store::Store;
+use apprentice_kb::{learn::LearnConfig, seeded_rng, task::TaskConfig};
+use apprentice_lcm::Lcm;
+use apprentice_lcmtypes::apprentice::{
+    error_reply_t, kb_delete_t, kb_demo_t, kb_fetch_task_t, kb_learn_entry_t, kb_learn_task_t,
+    kb_query_t, request_header_t,
+};
+use apprentice_lcmtypes::channels;
+use apprentice_service::{ManualClock, ServiceStats, Shutdown};
+use std::sync::Arc;
+use std::time::Duration;
+
+fn header(id: &str) -> request_header_t {
+    request_header_t {
+        utime: 1,
+        request_id: id.into(),
+        sender: "test".into(),
+        timeout_us: 0,
+    }
+}
+
+#[test]
+fn every_request_kind_over_the_bus() {
+    let dir = std::env::temp_dir().join(format!("apprentice-kb-bus-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let lcm = Lcm::new("memq://kb-bus-test").unwrap();
+    let replies = lcm.subscribe_on(channels::KB_REPLY, 1000).unwrap();
+    let models = lcm.subscribe_on(channels::KB_TASK_MODEL, 10).unwrap();
+    let errors = lcm.subscribe_on(channels::ERROR_REPLY, 10).unwrap();
+    let shutdown = Shutdown::manual();
+    let stats = Arc::new(ServiceStats::default());
+    let server = {
+        let (lcm, shutdown, stats, dir) =
+            (lcm.clone(), shutdown.clone(), stats.clone(), dir.clone());
+        std::thread::spawn(move || {
+            let svc = KbService::new(
+                Store::open(&dir).unwrap(),
+                LearnConfig::default(),
+                TaskConfig::default(),
+            );
+            let mut kb = KbBus::new(svc, Arc::new(ManualClock::new(42)));
+            run(&lcm, &mut kb, &stats, &shutdown)
+        })
+    };
+    std::thread::sleep(Duration::from_millis(50));
+    let wait = Duration::from_secs(30);
+
+    // Undecodable bytes first: dropped, counted, nothing answered.
+    lcm.publish_raw(channels::KB_DEMO.name(), b"garbage")
+        .unwrap();
+
+    let noise = NoiseModel::default();
+    let mut rng = seeded_rng(3);
+    let mut n = 0;
+    for spec in entry_specs() {
+        for d in generate_entry_demos(&spec, 7, &noise, &mut rng, 0) {
+            n += 1;
+            let id = format!("demo-{n}");
+            lcm.publish_on(
+                channels::KB_DEMO,
+                &kb_demo_t {
+                    header: header(&id),
+                    demo_json: d.to_json().unwrap(),
+                },
+            )
+            .unwrap();
+            let r = replies.recv_timeout(wait).unwrap().msg;
+            assert_eq!(
+                (r.request_id.as_str(), r.keys.as_slice()),
+                (id.as_str(), [d.id.clone()].as_slice())
+            );
+        }
+        let id = format!("learn-{}", spec.object_type);
+        let req = kb_learn_entry_t {
+            header: header(&id),
+            object_type: spec.object_type.clone(),
+            mode: spec.mode.clone(),
+            seed: 1,
+        };
+        lcm.publish_on(channels::KB_LEARN_ENTRY, &req).unwrap();
+        let r = replies.recv_timeout(wait).unwrap().msg;
+        assert_eq!((r.request_id.as_str(), r.nitems), (id.as_str(), 1));
+        let entry: serde_json::Value = serde_json::from_str(&r.items_json[0]).unwrap();
+        assert_eq!(entry["object_type"], spec.object_type.as_str());
+    }
+    lcm.publish_on(
+        channels::KB_QUERY,
+        &kb_query_t {
+            header: header("q1"),
+            kind: kb_query_t::KIND_ENTRY,
+            filter: String::new(),
+        },
+    )
+    .unwrap();
+    let r = replies.recv_timeout(wait).unwrap().msg;
+    assert_eq!((r.request_id.as_str(), r.nkeys, r.nitems), ("q1", 6, 6));
+
+    let task = generate_task_demo(PaperTask::Extract, 0, &noise, &mut rng, 0).unwrap();
+    lcm.publish_on(
+        channels::KB_DEMO,
+        &kb_demo_t {
+            header: header("t-demo"),
+            demo_json: task.to_json().unwrap(),
+        },
+    )
+    .unwrap();
+    replies.recv_timeout(wait).unwrap();
+    lcm.publish_on(
+        channels::KB_TASK_LEARN,
+        &kb_learn_task_t {
+            header: header("t-learn"),
+            demo_id: task.id.clone(),
+            task_name: "extract-a".into(),
+        },
+    )
+    .unwrap();
+    let m = models.recv_timeout(wait).unwrap().msg;
+    assert_eq!(
+        (m.request_id.as_str(), m.name.as_str()),
+        ("t-learn", "extract-a")
+    );
+    let model: serde_json::Value = serde_json::from_str(&m.model_json).unwrap();
+    assert_eq!(model["matches"].as_array().unwrap().len(), 2);
+    lcm.publish_on(
+        channels::KB_TASK_FETCH,
+        &kb_fetch_task_t {
+            header: header("t-fetch"),
+            task_name: "extract-a".into(),
+        },
+    )
+    .unwrap();
+    let f = models.recv_timeout(wait).unwrap().msg;
+    assert_eq!(
+        (f.request_id.as_str(), f.model_json == m.model_json),
+        ("t-fetch", true)
+    );
+
+    // Errors: unknown task, malformed demo JSON, bad kind; each echoes its id.
+    lcm.publish_on(
+        channels::KB_TASK_FETCH,
+        &kb_fetch_task_t {
+            header: header("e1"),
+            task_name: "nope".into(),
+        },
+    )
+    .unwrap();
+    lcm.publish_on(
+        channels::KB_DEMO,
+        &kb_demo_t {
+            header: header("e2"),
+            demo_json: "{not json".into(),
+        },
+    )
+    .unwrap();
+    lcm.publish_on(
+        channels::KB_DELETE,
+        &kb_delete_t {
+            header: header("e3"),
+            kind: 9,
+            key: "x".into(),
+        },
+    )
+    .unwrap();
+    let got: Vec<error_reply_t> = (0..3)
+        .map(|_| errors.recv_timeout(wait).unwrap().msg)
+        .collect();
+    let codes: Vec<(&str, i32)> = got
+        .iter()
+        .map(|e| (e.request_id.as_str(), e.code))
+        .collect();
+    assert_eq!(
+        codes,
+        [
+            ("e1", error_reply_t::CODE_NOT_FOUND),
+            ("e2", error_reply_t::CODE_MALFORMED),
+            ("e3", error_reply_t::CODE_MALFORMED)
+        ]
+    );
+    assert!(got
+        .iter()
+        .all(|e| e.service == "kb" && e.utime == 42 && !e.message.is_empty()));
+
+    lcm.publish_on(
+        channels::KB_DELETE,
+        &kb_delete_t {
+            header: header("d1"),
+            kind: kb_query_t::KIND_TASK,
+            key: "extract-a".into(),
+        },
+    )
+    .unwrap();
+    assert_eq!(replies.recv_timeout(wait).unwrap().msg.request_id, "d1");
+    shutdown.request();
+    server.join().unwrap().unwrap();
+    // garbage + 3 error replies
+    assert_eq!(stats.errors.load(std::sync::atomic::Ordering::Relaxed), 4);
+    // Nothing was lost: the store reopens with every demo and entry.
+    let store = Store::open(&dir).unwrap();
+    assert_eq!(
+        store.keys(apprentice_kb::store::Kind::Demo).len(),
+        6 * 7 + 1
+    );
+    assert_eq!(store.keys(apprentice_kb::store::Kind::Entry).len(), 6);
+    assert!(store.keys(apprentice_kb::store::Kind::Task).is_empty());
+    let _ = std::fs::remove_dir_all(&dir);
+}
