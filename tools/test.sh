@@ -12,6 +12,8 @@ cargo clippy --workspace --all-targets -q -- -D warnings
 echo "== generated LCM code is up to date"
 tools/regen-lcmtypes.sh --check
 echo "== tests"
+# Cross-process tests start the service binaries: build them all first.
+cargo build --workspace --bins -q
 if cargo nextest --version >/dev/null 2>&1; then
     cargo nextest run --workspace --no-fail-fast
     cargo test --workspace --doc -q

@@ -1,0 +1,145 @@
+//! Services as separate processes on a real udpm bus (private network namespace), with a Python
+//! liblcm peer on the same bus.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use apprentice_lcm::Lcm;
+use apprentice_lcmtypes::apprentice::heartbeat_t;
+use apprentice_lcmtypes::bot_core::image_t;
+use apprentice_lcmtypes::channels;
+use apprentice_perception::{Renderer, SceneConfig};
+use apprentice_tests::{
+    isolated, lcm_files, python, repo_root, temp_dir, workspace_bin, ChildGuard,
+};
+use rand::SeedableRng;
+use serde_json::{json, Value};
+use std::collections::BTreeSet;
+use std::io::{BufRead, BufReader, Write};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+const URL: &str = "udpm://239.255.76.67:7667?ttl=0";
+
+#[test]
+fn kb_and_perception_serve_rust_and_python_peers() {
+    if !isolated("kb_and_perception_serve_rust_and_python_peers") {
+        return;
+    }
+    let dir = temp_dir("services");
+    let scene_path = repo_root().join("services/perception/scenes/three_objects.toml");
+    let lcm = Lcm::new(URL).unwrap();
+    let heartbeats = lcm.subscribe_on(channels::HEARTBEAT, 100).unwrap();
+    let replies = lcm.subscribe_on(channels::KB_REPLY, 10).unwrap();
+    let mut kb = ChildGuard(Some(
+        Command::new(workspace_bin("apprentice-kb"))
+            .arg("--store")
+            .arg(dir.join("store"))
+            .spawn()
+            .unwrap(),
+    ));
+    let mut perception = ChildGuard(Some(
+        Command::new(workspace_bin("apprentice-perception"))
+            .arg("--scene")
+            .arg(&scene_path)
+            .spawn()
+            .unwrap(),
+    ));
+
+    // Both services announce themselves within a few seconds.
+    let mut seen = BTreeSet::new();
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while seen.len() < 2 && Instant::now() < deadline {
+        if let Ok(h) = heartbeats.recv_timeout(Duration::from_millis(200)) {
+            if h.msg.state == heartbeat_t::STATE_OK {
+                seen.insert(h.msg.service.clone());
+            }
+        }
+    }
+    assert_eq!(
+        seen,
+        BTreeSet::from(["kb".to_string(), "perception".to_string()])
+    );
+
+    // Python (reference liblcm) asks the KB for its (empty) entry list.
+    let pydir = temp_dir("services-py");
+    let mut gen = Command::new(python());
+    gen.current_dir(repo_root())
+        .args([
+            "tests/interop/lcm_gen_python.py",
+            "fingerprints",
+            pydir.to_str().unwrap(),
+        ])
+        .args(lcm_files());
+    assert!(gen.output().unwrap().status.success());
+    let mut py = Command::new(python())
+        .current_dir(repo_root())
+        .args([
+            "tests/interop/lcm_gen_python.py",
+            "pub",
+            pydir.to_str().unwrap(),
+            "KB_QUERY",
+        ])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    let q = json!({"type": "apprentice.kb_query_t", "value": {
+        "header": {"utime": 1, "request_id": "py-1", "sender": "python", "timeout_us": 0},
+        "kind": 1, "filter": ""}});
+    writeln!(py.stdin.take().unwrap(), "{q}").unwrap();
+    assert!(py.wait().unwrap().success());
+    let r = replies.recv_timeout(Duration::from_secs(5)).unwrap().msg;
+    assert_eq!((r.request_id.as_str(), r.nkeys), ("py-1", 0));
+
+    // A rendered camera image in; a Python subscriber decodes the object poses.
+    let mut sub = Command::new(python())
+        .current_dir(repo_root())
+        .env("LCM_DEFAULT_URL", format!("{URL}&recv_buf_size=4194304"))
+        .args([
+            "tests/interop/lcm_gen_python.py",
+            "sub",
+            pydir.to_str().unwrap(),
+            "OBJECT_POSES",
+            "1",
+        ])
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(sub.stdout.take().unwrap()).lines();
+    assert_eq!(lines.next().unwrap().unwrap(), "READY");
+    let scene = SceneConfig::load(&scene_path).unwrap();
+    let img = Renderer::new(scene.render_settings())
+        .unwrap()
+        .render(
+            &scene.render_objects(),
+            &mut rand_chacha::ChaCha8Rng::seed_from_u64(4),
+        )
+        .unwrap();
+    let msg = image_t {
+        utime: 555,
+        width: img.width() as i32,
+        height: img.height() as i32,
+        row_stride: img.width() as i32,
+        pixelformat: image_t::PIXEL_FORMAT_GRAY,
+        size: img.as_bytes().len() as i32,
+        data: img.as_bytes().to_vec(),
+        nmetadata: 0,
+        metadata: vec![],
+    };
+    lcm.publish_on(channels::CAMERA_IMAGE, &msg).unwrap();
+    let got: Value = serde_json::from_str(&lines.next().unwrap().unwrap()).unwrap();
+    assert!(sub.wait().unwrap().success());
+    assert_eq!(got["type"], "apprentice.object_poses_t");
+    assert_eq!(got["msg"]["image_utime"], 555);
+    let names: BTreeSet<String> = got["msg"]["objects"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|o| o["name"].as_str().unwrap().to_string())
+        .collect();
+    let want: BTreeSet<String> = scene.objects.iter().map(|o| o.name.clone()).collect();
+    assert_eq!(names, want);
+
+    // SIGTERM: both stop cleanly.
+    assert!(kb.terminate(5).unwrap().success());
+    assert!(perception.terminate(5).unwrap().success());
+}
