@@ -90,6 +90,30 @@ fn kb_and_perception_serve_rust_and_python_peers() {
     let r = replies.recv_timeout(Duration::from_secs(5)).unwrap().msg;
     assert_eq!((r.request_id.as_str(), r.nkeys), ("py-1", 0));
 
+    // The CLI talks to the same service.
+    let cli = |args: &[&str]| {
+        Command::new(workspace_bin("apprentice"))
+            .args(["kb", "remote", "--timeout", "5"])
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    let out = cli(&["query", "entry"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v, json!({"keys": [], "items": []}));
+    let out = cli(&["fetch-task", "nope"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("kb refused request") && err.contains("code 7"),
+        "{err}"
+    );
+
     // A rendered camera image in; a Python subscriber decodes the object poses.
     let mut sub = Command::new(python())
         .current_dir(repo_root())

@@ -1,6 +1,6 @@
-//! `apprentice kb`: offline C-LEARN knowledge-base commands (learn, learn-task, score, requests) and
-//! direct access to a KB store directory (import, export, list, show, delete). The same operations
-//! over LCM need the KB service (not yet written).
+//! `apprentice kb`: offline C-LEARN knowledge-base commands (learn, learn-task, score, requests),
+//! direct access to a KB store directory (import, export, list, show, delete), and `kb remote ...`:
+//! the same operations through the running `apprentice-kb` service over LCM.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -96,6 +96,8 @@ enum Cmd {
         kind: String,
         key: String,
     },
+    /// The KB operations through the running `apprentice-kb` service, over LCM.
+    Remote(crate::kb_remote::Args),
     /// Delete one stored record.
     Delete {
         #[arg(long)]
@@ -302,6 +304,7 @@ fn import_value(store: &mut Store, v: serde_json::Value) -> anyhow::Result<Strin
 
 pub fn run(args: Args) -> anyhow::Result<()> {
     match args.command {
+        Cmd::Remote(a) => crate::kb_remote::run(a)?,
         Cmd::Learn {
             demos,
             out,

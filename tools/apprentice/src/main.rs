@@ -8,6 +8,7 @@ use clap::{Parser, Subcommand};
 mod bench;
 mod demos;
 mod kb;
+mod kb_remote;
 mod lcm;
 mod perceive;
 mod robot;
