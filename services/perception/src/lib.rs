@@ -15,6 +15,7 @@ pub mod detector;
 pub mod error;
 pub mod fusion;
 pub mod image;
+pub mod mount;
 pub mod render;
 pub mod scene;
 pub mod service;

@@ -16,6 +16,10 @@ struct Args {
     /// Scene file (TOML): camera, tag family and sizes, tag-to-object map.
     #[arg(long)]
     scene: std::path::PathBuf,
+    /// Robot whose `camera_mount` frame carries the camera (name under robots/ or a path): the
+    /// camera pose then follows EST_ROBOT_STATE instead of the scene's fixed mount.
+    #[arg(long)]
+    robot: Option<String>,
     #[command(flatten)]
     bus: BusArgs,
 }
@@ -28,6 +32,10 @@ fn main() -> anyhow::Result<()> {
     let lcm = args.bus.open()?;
     let clock = Arc::new(SystemClock);
     let mut service = PerceptionService::new(scene, clock.clone())?;
+    if let Some(r) = &args.robot {
+        let robot = apprentice_robot::Robot::load(r).with_context(|| format!("robot {r}"))?;
+        service = service.with_robot_mount(apprentice_perception::mount::RobotMount::new(robot)?);
+    }
     let stats = Arc::new(ServiceStats::default());
     let _heartbeat = Heartbeat::start(lcm.clone(), "perception", stats.clone(), clock);
     let shutdown = Shutdown::install()?;

@@ -8,7 +8,7 @@ use apprentice_lcm::{Lcm, LcmError, RecvError};
 use apprentice_lcmtypes::apprentice::{
     object_pose_t, object_poses_t, tag_detection_t, tag_detections_t,
 };
-use apprentice_lcmtypes::bot_core::{image_t, pose_t};
+use apprentice_lcmtypes::bot_core::{image_t, pose_t, robot_state_t};
 use apprentice_lcmtypes::channels;
 use apprentice_service::{Clock, ServiceStats, Shutdown};
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
@@ -49,6 +49,10 @@ pub struct PerceptionService {
     clock: Arc<dyn Clock>,
     camera_channel: String,
     last: BTreeMap<String, object_pose_t>,
+    /// The camera moves with the robot: its pose comes from robot states.
+    mount: Option<crate::mount::RobotMount>,
+    /// With a robot mount: whether a robot state has arrived yet.
+    mount_known: bool,
 }
 
 impl PerceptionService {
@@ -58,7 +62,33 @@ impl PerceptionService {
             clock,
             camera_channel: channels::CAMERA_IMAGE.name().to_string(),
             last: BTreeMap::new(),
+            mount: None,
+            mount_known: true,
         })
+    }
+
+    /// Take the camera pose from the robot's `camera_mount` frame (by forward kinematics of each
+    /// robot state) instead of the scene's fixed mount. Until the first robot state arrives,
+    /// only tag detections are produced (object poses in the base frame are unknown).
+    pub fn with_robot_mount(mut self, mount: crate::mount::RobotMount) -> Self {
+        self.mount = Some(mount);
+        self.mount_known = false;
+        self
+    }
+
+    pub fn uses_robot_mount(&self) -> bool {
+        self.mount.is_some()
+    }
+
+    /// A new robot state moves the camera (with a robot mount; ignored otherwise).
+    pub fn set_robot_state(&mut self, rs: &robot_state_t) -> Result<(), crate::mount::MountError> {
+        let Some(m) = self.mount.as_mut() else {
+            return Ok(());
+        };
+        let iso = m.base_from_camera(rs)?;
+        self.perception.map_mut().set_base_from_camera(iso);
+        self.mount_known = true;
+        Ok(())
     }
 
     /// A camera pose in the robot base frame (bot_core pose_t: orientation w, x, y, z) replaces
@@ -164,7 +194,12 @@ impl PerceptionService {
         for o in self.last.values_mut() {
             o.stale = true;
         }
-        for e in &frame.objects {
+        let objects_known = if self.mount_known {
+            frame.objects.as_slice()
+        } else {
+            &[]
+        };
+        for e in objects_known {
             let (position, orientation) = iso_parts(&e.base_from_object);
             let (camera_position, camera_orientation) = iso_parts(&e.camera_from_object);
             self.last.insert(

@@ -148,3 +148,84 @@ fn inconsistent_images_are_rejected_with_a_reason() {
         Err(ImageRejected::Decode(_))
     ));
 }
+
+/// A camera on a pan joint: base -> (revolute z) -> pan -> (fixed: the scene's mount) -> camera.
+fn pan_camera_robot() -> apprentice_robot::Robot {
+    let urdf = r#"<robot name="pan_cam">
+  <link name="base"><inertial><mass value="1"/><origin xyz="0 0 0"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="pan"><inertial><mass value="0.5"/><origin xyz="0 0 0"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="camera"/>
+  <joint name="pan_joint" type="revolute"><parent link="base"/><child link="pan"/><axis xyz="0 0 1"/>
+    <limit lower="-3" upper="3" velocity="1" effort="1"/></joint>
+  <joint name="camera_fixed" type="fixed"><parent link="pan"/><child link="camera"/>
+    <origin xyz="0 0 0.5" rpy="-2.2689280275926285 0 -1.5707963267948966"/></joint>
+</robot>"#;
+    let toml = "name = \"pan_cam\"\ndescription = \"test\"\ncamera_mount = \"camera\"\n";
+    apprentice_robot::Robot::from_strs(toml, urdf).unwrap()
+}
+
+#[test]
+fn camera_pose_follows_the_robot_mount() {
+    use apprentice_lcmtypes::bot_core::robot_state_t;
+    use apprentice_perception::mount::{MountError, RobotMount};
+    let scene = scene();
+    let img = camera_image(&rendered(&scene, 5), 1);
+    let mut svc = PerceptionService::new(scene.clone(), Arc::new(ManualClock::new(0)))
+        .unwrap()
+        .with_robot_mount(RobotMount::new(pan_camera_robot()).unwrap());
+    // No robot state yet: tags, but no object poses.
+    let (tags, poses) = svc.handle_image(&img).unwrap();
+    assert_eq!((tags.ndetections, poses.nobjects), (6, 0));
+    // Pan by 0.2 rad: the camera (and so every object seen) turns by 0.2 rad about base z.
+    let pan = 0.2;
+    let state = robot_state_t {
+        num_joints: 1,
+        joint_name: vec!["pan_joint".into()],
+        joint_position: vec![pan as f32],
+        joint_velocity: vec![0.0],
+        joint_effort: vec![0.0],
+        ..Default::default()
+    };
+    svc.set_robot_state(&state).unwrap();
+    let (_, poses) = svc.handle_image(&img).unwrap();
+    assert_eq!(poses.nobjects, 3);
+    let turn = nalgebra::Isometry3::rotation(Vector3::z() * (pan as f32) as f64);
+    for o in &poses.objects {
+        let truth = turn
+            * scene
+                .objects
+                .iter()
+                .find(|c| c.name == o.name)
+                .unwrap()
+                .pose
+                .unwrap()
+                .isometry();
+        let pos = Vector3::new(o.position[0], o.position[1], o.position[2]);
+        let dt = (pos - truth.translation.vector).norm();
+        assert!(dt < 3e-3, "{}: {dt} m", o.name);
+    }
+    // Bad states are rejected with a reason; the last good mount stays.
+    let mut bad = state.clone();
+    bad.joint_position[0] = f32::NAN;
+    assert!(matches!(
+        svc.set_robot_state(&bad),
+        Err(MountError::NotFinite { .. })
+    ));
+    let mut bad = state.clone();
+    bad.joint_name = vec!["elbow".into()];
+    assert!(matches!(
+        svc.set_robot_state(&bad),
+        Err(MountError::NoKnownJoint { .. })
+    ));
+    let mut bad = state;
+    bad.num_joints = 2;
+    assert!(matches!(
+        svc.set_robot_state(&bad),
+        Err(MountError::Lengths { .. })
+    ));
+    let iiwa = apprentice_robot::Robot::load("iiwa14").unwrap();
+    assert!(matches!(
+        RobotMount::new(iiwa),
+        Err(MountError::NoCameraMount { .. })
+    ));
+}
