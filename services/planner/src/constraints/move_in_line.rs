@@ -1,0 +1,114 @@
+//! Move-in-line: at every knot of the segment the end-effector origin lies within
+//! `lateral_tolerance_m` of the straight line from the start to the goal position (a cone on
+//! `(I - u uᵀ)(p - a)`), between the two ends (`0 <= u·(p - a) <= L`, which makes the projected
+//! distance equal to the kb's clamped one), and, with `orientation_tolerance_rad`, within that
+//! angle of the start orientation (a rotation cone).
+
+use apprentice_kb::task::LineRequest;
+use nalgebra::{DMatrix, DVector, Matrix3};
+
+use super::rotation_cone;
+use crate::eval::Lin;
+use crate::geom::FrameEval;
+
+/// `fe` is the effector in the frame the line is given in (the world).
+pub fn linearize(line: &LineRequest, fe: &FrameEval) -> Vec<Lin> {
+    let s = line.start.iso();
+    let a = s.translation.vector;
+    let ab = line.end.translation() - a;
+    let len = ab.norm();
+    let p = fe.position();
+    let jv = fe.jv();
+    let mut out = Vec::new();
+    if len > 1e-12 {
+        let u = ab / len;
+        let proj = Matrix3::identity() - u * u.transpose();
+        out.push(Lin::Cone {
+            tol: line.constraint.lateral_tolerance_m,
+            v: DVector::from_column_slice((proj * (p - a)).as_slice()),
+            jac: DMatrix::from_fn(3, 3, |r, c| proj[(r, c)]) * &jv,
+        });
+        let along = u.dot(&(p - a));
+        let grad: DVector<f64> = jv.transpose() * DVector::from_column_slice(u.as_slice());
+        out.push(Lin::Ineq {
+            g: -along,
+            grad: -grad.clone(),
+        });
+        out.push(Lin::Ineq {
+            g: along - len,
+            grad,
+        });
+    } else {
+        out.push(super::position_cone(
+            fe,
+            &a,
+            line.constraint.lateral_tolerance_m,
+        ));
+    }
+    if let Some(tol) = line.constraint.orientation_tolerance_rad {
+        out.push(rotation_cone(fe, &s.rotation, tol));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use crate::eval::{fd, Goal};
+    use apprentice_kb::{MoveInLine, Pose};
+    use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+
+    fn line() -> LineRequest {
+        LineRequest {
+            start: Pose::from_parts(
+                Vector3::new(0.5, -0.2, 0.4),
+                UnitQuaternion::from_euler_angles(0.0, 3.0, 0.0),
+            ),
+            end: Pose::from_parts(Vector3::new(0.5, 0.2, 0.5), UnitQuaternion::identity()),
+            constraint: MoveInLine {
+                lateral_tolerance_m: 0.002,
+                orientation_tolerance_rad: Some(0.01),
+            },
+        }
+    }
+
+    #[test]
+    fn values_match_the_kb_residual() {
+        let r = fd::iiwa();
+        let q = [0.2, 0.6, 0.1, -1.5, 0.1, 0.9, 0.0];
+        let fe = fd::frame_eval(
+            &r,
+            "iiwa_link_ee",
+            &Goal::fixed(Isometry3::identity()),
+            0.0,
+            &q,
+        );
+        let l = line();
+        let pieces = linearize(&l, &fe);
+        let res = l
+            .constraint
+            .residual(&l.start, &l.end, &Pose::from_iso(&fe.pose));
+        // The knot projects inside the segment, so the clamped and projected distances agree.
+        assert_eq!(pieces[1].violation() + pieces[2].violation(), 0.0);
+        assert!((pieces[0].violation() - res.position_m).abs() < 1e-12);
+        assert!((pieces[3].violation() - res.rotation_rad).abs() < 1e-9);
+        assert!(res.position_m > 0.01);
+    }
+
+    #[test]
+    fn jacobian_matches_finite_differences() {
+        let r = fd::iiwa();
+        let q = [0.2, 0.6, 0.1, -1.5, 0.1, 0.9, 0.0];
+        let l = line();
+        let err = fd::check(
+            &r,
+            "iiwa_link_ee",
+            &Goal::fixed(Isometry3::identity()),
+            0.0,
+            &q,
+            |fe| linearize(&l, fe),
+        );
+        assert!(err < 1e-6, "max error {err}");
+    }
+}

@@ -1,0 +1,763 @@
+//! A validated request turned into optimisation data: variables, the eq. 1 cost, the constraint
+//! terms, and their evaluation at an iterate.
+
+use std::collections::HashMap;
+
+use apprentice_kb::constraints::{Constraint, FrameRef, GoalFrame};
+use apprentice_kb::task::LineRequest;
+use apprentice_kb::Pose;
+use apprentice_robot::nalgebra::{Isometry3, Matrix3xX, Matrix6xX, Unit, Vector2, Vector3};
+use apprentice_robot::{FrameId, KinematicState, Robot};
+
+use crate::constraints::balance::{foot_drift, SupportPolygon};
+use crate::constraints::{axis_lock, balance, limits, move_in_line, pose_target, tsr};
+use crate::eval::{Goal, Lin};
+use crate::{PlanError, PlanRequest, ResidualEntry, REPORT_TOLERANCE};
+
+pub(crate) enum TermKind {
+    Learned(Constraint),
+    Line(LineRequest),
+    Foot(Isometry3<f64>),
+    Com(SupportPolygon),
+}
+
+pub(crate) struct Term {
+    pub name: &'static str,
+    pub effector: String,
+    pub frame: Option<FrameId>,
+    pub frame_name: String,
+    pub target: String,
+    /// Index into `Problem::goals` (learned constraints only).
+    pub goal: Option<usize>,
+    pub knots: Vec<usize>,
+    pub kind: TermKind,
+}
+
+/// A linearised piece with its columns mapped to optimisation variables.
+#[derive(Debug, Clone)]
+pub(crate) enum Piece {
+    Ineq {
+        g: f64,
+        grad: Vec<(usize, f64)>,
+    },
+    Cone {
+        tol: f64,
+        v: Vec<f64>,
+        rows: Vec<Vec<(usize, f64)>>,
+    },
+}
+
+impl Piece {
+    pub fn violation(&self) -> f64 {
+        match self {
+            Piece::Ineq { g, .. } => g.max(0.0),
+            Piece::Cone { tol, v, .. } => {
+                (v.iter().map(|x| x * x).sum::<f64>().sqrt() - tol).max(0.0)
+            }
+        }
+    }
+    pub fn model_violation(&self, dx: &[f64]) -> f64 {
+        let dot = |r: &[(usize, f64)]| r.iter().map(|(i, a)| a * dx[*i]).sum::<f64>();
+        match self {
+            Piece::Ineq { g, grad } => (g + dot(grad)).max(0.0),
+            Piece::Cone { tol, v, rows } => {
+                let n2: f64 = v
+                    .iter()
+                    .zip(rows)
+                    .map(|(vi, r)| (vi + dot(r)).powi(2))
+                    .sum();
+                (n2.sqrt() - tol).max(0.0)
+            }
+        }
+    }
+}
+
+/// One squared residual of the cost: `weight · (c + Σ a_i x_i)²`.
+pub(crate) struct CostRow {
+    pub c: f64,
+    pub a: Vec<(usize, f64)>,
+    pub weight: f64,
+}
+
+pub(crate) struct Problem<'r> {
+    pub robot: &'r Robot,
+    pub n: usize,
+    pub knots: usize,
+    pub dt: f64,
+    pub velocity_bounded: bool,
+    pub start: Vec<f64>,
+    /// `var_of[k * n + j]`: the variable of coordinate j at knot k (None: held constant).
+    pub var_of: Vec<Option<usize>>,
+    /// (knot, coordinate) of each q variable.
+    pub q_vars: Vec<(usize, usize)>,
+    pub goals: Vec<Goal>,
+    pub goal_theta: Vec<Option<usize>>,
+    pub nvar: usize,
+    pub terms: Vec<Term>,
+    pub cost_rows: Vec<CostRow>,
+    pub lo: Vec<f64>,
+    pub hi: Vec<f64>,
+    pub vmax: Vec<f64>,
+    pub needs_com: bool,
+}
+
+fn finite(v: &[f64], field: &str) -> Result<(), PlanError> {
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(PlanError::NonFinite {
+            field: field.into(),
+        })
+    }
+}
+
+fn pose_finite(p: &Pose, field: &str) -> Result<(), PlanError> {
+    finite(&p.position, field)?;
+    finite(&p.orientation, field)
+}
+
+fn resolve_goal(g: &GoalFrame, role: &str) -> Result<Goal, PlanError> {
+    let pose = match &g.frame {
+        FrameRef::World => Isometry3::identity(),
+        FrameRef::Fixed { pose } => {
+            pose_finite(pose, &format!("effector {role} goal pose"))?;
+            pose.iso()
+        }
+        other => {
+            let kind = match other {
+                FrameRef::EntryObject => "entry_object".to_string(),
+                FrameRef::Object { name } => format!("object {name}"),
+                FrameRef::PreviousKeyframe { role } => format!("previous_keyframe of {role}"),
+                _ => "unresolved".to_string(),
+            };
+            return Err(PlanError::UnresolvedFrame {
+                role: role.into(),
+                kind,
+            });
+        }
+    };
+    let free_axis = match g.free_axis {
+        Some(a) => {
+            finite(&a, &format!("effector {role} free_axis"))?;
+            let v = Vector3::from(a);
+            if v.norm() < 1e-9 {
+                return Err(PlanError::Invalid {
+                    field: format!("effector {role} free_axis"),
+                    reason: "zero vector".into(),
+                });
+            }
+            Some(Unit::new_normalize(v))
+        }
+        None => None,
+    };
+    Ok(Goal { pose, free_axis })
+}
+
+/// `v >= 0` and not NaN.
+fn nonneg(v: f64) -> bool {
+    v >= 0.0 && v.is_finite()
+}
+
+fn check_constraint(c: &Constraint, field: &str) -> Result<(), PlanError> {
+    let bad = |reason: &str| PlanError::Invalid {
+        field: field.into(),
+        reason: reason.into(),
+    };
+    match c {
+        Constraint::PoseTarget(p) => {
+            pose_finite(&p.pose, field)?;
+            if !nonneg(p.position_tolerance_m)
+                || p.orientation_tolerance_rad.is_some_and(|t| !nonneg(t))
+            {
+                return Err(bad("tolerances must be >= 0"));
+            }
+        }
+        Constraint::AxisLock(a) => {
+            finite(&a.effector_axis, field)?;
+            finite(&a.frame_axis, field)?;
+            if Vector3::from(a.effector_axis).norm() < 1e-9
+                || Vector3::from(a.frame_axis).norm() < 1e-9
+            {
+                return Err(bad("axis is a zero vector"));
+            }
+            if !nonneg(a.tolerance_rad) {
+                return Err(bad("tolerance must be >= 0"));
+            }
+        }
+        Constraint::Tsr(t) => {
+            pose_finite(&t.origin, field)?;
+            pose_finite(&t.ee_offset, field)?;
+            for i in t.position_bounds_m.iter().chain(t.rpy_bounds_rad.iter()) {
+                if i.lo.is_nan() || i.hi.is_nan() || i.lo > i.hi {
+                    return Err(bad("bound with lo > hi"));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+impl<'r> Problem<'r> {
+    pub fn new(robot: &'r Robot, req: &PlanRequest) -> Result<Problem<'r>, PlanError> {
+        let m = &robot.model;
+        let n = m.dof_count();
+        if !req.robot.is_empty() && req.robot != robot.name {
+            return Err(PlanError::WrongRobot {
+                requested: req.robot.clone(),
+                served: robot.name.clone(),
+            });
+        }
+        if req.start.len() != n {
+            return Err(PlanError::StartLength {
+                robot: robot.name.clone(),
+                expected: n,
+                got: req.start.len(),
+            });
+        }
+        finite(&req.start, "start")?;
+        let (lo, hi) = (m.lower_limits().to_vec(), m.upper_limits().to_vec());
+        for i in 0..n {
+            if limits::excess(req.start[i], lo[i], hi[i]) > 1e-9 {
+                return Err(PlanError::StartOutsideLimits {
+                    name: m.dofs()[i].name.clone(),
+                    value: req.start[i],
+                    lo: lo[i],
+                    hi: hi[i],
+                });
+            }
+        }
+        let nominal = match &req.nominal {
+            Some(v) if v.len() != n => {
+                return Err(PlanError::NominalLength {
+                    expected: n,
+                    got: v.len(),
+                })
+            }
+            Some(v) => {
+                finite(v, "nominal")?;
+                v.clone()
+            }
+            None => req.start.clone(),
+        };
+        let k = req.num_knots;
+        if !(2..=200).contains(&k) {
+            return Err(PlanError::Invalid {
+                field: "num_knots".into(),
+                reason: format!("{k} is not in 2..=200"),
+            });
+        }
+        let (dt, velocity_bounded) = match req.duration_s {
+            Some(d) if d.is_finite() && d > 0.0 => (d / (k - 1) as f64, true),
+            Some(d) => {
+                return Err(PlanError::Invalid {
+                    field: "duration_s".into(),
+                    reason: format!("{d} is not a positive duration"),
+                })
+            }
+            None => (1.0, false),
+        };
+        let w = &req.weights;
+        for (f, v) in [
+            ("weights.nominal", w.nominal),
+            ("weights.velocity", w.velocity),
+            ("weights.acceleration", w.acceleration),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(PlanError::Invalid {
+                    field: f.into(),
+                    reason: "must be finite and >= 0".into(),
+                });
+            }
+        }
+        let o = &req.options;
+        if !(o.time_budget_s > 0.0
+            && o.trust_radius > 0.0
+            && o.penalty > 0.0
+            && o.penalty_factor > 1.0
+            && o.feasibility_tol > 0.0
+            && o.max_penalty >= o.penalty)
+        {
+            return Err(PlanError::Invalid {
+                field: "options".into(),
+                reason:
+                    "budgets, radius, penalties and tolerance must be positive (penalty_factor > 1)"
+                        .into(),
+            });
+        }
+        let fixed = limits::resolve_fixed(robot, &req.fixed_joints, &req.fixed_groups)?;
+        let mut is_fixed = vec![false; n];
+        for i in fixed {
+            is_fixed[i] = true;
+        }
+        let mut var_of = vec![None; k * n];
+        let mut q_vars = Vec::new();
+        for kk in 1..k {
+            for j in 0..n {
+                if !is_fixed[j] {
+                    var_of[kk * n + j] = Some(q_vars.len());
+                    q_vars.push((kk, j));
+                }
+            }
+        }
+        let mut nvar = q_vars.len();
+        let frame = |name: &str| {
+            m.frame_id(name).ok_or_else(|| PlanError::UnknownFrame {
+                frame: name.to_string(),
+            })
+        };
+        let mut goals = Vec::new();
+        let mut goal_theta = Vec::new();
+        let mut terms = Vec::new();
+        let all_knots: Vec<usize> = (1..k).collect();
+        let mut add_goal = |g: Goal, nvar: &mut usize| {
+            goal_theta.push(if g.free_axis.is_some() {
+                *nvar += 1;
+                Some(*nvar - 1)
+            } else {
+                None
+            });
+            goals.push(g);
+            goals.len() - 1
+        };
+        for e in &req.effectors {
+            let f = frame(&e.ee_frame)?;
+            let g = add_goal(resolve_goal(&e.goal, &e.role)?, &mut nvar);
+            for (ci, c) in e.constraints.iter().enumerate() {
+                check_constraint(c, &format!("effector {} constraint {ci}", e.role))?;
+                terms.push(Term {
+                    name: c.name(),
+                    effector: e.role.clone(),
+                    frame: Some(f),
+                    frame_name: e.ee_frame.clone(),
+                    target: format!("goal:{}", e.role),
+                    goal: Some(g),
+                    knots: vec![k - 1],
+                    kind: TermKind::Learned(c.clone()),
+                });
+            }
+            if let Some(line) = &e.line {
+                pose_finite(&line.start, "line start")?;
+                pose_finite(&line.end, "line end")?;
+                let lc = &line.constraint;
+                if !nonneg(lc.lateral_tolerance_m)
+                    || lc.orientation_tolerance_rad.is_some_and(|t| !nonneg(t))
+                {
+                    return Err(PlanError::Invalid {
+                        field: format!("effector {} line", e.role),
+                        reason: "tolerances must be >= 0".into(),
+                    });
+                }
+                terms.push(Term {
+                    name: "move_in_line",
+                    effector: e.role.clone(),
+                    frame: Some(f),
+                    frame_name: e.ee_frame.clone(),
+                    target: format!("line:{}", e.role),
+                    goal: None,
+                    knots: all_knots.clone(),
+                    kind: TermKind::Line(line.clone()),
+                });
+            }
+        }
+        for (ki, kc) in req.knot_constraints.iter().enumerate() {
+            let f = frame(&kc.ee_frame)?;
+            let g = add_goal(resolve_goal(&kc.goal, &kc.target_frame)?, &mut nvar);
+            let knots = if kc.knots.is_empty() {
+                all_knots.clone()
+            } else {
+                if let Some(bad) = kc.knots.iter().find(|x| **x == 0 || **x >= k) {
+                    return Err(PlanError::Invalid {
+                        field: format!("knot_constraints[{ki}].knots"),
+                        reason: format!("knot {bad} is not in 1..{k}"),
+                    });
+                }
+                kc.knots.clone()
+            };
+            for (ci, c) in kc.constraints.iter().enumerate() {
+                check_constraint(c, &format!("knot_constraints[{ki}] constraint {ci}"))?;
+                terms.push(Term {
+                    name: c.name(),
+                    effector: kc.ee_frame.clone(),
+                    frame: Some(f),
+                    frame_name: kc.ee_frame.clone(),
+                    target: kc.target_frame.clone(),
+                    goal: Some(g),
+                    knots: knots.clone(),
+                    kind: TermKind::Learned(c.clone()),
+                });
+            }
+        }
+        let mut needs_com = false;
+        if let Some(b) = &req.balance {
+            if !(b.margin_m.is_finite() && b.margin_m >= 0.0) {
+                return Err(PlanError::Invalid {
+                    field: "balance.margin_m".into(),
+                    reason: "must be >= 0".into(),
+                });
+            }
+            let contacts: Vec<_> = if b.contacts.is_empty() {
+                robot.support_contacts.iter().collect()
+            } else {
+                b.contacts
+                    .iter()
+                    .map(|c| {
+                        robot
+                            .support_contacts
+                            .iter()
+                            .find(|s| &s.name == c)
+                            .ok_or_else(|| PlanError::UnknownContact { name: c.clone() })
+                    })
+                    .collect::<Result<_, _>>()?
+            };
+            let mut st = m.new_state();
+            m.forward_kinematics(&req.start, &mut st)?;
+            let mut pts = Vec::new();
+            for c in &contacts {
+                let p = st.pose(c.frame)?;
+                for v in &c.polygon {
+                    let w = p.transform_point(&Vector3::new(v[0], v[1], 0.0));
+                    pts.push(Vector2::new(w.x, w.y));
+                }
+                terms.push(Term {
+                    name: "foot_fixed",
+                    effector: c.name.clone(),
+                    frame: Some(c.frame),
+                    frame_name: m.frame(c.frame).map(|f| f.name.clone()).unwrap_or_default(),
+                    target: "world".into(),
+                    goal: None,
+                    knots: all_knots.clone(),
+                    kind: TermKind::Foot(p.to_isometry()),
+                });
+            }
+            let poly =
+                SupportPolygon::new(&pts, b.margin_m).ok_or_else(|| PlanError::NoSupport {
+                    robot: robot.name.clone(),
+                })?;
+            terms.push(Term {
+                name: "com_support",
+                effector: String::new(),
+                frame: None,
+                frame_name: "centre_of_mass".into(),
+                target: "support_polygon".into(),
+                goal: None,
+                knots: all_knots.clone(),
+                kind: TermKind::Com(poly),
+            });
+            needs_com = true;
+        }
+        // Eq. 1 cost as weighted squared residuals, constants folded in.
+        let mut cost_rows = Vec::new();
+        let start = req.start.clone();
+        let lin = |terms: &[(usize, usize, f64)]| {
+            let mut c = 0.0;
+            let mut a = Vec::new();
+            for &(kk, j, coef) in terms {
+                match var_of[kk * n + j] {
+                    Some(v) => a.push((v, coef)),
+                    None => c += coef * start[j],
+                }
+            }
+            (c, a)
+        };
+        for kk in 1..k {
+            for (j, nom) in nominal.iter().enumerate() {
+                let (c, a) = lin(&[(kk, j, 1.0)]);
+                if !a.is_empty() && w.nominal > 0.0 {
+                    cost_rows.push(CostRow {
+                        c: c - nom,
+                        a,
+                        weight: w.nominal,
+                    });
+                }
+            }
+        }
+        for kk in 0..k - 1 {
+            for j in 0..n {
+                let (c, a) = lin(&[(kk + 1, j, 1.0 / dt), (kk, j, -1.0 / dt)]);
+                if !a.is_empty() && w.velocity > 0.0 {
+                    cost_rows.push(CostRow {
+                        c,
+                        a,
+                        weight: w.velocity,
+                    });
+                }
+            }
+        }
+        for kk in 1..k.saturating_sub(1) {
+            for j in 0..n {
+                let s = 1.0 / (dt * dt);
+                let (c, a) = lin(&[(kk + 1, j, s), (kk, j, -2.0 * s), (kk - 1, j, s)]);
+                if !a.is_empty() && w.acceleration > 0.0 {
+                    cost_rows.push(CostRow {
+                        c,
+                        a,
+                        weight: w.acceleration,
+                    });
+                }
+            }
+        }
+        Ok(Problem {
+            robot,
+            n,
+            knots: k,
+            dt,
+            velocity_bounded,
+            start,
+            var_of,
+            q_vars,
+            goals,
+            goal_theta,
+            nvar,
+            terms,
+            cost_rows,
+            lo,
+            hi,
+            vmax: robot.velocity_limits().to_vec(),
+            needs_com,
+        })
+    }
+
+    /// The full trajectory `q[knot][coordinate]` of `x`.
+    pub fn trajectory(&self, x: &[f64]) -> Vec<Vec<f64>> {
+        (0..self.knots)
+            .map(|kk| {
+                (0..self.n)
+                    .map(|j| match self.var_of[kk * self.n + j] {
+                        Some(v) => x[v],
+                        None => self.start[j],
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// `x` of a full trajectory.
+    pub fn vars_of(&self, traj: &[Vec<f64>], thetas: &[f64]) -> Vec<f64> {
+        let mut x = vec![0.0; self.nvar];
+        for (i, (kk, j)) in self.q_vars.iter().enumerate() {
+            x[i] = traj[*kk][*j];
+        }
+        for (g, t) in self.goal_theta.iter().enumerate() {
+            if let Some(v) = t {
+                x[*v] = thetas.get(g).copied().unwrap_or(0.0);
+            }
+        }
+        x
+    }
+
+    pub fn theta(&self, x: &[f64], goal: usize) -> f64 {
+        self.goal_theta[goal].map_or(0.0, |v| x[v])
+    }
+
+    pub fn cost(&self, x: &[f64]) -> f64 {
+        self.cost_rows
+            .iter()
+            .map(|r| r.weight * (r.c + r.a.iter().map(|(i, a)| a * x[*i]).sum::<f64>()).powi(2))
+            .sum()
+    }
+
+    /// Gradient of the cost at `x` and its (constant) Hessian as upper-triangle triplets.
+    pub fn cost_gradient(&self, x: &[f64]) -> Vec<f64> {
+        let mut g = vec![0.0; self.nvar];
+        for r in &self.cost_rows {
+            let v = r.c + r.a.iter().map(|(i, a)| a * x[*i]).sum::<f64>();
+            for (i, a) in &r.a {
+                g[*i] += 2.0 * r.weight * v * a;
+            }
+        }
+        g
+    }
+
+    pub fn cost_hessian(&self) -> HashMap<(usize, usize), f64> {
+        let mut h: HashMap<(usize, usize), f64> = HashMap::new();
+        for r in &self.cost_rows {
+            for (i, a) in &r.a {
+                for (j, b) in &r.a {
+                    if i <= j {
+                        *h.entry((*i, *j)).or_insert(0.0) += 2.0 * r.weight * a * b;
+                    }
+                }
+            }
+        }
+        h
+    }
+
+    fn map_lin(&self, l: Lin, knot: usize, theta_var: Option<usize>) -> Piece {
+        let n = self.n;
+        let map_row = |row: &mut dyn Iterator<Item = f64>| {
+            let mut out = Vec::new();
+            for (c, a) in row.enumerate() {
+                if a == 0.0 {
+                    continue;
+                }
+                let v = if c < n {
+                    self.var_of[knot * n + c]
+                } else {
+                    theta_var
+                };
+                if let Some(v) = v {
+                    out.push((v, a));
+                }
+            }
+            out
+        };
+        match l {
+            Lin::Ineq { g, grad } => Piece::Ineq {
+                g,
+                grad: map_row(&mut grad.iter().copied()),
+            },
+            Lin::Cone { tol, v, jac } => Piece::Cone {
+                tol,
+                v: v.iter().copied().collect(),
+                rows: (0..jac.nrows())
+                    .map(|r| map_row(&mut jac.row(r).iter().copied()))
+                    .collect(),
+            },
+        }
+    }
+
+    /// All constraint pieces at `x`, and the per-term per-knot residuals for the report.
+    pub fn evaluate(
+        &self,
+        x: &[f64],
+        ws: &mut Workspace,
+        want_report: bool,
+    ) -> Result<(Vec<Piece>, Vec<ResidualEntry>), PlanError> {
+        let traj = self.trajectory(x);
+        let m = &self.robot.model;
+        let mut pieces = Vec::new();
+        let mut report = Vec::new();
+        for kk in 1..self.knots {
+            m.forward_kinematics(&traj[kk], &mut ws.state)?;
+            ws.jac_cache.clear();
+            let mut com: Option<Vector3<f64>> = None;
+            if self.needs_com {
+                com = Some(m.com_jacobian(&mut ws.state, &mut ws.jcom)?);
+            }
+            for t in &self.terms {
+                if !t.knots.contains(&kk) {
+                    continue;
+                }
+                let ee = match t.frame {
+                    Some(f) => {
+                        if !ws.jac_cache.contains_key(&f) {
+                            m.frame_jacobian(&ws.state, f, &mut ws.jac)?;
+                            let p = ws.state.pose(f)?.to_isometry();
+                            ws.jac_cache.insert(f, (p, ws.jac.clone()));
+                        }
+                        ws.jac_cache.get(&f).cloned()
+                    }
+                    None => None,
+                };
+                let theta_var = t.goal.and_then(|g| self.goal_theta[g]);
+                let (lins, pos, rot) = match (&t.kind, &ee) {
+                    (TermKind::Learned(c), Some((pose, jac))) => {
+                        let gi = t.goal.unwrap_or(0);
+                        let goal = &self.goals[gi];
+                        let fe = goal.eval(self.theta(x, gi), pose, jac);
+                        let res = c.residual(&Pose::from_iso(&fe.pose));
+                        let l = match c {
+                            Constraint::PoseTarget(p) => pose_target::linearize(p, &fe),
+                            Constraint::Tsr(s) => tsr::linearize(s, &fe),
+                            Constraint::AxisLock(a) => axis_lock::linearize(a, &fe),
+                        };
+                        (l, res.position_m, res.rotation_rad)
+                    }
+                    (TermKind::Line(line), Some((pose, jac))) => {
+                        let fe = Goal::fixed(Isometry3::identity()).eval(0.0, pose, jac);
+                        let res = line.constraint.residual(
+                            &line.start,
+                            &line.end,
+                            &Pose::from_iso(&fe.pose),
+                        );
+                        (
+                            move_in_line::linearize(line, &fe),
+                            res.position_m,
+                            res.rotation_rad,
+                        )
+                    }
+                    (TermKind::Foot(start), Some((pose, jac))) => {
+                        let fe = Goal::fixed(Isometry3::identity()).eval(0.0, pose, jac);
+                        let (dp, dr) = foot_drift(pose, start);
+                        (balance::foot_fixed(&fe, start), dp, dr)
+                    }
+                    (TermKind::Com(poly), _) => match &com {
+                        Some(c) => {
+                            let e = poly.excess(&Vector2::new(c.x, c.y));
+                            (poly.linearize(c, &ws.jcom, self.n + 1), e, 0.0)
+                        }
+                        None => (Vec::new(), 0.0, 0.0),
+                    },
+                    _ => (Vec::new(), 0.0, 0.0),
+                };
+                for l in lins {
+                    pieces.push(self.map_lin(l, kk, theta_var));
+                }
+                if want_report {
+                    report.push(ResidualEntry {
+                        constraint: t.name.to_string(),
+                        effector: t.effector.clone(),
+                        frame: t.frame_name.clone(),
+                        target_frame: t.target.clone(),
+                        knot: kk,
+                        position_m: pos,
+                        rotation_rad: rot,
+                        detail: String::new(),
+                        satisfied: pos <= REPORT_TOLERANCE && rot <= REPORT_TOLERANCE,
+                    });
+                }
+            }
+            if want_report {
+                let (e, j) = limits::position_excess(&traj[kk], &self.lo, &self.hi);
+                report.push(self.limit_entry("joint_limits", kk, e, j));
+                if self.velocity_bounded {
+                    let (e, j) =
+                        limits::velocity_excess(&traj[kk - 1], &traj[kk], self.dt, &self.vmax);
+                    report.push(self.limit_entry("joint_velocity", kk, e, j));
+                }
+            }
+        }
+        Ok((pieces, report))
+    }
+
+    fn limit_entry(&self, name: &str, knot: usize, e: f64, j: usize) -> ResidualEntry {
+        let dof = self
+            .robot
+            .model
+            .dofs()
+            .get(j)
+            .map(|d| d.name.clone())
+            .unwrap_or_default();
+        ResidualEntry {
+            constraint: name.to_string(),
+            effector: String::new(),
+            frame: String::new(),
+            target_frame: String::new(),
+            knot,
+            position_m: 0.0,
+            rotation_rad: e,
+            detail: if e > 0.0 { dof } else { String::new() },
+            satisfied: e <= REPORT_TOLERANCE,
+        }
+    }
+}
+
+/// Buffers reused across evaluations.
+pub(crate) struct Workspace {
+    pub state: KinematicState,
+    pub jac: Matrix6xX<f64>,
+    pub jcom: Matrix3xX<f64>,
+    pub jac_cache: HashMap<FrameId, (Isometry3<f64>, Matrix6xX<f64>)>,
+}
+
+impl Workspace {
+    pub fn new(robot: &Robot) -> Workspace {
+        let n = robot.model.dof_count();
+        Workspace {
+            state: robot.model.new_state(),
+            jac: Matrix6xX::zeros(n),
+            jcom: Matrix3xX::zeros(n),
+            jac_cache: HashMap::new(),
+        }
+    }
+}

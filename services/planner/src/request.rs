@@ -1,0 +1,242 @@
+//! The request and plan types (JSON, also carried in `plan_request_t.request_json` and
+//! `plan_t.report_json`).
+
+use apprentice_kb::constraints::{Constraint, GoalFrame};
+use apprentice_kb::task::EffectorRequest;
+use serde::{Deserialize, Serialize};
+
+/// One segment to plan: knot 0 is `start`; knots 1..num_knots are optimised.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlanRequest {
+    /// Robot name; empty = whichever robot the planner serves.
+    #[serde(default)]
+    pub robot: String,
+    /// Task and step this segment belongs to (informational, from `SegmentRequest`).
+    #[serde(default)]
+    pub task: String,
+    #[serde(default)]
+    pub step: usize,
+    /// Full start configuration (all coordinates, in model order).
+    pub start: Vec<f64>,
+    /// Effector goals, as `apprentice_kb::TaskModel::plan_requests` makes them: each constraint
+    /// applies at the final knot; a `line` applies at every knot.
+    #[serde(default)]
+    pub effectors: Vec<EffectorRequest>,
+    /// Further constraints at chosen knots (e.g. a TSR held along the whole segment).
+    #[serde(default)]
+    pub knot_constraints: Vec<KnotConstraint>,
+    /// Knots including the start (>= 2) [8].
+    #[serde(default = "default_knots")]
+    pub num_knots: usize,
+    /// Segment duration in seconds; when set, joint velocity limits bind between knots. When
+    /// absent the knots are 1 s apart for the cost and velocities are not bounded.
+    #[serde(default)]
+    pub duration_s: Option<f64>,
+    /// Coordinates held at their start value.
+    #[serde(default)]
+    pub fixed_joints: Vec<String>,
+    /// Joint groups held at their start value.
+    #[serde(default)]
+    pub fixed_groups: Vec<String>,
+    /// Quasi-static balance (legged robots).
+    #[serde(default)]
+    pub balance: Option<Balance>,
+    /// Posture of the eq. 1 nominal term [the start].
+    #[serde(default)]
+    pub nominal: Option<Vec<f64>>,
+    #[serde(default)]
+    pub weights: Weights,
+    #[serde(default)]
+    pub options: SolverOptions,
+}
+
+fn default_knots() -> usize {
+    8
+}
+
+/// Constraints on one frame at chosen knots, in a goal frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct KnotConstraint {
+    /// Name of the target frame in the report (e.g. the object's name).
+    pub target_frame: String,
+    pub ee_frame: String,
+    pub goal: GoalFrame,
+    pub constraints: Vec<Constraint>,
+    /// Knot indices (1..num_knots); empty = every optimised knot.
+    #[serde(default)]
+    pub knots: Vec<usize>,
+}
+
+/// Feet fixed at their start poses and the centre of mass inside the support polygon.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Balance {
+    /// Support polygon shrink (m) [0.02].
+    #[serde(default = "default_margin")]
+    pub margin_m: f64,
+    /// Support contacts to use; empty = all of the robot's.
+    #[serde(default)]
+    pub contacts: Vec<String>,
+}
+
+fn default_margin() -> f64 {
+    0.02
+}
+
+/// Eq. 1 weights (scalar multiples of the identity).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Weights {
+    /// `(q_nom - q_j)ᵀ W (q_nom - q_j)` [1.0]
+    pub nominal: f64,
+    /// `q̇_jᵀ W_v q̇_j`, finite differences over the knot spacing [1.0]
+    pub velocity: f64,
+    /// `q̈_jᵀ W_a q̈_j` [0.1]
+    pub acceleration: f64,
+}
+
+impl Default for Weights {
+    fn default() -> Self {
+        Weights {
+            nominal: 1.0,
+            velocity: 1.0,
+            acceleration: 0.1,
+        }
+    }
+}
+
+/// SQP parameters; the defaults are TrajOpt's where it has them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SolverOptions {
+    /// Seed of the multi-start RNG [0].
+    pub seed: u64,
+    /// Wall-time budget in seconds, all starts together [2.0].
+    pub time_budget_s: f64,
+    /// Subproblem solves allowed per start [400].
+    pub max_qp_solves: usize,
+    /// Starts (the first from the start configuration, the others perturbed) [3].
+    pub max_starts: usize,
+    /// Constraint violation (m, rad) accepted as satisfied by the solver [1e-7].
+    pub feasibility_tol: f64,
+    /// Initial trust radius (rad or m per coordinate) [0.2].
+    pub trust_radius: f64,
+    /// Initial l1 penalty [100].
+    pub penalty: f64,
+    /// Penalty multiplier per raise [10].
+    pub penalty_factor: f64,
+    /// Largest penalty before declaring the request infeasible [1e6].
+    pub max_penalty: f64,
+}
+
+impl Default for SolverOptions {
+    fn default() -> Self {
+        SolverOptions {
+            seed: 0,
+            time_budget_s: 2.0,
+            max_qp_solves: 400,
+            max_starts: 3,
+            feasibility_tol: 1e-7,
+            trust_radius: 0.2,
+            penalty: 100.0,
+            penalty_factor: 10.0,
+            max_penalty: 1e6,
+        }
+    }
+}
+
+/// Solver outcome.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Status {
+    /// Every constraint satisfied; the trajectory is a local optimum of eq. 1.
+    Solved,
+    /// The penalty reached its maximum with constraints still violated: these ones, by these
+    /// amounts (the best start's).
+    Infeasible { violated: Vec<ResidualEntry> },
+    /// Subproblem budget exhausted before convergence.
+    IterationLimit,
+    /// Time budget exhausted before convergence.
+    Timeout,
+}
+
+impl Status {
+    pub fn is_solved(&self) -> bool {
+        matches!(self, Status::Solved)
+    }
+    /// The `plan_t.STATUS_*` code.
+    pub fn code(&self) -> i8 {
+        match self {
+            Status::Solved => 0,
+            Status::Infeasible { .. } => 1,
+            Status::IterationLimit => 2,
+            Status::Timeout => 3,
+        }
+    }
+}
+
+/// The residual of one constraint at one knot (0 = satisfied).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ResidualEntry {
+    /// `pose_target`, `tsr`, `axis_lock`, `move_in_line`, `foot_fixed`, `com_support`,
+    /// `joint_limits`, `joint_velocity`.
+    pub constraint: String,
+    /// Effector role / support contact name ("" for whole-robot constraints).
+    pub effector: String,
+    /// The robot frame constrained.
+    pub frame: String,
+    /// What it is constrained relative to (`goal:<role>`, `line:<role>`, `world`, ...).
+    pub target_frame: String,
+    pub knot: usize,
+    pub position_m: f64,
+    pub rotation_rad: f64,
+    /// e.g. the coordinate of a limit residual (velocity residuals are in rad/s, in
+    /// `rotation_rad`).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub detail: String,
+    pub satisfied: bool,
+}
+
+/// One SQP step (accepted or not).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SqpIteration {
+    pub start: usize,
+    pub qp: usize,
+    pub merit: f64,
+    pub cost: f64,
+    pub violation: f64,
+    pub trust_radius: f64,
+    pub penalty: f64,
+    /// Actual / predicted merit improvement.
+    pub ratio: f64,
+    pub accepted: bool,
+}
+
+/// Everything the operator needs to see why a plan looks the way it does.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Report {
+    pub residuals: Vec<ResidualEntry>,
+    pub max_position_m: f64,
+    pub max_rotation_rad: f64,
+    /// Eq. 1 cost of the returned trajectory.
+    pub cost: f64,
+    pub starts: usize,
+    pub qp_solves: usize,
+    pub penalty_raises: usize,
+    pub seed: u64,
+    pub history: Vec<SqpIteration>,
+}
+
+/// The result of [`crate::plan`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Plan {
+    pub status: Status,
+    pub joint_names: Vec<String>,
+    /// `q[knot][coordinate]`, knot 0 = start.
+    pub q: Vec<Vec<f64>>,
+    /// Knot times in seconds.
+    pub t: Vec<f64>,
+    pub report: Report,
+}

@@ -1,0 +1,290 @@
+//! The trust-region SQP with l1 penalties (Schulman et al., TrajOpt, 2014, algorithm 1): convexify
+//! at the iterate (exact quadratic cost, linearised constraints), solve the subproblem inside a
+//! trust region, accept the step when the true merit `f + μ Σ violations` improves by at least a
+//! tenth of the model's prediction, otherwise shrink the region; at convergence raise μ while
+//! constraints remain violated. Optional further starts within the time budget.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use apprentice_robot::Robot;
+
+use crate::problem::{Piece, Problem, Workspace};
+use crate::qp::{self, QpData};
+use crate::{Plan, PlanError, PlanRequest, Report, SqpIteration, Status, Stopwatch};
+
+const ACCEPT_RATIO: f64 = 0.1;
+const SHRINK: f64 = 0.3;
+const GROW: f64 = 2.0;
+const MIN_TRUST: f64 = 1e-7;
+const MAX_TRUST: f64 = 1.0;
+const IMPROVE_REL: f64 = 1e-8;
+const IMPROVE_ABS: f64 = 1e-11;
+const IMPROVE_REL_FEASIBLE: f64 = 1e-6;
+
+struct StartResult {
+    x: Vec<f64>,
+    status: Status,
+    violation: f64,
+    cost: f64,
+}
+
+fn total_violation(p: &[Piece]) -> f64 {
+    p.iter().map(Piece::violation).sum()
+}
+
+fn max_violation(p: &[Piece]) -> f64 {
+    p.iter().map(Piece::violation).fold(0.0, f64::max)
+}
+
+struct Counters {
+    qp_solves: usize,
+    penalty_raises: usize,
+    history: Vec<SqpIteration>,
+}
+
+fn run_start(
+    prob: &Problem,
+    req: &PlanRequest,
+    x0: Vec<f64>,
+    start_no: usize,
+    ws: &mut Workspace,
+    clock: &dyn Stopwatch,
+    ctr: &mut Counters,
+) -> Result<StartResult, PlanError> {
+    let o = &req.options;
+    let hess = prob.cost_hessian();
+    let mut x = x0;
+    let (mut pieces, _) = prob.evaluate(&x, ws, false)?;
+    let mut mu = o.penalty;
+    let mut delta = o.trust_radius;
+    let qp_budget = ctr.qp_solves + o.max_qp_solves;
+    let finish = |x: Vec<f64>, pieces: &[Piece], status: Status| StartResult {
+        violation: max_violation(pieces),
+        cost: prob.cost(&x),
+        x,
+        status,
+    };
+    loop {
+        // Inner loop at fixed penalty.
+        let mut merit = prob.cost(&x) + mu * total_violation(&pieces);
+        'sqp: loop {
+            let grad = prob.cost_gradient(&x);
+            loop {
+                if clock.elapsed_s() >= o.time_budget_s {
+                    return Ok(finish(x, &pieces, Status::Timeout));
+                }
+                if ctr.qp_solves >= qp_budget {
+                    return Ok(finish(x, &pieces, Status::IterationLimit));
+                }
+                ctr.qp_solves += 1;
+                let step = qp::solve(&QpData {
+                    problem: prob,
+                    hessian: &hess,
+                    x: &x,
+                    grad: &grad,
+                    pieces: &pieces,
+                    trust_radius: delta,
+                    penalty: mu,
+                    time_limit_s: o.time_budget_s - clock.elapsed_s(),
+                });
+                let Some(dx) = step else {
+                    delta *= SHRINK;
+                    if delta < MIN_TRUST {
+                        break 'sqp;
+                    }
+                    continue;
+                };
+                let quad: f64 = hess
+                    .iter()
+                    .map(|(&(i, j), &h)| {
+                        if i == j {
+                            0.5 * h * dx[i] * dx[i]
+                        } else {
+                            h * dx[i] * dx[j]
+                        }
+                    })
+                    .sum();
+                let lin: f64 = grad.iter().zip(&dx).map(|(g, d)| g * d).sum();
+                let model = prob.cost(&x)
+                    + lin
+                    + quad
+                    + mu * pieces.iter().map(|p| p.model_violation(&dx)).sum::<f64>();
+                let predicted = merit - model;
+                // Converged: nothing left to gain at this penalty (loosely once feasible, where
+                // only the cost's last digits remain).
+                let feasible = max_violation(&pieces) <= o.feasibility_tol;
+                let rel = if feasible {
+                    IMPROVE_REL_FEASIBLE
+                } else {
+                    IMPROVE_REL
+                };
+                if predicted < IMPROVE_ABS + rel * merit.abs() {
+                    break 'sqp;
+                }
+                let mut xn: Vec<f64> = x.iter().zip(&dx).map(|(a, b)| a + b).collect();
+                for (v, (_, j)) in prob.q_vars.iter().enumerate() {
+                    xn[v] = xn[v].clamp(prob.lo[*j], prob.hi[*j]);
+                }
+                let (pn, _) = prob.evaluate(&xn, ws, false)?;
+                let merit_n = prob.cost(&xn) + mu * total_violation(&pn);
+                let ratio = (merit - merit_n) / predicted;
+                let accepted = ratio > ACCEPT_RATIO;
+                ctr.history.push(SqpIteration {
+                    start: start_no,
+                    qp: ctr.qp_solves,
+                    merit: merit_n,
+                    cost: prob.cost(&xn),
+                    violation: max_violation(&pn),
+                    trust_radius: delta,
+                    penalty: mu,
+                    ratio,
+                    accepted,
+                });
+                if accepted {
+                    x = xn;
+                    pieces = pn;
+                    merit = merit_n;
+                    if ratio > 0.75 {
+                        delta = (delta * GROW).min(MAX_TRUST);
+                    }
+                    break;
+                }
+                delta *= SHRINK;
+                if delta < MIN_TRUST {
+                    break 'sqp;
+                }
+            }
+        }
+        if max_violation(&pieces) <= o.feasibility_tol {
+            return Ok(finish(x, &pieces, Status::Solved));
+        }
+        if mu * o.penalty_factor > o.max_penalty * (1.0 + 1e-12) {
+            return Ok(finish(
+                x,
+                &pieces,
+                Status::Infeasible {
+                    violated: Vec::new(),
+                },
+            ));
+        }
+        mu *= o.penalty_factor;
+        ctr.penalty_raises += 1;
+        delta = delta.max(o.trust_radius * 0.1);
+    }
+}
+
+/// A seed trajectory for start `i` (0: the start configuration at every knot; later: a ramp
+/// towards a random configuration, clamped to the limits and, when bounded, to the velocities).
+fn seed(prob: &Problem, i: usize, rng: &mut ChaCha8Rng) -> Vec<f64> {
+    let mut traj = vec![prob.start.clone(); prob.knots];
+    if i > 0 {
+        let target: Vec<f64> = (0..prob.n)
+            .map(|j| {
+                let (lo, hi) = (prob.lo[j], prob.hi[j]);
+                if lo.is_finite() && hi.is_finite() {
+                    rng.gen_range(lo..=hi)
+                } else {
+                    prob.start[j] + rng.gen_range(-0.05..=0.05)
+                }
+            })
+            .collect();
+        for (kk, q) in traj.iter_mut().enumerate().skip(1) {
+            let s = kk as f64 / (prob.knots - 1) as f64;
+            for j in 0..prob.n {
+                let mut d = s * 0.5 * (target[j] - prob.start[j]);
+                if prob.velocity_bounded {
+                    let lim = 0.9 * prob.vmax[j] * prob.dt * kk as f64;
+                    d = d.clamp(-lim, lim);
+                }
+                q[j] = (prob.start[j] + d).clamp(prob.lo[j], prob.hi[j]);
+            }
+        }
+    }
+    let thetas: Vec<f64> = prob
+        .goal_theta
+        .iter()
+        .map(|t| {
+            if t.is_some() && i > 0 {
+                rng.gen_range(-3.1..3.1)
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    prob.vars_of(&traj, &thetas)
+}
+
+/// Solves one request on `robot`. `Err` only when the request is malformed; every solver outcome
+/// is a [`Status`] with the report.
+pub fn plan(robot: &Robot, req: &PlanRequest, clock: &dyn Stopwatch) -> Result<Plan, PlanError> {
+    let prob = Problem::new(robot, req)?;
+    let mut ws = Workspace::new(robot);
+    let mut rng = ChaCha8Rng::seed_from_u64(req.options.seed);
+    let mut ctr = Counters {
+        qp_solves: 0,
+        penalty_raises: 0,
+        history: Vec::new(),
+    };
+    let mut best: Option<StartResult> = None;
+    let starts = req.options.max_starts.max(1);
+    let mut used = 0;
+    for i in 0..starts {
+        if i > 0 && clock.elapsed_s() >= req.options.time_budget_s {
+            break;
+        }
+        used += 1;
+        let x0 = seed(&prob, i, &mut rng);
+        let r = run_start(&prob, req, x0, i, &mut ws, clock, &mut ctr)?;
+        let better = match &best {
+            None => true,
+            Some(b) => {
+                (r.status.is_solved() && !b.status.is_solved())
+                    || (r.status.is_solved() == b.status.is_solved()
+                        && (r.violation, r.cost) < (b.violation, b.cost))
+            }
+        };
+        let solved = r.status.is_solved();
+        if better {
+            best = Some(r);
+        }
+        if solved {
+            break;
+        }
+    }
+    let Some(best) = best else {
+        return Err(PlanError::Invalid {
+            field: "options.max_starts".into(),
+            reason: "no start ran".into(),
+        });
+    };
+    let (_, residuals) = prob.evaluate(&best.x, &mut ws, true)?;
+    let status = match best.status {
+        Status::Infeasible { .. } => {
+            let mut violated: Vec<_> = residuals.iter().filter(|r| !r.satisfied).cloned().collect();
+            violated.sort_by(|a, b| {
+                (b.position_m + b.rotation_rad).total_cmp(&(a.position_m + a.rotation_rad))
+            });
+            Status::Infeasible { violated }
+        }
+        s => s,
+    };
+    let report = Report {
+        max_position_m: residuals.iter().map(|r| r.position_m).fold(0.0, f64::max),
+        max_rotation_rad: residuals.iter().map(|r| r.rotation_rad).fold(0.0, f64::max),
+        residuals,
+        cost: best.cost,
+        starts: used,
+        qp_solves: ctr.qp_solves,
+        penalty_raises: ctr.penalty_raises,
+        seed: req.options.seed,
+        history: ctr.history,
+    };
+    Ok(Plan {
+        status,
+        joint_names: robot.model.dofs().iter().map(|d| d.name.clone()).collect(),
+        q: prob.trajectory(&best.x),
+        t: (0..prob.knots).map(|k| k as f64 * prob.dt).collect(),
+        report,
+    })
+}
