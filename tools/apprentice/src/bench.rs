@@ -4,6 +4,7 @@
 use clap::Subcommand;
 
 mod lcm;
+mod perception;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -18,6 +19,11 @@ enum BenchCommand {
     /// Must run inside a private network namespace:
     /// `tools/netns-run target/release/apprentice bench lcm`.
     Lcm(lcm::LcmArgs),
+    /// Perception end to end over LCM: camera image published -> object poses received.
+    ///
+    /// Must run inside a private network namespace:
+    /// `tools/netns-run target/release/apprentice bench perception`.
+    Perception(perception::PerceptionArgs),
     /// One side of the LCM benchmark (used by `bench lcm`; the C twin is tools/bench/lcm_peer.c).
     #[command(hide = true)]
     LcmPeer(lcm::PeerArgs),
@@ -27,5 +33,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     match args.command {
         BenchCommand::Lcm(a) => lcm::run(a),
         BenchCommand::LcmPeer(a) => lcm::peer(a),
+        BenchCommand::Perception(a) => perception::run(a),
     }
 }
