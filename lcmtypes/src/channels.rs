@@ -5,7 +5,8 @@ use apprentice_lcm::Channel;
 
 use crate::apprentice::{
     bench_t, error_reply_t, heartbeat_t, kb_delete_t, kb_demo_t, kb_fetch_task_t, kb_learn_entry_t,
-    kb_learn_task_t, kb_query_t, kb_reply_t, kb_task_model_t, object_poses_t, tag_detections_t,
+    kb_learn_task_t, kb_query_t, kb_reply_t, kb_task_model_t, object_poses_t, plan_request_t,
+    plan_t, tag_detections_t,
 };
 use crate::bot_core::{image_t, pose_t, robot_state_t};
 
@@ -32,6 +33,10 @@ pub const KB_TASK_FETCH: Channel<kb_fetch_task_t> = Channel::new("KB_TASK_FETCH"
 pub const KB_DELETE: Channel<kb_delete_t> = Channel::new("KB_DELETE");
 pub const KB_REPLY: Channel<kb_reply_t> = Channel::new("KB_REPLY");
 pub const KB_TASK_MODEL: Channel<kb_task_model_t> = Channel::new("KB_TASK_MODEL");
+/// Plan requests to the planner (request id echoed on PLAN or ERROR_REPLY).
+pub const PLAN_REQUEST: Channel<plan_request_t> = Channel::new("PLAN_REQUEST");
+/// Plans from the planner.
+pub const PLAN: Channel<plan_t> = Channel::new("PLAN");
 /// `apprentice bench lcm` traffic.
 pub const BENCH_PING: Channel<bench_t> = Channel::new("BENCH_PING");
 pub const BENCH_PONG: Channel<bench_t> = Channel::new("BENCH_PONG");
@@ -53,6 +58,8 @@ pub const ALL: &[(&str, &str)] = &[
     (KB_DELETE.name(), KB_DELETE.type_name()),
     (KB_REPLY.name(), KB_REPLY.type_name()),
     (KB_TASK_MODEL.name(), KB_TASK_MODEL.type_name()),
+    (PLAN_REQUEST.name(), PLAN_REQUEST.type_name()),
+    (PLAN.name(), PLAN.type_name()),
     (BENCH_PING.name(), BENCH_PING.type_name()),
     (BENCH_PONG.name(), BENCH_PONG.type_name()),
 ];

@@ -3,6 +3,7 @@
 //   lcmtypes/lcm/apprentice/heartbeat_t.lcm
 //   lcmtypes/lcm/apprentice/kb.lcm
 //   lcmtypes/lcm/apprentice/perception.lcm
+//   lcmtypes/lcm/apprentice/planner.lcm
 //   lcmtypes/lcm/apprentice/request_t.lcm
 // Do not edit: change the .lcm files and regenerate (tools/regen-lcmtypes.sh).
 
@@ -205,8 +206,56 @@ struct object_poses_t
 }
 "#;
 
-/// Source of `lcmtypes/lcm/apprentice/request_t.lcm`.
+/// Source of `lcmtypes/lcm/apprentice/planner.lcm`.
 pub const LCM_SOURCE_4: &str = r#"package apprentice;
+
+// Planner service (apprentice-planner). A request starts with a request_header_t; the plan echoes
+// its request_id on PLAN; a request that cannot be served (malformed JSON, another robot) gets an
+// error_reply_t on ERROR_REPLY instead.
+
+// One segment to plan (channel PLAN_REQUEST). request_json: an apprentice_planner PlanRequest
+// (start configuration, effector requests as the KB makes them, knots, balance, options); its
+// nesting and tagged constraint unions have no natural LCM struct form.
+struct plan_request_t
+{
+    request_header_t header;
+    // robot the request is for; must match the planner's --robot ("" = any)
+    string robot;
+    string request_json;
+}
+
+// The planner's answer (channel PLAN). The trajectory is typed so that the console and executor
+// read it without JSON; report_json carries the per-constraint per-knot residuals and the SQP
+// history (an apprentice_planner Report).
+struct plan_t
+{
+    int64_t utime;
+    string  request_id;
+    // one of the STATUS_* constants
+    int8_t  status;
+    // unique per plan: "<robot>-<request_id>"
+    string  plan_id;
+    string  robot;
+    int32_t num_joints;
+    string  joint_names[num_joints];
+    int32_t num_knots;
+    // q[knot][joint], knot 0 = the start configuration
+    double  q[num_knots][num_joints];
+    // knot times in seconds from the segment start
+    double  t[num_knots];
+    // largest residual over all constraints and knots (m, rad)
+    double  max_position_m;
+    double  max_rotation_rad;
+    // wall time the solve took (microseconds)
+    int64_t solve_time_us;
+    string  report_json;
+
+    const int8_t STATUS_SOLVED = 0, STATUS_INFEASIBLE = 1, STATUS_ITERATION_LIMIT = 2, STATUS_TIMEOUT = 3;
+}
+"#;
+
+/// Source of `lcmtypes/lcm/apprentice/request_t.lcm`.
+pub const LCM_SOURCE_5: &str = r#"package apprentice;
 
 // The request/reply convention of the bus: every request message starts with a request_header_t;
 // the reply (or the error_reply_t sent instead of it) echoes request_id.
@@ -1124,6 +1173,180 @@ impl Message for object_poses_t {
     }
 }
 
+/// Planner service (apprentice-planner). A request starts with a request_header_t; the plan echoes
+/// its request_id on PLAN; a request that cannot be served (malformed JSON, another robot) gets an
+/// error_reply_t on ERROR_REPLY instead.
+/// One segment to plan (channel PLAN_REQUEST). request_json: an apprentice_planner PlanRequest
+/// (start configuration, effector requests as the KB makes them, knots, balance, options); its
+/// nesting and tagged constraint unions have no natural LCM struct form.
+///
+/// LCM type `apprentice.plan_request_t`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct plan_request_t {
+    pub header: request_header_t,
+    /// robot the request is for; must match the planner's --robot ("" = any)
+    pub robot: String,
+    pub request_json: String,
+}
+
+impl Default for plan_request_t {
+    fn default() -> Self {
+        Self {
+            header: Default::default(),
+            robot: Default::default(),
+            request_json: Default::default(),
+        }
+    }
+}
+
+impl Message for plan_request_t {
+    const TYPE_NAME: &'static str = "apprentice.plan_request_t";
+    const FINGERPRINT: u64 = 0x4016adf1c03b4060;
+    const SOURCE: &'static str = LCM_SOURCE_4;
+
+    fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
+        (&self.header).encode_body(w)?;
+        w.string(Self::TYPE_NAME, "robot", &self.robot)?;
+        w.string(Self::TYPE_NAME, "request_json", &self.request_json)?;
+        Ok(())
+    }
+
+    fn decode_body(r: &mut Reader<'_>) -> Result<Self, DecodeError> {
+        let m_header = <request_header_t as Message>::decode_body(r)?;
+        let m_robot = r.string()?;
+        let m_request_json = r.string()?;
+        Ok(Self {
+            header: m_header,
+            robot: m_robot,
+            request_json: m_request_json,
+        })
+    }
+}
+
+/// The planner's answer (channel PLAN). The trajectory is typed so that the console and executor
+/// read it without JSON; report_json carries the per-constraint per-knot residuals and the SQP
+/// history (an apprentice_planner Report).
+///
+/// LCM type `apprentice.plan_t`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct plan_t {
+    pub utime: i64,
+    pub request_id: String,
+    /// one of the STATUS_* constants
+    pub status: i8,
+    /// unique per plan: "<robot>-<request_id>"
+    pub plan_id: String,
+    pub robot: String,
+    pub num_joints: i32,
+    pub joint_names: Vec<String>,
+    pub num_knots: i32,
+    /// q[knot][joint], knot 0 = the start configuration
+    pub q: Vec<Vec<f64>>,
+    /// knot times in seconds from the segment start
+    pub t: Vec<f64>,
+    /// largest residual over all constraints and knots (m, rad)
+    pub max_position_m: f64,
+    pub max_rotation_rad: f64,
+    /// wall time the solve took (microseconds)
+    pub solve_time_us: i64,
+    pub report_json: String,
+}
+
+impl plan_t {
+    pub const STATUS_SOLVED: i8 = 0;
+    pub const STATUS_INFEASIBLE: i8 = 1;
+    pub const STATUS_ITERATION_LIMIT: i8 = 2;
+    pub const STATUS_TIMEOUT: i8 = 3;
+}
+
+impl Default for plan_t {
+    fn default() -> Self {
+        Self {
+            utime: Default::default(),
+            request_id: Default::default(),
+            status: Default::default(),
+            plan_id: Default::default(),
+            robot: Default::default(),
+            num_joints: Default::default(),
+            joint_names: Vec::new(),
+            num_knots: Default::default(),
+            q: Vec::new(),
+            t: Vec::new(),
+            max_position_m: Default::default(),
+            max_rotation_rad: Default::default(),
+            solve_time_us: Default::default(),
+            report_json: Default::default(),
+        }
+    }
+}
+
+impl Message for plan_t {
+    const TYPE_NAME: &'static str = "apprentice.plan_t";
+    const FINGERPRINT: u64 = 0x8c1df0825e141e20;
+    const SOURCE: &'static str = LCM_SOURCE_4;
+
+    fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
+        w.i64(*&self.utime);
+        w.string(Self::TYPE_NAME, "request_id", &self.request_id)?;
+        w.i8(*&self.status);
+        w.string(Self::TYPE_NAME, "plan_id", &self.plan_id)?;
+        w.string(Self::TYPE_NAME, "robot", &self.robot)?;
+        w.i32(*&self.num_joints);
+        codec::check_len(Self::TYPE_NAME, "joint_names", "num_joints", self.num_joints as i64, (&self.joint_names).len())?;
+        for v0 in (&self.joint_names).iter() {
+            w.string(Self::TYPE_NAME, "joint_names", v0)?;
+        }
+        w.i32(*&self.num_knots);
+        codec::check_len(Self::TYPE_NAME, "q", "num_knots", self.num_knots as i64, (&self.q).len())?;
+        for v0 in (&self.q).iter() {
+            codec::check_len(Self::TYPE_NAME, "q", "num_joints", self.num_joints as i64, (v0).len())?;
+            w.f64_slice(v0);
+        }
+        codec::check_len(Self::TYPE_NAME, "t", "num_knots", self.num_knots as i64, (&self.t).len())?;
+        w.f64_slice(&self.t);
+        w.f64(*&self.max_position_m);
+        w.f64(*&self.max_rotation_rad);
+        w.i64(*&self.solve_time_us);
+        w.string(Self::TYPE_NAME, "report_json", &self.report_json)?;
+        Ok(())
+    }
+
+    fn decode_body(r: &mut Reader<'_>) -> Result<Self, DecodeError> {
+        let m_utime = r.i64()?;
+        let m_request_id = r.string()?;
+        let m_status = r.i8()?;
+        let m_plan_id = r.string()?;
+        let m_robot = r.string()?;
+        let m_num_joints = r.i32()?;
+        let m_joint_names = { let n = codec::dim(Self::TYPE_NAME, "joint_names", m_num_joints as i64)?; let mut v = Vec::with_capacity(r.capacity_for(n, 5)); for _ in 0..n { v.push(r.string()?); } v };
+        let m_num_knots = r.i32()?;
+        let m_q = { let n = codec::dim(Self::TYPE_NAME, "q", m_num_knots as i64)?; let mut v = Vec::with_capacity(r.capacity_for(n, 1)); for _ in 0..n { v.push(r.f64_vec(codec::dim(Self::TYPE_NAME, "q", m_num_joints as i64)?)?); } v };
+        let m_t = r.f64_vec(codec::dim(Self::TYPE_NAME, "t", m_num_knots as i64)?)?;
+        let m_max_position_m = r.f64()?;
+        let m_max_rotation_rad = r.f64()?;
+        let m_solve_time_us = r.i64()?;
+        let m_report_json = r.string()?;
+        Ok(Self {
+            utime: m_utime,
+            request_id: m_request_id,
+            status: m_status,
+            plan_id: m_plan_id,
+            robot: m_robot,
+            num_joints: m_num_joints,
+            joint_names: m_joint_names,
+            num_knots: m_num_knots,
+            q: m_q,
+            t: m_t,
+            max_position_m: m_max_position_m,
+            max_rotation_rad: m_max_rotation_rad,
+            solve_time_us: m_solve_time_us,
+            report_json: m_report_json,
+        })
+    }
+}
+
 /// The request/reply convention of the bus: every request message starts with a request_header_t;
 /// the reply (or the error_reply_t sent instead of it) echoes request_id.
 ///
@@ -1154,7 +1377,7 @@ impl Default for request_header_t {
 impl Message for request_header_t {
     const TYPE_NAME: &'static str = "apprentice.request_header_t";
     const FINGERPRINT: u64 = 0x41469cb5ef5fa1f3;
-    const SOURCE: &'static str = LCM_SOURCE_4;
+    const SOURCE: &'static str = LCM_SOURCE_5;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.i64(*&self.utime);
@@ -1218,7 +1441,7 @@ impl Default for error_reply_t {
 impl Message for error_reply_t {
     const TYPE_NAME: &'static str = "apprentice.error_reply_t";
     const FINGERPRINT: u64 = 0xe071e1229128f34f;
-    const SOURCE: &'static str = LCM_SOURCE_4;
+    const SOURCE: &'static str = LCM_SOURCE_5;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.i64(*&self.utime);

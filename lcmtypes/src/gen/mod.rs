@@ -20,6 +20,8 @@ pub static TYPES: &[apprentice_lcm::registry::TypeInfo] = &[
     apprentice_lcm::registry::TypeInfo::of::<apprentice::tag_detections_t>(),
     apprentice_lcm::registry::TypeInfo::of::<apprentice::object_pose_t>(),
     apprentice_lcm::registry::TypeInfo::of::<apprentice::object_poses_t>(),
+    apprentice_lcm::registry::TypeInfo::of::<apprentice::plan_request_t>(),
+    apprentice_lcm::registry::TypeInfo::of::<apprentice::plan_t>(),
     apprentice_lcm::registry::TypeInfo::of::<apprentice::request_header_t>(),
     apprentice_lcm::registry::TypeInfo::of::<apprentice::error_reply_t>(),
     apprentice_lcm::registry::TypeInfo::of::<bot_core::force_torque_t>(),
