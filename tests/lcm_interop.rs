@@ -400,3 +400,90 @@ fn receiver_survives_malformed_datagrams_and_counts_them() {
     assert_eq!(n, 2);
     let _ = registry::by_name(TYPES, "image_t").unwrap();
 }
+
+#[test]
+fn lcm_spy_decodes_what_lcm_pub_and_python_publish() {
+    if !isolated("lcm_spy_decodes_what_lcm_pub_and_python_publish") {
+        return;
+    }
+    let app = apprentice_tests::workspace_bin("apprentice");
+    let spy = Command::new(&app)
+        .args([
+            "lcm",
+            "spy",
+            "--json",
+            "--count",
+            "3",
+            "--duration",
+            "10",
+            "--channels",
+            "SPY_.*",
+        ])
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(400));
+    let st = Command::new(&app)
+        .args(["lcm", "pub", "SPY_POSE", "vector_3d_t", r#"{"x": 1.5}"#])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    // A malformed message is refused before it reaches the bus.
+    let out = Command::new(&app)
+        .args([
+            "lcm",
+            "pub",
+            "SPY_IMG",
+            "bot_core.image_t",
+            r#"{"size": 4}"#,
+        ])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("size = 4 but the array has 0 elements"));
+    let out = Command::new(&app)
+        .args(["lcm", "pub", "SPY_X", "no_such_t", "{}"])
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown type 'no_such_t'"));
+    // An unknown type from another team (raw bytes from liblcm) shows its fingerprint.
+    let py = Command::new(python())
+        .env("LCM_DEFAULT_URL", PEER_URL)
+        .args([
+            "-c",
+            "import lcm; lcm.LCM().publish('SPY_RAW', bytes.fromhex('0102030405060708ff'))",
+        ])
+        .status()
+        .unwrap();
+    assert!(py.success());
+    lcm_pub_heartbeat(&app);
+    let out = spy.wait_with_output().unwrap();
+    assert!(out.status.success());
+    let lines: Vec<Value> = String::from_utf8(out.stdout)
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 3);
+    assert_eq!(
+        (lines[0]["channel"].as_str(), lines[0]["type"].as_str()),
+        (Some("SPY_POSE"), Some("bot_core.vector_3d_t"))
+    );
+    assert_eq!(lines[0]["msg"], json!({"x": 1.5, "y": 0.0, "z": 0.0}));
+    assert_eq!(lines[1]["fingerprint"], "0x0102030405060708");
+    assert_eq!(lines[2]["msg"]["service"], "spy-test");
+}
+
+fn lcm_pub_heartbeat(app: &Path) {
+    let st = Command::new(app)
+        .args([
+            "lcm",
+            "pub",
+            "SPY_HB",
+            "apprentice.heartbeat_t",
+            r#"{"service": "spy-test", "state": 1}"#,
+        ])
+        .status()
+        .unwrap();
+    assert!(st.success());
+}
