@@ -11,6 +11,7 @@ mod kb;
 mod kb_remote;
 mod lcm;
 mod perceive;
+mod plan;
 mod robot;
 
 #[derive(Parser)]
@@ -28,6 +29,8 @@ enum Command {
     Lcm(lcm::Args),
     /// Robot models: list, show, forward kinematics.
     Robot(robot::Args),
+    /// Solve one planner request: `plan --robot R --request FILE.json`.
+    Plan(plan::Args),
     /// Benchmarks: `bench lcm` (Rust LCM against C liblcm), more targets later.
     Bench(bench::Args),
     /// C-LEARN knowledge base: learn entries and task models, score, planner requests, store.
@@ -37,6 +40,7 @@ enum Command {
 }
 
 fn main() -> std::process::ExitCode {
+    restore_sigpipe();
     env_logger_init();
     let cli = Cli::parse();
     match dispatch(cli) {
@@ -54,9 +58,20 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
         Command::Perceive(args) => perceive::run(args),
         Command::Lcm(args) => lcm::run(args),
         Command::Robot(args) => robot::run(args),
+        Command::Plan(args) => plan::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Kb(args) => kb::run(args),
         Command::Demos(args) => demos::run(args),
+    }
+}
+
+/// Die quietly on a closed pipe (`apprentice robot show atlas | head`), as command-line tools
+/// do, instead of panicking in `println!`.
+fn restore_sigpipe() {
+    // SAFETY: called first thing in main, before any thread exists; SIG_DFL is a valid handler.
+    #[allow(unsafe_code)]
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
 }
 
