@@ -205,3 +205,37 @@ pub fn generate_to_dir<P: AsRef<Path>>(
     }
     Ok(changed)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Values printed by lcm-gen 1.5.3's Python output for the same source (enum hash, and an enum
+    /// member inside a struct).
+    #[test]
+    fn enum_fingerprints_equal_lcm_gen() {
+        let src = "package et;\nenum color_t { RED, GREEN = 5, BLUE }\nstruct s_t { color_t c; int32_t x; }\n";
+        let s = Schema::from_sources(&[("e.lcm", src)]).unwrap();
+        let fps: Vec<(String, u64)> = s.fingerprints();
+        assert_eq!(
+            fps,
+            vec![
+                ("et.s_t".to_string(), 0x3b83cccd6a1471aa),
+                ("et.color_t".to_string(), 0x07636f6d82a7e5b6)
+            ]
+        );
+    }
+
+    #[test]
+    fn unknown_member_types_and_duplicates_are_errors() {
+        let e = Schema::from_sources(&[("a.lcm", "package p;\nstruct a_t {\n  b_t b;\n}\n")])
+            .unwrap_err();
+        assert_eq!(e.to_string(), "a.lcm:3:7: member 'b' of p.a_t has unknown type p.b_t (declare it in one of the files given)");
+        let e = Schema::from_sources(&[
+            ("a.lcm", "package p; struct a_t {}"),
+            ("b.lcm", "package p; struct a_t {}"),
+        ])
+        .unwrap_err();
+        assert!(matches!(e, Error::DuplicateType { .. }), "{e}");
+    }
+}
