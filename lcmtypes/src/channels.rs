@@ -8,6 +8,9 @@ use crate::apprentice::{
     kb_learn_task_t, kb_query_t, kb_reply_t, kb_task_model_t, object_poses_t, plan_request_t,
     plan_t, tag_detections_t,
 };
+use crate::apprentice::{
+    gripper_command_t, joint_command_t, sim_clock_t, sim_reset_t, sim_scene_state_t,
+};
 use crate::bot_core::{image_t, pose_t, robot_state_t};
 
 /// Every service publishes a heartbeat here at 1 Hz.
@@ -37,6 +40,16 @@ pub const KB_TASK_MODEL: Channel<kb_task_model_t> = Channel::new("KB_TASK_MODEL"
 pub const PLAN_REQUEST: Channel<plan_request_t> = Channel::new("PLAN_REQUEST");
 /// Plans from the planner.
 pub const PLAN: Channel<plan_t> = Channel::new("PLAN");
+/// Joint position targets for the robot (executor -> robot driver / apprentice-sim).
+pub const ROBOT_COMMAND: Channel<joint_command_t> = Channel::new("ROBOT_COMMAND");
+/// Open/close one end effector's gripper (executor -> robot driver / apprentice-sim).
+pub const GRIPPER_COMMAND: Channel<gripper_command_t> = Channel::new("GRIPPER_COMMAND");
+/// The simulation clock (apprentice-sim, every step); services may follow it instead of wall time.
+pub const SIM_CLOCK: Channel<sim_clock_t> = Channel::new("SIM_CLOCK");
+/// Reset the simulated scene (answered on SIM_SCENE_STATE with last_reset_id echoed).
+pub const SIM_RESET: Channel<sim_reset_t> = Channel::new("SIM_RESET");
+/// Ground truth of the simulated scene and the task's physical success checks (apprentice-sim).
+pub const SIM_SCENE_STATE: Channel<sim_scene_state_t> = Channel::new("SIM_SCENE_STATE");
 /// `apprentice bench lcm` traffic.
 pub const BENCH_PING: Channel<bench_t> = Channel::new("BENCH_PING");
 pub const BENCH_PONG: Channel<bench_t> = Channel::new("BENCH_PONG");
@@ -60,6 +73,11 @@ pub const ALL: &[(&str, &str)] = &[
     (KB_TASK_MODEL.name(), KB_TASK_MODEL.type_name()),
     (PLAN_REQUEST.name(), PLAN_REQUEST.type_name()),
     (PLAN.name(), PLAN.type_name()),
+    (ROBOT_COMMAND.name(), ROBOT_COMMAND.type_name()),
+    (GRIPPER_COMMAND.name(), GRIPPER_COMMAND.type_name()),
+    (SIM_CLOCK.name(), SIM_CLOCK.type_name()),
+    (SIM_RESET.name(), SIM_RESET.type_name()),
+    (SIM_SCENE_STATE.name(), SIM_SCENE_STATE.type_name()),
     (BENCH_PING.name(), BENCH_PING.type_name()),
     (BENCH_PONG.name(), BENCH_PONG.type_name()),
 ];

@@ -5,6 +5,7 @@
 //   lcmtypes/lcm/apprentice/perception.lcm
 //   lcmtypes/lcm/apprentice/planner.lcm
 //   lcmtypes/lcm/apprentice/request_t.lcm
+//   lcmtypes/lcm/apprentice/sim.lcm
 // Do not edit: change the .lcm files and regenerate (tools/regen-lcmtypes.sh).
 
 #![allow(non_camel_case_types, clippy::all, unused_imports)]
@@ -283,6 +284,154 @@ struct error_reply_t
 
     const int32_t CODE_MALFORMED = 1, CODE_UNKNOWN_ROBOT = 2, CODE_TIMEOUT = 3, CODE_BUSY = 4,
                   CODE_INTERNAL = 5, CODE_UNSUPPORTED = 6, CODE_NOT_FOUND = 7;
+}
+"#;
+
+/// Source of `lcmtypes/lcm/apprentice/sim.lcm`.
+pub const LCM_SOURCE_6: &str = r#"package apprentice;
+
+// Simulator (apprentice-sim) and robot command messages. The simulator is a peer on the bus
+// exactly where a real robot driver would be: it reads ROBOT_COMMAND / GRIPPER_COMMAND and
+// publishes EST_ROBOT_STATE (bot_core robot_state_t), CAMERA_IMAGE (bot_core image_t), SIM_CLOCK
+// and SIM_SCENE_STATE. See services/sim/README.md.
+
+// Joint position targets (channel ROBOT_COMMAND), sent by the executor. Every named joint moves
+// towards its target at no more than its velocity limit (and no more than max_velocity[i] when
+// that is > 0); joints not named keep their last target. Unknown names make the whole command
+// rejected (counted, logged, error reply on ERROR_REPLY with request id = plan_id).
+struct joint_command_t
+{
+    // sender's clock (sim time when following SIM_CLOCK)
+    int64_t utime;
+    // the plan this command executes ("" for teleop / nudges)
+    string  plan_id;
+    int32_t num_joints;
+    string  joint_names[num_joints];
+    // rad (revolute) or m (prismatic); clamped to the joint limits
+    double  positions[num_joints];
+    // per-joint speed cap, rad/s or m/s; 0 = the joint's velocity limit
+    double  max_velocity[num_joints];
+}
+
+// Open or close one end effector's gripper (channel GRIPPER_COMMAND). For an end effector with
+// gripper joints this sets their targets (closed = lower limit, open = the nominal posture); an
+// end effector without gripper joints (atlas hand mounts) has a virtual gripper that switches at
+// once. Grasping happens when a gripper becomes closed near an object's grasp region.
+struct gripper_command_t
+{
+    int64_t utime;
+    string  plan_id;
+    // end effector name from the robot config ("left", "right", "left_hand", ...)
+    string  effector;
+    boolean close;
+}
+
+// The simulation clock (channel SIM_CLOCK), published by the simulator on every step. Services
+// that follow it (apprentice_service::sim_clock::SimClockFollower) use utime instead of the wall
+// clock, so the whole stack runs at `speed` x real time.
+struct sim_clock_t
+{
+    // simulation time, microseconds (starts at the scene's start_utime)
+    int64_t utime;
+    // wall clock when this tick was published, microseconds since the epoch
+    int64_t wall_utime;
+    // simulated seconds per wall second (0 = paused / stepped externally)
+    double  speed;
+    // step counter since start
+    int64_t step;
+}
+
+// Restore the scene's initial state (channel SIM_RESET), optionally with object poses randomised
+// by the scene's [[randomize]] groups using `seed`. Answered by a sim_scene_state_t whose
+// last_reset_id echoes header.request_id (or an error_reply_t on ERROR_REPLY).
+struct sim_reset_t
+{
+    request_header_t header;
+    boolean randomize;
+    int64_t seed;
+    // also put the robot back to its nominal posture with open grippers
+    boolean reset_robot;
+}
+
+// One object of the simulated scene (ground truth).
+struct sim_object_t
+{
+    string  name;
+    // KB object type ("cylinder", "container", "box", "door", "button", "tray")
+    string  object_type;
+    // base frame: position (m) and orientation (w, x, y, z)
+    double  position[3];
+    double  orientation[4];
+    // end effector holding it ("" = none)
+    string  held_by;
+}
+
+// One end effector's ground truth.
+struct sim_effector_t
+{
+    string  name;
+    boolean closed;
+    // object held ("" = none)
+    string  holding;
+    // tool frame position in the base frame (m), as the robot actually is (with tracking error)
+    double  position[3];
+    // distance between where the commanded joints would put the tool and where it is (m)
+    double  tracking_error_m;
+}
+
+// A hinged door: angle 0 = closed, positive = open.
+struct sim_door_t
+{
+    string  name;
+    double  angle_rad;
+}
+
+// A push button.
+struct sim_button_t
+{
+    string  name;
+    // pressed now
+    boolean pressed;
+    // pressed at least once since the last reset
+    boolean was_pressed;
+}
+
+// One physical success check: `ok` iff value compares to threshold as `relation` says.
+struct sim_check_t
+{
+    // e.g. "cylinder_in_container", "max_tilt_rad"
+    string  name;
+    boolean ok;
+    double  value;
+    double  threshold;
+    // "<", "<=", ">", ">=", "==" (booleans as 0/1)
+    string  relation;
+    string  detail;
+}
+
+// The scene's ground truth and the task's success checks (channel SIM_SCENE_STATE), published at
+// the scene-state rate (default 10 Hz of sim time) and after every reset.
+struct sim_scene_state_t
+{
+    // sim time
+    int64_t utime;
+    string  scene;
+    // paper task whose checks apply ("pick-drop", "extract", "door-button", "tray", "" = none)
+    string  task;
+    // request id of the last sim_reset_t handled ("" = none yet)
+    string  last_reset_id;
+    int32_t nobjects;
+    sim_object_t objects[nobjects];
+    int32_t neffectors;
+    sim_effector_t effectors[neffectors];
+    int32_t ndoors;
+    sim_door_t doors[ndoors];
+    int32_t nbuttons;
+    sim_button_t buttons[nbuttons];
+    // every check ok (false when there are no checks)
+    boolean success;
+    int32_t nchecks;
+    sim_check_t checks[nchecks];
 }
 "#;
 
@@ -1464,6 +1613,638 @@ impl Message for error_reply_t {
             service: m_service,
             code: m_code,
             message: m_message,
+        })
+    }
+}
+
+/// Simulator (apprentice-sim) and robot command messages. The simulator is a peer on the bus
+/// exactly where a real robot driver would be: it reads ROBOT_COMMAND / GRIPPER_COMMAND and
+/// publishes EST_ROBOT_STATE (bot_core robot_state_t), CAMERA_IMAGE (bot_core image_t), SIM_CLOCK
+/// and SIM_SCENE_STATE. See services/sim/README.md.
+/// Joint position targets (channel ROBOT_COMMAND), sent by the executor. Every named joint moves
+/// towards its target at no more than its velocity limit (and no more than max_velocity[i] when
+/// that is > 0); joints not named keep their last target. Unknown names make the whole command
+/// rejected (counted, logged, error reply on ERROR_REPLY with request id = plan_id).
+///
+/// LCM type `apprentice.joint_command_t`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct joint_command_t {
+    /// sender's clock (sim time when following SIM_CLOCK)
+    pub utime: i64,
+    /// the plan this command executes ("" for teleop / nudges)
+    pub plan_id: String,
+    pub num_joints: i32,
+    pub joint_names: Vec<String>,
+    /// rad (revolute) or m (prismatic); clamped to the joint limits
+    pub positions: Vec<f64>,
+    /// per-joint speed cap, rad/s or m/s; 0 = the joint's velocity limit
+    pub max_velocity: Vec<f64>,
+}
+
+impl Default for joint_command_t {
+    fn default() -> Self {
+        Self {
+            utime: Default::default(),
+            plan_id: Default::default(),
+            num_joints: Default::default(),
+            joint_names: Vec::new(),
+            positions: Vec::new(),
+            max_velocity: Vec::new(),
+        }
+    }
+}
+
+impl Message for joint_command_t {
+    const TYPE_NAME: &'static str = "apprentice.joint_command_t";
+    const FINGERPRINT: u64 = 0xd3d32bd72aa1318a;
+    const SOURCE: &'static str = LCM_SOURCE_6;
+
+    fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
+        w.i64(*&self.utime);
+        w.string(Self::TYPE_NAME, "plan_id", &self.plan_id)?;
+        w.i32(*&self.num_joints);
+        codec::check_len(Self::TYPE_NAME, "joint_names", "num_joints", self.num_joints as i64, (&self.joint_names).len())?;
+        for v0 in (&self.joint_names).iter() {
+            w.string(Self::TYPE_NAME, "joint_names", v0)?;
+        }
+        codec::check_len(Self::TYPE_NAME, "positions", "num_joints", self.num_joints as i64, (&self.positions).len())?;
+        w.f64_slice(&self.positions);
+        codec::check_len(Self::TYPE_NAME, "max_velocity", "num_joints", self.num_joints as i64, (&self.max_velocity).len())?;
+        w.f64_slice(&self.max_velocity);
+        Ok(())
+    }
+
+    fn decode_body(r: &mut Reader<'_>) -> Result<Self, DecodeError> {
+        let m_utime = r.i64()?;
+        let m_plan_id = r.string()?;
+        let m_num_joints = r.i32()?;
+        let m_joint_names = { let n = codec::dim(Self::TYPE_NAME, "joint_names", m_num_joints as i64)?; let mut v = Vec::with_capacity(r.capacity_for(n, 5)); for _ in 0..n { v.push(r.string()?); } v };
+        let m_positions = r.f64_vec(codec::dim(Self::TYPE_NAME, "positions", m_num_joints as i64)?)?;
+        let m_max_velocity = r.f64_vec(codec::dim(Self::TYPE_NAME, "max_velocity", m_num_joints as i64)?)?;
+        Ok(Self {
+            utime: m_utime,
+            plan_id: m_plan_id,
+            num_joints: m_num_joints,
+            joint_names: m_joint_names,
+            positions: m_positions,
+            max_velocity: m_max_velocity,
+        })
+    }
+}
+
+/// Open or close one end effector's gripper (channel GRIPPER_COMMAND). For an end effector with
+/// gripper joints this sets their targets (closed = lower limit, open = the nominal posture); an
+/// end effector without gripper joints (atlas hand mounts) has a virtual gripper that switches at
+/// once. Grasping happens when a gripper becomes closed near an object's grasp region.
+///
+/// LCM type `apprentice.gripper_command_t`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct gripper_command_t {
+    pub utime: i64,
+    pub plan_id: String,
+    /// end effector name from the robot config ("left", "right", "left_hand", ...)
+    pub effector: String,
+    pub close: bool,
+}
+
+impl Default for gripper_command_t {
+    fn default() -> Self {
+        Self {
+            utime: Default::default(),
+            plan_id: Default::default(),
+            effector: Default::default(),
+            close: Default::default(),
+        }
+    }
+}
+
+impl Message for gripper_command_t {
+    const TYPE_NAME: &'static str = "apprentice.gripper_command_t";
+    const FINGERPRINT: u64 = 0x92086c66ce36612c;
+    const SOURCE: &'static str = LCM_SOURCE_6;
+
+    fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
+        w.i64(*&self.utime);
+        w.string(Self::TYPE_NAME, "plan_id", &self.plan_id)?;
+        w.string(Self::TYPE_NAME, "effector", &self.effector)?;
+        w.bool(*&self.close);
+        Ok(())
+    }
+
+    fn decode_body(r: &mut Reader<'_>) -> Result<Self, DecodeError> {
+        let m_utime = r.i64()?;
+        let m_plan_id = r.string()?;
+        let m_effector = r.string()?;
+        let m_close = r.bool()?;
+        Ok(Self {
+            utime: m_utime,
+            plan_id: m_plan_id,
+            effector: m_effector,
+            close: m_close,
+        })
+    }
+}
+
+/// The simulation clock (channel SIM_CLOCK), published by the simulator on every step. Services
+/// that follow it (apprentice_service::sim_clock::SimClockFollower) use utime instead of the wall
+/// clock, so the whole stack runs at `speed` x real time.
+///
+/// LCM type `apprentice.sim_clock_t`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct sim_clock_t {
+    /// simulation time, microseconds (starts at the scene's start_utime)
+    pub utime: i64,
+    /// wall clock when this tick was published, microseconds since the epoch
+    pub wall_utime: i64,
+    /// simulated seconds per wall second (0 = paused / stepped externally)
+    pub speed: f64,
+    /// step counter since start
+    pub step: i64,
+}
+
+impl Default for sim_clock_t {
+    fn default() -> Self {
+        Self {
+            utime: Default::default(),
+            wall_utime: Default::default(),
+            speed: Default::default(),
+            step: Default::default(),
+        }
+    }
+}
+
+impl Message for sim_clock_t {
+    const TYPE_NAME: &'static str = "apprentice.sim_clock_t";
+    const FINGERPRINT: u64 = 0xfa691494042a4438;
+    const SOURCE: &'static str = LCM_SOURCE_6;
+
+    fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
+        w.i64(*&self.utime);
+        w.i64(*&self.wall_utime);
+        w.f64(*&self.speed);
+        w.i64(*&self.step);
+        Ok(())
+    }
+
+    fn decode_body(r: &mut Reader<'_>) -> Result<Self, DecodeError> {
+        let m_utime = r.i64()?;
+        let m_wall_utime = r.i64()?;
+        let m_speed = r.f64()?;
+        let m_step = r.i64()?;
+        Ok(Self {
+            utime: m_utime,
+            wall_utime: m_wall_utime,
+            speed: m_speed,
+            step: m_step,
+        })
+    }
+}
+
+/// Restore the scene's initial state (channel SIM_RESET), optionally with object poses randomised
+/// by the scene's [[randomize]] groups using `seed`. Answered by a sim_scene_state_t whose
+/// last_reset_id echoes header.request_id (or an error_reply_t on ERROR_REPLY).
+///
+/// LCM type `apprentice.sim_reset_t`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct sim_reset_t {
+    pub header: request_header_t,
+    pub randomize: bool,
+    pub seed: i64,
+    /// also put the robot back to its nominal posture with open grippers
+    pub reset_robot: bool,
+}
+
+impl Default for sim_reset_t {
+    fn default() -> Self {
+        Self {
+            header: Default::default(),
+            randomize: Default::default(),
+            seed: Default::default(),
+            reset_robot: Default::default(),
+        }
+    }
+}
+
+impl Message for sim_reset_t {
+    const TYPE_NAME: &'static str = "apprentice.sim_reset_t";
+    const FINGERPRINT: u64 = 0xb32d88062f78aaa8;
+    const SOURCE: &'static str = LCM_SOURCE_6;
+
+    fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
+        (&self.header).encode_body(w)?;
+        w.bool(*&self.randomize);
+        w.i64(*&self.seed);
+        w.bool(*&self.reset_robot);
+        Ok(())
+    }
+
+    fn decode_body(r: &mut Reader<'_>) -> Result<Self, DecodeError> {
+        let m_header = <request_header_t as Message>::decode_body(r)?;
+        let m_randomize = r.bool()?;
+        let m_seed = r.i64()?;
+        let m_reset_robot = r.bool()?;
+        Ok(Self {
+            header: m_header,
+            randomize: m_randomize,
+            seed: m_seed,
+            reset_robot: m_reset_robot,
+        })
+    }
+}
+
+/// One object of the simulated scene (ground truth).
+///
+/// LCM type `apprentice.sim_object_t`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct sim_object_t {
+    pub name: String,
+    /// KB object type ("cylinder", "container", "box", "door", "button", "tray")
+    pub object_type: String,
+    /// base frame: position (m) and orientation (w, x, y, z)
+    pub position: Vec<f64>,
+    pub orientation: Vec<f64>,
+    /// end effector holding it ("" = none)
+    pub held_by: String,
+}
+
+impl Default for sim_object_t {
+    fn default() -> Self {
+        Self {
+            name: Default::default(),
+            object_type: Default::default(),
+            position: vec![Default::default(); 3],
+            orientation: vec![Default::default(); 4],
+            held_by: Default::default(),
+        }
+    }
+}
+
+impl Message for sim_object_t {
+    const TYPE_NAME: &'static str = "apprentice.sim_object_t";
+    const FINGERPRINT: u64 = 0x58474796b9e87141;
+    const SOURCE: &'static str = LCM_SOURCE_6;
+
+    fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
+        w.string(Self::TYPE_NAME, "name", &self.name)?;
+        w.string(Self::TYPE_NAME, "object_type", &self.object_type)?;
+        codec::check_len(Self::TYPE_NAME, "position", "3", 3, (&self.position).len())?;
+        w.f64_slice(&self.position);
+        codec::check_len(Self::TYPE_NAME, "orientation", "4", 4, (&self.orientation).len())?;
+        w.f64_slice(&self.orientation);
+        w.string(Self::TYPE_NAME, "held_by", &self.held_by)?;
+        Ok(())
+    }
+
+    fn decode_body(r: &mut Reader<'_>) -> Result<Self, DecodeError> {
+        let m_name = r.string()?;
+        let m_object_type = r.string()?;
+        let m_position = r.f64_vec(3usize)?;
+        let m_orientation = r.f64_vec(4usize)?;
+        let m_held_by = r.string()?;
+        Ok(Self {
+            name: m_name,
+            object_type: m_object_type,
+            position: m_position,
+            orientation: m_orientation,
+            held_by: m_held_by,
+        })
+    }
+}
+
+/// One end effector's ground truth.
+///
+/// LCM type `apprentice.sim_effector_t`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct sim_effector_t {
+    pub name: String,
+    pub closed: bool,
+    /// object held ("" = none)
+    pub holding: String,
+    /// tool frame position in the base frame (m), as the robot actually is (with tracking error)
+    pub position: Vec<f64>,
+    /// distance between where the commanded joints would put the tool and where it is (m)
+    pub tracking_error_m: f64,
+}
+
+impl Default for sim_effector_t {
+    fn default() -> Self {
+        Self {
+            name: Default::default(),
+            closed: Default::default(),
+            holding: Default::default(),
+            position: vec![Default::default(); 3],
+            tracking_error_m: Default::default(),
+        }
+    }
+}
+
+impl Message for sim_effector_t {
+    const TYPE_NAME: &'static str = "apprentice.sim_effector_t";
+    const FINGERPRINT: u64 = 0x628c566cfaff0733;
+    const SOURCE: &'static str = LCM_SOURCE_6;
+
+    fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
+        w.string(Self::TYPE_NAME, "name", &self.name)?;
+        w.bool(*&self.closed);
+        w.string(Self::TYPE_NAME, "holding", &self.holding)?;
+        codec::check_len(Self::TYPE_NAME, "position", "3", 3, (&self.position).len())?;
+        w.f64_slice(&self.position);
+        w.f64(*&self.tracking_error_m);
+        Ok(())
+    }
+
+    fn decode_body(r: &mut Reader<'_>) -> Result<Self, DecodeError> {
+        let m_name = r.string()?;
+        let m_closed = r.bool()?;
+        let m_holding = r.string()?;
+        let m_position = r.f64_vec(3usize)?;
+        let m_tracking_error_m = r.f64()?;
+        Ok(Self {
+            name: m_name,
+            closed: m_closed,
+            holding: m_holding,
+            position: m_position,
+            tracking_error_m: m_tracking_error_m,
+        })
+    }
+}
+
+/// A hinged door: angle 0 = closed, positive = open.
+///
+/// LCM type `apprentice.sim_door_t`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct sim_door_t {
+    pub name: String,
+    pub angle_rad: f64,
+}
+
+impl Default for sim_door_t {
+    fn default() -> Self {
+        Self {
+            name: Default::default(),
+            angle_rad: Default::default(),
+        }
+    }
+}
+
+impl Message for sim_door_t {
+    const TYPE_NAME: &'static str = "apprentice.sim_door_t";
+    const FINGERPRINT: u64 = 0x303d3e34c9fa9d5f;
+    const SOURCE: &'static str = LCM_SOURCE_6;
+
+    fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
+        w.string(Self::TYPE_NAME, "name", &self.name)?;
+        w.f64(*&self.angle_rad);
+        Ok(())
+    }
+
+    fn decode_body(r: &mut Reader<'_>) -> Result<Self, DecodeError> {
+        let m_name = r.string()?;
+        let m_angle_rad = r.f64()?;
+        Ok(Self {
+            name: m_name,
+            angle_rad: m_angle_rad,
+        })
+    }
+}
+
+/// A push button.
+///
+/// LCM type `apprentice.sim_button_t`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct sim_button_t {
+    pub name: String,
+    /// pressed now
+    pub pressed: bool,
+    /// pressed at least once since the last reset
+    pub was_pressed: bool,
+}
+
+impl Default for sim_button_t {
+    fn default() -> Self {
+        Self {
+            name: Default::default(),
+            pressed: Default::default(),
+            was_pressed: Default::default(),
+        }
+    }
+}
+
+impl Message for sim_button_t {
+    const TYPE_NAME: &'static str = "apprentice.sim_button_t";
+    const FINGERPRINT: u64 = 0x70adf67245d5914b;
+    const SOURCE: &'static str = LCM_SOURCE_6;
+
+    fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
+        w.string(Self::TYPE_NAME, "name", &self.name)?;
+        w.bool(*&self.pressed);
+        w.bool(*&self.was_pressed);
+        Ok(())
+    }
+
+    fn decode_body(r: &mut Reader<'_>) -> Result<Self, DecodeError> {
+        let m_name = r.string()?;
+        let m_pressed = r.bool()?;
+        let m_was_pressed = r.bool()?;
+        Ok(Self {
+            name: m_name,
+            pressed: m_pressed,
+            was_pressed: m_was_pressed,
+        })
+    }
+}
+
+/// One physical success check: `ok` iff value compares to threshold as `relation` says.
+///
+/// LCM type `apprentice.sim_check_t`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct sim_check_t {
+    /// e.g. "cylinder_in_container", "max_tilt_rad"
+    pub name: String,
+    pub ok: bool,
+    pub value: f64,
+    pub threshold: f64,
+    /// "<", "<=", ">", ">=", "==" (booleans as 0/1)
+    pub relation: String,
+    pub detail: String,
+}
+
+impl Default for sim_check_t {
+    fn default() -> Self {
+        Self {
+            name: Default::default(),
+            ok: Default::default(),
+            value: Default::default(),
+            threshold: Default::default(),
+            relation: Default::default(),
+            detail: Default::default(),
+        }
+    }
+}
+
+impl Message for sim_check_t {
+    const TYPE_NAME: &'static str = "apprentice.sim_check_t";
+    const FINGERPRINT: u64 = 0x5742279a2eb10017;
+    const SOURCE: &'static str = LCM_SOURCE_6;
+
+    fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
+        w.string(Self::TYPE_NAME, "name", &self.name)?;
+        w.bool(*&self.ok);
+        w.f64(*&self.value);
+        w.f64(*&self.threshold);
+        w.string(Self::TYPE_NAME, "relation", &self.relation)?;
+        w.string(Self::TYPE_NAME, "detail", &self.detail)?;
+        Ok(())
+    }
+
+    fn decode_body(r: &mut Reader<'_>) -> Result<Self, DecodeError> {
+        let m_name = r.string()?;
+        let m_ok = r.bool()?;
+        let m_value = r.f64()?;
+        let m_threshold = r.f64()?;
+        let m_relation = r.string()?;
+        let m_detail = r.string()?;
+        Ok(Self {
+            name: m_name,
+            ok: m_ok,
+            value: m_value,
+            threshold: m_threshold,
+            relation: m_relation,
+            detail: m_detail,
+        })
+    }
+}
+
+/// The scene's ground truth and the task's success checks (channel SIM_SCENE_STATE), published at
+/// the scene-state rate (default 10 Hz of sim time) and after every reset.
+///
+/// LCM type `apprentice.sim_scene_state_t`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct sim_scene_state_t {
+    /// sim time
+    pub utime: i64,
+    pub scene: String,
+    /// paper task whose checks apply ("pick-drop", "extract", "door-button", "tray", "" = none)
+    pub task: String,
+    /// request id of the last sim_reset_t handled ("" = none yet)
+    pub last_reset_id: String,
+    pub nobjects: i32,
+    pub objects: Vec<sim_object_t>,
+    pub neffectors: i32,
+    pub effectors: Vec<sim_effector_t>,
+    pub ndoors: i32,
+    pub doors: Vec<sim_door_t>,
+    pub nbuttons: i32,
+    pub buttons: Vec<sim_button_t>,
+    /// every check ok (false when there are no checks)
+    pub success: bool,
+    pub nchecks: i32,
+    pub checks: Vec<sim_check_t>,
+}
+
+impl Default for sim_scene_state_t {
+    fn default() -> Self {
+        Self {
+            utime: Default::default(),
+            scene: Default::default(),
+            task: Default::default(),
+            last_reset_id: Default::default(),
+            nobjects: Default::default(),
+            objects: Vec::new(),
+            neffectors: Default::default(),
+            effectors: Vec::new(),
+            ndoors: Default::default(),
+            doors: Vec::new(),
+            nbuttons: Default::default(),
+            buttons: Vec::new(),
+            success: Default::default(),
+            nchecks: Default::default(),
+            checks: Vec::new(),
+        }
+    }
+}
+
+impl Message for sim_scene_state_t {
+    const TYPE_NAME: &'static str = "apprentice.sim_scene_state_t";
+    const FINGERPRINT: u64 = 0x767328ed3c8547d7;
+    const SOURCE: &'static str = LCM_SOURCE_6;
+
+    fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
+        w.i64(*&self.utime);
+        w.string(Self::TYPE_NAME, "scene", &self.scene)?;
+        w.string(Self::TYPE_NAME, "task", &self.task)?;
+        w.string(Self::TYPE_NAME, "last_reset_id", &self.last_reset_id)?;
+        w.i32(*&self.nobjects);
+        codec::check_len(Self::TYPE_NAME, "objects", "nobjects", self.nobjects as i64, (&self.objects).len())?;
+        for v0 in (&self.objects).iter() {
+            (v0).encode_body(w)?;
+        }
+        w.i32(*&self.neffectors);
+        codec::check_len(Self::TYPE_NAME, "effectors", "neffectors", self.neffectors as i64, (&self.effectors).len())?;
+        for v0 in (&self.effectors).iter() {
+            (v0).encode_body(w)?;
+        }
+        w.i32(*&self.ndoors);
+        codec::check_len(Self::TYPE_NAME, "doors", "ndoors", self.ndoors as i64, (&self.doors).len())?;
+        for v0 in (&self.doors).iter() {
+            (v0).encode_body(w)?;
+        }
+        w.i32(*&self.nbuttons);
+        codec::check_len(Self::TYPE_NAME, "buttons", "nbuttons", self.nbuttons as i64, (&self.buttons).len())?;
+        for v0 in (&self.buttons).iter() {
+            (v0).encode_body(w)?;
+        }
+        w.bool(*&self.success);
+        w.i32(*&self.nchecks);
+        codec::check_len(Self::TYPE_NAME, "checks", "nchecks", self.nchecks as i64, (&self.checks).len())?;
+        for v0 in (&self.checks).iter() {
+            (v0).encode_body(w)?;
+        }
+        Ok(())
+    }
+
+    fn decode_body(r: &mut Reader<'_>) -> Result<Self, DecodeError> {
+        let m_utime = r.i64()?;
+        let m_scene = r.string()?;
+        let m_task = r.string()?;
+        let m_last_reset_id = r.string()?;
+        let m_nobjects = r.i32()?;
+        let m_objects = { let n = codec::dim(Self::TYPE_NAME, "objects", m_nobjects as i64)?; let mut v = Vec::with_capacity(r.capacity_for(n, 1)); for _ in 0..n { v.push(<sim_object_t as Message>::decode_body(r)?); } v };
+        let m_neffectors = r.i32()?;
+        let m_effectors = { let n = codec::dim(Self::TYPE_NAME, "effectors", m_neffectors as i64)?; let mut v = Vec::with_capacity(r.capacity_for(n, 1)); for _ in 0..n { v.push(<sim_effector_t as Message>::decode_body(r)?); } v };
+        let m_ndoors = r.i32()?;
+        let m_doors = { let n = codec::dim(Self::TYPE_NAME, "doors", m_ndoors as i64)?; let mut v = Vec::with_capacity(r.capacity_for(n, 1)); for _ in 0..n { v.push(<sim_door_t as Message>::decode_body(r)?); } v };
+        let m_nbuttons = r.i32()?;
+        let m_buttons = { let n = codec::dim(Self::TYPE_NAME, "buttons", m_nbuttons as i64)?; let mut v = Vec::with_capacity(r.capacity_for(n, 1)); for _ in 0..n { v.push(<sim_button_t as Message>::decode_body(r)?); } v };
+        let m_success = r.bool()?;
+        let m_nchecks = r.i32()?;
+        let m_checks = { let n = codec::dim(Self::TYPE_NAME, "checks", m_nchecks as i64)?; let mut v = Vec::with_capacity(r.capacity_for(n, 1)); for _ in 0..n { v.push(<sim_check_t as Message>::decode_body(r)?); } v };
+        Ok(Self {
+            utime: m_utime,
+            scene: m_scene,
+            task: m_task,
+            last_reset_id: m_last_reset_id,
+            nobjects: m_nobjects,
+            objects: m_objects,
+            neffectors: m_neffectors,
+            effectors: m_effectors,
+            ndoors: m_ndoors,
+            doors: m_doors,
+            nbuttons: m_nbuttons,
+            buttons: m_buttons,
+            success: m_success,
+            nchecks: m_nchecks,
+            checks: m_checks,
         })
     }
 }
