@@ -59,22 +59,9 @@ pub fn temp_dir(name: &str) -> PathBuf {
     d
 }
 
-/// Every .lcm file of the project, relative to the repository root, sorted.
+/// Every .lcm file of the project, sorted.
 pub fn lcm_files() -> Vec<PathBuf> {
-    fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
-        for e in std::fs::read_dir(dir).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                walk(&p, out);
-            } else if p.extension().is_some_and(|x| x == "lcm") {
-                out.push(p);
-            }
-        }
-    }
-    let mut v = Vec::new();
-    walk(&repo_root().join("lcmtypes/lcm"), &mut v);
-    v.sort();
-    v
+    apprentice_lcmgen::find_lcm_files(&repo_root().join("lcmtypes/lcm")).unwrap()
 }
 
 /// A binary of the workspace (built by `cargo build --workspace` / the test run), next to the test

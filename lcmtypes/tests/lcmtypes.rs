@@ -17,28 +17,11 @@ fn root() -> PathBuf {
 
 /// The .lcm files, relative to the repository root, in the order the regenerate script uses.
 fn lcm_files() -> Vec<PathBuf> {
-    fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
-        for e in std::fs::read_dir(dir).unwrap() {
-            let p = e.unwrap().path();
-            if p.is_dir() {
-                walk(&p, out);
-            } else if p.extension().is_some_and(|x| x == "lcm") {
-                out.push(p);
-            }
-        }
-    }
-    let mut v = Vec::new();
-    walk(&root().join("lcmtypes/lcm"), &mut v);
-    let mut rel: Vec<PathBuf> = v
+    apprentice_lcmgen::find_lcm_files(&root().join("lcmtypes/lcm"))
+        .unwrap()
         .into_iter()
         .map(|p| p.strip_prefix(root()).unwrap().to_path_buf())
-        .collect();
-    rel.sort_by(|a, b| {
-        a.to_string_lossy()
-            .as_bytes()
-            .cmp(b.to_string_lossy().as_bytes())
-    });
-    rel
+        .collect()
 }
 
 fn schema() -> Schema {

@@ -206,6 +206,34 @@ pub fn generate_to_dir<P: AsRef<Path>>(
     Ok(changed)
 }
 
+/// Every `.lcm` file under `dir` (recursively), sorted by path bytes (the order
+/// tools/regen-lcmtypes.sh uses, `LC_ALL=C sort`).
+pub fn find_lcm_files(dir: &Path) -> Result<Vec<PathBuf>, Error> {
+    fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> Result<(), Error> {
+        let io = |source| Error::Io {
+            path: dir.to_path_buf(),
+            source,
+        };
+        for e in std::fs::read_dir(dir).map_err(io)? {
+            let p = e.map_err(io)?.path();
+            if p.is_dir() {
+                walk(&p, out)?;
+            } else if p.extension().is_some_and(|x| x == "lcm") {
+                out.push(p);
+            }
+        }
+        Ok(())
+    }
+    let mut v = Vec::new();
+    walk(dir, &mut v)?;
+    v.sort_by(|a, b| {
+        a.as_os_str()
+            .as_encoded_bytes()
+            .cmp(b.as_os_str().as_encoded_bytes())
+    });
+    Ok(v)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
