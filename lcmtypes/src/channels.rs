@@ -8,6 +8,7 @@ use crate::apprentice::{
     kb_learn_task_t, kb_query_t, kb_reply_t, kb_task_model_t, object_poses_t, plan_request_t,
     plan_t, tag_detections_t,
 };
+use crate::apprentice::{exec_control_t, exec_status_t, plan_approval_t};
 use crate::apprentice::{
     gripper_command_t, joint_command_t, sim_clock_t, sim_reset_t, sim_scene_state_t,
 };
@@ -54,8 +55,18 @@ pub const SIM_SCENE_STATE: Channel<sim_scene_state_t> = Channel::new("SIM_SCENE_
 pub const BENCH_PING: Channel<bench_t> = Channel::new("BENCH_PING");
 pub const BENCH_PONG: Channel<bench_t> = Channel::new("BENCH_PONG");
 
+/// Operator approval (or rejection) of a previewed plan, naming its plan id (apprentice-executor).
+pub const PLAN_APPROVAL: Channel<plan_approval_t> = Channel::new("PLAN_APPROVAL");
+/// Stop / pause / resume / clear stop (apprentice-executor).
+pub const EXEC_CONTROL: Channel<exec_control_t> = Channel::new("EXEC_CONTROL");
+/// Execution state and tracking error (apprentice-executor).
+pub const EXEC_STATUS: Channel<exec_status_t> = Channel::new("EXEC_STATUS");
+
 /// Every channel in this table with its type name, for tools and tests.
 pub const ALL: &[(&str, &str)] = &[
+    (PLAN_APPROVAL.name(), PLAN_APPROVAL.type_name()),
+    (EXEC_CONTROL.name(), EXEC_CONTROL.type_name()),
+    (EXEC_STATUS.name(), EXEC_STATUS.type_name()),
     (HEARTBEAT.name(), HEARTBEAT.type_name()),
     (ERROR_REPLY.name(), ERROR_REPLY.type_name()),
     (CAMERA_IMAGE.name(), CAMERA_IMAGE.type_name()),

@@ -1,0 +1,512 @@
+//! The executor: the only process that commands the robot.
+//!
+//! [`Executor`] is pure logic driven by messages and a clock (`now` in microseconds), so tests
+//! and log replays run it without a bus: plans arrive with [`Executor::on_plan`], robot states
+//! with [`Executor::on_robot_state`], approvals and controls with [`Executor::on_approval`] /
+//! [`Executor::on_control`]; [`Executor::tick`] (called at the command rate) returns the joint
+//! command to publish and the status. [`service::run`] is the loop of the binary.
+//!
+//! A plan runs only after an approval that names its plan id. It is refused when unknown, not
+//! solved, for another robot, stale (the robot moved from the plan's start beyond
+//! [`ExecConfig::stale_tolerance`]), outside joint limits, faster than the joint velocity
+//! limits, while another plan runs, or during a stop. Execution follows the plan's knot times
+//! with linear interpolation, tracks the measured joints, and finishes DONE when the robot is
+//! within [`ExecConfig::goal_tolerance`] of the last knot, FAILED when it does not get there
+//! within [`ExecConfig::settle_timeout_s`].
+
+pub mod service;
+
+use apprentice_lcmtypes::apprentice::{exec_control_t, exec_status_t, joint_command_t, plan_t};
+use apprentice_lcmtypes::bot_core::robot_state_t;
+use apprentice_robot::Robot;
+use std::collections::{HashMap, VecDeque};
+
+/// Tolerances and rates. Defaults in parentheses.
+#[derive(Debug, Clone)]
+pub struct ExecConfig {
+    /// Largest |plan start - measured| per joint for a plan to be fresh (0.02 rad or m).
+    pub stale_tolerance: f64,
+    /// Per-joint distance to the last knot that counts as arrived (0.01 rad or m).
+    pub goal_tolerance: f64,
+    /// Time after the plan's end to arrive before FAILED (2 s).
+    pub settle_timeout_s: f64,
+    /// Margin on joint position limits (1e-6) and velocity limits (factor 1.0 = the limit).
+    pub limit_margin: f64,
+    pub velocity_factor: f64,
+    /// Plans remembered for approval (32).
+    pub max_plans: usize,
+}
+
+impl Default for ExecConfig {
+    fn default() -> Self {
+        ExecConfig {
+            stale_tolerance: 0.02,
+            goal_tolerance: 0.01,
+            settle_timeout_s: 2.0,
+            limit_margin: 1e-6,
+            velocity_factor: 1.0,
+            max_plans: 32,
+        }
+    }
+}
+
+/// Why an approval was refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Refusal {
+    #[error("unknown plan '{0}' (not received, or too old)")]
+    UnknownPlan(String),
+    #[error("plan '{plan}' has status {status}, not SOLVED")]
+    NotSolved { plan: String, status: i8 },
+    #[error("plan '{plan}' is for robot '{robot}', this executor drives '{ours}'")]
+    WrongRobot {
+        plan: String,
+        robot: String,
+        ours: String,
+    },
+    #[error("plan '{plan}': joint '{joint}' unknown to robot '{robot}'")]
+    UnknownJoint {
+        plan: String,
+        joint: String,
+        robot: String,
+    },
+    #[error("plan '{plan}' is malformed: {reason}")]
+    Malformed { plan: String, reason: String },
+    #[error("executor is stopped: send CLEAR_STOP first")]
+    Stopped,
+    #[error("plan '{running}' is executing")]
+    Busy { running: String },
+    #[error("no robot state received yet")]
+    NoRobotState,
+    #[error("plan '{plan}' is stale: joint '{joint}' starts at {start:.4} but is at {current:.4} (tolerance {tolerance})")]
+    Stale {
+        plan: String,
+        joint: String,
+        start: f64,
+        current: f64,
+        tolerance: f64,
+    },
+    #[error("plan '{plan}' leaves joint limits: '{joint}' = {value:.4} at knot {knot}, limits [{lower:.4}, {upper:.4}]")]
+    OutsideLimits {
+        plan: String,
+        joint: String,
+        knot: usize,
+        value: f64,
+        lower: f64,
+        upper: f64,
+    },
+    #[error("plan '{plan}' is too fast: '{joint}' needs {velocity:.4}/s between knots {knot} and {next}, limit {limit:.4}/s")]
+    TooFast {
+        plan: String,
+        joint: String,
+        knot: usize,
+        next: usize,
+        velocity: f64,
+        limit: f64,
+    },
+    #[error("plan '{plan}' was rejected by the operator")]
+    Rejected { plan: String },
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Phase {
+    Running,
+    Paused { since: i64 },
+    Settling,
+}
+
+struct Execution {
+    plan: plan_t,
+    /// Robot dof index per plan joint.
+    dof: Vec<usize>,
+    started: i64,
+    /// Time spent paused (us), excluded from plan time.
+    paused_us: i64,
+    phase: Phase,
+    max_tracking: f64,
+}
+
+/// The executor's state machine.
+pub struct Executor {
+    robot: Robot,
+    cfg: ExecConfig,
+    plans: HashMap<String, plan_t>,
+    order: VecDeque<String>,
+    /// Last measured position of every robot coordinate, and when.
+    measured: Option<(i64, Vec<f64>)>,
+    current: Option<Execution>,
+    stopped: bool,
+    /// The last terminal status (DONE, FAILED, REFUSED, ...) to report while idle.
+    last: exec_status_t,
+}
+
+fn status(state: i8, plan_id: &str, detail: impl Into<String>) -> exec_status_t {
+    exec_status_t {
+        state,
+        plan_id: plan_id.to_string(),
+        detail: detail.into(),
+        ..Default::default()
+    }
+}
+
+impl Executor {
+    pub fn new(robot: Robot, cfg: ExecConfig) -> Executor {
+        Executor {
+            robot,
+            cfg,
+            plans: HashMap::new(),
+            order: VecDeque::new(),
+            measured: None,
+            current: None,
+            stopped: false,
+            last: status(exec_status_t::STATE_IDLE, "", "idle"),
+        }
+    }
+
+    pub fn robot(&self) -> &Robot {
+        &self.robot
+    }
+
+    /// Remember a plan for a later approval (the newest `max_plans` are kept).
+    pub fn on_plan(&mut self, plan: plan_t) {
+        if !self.plans.contains_key(&plan.plan_id) {
+            self.order.push_back(plan.plan_id.clone());
+        }
+        self.plans.insert(plan.plan_id.clone(), plan);
+        while self.order.len() > self.cfg.max_plans {
+            if let Some(old) = self.order.pop_front() {
+                self.plans.remove(&old);
+            }
+        }
+    }
+
+    /// Record the measured joints. Unknown names are ignored; NaN values are refused.
+    pub fn on_robot_state(&mut self, rs: &robot_state_t) -> Result<(), String> {
+        if rs.joint_name.len() != rs.joint_position.len()
+            || rs.joint_name.len() != rs.num_joints.max(0) as usize
+        {
+            return Err(format!(
+                "robot state with {} names, {} positions, num_joints {}",
+                rs.joint_name.len(),
+                rs.joint_position.len(),
+                rs.num_joints
+            ));
+        }
+        let mut q = match &self.measured {
+            Some((_, q)) => q.clone(),
+            None => self.robot.nominal.clone(),
+        };
+        for (n, &v) in rs.joint_name.iter().zip(&rs.joint_position) {
+            if !v.is_finite() {
+                return Err(format!("robot state: joint '{n}' is {v}"));
+            }
+            if let Some(i) = self.robot.model.dof_index(n) {
+                q[i] = v as f64;
+            }
+        }
+        self.measured = Some((rs.utime, q));
+        Ok(())
+    }
+
+    /// Check every refusal reason for `plan`.
+    fn check(&self, plan: &plan_t) -> Result<Vec<usize>, Refusal> {
+        let id = plan.plan_id.clone();
+        if plan.status != plan_t::STATUS_SOLVED {
+            return Err(Refusal::NotSolved {
+                plan: id,
+                status: plan.status,
+            });
+        }
+        if !plan.robot.is_empty() && plan.robot != self.robot.name {
+            return Err(Refusal::WrongRobot {
+                plan: id,
+                robot: plan.robot.clone(),
+                ours: self.robot.name.clone(),
+            });
+        }
+        let nj = plan.joint_names.len();
+        if nj == 0
+            || plan.q.is_empty()
+            || plan.q.len() != plan.t.len()
+            || plan.q.iter().any(|k| k.len() != nj)
+        {
+            return Err(Refusal::Malformed {
+                plan: id,
+                reason: format!(
+                    "{} knots x {} joints, {} times",
+                    plan.q.len(),
+                    nj,
+                    plan.t.len()
+                ),
+            });
+        }
+        if plan
+            .t
+            .windows(2)
+            .any(|w| w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater))
+            || plan
+                .t
+                .iter()
+                .chain(plan.q.iter().flatten())
+                .any(|v| !v.is_finite())
+        {
+            return Err(Refusal::Malformed {
+                plan: id,
+                reason: "knot times must increase and all values be finite".into(),
+            });
+        }
+        let dofs = self.robot.model.dofs();
+        let mut idx = Vec::with_capacity(nj);
+        for n in &plan.joint_names {
+            match self.robot.model.dof_index(n) {
+                Some(i) => idx.push(i),
+                None => {
+                    return Err(Refusal::UnknownJoint {
+                        plan: id,
+                        joint: n.clone(),
+                        robot: self.robot.name.clone(),
+                    })
+                }
+            }
+        }
+        for (k, knot) in plan.q.iter().enumerate() {
+            for (j, &v) in knot.iter().enumerate() {
+                let d = &dofs[idx[j]];
+                if v < d.lower - self.cfg.limit_margin || v > d.upper + self.cfg.limit_margin {
+                    return Err(Refusal::OutsideLimits {
+                        plan: id,
+                        joint: d.name.clone(),
+                        knot: k,
+                        value: v,
+                        lower: d.lower,
+                        upper: d.upper,
+                    });
+                }
+            }
+        }
+        let vmax = self.robot.velocity_limits();
+        for k in 0..plan.q.len() - 1 {
+            let dt = plan.t[k + 1] - plan.t[k];
+            for j in 0..nj {
+                let v = (plan.q[k + 1][j] - plan.q[k][j]).abs() / dt;
+                let limit = vmax[idx[j]] * self.cfg.velocity_factor;
+                if v > limit * (1.0 + 1e-9) {
+                    return Err(Refusal::TooFast {
+                        plan: id,
+                        joint: plan.joint_names[j].clone(),
+                        knot: k,
+                        next: k + 1,
+                        velocity: v,
+                        limit,
+                    });
+                }
+            }
+        }
+        let Some((_, q)) = &self.measured else {
+            return Err(Refusal::NoRobotState);
+        };
+        for (j, &i) in idx.iter().enumerate() {
+            let (start, current) = (plan.q[0][j], q[i]);
+            if (start - current).abs() > self.cfg.stale_tolerance {
+                return Err(Refusal::Stale {
+                    plan: id,
+                    joint: plan.joint_names[j].clone(),
+                    start,
+                    current,
+                    tolerance: self.cfg.stale_tolerance,
+                });
+            }
+        }
+        Ok(idx)
+    }
+
+    /// An operator's decision on a plan. On success the plan starts at `now`.
+    pub fn on_approval(&mut self, plan_id: &str, approve: bool, now: i64) -> Result<(), Refusal> {
+        let result = self.approve(plan_id, approve, now);
+        if let Err(r) = &result {
+            self.last = status(exec_status_t::STATE_REFUSED, plan_id, r.to_string());
+        }
+        result
+    }
+
+    fn approve(&mut self, plan_id: &str, approve: bool, now: i64) -> Result<(), Refusal> {
+        if self.stopped {
+            return Err(Refusal::Stopped);
+        }
+        if let Some(c) = &self.current {
+            return Err(Refusal::Busy {
+                running: c.plan.plan_id.clone(),
+            });
+        }
+        let plan = self
+            .plans
+            .get(plan_id)
+            .cloned()
+            .ok_or_else(|| Refusal::UnknownPlan(plan_id.to_string()))?;
+        if !approve {
+            self.plans.remove(plan_id);
+            return Err(Refusal::Rejected {
+                plan: plan_id.to_string(),
+            });
+        }
+        let dof = self.check(&plan)?;
+        self.plans.remove(plan_id);
+        self.current = Some(Execution {
+            plan,
+            dof,
+            started: now,
+            paused_us: 0,
+            phase: Phase::Running,
+            max_tracking: 0.0,
+        });
+        Ok(())
+    }
+
+    /// STOP / PAUSE / RESUME / CLEAR_STOP. Returns a description of what happened.
+    pub fn on_control(&mut self, command: i8, now: i64) -> Result<&'static str, String> {
+        match command {
+            exec_control_t::STOP => {
+                self.stopped = true;
+                if let Some(c) = self.current.take() {
+                    self.last = status(
+                        exec_status_t::STATE_STOPPED,
+                        &c.plan.plan_id,
+                        "stopped by operator",
+                    );
+                } else {
+                    self.last = status(exec_status_t::STATE_STOPPED, "", "stopped by operator");
+                }
+                Ok("stopped")
+            }
+            exec_control_t::CLEAR_STOP => {
+                self.stopped = false;
+                self.last = status(exec_status_t::STATE_IDLE, "", "stop cleared");
+                Ok("stop cleared")
+            }
+            exec_control_t::PAUSE => match self.current.as_mut() {
+                Some(c) if c.phase == Phase::Running => {
+                    c.phase = Phase::Paused { since: now };
+                    Ok("paused")
+                }
+                _ => Err("nothing is executing".into()),
+            },
+            exec_control_t::RESUME => match self.current.as_mut() {
+                Some(c) => match c.phase {
+                    Phase::Paused { since } => {
+                        c.paused_us += now - since;
+                        c.phase = Phase::Running;
+                        Ok("resumed")
+                    }
+                    _ => Err("not paused".into()),
+                },
+                None => Err("nothing is executing".into()),
+            },
+            other => Err(format!("unknown command {other}")),
+        }
+    }
+
+    /// Advance to `now`: the command to send (while a plan runs) and the current status.
+    pub fn tick(&mut self, now: i64) -> (Option<joint_command_t>, exec_status_t) {
+        let Some(c) = self.current.as_mut() else {
+            let mut s = self.last.clone();
+            s.utime = now;
+            return (None, s);
+        };
+        let p = &c.plan;
+        let end = *p.t.last().unwrap_or(&0.0);
+        let tau = match c.phase {
+            Phase::Paused { since } => (since - c.started - c.paused_us) as f64 * 1e-6,
+            _ => (now - c.started - c.paused_us) as f64 * 1e-6,
+        }
+        .clamp(0.0, end.max(0.0));
+        // Segment k .. k+1 containing tau.
+        let k =
+            p.t.partition_point(|&t| t <= tau)
+                .saturating_sub(1)
+                .min(p.t.len().saturating_sub(2));
+        let (q_cmd, knot) = if p.t.len() < 2 {
+            (p.q[0].clone(), 0)
+        } else {
+            let a = ((tau - p.t[k]) / (p.t[k + 1] - p.t[k])).clamp(0.0, 1.0);
+            (
+                p.q[k]
+                    .iter()
+                    .zip(&p.q[k + 1])
+                    .map(|(x, y)| x + a * (y - x))
+                    .collect::<Vec<f64>>(),
+                k + 1,
+            )
+        };
+        let measured = self.measured.as_ref().map(|(_, q)| q);
+        let err = measured.map_or(0.0, |m| {
+            c.dof
+                .iter()
+                .zip(&q_cmd)
+                .map(|(&i, v)| (m[i] - v).abs())
+                .fold(0.0, f64::max)
+        });
+        c.max_tracking = c.max_tracking.max(err);
+        if c.phase == Phase::Running && tau >= end {
+            c.phase = Phase::Settling;
+        }
+        let mut st = exec_status_t {
+            utime: now,
+            state: exec_status_t::STATE_EXECUTING,
+            plan_id: p.plan_id.clone(),
+            request_id: String::new(),
+            detail: String::new(),
+            progress: if end > 0.0 { tau / end } else { 1.0 },
+            max_tracking_error: c.max_tracking,
+            tracking_error: err,
+            knot: knot as i32,
+        };
+        match c.phase {
+            Phase::Paused { .. } => {
+                st.state = exec_status_t::STATE_PAUSED;
+                st.detail = "paused".into();
+            }
+            Phase::Running => st.detail = format!("executing, knot {knot}/{}", p.q.len() - 1),
+            Phase::Settling => {
+                let last = &p.q[p.q.len() - 1];
+                let arrived = measured.is_some_and(|m| {
+                    c.dof
+                        .iter()
+                        .zip(last)
+                        .all(|(&i, v)| (m[i] - v).abs() <= self.cfg.goal_tolerance)
+                });
+                let late = (now - c.started - c.paused_us) as f64 * 1e-6 - end;
+                if arrived {
+                    st.state = exec_status_t::STATE_DONE;
+                    st.detail = format!(
+                        "reached the last knot (max tracking error {:.4})",
+                        c.max_tracking
+                    );
+                } else if late > self.cfg.settle_timeout_s {
+                    st.state = exec_status_t::STATE_FAILED;
+                    st.detail = format!(
+                        "did not reach the last knot within {} s: error {err:.4}",
+                        self.cfg.settle_timeout_s
+                    );
+                } else {
+                    st.detail = "settling on the last knot".into();
+                }
+            }
+        }
+        let cmd = joint_command_t {
+            utime: now,
+            plan_id: p.plan_id.clone(),
+            num_joints: p.joint_names.len() as i32,
+            joint_names: p.joint_names.clone(),
+            positions: q_cmd,
+            max_velocity: vec![0.0; p.joint_names.len()],
+        };
+        if st.state == exec_status_t::STATE_DONE || st.state == exec_status_t::STATE_FAILED {
+            self.last = st.clone();
+            self.current = None;
+        }
+        (Some(cmd), st)
+    }
+
+    pub fn is_executing(&self) -> bool {
+        self.current.is_some()
+    }
+}

@@ -1,0 +1,46 @@
+//! `apprentice-executor --robot R`: executes approved plans, the only process that moves the robot.
+use anyhow::Context;
+use apprentice_executor::{service::run, ExecConfig, Executor};
+use apprentice_service::{BusArgs, Heartbeat, ServiceStats, Shutdown, SystemClock};
+use clap::Parser;
+use std::sync::Arc;
+
+#[derive(Parser)]
+#[command(
+    name = "apprentice-executor",
+    version,
+    about = "Executes approved plans"
+)]
+struct Args {
+    /// Robot (name under robots/ or a path to its TOML).
+    #[arg(long)]
+    robot: String,
+    /// Largest |plan start - measured| per joint for a plan to be fresh (rad or m).
+    #[arg(long, default_value_t = ExecConfig::default().stale_tolerance)]
+    stale_tolerance: f64,
+    /// Per-joint distance to the last knot that counts as arrived (rad or m).
+    #[arg(long, default_value_t = ExecConfig::default().goal_tolerance)]
+    goal_tolerance: f64,
+    #[command(flatten)]
+    bus: BusArgs,
+}
+
+fn main() -> anyhow::Result<()> {
+    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("info")).init();
+    let args = Args::parse();
+    let robot = apprentice_robot::Robot::load(&args.robot)
+        .with_context(|| format!("robot {}", args.robot))?;
+    let cfg = ExecConfig {
+        stale_tolerance: args.stale_tolerance,
+        goal_tolerance: args.goal_tolerance,
+        ..Default::default()
+    };
+    let lcm = args.bus.open()?;
+    let clock = Arc::new(SystemClock);
+    let mut ex = Executor::new(robot, cfg);
+    let stats = Arc::new(ServiceStats::default());
+    let _heartbeat = Heartbeat::start(lcm.clone(), "executor", stats.clone(), clock.clone());
+    let shutdown = Shutdown::install()?;
+    run(&lcm, &mut ex, &*clock, &stats, &shutdown)?;
+    Ok(())
+}

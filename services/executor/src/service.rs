@@ -1,0 +1,131 @@
+//! The executor's bus loop.
+
+use crate::{Executor, Refusal};
+use apprentice_lcm::{Lcm, LcmError};
+use apprentice_lcmtypes::apprentice::{error_reply_t, exec_status_t, heartbeat_t};
+use apprentice_lcmtypes::channels;
+use apprentice_service::{error_reply, Clock, ServiceStats, Shutdown};
+use std::time::{Duration, Instant};
+
+/// Command rate (Hz) and status rate while idle.
+pub const COMMAND_HZ: f64 = 100.0;
+pub const STATUS_HZ: f64 = 10.0;
+
+fn refusal_code(r: &Refusal) -> i32 {
+    match r {
+        Refusal::UnknownPlan(_) => error_reply_t::CODE_NOT_FOUND,
+        Refusal::Busy { .. } => error_reply_t::CODE_BUSY,
+        Refusal::WrongRobot { .. } => error_reply_t::CODE_UNKNOWN_ROBOT,
+        Refusal::Malformed { .. } => error_reply_t::CODE_MALFORMED,
+        _ => error_reply_t::CODE_REFUSED,
+    }
+}
+
+/// Serve until `shutdown`: remember plans, act on approvals and controls, stream commands.
+pub fn run(
+    lcm: &Lcm,
+    ex: &mut Executor,
+    clock: &dyn Clock,
+    stats: &ServiceStats,
+    shutdown: &Shutdown,
+) -> Result<(), LcmError> {
+    let plans = lcm.subscribe_on(channels::PLAN, 100)?;
+    let approvals = lcm.subscribe_on(channels::PLAN_APPROVAL, 100)?;
+    let controls = lcm.subscribe_on(channels::EXEC_CONTROL, 100)?;
+    let states = lcm.subscribe_on(channels::ROBOT_STATE, 10)?;
+    stats.set_state(heartbeat_t::STATE_OK, "idle");
+    let period = Duration::from_secs_f64(1.0 / COMMAND_HZ);
+    let mut last_status = Instant::now() - Duration::from_secs(1);
+    let mut last_state = -1i8;
+    while !shutdown.requested() {
+        let t0 = Instant::now();
+        // Controls first: a stop must win over anything else in the same cycle.
+        while let Ok(m) = controls.recv_timeout(Duration::ZERO) {
+            stats.count_in();
+            let now = clock.now_utime();
+            match ex.on_control(m.msg.command, now) {
+                Ok(what) => log::info!("executor: {what} ({})", m.msg.header.request_id),
+                Err(e) => {
+                    stats.count_error();
+                    lcm.publish_on(
+                        channels::ERROR_REPLY,
+                        &error_reply(
+                            clock,
+                            &m.msg.header.request_id,
+                            "executor",
+                            error_reply_t::CODE_REFUSED,
+                            e,
+                        ),
+                    )?;
+                }
+            }
+            let (_, mut st) = ex.tick(now);
+            st.request_id = m.msg.header.request_id.clone();
+            lcm.publish_on(channels::EXEC_STATUS, &st)?;
+        }
+        while let Ok(m) = states.recv_timeout(Duration::ZERO) {
+            if let Err(e) = ex.on_robot_state(&m.msg) {
+                stats.count_error();
+                log::warn!("executor: {e}");
+            }
+        }
+        while let Ok(m) = plans.recv_timeout(Duration::ZERO) {
+            stats.count_in();
+            ex.on_plan(m.msg);
+        }
+        while let Ok(m) = approvals.recv_timeout(Duration::ZERO) {
+            stats.count_in();
+            let a = m.msg;
+            let now = clock.now_utime();
+            let result = ex.on_approval(&a.plan_id, a.approve, now);
+            if let Err(r) = &result {
+                if !matches!(r, Refusal::Rejected { .. }) {
+                    stats.count_error();
+                    log::warn!("executor: {r}");
+                }
+                lcm.publish_on(
+                    channels::ERROR_REPLY,
+                    &error_reply(
+                        clock,
+                        &a.header.request_id,
+                        "executor",
+                        refusal_code(r),
+                        r.to_string(),
+                    ),
+                )?;
+            } else {
+                log::info!(
+                    "executor: executing {} (approved by {})",
+                    a.plan_id,
+                    a.operator_name
+                );
+            }
+            let (_, mut st) = ex.tick(now);
+            st.request_id = a.header.request_id.clone();
+            lcm.publish_on(channels::EXEC_STATUS, &st)?;
+            last_state = st.state;
+        }
+        let (cmd, st) = ex.tick(clock.now_utime());
+        if let Some(c) = cmd {
+            lcm.publish_on(channels::ROBOT_COMMAND, &c)?;
+            stats.count_out();
+        }
+        if st.state != last_state
+            || last_status.elapsed() >= Duration::from_secs_f64(1.0 / STATUS_HZ)
+        {
+            lcm.publish_on(channels::EXEC_STATUS, &st)?;
+            last_status = Instant::now();
+            last_state = st.state;
+            let hb = if st.state == exec_status_t::STATE_STOPPED {
+                heartbeat_t::STATE_DEGRADED
+            } else {
+                heartbeat_t::STATE_OK
+            };
+            stats.set_state(hb, st.detail.clone());
+        }
+        if let Some(rest) = period.checked_sub(t0.elapsed()) {
+            std::thread::sleep(rest);
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,342 @@
+//! The executor's rules: approved plans only, every refusal reason, interpolation, pause/resume,
+//! stop, arrival and failure; and the same over the bus.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use apprentice_executor::{ExecConfig, Executor, Refusal};
+use apprentice_lcmtypes::apprentice::{exec_control_t, exec_status_t, plan_t};
+use apprentice_lcmtypes::bot_core::robot_state_t;
+use apprentice_robot::Robot;
+
+const ARM: [&str; 7] = [
+    "iiwa_joint_1",
+    "iiwa_joint_2",
+    "iiwa_joint_3",
+    "iiwa_joint_4",
+    "iiwa_joint_5",
+    "iiwa_joint_6",
+    "iiwa_joint_7",
+];
+
+fn robot() -> Robot {
+    Robot::load("iiwa14").unwrap()
+}
+
+fn state(q: &[f64]) -> robot_state_t {
+    robot_state_t {
+        utime: 0,
+        num_joints: q.len() as i16,
+        joint_name: ARM.iter().map(|s| s.to_string()).collect(),
+        joint_position: q.iter().map(|&v| v as f32).collect(),
+        joint_velocity: vec![0.0; q.len()],
+        joint_effort: vec![0.0; q.len()],
+        ..Default::default()
+    }
+}
+
+/// Joint 1 from `a` to `b` over `secs`, other joints at the iiwa14 nominal posture.
+fn plan(id: &str, a: f64, b: f64, secs: f64) -> plan_t {
+    let nominal = robot().nominal;
+    let knot = |j1: f64| {
+        let mut q = nominal.clone();
+        q[0] = j1;
+        q
+    };
+    plan_t {
+        utime: 0,
+        request_id: format!("req-{id}"),
+        status: plan_t::STATUS_SOLVED,
+        plan_id: id.into(),
+        robot: "iiwa14".into(),
+        num_joints: 7,
+        joint_names: ARM.iter().map(|s| s.to_string()).collect(),
+        num_knots: 3,
+        q: vec![knot(a), knot((a + b) / 2.0), knot(b)],
+        t: vec![0.0, secs / 2.0, secs],
+        ..Default::default()
+    }
+}
+
+fn start_q() -> Vec<f64> {
+    robot().nominal
+}
+
+fn ready(ex: &mut Executor) {
+    ex.on_robot_state(&state(&start_q())).unwrap();
+}
+
+#[test]
+fn every_refusal_reason() {
+    let mut ex = Executor::new(robot(), ExecConfig::default());
+    let n0 = start_q()[0];
+    assert_eq!(
+        ex.on_approval("nope", true, 0),
+        Err(Refusal::UnknownPlan("nope".into()))
+    );
+    ex.on_plan(plan("p", n0, n0 + 0.5, 2.0));
+    assert_eq!(ex.on_approval("p", true, 0), Err(Refusal::NoRobotState));
+    ready(&mut ex);
+
+    let mut p = plan("unsolved", n0, n0 + 0.5, 2.0);
+    p.status = plan_t::STATUS_INFEASIBLE;
+    ex.on_plan(p);
+    assert!(matches!(
+        ex.on_approval("unsolved", true, 0),
+        Err(Refusal::NotSolved { status: 1, .. })
+    ));
+    let mut p = plan("other", n0, n0 + 0.5, 2.0);
+    p.robot = "sawyer".into();
+    ex.on_plan(p);
+    assert!(matches!(
+        ex.on_approval("other", true, 0),
+        Err(Refusal::WrongRobot { .. })
+    ));
+    let mut p = plan("joint", n0, n0 + 0.5, 2.0);
+    p.joint_names[3] = "elbow".into();
+    ex.on_plan(p);
+    assert!(
+        matches!(ex.on_approval("joint", true, 0), Err(Refusal::UnknownJoint { ref joint, .. }) if joint == "elbow")
+    );
+    ex.on_plan(plan("limits", n0, 3.5, 20.0)); // iiwa joint 1 limit is +-2.967 rad
+    match ex.on_approval("limits", true, 0) {
+        Err(Refusal::OutsideLimits {
+            joint,
+            knot,
+            value,
+            upper,
+            ..
+        }) => {
+            assert_eq!((joint.as_str(), knot, value), ("iiwa_joint_1", 2, 3.5));
+            assert!((upper - 2.967).abs() < 1e-3);
+        }
+        other => panic!("{other:?}"),
+    }
+    ex.on_plan(plan("fast", n0, n0 + 2.0, 0.5)); // 4 rad/s > 1.48 rad/s
+    assert!(matches!(
+        ex.on_approval("fast", true, 0),
+        Err(Refusal::TooFast {
+            knot: 0,
+            next: 1,
+            ..
+        })
+    ));
+    ex.on_plan(plan("stale", n0 + 0.1, n0 + 0.5, 2.0));
+    match ex.on_approval("stale", true, 0) {
+        Err(Refusal::Stale {
+            joint,
+            start,
+            current,
+            ..
+        }) => {
+            assert_eq!(joint, "iiwa_joint_1");
+            assert!((start - current - 0.1).abs() < 1e-6);
+        }
+        other => panic!("{other:?}"),
+    }
+    let mut p = plan("times", n0, n0 + 0.5, 2.0);
+    p.t[2] = p.t[1];
+    ex.on_plan(p);
+    assert!(matches!(
+        ex.on_approval("times", true, 0),
+        Err(Refusal::Malformed { .. })
+    ));
+    ex.on_plan(plan("no", n0, n0 + 0.5, 2.0));
+    assert!(matches!(
+        ex.on_approval("no", false, 0),
+        Err(Refusal::Rejected { .. })
+    ));
+    assert!(matches!(
+        ex.on_approval("no", true, 0),
+        Err(Refusal::UnknownPlan(_))
+    ));
+
+    ex.on_plan(plan("ok", n0, n0 + 0.5, 2.0));
+    ex.on_plan(plan("second", n0, n0 + 0.5, 2.0));
+    assert_eq!(ex.on_approval("ok", true, 0), Ok(()));
+    assert_eq!(
+        ex.on_approval("second", true, 0),
+        Err(Refusal::Busy {
+            running: "ok".into()
+        })
+    );
+    ex.on_control(exec_control_t::STOP, 10).unwrap();
+    assert!(!ex.is_executing());
+    assert_eq!(ex.on_approval("second", true, 20), Err(Refusal::Stopped));
+    ex.on_control(exec_control_t::CLEAR_STOP, 30).unwrap();
+    assert_eq!(ex.on_approval("second", true, 40), Ok(()));
+    // A refusal shows in the status.
+    ex.on_control(exec_control_t::STOP, 50).unwrap();
+    let (cmd, st) = ex.tick(60);
+    assert!(cmd.is_none());
+    assert_eq!(st.state, exec_status_t::STATE_STOPPED);
+}
+
+/// Tick at 100 Hz; the robot follows the command exactly with `lag` ticks of delay.
+fn follow(
+    ex: &mut Executor,
+    from: i64,
+    until: i64,
+    lag: usize,
+) -> Vec<(i64, exec_status_t, Option<Vec<f64>>)> {
+    let mut out = Vec::new();
+    let mut queue: std::collections::VecDeque<Vec<f64>> = Default::default();
+    let mut now = from;
+    while now <= until {
+        let (cmd, st) = ex.tick(now);
+        if let Some(c) = &cmd {
+            let mut q = start_q();
+            q.copy_from_slice(&c.positions);
+            queue.push_back(q);
+            if queue.len() > lag {
+                let q = queue.pop_front().unwrap();
+                ex.on_robot_state(&state(&q)).unwrap();
+            }
+        }
+        let done = matches!(
+            st.state,
+            exec_status_t::STATE_DONE | exec_status_t::STATE_FAILED
+        );
+        out.push((now, st, cmd.map(|c| c.positions)));
+        if done {
+            break;
+        }
+        now += 10_000;
+    }
+    out
+}
+
+#[test]
+fn executes_with_interpolation_and_arrives() {
+    let mut ex = Executor::new(robot(), ExecConfig::default());
+    ready(&mut ex);
+    let n0 = start_q()[0];
+    ex.on_plan(plan("go", n0, n0 + 0.6, 2.0));
+    ex.on_approval("go", true, 1_000_000).unwrap();
+    let trace = follow(&mut ex, 1_000_000, 10_000_000, 1);
+    // Half way through the first segment: a quarter of the way.
+    let at = |t: i64| trace.iter().find(|(now, _, _)| *now == t).unwrap();
+    let q = at(1_500_000).2.as_ref().unwrap();
+    assert!((q[0] - (n0 + 0.15)).abs() < 1e-9, "{}", q[0]);
+    assert!((at(1_500_000).1.progress - 0.25).abs() < 1e-9);
+    let (end, last, _) = trace.last().unwrap();
+    assert_eq!(last.state, exec_status_t::STATE_DONE, "{}", last.detail);
+    assert!(*end >= 3_000_000 && *end < 3_100_000, "done at {end}");
+    assert!(last.max_tracking_error < 0.01);
+    assert!(!ex.is_executing());
+}
+
+#[test]
+fn pause_holds_and_resume_continues() {
+    let mut ex = Executor::new(robot(), ExecConfig::default());
+    ready(&mut ex);
+    let n0 = start_q()[0];
+    ex.on_plan(plan("p", n0, n0 + 0.6, 2.0));
+    ex.on_approval("p", true, 0).unwrap();
+    follow(&mut ex, 0, 500_000, 0);
+    ex.on_control(exec_control_t::PAUSE, 500_000).unwrap();
+    let (c1, s1) = ex.tick(1_500_000);
+    assert_eq!(s1.state, exec_status_t::STATE_PAUSED);
+    assert!((s1.progress - 0.25).abs() < 1e-9);
+    assert!((c1.unwrap().positions[0] - (n0 + 0.15)).abs() < 1e-9);
+    assert!(ex.on_control(exec_control_t::PAUSE, 1_600_000).is_err());
+    ex.on_control(exec_control_t::RESUME, 2_000_000).unwrap();
+    let trace = follow(&mut ex, 2_000_000, 10_000_000, 0);
+    let (end, last, _) = trace.last().unwrap();
+    assert_eq!(last.state, exec_status_t::STATE_DONE);
+    // 2 s of plan + 1.5 s paused.
+    assert!((3_500_000..3_600_000).contains(end), "{end}");
+}
+
+#[test]
+fn a_robot_that_does_not_follow_fails_after_the_settle_timeout() {
+    let mut ex = Executor::new(robot(), ExecConfig::default());
+    ready(&mut ex);
+    let n0 = start_q()[0];
+    ex.on_plan(plan("stuck", n0, n0 + 0.3, 1.0));
+    ex.on_approval("stuck", true, 0).unwrap();
+    let mut now = 0;
+    let st = loop {
+        let (_, st) = ex.tick(now);
+        if st.state != exec_status_t::STATE_EXECUTING {
+            break st;
+        }
+        now += 10_000;
+        assert!(now < 10_000_000);
+    };
+    assert_eq!(st.state, exec_status_t::STATE_FAILED);
+    assert!((3_000_000..3_100_000).contains(&now), "{now}");
+    assert!((st.max_tracking_error - 0.3).abs() < 1e-6);
+}
+
+#[test]
+fn over_the_bus_approval_commands_and_refusals() {
+    use apprentice_lcm::Lcm;
+    use apprentice_lcmtypes::apprentice::{error_reply_t, plan_approval_t, request_header_t};
+    use apprentice_lcmtypes::channels;
+    use apprentice_service::{ServiceStats, Shutdown, SystemClock};
+    use std::time::Duration;
+    let lcm = Lcm::new("memq://executor-test").unwrap();
+    let commands = lcm.subscribe_on(channels::ROBOT_COMMAND, 1000).unwrap();
+    let statuses = lcm.subscribe_on(channels::EXEC_STATUS, 1000).unwrap();
+    let errors = lcm.subscribe_on(channels::ERROR_REPLY, 10).unwrap();
+    let shutdown = Shutdown::manual();
+    let server = {
+        let (lcm, shutdown) = (lcm.clone(), shutdown.clone());
+        std::thread::spawn(move || {
+            let mut ex = Executor::new(robot(), ExecConfig::default());
+            apprentice_executor::service::run(
+                &lcm,
+                &mut ex,
+                &SystemClock,
+                &ServiceStats::default(),
+                &shutdown,
+            )
+        })
+    };
+    std::thread::sleep(Duration::from_millis(50));
+    let n0 = start_q()[0];
+    lcm.publish_on(channels::ROBOT_STATE, &state(&start_q()))
+        .unwrap();
+    lcm.publish_on(channels::PLAN, &plan("bus-1", n0, n0 + 0.2, 0.3))
+        .unwrap();
+    lcm.publish_on(channels::PLAN, &plan("bus-stale", n0 + 0.5, n0 + 0.6, 0.3))
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(50));
+    let approve = |id: &str, req: &str| plan_approval_t {
+        header: request_header_t {
+            utime: 0,
+            request_id: req.into(),
+            sender: "test".into(),
+            timeout_us: 0,
+        },
+        plan_id: id.into(),
+        approve: true,
+        operator_name: "test".into(),
+    };
+    lcm.publish_on(channels::PLAN_APPROVAL, &approve("bus-stale", "a1"))
+        .unwrap();
+    let e = errors.recv_timeout(Duration::from_secs(2)).unwrap().msg;
+    assert_eq!(
+        (e.request_id.as_str(), e.code, e.service.as_str()),
+        ("a1", error_reply_t::CODE_REFUSED, "executor")
+    );
+    assert!(e.message.contains("stale"), "{}", e.message);
+    lcm.publish_on(channels::PLAN_APPROVAL, &approve("bus-1", "a2"))
+        .unwrap();
+    let c = commands.recv_timeout(Duration::from_secs(2)).unwrap().msg;
+    assert_eq!((c.plan_id.as_str(), c.num_joints), ("bus-1", 7));
+    let mut saw_request = false;
+    let deadline = std::time::Instant::now() + Duration::from_secs(3);
+    let mut final_state = -1;
+    while std::time::Instant::now() < deadline {
+        if let Ok(s) = statuses.recv_timeout(Duration::from_millis(50)) {
+            saw_request |=
+                s.msg.request_id == "a2" && s.msg.state == exec_status_t::STATE_EXECUTING;
+            final_state = s.msg.state;
+        }
+    }
+    shutdown.request();
+    server.join().unwrap().unwrap();
+    assert!(saw_request);
+    // Nobody fed robot states back, so the arm "did not move": FAILED after the settle time.
+    assert_eq!(final_state, exec_status_t::STATE_FAILED);
+}
