@@ -16,15 +16,33 @@ fn stats(mut t: Vec<f64>) -> (f64, f64) {
 }
 
 fn main() {
-    let out = std::env::args().nth(1).unwrap_or_else(|| "target/planner-bench".into());
+    let out = std::env::args()
+        .nth(1)
+        .unwrap_or_else(|| "target/planner-bench".into());
     std::fs::create_dir_all(&out).unwrap();
     let iiwa = Robot::load("iiwa14").unwrap();
     let atlas = Robot::load("atlas").unwrap();
     let sets: Vec<(&str, &Robot, Vec<PlanRequest>)> = vec![
-        ("pose_ik", &iiwa, problem_sets::pose_targets(&iiwa, 30, &mut seeded_rng(101)).unwrap()),
-        ("axis_ik", &iiwa, problem_sets::axis_targets(&iiwa, 30, &mut seeded_rng(102)).unwrap()),
-        ("line_8_knots", &iiwa, problem_sets::line_segments(&iiwa, 10, &mut seeded_rng(103)).unwrap()),
-        ("atlas_com_ik", &atlas, problem_sets::atlas_hand_targets(&atlas, 10, &mut seeded_rng(104)).unwrap()),
+        (
+            "pose_ik",
+            &iiwa,
+            problem_sets::pose_targets(&iiwa, 30, &mut seeded_rng(101)).unwrap(),
+        ),
+        (
+            "axis_ik",
+            &iiwa,
+            problem_sets::axis_targets(&iiwa, 30, &mut seeded_rng(102)).unwrap(),
+        ),
+        (
+            "line_8_knots",
+            &iiwa,
+            problem_sets::line_segments(&iiwa, 10, &mut seeded_rng(103)).unwrap(),
+        ),
+        (
+            "atlas_com_ik",
+            &atlas,
+            problem_sets::atlas_hand_targets(&atlas, 10, &mut seeded_rng(104)).unwrap(),
+        ),
     ];
     let json = serde_json::json!({
         "sets": sets.iter().map(|(n, r, p)| serde_json::json!({
@@ -45,7 +63,9 @@ fn main() {
             if r.status.is_solved() {
                 ok += 1;
             }
-            viol = viol.max(r.report.max_position_m).max(r.report.max_rotation_rad);
+            viol = viol
+                .max(r.report.max_position_m)
+                .max(r.report.max_rotation_rad);
         }
         let (med, p90) = stats(times);
         ours.push((name.to_string(), med, p90, ok, probs.len(), viol));
