@@ -10,6 +10,7 @@ mod demos;
 mod kb;
 mod kb_remote;
 mod lcm;
+mod operator;
 mod perceive;
 mod plan;
 mod robot;
@@ -25,6 +26,18 @@ struct Cli {
 enum Command {
     /// AprilTag detection and tag poses for one image file (PGM/PNG/JPEG).
     Perceive(perceive::Args),
+    /// Approve a previewed plan for execution (the executor runs nothing else).
+    Approve(operator::ApproveArgs),
+    /// Reject a previewed plan.
+    Reject(operator::ApproveArgs),
+    /// Stop the robot now; everything is refused until `clear-stop`.
+    Stop(operator::ControlArgs),
+    /// Pause the executing plan (hold position).
+    Pause(operator::ControlArgs),
+    /// Resume the paused plan.
+    Resume(operator::ControlArgs),
+    /// Clear a stop.
+    ClearStop(operator::ControlArgs),
     /// LCM tools: code generation, fingerprints, spy, publish.
     Lcm(lcm::Args),
     /// Robot models: list, show, forward kinematics.
@@ -57,6 +70,21 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Perceive(args) => perceive::run(args),
         Command::Lcm(args) => lcm::run(args),
+        Command::Approve(a) => operator::approve(a, true),
+        Command::Reject(a) => operator::approve(a, false),
+        Command::Stop(a) => {
+            operator::control(a, apprentice_lcmtypes::apprentice::exec_control_t::STOP)
+        }
+        Command::Pause(a) => {
+            operator::control(a, apprentice_lcmtypes::apprentice::exec_control_t::PAUSE)
+        }
+        Command::Resume(a) => {
+            operator::control(a, apprentice_lcmtypes::apprentice::exec_control_t::RESUME)
+        }
+        Command::ClearStop(a) => operator::control(
+            a,
+            apprentice_lcmtypes::apprentice::exec_control_t::CLEAR_STOP,
+        ),
         Command::Robot(args) => robot::run(args),
         Command::Plan(args) => plan::run(args),
         Command::Bench(args) => bench::run(args),

@@ -1,0 +1,123 @@
+//! Operator actions from the command line (until the console exists): `apprentice approve|reject
+//! PLAN_ID`, `apprentice stop|pause|resume|clear-stop`. Each waits for the executor's answer: the
+//! EXEC_STATUS or ERROR_REPLY that echoes the request id.
+use anyhow::bail;
+use apprentice_lcm::{Lcm, RecvError};
+use apprentice_lcmtypes::apprentice::{
+    exec_control_t, exec_status_t, plan_approval_t, request_header_t,
+};
+use apprentice_lcmtypes::channels;
+use apprentice_service::{BusArgs, Clock, RequestIds, SystemClock};
+use std::time::{Duration, Instant};
+
+#[derive(clap::Args)]
+pub struct ApproveArgs {
+    /// The plan id shown with the plan preview (plan_t.plan_id).
+    plan_id: String,
+    #[command(flatten)]
+    common: Common,
+}
+
+#[derive(clap::Args)]
+pub struct ControlArgs {
+    #[command(flatten)]
+    common: Common,
+}
+
+#[derive(clap::Args)]
+struct Common {
+    #[command(flatten)]
+    bus: BusArgs,
+    /// Seconds to wait for the executor's answer.
+    #[arg(long, default_value_t = 5.0)]
+    timeout: f64,
+    /// Operator name recorded with approvals.
+    #[arg(long, default_value = "cli")]
+    operator: String,
+}
+
+pub fn state_name(s: i8) -> &'static str {
+    match s {
+        exec_status_t::STATE_IDLE => "idle",
+        exec_status_t::STATE_EXECUTING => "executing",
+        exec_status_t::STATE_PAUSED => "paused",
+        exec_status_t::STATE_STOPPED => "stopped",
+        exec_status_t::STATE_DONE => "done",
+        exec_status_t::STATE_FAILED => "failed",
+        exec_status_t::STATE_REFUSED => "refused",
+        _ => "?",
+    }
+}
+
+fn header(ids: &RequestIds, timeout: Duration) -> request_header_t {
+    request_header_t {
+        utime: SystemClock.now_utime(),
+        request_id: ids.next_id(),
+        sender: "apprentice-cli".into(),
+        timeout_us: timeout.as_micros() as i64,
+    }
+}
+
+/// Send with `send`, then wait for the answer that echoes the request id.
+fn ask(
+    c: &Common,
+    send: impl FnOnce(&Lcm, request_header_t) -> anyhow::Result<()>,
+) -> anyhow::Result<()> {
+    let lcm = c.bus.open()?;
+    let statuses = lcm.subscribe_on(channels::EXEC_STATUS, 100)?;
+    let errors = lcm.subscribe_on(channels::ERROR_REPLY, 100)?;
+    let timeout = Duration::from_secs_f64(c.timeout.max(0.0));
+    let h = header(&RequestIds::new("cli"), timeout);
+    let id = h.request_id.clone();
+    send(&lcm, h)?;
+    let deadline = Instant::now() + timeout;
+    while Instant::now() < deadline {
+        if let Ok(e) = errors.recv_timeout(Duration::ZERO) {
+            if e.msg.request_id == id {
+                bail!("{} refused: {}", e.msg.service, e.msg.message);
+            }
+        }
+        match statuses.recv_timeout(Duration::from_millis(20)) {
+            Ok(s) if s.msg.request_id == id => {
+                // A refusal arrives as both; prefer the error reply's wording.
+                if s.msg.state == exec_status_t::STATE_REFUSED {
+                    if let Ok(e) = errors.recv_timeout(Duration::from_millis(200)) {
+                        if e.msg.request_id == id {
+                            bail!("{} refused: {}", e.msg.service, e.msg.message);
+                        }
+                    }
+                    bail!("refused: {}", s.msg.detail);
+                }
+                println!(
+                    "{} {}: {}",
+                    state_name(s.msg.state),
+                    s.msg.plan_id,
+                    s.msg.detail
+                );
+                return Ok(());
+            }
+            Ok(_) | Err(RecvError::Timeout) => {}
+            Err(RecvError::Closed) => bail!("bus closed"),
+        }
+    }
+    bail!("no answer to {id} within {timeout:?}: is apprentice-executor running on this bus?")
+}
+
+pub fn approve(a: ApproveArgs, approve: bool) -> anyhow::Result<()> {
+    let operator = a.common.operator.clone();
+    ask(&a.common, |lcm, header| {
+        let m = plan_approval_t {
+            header,
+            plan_id: a.plan_id.clone(),
+            approve,
+            operator_name: operator,
+        };
+        Ok(lcm.publish_on(channels::PLAN_APPROVAL, &m)?)
+    })
+}
+
+pub fn control(a: ControlArgs, command: i8) -> anyhow::Result<()> {
+    ask(&a.common, |lcm, header| {
+        Ok(lcm.publish_on(channels::EXEC_CONTROL, &exec_control_t { header, command })?)
+    })
+}
