@@ -1,0 +1,24 @@
+//! apprentice-sim: a kinematic simulator standing where a real robot driver would be on the bus.
+//!
+//! - [`scene`]: scene files (TOML): tagged objects, grasp regions, container, bore, hinge,
+//!   button, table, the task whose success checks apply, randomisation groups.
+//! - [`sim`]: [`Sim`], stepped by its caller (time and randomness are inputs): joint targets
+//!   within velocity limits, tracking error, grasping, door, button, success checks.
+//! - [`tracking`]: the workspace-dependent tracking error field (`--tracking-error`).
+//! - [`camera`]: renders the objects with apprentice-perception's renderer into bot_core images.
+//! - [`service`]: the bus loop of `apprentice-sim` (commands in; robot state, images, clock and
+//!   scene state out), paced by a simulation clock that may run faster than real time.
+//!
+//! See README.md for the messages, channels, scenes and checks.
+
+pub mod camera;
+pub mod error;
+pub mod scene;
+pub mod service;
+pub mod sim;
+pub mod tracking;
+
+pub use error::{CommandError, SimError};
+pub use scene::SimScene;
+pub use sim::{Sim, SimConfig};
+pub use tracking::{TrackingField, TrackingModel};

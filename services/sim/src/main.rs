@@ -1,0 +1,102 @@
+//! `apprentice-sim --robot R --scene S`: the kinematic simulator on the bus.
+use anyhow::Context;
+use apprentice_robot::Robot;
+use apprentice_service::{BusArgs, Clock, Heartbeat, ServiceStats, Shutdown, SystemClock};
+use apprentice_sim::service::{run, Rates, SimService, SERVICE};
+use apprentice_sim::{Sim, SimConfig, SimScene, TrackingModel};
+use clap::Parser;
+use std::sync::Arc;
+
+#[derive(Parser)]
+#[command(
+    name = "apprentice-sim",
+    version,
+    about = "Kinematic robot, object and camera simulator"
+)]
+struct Args {
+    /// Robot (name under robots/ or a path to its TOML).
+    #[arg(long)]
+    robot: String,
+    /// Scene (name of a shipped scene, e.g. pick_drop, or a path to a scene TOML).
+    #[arg(long)]
+    scene: String,
+    /// Steps (robot states) per simulated second.
+    #[arg(long, default_value_t = 100.0)]
+    rate_hz: f64,
+    /// Camera images per simulated second (0: no camera).
+    #[arg(long, default_value_t = 10.0)]
+    camera_hz: f64,
+    /// Scene states (SIM_SCENE_STATE) per simulated second.
+    #[arg(long, default_value_t = 10.0)]
+    scene_hz: f64,
+    /// Simulated seconds per wall second.
+    #[arg(long, default_value_t = 1.0)]
+    speed: f64,
+    /// Tracking error model: none | field:RMS_M[:LENGTH_M] (e.g. field:0.01).
+    #[arg(long, default_value = "none")]
+    tracking_error: String,
+    /// Seed of the tracking field and the render noise.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Simulation time at start, microseconds (default: the wall clock at start).
+    #[arg(long)]
+    start_utime: Option<i64>,
+    /// Keep the camera at the scene's fixed mount even when the robot has a camera_mount.
+    #[arg(long)]
+    fixed_camera: bool,
+    /// Write the perception scene derived from --scene to this file and exit.
+    #[arg(long)]
+    write_perception_scene: Option<std::path::PathBuf>,
+    #[command(flatten)]
+    bus: BusArgs,
+}
+
+fn main() -> anyhow::Result<()> {
+    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("info")).init();
+    let args = Args::parse();
+    let mut scene = SimScene::load(&args.scene).with_context(|| format!("scene {}", args.scene))?;
+    if let Some(path) = &args.write_perception_scene {
+        std::fs::write(path, scene.perception_scene_toml()?)
+            .with_context(|| format!("write {}", path.display()))?;
+        return Ok(());
+    }
+    if args.fixed_camera {
+        scene.camera_on_robot = false;
+    }
+    let robot = Robot::load(&args.robot).with_context(|| format!("robot {}", args.robot))?;
+    let wall: Arc<dyn Clock> = Arc::new(SystemClock);
+    let cfg = SimConfig {
+        tracking: TrackingModel::parse(&args.tracking_error)?,
+        seed: args.seed,
+        start_utime: args.start_utime.unwrap_or_else(|| wall.now_utime()),
+    };
+    let rates = Rates {
+        rate_hz: args.rate_hz,
+        camera_hz: args.camera_hz,
+        scene_hz: args.scene_hz,
+        speed: args.speed,
+    };
+    let sim = Sim::new(robot, scene, cfg)?;
+    let mut service = SimService::new(sim, rates, wall)?;
+    let lcm = args.bus.open()?;
+    let stats = Arc::new(ServiceStats::default());
+    let _heartbeat = Heartbeat::start(
+        lcm.clone(),
+        SERVICE,
+        stats.clone(),
+        Arc::new(service.time()),
+    );
+    let shutdown = Shutdown::install()?;
+    log::info!(
+        "sim: {} in scene {} at {} Hz, camera {} Hz, speed {}x on {:?}",
+        args.robot,
+        service.sim().scene().name,
+        rates.rate_hz,
+        rates.camera_hz,
+        rates.speed,
+        lcm.url()
+    );
+    run(&lcm, &mut service, stats, &shutdown)?;
+    log::info!("sim: stopped");
+    Ok(())
+}
