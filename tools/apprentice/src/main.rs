@@ -10,9 +10,11 @@ mod demos;
 mod kb;
 mod kb_remote;
 mod lcm;
+mod log2mcap;
 mod operator;
 mod perceive;
 mod plan;
+mod replay;
 mod robot;
 
 #[derive(Parser)]
@@ -40,6 +42,10 @@ enum Command {
     ClearStop(operator::ControlArgs),
     /// LCM tools: code generation, fingerprints, spy, publish.
     Lcm(lcm::Args),
+    /// LCM event log (lcm-logger) to MCAP in the logger's layout.
+    Log2mcap(log2mcap::Args),
+    /// MCAP logs: info, play (republish on LCM with the original timing).
+    Replay(replay::Args),
     /// Robot models: list, show, forward kinematics.
     Robot(robot::Args),
     /// Solve one planner request: `plan --robot R --request FILE.json`.
@@ -70,6 +76,8 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Perceive(args) => perceive::run(args),
         Command::Lcm(args) => lcm::run(args),
+        Command::Log2mcap(args) => log2mcap::run(args),
+        Command::Replay(args) => replay::run(args),
         Command::Approve(a) => operator::approve(a, true),
         Command::Reject(a) => operator::approve(a, false),
         Command::Stop(a) => {
