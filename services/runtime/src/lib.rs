@@ -13,6 +13,8 @@
 //! A service is a library (`lib.rs`: state + `handle(msg) -> replies`) and a thin binary
 //! (`main.rs`: parse args, open the bus, start the heartbeat, loop until shutdown).
 
+pub mod sim_clock;
+
 use apprentice_lcm::{Lcm, LcmError};
 use apprentice_lcmtypes::apprentice::{error_reply_t, heartbeat_t};
 use apprentice_lcmtypes::channels;
