@@ -308,6 +308,10 @@ impl<R: Read> McapReader<R> {
                 self.done = true;
                 continue;
             }
+            if len == u64::MAX && opcode == op::CHUNK {
+                // The writer patches a chunk's length when it closes the chunk.
+                return Err(self.truncated(offset, "chunk still open when the file was cut", len));
+            }
             let body = self.read_exact(len, offset, what)?;
             self.record(opcode, &body, offset, None)?;
         }

@@ -1,0 +1,524 @@
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+//! The MCAP logger against independent readers and real peers: Python `mcap` 1.6 (CRCs on) and
+//! `pymcap-cli doctor` read what Rust wrote; `apprentice-logger` killed with SIGKILL leaves a
+//! readable prefix; SIGTERM finishes the file; `apprentice log2mcap` keeps every event of a
+//! real `lcm-logger` log; `apprentice replay play` keeps the original timing and filters.
+
+use apprentice_lcm::eventlog::EventLogReader;
+use apprentice_lcm::{Lcm, Message};
+use apprentice_lcmtypes::apprentice::{error_reply_t, heartbeat_t, kb_reply_t};
+use apprentice_lcmtypes::bot_core::{image_t, robot_state_t};
+use apprentice_logger::reader::Contents;
+use apprentice_logger::schema::Catalog;
+use apprentice_logger::service::{Logger, LoggerConfig};
+use apprentice_logger::session::Session;
+use apprentice_tests::{isolated, python, repo_root, temp_dir, workspace_bin, ChildGuard};
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+const URL: &str = "udpm://239.255.76.67:7667?ttl=0";
+const T0: i64 = 1_700_000_000_000_000;
+
+fn mcap_check(path: &Path, prefix: bool) -> Value {
+    let mut c = Command::new(python());
+    c.arg(repo_root().join("tests/interop/mcap_check.py"))
+        .arg(path)
+        .arg("--messages");
+    if prefix {
+        c.arg("--prefix");
+    }
+    let out = c.output().unwrap();
+    assert!(
+        out.status.success(),
+        "mcap_check {}: {}",
+        path.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+fn noise(n: usize, seed: u64) -> Vec<u8> {
+    let mut x = seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;
+    (0..n)
+        .map(|_| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 24) as u8
+        })
+        .collect()
+}
+
+fn state(utime: i64) -> robot_state_t {
+    robot_state_t {
+        utime,
+        num_joints: 7,
+        joint_name: (0..7).map(|i| format!("joint_{i}")).collect(),
+        joint_position: (0..7).map(|i| i as f32 * 0.1).collect(),
+        joint_velocity: vec![0.0; 7],
+        joint_effort: vec![0.0; 7],
+        ..Default::default()
+    }
+}
+
+/// The Rust reader's view of messages in the shape mcap_check.py prints.
+fn rust_messages(c: &Contents) -> Vec<Value> {
+    c.messages
+        .iter()
+        .map(|m| {
+            serde_json::json!([
+                m.channel.topic,
+                m.sequence,
+                m.log_time,
+                m.publish_time,
+                m.data.len(),
+                crc32fast::hash(&m.data)
+            ])
+        })
+        .collect()
+}
+
+#[test]
+fn python_mcap_reads_every_message_schema_attachment_and_metadata_rust_wrote() {
+    let dir = temp_dir("mcap-python");
+    let session = Session::new(T0, "test")
+        .with_robot("iiwa14")
+        .unwrap()
+        .with_scene("three_objects")
+        .unwrap();
+    let mut session = session;
+    session.seed = Some(42);
+    let catalog = Arc::new(Catalog::new(apprentice_lcmtypes::TYPES).unwrap());
+    let mut l = Logger::new(LoggerConfig::new(&dir), catalog, session).unwrap();
+    let mut sent = 0u64;
+    for i in 0..2000i64 {
+        let t = T0 + i * 1000;
+        l.log("EST_ROBOT_STATE", &state(t).encode().unwrap(), t + 3)
+            .unwrap();
+        sent += 1;
+        if i % 100 == 0 {
+            let img = image_t {
+                utime: t,
+                width: 320,
+                height: 240,
+                row_stride: 320,
+                size: 320 * 240,
+                data: noise(320 * 240, i as u64),
+                ..Default::default()
+            };
+            l.log("CAMERA_IMAGE", &img.encode().unwrap(), t + 5)
+                .unwrap();
+            let hb = heartbeat_t {
+                utime: t,
+                service: "kb".into(),
+                detail: "ok \"quoted\" ü".into(),
+                ..Default::default()
+            };
+            l.log("HEARTBEAT", &hb.encode().unwrap(), t + 6).unwrap();
+            let reply = kb_reply_t {
+                utime: t,
+                request_id: format!("r{i}"),
+                nkeys: 1,
+                keys: vec!["cup".into()],
+                ..Default::default()
+            };
+            l.log("KB_REPLY", &reply.encode().unwrap(), t + 7).unwrap();
+            let err = error_reply_t {
+                utime: t,
+                request_id: format!("r{i}"),
+                service: "kb".into(),
+                code: error_reply_t::CODE_NOT_FOUND,
+                message: "no such entry".into(),
+            };
+            l.log("ERROR_REPLY", &err.encode().unwrap(), t + 8).unwrap();
+            l.log("OTHER_TEAM", &noise(100, 9), t + 9).unwrap();
+            sent += 5;
+        }
+        l.tick(t).unwrap();
+    }
+    let stats = l.finish().unwrap();
+    assert_eq!(stats.messages, sent);
+    let path = &stats.files[0];
+    let rust = Contents::read(path).unwrap();
+    assert!(rust.error.is_none());
+    let py = mcap_check(path, false);
+    assert_eq!(py["complete"], true);
+    // Messages: the same list, in the same order, with the same bytes (CRC32) and times.
+    let expected_json = rust
+        .messages
+        .iter()
+        .filter(|m| m.channel.message_encoding == "json")
+        .count();
+    assert_eq!(expected_json, 60, "HEARTBEAT, KB_REPLY, ERROR_REPLY x 20");
+    assert_eq!(rust.messages.len() as u64, sent + 60);
+    assert_eq!(
+        py["messages"]["list"].as_array().unwrap(),
+        &rust_messages(&rust)
+    );
+    assert_eq!(py["messages"]["count"], sent + 60);
+    assert_eq!(py["json"]["parsed"], 60);
+    assert_eq!(py["json"]["missing_keys"], 0);
+    // Schemas (name, encoding, bytes), channels, attachments, metadata.
+    let schemas: Vec<Value> = rust
+        .schemas
+        .iter()
+        .map(|s| {
+            serde_json::json!({"id": s.id, "name": s.name, "encoding": s.encoding,
+                "size": s.data.len(), "crc32": crc32fast::hash(&s.data)})
+        })
+        .collect();
+    assert_eq!(py["schemas"].as_array().unwrap(), &schemas);
+    assert_eq!(
+        schemas.len(),
+        2 + 3 * 2,
+        "state, image, 3 types x (lcm + json)"
+    );
+    let channels = py["channels"].as_array().unwrap();
+    assert_eq!(channels.len(), rust.channels.len());
+    assert_eq!(channels.len(), 2 + 3 * 2 + 1);
+    for (p, r) in channels.iter().zip(&rust.channels) {
+        assert_eq!(p["topic"], r.topic.as_str());
+        assert_eq!(p["schema_id"], r.schema_id);
+        assert_eq!(
+            p["metadata"],
+            serde_json::to_value(&r.metadata).unwrap(),
+            "{}",
+            r.topic
+        );
+    }
+    let atts: Vec<Value> = rust
+        .attachments
+        .iter()
+        .map(|(n, t, d)| {
+            serde_json::json!({"name": n, "media_type": t, "size": d.len(),
+                "crc32": crc32fast::hash(d)})
+        })
+        .collect();
+    assert_eq!(py["attachments"].as_array().unwrap(), &atts);
+    assert_eq!(atts.len(), 3);
+    assert_eq!(py["raw"]["attachment_crcs_ok"], 3);
+    assert_eq!(py["raw"]["summary_crc"], "ok");
+    assert_eq!(py["metadata"][0]["name"], "apprentice.session");
+    assert_eq!(py["metadata"][0]["metadata"]["seed"], "42");
+    assert_eq!(py["metadata"][0]["metadata"]["robot"], "iiwa14");
+    // The indexed (seeking) reader agrees with the stream.
+    assert_eq!(py["summary"]["message_count"], sent + 60);
+    assert_eq!(py["summary"]["iterated_messages"], sent + 60);
+    assert_eq!(py["summary"]["indexed_attachments"], 3);
+    assert_eq!(py["summary"]["indexed_metadata"], 1);
+    // pymcap-cli doctor: no errors.
+    let doctor = Command::new(repo_root().join(".venv/bin/pymcap-cli"))
+        .args(["doctor", "--format", "jsonl"])
+        .arg(path)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&doctor.stdout);
+    assert!(doctor.status.success(), "doctor: {text}");
+    let errors: Vec<&str> = text.lines().filter(|l| l.contains("\"error\"")).collect();
+    assert!(errors.is_empty(), "doctor errors: {errors:?}");
+}
+
+fn start_logger(out: &Path, extra: &[&str]) -> ChildGuard {
+    let child = Command::new(workspace_bin("apprentice-logger"))
+        .args(["--bus", URL, "--out"])
+        .arg(out)
+        .args(["--robot", "sawyer"])
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // Until its first heartbeat is on the bus, it is not subscribed yet.
+    let lcm = Lcm::new(URL).unwrap();
+    let hb = lcm
+        .subscribe_on(apprentice_lcmtypes::channels::HEARTBEAT, 10)
+        .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        let m = hb.recv_timeout(Duration::from_millis(500));
+        if matches!(&m, Ok(r) if r.msg.service == "logger") {
+            break;
+        }
+        assert!(Instant::now() < deadline, "logger sent no heartbeat");
+    }
+    // The heartbeat starts just before the bus subscription.
+    std::thread::sleep(Duration::from_millis(300));
+    ChildGuard(Some(child))
+}
+
+fn only_file(dir: &Path) -> PathBuf {
+    let files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    assert_eq!(files.len(), 1, "{files:?}");
+    files[0].clone()
+}
+
+#[test]
+fn kill_9_leaves_every_message_before_the_last_flush_readable() {
+    if !isolated("kill_9_leaves_every_message_before_the_last_flush_readable") {
+        return;
+    }
+    let dir = temp_dir("mcap-kill9");
+    let mut logger = start_logger(&dir, &[]);
+    let lcm = Lcm::new(URL).unwrap();
+    // 200 Hz for 3.5 s; remember when each message went out.
+    let start = Instant::now();
+    let mut sent = Vec::new();
+    for i in 0..700i64 {
+        let due = start + Duration::from_millis(5 * i as u64);
+        if let Some(d) = due.checked_duration_since(Instant::now()) {
+            std::thread::sleep(d);
+        }
+        let bytes = state(i).encode().unwrap();
+        lcm.publish_raw("EST_ROBOT_STATE", &bytes).unwrap();
+        sent.push((Instant::now(), bytes));
+    }
+    let killed_at = Instant::now();
+    let mut child = logger.0.take().unwrap();
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    let path = only_file(&dir);
+    let rust = Contents::read(&path).unwrap();
+    let err = rust.error.as_ref().expect("no footer after SIGKILL");
+    assert!(err.is_truncation(), "{err}");
+    let states: Vec<&Vec<u8>> = rust
+        .messages
+        .iter()
+        .filter(|m| m.channel.topic == "EST_ROBOT_STATE")
+        .map(|m| &m.data)
+        .collect();
+    // A prefix of what was sent, byte for byte, holding at least everything sent more than
+    // 1.5 s (flush period 1 s + scheduling) before the kill.
+    assert!(states.len() <= sent.len());
+    for (got, (_, want)) in states.iter().zip(&sent) {
+        assert_eq!(*got, want);
+    }
+    let old_enough = sent
+        .iter()
+        .filter(|(t, _)| killed_at.duration_since(*t) > Duration::from_millis(1500))
+        .count();
+    assert!(
+        states.len() >= old_enough,
+        "{} readable, {old_enough} sent >= 1.5 s before the kill",
+        states.len()
+    );
+    assert!(old_enough >= 350);
+    // Python's reader sees the same prefix.
+    let py = mcap_check(&path, true);
+    assert_eq!(py["complete"], false);
+    assert_eq!(
+        py["messages"]["list"].as_array().unwrap(),
+        &rust_messages(&rust)
+    );
+    assert_eq!(py["attachments"].as_array().unwrap().len(), 2);
+    eprintln!(
+        "kill -9: {} of {} messages readable ({old_enough} sent >= 1.5 s before); rust: {err}; python: {}",
+        states.len(),
+        sent.len(),
+        py["error"]
+    );
+}
+
+#[test]
+fn sigterm_finishes_the_file_with_every_message() {
+    if !isolated("sigterm_finishes_the_file_with_every_message") {
+        return;
+    }
+    let dir = temp_dir("mcap-sigterm");
+    let mut logger = start_logger(&dir, &["--scene", "three_objects", "--seed", "7"]);
+    let lcm = Lcm::new(URL).unwrap();
+    for i in 0..300i64 {
+        lcm.publish_raw("EST_ROBOT_STATE", &state(i).encode().unwrap())
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    let st = logger.terminate(10).expect("logger exits on SIGTERM");
+    assert!(st.success(), "{st:?}");
+    let path = only_file(&dir);
+    let py = mcap_check(&path, false);
+    assert_eq!(py["complete"], true);
+    assert_eq!(py["messages"]["by_topic"]["EST_ROBOT_STATE"], 300);
+    assert_eq!(py["metadata"][0]["metadata"]["seed"], "7");
+    assert_eq!(py["metadata"][0]["metadata"]["scene"], "three_objects");
+    let names: Vec<&str> = py["attachments"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| a["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "robot/sawyer.toml",
+            "robot/sawyer.urdf",
+            "scene/three_objects.toml"
+        ]
+    );
+}
+
+#[test]
+fn log2mcap_keeps_every_event_of_a_real_lcm_logger_log() {
+    if !isolated("log2mcap_keeps_every_event_of_a_real_lcm_logger_log") {
+        return;
+    }
+    let dir = temp_dir("mcap-l2m");
+    let lcmlog = dir.join("session.lcmlog");
+    let bin = repo_root().join(".venv/lib/python3.11/site-packages/bin/lcm-logger");
+    let mut child = ChildGuard(Some(
+        Command::new(&bin)
+            .env("LCM_DEFAULT_URL", URL)
+            .arg("--quiet")
+            .arg(&lcmlog)
+            .spawn()
+            .unwrap(),
+    ));
+    std::thread::sleep(Duration::from_millis(700));
+    let lcm = Lcm::new(URL).unwrap();
+    for i in 0..50i64 {
+        lcm.publish("EST_ROBOT_STATE", &state(i)).unwrap();
+        if i % 10 == 0 {
+            let img = image_t {
+                utime: i,
+                size: 200_000,
+                data: noise(200_000, i as u64),
+                ..Default::default()
+            };
+            lcm.publish("CAMERA_IMAGE", &img).unwrap();
+            lcm.publish_raw("OTHER_TEAM", &noise(64, i as u64)).unwrap();
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    let c = child.0.take().unwrap();
+    let _ = Command::new("kill")
+        .args(["-INT", &c.id().to_string()])
+        .status();
+    let mut c = c;
+    c.wait().unwrap();
+    let events: Vec<_> = EventLogReader::open(&lcmlog)
+        .unwrap()
+        .map(|e| e.unwrap())
+        .collect();
+    assert_eq!(events.len(), 50 + 5 + 5);
+    let out = dir.join("session.mcap");
+    let st = Command::new(workspace_bin("apprentice"))
+        .arg("log2mcap")
+        .arg(&lcmlog)
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let rust = Contents::read(&out).unwrap();
+    assert!(rust.error.is_none());
+    let raw: Vec<_> = rust
+        .messages
+        .iter()
+        .filter(|m| m.channel.message_encoding == "lcm")
+        .collect();
+    assert_eq!(raw.len(), events.len());
+    for (m, e) in raw.iter().zip(&events) {
+        assert_eq!(m.channel.topic, e.channel);
+        assert_eq!(m.data, e.data);
+        assert_eq!(m.log_time, e.utime as u64 * 1000);
+        assert_eq!(m.sequence, e.eventnum as u32);
+    }
+    let other = rust
+        .channels
+        .iter()
+        .find(|c| c.topic == "OTHER_TEAM")
+        .unwrap();
+    assert_eq!(other.schema_id, 0);
+    let py = mcap_check(&out, false);
+    assert_eq!(py["messages"]["count"], events.len());
+    assert_eq!(
+        py["messages"]["list"].as_array().unwrap(),
+        &rust_messages(&rust)
+    );
+}
+
+#[test]
+fn replay_play_republishes_with_the_original_timing_and_filters() {
+    if !isolated("replay_play_republishes_with_the_original_timing_and_filters") {
+        return;
+    }
+    let dir = temp_dir("mcap-play");
+    let path = dir.join("play.mcap");
+    // 40 states 25 ms apart with irregular extra gaps, plus a filtered channel.
+    let mut times = Vec::new();
+    {
+        let catalog = Arc::new(Catalog::new(apprentice_lcmtypes::TYPES).unwrap());
+        let (mut w, _) = apprentice_logger::writer::FileWriter::create(
+            &path,
+            catalog,
+            &Session::new(T0, "t"),
+            &Default::default(),
+        )
+        .unwrap();
+        let mut t = T0 as u64 * 1000;
+        for i in 0..40i64 {
+            t += 25_000_000 + if i % 7 == 0 { 60_000_000 } else { 0 };
+            times.push(t);
+            w.write("EST_ROBOT_STATE", &state(i).encode().unwrap(), t, None)
+                .unwrap();
+            w.write("NOISY", &noise(20, i as u64), t + 1_000_000, None)
+                .unwrap();
+        }
+        w.finish().unwrap();
+    }
+    let lcm = Lcm::new(URL).unwrap();
+    let sub = lcm.subscribe_raw(".*", 1000).unwrap();
+    let mut player = ChildGuard(Some(
+        Command::new(workspace_bin("apprentice"))
+            .args(["replay", "play"])
+            .arg(&path)
+            .args(["--url", URL, "--exclude", "NOI.*", "--rate", "1"])
+            .stdout(Stdio::null())
+            .spawn()
+            .unwrap(),
+    ));
+    let mut arrivals = Vec::new();
+    while arrivals.len() < 40 {
+        let m = sub.recv_timeout(Duration::from_secs(5)).unwrap();
+        assert_eq!(m.channel, "EST_ROBOT_STATE");
+        arrivals.push((Instant::now(), m.data.to_vec()));
+    }
+    let st = player.0.as_mut().unwrap().wait().unwrap();
+    assert!(st.success());
+    assert!(
+        sub.recv_timeout(Duration::from_millis(300)).is_err(),
+        "NOISY was excluded"
+    );
+    let mut errors = Vec::new();
+    for i in 1..40 {
+        let want = (times[i] - times[i - 1]) as f64 / 1e6;
+        let got = arrivals[i]
+            .0
+            .duration_since(arrivals[i - 1].0)
+            .as_secs_f64()
+            * 1e3;
+        errors.push((got - want).abs());
+        assert_eq!(arrivals[i].1, state(i as i64).encode().unwrap());
+    }
+    errors.sort_by(f64::total_cmp);
+    let (median, worst) = (errors[errors.len() / 2], errors[errors.len() - 1]);
+    let span_want = (times[39] - times[0]) as f64 / 1e6;
+    let span_got = arrivals[39].0.duration_since(arrivals[0].0).as_secs_f64() * 1e3;
+    eprintln!(
+        "replay play: inter-arrival error median {median:.2} ms, worst {worst:.2} ms over 39 gaps; \
+         span {span_got:.1} ms for {span_want:.1} ms logged"
+    );
+    // Gaps of 25 or 85 ms: each within 25 ms even on a loaded 2-core CI machine, typically
+    // well under 1 ms; the whole span (no accumulated drift) within 10 ms.
+    assert!(median < 3.0, "median inter-arrival error {median:.2} ms");
+    assert!(worst < 25.0, "worst inter-arrival error {worst:.2} ms");
+    assert!(
+        (span_got - span_want).abs() < 10.0,
+        "span {span_got:.1} ms vs {span_want:.1} ms"
+    );
+}
