@@ -167,3 +167,139 @@ fn kb_and_perception_serve_rust_and_python_peers() {
     assert!(kb.terminate(5).unwrap().success());
     assert!(perception.terminate(5).unwrap().success());
 }
+
+#[test]
+fn planner_plans_and_executor_runs_only_the_approved_plan() {
+    use apprentice_lcmtypes::apprentice::{
+        exec_status_t, plan_request_t, plan_t, request_header_t,
+    };
+    use apprentice_lcmtypes::bot_core::robot_state_t;
+    if !isolated("planner_plans_and_executor_runs_only_the_approved_plan") {
+        return;
+    }
+    let lcm = Lcm::new(URL).unwrap();
+    let plans = lcm.subscribe_on(channels::PLAN, 10).unwrap();
+    let errors = lcm.subscribe_on(channels::ERROR_REPLY, 10).unwrap();
+    let commands = lcm.subscribe_on(channels::ROBOT_COMMAND, 1000).unwrap();
+    let statuses = lcm.subscribe_on(channels::EXEC_STATUS, 1000).unwrap();
+    let mut planner = ChildGuard(Some(
+        Command::new(workspace_bin("apprentice-planner"))
+            .args(["--robot", "iiwa14"])
+            .spawn()
+            .unwrap(),
+    ));
+    let mut executor = ChildGuard(Some(
+        Command::new(workspace_bin("apprentice-executor"))
+            .args(["--robot", "iiwa14"])
+            .spawn()
+            .unwrap(),
+    ));
+    std::thread::sleep(Duration::from_millis(1500));
+
+    // The robot is at the request's start posture.
+    let request_json =
+        std::fs::read_to_string(repo_root().join("services/planner/examples/iiwa_grasp.json"))
+            .unwrap();
+    let req: Value = serde_json::from_str(&request_json).unwrap();
+    let start: Vec<f32> = req["start"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap() as f32)
+        .collect();
+    let names: Vec<String> = (1..=7).map(|i| format!("iiwa_joint_{i}")).collect();
+    let rs = robot_state_t {
+        num_joints: 7,
+        joint_name: names.clone(),
+        joint_position: start.clone(),
+        joint_velocity: vec![0.0; 7],
+        joint_effort: vec![0.0; 7],
+        ..Default::default()
+    };
+    lcm.publish_on(channels::ROBOT_STATE, &rs).unwrap();
+
+    let header = |id: &str| request_header_t {
+        utime: 1,
+        request_id: id.into(),
+        sender: "test".into(),
+        timeout_us: 0,
+    };
+    lcm.publish_on(
+        channels::PLAN_REQUEST,
+        &plan_request_t {
+            header: header("plan-1"),
+            robot: "iiwa14".into(),
+            request_json,
+        },
+    )
+    .unwrap();
+    lcm.publish_on(
+        channels::PLAN_REQUEST,
+        &plan_request_t {
+            header: header("plan-bad"),
+            robot: "iiwa14".into(),
+            request_json: "{".into(),
+        },
+    )
+    .unwrap();
+    let p = plans.recv_timeout(Duration::from_secs(20)).unwrap().msg;
+    assert_eq!(
+        (p.request_id.as_str(), p.status, p.num_joints, p.num_knots),
+        ("plan-1", plan_t::STATUS_SOLVED, 7, 8)
+    );
+    assert!(p.max_position_m < 1e-6 && p.max_rotation_rad < 1e-6);
+    let e = errors.recv_timeout(Duration::from_secs(5)).unwrap().msg;
+    assert_eq!(
+        (e.request_id.as_str(), e.service.as_str()),
+        ("plan-bad", "planner")
+    );
+
+    // Nothing moves before the approval.
+    std::thread::sleep(Duration::from_millis(300));
+    assert!(commands.recv_timeout(Duration::ZERO).is_err());
+    let cli = |args: &[&str]| {
+        Command::new(workspace_bin("apprentice"))
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    let out = cli(&["approve", "no-such-plan", "--timeout", "3"]);
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("unknown plan"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = cli(&["approve", &p.plan_id, "--timeout", "3"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).starts_with("executing"));
+    let c = commands.recv_timeout(Duration::from_secs(2)).unwrap().msg;
+    assert_eq!(
+        (c.plan_id.as_str(), c.joint_names.clone()),
+        (p.plan_id.as_str(), names)
+    );
+    // Stop: commands cease, approvals are refused until clear-stop.
+    let out = cli(&["stop", "--timeout", "3"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mut stopped = false;
+    let deadline = Instant::now() + Duration::from_secs(3);
+    while Instant::now() < deadline && !stopped {
+        if let Ok(s) = statuses.recv_timeout(Duration::from_millis(50)) {
+            stopped = s.msg.state == exec_status_t::STATE_STOPPED;
+        }
+    }
+    assert!(stopped);
+    while commands.recv_timeout(Duration::from_millis(100)).is_ok() {}
+    std::thread::sleep(Duration::from_millis(200));
+    assert!(commands.recv_timeout(Duration::ZERO).is_err());
+    assert!(planner.terminate(5).unwrap().success());
+    assert!(executor.terminate(5).unwrap().success());
+}
