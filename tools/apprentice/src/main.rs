@@ -16,6 +16,7 @@ mod perceive;
 mod plan;
 mod replay;
 mod robot;
+mod up;
 
 #[derive(Parser)]
 #[command(name = "apprentice", version, about = "Shared-autonomy LfD on LCM", long_about = None)]
@@ -56,6 +57,10 @@ enum Command {
     Kb(kb::Args),
     /// Synthetic keyframe demonstrations of the four C-LEARN tasks, with ground truth.
     Demos(demos::Args),
+    /// Start the stack (simulator in a private network namespace, or --bus for a real robot).
+    Up(up::Args),
+    /// Services whose heartbeats are on the bus.
+    Status(up::StatusArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -98,6 +103,8 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
         Command::Bench(args) => bench::run(args),
         Command::Kb(args) => kb::run(args),
         Command::Demos(args) => demos::run(args),
+        Command::Up(args) => up::run(args),
+        Command::Status(args) => up::status(args),
     }
 }
 

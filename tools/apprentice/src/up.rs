@@ -1,0 +1,529 @@
+//! `apprentice up`: start the stack as separate processes, watch them, restart crashed ones,
+//! stop them in order. `apprentice status`: the services whose heartbeats are on the bus.
+//!
+//! With the simulator (no `--bus`), the launcher first re-executes itself in a private network
+//! namespace holding only `lo` (`unshare --net` as root, `unshare --net --map-root-user`
+//! otherwise), brings `lo` up with multicast routed over it (as `tools/netns-run` does), and runs
+//! everything there on the default udpm bus, so the simulation cannot reach a real robot's
+//! network. `--bus URL` runs on that bus instead (a real robot).
+//!
+//! Services are the binaries next to `apprentice` that exist, started in this order (stopped in
+//! the reverse one): logger, kb, perception, planner, sim, executor. Each gets its own process
+//! group (Ctrl-C reaches only the launcher, which then stops them one by one: SIGTERM, wait up
+//! to `--stop-timeout`, SIGKILL), a log file `<logs>/<session>/<service>.log`, and its lines on
+//! the terminal prefixed with `[service]`. A service that exits on its own is restarted after 1,
+//! 2, 4 ... 30 s (reset after 60 s of running).
+
+use anyhow::{bail, Context};
+use apprentice_lcm::Lcm;
+use apprentice_lcmtypes::apprentice::heartbeat_t;
+use apprentice_lcmtypes::channels;
+use apprentice_service::Shutdown;
+use std::collections::BTreeMap;
+use std::io::{BufRead, BufReader, Write};
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+const NETNS_ENV: &str = "APPRENTICE_NETNS";
+const DEFAULT_URL: &str = "udpm://239.255.76.67:7667?ttl=0";
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Robot (name under robots/ or a path).
+    #[arg(long)]
+    robot: String,
+    /// Scene (a shipped apprentice-sim scene name such as pick_drop, or a path).
+    #[arg(long)]
+    scene: String,
+    /// Task to run (recorded in the session; handed to the sequencer once it exists).
+    #[arg(long)]
+    task: Option<String>,
+    /// Bus of a real robot: no simulator, no private namespace.
+    #[arg(long)]
+    bus: Option<String>,
+    /// Directory for session logs (and the KB store under <logs>/kb).
+    #[arg(long, default_value = "logs")]
+    logs: PathBuf,
+    /// Simulated seconds per wall second.
+    #[arg(long, default_value_t = 1.0)]
+    speed: f64,
+    /// Simulator tracking error model (none | field:RMS_M[:LENGTH_M]).
+    #[arg(long, default_value = "none")]
+    tracking_error: String,
+    /// Simulator seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Only these services (comma-separated names), e.g. sim,perception.
+    #[arg(long, value_delimiter = ',')]
+    only: Vec<String>,
+    /// Seconds a service gets to exit after SIGTERM before SIGKILL.
+    #[arg(long, default_value_t = 5.0)]
+    stop_timeout: f64,
+    /// Stop after this many seconds (default: run until Ctrl-C / SIGTERM).
+    #[arg(long)]
+    duration: Option<f64>,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct StatusArgs {
+    /// LCM URL (default $LCM_DEFAULT_URL or the udpm default).
+    #[arg(long)]
+    bus: Option<String>,
+    /// Seconds to listen.
+    #[arg(long, default_value_t = 2.0)]
+    listen: f64,
+    /// One JSON object per service instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+/// One service to launch.
+#[derive(Debug, Clone)]
+struct Spec {
+    name: &'static str,
+    exe: PathBuf,
+    args: Vec<String>,
+}
+
+struct Running {
+    spec: Spec,
+    child: Option<Child>,
+    started: Instant,
+    restarts: u32,
+    restart_at: Option<Instant>,
+    log: Arc<Mutex<std::fs::File>>,
+}
+
+fn bin_dir() -> anyhow::Result<PathBuf> {
+    let exe = std::env::current_exe().context("locate the apprentice binary")?;
+    Ok(exe
+        .parent()
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| PathBuf::from(".")))
+}
+
+/// `YYYYmmdd-HHMMSS` (UTC) of the wall clock.
+fn session_name() -> String {
+    let secs = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs() as i64);
+    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
+    // civil from days (H. Hinnant)
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}{m:02}{d:02}-{:02}{:02}{:02}",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
+}
+
+/// Re-execute in a private network namespace holding only `lo`, unless already in one.
+fn ensure_private_namespace() -> anyhow::Result<()> {
+    if std::env::var(NETNS_ENV).as_deref() == Ok("1") {
+        // Inside: bring lo up and route multicast over it (tools/netns-run does the same).
+        let out = Command::new("ip")
+            .args(["-o", "link", "show"])
+            .output()
+            .context("run ip (iproute2)")?;
+        let text = String::from_utf8_lossy(&out.stdout);
+        let ifaces: Vec<&str> = text
+            .lines()
+            .filter_map(|l| l.split(": ").nth(1))
+            .map(|s| s.split('@').next().unwrap_or(s))
+            .collect();
+        if ifaces != ["lo"] {
+            bail!("refusing to run: this namespace has interfaces other than lo: {ifaces:?}");
+        }
+        for args in [
+            vec!["link", "set", "lo", "up"],
+            vec!["link", "set", "lo", "multicast", "on"],
+        ] {
+            let st = Command::new("ip").args(&args).status()?;
+            if !st.success() {
+                bail!("ip {} failed", args.join(" "));
+            }
+        }
+        // (fails harmlessly when the route exists)
+        let _ = Command::new("ip")
+            .args(["route", "add", "224.0.0.0/4", "dev", "lo"])
+            .stderr(Stdio::null())
+            .status();
+        return Ok(());
+    }
+    let exe = std::env::current_exe()?;
+    let is_root = Command::new("id")
+        .arg("-u")
+        .output()
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim() == "0")
+        .unwrap_or(false);
+    let mut cmd = Command::new("unshare");
+    cmd.arg("--net");
+    if !is_root {
+        cmd.arg("--map-root-user");
+    }
+    cmd.arg("--")
+        .arg("env")
+        .arg(format!("{NETNS_ENV}=1"))
+        .arg(exe)
+        .args(std::env::args_os().skip(1));
+    let err = cmd.exec();
+    Err(anyhow::anyhow!(
+        "re-exec through unshare --net (util-linux) failed: {err}"
+    ))
+}
+
+fn service_specs(a: &Args, session: &Path, url: &str) -> anyhow::Result<Vec<Spec>> {
+    let dir = bin_dir()?;
+    let sim_scene =
+        apprentice_sim::SimScene::load(&a.scene).with_context(|| format!("scene {}", a.scene))?;
+    let scene_path = apprentice_sim::scene::resolve_scene(&a.scene)?;
+    let perception_scene = session.join("perception_scene.toml");
+    std::fs::write(&perception_scene, sim_scene.perception_scene_toml()?)?;
+    let simulated = a.bus.is_none();
+    let bus = ["--bus".to_string(), url.to_string()];
+    let s = |v: &[&str]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>();
+    let p = |p: &Path| p.to_string_lossy().into_owned();
+    let mut all: Vec<(&'static str, Vec<String>)> = vec![
+        (
+            "logger",
+            [
+                s(&["--out"]),
+                vec![p(&session.join("mcap"))],
+                s(&["--robot", &a.robot, "--scene", &a.scene]),
+            ]
+            .concat(),
+        ),
+        ("kb", vec!["--store".into(), p(&a.logs.join("kb"))]),
+        ("perception", {
+            let mut v = vec!["--scene".to_string(), p(&perception_scene)];
+            // With the simulator the camera pose comes on CAMERA_POSE before each image.
+            if !simulated {
+                v.extend(s(&["--robot", &a.robot]));
+            }
+            v
+        }),
+        ("planner", s(&["--robot", &a.robot])),
+    ];
+    if simulated {
+        all.push((
+            "sim",
+            [
+                s(&["--robot", &a.robot, "--scene"]),
+                vec![p(&scene_path)],
+                s(&["--speed", &a.speed.to_string()]),
+                s(&["--tracking-error", &a.tracking_error]),
+                s(&["--seed", &a.seed.to_string()]),
+            ]
+            .concat(),
+        ));
+    }
+    all.push(("executor", s(&["--robot", &a.robot])));
+    let mut out = Vec::new();
+    for (name, mut args) in all {
+        if !a.only.is_empty() && !a.only.iter().any(|o| o == name) {
+            continue;
+        }
+        let exe = dir.join(format!("apprentice-{name}"));
+        if !exe.exists() {
+            println!("[up] {name}: {} not built, skipped", exe.display());
+            continue;
+        }
+        args.extend(bus.iter().cloned());
+        out.push(Spec { name, exe, args });
+    }
+    if simulated && !out.iter().any(|s| s.name == "sim") {
+        bail!("apprentice-sim is not built next to apprentice (cargo build --bins)");
+    }
+    Ok(out)
+}
+
+fn pump(
+    name: &'static str,
+    stream: impl std::io::Read + Send + 'static,
+    log: Arc<Mutex<std::fs::File>>,
+) {
+    let _ = std::thread::Builder::new()
+        .name(format!("up-{name}"))
+        .spawn(move || {
+            for line in BufReader::new(stream).lines() {
+                let Ok(line) = line else { break };
+                {
+                    let mut f = log.lock().unwrap_or_else(|p| p.into_inner());
+                    let _ = writeln!(f, "{line}");
+                }
+                println!("[{name}] {line}");
+            }
+        });
+}
+
+fn start(r: &mut Running) -> anyhow::Result<()> {
+    let mut cmd = Command::new(&r.spec.exe);
+    cmd.args(&r.spec.args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        // own process group: a terminal's Ctrl-C reaches only the launcher
+        .process_group(0);
+    let mut child = cmd
+        .spawn()
+        .with_context(|| format!("start {}", r.spec.exe.display()))?;
+    if let Some(o) = child.stdout.take() {
+        pump(r.spec.name, o, r.log.clone());
+    }
+    if let Some(e) = child.stderr.take() {
+        pump(r.spec.name, e, r.log.clone());
+    }
+    println!(
+        "[up] {} started (pid {}): {} {}",
+        r.spec.name,
+        child.id(),
+        r.spec.exe.display(),
+        r.spec.args.join(" ")
+    );
+    r.child = Some(child);
+    r.started = Instant::now();
+    r.restart_at = None;
+    Ok(())
+}
+
+fn signal(pid: u32, sig: &str) {
+    let _ = Command::new("kill")
+        .args([&format!("-{sig}"), &pid.to_string()])
+        .stderr(Stdio::null())
+        .status();
+}
+
+/// SIGTERM, wait, SIGKILL. Returns whether it exited on its own within the timeout with status 0.
+fn stop(r: &mut Running, timeout: Duration) -> bool {
+    let Some(mut c) = r.child.take() else {
+        return true;
+    };
+    signal(c.id(), "TERM");
+    let deadline = Instant::now() + timeout;
+    while Instant::now() < deadline {
+        if let Ok(Some(st)) = c.try_wait() {
+            println!("[up] {} stopped ({st})", r.spec.name);
+            return st.success();
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let _ = c.kill();
+    let _ = c.wait();
+    println!(
+        "[up] {} did not stop within {:.1} s: killed",
+        r.spec.name,
+        timeout.as_secs_f64()
+    );
+    false
+}
+
+fn backoff(restarts: u32) -> Duration {
+    Duration::from_secs((1u64 << restarts.min(5)).min(30))
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    if a.stop_timeout.is_nan() || a.stop_timeout <= 0.0 {
+        bail!("--stop-timeout must be positive");
+    }
+    let url = match &a.bus {
+        Some(u) => u.clone(),
+        None => {
+            ensure_private_namespace()?;
+            DEFAULT_URL.to_string()
+        }
+    };
+    let session_id = session_name();
+    let session = a.logs.join(&session_id);
+    std::fs::create_dir_all(&session).with_context(|| format!("create {}", session.display()))?;
+    std::fs::write(
+        session.join("session.json"),
+        serde_json::to_string_pretty(&serde_json::json!({
+            "robot": a.robot, "scene": a.scene, "task": a.task, "bus": url,
+            "simulated": a.bus.is_none(), "speed": a.speed, "tracking_error": a.tracking_error,
+            "seed": a.seed, "launcher_pid": std::process::id(),
+        }))?,
+    )?;
+    let specs = service_specs(&a, &session, &url)?;
+    let shutdown = Shutdown::install()?;
+    let lcm = Lcm::new(&url).with_context(|| format!("open bus {url}"))?;
+    let heartbeats = lcm.subscribe_on(channels::HEARTBEAT, 1000)?;
+    println!(
+        "[up] session {} ({}), bus {url}, logs in {}",
+        session_id,
+        if a.bus.is_none() {
+            "simulated, private network namespace"
+        } else {
+            "real robot bus"
+        },
+        session.display()
+    );
+    let mut running = Vec::new();
+    for spec in specs {
+        let file = std::fs::File::create(session.join(format!("{}.log", spec.name)))?;
+        let mut r = Running {
+            spec,
+            child: None,
+            started: Instant::now(),
+            restarts: 0,
+            restart_at: None,
+            log: Arc::new(Mutex::new(file)),
+        };
+        start(&mut r)?;
+        running.push(r);
+    }
+    let t0 = Instant::now();
+    let mut last_seen: BTreeMap<String, (Instant, heartbeat_t)> = BTreeMap::new();
+    let mut last_report = Instant::now();
+    let mut warned: BTreeMap<String, bool> = BTreeMap::new();
+    while !shutdown.requested() {
+        if a.duration.is_some_and(|d| t0.elapsed().as_secs_f64() >= d) {
+            break;
+        }
+        while let Ok(m) = heartbeats.recv_timeout(Duration::ZERO) {
+            let name = m.msg.service.clone();
+            if last_seen
+                .get(&name)
+                .is_none_or(|(_, h)| h.state != m.msg.state)
+            {
+                println!("[up] {name}: {} {}", state_name(m.msg.state), m.msg.detail);
+            }
+            warned.insert(name.clone(), false);
+            last_seen.insert(name, (Instant::now(), m.msg));
+        }
+        for r in &mut running {
+            if let Some(c) = r.child.as_mut() {
+                if let Ok(Some(st)) = c.try_wait() {
+                    r.child = None;
+                    if r.started.elapsed() > Duration::from_secs(60) {
+                        r.restarts = 0;
+                    }
+                    let wait = backoff(r.restarts);
+                    println!(
+                        "[up] {} exited ({st}); restarting in {} s",
+                        r.spec.name,
+                        wait.as_secs()
+                    );
+                    r.restart_at = Some(Instant::now() + wait);
+                    r.restarts += 1;
+                }
+            } else if r.restart_at.is_some_and(|t| Instant::now() >= t) {
+                if let Err(e) = start(r) {
+                    println!("[up] {}: {e:#}", r.spec.name);
+                    r.restart_at = Some(Instant::now() + backoff(r.restarts));
+                    r.restarts += 1;
+                }
+            }
+            // Heartbeat watch: a running service silent for 3 s is reported once.
+            let quiet = last_seen
+                .get(r.spec.name)
+                .map_or(r.started.elapsed(), |(t, _)| t.elapsed());
+            if r.child.is_some()
+                && quiet > Duration::from_secs(3)
+                && r.started.elapsed() > Duration::from_secs(3)
+                && !warned.get(r.spec.name).copied().unwrap_or(false)
+            {
+                println!(
+                    "[up] {}: no heartbeat for {:.0} s",
+                    r.spec.name,
+                    quiet.as_secs_f64()
+                );
+                warned.insert(r.spec.name.to_string(), true);
+            }
+        }
+        if last_report.elapsed() > Duration::from_secs(30) {
+            last_report = Instant::now();
+            let line: Vec<String> = last_seen
+                .iter()
+                .map(|(n, (t, h))| {
+                    format!(
+                        "{n} {} {:.0}s ago",
+                        state_name(h.state),
+                        t.elapsed().as_secs_f64()
+                    )
+                })
+                .collect();
+            println!("[up] heartbeats: {}", line.join(", "));
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    println!("[up] stopping");
+    let timeout = Duration::from_secs_f64(a.stop_timeout);
+    let mut clean = true;
+    for r in running.iter_mut().rev() {
+        clean &= stop(r, timeout);
+    }
+    if !clean {
+        bail!(
+            "not every service stopped cleanly (see {})",
+            session.display()
+        );
+    }
+    println!("[up] all services stopped");
+    Ok(())
+}
+
+fn state_name(s: i8) -> &'static str {
+    match s {
+        heartbeat_t::STATE_STARTING => "starting",
+        heartbeat_t::STATE_OK => "ok",
+        heartbeat_t::STATE_DEGRADED => "degraded",
+        heartbeat_t::STATE_STOPPING => "stopping",
+        _ => "unknown",
+    }
+}
+
+/// `apprentice status`: the services heard on the bus within `--listen` seconds.
+pub fn status(a: StatusArgs) -> anyhow::Result<()> {
+    let lcm = match &a.bus {
+        Some(u) => Lcm::new(u)?,
+        None => Lcm::from_env()?,
+    };
+    let sub = lcm.subscribe_on(channels::HEARTBEAT, 1000)?;
+    let deadline = Instant::now() + Duration::from_secs_f64(a.listen.max(0.1));
+    let mut seen: BTreeMap<String, heartbeat_t> = BTreeMap::new();
+    while let Some(left) = deadline.checked_duration_since(Instant::now()) {
+        if let Ok(m) = sub.recv_timeout(left) {
+            seen.insert(m.msg.instance.clone(), m.msg);
+        }
+    }
+    if a.json {
+        for h in seen.values() {
+            println!("{}", serde_json::to_string(h)?);
+        }
+        return Ok(());
+    }
+    if seen.is_empty() {
+        println!("no heartbeats in {:.1} s on {:?}", a.listen, lcm.url());
+        return Ok(());
+    }
+    println!(
+        "{:<12} {:>7} {:<9} {:>9} {:>9} {:>9} {:>7}  detail",
+        "service", "pid", "state", "uptime_s", "in", "out", "errors"
+    );
+    for h in seen.values() {
+        println!(
+            "{:<12} {:>7} {:<9} {:>9.1} {:>9} {:>9} {:>7}  {}",
+            h.service,
+            h.pid,
+            state_name(h.state),
+            h.uptime_us as f64 / 1e6,
+            h.messages_in,
+            h.messages_out,
+            h.errors,
+            h.detail
+        );
+    }
+    Ok(())
+}
