@@ -12,6 +12,7 @@ use crate::apprentice::{exec_control_t, exec_status_t, plan_approval_t};
 use crate::apprentice::{
     gripper_command_t, joint_command_t, sim_clock_t, sim_reset_t, sim_scene_state_t,
 };
+use crate::apprentice::{sequencer_command_t, task_status_t, task_step_t};
 use crate::bot_core::{image_t, pose_t, robot_state_t};
 
 /// Every service publishes a heartbeat here at 1 Hz.
@@ -62,6 +63,13 @@ pub const EXEC_CONTROL: Channel<exec_control_t> = Channel::new("EXEC_CONTROL");
 /// Execution state and tracking error (apprentice-executor).
 pub const EXEC_STATUS: Channel<exec_status_t> = Channel::new("EXEC_STATUS");
 
+/// The running task's current step, phase and plan to preview (apprentice-sequencer).
+pub const TASK_STEP: Channel<task_step_t> = Channel::new("TASK_STEP");
+/// The running task as a whole: state, step, interventions (apprentice-sequencer).
+pub const TASK_STATUS: Channel<task_status_t> = Channel::new("TASK_STATUS");
+/// Operator decisions for the sequencer: start, retry, skip, abort, nudge.
+pub const SEQUENCER_COMMAND: Channel<sequencer_command_t> = Channel::new("SEQUENCER_COMMAND");
+
 /// Every channel in this table with its type name, for tools and tests.
 pub const ALL: &[(&str, &str)] = &[
     (PLAN_APPROVAL.name(), PLAN_APPROVAL.type_name()),
@@ -91,6 +99,9 @@ pub const ALL: &[(&str, &str)] = &[
     (SIM_SCENE_STATE.name(), SIM_SCENE_STATE.type_name()),
     (BENCH_PING.name(), BENCH_PING.type_name()),
     (BENCH_PONG.name(), BENCH_PONG.type_name()),
+    (TASK_STEP.name(), TASK_STEP.type_name()),
+    (TASK_STATUS.name(), TASK_STATUS.type_name()),
+    (SEQUENCER_COMMAND.name(), SEQUENCER_COMMAND.type_name()),
 ];
 
 #[cfg(test)]

@@ -6,6 +6,7 @@
 //   lcmtypes/lcm/apprentice/perception.lcm
 //   lcmtypes/lcm/apprentice/planner.lcm
 //   lcmtypes/lcm/apprentice/request_t.lcm
+//   lcmtypes/lcm/apprentice/sequencer.lcm
 //   lcmtypes/lcm/apprentice/sim.lcm
 // Do not edit: change the .lcm files and regenerate (tools/regen-lcmtypes.sh).
 
@@ -341,8 +342,81 @@ struct error_reply_t
 }
 "#;
 
-/// Source of `lcmtypes/lcm/apprentice/sim.lcm`.
+/// Source of `lcmtypes/lcm/apprentice/sequencer.lcm`.
 pub const LCM_SOURCE_7: &str = r#"package apprentice;
+
+// Task sequencer (apprentice-sequencer): steps a learned task model, one planner request per
+// keyframe, preview, approval, execution, gripper, keyframe check.
+
+// One step of the running task (channel TASK_STEP), published on every phase change. In phase
+// PREVIEW it names the plan to approve (plan_t on PLAN with the same plan_id).
+struct task_step_t
+{
+    int64_t utime;
+    string  task;
+    string  robot;
+    // index of the step in the task model, and how many it has
+    int32_t step;
+    int32_t num_steps;
+    // one of the PHASE_* constants
+    int8_t  phase;
+    // request id of the PLAN_REQUEST of this step (or of the nudge), and the plan's id
+    string  request_id;
+    string  plan_id;
+    // PHASE_NUDGE: the displacement (m, base frame) of effector nudge_effector
+    string  nudge_effector;
+    double  nudge[3];
+    // worst effector's distance of the measured pose from the step's target (after execution)
+    double  keyframe_error_m;
+    double  keyframe_error_rad;
+    // plans made for this step so far (retries and nudges included)
+    int32_t attempts;
+    string  detail;
+
+    const int8_t PHASE_WAIT_POSES = 0, PHASE_PLANNING = 1, PHASE_PREVIEW = 2,
+                 PHASE_EXECUTING = 3, PHASE_GRIPPER = 4, PHASE_CHECK = 5, PHASE_REACHED = 6,
+                 PHASE_FAILED = 7, PHASE_NUDGE = 8, PHASE_SKIPPED = 9;
+}
+
+// The task as a whole (channel TASK_STATUS), at 2 Hz and on every change.
+struct task_status_t
+{
+    int64_t utime;
+    string  task;
+    string  robot;
+    // one of the STATE_* constants
+    int8_t  state;
+    int32_t step;
+    int32_t num_steps;
+    // operator actions so far: nudges + retries + skips (approvals are not counted)
+    int32_t interventions;
+    int32_t nudges;
+    int32_t retries;
+    int32_t skips;
+    // request id of the sequencer_command_t this status answers ("" = periodic)
+    string  request_id;
+    string  detail;
+
+    const int8_t STATE_IDLE = 0, STATE_RUNNING = 1, STATE_WAITING_OPERATOR = 2,
+                 STATE_FINISHED = 3, STATE_ABORTED = 4;
+}
+
+// Operator decision for the sequencer (channel SEQUENCER_COMMAND): start the task, and after a
+// failed step retry it, skip it, abort the task, or nudge an effector by a small displacement
+// (base frame, metres; a short plan that is previewed and approved like any other).
+struct sequencer_command_t
+{
+    request_header_t header;
+    int8_t  command;
+    string  effector;
+    double  displacement[3];
+
+    const int8_t START = 0, RETRY = 1, SKIP = 2, ABORT = 3, NUDGE = 4;
+}
+"#;
+
+/// Source of `lcmtypes/lcm/apprentice/sim.lcm`.
+pub const LCM_SOURCE_8: &str = r#"package apprentice;
 
 // Simulator (apprentice-sim) and robot command messages. The simulator is a peer on the bus
 // exactly where a real robot driver would be: it reads ROBOT_COMMAND / GRIPPER_COMMAND and
@@ -1865,6 +1939,291 @@ impl Message for error_reply_t {
     }
 }
 
+/// Task sequencer (apprentice-sequencer): steps a learned task model, one planner request per
+/// keyframe, preview, approval, execution, gripper, keyframe check.
+/// One step of the running task (channel TASK_STEP), published on every phase change. In phase
+/// PREVIEW it names the plan to approve (plan_t on PLAN with the same plan_id).
+///
+/// LCM type `apprentice.task_step_t`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct task_step_t {
+    pub utime: i64,
+    pub task: String,
+    pub robot: String,
+    /// index of the step in the task model, and how many it has
+    pub step: i32,
+    pub num_steps: i32,
+    /// one of the PHASE_* constants
+    pub phase: i8,
+    /// request id of the PLAN_REQUEST of this step (or of the nudge), and the plan's id
+    pub request_id: String,
+    pub plan_id: String,
+    /// PHASE_NUDGE: the displacement (m, base frame) of effector nudge_effector
+    pub nudge_effector: String,
+    pub nudge: Vec<f64>,
+    /// worst effector's distance of the measured pose from the step's target (after execution)
+    pub keyframe_error_m: f64,
+    pub keyframe_error_rad: f64,
+    /// plans made for this step so far (retries and nudges included)
+    pub attempts: i32,
+    pub detail: String,
+}
+
+impl task_step_t {
+    pub const PHASE_WAIT_POSES: i8 = 0;
+    pub const PHASE_PLANNING: i8 = 1;
+    pub const PHASE_PREVIEW: i8 = 2;
+    pub const PHASE_EXECUTING: i8 = 3;
+    pub const PHASE_GRIPPER: i8 = 4;
+    pub const PHASE_CHECK: i8 = 5;
+    pub const PHASE_REACHED: i8 = 6;
+    pub const PHASE_FAILED: i8 = 7;
+    pub const PHASE_NUDGE: i8 = 8;
+    pub const PHASE_SKIPPED: i8 = 9;
+}
+
+impl Default for task_step_t {
+    fn default() -> Self {
+        Self {
+            utime: Default::default(),
+            task: Default::default(),
+            robot: Default::default(),
+            step: Default::default(),
+            num_steps: Default::default(),
+            phase: Default::default(),
+            request_id: Default::default(),
+            plan_id: Default::default(),
+            nudge_effector: Default::default(),
+            nudge: vec![Default::default(); 3],
+            keyframe_error_m: Default::default(),
+            keyframe_error_rad: Default::default(),
+            attempts: Default::default(),
+            detail: Default::default(),
+        }
+    }
+}
+
+impl Message for task_step_t {
+    const TYPE_NAME: &'static str = "apprentice.task_step_t";
+    const FINGERPRINT: u64 = 0xc3b52e4408b9775a;
+    const SOURCE: &'static str = LCM_SOURCE_7;
+
+    fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
+        w.i64(*&self.utime);
+        w.string(Self::TYPE_NAME, "task", &self.task)?;
+        w.string(Self::TYPE_NAME, "robot", &self.robot)?;
+        w.i32(*&self.step);
+        w.i32(*&self.num_steps);
+        w.i8(*&self.phase);
+        w.string(Self::TYPE_NAME, "request_id", &self.request_id)?;
+        w.string(Self::TYPE_NAME, "plan_id", &self.plan_id)?;
+        w.string(Self::TYPE_NAME, "nudge_effector", &self.nudge_effector)?;
+        codec::check_len(Self::TYPE_NAME, "nudge", "3", 3, (&self.nudge).len())?;
+        w.f64_slice(&self.nudge);
+        w.f64(*&self.keyframe_error_m);
+        w.f64(*&self.keyframe_error_rad);
+        w.i32(*&self.attempts);
+        w.string(Self::TYPE_NAME, "detail", &self.detail)?;
+        Ok(())
+    }
+
+    fn decode_body(r: &mut Reader<'_>) -> Result<Self, DecodeError> {
+        let m_utime = r.i64()?;
+        let m_task = r.string()?;
+        let m_robot = r.string()?;
+        let m_step = r.i32()?;
+        let m_num_steps = r.i32()?;
+        let m_phase = r.i8()?;
+        let m_request_id = r.string()?;
+        let m_plan_id = r.string()?;
+        let m_nudge_effector = r.string()?;
+        let m_nudge = r.f64_vec(3usize)?;
+        let m_keyframe_error_m = r.f64()?;
+        let m_keyframe_error_rad = r.f64()?;
+        let m_attempts = r.i32()?;
+        let m_detail = r.string()?;
+        Ok(Self {
+            utime: m_utime,
+            task: m_task,
+            robot: m_robot,
+            step: m_step,
+            num_steps: m_num_steps,
+            phase: m_phase,
+            request_id: m_request_id,
+            plan_id: m_plan_id,
+            nudge_effector: m_nudge_effector,
+            nudge: m_nudge,
+            keyframe_error_m: m_keyframe_error_m,
+            keyframe_error_rad: m_keyframe_error_rad,
+            attempts: m_attempts,
+            detail: m_detail,
+        })
+    }
+}
+
+/// The task as a whole (channel TASK_STATUS), at 2 Hz and on every change.
+///
+/// LCM type `apprentice.task_status_t`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct task_status_t {
+    pub utime: i64,
+    pub task: String,
+    pub robot: String,
+    /// one of the STATE_* constants
+    pub state: i8,
+    pub step: i32,
+    pub num_steps: i32,
+    /// operator actions so far: nudges + retries + skips (approvals are not counted)
+    pub interventions: i32,
+    pub nudges: i32,
+    pub retries: i32,
+    pub skips: i32,
+    /// request id of the sequencer_command_t this status answers ("" = periodic)
+    pub request_id: String,
+    pub detail: String,
+}
+
+impl task_status_t {
+    pub const STATE_IDLE: i8 = 0;
+    pub const STATE_RUNNING: i8 = 1;
+    pub const STATE_WAITING_OPERATOR: i8 = 2;
+    pub const STATE_FINISHED: i8 = 3;
+    pub const STATE_ABORTED: i8 = 4;
+}
+
+impl Default for task_status_t {
+    fn default() -> Self {
+        Self {
+            utime: Default::default(),
+            task: Default::default(),
+            robot: Default::default(),
+            state: Default::default(),
+            step: Default::default(),
+            num_steps: Default::default(),
+            interventions: Default::default(),
+            nudges: Default::default(),
+            retries: Default::default(),
+            skips: Default::default(),
+            request_id: Default::default(),
+            detail: Default::default(),
+        }
+    }
+}
+
+impl Message for task_status_t {
+    const TYPE_NAME: &'static str = "apprentice.task_status_t";
+    const FINGERPRINT: u64 = 0x31de2e0b72f52416;
+    const SOURCE: &'static str = LCM_SOURCE_7;
+
+    fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
+        w.i64(*&self.utime);
+        w.string(Self::TYPE_NAME, "task", &self.task)?;
+        w.string(Self::TYPE_NAME, "robot", &self.robot)?;
+        w.i8(*&self.state);
+        w.i32(*&self.step);
+        w.i32(*&self.num_steps);
+        w.i32(*&self.interventions);
+        w.i32(*&self.nudges);
+        w.i32(*&self.retries);
+        w.i32(*&self.skips);
+        w.string(Self::TYPE_NAME, "request_id", &self.request_id)?;
+        w.string(Self::TYPE_NAME, "detail", &self.detail)?;
+        Ok(())
+    }
+
+    fn decode_body(r: &mut Reader<'_>) -> Result<Self, DecodeError> {
+        let m_utime = r.i64()?;
+        let m_task = r.string()?;
+        let m_robot = r.string()?;
+        let m_state = r.i8()?;
+        let m_step = r.i32()?;
+        let m_num_steps = r.i32()?;
+        let m_interventions = r.i32()?;
+        let m_nudges = r.i32()?;
+        let m_retries = r.i32()?;
+        let m_skips = r.i32()?;
+        let m_request_id = r.string()?;
+        let m_detail = r.string()?;
+        Ok(Self {
+            utime: m_utime,
+            task: m_task,
+            robot: m_robot,
+            state: m_state,
+            step: m_step,
+            num_steps: m_num_steps,
+            interventions: m_interventions,
+            nudges: m_nudges,
+            retries: m_retries,
+            skips: m_skips,
+            request_id: m_request_id,
+            detail: m_detail,
+        })
+    }
+}
+
+/// Operator decision for the sequencer (channel SEQUENCER_COMMAND): start the task, and after a
+/// failed step retry it, skip it, abort the task, or nudge an effector by a small displacement
+/// (base frame, metres; a short plan that is previewed and approved like any other).
+///
+/// LCM type `apprentice.sequencer_command_t`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct sequencer_command_t {
+    pub header: request_header_t,
+    pub command: i8,
+    pub effector: String,
+    pub displacement: Vec<f64>,
+}
+
+impl sequencer_command_t {
+    pub const START: i8 = 0;
+    pub const RETRY: i8 = 1;
+    pub const SKIP: i8 = 2;
+    pub const ABORT: i8 = 3;
+    pub const NUDGE: i8 = 4;
+}
+
+impl Default for sequencer_command_t {
+    fn default() -> Self {
+        Self {
+            header: Default::default(),
+            command: Default::default(),
+            effector: Default::default(),
+            displacement: vec![Default::default(); 3],
+        }
+    }
+}
+
+impl Message for sequencer_command_t {
+    const TYPE_NAME: &'static str = "apprentice.sequencer_command_t";
+    const FINGERPRINT: u64 = 0x217d9adf4a1530ea;
+    const SOURCE: &'static str = LCM_SOURCE_7;
+
+    fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
+        (&self.header).encode_body(w)?;
+        w.i8(*&self.command);
+        w.string(Self::TYPE_NAME, "effector", &self.effector)?;
+        codec::check_len(Self::TYPE_NAME, "displacement", "3", 3, (&self.displacement).len())?;
+        w.f64_slice(&self.displacement);
+        Ok(())
+    }
+
+    fn decode_body(r: &mut Reader<'_>) -> Result<Self, DecodeError> {
+        let m_header = <request_header_t as Message>::decode_body(r)?;
+        let m_command = r.i8()?;
+        let m_effector = r.string()?;
+        let m_displacement = r.f64_vec(3usize)?;
+        Ok(Self {
+            header: m_header,
+            command: m_command,
+            effector: m_effector,
+            displacement: m_displacement,
+        })
+    }
+}
+
 /// Simulator (apprentice-sim) and robot command messages. The simulator is a peer on the bus
 /// exactly where a real robot driver would be: it reads ROBOT_COMMAND / GRIPPER_COMMAND and
 /// publishes EST_ROBOT_STATE (bot_core robot_state_t), CAMERA_IMAGE (bot_core image_t), SIM_CLOCK
@@ -1906,7 +2265,7 @@ impl Default for joint_command_t {
 impl Message for joint_command_t {
     const TYPE_NAME: &'static str = "apprentice.joint_command_t";
     const FINGERPRINT: u64 = 0xd3d32bd72aa1318a;
-    const SOURCE: &'static str = LCM_SOURCE_7;
+    const SOURCE: &'static str = LCM_SOURCE_8;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.i64(*&self.utime);
@@ -1971,7 +2330,7 @@ impl Default for gripper_command_t {
 impl Message for gripper_command_t {
     const TYPE_NAME: &'static str = "apprentice.gripper_command_t";
     const FINGERPRINT: u64 = 0x92086c66ce36612c;
-    const SOURCE: &'static str = LCM_SOURCE_7;
+    const SOURCE: &'static str = LCM_SOURCE_8;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.i64(*&self.utime);
@@ -2027,7 +2386,7 @@ impl Default for sim_clock_t {
 impl Message for sim_clock_t {
     const TYPE_NAME: &'static str = "apprentice.sim_clock_t";
     const FINGERPRINT: u64 = 0xfa691494042a4438;
-    const SOURCE: &'static str = LCM_SOURCE_7;
+    const SOURCE: &'static str = LCM_SOURCE_8;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.i64(*&self.utime);
@@ -2080,7 +2439,7 @@ impl Default for sim_reset_t {
 impl Message for sim_reset_t {
     const TYPE_NAME: &'static str = "apprentice.sim_reset_t";
     const FINGERPRINT: u64 = 0xb32d88062f78aaa8;
-    const SOURCE: &'static str = LCM_SOURCE_7;
+    const SOURCE: &'static str = LCM_SOURCE_8;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         (&self.header).encode_body(w)?;
@@ -2135,7 +2494,7 @@ impl Default for sim_object_t {
 impl Message for sim_object_t {
     const TYPE_NAME: &'static str = "apprentice.sim_object_t";
     const FINGERPRINT: u64 = 0x58474796b9e87141;
-    const SOURCE: &'static str = LCM_SOURCE_7;
+    const SOURCE: &'static str = LCM_SOURCE_8;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.string(Self::TYPE_NAME, "name", &self.name)?;
@@ -2195,7 +2554,7 @@ impl Default for sim_effector_t {
 impl Message for sim_effector_t {
     const TYPE_NAME: &'static str = "apprentice.sim_effector_t";
     const FINGERPRINT: u64 = 0x628c566cfaff0733;
-    const SOURCE: &'static str = LCM_SOURCE_7;
+    const SOURCE: &'static str = LCM_SOURCE_8;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.string(Self::TYPE_NAME, "name", &self.name)?;
@@ -2245,7 +2604,7 @@ impl Default for sim_door_t {
 impl Message for sim_door_t {
     const TYPE_NAME: &'static str = "apprentice.sim_door_t";
     const FINGERPRINT: u64 = 0x303d3e34c9fa9d5f;
-    const SOURCE: &'static str = LCM_SOURCE_7;
+    const SOURCE: &'static str = LCM_SOURCE_8;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.string(Self::TYPE_NAME, "name", &self.name)?;
@@ -2289,7 +2648,7 @@ impl Default for sim_button_t {
 impl Message for sim_button_t {
     const TYPE_NAME: &'static str = "apprentice.sim_button_t";
     const FINGERPRINT: u64 = 0x70adf67245d5914b;
-    const SOURCE: &'static str = LCM_SOURCE_7;
+    const SOURCE: &'static str = LCM_SOURCE_8;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.string(Self::TYPE_NAME, "name", &self.name)?;
@@ -2342,7 +2701,7 @@ impl Default for sim_check_t {
 impl Message for sim_check_t {
     const TYPE_NAME: &'static str = "apprentice.sim_check_t";
     const FINGERPRINT: u64 = 0x5742279a2eb10017;
-    const SOURCE: &'static str = LCM_SOURCE_7;
+    const SOURCE: &'static str = LCM_SOURCE_8;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.string(Self::TYPE_NAME, "name", &self.name)?;
@@ -2425,7 +2784,7 @@ impl Default for sim_scene_state_t {
 impl Message for sim_scene_state_t {
     const TYPE_NAME: &'static str = "apprentice.sim_scene_state_t";
     const FINGERPRINT: u64 = 0x767328ed3c8547d7;
-    const SOURCE: &'static str = LCM_SOURCE_7;
+    const SOURCE: &'static str = LCM_SOURCE_8;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.i64(*&self.utime);
