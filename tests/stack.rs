@@ -1,0 +1,167 @@
+//! The launched stack as separate processes on udpm inside a private network namespace:
+//! `apprentice up` starts apprentice-sim, apprentice-perception and apprentice-kb; their
+//! heartbeats arrive, robot states come at >= 95 Hz, joint commands move the simulated robot,
+//! the simulator's camera images become object poses within 1 cm of the simulator's ground
+//! truth, and SIGTERM stops the services in reverse start order with exit status 0.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use apprentice_lcm::Lcm;
+use apprentice_lcmtypes::apprentice::{heartbeat_t, joint_command_t};
+use apprentice_lcmtypes::channels;
+use apprentice_tests::{isolated, temp_dir, workspace_bin, ChildGuard};
+use std::collections::BTreeSet;
+use std::io::{BufRead, BufReader};
+use std::process::{Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+const URL: &str = "udpm://239.255.76.67:7667?ttl=0";
+
+#[test]
+fn launcher_runs_sim_perception_kb_and_stops_in_order() {
+    if !isolated("launcher_runs_sim_perception_kb_and_stops_in_order") {
+        return;
+    }
+    let logs = temp_dir("stack-logs");
+    let lcm = Lcm::new(URL).unwrap();
+    let heartbeats = lcm.subscribe_on(channels::HEARTBEAT, 1000).unwrap();
+    let states = lcm.subscribe_on(channels::ROBOT_STATE, 10_000).unwrap();
+    let poses = lcm.subscribe_on(channels::OBJECT_POSES, 100).unwrap();
+    let scene_states = lcm.subscribe_on(channels::SIM_SCENE_STATE, 100).unwrap();
+    let mut up = ChildGuard(Some(
+        Command::new(workspace_bin("apprentice"))
+            .args(["up", "--robot", "dual_arm", "--scene", "pick_drop"])
+            .args(["--only", "sim,perception,kb", "--logs"])
+            .arg(&logs)
+            .stdout(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    ));
+    let out = up.0.as_mut().unwrap().stdout.take().unwrap();
+    let lines = Arc::new(Mutex::new(Vec::<String>::new()));
+    let l2 = lines.clone();
+    let reader = std::thread::spawn(move || {
+        for line in BufReader::new(out).lines() {
+            l2.lock().unwrap().push(line.unwrap());
+        }
+    });
+
+    // Heartbeats of the three services (state ok).
+    let mut seen = BTreeSet::new();
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while seen.len() < 3 && Instant::now() < deadline {
+        if let Ok(h) = heartbeats.recv_timeout(Duration::from_millis(200)) {
+            if h.msg.state == heartbeat_t::STATE_OK {
+                seen.insert(h.msg.service.clone());
+            }
+        }
+    }
+    let want: BTreeSet<String> = ["kb", "perception", "sim"].map(String::from).into();
+    assert_eq!(
+        seen,
+        want,
+        "launcher output:\n{}",
+        lines.lock().unwrap().join("\n")
+    );
+
+    // Robot state rate over 2 s of wall time (speed 1).
+    while states.recv_timeout(Duration::ZERO).is_ok() {}
+    let t0 = Instant::now();
+    let mut n = 0;
+    let (mut first, mut last) = (0i64, 0i64);
+    while t0.elapsed() < Duration::from_secs(2) {
+        if let Ok(m) = states.recv_timeout(Duration::from_millis(100)) {
+            if n == 0 {
+                first = m.msg.utime;
+            }
+            last = m.msg.utime;
+            n += 1;
+        }
+    }
+    let rate = n as f64 / t0.elapsed().as_secs_f64();
+    assert!(rate >= 95.0, "robot state at {rate:.1} Hz");
+    // sim time advances 10 ms per state
+    assert_eq!(last - first, (n - 1) * 10_000);
+
+    // A joint command moves the robot.
+    let cmd = joint_command_t {
+        utime: 0,
+        plan_id: "stack-test".into(),
+        num_joints: 1,
+        joint_names: vec!["torso_yaw".into()],
+        positions: vec![0.05],
+        max_velocity: vec![0.0],
+    };
+    lcm.publish_on(channels::ROBOT_COMMAND, &cmd).unwrap();
+    let deadline = Instant::now() + Duration::from_secs(5);
+    let mut moved = false;
+    while !moved && Instant::now() < deadline {
+        if let Ok(m) = states.recv_timeout(Duration::from_millis(100)) {
+            let k = m
+                .msg
+                .joint_name
+                .iter()
+                .position(|j| j == "torso_yaw")
+                .unwrap();
+            moved = (m.msg.joint_position[k] - 0.05).abs() < 1e-6;
+        }
+    }
+    assert!(moved, "torso_yaw reached 0.05 rad");
+
+    // Perceived object poses against the simulator's ground truth.
+    let truth = scene_states
+        .recv_timeout(Duration::from_secs(5))
+        .unwrap()
+        .msg;
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let mut checked = BTreeSet::new();
+    while checked.len() < 2 && Instant::now() < deadline {
+        let Ok(p) = poses.recv_timeout(Duration::from_millis(200)) else {
+            continue;
+        };
+        for o in p.msg.objects.iter().filter(|o| !o.stale) {
+            let t = truth.objects.iter().find(|t| t.name == o.name).unwrap();
+            let err: f64 = (0..3)
+                .map(|i| (o.position[i] - t.position[i]).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            assert!(
+                err < 0.01,
+                "{}: perceived {:?}, truth {:?}",
+                o.name,
+                o.position,
+                t.position
+            );
+            checked.insert(o.name.clone());
+        }
+    }
+    let objects: BTreeSet<String> = ["container", "cylinder"].map(String::from).into();
+    assert_eq!(checked, objects);
+
+    // Ordered shutdown: SIGTERM to the launcher, services stopped in reverse start order.
+    let status = up.terminate(30).expect("launcher exited");
+    reader.join().unwrap();
+    let text = lines.lock().unwrap().join("\n");
+    assert_eq!(status.code(), Some(0), "{text}");
+    let pos = |s: &str| {
+        text.find(s)
+            .unwrap_or_else(|| panic!("no '{s}' in:\n{text}"))
+    };
+    assert!(
+        pos("[up] sim stopped (exit status: 0)") < pos("[up] perception stopped (exit status: 0)")
+    );
+    assert!(
+        pos("[up] perception stopped (exit status: 0)") < pos("[up] kb stopped (exit status: 0)")
+    );
+    assert!(text.contains("[up] all services stopped"));
+    // Per-service log files in the session directory.
+    let session = std::fs::read_dir(&logs)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.join("session.json").exists())
+        .unwrap();
+    for s in ["sim", "perception", "kb"] {
+        let log = std::fs::read_to_string(session.join(format!("{s}.log"))).unwrap();
+        assert!(log.contains(&format!("{s}: ")), "{s}.log: {log}");
+    }
+}
