@@ -527,3 +527,23 @@ pub fn status(a: StatusArgs) -> anyhow::Result<()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn restart_backoff_doubles_to_30_s() {
+        let s: Vec<u64> = (0..8).map(|r| backoff(r).as_secs()).collect();
+        assert_eq!(s, vec![1, 2, 4, 8, 16, 30, 30, 30]);
+    }
+
+    #[test]
+    fn session_names_are_utc_timestamps() {
+        let n = session_name();
+        assert_eq!(n.len(), 15);
+        assert_eq!(&n[8..9], "-");
+        assert!(n[..8].chars().chain(n[9..].chars()).all(|c| c.is_ascii_digit()));
+        assert!(n.as_str() > "20240101-000000");
+    }
+}
