@@ -4,6 +4,7 @@
 use clap::Subcommand;
 
 mod lcm;
+mod logger;
 mod perception;
 
 #[derive(clap::Args)]
@@ -24,6 +25,11 @@ enum BenchCommand {
     /// Must run inside a private network namespace:
     /// `tools/netns-run target/release/apprentice bench perception`.
     Perception(perception::PerceptionArgs),
+    /// MCAP logger: 1 kHz robot_state_t + 30 Hz 640x480 images over LCM, zero drops, rates.
+    ///
+    /// Must run inside a private network namespace:
+    /// `tools/netns-run target/release/apprentice bench logger`.
+    Logger(logger::LoggerArgs),
     /// One side of the LCM benchmark (used by `bench lcm`; the C twin is tools/bench/lcm_peer.c).
     #[command(hide = true)]
     LcmPeer(lcm::PeerArgs),
@@ -34,5 +40,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         BenchCommand::Lcm(a) => lcm::run(a),
         BenchCommand::LcmPeer(a) => lcm::peer(a),
         BenchCommand::Perception(a) => perception::run(a),
+        BenchCommand::Logger(a) => logger::run(a),
     }
 }
