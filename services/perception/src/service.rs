@@ -242,11 +242,27 @@ pub fn run(
 ) -> Result<(), LcmError> {
     let images = lcm.subscribe_on(channels::CAMERA_IMAGE, 2)?;
     let camera_poses = lcm.subscribe_on(channels::CAMERA_POSE, 2)?;
+    let robot_states = lcm.subscribe_on(channels::ROBOT_STATE, 2)?;
     stats.set_state(
         apprentice_lcmtypes::apprentice::heartbeat_t::STATE_OK,
         "waiting for images",
     );
     while !shutdown.requested() {
+        if service.uses_robot_mount() {
+            // Only the newest state matters.
+            let mut latest = None;
+            while let Ok(s) = robot_states.recv_timeout(Duration::ZERO) {
+                latest = Some(s.msg);
+            }
+            if let Some(rs) = latest {
+                if let Err(e) = service.set_robot_state(&rs) {
+                    stats.count_error();
+                    log::warn!("ignoring robot state: {e}");
+                }
+            }
+        } else {
+            while robot_states.recv_timeout(Duration::ZERO).is_ok() {}
+        }
         while let Ok(p) = camera_poses.recv_timeout(Duration::ZERO) {
             if let Err(e) = service.set_camera_pose(&p.msg) {
                 stats.count_error();

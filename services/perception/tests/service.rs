@@ -229,3 +229,56 @@ fn camera_pose_follows_the_robot_mount() {
         Err(MountError::NoCameraMount { .. })
     ));
 }
+
+#[test]
+fn over_the_bus_the_camera_follows_robot_states() {
+    use apprentice_lcmtypes::bot_core::robot_state_t;
+    use apprentice_perception::mount::RobotMount;
+    let scene = scene();
+    let img = camera_image(&rendered(&scene, 6), 9);
+    let lcm = Lcm::new("memq://perception-mount-test").unwrap();
+    let poses = lcm.subscribe_on(channels::OBJECT_POSES, 10).unwrap();
+    let shutdown = Shutdown::manual();
+    let server = {
+        let (lcm, shutdown, scene) = (lcm.clone(), shutdown.clone(), scene.clone());
+        std::thread::spawn(move || {
+            let mut svc = PerceptionService::new(scene, Arc::new(ManualClock::new(0)))
+                .unwrap()
+                .with_robot_mount(RobotMount::new(pan_camera_robot()).unwrap());
+            run(&lcm, &mut svc, &ServiceStats::default(), &shutdown)
+        })
+    };
+    std::thread::sleep(Duration::from_millis(100));
+    let pan = 0.3f32;
+    let state = robot_state_t {
+        num_joints: 1,
+        joint_name: vec!["pan_joint".into()],
+        joint_position: vec![pan],
+        joint_velocity: vec![0.0],
+        joint_effort: vec![0.0],
+        ..Default::default()
+    };
+    lcm.publish_on(channels::ROBOT_STATE, &state).unwrap();
+    std::thread::sleep(Duration::from_millis(150));
+    lcm.publish_on(channels::CAMERA_IMAGE, &img).unwrap();
+    let p = poses.recv_timeout(Duration::from_secs(20)).unwrap().msg;
+    shutdown.request();
+    server.join().unwrap().unwrap();
+    assert_eq!(p.nobjects, 3);
+    let turn = nalgebra::Isometry3::rotation(Vector3::z() * pan as f64);
+    for o in &p.objects {
+        let truth = turn
+            * scene
+                .objects
+                .iter()
+                .find(|c| c.name == o.name)
+                .unwrap()
+                .pose
+                .unwrap()
+                .isometry();
+        let dt = (Vector3::new(o.position[0], o.position[1], o.position[2])
+            - truth.translation.vector)
+            .norm();
+        assert!(dt < 3e-3, "{}: {dt} m", o.name);
+    }
+}
