@@ -522,3 +522,245 @@ fn replay_play_republishes_with_the_original_timing_and_filters() {
         "span {span_got:.1} ms vs {span_want:.1} ms"
     );
 }
+
+fn golden(name: &str) -> PathBuf {
+    repo_root().join("logs/golden").join(name)
+}
+
+/// Writes the golden logs (run with APPRENTICE_REGEN_GOLDEN=1; they are committed).
+fn regenerate_golden() {
+    use apprentice_lcmtypes::apprentice::{plan_request_t, request_header_t};
+    use apprentice_logger::writer::{FileWriter, WriterOptions};
+    use apprentice_planner::service::{PlannerService, Reply};
+    use rand::SeedableRng;
+    std::fs::create_dir_all(golden("")).unwrap();
+    let catalog = Arc::new(Catalog::new(apprentice_lcmtypes::TYPES).unwrap());
+    let mut session = Session::new(T0, "golden").with_robot("iiwa14").unwrap();
+    session.seed = Some(1);
+    session.git_revision = "golden".into();
+    let robot = Arc::new(apprentice_robot::Robot::load("iiwa14").unwrap());
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let reqs = apprentice_planner::problem_sets::pose_targets(&robot, 3, &mut rng).unwrap();
+    let path = golden("plan_session.mcap");
+    let (mut w, _) =
+        FileWriter::create(&path, catalog.clone(), &session, &WriterOptions::default()).unwrap();
+    let ns = |us: i64| us as u64 * 1000;
+    let mut t = T0;
+    for (i, r) in reqs.iter().enumerate() {
+        for k in 0..10 {
+            t += 10_000;
+            w.write(
+                "EST_ROBOT_STATE",
+                &state(t + k).encode().unwrap(),
+                ns(t),
+                None,
+            )
+            .unwrap();
+        }
+        let msg = plan_request_t {
+            header: request_header_t {
+                utime: t,
+                request_id: format!("golden-{i}"),
+                sender: "golden".into(),
+                timeout_us: 0,
+            },
+            robot: if i == 2 {
+                "sawyer".into()
+            } else {
+                "iiwa14".into()
+            },
+            request_json: serde_json::to_string(r).unwrap(),
+        };
+        w.write("PLAN_REQUEST", &msg.encode().unwrap(), ns(t), None)
+            .unwrap();
+        let clock = Arc::new(apprentice_service::ManualClock::new(t));
+        let svc = PlannerService::new(robot.clone(), clock, f64::INFINITY);
+        t += 50_000;
+        match svc.handle(&msg) {
+            Reply::Plan(p) => w.write("PLAN", &p.encode().unwrap(), ns(t), None).unwrap(),
+            Reply::Error(e) => w
+                .write("ERROR_REPLY", &e.encode().unwrap(), ns(t), None)
+                .unwrap(),
+        }
+        let hb = heartbeat_t {
+            utime: t,
+            service: "planner".into(),
+            state: heartbeat_t::STATE_OK,
+            ..Default::default()
+        };
+        w.write("HEARTBEAT", &hb.encode().unwrap(), ns(t), None)
+            .unwrap();
+        w.write("OTHER_TEAM", &noise(24, i as u64), ns(t), None)
+            .unwrap();
+        w.flush().unwrap();
+    }
+    w.finish().unwrap();
+    // The same cut inside its last chunk, as a killed logger leaves it.
+    let bytes = std::fs::read(&path).unwrap();
+    let c = Contents::read(&path).unwrap();
+    let last_chunk = c.messages.last().unwrap().offset as usize;
+    std::fs::write(golden("truncated.mcap"), &bytes[..last_chunk + 40]).unwrap();
+    // An LCM event log converted.
+    let lcmlog = temp_dir("golden-lcmlog").join("g.lcmlog");
+    {
+        let mut lw = apprentice_lcm::eventlog::EventLogWriter::create(&lcmlog).unwrap();
+        for i in 0..30i64 {
+            lw.write(
+                T0 + i * 1000,
+                "EST_ROBOT_STATE",
+                &state(i).encode().unwrap(),
+            )
+            .unwrap();
+            if i % 10 == 0 {
+                lw.write(T0 + i * 1000 + 1, "OTHER_TEAM", &noise(16, i as u64))
+                    .unwrap();
+            }
+        }
+        lw.flush().unwrap();
+    }
+    let mut s = Session::new(0, "lcmlog golden");
+    s.git_revision = "golden".into();
+    apprentice_logger::log2mcap::convert(&lcmlog, &golden("from_lcmlog.mcap"), catalog, s).unwrap();
+}
+
+fn apprentice(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(workspace_bin("apprentice"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn golden_logs_read_back_and_replan_without_regressions() {
+    if std::env::var_os("APPRENTICE_REGEN_GOLDEN").is_some() {
+        regenerate_golden();
+    }
+    for name in ["plan_session.mcap", "truncated.mcap", "from_lcmlog.mcap"] {
+        let len = std::fs::metadata(golden(name)).unwrap().len();
+        assert!(len < 200_000, "{name}: {len} bytes");
+    }
+    // plan_session: 3 requests (one for the wrong robot), 2 plans, 1 error reply.
+    let c = Contents::read(golden("plan_session.mcap")).unwrap();
+    assert!(c.error.is_none());
+    let n = |t: &str| c.messages.iter().filter(|m| m.channel.topic == t).count();
+    assert_eq!(
+        [
+            n("EST_ROBOT_STATE"),
+            n("PLAN_REQUEST"),
+            n("PLAN_REQUEST/json"),
+            n("PLAN"),
+            n("PLAN/json"),
+            n("ERROR_REPLY"),
+            n("HEARTBEAT"),
+            n("OTHER_TEAM")
+        ],
+        [30, 3, 3, 2, 2, 1, 3, 3]
+    );
+    let names: Vec<&str> = c.attachments.iter().map(|a| a.0.as_str()).collect();
+    assert_eq!(names, ["robot/iiwa14.toml", "robot/iiwa14.urdf"]);
+    assert_eq!(c.metadata[0].1["seed"], "1");
+    let py = mcap_check(&golden("plan_session.mcap"), false);
+    assert_eq!(
+        py["messages"]["list"].as_array().unwrap(),
+        &rust_messages(&c)
+    );
+    // replay replan: the planner today gives the logged answers.
+    let diff = temp_dir("golden-diff").join("diff.mcap");
+    let (ok, out, err) = apprentice(&[
+        "replay",
+        "replan",
+        golden("plan_session.mcap").to_str().unwrap(),
+        "--diff",
+        diff.to_str().unwrap(),
+    ]);
+    assert!(ok, "{out}\n{err}");
+    assert!(out.contains("3 passed, 0 failed"), "{out}");
+    let d = Contents::read(&diff).unwrap();
+    let dn = |t: &str| d.messages.iter().filter(|m| m.channel.topic == t).count();
+    assert_eq!(
+        (dn("PLAN_REQUEST"), dn("PLAN"), dn("PLAN_REPLAN")),
+        (3, 2, 2)
+    );
+    // A logged plan moved by 0.01 rad at one knot is a regression.
+    let tampered = temp_dir("golden-tamper").join("t.mcap");
+    {
+        use apprentice_lcmtypes::apprentice::plan_t;
+        use apprentice_logger::writer::{FileWriter, WriterOptions};
+        let catalog = Arc::new(Catalog::new(apprentice_lcmtypes::TYPES).unwrap());
+        let mut s = Session::new(T0, "tampered");
+        s.attachments = c
+            .attachments
+            .iter()
+            .map(|(n, t, d)| apprentice_logger::session::Attachment {
+                name: n.clone(),
+                media_type: t.clone(),
+                data: d.clone(),
+            })
+            .collect();
+        let (mut w, _) =
+            FileWriter::create(&tampered, catalog, &s, &WriterOptions::default()).unwrap();
+        let mut first = true;
+        for m in c
+            .messages
+            .iter()
+            .filter(|m| m.channel.message_encoding == "lcm")
+        {
+            let mut data = m.data.clone();
+            if m.channel.topic == "PLAN" && first {
+                let mut p = plan_t::decode(&data).unwrap();
+                p.q[1][2] += 0.01;
+                data = p.encode().unwrap();
+                first = false;
+            }
+            w.write(&m.channel.topic, &data, m.log_time, None).unwrap();
+        }
+        w.finish().unwrap();
+    }
+    let (ok, out, _) = apprentice(&["replay", "replan", tampered.to_str().unwrap()]);
+    assert!(!ok);
+    assert!(out.contains("2 passed, 1 failed"), "{out}");
+    assert!(
+        out.contains("FAIL golden-0: max |dq| 1.00e-2 (knot 1"),
+        "{out}"
+    );
+    // truncated: the prefix up to the last chunk, an error naming its offset.
+    let t = Contents::read(golden("truncated.mcap")).unwrap();
+    let e = t.error.unwrap();
+    let last_chunk = c.messages.last().unwrap().offset;
+    assert_eq!(e.offset(), Some(last_chunk), "{e}");
+    assert!(e.is_truncation());
+    assert!(t.messages.len() < c.messages.len() && !t.messages.is_empty());
+    let (ok, _, err) = apprentice(&["replay", "info", golden("truncated.mcap").to_str().unwrap()]);
+    assert!(!ok);
+    assert!(
+        err.contains(&format!("truncated at offset {last_chunk}")),
+        "{err}"
+    );
+    let (ok, out, _) = apprentice(&[
+        "replay",
+        "info",
+        "--allow-truncated",
+        golden("truncated.mcap").to_str().unwrap(),
+    ]);
+    assert!(ok);
+    assert!(out.contains("robot/iiwa14.urdf"), "{out}");
+    // from_lcmlog: 30 states + 3 unknown, event numbers as sequences.
+    let l = Contents::read(golden("from_lcmlog.mcap")).unwrap();
+    assert!(l.error.is_none());
+    assert_eq!(l.messages.len(), 33);
+    let seqs: Vec<u32> = l.messages.iter().map(|m| m.sequence).collect();
+    assert_eq!(seqs, (0..33).collect::<Vec<u32>>());
+    assert_eq!(
+        l.channels
+            .iter()
+            .find(|c| c.topic == "OTHER_TEAM")
+            .unwrap()
+            .schema_id,
+        0
+    );
+}

@@ -1,5 +1,6 @@
-//! `apprentice replay`: `info` (what an MCAP log holds) and `play` (republish it on LCM with the
-//! original timing). `replan` joins when the planner exposes an in-process solve API.
+//! `apprentice replay`: `info` (what an MCAP log holds), `play` (republish it on LCM with the
+//! original timing) and `replan` (solve every logged plan request again in-process with the
+//! logged robot, compare with the logged answer).
 
 use anyhow::Context;
 use apprentice_lcm::Lcm;
@@ -7,6 +8,8 @@ use apprentice_logger::replay::{self, anchored, PlayOptions, WallPacer};
 use clap::Subcommand;
 use std::io::BufRead;
 use std::path::PathBuf;
+
+mod replan;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -51,6 +54,19 @@ enum ReplayCommand {
         #[arg(long)]
         allow_truncated: bool,
     },
+    /// Solve each logged plan request again (robot from the log's attachment) and compare with
+    /// the logged plan: status, knots, joint values within --tolerance. Exits non-zero on any
+    /// regression.
+    Replan {
+        log: PathBuf,
+        /// Largest accepted joint-value difference (rad or m) and knot-time difference (s).
+        #[arg(long, default_value_t = 1e-4)]
+        tolerance: f64,
+        /// Write an MCAP with the requests, the logged plans (PLAN) and the new ones
+        /// (PLAN_REPLAN) for inspection.
+        #[arg(long)]
+        diff: Option<PathBuf>,
+    },
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -59,6 +75,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             log,
             allow_truncated,
         } => info(&log, allow_truncated),
+        ReplayCommand::Replan {
+            log,
+            tolerance,
+            diff,
+        } => {
+            let r = replan::replan(&log, tolerance, diff.as_deref())?;
+            for line in &r.lines {
+                println!("{line}");
+            }
+            println!("{} passed, {} failed", r.passed, r.failed);
+            if r.failed > 0 {
+                anyhow::bail!("{} of {} plan(s) regressed", r.failed, r.passed + r.failed);
+            }
+            Ok(())
+        }
         ReplayCommand::Play {
             log,
             url,
