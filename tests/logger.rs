@@ -764,3 +764,43 @@ fn golden_logs_read_back_and_replan_without_regressions() {
         0
     );
 }
+
+#[test]
+fn a_full_filesystem_is_reported_with_its_error_not_a_panic() {
+    // A real ENOSPC: a 256 kB tmpfs in a private mount namespace (the host's mounts are
+    // untouched); needs root, as CI has. Elsewhere the in-process tests cover the error path.
+    let probe = Command::new("unshare")
+        .args(["-m", "true"])
+        .stderr(Stdio::null())
+        .status();
+    if !probe.is_ok_and(|s| s.success()) {
+        eprintln!("skipped: unshare -m not permitted here");
+        return;
+    }
+    let dir = temp_dir("mcap-enospc");
+    let lcmlog = dir.join("big.lcmlog");
+    {
+        let mut w = apprentice_lcm::eventlog::EventLogWriter::create(&lcmlog).unwrap();
+        for i in 0..40i64 {
+            w.write(T0 + i, "NOISE", &noise(20_000, i as u64)).unwrap();
+        }
+        w.flush().unwrap();
+    }
+    let mnt = dir.join("small");
+    std::fs::create_dir_all(&mnt).unwrap();
+    let script = format!(
+        "mount -t tmpfs -o size=256k tmpfs '{m}' && '{bin}' log2mcap '{inp}' '{m}/out.mcap'",
+        m = mnt.display(),
+        bin = workspace_bin("apprentice").display(),
+        inp = lcmlog.display()
+    );
+    let out = Command::new("unshare")
+        .args(["-m", "sh", "-c", &script])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("No space left on device"), "{err}");
+    assert!(err.contains("out.mcap"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+}

@@ -32,6 +32,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let catalog = Arc::new(Catalog::new(apprentice_lcmtypes::TYPES)?);
     let s = apprentice_logger::log2mcap::convert(&args.input, &args.output, catalog, session)
         .with_context(|| format!("{} -> {}", args.input.display(), args.output.display()))?;
+    if s.events == 0 && s.skipped_bytes > 0 {
+        anyhow::bail!(
+            "{} is not an LCM event log: no sync word in {} bytes",
+            args.input.display(),
+            s.skipped_bytes
+        );
+    }
     println!(
         "{} events ({} payload bytes) -> {}{}{}",
         s.events,
