@@ -1,0 +1,126 @@
+//! Robot-side helpers: the full configuration from a robot state, FK of end-effector frames, and
+//! the role -> end-effector map of a robot.
+
+use crate::SequencerError;
+use apprentice_kb::{EffectorMap, Pose};
+use apprentice_lcmtypes::bot_core::robot_state_t;
+use apprentice_robot::Robot;
+use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
+use std::collections::BTreeMap;
+
+/// Indices of a floating base's six coordinates (x, y, z, roll, pitch, yaw), if the robot has one.
+pub fn floating_base(robot: &Robot) -> Option<[usize; 6]> {
+    let dofs = robot.model.dofs();
+    let i = dofs
+        .iter()
+        .position(|d| d.name == format!("{}_x", d.joint))?;
+    let j = &dofs[i].joint;
+    let idx = |s: &str| dofs.iter().position(|d| d.name == format!("{j}_{s}"));
+    Some([
+        idx("x")?,
+        idx("y")?,
+        idx("z")?,
+        idx("roll")?,
+        idx("pitch")?,
+        idx("yaw")?,
+    ])
+}
+
+/// The full configuration (model order) a robot state describes; coordinates it does not name
+/// keep their value in `base`.
+pub fn full_q(robot: &Robot, rs: &robot_state_t, base: &[f64]) -> Result<Vec<f64>, SequencerError> {
+    if rs.joint_name.len() != rs.joint_position.len() {
+        return Err(SequencerError::BadRobotState {
+            reason: format!(
+                "{} names, {} positions",
+                rs.joint_name.len(),
+                rs.joint_position.len()
+            ),
+        });
+    }
+    let mut q = base.to_vec();
+    for (n, &v) in rs.joint_name.iter().zip(&rs.joint_position) {
+        if !v.is_finite() {
+            return Err(SequencerError::BadRobotState {
+                reason: format!("joint '{n}' is {v}"),
+            });
+        }
+        if let Some(i) = robot.model.dof_index(n) {
+            q[i] = f64::from(v);
+        }
+    }
+    if let Some(f) = floating_base(robot) {
+        let t = &rs.pose.translation;
+        let r = &rs.pose.rotation;
+        let rot = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(r.w, r.x, r.y, r.z));
+        let (roll, pitch, yaw) = rot.euler_angles();
+        for (k, v) in [t.x, t.y, t.z, roll, pitch, yaw].into_iter().enumerate() {
+            q[f[k]] = v;
+        }
+    }
+    Ok(q)
+}
+
+/// World pose of frame `frame` at configuration `q`.
+pub fn frame_pose(robot: &Robot, frame: &str, q: &[f64]) -> Result<Pose, SequencerError> {
+    let m = &robot.model;
+    let id = m
+        .frame_id(frame)
+        .ok_or_else(|| SequencerError::UnknownFrame {
+            frame: frame.to_string(),
+        })?;
+    let mut st = m.new_state();
+    let fk = |e: &dyn std::fmt::Display| SequencerError::Kinematics {
+        message: e.to_string(),
+    };
+    m.forward_kinematics(q, &mut st).map_err(|e| fk(&e))?;
+    let iso = st.pose(id).map_err(|e| fk(&e))?.to_isometry();
+    Ok(Pose::from_parts(iso.translation.vector, iso.rotation))
+}
+
+/// The robot's realisation of the generator's roles (`left`, `right`): the end effector named
+/// like the role (or starting with it, e.g. atlas `left_hand`); `hand_to_ee` from the effector's
+/// approach (canonical z) and closing (canonical y) axes.
+pub fn effector_map(robot: &Robot) -> EffectorMap {
+    let mut effectors = BTreeMap::new();
+    for role in ["left", "right"] {
+        let Some(e) = robot
+            .end_effectors
+            .iter()
+            .find(|e| e.name == role)
+            .or_else(|| {
+                robot
+                    .end_effectors
+                    .iter()
+                    .find(|e| e.name.starts_with(role))
+            })
+        else {
+            continue;
+        };
+        let a: Vector3<f64> = e.approach_axis;
+        let c: Vector3<f64> = e.closing_axis;
+        // Columns: the hand's x, y, z axes in tool-frame coordinates.
+        let ee_r_hand = Matrix3::from_columns(&[c.cross(&a), c, a]);
+        let hand_r_ee = Rotation3::from_matrix(&ee_r_hand.transpose());
+        let frame = robot
+            .model
+            .frames()
+            .get(e.frame.index())
+            .map(|f| f.name.clone())
+            .unwrap_or_default();
+        effectors.insert(
+            role.to_string(),
+            apprentice_kb::task::EffectorBinding {
+                frame,
+                hand_to_ee: Pose::from_parts(
+                    Vector3::zeros(),
+                    UnitQuaternion::from_rotation_matrix(&hand_r_ee),
+                ),
+            },
+        );
+    }
+    EffectorMap {
+        robot: robot.name.clone(),
+        effectors,
+    }
+}

@@ -1,0 +1,1055 @@
+//! The task sequencer: steps a learned C-LEARN task model on a robot.
+//!
+//! [`Sequencer`] is deterministic logic driven by messages and a clock (`now`, microseconds):
+//! object poses, robot states, plans, error replies, executor statuses and operator commands are
+//! recorded with the `on_*` methods; [`Sequencer::tick`] advances the state machine and returns
+//! what to publish ([`Output`]). [`service::run`] is the bus loop of the binary;
+//! [`lockstep`] wires it in-process to the simulator, planner and executor libraries for the
+//! experiments and tests.
+//!
+//! Per step: build the step's planner request from the task model (object poses taken once, when
+//! the task starts; the start is the measured configuration; a move-in-line starts at the
+//! measured tool pose) -> PLAN_REQUEST -> wait for the PLAN echoing the request id -> TASK_STEP
+//! PREVIEW naming the plan (and, with auto-approval, PLAN_APPROVAL) -> wait for the executor to
+//! finish that plan (DONE, or FAILED when the arm settles off the last knot) -> keyframe check:
+//! FK of the measured configuration against FK of the plan's last knot, per effector of the step
+//! -> on success the step's gripper commands on GRIPPER_COMMAND, settle, next step. The check
+//! comes before the gripper so that a hand closes only where it should.
+//!
+//! A missed keyframe, an unsolved plan or a refused execution is a failed step. What happens then
+//! is [`OperatorMode`]: wait for an operator's SEQUENCER_COMMAND (retry, skip, abort, nudge),
+//! the scripted operator of shared autonomy (nudge the missed effector by the observed error, up
+//! to `max_nudges`; replan up to `max_retries`), or autonomous (continue as if reached; replan
+//! an unsolved step up to `max_retries`, then abort).
+//!
+//! A nudge moves the commanded tool pose of one effector by a displacement (base frame): a short
+//! plan from the measured state to the last plan's commanded end pose + displacement (other
+//! arms held), previewed, approved and executed like any other; then the step is checked again.
+
+pub mod kin;
+pub mod lockstep;
+pub mod service;
+
+use apprentice_kb::constraints::{Constraint, FrameRef, GoalFrame, Gripper, PoseTarget};
+use apprentice_kb::task::{EffectorRequest, SegmentRequest};
+use apprentice_kb::{EffectorMap, Pose, TaskModel};
+use apprentice_lcmtypes::apprentice::{
+    error_reply_t, exec_status_t, gripper_command_t, plan_approval_t, plan_request_t, plan_t,
+    request_header_t, sequencer_command_t, task_status_t, task_step_t,
+};
+use apprentice_lcmtypes::bot_core::robot_state_t;
+use apprentice_planner::{Balance, PlanRequest, SolverOptions};
+use apprentice_robot::Robot;
+use std::collections::BTreeMap;
+
+pub const SERVICE: &str = "apprentice-sequencer";
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum SequencerError {
+    #[error("robot state: {reason}")]
+    BadRobotState { reason: String },
+    #[error("unknown frame '{frame}'")]
+    UnknownFrame { frame: String },
+    #[error("kinematics: {message}")]
+    Kinematics { message: String },
+    #[error("task model: {message}")]
+    Task { message: String },
+    #[error("task model is for robot roles {roles:?}, robot '{robot}' maps {mapped:?}")]
+    UnmappedRoles {
+        robot: String,
+        roles: Vec<String>,
+        mapped: Vec<String>,
+    },
+    #[error("request JSON: {message}")]
+    Json { message: String },
+}
+
+/// What to do when a step fails.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OperatorMode {
+    /// Wait for SEQUENCER_COMMAND (retry, skip, abort, nudge).
+    Manual,
+    /// Shared autonomy's scripted operator: nudge by the observed error, retry unsolved plans.
+    Scripted,
+    /// No operator: a missed keyframe is ignored, an unsolved step is replanned then aborted.
+    Autonomous,
+}
+
+/// Tolerances and timing. Defaults in brackets.
+#[derive(Debug, Clone)]
+pub struct SequencerConfig {
+    /// Keyframe reached when every effector is within this distance [0.01 m] and angle
+    /// [0.1 rad] of the plan's end pose.
+    pub keyframe_tolerance_m: f64,
+    pub keyframe_tolerance_rad: f64,
+    /// Publish PLAN_APPROVAL for each plan (scripted approval) [false].
+    pub auto_approve: bool,
+    pub operator: OperatorMode,
+    /// Nudges per step before the scripted operator accepts the miss [3].
+    pub max_nudges: u32,
+    /// Replans of a step whose plan failed [2].
+    pub max_retries: u32,
+    /// Give up waiting for a plan (then the step failed) [30 s].
+    pub plan_timeout_s: f64,
+    /// Give up waiting for the executor to start or finish a plan [60 s].
+    pub exec_timeout_s: f64,
+    /// Wait after gripper commands [0.8 s].
+    pub gripper_settle_s: f64,
+    /// Knots per segment [8], tool speed for the segment duration [0.15 m/s], shortest segment [1.5 s].
+    pub num_knots: usize,
+    pub tool_speed_mps: f64,
+    pub min_duration_s: f64,
+    /// Planner time budget per request [5 s].
+    pub plan_budget_s: f64,
+    /// Seed of the planner's multi-start (plus the attempt number).
+    pub plan_seed: u64,
+    /// Start without waiting for a START command [true].
+    pub autostart: bool,
+    /// Sender name in request headers.
+    pub sender: String,
+}
+
+impl Default for SequencerConfig {
+    fn default() -> Self {
+        SequencerConfig {
+            keyframe_tolerance_m: 0.01,
+            keyframe_tolerance_rad: 0.1,
+            auto_approve: false,
+            operator: OperatorMode::Manual,
+            max_nudges: 3,
+            max_retries: 2,
+            plan_timeout_s: 30.0,
+            exec_timeout_s: 60.0,
+            gripper_settle_s: 0.8,
+            num_knots: 8,
+            tool_speed_mps: 0.15,
+            min_duration_s: 1.5,
+            plan_budget_s: 5.0,
+            plan_seed: 0,
+            autostart: true,
+            sender: SERVICE.to_string(),
+        }
+    }
+}
+
+/// A message to publish.
+#[derive(Debug, Clone)]
+pub enum Output {
+    PlanRequest(plan_request_t),
+    Approval(plan_approval_t),
+    Gripper(gripper_command_t),
+    Step(task_step_t),
+    Status(task_status_t),
+}
+
+/// What a plan is for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Purpose {
+    Step,
+    Nudge,
+}
+
+#[derive(Debug, Clone)]
+enum Phase {
+    WaitStart,
+    WaitInputs,
+    Planning {
+        request_id: String,
+        since: i64,
+        purpose: Purpose,
+    },
+    Executing {
+        plan_id: String,
+        since: i64,
+        purpose: Purpose,
+        started: bool,
+    },
+    Gripper {
+        until: i64,
+    },
+    WaitOperator,
+    Finished,
+    Aborted,
+}
+
+/// Counters of one task run.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Counts {
+    pub nudges: u32,
+    pub retries: u32,
+    pub skips: u32,
+    /// Plans requested / solved (steps and nudges).
+    pub plans: u32,
+    pub solved: u32,
+    /// Steps that were unsolved after every retry.
+    pub unplanned_steps: u32,
+    /// Keyframes missed (before any nudge).
+    pub missed_keyframes: u32,
+}
+
+impl Counts {
+    pub fn interventions(&self) -> u32 {
+        self.nudges + self.retries + self.skips
+    }
+}
+
+/// The sequencer's state machine for one task run.
+pub struct Sequencer {
+    robot: Robot,
+    model: TaskModel,
+    map: EffectorMap,
+    cfg: SequencerConfig,
+    phase: Phase,
+    poses: Option<BTreeMap<String, Pose>>,
+    q: Option<Vec<f64>>,
+    segments: Vec<SegmentRequest>,
+    start_poses: BTreeMap<String, Pose>,
+    step: usize,
+    attempts: u32,
+    nudges_here: u32,
+    retries_here: u32,
+    counts: Counts,
+    next_id: u64,
+    plan: Option<plan_t>,
+    /// Commanded end pose of the last executed plan per effector frame.
+    targets: BTreeMap<String, Pose>,
+    plan_error: Option<String>,
+    exec: Option<exec_status_t>,
+    commands: Vec<sequencer_command_t>,
+    last_error: (f64, f64, String),
+    detail: String,
+    last_status_us: i64,
+    answer_id: String,
+}
+
+fn header(now: i64, id: &str, sender: &str, timeout_s: f64) -> request_header_t {
+    request_header_t {
+        utime: now,
+        request_id: id.to_string(),
+        sender: sender.to_string(),
+        timeout_us: (timeout_s * 1e6) as i64,
+    }
+}
+
+impl Sequencer {
+    pub fn new(
+        robot: Robot,
+        model: TaskModel,
+        map: EffectorMap,
+        cfg: SequencerConfig,
+    ) -> Result<Sequencer, SequencerError> {
+        let roles: Vec<String> = model
+            .steps
+            .iter()
+            .flat_map(|s| s.effectors.iter().map(|e| e.role.clone()))
+            .collect();
+        let missing: Vec<String> = roles
+            .iter()
+            .filter(|r| !map.effectors.contains_key(*r))
+            .cloned()
+            .collect();
+        if !missing.is_empty() {
+            return Err(SequencerError::UnmappedRoles {
+                robot: robot.name.clone(),
+                roles: missing,
+                mapped: map.effectors.keys().cloned().collect(),
+            });
+        }
+        let phase = if cfg.autostart {
+            Phase::WaitInputs
+        } else {
+            Phase::WaitStart
+        };
+        Ok(Sequencer {
+            robot,
+            model,
+            map,
+            cfg,
+            phase,
+            poses: None,
+            q: None,
+            segments: Vec::new(),
+            start_poses: BTreeMap::new(),
+            step: 0,
+            attempts: 0,
+            nudges_here: 0,
+            retries_here: 0,
+            counts: Counts::default(),
+            next_id: 0,
+            plan: None,
+            targets: BTreeMap::new(),
+            plan_error: None,
+            exec: None,
+            commands: Vec::new(),
+            last_error: (0.0, 0.0, String::new()),
+            detail: String::new(),
+            last_status_us: i64::MIN,
+            answer_id: String::new(),
+        })
+    }
+
+    pub fn counts(&self) -> Counts {
+        self.counts
+    }
+    pub fn step(&self) -> usize {
+        self.step
+    }
+    pub fn num_steps(&self) -> usize {
+        self.model.steps.len()
+    }
+    pub fn finished(&self) -> bool {
+        matches!(self.phase, Phase::Finished)
+    }
+    pub fn aborted(&self) -> bool {
+        matches!(self.phase, Phase::Aborted)
+    }
+    pub fn done(&self) -> bool {
+        self.finished() || self.aborted()
+    }
+    pub fn waiting_operator(&self) -> bool {
+        matches!(self.phase, Phase::WaitOperator)
+    }
+    pub fn detail(&self) -> &str {
+        &self.detail
+    }
+    /// Objects the task model's goals refer to (all must be perceived before it starts).
+    pub fn required_objects(&self) -> Vec<String> {
+        let mut v: Vec<String> = self
+            .model
+            .steps
+            .iter()
+            .flat_map(|s| s.effectors.iter())
+            .filter_map(|e| match &e.goal.frame {
+                FrameRef::Object { name } => Some(name.clone()),
+                _ => None,
+            })
+            .collect();
+        v.sort();
+        v.dedup();
+        v
+    }
+
+    /// The task status now.
+    pub fn final_status(&self, now: i64) -> task_status_t {
+        self.status_msg(now)
+    }
+
+    /// The last keyframe check: worst position error (m), angle (rad), effector.
+    pub fn last_keyframe_error(&self) -> &(f64, f64, String) {
+        &self.last_error
+    }
+
+    /// Object poses (base frame). Taken once, when the task starts.
+    pub fn on_object_poses(&mut self, poses: BTreeMap<String, Pose>) {
+        if self.poses.is_none() || matches!(self.phase, Phase::WaitInputs | Phase::WaitStart) {
+            self.poses = Some(poses);
+        }
+    }
+
+    pub fn on_robot_state(&mut self, rs: &robot_state_t) -> Result<(), SequencerError> {
+        let base = self.q.clone().unwrap_or_else(|| self.robot.nominal.clone());
+        self.q = Some(kin::full_q(&self.robot, rs, &base)?);
+        Ok(())
+    }
+
+    pub fn on_plan(&mut self, plan: &plan_t) {
+        if let Phase::Planning { request_id, .. } = &self.phase {
+            if &plan.request_id == request_id {
+                self.plan = Some(plan.clone());
+            }
+        }
+    }
+
+    pub fn on_error_reply(&mut self, e: &error_reply_t) {
+        let id = match &self.phase {
+            Phase::Planning { request_id, .. } => request_id.clone(),
+            _ => return,
+        };
+        if e.request_id == id {
+            self.plan_error = Some(format!("{}: {}", e.service, e.message));
+        }
+    }
+
+    pub fn on_exec_status(&mut self, st: &exec_status_t) {
+        if let Phase::Executing { plan_id, .. } = &self.phase {
+            if &st.plan_id == plan_id {
+                self.exec = Some(st.clone());
+            }
+        }
+    }
+
+    pub fn on_command(&mut self, cmd: &sequencer_command_t) {
+        self.commands.push(cmd.clone());
+    }
+
+    fn new_id(&mut self) -> String {
+        self.next_id += 1;
+        format!("{}-{}-{}", self.cfg.sender, self.model.name, self.next_id)
+    }
+
+    fn step_msg(&self, now: i64, phase: i8, request_id: &str, plan_id: &str) -> task_step_t {
+        task_step_t {
+            utime: now,
+            task: self.model.name.clone(),
+            robot: self.robot.name.clone(),
+            step: self.step as i32,
+            num_steps: self.model.steps.len() as i32,
+            phase,
+            request_id: request_id.to_string(),
+            plan_id: plan_id.to_string(),
+            nudge_effector: String::new(),
+            nudge: vec![0.0; 3],
+            keyframe_error_m: self.last_error.0,
+            keyframe_error_rad: self.last_error.1,
+            attempts: self.attempts as i32,
+            detail: self.detail.clone(),
+        }
+    }
+
+    fn status_msg(&self, now: i64) -> task_status_t {
+        let state = match self.phase {
+            Phase::WaitStart => task_status_t::STATE_IDLE,
+            Phase::WaitOperator => task_status_t::STATE_WAITING_OPERATOR,
+            Phase::Finished => task_status_t::STATE_FINISHED,
+            Phase::Aborted => task_status_t::STATE_ABORTED,
+            _ => task_status_t::STATE_RUNNING,
+        };
+        task_status_t {
+            utime: now,
+            task: self.model.name.clone(),
+            robot: self.robot.name.clone(),
+            state,
+            step: self.step as i32,
+            num_steps: self.model.steps.len() as i32,
+            interventions: self.counts.interventions() as i32,
+            nudges: self.counts.nudges as i32,
+            retries: self.counts.retries as i32,
+            skips: self.counts.skips as i32,
+            request_id: self.answer_id.clone(),
+            detail: self.detail.clone(),
+        }
+    }
+
+    /// Advance to `now`; the messages to publish, in order.
+    pub fn tick(&mut self, now: i64) -> Vec<Output> {
+        let mut out = Vec::new();
+        let before = std::mem::discriminant(&self.phase);
+        self.advance(now, &mut out);
+        let changed = before != std::mem::discriminant(&self.phase);
+        if changed || now.saturating_sub(self.last_status_us) >= 500_000 {
+            self.last_status_us = now;
+            out.push(Output::Status(self.status_msg(now)));
+            self.answer_id.clear();
+        }
+        out
+    }
+
+    fn fail_step(&mut self, now: i64, why: String, out: &mut Vec<Output>) {
+        self.detail = why;
+        out.push(Output::Step(self.step_msg(
+            now,
+            task_step_t::PHASE_FAILED,
+            "",
+            "",
+        )));
+        self.phase = Phase::WaitOperator;
+    }
+
+    fn advance(&mut self, now: i64, out: &mut Vec<Output>) {
+        // Operator commands first (they may arrive in any phase).
+        for cmd in std::mem::take(&mut self.commands) {
+            self.command(now, &cmd, out);
+        }
+        match self.phase.clone() {
+            Phase::WaitStart | Phase::Finished | Phase::Aborted => {}
+            Phase::WaitInputs => {
+                let (Some(poses), Some(q)) = (&self.poses, &self.q) else {
+                    return;
+                };
+                match self.segments_for(poses, q, 0) {
+                    Ok(s) => {
+                        self.segments = s;
+                        self.start_poses = poses.clone();
+                        self.step = 0;
+                        self.request_step(now, out);
+                    }
+                    Err(e) => {
+                        self.detail = e.to_string();
+                        self.phase = Phase::Aborted;
+                    }
+                }
+            }
+            Phase::Planning {
+                request_id,
+                since,
+                purpose,
+            } => {
+                if let Some(e) = self.plan_error.take() {
+                    self.plan_failed(now, purpose, format!("planner error: {e}"), out);
+                } else if let Some(plan) = self.plan.take() {
+                    if plan.status != plan_t::STATUS_SOLVED {
+                        let why = format!(
+                            "plan {} not solved (status {}, worst {:.4} m / {:.4} rad)",
+                            plan.plan_id, plan.status, plan.max_position_m, plan.max_rotation_rad
+                        );
+                        self.plan_failed(now, purpose, why, out);
+                        return;
+                    }
+                    self.counts.solved += 1;
+                    self.detail = format!("preview plan {}", plan.plan_id);
+                    out.push(Output::Step(self.step_msg(
+                        now,
+                        task_step_t::PHASE_PREVIEW,
+                        &request_id,
+                        &plan.plan_id,
+                    )));
+                    if self.cfg.auto_approve {
+                        let id = self.new_id();
+                        out.push(Output::Approval(plan_approval_t {
+                            header: header(now, &id, &self.cfg.sender, 0.0),
+                            plan_id: plan.plan_id.clone(),
+                            approve: true,
+                            operator_name: "scripted-operator".into(),
+                        }));
+                    }
+                    self.exec = None;
+                    self.phase = Phase::Executing {
+                        plan_id: plan.plan_id.clone(),
+                        since: now,
+                        purpose,
+                        started: false,
+                    };
+                    self.plan = Some(plan);
+                } else if (now - since) as f64 * 1e-6 > self.cfg.plan_timeout_s {
+                    self.plan_failed(now, purpose, "no plan before the timeout".into(), out);
+                }
+            }
+            Phase::Executing {
+                plan_id,
+                since,
+                purpose,
+                started,
+            } => {
+                let st = self.exec.take();
+                let state = st.as_ref().map(|s| s.state);
+                match state {
+                    Some(exec_status_t::STATE_EXECUTING) | Some(exec_status_t::STATE_PAUSED) => {
+                        if !started {
+                            out.push(Output::Step(self.step_msg(
+                                now,
+                                task_step_t::PHASE_EXECUTING,
+                                "",
+                                &plan_id,
+                            )));
+                        }
+                        self.phase = Phase::Executing {
+                            plan_id,
+                            since,
+                            purpose,
+                            started: true,
+                        };
+                    }
+                    Some(exec_status_t::STATE_DONE) | Some(exec_status_t::STATE_FAILED) => {
+                        self.executed(now, purpose, out);
+                    }
+                    Some(s) if started || s == exec_status_t::STATE_REFUSED => {
+                        // REFUSED, STOPPED (or IDLE after a start).
+                        let detail = st.map(|s| s.detail).unwrap_or_default();
+                        self.plan_failed(
+                            now,
+                            purpose,
+                            format!("execution of {plan_id} ended: state {s} {detail}"),
+                            out,
+                        );
+                    }
+                    _ => {
+                        if (now - since) as f64 * 1e-6 > self.cfg.exec_timeout_s {
+                            self.plan_failed(
+                                now,
+                                purpose,
+                                format!("plan {plan_id} not executed before the timeout"),
+                                out,
+                            );
+                        }
+                    }
+                }
+            }
+            Phase::Gripper { until } => {
+                if now >= until {
+                    self.next_step(now, out);
+                }
+            }
+            Phase::WaitOperator => {
+                let mode = self.cfg.operator;
+                if mode != OperatorMode::Manual {
+                    // Scripted / autonomous decisions are made where the failure happens.
+                }
+            }
+        }
+    }
+
+    /// Requests for steps `from..` against the task-start object poses and the hands at `q`
+    /// (so a step relative to the previous keyframe starts from where the hand really is).
+    fn segments_for(
+        &self,
+        poses: &BTreeMap<String, Pose>,
+        q: &[f64],
+        from: usize,
+    ) -> Result<Vec<SegmentRequest>, SequencerError> {
+        let mut model = self.model.clone();
+        model.steps = model.steps.split_off(from.min(model.steps.len()));
+        let mut hands = BTreeMap::new();
+        for (role, b) in &self.map.effectors {
+            let ee = kin::frame_pose(&self.robot, &b.frame, q)?;
+            hands.insert(role.clone(), ee.compose(&b.hand_to_ee.inverse()));
+        }
+        let mut segs =
+            model
+                .plan_requests(poses, &hands, &self.map)
+                .map_err(|e| SequencerError::Task {
+                    message: e.to_string(),
+                })?;
+        for s in &mut segs {
+            s.step += from;
+        }
+        Ok(segs)
+    }
+
+    fn request(&mut self, now: i64, req: &PlanRequest, purpose: Purpose, out: &mut Vec<Output>) {
+        let id = self.new_id();
+        let json = match serde_json::to_string(req) {
+            Ok(j) => j,
+            Err(e) => {
+                self.fail_step(now, format!("request JSON: {e}"), out);
+                return;
+            }
+        };
+        self.counts.plans += 1;
+        self.attempts += 1;
+        self.plan = None;
+        self.plan_error = None;
+        self.detail = format!("planning step {}", self.step);
+        out.push(Output::PlanRequest(plan_request_t {
+            header: header(now, &id, &self.cfg.sender, self.cfg.plan_budget_s),
+            robot: self.robot.name.clone(),
+            request_json: json,
+        }));
+        out.push(Output::Step(self.step_msg(
+            now,
+            task_step_t::PHASE_PLANNING,
+            &id,
+            "",
+        )));
+        self.phase = Phase::Planning {
+            request_id: id,
+            since: now,
+            purpose,
+        };
+    }
+
+    fn base_request(&self, q: &[f64], effectors: Vec<EffectorRequest>) -> PlanRequest {
+        let mut dist: f64 = 0.0;
+        for e in &effectors {
+            if let Ok(p) = kin::frame_pose(&self.robot, &e.ee_frame, q) {
+                dist = dist.max((p.translation() - e.nominal_world.translation()).norm());
+            }
+        }
+        let duration = (dist / self.cfg.tool_speed_mps).max(self.cfg.min_duration_s);
+        let used: Vec<&str> = effectors.iter().map(|e| e.ee_frame.as_str()).collect();
+        let fixed_groups = self
+            .robot
+            .end_effectors
+            .iter()
+            .filter(|e| {
+                let f = self
+                    .robot
+                    .model
+                    .frames()
+                    .get(e.frame.index())
+                    .map(|f| f.name.as_str());
+                f.is_some_and(|f| !used.contains(&f))
+            })
+            .filter_map(|e| e.group.clone())
+            .collect();
+        PlanRequest {
+            robot: self.robot.name.clone(),
+            task: self.model.name.clone(),
+            step: self.step,
+            // The measured state is f32 on the wire: a joint at its limit may read just past it.
+            start: q
+                .iter()
+                .zip(
+                    self.robot
+                        .model
+                        .lower_limits()
+                        .iter()
+                        .zip(self.robot.model.upper_limits()),
+                )
+                .map(|(v, (lo, hi))| v.clamp(*lo, *hi))
+                .collect(),
+            effectors,
+            knot_constraints: Vec::new(),
+            num_knots: self.cfg.num_knots,
+            duration_s: Some(duration),
+            fixed_joints: Vec::new(),
+            fixed_groups,
+            balance: if self.robot.support_contacts.is_empty() {
+                None
+            } else {
+                Some(Balance {
+                    margin_m: 0.02,
+                    contacts: Vec::new(),
+                })
+            },
+            nominal: None,
+            weights: Default::default(),
+            options: SolverOptions {
+                seed: self.cfg.plan_seed + u64::from(self.attempts),
+                time_budget_s: self.cfg.plan_budget_s,
+                ..Default::default()
+            },
+        }
+    }
+
+    fn request_step(&mut self, now: i64, out: &mut Vec<Output>) {
+        let Some(q) = self.q.clone() else {
+            self.phase = Phase::WaitInputs;
+            return;
+        };
+        if self.step >= self.model.steps.len() {
+            self.phase = Phase::Finished;
+            self.detail = "all steps done".into();
+            return;
+        }
+        // Re-resolve this step from the measured hands (its predecessor may have ended at another
+        // angle about a free axis, or off by the tracking error).
+        match self.segments_for(&self.start_poses, &q, self.step) {
+            Ok(s) => {
+                if let Some(first) = s.into_iter().next() {
+                    if let Some(slot) = self.segments.get_mut(self.step) {
+                        *slot = first;
+                    }
+                }
+            }
+            Err(e) => {
+                self.fail_step(now, e.to_string(), out);
+                return;
+            }
+        }
+        let Some(seg) = self.segments.get(self.step).cloned() else {
+            self.phase = Phase::Finished;
+            return;
+        };
+        let effs = seg.effectors;
+        let req = self.base_request(&q, effs);
+        self.request(now, &req, Purpose::Step, out);
+    }
+
+    fn plan_failed(&mut self, now: i64, purpose: Purpose, why: String, out: &mut Vec<Output>) {
+        log::warn!("{}: step {}: {why}", self.model.name, self.step);
+        match self.cfg.operator {
+            OperatorMode::Manual => self.fail_step(now, why, out),
+            OperatorMode::Scripted | OperatorMode::Autonomous => {
+                if purpose == Purpose::Nudge {
+                    // Give up nudging; accept the step as it is.
+                    self.grip(now, out);
+                } else if self.retries_here < self.cfg.max_retries {
+                    self.retries_here += 1;
+                    if self.cfg.operator == OperatorMode::Scripted {
+                        self.counts.retries += 1;
+                    }
+                    self.request_step(now, out);
+                } else {
+                    self.counts.unplanned_steps += 1;
+                    self.detail = why;
+                    self.phase = Phase::Aborted;
+                }
+            }
+        }
+    }
+
+    /// The executor finished the current plan: check the keyframe.
+    fn executed(&mut self, now: i64, purpose: Purpose, out: &mut Vec<Output>) {
+        if purpose == Purpose::Step {
+            self.targets.clear();
+            if let Some(plan) = &self.plan {
+                if let Some(last) = plan.q.last() {
+                    let mut q = self.q.clone().unwrap_or_else(|| self.robot.nominal.clone());
+                    for (n, v) in plan.joint_names.iter().zip(last) {
+                        if let Some(i) = self.robot.model.dof_index(n) {
+                            q[i] = *v;
+                        }
+                    }
+                    if let Some(seg) = self.segments.get(self.step) {
+                        for e in &seg.effectors {
+                            if let Ok(p) = kin::frame_pose(&self.robot, &e.ee_frame, &q) {
+                                self.targets.insert(e.ee_frame.clone(), p);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        let errors = self.keyframe_errors();
+        let worst = errors
+            .iter()
+            .fold((0.0, 0.0, String::new(), [0.0; 3]), |acc, e| {
+                if e.1 > acc.0 || e.2 > acc.1 && e.1 >= acc.0 {
+                    (e.1.max(acc.0), e.2.max(acc.1), e.0.clone(), e.3)
+                } else {
+                    (acc.0, acc.1.max(e.2), acc.2, acc.3)
+                }
+            });
+        self.last_error = (worst.0, worst.1, worst.2.clone());
+        out.push(Output::Step(self.step_msg(
+            now,
+            task_step_t::PHASE_CHECK,
+            "",
+            "",
+        )));
+        let missed: Vec<&(String, f64, f64, [f64; 3])> = errors
+            .iter()
+            .filter(|e| {
+                e.1 > self.cfg.keyframe_tolerance_m || e.2 > self.cfg.keyframe_tolerance_rad
+            })
+            .collect();
+        if missed.is_empty() {
+            self.grip(now, out);
+            return;
+        }
+        if purpose == Purpose::Step && self.nudges_here == 0 {
+            self.counts.missed_keyframes += 1;
+        }
+        let why = format!(
+            "keyframe missed: {} off by {:.4} m / {:.4} rad",
+            worst.2, worst.0, worst.1
+        );
+        match self.cfg.operator {
+            OperatorMode::Manual => self.fail_step(now, why, out),
+            OperatorMode::Autonomous => self.grip(now, out),
+            OperatorMode::Scripted => {
+                if self.nudges_here < self.cfg.max_nudges {
+                    let m = missed[0].clone();
+                    self.nudge(now, &m.0, m.3, out);
+                } else {
+                    self.grip(now, out);
+                }
+            }
+        }
+    }
+
+    /// Per effector frame of the step: (frame, position error, angle error, target - measured).
+    fn keyframe_errors(&self) -> Vec<(String, f64, f64, [f64; 3])> {
+        let Some(q) = &self.q else {
+            return Vec::new();
+        };
+        self.targets
+            .iter()
+            .filter(|(frame, _)| !frame.ends_with("#cmd"))
+            .filter_map(|(frame, target)| {
+                let p = kin::frame_pose(&self.robot, frame, q).ok()?;
+                let d = target.translation() - p.translation();
+                let ang = p.rotation().angle_to(&target.rotation());
+                Some((frame.clone(), d.norm(), ang, [d.x, d.y, d.z]))
+            })
+            .collect()
+    }
+
+    /// A nudge of the effector with tool frame `frame` (or effector name) by `d` (base frame).
+    fn nudge(&mut self, now: i64, frame: &str, d: [f64; 3], out: &mut Vec<Output>) {
+        let Some(q) = self.q.clone() else {
+            return;
+        };
+        let frame = self
+            .robot
+            .end_effector(frame)
+            .and_then(|e| self.robot.model.frames().get(e.frame.index()))
+            .map(|f| f.name.clone())
+            .unwrap_or_else(|| frame.to_string());
+        let cmd_key = format!("{frame}#cmd");
+        let base = match self
+            .targets
+            .get(&cmd_key)
+            .or_else(|| self.targets.get(&frame))
+        {
+            Some(t) => *t,
+            None => match kin::frame_pose(&self.robot, &frame, &q) {
+                Ok(p) => p,
+                Err(e) => {
+                    self.fail_step(now, format!("nudge: {e}"), out);
+                    return;
+                }
+            },
+        };
+        let goal = Pose::from_parts(
+            base.translation() + nalgebra::Vector3::from(d),
+            base.rotation(),
+        );
+        let gripper = self
+            .segments
+            .get(self.step)
+            .and_then(|s| s.effectors.iter().find(|e| e.ee_frame == frame))
+            .map_or(Gripper::Open, |e| {
+                if e.hold {
+                    e.gripper
+                } else {
+                    self.prev_gripper(&e.role)
+                }
+            });
+        let eff = EffectorRequest {
+            role: frame.clone(),
+            ee_frame: frame.clone(),
+            goal: GoalFrame {
+                frame: FrameRef::World,
+                free_axis: None,
+            },
+            constraints: vec![Constraint::PoseTarget(PoseTarget {
+                pose: goal,
+                position_tolerance_m: 5e-4,
+                orientation_tolerance_rad: Some(0.01),
+            })],
+            nominal_world: goal,
+            gripper,
+            hold: false,
+            line: None,
+        };
+        self.nudges_here += 1;
+        self.counts.nudges += 1;
+        let mut msg = self.step_msg(now, task_step_t::PHASE_NUDGE, "", "");
+        msg.nudge_effector = frame.clone();
+        msg.nudge = d.to_vec();
+        out.push(Output::Step(msg));
+        let mut req = self.base_request(&q, vec![eff]);
+        req.duration_s = Some(self.cfg.min_duration_s);
+        self.request(now, &req, Purpose::Nudge, out);
+        // The step's target stays; the commanded pose moves (a further nudge shifts it again).
+        self.targets.insert(cmd_key, goal);
+    }
+
+    fn prev_gripper(&self, role: &str) -> Gripper {
+        self.step
+            .checked_sub(1)
+            .and_then(|p| self.segments.get(p))
+            .and_then(|s| s.effectors.iter().find(|e| e.role == role))
+            .map_or(Gripper::Open, |e| e.gripper)
+    }
+
+    /// The step's gripper commands (where the state changes), then settle.
+    fn grip(&mut self, now: i64, out: &mut Vec<Output>) {
+        self.targets.retain(|k, _| !k.ends_with("#cmd"));
+        let Some(seg) = self.segments.get(self.step).cloned() else {
+            self.next_step(now, out);
+            return;
+        };
+        let mut any = false;
+        for e in &seg.effectors {
+            if e.gripper == self.prev_gripper(&e.role) && self.step > 0 {
+                continue;
+            }
+            let effector = self
+                .robot
+                .end_effectors
+                .iter()
+                .find(|x| {
+                    self.robot
+                        .model
+                        .frames()
+                        .get(x.frame.index())
+                        .is_some_and(|f| f.name == e.ee_frame)
+                })
+                .map(|x| x.name.clone())
+                .unwrap_or_else(|| e.role.clone());
+            out.push(Output::Gripper(gripper_command_t {
+                utime: now,
+                plan_id: self
+                    .plan
+                    .as_ref()
+                    .map(|p| p.plan_id.clone())
+                    .unwrap_or_default(),
+                effector,
+                close: e.gripper == Gripper::Closed,
+            }));
+            any = true;
+        }
+        self.detail = format!("step {} reached", self.step);
+        out.push(Output::Step(self.step_msg(
+            now,
+            task_step_t::PHASE_GRIPPER,
+            "",
+            "",
+        )));
+        self.phase = Phase::Gripper {
+            until: now
+                + if any {
+                    (self.cfg.gripper_settle_s * 1e6) as i64
+                } else {
+                    0
+                },
+        };
+    }
+
+    fn next_step(&mut self, now: i64, out: &mut Vec<Output>) {
+        out.push(Output::Step(self.step_msg(
+            now,
+            task_step_t::PHASE_REACHED,
+            "",
+            "",
+        )));
+        self.step += 1;
+        self.attempts = 0;
+        self.nudges_here = 0;
+        self.retries_here = 0;
+        if self.step >= self.segments.len() {
+            self.phase = Phase::Finished;
+            self.detail = format!("all {} steps done", self.segments.len());
+        } else {
+            self.request_step(now, out);
+        }
+    }
+
+    fn command(&mut self, now: i64, cmd: &sequencer_command_t, out: &mut Vec<Output>) {
+        self.answer_id = cmd.header.request_id.clone();
+        match cmd.command {
+            sequencer_command_t::START => {
+                if matches!(self.phase, Phase::WaitStart) {
+                    self.phase = Phase::WaitInputs;
+                }
+            }
+            sequencer_command_t::ABORT => {
+                self.detail = "aborted by operator".into();
+                self.phase = Phase::Aborted;
+            }
+            _ if !matches!(self.phase, Phase::WaitOperator) => {
+                self.detail = "command ignored: no step is waiting for the operator".into();
+            }
+            sequencer_command_t::RETRY => {
+                self.counts.retries += 1;
+                self.request_step(now, out);
+            }
+            sequencer_command_t::SKIP => {
+                self.counts.skips += 1;
+                out.push(Output::Step(self.step_msg(
+                    now,
+                    task_step_t::PHASE_SKIPPED,
+                    "",
+                    "",
+                )));
+                self.grip(now, out);
+            }
+            sequencer_command_t::NUDGE => {
+                let d = [
+                    cmd.displacement.first().copied().unwrap_or(0.0),
+                    cmd.displacement.get(1).copied().unwrap_or(0.0),
+                    cmd.displacement.get(2).copied().unwrap_or(0.0),
+                ];
+                if d.iter().any(|v| !v.is_finite()) || d.iter().map(|v| v * v).sum::<f64>() > 0.01 {
+                    self.detail = "nudge refused: displacement not finite or over 0.1 m".into();
+                    return;
+                }
+                self.nudge(now, &cmd.effector, d, out);
+            }
+            _ => self.detail = format!("unknown command {}", cmd.command),
+        }
+    }
+}

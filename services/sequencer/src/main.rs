@@ -1,0 +1,100 @@
+//! `apprentice-sequencer --robot R --task T (--model FILE.json | --kb)`: steps a learned task.
+use anyhow::{bail, Context};
+use apprentice_kb::TaskModel;
+use apprentice_robot::Robot;
+use apprentice_sequencer::service::{run, PoseSource};
+use apprentice_sequencer::{kin, OperatorMode, Sequencer, SequencerConfig, SERVICE};
+use apprentice_service::sim_clock::SimClockFollower;
+use apprentice_service::{BusArgs, Clock, Heartbeat, ServiceStats, Shutdown, SystemClock};
+use clap::Parser;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+#[derive(Parser)]
+#[command(
+    name = "apprentice-sequencer",
+    version,
+    about = "Steps a learned C-LEARN task model"
+)]
+struct Args {
+    /// Robot (name under robots/ or a path to its TOML).
+    #[arg(long)]
+    robot: String,
+    /// Task name (pick-drop, extract, door-button, tray, or the model's name).
+    #[arg(long)]
+    task: String,
+    /// The learned task model (JSON, as `apprentice kb learn-task` writes it).
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// Fetch the model from the KB service (not implemented yet: use --model).
+    #[arg(long)]
+    kb: bool,
+    /// Approve every plan (scripted operator) instead of waiting for an operator's PLAN_APPROVAL.
+    #[arg(long)]
+    auto_approve: bool,
+    /// On a failed step: wait for SEQUENCER_COMMAND (manual), nudge/retry by script (shared), or
+    /// carry on (autonomous).
+    #[arg(long, default_value = "manual", value_parser = ["manual", "shared", "autonomous"])]
+    operator: String,
+    /// Object poses from the simulator's SIM_SCENE_STATE instead of OBJECT_POSES.
+    #[arg(long)]
+    sim_ground_truth: bool,
+    /// Wait for a START command instead of starting at once.
+    #[arg(long)]
+    wait_start: bool,
+    #[command(flatten)]
+    bus: BusArgs,
+}
+
+fn main() -> anyhow::Result<()> {
+    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("info")).init();
+    let args = Args::parse();
+    let robot = Robot::load(&args.robot).with_context(|| format!("robot {}", args.robot))?;
+    let model: TaskModel = match (&args.model, args.kb) {
+        (Some(p), _) => serde_json::from_str(
+            &std::fs::read_to_string(p).with_context(|| format!("read {}", p.display()))?,
+        )
+        .with_context(|| format!("parse {}", p.display()))?,
+        (None, true) => {
+            bail!("--kb: fetching the model from apprentice-kb is not implemented; pass --model")
+        }
+        (None, false) => bail!("one of --model FILE or --kb is required"),
+    };
+    if model.name != args.task {
+        log::warn!(
+            "task model is named {:?}, --task {:?}",
+            model.name,
+            args.task
+        );
+    }
+    let cfg = SequencerConfig {
+        auto_approve: args.auto_approve,
+        operator: match args.operator.as_str() {
+            "shared" => OperatorMode::Scripted,
+            "autonomous" => OperatorMode::Autonomous,
+            _ => OperatorMode::Manual,
+        },
+        autostart: !args.wait_start,
+        ..Default::default()
+    };
+    let map = kin::effector_map(&robot);
+    let mut seq = Sequencer::new(robot, model, map, cfg)?;
+    let lcm = args.bus.open()?;
+    let clock: Arc<dyn Clock> = Arc::new(SimClockFollower::new(&lcm, Arc::new(SystemClock))?);
+    let stats = Arc::new(ServiceStats::default());
+    let _hb = Heartbeat::start(lcm.clone(), SERVICE, stats.clone(), clock.clone());
+    let shutdown = Shutdown::install()?;
+    let source = if args.sim_ground_truth {
+        PoseSource::SimGroundTruth
+    } else {
+        PoseSource::Perception
+    };
+    run(&lcm, &mut seq, source, clock.clone(), stats, &shutdown)?;
+    let st = seq.final_status(clock.now_utime());
+    println!("{}", serde_json::to_string(&st)?);
+    if seq.finished() {
+        Ok(())
+    } else {
+        bail!("task {}: {}", st.task, st.detail)
+    }
+}

@@ -1,0 +1,133 @@
+//! The bus loop of `apprentice-sequencer`: subscribe, feed the [`Sequencer`], publish its output.
+
+use crate::{Output, Sequencer};
+use apprentice_kb::Pose;
+use apprentice_lcm::Lcm;
+use apprentice_lcmtypes::channels;
+use apprentice_service::{Clock, ServiceStats, Shutdown};
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use std::collections::BTreeMap;
+use std::sync::Arc;
+use std::time::Duration;
+
+/// Where object poses come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PoseSource {
+    /// OBJECT_POSES (apprentice-perception); stale objects are ignored.
+    Perception,
+    /// SIM_SCENE_STATE (the simulator's ground truth).
+    SimGroundTruth,
+}
+
+fn pose(p: &[f64], q: &[f64]) -> Option<Pose> {
+    if p.len() != 3 || q.len() != 4 {
+        return None;
+    }
+    Some(Pose::from_parts(
+        Vector3::new(p[0], p[1], p[2]),
+        UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3])),
+    ))
+}
+
+/// Runs until the task finishes or aborts (then returns) or `shutdown`.
+pub fn run(
+    lcm: &Lcm,
+    seq: &mut Sequencer,
+    source: PoseSource,
+    clock: Arc<dyn Clock>,
+    stats: Arc<ServiceStats>,
+    shutdown: &Shutdown,
+) -> Result<(), apprentice_lcm::LcmError> {
+    let poses = lcm.subscribe_on(channels::OBJECT_POSES, 16)?;
+    let scene = lcm.subscribe_on(channels::SIM_SCENE_STATE, 16)?;
+    let states = lcm.subscribe_on(channels::ROBOT_STATE, 64)?;
+    let plans = lcm.subscribe_on(channels::PLAN, 16)?;
+    let errors = lcm.subscribe_on(channels::ERROR_REPLY, 16)?;
+    let exec = lcm.subscribe_on(channels::EXEC_STATUS, 64)?;
+    let commands = lcm.subscribe_on(channels::SEQUENCER_COMMAND, 16)?;
+    let required = seq.required_objects();
+    while !shutdown.requested() {
+        std::thread::sleep(Duration::from_millis(5));
+        while let Ok(m) = poses.recv_timeout(Duration::ZERO) {
+            stats.count_in();
+            if source == PoseSource::Perception {
+                let map: BTreeMap<String, Pose> = m
+                    .msg
+                    .objects
+                    .iter()
+                    .filter(|o| !o.stale)
+                    .filter_map(|o| Some((o.name.clone(), pose(&o.position, &o.orientation)?)))
+                    .collect();
+                if required.iter().all(|r| map.contains_key(r)) {
+                    seq.on_object_poses(map);
+                }
+            }
+        }
+        while let Ok(m) = scene.recv_timeout(Duration::ZERO) {
+            stats.count_in();
+            if source == PoseSource::SimGroundTruth {
+                let map: BTreeMap<String, Pose> = m
+                    .msg
+                    .objects
+                    .iter()
+                    .filter_map(|o| Some((o.name.clone(), pose(&o.position, &o.orientation)?)))
+                    .collect();
+                seq.on_object_poses(map);
+            }
+        }
+        let mut last = None;
+        while let Ok(m) = states.recv_timeout(Duration::ZERO) {
+            last = Some(m.msg);
+        }
+        if let Some(rs) = last {
+            stats.count_in();
+            if let Err(e) = seq.on_robot_state(&rs) {
+                stats.count_error();
+                log::warn!("{e}");
+            }
+        }
+        while let Ok(m) = plans.recv_timeout(Duration::ZERO) {
+            seq.on_plan(&m.msg);
+        }
+        while let Ok(m) = errors.recv_timeout(Duration::ZERO) {
+            seq.on_error_reply(&m.msg);
+        }
+        while let Ok(m) = exec.recv_timeout(Duration::ZERO) {
+            seq.on_exec_status(&m.msg);
+        }
+        while let Ok(m) = commands.recv_timeout(Duration::ZERO) {
+            seq.on_command(&m.msg);
+        }
+        for o in seq.tick(clock.now_utime()) {
+            let r = match &o {
+                Output::PlanRequest(m) => lcm.publish_on(channels::PLAN_REQUEST, m),
+                Output::Approval(m) => lcm.publish_on(channels::PLAN_APPROVAL, m),
+                Output::Gripper(m) => lcm.publish_on(channels::GRIPPER_COMMAND, m),
+                Output::Step(m) => {
+                    log::info!(
+                        "step {}/{} phase {}: {}",
+                        m.step,
+                        m.num_steps,
+                        m.phase,
+                        m.detail
+                    );
+                    lcm.publish_on(channels::TASK_STEP, m)
+                }
+                Output::Status(m) => lcm.publish_on(channels::TASK_STATUS, m),
+            };
+            match r {
+                Ok(()) => stats.count_out(),
+                Err(e) => {
+                    stats.count_error();
+                    log::warn!("publish: {e}");
+                }
+            }
+        }
+        if seq.done() {
+            // Publish the final status once more, then return.
+            let _ = lcm.publish_on(channels::TASK_STATUS, &seq.final_status(clock.now_utime()));
+            return Ok(());
+        }
+    }
+    Ok(())
+}
