@@ -201,7 +201,9 @@ fn service_specs(a: &Args, session: &Path, url: &str) -> anyhow::Result<Vec<Spec
             [
                 s(&["--out"]),
                 vec![p(&session.join("mcap"))],
-                s(&["--robot", &a.robot, "--scene", &a.scene]),
+                s(&["--robot", &a.robot, "--scene"]),
+                // The resolved scene file: the logger attaches it.
+                vec![p(&scene_path)],
             ]
             .concat(),
         ),
