@@ -545,7 +545,10 @@ mod tests {
         let n = session_name();
         assert_eq!(n.len(), 15);
         assert_eq!(&n[8..9], "-");
-        assert!(n[..8].chars().chain(n[9..].chars()).all(|c| c.is_ascii_digit()));
+        assert!(n[..8]
+            .chars()
+            .chain(n[9..].chars())
+            .all(|c| c.is_ascii_digit()));
         assert!(n.as_str() > "20240101-000000");
     }
 }
