@@ -16,6 +16,7 @@ mod perceive;
 mod plan;
 mod replay;
 mod robot;
+mod demo;
 mod up;
 
 #[derive(Parser)]
@@ -58,6 +59,8 @@ enum Command {
     /// Synthetic keyframe demonstrations of the four C-LEARN tasks, with ground truth.
     Demos(demos::Args),
     /// Start the stack (simulator in a private network namespace, or --bus for a real robot).
+    /// The C-LEARN experiments (Table I): learn, then run trials of each task in the simulator.
+    Demo(demo::Args),
     Up(up::Args),
     /// Services whose heartbeats are on the bus.
     Status(up::StatusArgs),
@@ -103,6 +106,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
         Command::Bench(args) => bench::run(args),
         Command::Kb(args) => kb::run(args),
         Command::Demos(args) => demos::run(args),
+        Command::Demo(args) => demo::run(args),
         Command::Up(args) => up::run(args),
         Command::Status(args) => up::status(args),
     }

@@ -1,0 +1,230 @@
+//! `apprentice demo`: the C-LEARN experiments (Table I). Builds the KB from generated demos,
+//! learns each task from one demo, and runs trials on randomised scenes with the sequencer, the
+//! planner, the executor and the simulator in lock step in this process (the loop of
+//! `apprentice_sequencer::lockstep`: the same messages the services exchange, on the simulation
+//! clock, as fast as the CPU allows). Success is the simulator's physical checks.
+
+use anyhow::{bail, Context};
+use apprentice_executor::{ExecConfig, Executor};
+use apprentice_kb::generator::PaperTask;
+use apprentice_kb::LearnConfig;
+use apprentice_robot::Robot;
+use apprentice_sequencer::lockstep::{learn_paper_tasks, run_trial};
+use apprentice_sequencer::{kin, OperatorMode, Sequencer, SequencerConfig};
+use apprentice_sim::{Sim, SimConfig, SimScene, TrackingModel};
+use std::io::Write;
+use std::path::PathBuf;
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[arg(long, default_value = "dual_arm")]
+    robot: String,
+    /// 1..4 (pick-drop, extract, door-button, tray) or all.
+    #[arg(long, default_value = "all")]
+    task: String,
+    #[arg(long, default_value_t = 10)]
+    trials: usize,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// No operator: a missed keyframe is not corrected (default).
+    #[arg(long, conflicts_with = "shared")]
+    autonomous: bool,
+    /// Scripted operator: approves every plan, nudges a missed keyframe, retries a failed plan.
+    #[arg(long)]
+    shared: bool,
+    /// Simulator tracking error: none | field:RMS_M[:LENGTH_M].
+    #[arg(long, default_value = "field:0.01")]
+    tracking_error: String,
+    /// Learning ablation: none | no-cad-posture | no-cad-trajectory | tsr-only.
+    #[arg(long, default_value = "none")]
+    ablation: String,
+    /// Scene directory suffix per robot (scenes are services/sim/scenes/<task>.toml).
+    #[arg(long)]
+    scene_dir: Option<PathBuf>,
+    /// Print one JSON object on stdout instead of the table.
+    #[arg(long)]
+    json: bool,
+    /// Where to save the JSON result [logs/].
+    #[arg(long, default_value = "logs")]
+    out: PathBuf,
+}
+
+fn scene_name(t: PaperTask) -> &'static str {
+    match t {
+        PaperTask::PickDrop => "pick_drop",
+        PaperTask::Extract => "extract",
+        PaperTask::DoorButton => "door_button",
+        PaperTask::Tray => "tray",
+    }
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let tasks: Vec<(usize, PaperTask)> = match args.task.as_str() {
+        "all" => PaperTask::ALL
+            .iter()
+            .copied()
+            .enumerate()
+            .map(|(i, t)| (i + 1, t))
+            .collect(),
+        s => {
+            let i: usize = s.parse().context("--task: 1..4 or all")?;
+            if !(1..=4).contains(&i) {
+                bail!("--task: 1..4 or all");
+            }
+            vec![(i, PaperTask::ALL[i - 1])]
+        }
+    };
+    let mode = if args.shared { "shared" } else { "autonomous" };
+    let robot = Robot::load(&args.robot).with_context(|| format!("robot {}", args.robot))?;
+    let mut cfg = LearnConfig::default();
+    match args.ablation.as_str() {
+        "none" => {}
+        "no-cad-posture" => cfg.ablation.drop_cad_posture = true,
+        "no-cad-trajectory" => cfg.ablation.drop_cad_trajectory = true,
+        "tsr-only" => cfg.ablation.tsr_only = true,
+        other => bail!("--ablation {other}: none | no-cad-posture | no-cad-trajectory | tsr-only"),
+    }
+    let t_learn = std::time::Instant::now();
+    let models = learn_paper_tasks(
+        &tasks.iter().map(|t| t.1).collect::<Vec<_>>(),
+        args.seed,
+        &cfg,
+    )?;
+    if !args.json {
+        eprintln!(
+            "learned the KB (6 entries x 7 demos) and {} task model(s) in {:.2} s",
+            models.len(),
+            t_learn.elapsed().as_secs_f64()
+        );
+    }
+    let tracking = TrackingModel::parse(&args.tracking_error)?;
+    let map = kin::effector_map(&robot);
+    let mut rows = Vec::new();
+    let wall = std::time::Instant::now();
+    for ((num, task), model) in tasks.iter().zip(models) {
+        let scene_spec = match &args.scene_dir {
+            Some(d) => d
+                .join(format!("{}.toml", scene_name(*task)))
+                .display()
+                .to_string(),
+            None => scene_name(*task).to_string(),
+        };
+        let scene = SimScene::load(&scene_spec).with_context(|| format!("scene {scene_spec}"))?;
+        let (mut planned, mut successes, mut interventions, mut sim_s) = (0, 0, 0, 0.0);
+        let mut trials = Vec::new();
+        for trial in 0..args.trials {
+            let mut sim = Sim::new(
+                robot.clone(),
+                scene.clone(),
+                SimConfig {
+                    tracking,
+                    seed: args.seed * 7919 + *num as u64,
+                    start_utime: 0,
+                },
+            )?;
+            sim.reset(
+                Some(args.seed * 100_000 + (*num as u64) * 1000 + trial as u64),
+                true,
+                "demo",
+            )?;
+            let mut ex = Executor::new(robot.clone(), ExecConfig::default());
+            let scfg = SequencerConfig {
+                auto_approve: true,
+                operator: if args.shared {
+                    OperatorMode::Scripted
+                } else {
+                    OperatorMode::Autonomous
+                },
+                plan_seed: trial as u64,
+                ..Default::default()
+            };
+            let mut seq = Sequencer::new(robot.clone(), model.clone(), map.clone(), scfg)?;
+            let r = run_trial(&mut sim, &mut ex, &mut seq, 10_000, 600.0);
+            let ok_plan = r.counts.unplanned_steps == 0 && r.finished;
+            planned += usize::from(ok_plan);
+            successes += usize::from(r.success);
+            let iv = r.counts.interventions();
+            interventions += iv as usize;
+            sim_s += r.sim_s;
+            if !args.json {
+                let failed: Vec<String> = r
+                    .checks
+                    .iter()
+                    .filter(|c| !c.ok)
+                    .map(|c| {
+                        format!(
+                            "{} = {:.3} (needs {} {:.3})",
+                            c.name, c.value, c.relation, c.threshold
+                        )
+                    })
+                    .collect();
+                eprintln!(
+                    "  task {num} {:<12} trial {:>2}: {} planned {} interventions {iv} (missed keyframes {}) {:.0} s sim {}",
+                    task.name(),
+                    trial + 1,
+                    if r.success { "SUCCESS" } else { "failure" },
+                    if ok_plan { "yes" } else { "no " },
+                    r.counts.missed_keyframes,
+                    r.sim_s,
+                    if failed.is_empty() { r.detail.clone() } else { failed.join(", ") }
+                );
+            }
+            trials.push(serde_json::json!({
+                "trial": trial + 1, "success": r.success, "planned": ok_plan,
+                "interventions": iv, "nudges": r.counts.nudges, "retries": r.counts.retries,
+                "missed_keyframes": r.counts.missed_keyframes, "sim_s": r.sim_s,
+                "checks": r.checks.iter().map(|c| serde_json::json!({"name": c.name, "ok": c.ok, "value": c.value})).collect::<Vec<_>>(),
+            }));
+        }
+        rows.push(serde_json::json!({
+            "task": num, "name": task.name(), "trials": args.trials, "planned": planned,
+            "successes": successes, "interventions": interventions, "sim_s": sim_s,
+            "trial_results": trials,
+        }));
+    }
+    let result = serde_json::json!({
+        "robot": args.robot, "mode": mode, "seed": args.seed, "tracking_error": args.tracking_error,
+        "ablation": args.ablation, "wall_s": wall.elapsed().as_secs_f64(),
+        "tasks": rows,
+    });
+    std::fs::create_dir_all(&args.out).ok();
+    let path = args.out.join(format!(
+        "demo-{}-{}-{}-seed{}.json",
+        args.robot, mode, args.ablation, args.seed
+    ));
+    if let Err(e) = std::fs::write(&path, serde_json::to_string_pretty(&result)?) {
+        eprintln!("could not save {}: {e}", path.display());
+    }
+    let mut stdout = std::io::stdout().lock();
+    if args.json {
+        writeln!(stdout, "{result}")?;
+        return Ok(());
+    }
+    writeln!(
+        stdout,
+        "\n{} ({mode}, tracking error {}, ablation {}, seed {}): {:.1} s wall",
+        args.robot,
+        args.tracking_error,
+        args.ablation,
+        args.seed,
+        wall.elapsed().as_secs_f64()
+    )?;
+    writeln!(
+        stdout,
+        "task                 trials  planned  successes  interventions"
+    )?;
+    for r in result["tasks"].as_array().into_iter().flatten() {
+        writeln!(
+            stdout,
+            "{} {:<16} {:>6} {:>8} {:>10} {:>14}",
+            r["task"],
+            r["name"].as_str().unwrap_or(""),
+            r["trials"],
+            r["planned"],
+            r["successes"],
+            r["interventions"]
+        )?;
+    }
+    writeln!(stdout, "saved {}", path.display())?;
+    Ok(())
+}
