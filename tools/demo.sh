@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The main job, as far as it exists today (the simulated end-to-end loop is issue 7):
+# The main job, as far as it exists today:
 #  1. teach: generate teleoperation-like demos for the four C-LEARN tasks, learn the KB, learn a
 #     multi-step task from one demo and turn it into planner requests for a robot;
 #  2. perceive: render a tagged scene and detect the tags on its pixels;
@@ -16,6 +16,8 @@ $A demos generate --task all --n 7 --seed 1 --out "$out/kbdemo"
 $A kb learn --demos "$out/kbdemo/kb" --out "$out/kbdemo/kb.json" --seed 1
 $A kb learn-task --kb "$out/kbdemo/kb.json" --demo "$out/kbdemo/tasks/extract__000.json" --out "$out/kbdemo/extract.model.json"
 $A kb score --dir "$out/kbdemo" --seed 1
+echo "== 1b. the C-LEARN experiments (apprentice demo: learn, then sequencer + planner + executor + simulator in lock step)"
+$A demo --task all --trials "${DEMO_TRIALS:-2}" --out "$out"
 echo "== 2. robots"
 $A robot fk sawyer --frame right_hand --q 0,-1.18,0,2.18,0,0.57,3.3161 --json
 echo "== 3. bus (private network namespace, only lo)"
