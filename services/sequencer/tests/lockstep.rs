@@ -74,4 +74,3 @@ fn pick_drop_end_to_end_succeeds_by_the_simulators_checks() {
     assert_eq!(r.checks.len(), 3);
     assert!(r.success, "{:?}", r.checks);
 }
-

@@ -6,6 +6,7 @@
 use clap::{Parser, Subcommand};
 
 mod bench;
+mod demo;
 mod demos;
 mod kb;
 mod kb_remote;
@@ -16,7 +17,6 @@ mod perceive;
 mod plan;
 mod replay;
 mod robot;
-mod demo;
 mod up;
 
 #[derive(Parser)]
