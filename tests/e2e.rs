@@ -1,0 +1,158 @@
+//! The product's loop as separate processes on a real udpm bus (private network namespace):
+//! simulator -> camera images -> perception -> object poses -> sequencer (a task model learned from
+//! one demonstration) -> planner -> preview -> approval (scripted operator) -> executor -> simulator;
+//! success is the simulator's physical check, not the planner's status.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use apprentice_lcm::Lcm;
+use apprentice_lcmtypes::channels;
+use apprentice_tests::{isolated, repo_root, temp_dir, workspace_bin, ChildGuard};
+use serde_json::Value;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn run_ok(args: &[&str]) {
+    let out = Command::new(workspace_bin("apprentice"))
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "apprentice {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn pick_drop_learned_from_one_demo_succeeds_over_lcm_as_separate_processes() {
+    if !isolated("pick_drop_learned_from_one_demo_succeeds_over_lcm_as_separate_processes") {
+        return;
+    }
+    let dir = temp_dir("e2e");
+    let d = |p: &str| dir.join(p).to_str().unwrap().to_string();
+    // Teach: 7 generated demos per (object, mode), the KB, then the task from one demo.
+    run_ok(&[
+        "demos",
+        "generate",
+        "--task",
+        "all",
+        "--n",
+        "7",
+        "--seed",
+        "1",
+        "--out",
+        &d("demos"),
+    ]);
+    run_ok(&[
+        "kb",
+        "learn",
+        "--demos",
+        &d("demos/kb"),
+        "--out",
+        &d("kb.json"),
+        "--seed",
+        "1",
+    ]);
+    run_ok(&[
+        "kb",
+        "learn-task",
+        "--kb",
+        &d("kb.json"),
+        "--demo",
+        &d("demos/tasks/pick-drop__000.json"),
+        "--out",
+        &d("pick.json"),
+    ]);
+
+    let scene = repo_root().join("services/sim/scenes/pick_drop.toml");
+    let scene = scene.to_str().unwrap();
+    let st = Command::new(workspace_bin("apprentice-sim"))
+        .args([
+            "--robot",
+            "dual_arm",
+            "--scene",
+            scene,
+            "--write-perception-scene",
+            &d("perception.toml"),
+        ])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let lcm = Lcm::new("udpm://239.255.76.67:7667?ttl=0").unwrap();
+    let scene_states = lcm.subscribe_on(channels::SIM_SCENE_STATE, 100).unwrap();
+    let poses = lcm.subscribe_on(channels::OBJECT_POSES, 10).unwrap();
+    let spawn = |bin: &str, args: &[&str]| {
+        ChildGuard(Some(
+            Command::new(workspace_bin(bin))
+                .args(args)
+                .stderr(Stdio::null())
+                .spawn()
+                .unwrap(),
+        ))
+    };
+    let mut services = vec![
+        spawn(
+            "apprentice-sim",
+            &["--robot", "dual_arm", "--scene", scene, "--speed", "4"],
+        ),
+        spawn("apprentice-perception", &["--scene", &d("perception.toml")]),
+        spawn("apprentice-planner", &["--robot", "dual_arm"]),
+        spawn("apprentice-executor", &["--robot", "dual_arm"]),
+    ];
+    // Perception sees the scene before the task starts.
+    let p = poses.recv_timeout(Duration::from_secs(20)).unwrap().msg;
+    let mut names: Vec<&str> = p.objects.iter().map(|o| o.name.as_str()).collect();
+    names.sort();
+    assert_eq!(names, ["container", "cylinder"]);
+
+    let seq = Command::new(workspace_bin("apprentice-sequencer"))
+        .args([
+            "--robot",
+            "dual_arm",
+            "--task",
+            "pick-drop",
+            "--model",
+            &d("pick.json"),
+        ])
+        .args(["--auto-approve", "--operator", "autonomous"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut guard = ChildGuard(Some(seq));
+    let deadline = Instant::now() + Duration::from_secs(240);
+    let status = loop {
+        if let Some(st) = guard.0.as_mut().unwrap().try_wait().unwrap() {
+            break st;
+        }
+        assert!(Instant::now() < deadline, "sequencer did not finish");
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let out = guard.0.take().unwrap().wait_with_output().unwrap();
+    assert!(status.success());
+    let last: Value =
+        serde_json::from_str(String::from_utf8_lossy(&out.stdout).lines().last().unwrap()).unwrap();
+    assert_eq!(
+        (
+            last["state"].as_i64(),
+            last["step"].as_i64(),
+            last["num_steps"].as_i64()
+        ),
+        (Some(3), Some(6), Some(6)),
+        "{last}"
+    );
+
+    // The simulator's physical checks, on a scene state published after the task.
+    while scene_states.recv_timeout(Duration::ZERO).is_ok() {}
+    let s = scene_states
+        .recv_timeout(Duration::from_secs(5))
+        .unwrap()
+        .msg;
+    let checks: Vec<(&str, bool)> = s.checks.iter().map(|c| (c.name.as_str(), c.ok)).collect();
+    assert!(s.success, "{checks:?}");
+    assert_eq!(checks.len(), 3);
+    assert!(s.effectors.iter().all(|e| e.holding.is_empty()));
+    for g in services.iter_mut().rev() {
+        assert!(g.terminate(5).unwrap().success());
+    }
+}
