@@ -90,7 +90,7 @@ fn pick_drop_learned_from_one_demo_succeeds_over_lcm_as_separate_processes() {
                 .unwrap(),
         ))
     };
-    let mut services = vec![
+    let mut services = [
         spawn(
             "apprentice-sim",
             &["--robot", "dual_arm", "--scene", scene, "--speed", "4"],
