@@ -156,3 +156,75 @@ fn pick_drop_learned_from_one_demo_succeeds_over_lcm_as_separate_processes() {
         assert!(g.terminate(5).unwrap().success());
     }
 }
+
+#[test]
+fn a_demo_session_leaves_an_mcap_that_python_reads_and_replan_reproduces() {
+    let dir = temp_dir("demo-log");
+    let out = Command::new(workspace_bin("apprentice"))
+        .args(["demo", "--task", "1", "--trials", "2", "--json", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let result: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(
+        (
+            result["tasks"][0]["trials"].as_i64(),
+            result["tasks"][0]["successes"].as_i64()
+        ),
+        (Some(2), Some(2))
+    );
+    let log = dir.join("demo-dual_arm-autonomous-none-seed0.mcap");
+    let check = Command::new(apprentice_tests::python())
+        .arg(repo_root().join("tests/interop/mcap_check.py"))
+        .arg(&log)
+        .output()
+        .unwrap();
+    assert!(
+        check.status.success(),
+        "{}",
+        String::from_utf8_lossy(&check.stderr)
+    );
+    let v: Value = serde_json::from_slice(&check.stdout).unwrap();
+    assert_eq!(
+        (v["complete"].as_bool(), v["error"].is_null()),
+        (Some(true), true)
+    );
+    let topics: Vec<&str> = v["channels"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["topic"].as_str().unwrap())
+        .collect();
+    for t in [
+        "PLAN_REQUEST",
+        "PLAN",
+        "PLAN_APPROVAL",
+        "TASK_STEP",
+        "EXEC_STATUS",
+        "EST_ROBOT_STATE",
+        "SIM_SCENE_STATE",
+    ] {
+        assert!(topics.contains(&t), "{t} missing from {topics:?}");
+    }
+    let replan = Command::new(workspace_bin("apprentice"))
+        .args(["replay", "replan"])
+        .arg(&log)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&replan.stdout);
+    assert!(
+        replan.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&replan.stderr)
+    );
+    let summary = text.lines().last().unwrap();
+    assert!(
+        summary.ends_with(" passed, 0 failed") && !summary.starts_with("0 passed"),
+        "{summary}"
+    );
+}

@@ -1,7 +1,7 @@
 //! A validated request turned into optimisation data: variables, the eq. 1 cost, the constraint
 //! terms, and their evaluation at an iterate.
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 
 use apprentice_kb::constraints::{Constraint, FrameRef, GoalFrame};
 use apprentice_kb::task::LineRequest;
@@ -568,8 +568,8 @@ impl<'r> Problem<'r> {
         g
     }
 
-    pub fn cost_hessian(&self) -> HashMap<(usize, usize), f64> {
-        let mut h: HashMap<(usize, usize), f64> = HashMap::new();
+    pub fn cost_hessian(&self) -> BTreeMap<(usize, usize), f64> {
+        let mut h: BTreeMap<(usize, usize), f64> = BTreeMap::new();
         for r in &self.cost_rows {
             for (i, a) in &r.a {
                 for (j, b) in &r.a {

@@ -9,7 +9,7 @@
 //!
 //! one sparse problem over all knots (H is banded by the knot coupling of the cost).
 
-use std::collections::HashMap;
+use std::collections::BTreeMap;
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
@@ -18,7 +18,7 @@ use crate::problem::{Piece, Problem};
 
 pub(crate) struct QpData<'a> {
     pub problem: &'a Problem<'a>,
-    pub hessian: &'a HashMap<(usize, usize), f64>,
+    pub hessian: &'a BTreeMap<(usize, usize), f64>,
     pub x: &'a [f64],
     pub grad: &'a [f64],
     pub pieces: &'a [Piece],

@@ -7,7 +7,9 @@
 use crate::{Output, Sequencer};
 use apprentice_executor::Executor;
 use apprentice_kb::Pose;
+use apprentice_lcm::Message;
 use apprentice_lcmtypes::apprentice::{plan_t, sim_check_t, task_step_t};
+use apprentice_lcmtypes::channels;
 use apprentice_planner::{NoClock, PlanRequest};
 use apprentice_robot::Robot;
 use apprentice_sim::Sim;
@@ -82,6 +84,37 @@ pub fn run_trial(
     dt_us: i64,
     max_sim_s: f64,
 ) -> TrialResult {
+    run_trial_tapped(sim, executor, seq, dt_us, max_sim_s, &mut |_, _, _| {})
+}
+
+/// Robot states are handed to the tap at this fraction of the simulation steps (10 Hz at the
+/// usual 100 Hz step): enough to follow the motion in a log without swamping it.
+pub const TAP_STATE_EVERY: u64 = 10;
+
+/// [`run_trial`], handing `tap(channel, encoded message, sim utime)` every message the services
+/// would have published on the bus (plan requests, plans, approvals, gripper commands, task steps
+/// and status, executor status changes, robot state at 10 Hz, and the final scene state), so that
+/// a lockstep run can be logged and replayed like a bus session.
+pub fn run_trial_tapped(
+    sim: &mut Sim,
+    executor: &mut Executor,
+    seq: &mut Sequencer,
+    dt_us: i64,
+    max_sim_s: f64,
+    tap: &mut dyn FnMut(&str, &[u8], i64),
+) -> TrialResult {
+    fn send<T: Message>(
+        tap: &mut dyn FnMut(&str, &[u8], i64),
+        ch: apprentice_lcm::Channel<T>,
+        m: &T,
+        t: i64,
+    ) {
+        if let Ok(b) = m.encode() {
+            tap(ch.name(), &b, t);
+        }
+    }
+    let mut step_no: u64 = 0;
+    let mut last_exec: Option<(i8, String)> = None;
     let robot = executor.robot().clone();
     let t0 = sim.utime();
     let mut steps = Vec::new();
@@ -93,6 +126,10 @@ pub fn run_trial(
             break;
         }
         let rs = sim.robot_state();
+        if step_no.is_multiple_of(TAP_STATE_EVERY) {
+            send(tap, channels::ROBOT_STATE, &rs, now);
+        }
+        step_no += 1;
         if let Err(e) = executor.on_robot_state(&rs) {
             log::warn!("executor: {e}");
         }
@@ -100,12 +137,14 @@ pub fn run_trial(
             log::warn!("sequencer: {e}");
         }
         for p in pending_plans.drain(..) {
+            send(tap, channels::PLAN, &p, now);
             executor.on_plan(p.clone());
             seq.on_plan(&p);
         }
         for o in seq.tick(now) {
             match o {
                 Output::PlanRequest(r) => {
+                    send(tap, channels::PLAN_REQUEST, &r, now);
                     match plan_msg(&robot, &r.header.request_id, &r.request_json, now) {
                         Ok(p) => pending_plans.push(p),
                         Err(message) => {
@@ -121,16 +160,19 @@ pub fn run_trial(
                     }
                 }
                 Output::Approval(a) => {
+                    send(tap, channels::PLAN_APPROVAL, &a, now);
                     if let Err(e) = executor.on_approval(&a.plan_id, a.approve, now) {
                         log::warn!("executor refused {}: {e}", a.plan_id);
                     }
                 }
                 Output::Gripper(g) => {
+                    send(tap, channels::GRIPPER_COMMAND, &g, now);
                     if let Err(e) = sim.command_gripper(&g) {
                         log::warn!("sim: gripper {}: {e}", g.effector);
                     }
                 }
                 Output::Step(s) => {
+                    send(tap, channels::TASK_STEP, &s, now);
                     log::debug!(
                         "{} step {}/{} phase {} {}",
                         s.task,
@@ -141,7 +183,7 @@ pub fn run_trial(
                     );
                     steps.push(s);
                 }
-                Output::Status(_) => {}
+                Output::Status(st) => send(tap, channels::TASK_STATUS, &st, now),
             }
         }
         let (cmd, st) = executor.tick(now);
@@ -150,12 +192,23 @@ pub fn run_trial(
                 log::warn!("sim: command: {e}");
             }
         }
+        let key = (st.state, st.plan_id.clone());
+        if last_exec.as_ref() != Some(&key) {
+            send(tap, channels::EXEC_STATUS, &st, now);
+            last_exec = Some(key);
+        }
         seq.on_exec_status(&st);
         if let Err(e) = sim.step(dt_us) {
             log::warn!("sim: {e}");
             break;
         }
     }
+    send(
+        tap,
+        channels::SIM_SCENE_STATE,
+        &sim.scene_state(),
+        sim.utime(),
+    );
     let checks = sim.checks();
     TrialResult {
         success: !checks.is_empty() && checks.iter().all(|c| c.ok),

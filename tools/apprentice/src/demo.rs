@@ -9,7 +9,7 @@ use apprentice_executor::{ExecConfig, Executor};
 use apprentice_kb::generator::PaperTask;
 use apprentice_kb::LearnConfig;
 use apprentice_robot::Robot;
-use apprentice_sequencer::lockstep::{learn_paper_tasks, run_trial};
+use apprentice_sequencer::lockstep::{learn_paper_tasks, run_trial_tapped};
 use apprentice_sequencer::{kin, OperatorMode, Sequencer, SequencerConfig};
 use apprentice_sim::{Sim, SimConfig, SimScene, TrackingModel};
 use std::io::Write;
@@ -98,6 +98,35 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
     }
     let tracking = TrackingModel::parse(&args.tracking_error)?;
+    // Every trial's messages go to one MCAP beside the JSON result (robot attached, so that
+    // `apprentice replay replan` can re-solve the logged plan requests).
+    std::fs::create_dir_all(&args.out).ok();
+    let stem = format!(
+        "demo-{}-{}-{}-seed{}",
+        args.robot, mode, args.ablation, args.seed
+    );
+    let mcap_path = args.out.join(format!("{stem}.mcap"));
+    let mut session = apprentice_logger::session::Session::new(0, "apprentice demo (lockstep)")
+        .with_robot(&args.robot)?;
+    session.seed = Some(args.seed);
+    for (_, task) in &tasks {
+        let spec = match &args.scene_dir {
+            Some(d) => d.join(format!("{}.toml", scene_name(*task))),
+            None => apprentice_sim::scene::resolve_scene(scene_name(*task))?,
+        };
+        session = session.with_scene(&spec.display().to_string())?;
+    }
+    let catalog = std::sync::Arc::new(apprentice_logger::schema::Catalog::new(
+        apprentice_lcmtypes::TYPES,
+    )?);
+    let (mut log, _) = apprentice_logger::writer::FileWriter::create(
+        &mcap_path,
+        catalog,
+        &session,
+        &apprentice_logger::writer::WriterOptions::default(),
+    )?;
+    let mut log_error: Option<String> = None;
+    let mut offset_us: i64 = 0;
     let map = kin::effector_map(&robot);
     let mut rows = Vec::new();
     let wall = std::time::Instant::now();
@@ -136,10 +165,23 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     OperatorMode::Autonomous
                 },
                 plan_seed: trial as u64,
+                // Unique request ids across trials: the log pairs requests and plans by id.
+                sender: format!("demo-trial{}", trial + 1),
                 ..Default::default()
             };
             let mut seq = Sequencer::new(robot.clone(), model.clone(), map.clone(), scfg)?;
-            let r = run_trial(&mut sim, &mut ex, &mut seq, 10_000, 600.0);
+            let mut tap = |channel: &str, payload: &[u8], utime: i64| {
+                if log_error.is_none() {
+                    let t = u64::try_from(offset_us + utime)
+                        .unwrap_or(0)
+                        .saturating_mul(1000);
+                    if let Err(e) = log.write(channel, payload, t, None) {
+                        log_error = Some(e.to_string());
+                    }
+                }
+            };
+            let r = run_trial_tapped(&mut sim, &mut ex, &mut seq, 10_000, 600.0, &mut tap);
+            offset_us += (r.sim_s * 1e6) as i64 + 1_000_000;
             let ok_plan = r.counts.unplanned_steps == 0 && r.finished;
             planned += usize::from(ok_plan);
             successes += usize::from(r.success);
@@ -187,11 +229,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "ablation": args.ablation, "wall_s": wall.elapsed().as_secs_f64(),
         "tasks": rows,
     });
-    std::fs::create_dir_all(&args.out).ok();
-    let path = args.out.join(format!(
-        "demo-{}-{}-{}-seed{}.json",
-        args.robot, mode, args.ablation, args.seed
-    ));
+    match (log.finish(), log_error) {
+        (Ok(st), None) if !args.json => {
+            eprintln!("log: {} ({} messages)", mcap_path.display(), st.messages)
+        }
+        (Ok(_), None) => {}
+        (Ok(_), Some(e)) | (Err(_), Some(e)) => {
+            eprintln!("log {} incomplete: {e}", mcap_path.display())
+        }
+        (Err(e), None) => eprintln!("log {} incomplete: {e}", mcap_path.display()),
+    }
+    let path = args.out.join(format!("{stem}.json"));
     if let Err(e) = std::fs::write(&path, serde_json::to_string_pretty(&result)?) {
         eprintln!("could not save {}: {e}", path.display());
     }
@@ -217,12 +265,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         writeln!(
             stdout,
             "{} {:<16} {:>6} {:>8} {:>10} {:>14}",
-            r["task"],
+            // (serde_json values ignore width: format their text)
+            r["task"].to_string(),
             r["name"].as_str().unwrap_or(""),
-            r["trials"],
-            r["planned"],
-            r["successes"],
-            r["interventions"]
+            r["trials"].to_string(),
+            r["planned"].to_string(),
+            r["successes"].to_string(),
+            r["interventions"].to_string()
         )?;
     }
     writeln!(stdout, "saved {}", path.display())?;
