@@ -265,13 +265,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         writeln!(
             stdout,
             "{} {:<16} {:>6} {:>8} {:>10} {:>14}",
-            // (serde_json values ignore width: format their text)
-            r["task"].to_string(),
+            // (serde_json values ignore width: take the numbers out)
+            r["task"].as_i64().unwrap_or(0),
             r["name"].as_str().unwrap_or(""),
-            r["trials"].to_string(),
-            r["planned"].to_string(),
-            r["successes"].to_string(),
-            r["interventions"].to_string()
+            r["trials"].as_i64().unwrap_or(0),
+            r["planned"].as_i64().unwrap_or(0),
+            r["successes"].as_i64().unwrap_or(0),
+            r["interventions"].as_i64().unwrap_or(0)
         )?;
     }
     writeln!(stdout, "saved {}", path.display())?;
