@@ -1,10 +1,14 @@
 #!/usr/bin/env bash
-# The main job, as far as it exists today:
+# The main job:
 #  1. teach: generate teleoperation-like demos for the four C-LEARN tasks, learn the KB, learn a
-#     multi-step task from one demo and turn it into planner requests for a robot;
-#  2. perceive: render a tagged scene and detect the tags on its pixels;
+#     multi-step task from one demo (printed with its learned constraints);
+#  1b. the experiments: `apprentice demo` runs the learned tasks on the simulated dual-arm robot
+#     (sequencer + planner + executor + simulator in lock step), judged by the simulator's
+#     physical checks, and writes a JSON table and an MCAP log under $DEMO_OUT;
+#  2. robots: forward kinematics of a shipped robot;
 #  3. bus: inside a private network namespace, a Python (reference liblcm) peer and the Rust
 #     tools exchange bot_core messages while `apprentice lcm spy` decodes them.
+# DEMO_TRIALS (default 2) sets the trials per task.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 tools/setup.sh
