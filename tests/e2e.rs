@@ -228,3 +228,89 @@ fn a_demo_session_leaves_an_mcap_that_python_reads_and_replan_reproduces() {
         "{summary}"
     );
 }
+
+#[test]
+fn replaying_a_demo_log_to_a_live_planner_reproduces_its_plans() {
+    use apprentice_lcm::Message;
+    use apprentice_lcmtypes::apprentice::plan_t;
+    use std::collections::BTreeMap;
+    if !isolated("replaying_a_demo_log_to_a_live_planner_reproduces_its_plans") {
+        return;
+    }
+    let dir = temp_dir("replay-plans");
+    let out = Command::new(workspace_bin("apprentice"))
+        .args(["demo", "--task", "1", "--trials", "1", "--json", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let log = dir.join("demo-dual_arm-autonomous-none-seed0.mcap");
+    let contents = apprentice_logger::reader::Contents::read(&log).unwrap();
+    let logged: BTreeMap<String, plan_t> = contents
+        .messages
+        .iter()
+        .filter(|m| m.channel.topic == "PLAN")
+        .map(|m| plan_t::decode(&m.data).unwrap())
+        .map(|p| (p.request_id.clone(), p))
+        .collect();
+    assert!(logged.len() >= 6, "{} plans logged", logged.len());
+
+    let lcm = Lcm::new("udpm://239.255.76.67:7667?ttl=0").unwrap();
+    let plans = lcm.subscribe_on(channels::PLAN, 100).unwrap();
+    let mut planner = ChildGuard(Some(
+        Command::new(workspace_bin("apprentice-planner"))
+            .args(["--robot", "dual_arm"])
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    ));
+    std::thread::sleep(Duration::from_millis(1500));
+    let play = Command::new(workspace_bin("apprentice"))
+        .args([
+            "replay",
+            "play",
+            "--channels",
+            "PLAN_REQUEST",
+            "--rate",
+            "20",
+        ])
+        .arg(&log)
+        .output()
+        .unwrap();
+    assert!(
+        play.status.success(),
+        "{}",
+        String::from_utf8_lossy(&play.stderr)
+    );
+    let mut got = BTreeMap::new();
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while got.len() < logged.len() && Instant::now() < deadline {
+        if let Ok(p) = plans.recv_timeout(Duration::from_millis(200)) {
+            got.insert(p.msg.request_id.clone(), p.msg);
+        }
+    }
+    assert_eq!(
+        got.keys().collect::<Vec<_>>(),
+        logged.keys().collect::<Vec<_>>()
+    );
+    for (id, want) in &logged {
+        let p = &got[id];
+        assert_eq!(
+            (p.status, &p.joint_names, &p.t),
+            (want.status, &want.joint_names, &want.t),
+            "{id}"
+        );
+        let dq =
+            p.q.iter()
+                .flatten()
+                .zip(want.q.iter().flatten())
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+        assert!(dq < 1e-9, "{id}: replanned trajectory differs by {dq} rad");
+    }
+    assert!(planner.terminate(5).unwrap().success());
+}
