@@ -40,22 +40,7 @@ impl RobotMount {
                 robot: robot.name.clone(),
             });
         }
-        let dofs = robot.model.dofs();
-        let floating = dofs
-            .iter()
-            .position(|d| d.name == format!("{}_x", d.joint))
-            .and_then(|i| {
-                let j = &dofs[i].joint;
-                let idx = |s: &str| dofs.iter().position(|d| d.name == format!("{j}_{s}"));
-                Some([
-                    idx("x")?,
-                    idx("y")?,
-                    idx("z")?,
-                    idx("roll")?,
-                    idx("pitch")?,
-                    idx("yaw")?,
-                ])
-            });
+        let floating = robot.model.floating_base();
         Ok(RobotMount {
             state: robot.model.new_state(),
             q: robot.nominal.clone(),

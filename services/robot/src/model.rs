@@ -347,6 +347,25 @@ impl Model {
         self.dof_index.get(name).copied()
     }
 
+    /// Indices into `q` of a floating base's six coordinates (x, y, z, roll, pitch, yaw), if the
+    /// model has a floating joint.
+    pub fn floating_base(&self) -> Option<[usize; 6]> {
+        let i = self
+            .dofs
+            .iter()
+            .position(|d| d.name == format!("{}_x", d.joint))?;
+        let j = &self.dofs[i].joint;
+        let idx = |s: &str| self.dof_index(&format!("{j}_{s}"));
+        Some([
+            idx("x")?,
+            idx("y")?,
+            idx("z")?,
+            idx("roll")?,
+            idx("pitch")?,
+            idx("yaw")?,
+        ])
+    }
+
     /// Indices into `q` of the coordinates of URDF joint `joint` (empty for fixed joints).
     pub fn joint_dofs(&self, joint: &str) -> Option<&[usize]> {
         self.joint_dofs.get(joint).map(Vec::as_slice)

@@ -153,3 +153,12 @@ fn robots_dir_env_var_is_searched_first() {
     assert!(listed.contains(&"mini".to_string()));
     assert!(listed.contains(&"atlas".to_string()));
 }
+
+#[test]
+fn floating_base_coordinates_are_found_by_name() {
+    let atlas = apprentice_robot::Robot::load("atlas").unwrap();
+    assert_eq!(atlas.model.floating_base(), Some([0, 1, 2, 3, 4, 5]));
+    assert_eq!(atlas.model.dofs()[5].name, "floating_base_yaw");
+    let iiwa = apprentice_robot::Robot::load("iiwa14").unwrap();
+    assert_eq!(iiwa.model.floating_base(), None);
+}

@@ -10,20 +10,7 @@ use std::collections::BTreeMap;
 
 /// Indices of a floating base's six coordinates (x, y, z, roll, pitch, yaw), if the robot has one.
 pub fn floating_base(robot: &Robot) -> Option<[usize; 6]> {
-    let dofs = robot.model.dofs();
-    let i = dofs
-        .iter()
-        .position(|d| d.name == format!("{}_x", d.joint))?;
-    let j = &dofs[i].joint;
-    let idx = |s: &str| dofs.iter().position(|d| d.name == format!("{j}_{s}"));
-    Some([
-        idx("x")?,
-        idx("y")?,
-        idx("z")?,
-        idx("roll")?,
-        idx("pitch")?,
-        idx("yaw")?,
-    ])
+    robot.model.floating_base()
 }
 
 /// The full configuration (model order) a robot state describes; coordinates it does not name

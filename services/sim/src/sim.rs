@@ -174,22 +174,7 @@ impl Sim {
                 }
             })
             .collect();
-        let dofs = model.dofs();
-        let floating = dofs
-            .iter()
-            .position(|d| d.name == format!("{}_x", d.joint))
-            .and_then(|i| {
-                let j = &dofs[i].joint;
-                let idx = |s: &str| dofs.iter().position(|d| d.name == format!("{j}_{s}"));
-                Some([
-                    idx("x")?,
-                    idx("y")?,
-                    idx("z")?,
-                    idx("roll")?,
-                    idx("pitch")?,
-                    idx("yaw")?,
-                ])
-            });
+        let floating = model.floating_base();
         let joint_dofs = (0..n)
             .filter(|i| floating.is_none_or(|f| !f.contains(i)))
             .collect();
