@@ -195,14 +195,10 @@ impl Executor {
             Some((_, q)) => q.clone(),
             None => self.robot.nominal.clone(),
         };
-        for (n, &v) in rs.joint_name.iter().zip(&rs.joint_position) {
-            if !v.is_finite() {
-                return Err(format!("robot state: joint '{n}' is {v}"));
-            }
-            if let Some(i) = self.robot.model.dof_index(n) {
-                q[i] = v as f64;
-            }
-        }
+        self.robot
+            .model
+            .set_named(&mut q, &rs.joint_name, &rs.joint_position)
+            .map_err(|e| format!("robot state: joint '{}' is {}", e.name, e.value))?;
         self.measured = Some((rs.utime, q));
         Ok(())
     }

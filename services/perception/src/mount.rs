@@ -5,7 +5,7 @@
 
 use apprentice_lcmtypes::bot_core::robot_state_t;
 use apprentice_robot::{KinematicState, Robot};
-use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+use nalgebra::{Isometry3, Translation3};
 
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum MountError {
@@ -29,8 +29,6 @@ pub struct RobotMount {
     robot: Robot,
     state: KinematicState,
     q: Vec<f64>,
-    /// Indices of the six floating-base coordinates (x, y, z, roll, pitch, yaw), if any.
-    floating: Option<[usize; 6]>,
 }
 
 impl RobotMount {
@@ -40,11 +38,9 @@ impl RobotMount {
                 robot: robot.name.clone(),
             });
         }
-        let floating = robot.model.floating_base();
         Ok(RobotMount {
             state: robot.model.new_state(),
             q: robot.nominal.clone(),
-            floating,
             robot,
         })
     }
@@ -69,40 +65,23 @@ impl RobotMount {
                 });
             }
         }
-        let mut known = 0;
-        for (name, &v) in rs.joint_name.iter().zip(&rs.joint_position) {
-            if !v.is_finite() {
-                return Err(MountError::NotFinite {
-                    joint: name.clone(),
-                });
-            }
-            if let Some(i) = self.robot.model.dof_index(name) {
-                self.q[i] = v as f64;
-                known += 1;
-            }
-        }
+        let model = &self.robot.model;
+        let not_finite = |e: apprentice_robot::NonFinite| MountError::NotFinite { joint: e.name };
+        // Check the whole state before changing the last good configuration.
+        let mut q = self.q.clone();
+        let known = model
+            .set_named(&mut q, &rs.joint_name, &rs.joint_position)
+            .map_err(not_finite)?;
         if known == 0 && !rs.joint_name.is_empty() {
             return Err(MountError::NoKnownJoint {
                 first: rs.joint_name[0].clone(),
             });
         }
-        if let Some(ix) = self.floating {
-            let t = &rs.pose.translation;
-            let r = &rs.pose.rotation;
-            let vals = [t.x, t.y, t.z, r.w, r.x, r.y, r.z];
-            if let Some(bad) = vals.iter().position(|v| !v.is_finite()) {
-                return Err(MountError::NotFinite {
-                    joint: format!("pose[{bad}]"),
-                });
-            }
-            let q = Quaternion::new(r.w, r.x, r.y, r.z);
-            if q.norm() > 1e-9 {
-                let (roll, pitch, yaw) = UnitQuaternion::from_quaternion(q).euler_angles();
-                for (k, v) in ix.iter().zip([t.x, t.y, t.z, roll, pitch, yaw]) {
-                    self.q[*k] = v;
-                }
-            }
-        }
+        let (t, r) = (&rs.pose.translation, &rs.pose.rotation);
+        model
+            .set_floating_base(&mut q, [t.x, t.y, t.z], [r.w, r.x, r.y, r.z])
+            .map_err(not_finite)?;
+        self.q = q;
         self.robot
             .model
             .forward_kinematics(&self.q, &mut self.state)

@@ -96,6 +96,16 @@ pub enum RobotError {
     Config { path: PathBuf, source: ConfigError },
 }
 
+/// A NaN or infinite value handed to [`crate::Model::set_named`] or
+/// [`crate::Model::set_floating_base`].
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("'{name}' is {value}")]
+pub struct NonFinite {
+    /// The coordinate's name, or `pose[i]` for the i-th of x, y, z, qw, qx, qy, qz.
+    pub name: String,
+    pub value: f64,
+}
+
 /// Inputs of the wrong size or from another model handed to a kinematics call.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 #[non_exhaustive]

@@ -31,7 +31,7 @@ mod robot;
 pub use nalgebra;
 
 pub use config::{EndEffectorConfig, RobotConfig, SupportContactConfig};
-pub use error::{ConfigError, KinematicsError, ModelError, RobotError};
+pub use error::{ConfigError, KinematicsError, ModelError, NonFinite, RobotError};
 pub use kinematics::{KinematicState, Pose};
 pub use model::{Dof, DofKind, Frame, FrameId, LimitViolation, Model};
 pub use robot::{

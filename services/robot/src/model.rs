@@ -11,7 +11,7 @@ use std::path::Path;
 
 use nalgebra::{Matrix3, Rotation3, Vector3};
 
-use crate::error::ModelError;
+use crate::error::{ModelError, NonFinite};
 
 /// Index of a frame (a URDF link) in a [`Model`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -364,6 +364,69 @@ impl Model {
             idx("pitch")?,
             idx("yaw")?,
         ])
+    }
+
+    /// Write named coordinate values (e.g. a robot state's joint names and positions) into `q`;
+    /// names the model lacks are skipped. Returns how many names were known. All values are
+    /// checked first, so on a NaN or infinite value `q` is left unchanged.
+    pub fn set_named<V: Copy + Into<f64>>(
+        &self,
+        q: &mut [f64],
+        names: &[String],
+        values: &[V],
+    ) -> Result<usize, NonFinite> {
+        let pairs = names.iter().zip(values.iter().map(|&v| v.into()));
+        if let Some((n, v)) = pairs.clone().find(|(_, v)| !v.is_finite()) {
+            return Err(NonFinite {
+                name: n.clone(),
+                value: v,
+            });
+        }
+        let mut known = 0;
+        for (n, v) in pairs {
+            if let Some(i) = self.dof_index(n).filter(|&i| i < q.len()) {
+                q[i] = v;
+                known += 1;
+            }
+        }
+        Ok(known)
+    }
+
+    /// Set a floating base's six coordinates in `q` from a pose (position, quaternion w, x, y,
+    /// z; the rotation as URDF roll, pitch, yaw). Returns false, changing nothing, for a model
+    /// without a floating base (whatever the pose holds). A zero quaternion leaves the
+    /// orientation as it is; a NaN or infinite value is an error and changes nothing.
+    pub fn set_floating_base(
+        &self,
+        q: &mut [f64],
+        translation: [f64; 3],
+        quat_wxyz: [f64; 4],
+    ) -> Result<bool, NonFinite> {
+        let Some(ix) = self
+            .floating_base()
+            .filter(|ix| ix.iter().all(|&i| i < q.len()))
+        else {
+            return Ok(false);
+        };
+        let vals = translation.iter().chain(quat_wxyz.iter());
+        if let Some((i, &v)) = vals.enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(NonFinite {
+                name: format!("pose[{i}]"),
+                value: v,
+            });
+        }
+        let [w, x, y, z] = quat_wxyz;
+        for (k, v) in translation.into_iter().enumerate() {
+            q[ix[k]] = v;
+        }
+        let quat = nalgebra::Quaternion::new(w, x, y, z);
+        if quat.norm() > 1e-9 {
+            let (roll, pitch, yaw) = nalgebra::UnitQuaternion::from_quaternion(quat).euler_angles();
+            q[ix[3]] = roll;
+            q[ix[4]] = pitch;
+            q[ix[5]] = yaw;
+        }
+        Ok(true)
     }
 
     /// Indices into `q` of the coordinates of URDF joint `joint` (empty for fixed joints).

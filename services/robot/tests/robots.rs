@@ -162,3 +162,38 @@ fn floating_base_coordinates_are_found_by_name() {
     let iiwa = apprentice_robot::Robot::load("iiwa14").unwrap();
     assert_eq!(iiwa.model.floating_base(), None);
 }
+
+#[test]
+fn named_values_and_floating_base_go_into_q_or_nothing_changes() {
+    let atlas = apprentice_robot::Robot::load("atlas").unwrap();
+    let m = &atlas.model;
+    let mut q = atlas.nominal.clone();
+    let names = vec!["back_bkz".to_string(), "no_such_joint".to_string()];
+    assert_eq!(m.set_named(&mut q, &names, &[0.25f32, 9.0]), Ok(1));
+    assert_eq!(q[m.dof_index("back_bkz").unwrap()], 0.25);
+    let before = q.clone();
+    let err = m
+        .set_named(&mut q, &names, &[0.5f32, f32::NAN])
+        .unwrap_err();
+    assert_eq!(err.name, "no_such_joint");
+    assert_eq!(q, before, "nothing written on a NaN");
+    let yaw = 0.3f64;
+    let quat = [(yaw / 2.0).cos(), 0.0, 0.0, (yaw / 2.0).sin()];
+    assert_eq!(m.set_floating_base(&mut q, [1.0, 2.0, 0.9], quat), Ok(true));
+    assert_eq!(&q[0..3], &[1.0, 2.0, 0.9]);
+    assert!((q[5] - yaw).abs() < 1e-12 && q[3].abs() < 1e-12 && q[4].abs() < 1e-12);
+    let before = q.clone();
+    assert!(m
+        .set_floating_base(&mut q, [f64::NAN, 0.0, 0.0], quat)
+        .is_err());
+    assert_eq!(q, before);
+    // A fixed-base robot ignores the pose, whatever it holds.
+    let iiwa = apprentice_robot::Robot::load("iiwa14").unwrap();
+    let mut q = iiwa.nominal.clone();
+    assert_eq!(
+        iiwa.model
+            .set_floating_base(&mut q, [f64::NAN; 3], [0.0; 4]),
+        Ok(false)
+    );
+    assert_eq!(q, iiwa.nominal);
+}

@@ -8,11 +8,6 @@ use apprentice_robot::Robot;
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 use std::collections::BTreeMap;
 
-/// Indices of a floating base's six coordinates (x, y, z, roll, pitch, yaw), if the robot has one.
-pub fn floating_base(robot: &Robot) -> Option<[usize; 6]> {
-    robot.model.floating_base()
-}
-
 /// The full configuration (model order) a robot state describes; coordinates it does not name
 /// keep their value in `base`.
 pub fn full_q(robot: &Robot, rs: &robot_state_t, base: &[f64]) -> Result<Vec<f64>, SequencerError> {
@@ -25,26 +20,19 @@ pub fn full_q(robot: &Robot, rs: &robot_state_t, base: &[f64]) -> Result<Vec<f64
             ),
         });
     }
+    let bad = |e: apprentice_robot::NonFinite| SequencerError::BadRobotState {
+        reason: format!("joint '{}' is {}", e.name, e.value),
+    };
     let mut q = base.to_vec();
-    for (n, &v) in rs.joint_name.iter().zip(&rs.joint_position) {
-        if !v.is_finite() {
-            return Err(SequencerError::BadRobotState {
-                reason: format!("joint '{n}' is {v}"),
-            });
-        }
-        if let Some(i) = robot.model.dof_index(n) {
-            q[i] = f64::from(v);
-        }
-    }
-    if let Some(f) = floating_base(robot) {
-        let t = &rs.pose.translation;
-        let r = &rs.pose.rotation;
-        let rot = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(r.w, r.x, r.y, r.z));
-        let (roll, pitch, yaw) = rot.euler_angles();
-        for (k, v) in [t.x, t.y, t.z, roll, pitch, yaw].into_iter().enumerate() {
-            q[f[k]] = v;
-        }
-    }
+    robot
+        .model
+        .set_named(&mut q, &rs.joint_name, &rs.joint_position)
+        .map_err(bad)?;
+    let (t, r) = (&rs.pose.translation, &rs.pose.rotation);
+    robot
+        .model
+        .set_floating_base(&mut q, [t.x, t.y, t.z], [r.w, r.x, r.y, r.z])
+        .map_err(bad)?;
     Ok(q)
 }
 
