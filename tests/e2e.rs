@@ -157,12 +157,20 @@ fn pick_drop_learned_from_one_demo_succeeds_over_lcm_as_separate_processes() {
     }
 }
 
-#[test]
-fn a_demo_session_leaves_an_mcap_that_python_reads_and_replan_reproduces() {
-    let dir = temp_dir("demo-log");
+/// `apprentice demo --task 1 --trials N --json --out DIR`: its JSON result (the MCAP log lands
+/// in DIR too).
+fn demo_pick_drop(dir: &std::path::Path, trials: u32) -> Value {
     let out = Command::new(workspace_bin("apprentice"))
-        .args(["demo", "--task", "1", "--trials", "2", "--json", "--out"])
-        .arg(&dir)
+        .args([
+            "demo",
+            "--task",
+            "1",
+            "--trials",
+            &trials.to_string(),
+            "--json",
+            "--out",
+        ])
+        .arg(dir)
         .output()
         .unwrap();
     assert!(
@@ -170,7 +178,13 @@ fn a_demo_session_leaves_an_mcap_that_python_reads_and_replan_reproduces() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let result: Value = serde_json::from_slice(&out.stdout).unwrap();
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn a_demo_session_leaves_an_mcap_that_python_reads_and_replan_reproduces() {
+    let dir = temp_dir("demo-log");
+    let result = demo_pick_drop(&dir, 2);
     assert_eq!(
         (
             result["tasks"][0]["trials"].as_i64(),
@@ -238,16 +252,7 @@ fn replaying_a_demo_log_to_a_live_planner_reproduces_its_plans() {
         return;
     }
     let dir = temp_dir("replay-plans");
-    let out = Command::new(workspace_bin("apprentice"))
-        .args(["demo", "--task", "1", "--trials", "1", "--json", "--out"])
-        .arg(&dir)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    demo_pick_drop(&dir, 1);
     let log = dir.join("demo-dual_arm-autonomous-none-seed0.mcap");
     let contents = apprentice_logger::reader::Contents::read(&log).unwrap();
     let logged: BTreeMap<String, plan_t> = contents
