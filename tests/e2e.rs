@@ -193,17 +193,7 @@ fn a_demo_session_leaves_an_mcap_that_python_reads_and_replan_reproduces() {
         (Some(2), Some(2))
     );
     let log = dir.join("demo-dual_arm-autonomous-none-seed0.mcap");
-    let check = Command::new(apprentice_tests::python())
-        .arg(repo_root().join("tests/interop/mcap_check.py"))
-        .arg(&log)
-        .output()
-        .unwrap();
-    assert!(
-        check.status.success(),
-        "{}",
-        String::from_utf8_lossy(&check.stderr)
-    );
-    let v: Value = serde_json::from_slice(&check.stdout).unwrap();
+    let v = apprentice_tests::mcap_check(&log, false);
     assert_eq!(
         (v["complete"].as_bool(), v["error"].is_null()),
         (Some(true), true)

@@ -12,7 +12,7 @@ use apprentice_logger::reader::Contents;
 use apprentice_logger::schema::Catalog;
 use apprentice_logger::service::{Logger, LoggerConfig};
 use apprentice_logger::session::Session;
-use apprentice_tests::{isolated, python, repo_root, temp_dir, workspace_bin, ChildGuard};
+use apprentice_tests::{isolated, mcap_check, repo_root, temp_dir, workspace_bin, ChildGuard};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -21,24 +21,6 @@ use std::time::{Duration, Instant};
 
 const URL: &str = "udpm://239.255.76.67:7667?ttl=0";
 const T0: i64 = 1_700_000_000_000_000;
-
-fn mcap_check(path: &Path, prefix: bool) -> Value {
-    let mut c = Command::new(python());
-    c.arg(repo_root().join("tests/interop/mcap_check.py"))
-        .arg(path)
-        .arg("--messages");
-    if prefix {
-        c.arg("--prefix");
-    }
-    let out = c.output().unwrap();
-    assert!(
-        out.status.success(),
-        "mcap_check {}: {}",
-        path.display(),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap()
-}
 
 fn noise(n: usize, seed: u64) -> Vec<u8> {
     let mut x = seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;

@@ -108,3 +108,23 @@ impl Drop for ChildGuard {
         }
     }
 }
+
+/// What the independent Python reader (`tests/interop/mcap_check.py`, PyPI `mcap` with CRC
+/// validation) sees in an MCAP file, messages included; `prefix`: a file cut short is expected.
+pub fn mcap_check(path: &Path, prefix: bool) -> serde_json::Value {
+    let mut c = Command::new(python());
+    c.arg(repo_root().join("tests/interop/mcap_check.py"))
+        .arg(path)
+        .arg("--messages");
+    if prefix {
+        c.arg("--prefix");
+    }
+    let out = c.output().unwrap();
+    assert!(
+        out.status.success(),
+        "mcap_check {}: {}",
+        path.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
