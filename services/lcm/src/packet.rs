@@ -81,46 +81,55 @@ pub fn valid_channel(channel: &str) -> bool {
 
 /// Split a message into the datagrams liblcm would send for it.
 pub fn encode_datagrams(seqno: u32, channel: &str, payload: &[u8]) -> Vec<Vec<u8>> {
-    let ch = channel.as_bytes();
-    let total = ch.len() + 1 + payload.len();
+    let mut out = Vec::with_capacity(fragment_count(channel.len(), payload.len()));
+    let _ = for_each_datagram(seqno, channel, payload, |header, channel, data| {
+        let mut p = Vec::with_capacity(header.len() + channel.len() + data.len());
+        p.extend_from_slice(header);
+        p.extend_from_slice(channel);
+        p.extend_from_slice(data);
+        out.push(p);
+        Ok::<(), std::convert::Infallible>(())
+    });
+    out
+}
+
+/// The datagrams liblcm sends for a message, without copying the payload: `send(header,
+/// channel, data)` per datagram, where `channel` is the channel name and its NUL in the first
+/// datagram (empty in later fragments) and `data` a slice of the payload. Stops at the first
+/// error `send` returns.
+pub fn for_each_datagram<E>(
+    seqno: u32,
+    channel: &str,
+    payload: &[u8],
+    mut send: impl FnMut(&[u8], &[u8], &[u8]) -> Result<(), E>,
+) -> Result<(), E> {
+    let mut ch = Vec::with_capacity(channel.len() + 1);
+    ch.extend_from_slice(channel.as_bytes());
+    ch.push(0);
+    let total = ch.len() + payload.len();
+    let mut h = [0u8; LONG_HEADER];
+    h[4..8].copy_from_slice(&seqno.to_be_bytes());
     if total <= SHORT_MESSAGE_MAX_SIZE {
-        let mut p = Vec::with_capacity(SHORT_HEADER + total);
-        p.extend_from_slice(&MAGIC_SHORT.to_be_bytes());
-        p.extend_from_slice(&seqno.to_be_bytes());
-        p.extend_from_slice(ch);
-        p.push(0);
-        p.extend_from_slice(payload);
-        return vec![p];
+        h[..4].copy_from_slice(&MAGIC_SHORT.to_be_bytes());
+        return send(&h[..SHORT_HEADER], &ch, payload);
     }
     let nfrag = total.div_ceil(FRAGMENT_MAX_PAYLOAD);
-    let mut out = Vec::with_capacity(nfrag);
-    let header = |offset: usize, no: usize| {
-        let mut p = Vec::with_capacity(LONG_HEADER + FRAGMENT_MAX_PAYLOAD);
-        p.extend_from_slice(&MAGIC_LONG.to_be_bytes());
-        p.extend_from_slice(&seqno.to_be_bytes());
-        p.extend_from_slice(&(payload.len() as u32).to_be_bytes());
-        p.extend_from_slice(&(offset as u32).to_be_bytes());
-        p.extend_from_slice(&(no as u16).to_be_bytes());
-        p.extend_from_slice(&(nfrag as u16).to_be_bytes());
-        p
-    };
-    let first = FRAGMENT_MAX_PAYLOAD - (ch.len() + 1);
-    let mut p = header(0, 0);
-    p.extend_from_slice(ch);
-    p.push(0);
-    p.extend_from_slice(&payload[..first]);
-    out.push(p);
-    let mut offset = first;
-    let mut no = 1;
+    h[..4].copy_from_slice(&MAGIC_LONG.to_be_bytes());
+    h[8..12].copy_from_slice(&(payload.len() as u32).to_be_bytes());
+    h[18..20].copy_from_slice(&(nfrag as u16).to_be_bytes());
+    // Fragment 0 carries the channel and as much payload as fits after it.
+    let first = FRAGMENT_MAX_PAYLOAD - ch.len();
+    send(&h, &ch, &payload[..first])?;
+    let (mut offset, mut no) = (first, 1u16);
     while offset < payload.len() {
         let len = FRAGMENT_MAX_PAYLOAD.min(payload.len() - offset);
-        let mut p = header(offset, no);
-        p.extend_from_slice(&payload[offset..offset + len]);
-        out.push(p);
+        h[12..16].copy_from_slice(&(offset as u32).to_be_bytes());
+        h[16..18].copy_from_slice(&no.to_be_bytes());
+        send(&h, &[], &payload[offset..offset + len])?;
         offset += len;
-        no += 1;
+        no = no.wrapping_add(1);
     }
-    out
+    Ok(())
 }
 
 /// The number of fragments liblcm uses for a message (1 = a short message).

@@ -124,71 +124,31 @@ impl Udpm {
     }
 
     pub(crate) fn publish(&self, seqno: u32, channel: &str, data: &[u8]) -> Result<(), LcmError> {
-        let ch = channel.as_bytes();
-        let total = ch.len() + 1 + data.len();
-        let sent = |n: std::io::Result<usize>, want: usize| match n {
-            Ok(n) if n == want => Ok(()),
-            Ok(n) => Err(LcmError::Socket {
-                what: "sendmsg",
-                source: std::io::Error::other(format!("sent {n} of {want} bytes")),
-            }),
-            Err(e) => Err(LcmError::Socket {
-                what: "sendmsg",
-                source: e,
-            }),
-        };
-        if total <= packet::SHORT_MESSAGE_MAX_SIZE {
-            let mut h = [0u8; 8];
-            h[..4].copy_from_slice(&packet::MAGIC_SHORT.to_be_bytes());
-            h[4..].copy_from_slice(&seqno.to_be_bytes());
-            let iov = [
-                IoSlice::new(&h),
-                IoSlice::new(ch),
-                IoSlice::new(&[0]),
-                IoSlice::new(data),
-            ];
-            return sent(self.send.send_to_vectored(&iov, &self.dest), 8 + total);
-        }
-        let nfrag = total.div_ceil(packet::FRAGMENT_MAX_PAYLOAD);
-        if nfrag > u16::MAX as usize {
+        if packet::fragment_count(channel.len(), data.len()) > u16::MAX as usize {
             return Err(LcmError::TooLarge {
                 size: data.len(),
-                max: u16::MAX as usize * packet::FRAGMENT_MAX_PAYLOAD - ch.len() - 1,
+                max: u16::MAX as usize * packet::FRAGMENT_MAX_PAYLOAD - channel.len() - 1,
             });
         }
-        let header = |offset: usize, no: usize| {
-            let mut h = [0u8; 20];
-            h[..4].copy_from_slice(&packet::MAGIC_LONG.to_be_bytes());
-            h[4..8].copy_from_slice(&seqno.to_be_bytes());
-            h[8..12].copy_from_slice(&(data.len() as u32).to_be_bytes());
-            h[12..16].copy_from_slice(&(offset as u32).to_be_bytes());
-            h[16..18].copy_from_slice(&(no as u16).to_be_bytes());
-            h[18..20].copy_from_slice(&(nfrag as u16).to_be_bytes());
-            h
-        };
-        let first = packet::FRAGMENT_MAX_PAYLOAD - (ch.len() + 1);
-        let h = header(0, 0);
-        let iov = [
-            IoSlice::new(&h),
-            IoSlice::new(ch),
-            IoSlice::new(&[0]),
-            IoSlice::new(&data[..first]),
-        ];
-        sent(
-            self.send.send_to_vectored(&iov, &self.dest),
-            20 + ch.len() + 1 + first,
-        )?;
-        let mut offset = first;
-        let mut no = 1;
-        while offset < data.len() {
-            let len = packet::FRAGMENT_MAX_PAYLOAD.min(data.len() - offset);
-            let h = header(offset, no);
-            let iov = [IoSlice::new(&h), IoSlice::new(&data[offset..offset + len])];
-            sent(self.send.send_to_vectored(&iov, &self.dest), 20 + len)?;
-            offset += len;
-            no += 1;
-        }
-        Ok(())
+        packet::for_each_datagram(seqno, channel, data, |header, ch, payload| {
+            let iov = [
+                IoSlice::new(header),
+                IoSlice::new(ch),
+                IoSlice::new(payload),
+            ];
+            let want = header.len() + ch.len() + payload.len();
+            match self.send.send_to_vectored(&iov, &self.dest) {
+                Ok(n) if n == want => Ok(()),
+                Ok(n) => Err(LcmError::Socket {
+                    what: "sendmsg",
+                    source: std::io::Error::other(format!("sent {n} of {want} bytes")),
+                }),
+                Err(source) => Err(LcmError::Socket {
+                    what: "sendmsg",
+                    source,
+                }),
+            }
+        })
     }
 
     pub(crate) fn stop(&self) {
