@@ -144,25 +144,28 @@ pub fn run(
             Err(e) => log::warn!("planner: worker {w} not started: {e}"),
         }
     }
+    // Undecodable requests are dropped inside the subscription; count them as they show up
+    // (after every receive, and once more at the end, so none is missed at shutdown).
     let mut decode_errors = 0;
+    let mut count_undecodable = || {
+        let d = sub.decode_errors();
+        while decode_errors < d {
+            decode_errors += 1;
+            stats.count_in();
+            stats.count_error();
+        }
+    };
     while !shutdown.requested() {
-        match sub.recv_timeout(Duration::from_millis(100)) {
-            Ok(m) => {
-                stats.count_in();
-                if tx.send(m.msg).is_err() {
-                    break;
-                }
-            }
-            Err(_) => {
-                let d = sub.decode_errors();
-                while decode_errors < d {
-                    decode_errors += 1;
-                    stats.count_in();
-                    stats.count_error();
-                }
+        let received = sub.recv_timeout(Duration::from_millis(100));
+        count_undecodable();
+        if let Ok(m) = received {
+            stats.count_in();
+            if tx.send(m.msg).is_err() {
+                break;
             }
         }
     }
+    count_undecodable();
     drop(tx);
     for h in handles {
         let _ = h.join();
