@@ -257,6 +257,14 @@ impl Lcm {
         Lcm::open(Url::from_env()?)
     }
 
+    /// Open `url` if given, else the bus named by `LCM_DEFAULT_URL` (the usual `--bus` option).
+    pub fn new_or_env(url: Option<&str>) -> Result<Lcm, LcmError> {
+        match url {
+            Some(u) => Lcm::new(u),
+            None => Lcm::from_env(),
+        }
+    }
+
     pub fn new(url: &str) -> Result<Lcm, LcmError> {
         Lcm::open(Url::parse(url)?)
     }

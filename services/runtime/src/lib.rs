@@ -259,10 +259,7 @@ pub struct BusArgs {
 
 impl BusArgs {
     pub fn open(&self) -> Result<Lcm, LcmError> {
-        match &self.bus {
-            Some(u) => Lcm::new(u),
-            None => Lcm::from_env(),
-        }
+        Lcm::new_or_env(self.bus.as_deref())
     }
 }
 

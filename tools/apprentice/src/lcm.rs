@@ -68,13 +68,6 @@ enum LcmCommand {
     Types,
 }
 
-fn open_bus(url: &Option<String>) -> anyhow::Result<Lcm> {
-    Ok(match url {
-        Some(u) => Lcm::new(u)?,
-        None => Lcm::from_env()?,
-    })
-}
-
 struct ChannelStats {
     type_name: String,
     count: u64,
@@ -89,7 +82,7 @@ fn spy(
     duration: Option<f64>,
     json: bool,
 ) -> anyhow::Result<()> {
-    let lcm = open_bus(url)?;
+    let lcm = Lcm::new_or_env(url.as_deref())?;
     let sub = lcm.subscribe_raw(channels, 10_000)?;
     let start = Instant::now();
     let end = duration.map(|d| start + Duration::from_secs_f64(d.max(0.0)));
@@ -225,7 +218,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             let v: serde_json::Value =
                 serde_json::from_str(&json).context("message is not valid JSON")?;
             let bytes = (t.encode_json)(v)?;
-            open_bus(&url)?.publish_raw(&channel, &bytes)?;
+            Lcm::new_or_env(url.as_deref())?.publish_raw(&channel, &bytes)?;
             eprintln!("published {} ({} bytes) on {channel}", t.name, bytes.len());
             Ok(())
         }

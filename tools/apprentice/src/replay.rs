@@ -109,10 +109,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 start_offset_s: start_offset,
                 allow_truncated,
             };
-            let lcm = match url {
-                Some(u) => Lcm::new(&u)?,
-                None => Lcm::from_env()?,
-            };
+            let lcm = Lcm::new_or_env(url.as_deref())?;
             if paused {
                 eprintln!("paused: press Enter to start");
                 let mut line = String::new();

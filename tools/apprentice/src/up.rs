@@ -488,10 +488,7 @@ fn state_name(s: i8) -> &'static str {
 
 /// `apprentice status`: the services heard on the bus within `--listen` seconds.
 pub fn status(a: StatusArgs) -> anyhow::Result<()> {
-    let lcm = match &a.bus {
-        Some(u) => Lcm::new(u)?,
-        None => Lcm::from_env()?,
-    };
+    let lcm = Lcm::new_or_env(a.bus.as_deref())?;
     let sub = lcm.subscribe_on(channels::HEARTBEAT, 1000)?;
     let deadline = Instant::now() + Duration::from_secs_f64(a.listen.max(0.1));
     let mut seen: BTreeMap<String, heartbeat_t> = BTreeMap::new();
