@@ -3,15 +3,20 @@
 
 use std::collections::{BTreeMap, HashMap};
 
-use apprentice_kb::constraints::{Constraint, FrameRef, GoalFrame};
+use apprentice_kb::constraints::{AxisRelation, Constraint, FrameRef, GoalFrame};
 use apprentice_kb::task::LineRequest;
 use apprentice_kb::Pose;
-use apprentice_robot::nalgebra::{Isometry3, Matrix3xX, Matrix6xX, Unit, Vector2, Vector3};
+use apprentice_robot::nalgebra::{
+    DMatrix, DVector, Isometry3, Matrix3xX, Matrix6xX, Unit, UnitQuaternion, Vector2, Vector3,
+};
 use apprentice_robot::{FrameId, KinematicState, Robot};
 
 use crate::constraints::balance::{foot_drift, SupportPolygon};
-use crate::constraints::{axis_lock, balance, limits, move_in_line, pose_target, tsr};
+use crate::constraints::{
+    axis_lock, balance, limits, move_in_line, pose_target, position_cone, rotation_cone, tsr,
+};
 use crate::eval::{Goal, Lin};
+use crate::geom::FrameEval;
 use crate::{PlanError, PlanRequest, ResidualEntry, REPORT_TOLERANCE};
 
 pub(crate) enum TermKind {
@@ -73,10 +78,108 @@ impl Piece {
 }
 
 /// One squared residual of the cost: `weight · (c + Σ a_i x_i)²`.
+#[derive(Debug, Clone)]
 pub(crate) struct CostRow {
     pub c: f64,
     pub a: Vec<(usize, f64)>,
     pub weight: f64,
+}
+
+/// A nonlinear cost term pulling a frame to the centre of what its constraints allow: at the
+/// final knot in the goal frame `F(θ)` (`goal`), or at every knot in the world (a line).
+pub(crate) struct Attract {
+    pub frame: FrameId,
+    pub goal: Option<usize>,
+    pub every_knot: bool,
+    pub kind: AttractKind,
+    pub weight: f64,
+}
+
+impl Attract {
+    /// The residual vectors (as zero-tolerance cones: value and Jacobian) and their weights.
+    fn residuals(&self, fe: &FrameEval) -> Vec<(Lin, f64)> {
+        let jw = fe.jac.rows(3, 3);
+        let cone = |v: Vec<f64>, jac: DMatrix<f64>| Lin::Cone {
+            tol: 0.0,
+            v: DVector::from_vec(v),
+            jac,
+        };
+        // d(R a) = ω × (R a) = -[R a]× ω.
+        match &self.kind {
+            AttractKind::Position(p) => vec![(position_cone(fe, p, 0.0), self.weight)],
+            AttractKind::Orientation(r) => vec![(rotation_cone(fe, r, 0.0), self.weight)],
+            AttractKind::Parallel { a, b } => {
+                let u = fe.pose.rotation * a;
+                let j = -(u.cross_matrix() * jw);
+                vec![(
+                    cone(
+                        (u - b).iter().copied().collect(),
+                        DMatrix::from_fn(3, j.ncols(), |r, c| j[(r, c)]),
+                    ),
+                    self.weight,
+                )]
+            }
+            AttractKind::Perpendicular { a, b } => {
+                let u = fe.pose.rotation * a;
+                let g = u.cross(b).transpose() * jw;
+                vec![(
+                    cone(vec![u.dot(b)], DMatrix::from_fn(1, g.ncols(), |_, c| g[c])),
+                    self.weight,
+                )]
+            }
+            AttractKind::Line {
+                line,
+                rotation_weight,
+            } => {
+                // The constraint's own cones at zero tolerance: lateral offset, then rotation
+                // from the start orientation.
+                let mut centre = line.clone();
+                centre.constraint.lateral_tolerance_m = 0.0;
+                centre.constraint.orientation_tolerance_rad =
+                    line.constraint.orientation_tolerance_rad.map(|_| 0.0);
+                move_in_line::linearize(&centre, fe)
+                    .into_iter()
+                    .filter(|l| matches!(l, Lin::Cone { .. }))
+                    .enumerate()
+                    .map(|(i, l)| {
+                        (
+                            l,
+                            if i == 0 {
+                                self.weight
+                            } else {
+                                *rotation_weight
+                            },
+                        )
+                    })
+                    .collect()
+            }
+        }
+    }
+}
+
+pub(crate) enum AttractKind {
+    /// `‖p_ee − p‖²`: the demonstrated mean position.
+    Position(Vector3<f64>),
+    /// `‖log(R⁻¹ R_ee)‖²`: the demonstrated mean orientation.
+    Orientation(UnitQuaternion<f64>),
+    /// `‖R_ee a − b‖²`: a parallel CAD lock at its exact direction.
+    Parallel { a: Vector3<f64>, b: Vector3<f64> },
+    /// `((R_ee a)·b)²`: a perpendicular CAD lock at exactly 90°.
+    Perpendicular { a: Vector3<f64>, b: Vector3<f64> },
+    /// Lateral offset from a move-in-line's line (weight) and rotation from its start
+    /// orientation (`rotation_weight`), at every knot.
+    Line {
+        line: LineRequest,
+        rotation_weight: f64,
+    },
+}
+
+/// The constraint pieces and nonlinear cost rows linearised at an iterate, and the report.
+pub(crate) struct Evaluation {
+    pub pieces: Vec<Piece>,
+    /// Gauss-Newton rows of the nonlinear cost terms: exact in value at the iterate.
+    pub cost_rows: Vec<CostRow>,
+    pub report: Vec<ResidualEntry>,
 }
 
 pub(crate) struct Problem<'r> {
@@ -95,6 +198,8 @@ pub(crate) struct Problem<'r> {
     pub nvar: usize,
     pub terms: Vec<Term>,
     pub cost_rows: Vec<CostRow>,
+    /// The goal-position cost terms (nonlinear: linearised at every evaluation).
+    pub attract: Vec<Attract>,
     pub lo: Vec<f64>,
     pub hi: Vec<f64>,
     pub vmax: Vec<f64>,
@@ -261,6 +366,9 @@ impl<'r> Problem<'r> {
             ("weights.nominal", w.nominal),
             ("weights.velocity", w.velocity),
             ("weights.acceleration", w.acceleration),
+            ("weights.goal_position", w.goal_position),
+            ("weights.goal_axis", w.goal_axis),
+            ("weights.goal_orientation", w.goal_orientation),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(PlanError::Invalid {
@@ -319,9 +427,53 @@ impl<'r> Problem<'r> {
             goals.push(g);
             goals.len() - 1
         };
+        let mut attract = Vec::new();
         for e in &req.effectors {
             let f = frame(&e.ee_frame)?;
-            let g = add_goal(resolve_goal(&e.goal, &e.role)?, &mut nvar);
+            let goal = resolve_goal(&e.goal, &e.role)?;
+            pose_finite(
+                &e.nominal_world,
+                &format!("effector {} nominal_world", e.role),
+            )?;
+            let nominal = goal.pose.inverse() * e.nominal_world.iso();
+            let point = nominal.translation.vector;
+            let g = add_goal(goal, &mut nvar);
+            if w.goal_position > 0.0 && !e.constraints.is_empty() {
+                attract.push(Attract {
+                    frame: f,
+                    goal: Some(g),
+                    every_knot: false,
+                    kind: AttractKind::Position(point),
+                    weight: w.goal_position,
+                });
+            }
+            if w.goal_orientation > 0.0 && !e.constraints.is_empty() {
+                attract.push(Attract {
+                    frame: f,
+                    goal: Some(g),
+                    every_knot: false,
+                    kind: AttractKind::Orientation(nominal.rotation),
+                    weight: w.goal_orientation,
+                });
+            }
+            if w.goal_axis > 0.0 {
+                for c in &e.constraints {
+                    if let Constraint::AxisLock(l) = c {
+                        let a = Vector3::from(l.effector_axis).normalize();
+                        let b = Vector3::from(l.frame_axis).normalize();
+                        attract.push(Attract {
+                            frame: f,
+                            goal: Some(g),
+                            every_knot: false,
+                            kind: match l.relation {
+                                AxisRelation::Parallel => AttractKind::Parallel { a, b },
+                                AxisRelation::Perpendicular => AttractKind::Perpendicular { a, b },
+                            },
+                            weight: w.goal_axis,
+                        });
+                    }
+                }
+            }
             for (ci, c) in e.constraints.iter().enumerate() {
                 check_constraint(c, &format!("effector {} constraint {ci}", e.role))?;
                 terms.push(Term {
@@ -345,6 +497,18 @@ impl<'r> Problem<'r> {
                     return Err(PlanError::Invalid {
                         field: format!("effector {} line", e.role),
                         reason: "tolerances must be >= 0".into(),
+                    });
+                }
+                if w.goal_position > 0.0 {
+                    attract.push(Attract {
+                        frame: f,
+                        goal: None,
+                        every_knot: true,
+                        kind: AttractKind::Line {
+                            line: line.clone(),
+                            rotation_weight: w.goal_axis,
+                        },
+                        weight: w.goal_position,
                     });
                 }
                 terms.push(Term {
@@ -510,6 +674,7 @@ impl<'r> Problem<'r> {
             nvar,
             terms,
             cost_rows,
+            attract,
             lo,
             hi,
             vmax: robot.velocity_limits().to_vec(),
@@ -549,17 +714,19 @@ impl<'r> Problem<'r> {
         self.goal_theta[goal].map_or(0.0, |v| x[v])
     }
 
-    pub fn cost(&self, x: &[f64]) -> f64 {
+    /// Eq. 1 cost at `x` plus the nonlinear rows `nl` linearised at `x` (exact there).
+    pub fn cost(&self, x: &[f64], nl: &[CostRow]) -> f64 {
         self.cost_rows
             .iter()
+            .chain(nl)
             .map(|r| r.weight * (r.c + r.a.iter().map(|(i, a)| a * x[*i]).sum::<f64>()).powi(2))
             .sum()
     }
 
-    /// Gradient of the cost at `x` and its (constant) Hessian as upper-triangle triplets.
-    pub fn cost_gradient(&self, x: &[f64]) -> Vec<f64> {
+    /// Gradient of the cost at `x` (with the nonlinear rows linearised at `x`).
+    pub fn cost_gradient(&self, x: &[f64], nl: &[CostRow]) -> Vec<f64> {
         let mut g = vec![0.0; self.nvar];
-        for r in &self.cost_rows {
+        for r in self.cost_rows.iter().chain(nl) {
             let v = r.c + r.a.iter().map(|(i, a)| a * x[*i]).sum::<f64>();
             for (i, a) in &r.a {
                 g[*i] += 2.0 * r.weight * v * a;
@@ -568,17 +735,23 @@ impl<'r> Problem<'r> {
         g
     }
 
-    pub fn cost_hessian(&self) -> BTreeMap<(usize, usize), f64> {
-        let mut h: BTreeMap<(usize, usize), f64> = BTreeMap::new();
-        for r in &self.cost_rows {
+    /// Adds the (Gauss-Newton) Hessian `Σ 2w aaᵀ` of `rows` to `into` (upper-triangle triplets).
+    pub fn add_hessian(rows: &[CostRow], into: &mut BTreeMap<(usize, usize), f64>) {
+        for r in rows {
             for (i, a) in &r.a {
                 for (j, b) in &r.a {
                     if i <= j {
-                        *h.entry((*i, *j)).or_insert(0.0) += 2.0 * r.weight * a * b;
+                        *into.entry((*i, *j)).or_insert(0.0) += 2.0 * r.weight * a * b;
                     }
                 }
             }
         }
+    }
+
+    /// Hessian of the constant eq. 1 part.
+    pub fn cost_hessian(&self) -> BTreeMap<(usize, usize), f64> {
+        let mut h = BTreeMap::new();
+        Self::add_hessian(&self.cost_rows, &mut h);
         h
     }
 
@@ -622,11 +795,12 @@ impl<'r> Problem<'r> {
         x: &[f64],
         ws: &mut Workspace,
         want_report: bool,
-    ) -> Result<(Vec<Piece>, Vec<ResidualEntry>), PlanError> {
+    ) -> Result<Evaluation, PlanError> {
         let traj = self.trajectory(x);
         let m = &self.robot.model;
         let mut pieces = Vec::new();
         let mut report = Vec::new();
+        let mut cost_rows = Vec::new();
         for kk in 1..self.knots {
             m.forward_kinematics(&traj[kk], &mut ws.state)?;
             ws.jac_cache.clear();
@@ -707,6 +881,41 @@ impl<'r> Problem<'r> {
                     });
                 }
             }
+            for a in &self.attract {
+                if !(a.every_knot || kk == self.knots - 1) {
+                    continue;
+                }
+                if !ws.jac_cache.contains_key(&a.frame) {
+                    m.frame_jacobian(&ws.state, a.frame, &mut ws.jac)?;
+                    let p = ws.state.pose(a.frame)?.to_isometry();
+                    ws.jac_cache.insert(a.frame, (p, ws.jac.clone()));
+                }
+                let Some((pose, jac)) = ws.jac_cache.get(&a.frame) else {
+                    continue;
+                };
+                let (fe, theta_var) = match a.goal {
+                    Some(g) => (
+                        self.goals[g].eval(self.theta(x, g), pose, jac),
+                        self.goal_theta[g],
+                    ),
+                    None => (
+                        Goal::fixed(Isometry3::identity()).eval(0.0, pose, jac),
+                        None,
+                    ),
+                };
+                for (lin, weight) in a.residuals(&fe) {
+                    if let Piece::Cone { v, rows, .. } = self.map_lin(lin, kk, theta_var) {
+                        for (vi, a_row) in v.into_iter().zip(rows) {
+                            let at_x: f64 = a_row.iter().map(|(i, c)| c * x[*i]).sum();
+                            cost_rows.push(CostRow {
+                                c: vi - at_x,
+                                a: a_row,
+                                weight,
+                            });
+                        }
+                    }
+                }
+            }
             if want_report {
                 let (e, j) = limits::position_excess(&traj[kk], &self.lo, &self.hi);
                 report.push(self.limit_entry("joint_limits", kk, e, j));
@@ -717,7 +926,11 @@ impl<'r> Problem<'r> {
                 }
             }
         }
-        Ok((pieces, report))
+        Ok(Evaluation {
+            pieces,
+            cost_rows,
+            report,
+        })
     }
 
     fn limit_entry(&self, name: &str, knot: usize, e: f64, j: usize) -> ResidualEntry {
@@ -758,6 +971,68 @@ impl Workspace {
             jac: Matrix6xX::zeros(n),
             jcom: Matrix3xX::zeros(n),
             jac_cache: HashMap::new(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use crate::eval::fd;
+    use apprentice_kb::MoveInLine;
+
+    /// Every attraction residual's Jacobian (the coordinates and the goal's free angle) equals
+    /// central differences.
+    #[test]
+    fn attraction_jacobians_match_finite_differences() {
+        let r = fd::iiwa();
+        let frame = r.model.frame_id("iiwa_link_ee").unwrap();
+        let goal = Goal {
+            pose: Isometry3::translation(0.5, 0.1, 0.4),
+            free_axis: Some(Unit::new_normalize(Vector3::new(0.0, 0.3, 1.0))),
+        };
+        let a = Vector3::new(0.0, 0.0, 1.0);
+        let b = Vector3::new(-0.6, 0.0, -0.8);
+        let line = LineRequest {
+            start: Pose::from_parts(
+                Vector3::new(0.5, -0.2, 0.4),
+                UnitQuaternion::from_euler_angles(0.0, 3.0, 0.0),
+            ),
+            end: Pose::from_parts(Vector3::new(0.5, 0.2, 0.5), UnitQuaternion::identity()),
+            constraint: MoveInLine {
+                lateral_tolerance_m: 0.01,
+                orientation_tolerance_rad: Some(0.05),
+            },
+        };
+        let kinds = [
+            AttractKind::Position(Vector3::new(0.1, -0.2, 0.3)),
+            AttractKind::Orientation(UnitQuaternion::from_euler_angles(0.4, -0.2, 1.0)),
+            AttractKind::Parallel { a, b },
+            AttractKind::Perpendicular { a, b },
+            AttractKind::Line {
+                line,
+                rotation_weight: 2.0,
+            },
+        ];
+        for kind in kinds {
+            let name = format!("{:?}", std::mem::discriminant(&kind));
+            let at = Attract {
+                frame,
+                goal: Some(0),
+                every_knot: false,
+                kind,
+                weight: 1.0,
+            };
+            for q in [
+                [0.0, 0.6, 0.0, -1.6, 0.0, 0.95, 0.0],
+                [0.3, 0.2, -0.4, -1.0, 0.5, 0.3, 0.2],
+            ] {
+                let err = fd::check(&r, "iiwa_link_ee", &goal, 0.7, &q, |fe| {
+                    at.residuals(fe).into_iter().map(|(l, _)| l).collect()
+                });
+                assert!(err < 1e-5, "{name}: {err}");
+            }
         }
     }
 }

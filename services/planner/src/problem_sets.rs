@@ -85,7 +85,13 @@ fn base_request(robot: &Robot, start: Vec<f64>, knots: usize) -> PlanRequest {
         fixed_groups: Vec::new(),
         balance: None,
         nominal: None,
-        weights: Weights::default(),
+        // Eq. 1 exactly, as the Drake peer of the planner bench states it.
+        weights: Weights {
+            goal_position: 0.0,
+            goal_axis: 0.0,
+            goal_orientation: 0.0,
+            ..Weights::default()
+        },
         options: SolverOptions::default(),
     }
 }

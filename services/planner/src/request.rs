@@ -95,6 +95,22 @@ pub struct Weights {
     pub velocity: f64,
     /// `q̈_jᵀ W_a q̈_j` [0.1]
     pub acceleration: f64,
+    /// `W_g ‖p_ee(q_K) − F(θ)·p_nom‖²` per effector at the final knot, in 1/m² [1000]: pulls the
+    /// hand towards the demonstrated mean (`nominal_world`) inside its constraints. Eq. 1 alone
+    /// (joint-space terms) puts the hand on the face of a learned TSR nearest the start, and a
+    /// TSR learned from seven demonstrations is wider than what was shown (the kb's 3.5σ bounds);
+    /// the demonstrated mean is where the demonstrations agree. 0 = the paper's eq. 1 exactly.
+    pub goal_position: f64,
+    /// `W_a ‖R_ee a − b‖²` for each parallel CAD lock of an effector goal (`((R_ee a)·b)²` for a
+    /// perpendicular one) at the final knot [1000]: the lock's exact direction, not the edge of
+    /// its tolerance. A keyframe left at the edge of its lock leaves the next move-in-line (whose
+    /// orientation may turn by its own small tolerance only) unable to meet the next lock.
+    pub goal_axis: f64,
+    /// `W_o ‖log(R_nom⁻¹ R_ee)‖²` per effector goal at the final knot, in 1/rad² [100]: the
+    /// demonstrated mean orientation, weaker than the locks' own directions. Where the
+    /// demonstrations left the orientation loose (an approach) it pre-orients the hand as the
+    /// demonstrator did, instead of leaving the whole turn to the next, tight keyframe.
+    pub goal_orientation: f64,
 }
 
 impl Default for Weights {
@@ -103,6 +119,9 @@ impl Default for Weights {
             nominal: 1.0,
             velocity: 1.0,
             acceleration: 0.1,
+            goal_position: 1000.0,
+            goal_axis: 1000.0,
+            goal_orientation: 100.0,
         }
     }
 }

@@ -9,7 +9,7 @@ use rand_chacha::ChaCha8Rng;
 
 use apprentice_robot::Robot;
 
-use crate::problem::{Piece, Problem, Workspace};
+use crate::problem::{CostRow, Evaluation, Piece, Problem, Workspace};
 use crate::qp::{self, QpData};
 use crate::{Plan, PlanError, PlanRequest, Report, SqpIteration, Status, Stopwatch};
 
@@ -53,34 +53,47 @@ fn run_start(
     ctr: &mut Counters,
 ) -> Result<StartResult, PlanError> {
     let o = &req.options;
-    let hess = prob.cost_hessian();
+    let hess0 = prob.cost_hessian();
     let mut x = x0;
-    let (mut pieces, _) = prob.evaluate(&x, ws, false)?;
+    let Evaluation {
+        mut pieces,
+        cost_rows: mut nl,
+        ..
+    } = prob.evaluate(&x, ws, false)?;
     let mut mu = o.penalty;
     let mut delta = o.trust_radius;
     let qp_budget = ctr.qp_solves + o.max_qp_solves;
-    let finish = |x: Vec<f64>, pieces: &[Piece], status: Status| StartResult {
+    let finish = |x: Vec<f64>, pieces: &[Piece], nl: &[CostRow], status: Status| StartResult {
         violation: max_violation(pieces),
-        cost: prob.cost(&x),
+        cost: prob.cost(&x, nl),
         x,
         status,
     };
     loop {
         // Inner loop at fixed penalty.
-        let mut merit = prob.cost(&x) + mu * total_violation(&pieces);
+        let mut merit = prob.cost(&x, &nl) + mu * total_violation(&pieces);
         'sqp: loop {
-            let grad = prob.cost_gradient(&x);
+            let grad = prob.cost_gradient(&x, &nl);
+            let hess_nl;
+            let hess = if nl.is_empty() {
+                &hess0
+            } else {
+                let mut h = hess0.clone();
+                Problem::add_hessian(&nl, &mut h);
+                hess_nl = h;
+                &hess_nl
+            };
             loop {
                 if clock.elapsed_s() >= o.time_budget_s {
-                    return Ok(finish(x, &pieces, Status::Timeout));
+                    return Ok(finish(x, &pieces, &nl, Status::Timeout));
                 }
                 if ctr.qp_solves >= qp_budget {
-                    return Ok(finish(x, &pieces, Status::IterationLimit));
+                    return Ok(finish(x, &pieces, &nl, Status::IterationLimit));
                 }
                 ctr.qp_solves += 1;
                 let step = qp::solve(&QpData {
                     problem: prob,
-                    hessian: &hess,
+                    hessian: hess,
                     x: &x,
                     grad: &grad,
                     pieces: &pieces,
@@ -106,7 +119,7 @@ fn run_start(
                     })
                     .sum();
                 let lin: f64 = grad.iter().zip(&dx).map(|(g, d)| g * d).sum();
-                let model = prob.cost(&x)
+                let model = prob.cost(&x, &nl)
                     + lin
                     + quad
                     + mu * pieces.iter().map(|p| p.model_violation(&dx)).sum::<f64>();
@@ -126,15 +139,20 @@ fn run_start(
                 for (v, (_, j)) in prob.q_vars.iter().enumerate() {
                     xn[v] = xn[v].clamp(prob.lo[*j], prob.hi[*j]);
                 }
-                let (pn, _) = prob.evaluate(&xn, ws, false)?;
-                let merit_n = prob.cost(&xn) + mu * total_violation(&pn);
+                let Evaluation {
+                    pieces: pn,
+                    cost_rows: nln,
+                    ..
+                } = prob.evaluate(&xn, ws, false)?;
+                let cost_n = prob.cost(&xn, &nln);
+                let merit_n = cost_n + mu * total_violation(&pn);
                 let ratio = (merit - merit_n) / predicted;
                 let accepted = ratio > ACCEPT_RATIO;
                 ctr.history.push(SqpIteration {
                     start: start_no,
                     qp: ctr.qp_solves,
                     merit: merit_n,
-                    cost: prob.cost(&xn),
+                    cost: cost_n,
                     violation: max_violation(&pn),
                     trust_radius: delta,
                     penalty: mu,
@@ -144,6 +162,7 @@ fn run_start(
                 if accepted {
                     x = xn;
                     pieces = pn;
+                    nl = nln;
                     merit = merit_n;
                     if ratio > 0.75 {
                         delta = (delta * GROW).min(MAX_TRUST);
@@ -157,12 +176,13 @@ fn run_start(
             }
         }
         if max_violation(&pieces) <= o.feasibility_tol {
-            return Ok(finish(x, &pieces, Status::Solved));
+            return Ok(finish(x, &pieces, &nl, Status::Solved));
         }
         if mu * o.penalty_factor > o.max_penalty * (1.0 + 1e-12) {
             return Ok(finish(
                 x,
                 &pieces,
+                &nl,
                 Status::Infeasible {
                     violated: Vec::new(),
                 },
@@ -258,7 +278,7 @@ pub fn plan(robot: &Robot, req: &PlanRequest, clock: &dyn Stopwatch) -> Result<P
             reason: "no start ran".into(),
         });
     };
-    let (_, residuals) = prob.evaluate(&best.x, &mut ws, true)?;
+    let residuals = prob.evaluate(&best.x, &mut ws, true)?.report;
     let status = match best.status {
         Status::Infeasible { .. } => {
             let mut violated: Vec<_> = residuals.iter().filter(|r| !r.satisfied).cloned().collect();
