@@ -54,6 +54,17 @@ enum ReplayCommand {
         #[arg(long)]
         allow_truncated: bool,
     },
+    /// Write each logged plan request as DIR/<request id>.json (a `PlanRequest`, for
+    /// `apprentice plan --robot R --request FILE`), listing the logged answer beside it.
+    Requests {
+        log: PathBuf,
+        /// Output directory (created).
+        #[arg(long)]
+        out: PathBuf,
+        /// Only requests whose id contains this text.
+        #[arg(long)]
+        id: Option<String>,
+    },
     /// Solve each logged plan request again (robot from the log's attachment) and compare with
     /// the logged plan: status, knots, joint values within --tolerance. Exits non-zero on any
     /// regression.
@@ -75,6 +86,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             log,
             allow_truncated,
         } => info(&log, allow_truncated),
+        ReplayCommand::Requests { log, out, id } => {
+            let n =
+                replan::dump_requests(&log, &out, id.as_deref(), &mut |line| println!("{line}"))?;
+            println!("{n} request(s) written to {}", out.display());
+            Ok(())
+        }
         ReplayCommand::Replan {
             log,
             tolerance,

@@ -114,16 +114,73 @@ fn compare(old: &Answer, new: &Answer, tol: f64) -> (Option<String>, String) {
     }
 }
 
-pub fn replan(path: &Path, tol: f64, diff: Option<&Path>) -> anyhow::Result<ReplanSummary> {
+/// Writes the `request_json` of every logged plan request (id containing `filter`, when given)
+/// to `dir/<request id>.json`, reporting one line per request with its logged answer.
+pub fn dump_requests(
+    path: &Path,
+    dir: &Path,
+    filter: Option<&str>,
+    report: &mut dyn FnMut(String),
+) -> anyhow::Result<usize> {
     let c = Contents::read(path)?;
     if let Some(e) = &c.error {
         bail!("{e}");
     }
-    let robot = Arc::new(robot_from(&c)?);
-    let is = |m: &apprentice_logger::reader::MessageItem, t: &str| {
-        m.channel.message_encoding == "lcm"
-            && m.channel.metadata.get("lcm.type").map(String::as_str) == Some(t)
-    };
+    let answers = logged_answers(&c)?;
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let mut n = 0;
+    for m in c
+        .messages
+        .iter()
+        .filter(|m| is(m, plan_request_t::TYPE_NAME))
+    {
+        let req = plan_request_t::decode(&m.data)
+            .with_context(|| format!("plan request at offset {}", m.offset))?;
+        let id = &req.header.request_id;
+        if filter.is_some_and(|f| !id.contains(f)) {
+            continue;
+        }
+        // Pretty-printed when it parses; written as logged otherwise (that is the finding).
+        let text = serde_json::from_str::<serde_json::Value>(&req.request_json)
+            .and_then(|v| serde_json::to_string_pretty(&v))
+            .unwrap_or_else(|_| req.request_json.clone());
+        let safe: String = id
+            .chars()
+            .map(|ch| {
+                if ch.is_ascii_alphanumeric() || "-_.".contains(ch) {
+                    ch
+                } else {
+                    '_'
+                }
+            })
+            .collect();
+        let file = dir.join(format!("{safe}.json"));
+        std::fs::write(&file, text).with_context(|| format!("writing {}", file.display()))?;
+        let answer = answers.get(id).map_or_else(
+            || "no answer".to_string(),
+            |a| match a {
+                Answer::Plan(p) => format!(
+                    "{} {:.4} m / {:.4} rad",
+                    describe(a),
+                    p.max_position_m,
+                    p.max_rotation_rad
+                ),
+                Answer::Error(_) => describe(a),
+            },
+        );
+        report(format!("{}: {answer}", file.display()));
+        n += 1;
+    }
+    Ok(n)
+}
+
+fn is(m: &apprentice_logger::reader::MessageItem, t: &str) -> bool {
+    m.channel.message_encoding == "lcm"
+        && m.channel.metadata.get("lcm.type").map(String::as_str) == Some(t)
+}
+
+/// Logged answers by request id (the first error reply, or the plan).
+fn logged_answers(c: &Contents) -> anyhow::Result<HashMap<String, Answer>> {
     let mut answers: HashMap<String, Answer> = HashMap::new();
     for m in &c.messages {
         if is(m, plan_t::TYPE_NAME) {
@@ -138,6 +195,16 @@ pub fn replan(path: &Path, tol: f64, diff: Option<&Path>) -> anyhow::Result<Repl
                 .or_insert(Answer::Error(e));
         }
     }
+    Ok(answers)
+}
+
+pub fn replan(path: &Path, tol: f64, diff: Option<&Path>) -> anyhow::Result<ReplanSummary> {
+    let c = Contents::read(path)?;
+    if let Some(e) = &c.error {
+        bail!("{e}");
+    }
+    let robot = Arc::new(robot_from(&c)?);
+    let answers = logged_answers(&c)?;
     let mut diff_writer = match diff {
         Some(p) => {
             let catalog = Arc::new(Catalog::new(apprentice_lcmtypes::TYPES)?);
