@@ -490,8 +490,14 @@ impl Sequencer {
                 } else if let Some(plan) = self.plan.take() {
                     if plan.status != plan_t::STATUS_SOLVED {
                         let why = format!(
-                            "plan {} not solved (status {}, worst {:.4} m / {:.4} rad)",
-                            plan.plan_id, plan.status, plan.max_position_m, plan.max_rotation_rad
+                            "plan {} not solved (status {}, worst {:.4} m / {:.4} rad{})",
+                            plan.plan_id,
+                            plan.status,
+                            plan.max_position_m,
+                            plan.max_rotation_rad,
+                            worst_violation(&plan.report_json)
+                                .map(|w| format!(": {w}"))
+                                .unwrap_or_default()
                         );
                         self.plan_failed(now, purpose, why, out);
                         return;
@@ -1052,4 +1058,23 @@ impl Sequencer {
             _ => self.detail = format!("unknown command {}", cmd.command),
         }
     }
+}
+
+/// The planner's most violated constraint from a plan's `report_json` (`{"status": {"kind":
+/// "infeasible", "violated": [...]}}`, worst first), as "move_in_line right knot 7 0.0000 m /
+/// 0.0101 rad"; None when the report names none.
+pub fn worst_violation(report_json: &str) -> Option<String> {
+    let v: serde_json::Value = serde_json::from_str(report_json).ok()?;
+    let w = v.get("status")?.get("violated")?.get(0)?;
+    let s = |k: &str| w.get(k).and_then(|x| x.as_str()).unwrap_or("");
+    let f = |k: &str| w.get(k).and_then(|x| x.as_f64()).unwrap_or(f64::NAN);
+    Some(format!(
+        "{} {} {} knot {} {:.4} m / {:.4} rad",
+        s("constraint"),
+        s("effector"),
+        s("target_frame"),
+        w.get("knot").and_then(|x| x.as_u64()).unwrap_or(0),
+        f("position_m"),
+        f("rotation_rad")
+    ))
 }

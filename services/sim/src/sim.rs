@@ -698,17 +698,25 @@ impl Sim {
         let cfg = &self.scene.objects[i];
         let pose = self.objects[i].pose;
         let effectors = &self.effectors;
-        let before = self.objects[i].holders.len();
+        let angle_deg = self.objects[i].angle.to_degrees();
         self.objects[i].holders.retain(|h| {
             let Some(g) = cfg.grasps.get(h.region) else {
                 return false;
             };
             let local = pose.inverse() * Point3::from(effectors[h.effector].tcp.translation.vector);
-            g.distance(&local.coords) <= 2.0 * g.radius + 0.02
+            let d = g.distance(&local.coords);
+            let keep = d <= 2.0 * g.radius + 0.02;
+            if !keep {
+                log::info!(
+                    "{} slipped out of {} ({:.3} m from its {} region; hinge at {angle_deg:.1} deg)",
+                    cfg.name,
+                    effectors[h.effector].name,
+                    d,
+                    g.name
+                );
+            }
+            keep
         });
-        if self.objects[i].holders.len() != before {
-            log::info!("{} slipped out of a hand", cfg.name);
-        }
     }
 
     fn update_buttons(&mut self) {
