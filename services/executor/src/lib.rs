@@ -179,7 +179,8 @@ impl Executor {
         }
     }
 
-    /// Record the measured joints. Unknown names are ignored; NaN values are refused.
+    /// Record the measured joints and floating base. Unknown names are ignored; NaN values are
+    /// refused.
     pub fn on_robot_state(&mut self, rs: &robot_state_t) -> Result<(), String> {
         if rs.joint_name.len() != rs.joint_position.len()
             || rs.joint_name.len() != rs.num_joints.max(0) as usize
@@ -195,10 +196,18 @@ impl Executor {
             Some((_, q)) => q.clone(),
             None => self.robot.nominal.clone(),
         };
+        let bad =
+            |e: apprentice_robot::NonFinite| format!("robot state: '{}' is {}", e.name, e.value);
         self.robot
             .model
             .set_named(&mut q, &rs.joint_name, &rs.joint_position)
-            .map_err(|e| format!("robot state: joint '{}' is {}", e.name, e.value))?;
+            .map_err(bad)?;
+        // A floating base (legged robots) is the state's pose, as bot_core carries it.
+        let (t, r) = (&rs.pose.translation, &rs.pose.rotation);
+        self.robot
+            .model
+            .set_floating_base(&mut q, [t.x, t.y, t.z], [r.w, r.x, r.y, r.z])
+            .map_err(bad)?;
         self.measured = Some((rs.utime, q));
         Ok(())
     }

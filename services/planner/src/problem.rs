@@ -447,7 +447,13 @@ impl<'r> Problem<'r> {
                     weight: w.goal_position,
                 });
             }
-            if w.goal_orientation > 0.0 && !e.constraints.is_empty() {
+            // Only where no CAD lock shapes the orientation: with one lock the spin about it was
+            // demonstrated free (its mean is arbitrary), with two the locks' own terms hold it.
+            let locked = e
+                .constraints
+                .iter()
+                .any(|c| matches!(c, Constraint::AxisLock(_)));
+            if w.goal_orientation > 0.0 && !e.constraints.is_empty() && !locked {
                 attract.push(Attract {
                     frame: f,
                     goal: Some(g),
@@ -858,7 +864,7 @@ impl<'r> Problem<'r> {
                     (TermKind::Com(poly), _) => match &com {
                         Some(c) => {
                             let e = poly.excess(&Vector2::new(c.x, c.y));
-                            (poly.linearize(c, &ws.jcom, self.n + 1), e, 0.0)
+                            (balance::com_inside(poly, c, &ws.jcom, self.n + 1), e, 0.0)
                         }
                         None => (Vec::new(), 0.0, 0.0),
                     },

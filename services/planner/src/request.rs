@@ -95,7 +95,7 @@ pub struct Weights {
     pub velocity: f64,
     /// `q̈_jᵀ W_a q̈_j` [0.1]
     pub acceleration: f64,
-    /// `W_g ‖p_ee(q_K) − F(θ)·p_nom‖²` per effector at the final knot, in 1/m² [1000]: pulls the
+    /// `W_g ‖p_ee(q_K) − F(θ)·p_nom‖²` per effector at the final knot, in 1/m² [10000]: pulls the
     /// hand towards the demonstrated mean (`nominal_world`) inside its constraints. Eq. 1 alone
     /// (joint-space terms) puts the hand on the face of a learned TSR nearest the start, and a
     /// TSR learned from seven demonstrations is wider than what was shown (the kb's 3.5σ bounds);
@@ -106,10 +106,11 @@ pub struct Weights {
     /// its tolerance. A keyframe left at the edge of its lock leaves the next move-in-line (whose
     /// orientation may turn by its own small tolerance only) unable to meet the next lock.
     pub goal_axis: f64,
-    /// `W_o ‖log(R_nom⁻¹ R_ee)‖²` per effector goal at the final knot, in 1/rad² [100]: the
-    /// demonstrated mean orientation, weaker than the locks' own directions. Where the
-    /// demonstrations left the orientation loose (an approach) it pre-orients the hand as the
-    /// demonstrator did, instead of leaving the whole turn to the next, tight keyframe.
+    /// `W_o ‖log(R_nom⁻¹ R_ee)‖²` per effector goal without CAD locks, at the final knot, in
+    /// 1/rad² [100]: the demonstrated mean orientation. Where the demonstrations left the
+    /// orientation loose (an approach) it pre-orients the hand as the demonstrator did, instead of
+    /// leaving the whole turn to the next, tight keyframe. Not with locks: one lock means the spin
+    /// about it was free (its mean is arbitrary), two hold the orientation through `goal_axis`.
     pub goal_orientation: f64,
 }
 
@@ -119,7 +120,7 @@ impl Default for Weights {
             nominal: 1.0,
             velocity: 1.0,
             acceleration: 0.1,
-            goal_position: 1000.0,
+            goal_position: 10000.0,
             goal_axis: 1000.0,
             goal_orientation: 100.0,
         }

@@ -27,6 +27,7 @@ mod error;
 mod kinematics;
 mod model;
 mod robot;
+pub mod support;
 
 pub use nalgebra;
 

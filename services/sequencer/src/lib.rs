@@ -98,6 +98,9 @@ pub struct SequencerConfig {
     pub gripper_settle_s: f64,
     /// Knots per segment [8], tool speed for the segment duration [0.15 m/s], shortest segment [1.5 s].
     pub num_knots: usize,
+    /// Knots per segment for robots that balance (support contacts) [16]: the executor
+    /// interpolates joints between knots, and only at knots are the feet exactly fixed.
+    pub balance_knots: usize,
     pub tool_speed_mps: f64,
     pub min_duration_s: f64,
     /// Planner time budget per request [5 s].
@@ -123,6 +126,7 @@ impl Default for SequencerConfig {
             exec_timeout_s: 60.0,
             gripper_settle_s: 0.8,
             num_knots: 8,
+            balance_knots: 16,
             tool_speed_mps: 0.15,
             min_duration_s: 1.5,
             plan_budget_s: 5.0,
@@ -696,7 +700,11 @@ impl Sequencer {
                 .collect(),
             effectors,
             knot_constraints: Vec::new(),
-            num_knots: self.cfg.num_knots,
+            num_knots: if self.robot.support_contacts.is_empty() {
+                self.cfg.num_knots
+            } else {
+                self.cfg.balance_knots
+            },
             duration_s: Some(duration),
             fixed_joints: Vec::new(),
             fixed_groups,

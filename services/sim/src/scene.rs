@@ -223,6 +223,9 @@ pub struct ChecksConfig {
     pub tray_tilt_deg: f64,
     /// extract: the cylinder's bottom must end at least this far above the bore mouth, m [0.01].
     pub extract_clear_m: f64,
+    /// Legged robots (every task): no foot may move more than this from where it stood at the
+    /// reset, m [0.005]. (Their centre of mass must also stay over the support polygon.)
+    pub foot_drift_m: f64,
 }
 
 impl Default for ChecksConfig {
@@ -231,6 +234,7 @@ impl Default for ChecksConfig {
             door_open_deg: 35.0,
             tray_lift_m: 0.08,
             tray_tilt_deg: 6.0,
+            foot_drift_m: 0.005,
             extract_clear_m: 0.01,
         }
     }
@@ -272,6 +276,11 @@ pub struct SimScene {
     /// Robot this scene is laid out for (`apprentice up` default). Default none.
     #[serde(default)]
     pub robot: Option<String>,
+    /// Where floating-base robots stand, by robot name: the floating base of the nominal posture
+    /// moved by this pose's x, y, z and yaw (roll and pitch must be 0). Fixed-base robots are
+    /// bolted at the origin and ignore it. Default: every robot at its nominal pose.
+    #[serde(default)]
+    pub stand: std::collections::BTreeMap<String, PoseConfig>,
     /// Height of the table top in the base frame: released objects fall onto it. Default none
     /// (released objects stay where they are).
     #[serde(default)]
@@ -398,6 +407,30 @@ impl SimScene {
                         object_type: (*ty).to_string(),
                     });
                 }
+            }
+        }
+        for (robot, p) in &self.stand {
+            let field = |w: &str| format!("stand.{robot}.{w}");
+            for (k, v) in p.translation.iter().enumerate() {
+                if !v.is_finite() {
+                    return Err(bad(
+                        field(&format!("translation[{k}]")),
+                        *v,
+                        "must be finite",
+                    ));
+                }
+            }
+            for k in 0..2 {
+                if p.rpy_deg[k] != 0.0 {
+                    return Err(bad(
+                        field(&format!("rpy_deg[{k}]")),
+                        p.rpy_deg[k],
+                        "a robot stands upright: only yaw (rpy_deg[2]) may be set",
+                    ));
+                }
+            }
+            if !p.rpy_deg[2].is_finite() {
+                return Err(bad(field("rpy_deg[2]"), p.rpy_deg[2], "must be finite"));
             }
         }
         for o in &self.objects {

@@ -30,8 +30,9 @@ use apprentice_lcmtypes::bot_core::{
     position_3d_t, quaternion_t, robot_state_t, twist_t, vector_3d_t,
 };
 use apprentice_robot::nalgebra::{DMatrix, DVector, Matrix6xX};
+use apprentice_robot::support::SupportPolygon;
 use apprentice_robot::{FrameId, KinematicState, Robot};
-use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector2, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -107,6 +108,16 @@ type CylinderInBore<'a> = (Point3<f64>, Point3<f64>, &'a SimObjectConfig, f64, f
 struct Accumulators {
     max_wall_offset_m: f64,
     max_tray_tilt_rad: f64,
+    /// Legged robots: centre of mass outside the support polygon (m), foot drift (m).
+    max_com_outside_m: f64,
+    max_foot_drift_m: f64,
+}
+
+/// A legged robot's support at its last reset: the polygon under its feet and the feet's poses.
+#[derive(Debug, Clone)]
+struct Support {
+    polygon: SupportPolygon,
+    feet: Vec<(FrameId, Isometry3<f64>)>,
 }
 
 /// A kinematic simulation of one robot in one scene.
@@ -130,6 +141,9 @@ pub struct Sim {
     objects: Vec<Object>,
     acc: Accumulators,
     floating: Option<[usize; 6]>,
+    /// The nominal posture where the scene has the robot stand (`SimScene::stand`).
+    home: Vec<f64>,
+    support: Option<Support>,
     /// Coordinates published as joints (all but the floating base's).
     joint_dofs: Vec<usize>,
     last_reset_id: String,
@@ -156,6 +170,21 @@ fn wrap_pi(a: f64) -> f64 {
         x += t;
     }
     x
+}
+
+/// The robot's nominal posture with its floating base moved to where `scene` has it stand.
+fn standing(robot: &Robot, scene: &SimScene) -> Vec<f64> {
+    let mut q = robot.nominal.clone();
+    if let (Some(f), Some(p)) = (robot.model.floating_base(), scene.stand.get(&robot.name)) {
+        let yaw = p.rpy_deg[2].to_radians();
+        let (c, s) = (yaw.cos(), yaw.sin());
+        let (x, y) = (q[f[0]], q[f[1]]);
+        q[f[0]] = c * x - s * y + p.translation[0];
+        q[f[1]] = s * x + c * y + p.translation[1];
+        q[f[2]] += p.translation[2];
+        q[f[5]] += yaw;
+    }
+    q
 }
 
 impl Sim {
@@ -224,13 +253,16 @@ impl Sim {
                 }
             })
             .collect();
+        let home = standing(&robot, &scene);
         let mut sim = Sim {
             fk: model.new_state(),
             jac: Matrix6xX::zeros(n),
-            setpoint: robot.nominal.clone(),
-            q: robot.nominal.clone(),
+            setpoint: home.clone(),
+            q: home.clone(),
             qd: vec![0.0; n],
-            target: robot.nominal.clone(),
+            target: home.clone(),
+            home,
+            support: None,
             cap: limit.clone(),
             lower: model.lower_limits().to_vec(),
             upper: model.upper_limits().to_vec(),
@@ -248,6 +280,7 @@ impl Sim {
             cfg,
         };
         sim.update_robot(0.0)?;
+        sim.support = sim.support_now()?;
         for e in 0..sim.effectors.len() {
             sim.effectors[e].closed = sim.gripper_closed(e);
         }
@@ -746,7 +779,40 @@ impl Sim {
             .position(|o| o.object_type() == ty)
     }
 
+    /// The support polygon and foot poses at the current configuration (robots with support
+    /// contacts only).
+    fn support_now(&self) -> Result<Option<Support>, SimError> {
+        if self.robot.support_contacts.is_empty() {
+            return Ok(None);
+        }
+        let err = |e: apprentice_robot::KinematicsError| robot_err(&self.robot, e);
+        let pts = self.robot.support_points(&self.fk).map_err(err)?;
+        let Some(polygon) = SupportPolygon::new(&pts, 0.0) else {
+            return Err(SimError::Robot {
+                robot: self.robot.name.clone(),
+                message: "support contacts span no polygon".into(),
+            });
+        };
+        let mut feet = Vec::new();
+        for c in &self.robot.support_contacts {
+            feet.push((c.frame, pose_to_iso(&self.fk.pose(c.frame).map_err(err)?)));
+        }
+        Ok(Some(Support { polygon, feet }))
+    }
+
     fn update_accumulators(&mut self) {
+        if let Some(sup) = &self.support {
+            if let Ok(c) = self.robot.model.center_of_mass(&self.fk) {
+                let out = sup.polygon.excess(&Vector2::new(c.x, c.y));
+                self.acc.max_com_outside_m = self.acc.max_com_outside_m.max(out);
+            }
+            for (f, home) in &sup.feet {
+                if let Ok(p) = self.fk.pose(*f) {
+                    let d = (pose_to_iso(&p).translation.vector - home.translation.vector).norm();
+                    self.acc.max_foot_drift_m = self.acc.max_foot_drift_m.max(d);
+                }
+            }
+        }
         match self.scene.task.as_deref() {
             Some("extract") => {
                 if let Some(off) = self.wall_offset() {
@@ -934,6 +1000,22 @@ impl Sim {
             }
             _ => {}
         }
+        if self.support.is_some() {
+            out.push(check(
+                "max_com_outside_support_m",
+                self.acc.max_com_outside_m,
+                "<=",
+                0.0,
+                "largest distance of the centre of mass (ground projection) outside the feet's support polygon since reset (> 0 = fell)".into(),
+            ));
+            out.push(check(
+                "max_foot_drift_m",
+                self.acc.max_foot_drift_m,
+                "<=",
+                c.foot_drift_m,
+                "largest displacement of a foot from where it stood at the reset".into(),
+            ));
+        }
         out
     }
 
@@ -981,13 +1063,14 @@ impl Sim {
             }
         }
         if reset_robot {
-            self.setpoint = self.robot.nominal.clone();
-            self.target = self.robot.nominal.clone();
+            self.setpoint = self.home.clone();
+            self.target = self.home.clone();
             self.cap = self.limit.clone();
             for e in &mut self.effectors {
                 e.virtual_closed = false;
             }
             self.update_robot(0.0)?;
+            self.support = self.support_now()?;
             for v in &mut self.qd {
                 *v = 0.0;
             }

@@ -588,3 +588,45 @@ fn robot_state_layout_fixed_and_floating_base_and_virtual_grippers() {
         .any(|e| e.name == "left_hand" && e.closed));
     let _ = UnitQuaternion::<f64>::identity();
 }
+
+#[test]
+fn atlas_stands_where_the_scene_says_and_its_balance_is_checked() {
+    // door_button has [stand.atlas] 0.3 m ahead; the dual-arm robot ignores it.
+    let mut a = sim("atlas", "door_button");
+    let rs = a.robot_state();
+    assert!((rs.pose.translation.x - 0.3).abs() < 1e-9, "{:?}", rs.pose);
+    assert!((rs.pose.translation.z - 0.8643).abs() < 1e-9);
+    let d = sim("dual_arm", "door_button");
+    assert_eq!(d.robot_state().pose.translation.x, 0.0);
+    // Standing still: both balance checks pass with zeros.
+    step_n(&mut a, 10);
+    assert_eq!(check(&a, "max_com_outside_support_m"), (true, 0.0));
+    assert_eq!(check(&a, "max_foot_drift_m"), (true, 0.0));
+    // Sliding the pelvis 2 cm with the legs as they are drags both feet 2 cm.
+    a.command_joints(&joints(&["floating_base_y"], &[0.02], &[0.0]))
+        .unwrap();
+    step_n(&mut a, 300);
+    let (ok, drift) = check(&a, "max_foot_drift_m");
+    assert!(!ok && (drift - 0.02).abs() < 1e-6, "{drift}");
+    // Pitching the pelvis 0.6 rad forward (legs as they are) puts the centre of mass ahead of
+    // the toes (8 mm).
+    a.reset(None, true, "r").unwrap();
+    assert_eq!(check(&a, "max_foot_drift_m"), (true, 0.0));
+    a.command_joints(&joints(&["floating_base_pitch"], &[0.6], &[0.0]))
+        .unwrap();
+    step_n(&mut a, 200);
+    let (ok, out) = check(&a, "max_com_outside_support_m");
+    assert!(!ok && out > 0.005, "{out}");
+    // The fixed-base robot has no balance checks.
+    assert!(d.checks().iter().all(|c| !c.name.contains("foot")));
+}
+
+#[test]
+fn a_stand_that_tilts_the_robot_is_refused() {
+    let mut scene = SimScene::load("door_button").unwrap();
+    scene.stand.get_mut("atlas").unwrap().rpy_deg[0] = 5.0;
+    let e = Sim::new(Robot::load("atlas").unwrap(), scene, SimConfig::default())
+        .err()
+        .expect("a tilted stand must be refused");
+    assert!(e.to_string().contains("stand.atlas.rpy_deg[0]"), "{e}");
+}
