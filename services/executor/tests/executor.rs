@@ -340,3 +340,54 @@ fn over_the_bus_approval_commands_and_refusals() {
     // Nobody fed robot states back, so the arm "did not move": FAILED after the settle time.
     assert_eq!(final_state, exec_status_t::STATE_FAILED);
 }
+
+/// A legged robot's floating base comes from the state's pose: a plan that starts where the
+/// pelvis is is accepted, one that starts where it was before is stale.
+#[test]
+fn floating_base_is_read_from_the_state_pose() {
+    let atlas = Robot::load("atlas").unwrap();
+    let m = &atlas.model;
+    let fb = m.floating_base().unwrap();
+    let joints: Vec<usize> = (0..m.dof_count()).filter(|i| !fb.contains(i)).collect();
+    let mut q = atlas.nominal.clone();
+    q[fb[0]] = 0.3; // standing 0.3 m ahead
+    let mut rs = robot_state_t {
+        num_joints: joints.len() as i16,
+        joint_name: joints.iter().map(|&i| m.dofs()[i].name.clone()).collect(),
+        joint_position: joints.iter().map(|&i| q[i] as f32).collect(),
+        joint_velocity: vec![0.0; joints.len()],
+        joint_effort: vec![0.0; joints.len()],
+        ..Default::default()
+    };
+    rs.pose.translation.x = 0.3;
+    rs.pose.translation.z = q[fb[2]];
+    rs.pose.rotation.w = 1.0;
+    let mut ex = Executor::new(atlas.clone(), ExecConfig::default());
+    ex.on_robot_state(&rs).unwrap();
+    let names: Vec<String> = m.dofs().iter().map(|d| d.name.clone()).collect();
+    let mk = |id: &str, start: &[f64]| plan_t {
+        request_id: format!("req-{id}"),
+        status: plan_t::STATUS_SOLVED,
+        plan_id: id.into(),
+        robot: "atlas".into(),
+        num_joints: names.len() as i32,
+        joint_names: names.clone(),
+        num_knots: 2,
+        q: vec![start.to_vec(), start.to_vec()],
+        t: vec![0.0, 1.0],
+        ..Default::default()
+    };
+    let mut ex2 = Executor::new(atlas.clone(), ExecConfig::default());
+    ex2.on_robot_state(&rs).unwrap();
+    ex.on_plan(mk("here", &q));
+    assert_eq!(ex.on_approval("here", true, 0), Ok(()));
+    let mut ex = ex2;
+    ex.on_plan(mk("origin", &atlas.nominal));
+    match ex.on_approval("origin", true, 0) {
+        Err(Refusal::Stale { .. }) => {}
+        other => panic!("expected stale, got {other:?}"),
+    }
+    rs.pose.translation.y = f64::NAN;
+    let e = ex.on_robot_state(&rs).unwrap_err();
+    assert!(e.contains("pose[1]") && e.contains("NaN"), "{e}");
+}
