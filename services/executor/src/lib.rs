@@ -118,11 +118,26 @@ struct Execution {
     plan: plan_t,
     /// Robot dof index per plan joint.
     dof: Vec<usize>,
+    /// Plan joints that change over the plan: the only ones commanded. A joint the plan holds
+    /// keeps the setpoint it has; commanding its measured value instead would add the
+    /// controller's error to it again (the other arm walked off with every nudge).
+    moving: Vec<usize>,
     started: i64,
     /// Time spent paused (us), excluded from plan time.
     paused_us: i64,
     phase: Phase,
     max_tracking: f64,
+}
+
+/// Indices of the plan's joints whose value changes between knots.
+fn moving_joints(plan: &plan_t) -> Vec<usize> {
+    (0..plan.joint_names.len())
+        .filter(|&j| {
+            let mut vals = plan.q.iter().filter_map(|k| k.get(j));
+            let first = vals.next().copied().unwrap_or(0.0);
+            vals.any(|v| (v - first).abs() > 1e-12)
+        })
+        .collect()
 }
 
 /// The executor's state machine.
@@ -356,6 +371,7 @@ impl Executor {
         let dof = self.check(&plan)?;
         self.plans.remove(plan_id);
         self.current = Some(Execution {
+            moving: moving_joints(&plan),
             plan,
             dof,
             started: now,
@@ -443,10 +459,9 @@ impl Executor {
         };
         let measured = self.measured.as_ref().map(|(_, q)| q);
         let err = measured.map_or(0.0, |m| {
-            c.dof
+            c.moving
                 .iter()
-                .zip(&q_cmd)
-                .map(|(&i, v)| (m[i] - v).abs())
+                .map(|&j| (m[c.dof[j]] - q_cmd[j]).abs())
                 .fold(0.0, f64::max)
         });
         c.max_tracking = c.max_tracking.max(err);
@@ -473,10 +488,9 @@ impl Executor {
             Phase::Settling => {
                 let last = &p.q[p.q.len() - 1];
                 let arrived = measured.is_some_and(|m| {
-                    c.dof
+                    c.moving
                         .iter()
-                        .zip(last)
-                        .all(|(&i, v)| (m[i] - v).abs() <= self.cfg.goal_tolerance)
+                        .all(|&j| (m[c.dof[j]] - last[j]).abs() <= self.cfg.goal_tolerance)
                 });
                 let late = (now - c.started - c.paused_us) as f64 * 1e-6 - end;
                 if arrived {
@@ -499,10 +513,10 @@ impl Executor {
         let cmd = joint_command_t {
             utime: now,
             plan_id: p.plan_id.clone(),
-            num_joints: p.joint_names.len() as i32,
-            joint_names: p.joint_names.clone(),
-            positions: q_cmd,
-            max_velocity: vec![0.0; p.joint_names.len()],
+            num_joints: c.moving.len() as i32,
+            joint_names: c.moving.iter().map(|&j| p.joint_names[j].clone()).collect(),
+            positions: c.moving.iter().map(|&j| q_cmd[j]).collect(),
+            max_velocity: vec![0.0; c.moving.len()],
         };
         if st.state == exec_status_t::STATE_DONE || st.state == exec_status_t::STATE_FAILED {
             self.last = st.clone();

@@ -183,8 +183,12 @@ fn follow(
     while now <= until {
         let (cmd, st) = ex.tick(now);
         if let Some(c) = &cmd {
-            let mut q = start_q();
-            q.copy_from_slice(&c.positions);
+            // Only the joints the plan moves are commanded; the others hold their setpoints.
+            let mut q = queue.back().cloned().unwrap_or_else(start_q);
+            for (n, v) in c.joint_names.iter().zip(&c.positions) {
+                let i = ARM.iter().position(|a| a == n).unwrap();
+                q[i] = *v;
+            }
             queue.push_back(q);
             if queue.len() > lag {
                 let q = queue.pop_front().unwrap();
@@ -323,7 +327,9 @@ fn over_the_bus_approval_commands_and_refusals() {
     lcm.publish_on(channels::PLAN_APPROVAL, &approve("bus-1", "a2"))
         .unwrap();
     let c = commands.recv_timeout(Duration::from_secs(2)).unwrap().msg;
-    assert_eq!((c.plan_id.as_str(), c.num_joints), ("bus-1", 7));
+    // joint 1 is the only one the plan moves, so the only one commanded
+    assert_eq!((c.plan_id.as_str(), c.num_joints), ("bus-1", 1));
+    assert_eq!(c.joint_names, vec!["iiwa_joint_1".to_string()]);
     let mut saw_request = false;
     let deadline = std::time::Instant::now() + Duration::from_secs(3);
     let mut final_state = -1;

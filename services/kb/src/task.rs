@@ -574,7 +574,29 @@ impl TaskModel {
         start: &BTreeMap<Role, Pose>,
         map: &EffectorMap,
     ) -> Result<Vec<SegmentRequest>, KbError> {
+        self.plan_requests_holding(scene, start, map, &BTreeMap::new())
+    }
+
+    /// [`Self::plan_requests`] for hands that hold an object grasped off the planned grasp:
+    /// `grasps[role]` = actual − planned hand position (world) when the gripper closed. While a
+    /// role holds (at the first step for the roles in `grasps`, then until a keyframe opens its
+    /// gripper) its goal frames (world, fixed or object frames; not the previous keyframe, which
+    /// is the real hand already) move by that offset, so that the *held object* goes where the
+    /// demonstration put it: a cylinder grasped 8 mm off its axis is pulled out along the bore
+    /// axis, not along a line towards the hand's nominal end. Positions only: the offset comes
+    /// from position tracking error, and a goal's free axis (a symmetric object) turns about the
+    /// moved frame, i.e. about the held object's axis.
+    pub fn plan_requests_holding(
+        &self,
+        scene: &BTreeMap<String, Pose>,
+        start: &BTreeMap<Role, Pose>,
+        map: &EffectorMap,
+        grasps: &BTreeMap<Role, [f64; 3]>,
+    ) -> Result<Vec<SegmentRequest>, KbError> {
         let mut current = start.clone();
+        // Per role: the offset while it holds, None once it has let go.
+        let mut holding: BTreeMap<Role, Option<[f64; 3]>> =
+            grasps.iter().map(|(r, g)| (r.clone(), Some(*g))).collect();
         let mut out = Vec::with_capacity(self.steps.len());
         for (si, step) in self.steps.iter().enumerate() {
             let mut effs = Vec::new();
@@ -594,12 +616,22 @@ impl TaskModel {
                 let here = *current
                     .get(&e.role)
                     .ok_or_else(|| missing(format!("start pose of {}", e.role)))?;
+                let offset = holding.get(&e.role).copied().flatten();
+                if e.gripper == Gripper::Open {
+                    holding.insert(e.role.clone(), None);
+                }
+                let shift = |p: Pose| match offset {
+                    Some(d) => Pose::from_parts(p.translation() + Vector3::from(d), p.rotation()),
+                    None => p,
+                };
                 let frame_pose = match &e.goal.frame {
-                    FrameRef::World => Pose::IDENTITY,
-                    FrameRef::Fixed { pose } => *pose,
-                    FrameRef::Object { name } => *scene
-                        .get(name)
-                        .ok_or_else(|| missing(format!("pose of object {name}")))?,
+                    FrameRef::World => shift(Pose::IDENTITY),
+                    FrameRef::Fixed { pose } => shift(*pose),
+                    FrameRef::Object { name } => shift(
+                        *scene
+                            .get(name)
+                            .ok_or_else(|| missing(format!("pose of object {name}")))?,
+                    ),
                     FrameRef::PreviousKeyframe { role } => *current
                         .get(role)
                         .ok_or_else(|| missing(format!("previous pose of {role}")))?,

@@ -266,3 +266,79 @@ fn learning_is_deterministic_for_a_seed() {
     assert_eq!(a, b);
     assert_ne!(a, c);
 }
+
+/// A hand holding its object off the planned grasp (`plan_requests_holding`): the goal frames of
+/// the held role move by the offset until the keyframe that opens its gripper, so the object
+/// (not the hand) goes where it was shown; the other role and later steps are unchanged.
+#[test]
+fn a_held_objects_grasp_offset_moves_the_holding_roles_goals_until_release() {
+    let cfg = LearnConfig::default();
+    let kb = learn_all(4, 7, &cfg);
+    let mut rng = ChaCha8Rng::seed_from_u64(77);
+    let demo =
+        generate_task_demo(PaperTask::PickDrop, 0, &NoiseModel::default(), &mut rng, 0).unwrap();
+    let model = learn_task(&demo, &kb, &cfg, &TaskConfig::default()).unwrap();
+    let scene: BTreeMap<String, Pose> = demo.keyframes[0]
+        .objects
+        .iter()
+        .map(|(k, o)| (k.clone(), o.pose))
+        .collect();
+    let start: BTreeMap<String, Pose> = demo.keyframes[0]
+        .effectors
+        .iter()
+        .map(|(k, e)| (k.clone(), e.pose))
+        .collect();
+    // From the step after the grasp closed (the first with a closed gripper before it).
+    let closed_at = model
+        .steps
+        .iter()
+        .position(|s| {
+            s.effectors
+                .iter()
+                .any(|e| e.gripper == apprentice_kb::Gripper::Closed)
+        })
+        .unwrap();
+    let role = model.steps[closed_at].effectors[0].role.clone();
+    let mut held = model.clone();
+    held.steps = held.steps.split_off(closed_at + 1);
+    let a = robot_a();
+    let plain = held.plan_requests(&scene, &start, &a).unwrap();
+    let d = [0.008, -0.004, 0.002];
+    let grasps = BTreeMap::from([(role.clone(), d)]);
+    let shifted = held
+        .plan_requests_holding(&scene, &start, &a, &grasps)
+        .unwrap();
+    let mut holding = true;
+    let mut moved = 0;
+    for (s, (p, q)) in held.steps.iter().zip(plain.iter().zip(&shifted)) {
+        for (ep, eq) in p.effectors.iter().zip(&q.effectors) {
+            let diff = eq.nominal_world.translation() - ep.nominal_world.translation();
+            let relative = matches!(
+                s.effectors
+                    .iter()
+                    .find(|e| e.role == ep.role)
+                    .map(|e| &e.goal.frame),
+                Some(apprentice_kb::FrameRef::PreviousKeyframe { .. })
+            );
+            if ep.role == role && holding && !relative {
+                assert!(
+                    (diff - nalgebra::Vector3::from(d)).norm() < 1e-12,
+                    "{diff:?}"
+                );
+                moved += 1;
+            } else if !relative {
+                assert!(
+                    diff.norm() < 1e-12,
+                    "step {} {}: {diff:?}",
+                    s.demo_keyframe,
+                    ep.role
+                );
+            }
+            if ep.role == role && ep.gripper == apprentice_kb::Gripper::Open {
+                holding = false;
+            }
+        }
+    }
+    assert!(moved >= 1, "no held step moved");
+    assert!(!holding, "pick-drop releases the cylinder");
+}

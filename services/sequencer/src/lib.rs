@@ -218,6 +218,9 @@ pub struct Sequencer {
     plan: Option<plan_t>,
     /// Commanded end pose of the last executed plan per effector frame.
     targets: BTreeMap<String, Pose>,
+    /// Per role holding an object: measured − planned tool position when its gripper closed, so
+    /// later steps move the object, not the hand, as shown (`plan_requests_holding`).
+    grasps: BTreeMap<String, [f64; 3]>,
     plan_error: Option<String>,
     exec: Option<exec_status_t>,
     commands: Vec<sequencer_command_t>,
@@ -283,6 +286,7 @@ impl Sequencer {
             next_id: 0,
             plan: None,
             targets: BTreeMap::new(),
+            grasps: BTreeMap::new(),
             plan_error: None,
             exec: None,
             commands: Vec::new(),
@@ -471,6 +475,7 @@ impl Sequencer {
                 let (Some(poses), Some(q)) = (&self.poses, &self.q) else {
                     return;
                 };
+                self.grasps.clear();
                 match self.segments_for(poses, q, 0) {
                     Ok(s) => {
                         self.segments = s;
@@ -614,12 +619,11 @@ impl Sequencer {
             let ee = kin::frame_pose(&self.robot, &b.frame, q)?;
             hands.insert(role.clone(), ee.compose(&b.hand_to_ee.inverse()));
         }
-        let mut segs =
-            model
-                .plan_requests(poses, &hands, &self.map)
-                .map_err(|e| SequencerError::Task {
-                    message: e.to_string(),
-                })?;
+        let mut segs = model
+            .plan_requests_holding(poses, &hands, &self.map, &self.grasps)
+            .map_err(|e| SequencerError::Task {
+                message: e.to_string(),
+            })?;
         for s in &mut segs {
             s.step += from;
         }
@@ -806,6 +810,16 @@ impl Sequencer {
             }
         }
         let errors = self.keyframe_errors();
+        for e in &errors {
+            log::debug!(
+                "step {} {:?}: {} target - measured {:.4?} (learned violation {:?})",
+                self.step,
+                purpose,
+                e.0,
+                e.3,
+                self.learned_violation(&e.0)
+            );
+        }
         let worst = errors
             .iter()
             .fold((0.0, 0.0, String::new(), [0.0; 3]), |acc, e| {
@@ -822,10 +836,17 @@ impl Sequencer {
             "",
             "",
         )));
+        // Missed = the measured pose is outside the keyframe's learned constraints (what the
+        // demonstrations allowed); an effector without constraints is held to the plan's knot.
         let missed: Vec<&(String, f64, f64, [f64; 3])> = errors
             .iter()
-            .filter(|e| {
-                e.1 > self.cfg.keyframe_tolerance_m || e.2 > self.cfg.keyframe_tolerance_rad
+            .filter(|e| match self.learned_violation(&e.0) {
+                Some((m, r)) => {
+                    m > self.cfg.keyframe_tolerance_m || r > self.cfg.keyframe_tolerance_rad
+                }
+                None => {
+                    e.1 > self.cfg.keyframe_tolerance_m || e.2 > self.cfg.keyframe_tolerance_rad
+                }
             })
             .collect();
         if missed.is_empty() {
@@ -851,6 +872,46 @@ impl Sequencer {
                 }
             }
         }
+    }
+
+    /// How far (m, rad) the measured pose of `ee_frame` lies outside the current step's learned
+    /// constraints for it, at the best angle about the goal's free axis (1° samples); None when
+    /// the step gives it no constraints.
+    fn learned_violation(&self, ee_frame: &str) -> Option<(f64, f64)> {
+        let q = self.q.as_ref()?;
+        let e = self
+            .segments
+            .get(self.step)?
+            .effectors
+            .iter()
+            .find(|e| e.ee_frame == ee_frame && !e.constraints.is_empty())?;
+        let FrameRef::Fixed { pose: frame } = &e.goal.frame else {
+            return None;
+        };
+        let measured = kin::frame_pose(&self.robot, ee_frame, q).ok()?;
+        let at = |theta: f64| {
+            let f = match e.goal.free_axis {
+                Some(a) => {
+                    let axis = nalgebra::Unit::new_normalize(nalgebra::Vector3::from(a));
+                    frame.compose(&Pose::from_parts(
+                        nalgebra::Vector3::zeros(),
+                        nalgebra::UnitQuaternion::from_axis_angle(&axis, theta),
+                    ))
+                }
+                None => *frame,
+            };
+            let rel = f.relative(&measured);
+            e.constraints.iter().fold((0.0f64, 0.0f64), |(m, r), c| {
+                let res = c.residual(&rel);
+                (m.max(res.position_m), r.max(res.rotation_rad))
+            })
+        };
+        if e.goal.free_axis.is_none() {
+            return Some(at(0.0));
+        }
+        (0..360)
+            .map(|k| at((k as f64).to_radians()))
+            .min_by(|a, b| (a.0 + a.1).total_cmp(&(b.0 + b.1)))
     }
 
     /// Per effector frame of the step: (frame, position error, angle error, target - measured).
@@ -936,9 +997,57 @@ impl Sequencer {
         out.push(Output::Step(msg));
         let mut req = self.base_request(&q, vec![eff]);
         req.duration_s = Some(self.cfg.min_duration_s);
+        // A nudge moves that arm alone: a shared joint (a torso) would move the other hand,
+        // whose own error then changes (nudges of two hands in turn diverged).
+        let own = self
+            .robot
+            .end_effectors
+            .iter()
+            .find(|e| {
+                self.robot
+                    .model
+                    .frames()
+                    .get(e.frame.index())
+                    .is_some_and(|f| f.name == frame)
+            })
+            .and_then(|e| e.group.clone());
+        if let Some(own) = own {
+            let floating = self.robot.model.floating_base();
+            req.fixed_groups = self
+                .robot
+                .joint_groups
+                .iter()
+                .filter(|g| g.name != own)
+                // a balancing robot keeps its pelvis and legs free for its balance
+                .filter(|g| {
+                    floating.is_none()
+                        || !g
+                            .dofs
+                            .iter()
+                            .any(|d| floating.is_some_and(|f| f.contains(d)))
+                })
+                .map(|g| g.name.clone())
+                .collect();
+        }
         self.request(now, &req, Purpose::Nudge, out);
         // The step's target stays; the commanded pose moves (a further nudge shifts it again).
         self.targets.insert(cmd_key, goal);
+    }
+
+    /// A gripper closing records how the hand really stands against the pose it was planned to
+    /// grasp at; opening forgets it.
+    fn record_grasp(&mut self, role: &str, ee_frame: &str, gripper: Gripper) {
+        self.grasps.remove(role);
+        if gripper != Gripper::Closed {
+            return;
+        }
+        let (Some(q), Some(planned)) = (self.q.as_ref(), self.targets.get(ee_frame)) else {
+            return;
+        };
+        if let Ok(measured) = kin::frame_pose(&self.robot, ee_frame, q) {
+            let d = measured.translation() - planned.translation();
+            self.grasps.insert(role.to_string(), [d.x, d.y, d.z]);
+        }
     }
 
     fn prev_gripper(&self, role: &str) -> Gripper {
@@ -974,6 +1083,7 @@ impl Sequencer {
                 })
                 .map(|x| x.name.clone())
                 .unwrap_or_else(|| e.role.clone());
+            self.record_grasp(&e.role, &e.ee_frame, e.gripper);
             out.push(Output::Gripper(gripper_command_t {
                 utime: now,
                 plan_id: self

@@ -174,12 +174,16 @@ pub fn run_trial_tapped(
                 Output::Step(s) => {
                     send(tap, channels::TASK_STEP, &s, now);
                     log::debug!(
-                        "{} step {}/{} phase {} {}",
+                        "{} step {}/{} phase {} {} (keyframe error {:.4} m / {:.4} rad; nudge {} {:.4?})",
                         s.task,
                         s.step,
                         s.num_steps,
                         s.phase,
-                        s.detail
+                        s.detail,
+                        s.keyframe_error_m,
+                        s.keyframe_error_rad,
+                        s.nudge_effector,
+                        s.nudge
                     );
                     steps.push(s);
                 }
