@@ -111,6 +111,8 @@ pub struct SequencerConfig {
     pub autostart: bool,
     /// Sender name in request headers.
     pub sender: String,
+    /// Planner cost weights of every request [the planner's defaults].
+    pub weights: apprentice_planner::Weights,
 }
 
 impl Default for SequencerConfig {
@@ -133,6 +135,7 @@ impl Default for SequencerConfig {
             plan_seed: 0,
             autostart: true,
             sender: SERVICE.to_string(),
+            weights: apprentice_planner::Weights::default(),
         }
     }
 }
@@ -721,7 +724,7 @@ impl Sequencer {
                 })
             },
             nominal: None,
-            weights: Default::default(),
+            weights: self.cfg.weights.clone(),
             options: SolverOptions {
                 seed: self.cfg.plan_seed + u64::from(self.attempts),
                 time_budget_s: self.cfg.plan_budget_s,

@@ -15,6 +15,8 @@ use apprentice_sim::{Sim, SimConfig, SimScene, TrackingModel};
 use std::io::Write;
 use std::path::PathBuf;
 
+mod plot;
+
 #[derive(clap::Args)]
 pub struct Args {
     #[arg(long, default_value = "dual_arm")]
@@ -38,6 +40,10 @@ pub struct Args {
     /// Learning ablation: none | no-cad-posture | no-cad-trajectory | tsr-only.
     #[arg(long, default_value = "none")]
     ablation: String,
+    /// Planner cost: `attract` (eq. 1 plus the goal attraction, the product's default) or `eq1`
+    /// (the paper's eq. 1 alone: the goal weights 0), e.g. to measure ablations as the paper did.
+    #[arg(long, default_value = "attract")]
+    planner: String,
     /// Scene directory suffix per robot (scenes are services/sim/scenes/<task>.toml).
     #[arg(long)]
     scene_dir: Option<PathBuf>,
@@ -98,13 +104,31 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
     }
     let tracking = TrackingModel::parse(&args.tracking_error)?;
+    let weights = match args.planner.as_str() {
+        "attract" => apprentice_planner::Weights::default(),
+        "eq1" => apprentice_planner::Weights {
+            goal_position: 0.0,
+            goal_axis: 0.0,
+            goal_orientation: 0.0,
+            ..Default::default()
+        },
+        other => bail!("--planner {other}: attract | eq1"),
+    };
     // Every trial's messages go to one MCAP beside the JSON result (robot attached, so that
     // `apprentice replay replan` can re-solve the logged plan requests).
     std::fs::create_dir_all(&args.out).ok();
-    let stem = format!(
-        "demo-{}-{}-{}-seed{}",
-        args.robot, mode, args.ablation, args.seed
-    );
+    // demo-ROBOT-MODE-ABLATION[-TRACKING][-eq1]-seedS (perfect tracking and the default
+    // planner leave their parts out)
+    let mut stem = format!("demo-{}-{}-{}", args.robot, mode, args.ablation);
+    if tracking != TrackingModel::None {
+        stem.push('-');
+        stem.push_str(&args.tracking_error.replace(':', ""));
+    }
+    if args.planner != "attract" {
+        stem.push('-');
+        stem.push_str(&args.planner);
+    }
+    let stem = format!("{stem}-seed{}", args.seed);
     let mcap_path = args.out.join(format!("{stem}.mcap"));
     let mut session = apprentice_logger::session::Session::new(0, "apprentice demo (lockstep)")
         .with_robot(&args.robot)?;
@@ -165,6 +189,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     OperatorMode::Autonomous
                 },
                 plan_seed: trial as u64,
+                weights: weights.clone(),
                 // Unique request ids across trials: the log pairs requests and plans by id.
                 sender: format!("demo-trial{}", trial + 1),
                 ..Default::default()
@@ -226,7 +251,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let result = serde_json::json!({
         "robot": args.robot, "mode": mode, "seed": args.seed, "tracking_error": args.tracking_error,
-        "ablation": args.ablation, "wall_s": wall.elapsed().as_secs_f64(),
+        "ablation": args.ablation, "planner": args.planner, "wall_s": wall.elapsed().as_secs_f64(),
         "tasks": rows,
     });
     match (log.finish(), log_error) {
@@ -242,6 +267,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let path = args.out.join(format!("{stem}.json"));
     if let Err(e) = std::fs::write(&path, serde_json::to_string_pretty(&result)?) {
         eprintln!("could not save {}: {e}", path.display());
+    }
+    let png_path = args.out.join(format!("{stem}.png"));
+    if let Err(e) = plot::save(&result, &png_path) {
+        eprintln!("could not save {}: {e}", png_path.display());
     }
     let mut stdout = std::io::stdout().lock();
     if args.json {
@@ -274,6 +303,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             r["interventions"].as_i64().unwrap_or(0)
         )?;
     }
-    writeln!(stdout, "saved {}", path.display())?;
+    writeln!(
+        stdout,
+        "saved {} and {}",
+        path.display(),
+        png_path.display()
+    )?;
     Ok(())
 }
