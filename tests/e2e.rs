@@ -231,6 +231,38 @@ fn a_demo_session_leaves_an_mcap_that_python_reads_and_replan_reproduces() {
         summary.ends_with(" passed, 0 failed") && !summary.starts_with("0 passed"),
         "{summary}"
     );
+    let passed: usize = summary.split(' ').next().unwrap().parse().unwrap();
+
+    // `replay requests`: every logged request as a PlanRequest file the planner takes again.
+    let out_dir = dir.join("requests");
+    let dump = Command::new(workspace_bin("apprentice"))
+        .args(["replay", "requests"])
+        .arg(&log)
+        .arg("--out")
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&dump.stdout);
+    assert!(dump.status.success(), "{text}");
+    assert_eq!(
+        text.lines().last().unwrap(),
+        format!("{passed} request(s) written to {}", out_dir.display())
+    );
+    let files: Vec<_> = std::fs::read_dir(&out_dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    assert_eq!(files.len(), passed);
+    for f in &files {
+        let req: apprentice_planner::PlanRequest =
+            serde_json::from_slice(&std::fs::read(f).unwrap()).unwrap();
+        assert_eq!(req.robot, "dual_arm", "{}", f.display());
+        assert!(!req.effectors.is_empty(), "{}", f.display());
+    }
+    assert!(text.contains("plan status 0"), "{text}");
+    // The PNG chart beside the JSON.
+    let png = std::fs::read(dir.join("demo-dual_arm-autonomous-none-seed0.png")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
 }
 
 #[test]

@@ -278,9 +278,17 @@ fn planner_plans_and_executor_runs_only_the_approved_plan() {
     );
     assert!(String::from_utf8_lossy(&out.stdout).starts_with("executing"));
     let c = commands.recv_timeout(Duration::from_secs(2)).unwrap().msg;
+    // Only the joints the plan moves are commanded (held ones keep their setpoints).
+    let moving: Vec<String> = names
+        .iter()
+        .enumerate()
+        .filter(|(j, _)| p.q.iter().any(|k| (k[*j] - p.q[0][*j]).abs() > 1e-12))
+        .map(|(_, n)| n.clone())
+        .collect();
+    assert!(!moving.is_empty());
     assert_eq!(
         (c.plan_id.as_str(), c.joint_names.clone()),
-        (p.plan_id.as_str(), names)
+        (p.plan_id.as_str(), moving)
     );
     // Stop: commands cease, approvals are refused until clear-stop.
     let out = cli(&["stop", "--timeout", "3"]);
