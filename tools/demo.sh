@@ -4,11 +4,13 @@
 #     multi-step task from one demo (printed with its learned constraints);
 #  1b. the experiments: `apprentice demo` runs the learned tasks on the simulated dual-arm robot
 #     (sequencer + planner + executor + simulator in lock step), judged by the simulator's
-#     physical checks, and writes a JSON table and an MCAP log under $DEMO_OUT;
+#     physical checks (perfect tracking, then a 1 cm RMS tracking error with the scripted shared-
+#     autonomy operator), and writes JSON tables, PNG charts and MCAP logs under $DEMO_OUT;
+#     DEMO_ATLAS=1 adds the transfer to the balancing atlas (about 3 minutes for 10 trials);
 #  2. robots: forward kinematics of a shipped robot;
 #  3. bus: inside a private network namespace, a Python (reference liblcm) peer and the Rust
 #     tools exchange bot_core messages while `apprentice lcm spy` decodes them.
-# DEMO_TRIALS (default 2) sets the trials per task.
+# DEMO_TRIALS (default 10, the paper's) sets the trials per task.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 tools/setup.sh
@@ -21,7 +23,11 @@ $A kb learn --demos "$out/kbdemo/kb" --out "$out/kbdemo/kb.json" --seed 1
 $A kb learn-task --kb "$out/kbdemo/kb.json" --demo "$out/kbdemo/tasks/extract__000.json" --out "$out/kbdemo/extract.model.json"
 $A kb score --dir "$out/kbdemo" --seed 1
 echo "== 1b. the C-LEARN experiments (apprentice demo: learn, then sequencer + planner + executor + simulator in lock step)"
-$A demo --task all --trials "${DEMO_TRIALS:-2}" --out "$out"
+$A demo --task all --trials "${DEMO_TRIALS:-10}" --out "$out"
+$A demo --task all --trials "${DEMO_TRIALS:-10}" --shared --tracking-error field:0.01 --out "$out"
+if [ "${DEMO_ATLAS:-0}" = 1 ]; then
+  $A demo --robot atlas --task all --trials "${DEMO_TRIALS:-10}" --out "$out"
+fi
 echo "== 2. robots"
 $A robot fk sawyer --frame right_hand --q 0,-1.18,0,2.18,0,0.57,3.3161 --json
 echo "== 3. bus (private network namespace, only lo)"
