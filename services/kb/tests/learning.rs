@@ -145,6 +145,20 @@ fn robot_b() -> EffectorMap {
     }
 }
 
+/// Object poses and hand poses at a demo's first keyframe.
+fn first_scene(
+    demo: &apprentice_kb::Demonstration,
+) -> (BTreeMap<String, Pose>, BTreeMap<String, Pose>) {
+    let k = &demo.keyframes[0];
+    (
+        k.objects.iter().map(|(n, o)| (n.clone(), o.pose)).collect(),
+        k.effectors
+            .iter()
+            .map(|(n, e)| (n.clone(), e.pose))
+            .collect(),
+    )
+}
+
 /// The same task model converts for two robots; the world hand targets agree to 1e-9 and every
 /// converted goal constraint is satisfied (residual < 1e-6) by the converted nominal pose.
 #[test]
@@ -156,16 +170,7 @@ fn task_model_converts_for_another_robot_unchanged() {
         let demo = generate_task_demo(task, 0, &NoiseModel::default(), &mut rng, 0).unwrap();
         let model = learn_task(&demo, &kb, &cfg, &TaskConfig::default()).unwrap();
         let before = serde_json::to_string(&model).unwrap();
-        let scene: BTreeMap<String, Pose> = demo.keyframes[0]
-            .objects
-            .iter()
-            .map(|(k, o)| (k.clone(), o.pose))
-            .collect();
-        let start: BTreeMap<String, Pose> = demo.keyframes[0]
-            .effectors
-            .iter()
-            .map(|(k, e)| (k.clone(), e.pose))
-            .collect();
+        let (scene, start) = first_scene(&demo);
         let (a, b) = (robot_a(), robot_b());
         let ra = model.plan_requests(&scene, &start, &a).unwrap();
         let rb = model.plan_requests(&scene, &start, &b).unwrap();
@@ -278,16 +283,7 @@ fn a_held_objects_grasp_offset_moves_the_holding_roles_goals_until_release() {
     let demo =
         generate_task_demo(PaperTask::PickDrop, 0, &NoiseModel::default(), &mut rng, 0).unwrap();
     let model = learn_task(&demo, &kb, &cfg, &TaskConfig::default()).unwrap();
-    let scene: BTreeMap<String, Pose> = demo.keyframes[0]
-        .objects
-        .iter()
-        .map(|(k, o)| (k.clone(), o.pose))
-        .collect();
-    let start: BTreeMap<String, Pose> = demo.keyframes[0]
-        .effectors
-        .iter()
-        .map(|(k, e)| (k.clone(), e.pose))
-        .collect();
+    let (scene, start) = first_scene(&demo);
     // From the step after the grasp closed (the first with a closed gripper before it).
     let closed_at = model
         .steps

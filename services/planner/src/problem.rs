@@ -581,13 +581,9 @@ impl<'r> Problem<'r> {
             };
             let mut st = m.new_state();
             m.forward_kinematics(&req.start, &mut st)?;
-            let mut pts = Vec::new();
+            let pts = robot.support_points(contacts.iter().copied(), &st)?;
             for c in &contacts {
                 let p = st.pose(c.frame)?;
-                for v in &c.polygon {
-                    let w = p.transform_point(&Vector3::new(v[0], v[1], 0.0));
-                    pts.push(Vector2::new(w.x, w.y));
-                }
                 terms.push(Term {
                     name: "foot_fixed",
                     effector: c.name.clone(),

@@ -232,6 +232,16 @@ impl Robot {
         self.end_effectors.iter().find(|e| e.name == name)
     }
 
+    /// The end effector whose tool frame is the frame (URDF link) called `frame`.
+    pub fn end_effector_at(&self, frame: &str) -> Option<&EndEffector> {
+        self.end_effectors.iter().find(|e| {
+            self.model
+                .frames()
+                .get(e.frame.index())
+                .is_some_and(|f| f.name == frame)
+        })
+    }
+
     /// The joint group called `name`.
     pub fn joint_group(&self, name: &str) -> Option<&JointGroup> {
         self.joint_groups.iter().find(|g| g.name == name)

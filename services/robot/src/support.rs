@@ -4,7 +4,7 @@
 
 use nalgebra::{Vector2, Vector3};
 
-use crate::{KinematicState, KinematicsError, Robot};
+use crate::{KinematicState, KinematicsError, Robot, SupportContact};
 
 /// `n·x <= b` for each edge, `n` the unit outward normal; already shrunk by the margin.
 #[derive(Debug, Clone, PartialEq)]
@@ -75,13 +75,15 @@ impl SupportPolygon {
 }
 
 impl Robot {
-    /// The world x-y vertices of every support contact's sole polygon at `state` (FK done).
-    pub fn support_points(
+    /// The world x-y vertices of the sole polygons of `contacts` (e.g. all of
+    /// `self.support_contacts`) at `state` (FK done).
+    pub fn support_points<'a>(
         &self,
+        contacts: impl IntoIterator<Item = &'a SupportContact>,
         state: &KinematicState,
     ) -> Result<Vec<Vector2<f64>>, KinematicsError> {
         let mut pts = Vec::new();
-        for c in &self.support_contacts {
+        for c in contacts {
             let p = state.pose(c.frame)?;
             for v in &c.polygon {
                 let w = p.transform_point(&Vector3::new(v[0], v[1], 0.0));
@@ -119,7 +121,7 @@ mod tests {
         let r = Robot::load("atlas").unwrap();
         let mut st = r.model.new_state();
         r.model.forward_kinematics(&r.nominal, &mut st).unwrap();
-        let pts = r.support_points(&st).unwrap();
+        let pts = r.support_points(&r.support_contacts, &st).unwrap();
         assert_eq!(pts.len(), 8);
         let poly = SupportPolygon::new(&pts, 0.0).unwrap();
         let c = r.model.center_of_mass(&st).unwrap();

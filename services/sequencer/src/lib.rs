@@ -679,13 +679,11 @@ impl Sequencer {
             .end_effectors
             .iter()
             .filter(|e| {
-                let f = self
-                    .robot
-                    .model
-                    .frames()
-                    .get(e.frame.index())
-                    .map(|f| f.name.as_str());
-                f.is_some_and(|f| !used.contains(&f))
+                !used.iter().any(|u| {
+                    self.robot
+                        .end_effector_at(u)
+                        .is_some_and(|x| x.name == e.name)
+                })
             })
             .filter_map(|e| e.group.clone())
             .collect();
@@ -1004,15 +1002,7 @@ impl Sequencer {
         // whose own error then changes (nudges of two hands in turn diverged).
         let own = self
             .robot
-            .end_effectors
-            .iter()
-            .find(|e| {
-                self.robot
-                    .model
-                    .frames()
-                    .get(e.frame.index())
-                    .is_some_and(|f| f.name == frame)
-            })
+            .end_effector_at(&frame)
             .and_then(|e| e.group.clone());
         if let Some(own) = own {
             let floating = self.robot.model.floating_base();
@@ -1021,13 +1011,12 @@ impl Sequencer {
                 .joint_groups
                 .iter()
                 .filter(|g| g.name != own)
-                // a balancing robot keeps its pelvis and legs free for its balance
+                // the floating base is not held as a group (a balancing robot's balance
+                // constraint governs it)
                 .filter(|g| {
-                    floating.is_none()
-                        || !g
-                            .dofs
-                            .iter()
-                            .any(|d| floating.is_some_and(|f| f.contains(d)))
+                    !g.dofs
+                        .iter()
+                        .any(|d| floating.is_some_and(|f| f.contains(d)))
                 })
                 .map(|g| g.name.clone())
                 .collect();
@@ -1075,15 +1064,7 @@ impl Sequencer {
             }
             let effector = self
                 .robot
-                .end_effectors
-                .iter()
-                .find(|x| {
-                    self.robot
-                        .model
-                        .frames()
-                        .get(x.frame.index())
-                        .is_some_and(|f| f.name == e.ee_frame)
-                })
+                .end_effector_at(&e.ee_frame)
                 .map(|x| x.name.clone())
                 .unwrap_or_else(|| e.role.clone());
             self.record_grasp(&e.role, &e.ee_frame, e.gripper);

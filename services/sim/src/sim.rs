@@ -786,7 +786,10 @@ impl Sim {
             return Ok(None);
         }
         let err = |e: apprentice_robot::KinematicsError| robot_err(&self.robot, e);
-        let pts = self.robot.support_points(&self.fk).map_err(err)?;
+        let pts = self
+            .robot
+            .support_points(&self.robot.support_contacts, &self.fk)
+            .map_err(err)?;
         let Some(polygon) = SupportPolygon::new(&pts, 0.0) else {
             return Err(SimError::Robot {
                 robot: self.robot.name.clone(),
