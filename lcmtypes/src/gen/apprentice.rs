@@ -45,7 +45,8 @@ struct plan_approval_t
 }
 
 // Stop, pause, resume (channel EXEC_CONTROL). STOP halts at once and refuses everything until
-// CLEAR_STOP; PAUSE holds the current position, RESUME continues the same plan.
+// CLEAR_STOP; PAUSE holds the current position, RESUME continues the same plan, and an approval
+// of another plan while paused replaces the paused plan (pause, nudge, go on).
 struct exec_control_t
 {
     request_header_t header;
@@ -669,7 +670,8 @@ impl Message for plan_approval_t {
 }
 
 /// Stop, pause, resume (channel EXEC_CONTROL). STOP halts at once and refuses everything until
-/// CLEAR_STOP; PAUSE holds the current position, RESUME continues the same plan.
+/// CLEAR_STOP; PAUSE holds the current position, RESUME continues the same plan, and an approval
+/// of another plan while paused replaces the paused plan (pause, nudge, go on).
 ///
 /// LCM type `apprentice.exec_control_t`.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]

@@ -9,10 +9,21 @@
 //! A plan runs only after an approval that names its plan id. It is refused when unknown, not
 //! solved, for another robot, stale (the robot moved from the plan's start beyond
 //! [`ExecConfig::stale_tolerance`]), outside joint limits, faster than the joint velocity
-//! limits, while another plan runs, or during a stop. Execution follows the plan's knot times
+//! limits, while another plan runs (a paused plan gives way to a newly approved one), or during
+//! a stop. Execution follows the plan's knot times
 //! with linear interpolation, tracks the measured joints, and finishes DONE when the robot is
 //! within [`ExecConfig::goal_tolerance`] of the last knot, FAILED when it does not get there
 //! within [`ExecConfig::settle_timeout_s`].
+//!
+//! Plans start at the measured state (that is what staleness is checked against), but the
+//! controller's setpoint is not the measured state when the arm tracks with an error: commanding
+//! the measured joints would step the setpoint by that error at every plan's first knot (an arm
+//! that sags 1 cm sags another centimetre; a cylinder held in a bore is pushed into the wall at
+//! the start of its extraction). So each plan is streamed relative to the executor's own last
+//! command: knot `q_k` is commanded as `q_k + (c - q_0)`, `c` the last command of that joint,
+//! `q_0` the measured start; the offset is held for the whole plan (see
+//! [`ExecConfig::max_hold_offset`]). Where the error changes along a long motion the arm still
+//! drifts by the change, which is what the keyframe checks and the operator are for.
 
 pub mod service;
 
@@ -35,6 +46,10 @@ pub struct ExecConfig {
     pub velocity_factor: f64,
     /// Plans remembered for approval (32).
     pub max_plans: usize,
+    /// Largest per-joint |last command - measured| (rad or m) held as the controller's offset
+    /// for a new plan (0.1). Beyond it (the robot was moved or reset behind the executor's back)
+    /// the plan is commanded as planned. 0 disables offsets.
+    pub max_hold_offset: f64,
 }
 
 impl Default for ExecConfig {
@@ -46,6 +61,7 @@ impl Default for ExecConfig {
             limit_margin: 1e-6,
             velocity_factor: 1.0,
             max_plans: 32,
+            max_hold_offset: 0.1,
         }
     }
 }
@@ -122,6 +138,8 @@ struct Execution {
     /// keeps the setpoint it has; commanding its measured value instead would add the
     /// controller's error to it again (the other arm walked off with every nudge).
     moving: Vec<usize>,
+    /// Per plan joint: added to every knot when commanded (last command - measured start).
+    offset: Vec<f64>,
     started: i64,
     /// Time spent paused (us), excluded from plan time.
     paused_us: i64,
@@ -148,6 +166,8 @@ pub struct Executor {
     order: VecDeque<String>,
     /// Last measured position of every robot coordinate, and when.
     measured: Option<(i64, Vec<f64>)>,
+    /// Last commanded position per robot coordinate (None: never commanded).
+    commanded: Vec<Option<f64>>,
     current: Option<Execution>,
     stopped: bool,
     /// The last terminal status (DONE, FAILED, REFUSED, ...) to report while idle.
@@ -165,12 +185,14 @@ fn status(state: i8, plan_id: &str, detail: impl Into<String>) -> exec_status_t 
 
 impl Executor {
     pub fn new(robot: Robot, cfg: ExecConfig) -> Executor {
+        let n = robot.model.dofs().len();
         Executor {
             robot,
             cfg,
             plans: HashMap::new(),
             order: VecDeque::new(),
             measured: None,
+            commanded: vec![None; n],
             current: None,
             stopped: false,
             last: status(exec_status_t::STATE_IDLE, "", "idle"),
@@ -352,10 +374,14 @@ impl Executor {
         if self.stopped {
             return Err(Refusal::Stopped);
         }
+        // A paused plan gives way to the next approved one (pause, nudge, go on: the operator's
+        // correction in the middle of a motion); a running one does not.
         if let Some(c) = &self.current {
-            return Err(Refusal::Busy {
-                running: c.plan.plan_id.clone(),
-            });
+            if !matches!(c.phase, Phase::Paused { .. }) || c.plan.plan_id == plan_id {
+                return Err(Refusal::Busy {
+                    running: c.plan.plan_id.clone(),
+                });
+            }
         }
         let plan = self
             .plans
@@ -370,8 +396,14 @@ impl Executor {
         }
         let dof = self.check(&plan)?;
         self.plans.remove(plan_id);
+        let moving = moving_joints(&plan);
+        let offset = self.hold_offset(&plan, &dof, &moving);
+        if let Some(old) = &self.current {
+            log::info!("paused plan {} replaced by {plan_id}", old.plan.plan_id);
+        }
         self.current = Some(Execution {
-            moving: moving_joints(&plan),
+            moving,
+            offset,
             plan,
             dof,
             started: now,
@@ -380,6 +412,41 @@ impl Executor {
             max_tracking: 0.0,
         });
         Ok(())
+    }
+
+    /// Per plan joint: the offset to hold (last command - measured start) for the moving joints
+    /// that were commanded before (not finger joints), 0 elsewhere; all 0 when one exceeds `max_hold_offset`.
+    fn hold_offset(&self, plan: &plan_t, dof: &[usize], moving: &[usize]) -> Vec<f64> {
+        let mut off = vec![0.0; plan.joint_names.len()];
+        let Some((_, m)) = &self.measured else {
+            return off;
+        };
+        // Finger joints are commanded by GRIPPER_COMMAND as well: their last command here says
+        // nothing about their setpoint.
+        let fingers: Vec<usize> = self
+            .robot
+            .end_effectors
+            .iter()
+            .flat_map(|e| e.gripper_dofs.iter().copied())
+            .collect();
+        for &j in moving {
+            if fingers.contains(&dof[j]) {
+                continue;
+            }
+            if let Some(c) = self.commanded[dof[j]] {
+                off[j] = c - m[dof[j]];
+            }
+        }
+        if off.iter().any(|o| o.abs() > self.cfg.max_hold_offset) {
+            log::info!(
+                "plan {}: last commands are {:.3} from the measured state (more than {}): commanded as planned",
+                plan.plan_id,
+                off.iter().fold(0.0f64, |a, o| a.max(o.abs())),
+                self.cfg.max_hold_offset
+            );
+            off.iter_mut().for_each(|o| *o = 0.0);
+        }
+        off
     }
 
     /// STOP / PAUSE / RESUME / CLEAR_STOP. Returns a description of what happened.
@@ -515,9 +582,12 @@ impl Executor {
             plan_id: p.plan_id.clone(),
             num_joints: c.moving.len() as i32,
             joint_names: c.moving.iter().map(|&j| p.joint_names[j].clone()).collect(),
-            positions: c.moving.iter().map(|&j| q_cmd[j]).collect(),
+            positions: c.moving.iter().map(|&j| q_cmd[j] + c.offset[j]).collect(),
             max_velocity: vec![0.0; c.moving.len()],
         };
+        for (&j, v) in c.moving.iter().zip(&cmd.positions) {
+            self.commanded[c.dof[j]] = Some(*v);
+        }
         if st.state == exec_status_t::STATE_DONE || st.state == exec_status_t::STATE_FAILED {
             self.last = st.clone();
             self.current = None;

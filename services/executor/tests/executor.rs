@@ -397,3 +397,103 @@ fn floating_base_is_read_from_the_state_pose() {
     let e = ex.on_robot_state(&rs).unwrap_err();
     assert!(e.contains("pose[1]") && e.contains("NaN"), "{e}");
 }
+
+/// Tick at 100 Hz with a robot that settles `bias` short of the command on joint 1 (a
+/// position-biased controller); the first command of the run is returned with the trace's end.
+fn follow_biased(ex: &mut Executor, from: i64, bias: f64) -> (f64, f64, exec_status_t, i64) {
+    let mut first = None;
+    let mut last = f64::NAN;
+    let mut now = from;
+    loop {
+        let (cmd, st) = ex.tick(now);
+        if let Some(c) = &cmd {
+            let mut q = start_q();
+            q[0] = c.positions[0] - bias;
+            first.get_or_insert(c.positions[0]);
+            last = c.positions[0];
+            ex.on_robot_state(&state(&q)).unwrap();
+        }
+        if matches!(
+            st.state,
+            exec_status_t::STATE_DONE | exec_status_t::STATE_FAILED
+        ) {
+            return (first.unwrap(), last, st, now);
+        }
+        now += 10_000;
+        assert!(now < from + 10_000_000, "never finished");
+    }
+}
+
+#[test]
+fn plans_are_streamed_relative_to_the_last_command() {
+    let mut ex = Executor::new(robot(), ExecConfig::default());
+    ready(&mut ex);
+    let n0 = start_q()[0];
+    let bias = 0.004;
+    // First plan: nothing commanded before, so commanded as planned; it settles 4 mrad short.
+    ex.on_plan(plan("a", n0, n0 + 0.3, 1.0));
+    ex.on_approval("a", true, 0).unwrap();
+    let (first, last, st, now) = follow_biased(&mut ex, 0, bias);
+    assert_eq!(st.state, exec_status_t::STATE_DONE, "{}", st.detail);
+    assert!((first - n0).abs() < 1e-9 && (last - (n0 + 0.3)).abs() < 1e-9);
+    // The next plan starts where the robot is (measured, f32 on the wire), but its first command
+    // is the last one (no step of the setpoint by the bias) and every knot is shifted by it.
+    let measured = f64::from((n0 + 0.3 - bias) as f32);
+    ex.on_plan(plan("b", measured, n0 + 0.5, 1.0));
+    ex.on_approval("b", true, now).unwrap();
+    let (first, last, st, now) = follow_biased(&mut ex, now, bias);
+    assert_eq!(st.state, exec_status_t::STATE_DONE, "{}", st.detail);
+    assert!((first - (n0 + 0.3)).abs() < 1e-6, "first command {first}");
+    assert!(
+        (last - (n0 + 0.5 + (n0 + 0.3 - measured))).abs() < 1e-6,
+        "last command {last}"
+    );
+    // The robot settles at the plan's end, not the end minus the bias.
+    assert!(((last - bias) - (n0 + 0.5)).abs() < 1e-6, "{}", last - bias);
+    // Moved behind the executor's back (a reset): the last command is 0.2 rad away, more than
+    // max_hold_offset, so the plan is commanded as planned.
+    let mut q = start_q();
+    q[0] = n0 + 0.7;
+    ex.on_robot_state(&state(&q)).unwrap();
+    ex.on_plan(plan("c", n0 + 0.7, n0 + 0.8, 1.0));
+    ex.on_approval("c", true, now).unwrap();
+    let (first, _, _, _) = follow_biased(&mut ex, now, 0.0);
+    assert!((first - (n0 + 0.7)).abs() < 1e-6, "first command {first}");
+}
+
+#[test]
+fn a_paused_plan_gives_way_to_the_next_approved_one() {
+    let mut ex = Executor::new(robot(), ExecConfig::default());
+    ready(&mut ex);
+    let n0 = start_q()[0];
+    ex.on_plan(plan("long", n0, n0 + 0.6, 2.0));
+    ex.on_plan(plan("early", n0, n0 - 0.1, 1.0));
+    ex.on_approval("long", true, 0).unwrap();
+    // Running: another approval is refused.
+    assert_eq!(
+        ex.on_approval("early", true, 10_000),
+        Err(Refusal::Busy {
+            running: "long".into()
+        })
+    );
+    // Paused 0.1 s in, where the robot is: a correction from there replaces the paused plan.
+    let (cmd, _) = ex.tick(100_000);
+    let at = cmd.unwrap().positions[0];
+    let mut q = start_q();
+    q[0] = at;
+    ex.on_robot_state(&state(&q)).unwrap();
+    ex.on_control(exec_control_t::PAUSE, 100_000).unwrap();
+    assert_eq!(ex.tick(200_000).1.state, exec_status_t::STATE_PAUSED);
+    let at = f64::from(at as f32);
+    ex.on_plan(plan("fix", at, at - 0.1, 1.0));
+    ex.on_approval("fix", true, 300_000).unwrap();
+    let (cmd, st) = ex.tick(800_000);
+    assert_eq!(
+        (st.state, st.plan_id.as_str()),
+        (exec_status_t::STATE_EXECUTING, "fix")
+    );
+    let c = cmd.unwrap().positions[0];
+    assert!((c - (at - 0.05)).abs() < 1e-6, "{c} vs {}", at - 0.05);
+    // The replaced plan is gone: resuming now resumes nothing paused.
+    assert!(ex.on_control(exec_control_t::RESUME, 540_000).is_err());
+}

@@ -34,8 +34,8 @@ use apprentice_kb::constraints::{Constraint, FrameRef, GoalFrame, Gripper, PoseT
 use apprentice_kb::task::{EffectorRequest, SegmentRequest};
 use apprentice_kb::{EffectorMap, Pose, TaskModel};
 use apprentice_lcmtypes::apprentice::{
-    error_reply_t, exec_status_t, gripper_command_t, plan_approval_t, plan_request_t, plan_t,
-    request_header_t, sequencer_command_t, task_status_t, task_step_t,
+    error_reply_t, exec_control_t, exec_status_t, gripper_command_t, plan_approval_t,
+    plan_request_t, plan_t, request_header_t, sequencer_command_t, task_status_t, task_step_t,
 };
 use apprentice_lcmtypes::bot_core::robot_state_t;
 use apprentice_planner::{Balance, PlanRequest, SolverOptions};
@@ -88,6 +88,12 @@ pub struct SequencerConfig {
     pub operator: OperatorMode,
     /// Nudges per step before the scripted operator accepts the miss [3].
     pub max_nudges: u32,
+    /// The scripted operator watches every move-in-line while it runs: when a hand is further
+    /// from its line than this fraction of the line's lateral tolerance [0.7], it pauses the
+    /// executor, nudges the hand back onto the line and replans the rest of the step, up to
+    /// `max_corrections` [4] times per step. 0 turns the watch off.
+    pub line_watch_fraction: f64,
+    pub max_corrections: u32,
     /// Replans of a step whose plan failed [2].
     pub max_retries: u32,
     /// Give up waiting for a plan (then the step failed) [30 s].
@@ -123,6 +129,8 @@ impl Default for SequencerConfig {
             auto_approve: false,
             operator: OperatorMode::Manual,
             max_nudges: 3,
+            line_watch_fraction: 0.7,
+            max_corrections: 4,
             max_retries: 2,
             plan_timeout_s: 30.0,
             exec_timeout_s: 60.0,
@@ -145,6 +153,8 @@ impl Default for SequencerConfig {
 pub enum Output {
     PlanRequest(plan_request_t),
     Approval(plan_approval_t),
+    /// EXEC_CONTROL (the scripted operator pausing a motion to correct it).
+    Control(exec_control_t),
     Gripper(gripper_command_t),
     Step(task_step_t),
     Status(task_status_t),
@@ -154,7 +164,10 @@ pub enum Output {
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Purpose {
     Step,
+    /// A nudge after a missed keyframe (then the keyframe is checked again).
     Nudge,
+    /// A nudge while the step's motion is paused (then the rest of the step is replanned).
+    Correction,
 }
 
 #[derive(Debug, Clone)]
@@ -184,6 +197,8 @@ enum Phase {
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Counts {
     pub nudges: u32,
+    /// Of the nudges: corrections in the middle of a motion (pause, nudge, replan the rest).
+    pub corrections: u32,
     pub retries: u32,
     pub skips: u32,
     /// Plans requested / solved (steps and nudges).
@@ -215,11 +230,16 @@ pub struct Sequencer {
     step: usize,
     attempts: u32,
     nudges_here: u32,
+    corrections_here: u32,
     retries_here: u32,
+    /// The executor reported the current plan PAUSED (and not resumed since).
+    exec_paused: bool,
+    /// The step plan paused for a correction (resumed when the correction cannot be planned).
+    paused_plan: Option<String>,
     counts: Counts,
     next_id: u64,
     plan: Option<plan_t>,
-    /// Commanded end pose of the last executed plan per effector frame.
+    /// Planned end pose (FK of the last knot) of the current step per effector frame.
     targets: BTreeMap<String, Pose>,
     /// Per role holding an object: measured − planned tool position when its gripper closed, so
     /// later steps move the object, not the hand, as shown (`plan_requests_holding`).
@@ -284,7 +304,10 @@ impl Sequencer {
             step: 0,
             attempts: 0,
             nudges_here: 0,
+            corrections_here: 0,
             retries_here: 0,
+            exec_paused: false,
+            paused_plan: None,
             counts: Counts::default(),
             next_id: 0,
             plan: None,
@@ -551,6 +574,9 @@ impl Sequencer {
             } => {
                 let st = self.exec.take();
                 let state = st.as_ref().map(|s| s.state);
+                if let Some(s) = state {
+                    self.exec_paused = s == exec_status_t::STATE_PAUSED;
+                }
                 match state {
                     Some(exec_status_t::STATE_EXECUTING) | Some(exec_status_t::STATE_PAUSED) => {
                         if !started {
@@ -591,6 +617,15 @@ impl Sequencer {
                             );
                         }
                     }
+                }
+                if let Phase::Executing {
+                    plan_id,
+                    purpose: Purpose::Step,
+                    started: true,
+                    ..
+                } = self.phase.clone()
+                {
+                    self.watch_lines(now, &plan_id, out);
                 }
             }
             Phase::Gripper { until } => {
@@ -765,8 +800,43 @@ impl Sequencer {
         self.request(now, &req, Purpose::Step, out);
     }
 
+    /// The rest of the current step after a correction: the step as resolved when it started
+    /// (goals relative to the previous keyframe stay where they were), its lines now starting
+    /// at the measured tool poses.
+    fn request_rest(&mut self, now: i64, out: &mut Vec<Output>) {
+        let (Some(q), Some(mut seg)) = (self.q.clone(), self.segments.get(self.step).cloned())
+        else {
+            self.request_step(now, out);
+            return;
+        };
+        for e in &mut seg.effectors {
+            if let (Some(line), Ok(p)) = (
+                e.line.as_mut(),
+                kin::frame_pose(&self.robot, &e.ee_frame, &q),
+            ) {
+                line.start = p;
+            }
+        }
+        let req = self.base_request(&q, seg.effectors);
+        self.request(now, &req, Purpose::Step, out);
+    }
+
     fn plan_failed(&mut self, now: i64, purpose: Purpose, why: String, out: &mut Vec<Output>) {
         log::warn!("{}: step {}: {why}", self.model.name, self.step);
+        if purpose == Purpose::Correction {
+            // The correction did not happen: go on with the paused motion.
+            if let Some(plan_id) = self.paused_plan.take() {
+                out.push(self.control(now, exec_control_t::RESUME));
+                self.exec = None;
+                self.phase = Phase::Executing {
+                    plan_id,
+                    since: now,
+                    purpose: Purpose::Step,
+                    started: true,
+                };
+                return;
+            }
+        }
         match self.cfg.operator {
             OperatorMode::Manual => self.fail_step(now, why, out),
             OperatorMode::Scripted | OperatorMode::Autonomous => {
@@ -788,8 +858,14 @@ impl Sequencer {
         }
     }
 
-    /// The executor finished the current plan: check the keyframe.
+    /// The executor finished the current plan: check the keyframe (after a correction: replan
+    /// the rest of the step from where the hand is now).
     fn executed(&mut self, now: i64, purpose: Purpose, out: &mut Vec<Output>) {
+        if purpose == Purpose::Correction {
+            self.paused_plan = None;
+            self.request_rest(now, out);
+            return;
+        }
         if purpose == Purpose::Step {
             self.targets.clear();
             if let Some(plan) = &self.plan {
@@ -845,6 +921,7 @@ impl Sequencer {
                 Some((m, r)) => {
                     m > self.cfg.keyframe_tolerance_m || r > self.cfg.keyframe_tolerance_rad
                 }
+                None if self.idle(&e.0) => false,
                 None => {
                     e.1 > self.cfg.keyframe_tolerance_m || e.2 > self.cfg.keyframe_tolerance_rad
                 }
@@ -867,12 +944,23 @@ impl Sequencer {
             OperatorMode::Scripted => {
                 if self.nudges_here < self.cfg.max_nudges {
                     let m = missed[0].clone();
-                    self.nudge(now, &m.0, m.3, out);
+                    self.nudge(now, &m.0, m.3, Purpose::Nudge, out);
                 } else {
                     self.grip(now, out);
                 }
             }
         }
+    }
+
+    /// True when the current step only holds `ee_frame` where it is, with no learned constraint:
+    /// the step asks nothing of that hand, so where the tracking error left it is no miss (a
+    /// torso turning for the other hand moved it 1-2 cm and cost three nudges per trial).
+    fn idle(&self, ee_frame: &str) -> bool {
+        self.segments.get(self.step).is_some_and(|s| {
+            s.effectors
+                .iter()
+                .any(|e| e.ee_frame == ee_frame && e.hold && e.constraints.is_empty())
+        })
     }
 
     /// How far (m, rad) the measured pose of `ee_frame` lies outside the current step's learned
@@ -922,7 +1010,6 @@ impl Sequencer {
         };
         self.targets
             .iter()
-            .filter(|(frame, _)| !frame.ends_with("#cmd"))
             .filter_map(|(frame, target)| {
                 let p = kin::frame_pose(&self.robot, frame, q).ok()?;
                 let d = target.translation() - p.translation();
@@ -932,8 +1019,85 @@ impl Sequencer {
             .collect()
     }
 
+    fn control(&mut self, now: i64, command: i8) -> Output {
+        let id = self.new_id();
+        Output::Control(exec_control_t {
+            header: header(now, &id, &self.cfg.sender, 0.0),
+            command,
+        })
+    }
+
+    /// The scripted operator's watch over the running step's move-in-line paths: a hand further
+    /// from its line than `line_watch_fraction` of the line's lateral tolerance is paused and
+    /// nudged back onto the line (the closest point of the segment); the rest of the step is
+    /// replanned once the nudge is done.
+    fn watch_lines(&mut self, now: i64, plan_id: &str, out: &mut Vec<Output>) {
+        if self.cfg.operator != OperatorMode::Scripted
+            || self.cfg.line_watch_fraction <= 0.0
+            || self.exec_paused
+            || self.corrections_here >= self.cfg.max_corrections
+        {
+            return;
+        }
+        let Some(q) = self.q.as_ref() else {
+            return;
+        };
+        let Some(seg) = self.segments.get(self.step) else {
+            return;
+        };
+        let mut worst: Option<(String, nalgebra::Vector3<f64>, f64)> = None;
+        for e in &seg.effectors {
+            let Some(line) = &e.line else {
+                continue;
+            };
+            let Ok(p) = kin::frame_pose(&self.robot, &e.ee_frame, q) else {
+                continue;
+            };
+            let (a, b, p) = (
+                line.start.translation(),
+                line.end.translation(),
+                p.translation(),
+            );
+            let ab = b - a;
+            let t = if ab.norm_squared() > 1e-18 {
+                ((p - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let back = a + ab * t - p;
+            let limit = self.cfg.line_watch_fraction * line.constraint.lateral_tolerance_m;
+            if back.norm() > limit && worst.as_ref().is_none_or(|w| back.norm() > w.1.norm()) {
+                worst = Some((e.ee_frame.clone(), back, limit));
+            }
+        }
+        let Some((frame, back, limit)) = worst else {
+            return;
+        };
+        self.detail = format!(
+            "{frame} {:.4} m off its line (watch limit {limit:.4} m): pause and correct",
+            back.norm()
+        );
+        log::debug!("step {}: {}", self.step, self.detail);
+        out.push(self.control(now, exec_control_t::PAUSE));
+        self.paused_plan = Some(plan_id.to_string());
+        self.nudge(
+            now,
+            &frame,
+            [back.x, back.y, back.z],
+            Purpose::Correction,
+            out,
+        );
+    }
+
     /// A nudge of the effector with tool frame `frame` (or effector name) by `d` (base frame).
-    fn nudge(&mut self, now: i64, frame: &str, d: [f64; 3], out: &mut Vec<Output>) {
+    fn nudge(
+        &mut self,
+        now: i64,
+        frame: &str,
+        d: [f64; 3],
+        purpose: Purpose,
+        out: &mut Vec<Output>,
+    ) {
         let Some(q) = self.q.clone() else {
             return;
         };
@@ -943,24 +1107,23 @@ impl Sequencer {
             .and_then(|e| self.robot.model.frames().get(e.frame.index()))
             .map(|f| f.name.clone())
             .unwrap_or_else(|| frame.to_string());
-        let cmd_key = format!("{frame}#cmd");
-        let base = match self
-            .targets
-            .get(&cmd_key)
-            .or_else(|| self.targets.get(&frame))
-        {
-            Some(t) => *t,
-            None => match kin::frame_pose(&self.robot, &frame, &q) {
-                Ok(p) => p,
-                Err(e) => {
-                    self.fail_step(now, format!("nudge: {e}"), out);
-                    return;
-                }
-            },
+        let measured = match kin::frame_pose(&self.robot, &frame, &q) {
+            Ok(p) => p,
+            Err(e) => {
+                self.fail_step(now, format!("nudge: {e}"), out);
+                return;
+            }
+        };
+        // The hand moves by `d` from where it is (the executor holds the controller's offset, so
+        // a short motion lands where it was planned); after a keyframe it turns to the step
+        // target's orientation, in the middle of a motion it keeps its own.
+        let rotation = match (purpose, self.targets.get(&frame)) {
+            (Purpose::Nudge, Some(t)) => t.rotation(),
+            _ => measured.rotation(),
         };
         let goal = Pose::from_parts(
-            base.translation() + nalgebra::Vector3::from(d),
-            base.rotation(),
+            measured.translation() + nalgebra::Vector3::from(d),
+            rotation,
         );
         let gripper = self
             .segments
@@ -990,7 +1153,12 @@ impl Sequencer {
             hold: false,
             line: None,
         };
-        self.nudges_here += 1;
+        if purpose == Purpose::Correction {
+            self.corrections_here += 1;
+            self.counts.corrections += 1;
+        } else {
+            self.nudges_here += 1;
+        }
         self.counts.nudges += 1;
         let mut msg = self.step_msg(now, task_step_t::PHASE_NUDGE, "", "");
         msg.nudge_effector = frame.clone();
@@ -1021,9 +1189,7 @@ impl Sequencer {
                 .map(|g| g.name.clone())
                 .collect();
         }
-        self.request(now, &req, Purpose::Nudge, out);
-        // The step's target stays; the commanded pose moves (a further nudge shifts it again).
-        self.targets.insert(cmd_key, goal);
+        self.request(now, &req, purpose, out);
     }
 
     /// A gripper closing records how the hand really stands against the pose it was planned to
@@ -1052,7 +1218,6 @@ impl Sequencer {
 
     /// The step's gripper commands (where the state changes), then settle.
     fn grip(&mut self, now: i64, out: &mut Vec<Output>) {
-        self.targets.retain(|k, _| !k.ends_with("#cmd"));
         let Some(seg) = self.segments.get(self.step).cloned() else {
             self.next_step(now, out);
             return;
@@ -1107,6 +1272,7 @@ impl Sequencer {
         self.step += 1;
         self.attempts = 0;
         self.nudges_here = 0;
+        self.corrections_here = 0;
         self.retries_here = 0;
         if self.step >= self.segments.len() {
             self.phase = Phase::Finished;
@@ -1128,6 +1294,26 @@ impl Sequencer {
                 self.detail = "aborted by operator".into();
                 self.phase = Phase::Aborted;
             }
+            // A nudge while the step's motion is paused (`apprentice pause`): a correction, after
+            // which the rest of the step is replanned from where the hand is.
+            sequencer_command_t::NUDGE if self.exec_paused => {
+                let Phase::Executing {
+                    plan_id,
+                    purpose: Purpose::Step,
+                    ..
+                } = self.phase.clone()
+                else {
+                    self.detail = "nudge refused: the paused motion is not a task step".into();
+                    return;
+                };
+                match nudge_displacement(cmd) {
+                    Ok(d) => {
+                        self.paused_plan = Some(plan_id);
+                        self.nudge(now, &cmd.effector, d, Purpose::Correction, out);
+                    }
+                    Err(why) => self.detail = why,
+                }
+            }
             _ if !matches!(self.phase, Phase::WaitOperator) => {
                 self.detail = "command ignored: no step is waiting for the operator".into();
             }
@@ -1145,21 +1331,26 @@ impl Sequencer {
                 )));
                 self.grip(now, out);
             }
-            sequencer_command_t::NUDGE => {
-                let d = [
-                    cmd.displacement.first().copied().unwrap_or(0.0),
-                    cmd.displacement.get(1).copied().unwrap_or(0.0),
-                    cmd.displacement.get(2).copied().unwrap_or(0.0),
-                ];
-                if d.iter().any(|v| !v.is_finite()) || d.iter().map(|v| v * v).sum::<f64>() > 0.01 {
-                    self.detail = "nudge refused: displacement not finite or over 0.1 m".into();
-                    return;
-                }
-                self.nudge(now, &cmd.effector, d, out);
-            }
+            sequencer_command_t::NUDGE => match nudge_displacement(cmd) {
+                Ok(d) => self.nudge(now, &cmd.effector, d, Purpose::Nudge, out),
+                Err(why) => self.detail = why,
+            },
             _ => self.detail = format!("unknown command {}", cmd.command),
         }
     }
+}
+
+/// A NUDGE command's displacement: three finite values (missing ones 0), at most 0.1 m long.
+fn nudge_displacement(cmd: &sequencer_command_t) -> Result<[f64; 3], String> {
+    let d = [
+        cmd.displacement.first().copied().unwrap_or(0.0),
+        cmd.displacement.get(1).copied().unwrap_or(0.0),
+        cmd.displacement.get(2).copied().unwrap_or(0.0),
+    ];
+    if d.iter().any(|v| !v.is_finite()) || d.iter().map(|v| v * v).sum::<f64>() > 0.01 {
+        return Err("nudge refused: displacement not finite or over 0.1 m".into());
+    }
+    Ok(d)
 }
 
 /// The planner's most violated constraint from a plan's `report_json` (`{"status": {"kind":

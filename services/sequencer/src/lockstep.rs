@@ -165,6 +165,12 @@ pub fn run_trial_tapped(
                         log::warn!("executor refused {}: {e}", a.plan_id);
                     }
                 }
+                Output::Control(c) => {
+                    send(tap, channels::EXEC_CONTROL, &c, now);
+                    if let Err(e) = executor.on_control(c.command, now) {
+                        log::warn!("executor control {}: {e}", c.command);
+                    }
+                }
                 Output::Gripper(g) => {
                     send(tap, channels::GRIPPER_COMMAND, &g, now);
                     if let Err(e) = sim.command_gripper(&g) {

@@ -103,6 +103,7 @@ pub fn run(
                 Output::PlanRequest(m) => lcm.publish_on(channels::PLAN_REQUEST, m),
                 Output::Approval(m) => lcm.publish_on(channels::PLAN_APPROVAL, m),
                 Output::Gripper(m) => lcm.publish_on(channels::GRIPPER_COMMAND, m),
+                Output::Control(m) => lcm.publish_on(channels::EXEC_CONTROL, m),
                 Output::Step(m) => {
                     log::info!(
                         "step {}/{} phase {}: {}",

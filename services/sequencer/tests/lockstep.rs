@@ -74,3 +74,55 @@ fn pick_drop_end_to_end_succeeds_by_the_simulators_checks() {
     assert_eq!(r.checks.len(), 3);
     assert!(r.success, "{:?}", r.checks);
 }
+
+/// A 1.3 cm RMS tracking field drifts the held cylinder into the bore wall along the extraction
+/// line; the scripted operator watches the line, pauses, nudges back and replans the rest.
+#[test]
+fn shared_autonomy_corrects_an_extraction_that_drifts_into_the_wall() {
+    let field = TrackingModel::Field {
+        rms_m: 0.013,
+        length_m: 0.4,
+    };
+    let auto = trial(
+        PaperTask::Extract,
+        "extract",
+        field,
+        OperatorMode::Autonomous,
+        0,
+    );
+    let wall = |r: &apprentice_sequencer::lockstep::TrialResult| {
+        let c = r
+            .checks
+            .iter()
+            .find(|c| c.name == "max_wall_offset_m")
+            .unwrap();
+        (c.ok, c.value, c.threshold)
+    };
+    let (ok, offset, clearance) = wall(&auto);
+    assert!(
+        auto.finished && !ok && offset > clearance,
+        "{:?}",
+        auto.checks
+    );
+    assert_eq!(auto.counts.corrections, 0);
+    let shared = trial(
+        PaperTask::Extract,
+        "extract",
+        field,
+        OperatorMode::Scripted,
+        0,
+    );
+    assert!(shared.success, "{:?}", shared.checks);
+    // Corrected at 0.7 x the line's 1 cm lateral tolerance: the cylinder stays within 8 mm.
+    let (_, offset, _) = wall(&shared);
+    assert!(offset < 0.008, "{offset}");
+    assert!(shared.counts.corrections >= 2, "{:?}", shared.counts);
+    assert_eq!(shared.counts.unplanned_steps, 0);
+    // Every correction is a PAUSE on the executor, a NUDGE step, then the rest replanned.
+    let nudges = shared
+        .steps
+        .iter()
+        .filter(|s| s.phase == apprentice_lcmtypes::apprentice::task_step_t::PHASE_NUDGE)
+        .count();
+    assert_eq!(nudges as u32, shared.counts.nudges);
+}

@@ -44,6 +44,10 @@ pub struct Args {
     /// (the paper's eq. 1 alone: the goal weights 0), e.g. to measure ablations as the paper did.
     #[arg(long, default_value = "attract")]
     planner: String,
+    /// Shared mode: the scripted operator pauses and corrects a move-in-line once the hand is
+    /// this fraction of the line's lateral tolerance off it (0 = it does not watch lines).
+    #[arg(long, default_value_t = SequencerConfig::default().line_watch_fraction)]
+    line_watch: f64,
     /// Scene directory suffix per robot (scenes are services/sim/scenes/<task>.toml).
     #[arg(long)]
     scene_dir: Option<PathBuf>,
@@ -190,6 +194,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 },
                 plan_seed: trial as u64,
                 weights: weights.clone(),
+                line_watch_fraction: args.line_watch,
                 // Unique request ids across trials: the log pairs requests and plans by id.
                 sender: format!("demo-trial{}", trial + 1),
                 ..Default::default()
@@ -238,7 +243,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             }
             trials.push(serde_json::json!({
                 "trial": trial + 1, "success": r.success, "planned": ok_plan,
-                "interventions": iv, "nudges": r.counts.nudges, "retries": r.counts.retries,
+                "interventions": iv, "nudges": r.counts.nudges, "corrections": r.counts.corrections,
+                "retries": r.counts.retries,
                 "missed_keyframes": r.counts.missed_keyframes, "sim_s": r.sim_s,
                 "checks": r.checks.iter().map(|c| serde_json::json!({"name": c.name, "ok": c.ok, "value": c.value})).collect::<Vec<_>>(),
             }));
