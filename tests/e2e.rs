@@ -341,3 +341,67 @@ fn replaying_a_demo_log_to_a_live_planner_reproduces_its_plans() {
     }
     assert!(planner.terminate(5).unwrap().success());
 }
+
+/// `apprentice demo --processes`: the trials on the real stack (simulator, perception, planner,
+/// executor, logger and one sequencer per trial as separate processes on udpm, in the private
+/// namespace the demo makes for itself). A 1.5 cm tracking field drives the held cylinder into
+/// the bore wall when nobody watches; the scripted operator pauses the executor over the bus,
+/// nudges the hand back onto the extraction line and replans the rest.
+#[test]
+fn the_demo_on_separate_processes_corrects_an_extraction_over_the_bus() {
+    let dir = temp_dir("demo-processes");
+    let run = |mode: &str| -> Value {
+        let out = Command::new(workspace_bin("apprentice"))
+            .args(["demo", "--processes", "--task", "2", "--trials", "1", mode])
+            .args(["--tracking-error", "field:0.015", "--json", "--out"])
+            .arg(&dir)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let wall = |r: &Value| {
+        let t = &r["tasks"][0]["trial_results"][0];
+        let c = t["checks"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|c| c["name"] == "max_wall_offset_m")
+            .unwrap()
+            .clone();
+        (
+            t["success"].as_bool().unwrap(),
+            c["value"].as_f64().unwrap(),
+        )
+    };
+    let auto = run("--autonomous");
+    assert_eq!(auto["stack"], "processes");
+    let (ok, offset) = wall(&auto);
+    assert!(!ok && offset > 0.010, "autonomous: {offset}");
+    let shared = run("--shared");
+    let (ok, offset) = wall(&shared);
+    assert!(ok && offset < 0.008, "shared: {offset}");
+    let t = &shared["tasks"][0]["trial_results"][0];
+    assert!(t["corrections"].as_u64().unwrap() >= 1, "{t}");
+    assert_eq!(shared["tasks"][0]["planned"].as_u64(), Some(1));
+    // apprentice-logger recorded the trial: a complete MCAP that Python reads, with the
+    // executor's pause among the messages.
+    let logs = dir.join("demo-dual_arm-shared-none-field0.015-processes-seed0/task2");
+    let mcap = std::fs::read_dir(&logs)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|x| x == "mcap"))
+        .unwrap();
+    let v = apprentice_tests::mcap_check(&mcap, false);
+    assert_eq!(
+        (v["complete"].as_bool(), v["error"].is_null()),
+        (Some(true), true),
+        "{v}"
+    );
+    let channels = v["channels"].to_string();
+    assert!(channels.contains("EXEC_CONTROL"), "{channels}");
+}

@@ -245,6 +245,19 @@ impl Executor {
             .model
             .set_floating_base(&mut q, [t.x, t.y, t.z], [r.w, r.x, r.y, r.z])
             .map_err(bad)?;
+        // Moved while nothing executes (a simulator reset, a jog from the pendant): the last
+        // commands no longer say where the controller's setpoint is.
+        if self.current.is_none() {
+            if let Some((_, old)) = &self.measured {
+                if old
+                    .iter()
+                    .zip(&q)
+                    .any(|(a, b)| (a - b).abs() > self.cfg.stale_tolerance)
+                {
+                    self.commanded.iter_mut().for_each(|c| *c = None);
+                }
+            }
+        }
         self.measured = Some((rs.utime, q));
         Ok(())
     }
@@ -470,8 +483,9 @@ impl Executor {
                 self.last = status(exec_status_t::STATE_IDLE, "", "stop cleared");
                 Ok("stop cleared")
             }
+            // (settling on the last knot pauses too: the operator wants the arm held, now)
             exec_control_t::PAUSE => match self.current.as_mut() {
-                Some(c) if c.phase == Phase::Running => {
+                Some(c) if !matches!(c.phase, Phase::Paused { .. }) => {
                     c.phase = Phase::Paused { since: now };
                     Ok("paused")
                 }
@@ -593,6 +607,14 @@ impl Executor {
             self.current = None;
         }
         (Some(cmd), st)
+    }
+
+    /// The last terminal status (DONE, FAILED, REFUSED, STOPPED ...), stamped `now`: what an
+    /// approval that was refused while another plan runs answers.
+    pub fn last_status(&self, now: i64) -> exec_status_t {
+        let mut s = self.last.clone();
+        s.utime = now;
+        s
     }
 
     pub fn is_executing(&self) -> bool {

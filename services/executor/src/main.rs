@@ -1,7 +1,8 @@
 //! `apprentice-executor --robot R`: executes approved plans, the only process that moves the robot.
 use anyhow::Context;
 use apprentice_executor::{service::run, ExecConfig, Executor};
-use apprentice_service::{BusArgs, Heartbeat, ServiceStats, Shutdown, SystemClock};
+use apprentice_service::sim_clock::SimClockFollower;
+use apprentice_service::{BusArgs, Clock, Heartbeat, ServiceStats, Shutdown, SystemClock};
 use clap::Parser;
 use std::sync::Arc;
 
@@ -36,7 +37,9 @@ fn main() -> anyhow::Result<()> {
         ..Default::default()
     };
     let lcm = args.bus.open()?;
-    let clock = Arc::new(SystemClock);
+    // The simulator's clock when one publishes SIM_CLOCK (plans run in simulated time), else the
+    // wall clock.
+    let clock: Arc<dyn Clock> = Arc::new(SimClockFollower::new(&lcm, Arc::new(SystemClock))?);
     let mut ex = Executor::new(robot, cfg);
     let stats = Arc::new(ServiceStats::default());
     let _heartbeat = Heartbeat::start(lcm.clone(), "executor", stats.clone(), clock.clone());

@@ -7,7 +7,8 @@ use apprentice_lcmtypes::channels;
 use apprentice_service::{error_reply, Clock, ServiceStats, Shutdown};
 use std::time::{Duration, Instant};
 
-/// Command rate (Hz) and status rate while idle.
+/// Command rate (Hz) and status rate while idle, in clock time (a simulation at 5x real time gets
+/// its commands at 500 Hz of wall time, 100 Hz of its own).
 pub const COMMAND_HZ: f64 = 100.0;
 pub const STATUS_HZ: f64 = 10.0;
 
@@ -34,7 +35,9 @@ pub fn run(
     let controls = lcm.subscribe_on(channels::EXEC_CONTROL, 100)?;
     let states = lcm.subscribe_on(channels::ROBOT_STATE, 10)?;
     stats.set_state(heartbeat_t::STATE_OK, "idle");
-    let period = Duration::from_secs_f64(1.0 / COMMAND_HZ);
+    // (the speed as the clock announces it, bounded so that a paused simulation still gets a
+    // responsive loop and a runaway one a sane rate)
+    let scaled = |hz: f64| Duration::from_secs_f64(1.0 / (hz * clock.speed().clamp(0.2, 20.0)));
     let mut last_status = Instant::now() - Duration::from_secs(1);
     let mut last_state = -1i8;
     while !shutdown.requested() {
@@ -100,7 +103,12 @@ pub fn run(
                     a.operator_name
                 );
             }
-            let (_, mut st) = ex.tick(now);
+            // A refusal answers with the refusal (naming the refused plan), not with the status
+            // of a plan that is still running.
+            let mut st = match &result {
+                Ok(()) => ex.tick(now).1,
+                Err(_) => ex.last_status(now),
+            };
             st.request_id = a.header.request_id.clone();
             lcm.publish_on(channels::EXEC_STATUS, &st)?;
             last_state = st.state;
@@ -110,9 +118,7 @@ pub fn run(
             lcm.publish_on(channels::ROBOT_COMMAND, &c)?;
             stats.count_out();
         }
-        if st.state != last_state
-            || last_status.elapsed() >= Duration::from_secs_f64(1.0 / STATUS_HZ)
-        {
+        if st.state != last_state || last_status.elapsed() >= scaled(STATUS_HZ) {
             lcm.publish_on(channels::EXEC_STATUS, &st)?;
             last_status = Instant::now();
             last_state = st.state;
@@ -123,7 +129,7 @@ pub fn run(
             };
             stats.set_state(hb, st.detail.clone());
         }
-        if let Some(rest) = period.checked_sub(t0.elapsed()) {
+        if let Some(rest) = scaled(COMMAND_HZ).checked_sub(t0.elapsed()) {
             std::thread::sleep(rest);
         }
     }

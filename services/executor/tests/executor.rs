@@ -450,8 +450,8 @@ fn plans_are_streamed_relative_to_the_last_command() {
     );
     // The robot settles at the plan's end, not the end minus the bias.
     assert!(((last - bias) - (n0 + 0.5)).abs() < 1e-6, "{}", last - bias);
-    // Moved behind the executor's back (a reset): the last command is 0.2 rad away, more than
-    // max_hold_offset, so the plan is commanded as planned.
+    // Moved behind the executor's back while it was idle (a reset): the last commands are
+    // forgotten, so the plan is commanded as planned.
     let mut q = start_q();
     q[0] = n0 + 0.7;
     ex.on_robot_state(&state(&q)).unwrap();

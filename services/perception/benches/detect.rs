@@ -61,6 +61,7 @@ fn scene_image(width: usize, height: usize, noise: f64, seed: u64) -> GrayImage 
                 half_extents: Vector3::repeat(tag_outer_size(0.05)),
                 albedo: 40.0 + 35.0 * i as f32,
                 tags: vec![],
+                transparent: false,
             });
         }
     }

@@ -102,13 +102,15 @@ pub struct TagPlacement {
 }
 
 /// A box centred on its object frame, `2 * half_extents` in size, with a uniform albedo (grey
-/// level) and tags on its faces.
+/// level) and tags on its faces. A transparent box (a glass pane) shows only its tags: rays that
+/// miss them pass through to what lies behind.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RenderObject {
     pub camera_from_object: Isometry3<f64>,
     pub half_extents: Vector3<f64>,
     pub albedo: f32,
     pub tags: Vec<TagPlacement>,
+    pub transparent: bool,
 }
 
 impl RenderObject {
@@ -132,6 +134,7 @@ impl RenderObject {
                 size,
                 object_from_tag,
             }],
+            transparent: false,
         }
     }
 }
@@ -167,6 +170,7 @@ struct PreparedObject {
     tags: Vec<PreparedTag>,
     /// Pixel bounding box (inclusive) in which this object can appear.
     bbox: (i64, i64, i64, i64),
+    transparent: bool,
 }
 
 /// Distance tolerance for a tag lying on a face (metres).
@@ -267,6 +271,7 @@ fn prepare(obj: &RenderObject, settings: &RenderSettings) -> Result<PreparedObje
         albedo: obj.albedo,
         tags,
         bbox,
+        transparent: obj.transparent,
     })
 }
 
@@ -377,6 +382,12 @@ impl Renderer {
             if !hit || t_near > t_far || t_near <= 0.0 {
                 continue;
             }
+            // Glass: only its tags stop the ray.
+            if obj.transparent
+                && tag_at(obj, &Point3::from(o + d * t_near), axis, positive).is_none()
+            {
+                continue;
+            }
             if best.as_ref().is_none_or(|b| t_near < b.0) {
                 best = Some((t_near, obj, axis, positive));
             }
@@ -387,27 +398,30 @@ impl Renderer {
         let o = obj.object_from_camera.translation.vector;
         let d = obj.object_from_camera.rotation * d_cam;
         let p = Point3::from(o + d * t);
-        let mut value = obj.albedo;
-        for tag in obj
-            .tags
-            .iter()
-            .filter(|g| g.axis == axis && g.positive == positive)
-        {
-            let q = tag.tag_from_object * p;
-            if q.x.abs() < tag.half_outer && q.y.abs() < tag.half_outer {
-                let col = ((q.x * tag.inv_cell) + 5.0).floor().clamp(0.0, 9.0) as usize;
-                let row = ((q.y * tag.inv_cell) + 5.0).floor().clamp(0.0, 9.0) as usize;
-                value = if tag.cells[row][col] {
-                    s.white
-                } else {
-                    s.black
-                };
-                break;
-            }
-        }
+        let value = match tag_at(obj, &p, axis, positive) {
+            Some(true) => s.white,
+            Some(false) => s.black,
+            None => obj.albedo,
+        };
         let cos = (d[axis].abs() / d.norm()) as f32;
         value * (1.0 - s.shading * (1.0 - cos))
     }
+}
+
+/// The tag cell at object point `p` on the face (`axis`, `positive`): white (true) or black,
+/// None off every tag.
+fn tag_at(obj: &PreparedObject, p: &Point3<f64>, axis: usize, positive: bool) -> Option<bool> {
+    obj.tags
+        .iter()
+        .filter(|g| g.axis == axis && g.positive == positive)
+        .find_map(|tag| {
+            let q = tag.tag_from_object * p;
+            (q.x.abs() < tag.half_outer && q.y.abs() < tag.half_outer).then(|| {
+                let col = ((q.x * tag.inv_cell) + 5.0).floor().clamp(0.0, 9.0) as usize;
+                let row = ((q.y * tag.inv_cell) + 5.0).floor().clamp(0.0, 9.0) as usize;
+                tag.cells[row][col]
+            })
+        })
 }
 
 /// Standard normal sample (Box-Muller).
@@ -477,6 +491,47 @@ mod tests {
     }
 
     #[test]
+    fn a_transparent_pane_shows_its_tags_and_what_is_behind() {
+        let s = RenderSettings {
+            shading: 0.0,
+            background: 0.0,
+            supersample: 1,
+            ..RenderSettings::new(64, 48, camera())
+        };
+        let r = Renderer::new(s).unwrap();
+        // A grey wall at z = 1.2 behind a pane at z = 1 (both fill the view); a 6 cm tag on the
+        // pane's face, centred 12 cm to the right (u = 32 + 12 px).
+        let wall = RenderObject {
+            camera_from_object: Isometry3::translation(0.0, 0.0, 1.25),
+            half_extents: Vector3::new(2.0, 2.0, 0.05),
+            albedo: 90.0,
+            tags: vec![],
+            transparent: false,
+        };
+        let pane = |transparent| RenderObject {
+            camera_from_object: Isometry3::translation(0.0, 0.0, 1.01),
+            half_extents: Vector3::new(2.0, 2.0, 0.01),
+            albedo: 200.0,
+            tags: vec![TagPlacement {
+                id: 3,
+                size: 0.06,
+                object_from_tag: Isometry3::translation(0.12, 0.0, -0.01),
+            }],
+            transparent,
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+        let glass = r.render(&[wall.clone(), pane(true)], &mut rng).unwrap();
+        let opaque = r.render(&[wall, pane(false)], &mut rng).unwrap();
+        // Off the tag: the wall through glass, the pane's own grey when opaque.
+        assert_eq!(glass.get(10, 24), Some(90));
+        assert_eq!(opaque.get(10, 24), Some(200));
+        // On the tag's black border (cells of 0.75 cm, the second from its left edge at
+        // u = 44 - 3.75: pixel 41), the same either way.
+        let black = Some(RenderSettings::new(1, 1, camera()).black as u8);
+        assert_eq!((glass.get(41, 24), opaque.get(41, 24)), (black, black));
+    }
+
+    #[test]
     fn half_covered_pixel_is_half_grey() {
         // A face whose edge falls on the pixel boundary x = 32 vs. the middle of pixel 32.
         let k = camera();
@@ -493,6 +548,7 @@ mod tests {
             half_extents: Vector3::new(0.5, 1.0, 0.05),
             albedo: 200.0,
             tags: vec![],
+            transparent: false,
         };
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
         let img = r.render(&[obj(0.0)], &mut rng).unwrap();

@@ -262,6 +262,7 @@ impl SceneConfig {
                     object_from_tag: t.pose.isometry(),
                 })
                 .collect(),
+            transparent: false,
         }
     }
 

@@ -208,6 +208,7 @@ fn no_tag_no_detection() {
             half_extents: Vector3::new(0.03, 0.04, 0.05),
             albedo: 40.0 + 35.0 * f64::from(i) as f32,
             tags: vec![],
+            transparent: false,
         })
         .collect();
     let mut det = detector(1.0);
@@ -247,6 +248,7 @@ fn every_tag36h11_id_decodes() {
                         size: TAG,
                         object_from_tag: Isometry3::translation(0.0, 0.0, -0.001),
                     }],
+                    transparent: false,
                 }
             })
             .collect();

@@ -25,6 +25,11 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 /// A source of time in microseconds since the epoch.
 pub trait Clock: Send + Sync {
     fn now_utime(&self) -> i64;
+    /// Clock seconds per wall second (a simulation running faster than real time: > 1), so that
+    /// a loop at a fixed rate in clock time can scale its wall-clock period.
+    fn speed(&self) -> f64 {
+        1.0
+    }
 }
 
 /// The wall clock.

@@ -64,6 +64,15 @@ impl Clock for SimClockFollower {
         st.last = t;
         t
     }
+
+    /// The speed the simulator announced (1 before its first tick).
+    fn speed(&self) -> f64 {
+        let mut st = self.state.lock().unwrap_or_else(|p| p.into_inner());
+        while let Ok(m) = self.sub.recv_timeout(Duration::ZERO) {
+            st.anchor = Some((m.msg.utime, m.recv_utime, m.msg.speed.max(0.0)));
+        }
+        st.anchor.map_or(1.0, |a| a.2)
+    }
 }
 
 #[cfg(test)]
@@ -100,5 +109,6 @@ mod tests {
         std::thread::sleep(Duration::from_millis(20));
         let t = c.now_utime();
         assert!((6_200_000..6_600_000).contains(&t), "{t}");
+        assert_eq!(c.speed(), 10.0);
     }
 }

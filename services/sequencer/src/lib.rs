@@ -98,6 +98,8 @@ pub struct SequencerConfig {
     pub max_retries: u32,
     /// Give up waiting for a plan (then the step failed) [30 s].
     pub plan_timeout_s: f64,
+    /// Give up waiting for the pose of an object a step needs [30 s].
+    pub object_timeout_s: f64,
     /// Give up waiting for the executor to start or finish a plan [60 s].
     pub exec_timeout_s: f64,
     /// Wait after gripper commands [0.8 s].
@@ -133,6 +135,7 @@ impl Default for SequencerConfig {
             max_corrections: 4,
             max_retries: 2,
             plan_timeout_s: 30.0,
+            object_timeout_s: 30.0,
             exec_timeout_s: 60.0,
             gripper_settle_s: 0.8,
             num_knots: 8,
@@ -174,6 +177,11 @@ enum Purpose {
 enum Phase {
     WaitStart,
     WaitInputs,
+    /// The step's goals name an object not perceived yet (hidden until an earlier step, e.g. a
+    /// button behind a door): waiting for its pose since `since`.
+    WaitObjects {
+        since: i64,
+    },
     Planning {
         request_id: String,
         since: i64,
@@ -194,7 +202,7 @@ enum Phase {
 }
 
 /// Counters of one task run.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Counts {
     pub nudges: u32,
     /// Of the nudges: corrections in the middle of a motion (pause, nudge, replan the rest).
@@ -226,7 +234,6 @@ pub struct Sequencer {
     poses: Option<BTreeMap<String, Pose>>,
     q: Option<Vec<f64>>,
     segments: Vec<SegmentRequest>,
-    start_poses: BTreeMap<String, Pose>,
     step: usize,
     attempts: u32,
     nudges_here: u32,
@@ -300,7 +307,6 @@ impl Sequencer {
             poses: None,
             q: None,
             segments: Vec::new(),
-            start_poses: BTreeMap::new(),
             step: 0,
             attempts: 0,
             nudges_here: 0,
@@ -341,18 +347,28 @@ impl Sequencer {
     pub fn done(&self) -> bool {
         self.finished() || self.aborted()
     }
+    /// Still waiting for the start (START command, or the first robot state and object poses).
+    pub fn waiting_start_inputs(&self) -> bool {
+        matches!(self.phase, Phase::WaitStart | Phase::WaitInputs)
+    }
     pub fn waiting_operator(&self) -> bool {
         matches!(self.phase, Phase::WaitOperator)
     }
     pub fn detail(&self) -> &str {
         &self.detail
     }
-    /// Objects the task model's goals refer to (all must be perceived before it starts).
+    /// Objects the first step's goals refer to (perceived before the task starts).
     pub fn required_objects(&self) -> Vec<String> {
+        self.step_objects(0)
+    }
+
+    /// Objects the goals of step `step` refer to.
+    pub fn step_objects(&self, step: usize) -> Vec<String> {
         let mut v: Vec<String> = self
             .model
             .steps
-            .iter()
+            .get(step)
+            .into_iter()
             .flat_map(|s| s.effectors.iter())
             .filter_map(|e| match &e.goal.frame {
                 FrameRef::Object { name } => Some(name.clone()),
@@ -362,6 +378,13 @@ impl Sequencer {
         v.sort();
         v.dedup();
         v
+    }
+
+    fn objects_known(&self, step: usize) -> bool {
+        let known = self.poses.as_ref();
+        self.step_objects(step)
+            .iter()
+            .all(|o| known.is_some_and(|k| k.contains_key(o)))
     }
 
     /// The task status now.
@@ -374,10 +397,17 @@ impl Sequencer {
         &self.last_error
     }
 
-    /// Object poses (base frame). Taken once, when the task starts.
+    /// Object poses (base frame). Before the task starts each set replaces the last; once it
+    /// runs, an object's pose is the first one seen (the task-start pose, or the first sighting
+    /// of an object that was hidden when the task started): objects the robot moves are not
+    /// re-read.
     pub fn on_object_poses(&mut self, poses: BTreeMap<String, Pose>) {
         if self.poses.is_none() || matches!(self.phase, Phase::WaitInputs | Phase::WaitStart) {
             self.poses = Some(poses);
+        } else if let Some(known) = self.poses.as_mut() {
+            for (name, p) in poses {
+                known.entry(name).or_insert(p);
+            }
         }
     }
 
@@ -498,20 +528,35 @@ impl Sequencer {
         match self.phase.clone() {
             Phase::WaitStart | Phase::Finished | Phase::Aborted => {}
             Phase::WaitInputs => {
-                let (Some(poses), Some(q)) = (&self.poses, &self.q) else {
+                if self.q.is_none() || !self.objects_known(0) {
                     return;
-                };
+                }
                 self.grasps.clear();
-                match self.segments_for(poses, q, 0) {
-                    Ok(s) => {
-                        self.segments = s;
-                        self.start_poses = poses.clone();
-                        self.step = 0;
-                        self.request_step(now, out);
-                    }
-                    Err(e) => {
-                        self.detail = e.to_string();
-                        self.phase = Phase::Aborted;
+                self.segments.clear();
+                self.step = 0;
+                self.request_step(now, out);
+            }
+            Phase::WaitObjects { since } => {
+                if self.objects_known(self.step) {
+                    self.request_step(now, out);
+                } else if (now - since) as f64 * 1e-6 > self.cfg.object_timeout_s {
+                    let missing: Vec<String> = self
+                        .step_objects(self.step)
+                        .into_iter()
+                        .filter(|o| !self.poses.as_ref().is_some_and(|k| k.contains_key(o)))
+                        .collect();
+                    let why = format!(
+                        "step {}: no pose of {missing:?} within {} s",
+                        self.step, self.cfg.object_timeout_s
+                    );
+                    match self.cfg.operator {
+                        OperatorMode::Manual => self.fail_step(now, why, out),
+                        _ => {
+                            log::warn!("{}: {why}", self.model.name);
+                            self.counts.unplanned_steps += 1;
+                            self.detail = why;
+                            self.phase = Phase::Aborted;
+                        }
                     }
                 }
             }
@@ -642,8 +687,8 @@ impl Sequencer {
         }
     }
 
-    /// Requests for steps `from..` against the task-start object poses and the hands at `q`
-    /// (so a step relative to the previous keyframe starts from where the hand really is).
+    /// The request of step `from` against the known object poses and the hands at `q` (so a
+    /// step relative to the previous keyframe starts from where the hand really is).
     fn segments_for(
         &self,
         poses: &BTreeMap<String, Pose>,
@@ -652,6 +697,7 @@ impl Sequencer {
     ) -> Result<Vec<SegmentRequest>, SequencerError> {
         let mut model = self.model.clone();
         model.steps = model.steps.split_off(from.min(model.steps.len()));
+        model.steps.truncate(1);
         let mut hands = BTreeMap::new();
         for (role, b) in &self.map.effectors {
             let ee = kin::frame_pose(&self.robot, &b.frame, q)?;
@@ -776,14 +822,31 @@ impl Sequencer {
             self.detail = "all steps done".into();
             return;
         }
-        // Re-resolve this step from the measured hands (its predecessor may have ended at another
+        if !self.objects_known(self.step) {
+            if !matches!(self.phase, Phase::WaitObjects { .. }) {
+                self.detail = format!(
+                    "step {}: waiting for the pose of {:?}",
+                    self.step,
+                    self.step_objects(self.step)
+                );
+                out.push(Output::Step(self.step_msg(
+                    now,
+                    task_step_t::PHASE_WAIT_POSES,
+                    "",
+                    "",
+                )));
+                self.phase = Phase::WaitObjects { since: now };
+            }
+            return;
+        }
+        // Resolve this step from the measured hands (its predecessor may have ended at another
         // angle about a free axis, or off by the tracking error).
-        match self.segments_for(&self.start_poses, &q, self.step) {
+        let poses = self.poses.clone().unwrap_or_default();
+        match self.segments_for(&poses, &q, self.step) {
             Ok(s) => {
                 if let Some(first) = s.into_iter().next() {
-                    if let Some(slot) = self.segments.get_mut(self.step) {
-                        *slot = first;
-                    }
+                    self.segments.truncate(self.step);
+                    self.segments.push(first);
                 }
             }
             Err(e) => {
@@ -1274,9 +1337,9 @@ impl Sequencer {
         self.nudges_here = 0;
         self.corrections_here = 0;
         self.retries_here = 0;
-        if self.step >= self.segments.len() {
+        if self.step >= self.model.steps.len() {
             self.phase = Phase::Finished;
-            self.detail = format!("all {} steps done", self.segments.len());
+            self.detail = format!("all {} steps done", self.model.steps.len());
         } else {
             self.request_step(now, out);
         }

@@ -163,6 +163,10 @@ pub fn run_trial_tapped(
                     send(tap, channels::PLAN_APPROVAL, &a, now);
                     if let Err(e) = executor.on_approval(&a.plan_id, a.approve, now) {
                         log::warn!("executor refused {}: {e}", a.plan_id);
+                        // as the executor service answers a refusal
+                        let st = executor.last_status(now);
+                        send(tap, channels::EXEC_STATUS, &st, now);
+                        seq.on_exec_status(&st);
                     }
                 }
                 Output::Control(c) => {

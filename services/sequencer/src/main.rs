@@ -42,6 +42,15 @@ struct Args {
     /// Wait for a START command instead of starting at once.
     #[arg(long)]
     wait_start: bool,
+    /// Seed of the planner's multi-start in this sequencer's requests.
+    #[arg(long, default_value_t = 0)]
+    plan_seed: u64,
+    /// Shared operator: correct a move-in-line at this fraction of its lateral tolerance (0: off).
+    #[arg(long, default_value_t = SequencerConfig::default().line_watch_fraction)]
+    line_watch: f64,
+    /// Sender name in request headers (request ids are SENDER-TASK-N).
+    #[arg(long, default_value = SERVICE)]
+    sender: String,
     #[command(flatten)]
     bus: BusArgs,
 }
@@ -75,6 +84,9 @@ fn main() -> anyhow::Result<()> {
             _ => OperatorMode::Manual,
         },
         autostart: !args.wait_start,
+        plan_seed: args.plan_seed,
+        line_watch_fraction: args.line_watch,
+        sender: args.sender.clone(),
         ..Default::default()
     };
     let map = kin::effector_map(&robot);
@@ -91,7 +103,11 @@ fn main() -> anyhow::Result<()> {
     };
     run(&lcm, &mut seq, source, clock.clone(), stats, &shutdown)?;
     let st = seq.final_status(clock.now_utime());
-    println!("{}", serde_json::to_string(&st)?);
+    // One line: the final task_status_t, plus the run's counters and whether every step planned.
+    let mut out = serde_json::to_value(&st)?;
+    out["counts"] = serde_json::to_value(seq.counts())?;
+    out["finished"] = seq.finished().into();
+    println!("{out}");
     if seq.finished() {
         Ok(())
     } else {

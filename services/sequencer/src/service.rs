@@ -58,7 +58,9 @@ pub fn run(
                     .filter(|o| !o.stale)
                     .filter_map(|o| Some((o.name.clone(), pose(&o.position, &o.orientation)?)))
                     .collect();
-                if required.iter().all(|r| map.contains_key(r)) {
+                // Before the start, a set with every object the first step needs; then any
+                // (an object hidden at the start is taken when it is first seen).
+                if !seq.waiting_start_inputs() || required.iter().all(|r| map.contains_key(r)) {
                     seq.on_object_poses(map);
                 }
             }

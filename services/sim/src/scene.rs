@@ -145,6 +145,10 @@ pub struct SimObjectConfig {
     /// Never moves (it can still be held, e.g. a box handle). Default false.
     #[serde(default)]
     pub fixed: bool,
+    /// Glass to the camera: only its tags are rendered, what is behind shows through (it still
+    /// blocks physically, e.g. a door in front of a button). Default false.
+    #[serde(default)]
+    pub transparent: bool,
     #[serde(default)]
     pub container: Option<ContainerConfig>,
     #[serde(default)]
@@ -554,6 +558,7 @@ impl SimScene {
                     object_from_tag: visual_inv * t.pose.isometry(),
                 })
                 .collect(),
+            transparent: o.transparent,
         }
     }
 }

@@ -2,7 +2,9 @@
 //! learns each task from one demo, and runs trials on randomised scenes with the sequencer, the
 //! planner, the executor and the simulator in lock step in this process (the loop of
 //! `apprentice_sequencer::lockstep`: the same messages the services exchange, on the simulation
-//! clock, as fast as the CPU allows). Success is the simulator's physical checks.
+//! clock, as fast as the CPU allows), or with `--processes` on the real stack: every service its
+//! own process on udpm in a private network namespace ([`bus`]). Success is the simulator's
+//! physical checks.
 
 use anyhow::{bail, Context};
 use apprentice_executor::{ExecConfig, Executor};
@@ -15,7 +17,19 @@ use apprentice_sim::{Sim, SimConfig, SimScene, TrackingModel};
 use std::io::Write;
 use std::path::PathBuf;
 
+mod bus;
 mod plot;
+
+/// What one trial gave, however it ran.
+pub(crate) struct Outcome {
+    pub success: bool,
+    /// Every step planned and the task finished.
+    pub planned: bool,
+    pub counts: apprentice_sequencer::Counts,
+    pub checks: Vec<apprentice_lcmtypes::apprentice::sim_check_t>,
+    pub sim_s: f64,
+    pub detail: String,
+}
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -51,6 +65,15 @@ pub struct Args {
     /// Scene directory suffix per robot (scenes are services/sim/scenes/<task>.toml).
     #[arg(long)]
     scene_dir: Option<PathBuf>,
+    /// Run on the real stack: simulator, perception, planner, executor, logger and one sequencer
+    /// per trial as separate processes on udpm, in a private network namespace (object poses
+    /// from perception, planner budgets in wall time: figures may differ slightly from the
+    /// deterministic in-process default).
+    #[arg(long)]
+    processes: bool,
+    /// With --processes: simulated seconds per wall second.
+    #[arg(long, default_value_t = 5.0)]
+    speed: f64,
     /// Print one JSON object on stdout instead of the table.
     #[arg(long)]
     json: bool,
@@ -69,6 +92,13 @@ fn scene_name(t: PaperTask) -> &'static str {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if args.processes {
+        // Before anything else: this re-executes the command inside the namespace.
+        crate::up::ensure_private_namespace()?;
+        if !(args.speed.is_finite() && args.speed > 0.0) {
+            bail!("--speed must be positive");
+        }
+    }
     let tasks: Vec<(usize, PaperTask)> = match args.task.as_str() {
         "all" => PaperTask::ALL
             .iter()
@@ -132,7 +162,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         stem.push('-');
         stem.push_str(&args.planner);
     }
+    if args.processes {
+        stem.push_str("-processes");
+    }
     let stem = format!("{stem}-seed{}", args.seed);
+    let bus_dir = args.out.join(&stem);
+    let bin = crate::up::bin_dir()?;
     let mcap_path = args.out.join(format!("{stem}.mcap"));
     let mut session = apprentice_logger::session::Session::new(0, "apprentice demo (lockstep)")
         .with_robot(&args.robot)?;
@@ -169,50 +204,104 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let scene = SimScene::load(&scene_spec).with_context(|| format!("scene {scene_spec}"))?;
         let (mut planned, mut successes, mut interventions, mut sim_s) = (0, 0, 0, 0.0);
         let mut trials = Vec::new();
-        for trial in 0..args.trials {
-            let mut sim = Sim::new(
-                robot.clone(),
-                scene.clone(),
-                SimConfig {
-                    tracking,
-                    seed: args.seed * 7919 + *num as u64,
-                    start_utime: 0,
-                },
-            )?;
-            sim.reset(
-                Some(args.seed * 100_000 + (*num as u64) * 1000 + trial as u64),
-                true,
-                "demo",
-            )?;
-            let mut ex = Executor::new(robot.clone(), ExecConfig::default());
-            let scfg = SequencerConfig {
-                auto_approve: true,
-                operator: if args.shared {
-                    OperatorMode::Scripted
-                } else {
-                    OperatorMode::Autonomous
-                },
-                plan_seed: trial as u64,
-                weights: weights.clone(),
-                line_watch_fraction: args.line_watch,
-                // Unique request ids across trials: the log pairs requests and plans by id.
-                sender: format!("demo-trial{}", trial + 1),
-                ..Default::default()
+        let sim_seed = args.seed * 7919 + *num as u64;
+        let line_watch = args.line_watch.to_string();
+        let task_dir = bus_dir.join(format!("task{num}"));
+        let model_path = task_dir.join("model.json");
+        let mut stack = if args.processes {
+            std::fs::create_dir_all(&task_dir)?;
+            std::fs::write(&model_path, serde_json::to_string_pretty(&model)?)?;
+            let scene_path = match &args.scene_dir {
+                Some(d) => d.join(format!("{}.toml", scene_name(*task))),
+                None => apprentice_sim::scene::resolve_scene(scene_name(*task))?,
             };
-            let mut seq = Sequencer::new(robot.clone(), model.clone(), map.clone(), scfg)?;
-            let mut tap = |channel: &str, payload: &[u8], utime: i64| {
-                if log_error.is_none() {
-                    let t = u64::try_from(offset_us + utime)
-                        .unwrap_or(0)
-                        .saturating_mul(1000);
-                    if let Err(e) = log.write(channel, payload, t, None) {
-                        log_error = Some(e.to_string());
+            Some(bus::Stack::start(
+                &bin,
+                &bus::StackConfig {
+                    robot: &args.robot,
+                    scene: &scene_path,
+                    tracking_error: &args.tracking_error,
+                    sim_seed,
+                    speed: args.speed,
+                    logs: &task_dir,
+                    log_prefix: "demo",
+                },
+            )?)
+        } else {
+            None
+        };
+        for trial in 0..args.trials {
+            let reset_seed = args.seed * 100_000 + (*num as u64) * 1000 + trial as u64;
+            let r = if let Some(stack) = stack.as_mut() {
+                let seq_args: Vec<String> = [
+                    "--operator",
+                    if args.shared { "shared" } else { "autonomous" },
+                    "--plan-seed",
+                    &trial.to_string(),
+                    "--line-watch",
+                    &line_watch,
+                    "--sender",
+                    &format!("demo-trial{}", trial + 1),
+                ]
+                .iter()
+                .map(|s| s.to_string())
+                .collect();
+                stack.trial(
+                    &model_path,
+                    task.name(),
+                    reset_seed,
+                    &seq_args,
+                    std::time::Duration::from_secs(600),
+                )?
+            } else {
+                let mut sim = Sim::new(
+                    robot.clone(),
+                    scene.clone(),
+                    SimConfig {
+                        tracking,
+                        seed: sim_seed,
+                        start_utime: 0,
+                    },
+                )?;
+                sim.reset(Some(reset_seed), true, "demo")?;
+                let mut ex = Executor::new(robot.clone(), ExecConfig::default());
+                let scfg = SequencerConfig {
+                    auto_approve: true,
+                    operator: if args.shared {
+                        OperatorMode::Scripted
+                    } else {
+                        OperatorMode::Autonomous
+                    },
+                    plan_seed: trial as u64,
+                    weights: weights.clone(),
+                    line_watch_fraction: args.line_watch,
+                    // Unique request ids across trials: the log pairs requests and plans by id.
+                    sender: format!("demo-trial{}", trial + 1),
+                    ..Default::default()
+                };
+                let mut seq = Sequencer::new(robot.clone(), model.clone(), map.clone(), scfg)?;
+                let mut tap = |channel: &str, payload: &[u8], utime: i64| {
+                    if log_error.is_none() {
+                        let t = u64::try_from(offset_us + utime)
+                            .unwrap_or(0)
+                            .saturating_mul(1000);
+                        if let Err(e) = log.write(channel, payload, t, None) {
+                            log_error = Some(e.to_string());
+                        }
                     }
+                };
+                let r = run_trial_tapped(&mut sim, &mut ex, &mut seq, 10_000, 600.0, &mut tap);
+                offset_us += (r.sim_s * 1e6) as i64 + 1_000_000;
+                Outcome {
+                    success: r.success,
+                    planned: r.counts.unplanned_steps == 0 && r.finished,
+                    counts: r.counts,
+                    checks: r.checks,
+                    sim_s: r.sim_s,
+                    detail: r.detail,
                 }
             };
-            let r = run_trial_tapped(&mut sim, &mut ex, &mut seq, 10_000, 600.0, &mut tap);
-            offset_us += (r.sim_s * 1e6) as i64 + 1_000_000;
-            let ok_plan = r.counts.unplanned_steps == 0 && r.finished;
+            let ok_plan = r.planned;
             planned += usize::from(ok_plan);
             successes += usize::from(r.success);
             let iv = r.counts.interventions();
@@ -249,6 +338,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 "checks": r.checks.iter().map(|c| serde_json::json!({"name": c.name, "ok": c.ok, "value": c.value})).collect::<Vec<_>>(),
             }));
         }
+        if let Some(s) = stack.take() {
+            s.stop();
+        }
         rows.push(serde_json::json!({
             "task": num, "name": task.name(), "trials": args.trials, "planned": planned,
             "successes": successes, "interventions": interventions, "sim_s": sim_s,
@@ -258,9 +350,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let result = serde_json::json!({
         "robot": args.robot, "mode": mode, "seed": args.seed, "tracking_error": args.tracking_error,
         "ablation": args.ablation, "planner": args.planner, "wall_s": wall.elapsed().as_secs_f64(),
+        "stack": if args.processes { "processes" } else { "lockstep" },
+        "speed": if args.processes { Some(args.speed) } else { None },
         "tasks": rows,
     });
     match (log.finish(), log_error) {
+        // On the real stack apprentice-logger wrote the log (one MCAP per task).
+        _ if args.processes => {
+            let _ = std::fs::remove_file(&mcap_path);
+            if !args.json {
+                eprintln!(
+                    "logs: {}/task*/ (MCAP by apprentice-logger, one log file per service)",
+                    bus_dir.display()
+                );
+            }
+        }
         (Ok(st), None) if !args.json => {
             eprintln!("log: {} ({} messages)", mcap_path.display(), st.messages)
         }

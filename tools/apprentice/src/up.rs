@@ -97,7 +97,7 @@ struct Running {
     log: Arc<Mutex<std::fs::File>>,
 }
 
-fn bin_dir() -> anyhow::Result<PathBuf> {
+pub(crate) fn bin_dir() -> anyhow::Result<PathBuf> {
     let exe = std::env::current_exe().context("locate the apprentice binary")?;
     Ok(exe
         .parent()
@@ -130,7 +130,7 @@ fn session_name() -> String {
 }
 
 /// Re-execute in a private network namespace holding only `lo`, unless already in one.
-fn ensure_private_namespace() -> anyhow::Result<()> {
+pub(crate) fn ensure_private_namespace() -> anyhow::Result<()> {
     if std::env::var(NETNS_ENV).as_deref() == Ok("1") {
         // Inside: bring lo up and route multicast over it (tools/netns-run does the same).
         let out = Command::new("ip")
