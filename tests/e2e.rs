@@ -344,7 +344,7 @@ fn replaying_a_demo_log_to_a_live_planner_reproduces_its_plans() {
 
 /// `apprentice demo --processes`: the trials on the real stack (simulator, perception, planner,
 /// executor, logger and one sequencer per trial as separate processes on udpm, in the private
-/// namespace the demo makes for itself). A 1.5 cm tracking field drives the held cylinder into
+/// namespace the demo makes for itself). A 2 cm tracking field drives the held cylinder into
 /// the bore wall when nobody watches; the scripted operator pauses the executor over the bus,
 /// nudges the hand back onto the extraction line and replans the rest.
 #[test]
@@ -353,7 +353,7 @@ fn the_demo_on_separate_processes_corrects_an_extraction_over_the_bus() {
     let run = |mode: &str| -> Value {
         let out = Command::new(workspace_bin("apprentice"))
             .args(["demo", "--processes", "--task", "2", "--trials", "1", mode])
-            .args(["--tracking-error", "field:0.015", "--json", "--out"])
+            .args(["--tracking-error", "field:0.02", "--json", "--out"])
             .arg(&dir)
             .output()
             .unwrap();
@@ -390,7 +390,7 @@ fn the_demo_on_separate_processes_corrects_an_extraction_over_the_bus() {
     assert_eq!(shared["tasks"][0]["planned"].as_u64(), Some(1));
     // apprentice-logger recorded the trial: a complete MCAP that Python reads, with the
     // executor's pause among the messages.
-    let logs = dir.join("demo-dual_arm-shared-none-field0.015-processes-seed0/task2");
+    let logs = dir.join("demo-dual_arm-shared-none-field0.02-processes-seed0/task2");
     let mcap = std::fs::read_dir(&logs)
         .unwrap()
         .map(|e| e.unwrap().path())

@@ -38,7 +38,7 @@ use apprentice_lcmtypes::apprentice::{
     plan_request_t, plan_t, request_header_t, sequencer_command_t, task_status_t, task_step_t,
 };
 use apprentice_lcmtypes::bot_core::robot_state_t;
-use apprentice_planner::{Balance, PlanRequest, SolverOptions};
+use apprentice_planner::{Balance, KnotConstraint, PlanRequest, SolverOptions};
 use apprentice_robot::Robot;
 use std::collections::BTreeMap;
 
@@ -89,7 +89,7 @@ pub struct SequencerConfig {
     /// Nudges per step before the scripted operator accepts the miss [3].
     pub max_nudges: u32,
     /// The scripted operator watches every move-in-line while it runs: when a hand is further
-    /// from its line than this fraction of the line's lateral tolerance [0.7], it pauses the
+    /// from its line than this fraction of the line's lateral tolerance [0.6], it pauses the
     /// executor, nudges the hand back onto the line and replans the rest of the step, up to
     /// `max_corrections` [4] times per step. 0 turns the watch off.
     pub line_watch_fraction: f64,
@@ -131,7 +131,7 @@ impl Default for SequencerConfig {
             auto_approve: false,
             operator: OperatorMode::Manual,
             max_nudges: 3,
-            line_watch_fraction: 0.7,
+            line_watch_fraction: 0.6,
             max_corrections: 4,
             max_retries: 2,
             plan_timeout_s: 30.0,
@@ -747,6 +747,34 @@ impl Sequencer {
     }
 
     fn base_request(&self, q: &[f64], effectors: Vec<EffectorRequest>) -> PlanRequest {
+        // A balancing robot moves its pelvis with every motion: a hand that only holds an
+        // object where it is (the box while the other hand pulls the cylinder out of it) must
+        // be kept there at every knot, or the object moves with the pelvis (atlas's held box
+        // drifted 5-10 mm during extractions).
+        let balancing = !self.robot.support_contacts.is_empty();
+        let knot_constraints = effectors
+            .iter()
+            .filter(|e| {
+                balancing && e.hold && e.gripper == Gripper::Closed && e.constraints.is_empty()
+            })
+            .filter_map(|e| {
+                let here = kin::frame_pose(&self.robot, &e.ee_frame, q).ok()?;
+                Some(KnotConstraint {
+                    target_frame: format!("held:{}", e.role),
+                    ee_frame: e.ee_frame.clone(),
+                    goal: GoalFrame {
+                        frame: FrameRef::World,
+                        free_axis: None,
+                    },
+                    constraints: vec![Constraint::PoseTarget(PoseTarget {
+                        pose: here,
+                        position_tolerance_m: 1e-3,
+                        orientation_tolerance_rad: Some(0.01),
+                    })],
+                    knots: Vec::new(),
+                })
+            })
+            .collect();
         let mut dist: f64 = 0.0;
         for e in &effectors {
             if let Ok(p) = kin::frame_pose(&self.robot, &e.ee_frame, q) {
@@ -785,7 +813,7 @@ impl Sequencer {
                 .map(|(v, (lo, hi))| v.clamp(*lo, *hi))
                 .collect(),
             effectors,
-            knot_constraints: Vec::new(),
+            knot_constraints,
             num_knots: if self.robot.support_contacts.is_empty() {
                 self.cfg.num_knots
             } else {
@@ -1007,7 +1035,7 @@ impl Sequencer {
             OperatorMode::Scripted => {
                 if self.nudges_here < self.cfg.max_nudges {
                     let m = missed[0].clone();
-                    self.nudge(now, &m.0, m.3, Purpose::Nudge, out);
+                    self.nudge(now, &m.0, m.3, None, Purpose::Nudge, out);
                 } else {
                     self.grip(now, out);
                 }
@@ -1108,18 +1136,25 @@ impl Sequencer {
         let Some(seg) = self.segments.get(self.step) else {
             return;
         };
-        let mut worst: Option<(String, nalgebra::Vector3<f64>, f64)> = None;
+        // (frame, way back to the line, the line's orientation, how far past the limit)
+        type Off = (
+            String,
+            nalgebra::Vector3<f64>,
+            nalgebra::UnitQuaternion<f64>,
+            f64,
+        );
+        let mut worst: Option<Off> = None;
         for e in &seg.effectors {
             let Some(line) = &e.line else {
                 continue;
             };
-            let Ok(p) = kin::frame_pose(&self.robot, &e.ee_frame, q) else {
+            let Ok(pose) = kin::frame_pose(&self.robot, &e.ee_frame, q) else {
                 continue;
             };
             let (a, b, p) = (
                 line.start.translation(),
                 line.end.translation(),
-                p.translation(),
+                pose.translation(),
             );
             let ab = b - a;
             let t = if ab.norm_squared() > 1e-18 {
@@ -1128,17 +1163,29 @@ impl Sequencer {
                 0.0
             };
             let back = a + ab * t - p;
-            let limit = self.cfg.line_watch_fraction * line.constraint.lateral_tolerance_m;
-            if back.norm() > limit && worst.as_ref().is_none_or(|w| back.norm() > w.1.norm()) {
-                worst = Some((e.ee_frame.clone(), back, limit));
+            let f = self.cfg.line_watch_fraction;
+            // Position off the line, and orientation off the line's (a held cylinder tilted
+            // by 0.02 rad swings its far end 2-3 mm further towards the wall than the hand).
+            let over = (back.norm() / (f * line.constraint.lateral_tolerance_m)).max(
+                line.constraint
+                    .orientation_tolerance_rad
+                    .map_or(0.0, |tol| {
+                        pose.rotation().angle_to(&line.start.rotation()) / (f * tol)
+                    }),
+            );
+            if over > 1.0 && worst.as_ref().is_none_or(|w| over > w.3) {
+                worst = Some((e.ee_frame.clone(), back, line.start.rotation(), over));
             }
         }
-        let Some((frame, back, limit)) = worst else {
+        let Some((frame, back, rotation, _)) = worst else {
             return;
         };
+        let turn = kin::frame_pose(&self.robot, &frame, q)
+            .map_or(0.0, |p| p.rotation().angle_to(&rotation));
         self.detail = format!(
-            "{frame} {:.4} m off its line (watch limit {limit:.4} m): pause and correct",
-            back.norm()
+            "{frame} {:.4} m / {turn:.4} rad off its line (watch at {} of its tolerances): pause and correct",
+            back.norm(),
+            self.cfg.line_watch_fraction
         );
         log::debug!("step {}: {}", self.step, self.detail);
         out.push(self.control(now, exec_control_t::PAUSE));
@@ -1147,17 +1194,21 @@ impl Sequencer {
             now,
             &frame,
             [back.x, back.y, back.z],
+            Some(rotation),
             Purpose::Correction,
             out,
         );
     }
 
     /// A nudge of the effector with tool frame `frame` (or effector name) by `d` (base frame).
+    /// `rotation`: the hand's orientation after the nudge (None: the step target's after a
+    /// keyframe, its own in the middle of a motion).
     fn nudge(
         &mut self,
         now: i64,
         frame: &str,
         d: [f64; 3],
+        rotation: Option<nalgebra::UnitQuaternion<f64>>,
         purpose: Purpose,
         out: &mut Vec<Output>,
     ) {
@@ -1180,8 +1231,9 @@ impl Sequencer {
         // The hand moves by `d` from where it is (the executor holds the controller's offset, so
         // a short motion lands where it was planned); after a keyframe it turns to the step
         // target's orientation, in the middle of a motion it keeps its own.
-        let rotation = match (purpose, self.targets.get(&frame)) {
-            (Purpose::Nudge, Some(t)) => t.rotation(),
+        let rotation = match (rotation, purpose, self.targets.get(&frame)) {
+            (Some(r), _, _) => r,
+            (None, Purpose::Nudge, Some(t)) => t.rotation(),
             _ => measured.rotation(),
         };
         let goal = Pose::from_parts(
@@ -1372,7 +1424,7 @@ impl Sequencer {
                 match nudge_displacement(cmd) {
                     Ok(d) => {
                         self.paused_plan = Some(plan_id);
-                        self.nudge(now, &cmd.effector, d, Purpose::Correction, out);
+                        self.nudge(now, &cmd.effector, d, None, Purpose::Correction, out);
                     }
                     Err(why) => self.detail = why,
                 }
@@ -1395,7 +1447,7 @@ impl Sequencer {
                 self.grip(now, out);
             }
             sequencer_command_t::NUDGE => match nudge_displacement(cmd) {
-                Ok(d) => self.nudge(now, &cmd.effector, d, Purpose::Nudge, out),
+                Ok(d) => self.nudge(now, &cmd.effector, d, None, Purpose::Nudge, out),
                 Err(why) => self.detail = why,
             },
             _ => self.detail = format!("unknown command {}", cmd.command),

@@ -254,10 +254,16 @@ pub fn learn_paper_tasks(
         let demos = generate_entry_demos(&spec, 7, &noise, &mut rng, 0);
         kb.push(apprentice_kb::learn_entry(&demos, cfg, &mut rng)?);
     }
-    let mut rng = apprentice_kb::seeded_rng(1000 + seed);
     tasks
         .iter()
         .map(|&t| {
+            // One stream per task: a task's model is the same whether it is learned alone
+            // (`--task 2`) or with the others (`--task all`), so any trial can be rerun alone.
+            let index = apprentice_kb::generator::PaperTask::ALL
+                .iter()
+                .position(|&x| x == t)
+                .unwrap_or(0) as u64;
+            let mut rng = apprentice_kb::seeded_rng(1000 + seed + 7919 * index);
             let demo = generate_task_demo(t, 0, &noise, &mut rng, 0)?;
             apprentice_kb::learn_task(&demo, &kb, cfg, &apprentice_kb::task::TaskConfig::default())
         })
