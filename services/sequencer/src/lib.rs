@@ -1287,7 +1287,37 @@ impl Sequencer {
             .robot
             .end_effector_at(&frame)
             .and_then(|e| e.group.clone());
-        if let Some(own) = own {
+        if !self.robot.support_contacts.is_empty() {
+            // A balancing robot: its pelvis (and back, legs) must be free to keep the centre of
+            // mass over the feet (with them held, corrections were infeasible by 1-2 mm of
+            // support margin), so the other hands are kept where they are at every knot instead
+            // of holding their arm joints still.
+            req.fixed_groups.clear();
+            for other in self.robot.end_effectors.iter() {
+                let Some(f) = self.robot.model.frames().get(other.frame.index()) else {
+                    continue;
+                };
+                if f.name == frame {
+                    continue;
+                }
+                if let Ok(here) = kin::frame_pose(&self.robot, &f.name, &q) {
+                    req.knot_constraints.push(KnotConstraint {
+                        target_frame: format!("held:{}", other.name),
+                        ee_frame: f.name.clone(),
+                        goal: GoalFrame {
+                            frame: FrameRef::World,
+                            free_axis: None,
+                        },
+                        constraints: vec![Constraint::PoseTarget(PoseTarget {
+                            pose: here,
+                            position_tolerance_m: 1e-3,
+                            orientation_tolerance_rad: Some(0.01),
+                        })],
+                        knots: Vec::new(),
+                    });
+                }
+            }
+        } else if let Some(own) = own {
             let floating = self.robot.model.floating_base();
             req.fixed_groups = self
                 .robot

@@ -47,7 +47,11 @@ pub fn run(
     let commands = lcm.subscribe_on(channels::SEQUENCER_COMMAND, 16)?;
     let required = seq.required_objects();
     while !shutdown.requested() {
-        std::thread::sleep(Duration::from_millis(5));
+        // 5 ms of the clock's time (a simulation at 5x: 1 ms of wall time), so that the line
+        // watch reacts within a simulation step or so however fast the simulation runs.
+        std::thread::sleep(Duration::from_secs_f64(
+            0.005 / clock.speed().clamp(0.2, 20.0),
+        ));
         while let Ok(m) = poses.recv_timeout(Duration::ZERO) {
             stats.count_in();
             if source == PoseSource::Perception {
