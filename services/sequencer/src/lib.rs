@@ -89,7 +89,7 @@ pub struct SequencerConfig {
     /// Nudges per step before the scripted operator accepts the miss [3].
     pub max_nudges: u32,
     /// The scripted operator watches every move-in-line while it runs: when a hand is further
-    /// from its line than this fraction of the line's lateral tolerance [0.6], it pauses the
+    /// from its line than this fraction of the line's lateral tolerance [0.5], it pauses the
     /// executor, nudges the hand back onto the line and replans the rest of the step, up to
     /// `max_corrections` [4] times per step. 0 turns the watch off.
     pub line_watch_fraction: f64,
@@ -131,7 +131,7 @@ impl Default for SequencerConfig {
             auto_approve: false,
             operator: OperatorMode::Manual,
             max_nudges: 3,
-            line_watch_fraction: 0.6,
+            line_watch_fraction: 0.5,
             max_corrections: 4,
             max_retries: 2,
             plan_timeout_s: 30.0,
@@ -746,6 +746,25 @@ impl Sequencer {
         };
     }
 
+    /// `ee_frame` kept at its pose at `q` (1 mm, 0.01 rad) at every knot of a plan.
+    fn kept_in_place(&self, name: &str, ee_frame: &str, q: &[f64]) -> Option<KnotConstraint> {
+        let here = kin::frame_pose(&self.robot, ee_frame, q).ok()?;
+        Some(KnotConstraint {
+            target_frame: format!("held:{name}"),
+            ee_frame: ee_frame.to_string(),
+            goal: GoalFrame {
+                frame: FrameRef::World,
+                free_axis: None,
+            },
+            constraints: vec![Constraint::PoseTarget(PoseTarget {
+                pose: here,
+                position_tolerance_m: 1e-3,
+                orientation_tolerance_rad: Some(0.01),
+            })],
+            knots: Vec::new(),
+        })
+    }
+
     fn base_request(&self, q: &[f64], effectors: Vec<EffectorRequest>) -> PlanRequest {
         // A balancing robot moves its pelvis with every motion: a hand that only holds an
         // object where it is (the box while the other hand pulls the cylinder out of it) must
@@ -757,23 +776,7 @@ impl Sequencer {
             .filter(|e| {
                 balancing && e.hold && e.gripper == Gripper::Closed && e.constraints.is_empty()
             })
-            .filter_map(|e| {
-                let here = kin::frame_pose(&self.robot, &e.ee_frame, q).ok()?;
-                Some(KnotConstraint {
-                    target_frame: format!("held:{}", e.role),
-                    ee_frame: e.ee_frame.clone(),
-                    goal: GoalFrame {
-                        frame: FrameRef::World,
-                        free_axis: None,
-                    },
-                    constraints: vec![Constraint::PoseTarget(PoseTarget {
-                        pose: here,
-                        position_tolerance_m: 1e-3,
-                        orientation_tolerance_rad: Some(0.01),
-                    })],
-                    knots: Vec::new(),
-                })
-            })
+            .filter_map(|e| self.kept_in_place(&e.role, &e.ee_frame, q))
             .collect();
         let mut dist: f64 = 0.0;
         for e in &effectors {
@@ -1300,22 +1303,8 @@ impl Sequencer {
                 if f.name == frame {
                     continue;
                 }
-                if let Ok(here) = kin::frame_pose(&self.robot, &f.name, &q) {
-                    req.knot_constraints.push(KnotConstraint {
-                        target_frame: format!("held:{}", other.name),
-                        ee_frame: f.name.clone(),
-                        goal: GoalFrame {
-                            frame: FrameRef::World,
-                            free_axis: None,
-                        },
-                        constraints: vec![Constraint::PoseTarget(PoseTarget {
-                            pose: here,
-                            position_tolerance_m: 1e-3,
-                            orientation_tolerance_rad: Some(0.01),
-                        })],
-                        knots: Vec::new(),
-                    });
-                }
+                req.knot_constraints
+                    .extend(self.kept_in_place(&other.name, &f.name, &q));
             }
         } else if let Some(own) = own {
             let floating = self.robot.model.floating_base();

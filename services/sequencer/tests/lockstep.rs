@@ -113,7 +113,7 @@ fn shared_autonomy_corrects_an_extraction_that_drifts_into_the_wall() {
         0,
     );
     assert!(shared.success, "{:?}", shared.checks);
-    // Corrected at 0.6 x the line's 1 cm lateral tolerance: the cylinder stays within 8 mm.
+    // Corrected at 0.5 x the line's 1 cm lateral tolerance: the cylinder stays within 8 mm.
     let (_, offset, _) = wall(&shared);
     assert!(offset < 0.008, "{offset}");
     assert!(shared.counts.corrections >= 2, "{:?}", shared.counts);

@@ -193,6 +193,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let map = kin::effector_map(&robot);
     let mut rows = Vec::new();
     let wall = std::time::Instant::now();
+    // Progress: trials done of all, wall time so far and the estimate of what is left.
+    let total_trials = tasks.len() * args.trials;
+    let mut done_trials = 0usize;
     for ((num, task), model) in tasks.iter().zip(models) {
         let scene_spec = match &args.scene_dir {
             Some(d) => d
@@ -319,8 +322,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                         )
                     })
                     .collect();
+                done_trials += 1;
+                let elapsed = wall.elapsed().as_secs_f64();
+                let left = elapsed / done_trials as f64 * (total_trials - done_trials) as f64;
                 eprintln!(
-                    "  task {num} {:<12} trial {:>2}: {} planned {} interventions {iv} (missed keyframes {}) {:.0} s sim {}",
+                    "[{done_trials:>3}/{total_trials} {elapsed:>5.0} s, ~{left:.0} s left] task {num} {:<12} trial {:>2}: {} planned {} interventions {iv} (missed keyframes {}) {:.0} s sim {}",
                     task.name(),
                     trial + 1,
                     if r.success { "SUCCESS" } else { "failure" },
