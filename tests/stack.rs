@@ -2,7 +2,8 @@
 //! `apprentice up` starts apprentice-sim, apprentice-perception and apprentice-kb; their
 //! heartbeats arrive, robot states come at >= 95 Hz, joint commands move the simulated robot,
 //! the simulator's camera images become object poses within 1 cm of the simulator's ground
-//! truth, and SIGTERM stops the services in reverse start order with exit status 0.
+//! truth, a SIGKILLed service is restarted (new pid, heartbeats again), and SIGTERM stops the
+//! services in reverse start order with exit status 0.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use apprentice_lcm::Lcm;
@@ -137,6 +138,47 @@ fn launcher_runs_sim_perception_kb_and_stops_in_order() {
     }
     let objects: BTreeSet<String> = ["container", "cylinder"].map(String::from).into();
     assert_eq!(checked, objects);
+
+    // A crashed service is restarted: SIGKILL the kb, it comes back (1 s backoff) with a new pid
+    // and heartbeats again.
+    let kb_pid = |lines: &[String], nth: usize| -> Option<u32> {
+        lines
+            .iter()
+            .filter(|l| l.starts_with("[up] kb started (pid "))
+            .nth(nth)
+            .and_then(|l| l.split("(pid ").nth(1)?.split(')').next()?.parse().ok())
+    };
+    let first_pid = kb_pid(&lines.lock().unwrap(), 0).expect("kb start line");
+    let killed = Command::new("kill")
+        .args(["-KILL", &first_pid.to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let deadline = Instant::now() + Duration::from_secs(15);
+    let mut second_pid = None;
+    while second_pid.is_none() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(100));
+        second_pid = kb_pid(&lines.lock().unwrap(), 1);
+    }
+    let second_pid = second_pid
+        .unwrap_or_else(|| panic!("kb not restarted:\n{}", lines.lock().unwrap().join("\n")));
+    assert_ne!(second_pid, first_pid);
+    assert!(lines
+        .lock()
+        .unwrap()
+        .iter()
+        .any(|l| l.starts_with("[up] kb exited (signal: 9") && l.contains("restarting in 1 s")));
+    let deadline = Instant::now() + Duration::from_secs(15);
+    let mut back = false;
+    while !back && Instant::now() < deadline {
+        if let Ok(h) = heartbeats.recv_timeout(Duration::from_millis(200)) {
+            back = h.msg.service == "kb" && h.msg.pid == second_pid as i32;
+        }
+    }
+    assert!(
+        back,
+        "no heartbeat from the restarted kb (pid {second_pid})"
+    );
 
     // Ordered shutdown: SIGTERM to the launcher, services stopped in reverse start order.
     let status = up.terminate(30).expect("launcher exited");
