@@ -157,19 +157,12 @@ fn pick_drop_learned_from_one_demo_succeeds_over_lcm_as_separate_processes() {
     }
 }
 
-/// `apprentice demo --task 1 --trials N --json --out DIR`: its JSON result (the MCAP log lands
-/// in DIR too).
-fn demo_pick_drop(dir: &std::path::Path, trials: u32) -> Value {
+/// `apprentice demo ARGS --json --out DIR`: its JSON result (logs land in DIR too).
+fn demo_json(dir: &std::path::Path, args: &[&str]) -> Value {
     let out = Command::new(workspace_bin("apprentice"))
-        .args([
-            "demo",
-            "--task",
-            "1",
-            "--trials",
-            &trials.to_string(),
-            "--json",
-            "--out",
-        ])
+        .arg("demo")
+        .args(args)
+        .args(["--json", "--out"])
         .arg(dir)
         .output()
         .unwrap();
@@ -179,6 +172,11 @@ fn demo_pick_drop(dir: &std::path::Path, trials: u32) -> Value {
         String::from_utf8_lossy(&out.stderr)
     );
     serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// `apprentice demo --task 1 --trials N`: pick-drop in lock step (the MCAP log lands in DIR).
+fn demo_pick_drop(dir: &std::path::Path, trials: u32) -> Value {
+    demo_json(dir, &["--task", "1", "--trials", &trials.to_string()])
 }
 
 #[test]
@@ -351,18 +349,19 @@ fn replaying_a_demo_log_to_a_live_planner_reproduces_its_plans() {
 fn the_demo_on_separate_processes_corrects_an_extraction_over_the_bus() {
     let dir = temp_dir("demo-processes");
     let run = |mode: &str| -> Value {
-        let out = Command::new(workspace_bin("apprentice"))
-            .args(["demo", "--processes", "--task", "2", "--trials", "1", mode])
-            .args(["--tracking-error", "field:0.02", "--json", "--out"])
-            .arg(&dir)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        serde_json::from_slice(&out.stdout).unwrap()
+        demo_json(
+            &dir,
+            &[
+                "--processes",
+                "--task",
+                "2",
+                "--trials",
+                "1",
+                mode,
+                "--tracking-error",
+                "field:0.02",
+            ],
+        )
     };
     let wall = |r: &Value| {
         let t = &r["tasks"][0]["trial_results"][0];

@@ -291,18 +291,22 @@ pub struct MoveInLine {
 }
 
 impl MoveInLine {
-    /// Violation by a knot pose, given the start and end poses of the line (all in one frame).
-    pub fn residual(&self, start: &Pose, end: &Pose, knot: &Pose) -> Residual {
+    /// The point of the segment from `start` to `end` closest to `p` (all in one frame).
+    pub fn closest_point(start: &Pose, end: &Pose, p: &Vector3<f64>) -> Vector3<f64> {
         let a = start.translation();
-        let b = end.translation();
-        let p = knot.translation();
-        let ab = b - a;
+        let ab = end.translation() - a;
         let t = if ab.norm_squared() > 1e-18 {
             ((p - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0)
         } else {
             0.0
         };
-        let lateral = (p - (a + ab * t)).norm();
+        a + ab * t
+    }
+
+    /// Violation by a knot pose, given the start and end poses of the line (all in one frame).
+    pub fn residual(&self, start: &Pose, end: &Pose, knot: &Pose) -> Residual {
+        let p = knot.translation();
+        let lateral = (p - Self::closest_point(start, end, &p)).norm();
         let rot = match self.orientation_tolerance_rad {
             Some(tol) => (knot.rotation().angle_to(&start.rotation()) - tol).max(0.0),
             None => 0.0,

@@ -36,6 +36,15 @@ impl SimClockFollower {
         })
     }
 
+    /// The state after the ticks received since the last look.
+    fn latest(&self) -> std::sync::MutexGuard<'_, State> {
+        let mut st = self.state.lock().unwrap_or_else(|p| p.into_inner());
+        while let Ok(m) = self.sub.recv_timeout(Duration::ZERO) {
+            st.anchor = Some((m.msg.utime, m.recv_utime, m.msg.speed.max(0.0)));
+        }
+        st
+    }
+
     /// Whether a tick has been received.
     pub fn following(&self) -> bool {
         self.state
@@ -48,10 +57,7 @@ impl SimClockFollower {
 
 impl Clock for SimClockFollower {
     fn now_utime(&self) -> i64 {
-        let mut st = self.state.lock().unwrap_or_else(|p| p.into_inner());
-        while let Ok(m) = self.sub.recv_timeout(Duration::ZERO) {
-            st.anchor = Some((m.msg.utime, m.recv_utime, m.msg.speed.max(0.0)));
-        }
+        let mut st = self.latest();
         let t = match st.anchor {
             Some((utime, at, speed)) => {
                 let elapsed = (SystemClock.now_utime() - at).max(0) as f64;
@@ -67,11 +73,7 @@ impl Clock for SimClockFollower {
 
     /// The speed the simulator announced (1 before its first tick).
     fn speed(&self) -> f64 {
-        let mut st = self.state.lock().unwrap_or_else(|p| p.into_inner());
-        while let Ok(m) = self.sub.recv_timeout(Duration::ZERO) {
-            st.anchor = Some((m.msg.utime, m.recv_utime, m.msg.speed.max(0.0)));
-        }
-        st.anchor.map_or(1.0, |a| a.2)
+        self.latest().anchor.map_or(1.0, |a| a.2)
     }
 }
 

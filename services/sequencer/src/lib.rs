@@ -30,7 +30,9 @@ pub mod kin;
 pub mod lockstep;
 pub mod service;
 
-use apprentice_kb::constraints::{Constraint, FrameRef, GoalFrame, Gripper, PoseTarget};
+use apprentice_kb::constraints::{
+    Constraint, FrameRef, GoalFrame, Gripper, MoveInLine, PoseTarget,
+};
 use apprentice_kb::task::{EffectorRequest, SegmentRequest};
 use apprentice_kb::{EffectorMap, Pose, TaskModel};
 use apprentice_lcmtypes::apprentice::{
@@ -687,31 +689,43 @@ impl Sequencer {
         }
     }
 
-    /// The request of step `from` against the known object poses and the hands at `q` (so a
-    /// step relative to the previous keyframe starts from where the hand really is).
-    fn segments_for(
+    /// The request of step `step` against the known object poses and the hands at `q` (so a
+    /// step relative to the previous keyframe starts from where the hand really is); None past
+    /// the last step.
+    fn segment_for(
         &self,
-        poses: &BTreeMap<String, Pose>,
         q: &[f64],
-        from: usize,
-    ) -> Result<Vec<SegmentRequest>, SequencerError> {
-        let mut model = self.model.clone();
-        model.steps = model.steps.split_off(from.min(model.steps.len()));
-        model.steps.truncate(1);
+        step: usize,
+    ) -> Result<Option<SegmentRequest>, SequencerError> {
+        let Some(one) = self.model.steps.get(step) else {
+            return Ok(None);
+        };
+        let m = &self.model;
+        let model = TaskModel {
+            name: m.name.clone(),
+            roles: m.roles.clone(),
+            objects: m.objects.clone(),
+            matches: m.matches.clone(),
+            steps: vec![one.clone()],
+        };
         let mut hands = BTreeMap::new();
         for (role, b) in &self.map.effectors {
             let ee = kin::frame_pose(&self.robot, &b.frame, q)?;
             hands.insert(role.clone(), ee.compose(&b.hand_to_ee.inverse()));
         }
-        let mut segs = model
+        let empty = BTreeMap::new();
+        let poses = self.poses.as_ref().unwrap_or(&empty);
+        let seg = model
             .plan_requests_holding(poses, &hands, &self.map, &self.grasps)
             .map_err(|e| SequencerError::Task {
                 message: e.to_string(),
-            })?;
-        for s in &mut segs {
-            s.step += from;
-        }
-        Ok(segs)
+            })?
+            .into_iter()
+            .next();
+        Ok(seg.map(|mut s| {
+            s.step = step;
+            s
+        }))
     }
 
     fn request(&mut self, now: i64, req: &PlanRequest, purpose: Purpose, out: &mut Vec<Output>) {
@@ -872,12 +886,11 @@ impl Sequencer {
         }
         // Resolve this step from the measured hands (its predecessor may have ended at another
         // angle about a free axis, or off by the tracking error).
-        let poses = self.poses.clone().unwrap_or_default();
-        match self.segments_for(&poses, &q, self.step) {
+        match self.segment_for(&q, self.step) {
             Ok(s) => {
-                if let Some(first) = s.into_iter().next() {
+                if let Some(seg) = s {
                     self.segments.truncate(self.step);
-                    self.segments.push(first);
+                    self.segments.push(seg);
                 }
             }
             Err(e) => {
@@ -1139,11 +1152,13 @@ impl Sequencer {
         let Some(seg) = self.segments.get(self.step) else {
             return;
         };
-        // (frame, way back to the line, the line's orientation, how far past the limit)
+        // (frame, way back to the line, the line's orientation, angle to it, how far past the
+        // limit)
         type Off = (
             String,
             nalgebra::Vector3<f64>,
             nalgebra::UnitQuaternion<f64>,
+            f64,
             f64,
         );
         let mut worst: Option<Off> = None;
@@ -1154,37 +1169,24 @@ impl Sequencer {
             let Ok(pose) = kin::frame_pose(&self.robot, &e.ee_frame, q) else {
                 continue;
             };
-            let (a, b, p) = (
-                line.start.translation(),
-                line.end.translation(),
-                pose.translation(),
-            );
-            let ab = b - a;
-            let t = if ab.norm_squared() > 1e-18 {
-                ((p - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0)
-            } else {
-                0.0
-            };
-            let back = a + ab * t - p;
+            let p = pose.translation();
+            let back = MoveInLine::closest_point(&line.start, &line.end, &p) - p;
+            let turn = pose.rotation().angle_to(&line.start.rotation());
             let f = self.cfg.line_watch_fraction;
             // Position off the line, and orientation off the line's (a held cylinder tilted
             // by 0.02 rad swings its far end 2-3 mm further towards the wall than the hand).
             let over = (back.norm() / (f * line.constraint.lateral_tolerance_m)).max(
                 line.constraint
                     .orientation_tolerance_rad
-                    .map_or(0.0, |tol| {
-                        pose.rotation().angle_to(&line.start.rotation()) / (f * tol)
-                    }),
+                    .map_or(0.0, |tol| turn / (f * tol)),
             );
-            if over > 1.0 && worst.as_ref().is_none_or(|w| over > w.3) {
-                worst = Some((e.ee_frame.clone(), back, line.start.rotation(), over));
+            if over > 1.0 && worst.as_ref().is_none_or(|w| over > w.4) {
+                worst = Some((e.ee_frame.clone(), back, line.start.rotation(), turn, over));
             }
         }
-        let Some((frame, back, rotation, _)) = worst else {
+        let Some((frame, back, rotation, turn, _)) = worst else {
             return;
         };
-        let turn = kin::frame_pose(&self.robot, &frame, q)
-            .map_or(0.0, |p| p.rotation().angle_to(&rotation));
         self.detail = format!(
             "{frame} {:.4} m / {turn:.4} rad off its line (watch at {} of its tolerances): pause and correct",
             back.norm(),

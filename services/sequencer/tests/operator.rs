@@ -37,15 +37,16 @@ fn solve(robot: &Robot, out: &[Output], now: i64) -> (PlanRequest, plan_t) {
     (req, plan)
 }
 
-#[test]
-fn a_nudge_while_paused_corrects_and_replans_the_rest_of_the_step() {
+/// The dual_arm robot, a simulator of `scene` (perfect tracking) and a sequencer for `task`
+/// learned from one demo, with `cfg` (auto-approving).
+fn setup(task: PaperTask, scene: &str, cfg: SequencerConfig) -> (Robot, Sim, Sequencer) {
     let robot = Robot::load("dual_arm").unwrap();
-    let model = learn_paper_tasks(&[PaperTask::Extract], 0, &LearnConfig::default())
+    let model = learn_paper_tasks(&[task], 0, &LearnConfig::default())
         .unwrap()
         .remove(0);
     let sim = Sim::new(
         robot.clone(),
-        SimScene::load("extract").unwrap(),
+        SimScene::load(scene).unwrap(),
         SimConfig {
             tracking: TrackingModel::None,
             seed: 0,
@@ -55,11 +56,23 @@ fn a_nudge_while_paused_corrects_and_replans_the_rest_of_the_step() {
     .unwrap();
     let cfg = SequencerConfig {
         auto_approve: true,
-        operator: OperatorMode::Manual,
-        ..Default::default()
+        ..cfg
     };
     let map = kin::effector_map(&robot);
-    let mut seq = Sequencer::new(robot.clone(), model, map, cfg).unwrap();
+    let seq = Sequencer::new(robot.clone(), model, map, cfg).unwrap();
+    (robot, sim, seq)
+}
+
+#[test]
+fn a_nudge_while_paused_corrects_and_replans_the_rest_of_the_step() {
+    let (robot, sim, mut seq) = setup(
+        PaperTask::Extract,
+        "extract",
+        SequencerConfig {
+            operator: OperatorMode::Manual,
+            ..Default::default()
+        },
+    );
     seq.on_robot_state(&sim.robot_state()).unwrap();
     seq.on_object_poses(ground_truth(&sim));
     let mut now = 0;
@@ -143,28 +156,15 @@ fn a_nudge_while_paused_corrects_and_replans_the_rest_of_the_step() {
 /// at the start) waits for its pose, then goes on when perception reports it.
 #[test]
 fn a_step_waits_for_an_object_first_seen_after_the_start() {
-    let robot = Robot::load("dual_arm").unwrap();
-    let model = learn_paper_tasks(&[PaperTask::DoorButton], 0, &LearnConfig::default())
-        .unwrap()
-        .remove(0);
-    let sim = Sim::new(
-        robot.clone(),
-        SimScene::load("door_button").unwrap(),
-        SimConfig {
-            tracking: TrackingModel::None,
-            seed: 0,
-            start_utime: 0,
+    let (robot, sim, mut seq) = setup(
+        PaperTask::DoorButton,
+        "door_button",
+        SequencerConfig {
+            operator: OperatorMode::Autonomous,
+            gripper_settle_s: 0.0,
+            ..Default::default()
         },
-    )
-    .unwrap();
-    let cfg = SequencerConfig {
-        auto_approve: true,
-        operator: OperatorMode::Autonomous,
-        gripper_settle_s: 0.0,
-        ..Default::default()
-    };
-    let map = kin::effector_map(&robot);
-    let mut seq = Sequencer::new(robot.clone(), model, map, cfg).unwrap();
+    );
     let all = ground_truth(&sim);
     let mut door_only = all.clone();
     door_only.remove("button");

@@ -91,6 +91,14 @@ fn scene_name(t: PaperTask) -> &'static str {
     }
 }
 
+/// The scene file of `task`: `<scene_dir>/<scene>.toml`, or the shipped one.
+fn scene_file(args: &Args, task: PaperTask) -> anyhow::Result<PathBuf> {
+    Ok(match &args.scene_dir {
+        Some(d) => d.join(format!("{}.toml", scene_name(task))),
+        None => apprentice_sim::scene::resolve_scene(scene_name(task))?,
+    })
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
     if args.processes {
         // Before anything else: this re-executes the command inside the namespace.
@@ -173,11 +181,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .with_robot(&args.robot)?;
     session.seed = Some(args.seed);
     for (_, task) in &tasks {
-        let spec = match &args.scene_dir {
-            Some(d) => d.join(format!("{}.toml", scene_name(*task))),
-            None => apprentice_sim::scene::resolve_scene(scene_name(*task))?,
-        };
-        session = session.with_scene(&spec.display().to_string())?;
+        session = session.with_scene(&scene_file(&args, *task)?.display().to_string())?;
     }
     let catalog = std::sync::Arc::new(apprentice_logger::schema::Catalog::new(
         apprentice_lcmtypes::TYPES,
@@ -197,13 +201,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let total_trials = tasks.len() * args.trials;
     let mut done_trials = 0usize;
     for ((num, task), model) in tasks.iter().zip(models) {
-        let scene_spec = match &args.scene_dir {
-            Some(d) => d
-                .join(format!("{}.toml", scene_name(*task)))
-                .display()
-                .to_string(),
-            None => scene_name(*task).to_string(),
-        };
+        let scene_path = scene_file(&args, *task)?;
+        let scene_spec = scene_path.display().to_string();
         let scene = SimScene::load(&scene_spec).with_context(|| format!("scene {scene_spec}"))?;
         let (mut planned, mut successes, mut interventions, mut sim_s) = (0, 0, 0, 0.0);
         let mut trials = Vec::new();
@@ -214,10 +213,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let mut stack = if args.processes {
             std::fs::create_dir_all(&task_dir)?;
             std::fs::write(&model_path, serde_json::to_string_pretty(&model)?)?;
-            let scene_path = match &args.scene_dir {
-                Some(d) => d.join(format!("{}.toml", scene_name(*task))),
-                None => apprentice_sim::scene::resolve_scene(scene_name(*task))?,
-            };
             Some(bus::Stack::start(
                 &bin,
                 &bus::StackConfig {

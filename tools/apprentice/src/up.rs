@@ -307,22 +307,30 @@ fn signal(pid: u32, sig: &str) {
         .status();
 }
 
-/// SIGTERM, wait, SIGKILL. Returns whether it exited on its own within the timeout with status 0.
-fn stop(r: &mut Running, timeout: Duration) -> bool {
-    let Some(mut c) = r.child.take() else {
-        return true;
-    };
+/// SIGTERM, wait up to `timeout`, then SIGKILL: the exit status when it stopped on its own.
+pub(crate) fn terminate(c: &mut Child, timeout: Duration) -> Option<std::process::ExitStatus> {
     signal(c.id(), "TERM");
     let deadline = Instant::now() + timeout;
     while Instant::now() < deadline {
         if let Ok(Some(st)) = c.try_wait() {
-            println!("[up] {} stopped ({st})", r.spec.name);
-            return st.success();
+            return Some(st);
         }
         std::thread::sleep(Duration::from_millis(20));
     }
     let _ = c.kill();
     let _ = c.wait();
+    None
+}
+
+/// SIGTERM, wait, SIGKILL. Returns whether it exited on its own within the timeout with status 0.
+fn stop(r: &mut Running, timeout: Duration) -> bool {
+    let Some(mut c) = r.child.take() else {
+        return true;
+    };
+    if let Some(st) = terminate(&mut c, timeout) {
+        println!("[up] {} stopped ({st})", r.spec.name);
+        return st.success();
+    }
     println!(
         "[up] {} did not stop within {:.1} s: killed",
         r.spec.name,

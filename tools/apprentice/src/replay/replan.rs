@@ -129,13 +129,8 @@ pub fn dump_requests(
     let answers = logged_answers(&c)?;
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let mut n = 0;
-    for m in c
-        .messages
-        .iter()
-        .filter(|m| is(m, plan_request_t::TYPE_NAME))
-    {
-        let req = plan_request_t::decode(&m.data)
-            .with_context(|| format!("plan request at offset {}", m.offset))?;
+    for r in logged_requests(&c) {
+        let (_, req) = r?;
         let id = &req.header.request_id;
         if filter.is_some_and(|f| !id.contains(f)) {
             continue;
@@ -180,6 +175,22 @@ fn is(m: &apprentice_logger::reader::MessageItem, t: &str) -> bool {
 }
 
 /// Logged answers by request id (the first error reply, or the plan).
+/// Every logged plan request in log order, decoded (lazily: the caller stops at the first that
+/// does not decode), with its message.
+fn logged_requests(
+    c: &Contents,
+) -> impl Iterator<Item = anyhow::Result<(&apprentice_logger::reader::MessageItem, plan_request_t)>>
+{
+    c.messages
+        .iter()
+        .filter(|m| is(m, plan_request_t::TYPE_NAME))
+        .map(|m| {
+            let req = plan_request_t::decode(&m.data)
+                .with_context(|| format!("plan request at offset {}", m.offset))?;
+            Ok((m, req))
+        })
+}
+
 fn logged_answers(c: &Contents) -> anyhow::Result<HashMap<String, Answer>> {
     let mut answers: HashMap<String, Answer> = HashMap::new();
     for m in &c.messages {
@@ -223,13 +234,8 @@ pub fn replan(path: &Path, tol: f64, diff: Option<&Path>) -> anyhow::Result<Repl
         None => None,
     };
     let mut out = ReplanSummary::default();
-    for m in c
-        .messages
-        .iter()
-        .filter(|m| is(m, plan_request_t::TYPE_NAME))
-    {
-        let req = plan_request_t::decode(&m.data)
-            .with_context(|| format!("plan request at offset {}", m.offset))?;
+    for r in logged_requests(&c) {
+        let (m, req) = r?;
         let id = req.header.request_id.clone();
         let clock = Arc::new(ManualClock::new((m.log_time / 1000) as i64));
         let service = PlannerService::new(robot.clone(), clock, f64::INFINITY);
