@@ -32,19 +32,9 @@ impl Service {
         let Some(mut c) = self.child.take() else {
             return;
         };
-        let _ = Command::new("kill")
-            .args(["-TERM", &c.id().to_string()])
-            .status();
-        let deadline = Instant::now() + Duration::from_secs(5);
-        while Instant::now() < deadline {
-            if let Ok(Some(_)) = c.try_wait() {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(20));
+        if crate::up::terminate(&mut c, Duration::from_secs(5)).is_none() {
+            log::warn!("{} did not stop on SIGTERM: killed", self.name);
         }
-        log::warn!("{} did not stop on SIGTERM: killed", self.name);
-        let _ = c.kill();
-        let _ = c.wait();
     }
 }
 
@@ -184,7 +174,7 @@ impl Stack {
                 }
             }
         }
-        Ok(Stack {
+        let stack = Stack {
             bin: bin.to_path_buf(),
             logs: cfg.logs.to_path_buf(),
             robot: cfg.robot.to_string(),
@@ -193,7 +183,14 @@ impl Stack {
             poses,
             services,
             resets: 0,
-        })
+        };
+        // A heartbeat comes from a thread that starts before the simulator subscribes to
+        // SIM_RESET; its first scene state comes from the loop, after (a reset sent on the
+        // heartbeat alone was sometimes lost).
+        stack
+            .scene_until(Duration::from_secs(30), |_| true)
+            .context("no scene state from the simulator")?;
+        Ok(stack)
     }
 
     /// The next scene state that satisfies `ok`, within `timeout`.
