@@ -440,7 +440,7 @@ fn lcm_spy_decodes_what_lcm_pub_and_python_publish() {
         .output()
         .unwrap();
     assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("size = 4 but the array has 0 elements"));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("bot_core.image_t.data has 0 elements but its length member size says 4"));
     let out = Command::new(&app)
         .args(["lcm", "pub", "SPY_X", "no_such_t", "{}"])
         .output()
@@ -462,7 +462,8 @@ fn lcm_spy_decodes_what_lcm_pub_and_python_publish() {
     let lines: Vec<Value> = String::from_utf8(out.stdout)
         .unwrap()
         .lines()
-        .map(|l| serde_json::from_str(l).unwrap())
+        .map(|l| serde_json::from_str::<Value>(l).unwrap())
+        .filter(|l| l.get("stats").is_none())
         .collect();
     assert_eq!(lines.len(), 3);
     assert_eq!(

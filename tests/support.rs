@@ -66,7 +66,12 @@ pub fn lcm_files() -> Vec<PathBuf> {
 
 /// A binary of the workspace (built by `cargo build --workspace` / the test run), next to the test
 /// executable's `deps/` directory.
+/// `APPRENTICE_BIN_DIR` overrides the directory (to run a test against another build, e.g. to
+/// see a new test fail on the binaries of the commit before a fix).
 pub fn workspace_bin(name: &str) -> PathBuf {
+    if let Some(dir) = std::env::var_os("APPRENTICE_BIN_DIR") {
+        return PathBuf::from(dir).join(name);
+    }
     let exe = std::env::current_exe().unwrap();
     let dir = exe.parent().and_then(Path::parent).unwrap();
     let p = dir.join(name);
