@@ -60,6 +60,9 @@ pub struct RawMessage {
     pub data: Arc<Vec<u8>>,
     /// Receive time (microseconds since the epoch); for log playback, the logged time.
     pub recv_utime: i64,
+    /// The UDP address the datagram came from (udpm; each publishing process has its own
+    /// socket, so distinct addresses are distinct senders); `None` for memq and file buses.
+    pub sender: Option<std::net::SocketAddr>,
 }
 
 /// A received, decoded message.
@@ -162,7 +165,13 @@ impl Dispatcher {
         !lock(&self.subs).matching(channel).is_empty()
     }
 
-    pub(crate) fn deliver(&self, channel: &str, data: Arc<Vec<u8>>, recv_utime: i64) {
+    pub(crate) fn deliver(
+        &self,
+        channel: &str,
+        data: Arc<Vec<u8>>,
+        recv_utime: i64,
+        sender: Option<std::net::SocketAddr>,
+    ) {
         self.received.fetch_add(1, Ordering::Relaxed);
         let subs = lock(&self.subs).matching(channel);
         for s in subs.iter() {
@@ -175,6 +184,7 @@ impl Dispatcher {
                 channel: channel.to_string(),
                 data: data.clone(),
                 recv_utime,
+                sender,
             });
             drop(q);
             s.ready.notify_one();
@@ -350,7 +360,7 @@ impl Lcm {
                     .filter_map(Weak::upgrade)
                     .collect();
                 for d in members {
-                    d.deliver(channel, data.clone(), t);
+                    d.deliver(channel, data.clone(), t, None);
                 }
             }
             Provider::Udpm(u) => {
@@ -382,7 +392,9 @@ impl Lcm {
     /// Subscribe to every channel whose whole name matches `pattern` (a regex, anchored at both
     /// ends as in liblcm). `capacity` bounds the queue; messages beyond it are dropped and counted.
     pub fn subscribe_raw(&self, pattern: &str, capacity: usize) -> Result<Subscription, LcmError> {
-        let regex = Regex::new(&format!("^(?:{pattern})$")).map_err(|e| LcmError::BadPattern {
+        // `(?s)`: `.` matches any character, a newline too, as in liblcm's POSIX regexes (a
+        // channel name may hold control characters; `.*` must still see it).
+        let regex = Regex::new(&format!("(?s)^(?:{pattern})$")).map_err(|e| LcmError::BadPattern {
             pattern: pattern.to_string(),
             reason: e.to_string(),
         })?;
@@ -472,7 +484,7 @@ impl Lcm {
                 }
                 self.inner
                     .dispatcher
-                    .deliver(&ev.channel, Arc::from(ev.data), ev.utime);
+                    .deliver(&ev.channel, Arc::from(ev.data), ev.utime, None);
                 true
             }
             Ok(None) | Err(_) => {

@@ -51,7 +51,7 @@ pub trait Message: Sized {
 /// Why a message could not be encoded. Nothing is silently truncated.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum EncodeError {
-    #[error("{type_name}.{field}: {dimension} = {declared} but the array has {actual} elements")]
+    #[error("{type_name}.{field} has {actual} element{} but {}", if *actual == 1 { "" } else { "s" }, dimension_text(dimension, *declared))]
     DimensionMismatch {
         type_name: &'static str,
         field: &'static str,
@@ -326,6 +326,15 @@ impl<'a> Reader<'a> {
 
 /// Check an array's length against its declared dimension before encoding.
 #[inline]
+/// The second half of a dimension mismatch: a fixed length or a length member's value.
+fn dimension_text(dimension: &str, declared: i64) -> String {
+    if dimension.parse::<i64>().is_ok() {
+        format!("its declared length is {declared}")
+    } else {
+        format!("its length member {dimension} says {declared}")
+    }
+}
+
 pub fn check_len(
     type_name: &'static str,
     field: &'static str,

@@ -124,9 +124,17 @@ pub struct EventLogReader<R> {
     pub skipped_bytes: u64,
     /// Set when the file ended inside an event.
     pub truncated: bool,
+    /// Offset of the torn final event, when `truncated`.
+    pub truncated_at: Option<u64>,
+    /// Where bytes were skipped: (offset, length), adjacent regions merged, the first
+    /// [`MAX_SKIPPED_REGIONS`] kept (`skipped_bytes` counts them all).
+    pub skipped_regions: Vec<(u64, u64)>,
     len: u64,
     pos: u64,
 }
+
+/// Skipped regions remembered by an [`EventLogReader`] (a log of noise must not fill memory).
+pub const MAX_SKIPPED_REGIONS: usize = 1000;
 
 impl EventLogReader<BufReader<File>> {
     pub fn open(path: impl AsRef<Path>) -> Result<Self, LogError> {
@@ -159,6 +167,8 @@ impl<R: Read + Seek> EventLogReader<R> {
             input,
             skipped_bytes: 0,
             truncated: false,
+            truncated_at: None,
+            skipped_regions: Vec::new(),
             len,
             pos: 0,
         }
@@ -182,20 +192,40 @@ impl<R: Read + Seek> EventLogReader<R> {
         }
     }
 
+    /// Count `n` skipped bytes at `offset`.
+    fn skip(&mut self, offset: u64, n: u64) {
+        if n == 0 {
+            return;
+        }
+        self.skipped_bytes += n;
+        let full = self.skipped_regions.len() >= MAX_SKIPPED_REGIONS;
+        match self.skipped_regions.last_mut() {
+            Some((o, l)) if *o + *l == offset => *l += n,
+            _ if !full => self.skipped_regions.push((offset, n)),
+            _ => {}
+        }
+    }
+
+    fn torn(&mut self, start: u64) {
+        self.truncated = true;
+        self.truncated_at = Some(start);
+    }
+
     /// Scan forward byte by byte until the sync word; false at end of file.
     fn find_sync(&mut self) -> Result<bool, LogError> {
+        let from = self.pos;
         let mut word: u32 = 0;
         let mut seen = 0u64;
         let mut b = [0u8; 1];
         loop {
             if !self.read_exact_or_eof(&mut b)? {
-                self.skipped_bytes += seen;
+                self.skip(from, seen);
                 return Ok(false);
             }
             word = (word << 8) | b[0] as u32;
             seen += 1;
             if seen >= 4 && word == SYNC {
-                self.skipped_bytes += seen - 4;
+                self.skip(from, seen - 4);
                 return Ok(true);
             }
         }
@@ -210,7 +240,7 @@ impl<R: Read + Seek> EventLogReader<R> {
             let start = self.pos - 4;
             let mut h = [0u8; HEADER - 4];
             if !self.read_exact_or_eof(&mut h)? {
-                self.truncated = true;
+                self.torn(start);
                 return Ok(None);
             }
             let eventnum = i64::from_be_bytes(h[0..8].try_into().unwrap_or_default());
@@ -223,7 +253,7 @@ impl<R: Read + Seek> EventLogReader<R> {
                 // A header that fits but whose body runs past the end: a torn last event, unless
                 // another sync word follows (then it is corruption and we resynchronise).
                 if !self.has_sync_after(start + 4)? {
-                    self.truncated = true;
+                    self.torn(start);
                     self.input.seek(SeekFrom::End(0)).map_err(|e| self.io(e))?;
                     self.pos = self.len;
                     return Ok(None);
@@ -235,13 +265,13 @@ impl<R: Read + Seek> EventLogReader<R> {
                     .seek(SeekFrom::Start(start + 4))
                     .map_err(|e| self.io(e))?;
                 self.pos = start + 4;
-                self.skipped_bytes += 4;
+                self.skip(start, 4);
                 continue;
             }
             let mut ch = vec![0u8; clen as usize];
             let mut data = vec![0u8; dlen as usize];
             if !self.read_exact_or_eof(&mut ch)? || !self.read_exact_or_eof(&mut data)? {
-                self.truncated = true;
+                self.torn(start);
                 return Ok(None);
             }
             let Ok(channel) = String::from_utf8(ch) else {
@@ -249,7 +279,7 @@ impl<R: Read + Seek> EventLogReader<R> {
                     .seek(SeekFrom::Start(start + 4))
                     .map_err(|e| self.io(e))?;
                 self.pos = start + 4;
-                self.skipped_bytes += 4;
+                self.skip(start, 4);
                 continue;
             };
             return Ok(Some(Event {
@@ -263,7 +293,11 @@ impl<R: Read + Seek> EventLogReader<R> {
 
     /// Whether a sync word occurs after `from` (position and counters are restored).
     fn has_sync_after(&mut self, from: u64) -> Result<bool, LogError> {
-        let (here, skipped) = (self.pos, self.skipped_bytes);
+        let (here, skipped, regions) = (
+            self.pos,
+            self.skipped_bytes,
+            self.skipped_regions.clone(),
+        );
         self.input
             .seek(SeekFrom::Start(from))
             .map_err(|e| self.io(e))?;
@@ -274,6 +308,7 @@ impl<R: Read + Seek> EventLogReader<R> {
             .map_err(|e| self.io(e))?;
         self.pos = here;
         self.skipped_bytes = skipped;
+        self.skipped_regions = regions;
         Ok(found)
     }
 }

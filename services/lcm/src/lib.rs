@@ -15,6 +15,7 @@ pub mod bus;
 pub mod channel;
 pub mod codec;
 pub mod eventlog;
+pub mod json;
 pub mod packet;
 pub mod registry;
 mod udpm;

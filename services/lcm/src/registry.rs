@@ -1,5 +1,5 @@
 //! A table of message types known at run time, so that tools (spy, pub, the logger) can turn any
-//! known message into JSON and back. Generated code builds the table (`apprentice_lcmtypes::TYPES`).
+//! known message into JSON and back, in the convention of [`crate::json`] (non-finite floats as strings). Generated code builds the table (`apprentice_lcmtypes::TYPES`).
 
 use crate::codec::{DecodeError, EncodeError, Message};
 use serde::{de::DeserializeOwned, Serialize};
@@ -10,11 +10,12 @@ pub enum JsonError {
     Decode(#[from] DecodeError),
     #[error(transparent)]
     Encode(#[from] EncodeError),
-    #[error("JSON does not match {type_name}: {source}")]
+    /// The text carries serde_json's message (and is not also a `source`, so that a chain of
+    /// causes does not print it twice).
+    #[error("the JSON does not fit {type_name}: {reason}")]
     Json {
         type_name: &'static str,
-        #[source]
-        source: serde_json::Error,
+        reason: String,
     },
 }
 
@@ -38,16 +39,16 @@ impl std::fmt::Debug for TypeInfo {
 
 fn decode_json<T: Message + Serialize>(buf: &[u8]) -> Result<serde_json::Value, JsonError> {
     let m = T::decode(buf)?;
-    serde_json::to_value(&m).map_err(|source| JsonError::Json {
+    crate::json::to_value(&m).map_err(|e| JsonError::Json {
         type_name: T::TYPE_NAME,
-        source,
+        reason: e.to_string(),
     })
 }
 
 fn encode_json<T: Message + DeserializeOwned>(v: serde_json::Value) -> Result<Vec<u8>, JsonError> {
-    let m: T = serde_json::from_value(v).map_err(|source| JsonError::Json {
+    let m: T = crate::json::from_value(v).map_err(|e| JsonError::Json {
         type_name: T::TYPE_NAME,
-        source,
+        reason: e.to_string(),
     })?;
     Ok(m.encode()?)
 }

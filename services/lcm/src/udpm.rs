@@ -192,7 +192,7 @@ fn receive_loop(sock: UdpSocket, dispatcher: Arc<Dispatcher>, stop: Arc<AtomicBo
                 channel, payload, ..
             }) => {
                 if dispatcher.wants(channel) {
-                    dispatcher.deliver(channel, Arc::new(payload.to_vec()), t);
+                    dispatcher.deliver(channel, Arc::new(payload.to_vec()), t, Some(from));
                 }
             }
             Ok(Datagram::Fragment(f)) => {
@@ -200,7 +200,7 @@ fn receive_loop(sock: UdpSocket, dispatcher: Arc<Dispatcher>, stop: Arc<AtomicBo
                 let wanted = |c: &str| dispatcher.wants(c);
                 match reasm.feed(from, &f, &wanted, &mut evicted) {
                     Ok(Assembled::Complete { channel, payload }) => {
-                        dispatcher.deliver(&channel, Arc::new(payload), t)
+                        dispatcher.deliver(&channel, Arc::new(payload), t, Some(from))
                     }
                     Ok(Assembled::Pending) => {}
                     Err(r) => dispatcher.reject(r),
