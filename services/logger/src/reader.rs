@@ -133,6 +133,133 @@ pub struct McapReader<R: Read> {
     schemas: HashMap<u16, Arc<SchemaInfo>>,
     channels: HashMap<u16, Arc<ChannelInfo>>,
     pending: VecDeque<Item>,
+    /// `--skip-damaged`: the file's chunk index; damaged chunks are stepped over.
+    skip: Option<SummaryIndex>,
+    damaged: Vec<ReadError>,
+}
+
+/// What the summary section says about the data section: where each chunk is (its record,
+/// opcode and length included), every schema and channel, and where the data section ends.
+#[derive(Debug, Clone, Default)]
+pub struct SummaryIndex {
+    /// (offset, length) of each chunk record, in file order.
+    pub chunks: Vec<(u64, u64)>,
+    pub schemas: Vec<Arc<SchemaInfo>>,
+    pub channels: Vec<Arc<ChannelInfo>>,
+    /// Offset of the data end record.
+    pub data_end: u64,
+}
+
+/// Length of a footer record (opcode, length, three fields) plus the closing magic.
+const FOOTER_AND_MAGIC: u64 = 1 + 8 + 8 + 8 + 4 + 8;
+
+/// Read the summary section of a complete file: its chunk index, schemas and channels (CRC
+/// checked). Fails when the file has no intact footer or summary (e.g. it was cut short).
+pub fn read_summary(path: impl AsRef<Path>) -> Result<SummaryIndex, ReadError> {
+    use std::io::{Seek, SeekFrom};
+    let path = path.as_ref();
+    let io = |source| ReadError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut f = File::open(path).map_err(io)?;
+    let len = f.metadata().map_err(io)?.len();
+    let corrupt = |offset, what: &str, reason: String| ReadError::Corrupt {
+        path: path.to_path_buf(),
+        offset,
+        inner: None,
+        what: what.to_string(),
+        reason,
+    };
+    if len < 8 + FOOTER_AND_MAGIC {
+        return Err(ReadError::Truncated {
+            path: path.to_path_buf(),
+            offset: 0,
+            what: "summary (footer)".into(),
+            needed: 8 + FOOTER_AND_MAGIC,
+            available: len,
+        });
+    }
+    let footer_at = len - FOOTER_AND_MAGIC;
+    let mut tail = vec![0u8; FOOTER_AND_MAGIC as usize];
+    f.seek(SeekFrom::Start(footer_at)).map_err(io)?;
+    f.read_exact(&mut tail).map_err(io)?;
+    if &tail[29..] != MAGIC || tail[0] != op::FOOTER {
+        return Err(corrupt(
+            footer_at,
+            "footer",
+            "no footer and closing magic at the end of the file (cut short?)".into(),
+        ));
+    }
+    let u64_at = |b: &[u8], i: usize| {
+        let mut a = [0u8; 8];
+        a.copy_from_slice(&b[i..i + 8]);
+        u64::from_le_bytes(a)
+    };
+    let summary_start = u64_at(&tail, 9);
+    let mut crcb = [0u8; 4];
+    crcb.copy_from_slice(&tail[25..29]);
+    let stored = u32::from_le_bytes(crcb);
+    if summary_start == 0 || summary_start > footer_at {
+        return Err(corrupt(
+            footer_at,
+            "footer",
+            format!("summary start {summary_start} is not in the file"),
+        ));
+    }
+    let mut summary = vec![0u8; (footer_at - summary_start) as usize];
+    f.seek(SeekFrom::Start(summary_start)).map_err(io)?;
+    f.read_exact(&mut summary).map_err(io)?;
+    if stored != 0 {
+        let mut h = crc32fast::Hasher::new();
+        h.update(&summary);
+        h.update(&tail[..25]);
+        let computed = h.finalize();
+        if computed != stored {
+            return Err(ReadError::Crc {
+                path: path.to_path_buf(),
+                offset: footer_at,
+                what: "summary section",
+                stored,
+                computed,
+            });
+        }
+    }
+    let mut out = SummaryIndex {
+        // The data end record (opcode, length, CRC) sits just before the summary.
+        data_end: summary_start.saturating_sub(1 + 8 + 4),
+        ..SummaryIndex::default()
+    };
+    let mut p = 0usize;
+    while p + 9 <= summary.len() {
+        let opc = summary[p];
+        let l = u64_at(&summary, p + 1) as usize;
+        let body = summary
+            .get(p + 9..p + 9 + l)
+            .ok_or_else(|| corrupt(summary_start + p as u64, opcode_name(opc), "runs past the summary".into()))?;
+        let rec = mcap::parse_record(opc, body)
+            .map_err(|e| corrupt(summary_start + p as u64, opcode_name(opc), e.to_string()))?;
+        match rec {
+            Record::ChunkIndex(c) => out.chunks.push((c.chunk_start_offset, c.chunk_length)),
+            Record::Schema { header, data } => out.schemas.push(Arc::new(SchemaInfo {
+                id: header.id,
+                name: header.name,
+                encoding: header.encoding,
+                data: data.into_owned(),
+            })),
+            Record::Channel(c) => out.channels.push(Arc::new(ChannelInfo {
+                id: c.id,
+                schema_id: c.schema_id,
+                topic: c.topic,
+                message_encoding: c.message_encoding,
+                metadata: c.metadata,
+            })),
+            _ => {}
+        }
+        p += 9 + l;
+    }
+    out.chunks.sort_unstable();
+    Ok(out)
 }
 
 impl<R: Read> std::fmt::Debug for McapReader<R> {
@@ -175,7 +302,52 @@ impl<R: Read> McapReader<R> {
             schemas: HashMap::new(),
             channels: HashMap::new(),
             pending: VecDeque::new(),
+            skip: None,
+            damaged: Vec::new(),
         }
+    }
+
+    /// Step over damaged chunks (CRC, decompression or record errors, a wrong length or opcode
+    /// where the index puts a chunk) using the file's chunk index, instead of stopping at the
+    /// first: the schemas and channels come from the summary, so the chunks after a damaged one
+    /// still resolve. A damaged record between chunks (a message index) is stepped over too.
+    /// Each skip is kept in [`McapReader::damaged`].
+    pub fn skip_damaged(mut self, index: SummaryIndex) -> Self {
+        for s in &index.schemas {
+            self.schemas.insert(s.id, s.clone());
+            self.pending.push_back(Item::Schema(s.clone()));
+        }
+        for c in &index.channels {
+            self.channels.insert(c.id, c.clone());
+            self.pending.push_back(Item::Channel(c.clone()));
+        }
+        self.skip = Some(index);
+        self
+    }
+
+    /// The errors stepped over in skip mode, in file order.
+    pub fn damaged(&self) -> &[ReadError] {
+        &self.damaged
+    }
+
+    /// Chunks (by the index) that were stepped over.
+    pub fn damaged_chunks(&self) -> usize {
+        let Some(ix) = &self.skip else { return 0 };
+        self.damaged
+            .iter()
+            .filter(|e| {
+                e.offset()
+                    .is_some_and(|o| ix.chunks.binary_search_by_key(&o, |c| c.0).is_ok())
+            })
+            .count()
+    }
+
+    /// Skip mode: consume bytes up to `to` (forward only), hashing them as the data section.
+    fn discard_to(&mut self, to: u64, offset: u64) -> Result<(), ReadError> {
+        if to > self.pos {
+            self.read_exact(to - self.pos, offset, "damaged record")?;
+        }
+        Ok(())
     }
 
     /// Bytes consumed so far.
@@ -308,6 +480,56 @@ impl<R: Read> McapReader<R> {
                 self.done = true;
                 continue;
             }
+            if let Some(ix) = &self.skip {
+                let indexed = ix
+                    .chunks
+                    .binary_search_by_key(&offset, |c| c.0)
+                    .ok()
+                    .map(|i| ix.chunks[i].1);
+                let next_start = ix
+                    .chunks
+                    .iter()
+                    .map(|c| c.0)
+                    .find(|s| *s > offset)
+                    .unwrap_or(ix.data_end);
+                if let Some(chunk_len) = indexed {
+                    if opcode != op::CHUNK || len.checked_add(9) != Some(chunk_len) {
+                        let e = self.corrupt(
+                            offset,
+                            None,
+                            "chunk",
+                            format!(
+                                "opcode {opcode:#04x} and length {len} where the chunk index has a {chunk_len}-byte chunk"
+                            ),
+                        );
+                        self.damaged.push(e);
+                        self.discard_to(offset + chunk_len, offset)?;
+                        continue;
+                    }
+                }
+                if offset < ix.data_end && len <= next_start.saturating_sub(offset + 9) {
+                    let body = self.read_exact(len, offset, what)?;
+                    let before = self.pending.len();
+                    if let Err(e) = self.record(opcode, &body, offset, None) {
+                        self.pending.truncate(before);
+                        self.damaged.push(e);
+                        self.discard_to(next_start, offset)?;
+                    }
+                    continue;
+                }
+                if offset < ix.data_end {
+                    // A length that runs into the next chunk: the record is damaged.
+                    let e = self.corrupt(
+                        offset,
+                        None,
+                        what,
+                        format!("length {len} runs past the next chunk at offset {next_start}"),
+                    );
+                    self.damaged.push(e);
+                    self.discard_to(next_start, offset)?;
+                    continue;
+                }
+            }
             if len == u64::MAX && opcode == op::CHUNK {
                 // The writer patches a chunk's length when it closes the chunk.
                 return Err(self.truncated(offset, "chunk still open when the file was cut", len));
@@ -336,7 +558,9 @@ impl<R: Read> McapReader<R> {
             }
         };
         let computed = std::mem::replace(&mut self.data_crc, crc32fast::Hasher::new()).finalize();
-        if stored != 0 && stored != computed {
+        // After a skipped damaged chunk the data section cannot match its CRC: the damage is
+        // already reported.
+        if stored != 0 && stored != computed && self.damaged.is_empty() {
             return Err(ReadError::Crc {
                 path: self.path.clone(),
                 offset,

@@ -1,6 +1,6 @@
 //! Republishing a log on the bus with its original timing, and `replay info`.
 
-use crate::reader::{ChannelInfo, Item, McapReader, MessageItem, ReadError};
+use crate::reader::{read_summary, ChannelInfo, Item, McapReader, MessageItem, ReadError};
 use regex::Regex;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -20,6 +20,9 @@ pub enum ReplayError {
     Rate(f64),
     #[error("publishing on {channel} failed: {reason}")]
     Publish { channel: String, reason: String },
+    /// The text quotes the read error (not a `source`, so it is said once).
+    #[error("damaged chunks can only be skipped with the file's chunk index, and its summary cannot be read: {0}")]
+    NoIndex(ReadError),
 }
 
 /// What to replay and how fast.
@@ -34,8 +37,11 @@ pub struct PlayOptions {
     pub exclude: Option<Regex>,
     /// Skip the first seconds of the log.
     pub start_offset_s: f64,
-    /// Accept a truncated tail (a killed logger's file): play the readable prefix.
+    /// Accept a truncated tail (a killed logger's file): stream the readable prefix. Without
+    /// it the whole file is read and checked before the first message is published.
     pub allow_truncated: bool,
+    /// Step over damaged chunks using the chunk index (counted in the stats).
+    pub skip_damaged: bool,
 }
 
 impl Default for PlayOptions {
@@ -47,6 +53,7 @@ impl Default for PlayOptions {
             exclude: None,
             start_offset_s: 0.0,
             allow_truncated: false,
+            skip_damaged: false,
         }
     }
 }
@@ -97,6 +104,35 @@ pub struct PlayStats {
     pub passes: u64,
     /// The file ended early (truncated) and `allow_truncated` was set.
     pub truncated_at: Option<u64>,
+    /// `skip_damaged`: chunks stepped over (per pass), and the offsets of every damaged record.
+    pub damaged_chunks: u64,
+    pub damaged_offsets: Vec<u64>,
+}
+
+/// Open `path` for reading, in skip mode when asked.
+pub fn open(
+    path: &Path,
+    skip_damaged: bool,
+) -> Result<McapReader<std::io::BufReader<std::fs::File>>, ReplayError> {
+    let r = McapReader::open(path)?;
+    if !skip_damaged {
+        return Ok(r);
+    }
+    let index = read_summary(path).map_err(ReplayError::NoIndex)?;
+    Ok(r.skip_damaged(index))
+}
+
+/// Read the whole file as `play` will, publishing nothing: the messages it holds, or the first
+/// error that would stop a replay.
+pub fn validate(path: &Path, skip_damaged: bool) -> Result<(u64, usize), ReplayError> {
+    let mut r = open(path, skip_damaged)?;
+    let mut messages = 0;
+    while let Some(item) = r.next_item()? {
+        if matches!(item, Item::Message(_)) {
+            messages += 1;
+        }
+    }
+    Ok((messages, r.damaged_chunks()))
 }
 
 /// Does a channel take part in the replay? Only raw LCM channels (not the JSON copies).
@@ -118,11 +154,15 @@ pub fn play(
     if !(opts.rate.is_finite() && opts.rate > 0.0) {
         return Err(ReplayError::Rate(opts.rate));
     }
+    if !opts.allow_truncated {
+        // Nothing goes on the bus from a file that would fail half-way.
+        validate(path, opts.skip_damaged)?;
+    }
     let mut stats = PlayStats::default();
     let offset_ns = (opts.start_offset_s.max(0.0) * 1e9) as u64;
     loop {
         stats.passes += 1;
-        let mut reader = McapReader::open(path)?;
+        let mut reader = open(path, opts.skip_damaged)?;
         let mut first: Option<u64> = None;
         // Wall time at which log time `base_log` is due.
         let mut base: Option<(u64, Duration)> = None;
@@ -132,7 +172,11 @@ pub fn play(
             }
             let item = match reader.next_item() {
                 Ok(Some(i)) => i,
-                Ok(None) => break,
+                Ok(None) => {
+                    stats.damaged_chunks = reader.damaged_chunks() as u64;
+                    stats.damaged_offsets = reader.damaged().iter().filter_map(|e| e.offset()).collect();
+                    break;
+                }
                 Err(e) if e.is_truncation() && opts.allow_truncated => {
                     stats.truncated_at = e.offset();
                     break;

@@ -2,6 +2,7 @@
 //! type and of every type it uses), a JSON schema derived from the same parsed definition, and
 //! whether the payload starts with a `utime` (then that is the message's publish time).
 
+use apprentice_lcm::json;
 use apprentice_lcm::registry::TypeInfo;
 use apprentice_lcmgen::ast::{Dim, MemberType, Primitive, StructDef, TypeName};
 use apprentice_lcmgen::Schema;
@@ -251,8 +252,11 @@ fn member_schema(schema: &Schema, ty: &MemberType, parents: &mut Vec<TypeName>) 
             }
             Primitive::Int64 => json!({"type": "integer"}),
             Primitive::Byte => json!({"type": "integer", "minimum": 0, "maximum": 255}),
-            // serde_json writes non-finite floats as null.
-            Primitive::Float | Primitive::Double => json!({"type": ["number", "null"]}),
+            // The project's JSON convention (apprentice_lcm::json): non-finite floats as strings.
+            Primitive::Float | Primitive::Double => json!({"anyOf": [
+                {"type": "number"},
+                {"enum": [json::NAN, json::INFINITY, json::NEG_INFINITY]}
+            ]}),
             Primitive::String => json!({"type": "string"}),
             Primitive::Boolean => json!({"type": "boolean"}),
         },

@@ -2,7 +2,6 @@
 //! original timing) and `replan` (solve every logged plan request again in-process with the
 //! logged robot, compare with the logged answer).
 
-use anyhow::Context;
 use apprentice_lcm::Lcm;
 use apprentice_logger::replay::{self, anchored, PlayOptions, WallPacer};
 use clap::Subcommand;
@@ -50,9 +49,14 @@ enum ReplayCommand {
         /// Wait for Enter on stdin before publishing.
         #[arg(long)]
         paused: bool,
-        /// Play the readable prefix of a truncated file instead of failing.
+        /// Stream the readable prefix of a truncated file instead of failing. Without it the
+        /// whole file is read and checked before anything is published.
         #[arg(long)]
         allow_truncated: bool,
+        /// Step over damaged chunks using the file's chunk index (they are counted and their
+        /// offsets printed) instead of stopping at the first.
+        #[arg(long)]
+        skip_damaged: bool,
     },
     /// Write each logged plan request as DIR/<request id>.json (a `PlanRequest`, for
     /// `apprentice plan --robot R --request FILE`), listing the logged answer beside it.
@@ -117,6 +121,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             start_offset,
             paused,
             allow_truncated,
+            skip_damaged,
         } => {
             let opts = PlayOptions {
                 rate,
@@ -125,6 +130,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 exclude: exclude.map(|c| anchored("exclude", &c)).transpose()?,
                 start_offset_s: start_offset,
                 allow_truncated,
+                skip_damaged,
             };
             let lcm = Lcm::new_or_env(url.as_deref())?;
             if paused {
@@ -138,15 +144,27 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             };
             let s = replay::play(&log, &opts, &mut publish, &mut WallPacer::start(), &|| {
                 !shutdown.requested()
-            })
-            .with_context(|| format!("replaying {}", log.display()))?;
+            })?;
             println!(
-                "published {} messages ({} not selected) in {} pass(es){}",
+                "published {} messages ({} not selected) in {} pass(es){}{}",
                 s.published,
                 s.filtered_out,
                 s.passes,
                 s.truncated_at
-                    .map_or_else(String::new, |o| format!("; file truncated at offset {o}"))
+                    .map_or_else(String::new, |o| format!("; file truncated at offset {o}")),
+                if s.damaged_offsets.is_empty() {
+                    String::new()
+                } else {
+                    format!(
+                        "; skipped {} damaged chunk(s), damaged records at offsets {}",
+                        s.damaged_chunks,
+                        s.damaged_offsets
+                            .iter()
+                            .map(|o| o.to_string())
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    )
+                }
             );
             Ok(())
         }
