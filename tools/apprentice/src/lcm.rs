@@ -1,13 +1,13 @@
 //! `apprentice lcm ...`: code generation, fingerprints, spy and publish.
 use anyhow::{bail, Context};
-use apprentice_lcm::{registry, Lcm, RecvError};
+use apprentice_lcm::{registry, Lcm};
 use apprentice_lcmgen::Schema;
 use apprentice_lcmtypes::TYPES;
 use clap::Subcommand;
-use std::collections::BTreeMap;
-use std::io::Write;
+use std::io::Read;
 use std::path::PathBuf;
-use std::time::{Duration, Instant};
+
+mod spy;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -36,25 +36,40 @@ enum LcmCommand {
         #[arg(required = true)]
         files: Vec<PathBuf>,
     },
-    /// Watch the bus: per-channel rate and bandwidth, or every message decoded as JSON.
+    /// Watch the bus: a per-channel table (latest type, count, rate, bandwidth, senders) with
+    /// the rejected-datagram counters, every message as JSON, or one channel followed.
     Spy {
         /// Bus URL (default: $LCM_DEFAULT_URL or udpm://239.255.76.67:7667?ttl=0).
         #[arg(long)]
         url: Option<String>,
         /// Only channels whose whole name matches this regex.
-        #[arg(long, default_value = ".*")]
+        #[arg(long, default_value = ".*", conflicts_with = "channel")]
         channels: String,
+        /// Only this channel (its exact name, not a regex).
+        #[arg(long)]
+        channel: Option<String>,
+        /// With --channel: pretty-print every message of the channel, decoded, as it arrives.
+        #[arg(long, requires = "channel", conflicts_with = "json")]
+        follow: bool,
         /// Exit after this many messages.
         #[arg(long)]
         count: Option<u64>,
         /// Exit after this many seconds.
         #[arg(long)]
         duration: Option<f64>,
-        /// One JSON object per message (decoded when the type is known) instead of the table.
+        /// One JSON object per message (decoded when the type is known) instead of the table,
+        /// and once a second (and at the end) a `{"stats": ...}` line with the bus counters.
         #[arg(long)]
         json: bool,
+        /// At the end, print the bus's counters (received, rejected per reason) on stderr.
+        #[arg(long)]
+        stats: bool,
+        /// Add a histogram of inter-arrival times per channel to the table.
+        #[arg(long)]
+        jitter: bool,
     },
-    /// Publish one message of a known type, given as JSON (omitted fields take their defaults).
+    /// Publish one message of a known type, given as JSON (omitted fields take their defaults;
+    /// non-finite floats as "NaN", "Infinity", "-Infinity").
     Pub {
         #[arg(long)]
         url: Option<String>,
@@ -62,120 +77,11 @@ enum LcmCommand {
         /// `package.type`, or the short type name when unambiguous.
         #[arg(name = "TYPE")]
         type_name: String,
+        /// The message: JSON text, `@FILE` to read it from a file, or `-` for standard input.
         json: String,
     },
     /// List every type this build knows, with its fingerprint.
     Types,
-}
-
-struct ChannelStats {
-    type_name: String,
-    count: u64,
-    bytes: u64,
-    window: std::collections::VecDeque<(Instant, usize)>,
-}
-
-fn spy(
-    url: &Option<String>,
-    channels: &str,
-    count: Option<u64>,
-    duration: Option<f64>,
-    json: bool,
-) -> anyhow::Result<()> {
-    let lcm = Lcm::new_or_env(url.as_deref())?;
-    let sub = lcm.subscribe_raw(channels, 10_000)?;
-    let start = Instant::now();
-    let end = duration.map(|d| start + Duration::from_secs_f64(d.max(0.0)));
-    let mut stats: BTreeMap<String, ChannelStats> = BTreeMap::new();
-    let mut seen = 0u64;
-    let mut last_print = Instant::now();
-    let stdout = std::io::stdout();
-    loop {
-        if count.is_some_and(|c| seen >= c) || end.is_some_and(|e| Instant::now() >= e) {
-            break;
-        }
-        let m = match sub.recv_timeout(Duration::from_millis(100)) {
-            Ok(m) => m,
-            Err(RecvError::Timeout) => {
-                if !json && last_print.elapsed() >= Duration::from_secs(1) {
-                    print_table(&stats);
-                    last_print = Instant::now();
-                }
-                continue;
-            }
-            Err(RecvError::Closed) => break,
-        };
-        seen += 1;
-        let info = registry::by_payload(TYPES, &m.data);
-        if json {
-            let mut line = serde_json::json!({
-                "channel": m.channel,
-                "utime": m.recv_utime,
-                "size": m.data.len(),
-            });
-            match info {
-                Some(t) => {
-                    line["type"] = t.name.into();
-                    match (t.decode_json)(&m.data) {
-                        Ok(v) => line["msg"] = v,
-                        Err(e) => line["error"] = e.to_string().into(),
-                    }
-                }
-                None => {
-                    let fp = m
-                        .data
-                        .get(..8)
-                        .map(|b| u64::from_be_bytes(b.try_into().unwrap_or([0; 8])));
-                    line["fingerprint"] = fp.map(|f| format!("{f:#018x}")).into();
-                }
-            }
-            let mut out = stdout.lock();
-            writeln!(out, "{line}")?;
-            out.flush()?;
-        } else {
-            let e = stats
-                .entry(m.channel.clone())
-                .or_insert_with(|| ChannelStats {
-                    type_name: info.map_or_else(|| "?".to_string(), |t| t.name.to_string()),
-                    count: 0,
-                    bytes: 0,
-                    window: Default::default(),
-                });
-            e.count += 1;
-            e.bytes += m.data.len() as u64;
-            e.window.push_back((Instant::now(), m.data.len()));
-            if last_print.elapsed() >= Duration::from_secs(1) {
-                print_table(&stats);
-                last_print = Instant::now();
-            }
-        }
-    }
-    if !json {
-        print_table(&stats);
-    }
-    Ok(())
-}
-
-fn print_table(stats: &BTreeMap<String, ChannelStats>) {
-    let now = Instant::now();
-    println!(
-        "{:<32} {:<28} {:>8} {:>9} {:>11}",
-        "channel", "type", "count", "Hz", "kB/s"
-    );
-    for (ch, s) in stats {
-        let recent: Vec<&(Instant, usize)> = s
-            .window
-            .iter()
-            .filter(|(t, _)| now.duration_since(*t) <= Duration::from_secs(2))
-            .collect();
-        let hz = recent.len() as f64 / 2.0;
-        let kbs = recent.iter().map(|(_, n)| *n).sum::<usize>() as f64 / 2.0 / 1000.0;
-        println!(
-            "{ch:<32} {:<28} {:>8} {hz:>9.1} {kbs:>11.1}",
-            s.type_name, s.count
-        );
-    }
-    println!();
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -202,10 +108,23 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         LcmCommand::Spy {
             url,
             channels,
+            channel,
+            follow,
             count,
             duration,
             json,
-        } => spy(&url, &channels, count, duration, json),
+            stats,
+            jitter,
+        } => spy::spy(&spy::SpyOptions {
+            url,
+            channels: channel.as_deref().map_or(channels, regex::escape),
+            count,
+            duration,
+            json,
+            stats,
+            follow,
+            jitter,
+        }),
         LcmCommand::Pub {
             url,
             channel,
@@ -215,8 +134,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             let t = registry::by_name(TYPES, &type_name).with_context(|| {
                 format!("unknown type '{type_name}' (see `apprentice lcm types`)")
             })?;
-            let v: serde_json::Value =
-                serde_json::from_str(&json).context("message is not valid JSON")?;
+            let text = message_text(&json)?;
+            let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| {
+                anyhow::anyhow!("the message is not valid JSON ({e})")
+            })?;
             let bytes = (t.encode_json)(v)?;
             Lcm::new_or_env(url.as_deref())?.publish_raw(&channel, &bytes)?;
             eprintln!("published {} ({} bytes) on {channel}", t.name, bytes.len());
@@ -235,5 +156,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             }
             Ok(())
         }
+    }
+}
+
+/// The JSON of `lcm pub`: the argument itself, `@FILE`'s contents, or standard input for `-`
+/// (no argument-length limit for big messages).
+fn message_text(arg: &str) -> anyhow::Result<String> {
+    if arg == "-" {
+        let mut s = String::new();
+        std::io::stdin()
+            .read_to_string(&mut s)
+            .context("cannot read the message from standard input")?;
+        Ok(s)
+    } else if let Some(path) = arg.strip_prefix('@') {
+        std::fs::read_to_string(path).with_context(|| format!("cannot read the message from {path}"))
+    } else {
+        Ok(arg.to_string())
     }
 }

@@ -73,8 +73,8 @@ fn main() -> std::process::ExitCode {
     match dispatch(cli) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            // One line per cause, no backtrace: this is a user-facing tool.
-            eprintln!("error: {e:#}");
+            // One line, no backtrace: this is a user-facing tool.
+            eprintln!("error: {}", error_text(&e));
             std::process::ExitCode::FAILURE
         }
     }
@@ -110,6 +110,20 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
         Command::Up(args) => up::run(args),
         Command::Status(args) => up::status(args),
     }
+}
+
+/// The error and its causes joined by ": ", each said once: a library error whose message
+/// already quotes its source (`cannot read x: No such file`) does not repeat it.
+fn error_text(e: &anyhow::Error) -> String {
+    let mut text = e.to_string();
+    for cause in e.chain().skip(1) {
+        let c = cause.to_string();
+        if !text.contains(&c) {
+            text.push_str(": ");
+            text.push_str(&c);
+        }
+    }
+    text
 }
 
 /// Die quietly on a closed pipe (`apprentice robot show atlas | head`), as command-line tools
