@@ -10,6 +10,8 @@ need=()
 for pkg in iproute2 util-linux liblcm-bin libglib2.0-0 python3-venv gcc pkg-config; do
     dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || need+=("$pkg")
 done
+# npm installs Foxglove's schema package for the Foxglove log tests (tools/foxglove-schemas.sh).
+command -v npm >/dev/null 2>&1 || need+=(nodejs npm)
 if [ ${#need[@]} -gt 0 ]; then
     if [ "$(id -u)" != "0" ]; then
         echo "setup: missing Debian packages: ${need[*]} (run as root, or apt-get install them)" >&2
@@ -28,3 +30,6 @@ if [ ! -f "$stamp" ]; then
     .venv/bin/pip install -q -r "$req"
     touch "$stamp"
 fi
+
+# Foxglove's published JSON Schemas (npm @foxglove/schemas), for tests/foxglove.rs.
+tools/foxglove-schemas.sh

@@ -4,6 +4,8 @@
 //!   product's own messages, derived from the registry (`apprentice_lcmtypes::TYPES`).
 //! - [`writer`]: one file in the layout described in the crate README.
 //! - [`service`]: the logger service (rotation, flushing, disk-full handling, the bus loop).
+//! - [`foxglove`]: the Foxglove channels (transforms, scene, plans, images, events) in
+//!   Foxglove's published JSON Schemas.
 //! - [`log2mcap`]: LCM event logs to the same layout.
 //! - [`reader`]: a CRC-checking streaming reader whose errors name byte offsets.
 //! - [`replay`]: republish with the original timing; `info`.
@@ -25,6 +27,7 @@
 //! assert_eq!(c.channels[0].metadata["lcm.fingerprint"], "0x0102030405060708");
 //! ```
 
+pub mod foxglove;
 pub mod log2mcap;
 pub mod reader;
 pub mod replay;

@@ -1,5 +1,6 @@
 //! `apprentice-logger`: every message on the bus into MCAP files under `--out`.
 use anyhow::Context;
+use apprentice_logger::foxglove::FoxgloveOptions;
 use apprentice_logger::schema::Catalog;
 use apprentice_logger::service::{run, Logger, LoggerConfig};
 use apprentice_logger::session::Session;
@@ -40,6 +41,15 @@ struct Args {
     /// Subscription queue capacity in messages (drops are counted and reported).
     #[arg(long, default_value_t = 20_000)]
     queue: usize,
+    /// Leave out the Foxglove channels (/tf, /scene/..., /plan, /camera/..., /log).
+    #[arg(long)]
+    no_foxglove: bool,
+    /// Foxglove transforms from robot states at most this often (Hz; 0 = every state).
+    #[arg(long, default_value_t = 20.0)]
+    foxglove_tf_hz: f64,
+    /// Foxglove camera images at most this often (Hz; 0 = every image).
+    #[arg(long, default_value_t = 5.0)]
+    foxglove_image_hz: f64,
 }
 
 fn main() -> anyhow::Result<()> {
@@ -59,6 +69,12 @@ fn main() -> anyhow::Result<()> {
     config.prefix = args.prefix.clone();
     config.rotate_bytes = args.rotate_mb.map(|mb| (mb * 1e6) as u64);
     config.rotate_us = args.rotate_s.map(|s| (s * 1e6) as i64);
+    if !args.no_foxglove {
+        config.writer.foxglove = Some(
+            FoxgloveOptions::from_rates(args.foxglove_tf_hz, args.foxglove_image_hz)
+                .map_err(anyhow::Error::msg)?,
+        );
+    }
     let catalog = Arc::new(Catalog::new(apprentice_lcmtypes::TYPES)?);
     let logger = Logger::new(config, catalog, session).context("starting the log")?;
     log::info!("logger: writing {:?}", logger.current_path());

@@ -128,6 +128,25 @@ impl Session {
     }
 
     /// The key/value pairs of the `apprentice.session` metadata record.
+    /// The session a log's `apprentice.session` record describes (the inverse of
+    /// [`Session::metadata`]; missing or unparsable keys take their defaults), with the log's
+    /// attachments.
+    pub fn from_metadata(m: &BTreeMap<String, String>, attachments: Vec<Attachment>) -> Session {
+        let get = |k: &str| m.get(k).cloned().unwrap_or_default();
+        let opt = |k: &str| m.get(k).filter(|v| v.as_str() != "none").cloned();
+        Session {
+            product_version: get(KEY_PRODUCT_VERSION),
+            git_revision: get(KEY_GIT_REVISION),
+            robot: opt(KEY_ROBOT),
+            scene: opt(KEY_SCENE),
+            seed: opt(KEY_SEED).and_then(|s| s.parse().ok()),
+            start_utime: get(KEY_START_UTIME).parse().unwrap_or(0),
+            source: get(KEY_SOURCE),
+            file_index: get(KEY_FILE_INDEX).parse().unwrap_or(0),
+            attachments,
+        }
+    }
+
     pub fn metadata(&self) -> BTreeMap<String, String> {
         let mut m = BTreeMap::new();
         m.insert(KEY_PRODUCT_VERSION.into(), self.product_version.clone());

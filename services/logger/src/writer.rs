@@ -2,6 +2,7 @@
 //! channels with one `lcm` schema per type, JSON copies of the product's own messages, session
 //! metadata and attachments.
 
+use crate::foxglove::{Converter, FoxgloveOptions, FoxgloveSchema, SceneView, META_FOXGLOVE_FROM};
 use crate::schema::{fingerprint_of, Catalog};
 use crate::session::Session;
 use std::collections::{BTreeMap, HashMap};
@@ -121,6 +122,9 @@ pub struct FileStats {
     pub json_errors: u64,
     pub unknown_type_messages: u64,
     pub payload_bytes: u64,
+    /// Messages written on the Foxglove channels, and LCM messages that could not be converted.
+    pub foxglove_messages: u64,
+    pub foxglove_errors: u64,
 }
 
 /// Write options common to every file of a session.
@@ -130,6 +134,9 @@ pub struct WriterOptions {
     pub chunk_size: u64,
     /// zstd level (0 = zstd's default, 3).
     pub zstd_level: u32,
+    /// Also write the Foxglove channels (`crate::foxglove`), with the robot and scene of the
+    /// session's attachments. Off by default here; `apprentice-logger` turns it on.
+    pub foxglove: Option<FoxgloveOptions>,
 }
 
 impl Default for WriterOptions {
@@ -137,8 +144,41 @@ impl Default for WriterOptions {
         WriterOptions {
             chunk_size: 4 * 1024 * 1024,
             zstd_level: 0,
+            foxglove: None,
         }
     }
+}
+
+/// The converter for a session: the robot from its `robot/*.toml` and `robot/*.urdf`
+/// attachments, the scene from `scene/*.toml`. An attachment that does not load is a warning
+/// (the raw log matters more than the drawing); the channels it would feed are left out.
+pub fn foxglove_converter(session: &Session, opts: &FoxgloveOptions) -> Converter {
+    let text = |prefix: &str, suffix: &str| {
+        session
+            .attachments
+            .iter()
+            .find(|a| a.name.starts_with(prefix) && a.name.ends_with(suffix))
+            .map(|a| String::from_utf8_lossy(&a.data).into_owned())
+    };
+    let robot = match (text("robot/", ".toml"), text("robot/", ".urdf")) {
+        (Some(t), Some(u)) => match apprentice_robot::Robot::from_strs(&t, &u) {
+            Ok(r) => Some(r),
+            Err(e) => {
+                log::warn!("foxglove channels: the log's robot does not load ({e}); no transforms or plans");
+                None
+            }
+        },
+        _ => None,
+    };
+    let scene = match text("scene/", ".toml").map(|t| SceneView::from_toml(&t)) {
+        Some(Ok(s)) => s,
+        Some(Err(e)) => {
+            log::warn!("foxglove channels: the log's scene does not parse ({e}); objects drawn without their shapes");
+            SceneView::default()
+        }
+        None => SceneView::default(),
+    };
+    Converter::new(opts.clone(), robot, scene)
 }
 
 /// An MCAP file being written.
@@ -150,6 +190,10 @@ pub struct LogWriter<W: Write + Seek> {
     channels: HashMap<(String, Option<u64>), ChannelIds>,
     sequences: HashMap<u16, u32>,
     stats: FileStats,
+    foxglove: Option<Converter>,
+    /// Foxglove schema ids by name, channel ids by topic.
+    fox_schemas: HashMap<&'static str, u16>,
+    fox_channels: HashMap<&'static str, u16>,
 }
 
 impl<W: Write + Seek> std::fmt::Debug for LogWriter<W> {
@@ -210,6 +254,12 @@ impl<W: Write + Seek> LogWriter<W> {
             channels: HashMap::new(),
             sequences: HashMap::new(),
             stats: FileStats::default(),
+            foxglove: opts
+                .foxglove
+                .as_ref()
+                .map(|o| foxglove_converter(session, o)),
+            fox_schemas: HashMap::new(),
+            fox_channels: HashMap::new(),
         };
         w.write_session(session)?;
         Ok(w)
@@ -419,7 +469,70 @@ impl<W: Write + Seek> LogWriter<W> {
                 _ => self.stats.json_errors += 1,
             }
         }
+        let outputs = match self.foxglove.as_mut() {
+            Some(c) => {
+                let o = c.convert(channel, payload, log_time_ns);
+                self.stats.foxglove_errors = c.errors();
+                o
+            }
+            None => vec![],
+        };
+        for o in outputs {
+            let id = self.fox_channel(o.topic, o.schema, &o.from)?;
+            let header = mcap::records::MessageHeader {
+                channel_id: id,
+                sequence: self.next_sequence(id),
+                log_time: log_time_ns,
+                publish_time: log_time_ns,
+            };
+            self.with("message", |w| w.write_to_known_channel(&header, &o.data))?;
+            self.stats.foxglove_messages += 1;
+        }
         Ok(())
+    }
+
+    fn fox_channel(
+        &mut self,
+        topic: &'static str,
+        schema: FoxgloveSchema,
+        from: &str,
+    ) -> Result<u16, WriteError> {
+        if let Some(id) = self.fox_channels.get(topic) {
+            return Ok(*id);
+        }
+        let sid = match self.fox_schemas.get(schema.name) {
+            Some(id) => *id,
+            None => {
+                let id = self.with("schema", |w| {
+                    w.add_schema(schema.name, "jsonschema", schema.data.as_bytes())
+                })?;
+                self.fox_schemas.insert(schema.name, id);
+                id
+            }
+        };
+        let mut meta = BTreeMap::new();
+        meta.insert(META_FOXGLOVE_FROM.to_string(), from.to_string());
+        let id = self.with("channel", |w| w.add_channel(sid, topic, "json", &meta))?;
+        self.fox_channels.insert(topic, id);
+        Ok(id)
+    }
+
+    /// Write a metadata record besides the session's (e.g. copied from another log).
+    pub fn write_metadata(
+        &mut self,
+        name: &str,
+        metadata: &BTreeMap<String, String>,
+    ) -> Result<(), WriteError> {
+        let m = mcap::records::Metadata {
+            name: name.to_string(),
+            metadata: metadata.clone(),
+        };
+        self.with("metadata", |w| w.write_metadata(&m))
+    }
+
+    /// The Foxglove converter, when the options asked for one.
+    pub fn foxglove(&self) -> Option<&Converter> {
+        self.foxglove.as_ref()
     }
 
     /// Close the current chunk and push it to the OS: after a crash, everything written so far

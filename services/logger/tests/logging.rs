@@ -265,6 +265,7 @@ fn disk_full_is_an_error_that_says_so_not_a_panic() {
         &WriterOptions {
             chunk_size: 8_000,
             zstd_level: 0,
+            ..WriterOptions::default()
         },
     )
     .unwrap();
