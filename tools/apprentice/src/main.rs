@@ -11,6 +11,7 @@ mod demos;
 mod kb;
 mod kb_remote;
 mod lcm;
+mod log;
 mod log2mcap;
 mod operator;
 mod perceive;
@@ -48,6 +49,8 @@ enum Command {
     Log2mcap(log2mcap::Args),
     /// MCAP logs: info, play (republish on LCM with the original timing).
     Replay(replay::Args),
+    /// MCAP logs: add Foxglove channels (`log foxglove IN.mcap OUT.mcap`).
+    Log(log::Args),
     /// Robot models: list, show, forward kinematics.
     Robot(robot::Args),
     /// Solve one planner request: `plan --robot R --request FILE.json`.
@@ -86,6 +89,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
         Command::Lcm(args) => lcm::run(args),
         Command::Log2mcap(args) => log2mcap::run(args),
         Command::Replay(args) => replay::run(args),
+        Command::Log(args) => log::run(args),
         Command::Approve(a) => operator::approve(a, true),
         Command::Reject(a) => operator::approve(a, false),
         Command::Stop(a) => {
