@@ -440,7 +440,8 @@ fn lcm_spy_decodes_what_lcm_pub_and_python_publish() {
         .output()
         .unwrap();
     assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("bot_core.image_t.data has 0 elements but its length member size says 4"));
+    assert!(String::from_utf8_lossy(&out.stderr)
+        .contains("bot_core.image_t.data has 0 elements but its length member size says 4"));
     let out = Command::new(&app)
         .args(["lcm", "pub", "SPY_X", "no_such_t", "{}"])
         .output()

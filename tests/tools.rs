@@ -145,7 +145,15 @@ fn pub_reads_the_message_from_a_file_and_from_stdin() {
         assert_eq!(ev[0].1, want);
     }
     let r = apprentice(
-        &["lcm", "pub", "--url", &file_url(&log, "w"), "X", "vector_3d_t", "@/nonexistent/m.json"],
+        &[
+            "lcm",
+            "pub",
+            "--url",
+            &file_url(&log, "w"),
+            "X",
+            "vector_3d_t",
+            "@/nonexistent/m.json",
+        ],
         None,
     );
     assert!(!r.ok);
@@ -192,7 +200,10 @@ fn spy_reports_rejected_datagrams_by_reason() {
         .map(|l| serde_json::from_str(l).unwrap())
         .collect();
     let stats: Vec<&Value> = lines.iter().filter_map(|l| l.get("stats")).collect();
-    assert!(stats.len() >= 2, "a stats line each second and one at the end: {lines:?}");
+    assert!(
+        stats.len() >= 2,
+        "a stats line each second and one at the end: {lines:?}"
+    );
     let last = stats.last().unwrap();
     assert_eq!(last["rejected"]["bad_magic"], 3);
     assert_eq!(last["rejected"]["truncated"], 2);
@@ -200,11 +211,17 @@ fn spy_reports_rejected_datagrams_by_reason() {
     assert_eq!(last["messages"], 1);
     let stderr = String::from_utf8_lossy(&json.stderr);
     assert!(
-        stderr.lines().any(|l| l.split_whitespace().collect::<Vec<_>>() == ["rejected", "bad_magic", "3"]),
+        stderr
+            .lines()
+            .any(|l| l.split_whitespace().collect::<Vec<_>>() == ["rejected", "bad_magic", "3"]),
         "{stderr}"
     );
     let out = String::from_utf8_lossy(&table.stdout);
-    let footer = out.lines().rev().find(|l| l.starts_with("rejected datagrams:")).unwrap();
+    let footer = out
+        .lines()
+        .rev()
+        .find(|l| l.starts_with("rejected datagrams:"))
+        .unwrap();
     assert_eq!(footer, "rejected datagrams: 5 (truncated 2, bad_magic 3)");
 }
 
@@ -262,14 +279,15 @@ fn spy_table_escapes_control_characters_in_channel_names() {
     let dir = temp_dir("tools-spy-escape");
     let log = dir.join("a.lcmlog");
     let evil = "EVIL\x1b[2J\x07\nX";
-    write_log(
-        &log,
-        &[(1, evil, vector_3d_t::default().encode().unwrap())],
-    );
+    write_log(&log, &[(1, evil, vector_3d_t::default().encode().unwrap())]);
     let r = apprentice(&["lcm", "spy", "--url", &file_url(&log, "r")], None);
     assert!(r.ok, "{}", r.stderr);
     assert!(!r.stdout.contains('\x1b') && !r.stdout.contains('\x07'));
-    assert!(r.stdout.contains("EVIL\\u{1b}[2J\\u{7}\\nX "), "{}", r.stdout);
+    assert!(
+        r.stdout.contains("EVIL\\u{1b}[2J\\u{7}\\nX "),
+        "{}",
+        r.stdout
+    );
     // JSON mode keeps the exact name (JSON escapes it).
     assert_eq!(spy_json(&log)[0]["channel"], evil);
 }
@@ -344,7 +362,11 @@ fn replay_play_publishes_nothing_from_a_damaged_file_unless_streaming_is_asked()
     let r = play(&cut, &out, &["--allow-truncated"]);
     assert!(r.ok, "{}", r.stderr);
     assert_eq!(events(&out).len(), 20);
-    assert!(r.stdout.contains("file truncated at offset"), "{}", r.stdout);
+    assert!(
+        r.stdout.contains("file truncated at offset"),
+        "{}",
+        r.stdout
+    );
 }
 
 // Finding 6: one bad chunk stopped replay although the chunk index was intact.
@@ -395,7 +417,8 @@ fn replay_skip_damaged_recovers_the_chunks_after_a_bad_one() {
     let r = play(&cut, &out, &["--skip-damaged"]);
     assert!(!r.ok);
     assert!(
-        r.stderr.contains("damaged chunks can only be skipped with the file's chunk index"),
+        r.stderr
+            .contains("damaged chunks can only be skipped with the file's chunk index"),
         "{}",
         r.stderr
     );
@@ -421,12 +444,27 @@ fn log2mcap_names_offsets_leaves_no_partial_output_and_refuses_input_without_an_
     std::fs::write(&log, &b).unwrap();
     let out = dir.join("a.mcap");
     let r = apprentice(
-        &["log2mcap", &log.display().to_string(), &out.display().to_string()],
+        &[
+            "log2mcap",
+            &log.display().to_string(),
+            &out.display().to_string(),
+        ],
         None,
     );
     assert!(r.ok, "{}", r.stderr);
-    assert!(r.stderr.contains(&format!("skipped 37 corrupt bytes at offset {garbage_at}")), "{}", r.stderr);
-    assert!(r.stderr.contains(&format!("the last event, at offset {last_at}, is cut short")), "{}", r.stderr);
+    assert!(
+        r.stderr
+            .contains(&format!("skipped 37 corrupt bytes at offset {garbage_at}")),
+        "{}",
+        r.stderr
+    );
+    assert!(
+        r.stderr.contains(&format!(
+            "the last event, at offset {last_at}, is cut short"
+        )),
+        "{}",
+        r.stderr
+    );
     assert_eq!(Contents::read(&out).unwrap().messages.len(), 5);
     // Inputs without one whole event: an error, and no output (an existing one untouched).
     let cases: [(&str, Vec<u8>, &str); 3] = [
@@ -439,15 +477,27 @@ fn log2mcap_names_offsets_leaves_no_partial_output_and_refuses_input_without_an_
         std::fs::write(&input, &bytes).unwrap();
         let out = dir.join(format!("{name}.mcap"));
         let r = apprentice(
-            &["log2mcap", &input.display().to_string(), &out.display().to_string()],
+            &[
+                "log2mcap",
+                &input.display().to_string(),
+                &out.display().to_string(),
+            ],
             None,
         );
         assert!(!r.ok, "{name}");
-        assert_eq!(r.stderr.trim(), format!("error: {} {msg}", input.display()), "{name}");
+        assert_eq!(
+            r.stderr.trim(),
+            format!("error: {} {msg}", input.display()),
+            "{name}"
+        );
         assert!(!out.exists(), "{name}: partial output left");
         std::fs::write(&out, b"keep").unwrap();
         let r = apprentice(
-            &["log2mcap", &input.display().to_string(), &out.display().to_string()],
+            &[
+                "log2mcap",
+                &input.display().to_string(),
+                &out.display().to_string(),
+            ],
             None,
         );
         assert!(!r.ok);
@@ -496,7 +546,10 @@ fn error_texts_read_as_sentences_and_say_each_cause_once() {
     let notmcap = dir.join("x.mcap");
     std::fs::write(&notmcap, b"hello, world, not an mcap").unwrap();
     let p = notmcap.display().to_string();
-    for args in [vec!["replay", "info", &p], vec!["replay", "play", "--url", &url, &p]] {
+    for args in [
+        vec!["replay", "info", &p],
+        vec!["replay", "play", "--url", &url, &p],
+    ] {
         let r = apprentice(&args, None);
         assert_eq!(
             r.stderr.trim(),
@@ -529,11 +582,22 @@ fn non_finite_floats_round_trip_through_spy_and_pub_and_f32_range_is_checked() {
     assert!(p.pos[0].is_nan());
     assert_eq!(p.pos[1..], [f64::INFINITY, f64::NEG_INFINITY]);
     let lines = spy_json(&a);
-    assert_eq!(lines[0]["msg"]["pos"], json!(["NaN", "Infinity", "-Infinity"]));
+    assert_eq!(
+        lines[0]["msg"]["pos"],
+        json!(["NaN", "Infinity", "-Infinity"])
+    );
     // What spy printed goes back through pub to the same bytes.
     let b = dir.join("b.lcmlog");
     let r = apprentice(
-        &["lcm", "pub", "--url", &file_url(&b, "w"), "POSE", "pose_t", "-"],
+        &[
+            "lcm",
+            "pub",
+            "--url",
+            &file_url(&b, "w"),
+            "POSE",
+            "pose_t",
+            "-",
+        ],
         Some(lines[0]["msg"].to_string().as_bytes()),
     );
     assert!(r.ok, "{}", r.stderr);
@@ -552,7 +616,8 @@ fn non_finite_floats_round_trip_through_spy_and_pub_and_f32_range_is_checked() {
     );
     assert!(!r.ok);
     assert!(
-        r.stderr.contains("1e39 is out of the range of a 32-bit float"),
+        r.stderr
+            .contains("1e39 is out of the range of a 32-bit float"),
         "{}",
         r.stderr
     );
@@ -580,12 +645,23 @@ fn spy_follows_a_channel_counts_senders_and_histograms_inter_arrival() {
     for x in [1.5, 2.5] {
         // Each `lcm pub` is its own process with its own socket: two senders.
         let r = apprentice(
-            &["lcm", "pub", "--url", URL, "A.B", "vector_3d_t", &format!(r#"{{"x": {x}}}"#)],
+            &[
+                "lcm",
+                "pub",
+                "--url",
+                URL,
+                "A.B",
+                "vector_3d_t",
+                &format!(r#"{{"x": {x}}}"#),
+            ],
             None,
         );
         assert!(r.ok, "{}", r.stderr);
     }
-    let r = apprentice(&["lcm", "pub", "--url", URL, "AXB", "vector_3d_t", "{}"], None);
+    let r = apprentice(
+        &["lcm", "pub", "--url", URL, "AXB", "vector_3d_t", "{}"],
+        None,
+    );
     assert!(r.ok);
     let follow = follow.wait_with_output().unwrap();
     let table = table.wait_with_output().unwrap();
@@ -593,7 +669,10 @@ fn spy_follows_a_channel_counts_senders_and_histograms_inter_arrival() {
     // Only the exact channel (not the regex A.B), each message pretty-printed.
     assert_eq!(f.matches("-- A.B bot_core.vector_3d_t").count(), 2, "{f}");
     assert!(!f.contains("AXB"));
-    assert!(f.contains("{\n  \"x\": 2.5,\n  \"y\": 0.0,\n  \"z\": 0.0\n}"), "{f}");
+    assert!(
+        f.contains("{\n  \"x\": 2.5,\n  \"y\": 0.0,\n  \"z\": 0.0\n}"),
+        "{f}"
+    );
     let t = String::from_utf8_lossy(&table.stdout);
     let rows = last_table(&t);
     let row = rows.iter().find(|r| r[0] == "A.B").unwrap();
@@ -607,11 +686,22 @@ fn spy_follows_a_channel_counts_senders_and_histograms_inter_arrival() {
         .collect();
     ev.push((1_000_000 + 9 * 15_000 + 600_000, "J", vec![1u8; 9]));
     write_log(&log, &ev);
-    let r = apprentice(&["lcm", "spy", "--jitter", "--url", &file_url(&log, "r")], None);
+    let r = apprentice(
+        &["lcm", "spy", "--jitter", "--url", &file_url(&log, "r")],
+        None,
+    );
     assert!(r.ok, "{}", r.stderr);
-    let hist = r.stdout.lines().rev().find(|l| l.starts_with("J ")).unwrap();
+    let hist = r
+        .stdout
+        .lines()
+        .rev()
+        .find(|l| l.starts_with("J "))
+        .unwrap();
     let cols: Vec<&str> = hist.split_whitespace().collect();
     // p50 p99 max, then the buckets <1 1-2 2-5 5-10 10-20 20-50 50-100 100-200 200-500 500-1000 >1000
     assert_eq!(cols[1..4], ["15.00", "600.00", "600.00"]);
-    assert_eq!(cols[4..], ["0", "0", "0", "0", "9", "0", "0", "0", "0", "1", "0"]);
+    assert_eq!(
+        cols[4..],
+        ["0", "0", "0", "0", "9", "0", "0", "0", "0", "1", "0"]
+    );
 }

@@ -394,10 +394,11 @@ impl Lcm {
     pub fn subscribe_raw(&self, pattern: &str, capacity: usize) -> Result<Subscription, LcmError> {
         // `(?s)`: `.` matches any character, a newline too, as in liblcm's POSIX regexes (a
         // channel name may hold control characters; `.*` must still see it).
-        let regex = Regex::new(&format!("(?s)^(?:{pattern})$")).map_err(|e| LcmError::BadPattern {
-            pattern: pattern.to_string(),
-            reason: e.to_string(),
-        })?;
+        let regex =
+            Regex::new(&format!("(?s)^(?:{pattern})$")).map_err(|e| LcmError::BadPattern {
+                pattern: pattern.to_string(),
+                reason: e.to_string(),
+            })?;
         let shared = Arc::new(SubShared {
             regex,
             capacity: capacity.max(1),

@@ -293,11 +293,7 @@ impl<R: Read + Seek> EventLogReader<R> {
 
     /// Whether a sync word occurs after `from` (position and counters are restored).
     fn has_sync_after(&mut self, from: u64) -> Result<bool, LogError> {
-        let (here, skipped, regions) = (
-            self.pos,
-            self.skipped_bytes,
-            self.skipped_regions.clone(),
-        );
+        let (here, skipped, regions) = (self.pos, self.skipped_bytes, self.skipped_regions.clone());
         self.input
             .seek(SeekFrom::Start(from))
             .map_err(|e| self.io(e))?;

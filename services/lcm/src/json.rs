@@ -406,7 +406,9 @@ impl<'de> de::MapAccess<'de> for Obj {
     ) -> Result<V::Value, Self::Error> {
         match self.value.take() {
             Some(v) => seed.deserialize(In(v)),
-            None => Err(de::Error::custom("a map value was asked for before its key")),
+            None => Err(de::Error::custom(
+                "a map value was asked for before its key",
+            )),
         }
     }
 }
@@ -464,13 +466,26 @@ mod tests {
     #[test]
     fn out_of_range_f32_and_wrong_strings_are_errors() {
         let e = from_value::<T>(json!({"f": 1e39})).unwrap_err().to_string();
-        assert!(e.contains("1e39 is out of the range of a 32-bit float"), "{e}");
-        assert_eq!(from_value::<T>(json!({"f": -3.4e38})).unwrap().f, -3.4e38_f32);
+        assert!(
+            e.contains("1e39 is out of the range of a 32-bit float"),
+            "{e}"
+        );
+        assert_eq!(
+            from_value::<T>(json!({"f": -3.4e38})).unwrap().f,
+            -3.4e38_f32
+        );
         // A double field takes the whole f64 range.
-        assert_eq!(from_value::<T>(json!({"d": [1e300]})).unwrap().d, vec![1e300]);
-        let e = from_value::<T>(json!({"d": ["nan"]})).unwrap_err().to_string();
+        assert_eq!(
+            from_value::<T>(json!({"d": [1e300]})).unwrap().d,
+            vec![1e300]
+        );
+        let e = from_value::<T>(json!({"d": ["nan"]}))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("\"NaN\", \"Infinity\" or \"-Infinity\""), "{e}");
-        let e = from_value::<T>(json!({"d": [null]})).unwrap_err().to_string();
+        let e = from_value::<T>(json!({"d": [null]}))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("invalid type: null"), "{e}");
         let e = from_value::<T>(json!({"x": 1})).unwrap_err().to_string();
         assert!(e.contains("unknown field `x`"), "{e}");

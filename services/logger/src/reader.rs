@@ -234,9 +234,13 @@ pub fn read_summary(path: impl AsRef<Path>) -> Result<SummaryIndex, ReadError> {
     while p + 9 <= summary.len() {
         let opc = summary[p];
         let l = u64_at(&summary, p + 1) as usize;
-        let body = summary
-            .get(p + 9..p + 9 + l)
-            .ok_or_else(|| corrupt(summary_start + p as u64, opcode_name(opc), "runs past the summary".into()))?;
+        let body = summary.get(p + 9..p + 9 + l).ok_or_else(|| {
+            corrupt(
+                summary_start + p as u64,
+                opcode_name(opc),
+                "runs past the summary".into(),
+            )
+        })?;
         let rec = mcap::parse_record(opc, body)
             .map_err(|e| corrupt(summary_start + p as u64, opcode_name(opc), e.to_string()))?;
         match rec {

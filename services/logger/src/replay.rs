@@ -174,7 +174,8 @@ pub fn play(
                 Ok(Some(i)) => i,
                 Ok(None) => {
                     stats.damaged_chunks = reader.damaged_chunks() as u64;
-                    stats.damaged_offsets = reader.damaged().iter().filter_map(|e| e.offset()).collect();
+                    stats.damaged_offsets =
+                        reader.damaged().iter().filter_map(|e| e.offset()).collect();
                     break;
                 }
                 Err(e) if e.is_truncation() && opts.allow_truncated => {

@@ -135,9 +135,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 format!("unknown type '{type_name}' (see `apprentice lcm types`)")
             })?;
             let text = message_text(&json)?;
-            let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| {
-                anyhow::anyhow!("the message is not valid JSON ({e})")
-            })?;
+            let v: serde_json::Value = serde_json::from_str(&text)
+                .map_err(|e| anyhow::anyhow!("the message is not valid JSON ({e})"))?;
             let bytes = (t.encode_json)(v)?;
             Lcm::new_or_env(url.as_deref())?.publish_raw(&channel, &bytes)?;
             eprintln!("published {} ({} bytes) on {channel}", t.name, bytes.len());
@@ -169,7 +168,8 @@ fn message_text(arg: &str) -> anyhow::Result<String> {
             .context("cannot read the message from standard input")?;
         Ok(s)
     } else if let Some(path) = arg.strip_prefix('@') {
-        std::fs::read_to_string(path).with_context(|| format!("cannot read the message from {path}"))
+        std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read the message from {path}"))
     } else {
         Ok(arg.to_string())
     }

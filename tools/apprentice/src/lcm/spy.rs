@@ -28,7 +28,8 @@ pub struct SpyOptions {
 }
 
 /// Upper edges (ms) of the inter-arrival histogram's buckets; the last bucket is open.
-pub const JITTER_EDGES_MS: [f64; 10] = [1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0, 500.0, 1000.0];
+pub const JITTER_EDGES_MS: [f64; 10] =
+    [1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0, 500.0, 1000.0];
 
 /// Inter-arrival times of one channel: bucket counts, and the recent gaps for percentiles.
 #[derive(Debug, Clone, Default)]
@@ -153,13 +154,7 @@ fn message_json(m: &RawMessage) -> serde_json::Value {
                 Err(e) => line["error"] = e.to_string().into(),
             }
         }
-        None => {
-            line["fingerprint"] = m
-                .data
-                .get(..8)
-                .map(|_| fingerprint_label(&m.data))
-                .into()
-        }
+        None => line["fingerprint"] = m.data.get(..8).map(|_| fingerprint_label(&m.data)).into(),
     }
     line
 }
@@ -327,7 +322,10 @@ mod tests {
     #[test]
     fn jitter_buckets_and_percentiles() {
         let mut j = Jitter::default();
-        for (i, t) in [0, 500, 10_500, 20_500, 1_020_500, 3_020_500].iter().enumerate() {
+        for (i, t) in [0, 500, 10_500, 20_500, 1_020_500, 3_020_500]
+            .iter()
+            .enumerate()
+        {
             j.add(*t);
             assert_eq!(j.buckets.iter().sum::<u64>(), i as u64);
         }
