@@ -19,7 +19,9 @@ use apprentice_logger::schema::Catalog;
 use apprentice_logger::session::Session;
 use apprentice_logger::writer::{FileWriter, WriterOptions};
 use apprentice_robot::Robot;
-use apprentice_tests::{isolated, python, repo_root, temp_dir, workspace_bin, ChildGuard};
+use apprentice_tests::{
+    isolated, python, repo_root, run_apprentice, temp_dir, workspace_bin, ChildGuard,
+};
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use serde_json::Value;
 use std::collections::BTreeMap;
@@ -504,17 +506,24 @@ fn every_foxglove_message_is_valid_and_frames_form_a_tree_rooted_at_the_base() {
 }
 
 fn apprentice_in(cwd: &Path, args: &[&str]) -> String {
-    let out = Command::new(workspace_bin("apprentice"))
-        .current_dir(cwd)
-        .args(args)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "apprentice {args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
+    let r = run_apprentice(Some(cwd), args, None);
+    assert!(r.ok, "apprentice {args:?}: {}", r.stderr);
+    r.stdout
+}
+
+/// `apprentice log foxglove IN OUT --tf-hz 0` (a transform message per robot state).
+fn log_foxglove(cwd: &Path, input: &Path, output: &Path) -> String {
+    apprentice_in(
+        cwd,
+        &[
+            "log",
+            "foxglove",
+            input.to_str().unwrap(),
+            output.to_str().unwrap(),
+            "--tf-hz",
+            "0",
+        ],
+    )
 }
 
 #[test]
@@ -523,17 +532,7 @@ fn a_demo_log_converted_by_log_foxglove_passes_the_schema_validation() {
     apprentice_in(&dir, &["demo", "--task", "1", "--trials", "1"]);
     let log = dir.join("logs/demo-dual_arm-autonomous-none-seed0.mcap");
     let out = dir.join("fox.mcap");
-    let said = apprentice_in(
-        &dir,
-        &[
-            "log",
-            "foxglove",
-            log.to_str().unwrap(),
-            out.to_str().unwrap(),
-            "--tf-hz",
-            "0",
-        ],
-    );
+    let said = log_foxglove(&dir, &log, &out);
     let before = Contents::read(&log).unwrap();
     let after = Contents::read(&out).unwrap();
     assert!(after.error.is_none());
@@ -579,17 +578,7 @@ fn a_demo_log_converted_by_log_foxglove_passes_the_schema_validation() {
     );
     // Converting twice gives the same file contents (the Foxglove channels are made again).
     let again = dir.join("fox2.mcap");
-    apprentice_in(
-        &dir,
-        &[
-            "log",
-            "foxglove",
-            out.to_str().unwrap(),
-            again.to_str().unwrap(),
-            "--tf-hz",
-            "0",
-        ],
-    );
+    log_foxglove(&dir, &out, &again);
     let twice = Contents::read(&again).unwrap();
     assert_eq!(twice.messages.len(), after.messages.len());
 }

@@ -83,6 +83,40 @@ pub fn workspace_bin(name: &str) -> PathBuf {
     p
 }
 
+/// What a finished `apprentice` run said.
+pub struct Run {
+    pub ok: bool,
+    pub stdout: String,
+    pub stderr: String,
+}
+
+/// Run the workspace's `apprentice` with `args` in `cwd` (None: the test's), feeding `stdin`
+/// (none: an empty standard input).
+pub fn run_apprentice(cwd: Option<&Path>, args: &[&str], stdin: Option<&[u8]>) -> Run {
+    use std::io::Write;
+    use std::process::Stdio;
+    let mut c = Command::new(workspace_bin("apprentice"));
+    c.args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    if let Some(d) = cwd {
+        c.current_dir(d);
+    }
+    let mut child = c.spawn().unwrap();
+    let mut input = child.stdin.take().unwrap();
+    if let Some(b) = stdin {
+        input.write_all(b).unwrap();
+    }
+    drop(input);
+    let out = child.wait_with_output().unwrap();
+    Run {
+        ok: out.status.success(),
+        stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
+        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
+    }
+}
+
 /// A child process that is killed (SIGKILL) if the test panics before it is stopped.
 pub struct ChildGuard(pub Option<std::process::Child>);
 

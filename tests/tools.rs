@@ -12,9 +12,8 @@ use apprentice_logger::reader::{read_summary, Contents};
 use apprentice_logger::schema::Catalog;
 use apprentice_logger::session::Session;
 use apprentice_logger::writer::{FileWriter, WriterOptions};
-use apprentice_tests::{isolated, temp_dir, workspace_bin};
+use apprentice_tests::{isolated, run_apprentice, temp_dir, workspace_bin, Run};
 use serde_json::{json, Value};
-use std::io::Write;
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::sync::Arc;
@@ -22,30 +21,19 @@ use std::time::Duration;
 
 const URL: &str = "udpm://239.255.76.67:7667?ttl=0";
 
-struct Run {
-    ok: bool,
-    stdout: String,
-    stderr: String,
+fn apprentice(args: &[&str], stdin: Option<&[u8]>) -> Run {
+    run_apprentice(None, args, stdin)
 }
 
-fn apprentice(args: &[&str], stdin: Option<&[u8]>) -> Run {
-    let mut c = Command::new(workspace_bin("apprentice"));
-    c.args(args)
-        .stdin(Stdio::piped())
+/// `apprentice lcm spy` on udpm for `secs` with `extra` options, its output piped.
+fn spawn_spy(secs: &str, extra: &[&str]) -> std::process::Child {
+    Command::new(workspace_bin("apprentice"))
+        .args(["lcm", "spy", "--url", URL, "--duration", secs])
+        .args(extra)
         .stdout(Stdio::piped())
-        .stderr(Stdio::piped());
-    let mut child = c.spawn().unwrap();
-    let mut input = child.stdin.take().unwrap();
-    if let Some(b) = stdin {
-        input.write_all(b).unwrap();
-    }
-    drop(input);
-    let out = child.wait_with_output().unwrap();
-    Run {
-        ok: out.status.success(),
-        stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
-        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
-    }
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
 }
 
 fn events(path: &Path) -> Vec<(String, Vec<u8>)> {
@@ -169,16 +157,7 @@ fn spy_reports_rejected_datagrams_by_reason() {
     if !isolated("spy_reports_rejected_datagrams_by_reason") {
         return;
     }
-    let app = workspace_bin("apprentice");
-    let spawn = |extra: &[&str]| {
-        Command::new(&app)
-            .args(["lcm", "spy", "--url", URL, "--duration", "2.6"])
-            .args(extra)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap()
-    };
+    let spawn = |extra: &[&str]| spawn_spy("2.6", extra);
     let json = spawn(&["--json", "--stats"]);
     let table = spawn(&[]);
     std::thread::sleep(Duration::from_millis(600));
@@ -629,16 +608,7 @@ fn spy_follows_a_channel_counts_senders_and_histograms_inter_arrival() {
     if !isolated("spy_follows_a_channel_counts_senders_and_histograms_inter_arrival") {
         return;
     }
-    let app = workspace_bin("apprentice");
-    let spawn = |extra: &[&str]| {
-        Command::new(&app)
-            .args(["lcm", "spy", "--url", URL, "--duration", "2.5"])
-            .args(extra)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap()
-    };
+    let spawn = |extra: &[&str]| spawn_spy("2.5", extra);
     let follow = spawn(&["--channel", "A.B", "--follow"]);
     let table = spawn(&[]);
     std::thread::sleep(Duration::from_millis(600));

@@ -39,30 +39,21 @@ pub struct FoxgloveSchema {
     pub data: &'static str,
 }
 
-pub const FRAME_TRANSFORMS: FoxgloveSchema = FoxgloveSchema {
-    name: "foxglove.FrameTransforms",
-    data: include_str!("../foxglove/FrameTransforms.json"),
-};
-pub const SCENE_UPDATE: FoxgloveSchema = FoxgloveSchema {
-    name: "foxglove.SceneUpdate",
-    data: include_str!("../foxglove/SceneUpdate.json"),
-};
-pub const RAW_IMAGE: FoxgloveSchema = FoxgloveSchema {
-    name: "foxglove.RawImage",
-    data: include_str!("../foxglove/RawImage.json"),
-};
-pub const COMPRESSED_IMAGE: FoxgloveSchema = FoxgloveSchema {
-    name: "foxglove.CompressedImage",
-    data: include_str!("../foxglove/CompressedImage.json"),
-};
-pub const CAMERA_CALIBRATION: FoxgloveSchema = FoxgloveSchema {
-    name: "foxglove.CameraCalibration",
-    data: include_str!("../foxglove/CameraCalibration.json"),
-};
-pub const LOG: FoxgloveSchema = FoxgloveSchema {
-    name: "foxglove.Log",
-    data: include_str!("../foxglove/Log.json"),
-};
+macro_rules! schema {
+    ($name:ident, $file:literal) => {
+        pub const $name: FoxgloveSchema = FoxgloveSchema {
+            name: concat!("foxglove.", $file),
+            data: include_str!(concat!("../foxglove/", $file, ".json")),
+        };
+    };
+}
+
+schema!(FRAME_TRANSFORMS, "FrameTransforms");
+schema!(SCENE_UPDATE, "SceneUpdate");
+schema!(RAW_IMAGE, "RawImage");
+schema!(COMPRESSED_IMAGE, "CompressedImage");
+schema!(CAMERA_CALIBRATION, "CameraCalibration");
+schema!(LOG, "Log");
 /// Every schema the converter writes.
 pub const SCHEMAS: [FoxgloveSchema; 6] = [
     FRAME_TRANSFORMS,
@@ -524,11 +515,9 @@ impl std::fmt::Debug for Converter {
 pub const DEFAULT_ROOT: &str = "base";
 
 fn to_json<T: Serialize>(v: &T) -> Vec<u8> {
-    // Non-finite values cannot occur in what is built here (they are filtered), but the
-    // project's convention is used anyway, so that nothing is written as null.
-    apprentice_lcm::json::to_value(v)
-        .map(|v| v.to_string().into_bytes())
-        .unwrap_or_default()
+    // Straight to bytes (a base64 image is megabytes: no intermediate JSON tree), in the
+    // project's convention, so that nothing is ever written as null.
+    serde_json::to_vec(&apprentice_lcm::json::NonFinite(v)).unwrap_or_default()
 }
 
 fn vec3(v: &Vector3<f64>) -> Vec3 {

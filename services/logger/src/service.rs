@@ -71,6 +71,8 @@ pub struct LoggerStats {
     pub not_logged: u64,
     pub write_errors: u64,
     pub files: Vec<PathBuf>,
+    /// Messages written on the Foxglove channels (files finished so far).
+    pub foxglove_messages: u64,
 }
 
 struct Current {
@@ -257,8 +259,9 @@ impl Logger {
 
     fn rotate(&mut self, now: i64) -> Result<(), LoggerError> {
         if let Some(cur) = self.current.take() {
-            if let Err(e) = cur.writer.finish() {
-                return Err(self.fail(e.into(), now));
+            match cur.writer.finish() {
+                Ok(fs) => self.stats.foxglove_messages += fs.foxglove_messages,
+                Err(e) => return Err(self.fail(e.into(), now)),
             }
         }
         if let Err(e) = self.open(now) {
@@ -270,7 +273,7 @@ impl Logger {
     /// Finish the current file (summary, footer) and return the totals.
     pub fn finish(mut self) -> Result<LoggerStats, LoggerError> {
         if let Some(cur) = self.current.take() {
-            cur.writer.finish()?;
+            self.stats.foxglove_messages += cur.writer.finish()?.foxglove_messages;
         }
         Ok(self.stats.clone())
     }

@@ -10,6 +10,7 @@ use anyhow::bail;
 use apprentice_lcm::{Lcm, Message};
 use apprentice_lcmtypes::bot_core::{image_t, robot_state_t};
 use apprentice_lcmtypes::channels;
+use apprentice_logger::foxglove::FoxgloveOptions;
 use apprentice_logger::reader::Contents;
 use apprentice_logger::schema::Catalog;
 use apprentice_logger::service::{run as serve, Logger, LoggerConfig};
@@ -102,10 +103,14 @@ pub fn run(a: LoggerArgs) -> anyhow::Result<()> {
     let lcm = Lcm::new(&a.url)?;
     let catalog = Arc::new(Catalog::new(apprentice_lcmtypes::TYPES)?);
     let clock = Arc::new(SystemClock);
+    // As apprentice-logger runs by default: with the Foxglove channels, for a robot whose
+    // joints the states name.
+    let mut config = LoggerConfig::new(&out);
+    config.writer.foxglove = Some(FoxgloveOptions::default());
     let logger = Logger::new(
-        LoggerConfig::new(&out),
+        config,
         catalog.clone(),
-        Session::new(clock.now_utime(), "bench"),
+        Session::new(clock.now_utime(), "bench").with_robot("iiwa14")?,
     )?;
     let shutdown = Shutdown::manual();
     let stats = Arc::new(ServiceStats::default());
@@ -172,8 +177,9 @@ pub fn run(a: LoggerArgs) -> anyhow::Result<()> {
         late
     );
     println!(
-        "logged:    {} messages, {:.1} MB payload; dropped by the queue: {}; not logged: {}; rejected datagrams: {}",
+        "logged:    {} messages (+{} Foxglove), {:.1} MB payload; dropped by the queue: {}; not logged: {}; rejected datagrams: {}",
         summary.stats.messages,
+        summary.stats.foxglove_messages,
         summary.stats.payload_bytes as f64 / 1e6,
         summary.dropped,
         summary.stats.not_logged,
@@ -198,42 +204,42 @@ pub fn run(a: LoggerArgs) -> anyhow::Result<()> {
             c.error.is_none()
         );
     }
-    // Writer capacity: the same stream into a file, no bus, as fast as it goes.
-    let cap_dir = out.join("capacity");
-    let mut l = Logger::new(
-        LoggerConfig::new(&cap_dir),
-        catalog,
-        Session::new(clock.now_utime(), "bench capacity"),
+    // Writer capacity: the same stream into a file, no bus, as fast as it goes; then again
+    // with the Foxglove channels apprentice-logger writes by default (robot iiwa14, whose
+    // joints the states name: transforms at 20 Hz, images at 5 Hz).
+    let raw = capacity(
+        &plan,
+        &frames,
+        &out.join("capacity"),
+        catalog.clone(),
+        None,
+        t0_now(&*clock),
     )?;
-    let t = Instant::now();
-    let mut cap_bytes = 0u64;
-    let t0 = clock.now_utime();
-    for (at, is_image, i) in &plan {
-        let ut = t0 + at.as_micros() as i64;
-        let data = if *is_image {
-            frames[(*i % 4) as usize].clone()
-        } else {
-            state(ut, *i).encode()?
-        };
-        cap_bytes += data.len() as u64;
-        let ch = if *is_image {
-            channels::CAMERA_IMAGE.name()
-        } else {
-            channels::ROBOT_STATE.name()
-        };
-        l.log(ch, &data, ut)?;
-        l.tick(ut)?;
+    let fox = capacity(
+        &plan,
+        &frames,
+        &out.join("capacity-foxglove"),
+        catalog,
+        Some(FoxgloveOptions::default()),
+        t0_now(&*clock),
+    )?;
+    for (label, (secs, bytes, file, extra)) in [("capacity:", raw), ("+foxglove:", fox)] {
+        println!(
+            "{label:<10} {} messages ({:.1} MB) written in {:.2} s = {:.0} messages/s, {:.1} MB/s ({:.1}x the live stream); file {:.1} MB, {} Foxglove messages",
+            plan.len(),
+            bytes as f64 / 1e6,
+            secs,
+            plan.len() as f64 / secs,
+            bytes as f64 / 1e6 / secs,
+            a.duration / secs,
+            file as f64 / 1e6,
+            extra
+        );
     }
-    l.finish()?;
-    let secs = t.elapsed().as_secs_f64();
     println!(
-        "capacity:  {} messages ({:.1} MB) written in {:.2} s = {:.0} messages/s, {:.1} MB/s ({:.1}x the live stream)",
-        plan.len(),
-        cap_bytes as f64 / 1e6,
-        secs,
-        plan.len() as f64 / secs,
-        cap_bytes as f64 / 1e6 / secs,
-        a.duration / secs
+        "foxglove cost: {:.2}x the writing time, {:.2}x the file size",
+        fox.0 / raw.0,
+        fox.2 as f64 / raw.2.max(1) as f64
     );
     if a.out.is_none() {
         let _ = std::fs::remove_dir_all(&tmp);
@@ -247,4 +253,54 @@ pub fn run(a: LoggerArgs) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+fn t0_now(clock: &dyn Clock) -> i64 {
+    clock.now_utime()
+}
+
+/// Write the bench's stream into `dir` as fast as the writer goes: (seconds, payload bytes,
+/// file bytes, Foxglove messages).
+fn capacity(
+    plan: &[(Duration, bool, u64)],
+    frames: &[Vec<u8>],
+    dir: &std::path::Path,
+    catalog: Arc<Catalog>,
+    foxglove: Option<FoxgloveOptions>,
+    t0: i64,
+) -> anyhow::Result<(f64, u64, u64, u64)> {
+    let mut config = LoggerConfig::new(dir);
+    let mut session = Session::new(t0, "bench capacity");
+    if foxglove.is_some() {
+        session = session.with_robot("iiwa14")?;
+    }
+    config.writer.foxglove = foxglove;
+    let mut l = Logger::new(config, catalog, session)?;
+    let t = Instant::now();
+    let mut bytes = 0u64;
+    for (at, is_image, i) in plan {
+        let ut = t0 + at.as_micros() as i64;
+        let data = if *is_image {
+            frames[(*i % 4) as usize].clone()
+        } else {
+            state(ut, *i).encode()?
+        };
+        bytes += data.len() as u64;
+        let ch = if *is_image {
+            channels::CAMERA_IMAGE.name()
+        } else {
+            channels::ROBOT_STATE.name()
+        };
+        l.log(ch, &data, ut)?;
+        l.tick(ut)?;
+    }
+    let summary = l.finish()?;
+    let secs = t.elapsed().as_secs_f64();
+    let file: u64 = summary
+        .files
+        .iter()
+        .filter_map(|f| std::fs::metadata(f).ok())
+        .map(|m| m.len())
+        .sum();
+    Ok((secs, bytes, file, summary.foxglove_messages))
 }
