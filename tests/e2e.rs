@@ -252,7 +252,7 @@ fn a_demo_session_leaves_an_mcap_that_python_reads_and_replan_reproduces() {
         .collect();
     assert_eq!(files.len(), passed);
     for f in &files {
-        let req: apprentice_planner::PlanRequest =
+        let req: apprentice_contract::PlanRequest =
             serde_json::from_slice(&std::fs::read(f).unwrap()).unwrap();
         assert_eq!(req.robot, "dual_arm", "{}", f.display());
         assert!(!req.effectors.is_empty(), "{}", f.display());

@@ -13,7 +13,8 @@ from pydrake.all import (MultibodyPlant, Parser, RigidTransform, RotationMatrix,
                          FixedOffsetFrame)
 
 def quat(o):
-    q = np.array(o, float); q /= np.linalg.norm(q)
+    # the contract's quaternion: named components {"w", "x", "y", "z"}
+    q = np.array([o["w"], o["x"], o["y"], o["z"]], float); q /= np.linalg.norm(q)
     return RotationMatrix(Quaternion(q))
 
 def line_frame(req):

@@ -27,6 +27,7 @@
 
 pub mod service;
 
+use apprentice_contract::PlanReport;
 use apprentice_lcmtypes::apprentice::{exec_control_t, exec_status_t, joint_command_t, plan_t};
 use apprentice_lcmtypes::bot_core::robot_state_t;
 use apprentice_robot::Robot;
@@ -71,8 +72,13 @@ impl Default for ExecConfig {
 pub enum Refusal {
     #[error("unknown plan '{0}' (not received, or too old)")]
     UnknownPlan(String),
-    #[error("plan '{plan}' has status {status}, not SOLVED")]
-    NotSolved { plan: String, status: i8 },
+    #[error("plan '{plan}' has status {status}, not SOLVED{}", worst.as_ref().map(|w| format!(" (worst: {w})")).unwrap_or_default())]
+    NotSolved {
+        plan: String,
+        status: i8,
+        /// The planner's most violated constraint, from the plan's report.
+        worst: Option<String>,
+    },
     #[error("plan '{plan}' is for robot '{robot}', this executor drives '{ours}'")]
     WrongRobot {
         plan: String,
@@ -266,9 +272,13 @@ impl Executor {
     fn check(&self, plan: &plan_t) -> Result<Vec<usize>, Refusal> {
         let id = plan.plan_id.clone();
         if plan.status != plan_t::STATUS_SOLVED {
+            let worst = serde_json::from_str::<PlanReport>(&plan.report_json)
+                .ok()
+                .and_then(|r| r.worst_violation());
             return Err(Refusal::NotSolved {
                 plan: id,
                 status: plan.status,
+                worst,
             });
         }
         if !plan.robot.is_empty() && plan.robot != self.robot.name {

@@ -10,10 +10,11 @@
 
 use nalgebra::Vector3;
 
-use crate::constraints::Role;
-use crate::demo::{Keyframe, ObjectState};
-use crate::geom::{axis_angle, Pose};
 use crate::KbError;
+use apprentice_contract::constraints::Role;
+use apprentice_contract::demo::{Keyframe, ObjectState};
+use apprentice_contract::pose::{axis_angle, Pose};
+use apprentice_contract::ContractError;
 
 /// Relative poses of one keyframe.
 #[derive(Debug, Clone, PartialEq)]
@@ -83,7 +84,7 @@ pub fn keyframe_features(
     let obj = kf
         .objects
         .get(object)
-        .ok_or_else(|| KbError::MissingObject {
+        .ok_or_else(|| ContractError::MissingObject {
             demo: String::new(),
             keyframe: 0,
             object: object.to_string(),
@@ -93,7 +94,7 @@ pub fn keyframe_features(
         let e = kf
             .effectors
             .get(role)
-            .ok_or_else(|| KbError::MissingEffector {
+            .ok_or_else(|| ContractError::MissingEffector {
                 demo: String::new(),
                 keyframe: 0,
                 role: role.clone(),
@@ -111,7 +112,7 @@ pub fn keyframe_features(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geom::basis;
+    use apprentice_contract::pose::basis;
     use nalgebra::UnitQuaternion;
 
     fn cylinder(yaw: f64) -> ObjectState {

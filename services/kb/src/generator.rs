@@ -16,12 +16,11 @@ use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::constraints::{AxisRelation, Constraint, Gripper, Interval, Role};
-use crate::demo::{DemoLabel, Demonstration, EffectorState, Keyframe, ObjectState};
-use crate::geom::{axis_angle, basis, Pose};
-use crate::learn::KbEntry;
-use crate::task::TaskModel;
 use crate::KbError;
+use apprentice_contract::clearn::{KbEntry, TaskModel};
+use apprentice_contract::constraints::{AxisRelation, Constraint, Gripper, Interval, Role};
+use apprentice_contract::demo::{DemoLabel, Demonstration, EffectorState, Keyframe, ObjectState};
+use apprentice_contract::pose::{axis_angle, basis, Pose};
 
 /// The paper's four tasks.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]

@@ -9,169 +9,26 @@ use std::collections::BTreeMap;
 
 use nalgebra::{UnitQuaternion, Vector3};
 use rand::Rng;
-use serde::{Deserialize, Serialize};
 
-use crate::constraints::{
+use apprentice_contract::clearn::{
+    EffectorStats, KbEntry, LearnConfig, LearnedEffector, LearnedKeyframe, ANY_HAND,
+};
+use apprentice_contract::constraints::{
     AxisLock, AxisRelation, Constraint, FrameRef, GoalFrame, Gripper, Interval, MoveInLine,
     PoseTarget, Role, Tsr,
 };
-use crate::demo::Demonstration;
+use apprentice_contract::demo::Demonstration;
+
 use crate::features::keyframe_features;
-use crate::geom::{angle_between, basis, mean_rotation, rpy, Pose};
 use crate::kmeans::kmeans;
 use crate::KbError;
+use apprentice_contract::pose::{angle_between, basis, mean_rotation, rpy, Pose};
 
-/// Role name used by single-effector entries, which match any effector of a task demo.
-pub const ANY_HAND: &str = "hand";
-
-/// Switches for the paper's Fig. 6 ablation study.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct Ablation {
-    /// Drop CAD posture constraints (axis locks). The orientation they carried is not replaced.
-    pub drop_cad_posture: bool,
-    /// Drop CAD trajectory constraints (move-in-line segments).
-    pub drop_cad_trajectory: bool,
-    /// Every keyframe becomes a TSR learned from the spread (positions and roll/pitch/yaw); no axis
-    /// locks, no move-in-line.
-    pub tsr_only: bool,
-}
-
-/// Learner thresholds. Every field has a default (the value in brackets).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct LearnConfig {
-    /// T_TSR: a keyframe gets a TSR when the standard deviation of the effector position along any
-    /// object axis exceeds this [0.006 m].
-    pub tsr_position_std_m: f64,
-    /// T_CAD: an axis pairing becomes a CAD lock when the RMS deviation from exact parallel /
-    /// perpendicular over the cluster is below this [0.105 rad = 6°].
-    pub cad_rms_rad: f64,
-    /// TSR bounds: `[min(mean - f·σ, min - margin), max(mean + f·σ, max + margin)]`, f [3.5].
-    pub tsr_sigma_factor: f64,
-    /// Position margin added beyond the extreme members [0.005 m].
-    pub tsr_margin_m: f64,
-    /// Angle margin added beyond the extreme members [0.035 rad = 2°].
-    pub tsr_rotation_margin_rad: f64,
-    /// Minimum position tolerance of a pose target [0.005 m].
-    pub pose_position_tolerance_m: f64,
-    /// Minimum orientation tolerance of a pose target [0.05 rad].
-    pub pose_orientation_tolerance_rad: f64,
-    /// Axis-lock tolerance: max(factor · RMS deviation, minimum); factor [3.0].
-    pub cad_tolerance_factor: f64,
-    /// Minimum axis-lock tolerance [0.035 rad = 2°].
-    pub cad_min_tolerance_rad: f64,
-    /// Lateral tolerance of learned move-in-line segments [0.01 m].
-    pub line_lateral_tolerance_m: f64,
-    /// Orientation tolerance of learned move-in-line segments [0.05 rad].
-    pub line_orientation_tolerance_rad: f64,
-    /// Off-axis distance above which a symmetric object's frame is canonicalised by the effector
-    /// position [0.015 m] (see `features`).
-    pub symmetry_radial_m: f64,
-    /// k-means++ restarts [10].
-    pub kmeans_restarts: usize,
-    /// Lloyd iterations per restart [100].
-    pub kmeans_max_iter: usize,
-    /// Ablation switches [all off].
-    pub ablation: Ablation,
-}
-
-impl Default for LearnConfig {
-    fn default() -> Self {
-        LearnConfig {
-            tsr_position_std_m: 0.006,
-            cad_rms_rad: 0.105,
-            tsr_sigma_factor: 3.5,
-            tsr_margin_m: 0.005,
-            tsr_rotation_margin_rad: 0.035,
-            pose_position_tolerance_m: 0.005,
-            pose_orientation_tolerance_rad: 0.05,
-            cad_tolerance_factor: 3.0,
-            cad_min_tolerance_rad: 0.035,
-            line_lateral_tolerance_m: 0.01,
-            line_orientation_tolerance_rad: 0.05,
-            symmetry_radial_m: 0.015,
-            kmeans_restarts: 10,
-            kmeans_max_iter: 100,
-            ablation: Ablation::default(),
-        }
-    }
-}
-
-impl LearnConfig {
-    pub fn from_toml(text: &str) -> Result<LearnConfig, KbError> {
-        toml::from_str(text).map_err(|e| KbError::Config {
-            message: e.to_string(),
-        })
-    }
-}
-
-/// Spread of one effector over a cluster, in the goal frame.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct EffectorStats {
-    pub mean: Pose,
-    pub position_std_m: [f64; 3],
-    /// Position bounds relative to the mean position.
-    pub position_bounds_m: [Interval; 3],
-    /// RMS angle of the members' orientations from the mean.
-    pub rotation_rms_rad: f64,
-    /// Roll/pitch/yaw bounds of `R_i · R_mean⁻¹`; free where that component's σ exceeds T_CAD.
-    pub rpy_bounds_rad: [Interval; 3],
-    /// Minimal set of CAD locks found (before ablation).
-    pub locks: Vec<AxisLock>,
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct LearnedEffector {
-    pub role: Role,
-    pub gripper: Gripper,
-    pub stats: EffectorStats,
-    /// Constraints in the entry's goal frame.
-    pub constraints: Vec<Constraint>,
-    /// Path constraint on the segment from the previous learned keyframe to this one.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub move_in_line: Option<MoveInLine>,
-}
-
-impl LearnedEffector {
-    pub fn has_axis_lock(&self) -> bool {
-        self.constraints
-            .iter()
-            .any(|c| matches!(c, Constraint::AxisLock(_)))
-    }
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct LearnedKeyframe {
-    /// Most common sequence index of the cluster's members.
-    pub sequence_index: usize,
-    pub members: usize,
-    /// One per entry role, same order.
-    pub effectors: Vec<LearnedEffector>,
-}
-
-/// A learned (object type, mode) entry.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct KbEntry {
-    pub object_type: String,
-    pub mode: String,
-    /// `["hand"]` for single-effector entries (they match any effector), else the demo roles.
-    pub roles: Vec<Role>,
-    /// Goal frame of every constraint: the entry object, free about its symmetry axis if it has one.
-    pub frame: GoalFrame,
-    pub demos: usize,
-    pub keyframes: Vec<LearnedKeyframe>,
-    pub config: LearnConfig,
-}
-
-impl KbEntry {
-    pub fn key(&self) -> String {
-        format!("{}/{}", self.object_type, self.mode)
-    }
+/// Reads a learner configuration from TOML (unknown keys are errors, missing ones take defaults).
+pub fn config_from_toml(text: &str) -> Result<LearnConfig, KbError> {
+    toml::from_str(text).map_err(|e| KbError::Config {
+        message: e.to_string(),
+    })
 }
 
 fn std_dev(xs: &[f64]) -> f64 {
@@ -554,7 +411,7 @@ pub fn learn_entry<R: Rng>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geom::axis_angle;
+    use apprentice_contract::pose::axis_angle;
 
     fn lock(rel: AxisRelation, a: usize, b: usize, s: f64) -> AxisLock {
         AxisLock {
@@ -615,13 +472,12 @@ mod tests {
     #[test]
     fn config_rejects_unknown_keys_and_fills_defaults() {
         let cfg =
-            LearnConfig::from_toml("tsr_position_std_m = 0.02\n[ablation]\ntsr_only = true\n")
-                .unwrap();
+            config_from_toml("tsr_position_std_m = 0.02\n[ablation]\ntsr_only = true\n").unwrap();
         assert_eq!(cfg.tsr_position_std_m, 0.02);
         assert_eq!(cfg.cad_rms_rad, 0.105);
         assert!(cfg.ablation.tsr_only);
         assert!(matches!(
-            LearnConfig::from_toml("t_tsr = 1.0"),
+            config_from_toml("t_tsr = 1.0"),
             Err(KbError::Config { .. })
         ));
     }

@@ -1,10 +1,10 @@
 //! `apprentice-kb`: the C-LEARN knowledge base (Pérez-D'Arpino & Shah, sections IV-V).
 //!
-//! - [`demo`]: keyframe demonstrations and their JSON form.
+//! What is learned (demonstrations, KB entries, task models, the constraint catalogue) are
+//! contract types (`apprentice_contract`); this crate learns them and stores them.
+//!
 //! - [`features`], [`kmeans`], [`learn`]: learning a KB entry for (object type, mode).
-//! - [`constraints`]: the constraint catalogue shared with the planner.
-//! - [`task`]: learning a multi-step task model from one demonstration, and turning it into planner
-//!   requests for a given robot and scene.
+//! - [`task`]: learning a multi-step task model from one demonstration.
 //! - [`generator`]: synthetic teleoperation-like demos of the paper's four tasks, with ground truth.
 //! - [`store`]: the crash-safe append-only store.
 //! - [`service`]: the KB service's request handling, independent of the transport.
@@ -12,25 +12,17 @@
 //! Randomness and time are inputs: functions that need them take a seeded RNG or a `utime`.
 
 pub mod bus;
-pub mod constraints;
-pub mod demo;
 pub mod features;
 pub mod generator;
-pub mod geom;
 pub mod kmeans;
 pub mod learn;
 pub mod service;
 pub mod store;
 pub mod task;
 
-pub use constraints::{
-    AxisLock, AxisRelation, Constraint, FrameRef, GoalFrame, Gripper, Interval, MoveInLine,
-    PoseTarget, Residual, Role, Tsr,
-};
-pub use demo::{DemoLabel, Demonstration, EffectorState, Keyframe, ObjectState};
-pub use geom::Pose;
-pub use learn::{learn_entry, Ablation, KbEntry, LearnConfig, LearnedEffector, LearnedKeyframe};
-pub use task::{learn_task, EffectorMap, TaskModel, TaskStep};
+use apprentice_contract::ContractError;
+pub use learn::{config_from_toml, learn_entry};
+pub use task::{learn_task, TaskConfig};
 
 pub use rand_chacha::ChaCha8Rng;
 
@@ -44,30 +36,9 @@ pub fn seeded_rng(seed: u64) -> ChaCha8Rng {
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum KbError {
-    #[error("demonstration {demo} has no keyframes")]
-    EmptyDemo { demo: String },
-    #[error("demonstration {demo} is labelled with no effector roles")]
-    NoRoles { demo: String },
-    #[error("demonstration {demo}, keyframe {keyframe}: object {object} missing")]
-    MissingObject {
-        demo: String,
-        keyframe: usize,
-        object: String,
-    },
-    #[error("demonstration {demo}, keyframe {keyframe}: effector {role} missing")]
-    MissingEffector {
-        demo: String,
-        keyframe: usize,
-        role: String,
-    },
-    #[error("demonstration {demo} has no (object, mode) label")]
-    Unlabelled { demo: String },
-    #[error("demonstration {demo} is labelled {found}, expected {expected}")]
-    LabelMismatch {
-        demo: String,
-        expected: String,
-        found: String,
-    },
+    /// A payload that does not read or hold together (a demonstration, a model).
+    #[error(transparent)]
+    Contract(#[from] ContractError),
     #[error("no demonstrations given")]
     NoDemos,
     #[error("k-means needs at least k = {k} points, got {points}")]
@@ -78,20 +49,20 @@ pub enum KbError {
         expected: usize,
         found: usize,
     },
+    #[error("demonstration {demo} has no (object, mode) label")]
+    Unlabelled { demo: String },
+    #[error("demonstration {demo} is labelled {found}, expected {expected}")]
+    LabelMismatch {
+        demo: String,
+        expected: String,
+        found: String,
+    },
     #[error("invalid {what} JSON: {message}")]
     Json { what: String, message: String },
     #[error("invalid learner configuration: {message}")]
     Config { message: String },
     #[error("task demo {demo}: {message}")]
     Task { demo: String, message: String },
-    #[error("cannot resolve frame for step {step}, role {role}: {missing} not available")]
-    Unresolved {
-        step: usize,
-        role: String,
-        missing: String,
-    },
-    #[error("robot {robot} has no end effector for role {role}")]
-    UnmappedRole { robot: String, role: String },
     #[error("unknown generator task {name:?} (expected one of {expected})")]
     UnknownTask { name: String, expected: String },
     #[error("store {path}: {op}: {message}")]

@@ -1,9 +1,10 @@
 //! `apprentice-kb --store DIR`: the C-LEARN knowledge base service on the bus.
 use anyhow::Context;
+use apprentice_contract::LearnConfig;
 use apprentice_kb::bus::{run, KbBus};
 use apprentice_kb::service::KbService;
 use apprentice_kb::store::Store;
-use apprentice_kb::{learn::LearnConfig, task::TaskConfig};
+use apprentice_kb::TaskConfig;
 use apprentice_service::{BusArgs, Heartbeat, ServiceStats, Shutdown, SystemClock};
 use clap::Parser;
 use std::sync::Arc;

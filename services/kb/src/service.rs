@@ -3,11 +3,12 @@
 //! [`KbError::reply_code`]). Every method that changes state returns only after the store has made the
 //! change durable.
 
-use crate::demo::Demonstration;
-use crate::learn::{learn_entry, KbEntry, LearnConfig};
+use crate::learn::learn_entry;
 use crate::store::{Kind, Store};
-use crate::task::{learn_task, TaskConfig, TaskModel};
+use crate::task::{learn_task, TaskConfig};
 use crate::KbError;
+use apprentice_contract::clearn::{KbEntry, LearnConfig, TaskModel};
+use apprentice_contract::demo::Demonstration;
 
 /// Error codes of `apprentice.error_reply_t`.
 pub mod codes {
@@ -183,7 +184,10 @@ mod tests {
         let err = svc
             .submit_demo("{\"id\": \"x\", \"keyframes\": []}")
             .unwrap_err();
-        assert!(matches!(err, KbError::EmptyDemo { .. }));
+        assert!(matches!(
+            err,
+            KbError::Contract(apprentice_contract::ContractError::EmptyDemo { .. })
+        ));
         assert_eq!(err.reply_code(), codes::MALFORMED);
         let _ = std::fs::remove_dir_all(&dir);
     }

@@ -21,10 +21,9 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::demo::Demonstration;
-use crate::learn::KbEntry;
-use crate::task::TaskModel;
 use crate::KbError;
+use apprentice_contract::clearn::{KbEntry, TaskModel};
+use apprentice_contract::demo::Demonstration;
 
 pub const MAGIC: &[u8; 8] = b"APKBLOG\0";
 pub const SCHEMA_VERSION: u32 = 1;

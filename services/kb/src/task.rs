@@ -22,14 +22,17 @@ use std::collections::{BTreeMap, BTreeSet};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
-use crate::constraints::{
+use crate::features::keyframe_features;
+use crate::KbError;
+use apprentice_contract::clearn::{
+    EntryMatch, KbEntry, LearnConfig, RunnerUp, StepEffector, StepSource, TaskModel, TaskStep,
+};
+use apprentice_contract::constraints::{
     Constraint, FrameRef, GoalFrame, Gripper, Interval, MoveInLine, PoseTarget, Role, Tsr,
 };
-use crate::demo::{Demonstration, ObjectState};
-use crate::features::keyframe_features;
-use crate::geom::{angle_between, Pose};
-use crate::learn::{KbEntry, LearnConfig};
-use crate::KbError;
+use apprentice_contract::demo::{Demonstration, ObjectState};
+use apprentice_contract::pose::{angle_between, Pose};
+use apprentice_contract::ContractError;
 
 /// Task-learning thresholds; every default in brackets.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -71,75 +74,6 @@ impl Default for TaskConfig {
             later_orientation_tolerance_rad: 0.05,
         }
     }
-}
-
-/// One accepted match of a window of the task demo to a KB entry.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct EntryMatch {
-    /// `object_type/mode`.
-    pub entry: String,
-    /// Scene object instance the entry was bound to.
-    pub object: String,
-    /// Demo roles, in the entry's role order.
-    pub roles: Vec<Role>,
-    pub first_keyframe: usize,
-    pub last_keyframe: usize,
-    pub distance_m: f64,
-    /// Best distance of a different entry on an overlapping window (the margin of the choice).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub runner_up: Option<(String, f64)>,
-}
-
-/// Where a step's constraints came from.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
-pub enum StepSource {
-    /// Learned keyframe `keyframe` of KB entry `entry`.
-    Kb { entry: String, keyframe: usize },
-    /// Taken from the task demonstration.
-    Demo,
-    /// The effector stays where it is.
-    Hold,
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct StepEffector {
-    pub role: Role,
-    pub source: StepSource,
-    pub goal: GoalFrame,
-    /// In the goal frame; empty for a hold.
-    pub constraints: Vec<Constraint>,
-    /// Nominal pose in the goal frame (θ = 0), used to chain `PreviousKeyframe` frames.
-    pub nominal: Pose,
-    pub gripper: Gripper,
-    /// The effector keeps its start pose through the segment.
-    #[serde(default)]
-    pub hold: bool,
-    /// Straight-line path constraint on the segment leading to this step.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub move_in_line: Option<MoveInLine>,
-}
-
-/// One keyframe of the task: a goal for every role (simultaneous for several effectors).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct TaskStep {
-    pub demo_keyframe: usize,
-    pub effectors: Vec<StepEffector>,
-}
-
-/// A robot-independent task model.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct TaskModel {
-    pub name: String,
-    pub roles: Vec<Role>,
-    /// Scene objects the model refers to: instance name -> object type.
-    pub objects: BTreeMap<String, String>,
-    pub matches: Vec<EntryMatch>,
-    pub steps: Vec<TaskStep>,
 }
 
 struct Candidate {
@@ -247,18 +181,22 @@ pub fn learn_task(
     tc: &TaskConfig,
 ) -> Result<TaskModel, KbError> {
     demo.validate()?;
-    let first = demo.keyframes.first().ok_or_else(|| KbError::EmptyDemo {
-        demo: demo.id.clone(),
-    })?;
+    let first = demo
+        .keyframes
+        .first()
+        .ok_or_else(|| ContractError::EmptyDemo {
+            demo: demo.id.clone(),
+        })?;
     let roles: Vec<Role> = first.effectors.keys().cloned().collect();
     for (i, kf) in demo.keyframes.iter().enumerate() {
         for r in &roles {
             if !kf.effectors.contains_key(r) {
-                return Err(KbError::MissingEffector {
+                return Err(ContractError::MissingEffector {
                     demo: demo.id.clone(),
                     keyframe: i,
                     role: r.clone(),
-                });
+                }
+                .into());
             }
         }
     }
@@ -320,7 +258,10 @@ pub fn learn_task(
         let runner_up = candidates
             .iter()
             .filter(|o| entries[o.entry].key() != entry.key() && !cells(o).is_disjoint(&cs))
-            .map(|o| (entries[o.entry].key(), o.distance))
+            .map(|o| RunnerUp {
+                entry: entries[o.entry].key(),
+                distance_m: o.distance,
+            })
             .next();
         matches.push(EntryMatch {
             entry: entry.key(),
@@ -487,201 +428,4 @@ fn prev_gripper(demo: &Demonstration, t: usize, role: &Role) -> Option<Gripper> 
         .effectors
         .get(role)
         .map(|e| e.gripper)
-}
-
-/// How a robot realises the model's roles.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct EffectorMap {
-    pub robot: String,
-    pub effectors: BTreeMap<Role, EffectorBinding>,
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct EffectorBinding {
-    /// The robot's end-effector frame (URDF link) for this role.
-    pub frame: String,
-    /// Pose of that frame in the canonical hand frame (z = approach, y = finger opening) [identity].
-    #[serde(default)]
-    pub hand_to_ee: Pose,
-}
-
-/// Straight-line segment in the world for one effector frame.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct LineRequest {
-    pub start: Pose,
-    pub end: Pose,
-    pub constraint: MoveInLine,
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct EffectorRequest {
-    pub role: Role,
-    pub ee_frame: String,
-    /// `frame` is `Fixed` (a world pose) after resolution.
-    pub goal: GoalFrame,
-    /// In the goal frame, for the robot's end-effector frame.
-    pub constraints: Vec<Constraint>,
-    /// Nominal world pose of the robot's end-effector frame at the goal (θ = 0).
-    pub nominal_world: Pose,
-    pub gripper: Gripper,
-    pub hold: bool,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub line: Option<LineRequest>,
-}
-
-/// One planner request: the segment from the previous step to step `step`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SegmentRequest {
-    pub task: String,
-    pub robot: String,
-    pub step: usize,
-    pub effectors: Vec<EffectorRequest>,
-}
-
-fn for_ee_frame(c: &Constraint, map: &Pose) -> Constraint {
-    match c {
-        Constraint::Tsr(t) => Constraint::Tsr(Tsr {
-            ee_offset: t.ee_offset.compose(map),
-            ..t.clone()
-        }),
-        Constraint::PoseTarget(p) => Constraint::PoseTarget(PoseTarget {
-            pose: p.pose.compose(map),
-            ..p.clone()
-        }),
-        Constraint::AxisLock(a) => {
-            let v = map.rotation().inverse() * Vector3::from(a.effector_axis);
-            Constraint::AxisLock(crate::constraints::AxisLock {
-                effector_axis: [v.x, v.y, v.z],
-                ..a.clone()
-            })
-        }
-    }
-}
-
-impl TaskModel {
-    /// Turns the model into one request per step for robot `map`, against the objects' current world
-    /// poses `scene` and the hands' current (canonical hand frame) world poses `start`. Each step's
-    /// `PreviousKeyframe` frames are chained through the previous step's nominal pose; a sequencer that
-    /// re-plans after each segment can call this again with the reached poses.
-    pub fn plan_requests(
-        &self,
-        scene: &BTreeMap<String, Pose>,
-        start: &BTreeMap<Role, Pose>,
-        map: &EffectorMap,
-    ) -> Result<Vec<SegmentRequest>, KbError> {
-        self.plan_requests_holding(scene, start, map, &BTreeMap::new())
-    }
-
-    /// [`Self::plan_requests`] for hands that hold an object grasped off the planned grasp:
-    /// `grasps[role]` = actual − planned hand position (world) when the gripper closed. While a
-    /// role holds (at the first step for the roles in `grasps`, then until a keyframe opens its
-    /// gripper) its goal frames (world, fixed or object frames; not the previous keyframe, which
-    /// is the real hand already) move by that offset, so that the *held object* goes where the
-    /// demonstration put it: a cylinder grasped 8 mm off its axis is pulled out along the bore
-    /// axis, not along a line towards the hand's nominal end. Positions only: the offset comes
-    /// from position tracking error, and a goal's free axis (a symmetric object) turns about the
-    /// moved frame, i.e. about the held object's axis.
-    pub fn plan_requests_holding(
-        &self,
-        scene: &BTreeMap<String, Pose>,
-        start: &BTreeMap<Role, Pose>,
-        map: &EffectorMap,
-        grasps: &BTreeMap<Role, [f64; 3]>,
-    ) -> Result<Vec<SegmentRequest>, KbError> {
-        let mut current = start.clone();
-        // Per role: the offset while it holds, None once it has let go.
-        let mut holding: BTreeMap<Role, Option<[f64; 3]>> =
-            grasps.iter().map(|(r, g)| (r.clone(), Some(*g))).collect();
-        let mut out = Vec::with_capacity(self.steps.len());
-        for (si, step) in self.steps.iter().enumerate() {
-            let mut effs = Vec::new();
-            for e in &step.effectors {
-                let binding = map
-                    .effectors
-                    .get(&e.role)
-                    .ok_or_else(|| KbError::UnmappedRole {
-                        robot: map.robot.clone(),
-                        role: e.role.clone(),
-                    })?;
-                let missing = |what: String| KbError::Unresolved {
-                    step: si,
-                    role: e.role.clone(),
-                    missing: what,
-                };
-                let here = *current
-                    .get(&e.role)
-                    .ok_or_else(|| missing(format!("start pose of {}", e.role)))?;
-                let offset = holding.get(&e.role).copied().flatten();
-                if e.gripper == Gripper::Open {
-                    holding.insert(e.role.clone(), None);
-                }
-                let shift = |p: Pose| match offset {
-                    Some(d) => Pose::from_parts(p.translation() + Vector3::from(d), p.rotation()),
-                    None => p,
-                };
-                let frame_pose = match &e.goal.frame {
-                    FrameRef::World => shift(Pose::IDENTITY),
-                    FrameRef::Fixed { pose } => shift(*pose),
-                    FrameRef::Object { name } => shift(
-                        *scene
-                            .get(name)
-                            .ok_or_else(|| missing(format!("pose of object {name}")))?,
-                    ),
-                    FrameRef::PreviousKeyframe { role } => *current
-                        .get(role)
-                        .ok_or_else(|| missing(format!("previous pose of {role}")))?,
-                    FrameRef::EntryObject => return Err(missing("entry object binding".into())),
-                };
-                let hand_world = if e.hold {
-                    here
-                } else {
-                    frame_pose.compose(&e.nominal)
-                };
-                let c = &binding.hand_to_ee;
-                effs.push(EffectorRequest {
-                    role: e.role.clone(),
-                    ee_frame: binding.frame.clone(),
-                    goal: GoalFrame {
-                        frame: FrameRef::Fixed { pose: frame_pose },
-                        free_axis: e.goal.free_axis,
-                    },
-                    constraints: e.constraints.iter().map(|k| for_ee_frame(k, c)).collect(),
-                    nominal_world: hand_world.compose(c),
-                    gripper: e.gripper,
-                    hold: e.hold,
-                    line: e.move_in_line.clone().map(|constraint| LineRequest {
-                        start: here.compose(c),
-                        end: hand_world.compose(c),
-                        constraint,
-                    }),
-                });
-                current.insert(e.role.clone(), hand_world);
-            }
-            out.push(SegmentRequest {
-                task: self.name.clone(),
-                robot: map.robot.clone(),
-                step: si,
-                effectors: effs,
-            });
-        }
-        Ok(out)
-    }
-
-    /// Roles that carry a move-in-line constraint at each step (for reports and tests).
-    pub fn move_in_line_steps(&self) -> Vec<(usize, Role)> {
-        let mut v = Vec::new();
-        for s in &self.steps {
-            for e in &s.effectors {
-                if e.move_in_line.is_some() {
-                    v.push((s.demo_keyframe, e.role.clone()));
-                }
-            }
-        }
-        v
-    }
 }

@@ -2,13 +2,14 @@
 //! get error replies, undecodable bytes do not stop the service.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+use apprentice_contract::LearnConfig;
 use apprentice_kb::bus::{run, KbBus};
 use apprentice_kb::generator::{
     entry_specs, generate_entry_demos, generate_task_demo, NoiseModel, PaperTask,
 };
 use apprentice_kb::service::KbService;
 use apprentice_kb::store::Store;
-use apprentice_kb::{learn::LearnConfig, seeded_rng, task::TaskConfig};
+use apprentice_kb::{seeded_rng, TaskConfig};
 use apprentice_lcm::Lcm;
 use apprentice_lcmtypes::apprentice::{
     error_reply_t, kb_delete_t, kb_demo_t, kb_fetch_task_t, kb_learn_entry_t, kb_learn_task_t,

@@ -3,14 +3,15 @@
 
 use std::collections::BTreeMap;
 
+use apprentice_contract::{
+    Constraint, ContractError, EffectorBinding, EffectorMap, FrameRef, Gripper, KbEntry,
+    LearnConfig, Pose, TaskModel,
+};
 use apprentice_kb::generator::{
     entry_specs, generate_entry_demos, generate_task_demo, score_entry, score_task, NoiseModel,
     PaperTask,
 };
-use apprentice_kb::task::{EffectorBinding, TaskConfig};
-use apprentice_kb::{
-    learn_entry, learn_task, Constraint, EffectorMap, KbEntry, LearnConfig, Pose, TaskModel,
-};
+use apprentice_kb::{learn_entry, learn_task, TaskConfig};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -95,7 +96,9 @@ fn task_matching_picks_the_right_entry_among_six() {
                 println!("seed {seed}: {:?}", s.problems);
             }
             for m in &model.matches {
-                if let Some((_, d)) = &m.runner_up {
+                if let Some(apprentice_contract::clearn::RunnerUp { distance_m: d, .. }) =
+                    &m.runner_up
+                {
                     worst_margin = worst_margin.min(d - m.distance_m);
                 }
             }
@@ -127,7 +130,7 @@ fn robot_b() -> EffectorMap {
     // a robot whose tool frames are rotated 90° about the approach axis and offset 3 cm along it
     let c = Pose::from_parts(
         nalgebra::Vector3::new(0.0, 0.0, -0.03),
-        apprentice_kb::geom::axis_angle(&[0.0, 0.0, 1.0], std::f64::consts::FRAC_PI_2),
+        apprentice_contract::pose::axis_angle(&[0.0, 0.0, 1.0], std::f64::consts::FRAC_PI_2),
     );
     let mut effectors = BTreeMap::new();
     for (role, frame) in [("left", "l_tool0"), ("right", "r_tool0")] {
@@ -147,7 +150,7 @@ fn robot_b() -> EffectorMap {
 
 /// Object poses and hand poses at a demo's first keyframe.
 fn first_scene(
-    demo: &apprentice_kb::Demonstration,
+    demo: &apprentice_contract::Demonstration,
 ) -> (BTreeMap<String, Pose>, BTreeMap<String, Pose>) {
     let k = &demo.keyframes[0];
     (
@@ -191,7 +194,7 @@ fn task_model_converts_for_another_robot_unchanged() {
                 assert!((ha.translation() - hb.translation()).norm() < 1e-9);
                 assert!(ha.rotation().angle_to(&hb.rotation()) < 1e-9);
                 for req in [ea, eb] {
-                    let apprentice_kb::FrameRef::Fixed { pose: frame } = &req.goal.frame else {
+                    let FrameRef::Fixed { pose: frame } = &req.goal.frame else {
                         panic!("unresolved frame {:?}", req.goal.frame);
                     };
                     let ee_in_frame = frame.relative(&req.nominal_world);
@@ -213,7 +216,7 @@ fn task_model_converts_for_another_robot_unchanged() {
         if model.roles.iter().any(|r| r == "left") {
             assert!(matches!(
                 model.plan_requests(&scene, &start, &one_arm),
-                Err(apprentice_kb::KbError::UnmappedRole { ref role, .. }) if role == "left"
+                Err(ContractError::UnmappedRole { ref role, .. }) if role == "left"
             ));
         }
     }
@@ -288,11 +291,7 @@ fn a_held_objects_grasp_offset_moves_the_holding_roles_goals_until_release() {
     let closed_at = model
         .steps
         .iter()
-        .position(|s| {
-            s.effectors
-                .iter()
-                .any(|e| e.gripper == apprentice_kb::Gripper::Closed)
-        })
+        .position(|s| s.effectors.iter().any(|e| e.gripper == Gripper::Closed))
         .unwrap();
     let role = model.steps[closed_at].effectors[0].role.clone();
     let mut held = model.clone();
@@ -314,7 +313,7 @@ fn a_held_objects_grasp_offset_moves_the_holding_roles_goals_until_release() {
                     .iter()
                     .find(|e| e.role == ep.role)
                     .map(|e| &e.goal.frame),
-                Some(apprentice_kb::FrameRef::PreviousKeyframe { .. })
+                Some(FrameRef::PreviousKeyframe { .. })
             );
             if ep.role == role && holding && !relative {
                 assert!(
@@ -330,7 +329,7 @@ fn a_held_objects_grasp_offset_moves_the_holding_roles_goals_until_release() {
                     ep.role
                 );
             }
-            if ep.role == role && ep.gripper == apprentice_kb::Gripper::Open {
+            if ep.role == role && ep.gripper == Gripper::Open {
                 holding = false;
             }
         }

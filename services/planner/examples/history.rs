@@ -1,6 +1,6 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 //! Prints the SQP history of one generated problem: `cargo run --example history -- pose 3`.
-use apprentice_kb::seeded_rng;
+use apprentice_planner::problem_sets::seeded_rng;
 use apprentice_planner::{plan, problem_sets};
 use apprentice_robot::Robot;
 

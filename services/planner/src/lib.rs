@@ -2,9 +2,9 @@
 //! learned geometric constraints, solved by a trust-region SQP with l1 penalties (TrajOpt-style)
 //! whose convex subproblems (QPs with second-order cones) are solved by Clarabel.
 //!
-//! - [`PlanRequest`] (JSON): start configuration, the effector requests exactly as
-//!   `apprentice_kb::TaskModel::plan_requests` produces them, knots, limits, balance, options.
-//! - [`plan`]: solves it and returns a [`Plan`] whose [`Status`] is Solved / Infeasible (naming the
+//! - `PlanRequest` (the contract's, JSON): start configuration, the effector requests exactly as
+//!   `apprentice_contract::TaskModel::plan_requests` produces them, knots, limits, balance, options.
+//! - [`plan`]: solves it and returns a `Plan` whose `Status` is Solved / Infeasible (naming the
 //!   violated constraints) / IterationLimit / Timeout, with a per-constraint, per-knot residual
 //!   report in metres and radians and the SQP history. `Err` only for malformed requests.
 //! - [`constraints`]: the catalogue, one module per constraint, each with its own tests.
@@ -19,14 +19,9 @@ pub mod geom;
 mod problem;
 pub mod problem_sets;
 mod qp;
-pub mod request;
 pub mod service;
 mod sqp;
 
-pub use request::{
-    Balance, KnotConstraint, Plan, PlanRequest, Report, ResidualEntry, SolverOptions, SqpIteration,
-    Status, Weights,
-};
 pub use sqp::plan;
 
 /// Residuals at or below this (metres, radians) count as satisfied in the report.

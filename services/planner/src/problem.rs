@@ -3,9 +3,9 @@
 
 use std::collections::{BTreeMap, HashMap};
 
-use apprentice_kb::constraints::{AxisRelation, Constraint, FrameRef, GoalFrame};
-use apprentice_kb::task::LineRequest;
-use apprentice_kb::Pose;
+use apprentice_contract::constraints::{AxisRelation, Constraint, FrameRef, GoalFrame};
+use apprentice_contract::request::LineRequest;
+use apprentice_contract::Pose;
 use apprentice_robot::nalgebra::{
     DMatrix, DVector, Isometry3, Matrix3xX, Matrix6xX, Unit, UnitQuaternion, Vector2, Vector3,
 };
@@ -17,7 +17,8 @@ use crate::constraints::{
 };
 use crate::eval::{Goal, Lin};
 use crate::geom::FrameEval;
-use crate::{PlanError, PlanRequest, ResidualEntry, REPORT_TOLERANCE};
+use crate::{PlanError, REPORT_TOLERANCE};
+use apprentice_contract::{PlanRequest, ResidualEntry};
 
 pub(crate) enum TermKind {
     Learned(Constraint),
@@ -216,9 +217,17 @@ fn finite(v: &[f64], field: &str) -> Result<(), PlanError> {
     }
 }
 
+/// Finite position, unit quaternion (as every JSON reader of the contract demands; a request
+/// built in process gets the same check).
 fn pose_finite(p: &Pose, field: &str) -> Result<(), PlanError> {
     finite(&p.position, field)?;
-    finite(&p.orientation, field)
+    p.orientation
+        .checked()
+        .map(|_| ())
+        .map_err(|reason| PlanError::Invalid {
+            field: field.into(),
+            reason,
+        })
 }
 
 fn resolve_goal(g: &GoalFrame, role: &str) -> Result<Goal, PlanError> {
@@ -982,7 +991,7 @@ mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
     use crate::eval::fd;
-    use apprentice_kb::MoveInLine;
+    use apprentice_contract::MoveInLine;
 
     /// Every attraction residual's Jacobian (the coordinates and the goal's free angle) equals
     /// central differences.

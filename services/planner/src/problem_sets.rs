@@ -9,17 +9,19 @@
 //! - [`atlas_hand_targets`]: Atlas right-hand position, both feet fixed, centre of mass in the
 //!   support polygon shrunk by 2 cm, 2 knots.
 
-use apprentice_kb::constraints::{
+use apprentice_contract::constraints::{
     AxisLock, AxisRelation, Constraint, FrameRef, GoalFrame, Gripper, MoveInLine, PoseTarget,
 };
-use apprentice_kb::task::{EffectorRequest, LineRequest};
-use apprentice_kb::Pose;
+use apprentice_contract::request::{EffectorRequest, LineRequest};
+use apprentice_contract::Pose;
 use apprentice_robot::nalgebra::{UnitQuaternion, Vector3};
 use apprentice_robot::Robot;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
-use crate::{Balance, PlanError, PlanRequest, SolverOptions, Weights};
+use crate::PlanError;
+use apprentice_contract::{Balance, PlanRequest, SolverOptions, Weights};
+use rand::SeedableRng;
 
 pub const POSITION_TOL_M: f64 = 5e-4;
 pub const ANGLE_TOL_RAD: f64 = 5e-3;
@@ -305,4 +307,9 @@ pub fn atlas_hand_targets(
         out.push(r);
     }
     Ok(out)
+}
+
+/// The RNG the problem sets are drawn with, from a seed.
+pub fn seeded_rng(seed: u64) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(seed)
 }

@@ -11,7 +11,8 @@ use apprentice_lcmtypes::channels;
 use apprentice_robot::Robot;
 use apprentice_service::{error_reply, Clock, ServiceStats, Shutdown};
 
-use crate::{plan, Plan, PlanError, PlanRequest};
+use crate::{plan, PlanError};
+use apprentice_contract::{Plan, PlanReport, PlanRequest};
 
 pub const SERVICE: &str = "planner";
 
@@ -80,11 +81,7 @@ impl PlannerService {
 
     /// The typed message of a plan.
     pub fn to_msg(&self, request_id: &str, p: &Plan, took: Duration) -> plan_t {
-        let report_json = serde_json::json!({
-            "status": p.status,
-            "report": p.report,
-        })
-        .to_string();
+        let report_json = serde_json::to_string(&PlanReport::of(p)).unwrap_or_default();
         plan_t {
             utime: self.clock.now_utime(),
             request_id: request_id.to_string(),

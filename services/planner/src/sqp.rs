@@ -11,7 +11,8 @@ use apprentice_robot::Robot;
 
 use crate::problem::{CostRow, Evaluation, Piece, Problem, Workspace};
 use crate::qp::{self, QpData};
-use crate::{Plan, PlanError, PlanRequest, Report, SqpIteration, Status, Stopwatch};
+use crate::{PlanError, Stopwatch};
+use apprentice_contract::{Plan, PlanRequest, Report, SqpIteration, Status};
 
 const ACCEPT_RATIO: f64 = 0.1;
 const SHRINK: f64 = 0.3;

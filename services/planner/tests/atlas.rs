@@ -2,7 +2,7 @@
 //! Atlas: a right-hand position target with both feet fixed and the centre of mass inside the
 //! support polygon shrunk by 2 cm.
 
-use apprentice_kb::seeded_rng;
+use apprentice_planner::problem_sets::seeded_rng;
 use apprentice_planner::{plan, problem_sets, NoClock};
 use apprentice_robot::nalgebra::Vector3;
 use apprentice_robot::Robot;
@@ -56,7 +56,7 @@ fn atlas_hand_target_with_feet_fixed_and_com_in_support_polygon() {
         assert!(inside, "com {com:?} box x {xmin}..{xmax} y {ymin}..{ymax}");
         let hand = m.frame_id(problem_sets::ATLAS_HAND).unwrap();
         let target = match &req.effectors[0].constraints[0] {
-            apprentice_kb::Constraint::PoseTarget(t) => t.pose.translation(),
+            apprentice_contract::Constraint::PoseTarget(t) => t.pose.translation(),
             _ => unreachable!(),
         };
         let d = (s1.translation(hand).unwrap() - target).norm();

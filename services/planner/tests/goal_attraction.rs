@@ -4,9 +4,10 @@
 //! demonstrated mean and the lock's exact direction, where eq. 1 alone leaves it on the face
 //! nearest the start.
 
-use apprentice_kb::constraints::{AxisLock, AxisRelation, Constraint, Interval, Tsr};
-use apprentice_kb::Pose;
-use apprentice_planner::{plan, problem_sets, NoClock, PlanRequest, Weights};
+use apprentice_contract::constraints::{AxisLock, AxisRelation, Constraint, Interval, Tsr};
+use apprentice_contract::Pose;
+use apprentice_contract::{PlanRequest, Weights};
+use apprentice_planner::{plan, problem_sets, NoClock};
 use apprentice_robot::nalgebra::{UnitQuaternion, Vector3};
 use apprentice_robot::Robot;
 
@@ -15,9 +16,13 @@ const FLANGE: &str = "iiwa_link_ee";
 /// A request whose only constraint is a 10 cm TSR box (orientation free) around a reachable
 /// pose `nominal`, 20+ cm from the start; `nominal_world` = that pose.
 fn tsr_request(r: &Robot, seed: u64) -> (PlanRequest, Pose) {
-    let mut req = problem_sets::pose_targets(r, 1, &mut apprentice_kb::seeded_rng(seed))
-        .unwrap()
-        .remove(0);
+    let mut req = problem_sets::pose_targets(
+        r,
+        1,
+        &mut apprentice_planner::problem_sets::seeded_rng(seed),
+    )
+    .unwrap()
+    .remove(0);
     let Constraint::PoseTarget(t) = req.effectors[0].constraints[0].clone() else {
         panic!("pose target expected")
     };

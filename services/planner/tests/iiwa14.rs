@@ -2,8 +2,9 @@
 //! The iiwa14 problem sets: every problem must solve with every reported residual within
 //! 1e-6 (m, rad).
 
-use apprentice_kb::seeded_rng;
-use apprentice_planner::{plan, problem_sets, NoClock, Plan, PlanRequest, REPORT_TOLERANCE};
+use apprentice_contract::{Plan, PlanRequest};
+use apprentice_planner::problem_sets::seeded_rng;
+use apprentice_planner::{plan, problem_sets, NoClock, REPORT_TOLERANCE};
 use apprentice_robot::Robot;
 
 fn solve_all(robot: &Robot, reqs: &[PlanRequest]) -> Vec<Plan> {

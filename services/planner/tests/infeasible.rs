@@ -2,16 +2,18 @@
 //! Infeasible requests return `Infeasible` naming the violated constraint; malformed ones `Err`;
 //! the same request and seed give the same plan.
 
-use apprentice_kb::constraints::{AxisLock, AxisRelation, Constraint, PoseTarget};
-use apprentice_kb::Pose;
-use apprentice_planner::{plan, problem_sets, NoClock, PlanError, PlanRequest, Status};
+use apprentice_contract::constraints::{AxisLock, AxisRelation, Constraint, PoseTarget};
+use apprentice_contract::Pose;
+use apprentice_contract::{PlanRequest, Status};
+use apprentice_planner::{plan, problem_sets, NoClock, PlanError};
 use apprentice_robot::nalgebra::{UnitQuaternion, Vector3};
 use apprentice_robot::Robot;
 
 fn request(r: &Robot, constraints: Vec<Constraint>) -> PlanRequest {
-    let mut req = problem_sets::pose_targets(r, 1, &mut apprentice_kb::seeded_rng(9))
-        .unwrap()
-        .remove(0);
+    let mut req =
+        problem_sets::pose_targets(r, 1, &mut apprentice_planner::problem_sets::seeded_rng(9))
+            .unwrap()
+            .remove(0);
     req.effectors[0].constraints = constraints;
     req.options.max_starts = 1;
     req
@@ -104,7 +106,7 @@ fn malformed_requests_are_errors() {
         Err(PlanError::StartOutsideLimits { .. })
     ));
     let mut req = request(&r, vec![]);
-    req.effectors[0].goal.frame = apprentice_kb::FrameRef::Object { name: "cup".into() };
+    req.effectors[0].goal.frame = apprentice_contract::FrameRef::Object { name: "cup".into() };
     assert!(matches!(
         plan(&r, &req, &NoClock),
         Err(PlanError::UnresolvedFrame { .. })
@@ -114,9 +116,10 @@ fn malformed_requests_are_errors() {
 #[test]
 fn same_request_and_seed_give_the_same_plan() {
     let r = Robot::load("iiwa14").unwrap();
-    let mut req = problem_sets::axis_targets(&r, 1, &mut apprentice_kb::seeded_rng(5))
-        .unwrap()
-        .remove(0);
+    let mut req =
+        problem_sets::axis_targets(&r, 1, &mut apprentice_planner::problem_sets::seeded_rng(5))
+            .unwrap()
+            .remove(0);
     req.options.seed = 17;
     let a = plan(&r, &req, &NoClock).unwrap();
     let b = plan(&r, &req, &NoClock).unwrap();
@@ -127,9 +130,10 @@ fn same_request_and_seed_give_the_same_plan() {
 #[test]
 fn fixed_group_stays_at_start_and_timeout_is_reported() {
     let r = Robot::load("iiwa14").unwrap();
-    let mut req = problem_sets::pose_targets(&r, 1, &mut apprentice_kb::seeded_rng(6))
-        .unwrap()
-        .remove(0);
+    let mut req =
+        problem_sets::pose_targets(&r, 1, &mut apprentice_planner::problem_sets::seeded_rng(6))
+            .unwrap()
+            .remove(0);
     req.effectors[0].constraints.truncate(1);
     req.fixed_joints = vec!["iiwa_joint_7".into()];
     let p = plan(&r, &req, &NoClock).unwrap();

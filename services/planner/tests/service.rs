@@ -44,9 +44,13 @@ fn plans_and_error_replies_over_memq() {
         std::thread::spawn(move || run(&lcm, svc, stats, &shutdown, 2).unwrap())
     };
     std::thread::sleep(Duration::from_millis(50));
-    let req = problem_sets::pose_targets(&robot, 1, &mut apprentice_kb::seeded_rng(1))
-        .unwrap()
-        .remove(0);
+    let req = problem_sets::pose_targets(
+        &robot,
+        1,
+        &mut apprentice_planner::problem_sets::seeded_rng(1),
+    )
+    .unwrap()
+    .remove(0);
     lcm.publish_on(
         channels::PLAN_REQUEST,
         &request("bad-1", "iiwa14", "{not json".into()),

@@ -2,7 +2,7 @@
 //! the role -> end-effector map of a robot.
 
 use crate::SequencerError;
-use apprentice_kb::{EffectorMap, Pose};
+use apprentice_contract::{EffectorMap, Pose};
 use apprentice_lcmtypes::bot_core::robot_state_t;
 use apprentice_robot::Robot;
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
@@ -85,7 +85,7 @@ pub fn effector_map(robot: &Robot) -> EffectorMap {
             .unwrap_or_default();
         effectors.insert(
             role.to_string(),
-            apprentice_kb::task::EffectorBinding {
+            apprentice_contract::EffectorBinding {
                 frame,
                 hand_to_ee: Pose::from_parts(
                     Vector3::zeros(),

@@ -30,17 +30,16 @@ pub mod kin;
 pub mod lockstep;
 pub mod service;
 
-use apprentice_kb::constraints::{
-    Constraint, FrameRef, GoalFrame, Gripper, MoveInLine, PoseTarget,
+use apprentice_contract::{Balance, KnotConstraint, PlanRequest, SolverOptions};
+use apprentice_contract::{
+    Constraint, EffectorMap, EffectorRequest, FrameRef, GoalFrame, Gripper, MoveInLine, Pose,
+    PoseTarget, SegmentRequest, TaskModel,
 };
-use apprentice_kb::task::{EffectorRequest, SegmentRequest};
-use apprentice_kb::{EffectorMap, Pose, TaskModel};
 use apprentice_lcmtypes::apprentice::{
     error_reply_t, exec_control_t, exec_status_t, gripper_command_t, plan_approval_t,
     plan_request_t, plan_t, request_header_t, sequencer_command_t, task_status_t, task_step_t,
 };
 use apprentice_lcmtypes::bot_core::robot_state_t;
-use apprentice_planner::{Balance, KnotConstraint, PlanRequest, SolverOptions};
 use apprentice_robot::Robot;
 use std::collections::BTreeMap;
 
@@ -122,7 +121,7 @@ pub struct SequencerConfig {
     /// Sender name in request headers.
     pub sender: String,
     /// Planner cost weights of every request [the planner's defaults].
-    pub weights: apprentice_planner::Weights,
+    pub weights: apprentice_contract::Weights,
 }
 
 impl Default for SequencerConfig {
@@ -148,7 +147,7 @@ impl Default for SequencerConfig {
             plan_seed: 0,
             autostart: true,
             sender: SERVICE.to_string(),
-            weights: apprentice_planner::Weights::default(),
+            weights: apprentice_contract::Weights::default(),
         }
     }
 }

@@ -5,12 +5,13 @@
 //! truth (the bus stack uses perception instead).
 
 use crate::{Output, Sequencer};
+use apprentice_contract::PlanRequest;
+use apprentice_contract::Pose;
 use apprentice_executor::Executor;
-use apprentice_kb::Pose;
 use apprentice_lcm::Message;
 use apprentice_lcmtypes::apprentice::{plan_t, sim_check_t, task_step_t};
 use apprentice_lcmtypes::channels;
-use apprentice_planner::{NoClock, PlanRequest};
+use apprentice_planner::NoClock;
 use apprentice_robot::Robot;
 use apprentice_sim::Sim;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
@@ -242,8 +243,8 @@ pub fn run_trial_tapped(
 pub fn learn_paper_tasks(
     tasks: &[apprentice_kb::generator::PaperTask],
     seed: u64,
-    cfg: &apprentice_kb::LearnConfig,
-) -> Result<Vec<apprentice_kb::TaskModel>, apprentice_kb::KbError> {
+    cfg: &apprentice_contract::LearnConfig,
+) -> Result<Vec<apprentice_contract::TaskModel>, apprentice_kb::KbError> {
     use apprentice_kb::generator::{
         entry_specs, generate_entry_demos, generate_task_demo, NoiseModel,
     };
@@ -265,7 +266,7 @@ pub fn learn_paper_tasks(
                 .unwrap_or(0) as u64;
             let mut rng = apprentice_kb::seeded_rng(1000 + seed + 7919 * index);
             let demo = generate_task_demo(t, 0, &noise, &mut rng, 0)?;
-            apprentice_kb::learn_task(&demo, &kb, cfg, &apprentice_kb::task::TaskConfig::default())
+            apprentice_kb::learn_task(&demo, &kb, cfg, &apprentice_kb::TaskConfig::default())
         })
         .collect()
 }

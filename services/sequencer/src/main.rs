@@ -1,6 +1,6 @@
 //! `apprentice-sequencer --robot R --task T (--model FILE.json | --kb)`: steps a learned task.
 use anyhow::{bail, Context};
-use apprentice_kb::TaskModel;
+use apprentice_contract::TaskModel;
 use apprentice_robot::Robot;
 use apprentice_sequencer::service::{run, PoseSource};
 use apprentice_sequencer::{kin, OperatorMode, Sequencer, SequencerConfig, SERVICE};

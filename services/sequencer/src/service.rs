@@ -1,7 +1,7 @@
 //! The bus loop of `apprentice-sequencer`: subscribe, feed the [`Sequencer`], publish its output.
 
 use crate::{Output, Sequencer};
-use apprentice_kb::Pose;
+use apprentice_contract::Pose;
 use apprentice_lcm::Lcm;
 use apprentice_lcmtypes::channels;
 use apprentice_service::{Clock, ServiceStats, Shutdown};

@@ -2,9 +2,9 @@
 //! execution (executor library) in the simulator library -> the simulator's success checks.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+use apprentice_contract::LearnConfig;
 use apprentice_executor::{ExecConfig, Executor};
 use apprentice_kb::generator::PaperTask;
-use apprentice_kb::LearnConfig;
 use apprentice_robot::Robot;
 use apprentice_sequencer::lockstep::{learn_paper_tasks, run_trial};
 use apprentice_sequencer::{kin, OperatorMode, Sequencer, SequencerConfig};

@@ -3,12 +3,12 @@
 //! measured state, and once it is DONE the rest of the step is planned again (no keyframe check).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+use apprentice_contract::LearnConfig;
+use apprentice_contract::PlanRequest;
 use apprentice_kb::generator::PaperTask;
-use apprentice_kb::LearnConfig;
 use apprentice_lcmtypes::apprentice::{
     exec_status_t, plan_t, request_header_t, sequencer_command_t, task_step_t,
 };
-use apprentice_planner::PlanRequest;
 use apprentice_robot::Robot;
 use apprentice_sequencer::lockstep::{ground_truth, learn_paper_tasks, plan_msg};
 use apprentice_sequencer::{kin, OperatorMode, Output, Sequencer, SequencerConfig};
@@ -119,7 +119,7 @@ fn a_nudge_while_paused_corrects_and_replans_the_rest_of_the_step() {
     let q = kin::full_q(&robot, &sim.robot_state(), &robot.nominal).unwrap();
     let here = kin::frame_pose(&robot, &e.ee_frame, &q).unwrap();
     let goal = match &e.constraints[0] {
-        apprentice_kb::constraints::Constraint::PoseTarget(t) => t.pose,
+        apprentice_contract::Constraint::PoseTarget(t) => t.pose,
         other => panic!("{other:?}"),
     };
     let d = goal.translation() - here.translation();

@@ -7,9 +7,9 @@
 //! physical checks.
 
 use anyhow::{bail, Context};
+use apprentice_contract::LearnConfig;
 use apprentice_executor::{ExecConfig, Executor};
 use apprentice_kb::generator::PaperTask;
-use apprentice_kb::LearnConfig;
 use apprentice_robot::Robot;
 use apprentice_sequencer::lockstep::{learn_paper_tasks, run_trial_tapped};
 use apprentice_sequencer::{kin, OperatorMode, Sequencer, SequencerConfig};
@@ -147,8 +147,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let tracking = TrackingModel::parse(&args.tracking_error)?;
     let weights = match args.planner.as_str() {
-        "attract" => apprentice_planner::Weights::default(),
-        "eq1" => apprentice_planner::Weights {
+        "attract" => apprentice_contract::Weights::default(),
+        "eq1" => apprentice_contract::Weights {
             goal_position: 0.0,
             goal_axis: 0.0,
             goal_orientation: 0.0,

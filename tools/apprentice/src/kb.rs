@@ -6,13 +6,14 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
+use apprentice_contract::clearn::StepSource;
+use apprentice_contract::{
+    AxisRelation, Constraint, Demonstration, EffectorMap, FrameRef, KbEntry, LearnConfig, Pose,
+    TaskModel,
+};
 use apprentice_kb::generator::{score_entry, score_task, GroundTruth};
 use apprentice_kb::store::{Kind, Store};
-use apprentice_kb::task::{StepSource, TaskConfig};
-use apprentice_kb::{
-    learn_entry, learn_task, seeded_rng, AxisRelation, Constraint, Demonstration, EffectorMap,
-    KbEntry, LearnConfig, Pose, TaskModel,
-};
+use apprentice_kb::{config_from_toml, learn_entry, learn_task, seeded_rng, TaskConfig};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -110,7 +111,7 @@ enum Cmd {
 
 fn read_config(path: &Option<PathBuf>) -> anyhow::Result<LearnConfig> {
     match path {
-        Some(p) => Ok(LearnConfig::from_toml(&std::fs::read_to_string(p)?)?),
+        Some(p) => Ok(config_from_toml(&std::fs::read_to_string(p)?)?),
         None => Ok(LearnConfig::default()),
     }
 }
@@ -235,10 +236,9 @@ fn print_entry(e: &KbEntry) {
 fn print_task(m: &TaskModel) {
     println!("task {} roles {:?}", m.name, m.roles);
     for x in &m.matches {
-        let runner = x
-            .runner_up
-            .as_ref()
-            .map_or(String::new(), |(k, d)| format!(", runner-up {k} {d:.3} m"));
+        let runner = x.runner_up.as_ref().map_or(String::new(), |r| {
+            format!(", runner-up {} {:.3} m", r.entry, r.distance_m)
+        });
         println!(
             "  match kf{}-{} {:?} -> {} on {} ({:.3} m{runner})",
             x.first_keyframe, x.last_keyframe, x.roles, x.entry, x.object, x.distance_m
@@ -252,8 +252,8 @@ fn print_task(m: &TaskModel) {
                 StepSource::Hold => "hold".into(),
             };
             let frame = match &e.goal.frame {
-                apprentice_kb::FrameRef::Object { name } => format!("obj {name}"),
-                apprentice_kb::FrameRef::PreviousKeyframe { .. } => "prev".into(),
+                FrameRef::Object { name } => format!("obj {name}"),
+                FrameRef::PreviousKeyframe { .. } => "prev".into(),
                 other => format!("{other:?}"),
             };
             println!(

@@ -2,7 +2,8 @@
 //! the plan and its report.
 
 use anyhow::Context;
-use apprentice_planner::{plan, PlanRequest};
+use apprentice_contract::PlanRequest;
+use apprentice_planner::plan;
 use apprentice_robot::Robot;
 
 #[derive(clap::Args)]

@@ -1,5 +1,6 @@
 //! `apprentice robot ...`: list, show and evaluate the robot models of `robots/`.
 use anyhow::{bail, Context};
+use apprentice_contract::Pose;
 use apprentice_robot::{list_robots, robot_search_dirs, DofKind, Robot};
 use clap::Subcommand;
 
@@ -259,26 +260,27 @@ fn fk(
     }
     let mut state = m.new_state();
     m.forward_kinematics(&config, &mut state)?;
-    let pose = state.pose(id)?;
-    let p = pose.translation;
-    let quat = pose.quaternion();
-    let qv = quat.coords; // x, y, z, w
+    let iso = state.pose(id)?.to_isometry();
+    // The contract's pose: the same JSON a plan request's target takes.
+    let pose = Pose::from_iso(&iso);
     if json {
         let out = serde_json::json!({
             "frame": frame,
-            "position": [p.x, p.y, p.z],
-            "quaternion": [qv.x, qv.y, qv.z, qv.w],
+            "base": frame_name_of_base(robot),
+            "pose": pose,
         });
         println!("{out}");
     } else {
-        let (r, pi, y) = quat.euler_angles();
+        let [x, y, z] = pose.position;
+        let q = pose.orientation;
+        let (r, pi, yaw) = iso.rotation.euler_angles();
         println!("frame: {frame} (in {})", frame_name_of_base(robot));
-        println!("position: [{:.6}, {:.6}, {:.6}]", p.x, p.y, p.z);
+        println!("position: [{x:.6}, {y:.6}, {z:.6}]");
         println!(
-            "quaternion (x, y, z, w): [{:.6}, {:.6}, {:.6}, {:.6}]",
-            qv.x, qv.y, qv.z, qv.w
+            "orientation: {{w: {:.6}, x: {:.6}, y: {:.6}, z: {:.6}}}",
+            q.w, q.x, q.y, q.z
         );
-        println!("rpy: [{r:.6}, {pi:.6}, {y:.6}]");
+        println!("rpy: [{r:.6}, {pi:.6}, {yaw:.6}]");
     }
     Ok(())
 }

@@ -32,19 +32,117 @@ fn robot_fk_json_prints_the_frame_pose() {
     assert!(ok, "{stderr}");
     let v: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
     assert_eq!(v["frame"], "iiwa_link_ee");
-    let p: Vec<f64> = serde_json::from_value(v["position"].clone()).unwrap();
-    let q: Vec<f64> = serde_json::from_value(v["quaternion"].clone()).unwrap();
+    assert_eq!(v["base"], "base"); // the URDF root link
+    let p: Vec<f64> = serde_json::from_value(v["pose"]["position"].clone()).unwrap();
+    let q = &v["pose"]["orientation"];
     assert_eq!(p.len(), 3);
     assert!(p[0].abs() < 1e-9 && p[1].abs() < 1e-9, "{p:?}");
     assert!((p[2] - 1.306).abs() < 1e-9, "{p:?}");
-    // x axis out of the flange, i.e. up: a -90 degree rotation about y.
+    // x axis out of the flange, i.e. up: a -90 degree rotation about y, w = cos 45, y = -sin 45.
     let s = std::f64::consts::FRAC_1_SQRT_2;
-    assert_eq!(q.len(), 4);
+    let c = |k: &str| q[k].as_f64().unwrap();
+    assert!((c("w").abs() - s).abs() < 1e-9, "{q}");
+    assert!((c("y").abs() - s).abs() < 1e-9, "{q}");
+    assert!(c("x").abs() < 1e-9 && c("z").abs() < 1e-9, "{q}");
+    assert!(c("w") * c("y") < 0.0, "{q}");
+}
+
+/// The quaternion convention round trip a user makes: the pose `robot fk --json` prints, pasted
+/// into a plan request's target, is the pose the planned hand reaches (checked by fk again).
+#[test]
+fn a_pose_printed_by_fk_means_the_same_pose_as_a_plan_target() {
+    let goal_q = "0.3,0.5,-0.2,-1.2,0.4,0.8,0.1";
+    let fk = |q: &str| -> serde_json::Value {
+        let (ok, stdout, stderr) = apprentice(&[
+            "robot",
+            "fk",
+            "iiwa14",
+            "--frame",
+            "iiwa_link_ee",
+            "--q",
+            q,
+            "--json",
+        ]);
+        assert!(ok, "{stderr}");
+        serde_json::from_str::<serde_json::Value>(stdout.trim()).unwrap()["pose"].clone()
+    };
+    let target = fk(goal_q);
+    let request = serde_json::json!({
+        "robot": "iiwa14",
+        "start": [0.0, 0.6, 0.0, -1.6, 0.0, 0.95, 0.0],
+        "effectors": [{
+            "role": "flange",
+            "ee_frame": "iiwa_link_ee",
+            "goal": {"frame": {"kind": "world"}},
+            "constraints": [{
+                "type": "pose_target",
+                "pose": target,
+                "position_tolerance_m": 0.0,
+                "orientation_tolerance_rad": 0.0
+            }],
+            "nominal_world": target,
+            "gripper": "open",
+            "hold": false
+        }]
+    });
+    let dir = std::env::temp_dir().join(format!("apprentice-fk-plan-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("request.json");
+    std::fs::write(&file, request.to_string()).unwrap();
+    let (ok, stdout, stderr) = apprentice(&[
+        "plan",
+        "--robot",
+        "iiwa14",
+        "--request",
+        file.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(ok, "{stderr}");
+    let plan: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!(plan["status"]["kind"], "solved", "{stdout}");
+    let last: Vec<f64> =
+        serde_json::from_value(plan["q"].as_array().unwrap().last().unwrap().clone()).unwrap();
+    let reached = fk(&last
+        .iter()
+        .map(|v| v.to_string())
+        .collect::<Vec<_>>()
+        .join(","));
+    let pos = |p: &serde_json::Value| -> Vec<f64> {
+        serde_json::from_value(p["position"].clone()).unwrap()
+    };
+    let err: f64 = pos(&reached)
+        .iter()
+        .zip(pos(&target))
+        .map(|(a, b)| (a - b).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!(err < 1e-6, "reached {reached} for target {target}");
+    // Same rotation: |<q_reached, q_target>| = 1 (either sign of the quaternion).
+    let dot: f64 = ["w", "x", "y", "z"]
+        .iter()
+        .map(|k| {
+            reached["orientation"][k].as_f64().unwrap() * target["orientation"][k].as_f64().unwrap()
+        })
+        .sum();
     assert!(
-        (q[1].abs() - s).abs() < 1e-9 && (q[3].abs() - s).abs() < 1e-9,
-        "{q:?}"
+        (dot.abs() - 1.0).abs() < 1e-9,
+        "reached {reached} for target {target}"
     );
-    assert!(q[1] * q[3] < 0.0, "{q:?}");
+    // The same request with the quaternion as an array is refused, not read in another order.
+    let mut bad = request.clone();
+    let o = &target["orientation"];
+    bad["effectors"][0]["constraints"][0]["pose"]["orientation"] =
+        serde_json::json!([o["x"], o["y"], o["z"], o["w"]]);
+    std::fs::write(&file, bad.to_string()).unwrap();
+    let (ok, _, stderr) = apprentice(&[
+        "plan",
+        "--robot",
+        "iiwa14",
+        "--request",
+        file.to_str().unwrap(),
+    ]);
+    assert!(!ok);
+    assert!(stderr.contains("ambiguous"), "{stderr}");
 }
 
 #[test]
@@ -62,7 +160,7 @@ fn robot_fk_accepts_the_frame_chain_and_negative_values() {
     ]);
     assert!(ok, "{stderr}");
     let v: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
-    let p: Vec<f64> = serde_json::from_value(v["position"].clone()).unwrap();
+    let p: Vec<f64> = serde_json::from_value(v["pose"]["position"].clone()).unwrap();
     // The recorded right_hand position of that CC-LfD frame, to within 4 mm.
     let recorded = [0.8562977, 0.3458846, -0.0832417];
     let err: f64 = p

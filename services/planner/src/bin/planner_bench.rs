@@ -4,8 +4,9 @@
 //! count and max violation per set, with ratios.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use apprentice_kb::seeded_rng;
-use apprentice_planner::{plan, problem_sets, PlanRequest};
+use apprentice_contract::PlanRequest;
+use apprentice_planner::problem_sets::seeded_rng;
+use apprentice_planner::{plan, problem_sets};
 use apprentice_robot::Robot;
 use std::time::Instant;
 

@@ -3,7 +3,7 @@
 //! alignment as `a·b >= cos tol` would), or perpendicular within `tol`, as `|a·b| <= sin tol`
 //! (two linear inequalities).
 
-use apprentice_kb::constraints::{AxisLock, AxisRelation};
+use apprentice_contract::constraints::{AxisLock, AxisRelation};
 use nalgebra::{DMatrix, DVector, Vector3};
 
 use crate::eval::Lin;
@@ -50,7 +50,7 @@ mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
     use crate::eval::{fd, Goal};
-    use apprentice_kb::Pose;
+    use apprentice_contract::Pose;
     use nalgebra::Isometry3;
 
     fn lock(rel: AxisRelation) -> AxisLock {

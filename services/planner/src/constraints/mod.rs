@@ -1,7 +1,7 @@
 //! The constraint catalogue, one module each. Every module turns a constraint into linearised
 //! pieces ([`crate::eval::Lin`]) at the current iterate and has its own value and
 //! finite-difference Jacobian tests. Residuals for the report come from the exact metric of each
-//! constraint (for the learned constraints, the `residual` of `apprentice_kb::constraints`).
+//! constraint (for the learned constraints, the `residual` of `apprentice_contract::constraints`).
 //!
 //! - [`pose_target`]: position within a ball and orientation within a cone of a target.
 //! - [`tsr`]: Berenson's Task Space Region (position box + roll/pitch/yaw box).

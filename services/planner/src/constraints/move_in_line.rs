@@ -4,7 +4,7 @@
 //! distance equal to the kb's clamped one), and, with `orientation_tolerance_rad`, within that
 //! angle of the start orientation (a rotation cone).
 
-use apprentice_kb::task::LineRequest;
+use apprentice_contract::request::LineRequest;
 use nalgebra::{DMatrix, DVector, Matrix3};
 
 use super::rotation_cone;
@@ -56,7 +56,7 @@ mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
     use crate::eval::{fd, Goal};
-    use apprentice_kb::{MoveInLine, Pose};
+    use apprentice_contract::{MoveInLine, Pose};
     use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 
     fn line() -> LineRequest {

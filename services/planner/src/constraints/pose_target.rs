@@ -3,7 +3,7 @@
 //! angle of the target orientation (a cone on the rotation vector `log(R_tᵀ R)`): the
 //! "orientation within a cone of a target" constraint.
 
-use apprentice_kb::constraints::PoseTarget;
+use apprentice_contract::constraints::PoseTarget;
 
 use super::{position_cone, rotation_cone};
 use crate::eval::Lin;
@@ -28,7 +28,7 @@ mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
     use crate::eval::{fd, Goal};
-    use apprentice_kb::Pose;
+    use apprentice_contract::Pose;
     use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 
     fn target() -> PoseTarget {

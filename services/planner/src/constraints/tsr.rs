@@ -3,7 +3,7 @@
 //! x-y-z) within `rpy_bounds_rad`, one linear inequality per finite bound. Free angles (a full
 //! `[-π, π]` interval) add nothing.
 
-use apprentice_kb::constraints::Tsr;
+use apprentice_contract::constraints::Tsr;
 use nalgebra::{DMatrix, DVector, Matrix3};
 
 use crate::eval::Lin;
@@ -57,7 +57,7 @@ mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
     use crate::eval::{fd, Goal};
-    use apprentice_kb::{Interval, Pose};
+    use apprentice_contract::{Interval, Pose};
     use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 
     fn tsr() -> Tsr {

@@ -1,12 +1,54 @@
-//! The request and plan types (JSON, also carried in `plan_request_t.request_json` and
-//! `plan_t.report_json`).
+//! Planner requests: what the sequencer (or any peer) asks `apprentice-planner` to solve.
+//!
+//! [`PlanRequest`] is the JSON carried in `plan_request_t.request_json`
+//! (`lcmtypes/schemas/plan_request.schema.json`). Its effector goals are [`EffectorRequest`]s as
+//! [`crate::clearn::TaskModel::plan_requests`] makes them: every frame resolved to a fixed world
+//! pose, constraints in that frame.
 
-use apprentice_kb::constraints::{Constraint, GoalFrame};
-use apprentice_kb::task::EffectorRequest;
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
+use crate::constraints::{Constraint, GoalFrame, Gripper, MoveInLine, Role};
+use crate::pose::Pose;
+
+/// Straight-line segment in the world for one effector frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct LineRequest {
+    pub start: Pose,
+    pub end: Pose,
+    pub constraint: MoveInLine,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct EffectorRequest {
+    pub role: Role,
+    pub ee_frame: String,
+    /// `frame` is `Fixed` (a world pose) after resolution.
+    pub goal: GoalFrame,
+    /// In the goal frame, for the robot's end-effector frame.
+    pub constraints: Vec<Constraint>,
+    /// Nominal world pose of the robot's end-effector frame at the goal (θ = 0).
+    pub nominal_world: Pose,
+    pub gripper: Gripper,
+    pub hold: bool,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub line: Option<LineRequest>,
+}
+
+/// One planner request: the segment from the previous step to step `step`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SegmentRequest {
+    pub task: String,
+    pub robot: String,
+    pub step: usize,
+    pub effectors: Vec<EffectorRequest>,
+}
+
 /// One segment to plan: knot 0 is `start`; knots 1..num_knots are optimised.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PlanRequest {
     /// Robot name; empty = whichever robot the planner serves.
@@ -19,7 +61,7 @@ pub struct PlanRequest {
     pub step: usize,
     /// Full start configuration (all coordinates, in model order).
     pub start: Vec<f64>,
-    /// Effector goals, as `apprentice_kb::TaskModel::plan_requests` makes them: each constraint
+    /// Effector goals, as `TaskModel::plan_requests` makes them: each constraint
     /// applies at the final knot; a `line` applies at every knot.
     #[serde(default)]
     pub effectors: Vec<EffectorRequest>,
@@ -56,7 +98,7 @@ fn default_knots() -> usize {
 }
 
 /// Constraints on one frame at chosen knots, in a goal frame.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct KnotConstraint {
     /// Name of the target frame in the report (e.g. the object's name).
@@ -70,7 +112,7 @@ pub struct KnotConstraint {
 }
 
 /// Feet fixed at their start poses and the centre of mass inside the support polygon.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Balance {
     /// Support polygon shrink (m) [0.02].
@@ -86,7 +128,7 @@ fn default_margin() -> f64 {
 }
 
 /// Eq. 1 weights (scalar multiples of the identity).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct Weights {
     /// `(q_nom - q_j)ᵀ W (q_nom - q_j)` [1.0]
@@ -128,7 +170,7 @@ impl Default for Weights {
 }
 
 /// SQP parameters; the defaults are TrajOpt's where it has them.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct SolverOptions {
     /// Seed of the multi-start RNG [0].
@@ -165,98 +207,4 @@ impl Default for SolverOptions {
             max_penalty: 1e6,
         }
     }
-}
-
-/// Solver outcome.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "snake_case")]
-pub enum Status {
-    /// Every constraint satisfied; the trajectory is a local optimum of eq. 1.
-    Solved,
-    /// The penalty reached its maximum with constraints still violated: these ones, by these
-    /// amounts (the best start's).
-    Infeasible { violated: Vec<ResidualEntry> },
-    /// Subproblem budget exhausted before convergence.
-    IterationLimit,
-    /// Time budget exhausted before convergence.
-    Timeout,
-}
-
-impl Status {
-    pub fn is_solved(&self) -> bool {
-        matches!(self, Status::Solved)
-    }
-    /// The `plan_t.STATUS_*` code.
-    pub fn code(&self) -> i8 {
-        match self {
-            Status::Solved => 0,
-            Status::Infeasible { .. } => 1,
-            Status::IterationLimit => 2,
-            Status::Timeout => 3,
-        }
-    }
-}
-
-/// The residual of one constraint at one knot (0 = satisfied).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ResidualEntry {
-    /// `pose_target`, `tsr`, `axis_lock`, `move_in_line`, `foot_fixed`, `com_support`,
-    /// `joint_limits`, `joint_velocity`.
-    pub constraint: String,
-    /// Effector role / support contact name ("" for whole-robot constraints).
-    pub effector: String,
-    /// The robot frame constrained.
-    pub frame: String,
-    /// What it is constrained relative to (`goal:<role>`, `line:<role>`, `world`, ...).
-    pub target_frame: String,
-    pub knot: usize,
-    pub position_m: f64,
-    pub rotation_rad: f64,
-    /// e.g. the coordinate of a limit residual (velocity residuals are in rad/s, in
-    /// `rotation_rad`).
-    #[serde(default, skip_serializing_if = "String::is_empty")]
-    pub detail: String,
-    pub satisfied: bool,
-}
-
-/// One SQP step (accepted or not).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct SqpIteration {
-    pub start: usize,
-    pub qp: usize,
-    pub merit: f64,
-    pub cost: f64,
-    pub violation: f64,
-    pub trust_radius: f64,
-    pub penalty: f64,
-    /// Actual / predicted merit improvement.
-    pub ratio: f64,
-    pub accepted: bool,
-}
-
-/// Everything the operator needs to see why a plan looks the way it does.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-pub struct Report {
-    pub residuals: Vec<ResidualEntry>,
-    pub max_position_m: f64,
-    pub max_rotation_rad: f64,
-    /// Eq. 1 cost of the returned trajectory.
-    pub cost: f64,
-    pub starts: usize,
-    pub qp_solves: usize,
-    pub penalty_raises: usize,
-    pub seed: u64,
-    pub history: Vec<SqpIteration>,
-}
-
-/// The result of [`crate::plan`].
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Plan {
-    pub status: Status,
-    pub joint_names: Vec<String>,
-    /// `q[knot][coordinate]`, knot 0 = start.
-    pub q: Vec<Vec<f64>>,
-    /// Knot times in seconds.
-    pub t: Vec<f64>,
-    pub report: Report,
 }

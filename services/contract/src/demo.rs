@@ -3,17 +3,19 @@
 //! A [`Demonstration`] is a sequence of [`Keyframe`]s; each keyframe records, for every end effector
 //! (by role), its world pose and gripper state, and the world pose of every object in the scene.
 //! Reaching/grasping demonstrations carry a [`DemoLabel`] (object type, mode). The JSON form is the
-//! serde form of these structs (see the crate README for an example).
+//! serde form of these structs (`lcmtypes/schemas/demonstration.schema.json`, carried in
+//! `kb_demo_t.demo_json`).
 
 use std::collections::BTreeMap;
 
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 use crate::constraints::{Gripper, Role};
-use crate::geom::Pose;
-use crate::KbError;
+use crate::pose::Pose;
+use crate::ContractError;
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct EffectorState {
     /// End-effector (canonical hand frame: z = approach, y = finger opening) pose in the world.
@@ -21,7 +23,7 @@ pub struct EffectorState {
     pub gripper: Gripper,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ObjectState {
     pub object_type: String,
@@ -32,7 +34,7 @@ pub struct ObjectState {
     pub symmetry_axis: Option<[f64; 3]>,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Keyframe {
     /// Microseconds; supplied by the recorder's clock.
@@ -43,7 +45,9 @@ pub struct Keyframe {
 }
 
 /// (object type, mode), e.g. ("cylinder", "side-grasp").
-#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize, JsonSchema,
+)]
 #[serde(deny_unknown_fields)]
 pub struct DemoLabel {
     pub object_type: String,
@@ -61,7 +65,7 @@ impl DemoLabel {
     }
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Demonstration {
     pub id: String,
@@ -77,21 +81,21 @@ pub struct Demonstration {
 impl Demonstration {
     /// Checks that the demo is usable: keyframes present, and for a labelled demo every keyframe holds
     /// the labelled object and effectors.
-    pub fn validate(&self) -> Result<(), KbError> {
+    pub fn validate(&self) -> Result<(), ContractError> {
         if self.keyframes.is_empty() {
-            return Err(KbError::EmptyDemo {
+            return Err(ContractError::EmptyDemo {
                 demo: self.id.clone(),
             });
         }
         if let Some(label) = &self.label {
             if label.roles.is_empty() {
-                return Err(KbError::NoRoles {
+                return Err(ContractError::NoRoles {
                     demo: self.id.clone(),
                 });
             }
             for (index, kf) in self.keyframes.iter().enumerate() {
                 if !kf.objects.contains_key(&label.object) {
-                    return Err(KbError::MissingObject {
+                    return Err(ContractError::MissingObject {
                         demo: self.id.clone(),
                         keyframe: index,
                         object: label.object.clone(),
@@ -99,7 +103,7 @@ impl Demonstration {
                 }
                 for role in &label.roles {
                     if !kf.effectors.contains_key(role) {
-                        return Err(KbError::MissingEffector {
+                        return Err(ContractError::MissingEffector {
                             demo: self.id.clone(),
                             keyframe: index,
                             role: role.clone(),
@@ -111,8 +115,8 @@ impl Demonstration {
         Ok(())
     }
 
-    pub fn from_json(text: &str) -> Result<Demonstration, KbError> {
-        let demo: Demonstration = serde_json::from_str(text).map_err(|e| KbError::Json {
+    pub fn from_json(text: &str) -> Result<Demonstration, ContractError> {
+        let demo: Demonstration = serde_json::from_str(text).map_err(|e| ContractError::Json {
             what: "demonstration".into(),
             message: e.to_string(),
         })?;
@@ -120,8 +124,8 @@ impl Demonstration {
         Ok(demo)
     }
 
-    pub fn to_json(&self) -> Result<String, KbError> {
-        serde_json::to_string_pretty(self).map_err(|e| KbError::Json {
+    pub fn to_json(&self) -> Result<String, ContractError> {
+        serde_json::to_string_pretty(self).map_err(|e| ContractError::Json {
             what: "demonstration".into(),
             message: e.to_string(),
         })
@@ -179,13 +183,13 @@ mod tests {
         }
         let err = Demonstration::from_json(&bad.to_json().unwrap()).unwrap_err();
         assert!(
-            matches!(err, KbError::MissingEffector { keyframe: 0, ref role, .. } if role == "left")
+            matches!(err, ContractError::MissingEffector { keyframe: 0, ref role, .. } if role == "left")
         );
 
         let unknown = text.replacen("\"utime\"", "\"bogus\": 1, \"utime\"", 1);
         assert!(matches!(
             Demonstration::from_json(&unknown),
-            Err(KbError::Json { .. })
+            Err(ContractError::Json { .. })
         ));
     }
 }

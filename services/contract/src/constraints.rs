@@ -1,4 +1,4 @@
-//! The learned constraint catalogue, shared with the planner.
+//! The C-LEARN constraint catalogue: what a learned keyframe asks of an end effector.
 //!
 //! Every constraint on an end effector is expressed in a *goal frame* ([`GoalFrame`]): a frame
 //! reference (an object, the previous keyframe, or a fixed world pose once resolved) optionally rotated
@@ -11,16 +11,17 @@
 //! `residual` that reports, in metres and radians, by how much a pose violates it (0 when satisfied).
 
 use nalgebra::{Isometry3, Vector3};
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
-use crate::geom::{angle_between, axis_angle, rpy, Pose};
+use crate::pose::{angle_between, axis_angle, from_rpy, rpy, Pose};
 
 /// An end-effector role ("left", "right", or "hand" for role-agnostic single-effector KB entries).
-/// Mapped to a robot's end-effector frame only when a request is made ([`crate::task::EffectorMap`]).
+/// Mapped to a robot's end-effector frame only when a request is made ([`crate::clearn::EffectorMap`]).
 pub type Role = String;
 
 /// Where a goal frame is anchored.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum FrameRef {
     /// The world frame.
@@ -36,7 +37,7 @@ pub enum FrameRef {
 }
 
 /// A frame reference plus an optional free rotation axis (in that frame, through its origin).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct GoalFrame {
     pub frame: FrameRef,
@@ -63,6 +64,20 @@ impl GoalFrame {
 pub struct Interval {
     pub lo: f64,
     pub hi: f64,
+}
+
+impl JsonSchema for Interval {
+    fn schema_name() -> std::borrow::Cow<'static, str> {
+        "Interval".into()
+    }
+    fn json_schema(generator: &mut schemars::SchemaGenerator) -> schemars::Schema {
+        let mut s = <[f64; 2]>::json_schema(generator);
+        s.insert(
+            "description".into(),
+            "A closed interval [lo, hi] (metres or radians as the field says).".into(),
+        );
+        s
+    }
 }
 
 impl From<[f64; 2]> for Interval {
@@ -111,7 +126,7 @@ impl Interval {
 }
 
 /// Violation of a constraint by a pose: 0 in both fields when satisfied.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, JsonSchema)]
 pub struct Residual {
     pub position_m: f64,
     pub rotation_rad: f64,
@@ -125,7 +140,7 @@ impl Residual {
 
 /// Task Space Region (Berenson et al.): `E_f = origin · Trans(d) · RPY(r) · ee_offset` with `d` in
 /// `position_bounds_m` and `r` in `rpy_bounds_rad` (extrinsic roll about x, pitch about y, yaw about z).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Tsr {
     /// `T_f^w`: the TSR frame in the goal frame.
@@ -171,7 +186,7 @@ impl Tsr {
             mid(&self.position_bounds_m[1]),
             mid(&self.position_bounds_m[2]),
         );
-        let r = crate::geom::from_rpy([
+        let r = from_rpy([
             mid(&self.rpy_bounds_rad[0]),
             mid(&self.rpy_bounds_rad[1]),
             mid(&self.rpy_bounds_rad[2]),
@@ -182,7 +197,9 @@ impl Tsr {
     }
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize, JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum AxisRelation {
     Parallel,
@@ -191,7 +208,7 @@ pub enum AxisRelation {
 
 /// CAD posture constraint: `effector_axis` (in the end-effector frame) is parallel (same direction) or
 /// perpendicular to `frame_axis` (in the goal frame), within `tolerance_rad`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct AxisLock {
     pub effector_axis: [f64; 3],
@@ -228,7 +245,7 @@ impl AxisLock {
 
 /// A pose target in the goal frame. `orientation_tolerance_rad = None` leaves the orientation free
 /// (it may still be restricted by axis locks of the same goal).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct PoseTarget {
     pub pose: Pose,
@@ -252,7 +269,7 @@ impl PoseTarget {
 }
 
 /// A keyframe constraint on one end effector.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum Constraint {
     Tsr(Tsr),
@@ -282,7 +299,7 @@ impl Constraint {
 /// Path constraint on a segment: every knot's end-effector origin lies within `lateral_tolerance_m`
 /// of the straight line from the segment's start pose to its goal; with `orientation_tolerance_rad`
 /// set, the orientation stays within that angle of the start orientation.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct MoveInLine {
     pub lateral_tolerance_m: f64,
@@ -319,7 +336,9 @@ impl MoveInLine {
 }
 
 /// Gripper command/state at a keyframe.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize, JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Gripper {
     Open,
@@ -329,7 +348,7 @@ pub enum Gripper {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geom::basis;
+    use crate::pose::basis;
 
     #[test]
     fn tsr_residual_measures_excess() {

@@ -1,0 +1,64 @@
+//! The skill-model families the product runs, as one tagged union: what `apprentice-kb` stores as a
+//! task and serves in `kb_task_model_t.model_json` (`lcmtypes/schemas/skill_model.schema.json`).
+//!
+//! JSON: the family's model with a `"family"` tag, e.g. `{"family": "clearn", "name": ..., "steps":
+//! [...]}`. A model stored before the tag existed (a bare C-LEARN task model) reads as `clearn`.
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+use crate::clearn::TaskModel;
+use crate::ContractError;
+
+/// One learned skill, of one of the families.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "family", rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum SkillModel {
+    /// A C-LEARN multi-step task: keyframes with learned geometric constraints, planned per
+    /// keyframe pair by trajectory optimisation.
+    Clearn(TaskModel),
+}
+
+impl SkillModel {
+    /// The family's tag, as in the JSON.
+    pub fn family(&self) -> &'static str {
+        match self {
+            SkillModel::Clearn(_) => "clearn",
+        }
+    }
+
+    pub fn name(&self) -> &str {
+        match self {
+            SkillModel::Clearn(m) => &m.name,
+        }
+    }
+
+    /// Reads a skill model, taking an untagged object as a C-LEARN task model.
+    pub fn from_value(mut v: serde_json::Value) -> Result<SkillModel, ContractError> {
+        if let Some(obj) = v.as_object_mut() {
+            if !obj.contains_key("family") {
+                obj.insert("family".into(), "clearn".into());
+            }
+        }
+        serde_json::from_value(v).map_err(|e| ContractError::Json {
+            what: "skill model".into(),
+            message: e.to_string(),
+        })
+    }
+
+    pub fn from_json(text: &str) -> Result<SkillModel, ContractError> {
+        let v: serde_json::Value = serde_json::from_str(text).map_err(|e| ContractError::Json {
+            what: "skill model".into(),
+            message: e.to_string(),
+        })?;
+        SkillModel::from_value(v)
+    }
+
+    /// The C-LEARN task model, or an error naming the family this is.
+    pub fn into_clearn(self) -> Result<TaskModel, ContractError> {
+        match self {
+            SkillModel::Clearn(m) => Ok(m),
+        }
+    }
+}
