@@ -111,11 +111,12 @@ pub const LCM_SOURCE_3: &str = r#"package apprentice;
 
 // C-LEARN knowledge base service (apprentice-kb). Requests start with a request_header_t; the
 // reply echoes its request_id on KB_REPLY (or KB_TASK_MODEL), failures on ERROR_REPLY.
-// Demonstrations, KB entries and task models travel as JSON (the documented serde form in
-// services/kb/README.md): their nesting and tagged unions have no natural LCM struct form, and
-// JSON keeps C/Python peers able to read them.
+// Demonstrations, KB entries and task models travel as JSON, each with a JSON Schema under
+// lcmtypes/schemas/ (demonstration, kb_entry, skill_model): their nesting and tagged unions have
+// no natural LCM struct form, and the schemas keep C/Python peers able to read and write them.
 
-// Submit a demonstration (channel KB_DEMO). demo_json: one apprentice_kb Demonstration.
+// Submit a demonstration (channel KB_DEMO). demo_json: one Demonstration
+// (demonstration.schema.json).
 struct kb_demo_t
 {
     request_header_t header;
@@ -176,6 +177,7 @@ struct kb_reply_t
     int32_t nkeys;
     string  keys[nkeys];
     int32_t nitems;
+    // per the query's kind: Demonstration, KbEntry or SkillModel JSON
     string  items_json[nitems];
 }
 
@@ -185,6 +187,7 @@ struct kb_task_model_t
     int64_t utime;
     string  request_id;
     string  name;
+    // a SkillModel (skill_model.schema.json)
     string  model_json;
 }
 "#;
@@ -268,9 +271,10 @@ pub const LCM_SOURCE_5: &str = r#"package apprentice;
 // its request_id on PLAN; a request that cannot be served (malformed JSON, another robot) gets an
 // error_reply_t on ERROR_REPLY instead.
 
-// One segment to plan (channel PLAN_REQUEST). request_json: an apprentice_planner PlanRequest
-// (start configuration, effector requests as the KB makes them, knots, balance, options); its
-// nesting and tagged constraint unions have no natural LCM struct form.
+// One segment to plan (channel PLAN_REQUEST). request_json: a PlanRequest, JSON Schema
+// lcmtypes/schemas/plan_request.schema.json (start configuration, effector requests as a task
+// model resolves them, knots, balance, options); its nesting and tagged constraint unions have no
+// natural LCM struct form.
 struct plan_request_t
 {
     request_header_t header;
@@ -280,8 +284,8 @@ struct plan_request_t
 }
 
 // The planner's answer (channel PLAN). The trajectory is typed so that the console and executor
-// read it without JSON; report_json carries the per-constraint per-knot residuals and the SQP
-// history (an apprentice_planner Report).
+// read it without JSON; report_json carries the solver status, the per-constraint per-knot
+// residuals and the SQP history (a PlanReport, lcmtypes/schemas/plan_report.schema.json).
 struct plan_t
 {
     int64_t utime;
@@ -904,10 +908,11 @@ impl Message for heartbeat_t {
 
 /// C-LEARN knowledge base service (apprentice-kb). Requests start with a request_header_t; the
 /// reply echoes its request_id on KB_REPLY (or KB_TASK_MODEL), failures on ERROR_REPLY.
-/// Demonstrations, KB entries and task models travel as JSON (the documented serde form in
-/// services/kb/README.md): their nesting and tagged unions have no natural LCM struct form, and
-/// JSON keeps C/Python peers able to read them.
-/// Submit a demonstration (channel KB_DEMO). demo_json: one apprentice_kb Demonstration.
+/// Demonstrations, KB entries and task models travel as JSON, each with a JSON Schema under
+/// lcmtypes/schemas/ (demonstration, kb_entry, skill_model): their nesting and tagged unions have
+/// no natural LCM struct form, and the schemas keep C/Python peers able to read and write them.
+/// Submit a demonstration (channel KB_DEMO). demo_json: one Demonstration
+/// (demonstration.schema.json).
 ///
 /// LCM type `apprentice.kb_demo_t`.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -1193,6 +1198,7 @@ pub struct kb_reply_t {
     pub nkeys: i32,
     pub keys: Vec<String>,
     pub nitems: i32,
+    /// per the query's kind: Demonstration, KbEntry or SkillModel JSON
     pub items_json: Vec<String>,
 }
 
@@ -1257,6 +1263,7 @@ pub struct kb_task_model_t {
     pub utime: i64,
     pub request_id: String,
     pub name: String,
+    /// a SkillModel (skill_model.schema.json)
     pub model_json: String,
 }
 
@@ -1648,9 +1655,10 @@ impl Message for object_poses_t {
 /// Planner service (apprentice-planner). A request starts with a request_header_t; the plan echoes
 /// its request_id on PLAN; a request that cannot be served (malformed JSON, another robot) gets an
 /// error_reply_t on ERROR_REPLY instead.
-/// One segment to plan (channel PLAN_REQUEST). request_json: an apprentice_planner PlanRequest
-/// (start configuration, effector requests as the KB makes them, knots, balance, options); its
-/// nesting and tagged constraint unions have no natural LCM struct form.
+/// One segment to plan (channel PLAN_REQUEST). request_json: a PlanRequest, JSON Schema
+/// lcmtypes/schemas/plan_request.schema.json (start configuration, effector requests as a task
+/// model resolves them, knots, balance, options); its nesting and tagged constraint unions have no
+/// natural LCM struct form.
 ///
 /// LCM type `apprentice.plan_request_t`.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -1697,8 +1705,8 @@ impl Message for plan_request_t {
 }
 
 /// The planner's answer (channel PLAN). The trajectory is typed so that the console and executor
-/// read it without JSON; report_json carries the per-constraint per-knot residuals and the SQP
-/// history (an apprentice_planner Report).
+/// read it without JSON; report_json carries the solver status, the per-constraint per-knot
+/// residuals and the SQP history (a PlanReport, lcmtypes/schemas/plan_report.schema.json).
 ///
 /// LCM type `apprentice.plan_t`.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]

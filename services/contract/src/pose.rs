@@ -44,7 +44,8 @@ impl Quat {
         (self.w * self.w + self.x * self.x + self.y * self.y + self.z * self.z).sqrt()
     }
 
-    /// The quaternion normalised, or why it cannot be taken as a rotation.
+    /// The quaternion normalised (unchanged when it is unit to 1e-12), or why it cannot be taken
+    /// as a rotation.
     pub fn checked(self) -> Result<Quat, String> {
         let n = self.norm();
         if !n.is_finite() {
@@ -55,6 +56,10 @@ impl Quat {
                 "quaternion {self} has norm {n:.6}; an orientation must be a unit quaternion (norm 1 within {})",
                 Self::NORM_TOLERANCE
             ));
+        }
+        if (n - 1.0).abs() <= 1e-12 {
+            // Unit to rounding: kept bit for bit, so a logged request reads back identical.
+            return Ok(self);
         }
         Ok(Quat {
             w: self.w / n,

@@ -87,3 +87,48 @@ pub fn schema_text(p: &Payload) -> String {
     s.push('\n');
     s
 }
+
+/// A schema file that differs from what this build generates.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Stale {
+    pub path: std::path::PathBuf,
+    /// The file is missing (else its text differs).
+    pub missing: bool,
+}
+
+/// Writes every payload's schema to `dir/<name>.schema.json`, or with `check` only compares:
+/// the files that are (or were) stale. Files of no payload are reported too, as stale.
+pub fn write_all(dir: &std::path::Path, check: bool) -> std::io::Result<Vec<Stale>> {
+    let mut stale = Vec::new();
+    if !check {
+        std::fs::create_dir_all(dir)?;
+    }
+    for p in PAYLOADS {
+        let path = dir.join(format!("{}.schema.json", p.name));
+        let want = schema_text(p);
+        let have = std::fs::read_to_string(&path).ok();
+        if have.as_deref() != Some(want.as_str()) {
+            stale.push(Stale {
+                path: path.clone(),
+                missing: have.is_none(),
+            });
+            if !check {
+                std::fs::write(&path, want)?;
+            }
+        }
+    }
+    if let Ok(entries) = std::fs::read_dir(dir) {
+        for e in entries.flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            if let Some(stem) = name.strip_suffix(".schema.json") {
+                if payload(stem).is_none() {
+                    stale.push(Stale {
+                        path: e.path(),
+                        missing: false,
+                    });
+                }
+            }
+        }
+    }
+    Ok(stale)
+}

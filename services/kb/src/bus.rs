@@ -5,6 +5,7 @@
 use crate::service::{codes, KbService};
 use crate::store::Kind;
 use crate::KbError;
+use apprentice_contract::SkillModel;
 use apprentice_lcm::{Lcm, LcmError, Message, RecvError};
 use apprentice_lcmtypes::apprentice::{
     error_reply_t, heartbeat_t, kb_delete_t, kb_demo_t, kb_fetch_task_t, kb_learn_entry_t,
@@ -133,10 +134,9 @@ impl KbBus {
                         Ok((keys, items))
                     }),
                     Kind::Task => match filter {
-                        Some(name) => self
-                            .svc
-                            .task_model(name)
-                            .and_then(|t| Ok((vec![t.name.clone()], vec![Self::to_json(&t)?]))),
+                        Some(name) => self.svc.task_model(name).and_then(|t| {
+                            Ok((vec![t.name().to_string()], vec![Self::to_json(&t)?]))
+                        }),
                         None => Ok((self.svc.list(Kind::Task), vec![])),
                     },
                     Kind::Demo => Ok((
@@ -159,7 +159,8 @@ impl KbBus {
                 let r = self
                     .svc
                     .learn_task(&m.demo_id, name)
-                    .and_then(|t| Ok((t.name.clone(), Self::to_json(&t)?)));
+                    .map(SkillModel::Clearn)
+                    .and_then(|t| Ok((t.name().to_string(), Self::to_json(&t)?)));
                 self.task_outcome(&m.header.request_id, r)
             }
             c if c == channels::KB_TASK_FETCH.name() => {
@@ -167,7 +168,7 @@ impl KbBus {
                 let r = self
                     .svc
                     .task_model(&m.task_name)
-                    .and_then(|t| Ok((t.name.clone(), Self::to_json(&t)?)));
+                    .and_then(|t| Ok((t.name().to_string(), Self::to_json(&t)?)));
                 self.task_outcome(&m.header.request_id, r)
             }
             c if c == channels::KB_DELETE.name() => {

@@ -9,6 +9,7 @@ use crate::task::{learn_task, TaskConfig};
 use crate::KbError;
 use apprentice_contract::clearn::{KbEntry, LearnConfig, TaskModel};
 use apprentice_contract::demo::Demonstration;
+use apprentice_contract::SkillModel;
 
 /// Error codes of `apprentice.error_reply_t`.
 pub mod codes {
@@ -108,11 +109,11 @@ impl KbService {
         if let Some(n) = name {
             model.name = n.to_string();
         }
-        self.store.put_task(&model)?;
+        self.store.put_task(&SkillModel::Clearn(model.clone()))?;
         Ok(model)
     }
 
-    pub fn task_model(&self, name: &str) -> Result<TaskModel, KbError> {
+    pub fn task_model(&self, name: &str) -> Result<SkillModel, KbError> {
         self.store.get_task(name)?.ok_or_else(|| KbError::NotFound {
             kind: "task".into(),
             key: name.to_string(),
@@ -173,7 +174,10 @@ mod tests {
             LearnConfig::default(),
             TaskConfig::default(),
         );
-        assert_eq!(svc.task_model("extract-a").unwrap(), model);
+        assert_eq!(
+            svc.task_model("extract-a").unwrap(),
+            SkillModel::Clearn(model)
+        );
         assert_eq!(svc.list(Kind::Demo).len(), 6 * 7 + 1);
         assert_eq!(svc.list(Kind::Entry).len(), 6);
         svc.delete(Kind::Task, "extract-a").unwrap();

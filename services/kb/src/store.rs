@@ -22,8 +22,9 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::KbError;
-use apprentice_contract::clearn::{KbEntry, TaskModel};
+use apprentice_contract::clearn::KbEntry;
 use apprentice_contract::demo::Demonstration;
+use apprentice_contract::SkillModel;
 
 pub const MAGIC: &[u8; 8] = b"APKBLOG\0";
 pub const SCHEMA_VERSION: u32 = 1;
@@ -313,12 +314,16 @@ impl Store {
     ) -> Result<Option<T>, KbError> {
         match self.get_json(kind, key) {
             None => Ok(None),
-            Some(v) => serde_json::from_value(v.clone())
-                .map(Some)
-                .map_err(|e| KbError::Json {
-                    what: format!("stored {kind:?} {key}"),
-                    message: e.to_string(),
-                }),
+            Some(v) => {
+                let mut v = v.clone();
+                upgrade_legacy(&mut v);
+                serde_json::from_value(v)
+                    .map(Some)
+                    .map_err(|e| KbError::Json {
+                        what: format!("stored {kind:?} {key}"),
+                        message: e.to_string(),
+                    })
+            }
         }
     }
 
@@ -352,13 +357,20 @@ impl Store {
             .collect()
     }
 
-    pub fn put_task(&mut self, task: &TaskModel) -> Result<u64, KbError> {
+    /// Stored under the model's name, as the tagged [`SkillModel`] JSON.
+    pub fn put_task(&mut self, task: &SkillModel) -> Result<u64, KbError> {
         let v = self.to_value(task)?;
-        self.put_json(Kind::Task, &task.name, v)
+        self.put_json(Kind::Task, task.name(), v)
     }
 
-    pub fn get_task(&self, name: &str) -> Result<Option<TaskModel>, KbError> {
-        self.get_typed(Kind::Task, name)
+    /// A stored skill model; one stored before the family tag existed reads as C-LEARN.
+    pub fn get_task(&self, name: &str) -> Result<Option<SkillModel>, KbError> {
+        let Some(v) = self.get_json(Kind::Task, name) else {
+            return Ok(None);
+        };
+        let mut v = v.clone();
+        upgrade_legacy(&mut v);
+        Ok(Some(SkillModel::from_value(v)?))
     }
 
     /// Rewrites the log with only the live records (write temp file, fsync, rename, fsync directory).
@@ -399,6 +411,32 @@ impl Store {
     }
 }
 
+/// Reads payloads written before the skill contract as today's: their quaternions were arrays in
+/// the then documented order `[w, x, y, z]` (unambiguous inside this store, unlike in a request
+/// someone writes), now objects with named components. Idempotent; the stored bytes are not
+/// rewritten (a read never writes).
+fn upgrade_legacy(v: &mut serde_json::Value) {
+    match v {
+        serde_json::Value::Object(map) => {
+            for (k, item) in map.iter_mut() {
+                if k == "orientation" {
+                    if let Some([w, x, y, z]) = item
+                        .as_array()
+                        .filter(|a| a.len() == 4 && a.iter().all(|c| c.is_number()))
+                        .map(|a| [a[0].clone(), a[1].clone(), a[2].clone(), a[3].clone()])
+                    {
+                        *item = serde_json::json!({"w": w, "x": x, "y": y, "z": z});
+                        continue;
+                    }
+                }
+                upgrade_legacy(item);
+            }
+        }
+        serde_json::Value::Array(items) => items.iter_mut().for_each(upgrade_legacy),
+        _ => {}
+    }
+}
+
 fn parse_record(bytes: &[u8], off: usize) -> Option<(Record, usize)> {
     let head = bytes.get(off..off + 8)?;
     let len = u32::from_le_bytes([head[0], head[1], head[2], head[3]]);
@@ -423,6 +461,37 @@ mod tests {
         let d = std::env::temp_dir().join(format!("apprentice-kb-{name}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&d);
         d
+    }
+
+    /// A store written before the skill contract: a task model without its family tag, demo
+    /// quaternions as `[w, x, y, z]` arrays. Both read as today's, and the bytes stay as written.
+    #[test]
+    fn records_written_before_the_contract_read_as_todays() {
+        let dir = tmpdir("legacy");
+        let q = serde_json::json!([0.7071067811865476, 0.0, 0.0, 0.7071067811865476]);
+        let pose = serde_json::json!({"position": [0.1, 0.2, 0.3], "orientation": q});
+        let demo = serde_json::json!({"id": "d0", "task": "t", "keyframes": [{"utime": 0,
+            "effectors": {"right": {"pose": pose, "gripper": "open"}},
+            "objects": {"cup": {"object_type": "cup", "pose": pose}}}]});
+        let task = serde_json::json!({"name": "t", "roles": ["right"], "objects": {},
+            "matches": [], "steps": [{"demo_keyframe": 0, "effectors": [{"role": "right",
+            "source": {"kind": "demo"}, "goal": {"frame": {"kind": "world"}}, "constraints": [],
+            "nominal": pose, "gripper": "open"}]}]});
+        {
+            let mut st = Store::open(&dir).unwrap();
+            st.put_json(Kind::Demo, "d0", demo).unwrap();
+            st.put_json(Kind::Task, "t", task).unwrap();
+        }
+        let before = std::fs::read(dir.join("kb.log")).unwrap();
+        let st = Store::open(&dir).unwrap();
+        let d = st.get_demo("d0").unwrap().unwrap();
+        let p = d.keyframes[0].effectors["right"].pose;
+        assert_eq!(p.orientation.z, 0.7071067811865476);
+        assert_eq!(p.orientation.w, 0.7071067811865476);
+        assert_eq!(p.orientation.x, 0.0);
+        let t = st.get_task("t").unwrap().unwrap();
+        assert_eq!((t.family(), t.name()), ("clearn", "t"));
+        assert_eq!(std::fs::read(dir.join("kb.log")).unwrap(), before);
     }
 
     #[test]

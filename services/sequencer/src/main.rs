@@ -1,6 +1,6 @@
 //! `apprentice-sequencer --robot R --task T (--model FILE.json | --kb)`: steps a learned task.
 use anyhow::{bail, Context};
-use apprentice_contract::TaskModel;
+use apprentice_contract::{SkillModel, TaskModel};
 use apprentice_robot::Robot;
 use apprentice_sequencer::service::{run, PoseSource};
 use apprentice_sequencer::{kin, OperatorMode, Sequencer, SequencerConfig, SERVICE};
@@ -60,9 +60,10 @@ fn main() -> anyhow::Result<()> {
     let args = Args::parse();
     let robot = Robot::load(&args.robot).with_context(|| format!("robot {}", args.robot))?;
     let model: TaskModel = match (&args.model, args.kb) {
-        (Some(p), _) => serde_json::from_str(
+        (Some(p), _) => SkillModel::from_json(
             &std::fs::read_to_string(p).with_context(|| format!("read {}", p.display()))?,
         )
+        .and_then(SkillModel::into_clearn)
         .with_context(|| format!("parse {}", p.display()))?,
         (None, true) => {
             bail!("--kb: fetching the model from apprentice-kb is not implemented; pass --model")

@@ -9,7 +9,7 @@ use anyhow::{bail, Context};
 use apprentice_contract::clearn::StepSource;
 use apprentice_contract::{
     AxisRelation, Constraint, Demonstration, EffectorMap, FrameRef, KbEntry, LearnConfig, Pose,
-    TaskModel,
+    SkillModel, TaskModel,
 };
 use apprentice_kb::generator::{score_entry, score_task, GroundTruth};
 use apprentice_kb::store::{Kind, Store};
@@ -293,10 +293,10 @@ fn import_value(store: &mut Store, v: serde_json::Value) -> anyhow::Result<Strin
         let e: KbEntry = serde_json::from_value(v)?;
         store.put_entry(&e)?;
         Ok(format!("entry {}", e.key()))
-    } else if v.get("steps").is_some() {
-        let t: TaskModel = serde_json::from_value(v)?;
+    } else if v.get("steps").is_some() || v.get("family").is_some() {
+        let t = SkillModel::from_value(v)?;
         store.put_task(&t)?;
-        Ok(format!("task {}", t.name))
+        Ok(format!("task {} ({})", t.name(), t.family()))
     } else {
         bail!("not a demonstration, KB entry or task model")
     }
