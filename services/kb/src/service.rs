@@ -3,11 +3,13 @@
 //! [`KbError::reply_code`]). Every method that changes state returns only after the store has made the
 //! change durable.
 
-use crate::demo::Demonstration;
-use crate::learn::{learn_entry, KbEntry, LearnConfig};
+use crate::learn::learn_entry;
 use crate::store::{Kind, Store};
-use crate::task::{learn_task, TaskConfig, TaskModel};
+use crate::task::{learn_task, TaskConfig};
 use crate::KbError;
+use apprentice_contract::clearn::{KbEntry, LearnConfig, TaskModel};
+use apprentice_contract::demo::Demonstration;
+use apprentice_contract::SkillModel;
 
 /// Error codes of `apprentice.error_reply_t`.
 pub mod codes {
@@ -107,11 +109,11 @@ impl KbService {
         if let Some(n) = name {
             model.name = n.to_string();
         }
-        self.store.put_task(&model)?;
+        self.store.put_task(&SkillModel::Clearn(model.clone()))?;
         Ok(model)
     }
 
-    pub fn task_model(&self, name: &str) -> Result<TaskModel, KbError> {
+    pub fn task_model(&self, name: &str) -> Result<SkillModel, KbError> {
         self.store.get_task(name)?.ok_or_else(|| KbError::NotFound {
             kind: "task".into(),
             key: name.to_string(),
@@ -172,7 +174,10 @@ mod tests {
             LearnConfig::default(),
             TaskConfig::default(),
         );
-        assert_eq!(svc.task_model("extract-a").unwrap(), model);
+        assert_eq!(
+            svc.task_model("extract-a").unwrap(),
+            SkillModel::Clearn(model)
+        );
         assert_eq!(svc.list(Kind::Demo).len(), 6 * 7 + 1);
         assert_eq!(svc.list(Kind::Entry).len(), 6);
         svc.delete(Kind::Task, "extract-a").unwrap();
@@ -183,7 +188,10 @@ mod tests {
         let err = svc
             .submit_demo("{\"id\": \"x\", \"keyframes\": []}")
             .unwrap_err();
-        assert!(matches!(err, KbError::EmptyDemo { .. }));
+        assert!(matches!(
+            err,
+            KbError::Contract(apprentice_contract::ContractError::EmptyDemo { .. })
+        ));
         assert_eq!(err.reply_code(), codes::MALFORMED);
         let _ = std::fs::remove_dir_all(&dir);
     }
