@@ -41,12 +41,12 @@ pub fn isolated(test_name: &str) -> bool {
     false
 }
 
-/// The Python interpreter of the reference-peer venv (created by tools/setup-python.sh).
+/// The Python interpreter of the reference-peer venv (created by tools/setup.sh).
 pub fn python() -> PathBuf {
     let p = repo_root().join(".venv/bin/python");
     assert!(
         p.exists(),
-        "reference peers missing: run tools/setup-python.sh (creates .venv with lcm==1.5.3)"
+        "reference peers missing: run tools/setup.sh (creates .venv with the peers of tools/python/requirements-ci.txt)"
     );
     p
 }

@@ -24,11 +24,18 @@ struct Args {
     goal_tolerance: f64,
     #[command(flatten)]
     bus: BusArgs,
+    #[command(flatten)]
+    robots: apprentice_robot::RobotsDirArgs,
 }
 
-fn main() -> anyhow::Result<()> {
+fn main() -> std::process::ExitCode {
+    apprentice_service::exit_with(real_main())
+}
+
+fn real_main() -> anyhow::Result<()> {
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("info")).init();
     let args = Args::parse();
+    args.robots.apply();
     let robot = apprentice_robot::Robot::load(&args.robot)
         .with_context(|| format!("robot {}", args.robot))?;
     let cfg = ExecConfig {

@@ -1,4 +1,4 @@
-//! `apprentice-kb --store DIR`: the C-LEARN knowledge base service on the bus.
+//! `apprentice-kb --store DIR [--robot R]`: the C-LEARN knowledge base service on the bus.
 use anyhow::Context;
 use apprentice_contract::LearnConfig;
 use apprentice_kb::bus::{run, KbBus};
@@ -19,21 +19,34 @@ struct Args {
     /// Store directory (created if missing; survives crashes at any instant).
     #[arg(long)]
     store: std::path::PathBuf,
+    /// The robot the KB's task models are for (name or TOML path, as for every service): a task
+    /// whose roles it cannot realise is refused when it is learned, not when it is run.
+    #[arg(long)]
+    robot: Option<String>,
     #[command(flatten)]
     bus: BusArgs,
+    #[command(flatten)]
+    robots: apprentice_robot::RobotsDirArgs,
 }
 
-fn main() -> anyhow::Result<()> {
+fn main() -> std::process::ExitCode {
+    apprentice_service::exit_with(real_main())
+}
+
+fn real_main() -> anyhow::Result<()> {
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("info")).init();
     let args = Args::parse();
+    args.robots.apply();
     let store =
         Store::open(&args.store).with_context(|| format!("store {}", args.store.display()))?;
     let lcm = args.bus.open()?;
     let clock = Arc::new(SystemClock);
-    let mut kb = KbBus::new(
-        KbService::new(store, LearnConfig::default(), TaskConfig::default()),
-        clock.clone(),
-    );
+    let mut svc = KbService::new(store, LearnConfig::default(), TaskConfig::default());
+    if let Some(r) = &args.robot {
+        let robot = apprentice_robot::Robot::load(r)?;
+        svc = svc.for_robot(apprentice_robot::effector_map(&robot));
+    }
+    let mut kb = KbBus::new(svc, clock.clone());
     let stats = Arc::new(ServiceStats::default());
     let _heartbeat = Heartbeat::start(lcm.clone(), "kb", stats.clone(), clock);
     let shutdown = Shutdown::install()?;

@@ -9,7 +9,7 @@ use crate::task::{learn_task, TaskConfig};
 use crate::KbError;
 use apprentice_contract::clearn::{KbEntry, LearnConfig, TaskModel};
 use apprentice_contract::demo::Demonstration;
-use apprentice_contract::SkillModel;
+use apprentice_contract::{ContractError, EffectorMap, SkillModel};
 
 /// Error codes of `apprentice.error_reply_t`.
 pub mod codes {
@@ -37,11 +37,25 @@ pub struct KbService {
     store: Store,
     learn: LearnConfig,
     task: TaskConfig,
+    /// With a robot: how it realises task roles; a task it cannot perform is refused.
+    robot: Option<EffectorMap>,
 }
 
 impl KbService {
     pub fn new(store: Store, learn: LearnConfig, task: TaskConfig) -> KbService {
-        KbService { store, learn, task }
+        KbService {
+            store,
+            learn,
+            task,
+            robot: None,
+        }
+    }
+
+    /// Serves task models for the robot of `map`: learning a task whose roles the robot does
+    /// not realise fails with `UnmappedRole` (and stores nothing).
+    pub fn for_robot(mut self, map: EffectorMap) -> KbService {
+        self.robot = Some(map);
+        self
     }
 
     pub fn store(&self) -> &Store {
@@ -108,6 +122,15 @@ impl KbService {
         let mut model = learn_task(&demo, &entries, &self.learn, &self.task)?;
         if let Some(n) = name {
             model.name = n.to_string();
+        }
+        if let Some(map) = &self.robot {
+            if let Some(role) = model.roles.iter().find(|r| !map.effectors.contains_key(*r)) {
+                return Err(ContractError::UnmappedRole {
+                    robot: map.robot.clone(),
+                    role: role.clone(),
+                }
+                .into());
+            }
         }
         self.store.put_task(&SkillModel::Clearn(model.clone()))?;
         Ok(model)

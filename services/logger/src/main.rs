@@ -16,6 +16,8 @@ use std::sync::Arc;
 struct Args {
     #[command(flatten)]
     bus: BusArgs,
+    #[command(flatten)]
+    robots: apprentice_robot::RobotsDirArgs,
     /// Output directory (created if missing).
     #[arg(long, default_value = "logs")]
     out: std::path::PathBuf,
@@ -42,9 +44,14 @@ struct Args {
     queue: usize,
 }
 
-fn main() -> anyhow::Result<()> {
+fn main() -> std::process::ExitCode {
+    apprentice_service::exit_with(real_main())
+}
+
+fn real_main() -> anyhow::Result<()> {
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("info")).init();
     let args = Args::parse();
+    args.robots.apply();
     let clock = Arc::new(SystemClock);
     let lcm = args.bus.open()?;
     let mut session = Session::new(clock.now_utime(), format!("bus {:?}", lcm.url()));

@@ -22,11 +22,18 @@ struct Args {
     robot: Option<String>,
     #[command(flatten)]
     bus: BusArgs,
+    #[command(flatten)]
+    robots: apprentice_robot::RobotsDirArgs,
 }
 
-fn main() -> anyhow::Result<()> {
+fn main() -> std::process::ExitCode {
+    apprentice_service::exit_with(real_main())
+}
+
+fn real_main() -> anyhow::Result<()> {
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("info")).init();
     let args = Args::parse();
+    args.robots.apply();
     let scene = SceneConfig::load(&args.scene)
         .with_context(|| format!("scene {}", args.scene.display()))?;
     let lcm = args.bus.open()?;

@@ -258,10 +258,21 @@ fn over_the_bus_the_camera_follows_robot_states() {
         joint_effort: vec![0.0],
         ..Default::default()
     };
-    lcm.publish_on(channels::ROBOT_STATE, &state).unwrap();
-    std::thread::sleep(Duration::from_millis(150));
-    lcm.publish_on(channels::CAMERA_IMAGE, &img).unwrap();
-    let p = poses.recv_timeout(Duration::from_secs(20)).unwrap().msg;
+    // The service subscribes once its thread has started (later on a loaded machine than the
+    // 100 ms above): a state sent before that is not seen, so the pair is sent until poses of
+    // the three objects come back.
+    let deadline = std::time::Instant::now() + Duration::from_secs(20);
+    let p = loop {
+        lcm.publish_on(channels::ROBOT_STATE, &state).unwrap();
+        std::thread::sleep(Duration::from_millis(150));
+        lcm.publish_on(channels::CAMERA_IMAGE, &img).unwrap();
+        if let Ok(m) = poses.recv_timeout(Duration::from_secs(3)) {
+            if m.msg.nobjects == 3 || std::time::Instant::now() > deadline {
+                break m.msg;
+            }
+        }
+        assert!(std::time::Instant::now() < deadline, "no object poses");
+    };
     shutdown.request();
     server.join().unwrap().unwrap();
     assert_eq!(p.nobjects, 3);

@@ -26,11 +26,18 @@ struct Args {
     max_budget_s: f64,
     #[command(flatten)]
     bus: BusArgs,
+    #[command(flatten)]
+    robots: apprentice_robot::RobotsDirArgs,
 }
 
-fn main() -> anyhow::Result<()> {
+fn main() -> std::process::ExitCode {
+    apprentice_service::exit_with(real_main())
+}
+
+fn real_main() -> anyhow::Result<()> {
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("info")).init();
     let args = Args::parse();
+    args.robots.apply();
     let robot =
         Robot::load(&args.robot).with_context(|| format!("loading robot {}", args.robot))?;
     let lcm = args.bus.open().context("opening the bus")?;

@@ -88,8 +88,11 @@ pub enum ConfigError {
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum RobotError {
-    #[error("robot `{name}` not found (looked for {tried:?})")]
-    NotFound { name: String, tried: Vec<PathBuf> },
+    #[error("robot `{name}` not found; searched {}. Name a directory of robots with --robots-dir DIR[:DIR...] or {}=DIR[:DIR...], or pass the path of the robot's TOML", searched_list(.searched), crate::search::ROBOTS_DIR_ENV)]
+    NotFound {
+        name: String,
+        searched: Vec<crate::search::SearchDir>,
+    },
     #[error("{path}: {source}")]
     Model { path: PathBuf, source: ModelError },
     #[error("{path}: {source}")]
@@ -125,4 +128,14 @@ pub enum KinematicsError {
     /// The robot has no mass, so it has no centre of mass.
     #[error("the model has zero total mass")]
     ZeroMass,
+}
+
+fn searched_list(dirs: &[crate::search::SearchDir]) -> String {
+    if dirs.is_empty() {
+        return "no directory".into();
+    }
+    dirs.iter()
+        .map(|d| d.to_string())
+        .collect::<Vec<_>>()
+        .join(", ")
 }

@@ -1,7 +1,7 @@
 //! `apprentice-robot`: robot models and kinematics.
 //!
 //! A robot is a URDF (kinematics, limits, inertials) plus a TOML (end effectors, joint groups,
-//! postures, camera mount, support contacts), found under `robots/<name>/`. [`Robot::load`] reads
+//! postures, camera mount, support contacts), found under `<robots dir>/<name>/` ([`search`]). [`Robot::load`] reads
 //! both and checks every TOML reference against the URDF.
 //!
 //! The kinematics ([`Model`], [`KinematicState`]) evaluate forward kinematics of all frames,
@@ -27,6 +27,8 @@ mod error;
 mod kinematics;
 mod model;
 mod robot;
+mod roles;
+pub mod search;
 pub mod support;
 
 pub use nalgebra;
@@ -35,7 +37,9 @@ pub use config::{EndEffectorConfig, RobotConfig, SupportContactConfig};
 pub use error::{ConfigError, KinematicsError, ModelError, NonFinite, RobotError};
 pub use kinematics::{KinematicState, Pose};
 pub use model::{Dof, DofKind, Frame, FrameId, LimitViolation, Model};
-pub use robot::{
-    builtin_robots_dir, list_robots, resolve_robot, robot_search_dirs, EndEffector, JointGroup,
-    NamedPose, Robot, SupportContact, ROBOTS_DIR_ENV,
+pub use robot::{EndEffector, JointGroup, NamedPose, Robot, SupportContact};
+pub use roles::effector_map;
+pub use search::{
+    find_robots, list_robots, resolve_robot, robot_search_dirs, set_robots_dirs, DirSource,
+    FoundRobot, RobotsDirArgs, SearchDir, ROBOTS_DIR_ENV,
 };

@@ -121,9 +121,15 @@ fn robots_resolve_by_name_directory_or_file() {
     assert_eq!(resolve_robot(dir.to_str().unwrap()).unwrap(), by_name);
     assert_eq!(resolve_robot(by_name.to_str().unwrap()).unwrap(), by_name);
     match resolve_robot("no_such_robot") {
-        Err(apprentice_robot::RobotError::NotFound { name, tried }) => {
+        Err(apprentice_robot::RobotError::NotFound { name, searched }) => {
             assert_eq!(name, "no_such_robot");
-            assert!(!tried.is_empty());
+            // The checkout's robots/, found from the test's working directory.
+            assert!(
+                searched
+                    .iter()
+                    .any(|d| d.exists && d.path.join("iiwa14/iiwa14.toml").is_file()),
+                "{searched:?}"
+            );
         }
         other => panic!("{other:?}"),
     }

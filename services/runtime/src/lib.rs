@@ -9,6 +9,7 @@
 //!   echoed).
 //! - [`Shutdown`]: set by SIGINT/SIGTERM, polled by service loops for an ordered exit.
 //! - [`BusArgs`]: the `--bus URL` option every binary takes (default `$LCM_DEFAULT_URL`).
+//! - [`error_chain`], [`exit_with`]: every binary prints an error once, with its causes.
 //!
 //! A service is a library (`lib.rs`: state + `handle(msg) -> replies`) and a thin binary
 //! (`main.rs`: parse args, open the bus, start the heartbeat, loop until shutdown).
@@ -268,10 +269,69 @@ impl BusArgs {
     }
 }
 
+/// An error and its causes as one line, each said once: `outer: cause: root`. A cause whose
+/// text the previous message already ends with (a `Display` that repeats its `#[source]`) is
+/// left out, so nothing prints as `X: X`.
+pub fn error_chain(e: &(dyn std::error::Error + 'static)) -> String {
+    let mut out = e.to_string();
+    let mut last = out.clone();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        let text = c.to_string();
+        if !text.is_empty() && !last.ends_with(&text) {
+            out.push_str(": ");
+            out.push_str(&text);
+        }
+        last = text;
+        cause = c.source();
+    }
+    out
+}
+
+/// The end of a binary's `main`: `Ok` exits 0; an error is printed once, as `error: ` and its
+/// [`error_chain`], and exits 1.
+pub fn exit_with<E: AsRef<dyn std::error::Error>>(r: Result<(), E>) -> std::process::ExitCode {
+    match r {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {}", error_chain(e.as_ref()));
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use apprentice_lcmtypes::apprentice::heartbeat_t;
+
+    #[derive(Debug, thiserror::Error)]
+    enum Inner {
+        #[error("unknown field `bogus`")]
+        Field,
+    }
+    #[derive(Debug, thiserror::Error)]
+    enum Outer {
+        #[error("robots/x.toml: {source}")]
+        Config { source: Inner },
+        #[error("robot config")]
+        Plain {
+            #[source]
+            source: Inner,
+        },
+    }
+
+    #[test]
+    fn error_chain_says_each_cause_once() {
+        let e = Outer::Config {
+            source: Inner::Field,
+        };
+        assert_eq!(error_chain(&e), "robots/x.toml: unknown field `bogus`");
+        let e = Outer::Plain {
+            source: Inner::Field,
+        };
+        assert_eq!(error_chain(&e), "robot config: unknown field `bogus`");
+    }
 
     #[test]
     fn heartbeat_reports_counters_and_clock_time() {

@@ -53,11 +53,18 @@ struct Args {
     sender: String,
     #[command(flatten)]
     bus: BusArgs,
+    #[command(flatten)]
+    robots: apprentice_robot::RobotsDirArgs,
 }
 
-fn main() -> anyhow::Result<()> {
+fn main() -> std::process::ExitCode {
+    apprentice_service::exit_with(real_main())
+}
+
+fn real_main() -> anyhow::Result<()> {
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("info")).init();
     let args = Args::parse();
+    args.robots.apply();
     let robot = Robot::load(&args.robot).with_context(|| format!("robot {}", args.robot))?;
     let model: TaskModel = match (&args.model, args.kb) {
         (Some(p), _) => SkillModel::from_json(

@@ -32,7 +32,7 @@ struct Args {
     /// Simulated seconds per wall second.
     #[arg(long, default_value_t = 1.0)]
     speed: f64,
-    /// Tracking error model: none | field:RMS_M[:LENGTH_M] (e.g. field:0.01).
+    /// Tracking error model: none | field:RMS_M[:LENGTH_M] (e.g. field:0.02, the experiments' 2 cm RMS).
     #[arg(long, default_value = "none")]
     tracking_error: String,
     /// Seed of the tracking field and the render noise.
@@ -49,11 +49,18 @@ struct Args {
     write_perception_scene: Option<std::path::PathBuf>,
     #[command(flatten)]
     bus: BusArgs,
+    #[command(flatten)]
+    robots: apprentice_robot::RobotsDirArgs,
 }
 
-fn main() -> anyhow::Result<()> {
+fn main() -> std::process::ExitCode {
+    apprentice_service::exit_with(real_main())
+}
+
+fn real_main() -> anyhow::Result<()> {
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("info")).init();
     let args = Args::parse();
+    args.robots.apply();
     let mut scene = SimScene::load(&args.scene).with_context(|| format!("scene {}", args.scene))?;
     if let Some(path) = &args.write_perception_scene {
         std::fs::write(path, scene.perception_scene_toml()?)

@@ -48,7 +48,7 @@ pub struct Args {
     /// Scripted operator: approves every plan, nudges a missed keyframe, retries a failed plan.
     #[arg(long)]
     shared: bool,
-    /// Simulator tracking error: none | field:RMS_M[:LENGTH_M] (e.g. field:0.01).
+    /// Simulator tracking error: none | field:RMS_M[:LENGTH_M] (e.g. field:0.02, the experiments' 2 cm RMS).
     #[arg(long, default_value = "none")]
     tracking_error: String,
     /// Learning ablation: none | no-cad-posture | no-cad-trajectory | tsr-only.

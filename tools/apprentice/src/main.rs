@@ -24,6 +24,8 @@ mod up;
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    #[command(flatten)]
+    robots: apprentice_robot::RobotsDirArgs,
 }
 
 #[derive(Subcommand)]
@@ -58,30 +60,37 @@ enum Command {
     Kb(kb::Args),
     /// Synthetic keyframe demonstrations of the four C-LEARN tasks, with ground truth.
     Demos(demos::Args),
-    /// Start the stack (simulator in a private network namespace, or --bus for a real robot).
     /// The C-LEARN experiments (Table I): learn, then run trials of each task in the simulator.
     Demo(demo::Args),
+    /// Start the stack (simulator in a private network namespace, or --bus for a real robot).
     Up(up::Args),
     /// Services whose heartbeats are on the bus.
     Status(up::StatusArgs),
+}
+
+/// Exit status of a command that ran but whose answer is "no" (`apprentice plan`: the plan is not
+/// solved). Errors exit 1 ([`apprentice_service::exit_with`]), usage errors 2 (clap).
+#[derive(Debug)]
+pub struct Unsuccessful {
+    pub code: u8,
 }
 
 fn main() -> std::process::ExitCode {
     restore_sigpipe();
     env_logger_init();
     let cli = Cli::parse();
+    cli.robots.apply();
     match dispatch(cli) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            // One line per cause, no backtrace: this is a user-facing tool.
-            eprintln!("error: {e:#}");
-            std::process::ExitCode::FAILURE
-        }
+        Ok(None) => std::process::ExitCode::SUCCESS,
+        Ok(Some(Unsuccessful { code })) => std::process::ExitCode::from(code),
+        // One line, each cause once, no backtrace: this is a user-facing tool.
+        Err(e) => apprentice_service::exit_with(Err(e)),
     }
 }
 
-fn dispatch(cli: Cli) -> anyhow::Result<()> {
-    match cli.command {
+fn dispatch(cli: Cli) -> anyhow::Result<Option<Unsuccessful>> {
+    let done = match cli.command {
+        Command::Plan(args) => return plan::run(args),
         Command::Perceive(args) => perceive::run(args),
         Command::Lcm(args) => lcm::run(args),
         Command::Log2mcap(args) => log2mcap::run(args),
@@ -102,14 +111,14 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             apprentice_lcmtypes::apprentice::exec_control_t::CLEAR_STOP,
         ),
         Command::Robot(args) => robot::run(args),
-        Command::Plan(args) => plan::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Kb(args) => kb::run(args),
         Command::Demos(args) => demos::run(args),
         Command::Demo(args) => demo::run(args),
         Command::Up(args) => up::run(args),
         Command::Status(args) => up::status(args),
-    }
+    };
+    done.map(|()| None)
 }
 
 /// Die quietly on a closed pipe (`apprentice robot show atlas | head`), as command-line tools

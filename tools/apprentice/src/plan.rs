@@ -1,5 +1,9 @@
 //! `apprentice plan --robot R --request FILE.json`: solve one plan request in-process and print
 //! the plan and its report.
+//!
+//! Exit status: 0 the plan is solved; 3 it is not (infeasible, iteration limit or timeout: the
+//! plan and its report are printed all the same); 1 an error (unreadable or malformed request,
+//! unknown robot); 2 a usage error.
 
 use anyhow::Context;
 use apprentice_contract::PlanRequest;
@@ -19,7 +23,7 @@ pub struct Args {
     json: bool,
 }
 
-pub fn run(args: Args) -> anyhow::Result<()> {
+pub fn run(args: Args) -> anyhow::Result<Option<crate::Unsuccessful>> {
     let robot =
         Robot::load(&args.robot).with_context(|| format!("loading robot {}", args.robot))?;
     let text = std::fs::read_to_string(&args.request)
@@ -29,9 +33,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let t0 = std::time::Instant::now();
     let p = plan(&robot, &req, &t0)?;
     let ms = t0.elapsed().as_secs_f64() * 1e3;
+    let outcome = (!p.status.is_solved()).then_some(crate::Unsuccessful { code: NOT_SOLVED });
     if args.json {
         println!("{}", serde_json::to_string_pretty(&p)?);
-        return Ok(());
+        return Ok(outcome);
     }
     println!("status: {}", serde_json::to_string(&p.status)?);
     println!(
@@ -61,5 +66,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             }
         );
     }
-    Ok(())
+    Ok(outcome)
 }
+
+/// Exit status of an unsolved plan.
+pub const NOT_SOLVED: u8 = 3;

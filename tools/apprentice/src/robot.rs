@@ -1,7 +1,7 @@
 //! `apprentice robot ...`: list, show and evaluate the robot models of `robots/`.
 use anyhow::{bail, Context};
 use apprentice_contract::Pose;
-use apprentice_robot::{list_robots, robot_search_dirs, DofKind, Robot};
+use apprentice_robot::{find_robots, robot_search_dirs, DofKind, Robot, ROBOTS_DIR_ENV};
 use clap::Subcommand;
 
 #[derive(clap::Args)]
@@ -12,11 +12,12 @@ pub struct Args {
 
 #[derive(Subcommand)]
 enum RobotCommand {
-    /// List the robots found in $APPRENTICE_ROBOTS_DIR and the repository's robots/.
+    /// List the robots found (--robots-dir, $APPRENTICE_ROBOTS_DIR, the checkout's robots/);
+    /// a robot whose config does not load is marked BROKEN with the reason.
     List,
     /// Print a robot's coordinates and limits, chains, end effectors and support contacts.
     Show {
-        /// Robot name (under robots/ or $APPRENTICE_ROBOTS_DIR) or path to its TOML/directory.
+        /// Robot name (see `robot list`) or path to its TOML/directory.
         robot: String,
     },
     /// Print the pose of one frame in the base frame for a configuration.
@@ -36,7 +37,8 @@ enum RobotCommand {
         /// Start from this named pose instead of the nominal posture.
         #[arg(long)]
         pose: Option<String>,
-        /// Print `{"frame", "position": [x,y,z], "quaternion": [x,y,z,w]}`.
+        /// Print `{"frame", "base", "pose": {"position": [x, y, z], "orientation": {"w", "x", "y",
+        /// "z"}}}`: the pose JSON of plan requests.
         #[arg(long)]
         json: bool,
     },
@@ -45,12 +47,28 @@ enum RobotCommand {
 pub fn run(args: Args) -> anyhow::Result<()> {
     match args.command {
         RobotCommand::List => {
-            let names = list_robots();
-            if names.is_empty() {
-                bail!("no robots found in {:?}", robot_search_dirs());
+            let dirs = robot_search_dirs();
+            for d in dirs.iter().filter(|d| !d.exists) {
+                eprintln!("warning: robot directory {d}");
             }
-            for name in names {
-                println!("{name}");
+            let found = find_robots();
+            if found.is_empty() {
+                let dirs: Vec<String> = dirs.iter().map(|d| d.to_string()).collect();
+                bail!(
+                    "no robots found; searched {}. Name a directory of robots with --robots-dir or {ROBOTS_DIR_ENV}",
+                    if dirs.is_empty() { "no directory".to_string() } else { dirs.join(", ") }
+                );
+            }
+            // One robot per line: its name, or its name and why its config does not load.
+            for r in found {
+                match Robot::from_config_file(&r.config) {
+                    Ok(_) => println!("{}", r.name),
+                    Err(e) => println!(
+                        "{}  BROKEN: {}",
+                        r.name,
+                        apprentice_service::error_chain(&e).replace('\n', " ")
+                    ),
+                }
             }
             Ok(())
         }

@@ -207,7 +207,15 @@ fn service_specs(a: &Args, session: &Path, url: &str) -> anyhow::Result<Vec<Spec
             ]
             .concat(),
         ),
-        ("kb", vec!["--store".into(), p(&a.logs.join("kb"))]),
+        (
+            "kb",
+            vec![
+                "--store".into(),
+                p(&a.logs.join("kb")),
+                "--robot".into(),
+                a.robot.clone(),
+            ],
+        ),
         ("perception", {
             let mut v = vec!["--scene".to_string(), p(&perception_scene)];
             // With the simulator the camera pose comes on CAMERA_POSE before each image.

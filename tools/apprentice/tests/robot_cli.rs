@@ -202,3 +202,165 @@ fn robot_show_and_errors() {
         4
     );
 }
+
+/// A copy of the binary run from elsewhere finds no robots by itself, says where it looked and
+/// how to point it at them; `--robots-dir` and `APPRENTICE_ROBOTS_DIR` (a `:` list) find them;
+/// a directory in the list that does not exist is reported; `robot list` marks a robot whose
+/// config does not load, with the reason.
+#[test]
+fn robots_are_found_at_run_time_not_at_a_compiled_path() {
+    let tmp = std::env::temp_dir().join(format!("apprentice-robots-dir-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    let bin_dir = tmp.join("bin");
+    let elsewhere = tmp.join("elsewhere");
+    std::fs::create_dir_all(&bin_dir).unwrap();
+    std::fs::create_dir_all(&elsewhere).unwrap();
+    let exe = bin_dir.join("apprentice");
+    std::fs::copy(env!("CARGO_BIN_EXE_apprentice"), &exe).unwrap();
+    let repo_robots = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../robots");
+    let run = |args: &[&str], env: Option<&str>| {
+        let mut c = Command::new(&exe);
+        c.args(args)
+            .current_dir(&elsewhere)
+            .env_remove("APPRENTICE_ROBOTS_DIR");
+        if let Some(v) = env {
+            c.env("APPRENTICE_ROBOTS_DIR", v);
+        }
+        let out = c.output().unwrap();
+        (
+            out.status.success(),
+            String::from_utf8(out.stdout).unwrap(),
+            String::from_utf8(out.stderr).unwrap(),
+        )
+    };
+    let (ok, _, stderr) = run(&["robot", "show", "iiwa14"], None);
+    assert!(!ok);
+    assert!(stderr.contains("robot `iiwa14` not found"), "{stderr}");
+    assert!(
+        stderr.contains("--robots-dir") && stderr.contains("APPRENTICE_ROBOTS_DIR"),
+        "{stderr}"
+    );
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+
+    let dirs = repo_robots.to_str().unwrap();
+    let (ok, stdout, stderr) = run(&["--robots-dir", dirs, "robot", "show", "iiwa14"], None);
+    assert!(ok, "{stderr}");
+    assert!(stdout.contains("coordinates: 7"), "{stdout}");
+
+    // A broken robot in a directory of its own, listed after a missing directory.
+    let extra = tmp.join("extra");
+    std::fs::create_dir_all(extra.join("broken")).unwrap();
+    std::fs::write(
+        extra.join("broken/broken.toml"),
+        "name = \"broken\"\nbogus = 1\n",
+    )
+    .unwrap();
+    let missing = tmp.join("missing");
+    let list = format!("{}:{}:{}", missing.display(), extra.display(), dirs);
+    let (ok, stdout, stderr) = run(
+        &["robot", "fk", "iiwa14", "--frame", "iiwa_link_ee"],
+        Some(&list),
+    );
+    assert!(ok, "{stderr}");
+    assert!(stdout.contains("position:"), "{stdout}");
+    let (ok, stdout, stderr) = run(&["robot", "list"], Some(&list));
+    assert!(ok, "{stderr}");
+    assert!(
+        stderr.contains(&format!(
+            "{} (APPRENTICE_ROBOTS_DIR; does not exist)",
+            missing.display()
+        )),
+        "{stderr}"
+    );
+    let broken = stdout.lines().find(|l| l.starts_with("broken")).unwrap();
+    assert!(
+        broken.contains("BROKEN") && broken.contains("unknown field `bogus`"),
+        "{stdout}"
+    );
+    assert_eq!(
+        stdout
+            .lines()
+            .filter(|l| ["atlas", "dual_arm", "iiwa14", "sawyer"].contains(l))
+            .count(),
+        4,
+        "{stdout}"
+    );
+    // The not-found error names the missing directory too.
+    let (ok, _, stderr) = run(&["robot", "show", "nope"], Some(&list));
+    assert!(!ok);
+    assert!(stderr.contains("does not exist"), "{stderr}");
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+/// Errors are printed once: a robot TOML error used to appear twice (`X: X`).
+#[test]
+fn a_robot_config_error_is_printed_once() {
+    let tmp = std::env::temp_dir().join(format!("apprentice-robot-err-{}", std::process::id()));
+    std::fs::create_dir_all(tmp.join("x")).unwrap();
+    std::fs::write(tmp.join("x/x.toml"), "name = \"x\"\nbogus = 1\n").unwrap();
+    let toml = tmp.join("x/x.toml");
+    let (ok, _, stderr) = apprentice(&["robot", "show", toml.to_str().unwrap()]);
+    assert!(!ok);
+    assert_eq!(
+        stderr.matches("unknown field `bogus`").count(),
+        1,
+        "{stderr}"
+    );
+    assert_eq!(stderr.matches("error:").count(), 1, "{stderr}");
+    let _ = std::fs::remove_dir_all(&tmp);
+}
+
+/// `apprentice plan` exits 0 when the plan is solved, 3 when it is not (the plan is printed
+/// all the same), 1 on an error.
+#[test]
+fn plan_exit_status_says_solved_not_solved_or_error() {
+    let example = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../lcmtypes/schemas/examples/plan_request.json");
+    let plan = |file: &std::path::Path| {
+        let out = Command::new(env!("CARGO_BIN_EXE_apprentice"))
+            .args([
+                "plan",
+                "--robot",
+                "dual_arm",
+                "--request",
+                file.to_str().unwrap(),
+            ])
+            .output()
+            .unwrap();
+        (
+            out.status.code(),
+            String::from_utf8(out.stdout).unwrap(),
+            String::from_utf8(out.stderr).unwrap(),
+        )
+    };
+    let (code, stdout, stderr) = plan(&example);
+    assert_eq!(code, Some(0), "{stdout}{stderr}");
+    assert!(stdout.contains(r#"status: {"kind":"solved"}"#), "{stdout}");
+
+    let tmp = std::env::temp_dir().join(format!("apprentice-plan-exit-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp).unwrap();
+    let mut req: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&example).unwrap()).unwrap();
+    // The moving hand's goal frame 3 m away: not solvable.
+    let mut moved = 0;
+    for e in req["effectors"].as_array_mut().unwrap() {
+        if e["hold"] == false {
+            e["goal"]["frame"]["pose"]["position"] = serde_json::json!([3.5, 0.0, 1.0]);
+            moved += 1;
+        }
+    }
+    assert_eq!(moved, 1);
+    req["options"]["max_starts"] = serde_json::json!(1);
+    let far = tmp.join("far.json");
+    std::fs::write(&far, req.to_string()).unwrap();
+    let (code, stdout, stderr) = plan(&far);
+    assert_eq!(code, Some(3), "{stdout}{stderr}");
+    assert!(stdout.contains("VIOLATED"), "{stdout}");
+
+    let bad = tmp.join("bad.json");
+    std::fs::write(&bad, "{\"start\": [0]}").unwrap();
+    let (code, _, stderr) = plan(&bad);
+    assert_eq!(code, Some(1), "{stderr}");
+    assert!(stderr.starts_with("error: "), "{stderr}");
+    let _ = std::fs::remove_dir_all(&tmp);
+}
