@@ -146,7 +146,18 @@ pub(crate) mod fd {
         q: &[f64],
         f: impl Fn(&FrameEval) -> Vec<Lin>,
     ) -> f64 {
-        let base = f(&frame_eval(robot, frame, goal, theta, q));
+        check_site(q, theta, |q, t| frame_eval(robot, frame, goal, t, q), f)
+    }
+
+    /// [`check`] at any site: `site(q, θ)` evaluates it (its Jacobian has a column per
+    /// coordinate and one for `θ`).
+    pub fn check_site(
+        q: &[f64],
+        theta: f64,
+        site: impl Fn(&[f64], f64) -> FrameEval,
+        f: impl Fn(&FrameEval) -> Vec<Lin>,
+    ) -> f64 {
+        let base = f(&site(q, theta));
         let rows = jac_rows(&base);
         assert!(!rows.is_empty());
         let n = q.len();
@@ -162,8 +173,8 @@ pub(crate) mod fd {
                 tp += h;
                 tm -= h;
             }
-            let vp = values(&f(&frame_eval(robot, frame, goal, tp, &qp)));
-            let vm = values(&f(&frame_eval(robot, frame, goal, tm, &qm)));
+            let vp = values(&f(&site(&qp, tp)));
+            let vm = values(&f(&site(&qm, tm)));
             for (r, row) in rows.iter().enumerate() {
                 let fd = (vp[r] - vm[r]) / (2.0 * h);
                 worst = worst.max((fd - row[j]).abs());

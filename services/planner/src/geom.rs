@@ -2,12 +2,15 @@
 //! SO(3)'s left Jacobian, the rate matrix of roll/pitch/yaw, and the linearisation of a frame in a
 //! reference frame ([`FrameEval`]).
 
-use nalgebra::{DMatrix, Isometry3, Matrix3, UnitQuaternion, Vector3};
+use nalgebra::{DMatrix, Isometry3, Matrix3, Matrix3xX, UnitQuaternion, Vector3};
 
 /// The pose of a robot frame in a reference frame with its Jacobian: a 6 x (dofs + 1) matrix whose
 /// rows 0..3 map coordinate rates to the origin's linear velocity and rows 3..6 to the angular
 /// velocity, both in reference-frame coordinates. The last column belongs to the goal's free
 /// rotation angle `θ` (zero when the goal has no free axis).
+///
+/// It is the site every constraint is linearised at ([`crate::constraints::Linearize`]); the
+/// centre of mass is one too, as a point ([`FrameEval::centre_of_mass`]).
 #[derive(Debug, Clone)]
 pub struct FrameEval {
     pub pose: Isometry3<f64>,
@@ -15,6 +18,22 @@ pub struct FrameEval {
 }
 
 impl FrameEval {
+    /// The centre of mass `com` (world) with its Jacobian `jcom` (3 x dofs) as a site of `cols`
+    /// columns: identity rotation, zero angular rows and zero extra columns (a point has no
+    /// orientation, and no goal frame rotates it).
+    pub fn centre_of_mass(com: &Vector3<f64>, jcom: &Matrix3xX<f64>, cols: usize) -> FrameEval {
+        let mut jac = DMatrix::zeros(6, cols);
+        for j in 0..jcom.ncols().min(cols) {
+            for r in 0..3 {
+                jac[(r, j)] = jcom[(r, j)];
+            }
+        }
+        FrameEval {
+            pose: Isometry3::translation(com.x, com.y, com.z),
+            jac,
+        }
+    }
+
     pub fn cols(&self) -> usize {
         self.jac.ncols()
     }

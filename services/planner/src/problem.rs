@@ -1,42 +1,42 @@
 //! A validated request turned into optimisation data: variables, the eq. 1 cost, the constraint
 //! terms, and their evaluation at an iterate.
 
+use std::collections::hash_map::Entry;
 use std::collections::{BTreeMap, HashMap};
 
 use apprentice_contract::constraints::{AxisRelation, Constraint, FrameRef, GoalFrame};
 use apprentice_contract::request::LineRequest;
 use apprentice_contract::Pose;
 use apprentice_robot::nalgebra::{
-    DMatrix, DVector, Isometry3, Matrix3xX, Matrix6xX, Unit, UnitQuaternion, Vector2, Vector3,
+    DMatrix, DVector, Isometry3, Matrix3xX, Matrix6xX, Unit, UnitQuaternion, Vector3,
 };
-use apprentice_robot::{FrameId, KinematicState, Robot};
+use apprentice_robot::{FrameId, KinematicState, Model, Robot};
 
-use crate::constraints::balance::{foot_drift, SupportPolygon};
-use crate::constraints::{
-    axis_lock, balance, limits, move_in_line, pose_target, position_cone, rotation_cone, tsr,
-};
+use crate::constraints::balance::{ComSupport, FootFixed, SupportPolygon};
+use crate::constraints::{learned, limits, position_cone, rotation_cone, Linearize};
 use crate::eval::{Goal, Lin};
 use crate::geom::FrameEval;
 use crate::{PlanError, REPORT_TOLERANCE};
 use apprentice_contract::{PlanRequest, ResidualEntry};
 
-pub(crate) enum TermKind {
-    Learned(Constraint),
-    Line(LineRequest),
-    Foot(Isometry3<f64>),
-    Com(SupportPolygon),
+/// What a constraint term is measured on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum Site {
+    /// A robot frame seen from goal `goal` (an index into `Problem::goals`, whose free angle is
+    /// a variable) or, with None, from the world.
+    Frame { frame: FrameId, goal: Option<usize> },
+    /// The centre of mass (a point: [`FrameEval::centre_of_mass`]).
+    CentreOfMass,
 }
 
+/// One constraint applied at a site and some knots, with its labels for the report.
 pub(crate) struct Term {
-    pub name: &'static str,
     pub effector: String,
-    pub frame: Option<FrameId>,
     pub frame_name: String,
     pub target: String,
-    /// Index into `Problem::goals` (learned constraints only).
-    pub goal: Option<usize>,
+    pub site: Site,
     pub knots: Vec<usize>,
-    pub kind: TermKind,
+    pub constraint: Box<dyn Linearize>,
 }
 
 /// A linearised piece with its columns mapped to optimisation variables.
@@ -138,7 +138,8 @@ impl Attract {
                 centre.constraint.lateral_tolerance_m = 0.0;
                 centre.constraint.orientation_tolerance_rad =
                     line.constraint.orientation_tolerance_rad.map(|_| 0.0);
-                move_in_line::linearize(&centre, fe)
+                centre
+                    .linearize(fe)
                     .into_iter()
                     .filter(|l| matches!(l, Lin::Cone { .. }))
                     .enumerate()
@@ -492,14 +493,15 @@ impl<'r> Problem<'r> {
             for (ci, c) in e.constraints.iter().enumerate() {
                 check_constraint(c, &format!("effector {} constraint {ci}", e.role))?;
                 terms.push(Term {
-                    name: c.name(),
                     effector: e.role.clone(),
-                    frame: Some(f),
                     frame_name: e.ee_frame.clone(),
                     target: format!("goal:{}", e.role),
-                    goal: Some(g),
+                    site: Site::Frame {
+                        frame: f,
+                        goal: Some(g),
+                    },
                     knots: vec![k - 1],
-                    kind: TermKind::Learned(c.clone()),
+                    constraint: learned(c),
                 });
             }
             if let Some(line) = &e.line {
@@ -527,14 +529,15 @@ impl<'r> Problem<'r> {
                     });
                 }
                 terms.push(Term {
-                    name: "move_in_line",
                     effector: e.role.clone(),
-                    frame: Some(f),
                     frame_name: e.ee_frame.clone(),
                     target: format!("line:{}", e.role),
-                    goal: None,
+                    site: Site::Frame {
+                        frame: f,
+                        goal: None,
+                    },
                     knots: all_knots.clone(),
-                    kind: TermKind::Line(line.clone()),
+                    constraint: Box::new(line.clone()),
                 });
             }
         }
@@ -555,14 +558,15 @@ impl<'r> Problem<'r> {
             for (ci, c) in kc.constraints.iter().enumerate() {
                 check_constraint(c, &format!("knot_constraints[{ki}] constraint {ci}"))?;
                 terms.push(Term {
-                    name: c.name(),
                     effector: kc.ee_frame.clone(),
-                    frame: Some(f),
                     frame_name: kc.ee_frame.clone(),
                     target: kc.target_frame.clone(),
-                    goal: Some(g),
+                    site: Site::Frame {
+                        frame: f,
+                        goal: Some(g),
+                    },
                     knots: knots.clone(),
-                    kind: TermKind::Learned(c.clone()),
+                    constraint: learned(c),
                 });
             }
         }
@@ -594,14 +598,17 @@ impl<'r> Problem<'r> {
             for c in &contacts {
                 let p = st.pose(c.frame)?;
                 terms.push(Term {
-                    name: "foot_fixed",
                     effector: c.name.clone(),
-                    frame: Some(c.frame),
                     frame_name: m.frame(c.frame).map(|f| f.name.clone()).unwrap_or_default(),
                     target: "world".into(),
-                    goal: None,
+                    site: Site::Frame {
+                        frame: c.frame,
+                        goal: None,
+                    },
                     knots: all_knots.clone(),
-                    kind: TermKind::Foot(p.to_isometry()),
+                    constraint: Box::new(FootFixed {
+                        start: p.to_isometry(),
+                    }),
                 });
             }
             let poly =
@@ -609,14 +616,12 @@ impl<'r> Problem<'r> {
                     robot: robot.name.clone(),
                 })?;
             terms.push(Term {
-                name: "com_support",
                 effector: String::new(),
-                frame: None,
                 frame_name: "centre_of_mass".into(),
                 target: "support_polygon".into(),
-                goal: None,
+                site: Site::CentreOfMass,
                 knots: all_knots.clone(),
-                kind: TermKind::Com(poly),
+                constraint: Box::new(ComSupport { polygon: poly }),
             });
             needs_com = true;
         }
@@ -815,80 +820,46 @@ impl<'r> Problem<'r> {
         for kk in 1..self.knots {
             m.forward_kinematics(&traj[kk], &mut ws.state)?;
             ws.jac_cache.clear();
-            let mut com: Option<Vector3<f64>> = None;
-            if self.needs_com {
-                com = Some(m.com_jacobian(&mut ws.state, &mut ws.jcom)?);
-            }
+            let com = if self.needs_com {
+                let c = m.com_jacobian(&mut ws.state, &mut ws.jcom)?;
+                Some(FrameEval::centre_of_mass(&c, &ws.jcom, self.n + 1))
+            } else {
+                None
+            };
             for t in &self.terms {
                 if !t.knots.contains(&kk) {
                     continue;
                 }
-                let ee = match t.frame {
-                    Some(f) => {
-                        if !ws.jac_cache.contains_key(&f) {
-                            m.frame_jacobian(&ws.state, f, &mut ws.jac)?;
-                            let p = ws.state.pose(f)?.to_isometry();
-                            ws.jac_cache.insert(f, (p, ws.jac.clone()));
-                        }
-                        ws.jac_cache.get(&f).cloned()
-                    }
-                    None => None,
-                };
-                let theta_var = t.goal.and_then(|g| self.goal_theta[g]);
-                let (lins, pos, rot) = match (&t.kind, &ee) {
-                    (TermKind::Learned(c), Some((pose, jac))) => {
-                        let gi = t.goal.unwrap_or(0);
-                        let goal = &self.goals[gi];
-                        let fe = goal.eval(self.theta(x, gi), pose, jac);
-                        let res = c.residual(&Pose::from_iso(&fe.pose));
-                        let l = match c {
-                            Constraint::PoseTarget(p) => pose_target::linearize(p, &fe),
-                            Constraint::Tsr(s) => tsr::linearize(s, &fe),
-                            Constraint::AxisLock(a) => axis_lock::linearize(a, &fe),
+                let frame_site;
+                let (fe, theta_var) = match t.site {
+                    Site::Frame { frame, goal } => {
+                        let (pose, jac) = ws.frame(m, frame)?;
+                        frame_site = match goal {
+                            Some(g) => self.goals[g].eval(self.theta(x, g), pose, jac),
+                            None => Goal::fixed(Isometry3::identity()).eval(0.0, pose, jac),
                         };
-                        (l, res.position_m, res.rotation_rad)
+                        (&frame_site, goal.and_then(|g| self.goal_theta[g]))
                     }
-                    (TermKind::Line(line), Some((pose, jac))) => {
-                        let fe = Goal::fixed(Isometry3::identity()).eval(0.0, pose, jac);
-                        let res = line.constraint.residual(
-                            &line.start,
-                            &line.end,
-                            &Pose::from_iso(&fe.pose),
-                        );
-                        (
-                            move_in_line::linearize(line, &fe),
-                            res.position_m,
-                            res.rotation_rad,
-                        )
-                    }
-                    (TermKind::Foot(start), Some((pose, jac))) => {
-                        let fe = Goal::fixed(Isometry3::identity()).eval(0.0, pose, jac);
-                        let (dp, dr) = foot_drift(pose, start);
-                        (balance::foot_fixed(&fe, start), dp, dr)
-                    }
-                    (TermKind::Com(poly), _) => match &com {
-                        Some(c) => {
-                            let e = poly.excess(&Vector2::new(c.x, c.y));
-                            (balance::com_inside(poly, c, &ws.jcom, self.n + 1), e, 0.0)
-                        }
-                        None => (Vec::new(), 0.0, 0.0),
+                    Site::CentreOfMass => match &com {
+                        Some(c) => (c, None),
+                        None => continue,
                     },
-                    _ => (Vec::new(), 0.0, 0.0),
                 };
-                for l in lins {
+                for l in t.constraint.linearize(fe) {
                     pieces.push(self.map_lin(l, kk, theta_var));
                 }
                 if want_report {
+                    let r = t.constraint.residual_at(fe);
                     report.push(ResidualEntry {
-                        constraint: t.name.to_string(),
+                        constraint: t.constraint.name().to_string(),
                         effector: t.effector.clone(),
                         frame: t.frame_name.clone(),
                         target_frame: t.target.clone(),
                         knot: kk,
-                        position_m: pos,
-                        rotation_rad: rot,
+                        position_m: r.position_m,
+                        rotation_rad: r.rotation_rad,
                         detail: String::new(),
-                        satisfied: pos <= REPORT_TOLERANCE && rot <= REPORT_TOLERANCE,
+                        satisfied: r.is_satisfied(REPORT_TOLERANCE),
                     });
                 }
             }
@@ -896,14 +867,7 @@ impl<'r> Problem<'r> {
                 if !(a.every_knot || kk == self.knots - 1) {
                     continue;
                 }
-                if !ws.jac_cache.contains_key(&a.frame) {
-                    m.frame_jacobian(&ws.state, a.frame, &mut ws.jac)?;
-                    let p = ws.state.pose(a.frame)?.to_isometry();
-                    ws.jac_cache.insert(a.frame, (p, ws.jac.clone()));
-                }
-                let Some((pose, jac)) = ws.jac_cache.get(&a.frame) else {
-                    continue;
-                };
+                let (pose, jac) = ws.frame(m, a.frame)?;
                 let (fe, theta_var) = match a.goal {
                     Some(g) => (
                         self.goals[g].eval(self.theta(x, g), pose, jac),
@@ -983,6 +947,22 @@ impl Workspace {
             jcom: Matrix3xX::zeros(n),
             jac_cache: HashMap::new(),
         }
+    }
+
+    /// Pose and Jacobian of `frame` at the current state, computed on first use.
+    fn frame(
+        &mut self,
+        m: &Model,
+        frame: FrameId,
+    ) -> Result<&(Isometry3<f64>, Matrix6xX<f64>), PlanError> {
+        Ok(match self.jac_cache.entry(frame) {
+            Entry::Occupied(e) => e.into_mut(),
+            Entry::Vacant(v) => {
+                m.frame_jacobian(&self.state, frame, &mut self.jac)?;
+                let p = self.state.pose(frame)?.to_isometry();
+                v.insert((p, self.jac.clone()))
+            }
+        })
     }
 }
 

@@ -3,13 +3,30 @@
 //! alignment as `a·b >= cos tol` would), or perpendicular within `tol`, as `|a·b| <= sin tol`
 //! (two linear inequalities).
 
-use apprentice_contract::constraints::{AxisLock, AxisRelation};
+use apprentice_contract::constraints::{AxisLock, AxisRelation, Residual};
+use apprentice_contract::Pose;
 use nalgebra::{DMatrix, DVector, Vector3};
 
+use super::Linearize;
 use crate::eval::Lin;
 use crate::geom::{skew, FrameEval};
 
-pub fn linearize(c: &AxisLock, fe: &FrameEval) -> Vec<Lin> {
+/// The site is the end effector in the goal frame.
+impl Linearize for AxisLock {
+    fn name(&self) -> &'static str {
+        "axis_lock"
+    }
+
+    fn linearize(&self, fe: &FrameEval) -> Vec<Lin> {
+        linearize(self, fe)
+    }
+
+    fn residual_at(&self, fe: &FrameEval) -> Residual {
+        self.residual(&Pose::from_iso(&fe.pose))
+    }
+}
+
+fn linearize(c: &AxisLock, fe: &FrameEval) -> Vec<Lin> {
     let e = Vector3::from(c.effector_axis).normalize();
     let b = Vector3::from(c.frame_axis).normalize();
     let a = fe.pose.rotation * e;
@@ -50,7 +67,6 @@ mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
     use crate::eval::{fd, Goal};
-    use apprentice_contract::Pose;
     use nalgebra::Isometry3;
 
     fn lock(rel: AxisRelation) -> AxisLock {
@@ -73,8 +89,9 @@ mod tests {
             let fe = fd::frame_eval(&r, "iiwa_link_ee", &goal, 0.0, &q);
             for rel in [AxisRelation::Parallel, AxisRelation::Perpendicular] {
                 let c = lock(rel);
-                let res = c.residual(&Pose::from_iso(&fe.pose)).rotation_rad;
-                let v: f64 = linearize(&c, &fe).iter().map(Lin::violation).sum();
+                let res = c.residual_at(&fe).rotation_rad;
+                assert_eq!(res, c.residual(&Pose::from_iso(&fe.pose)).rotation_rad);
+                let v: f64 = c.linearize(&fe).iter().map(Lin::violation).sum();
                 assert_eq!(res > 1e-9, v > 1e-9, "{rel:?} {res} {v}");
             }
         }
@@ -90,7 +107,7 @@ mod tests {
         let q = [0.3, 0.2, -0.4, -1.0, 0.5, 0.3, 0.2];
         for rel in [AxisRelation::Parallel, AxisRelation::Perpendicular] {
             let c = lock(rel);
-            let err = fd::check(&r, "iiwa_link_ee", &goal, 0.4, &q, |fe| linearize(&c, fe));
+            let err = fd::check(&r, "iiwa_link_ee", &goal, 0.4, &q, |fe| c.linearize(fe));
             assert!(err < 1e-6, "{rel:?} max error {err}");
         }
     }

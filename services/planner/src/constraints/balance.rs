@@ -3,50 +3,80 @@
 //! ground lies inside the support polygon (the convex hull of the feet's sole polygons at the start)
 //! shrunk by a margin: one linear inequality `n·c_xy <= b - margin` per hull edge.
 
+use apprentice_contract::constraints::Residual;
 pub use apprentice_robot::support::SupportPolygon;
-use nalgebra::{DVector, Isometry3, Matrix3xX, Vector3};
+use nalgebra::{DVector, Isometry3, Vector2};
 
-use super::{position_cone, rotation_cone};
+use super::{position_cone, rotation_cone, Linearize};
 use crate::eval::Lin;
 use crate::geom::FrameEval;
 
-/// One inequality `n·c_xy <= b` per edge of `poly` for the CoM `com` with Jacobian `jcom`
-/// (3 x dofs); the pieces get `cols` columns (the extra ones, e.g. a free goal angle, are zero).
-pub fn com_inside(
-    poly: &SupportPolygon,
-    com: &Vector3<f64>,
-    jcom: &Matrix3xX<f64>,
-    cols: usize,
-) -> Vec<Lin> {
-    poly.halfplanes
-        .iter()
-        .map(|(n, b)| {
-            let mut grad = DVector::zeros(cols);
-            for j in 0..jcom.ncols().min(cols) {
-                grad[j] = n.x * jcom[(0, j)] + n.y * jcom[(1, j)];
-            }
-            Lin::Ineq {
-                g: n.x * com.x + n.y * com.y - b,
-                grad,
-            }
-        })
-        .collect()
+/// A support contact (foot) held at its start pose; the site is the contact frame in the world.
+#[derive(Debug, Clone)]
+pub struct FootFixed {
+    pub start: Isometry3<f64>,
 }
 
-/// The foot (`fe` in the world) held at `start`: position and orientation cones of zero radius.
-pub fn foot_fixed(fe: &FrameEval, start: &Isometry3<f64>) -> Vec<Lin> {
-    vec![
-        position_cone(fe, &start.translation.vector, 0.0),
-        rotation_cone(fe, &start.rotation, 0.0),
-    ]
+impl Linearize for FootFixed {
+    fn name(&self) -> &'static str {
+        "foot_fixed"
+    }
+
+    /// Position and orientation cones of zero radius.
+    fn linearize(&self, fe: &FrameEval) -> Vec<Lin> {
+        vec![
+            position_cone(fe, &self.start.translation.vector, 0.0),
+            rotation_cone(fe, &self.start.rotation, 0.0),
+        ]
+    }
+
+    /// Drift from the start pose (metres, radians).
+    fn residual_at(&self, fe: &FrameEval) -> Residual {
+        Residual {
+            position_m: (fe.pose.translation.vector - self.start.translation.vector).norm(),
+            rotation_rad: fe.pose.rotation.angle_to(&self.start.rotation),
+        }
+    }
 }
 
-/// Drift of a foot from its start pose: (metres, radians).
-pub fn foot_drift(now: &Isometry3<f64>, start: &Isometry3<f64>) -> (f64, f64) {
-    (
-        (now.translation.vector - start.translation.vector).norm(),
-        now.rotation.angle_to(&start.rotation),
-    )
+/// The centre of mass inside `polygon` (already shrunk by the margin); the site is the centre of
+/// mass ([`FrameEval::centre_of_mass`]).
+#[derive(Debug, Clone)]
+pub struct ComSupport {
+    pub polygon: SupportPolygon,
+}
+
+impl Linearize for ComSupport {
+    fn name(&self) -> &'static str {
+        "com_support"
+    }
+
+    /// One inequality `n·c_xy <= b` per edge, over the site's columns.
+    fn linearize(&self, com: &FrameEval) -> Vec<Lin> {
+        let c = com.position();
+        self.polygon
+            .halfplanes
+            .iter()
+            .map(|(n, b)| {
+                let grad = DVector::from_fn(com.cols(), |j, _| {
+                    n.x * com.jac[(0, j)] + n.y * com.jac[(1, j)]
+                });
+                Lin::Ineq {
+                    g: n.x * c.x + n.y * c.y - b,
+                    grad,
+                }
+            })
+            .collect()
+    }
+
+    /// How far the ground projection lies outside the shrunk polygon (m).
+    fn residual_at(&self, com: &FrameEval) -> Residual {
+        let c = com.position();
+        Residual {
+            position_m: self.polygon.excess(&Vector2::new(c.x, c.y)),
+            rotation_rad: 0.0,
+        }
+    }
 }
 
 #[cfg(test)]
@@ -55,16 +85,30 @@ mod tests {
     use super::*;
     use crate::eval::{fd, Goal};
     use apprentice_robot::Robot;
-    use nalgebra::Vector2;
+    use nalgebra::Matrix3xX;
+
+    fn atlas_q(r: &Robot) -> Vec<f64> {
+        let mut q = r.nominal.clone();
+        q[10] += 0.2;
+        q[20] -= 0.3;
+        q
+    }
+
+    /// The centre of mass of `r` at `q` as a site (FK and CoM Jacobian).
+    fn com_site(r: &Robot, q: &[f64]) -> FrameEval {
+        let m = &r.model;
+        let n = m.dof_count();
+        let mut st = m.new_state();
+        m.forward_kinematics(q, &mut st).unwrap();
+        let mut j = Matrix3xX::zeros(n);
+        let c = m.com_jacobian(&mut st, &mut j).unwrap();
+        FrameEval::centre_of_mass(&c, &j, n + 1)
+    }
 
     #[test]
     fn com_and_foot_jacobians_match_finite_differences() {
         let r = Robot::load("atlas").unwrap();
-        let m = &r.model;
-        let n = m.dof_count();
-        let mut q = r.nominal.clone();
-        q[10] += 0.2;
-        q[20] -= 0.3;
+        let q = atlas_q(&r);
         let poly = SupportPolygon::new(
             &[
                 Vector2::new(-0.1, -0.2),
@@ -75,31 +119,9 @@ mod tests {
             0.01,
         )
         .unwrap();
-        let eval = |q: &[f64]| {
-            let mut st = m.new_state();
-            m.forward_kinematics(q, &mut st).unwrap();
-            let mut j = Matrix3xX::zeros(n);
-            let c = m.com_jacobian(&mut st, &mut j).unwrap();
-            com_inside(&poly, &c, &j, n + 1)
-        };
-        let base = eval(&q);
-        let h = 1e-6;
-        let mut worst: f64 = 0.0;
-        for j in 0..n {
-            let (mut qp, mut qm) = (q.clone(), q.clone());
-            qp[j] += h;
-            qm[j] -= h;
-            let (p, mm) = (eval(&qp), eval(&qm));
-            for i in 0..base.len() {
-                let (Lin::Ineq { g: gp, .. }, Lin::Ineq { g: gm, .. }, Lin::Ineq { grad, .. }) =
-                    (&p[i], &mm[i], &base[i])
-                else {
-                    panic!("not an inequality")
-                };
-                worst = worst.max(((gp - gm) / (2.0 * h) - grad[j]).abs());
-            }
-        }
-        assert!(worst < 1e-6, "com {worst}");
+        let com = ComSupport { polygon: poly };
+        let err = fd::check_site(&q, 0.0, |q, _| com_site(&r, q), |s| com.linearize(s));
+        assert!(err < 1e-6, "com {err}");
         let start = fd::frame_eval(
             &r,
             "l_foot_sole",
@@ -108,14 +130,76 @@ mod tests {
             &r.nominal,
         )
         .pose;
+        let foot = FootFixed { start };
         let err = fd::check(
             &r,
             "l_foot_sole",
             &Goal::fixed(Isometry3::identity()),
             0.0,
             &q,
-            |fe| foot_fixed(fe, &start),
+            |fe| foot.linearize(fe),
         );
         assert!(err < 1e-6, "foot {err}");
+    }
+
+    /// The CoM's residual is the polygon's excess, which is also its worst halfplane; a foot's is
+    /// its drift, zero at the start.
+    #[test]
+    fn residuals_are_the_excess_and_the_drift() {
+        let r = Robot::load("atlas").unwrap();
+        let site = com_site(&r, &atlas_q(&r));
+        let c = site.position();
+        // A polygon 5 cm to the side of the CoM: 5 cm outside.
+        let square = |x0: f64| {
+            SupportPolygon::new(
+                &[
+                    Vector2::new(x0, c.y - 0.1),
+                    Vector2::new(x0 + 0.2, c.y - 0.1),
+                    Vector2::new(x0 + 0.2, c.y + 0.1),
+                    Vector2::new(x0, c.y + 0.1),
+                ],
+                0.0,
+            )
+            .unwrap()
+        };
+        let out = ComSupport {
+            polygon: square(c.x + 0.05),
+        };
+        let res = out.residual_at(&site);
+        assert!((res.position_m - 0.05).abs() < 1e-12, "{res:?}");
+        assert_eq!(res.rotation_rad, 0.0);
+        let worst = out
+            .linearize(&site)
+            .iter()
+            .map(Lin::violation)
+            .fold(0.0, f64::max);
+        assert!((worst - res.position_m).abs() < 1e-12);
+        let inside = ComSupport {
+            polygon: square(c.x - 0.1),
+        };
+        assert_eq!(inside.residual_at(&site).position_m, 0.0);
+        let world = Goal::fixed(Isometry3::identity());
+        let at_start = fd::frame_eval(&r, "r_foot_sole", &world, 0.0, &r.nominal);
+        let foot = FootFixed {
+            start: at_start.pose,
+        };
+        assert_eq!(foot.residual_at(&at_start), Residual::default());
+        // The floating base 3 cm along x and 0.1 rad about z.
+        let mut q = r.nominal.clone();
+        q[0] += 0.03;
+        q[5] += 0.1;
+        let moved = fd::frame_eval(&r, "r_foot_sole", &world, 0.0, &q);
+        let drift = foot.residual_at(&moved);
+        let d = (moved.pose.translation.vector - at_start.pose.translation.vector).norm();
+        assert!(
+            d > 0.01 && (drift.position_m - d).abs() < 1e-15,
+            "{drift:?}"
+        );
+        assert!(
+            (drift.rotation_rad - moved.pose.rotation.angle_to(&at_start.pose.rotation)).abs()
+                < 1e-15
+        );
+        let names = [foot.name(), inside.name()];
+        assert_eq!(names, ["foot_fixed", "com_support"]);
     }
 }

@@ -4,15 +4,33 @@
 //! distance equal to the kb's clamped one), and, with `orientation_tolerance_rad`, within that
 //! angle of the start orientation (a rotation cone).
 
+use apprentice_contract::constraints::Residual;
 use apprentice_contract::request::LineRequest;
+use apprentice_contract::Pose;
 use nalgebra::{DMatrix, DVector, Matrix3};
 
-use super::rotation_cone;
+use super::{rotation_cone, Linearize};
 use crate::eval::Lin;
 use crate::geom::FrameEval;
 
-/// `fe` is the effector in the frame the line is given in (the world).
-pub fn linearize(line: &LineRequest, fe: &FrameEval) -> Vec<Lin> {
+/// The site is the effector in the frame the line is given in (the world).
+impl Linearize for LineRequest {
+    fn name(&self) -> &'static str {
+        "move_in_line"
+    }
+
+    fn linearize(&self, fe: &FrameEval) -> Vec<Lin> {
+        linearize(self, fe)
+    }
+
+    /// The kb's clamped distance to the segment and the rotation from the start.
+    fn residual_at(&self, fe: &FrameEval) -> Residual {
+        self.constraint
+            .residual(&self.start, &self.end, &Pose::from_iso(&fe.pose))
+    }
+}
+
+fn linearize(line: &LineRequest, fe: &FrameEval) -> Vec<Lin> {
     let s = line.start.iso();
     let a = s.translation.vector;
     let ab = line.end.translation() - a;
@@ -56,7 +74,7 @@ mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
     use crate::eval::{fd, Goal};
-    use apprentice_contract::{MoveInLine, Pose};
+    use apprentice_contract::MoveInLine;
     use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 
     fn line() -> LineRequest {
@@ -85,10 +103,13 @@ mod tests {
             &q,
         );
         let l = line();
-        let pieces = linearize(&l, &fe);
-        let res = l
-            .constraint
-            .residual(&l.start, &l.end, &Pose::from_iso(&fe.pose));
+        let pieces = l.linearize(&fe);
+        let res = l.residual_at(&fe);
+        assert_eq!(
+            res,
+            l.constraint
+                .residual(&l.start, &l.end, &Pose::from_iso(&fe.pose))
+        );
         // The knot projects inside the segment, so the clamped and projected distances agree.
         assert_eq!(pieces[1].violation() + pieces[2].violation(), 0.0);
         assert!((pieces[0].violation() - res.position_m).abs() < 1e-12);
@@ -107,7 +128,7 @@ mod tests {
             &Goal::fixed(Isometry3::identity()),
             0.0,
             &q,
-            |fe| linearize(&l, fe),
+            |fe| l.linearize(fe),
         );
         assert!(err < 1e-6, "max error {err}");
     }

@@ -3,13 +3,30 @@
 //! x-y-z) within `rpy_bounds_rad`, one linear inequality per finite bound. Free angles (a full
 //! `[-π, π]` interval) add nothing.
 
-use apprentice_contract::constraints::Tsr;
+use apprentice_contract::constraints::{Residual, Tsr};
+use apprentice_contract::Pose;
 use nalgebra::{DMatrix, DVector, Matrix3};
 
+use super::Linearize;
 use crate::eval::Lin;
 use crate::geom::{rpy_rate_inv, skew, FrameEval};
 
-pub fn linearize(c: &Tsr, fe: &FrameEval) -> Vec<Lin> {
+/// The site is the end effector in the goal frame.
+impl Linearize for Tsr {
+    fn name(&self) -> &'static str {
+        "tsr"
+    }
+
+    fn linearize(&self, fe: &FrameEval) -> Vec<Lin> {
+        linearize(self, fe)
+    }
+
+    fn residual_at(&self, fe: &FrameEval) -> Residual {
+        self.residual(&Pose::from_iso(&fe.pose))
+    }
+}
+
+fn linearize(c: &Tsr, fe: &FrameEval) -> Vec<Lin> {
     let o = c.origin.iso();
     let x = c.ee_offset.iso();
     let t = o.inverse() * fe.pose * x.inverse();
@@ -57,7 +74,7 @@ mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
     use crate::eval::{fd, Goal};
-    use apprentice_contract::{Interval, Pose};
+    use apprentice_contract::Interval;
     use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 
     fn tsr() -> Tsr {
@@ -95,7 +112,7 @@ mod tests {
             &q,
         );
         let c = tsr();
-        let l = linearize(&c, &fe);
+        let l = c.linearize(&fe);
         // 3 position axes x 2 bounds + 2 constrained angles x 2 bounds.
         assert_eq!(l.len(), 10);
         let pos: f64 = l[..6]
@@ -108,7 +125,8 @@ mod tests {
             .map(|p| p.violation().powi(2))
             .sum::<f64>()
             .sqrt();
-        let res = c.residual(&Pose::from_iso(&fe.pose));
+        let res = c.residual_at(&fe);
+        assert_eq!(res, c.residual(&Pose::from_iso(&fe.pose)));
         assert!((pos - res.position_m).abs() < 1e-12, "{pos} {res:?}");
         assert!((rot - res.rotation_rad).abs() < 1e-9, "{rot} {res:?}");
     }
@@ -122,7 +140,7 @@ mod tests {
         };
         let q = [0.1, 0.5, 0.3, -1.4, -0.2, 0.6, 0.4];
         let c = tsr();
-        let err = fd::check(&r, "iiwa_link_ee", &goal, -0.2, &q, |fe| linearize(&c, fe));
+        let err = fd::check(&r, "iiwa_link_ee", &goal, -0.2, &q, |fe| c.linearize(fe));
         assert!(err < 1e-6, "max error {err}");
     }
 }
