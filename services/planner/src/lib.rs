@@ -7,20 +7,31 @@
 //! - [`plan`]: solves it and returns a `Plan` whose `Status` is Solved / Infeasible (naming the
 //!   violated constraints) / IterationLimit / Timeout, with a per-constraint, per-knot residual
 //!   report in metres and radians and the SQP history. `Err` only for malformed requests.
-//! - [`constraints`]: the catalogue, one module per constraint, each with its own tests.
+//! - [`constraints`]: the catalogue, one module per constraint behind one trait
+//!   ([`constraints::Linearize`]: name, linearised pieces, residual), each with its own tests.
 //! - [`service`]: the bus service core (plan request in, plan or error reply out).
+//!
+//! Inside, one job per module: `validate` (every check of a request and its named
+//! [`PlanError`], names resolved against the robot), `layout` (knots x coordinates, free goal
+//! angles θ, slacks), `cost` (eq. 1) and `attraction` (goal attraction, Gauss-Newton rows),
+//! `problem` (the terms assembled and evaluated through the trait), `sqp` (the trust-region loop)
+//! and `qp` (one Clarabel subproblem).
 //!
 //! Time and randomness are inputs: [`plan`] takes a [`Stopwatch`] and the request carries the
 //! seed; the same request and seed give the same plan unless the time budget runs out.
 
+mod attraction;
 pub mod constraints;
+mod cost;
 pub mod eval;
 pub mod geom;
+mod layout;
 mod problem;
 pub mod problem_sets;
 mod qp;
 pub mod service;
 mod sqp;
+mod validate;
 
 pub use sqp::plan;
 
@@ -48,7 +59,7 @@ impl Stopwatch for NoClock {
     }
 }
 
-/// A malformed request (the solver's outcomes, including infeasibility, are a [`Status`]).
+/// A malformed request (the solver's outcomes, including infeasibility, are a [`Status`](apprentice_contract::Status)).
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum PlanError {

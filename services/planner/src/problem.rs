@@ -1,28 +1,30 @@
-//! A validated request turned into optimisation data: variables, the eq. 1 cost, the constraint
-//! terms, and their evaluation at an iterate.
+//! A plan request as optimisation data, assembled from the planner's parts: the request checked
+//! and resolved ([`crate::validate`]), its variables ([`crate::layout`]), the eq. 1 cost
+//! ([`crate::cost`]) and goal attraction ([`crate::attraction`]), and the constraint terms (each
+//! a [`Linearize`] from [`crate::constraints`] at a site and at some knots). [`Problem::evaluate`]
+//! linearises every term at an iterate through the trait, with no knowledge of the kinds.
 
 use std::collections::hash_map::Entry;
-use std::collections::{BTreeMap, HashMap};
+use std::collections::HashMap;
 
-use apprentice_contract::constraints::{AxisRelation, Constraint, FrameRef, GoalFrame};
-use apprentice_contract::request::LineRequest;
-use apprentice_contract::Pose;
-use apprentice_robot::nalgebra::{
-    DMatrix, DVector, Isometry3, Matrix3xX, Matrix6xX, Unit, UnitQuaternion, Vector3,
-};
+use apprentice_contract::{PlanRequest, ResidualEntry};
+use apprentice_robot::nalgebra::{Isometry3, Matrix3xX, Matrix6xX};
 use apprentice_robot::{FrameId, KinematicState, Model, Robot};
 
-use crate::constraints::balance::{ComSupport, FootFixed, SupportPolygon};
-use crate::constraints::{learned, limits, position_cone, rotation_cone, Linearize};
-use crate::eval::{Goal, Lin};
+use crate::attraction::{self, AttractionTerm};
+use crate::constraints::balance::{ComSupport, FootFixed};
+use crate::constraints::{learned, limits, Linearize};
+use crate::cost::{Cost, CostRow};
+use crate::eval::Goal;
 use crate::geom::FrameEval;
+use crate::layout::{Layout, Piece};
+use crate::validate;
 use crate::{PlanError, REPORT_TOLERANCE};
-use apprentice_contract::{PlanRequest, ResidualEntry};
 
 /// What a constraint term is measured on.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) enum Site {
-    /// A robot frame seen from goal `goal` (an index into `Problem::goals`, whose free angle is
+    /// A robot frame seen from goal `goal` (an index into [`Problem::goals`], whose free angle is
     /// a variable) or, with None, from the world.
     Frame { frame: FrameId, goal: Option<usize> },
     /// The centre of mass (a point: [`FrameEval::centre_of_mass`]).
@@ -39,143 +41,6 @@ pub(crate) struct Term {
     pub constraint: Box<dyn Linearize>,
 }
 
-/// A linearised piece with its columns mapped to optimisation variables.
-#[derive(Debug, Clone)]
-pub(crate) enum Piece {
-    Ineq {
-        g: f64,
-        grad: Vec<(usize, f64)>,
-    },
-    Cone {
-        tol: f64,
-        v: Vec<f64>,
-        rows: Vec<Vec<(usize, f64)>>,
-    },
-}
-
-impl Piece {
-    pub fn violation(&self) -> f64 {
-        match self {
-            Piece::Ineq { g, .. } => g.max(0.0),
-            Piece::Cone { tol, v, .. } => {
-                (v.iter().map(|x| x * x).sum::<f64>().sqrt() - tol).max(0.0)
-            }
-        }
-    }
-    pub fn model_violation(&self, dx: &[f64]) -> f64 {
-        let dot = |r: &[(usize, f64)]| r.iter().map(|(i, a)| a * dx[*i]).sum::<f64>();
-        match self {
-            Piece::Ineq { g, grad } => (g + dot(grad)).max(0.0),
-            Piece::Cone { tol, v, rows } => {
-                let n2: f64 = v
-                    .iter()
-                    .zip(rows)
-                    .map(|(vi, r)| (vi + dot(r)).powi(2))
-                    .sum();
-                (n2.sqrt() - tol).max(0.0)
-            }
-        }
-    }
-}
-
-/// One squared residual of the cost: `weight · (c + Σ a_i x_i)²`.
-#[derive(Debug, Clone)]
-pub(crate) struct CostRow {
-    pub c: f64,
-    pub a: Vec<(usize, f64)>,
-    pub weight: f64,
-}
-
-/// A nonlinear cost term pulling a frame to the centre of what its constraints allow: at the
-/// final knot in the goal frame `F(θ)` (`goal`), or at every knot in the world (a line).
-pub(crate) struct Attract {
-    pub frame: FrameId,
-    pub goal: Option<usize>,
-    pub every_knot: bool,
-    pub kind: AttractKind,
-    pub weight: f64,
-}
-
-impl Attract {
-    /// The residual vectors (as zero-tolerance cones: value and Jacobian) and their weights.
-    fn residuals(&self, fe: &FrameEval) -> Vec<(Lin, f64)> {
-        let jw = fe.jac.rows(3, 3);
-        let cone = |v: Vec<f64>, jac: DMatrix<f64>| Lin::Cone {
-            tol: 0.0,
-            v: DVector::from_vec(v),
-            jac,
-        };
-        // d(R a) = ω × (R a) = -[R a]× ω.
-        match &self.kind {
-            AttractKind::Position(p) => vec![(position_cone(fe, p, 0.0), self.weight)],
-            AttractKind::Orientation(r) => vec![(rotation_cone(fe, r, 0.0), self.weight)],
-            AttractKind::Parallel { a, b } => {
-                let u = fe.pose.rotation * a;
-                let j = -(u.cross_matrix() * jw);
-                vec![(
-                    cone(
-                        (u - b).iter().copied().collect(),
-                        DMatrix::from_fn(3, j.ncols(), |r, c| j[(r, c)]),
-                    ),
-                    self.weight,
-                )]
-            }
-            AttractKind::Perpendicular { a, b } => {
-                let u = fe.pose.rotation * a;
-                let g = u.cross(b).transpose() * jw;
-                vec![(
-                    cone(vec![u.dot(b)], DMatrix::from_fn(1, g.ncols(), |_, c| g[c])),
-                    self.weight,
-                )]
-            }
-            AttractKind::Line {
-                line,
-                rotation_weight,
-            } => {
-                // The constraint's own cones at zero tolerance: lateral offset, then rotation
-                // from the start orientation.
-                let mut centre = line.clone();
-                centre.constraint.lateral_tolerance_m = 0.0;
-                centre.constraint.orientation_tolerance_rad =
-                    line.constraint.orientation_tolerance_rad.map(|_| 0.0);
-                centre
-                    .linearize(fe)
-                    .into_iter()
-                    .filter(|l| matches!(l, Lin::Cone { .. }))
-                    .enumerate()
-                    .map(|(i, l)| {
-                        (
-                            l,
-                            if i == 0 {
-                                self.weight
-                            } else {
-                                *rotation_weight
-                            },
-                        )
-                    })
-                    .collect()
-            }
-        }
-    }
-}
-
-pub(crate) enum AttractKind {
-    /// `‖p_ee − p‖²`: the demonstrated mean position.
-    Position(Vector3<f64>),
-    /// `‖log(R⁻¹ R_ee)‖²`: the demonstrated mean orientation.
-    Orientation(UnitQuaternion<f64>),
-    /// `‖R_ee a − b‖²`: a parallel CAD lock at its exact direction.
-    Parallel { a: Vector3<f64>, b: Vector3<f64> },
-    /// `((R_ee a)·b)²`: a perpendicular CAD lock at exactly 90°.
-    Perpendicular { a: Vector3<f64>, b: Vector3<f64> },
-    /// Lateral offset from a move-in-line's line (weight) and rotation from its start
-    /// orientation (`rotation_weight`), at every knot.
-    Line {
-        line: LineRequest,
-        rotation_weight: f64,
-    },
-}
-
 /// The constraint pieces and nonlinear cost rows linearised at an iterate, and the report.
 pub(crate) struct Evaluation {
     pub pieces: Vec<Piece>,
@@ -186,643 +51,103 @@ pub(crate) struct Evaluation {
 
 pub(crate) struct Problem<'r> {
     pub robot: &'r Robot,
-    pub n: usize,
-    pub knots: usize,
+    pub layout: Layout,
+    /// Knot spacing (s).
     pub dt: f64,
+    /// Joint velocity limits bind between knots.
     pub velocity_bounded: bool,
-    pub start: Vec<f64>,
-    /// `var_of[k * n + j]`: the variable of coordinate j at knot k (None: held constant).
-    pub var_of: Vec<Option<usize>>,
-    /// (knot, coordinate) of each q variable.
-    pub q_vars: Vec<(usize, usize)>,
+    /// Effector goals (in request order), then knot-constraint goals.
     pub goals: Vec<Goal>,
-    pub goal_theta: Vec<Option<usize>>,
-    pub nvar: usize,
     pub terms: Vec<Term>,
-    pub cost_rows: Vec<CostRow>,
-    /// The goal-position cost terms (nonlinear: linearised at every evaluation).
-    pub attract: Vec<Attract>,
+    /// Eq. 1 (constant).
+    pub cost: Cost,
+    /// The goal attraction terms (nonlinear: linearised at every evaluation).
+    pub attractions: Vec<AttractionTerm>,
     pub lo: Vec<f64>,
     pub hi: Vec<f64>,
     pub vmax: Vec<f64>,
-    pub needs_com: bool,
-}
-
-fn finite(v: &[f64], field: &str) -> Result<(), PlanError> {
-    if v.iter().all(|x| x.is_finite()) {
-        Ok(())
-    } else {
-        Err(PlanError::NonFinite {
-            field: field.into(),
-        })
-    }
-}
-
-/// Finite position, unit quaternion (as every JSON reader of the contract demands; a request
-/// built in process gets the same check).
-fn pose_finite(p: &Pose, field: &str) -> Result<(), PlanError> {
-    finite(&p.position, field)?;
-    p.orientation
-        .checked()
-        .map(|_| ())
-        .map_err(|reason| PlanError::Invalid {
-            field: field.into(),
-            reason,
-        })
-}
-
-fn resolve_goal(g: &GoalFrame, role: &str) -> Result<Goal, PlanError> {
-    let pose = match &g.frame {
-        FrameRef::World => Isometry3::identity(),
-        FrameRef::Fixed { pose } => {
-            pose_finite(pose, &format!("effector {role} goal pose"))?;
-            pose.iso()
-        }
-        other => {
-            let kind = match other {
-                FrameRef::EntryObject => "entry_object".to_string(),
-                FrameRef::Object { name } => format!("object {name}"),
-                FrameRef::PreviousKeyframe { role } => format!("previous_keyframe of {role}"),
-                _ => "unresolved".to_string(),
-            };
-            return Err(PlanError::UnresolvedFrame {
-                role: role.into(),
-                kind,
-            });
-        }
-    };
-    let free_axis = match g.free_axis {
-        Some(a) => {
-            finite(&a, &format!("effector {role} free_axis"))?;
-            let v = Vector3::from(a);
-            if v.norm() < 1e-9 {
-                return Err(PlanError::Invalid {
-                    field: format!("effector {role} free_axis"),
-                    reason: "zero vector".into(),
-                });
-            }
-            Some(Unit::new_normalize(v))
-        }
-        None => None,
-    };
-    Ok(Goal { pose, free_axis })
-}
-
-/// `v >= 0` and not NaN.
-fn nonneg(v: f64) -> bool {
-    v >= 0.0 && v.is_finite()
-}
-
-fn check_constraint(c: &Constraint, field: &str) -> Result<(), PlanError> {
-    let bad = |reason: &str| PlanError::Invalid {
-        field: field.into(),
-        reason: reason.into(),
-    };
-    match c {
-        Constraint::PoseTarget(p) => {
-            pose_finite(&p.pose, field)?;
-            if !nonneg(p.position_tolerance_m)
-                || p.orientation_tolerance_rad.is_some_and(|t| !nonneg(t))
-            {
-                return Err(bad("tolerances must be >= 0"));
-            }
-        }
-        Constraint::AxisLock(a) => {
-            finite(&a.effector_axis, field)?;
-            finite(&a.frame_axis, field)?;
-            if Vector3::from(a.effector_axis).norm() < 1e-9
-                || Vector3::from(a.frame_axis).norm() < 1e-9
-            {
-                return Err(bad("axis is a zero vector"));
-            }
-            if !nonneg(a.tolerance_rad) {
-                return Err(bad("tolerance must be >= 0"));
-            }
-        }
-        Constraint::Tsr(t) => {
-            pose_finite(&t.origin, field)?;
-            pose_finite(&t.ee_offset, field)?;
-            for i in t.position_bounds_m.iter().chain(t.rpy_bounds_rad.iter()) {
-                if i.lo.is_nan() || i.hi.is_nan() || i.lo > i.hi {
-                    return Err(bad("bound with lo > hi"));
-                }
-            }
-        }
-    }
-    Ok(())
+    needs_com: bool,
 }
 
 impl<'r> Problem<'r> {
     pub fn new(robot: &'r Robot, req: &PlanRequest) -> Result<Problem<'r>, PlanError> {
+        let checked = validate::check(robot, req)?;
+        let goals: Vec<Goal> = checked
+            .effectors
+            .iter()
+            .map(|t| t.goal.clone())
+            .chain(checked.knot_constraints.iter().map(|t| t.goal.clone()))
+            .collect();
+        let layout = Layout::new(&req.start, req.num_knots, &checked.fixed, &goals);
+        let terms = constraint_terms(robot, req, &checked);
+        let attractions = req
+            .effectors
+            .iter()
+            .zip(&checked.effectors)
+            .enumerate()
+            .flat_map(|(g, (e, t))| attraction::for_effector(e, t.frame, g, &t.goal, &req.weights))
+            .collect();
+        let cost = Cost::eq1(&layout, &checked.nominal, &req.weights, checked.dt);
         let m = &robot.model;
-        let n = m.dof_count();
-        if !req.robot.is_empty() && req.robot != robot.name {
-            return Err(PlanError::WrongRobot {
-                requested: req.robot.clone(),
-                served: robot.name.clone(),
-            });
-        }
-        if req.start.len() != n {
-            return Err(PlanError::StartLength {
-                robot: robot.name.clone(),
-                expected: n,
-                got: req.start.len(),
-            });
-        }
-        finite(&req.start, "start")?;
-        let (lo, hi) = (m.lower_limits().to_vec(), m.upper_limits().to_vec());
-        for i in 0..n {
-            if limits::excess(req.start[i], lo[i], hi[i]) > 1e-9 {
-                return Err(PlanError::StartOutsideLimits {
-                    name: m.dofs()[i].name.clone(),
-                    value: req.start[i],
-                    lo: lo[i],
-                    hi: hi[i],
-                });
-            }
-        }
-        let nominal = match &req.nominal {
-            Some(v) if v.len() != n => {
-                return Err(PlanError::NominalLength {
-                    expected: n,
-                    got: v.len(),
-                })
-            }
-            Some(v) => {
-                finite(v, "nominal")?;
-                v.clone()
-            }
-            None => req.start.clone(),
-        };
-        let k = req.num_knots;
-        if !(2..=200).contains(&k) {
-            return Err(PlanError::Invalid {
-                field: "num_knots".into(),
-                reason: format!("{k} is not in 2..=200"),
-            });
-        }
-        let (dt, velocity_bounded) = match req.duration_s {
-            Some(d) if d.is_finite() && d > 0.0 => (d / (k - 1) as f64, true),
-            Some(d) => {
-                return Err(PlanError::Invalid {
-                    field: "duration_s".into(),
-                    reason: format!("{d} is not a positive duration"),
-                })
-            }
-            None => (1.0, false),
-        };
-        let w = &req.weights;
-        for (f, v) in [
-            ("weights.nominal", w.nominal),
-            ("weights.velocity", w.velocity),
-            ("weights.acceleration", w.acceleration),
-            ("weights.goal_position", w.goal_position),
-            ("weights.goal_axis", w.goal_axis),
-            ("weights.goal_orientation", w.goal_orientation),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(PlanError::Invalid {
-                    field: f.into(),
-                    reason: "must be finite and >= 0".into(),
-                });
-            }
-        }
-        let o = &req.options;
-        if !(o.time_budget_s > 0.0
-            && o.trust_radius > 0.0
-            && o.penalty > 0.0
-            && o.penalty_factor > 1.0
-            && o.feasibility_tol > 0.0
-            && o.max_penalty >= o.penalty)
-        {
-            return Err(PlanError::Invalid {
-                field: "options".into(),
-                reason:
-                    "budgets, radius, penalties and tolerance must be positive (penalty_factor > 1)"
-                        .into(),
-            });
-        }
-        let fixed = limits::resolve_fixed(robot, &req.fixed_joints, &req.fixed_groups)?;
-        let mut is_fixed = vec![false; n];
-        for i in fixed {
-            is_fixed[i] = true;
-        }
-        let mut var_of = vec![None; k * n];
-        let mut q_vars = Vec::new();
-        for kk in 1..k {
-            for j in 0..n {
-                if !is_fixed[j] {
-                    var_of[kk * n + j] = Some(q_vars.len());
-                    q_vars.push((kk, j));
-                }
-            }
-        }
-        let mut nvar = q_vars.len();
-        let frame = |name: &str| {
-            m.frame_id(name).ok_or_else(|| PlanError::UnknownFrame {
-                frame: name.to_string(),
-            })
-        };
-        let mut goals = Vec::new();
-        let mut goal_theta = Vec::new();
-        let mut terms = Vec::new();
-        let all_knots: Vec<usize> = (1..k).collect();
-        let mut add_goal = |g: Goal, nvar: &mut usize| {
-            goal_theta.push(if g.free_axis.is_some() {
-                *nvar += 1;
-                Some(*nvar - 1)
-            } else {
-                None
-            });
-            goals.push(g);
-            goals.len() - 1
-        };
-        let mut attract = Vec::new();
-        for e in &req.effectors {
-            let f = frame(&e.ee_frame)?;
-            let goal = resolve_goal(&e.goal, &e.role)?;
-            pose_finite(
-                &e.nominal_world,
-                &format!("effector {} nominal_world", e.role),
-            )?;
-            let nominal = goal.pose.inverse() * e.nominal_world.iso();
-            let point = nominal.translation.vector;
-            let g = add_goal(goal, &mut nvar);
-            if w.goal_position > 0.0 && !e.constraints.is_empty() {
-                attract.push(Attract {
-                    frame: f,
-                    goal: Some(g),
-                    every_knot: false,
-                    kind: AttractKind::Position(point),
-                    weight: w.goal_position,
-                });
-            }
-            // Only where no CAD lock shapes the orientation: with one lock the spin about it was
-            // demonstrated free (its mean is arbitrary), with two the locks' own terms hold it.
-            let locked = e
-                .constraints
-                .iter()
-                .any(|c| matches!(c, Constraint::AxisLock(_)));
-            if w.goal_orientation > 0.0 && !e.constraints.is_empty() && !locked {
-                attract.push(Attract {
-                    frame: f,
-                    goal: Some(g),
-                    every_knot: false,
-                    kind: AttractKind::Orientation(nominal.rotation),
-                    weight: w.goal_orientation,
-                });
-            }
-            if w.goal_axis > 0.0 {
-                for c in &e.constraints {
-                    if let Constraint::AxisLock(l) = c {
-                        let a = Vector3::from(l.effector_axis).normalize();
-                        let b = Vector3::from(l.frame_axis).normalize();
-                        attract.push(Attract {
-                            frame: f,
-                            goal: Some(g),
-                            every_knot: false,
-                            kind: match l.relation {
-                                AxisRelation::Parallel => AttractKind::Parallel { a, b },
-                                AxisRelation::Perpendicular => AttractKind::Perpendicular { a, b },
-                            },
-                            weight: w.goal_axis,
-                        });
-                    }
-                }
-            }
-            for (ci, c) in e.constraints.iter().enumerate() {
-                check_constraint(c, &format!("effector {} constraint {ci}", e.role))?;
-                terms.push(Term {
-                    effector: e.role.clone(),
-                    frame_name: e.ee_frame.clone(),
-                    target: format!("goal:{}", e.role),
-                    site: Site::Frame {
-                        frame: f,
-                        goal: Some(g),
-                    },
-                    knots: vec![k - 1],
-                    constraint: learned(c),
-                });
-            }
-            if let Some(line) = &e.line {
-                pose_finite(&line.start, "line start")?;
-                pose_finite(&line.end, "line end")?;
-                let lc = &line.constraint;
-                if !nonneg(lc.lateral_tolerance_m)
-                    || lc.orientation_tolerance_rad.is_some_and(|t| !nonneg(t))
-                {
-                    return Err(PlanError::Invalid {
-                        field: format!("effector {} line", e.role),
-                        reason: "tolerances must be >= 0".into(),
-                    });
-                }
-                if w.goal_position > 0.0 {
-                    attract.push(Attract {
-                        frame: f,
-                        goal: None,
-                        every_knot: true,
-                        kind: AttractKind::Line {
-                            line: line.clone(),
-                            rotation_weight: w.goal_axis,
-                        },
-                        weight: w.goal_position,
-                    });
-                }
-                terms.push(Term {
-                    effector: e.role.clone(),
-                    frame_name: e.ee_frame.clone(),
-                    target: format!("line:{}", e.role),
-                    site: Site::Frame {
-                        frame: f,
-                        goal: None,
-                    },
-                    knots: all_knots.clone(),
-                    constraint: Box::new(line.clone()),
-                });
-            }
-        }
-        for (ki, kc) in req.knot_constraints.iter().enumerate() {
-            let f = frame(&kc.ee_frame)?;
-            let g = add_goal(resolve_goal(&kc.goal, &kc.target_frame)?, &mut nvar);
-            let knots = if kc.knots.is_empty() {
-                all_knots.clone()
-            } else {
-                if let Some(bad) = kc.knots.iter().find(|x| **x == 0 || **x >= k) {
-                    return Err(PlanError::Invalid {
-                        field: format!("knot_constraints[{ki}].knots"),
-                        reason: format!("knot {bad} is not in 1..{k}"),
-                    });
-                }
-                kc.knots.clone()
-            };
-            for (ci, c) in kc.constraints.iter().enumerate() {
-                check_constraint(c, &format!("knot_constraints[{ki}] constraint {ci}"))?;
-                terms.push(Term {
-                    effector: kc.ee_frame.clone(),
-                    frame_name: kc.ee_frame.clone(),
-                    target: kc.target_frame.clone(),
-                    site: Site::Frame {
-                        frame: f,
-                        goal: Some(g),
-                    },
-                    knots: knots.clone(),
-                    constraint: learned(c),
-                });
-            }
-        }
-        let mut needs_com = false;
-        if let Some(b) = &req.balance {
-            if !(b.margin_m.is_finite() && b.margin_m >= 0.0) {
-                return Err(PlanError::Invalid {
-                    field: "balance.margin_m".into(),
-                    reason: "must be >= 0".into(),
-                });
-            }
-            let contacts: Vec<_> = if b.contacts.is_empty() {
-                robot.support_contacts.iter().collect()
-            } else {
-                b.contacts
-                    .iter()
-                    .map(|c| {
-                        robot
-                            .support_contacts
-                            .iter()
-                            .find(|s| &s.name == c)
-                            .ok_or_else(|| PlanError::UnknownContact { name: c.clone() })
-                    })
-                    .collect::<Result<_, _>>()?
-            };
-            let mut st = m.new_state();
-            m.forward_kinematics(&req.start, &mut st)?;
-            let pts = robot.support_points(contacts.iter().copied(), &st)?;
-            for c in &contacts {
-                let p = st.pose(c.frame)?;
-                terms.push(Term {
-                    effector: c.name.clone(),
-                    frame_name: m.frame(c.frame).map(|f| f.name.clone()).unwrap_or_default(),
-                    target: "world".into(),
-                    site: Site::Frame {
-                        frame: c.frame,
-                        goal: None,
-                    },
-                    knots: all_knots.clone(),
-                    constraint: Box::new(FootFixed {
-                        start: p.to_isometry(),
-                    }),
-                });
-            }
-            let poly =
-                SupportPolygon::new(&pts, b.margin_m).ok_or_else(|| PlanError::NoSupport {
-                    robot: robot.name.clone(),
-                })?;
-            terms.push(Term {
-                effector: String::new(),
-                frame_name: "centre_of_mass".into(),
-                target: "support_polygon".into(),
-                site: Site::CentreOfMass,
-                knots: all_knots.clone(),
-                constraint: Box::new(ComSupport { polygon: poly }),
-            });
-            needs_com = true;
-        }
-        // Eq. 1 cost as weighted squared residuals, constants folded in.
-        let mut cost_rows = Vec::new();
-        let start = req.start.clone();
-        let lin = |terms: &[(usize, usize, f64)]| {
-            let mut c = 0.0;
-            let mut a = Vec::new();
-            for &(kk, j, coef) in terms {
-                match var_of[kk * n + j] {
-                    Some(v) => a.push((v, coef)),
-                    None => c += coef * start[j],
-                }
-            }
-            (c, a)
-        };
-        for kk in 1..k {
-            for (j, nom) in nominal.iter().enumerate() {
-                let (c, a) = lin(&[(kk, j, 1.0)]);
-                if !a.is_empty() && w.nominal > 0.0 {
-                    cost_rows.push(CostRow {
-                        c: c - nom,
-                        a,
-                        weight: w.nominal,
-                    });
-                }
-            }
-        }
-        for kk in 0..k - 1 {
-            for j in 0..n {
-                let (c, a) = lin(&[(kk + 1, j, 1.0 / dt), (kk, j, -1.0 / dt)]);
-                if !a.is_empty() && w.velocity > 0.0 {
-                    cost_rows.push(CostRow {
-                        c,
-                        a,
-                        weight: w.velocity,
-                    });
-                }
-            }
-        }
-        for kk in 1..k.saturating_sub(1) {
-            for j in 0..n {
-                let s = 1.0 / (dt * dt);
-                let (c, a) = lin(&[(kk + 1, j, s), (kk, j, -2.0 * s), (kk - 1, j, s)]);
-                if !a.is_empty() && w.acceleration > 0.0 {
-                    cost_rows.push(CostRow {
-                        c,
-                        a,
-                        weight: w.acceleration,
-                    });
-                }
-            }
-        }
         Ok(Problem {
             robot,
-            n,
-            knots: k,
-            dt,
-            velocity_bounded,
-            start,
-            var_of,
-            q_vars,
+            needs_com: terms.iter().any(|t| t.site == Site::CentreOfMass),
+            layout,
+            dt: checked.dt,
+            velocity_bounded: checked.velocity_bounded,
             goals,
-            goal_theta,
-            nvar,
             terms,
-            cost_rows,
-            attract,
-            lo,
-            hi,
+            cost,
+            attractions,
+            lo: m.lower_limits().to_vec(),
+            hi: m.upper_limits().to_vec(),
             vmax: robot.velocity_limits().to_vec(),
-            needs_com,
         })
     }
 
-    /// The full trajectory `q[knot][coordinate]` of `x`.
-    pub fn trajectory(&self, x: &[f64]) -> Vec<Vec<f64>> {
-        (0..self.knots)
-            .map(|kk| {
-                (0..self.n)
-                    .map(|j| match self.var_of[kk * self.n + j] {
-                        Some(v) => x[v],
-                        None => self.start[j],
-                    })
-                    .collect()
-            })
-            .collect()
+    /// A robot frame (pose and Jacobian in `ws`, computed once per knot) seen from goal `goal`
+    /// (None: the world), and the variable of that goal's free angle.
+    fn frame_site(
+        &self,
+        ws: &mut Workspace,
+        frame: FrameId,
+        goal: Option<usize>,
+        x: &[f64],
+    ) -> Result<(FrameEval, Option<usize>), PlanError> {
+        let (pose, jac) = ws.frame(&self.robot.model, frame)?;
+        Ok(match goal {
+            Some(g) => (
+                self.goals[g].eval(self.layout.theta(x, g), pose, jac),
+                self.layout.theta_var(g),
+            ),
+            None => (
+                Goal::fixed(Isometry3::identity()).eval(0.0, pose, jac),
+                None,
+            ),
+        })
     }
 
-    /// `x` of a full trajectory.
-    pub fn vars_of(&self, traj: &[Vec<f64>], thetas: &[f64]) -> Vec<f64> {
-        let mut x = vec![0.0; self.nvar];
-        for (i, (kk, j)) in self.q_vars.iter().enumerate() {
-            x[i] = traj[*kk][*j];
-        }
-        for (g, t) in self.goal_theta.iter().enumerate() {
-            if let Some(v) = t {
-                x[*v] = thetas.get(g).copied().unwrap_or(0.0);
-            }
-        }
-        x
-    }
-
-    pub fn theta(&self, x: &[f64], goal: usize) -> f64 {
-        self.goal_theta[goal].map_or(0.0, |v| x[v])
-    }
-
-    /// Eq. 1 cost at `x` plus the nonlinear rows `nl` linearised at `x` (exact there).
-    pub fn cost(&self, x: &[f64], nl: &[CostRow]) -> f64 {
-        self.cost_rows
-            .iter()
-            .chain(nl)
-            .map(|r| r.weight * (r.c + r.a.iter().map(|(i, a)| a * x[*i]).sum::<f64>()).powi(2))
-            .sum()
-    }
-
-    /// Gradient of the cost at `x` (with the nonlinear rows linearised at `x`).
-    pub fn cost_gradient(&self, x: &[f64], nl: &[CostRow]) -> Vec<f64> {
-        let mut g = vec![0.0; self.nvar];
-        for r in self.cost_rows.iter().chain(nl) {
-            let v = r.c + r.a.iter().map(|(i, a)| a * x[*i]).sum::<f64>();
-            for (i, a) in &r.a {
-                g[*i] += 2.0 * r.weight * v * a;
-            }
-        }
-        g
-    }
-
-    /// Adds the (Gauss-Newton) Hessian `Σ 2w aaᵀ` of `rows` to `into` (upper-triangle triplets).
-    pub fn add_hessian(rows: &[CostRow], into: &mut BTreeMap<(usize, usize), f64>) {
-        for r in rows {
-            for (i, a) in &r.a {
-                for (j, b) in &r.a {
-                    if i <= j {
-                        *into.entry((*i, *j)).or_insert(0.0) += 2.0 * r.weight * a * b;
-                    }
-                }
-            }
-        }
-    }
-
-    /// Hessian of the constant eq. 1 part.
-    pub fn cost_hessian(&self) -> BTreeMap<(usize, usize), f64> {
-        let mut h = BTreeMap::new();
-        Self::add_hessian(&self.cost_rows, &mut h);
-        h
-    }
-
-    fn map_lin(&self, l: Lin, knot: usize, theta_var: Option<usize>) -> Piece {
-        let n = self.n;
-        let map_row = |row: &mut dyn Iterator<Item = f64>| {
-            let mut out = Vec::new();
-            for (c, a) in row.enumerate() {
-                if a == 0.0 {
-                    continue;
-                }
-                let v = if c < n {
-                    self.var_of[knot * n + c]
-                } else {
-                    theta_var
-                };
-                if let Some(v) = v {
-                    out.push((v, a));
-                }
-            }
-            out
-        };
-        match l {
-            Lin::Ineq { g, grad } => Piece::Ineq {
-                g,
-                grad: map_row(&mut grad.iter().copied()),
-            },
-            Lin::Cone { tol, v, jac } => Piece::Cone {
-                tol,
-                v: v.iter().copied().collect(),
-                rows: (0..jac.nrows())
-                    .map(|r| map_row(&mut jac.row(r).iter().copied()))
-                    .collect(),
-            },
-        }
-    }
-
-    /// All constraint pieces at `x`, and the per-term per-knot residuals for the report.
+    /// All constraint pieces and attraction rows at `x`, and (with `want_report`) the per-term
+    /// per-knot residuals and the limits' for the report.
     pub fn evaluate(
         &self,
         x: &[f64],
         ws: &mut Workspace,
         want_report: bool,
     ) -> Result<Evaluation, PlanError> {
-        let traj = self.trajectory(x);
+        let traj = self.layout.trajectory(x);
         let m = &self.robot.model;
+        let n = self.layout.n;
+        let last = self.layout.knots - 1;
         let mut pieces = Vec::new();
         let mut report = Vec::new();
         let mut cost_rows = Vec::new();
-        for kk in 1..self.knots {
-            m.forward_kinematics(&traj[kk], &mut ws.state)?;
+        for (kk, q) in traj.iter().enumerate().skip(1) {
+            m.forward_kinematics(q, &mut ws.state)?;
             ws.jac_cache.clear();
             let com = if self.needs_com {
                 let c = m.com_jacobian(&mut ws.state, &mut ws.jcom)?;
-                Some(FrameEval::centre_of_mass(&c, &ws.jcom, self.n + 1))
+                Some(FrameEval::centre_of_mass(&c, &ws.jcom, n + 1))
             } else {
                 None
             };
@@ -833,12 +158,9 @@ impl<'r> Problem<'r> {
                 let frame_site;
                 let (fe, theta_var) = match t.site {
                     Site::Frame { frame, goal } => {
-                        let (pose, jac) = ws.frame(m, frame)?;
-                        frame_site = match goal {
-                            Some(g) => self.goals[g].eval(self.theta(x, g), pose, jac),
-                            None => Goal::fixed(Isometry3::identity()).eval(0.0, pose, jac),
-                        };
-                        (&frame_site, goal.and_then(|g| self.goal_theta[g]))
+                        let (f, theta_var) = self.frame_site(ws, frame, goal, x)?;
+                        frame_site = f;
+                        (&frame_site, theta_var)
                     }
                     Site::CentreOfMass => match &com {
                         Some(c) => (c, None),
@@ -846,7 +168,7 @@ impl<'r> Problem<'r> {
                     },
                 };
                 for l in t.constraint.linearize(fe) {
-                    pieces.push(self.map_lin(l, kk, theta_var));
+                    pieces.push(self.layout.map(l, kk, theta_var));
                 }
                 if want_report {
                     let r = t.constraint.residual_at(fe);
@@ -863,41 +185,27 @@ impl<'r> Problem<'r> {
                     });
                 }
             }
-            for a in &self.attract {
-                if !(a.every_knot || kk == self.knots - 1) {
+            for a in &self.attractions {
+                if !(a.every_knot || kk == last) {
                     continue;
                 }
-                let (pose, jac) = ws.frame(m, a.frame)?;
-                let (fe, theta_var) = match a.goal {
-                    Some(g) => (
-                        self.goals[g].eval(self.theta(x, g), pose, jac),
-                        self.goal_theta[g],
-                    ),
-                    None => (
-                        Goal::fixed(Isometry3::identity()).eval(0.0, pose, jac),
-                        None,
-                    ),
-                };
-                for (lin, weight) in a.residuals(&fe) {
-                    if let Piece::Cone { v, rows, .. } = self.map_lin(lin, kk, theta_var) {
-                        for (vi, a_row) in v.into_iter().zip(rows) {
-                            let at_x: f64 = a_row.iter().map(|(i, c)| c * x[*i]).sum();
-                            cost_rows.push(CostRow {
-                                c: vi - at_x,
-                                a: a_row,
-                                weight,
-                            });
-                        }
-                    }
-                }
+                let (fe, theta_var) = self.frame_site(ws, a.frame, a.goal, x)?;
+                attraction::gauss_newton_rows(
+                    a.pull
+                        .residuals(&fe)
+                        .into_iter()
+                        .map(|(l, w)| (self.layout.map(l, kk, theta_var), w)),
+                    x,
+                    &mut cost_rows,
+                );
             }
             if want_report {
-                let (e, j) = limits::position_excess(&traj[kk], &self.lo, &self.hi);
-                report.push(self.limit_entry("joint_limits", kk, e, j));
+                let dof = |j: usize| m.dofs().get(j).map(|d| d.name.as_str()).unwrap_or("");
+                let (e, j) = limits::position_excess(q, &self.lo, &self.hi);
+                report.push(limits::entry("joint_limits", kk, e, dof(j)));
                 if self.velocity_bounded {
-                    let (e, j) =
-                        limits::velocity_excess(&traj[kk - 1], &traj[kk], self.dt, &self.vmax);
-                    report.push(self.limit_entry("joint_velocity", kk, e, j));
+                    let (e, j) = limits::velocity_excess(&traj[kk - 1], q, self.dt, &self.vmax);
+                    report.push(limits::entry("joint_velocity", kk, e, dof(j)));
                 }
             }
         }
@@ -907,27 +215,98 @@ impl<'r> Problem<'r> {
             report,
         })
     }
+}
 
-    fn limit_entry(&self, name: &str, knot: usize, e: f64, j: usize) -> ResidualEntry {
-        let dof = self
-            .robot
-            .model
-            .dofs()
-            .get(j)
-            .map(|d| d.name.clone())
-            .unwrap_or_default();
-        ResidualEntry {
-            constraint: name.to_string(),
-            effector: String::new(),
-            frame: String::new(),
-            target_frame: String::new(),
-            knot,
-            position_m: 0.0,
-            rotation_rad: e,
-            detail: if e > 0.0 { dof } else { String::new() },
-            satisfied: e <= REPORT_TOLERANCE,
+/// The constraint terms of a checked request, in this order: each effector's learned
+/// constraints (at the last knot, in its goal frame) and its line (every knot, world), each knot
+/// constraint's (at its knots, in its goal frame), the feet and the centre of mass. Goal indices
+/// follow [`Problem::goals`].
+fn constraint_terms(robot: &Robot, req: &PlanRequest, checked: &validate::Checked) -> Vec<Term> {
+    let k = req.num_knots;
+    let all_knots: Vec<usize> = (1..k).collect();
+    let mut terms = Vec::new();
+    for (g, (e, t)) in req.effectors.iter().zip(&checked.effectors).enumerate() {
+        let label = |target: String, site, knots: &[usize], constraint| Term {
+            effector: e.role.clone(),
+            frame_name: e.ee_frame.clone(),
+            target,
+            site,
+            knots: knots.to_vec(),
+            constraint,
+        };
+        let at_goal = Site::Frame {
+            frame: t.frame,
+            goal: Some(g),
+        };
+        for c in &e.constraints {
+            terms.push(label(
+                format!("goal:{}", e.role),
+                at_goal,
+                &[k - 1],
+                learned(c),
+            ));
+        }
+        if let Some(line) = &e.line {
+            let in_world = Site::Frame {
+                frame: t.frame,
+                goal: None,
+            };
+            terms.push(label(
+                format!("line:{}", e.role),
+                in_world,
+                &all_knots,
+                Box::new(line.clone()),
+            ));
         }
     }
+    let first_goal = req.effectors.len();
+    for (i, (kc, t)) in req
+        .knot_constraints
+        .iter()
+        .zip(&checked.knot_constraints)
+        .enumerate()
+    {
+        for c in &kc.constraints {
+            terms.push(Term {
+                effector: kc.ee_frame.clone(),
+                frame_name: kc.ee_frame.clone(),
+                target: kc.target_frame.clone(),
+                site: Site::Frame {
+                    frame: t.frame,
+                    goal: Some(first_goal + i),
+                },
+                knots: t.knots.clone(),
+                constraint: learned(c),
+            });
+        }
+    }
+    if let Some(support) = &checked.balance {
+        let m = &robot.model;
+        for (c, start) in support.contacts.iter().zip(&support.start_poses) {
+            terms.push(Term {
+                effector: c.name.clone(),
+                frame_name: m.frame(c.frame).map(|f| f.name.clone()).unwrap_or_default(),
+                target: "world".into(),
+                site: Site::Frame {
+                    frame: c.frame,
+                    goal: None,
+                },
+                knots: all_knots.clone(),
+                constraint: Box::new(FootFixed { start: *start }),
+            });
+        }
+        terms.push(Term {
+            effector: String::new(),
+            frame_name: "centre_of_mass".into(),
+            target: "support_polygon".into(),
+            site: Site::CentreOfMass,
+            knots: all_knots,
+            constraint: Box::new(ComSupport {
+                polygon: support.polygon.clone(),
+            }),
+        });
+    }
+    terms
 }
 
 /// Buffers reused across evaluations.
@@ -935,6 +314,7 @@ pub(crate) struct Workspace {
     pub state: KinematicState,
     pub jac: Matrix6xX<f64>,
     pub jcom: Matrix3xX<f64>,
+    /// Each frame's pose and Jacobian at the current knot.
     pub jac_cache: HashMap<FrameId, (Isometry3<f64>, Matrix6xX<f64>)>,
 }
 
@@ -971,59 +351,229 @@ mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
     use crate::eval::fd;
-    use apprentice_contract::MoveInLine;
+    use apprentice_contract::constraints::{
+        AxisLock, AxisRelation, Constraint, FrameRef, GoalFrame, Gripper, Interval, PoseTarget, Tsr,
+    };
+    use apprentice_contract::request::{EffectorRequest, KnotConstraint, LineRequest};
+    use apprentice_contract::{Balance, MoveInLine, Pose, SolverOptions, Weights};
+    use apprentice_robot::nalgebra::{UnitQuaternion, Vector3};
 
-    /// Every attraction residual's Jacobian (the coordinates and the goal's free angle) equals
-    /// central differences.
-    #[test]
-    fn attraction_jacobians_match_finite_differences() {
-        let r = fd::iiwa();
-        let frame = r.model.frame_id("iiwa_link_ee").unwrap();
-        let goal = Goal {
-            pose: Isometry3::translation(0.5, 0.1, 0.4),
-            free_axis: Some(Unit::new_normalize(Vector3::new(0.0, 0.3, 1.0))),
-        };
-        let a = Vector3::new(0.0, 0.0, 1.0);
-        let b = Vector3::new(-0.6, 0.0, -0.8);
-        let line = LineRequest {
-            start: Pose::from_parts(
-                Vector3::new(0.5, -0.2, 0.4),
-                UnitQuaternion::from_euler_angles(0.0, 3.0, 0.0),
-            ),
-            end: Pose::from_parts(Vector3::new(0.5, 0.2, 0.5), UnitQuaternion::identity()),
-            constraint: MoveInLine {
-                lateral_tolerance_m: 0.01,
-                orientation_tolerance_rad: Some(0.05),
-            },
-        };
-        let kinds = [
-            AttractKind::Position(Vector3::new(0.1, -0.2, 0.3)),
-            AttractKind::Orientation(UnitQuaternion::from_euler_angles(0.4, -0.2, 1.0)),
-            AttractKind::Parallel { a, b },
-            AttractKind::Perpendicular { a, b },
-            AttractKind::Line {
-                line,
-                rotation_weight: 2.0,
-            },
-        ];
-        for kind in kinds {
-            let name = format!("{:?}", std::mem::discriminant(&kind));
-            let at = Attract {
-                frame,
-                goal: Some(0),
-                every_knot: false,
-                kind,
-                weight: 1.0,
-            };
-            for q in [
-                [0.0, 0.6, 0.0, -1.6, 0.0, 0.95, 0.0],
-                [0.3, 0.2, -0.4, -1.0, 0.5, 0.3, 0.2],
-            ] {
-                let err = fd::check(&r, "iiwa_link_ee", &goal, 0.7, &q, |fe| {
-                    at.residuals(fe).into_iter().map(|(l, _)| l).collect()
-                });
-                assert!(err < 1e-5, "{name}: {err}");
-            }
+    fn at(x: f64) -> Pose {
+        Pose::from_parts(Vector3::new(x, 0.0, 0.5), UnitQuaternion::identity())
+    }
+
+    /// iiwa, 4 knots: an effector with a pose target and a perpendicular lock and a line; a TSR
+    /// on link 7 at knots 1 and 2 in a goal frame with a free axis.
+    fn request() -> PlanRequest {
+        PlanRequest {
+            robot: "iiwa14".into(),
+            task: String::new(),
+            step: 0,
+            start: vec![0.0, 0.6, 0.0, -1.6, 0.0, 0.95, 0.0],
+            effectors: vec![EffectorRequest {
+                role: "flange".into(),
+                ee_frame: "iiwa_link_ee".into(),
+                goal: GoalFrame {
+                    frame: FrameRef::World,
+                    free_axis: None,
+                },
+                constraints: vec![
+                    Constraint::PoseTarget(PoseTarget {
+                        pose: at(0.5),
+                        position_tolerance_m: 0.01,
+                        orientation_tolerance_rad: Some(0.1),
+                    }),
+                    Constraint::AxisLock(AxisLock {
+                        effector_axis: [0.0, 0.0, 1.0],
+                        frame_axis: [1.0, 0.0, 0.0],
+                        relation: AxisRelation::Perpendicular,
+                        tolerance_rad: 0.1,
+                    }),
+                ],
+                nominal_world: at(0.5),
+                gripper: Gripper::Open,
+                hold: false,
+                line: Some(LineRequest {
+                    start: at(0.4),
+                    end: at(0.5),
+                    constraint: MoveInLine {
+                        lateral_tolerance_m: 0.01,
+                        orientation_tolerance_rad: Some(0.1),
+                    },
+                }),
+            }],
+            knot_constraints: vec![KnotConstraint {
+                target_frame: "cup".into(),
+                ee_frame: "iiwa_link_7".into(),
+                goal: GoalFrame {
+                    frame: FrameRef::Fixed { pose: at(0.3) },
+                    free_axis: Some([0.0, 0.0, 1.0]),
+                },
+                constraints: vec![Constraint::Tsr(Tsr {
+                    origin: Pose::IDENTITY,
+                    ee_offset: Pose::IDENTITY,
+                    position_bounds_m: [Interval::symmetric(0.05); 3],
+                    rpy_bounds_rad: [
+                        Interval::FREE_ANGLE,
+                        Interval::FREE_ANGLE,
+                        Interval::symmetric(0.2),
+                    ],
+                })],
+                knots: vec![1, 2],
+            }],
+            num_knots: 4,
+            duration_s: None,
+            fixed_joints: Vec::new(),
+            fixed_groups: Vec::new(),
+            balance: None,
+            nominal: None,
+            weights: Weights::default(),
+            options: SolverOptions::default(),
         }
+    }
+
+    #[test]
+    fn terms_sites_and_knots_follow_the_request() {
+        let r = fd::iiwa();
+        let p = Problem::new(&r, &request()).unwrap();
+        let names: Vec<&str> = p.terms.iter().map(|t| t.constraint.name()).collect();
+        assert_eq!(names, ["pose_target", "axis_lock", "move_in_line", "tsr"]);
+        let knots: Vec<&[usize]> = p.terms.iter().map(|t| t.knots.as_slice()).collect();
+        assert_eq!(knots, [&[3][..], &[3], &[1, 2, 3], &[1, 2]]);
+        let ee = r.model.frame_id("iiwa_link_ee").unwrap();
+        let l7 = r.model.frame_id("iiwa_link_7").unwrap();
+        let sites: Vec<Site> = p.terms.iter().map(|t| t.site).collect();
+        let site = |frame, goal| Site::Frame { frame, goal };
+        assert_eq!(
+            sites,
+            [
+                site(ee, Some(0)),
+                site(ee, Some(0)),
+                site(ee, None),
+                site(l7, Some(1))
+            ]
+        );
+        let targets: Vec<&str> = p.terms.iter().map(|t| t.target.as_str()).collect();
+        assert_eq!(
+            targets,
+            ["goal:flange", "goal:flange", "line:flange", "cup"]
+        );
+        // 3 knots x 7 coordinates, then the knot constraint's free angle.
+        assert_eq!(p.layout.nvar, 22);
+        assert_eq!(p.layout.theta_var(1), Some(21));
+        // Attraction: position and the lock's direction (no orientation with a lock), the line.
+        let every: Vec<bool> = p.attractions.iter().map(|a| a.every_knot).collect();
+        assert_eq!(every, [false, false, true]);
+        assert!(!p.needs_com);
+    }
+
+    /// One report entry per term per knot it applies at, plus the limits, in term order; the
+    /// pieces and rows are what each term's trait object gives at its site.
+    #[test]
+    fn evaluation_goes_through_each_term_at_its_knots() {
+        let r = fd::iiwa();
+        let req = request();
+        let p = Problem::new(&r, &req).unwrap();
+        let x = p.layout.vars_of(&vec![req.start.clone(); 4], &[0.0, 0.3]);
+        let mut ws = Workspace::new(&r);
+        let ev = p.evaluate(&x, &mut ws, true).unwrap();
+        let rows: Vec<(usize, &str)> = ev
+            .report
+            .iter()
+            .map(|e| (e.knot, e.constraint.as_str()))
+            .collect();
+        assert_eq!(
+            rows,
+            [
+                (1, "move_in_line"),
+                (1, "tsr"),
+                (1, "joint_limits"),
+                (2, "move_in_line"),
+                (2, "tsr"),
+                (2, "joint_limits"),
+                (3, "pose_target"),
+                (3, "axis_lock"),
+                (3, "move_in_line"),
+                (3, "joint_limits"),
+            ]
+        );
+        // Pieces: pose target 2 cones, perpendicular lock 2 inequalities, line 4 per knot, TSR
+        // 6 position + 2 yaw bounds per knot.
+        assert_eq!(ev.pieces.len(), 2 + 2 + 3 * 4 + 2 * 8);
+        // Attraction rows: position 3 and lock 1 at the last knot, line 3 + 3 at every knot.
+        assert_eq!(ev.cost_rows.len(), 3 + 1 + 3 * 6);
+        // Every knot is the start: the report's residuals are the catalogue's at the start's FK,
+        // the TSR's in the goal frame turned by θ = 0.3.
+        let fe =
+            |frame: &str, goal: &Goal, theta| fd::frame_eval(&r, frame, goal, theta, &req.start);
+        let world = Goal::fixed(Isometry3::identity());
+        let ee = Pose::from_iso(&fe("iiwa_link_ee", &world, 0.0).pose);
+        let e = &req.effectors[0];
+        let expect = [
+            e.constraints[0].residual(&ee),
+            e.constraints[1].residual(&ee),
+        ];
+        for (entry, want) in ev.report[6..8].iter().zip(expect) {
+            assert_eq!(
+                (entry.position_m, entry.rotation_rad),
+                (want.position_m, want.rotation_rad)
+            );
+        }
+        let line = e.line.as_ref().unwrap();
+        let want = line.constraint.residual(&line.start, &line.end, &ee);
+        assert_eq!(ev.report[0].position_m, want.position_m);
+        let tsr_pose = Pose::from_iso(&fe("iiwa_link_7", &p.goals[1], 0.3).pose);
+        let want = req.knot_constraints[0].constraints[0].residual(&tsr_pose);
+        assert_eq!(
+            (ev.report[1].position_m, ev.report[1].rotation_rad),
+            (want.position_m, want.rotation_rad)
+        );
+        // The start is 20+ cm from the target: not satisfied; the limits are.
+        assert!(!ev.report[6].satisfied && ev.report[2].satisfied);
+    }
+
+    #[test]
+    fn balance_adds_fixed_feet_and_the_centre_of_mass() {
+        let r = Robot::load("atlas").unwrap();
+        let req = PlanRequest {
+            robot: r.name.clone(),
+            start: r.nominal.clone(),
+            effectors: Vec::new(),
+            knot_constraints: Vec::new(),
+            balance: Some(Balance {
+                margin_m: 0.02,
+                contacts: Vec::new(),
+            }),
+            ..request()
+        };
+        let p = Problem::new(&r, &req).unwrap();
+        let names: Vec<(&str, &str)> = p
+            .terms
+            .iter()
+            .map(|t| (t.constraint.name(), t.frame_name.as_str()))
+            .collect();
+        assert_eq!(
+            names,
+            [
+                ("foot_fixed", "l_foot_sole"),
+                ("foot_fixed", "r_foot_sole"),
+                ("com_support", "centre_of_mass")
+            ]
+        );
+        assert_eq!(p.terms[2].site, Site::CentreOfMass);
+        assert!(p.needs_com);
+        let x = p.layout.vars_of(&vec![req.start.clone(); 4], &[]);
+        let mut ws = Workspace::new(&r);
+        let ev = p.evaluate(&x, &mut ws, true).unwrap();
+        // At the start the feet have not moved and the nominal stance is balanced.
+        for e in ev.report.iter().filter(|e| e.constraint != "joint_limits") {
+            assert_eq!((e.position_m, e.rotation_rad), (0.0, 0.0), "{e:?}");
+        }
+        // Per knot: two feet x (position + rotation cone), one inequality per hull edge.
+        let Some(support) = validate::check(&r, &req).unwrap().balance else {
+            panic!("balance expected")
+        };
+        let edges = support.polygon.halfplanes.len();
+        assert_eq!(ev.pieces.len(), 3 * (4 + edges));
     }
 }

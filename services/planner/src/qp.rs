@@ -14,7 +14,8 @@ use std::collections::BTreeMap;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 
-use crate::problem::{Piece, Problem};
+use crate::layout::Piece;
+use crate::problem::Problem;
 
 pub(crate) struct QpData<'a> {
     pub problem: &'a Problem<'a>,
@@ -30,7 +31,8 @@ pub(crate) struct QpData<'a> {
 /// The step `dx`, or None when Clarabel did not solve the subproblem.
 pub(crate) fn solve(d: &QpData) -> Option<Vec<f64>> {
     let p = d.problem;
-    let nv = p.nvar;
+    let l = &p.layout;
+    let nv = l.nvar;
     let ns = d.pieces.len();
     let ncol = nv + ns;
     // Objective.
@@ -55,7 +57,7 @@ pub(crate) fn solve(d: &QpData) -> Option<Vec<f64>> {
     for v in 0..nv {
         let (mut lo, mut hi) = (-d.trust_radius, d.trust_radius);
         // q variables come first, free goal angles after them.
-        if let Some(&(_, j)) = p.q_vars.get(v) {
+        if let Some(&(_, j)) = l.q_vars.get(v) {
             lo = lo.max(p.lo[j] - d.x[v]);
             hi = hi.min(p.hi[j] - d.x[v]);
         }
@@ -68,15 +70,15 @@ pub(crate) fn solve(d: &QpData) -> Option<Vec<f64>> {
     }
     // Velocity bounds between consecutive knots.
     if p.velocity_bounded {
-        for kk in 0..p.knots - 1 {
-            for j in 0..p.n {
-                let a = p.var_of[kk * p.n + j];
-                let c = p.var_of[(kk + 1) * p.n + j];
+        for kk in 0..l.knots - 1 {
+            for j in 0..l.n {
+                let a = l.var(kk, j);
+                let c = l.var(kk + 1, j);
                 if a.is_none() && c.is_none() {
                     continue;
                 }
-                let qa = a.map_or(p.start[j], |v| d.x[v]);
-                let qc = c.map_or(p.start[j], |v| d.x[v]);
+                let qa = a.map_or(l.start[j], |v| d.x[v]);
+                let qc = c.map_or(l.start[j], |v| d.x[v]);
                 let lim = p.vmax[j] * p.dt;
                 if !lim.is_finite() {
                     continue;
@@ -100,20 +102,20 @@ pub(crate) fn solve(d: &QpData) -> Option<Vec<f64>> {
             for (v, a) in grad {
                 push(&mut ai, row, *v, *a);
             }
-            push(&mut ai, row, nv + s, -1.0);
+            push(&mut ai, row, l.slack(s), -1.0);
             b.push(-g);
             row += 1;
         }
     }
     for s in 0..ns {
-        push(&mut ai, row, nv + s, -1.0);
+        push(&mut ai, row, l.slack(s), -1.0);
         b.push(0.0);
         row += 1;
     }
     let mut cones = vec![SupportedConeT::NonnegativeConeT(row)];
     for (s, pc) in d.pieces.iter().enumerate() {
         if let Piece::Cone { tol, v, rows } = pc {
-            push(&mut ai, row, nv + s, -1.0);
+            push(&mut ai, row, l.slack(s), -1.0);
             b.push(*tol);
             row += 1;
             for (vi, r) in v.iter().zip(rows) {

@@ -9,7 +9,9 @@ use rand_chacha::ChaCha8Rng;
 
 use apprentice_robot::Robot;
 
-use crate::problem::{CostRow, Evaluation, Piece, Problem, Workspace};
+use crate::cost::{add_hessian, CostRow};
+use crate::layout::Piece;
+use crate::problem::{Evaluation, Problem, Workspace};
 use crate::qp::{self, QpData};
 use crate::{PlanError, Stopwatch};
 use apprentice_contract::{Plan, PlanRequest, Report, SqpIteration, Status};
@@ -54,7 +56,7 @@ fn run_start(
     ctr: &mut Counters,
 ) -> Result<StartResult, PlanError> {
     let o = &req.options;
-    let hess0 = prob.cost_hessian();
+    let hess0 = prob.cost.hessian();
     let mut x = x0;
     let Evaluation {
         mut pieces,
@@ -66,21 +68,21 @@ fn run_start(
     let qp_budget = ctr.qp_solves + o.max_qp_solves;
     let finish = |x: Vec<f64>, pieces: &[Piece], nl: &[CostRow], status: Status| StartResult {
         violation: max_violation(pieces),
-        cost: prob.cost(&x, nl),
+        cost: prob.cost.value(&x, nl),
         x,
         status,
     };
     loop {
         // Inner loop at fixed penalty.
-        let mut merit = prob.cost(&x, &nl) + mu * total_violation(&pieces);
+        let mut merit = prob.cost.value(&x, &nl) + mu * total_violation(&pieces);
         'sqp: loop {
-            let grad = prob.cost_gradient(&x, &nl);
+            let grad = prob.cost.gradient(&x, &nl);
             let hess_nl;
             let hess = if nl.is_empty() {
                 &hess0
             } else {
                 let mut h = hess0.clone();
-                Problem::add_hessian(&nl, &mut h);
+                add_hessian(&nl, &mut h);
                 hess_nl = h;
                 &hess_nl
             };
@@ -120,7 +122,7 @@ fn run_start(
                     })
                     .sum();
                 let lin: f64 = grad.iter().zip(&dx).map(|(g, d)| g * d).sum();
-                let model = prob.cost(&x, &nl)
+                let model = prob.cost.value(&x, &nl)
                     + lin
                     + quad
                     + mu * pieces.iter().map(|p| p.model_violation(&dx)).sum::<f64>();
@@ -137,7 +139,7 @@ fn run_start(
                     break 'sqp;
                 }
                 let mut xn: Vec<f64> = x.iter().zip(&dx).map(|(a, b)| a + b).collect();
-                for (v, (_, j)) in prob.q_vars.iter().enumerate() {
+                for (v, (_, j)) in prob.layout.q_vars.iter().enumerate() {
                     xn[v] = xn[v].clamp(prob.lo[*j], prob.hi[*j]);
                 }
                 let Evaluation {
@@ -145,7 +147,7 @@ fn run_start(
                     cost_rows: nln,
                     ..
                 } = prob.evaluate(&xn, ws, false)?;
-                let cost_n = prob.cost(&xn, &nln);
+                let cost_n = prob.cost.value(&xn, &nln);
                 let merit_n = cost_n + mu * total_violation(&pn);
                 let ratio = (merit - merit_n) / predicted;
                 let accepted = ratio > ACCEPT_RATIO;
@@ -198,42 +200,42 @@ fn run_start(
 /// A seed trajectory for start `i` (0: the start configuration at every knot; later: a ramp
 /// towards a random configuration, clamped to the limits and, when bounded, to the velocities).
 fn seed(prob: &Problem, i: usize, rng: &mut ChaCha8Rng) -> Vec<f64> {
-    let mut traj = vec![prob.start.clone(); prob.knots];
+    let l = &prob.layout;
+    let mut traj = vec![l.start.clone(); l.knots];
     if i > 0 {
-        let target: Vec<f64> = (0..prob.n)
+        let target: Vec<f64> = (0..l.n)
             .map(|j| {
                 let (lo, hi) = (prob.lo[j], prob.hi[j]);
                 if lo.is_finite() && hi.is_finite() {
                     rng.gen_range(lo..=hi)
                 } else {
-                    prob.start[j] + rng.gen_range(-0.05..=0.05)
+                    l.start[j] + rng.gen_range(-0.05..=0.05)
                 }
             })
             .collect();
         for (kk, q) in traj.iter_mut().enumerate().skip(1) {
-            let s = kk as f64 / (prob.knots - 1) as f64;
-            for j in 0..prob.n {
-                let mut d = s * 0.5 * (target[j] - prob.start[j]);
+            let s = kk as f64 / (l.knots - 1) as f64;
+            for j in 0..l.n {
+                let mut d = s * 0.5 * (target[j] - l.start[j]);
                 if prob.velocity_bounded {
                     let lim = 0.9 * prob.vmax[j] * prob.dt * kk as f64;
                     d = d.clamp(-lim, lim);
                 }
-                q[j] = (prob.start[j] + d).clamp(prob.lo[j], prob.hi[j]);
+                q[j] = (l.start[j] + d).clamp(prob.lo[j], prob.hi[j]);
             }
         }
     }
-    let thetas: Vec<f64> = prob
-        .goal_theta
-        .iter()
-        .map(|t| {
-            if t.is_some() && i > 0 {
+    let thetas: Vec<f64> = l
+        .free_angles()
+        .map(|free| {
+            if free && i > 0 {
                 rng.gen_range(-3.1..3.1)
             } else {
                 0.0
             }
         })
         .collect();
-    prob.vars_of(&traj, &thetas)
+    l.vars_of(&traj, &thetas)
 }
 
 /// Solves one request on `robot`. `Err` only when the request is malformed; every solver outcome
@@ -304,8 +306,8 @@ pub fn plan(robot: &Robot, req: &PlanRequest, clock: &dyn Stopwatch) -> Result<P
     Ok(Plan {
         status,
         joint_names: robot.model.dofs().iter().map(|d| d.name.clone()).collect(),
-        q: prob.trajectory(&best.x),
-        t: (0..prob.knots).map(|k| k as f64 * prob.dt).collect(),
+        q: prob.layout.trajectory(&best.x),
+        t: (0..prob.layout.knots).map(|k| k as f64 * prob.dt).collect(),
         report,
     })
 }

@@ -1,10 +1,10 @@
-//! Joint position limits, joint velocity bounds between knots, and fixed joints / groups. The
-//! limits are hard constraints of every subproblem (bounds on the step, so an iterate never leaves
-//! them); this module resolves them and measures their residuals for the report.
+//! Joint position limits and joint velocity bounds between knots. They are hard constraints of
+//! every subproblem (bounds on the step, built by `crate::qp`, so an iterate never leaves them),
+//! not linearised terms; this module measures their residuals for the report.
 
-use apprentice_robot::Robot;
+use apprentice_contract::ResidualEntry;
 
-use crate::PlanError;
+use crate::REPORT_TOLERANCE;
 
 /// How far `v` lies outside `[lo, hi]` (0 inside; infinite bounds never bind).
 pub fn excess(v: f64, lo: f64, hi: f64) -> f64 {
@@ -42,31 +42,24 @@ pub fn velocity_excess(a: &[f64], b: &[f64], dt: f64, vmax: &[f64]) -> (f64, usi
     worst
 }
 
-/// Coordinates held at their start value: named coordinates plus every coordinate of the named
-/// joint groups, sorted and without duplicates.
-pub fn resolve_fixed(
-    robot: &Robot,
-    joints: &[String],
-    groups: &[String],
-) -> Result<Vec<usize>, PlanError> {
-    let mut out = Vec::new();
-    for j in joints {
-        out.push(
-            robot
-                .model
-                .dof_index(j)
-                .ok_or_else(|| PlanError::UnknownJoint { name: j.clone() })?,
-        );
+/// The report entry of a limit at `knot`: its worst excess (`rotation_rad`: radians, or rad/s for
+/// velocities) and, when exceeded, the coordinate's name in `detail`.
+pub fn entry(constraint: &str, knot: usize, excess: f64, dof: &str) -> ResidualEntry {
+    ResidualEntry {
+        constraint: constraint.to_string(),
+        effector: String::new(),
+        frame: String::new(),
+        target_frame: String::new(),
+        knot,
+        position_m: 0.0,
+        rotation_rad: excess,
+        detail: if excess > 0.0 {
+            dof.to_string()
+        } else {
+            String::new()
+        },
+        satisfied: excess <= REPORT_TOLERANCE,
     }
-    for g in groups {
-        let grp = robot
-            .joint_group(g)
-            .ok_or_else(|| PlanError::UnknownGroup { name: g.clone() })?;
-        out.extend(grp.dofs.iter().copied());
-    }
-    out.sort_unstable();
-    out.dedup();
-    Ok(out)
 }
 
 #[cfg(test)]
@@ -86,14 +79,14 @@ mod tests {
     }
 
     #[test]
-    fn fixed_joints_and_groups_resolve_to_sorted_coordinates() {
-        let r = apprentice_robot::Robot::load("atlas").unwrap();
-        let f = resolve_fixed(&r, &["back_bkz".into()], &["floating_base".into()]).unwrap();
-        assert_eq!(f.len(), 7);
-        assert_eq!(&f[..6], &[0, 1, 2, 3, 4, 5]);
-        let e = resolve_fixed(&r, &["nope".into()], &[]).unwrap_err();
-        assert!(matches!(e, PlanError::UnknownJoint { ref name } if name == "nope"));
-        let e = resolve_fixed(&r, &[], &["arms".into()]).unwrap_err();
-        assert!(matches!(e, PlanError::UnknownGroup { .. }));
+    fn entries_name_the_coordinate_only_when_exceeded() {
+        let e = entry("joint_velocity", 3, 0.25, "iiwa_joint_2");
+        assert_eq!(
+            (e.knot, e.rotation_rad, e.detail.as_str(), e.satisfied),
+            (3, 0.25, "iiwa_joint_2", false)
+        );
+        let e = entry("joint_limits", 1, 0.0, "iiwa_joint_2");
+        assert_eq!((e.detail.as_str(), e.satisfied), ("", true));
+        assert_eq!(e.constraint, "joint_limits");
     }
 }
