@@ -468,7 +468,8 @@ mod tests {
     #[test]
     fn records_written_before_the_contract_read_as_todays() {
         let dir = tmpdir("legacy");
-        let q = serde_json::json!([0.7071067811865476, 0.0, 0.0, 0.7071067811865476]);
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        let q = serde_json::json!([h, 0.0, 0.0, h]);
         let pose = serde_json::json!({"position": [0.1, 0.2, 0.3], "orientation": q});
         let demo = serde_json::json!({"id": "d0", "task": "t", "keyframes": [{"utime": 0,
             "effectors": {"right": {"pose": pose, "gripper": "open"}},
@@ -486,8 +487,8 @@ mod tests {
         let st = Store::open(&dir).unwrap();
         let d = st.get_demo("d0").unwrap().unwrap();
         let p = d.keyframes[0].effectors["right"].pose;
-        assert_eq!(p.orientation.z, 0.7071067811865476);
-        assert_eq!(p.orientation.w, 0.7071067811865476);
+        assert_eq!(p.orientation.z, h);
+        assert_eq!(p.orientation.w, h);
         assert_eq!(p.orientation.x, 0.0);
         let t = st.get_task("t").unwrap().unwrap();
         assert_eq!((t.family(), t.name()), ("clearn", "t"));
