@@ -235,22 +235,13 @@ mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
     use crate::eval::fd;
+    use crate::fixtures;
     use apprentice_contract::constraints::{AxisLock, FrameRef, GoalFrame, Gripper, PoseTarget};
-    use apprentice_contract::{MoveInLine, Pose};
+    use apprentice_contract::Pose;
     use apprentice_robot::nalgebra::{Isometry3, Unit};
 
     fn line() -> LineRequest {
-        LineRequest {
-            start: Pose::from_parts(
-                Vector3::new(0.5, -0.2, 0.4),
-                UnitQuaternion::from_euler_angles(0.0, 3.0, 0.0),
-            ),
-            end: Pose::from_parts(Vector3::new(0.5, 0.2, 0.5), UnitQuaternion::identity()),
-            constraint: MoveInLine {
-                lateral_tolerance_m: 0.01,
-                orientation_tolerance_rad: Some(0.05),
-            },
-        }
+        fixtures::line(0.01, 0.05)
     }
 
     /// Every attraction residual's Jacobian (the coordinates and the goal's free angle) equals

@@ -24,6 +24,8 @@ mod attraction;
 pub mod constraints;
 mod cost;
 pub mod eval;
+#[cfg(test)]
+mod fixtures;
 pub mod geom;
 mod layout;
 mod problem;

@@ -351,86 +351,8 @@ mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
     use crate::eval::fd;
-    use apprentice_contract::constraints::{
-        AxisLock, AxisRelation, Constraint, FrameRef, GoalFrame, Gripper, Interval, PoseTarget, Tsr,
-    };
-    use apprentice_contract::request::{EffectorRequest, KnotConstraint, LineRequest};
-    use apprentice_contract::{Balance, MoveInLine, Pose, SolverOptions, Weights};
-    use apprentice_robot::nalgebra::{UnitQuaternion, Vector3};
-
-    fn at(x: f64) -> Pose {
-        Pose::from_parts(Vector3::new(x, 0.0, 0.5), UnitQuaternion::identity())
-    }
-
-    /// iiwa, 4 knots: an effector with a pose target and a perpendicular lock and a line; a TSR
-    /// on link 7 at knots 1 and 2 in a goal frame with a free axis.
-    fn request() -> PlanRequest {
-        PlanRequest {
-            robot: "iiwa14".into(),
-            task: String::new(),
-            step: 0,
-            start: vec![0.0, 0.6, 0.0, -1.6, 0.0, 0.95, 0.0],
-            effectors: vec![EffectorRequest {
-                role: "flange".into(),
-                ee_frame: "iiwa_link_ee".into(),
-                goal: GoalFrame {
-                    frame: FrameRef::World,
-                    free_axis: None,
-                },
-                constraints: vec![
-                    Constraint::PoseTarget(PoseTarget {
-                        pose: at(0.5),
-                        position_tolerance_m: 0.01,
-                        orientation_tolerance_rad: Some(0.1),
-                    }),
-                    Constraint::AxisLock(AxisLock {
-                        effector_axis: [0.0, 0.0, 1.0],
-                        frame_axis: [1.0, 0.0, 0.0],
-                        relation: AxisRelation::Perpendicular,
-                        tolerance_rad: 0.1,
-                    }),
-                ],
-                nominal_world: at(0.5),
-                gripper: Gripper::Open,
-                hold: false,
-                line: Some(LineRequest {
-                    start: at(0.4),
-                    end: at(0.5),
-                    constraint: MoveInLine {
-                        lateral_tolerance_m: 0.01,
-                        orientation_tolerance_rad: Some(0.1),
-                    },
-                }),
-            }],
-            knot_constraints: vec![KnotConstraint {
-                target_frame: "cup".into(),
-                ee_frame: "iiwa_link_7".into(),
-                goal: GoalFrame {
-                    frame: FrameRef::Fixed { pose: at(0.3) },
-                    free_axis: Some([0.0, 0.0, 1.0]),
-                },
-                constraints: vec![Constraint::Tsr(Tsr {
-                    origin: Pose::IDENTITY,
-                    ee_offset: Pose::IDENTITY,
-                    position_bounds_m: [Interval::symmetric(0.05); 3],
-                    rpy_bounds_rad: [
-                        Interval::FREE_ANGLE,
-                        Interval::FREE_ANGLE,
-                        Interval::symmetric(0.2),
-                    ],
-                })],
-                knots: vec![1, 2],
-            }],
-            num_knots: 4,
-            duration_s: None,
-            fixed_joints: Vec::new(),
-            fixed_groups: Vec::new(),
-            balance: None,
-            nominal: None,
-            weights: Weights::default(),
-            options: SolverOptions::default(),
-        }
-    }
+    use crate::fixtures::{self, request};
+    use apprentice_contract::Pose;
 
     #[test]
     fn terms_sites_and_knots_follow_the_request() {
@@ -535,17 +457,7 @@ mod tests {
     #[test]
     fn balance_adds_fixed_feet_and_the_centre_of_mass() {
         let r = Robot::load("atlas").unwrap();
-        let req = PlanRequest {
-            robot: r.name.clone(),
-            start: r.nominal.clone(),
-            effectors: Vec::new(),
-            knot_constraints: Vec::new(),
-            balance: Some(Balance {
-                margin_m: 0.02,
-                contacts: Vec::new(),
-            }),
-            ..request()
-        };
+        let req = fixtures::standing(&r);
         let p = Problem::new(&r, &req).unwrap();
         let names: Vec<(&str, &str)> = p
             .terms

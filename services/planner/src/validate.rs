@@ -438,84 +438,12 @@ fn line(l: &LineRequest, role: &str) -> Result<(), PlanError> {
 mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
-    use apprentice_contract::constraints::{AxisRelation, Gripper, Interval, MoveInLine};
+    use crate::fixtures::{self, request};
+    use apprentice_contract::constraints::Interval;
     use apprentice_contract::Quat;
-    use apprentice_robot::nalgebra::UnitQuaternion;
 
     fn iiwa() -> Robot {
         Robot::load("iiwa14").unwrap()
-    }
-
-    /// A valid request using every part: a free-axis goal with the three learned constraints, a
-    /// line, a knot constraint at knot 2, a duration.
-    fn request() -> PlanRequest {
-        let at = |x: f64| Pose::from_parts(Vector3::new(x, 0.0, 0.5), UnitQuaternion::identity());
-        PlanRequest {
-            robot: "iiwa14".into(),
-            task: String::new(),
-            step: 0,
-            start: vec![0.0, 0.6, 0.0, -1.6, 0.0, 0.95, 0.0],
-            effectors: vec![EffectorRequest {
-                role: "flange".into(),
-                ee_frame: "iiwa_link_ee".into(),
-                goal: GoalFrame {
-                    frame: FrameRef::Fixed { pose: at(0.5) },
-                    free_axis: Some([0.0, 0.0, 2.0]),
-                },
-                constraints: vec![
-                    Constraint::PoseTarget(PoseTarget {
-                        pose: Pose::IDENTITY,
-                        position_tolerance_m: 0.01,
-                        orientation_tolerance_rad: Some(0.1),
-                    }),
-                    Constraint::AxisLock(AxisLock {
-                        effector_axis: [0.0, 0.0, 1.0],
-                        frame_axis: [1.0, 0.0, 0.0],
-                        relation: AxisRelation::Parallel,
-                        tolerance_rad: 0.1,
-                    }),
-                    Constraint::Tsr(Tsr {
-                        origin: Pose::IDENTITY,
-                        ee_offset: Pose::IDENTITY,
-                        position_bounds_m: [Interval::symmetric(0.05); 3],
-                        rpy_bounds_rad: [Interval::FREE_ANGLE; 3],
-                    }),
-                ],
-                nominal_world: at(0.5),
-                gripper: Gripper::Open,
-                hold: false,
-                line: Some(LineRequest {
-                    start: at(0.4),
-                    end: at(0.5),
-                    constraint: MoveInLine {
-                        lateral_tolerance_m: 0.01,
-                        orientation_tolerance_rad: Some(0.1),
-                    },
-                }),
-            }],
-            knot_constraints: vec![KnotConstraint {
-                target_frame: "cup".into(),
-                ee_frame: "iiwa_link_7".into(),
-                goal: GoalFrame {
-                    frame: FrameRef::World,
-                    free_axis: None,
-                },
-                constraints: vec![Constraint::PoseTarget(PoseTarget {
-                    pose: at(0.4),
-                    position_tolerance_m: 0.3,
-                    orientation_tolerance_rad: None,
-                })],
-                knots: vec![2],
-            }],
-            num_knots: 4,
-            duration_s: Some(1.5),
-            fixed_joints: Vec::new(),
-            fixed_groups: Vec::new(),
-            balance: None,
-            nominal: None,
-            weights: Weights::default(),
-            options: SolverOptions::default(),
-        }
     }
 
     fn error(r: &Robot, change: impl FnOnce(&mut PlanRequest)) -> PlanError {
@@ -536,27 +464,29 @@ mod tests {
     fn a_valid_request_resolves_its_names() {
         let r = iiwa();
         let c = check(&r, &request()).unwrap();
-        assert!((c.dt - 0.5).abs() < 1e-15);
-        assert!(c.velocity_bounded);
+        // No duration: knots 1 s apart, velocities free.
+        assert_eq!((c.dt, c.velocity_bounded), (1.0, false));
         assert_eq!(c.nominal, request().start);
         assert!(c.fixed.is_empty() && c.balance.is_none());
         assert_eq!(
             c.effectors[0].frame,
             r.model.frame_id("iiwa_link_ee").unwrap()
         );
-        let g = &c.effectors[0].goal;
-        assert_eq!(g.pose.translation.vector, Vector3::new(0.5, 0.0, 0.5));
+        assert_eq!(c.effectors[0].goal.pose, Isometry3::identity());
+        let k = &c.knot_constraints[0];
+        assert_eq!(k.frame, r.model.frame_id("iiwa_link_7").unwrap());
+        assert_eq!(k.goal.pose.translation.vector, Vector3::new(0.3, 0.0, 0.5));
         // The free axis is normalised.
-        assert_eq!(g.free_axis.unwrap().into_inner(), Vector3::z());
-        assert_eq!(c.knot_constraints[0].knots, [2]);
-        assert!(c.knot_constraints[0].goal.free_axis.is_none());
-        // No knots named: every optimised knot; no duration: 1 s apart, velocities free.
+        assert_eq!(k.goal.free_axis.unwrap().into_inner(), Vector3::z());
+        assert_eq!(k.knots, [1, 2]);
+        // No knots named: every optimised knot; a duration spreads over the K − 1 intervals.
         let mut req = request();
         req.knot_constraints[0].knots.clear();
-        req.duration_s = None;
+        req.duration_s = Some(1.5);
         let c = check(&r, &req).unwrap();
         assert_eq!(c.knot_constraints[0].knots, [1, 2, 3]);
-        assert_eq!((c.dt, c.velocity_bounded), (1.0, false));
+        assert!((c.dt - 0.5).abs() < 1e-15);
+        assert!(c.velocity_bounded);
     }
 
     #[test]
@@ -622,6 +552,12 @@ mod tests {
             &error(&r, |q| q.effectors[0].goal.free_axis = Some([0.0; 3])),
             "effector flange free_axis"
         ));
+        // A knot constraint's goal is named by its target frame.
+        assert!(names(
+            &error(&r, |q| q.knot_constraints[0].goal.free_axis =
+                Some([0.0; 3])),
+            "effector cup free_axis"
+        ));
         let unnormalised = Quat {
             w: 2.0,
             ..Quat::IDENTITY
@@ -657,12 +593,6 @@ mod tests {
             matches!(e, PlanError::Invalid { ref field, ref reason } if field == "effector flange constraint 1" && reason == "axis is a zero vector")
         );
         let e = error(&r, |q| {
-            if let Constraint::Tsr(t) = &mut q.effectors[0].constraints[2] {
-                t.position_bounds_m[1] = Interval { lo: 0.1, hi: 0.0 };
-            }
-        });
-        assert!(names(&e, "effector flange constraint 2"), "{e}");
-        let e = error(&r, |q| {
             if let Some(l) = &mut q.effectors[0].line {
                 l.constraint.lateral_tolerance_m = -0.01;
             }
@@ -678,12 +608,20 @@ mod tests {
             let e = error(&r, |q| q.knot_constraints[0].knots = vec![1, bad]);
             assert!(names(&e, "knot_constraints[0].knots"), "{e}");
         }
-        let e = error(&r, |q| {
-            if let Constraint::PoseTarget(p) = &mut q.knot_constraints[0].constraints[0] {
-                p.position_tolerance_m = f64::NAN;
-            }
-        });
-        assert!(names(&e, "knot_constraints[0] constraint 0"), "{e}");
+        for bad in [
+            Interval { lo: 0.1, hi: 0.0 },
+            Interval {
+                lo: f64::NAN,
+                hi: 0.1,
+            },
+        ] {
+            let e = error(&r, |q| {
+                if let Constraint::Tsr(t) = &mut q.knot_constraints[0].constraints[0] {
+                    t.position_bounds_m[1] = bad;
+                }
+            });
+            assert!(names(&e, "knot_constraints[0] constraint 0"), "{e}");
+        }
         let balance = |margin_m: f64, contacts: &[&str]| {
             Some(Balance {
                 margin_m,
@@ -706,16 +644,8 @@ mod tests {
         let r = Robot::load("atlas").unwrap();
         let m = &r.model;
         let req = PlanRequest {
-            robot: r.name.clone(),
-            start: r.nominal.clone(),
-            effectors: Vec::new(),
-            knot_constraints: Vec::new(),
-            balance: Some(Balance {
-                margin_m: 0.02,
-                contacts: Vec::new(),
-            }),
             fixed_groups: vec!["floating_base".into()],
-            ..request()
+            ..fixtures::standing(&r)
         };
         let c = check(&r, &req).unwrap();
         assert_eq!(c.fixed, [0, 1, 2, 3, 4, 5]);

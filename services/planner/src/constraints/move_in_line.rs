@@ -74,21 +74,11 @@ mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
     use crate::eval::{fd, Goal};
-    use apprentice_contract::MoveInLine;
-    use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+    use crate::fixtures;
+    use nalgebra::Isometry3;
 
     fn line() -> LineRequest {
-        LineRequest {
-            start: Pose::from_parts(
-                Vector3::new(0.5, -0.2, 0.4),
-                UnitQuaternion::from_euler_angles(0.0, 3.0, 0.0),
-            ),
-            end: Pose::from_parts(Vector3::new(0.5, 0.2, 0.5), UnitQuaternion::identity()),
-            constraint: MoveInLine {
-                lateral_tolerance_m: 0.002,
-                orientation_tolerance_rad: Some(0.01),
-            },
-        }
+        fixtures::line(0.002, 0.01)
     }
 
     #[test]
