@@ -4,15 +4,33 @@
 //! distance equal to the kb's clamped one), and, with `orientation_tolerance_rad`, within that
 //! angle of the start orientation (a rotation cone).
 
+use apprentice_contract::constraints::Residual;
 use apprentice_contract::request::LineRequest;
+use apprentice_contract::Pose;
 use nalgebra::{DMatrix, DVector, Matrix3};
 
-use super::rotation_cone;
+use super::{rotation_cone, Linearize};
 use crate::eval::Lin;
 use crate::geom::FrameEval;
 
-/// `fe` is the effector in the frame the line is given in (the world).
-pub fn linearize(line: &LineRequest, fe: &FrameEval) -> Vec<Lin> {
+/// The site is the effector in the frame the line is given in (the world).
+impl Linearize for LineRequest {
+    fn name(&self) -> &'static str {
+        "move_in_line"
+    }
+
+    fn linearize(&self, fe: &FrameEval) -> Vec<Lin> {
+        linearize(self, fe)
+    }
+
+    /// The kb's clamped distance to the segment and the rotation from the start.
+    fn residual_at(&self, fe: &FrameEval) -> Residual {
+        self.constraint
+            .residual(&self.start, &self.end, &Pose::from_iso(&fe.pose))
+    }
+}
+
+fn linearize(line: &LineRequest, fe: &FrameEval) -> Vec<Lin> {
     let s = line.start.iso();
     let a = s.translation.vector;
     let ab = line.end.translation() - a;
@@ -56,21 +74,11 @@ mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
     use crate::eval::{fd, Goal};
-    use apprentice_contract::{MoveInLine, Pose};
-    use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+    use crate::fixtures;
+    use nalgebra::Isometry3;
 
     fn line() -> LineRequest {
-        LineRequest {
-            start: Pose::from_parts(
-                Vector3::new(0.5, -0.2, 0.4),
-                UnitQuaternion::from_euler_angles(0.0, 3.0, 0.0),
-            ),
-            end: Pose::from_parts(Vector3::new(0.5, 0.2, 0.5), UnitQuaternion::identity()),
-            constraint: MoveInLine {
-                lateral_tolerance_m: 0.002,
-                orientation_tolerance_rad: Some(0.01),
-            },
-        }
+        fixtures::line(0.002, 0.01)
     }
 
     #[test]
@@ -85,10 +93,13 @@ mod tests {
             &q,
         );
         let l = line();
-        let pieces = linearize(&l, &fe);
-        let res = l
-            .constraint
-            .residual(&l.start, &l.end, &Pose::from_iso(&fe.pose));
+        let pieces = l.linearize(&fe);
+        let res = l.residual_at(&fe);
+        assert_eq!(
+            res,
+            l.constraint
+                .residual(&l.start, &l.end, &Pose::from_iso(&fe.pose))
+        );
         // The knot projects inside the segment, so the clamped and projected distances agree.
         assert_eq!(pieces[1].violation() + pieces[2].violation(), 0.0);
         assert!((pieces[0].violation() - res.position_m).abs() < 1e-12);
@@ -107,7 +118,7 @@ mod tests {
             &Goal::fixed(Isometry3::identity()),
             0.0,
             &q,
-            |fe| linearize(&l, fe),
+            |fe| l.linearize(fe),
         );
         assert!(err < 1e-6, "max error {err}");
     }
