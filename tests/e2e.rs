@@ -64,20 +64,9 @@ fn pick_drop_learned_from_one_demo_succeeds_over_lcm_as_separate_processes() {
         &d("pick.json"),
     ]);
 
+    // One scene file for the simulator and perception.
     let scene = repo_root().join("services/sim/scenes/pick_drop.toml");
     let scene = scene.to_str().unwrap();
-    let st = Command::new(workspace_bin("apprentice-sim"))
-        .args([
-            "--robot",
-            "dual_arm",
-            "--scene",
-            scene,
-            "--write-perception-scene",
-            &d("perception.toml"),
-        ])
-        .status()
-        .unwrap();
-    assert!(st.success());
     let lcm = Lcm::new("udpm://239.255.76.67:7667?ttl=0").unwrap();
     let scene_states = lcm.subscribe_on(channels::SIM_SCENE_STATE, 100).unwrap();
     let poses = lcm.subscribe_on(channels::OBJECT_POSES, 10).unwrap();
@@ -95,7 +84,7 @@ fn pick_drop_learned_from_one_demo_succeeds_over_lcm_as_separate_processes() {
             "apprentice-sim",
             &["--robot", "dual_arm", "--scene", scene, "--speed", "4"],
         ),
-        spawn("apprentice-perception", &["--scene", &d("perception.toml")]),
+        spawn("apprentice-perception", &["--scene", scene]),
         spawn("apprentice-planner", &["--robot", "dual_arm"]),
         spawn("apprentice-executor", &["--robot", "dual_arm"]),
     ];

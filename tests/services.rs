@@ -6,7 +6,7 @@ use apprentice_lcm::Lcm;
 use apprentice_lcmtypes::apprentice::heartbeat_t;
 use apprentice_lcmtypes::bot_core::image_t;
 use apprentice_lcmtypes::channels;
-use apprentice_perception::{Renderer, SceneConfig};
+use apprentice_scene::{Renderer, Scene};
 use apprentice_tests::{
     isolated, lcm_files, python, repo_root, temp_dir, workspace_bin, ChildGuard,
 };
@@ -130,7 +130,7 @@ fn kb_and_perception_serve_rust_and_python_peers() {
         .unwrap();
     let mut lines = BufReader::new(sub.stdout.take().unwrap()).lines();
     assert_eq!(lines.next().unwrap().unwrap(), "READY");
-    let scene = SceneConfig::load(&scene_path).unwrap();
+    let scene = Scene::load(&scene_path).unwrap();
     let img = Renderer::new(scene.render_settings())
         .unwrap()
         .render(

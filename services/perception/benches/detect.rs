@@ -10,10 +10,9 @@
 //! wrapper makes on every call; apriltag-python lends its numpy buffer instead.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use apprentice_perception::tag_image::tag_outer_size;
-use apprentice_perception::{
-    Detector, DetectorConfig, GrayImage, Intrinsics, RenderObject, RenderSettings, Renderer,
-};
+use apprentice_perception::{Detector, DetectorConfig};
+use apprentice_scene::tag_image::tag_outer_size;
+use apprentice_scene::{GrayImage, Intrinsics, RenderObject, RenderSettings, Renderer};
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -175,7 +174,7 @@ fn main() {
         let file = dir.join(format!("{}.pgm", name.replace(' ', "_")));
         std::fs::write(&file, img.to_pgm()).unwrap();
         // Both sides read the same bytes.
-        let img = GrayImage::open(&file).unwrap();
+        let img = apprentice_perception::image::open(&file).unwrap();
         for decimate in [1.0f32, 2.0] {
             let mut det = detector(decimate);
             let rust_tags = det.detect(&img).unwrap().len();

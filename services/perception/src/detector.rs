@@ -10,187 +10,46 @@
 //!   returning.
 #![allow(unsafe_code)]
 
-use crate::camera::Intrinsics;
 use crate::error::{DetectError, PoseError};
-use crate::image::GrayImage;
+use apprentice_scene::tag_image::tag_corners_in_tag_frame;
+use apprentice_scene::{DetectorConfig, Family, GrayImage, Intrinsics};
 use apriltag_sys as sys;
 use nalgebra::{Matrix3, Point2, Point3, Vector3};
-use serde::{Deserialize, Serialize};
 use std::os::raw::c_int;
 
-/// Tag families of the C library.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-pub enum Family {
-    #[serde(rename = "tag36h11")]
-    Tag36h11,
-    #[serde(rename = "tag25h9")]
-    Tag25h9,
-    #[serde(rename = "tag16h5")]
-    Tag16h5,
-    #[serde(rename = "tagCircle21h7")]
-    TagCircle21h7,
-    #[serde(rename = "tagCircle49h12")]
-    TagCircle49h12,
-    #[serde(rename = "tagCustom48h12")]
-    TagCustom48h12,
-    #[serde(rename = "tagStandard41h12")]
-    TagStandard41h12,
-    #[serde(rename = "tagStandard52h13")]
-    TagStandard52h13,
-}
-
-const FAMILY_NAMES: &str = "tag36h11, tag25h9, tag16h5, tagCircle21h7, tagCircle49h12, \
-                            tagCustom48h12, tagStandard41h12, tagStandard52h13";
-
-impl Family {
-    pub const ALL: [Family; 8] = [
-        Family::Tag36h11,
-        Family::Tag25h9,
-        Family::Tag16h5,
-        Family::TagCircle21h7,
-        Family::TagCircle49h12,
-        Family::TagCustom48h12,
-        Family::TagStandard41h12,
-        Family::TagStandard52h13,
-    ];
-
-    /// The name the C library and the config files use.
-    pub fn name(self) -> &'static str {
-        match self {
-            Family::Tag36h11 => "tag36h11",
-            Family::Tag25h9 => "tag25h9",
-            Family::Tag16h5 => "tag16h5",
-            Family::TagCircle21h7 => "tagCircle21h7",
-            Family::TagCircle49h12 => "tagCircle49h12",
-            Family::TagCustom48h12 => "tagCustom48h12",
-            Family::TagStandard41h12 => "tagStandard41h12",
-            Family::TagStandard52h13 => "tagStandard52h13",
-        }
-    }
-
-    fn create(self) -> *mut sys::apriltag_family_t {
-        // SAFETY: the *_create functions take no arguments and return a malloc'ed family (or
-        // null on allocation failure, checked by the caller).
-        unsafe {
-            match self {
-                Family::Tag36h11 => sys::tag36h11_create(),
-                Family::Tag25h9 => sys::tag25h9_create(),
-                Family::Tag16h5 => sys::tag16h5_create(),
-                Family::TagCircle21h7 => sys::tagCircle21h7_create(),
-                Family::TagCircle49h12 => sys::tagCircle49h12_create(),
-                Family::TagCustom48h12 => sys::tagCustom48h12_create(),
-                Family::TagStandard41h12 => sys::tagStandard41h12_create(),
-                Family::TagStandard52h13 => sys::tagStandard52h13_create(),
-            }
-        }
-    }
-
-    /// # Safety
-    /// `fam` must come from `self.create()` and not be used afterwards.
-    unsafe fn destroy(self, fam: *mut sys::apriltag_family_t) {
-        // SAFETY: guaranteed by the caller.
-        unsafe {
-            match self {
-                Family::Tag36h11 => sys::tag36h11_destroy(fam),
-                Family::Tag25h9 => sys::tag25h9_destroy(fam),
-                Family::Tag16h5 => sys::tag16h5_destroy(fam),
-                Family::TagCircle21h7 => sys::tagCircle21h7_destroy(fam),
-                Family::TagCircle49h12 => sys::tagCircle49h12_destroy(fam),
-                Family::TagCustom48h12 => sys::tagCustom48h12_destroy(fam),
-                Family::TagStandard41h12 => sys::tagStandard41h12_destroy(fam),
-                Family::TagStandard52h13 => sys::tagStandard52h13_destroy(fam),
-            }
+/// The C library's constructor and destructor of each family.
+fn family_create(family: Family) -> *mut sys::apriltag_family_t {
+    // SAFETY: the *_create functions take no arguments and return a malloc'ed family (or
+    // null on allocation failure, checked by the caller).
+    unsafe {
+        match family {
+            Family::Tag36h11 => sys::tag36h11_create(),
+            Family::Tag25h9 => sys::tag25h9_create(),
+            Family::Tag16h5 => sys::tag16h5_create(),
+            Family::TagCircle21h7 => sys::tagCircle21h7_create(),
+            Family::TagCircle49h12 => sys::tagCircle49h12_create(),
+            Family::TagCustom48h12 => sys::tagCustom48h12_create(),
+            Family::TagStandard41h12 => sys::tagStandard41h12_create(),
+            Family::TagStandard52h13 => sys::tagStandard52h13_create(),
         }
     }
 }
 
-impl std::fmt::Display for Family {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl std::str::FromStr for Family {
-    type Err = DetectError;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        Family::ALL
-            .into_iter()
-            .find(|f| f.name() == s)
-            .ok_or_else(|| DetectError::UnknownFamily {
-                name: s.to_string(),
-                known: FAMILY_NAMES,
-            })
-    }
-}
-
-/// Detector settings. Defaults are the C library's except `decimate` (see below).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct DetectorConfig {
-    /// Families to look for. Default `["tag36h11"]`.
-    pub families: Vec<Family>,
-    /// Quad detection on an image decimated by this factor (`quad_decimate`); corners are then
-    /// refined on the full image when `refine_edges`. Default 2.0 (C default).
-    pub decimate: f32,
-    /// Gaussian blur (> 0) or sharpening (< 0) sigma in pixels before quad detection
-    /// (`quad_sigma`). Default 0.0.
-    pub sigma: f32,
-    /// Snap quad edges to strong gradients on the full image (`refine_edges`). Default true.
-    pub refine_edges: bool,
-    /// Sharpening of the decoded bit grid (`decode_sharpening`). Default 0.25.
-    pub decode_sharpening: f64,
-    /// Worker threads (`nthreads`). Default 1.
-    pub threads: u32,
-    /// Bit errors corrected when decoding (`bits_corrected`, 0..=3). Default 2.
-    pub max_hamming: u32,
-}
-
-impl Default for DetectorConfig {
-    fn default() -> Self {
-        Self {
-            families: vec![Family::Tag36h11],
-            decimate: 2.0,
-            sigma: 0.0,
-            refine_edges: true,
-            decode_sharpening: 0.25,
-            threads: 1,
-            max_hamming: 2,
+/// # Safety
+/// `fam` must come from `family_create(family)` and not be used afterwards.
+unsafe fn family_destroy(family: Family, fam: *mut sys::apriltag_family_t) {
+    // SAFETY: guaranteed by the caller.
+    unsafe {
+        match family {
+            Family::Tag36h11 => sys::tag36h11_destroy(fam),
+            Family::Tag25h9 => sys::tag25h9_destroy(fam),
+            Family::Tag16h5 => sys::tag16h5_destroy(fam),
+            Family::TagCircle21h7 => sys::tagCircle21h7_destroy(fam),
+            Family::TagCircle49h12 => sys::tagCircle49h12_destroy(fam),
+            Family::TagCustom48h12 => sys::tagCustom48h12_destroy(fam),
+            Family::TagStandard41h12 => sys::tagStandard41h12_destroy(fam),
+            Family::TagStandard52h13 => sys::tagStandard52h13_destroy(fam),
         }
-    }
-}
-
-impl DetectorConfig {
-    pub fn validate(&self) -> Result<(), DetectError> {
-        let bad = |name, value: f64, reason| {
-            Err(DetectError::Config {
-                name,
-                value,
-                reason,
-            })
-        };
-        if !(self.decimate >= 1.0 && self.decimate <= 16.0) {
-            return bad("decimate", self.decimate.into(), "must be in 1..=16");
-        }
-        if !self.sigma.is_finite() || self.sigma.abs() > 20.0 {
-            return bad("sigma", self.sigma.into(), "must be finite, |sigma| <= 20");
-        }
-        if !(0.0..=10.0).contains(&self.decode_sharpening) {
-            return bad(
-                "decode_sharpening",
-                self.decode_sharpening,
-                "must be in 0..=10",
-            );
-        }
-        if !(1..=64).contains(&self.threads) {
-            return bad("threads", self.threads.into(), "must be in 1..=64");
-        }
-        if self.max_hamming > 3 {
-            return bad("max_hamming", self.max_hamming.into(), "must be in 0..=3");
-        }
-        if self.families.is_empty() {
-            return bad("families", 0.0, "at least one family is needed");
-        }
-        Ok(())
     }
 }
 
@@ -241,17 +100,6 @@ impl TagPose {
             nalgebra::UnitQuaternion::from_rotation_matrix(&rot),
         )
     }
-}
-
-/// Corners of a tag of edge `size` in its own frame, in the detector's corner order.
-pub fn tag_corners_in_tag_frame(size: f64) -> [Point3<f64>; 4] {
-    let s = size / 2.0;
-    [
-        Point3::new(-s, s, 0.0),
-        Point3::new(s, s, 0.0),
-        Point3::new(s, -s, 0.0),
-        Point3::new(-s, -s, 0.0),
-    ]
 }
 
 /// The AprilTag detector. Not `Sync`: use one per thread (it is `Send`).
@@ -306,7 +154,7 @@ impl Detector {
                 continue;
             }
             seen.push(family);
-            let fam = family.create();
+            let fam = family_create(family);
             if fam.is_null() {
                 return Err(DetectError::Null {
                     call: "tag family create",
@@ -427,8 +275,9 @@ impl Drop for Detector {
         // SAFETY: td is valid and owned; it is destroyed once, before the families it references.
         unsafe { sys::apriltag_detector_destroy(self.td) };
         for (family, fam) in self.families.drain(..) {
-            // SAFETY: each fam came from family.create() and is no longer registered anywhere.
-            unsafe { family.destroy(fam) };
+            // SAFETY: each fam came from family_create(family) and is no longer registered
+            // anywhere.
+            unsafe { family_destroy(family, fam) };
         }
     }
 }
@@ -600,13 +449,13 @@ fn reprojection_rms(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::tag_image::{tag36h11_cells, TAG36H11_COUNT};
+    use apprentice_scene::tag_image::{tag36h11_cells, TAG36H11_COUNT};
 
     #[test]
     fn rendered_cells_match_the_c_library_tag_images() {
         // The project's tag36h11 table + layout must give the same 10x10 images as C's
         // apriltag_to_image for every id.
-        let fam = Family::Tag36h11.create();
+        let fam = family_create(Family::Tag36h11);
         assert!(!fam.is_null());
         for id in 0..TAG36H11_COUNT as u32 {
             let cells = tag36h11_cells(id).unwrap();
@@ -625,7 +474,7 @@ mod tests {
             }
         }
         // SAFETY: created above, no longer used.
-        unsafe { Family::Tag36h11.destroy(fam) };
+        unsafe { family_destroy(Family::Tag36h11, fam) };
     }
 
     #[test]
@@ -636,10 +485,10 @@ mod tests {
         };
         assert!(matches!(
             Detector::new(bad),
-            Err(DetectError::Config {
+            Err(DetectError::Config(apprentice_scene::DetectorConfigError {
                 name: "decimate",
                 ..
-            })
+            }))
         ));
         let mut det = Detector::new(DetectorConfig::default()).unwrap();
         assert!(matches!(
@@ -650,12 +499,7 @@ mod tests {
             })
         ));
         assert_eq!(det.detect(&GrayImage::filled(8, 8, 128)).unwrap(), vec![]);
-        assert!(matches!(
-            "tag99".parse::<Family>(),
-            Err(DetectError::UnknownFamily { .. })
-        ));
         for f in Family::ALL {
-            assert_eq!(f.name().parse::<Family>().unwrap(), f);
             // Every family can be created and registered.
             let d = Detector::new(DetectorConfig {
                 families: vec![f],
@@ -685,7 +529,9 @@ mod tests {
         };
         assert!(matches!(
             estimate_tag_pose(&det, &k, 0.05),
-            Err(PoseError::Intrinsics { .. })
+            Err(PoseError::Intrinsics(
+                apprentice_scene::IntrinsicsError { .. }
+            ))
         ));
         let k = Intrinsics::new(500.0, 500.0, 320.0, 240.0).unwrap();
         assert!(matches!(

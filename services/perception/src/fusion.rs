@@ -1,7 +1,7 @@
 //! Object pose from several tags: Gauss-Newton on the pixel reprojection error of every corner of
 //! every tag seen on the object, started from the best single-tag pose.
 
-use crate::camera::Intrinsics;
+use apprentice_scene::Intrinsics;
 use nalgebra::{
     Isometry3, Matrix6, Point2, Point3, Translation3, UnitQuaternion, Vector3, Vector6,
 };

@@ -1,223 +1,98 @@
-//! 8-bit grey images: the detector's input and the renderer's output; PGM/PNG/JPEG decoding.
+//! Camera images into [`GrayImage`] (the detector's input, apprentice-scene's type): PGM/PPM,
+//! PNG and JPEG files, and bot_core `image_t` frames.
 
 use crate::error::ImageError;
+use apprentice_scene::image::luma;
+use apprentice_scene::{BufferSizeError, GrayImage};
 use std::path::Path;
 
-/// A grey image, row-major, no padding (stride = width).
-#[derive(Clone, PartialEq, Eq)]
-pub struct GrayImage {
+/// Read a PGM/PPM (binary P5/P6, 8-bit), PNG or JPEG file as grey.
+pub fn open(path: impl AsRef<Path>) -> Result<GrayImage, ImageError> {
+    let path = path.as_ref();
+    let bytes = std::fs::read(path).map_err(|source| ImageError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    decode(&bytes)
+}
+
+/// Decode PGM/PPM, PNG or JPEG bytes (format from the magic number). Colour is reduced to
+/// luma; JPEG is decoded straight to its Y plane.
+pub fn decode(bytes: &[u8]) -> Result<GrayImage, ImageError> {
+    match bytes {
+        [b'P', b'5' | b'6', ..] => decode_pnm(bytes),
+        [0x89, b'P', b'N', b'G', ..] => decode_png(bytes),
+        [0xff, 0xd8, ..] => decode_jpeg(bytes),
+        _ => Err(ImageError::UnknownFormat {
+            magic: bytes.iter().take(4).copied().collect(),
+        }),
+    }
+}
+
+/// Convert a camera frame as carried by bot_core `image_t` (`width`, `height`, `row_stride`,
+/// `pixelformat`, `data`): GRAY, RGB, BGR, RGBA, BGRA and MJPEG (JPEG bytes) are supported.
+pub fn from_camera_frame(
     width: usize,
     height: usize,
-    data: Vec<u8>,
-}
-
-impl std::fmt::Debug for GrayImage {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "GrayImage({}x{})", self.width, self.height)
-    }
-}
-
-impl GrayImage {
-    /// An image filled with one value.
-    pub fn filled(width: usize, height: usize, value: u8) -> Self {
-        Self {
-            width,
-            height,
-            data: vec![value; width * height],
-        }
-    }
-
-    /// Wrap a row-major buffer of exactly `width * height` bytes.
-    pub fn from_vec(width: usize, height: usize, data: Vec<u8>) -> Result<Self, ImageError> {
-        let needed = width * height;
-        if data.len() != needed {
-            return Err(ImageError::BufferSize {
-                width,
-                height,
-                len: data.len(),
-                needed,
-            });
-        }
-        Ok(Self {
-            width,
-            height,
-            data,
-        })
-    }
-
-    /// Copy a buffer with row stride `stride >= width` (bytes per row).
-    pub fn from_strided(
-        width: usize,
-        height: usize,
-        stride: usize,
-        data: &[u8],
-    ) -> Result<Self, ImageError> {
-        let needed = if height == 0 {
-            0
-        } else {
-            stride * (height - 1) + width
-        };
-        if stride < width || data.len() < needed {
-            return Err(ImageError::BufferSize {
-                width,
-                height,
-                len: data.len(),
-                needed,
-            });
-        }
-        let mut out = Vec::with_capacity(width * height);
-        for row in 0..height {
-            out.extend_from_slice(&data[row * stride..row * stride + width]);
-        }
-        Ok(Self {
-            width,
-            height,
-            data: out,
-        })
-    }
-
-    /// Convert interleaved RGB (3 bytes per pixel) to grey with the integer BT.601 luma weights
-    /// (the Y of JPEG): `(77 R + 150 G + 29 B + 128) >> 8`.
-    pub fn from_rgb(width: usize, height: usize, rgb: &[u8]) -> Result<Self, ImageError> {
-        let needed = width * height * 3;
-        if rgb.len() != needed {
-            return Err(ImageError::BufferSize {
-                width,
-                height,
-                len: rgb.len(),
-                needed,
-            });
-        }
-        let data = rgb
-            .chunks_exact(3)
-            .map(|p| luma(p[0], p[1], p[2]))
-            .collect();
-        Ok(Self {
-            width,
-            height,
-            data,
-        })
-    }
-
-    pub fn width(&self) -> usize {
-        self.width
-    }
-
-    pub fn height(&self) -> usize {
-        self.height
-    }
-
-    /// Row-major pixels, `width * height` bytes.
-    pub fn as_bytes(&self) -> &[u8] {
-        &self.data
-    }
-
-    pub fn into_vec(self) -> Vec<u8> {
-        self.data
-    }
-
-    /// Pixel at column `u`, row `v`; `None` outside the image.
-    pub fn get(&self, u: usize, v: usize) -> Option<u8> {
-        if u < self.width && v < self.height {
-            self.data.get(v * self.width + u).copied()
-        } else {
-            None
-        }
-    }
-
-    /// Read a PGM/PPM (binary P5/P6, 8-bit), PNG or JPEG file as grey.
-    pub fn open(path: impl AsRef<Path>) -> Result<Self, ImageError> {
-        let path = path.as_ref();
-        let bytes = std::fs::read(path).map_err(|source| ImageError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        Self::decode(&bytes)
-    }
-
-    /// Decode PGM/PPM, PNG or JPEG bytes (format from the magic number). Colour is reduced to
-    /// luma; JPEG is decoded straight to its Y plane.
-    pub fn decode(bytes: &[u8]) -> Result<Self, ImageError> {
-        match bytes {
-            [b'P', b'5' | b'6', ..] => decode_pnm(bytes),
-            [0x89, b'P', b'N', b'G', ..] => decode_png(bytes),
-            [0xff, 0xd8, ..] => decode_jpeg(bytes),
-            _ => Err(ImageError::UnknownFormat {
-                magic: bytes.iter().take(4).copied().collect(),
-            }),
-        }
-    }
-
-    /// Convert a camera frame as carried by bot_core `image_t` (`width`, `height`, `row_stride`,
-    /// `pixelformat`, `data`): GRAY, RGB, BGR, RGBA, BGRA and MJPEG (JPEG bytes) are supported.
-    pub fn from_camera_frame(
-        width: usize,
-        height: usize,
-        row_stride: usize,
-        pixelformat: i32,
-        data: &[u8],
-    ) -> Result<Self, ImageError> {
-        let channels = match pixelformat {
-            pixel_format::GRAY => 1,
-            pixel_format::RGB | pixel_format::BGR => 3,
-            pixel_format::RGBA | pixel_format::BGRA => 4,
-            pixel_format::MJPEG => {
-                let img = decode_jpeg(data)?;
-                if (img.width, img.height) != (width, height) {
-                    return Err(ImageError::Unsupported {
-                        what: format!(
-                            "JPEG is {}x{}, message says {width}x{height}",
-                            img.width, img.height
-                        ),
-                    });
-                }
-                return Ok(img);
-            }
-            other => {
+    row_stride: usize,
+    pixelformat: i32,
+    data: &[u8],
+) -> Result<GrayImage, ImageError> {
+    let channels = match pixelformat {
+        pixel_format::GRAY => 1,
+        pixel_format::RGB | pixel_format::BGR => 3,
+        pixel_format::RGBA | pixel_format::BGRA => 4,
+        pixel_format::MJPEG => {
+            let img = decode_jpeg(data)?;
+            if (img.width(), img.height()) != (width, height) {
                 return Err(ImageError::Unsupported {
-                    what: format!("image_t pixelformat {other}"),
-                })
+                    what: format!(
+                        "JPEG is {}x{}, message says {width}x{height}",
+                        img.width(),
+                        img.height()
+                    ),
+                });
             }
-        };
-        let row_bytes = width * channels;
-        let needed = if height == 0 {
-            0
-        } else {
-            row_stride * (height - 1) + row_bytes
-        };
-        if row_stride < row_bytes || data.len() < needed {
-            return Err(ImageError::BufferSize {
-                width,
-                height,
-                len: data.len(),
-                needed,
-            });
+            return Ok(img);
         }
-        if channels == 1 {
-            return Self::from_strided(width, height, row_stride, data);
+        other => {
+            return Err(ImageError::Unsupported {
+                what: format!("image_t pixelformat {other}"),
+            })
         }
-        let bgr = matches!(pixelformat, pixel_format::BGR | pixel_format::BGRA);
-        let mut out = Vec::with_capacity(width * height);
-        for v in 0..height {
-            let row = &data[v * row_stride..v * row_stride + row_bytes];
-            for p in row.chunks_exact(channels) {
-                let (r, g, b) = if bgr {
-                    (p[2], p[1], p[0])
-                } else {
-                    (p[0], p[1], p[2])
-                };
-                out.push(luma(r, g, b));
-            }
+    };
+    let row_bytes = width * channels;
+    let needed = if height == 0 {
+        0
+    } else {
+        row_stride * (height - 1) + row_bytes
+    };
+    if row_stride < row_bytes || data.len() < needed {
+        return Err(BufferSizeError {
+            width,
+            height,
+            len: data.len(),
+            needed,
         }
-        Self::from_vec(width, height, out)
+        .into());
     }
-
-    /// Encode as binary PGM (P5, maxval 255).
-    pub fn to_pgm(&self) -> Vec<u8> {
-        let mut out = format!("P5\n{} {}\n255\n", self.width, self.height).into_bytes();
-        out.extend_from_slice(&self.data);
-        out
+    if channels == 1 {
+        return Ok(GrayImage::from_strided(width, height, row_stride, data)?);
     }
+    let bgr = matches!(pixelformat, pixel_format::BGR | pixel_format::BGRA);
+    let mut out = Vec::with_capacity(width * height);
+    for v in 0..height {
+        let row = &data[v * row_stride..v * row_stride + row_bytes];
+        for p in row.chunks_exact(channels) {
+            let (r, g, b) = if bgr {
+                (p[2], p[1], p[0])
+            } else {
+                (p[0], p[1], p[2])
+            };
+            out.push(luma(r, g, b));
+        }
+    }
+    Ok(GrayImage::from_vec(width, height, out)?)
 }
 
 /// bot_core `image_t` pixel format codes (the Camunits FourCC values) that the converter accepts.
@@ -228,12 +103,6 @@ pub mod pixel_format {
     pub const RGBA: i32 = 876758866;
     pub const BGRA: i32 = 877807426;
     pub const MJPEG: i32 = 1196444237;
-}
-
-fn luma(r: u8, g: u8, b: u8) -> u8 {
-    let y = (77 * u32::from(r) + 150 * u32::from(g) + 29 * u32::from(b) + 128) >> 8;
-    // 77 + 150 + 29 = 256, so y <= 255.
-    y.min(255) as u8
 }
 
 fn decode_pnm(bytes: &[u8]) -> Result<GrayImage, ImageError> {
@@ -300,9 +169,9 @@ fn decode_pnm(bytes: &[u8]) -> Result<GrayImage, ImageError> {
     }
     let raster = &raster[..needed];
     if channels == 3 {
-        GrayImage::from_rgb(width, height, raster)
+        Ok(GrayImage::from_rgb(width, height, raster)?)
     } else {
-        GrayImage::from_vec(width, height, raster.to_vec())
+        Ok(GrayImage::from_vec(width, height, raster.to_vec())?)
     }
 }
 
@@ -344,7 +213,7 @@ fn decode_png(bytes: &[u8]) -> Result<GrayImage, ImageError> {
             });
         }
     }
-    GrayImage::from_vec(width, height, data)
+    Ok(GrayImage::from_vec(width, height, data)?)
 }
 
 fn decode_jpeg(bytes: &[u8]) -> Result<GrayImage, ImageError> {
@@ -371,7 +240,7 @@ fn decode_jpeg(bytes: &[u8]) -> Result<GrayImage, ImageError> {
             what: format!("JPEG decoded to {} bytes for {width}x{height}", data.len()),
         });
     }
-    GrayImage::from_vec(width, height, data)
+    Ok(GrayImage::from_vec(width, height, data)?)
 }
 
 #[cfg(test)]
@@ -383,62 +252,49 @@ mod tests {
         let img = GrayImage::from_vec(3, 2, vec![0, 1, 2, 250, 254, 255]).unwrap();
         let pgm = img.to_pgm();
         assert_eq!(&pgm[..11], b"P5\n3 2\n255\n");
-        assert_eq!(GrayImage::decode(&pgm).unwrap(), img);
+        assert_eq!(decode(&pgm).unwrap(), img);
         let commented = b"P5 # made by hand\n3\n2 255\n\x00\x01\x02\xfa\xfe\xff".to_vec();
-        assert_eq!(GrayImage::decode(&commented).unwrap(), img);
+        assert_eq!(decode(&commented).unwrap(), img);
     }
 
     #[test]
     fn errors_name_the_problem() {
         assert!(matches!(
-            GrayImage::decode(b"GIF89a"),
+            decode(b"GIF89a"),
             Err(ImageError::UnknownFormat { .. })
         ));
         assert!(matches!(
-            GrayImage::decode(b"P5\n4 4\n255\n\x00\x01"),
+            decode(b"P5\n4 4\n255\n\x00\x01"),
             Err(ImageError::PnmTruncated {
                 needed: 16,
                 available: 2
             })
         ));
         assert!(matches!(
-            GrayImage::decode(b"P5\n4 4\n65535\n"),
+            decode(b"P5\n4 4\n65535\n"),
             Err(ImageError::Unsupported { .. })
         ));
-        assert!(matches!(
-            GrayImage::from_vec(2, 2, vec![0; 3]),
-            Err(ImageError::BufferSize { needed: 4, .. })
-        ));
-    }
-
-    #[test]
-    fn rgb_to_luma_weights() {
-        let img = GrayImage::from_rgb(3, 1, &[255, 0, 0, 0, 255, 0, 255, 255, 255]).unwrap();
-        assert_eq!(img.as_bytes(), &[77, 149, 255]);
+        // A PPM raster converts to luma with the scene crate's weights.
+        let ppm = b"P6\n1 1\n255\n\xff\x00\x00";
+        assert_eq!(decode(ppm).unwrap().as_bytes(), &[77]);
     }
 
     #[test]
     fn camera_frames() {
-        let gray = GrayImage::from_camera_frame(2, 2, 3, pixel_format::GRAY, &[1, 2, 0, 3, 4]);
+        let gray = from_camera_frame(2, 2, 3, pixel_format::GRAY, &[1, 2, 0, 3, 4]);
         assert_eq!(gray.unwrap().as_bytes(), &[1, 2, 3, 4]);
         let rgb = [255, 0, 0, 0, 0, 255];
-        let a = GrayImage::from_camera_frame(2, 1, 6, pixel_format::RGB, &rgb).unwrap();
-        let b = GrayImage::from_camera_frame(2, 1, 6, pixel_format::BGR, &rgb).unwrap();
+        let a = from_camera_frame(2, 1, 6, pixel_format::RGB, &rgb).unwrap();
+        let b = from_camera_frame(2, 1, 6, pixel_format::BGR, &rgb).unwrap();
         assert_eq!(a.as_bytes(), &[77, 29]);
         assert_eq!(b.as_bytes(), &[29, 77]);
         assert!(matches!(
-            GrayImage::from_camera_frame(2, 2, 2, pixel_format::GRAY, &[0; 3]),
-            Err(ImageError::BufferSize { needed: 4, .. })
+            from_camera_frame(2, 2, 2, pixel_format::GRAY, &[0; 3]),
+            Err(ImageError::BufferSize(BufferSizeError { needed: 4, .. }))
         ));
         assert!(matches!(
-            GrayImage::from_camera_frame(2, 2, 2, 1498831189, &[0; 8]),
+            from_camera_frame(2, 2, 2, 1498831189, &[0; 8]),
             Err(ImageError::Unsupported { .. })
         ));
-    }
-
-    #[test]
-    fn strided_copy_drops_padding() {
-        let img = GrayImage::from_strided(2, 2, 4, &[1, 2, 9, 9, 3, 4]).unwrap();
-        assert_eq!(img.as_bytes(), &[1, 2, 3, 4]);
     }
 }

@@ -1,34 +1,24 @@
 //! Perception: AprilTag detection (the reference C library, through a safe wrapper), tag poses,
-//! object poses through a tag-to-object map, and a rendering pinhole camera for simulation and
-//! ground-truth tests.
+//! and object poses through the tag-to-object map of a scene file.
 //!
-//! Conventions (shared by the detector and the renderer):
-//! - camera frame x right, y down, z forward, metres;
-//! - pixel `(u, v)` covers `[u, u+1) x [v, v+1)` (centre at `+0.5`), as in the C library;
-//! - tag frame: origin at the tag centre, x right, y down, z into the tag; the tag size is the
-//!   edge of the black square; corners are reported in the order (-s,+s), (+s,+s), (+s,-s),
-//!   (-s,-s) of that frame.
+//! Scene files, the camera model, grey images and the renderer that makes ground-truth images
+//! are apprentice-scene's; the conventions (camera frame, pixel squares, tag frame and corner
+//! order) are stated there and shared by the detector.
 #![deny(unsafe_code)]
 
-pub mod camera;
 pub mod detector;
 pub mod error;
 pub mod fusion;
 pub mod image;
 pub mod mount;
-pub mod render;
-pub mod scene;
+pub mod objects;
 pub mod service;
-#[rustfmt::skip]
-pub mod tag36h11;
-pub mod tag_image;
 
-pub use camera::Intrinsics;
-pub use detector::{estimate_tag_pose, Detection, Detector, DetectorConfig, Family, TagPose};
-pub use error::{DetectError, ImageError, PoseError, RenderError, SceneError};
-pub use image::GrayImage;
-pub use render::{RenderObject, RenderSettings, Renderer, TagPlacement};
-pub use scene::{ObjectEstimate, ObjectMap, SceneConfig, TagObservation};
+pub use detector::{estimate_tag_pose, Detection, Detector, TagPose};
+pub use error::{DetectError, ImageError, PoseError};
+pub use objects::{ObjectEstimate, ObjectMap, TagObservation};
+// The scene crate's types this crate's API takes.
+pub use apprentice_scene::{DetectorConfig, Family, GrayImage, Intrinsics, Scene};
 
 /// Result of processing one image.
 #[derive(Debug, Clone, PartialEq)]
@@ -42,12 +32,12 @@ pub struct Frame {
 pub struct Perception {
     detector: Detector,
     camera: Intrinsics,
-    scene: SceneConfig,
+    scene: Scene,
     map: ObjectMap,
 }
 
 impl Perception {
-    pub fn new(scene: SceneConfig) -> Result<Self, DetectError> {
+    pub fn new(scene: Scene) -> Result<Self, DetectError> {
         let detector = Detector::new(scene.detector.clone())?;
         Ok(Self {
             detector,
@@ -57,7 +47,7 @@ impl Perception {
         })
     }
 
-    pub fn scene(&self) -> &SceneConfig {
+    pub fn scene(&self) -> &Scene {
         &self.scene
     }
 

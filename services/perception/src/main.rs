@@ -1,7 +1,7 @@
 //! `apprentice-perception --scene FILE`: AprilTag detection on camera images from the bus.
 use anyhow::Context;
 use apprentice_perception::service::{run, PerceptionService};
-use apprentice_perception::SceneConfig;
+use apprentice_perception::Scene;
 use apprentice_service::{BusArgs, Heartbeat, ServiceStats, Shutdown, SystemClock};
 use clap::Parser;
 use std::sync::Arc;
@@ -27,8 +27,8 @@ struct Args {
 fn main() -> anyhow::Result<()> {
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("info")).init();
     let args = Args::parse();
-    let scene = SceneConfig::load(&args.scene)
-        .with_context(|| format!("scene {}", args.scene.display()))?;
+    let scene =
+        Scene::load(&args.scene).with_context(|| format!("scene {}", args.scene.display()))?;
     let lcm = args.bus.open()?;
     let clock = Arc::new(SystemClock);
     let mut service = PerceptionService::new(scene, clock.clone())?;

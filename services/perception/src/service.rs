@@ -3,7 +3,7 @@
 //! [`PerceptionService::handle_image`] is the whole per-image logic and takes the bus message, so
 //! tests and log replay drive it without a bus; [`run`] is the loop the binary runs.
 
-use crate::{GrayImage, Perception, SceneConfig};
+use crate::{Perception, Scene};
 use apprentice_lcm::{Lcm, LcmError, RecvError};
 use apprentice_lcmtypes::apprentice::{
     object_pose_t, object_poses_t, tag_detection_t, tag_detections_t,
@@ -56,7 +56,7 @@ pub struct PerceptionService {
 }
 
 impl PerceptionService {
-    pub fn new(scene: SceneConfig, clock: Arc<dyn Clock>) -> Result<Self, crate::DetectError> {
+    pub fn new(scene: Scene, clock: Arc<dyn Clock>) -> Result<Self, crate::DetectError> {
         Ok(PerceptionService {
             perception: Perception::new(scene)?,
             clock,
@@ -135,7 +135,7 @@ impl PerceptionService {
         if w == 0 || h == 0 {
             return Err(bad());
         }
-        let gray = GrayImage::from_camera_frame(w, h, stride, img.pixelformat, &img.data)?;
+        let gray = crate::image::from_camera_frame(w, h, stride, img.pixelformat, &img.data)?;
         let t0 = std::time::Instant::now();
         let frame = self.perception.process(&gray)?;
         let detect_ms = t0.elapsed().as_secs_f64() * 1e3;

@@ -2,7 +2,8 @@
 //! corner within 0.1 px.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use apprentice_perception::{Detector, DetectorConfig, GrayImage};
+use apprentice_perception::image::open;
+use apprentice_perception::{Detector, DetectorConfig};
 use std::path::PathBuf;
 
 const IMAGES: [(&str, usize); 3] = [
@@ -51,7 +52,7 @@ fn reference_config() -> DetectorConfig {
 fn regression_images_match_reference_detections() {
     let mut det = Detector::new(reference_config()).unwrap();
     for (name, count) in IMAGES {
-        let img = GrayImage::open(data(&format!("{name}.pgm"))).unwrap();
+        let img = open(data(&format!("{name}.pgm"))).unwrap();
         assert_eq!((img.width(), img.height()), (799, 533));
         let expected = reference(name);
         assert_eq!(expected.len(), count, "{name}: reference file");
@@ -90,8 +91,8 @@ fn regression_images_match_reference_detections() {
 fn jpeg_decodes_to_nearly_the_reference_grey() {
     // zune-jpeg's Y plane vs. the upstream decoder's: same size, almost all pixels within 1.
     for (name, _) in IMAGES {
-        let jpg = GrayImage::open(data(&format!("{name}.jpg"))).unwrap();
-        let pgm = GrayImage::open(data(&format!("{name}.pgm"))).unwrap();
+        let jpg = open(data(&format!("{name}.jpg"))).unwrap();
+        let pgm = open(data(&format!("{name}.pgm"))).unwrap();
         assert_eq!((jpg.width(), jpg.height()), (pgm.width(), pgm.height()));
         let far = jpg
             .as_bytes()
@@ -116,7 +117,7 @@ fn jpeg_decodes_to_nearly_the_reference_grey() {
 #[test]
 fn json_output_shape() {
     use apprentice_perception::{detections_json, estimate_tag_pose, Intrinsics};
-    let img = GrayImage::open(data("34139872896_defdb2f8d9_c.pgm")).unwrap();
+    let img = open(data("34139872896_defdb2f8d9_c.pgm")).unwrap();
     let mut det = Detector::new(reference_config()).unwrap();
     let k = Intrinsics::new(700.0, 700.0, 399.5, 266.5).unwrap();
     let list: Vec<_> = det

@@ -6,15 +6,15 @@ use apprentice_lcm::Lcm;
 use apprentice_lcmtypes::bot_core::image_t;
 use apprentice_lcmtypes::channels;
 use apprentice_perception::service::{run, ImageRejected, PerceptionService};
-use apprentice_perception::{GrayImage, Renderer, SceneConfig};
+use apprentice_scene::{GrayImage, Renderer, Scene};
 use apprentice_service::{ManualClock, ServiceStats, Shutdown};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use rand::SeedableRng;
 use std::sync::Arc;
 use std::time::Duration;
 
-fn scene() -> SceneConfig {
-    SceneConfig::load(concat!(
+fn scene() -> Scene {
+    Scene::load(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/scenes/three_objects.toml"
     ))
@@ -35,7 +35,7 @@ fn camera_image(img: &GrayImage, utime: i64) -> image_t {
     }
 }
 
-fn rendered(scene: &SceneConfig, seed: u64) -> GrayImage {
+fn rendered(scene: &Scene, seed: u64) -> GrayImage {
     let mut settings = scene.render_settings();
     settings.blur_sigma = 0.8;
     settings.noise_sigma = 2.0;
@@ -239,16 +239,27 @@ fn over_the_bus_the_camera_follows_robot_states() {
     let lcm = Lcm::new("memq://perception-mount-test").unwrap();
     let poses = lcm.subscribe_on(channels::OBJECT_POSES, 10).unwrap();
     let shutdown = Shutdown::manual();
+    let stats = Arc::new(ServiceStats::default());
     let server = {
         let (lcm, shutdown, scene) = (lcm.clone(), shutdown.clone(), scene.clone());
+        let stats = stats.clone();
         std::thread::spawn(move || {
             let mut svc = PerceptionService::new(scene, Arc::new(ManualClock::new(0)))
                 .unwrap()
                 .with_robot_mount(RobotMount::new(pan_camera_robot()).unwrap());
-            run(&lcm, &mut svc, &ServiceStats::default(), &shutdown)
+            run(&lcm, &mut svc, &stats, &shutdown)
         })
     };
-    std::thread::sleep(Duration::from_millis(100));
+    // The robot state must not be published before the service subscribes (memq keeps nothing
+    // for late subscribers): wait for the state it sets once subscribed.
+    let t0 = std::time::Instant::now();
+    while stats.state().1 != "waiting for images" {
+        assert!(
+            t0.elapsed() < Duration::from_secs(20),
+            "service never subscribed"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
     let pan = 0.3f32;
     let state = robot_state_t {
         num_joints: 1,

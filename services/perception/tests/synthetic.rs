@@ -2,11 +2,11 @@
 //! every tag36h11 id decodes, and object poses of a rendered three-object scene.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use apprentice_perception::render::project_tag_corners;
-use apprentice_perception::tag_image::{tag_outer_size, TAG36H11_COUNT};
-use apprentice_perception::{
-    estimate_tag_pose, Detection, Detector, DetectorConfig, GrayImage, Intrinsics, Perception,
-    RenderObject, RenderSettings, Renderer, SceneConfig, TagPlacement,
+use apprentice_perception::{estimate_tag_pose, Detection, Detector, DetectorConfig, Perception};
+use apprentice_scene::render::project_tag_corners;
+use apprentice_scene::tag_image::{tag_outer_size, TAG36H11_COUNT};
+use apprentice_scene::{
+    GrayImage, Intrinsics, RenderObject, RenderSettings, Renderer, Scene, TagPlacement,
 };
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
@@ -270,7 +270,7 @@ fn every_tag36h11_id_decodes() {
 #[test]
 fn three_object_scene_object_poses() {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/three_objects.toml");
-    let scene = SceneConfig::load(path).unwrap();
+    let scene = Scene::load(path).unwrap();
     let mount = scene.camera.mount.isometry();
     let mut settings = scene.render_settings();
     settings.blur_sigma = 0.8;

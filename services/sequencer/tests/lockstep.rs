@@ -8,7 +8,7 @@ use apprentice_kb::generator::PaperTask;
 use apprentice_robot::Robot;
 use apprentice_sequencer::lockstep::{learn_paper_tasks, run_trial};
 use apprentice_sequencer::{kin, OperatorMode, Sequencer, SequencerConfig};
-use apprentice_sim::{Sim, SimConfig, SimScene, TrackingModel};
+use apprentice_sim::{Sim, SimConfig, TrackingModel};
 
 fn trial(
     task: PaperTask,
@@ -23,7 +23,7 @@ fn trial(
         .remove(0);
     let mut sim = Sim::new(
         robot.clone(),
-        SimScene::load(scene).unwrap(),
+        apprentice_sim::scene::load(scene).unwrap(),
         SimConfig {
             tracking,
             seed: 3,

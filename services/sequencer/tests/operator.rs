@@ -12,7 +12,7 @@ use apprentice_lcmtypes::apprentice::{
 use apprentice_robot::Robot;
 use apprentice_sequencer::lockstep::{ground_truth, learn_paper_tasks, plan_msg};
 use apprentice_sequencer::{kin, OperatorMode, Output, Sequencer, SequencerConfig};
-use apprentice_sim::{Sim, SimConfig, SimScene, TrackingModel};
+use apprentice_sim::{Sim, SimConfig, TrackingModel};
 
 fn status(state: i8, plan_id: &str) -> exec_status_t {
     exec_status_t {
@@ -46,7 +46,7 @@ fn setup(task: PaperTask, scene: &str, cfg: SequencerConfig) -> (Robot, Sim, Seq
         .remove(0);
     let sim = Sim::new(
         robot.clone(),
-        SimScene::load(scene).unwrap(),
+        apprentice_sim::scene::load(scene).unwrap(),
         SimConfig {
             tracking: TrackingModel::None,
             seed: 0,

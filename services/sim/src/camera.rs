@@ -1,25 +1,15 @@
 //! The simulated camera: renders the scene's tagged boxes from the camera pose into a bot_core
-//! `image_t` (8-bit GRAY, row stride = width).
+//! `image_t` (8-bit GRAY, row stride = width), with apprentice-scene's renderer.
 
 use crate::error::SimError;
 use crate::sim::Sim;
 use apprentice_lcmtypes::bot_core::image_t;
-use apprentice_perception::{RenderObject, RenderSettings, Renderer};
+use apprentice_scene::{RenderObject, Renderer, Scene};
 use rand::RngCore;
 
-/// A renderer for a scene's camera and render settings.
-pub fn renderer(scene: &crate::SimScene) -> Result<Renderer, SimError> {
-    let mut s = RenderSettings::new(
-        scene.camera.width,
-        scene.camera.height,
-        scene.camera.intrinsics(),
-    );
-    s.supersample = scene.render.supersample;
-    s.blur_sigma = scene.render.blur_sigma;
-    s.noise_sigma = scene.render.noise_sigma;
-    Renderer::new(s).map_err(|e| SimError::Render {
-        message: e.to_string(),
-    })
+/// A renderer for a scene's camera and `[render]` settings.
+pub fn renderer(scene: &Scene) -> Result<Renderer, SimError> {
+    Ok(Renderer::new(scene.render_settings())?)
 }
 
 /// Render `objects` into an image stamped `utime`.
@@ -29,11 +19,7 @@ pub fn render_image(
     utime: i64,
     rng: &mut dyn RngCore,
 ) -> Result<image_t, SimError> {
-    let img = renderer
-        .render(objects, rng)
-        .map_err(|e| SimError::Render {
-            message: e.to_string(),
-        })?;
+    let img = renderer.render(objects, rng)?;
     let (w, h) = (img.width(), img.height());
     let data = img.into_vec();
     Ok(image_t {

@@ -7,33 +7,25 @@ use std::path::PathBuf;
 pub enum SimError {
     #[error("scene '{spec}' not found (tried {tried:?})")]
     SceneNotFound { spec: String, tried: Vec<PathBuf> },
-    #[error("scene {path}: {source}")]
-    SceneIo {
-        path: PathBuf,
-        source: std::io::Error,
+    #[error(transparent)]
+    Scene(#[from] apprentice_scene::SceneError),
+    #[error("scene: object '{object}' has no {missing}; the simulator needs every object's size and pose")]
+    ObjectIncomplete {
+        object: String,
+        missing: &'static str,
     },
-    #[error("scene {path}: {message}")]
-    SceneParse { path: PathBuf, message: String },
-    #[error("scene: {field} = {value}: {reason}")]
-    SceneValue {
-        field: String,
+    #[error("{arg} = {value}: {reason}")]
+    Rate {
+        arg: &'static str,
         value: f64,
         reason: &'static str,
     },
-    #[error("scene: unknown task '{task}' (expected one of {expected})")]
-    UnknownTask { task: String, expected: String },
-    #[error("scene: task '{task}' needs an object of type '{object_type}'")]
-    TaskObjectMissing { task: String, object_type: String },
-    #[error("scene: {context} names object '{name}', which the scene does not have")]
-    UnknownObject { name: String, context: String },
-    #[error("scene (perception part): {message}")]
-    Perception { message: String },
     #[error("tracking error model '{spec}': {reason} (expected none | field:RMS_M[:LENGTH_M])")]
     TrackingModel { spec: String, reason: &'static str },
     #[error("robot '{robot}': {message}")]
     Robot { robot: String, message: String },
-    #[error("render: {message}")]
-    Render { message: String },
+    #[error(transparent)]
+    Render(#[from] apprentice_scene::RenderError),
 }
 
 /// Why one command was not applied (the service counts it, logs it, replies with an error and

@@ -1,11 +1,13 @@
 //! apprentice-sim: a kinematic simulator standing where a real robot driver would be on the bus.
 //!
-//! - [`scene`]: scene files (TOML): tagged objects, grasp regions, container, bore, hinge,
-//!   button, table, the task whose success checks apply, randomisation groups.
+//! - [`scene`]: the shipped scenes by name (`scenes/`) or scene files by path, in
+//!   apprentice-scene's format ([`Scene`]: tagged objects, grasp regions, container, bore,
+//!   hinge, button, table, the [`Task`] whose success checks apply, randomisation groups).
 //! - [`sim`]: [`Sim`], stepped by its caller (time and randomness are inputs): joint targets
-//!   within velocity limits, tracking error, grasping, door, button, success checks.
+//!   within velocity limits, tracking error, grasping, door, button, and (in its `checks`
+//!   module) the physical success checks of each [`Task`].
 //! - [`tracking`]: the workspace-dependent tracking error field (`--tracking-error`).
-//! - [`camera`]: renders the objects with apprentice-perception's renderer into bot_core images.
+//! - [`camera`]: renders the objects with apprentice-scene's renderer into bot_core images.
 //! - [`service`]: the bus loop of `apprentice-sim` (commands in; robot state, images, clock and
 //!   scene state out), paced by a simulation clock that may run faster than real time.
 //!
@@ -18,7 +20,7 @@ pub mod service;
 pub mod sim;
 pub mod tracking;
 
+pub use apprentice_scene::{Scene, Task};
 pub use error::{CommandError, SimError};
-pub use scene::SimScene;
 pub use sim::{Sim, SimConfig};
 pub use tracking::{TrackingField, TrackingModel};

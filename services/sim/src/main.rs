@@ -3,7 +3,7 @@ use anyhow::Context;
 use apprentice_robot::Robot;
 use apprentice_service::{BusArgs, Clock, Heartbeat, ServiceStats, Shutdown, SystemClock};
 use apprentice_sim::service::{run, Rates, SimService, SERVICE};
-use apprentice_sim::{Sim, SimConfig, SimScene, TrackingModel};
+use apprentice_sim::{Sim, SimConfig, TrackingModel};
 use clap::Parser;
 use std::sync::Arc;
 
@@ -44,9 +44,6 @@ struct Args {
     /// Keep the camera at the scene's fixed mount even when the robot has a camera_mount.
     #[arg(long)]
     fixed_camera: bool,
-    /// Write the perception scene derived from --scene to this file and exit.
-    #[arg(long)]
-    write_perception_scene: Option<std::path::PathBuf>,
     #[command(flatten)]
     bus: BusArgs,
 }
@@ -54,12 +51,8 @@ struct Args {
 fn main() -> anyhow::Result<()> {
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("info")).init();
     let args = Args::parse();
-    let mut scene = SimScene::load(&args.scene).with_context(|| format!("scene {}", args.scene))?;
-    if let Some(path) = &args.write_perception_scene {
-        std::fs::write(path, scene.perception_scene_toml()?)
-            .with_context(|| format!("write {}", path.display()))?;
-        return Ok(());
-    }
+    let mut scene = apprentice_sim::scene::load(&args.scene)
+        .with_context(|| format!("scene {}", args.scene))?;
     if args.fixed_camera {
         scene.camera_on_robot = false;
     }

@@ -16,7 +16,7 @@ use apprentice_lcmtypes::apprentice::{
 };
 use apprentice_lcmtypes::bot_core::{image_t, pose_t, robot_state_t};
 use apprentice_lcmtypes::channels;
-use apprentice_perception::{RenderObject, Renderer};
+use apprentice_scene::{RenderObject, Renderer};
 use apprentice_service::{error_reply, Clock, ServiceStats, Shutdown};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -54,11 +54,7 @@ impl Default for Rates {
 
 impl Rates {
     pub fn validate(&self) -> Result<(), SimError> {
-        let bad = |field: &str, value: f64, reason| SimError::SceneValue {
-            field: field.to_string(),
-            value,
-            reason,
-        };
+        let bad = |arg: &'static str, value: f64, reason| SimError::Rate { arg, value, reason };
         if !(self.rate_hz >= 1.0 && self.rate_hz <= 10_000.0) {
             return Err(bad("--rate-hz", self.rate_hz, "must be in 1..=10000"));
         }

@@ -17,14 +17,17 @@
 //!    `2 radius + 2 cm` from the grasp point; a released free object drops straight down onto a
 //!    container's floor (when above its opening) or the table (`table_z`), or stays;
 //! 5. buttons: pressed while a tool point is in the press region (and a blocking door is open);
-//! 6. the success checks' running maxima (wall clearance while extracting, tray tilt) update.
+//! 6. the success checks' running maxima (wall clearance while extracting, tray tilt) update
+//!    (the checks of each task are in the `checks` submodule).
+
+mod checks;
 
 use crate::error::{CommandError, SimError};
-use crate::scene::{SimObjectConfig, SimScene};
+use crate::scene::Body;
 use crate::tracking::{TrackingField, TrackingModel};
 use apprentice_lcmtypes::apprentice::{
-    gripper_command_t, joint_command_t, sim_button_t, sim_check_t, sim_door_t, sim_effector_t,
-    sim_object_t, sim_scene_state_t,
+    gripper_command_t, joint_command_t, sim_button_t, sim_door_t, sim_effector_t, sim_object_t,
+    sim_scene_state_t,
 };
 use apprentice_lcmtypes::bot_core::{
     position_3d_t, quaternion_t, robot_state_t, twist_t, vector_3d_t,
@@ -32,7 +35,8 @@ use apprentice_lcmtypes::bot_core::{
 use apprentice_robot::nalgebra::{DMatrix, DVector, Matrix6xX};
 use apprentice_robot::support::SupportPolygon;
 use apprentice_robot::{FrameId, KinematicState, Robot};
-use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector2, Vector3};
+use apprentice_scene::{RenderObject, Scene};
+use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -89,6 +93,8 @@ struct Holder {
 
 #[derive(Debug, Clone)]
 struct Object {
+    /// Box, start pose and check radius, from the scene.
+    body: Body,
     /// `base_from_object` now.
     pose: Isometry3<f64>,
     /// At the last reset (a hinged object's closed pose).
@@ -99,18 +105,19 @@ struct Object {
     was_pressed: bool,
 }
 
-/// Cylinder axis end points (lower, upper) in the box frame, the cylinder, bore radius and mouth
-/// height.
-type CylinderInBore<'a> = (Point3<f64>, Point3<f64>, &'a SimObjectConfig, f64, f64);
-
-/// Running values of the success checks since the last reset.
-#[derive(Debug, Clone, Default)]
-struct Accumulators {
-    max_wall_offset_m: f64,
-    max_tray_tilt_rad: f64,
-    /// Legged robots: centre of mass outside the support polygon (m), foot drift (m).
-    max_com_outside_m: f64,
-    max_foot_drift_m: f64,
+impl Object {
+    /// At the body's start pose, closed, held by nobody.
+    fn at_start(body: Body) -> Object {
+        Object {
+            body,
+            pose: body.start,
+            initial: body.start,
+            holders: Vec::new(),
+            angle: 0.0,
+            pressed: false,
+            was_pressed: false,
+        }
+    }
 }
 
 /// A legged robot's support at its last reset: the polygon under its feet and the feet's poses.
@@ -123,7 +130,7 @@ struct Support {
 /// A kinematic simulation of one robot in one scene.
 pub struct Sim {
     robot: Robot,
-    scene: SimScene,
+    scene: Scene,
     cfg: SimConfig,
     utime: i64,
     step: i64,
@@ -139,9 +146,9 @@ pub struct Sim {
     jac: Matrix6xX<f64>,
     effectors: Vec<Effector>,
     objects: Vec<Object>,
-    acc: Accumulators,
+    acc: checks::Accumulators,
     floating: Option<[usize; 6]>,
-    /// The nominal posture where the scene has the robot stand (`SimScene::stand`).
+    /// The nominal posture where the scene has the robot stand (`Scene::stand`).
     home: Vec<f64>,
     support: Option<Support>,
     /// Coordinates published as joints (all but the floating base's).
@@ -173,7 +180,7 @@ fn wrap_pi(a: f64) -> f64 {
 }
 
 /// The robot's nominal posture with its floating base moved to where `scene` has it stand.
-fn standing(robot: &Robot, scene: &SimScene) -> Vec<f64> {
+fn standing(robot: &Robot, scene: &Scene) -> Vec<f64> {
     let mut q = robot.nominal.clone();
     if let (Some(f), Some(p)) = (robot.model.floating_base(), scene.stand.get(&robot.name)) {
         let yaw = p.rpy_deg[2].to_radians();
@@ -188,7 +195,8 @@ fn standing(robot: &Robot, scene: &SimScene) -> Vec<f64> {
 }
 
 impl Sim {
-    pub fn new(robot: Robot, scene: SimScene, cfg: SimConfig) -> Result<Sim, SimError> {
+    /// A simulation of `robot` in `scene` (validated here; every object needs a size and a pose).
+    pub fn new(robot: Robot, scene: Scene, cfg: SimConfig) -> Result<Sim, SimError> {
         scene.validate()?;
         let model = &robot.model;
         let n = model.dof_count();
@@ -241,18 +249,8 @@ impl Sim {
         let objects = scene
             .objects
             .iter()
-            .map(|o| {
-                let p = o.pose.isometry();
-                Object {
-                    pose: p,
-                    initial: p,
-                    holders: Vec::new(),
-                    angle: 0.0,
-                    pressed: false,
-                    was_pressed: false,
-                }
-            })
-            .collect();
+            .map(|o| Body::of(o).map(Object::at_start))
+            .collect::<Result<Vec<_>, _>>()?;
         let home = standing(&robot, &scene);
         let mut sim = Sim {
             fk: model.new_state(),
@@ -269,7 +267,7 @@ impl Sim {
             limit,
             effectors,
             objects,
-            acc: Accumulators::default(),
+            acc: checks::Accumulators::default(),
             floating,
             joint_dofs,
             utime: cfg.start_utime,
@@ -290,7 +288,7 @@ impl Sim {
     pub fn robot(&self) -> &Robot {
         &self.robot
     }
-    pub fn scene(&self) -> &SimScene {
+    pub fn scene(&self) -> &Scene {
         &self.scene
     }
     pub fn config(&self) -> &SimConfig {
@@ -394,8 +392,9 @@ impl Sim {
         true
     }
 
-    /// Mutable scene (tests and scripted set-ups: e.g. move a grasp region); takes effect at once.
-    pub fn scene_mut(&mut self) -> &mut SimScene {
+    /// Mutable scene (tests and scripted set-ups: e.g. move a grasp region); takes effect at once,
+    /// except for the objects' sizes, poses and radii, which are read when the simulation is made.
+    pub fn scene_mut(&mut self) -> &mut Scene {
         &mut self.scene
     }
 
@@ -627,7 +626,7 @@ impl Sim {
             return;
         }
         let pose = self.objects[i].pose;
-        let bottom = cfg.bottom_below_origin(&pose);
+        let bottom = self.objects[i].body.bottom_below_origin(&pose);
         let p = pose.translation.vector;
         let mut support: Option<f64> = self.scene.table_z;
         for (j, (c, o)) in self.scene.objects.iter().zip(&self.objects).enumerate() {
@@ -772,13 +771,6 @@ impl Sim {
         }
     }
 
-    fn first_of_type(&self, ty: &str) -> Option<usize> {
-        self.scene
-            .objects
-            .iter()
-            .position(|o| o.object_type() == ty)
-    }
-
     /// The support polygon and foot poses at the current configuration (robots with support
     /// contacts only).
     fn support_now(&self) -> Result<Option<Support>, SimError> {
@@ -803,225 +795,6 @@ impl Sim {
         Ok(Some(Support { polygon, feet }))
     }
 
-    fn update_accumulators(&mut self) {
-        if let Some(sup) = &self.support {
-            if let Ok(c) = self.robot.model.center_of_mass(&self.fk) {
-                let out = sup.polygon.excess(&Vector2::new(c.x, c.y));
-                self.acc.max_com_outside_m = self.acc.max_com_outside_m.max(out);
-            }
-            for (f, home) in &sup.feet {
-                if let Ok(p) = self.fk.pose(*f) {
-                    let d = (pose_to_iso(&p).translation.vector - home.translation.vector).norm();
-                    self.acc.max_foot_drift_m = self.acc.max_foot_drift_m.max(d);
-                }
-            }
-        }
-        match self.scene.task.as_deref() {
-            Some("extract") => {
-                if let Some(off) = self.wall_offset() {
-                    self.acc.max_wall_offset_m = self.acc.max_wall_offset_m.max(off);
-                }
-            }
-            Some("tray") => {
-                if let Some(t) = self.first_of_type("tray") {
-                    let lift =
-                        self.objects[t].pose.translation.z - self.objects[t].initial.translation.z;
-                    if lift > 0.01 {
-                        self.acc.max_tray_tilt_rad =
-                            self.acc.max_tray_tilt_rad.max(tilt(&self.objects[t].pose));
-                    }
-                }
-            }
-            _ => {}
-        }
-    }
-
-    /// Cylinder axis end points in the box frame.
-    fn cylinder_in_box(&self) -> Option<CylinderInBore<'_>> {
-        let b = self
-            .scene
-            .objects
-            .iter()
-            .position(|o| o.object_type() == "box" && o.bore.is_some())
-            .or_else(|| self.first_of_type("box"))?;
-        let c = self.first_of_type("cylinder")?;
-        let bore = self.scene.objects[b].bore?;
-        let cc = &self.scene.objects[c];
-        let to_box = self.objects[b].pose.inverse() * self.objects[c].pose * cc.visual();
-        let h = cc.size[2] / 2.0;
-        let lo = to_box * Point3::new(0.0, 0.0, -h);
-        let hi = to_box * Point3::new(0.0, 0.0, h);
-        let (lo, hi) = if lo.z <= hi.z { (lo, hi) } else { (hi, lo) };
-        Some((lo, hi, cc, bore.radius, bore.top_z))
-    }
-
-    /// Largest distance of the cylinder's axis from the bore's axis over the part inside the
-    /// bore; `None` when the cylinder is out.
-    fn wall_offset(&self) -> Option<f64> {
-        let (lo, hi, _, _, top) = self.cylinder_in_box()?;
-        if lo.z >= top {
-            return None;
-        }
-        let at_mouth = if hi.z > top {
-            let t = (top - lo.z) / (hi.z - lo.z);
-            lo + (hi - lo) * t
-        } else {
-            hi
-        };
-        let r = |p: &Point3<f64>| (p.x * p.x + p.y * p.y).sqrt();
-        Some(r(&lo).max(r(&at_mouth)))
-    }
-
-    /// The task's physical success checks, now.
-    pub fn checks(&self) -> Vec<sim_check_t> {
-        let c = &self.scene.checks;
-        let check = |name: &str, value: f64, rel: &str, threshold: f64, detail: String| {
-            let ok = match rel {
-                "<" => value < threshold,
-                "<=" => value <= threshold,
-                ">" => value > threshold,
-                ">=" => value >= threshold,
-                _ => (value - threshold).abs() < 1e-12,
-            };
-            sim_check_t {
-                name: name.to_string(),
-                ok,
-                value,
-                threshold,
-                relation: rel.to_string(),
-                detail,
-            }
-        };
-        let mut out = Vec::new();
-        match self.scene.task.as_deref() {
-            Some("pick-drop") => {
-                let (Some(cy), Some(co)) = (
-                    self.first_of_type("cylinder"),
-                    self.first_of_type("container"),
-                ) else {
-                    return out;
-                };
-                let cyl = &self.scene.objects[cy];
-                let cont = &self.scene.objects[co];
-                let Some(box_) = cont.container else {
-                    return out;
-                };
-                let local = self.objects[co].pose.inverse() * self.objects[cy].pose;
-                let radial = local.translation.x.hypot(local.translation.y);
-                let bottom = local.translation.z - cyl.bottom_below_origin(&local);
-                out.push(check(
-                    "cylinder_released",
-                    self.objects[cy].holders.len() as f64,
-                    "==",
-                    0.0,
-                    "hands holding the cylinder".into(),
-                ));
-                out.push(check(
-                    "cylinder_radial_offset_m",
-                    radial,
-                    "<=",
-                    box_.inner_radius - cyl.radius(),
-                    "cylinder axis from the container axis".into(),
-                ));
-                out.push(check(
-                    "cylinder_bottom_below_rim_m",
-                    box_.rim_z - bottom,
-                    ">",
-                    0.0,
-                    "rim height minus the cylinder's lowest point (container frame)".into(),
-                ));
-            }
-            Some("extract") => {
-                let Some((lo, _, cyl, radius, top)) = self.cylinder_in_box() else {
-                    return out;
-                };
-                out.push(check(
-                    "cylinder_above_bore_m",
-                    lo.z - top,
-                    ">=",
-                    c.extract_clear_m,
-                    "cylinder's lowest axis point above the bore mouth".into(),
-                ));
-                out.push(check(
-                    "max_wall_offset_m",
-                    self.acc.max_wall_offset_m,
-                    "<=",
-                    radius - cyl.radius(),
-                    "largest axis offset inside the bore since reset (> clearance = touched the wall)".into(),
-                ));
-            }
-            Some("door-button") => {
-                let d = self
-                    .scene
-                    .objects
-                    .iter()
-                    .position(|o| o.object_type() == "door" && o.hinge.is_some());
-                let b = self
-                    .scene
-                    .objects
-                    .iter()
-                    .position(|o| o.object_type() == "button" && o.button.is_some());
-                if let Some(d) = d {
-                    out.push(check(
-                        "door_angle_deg",
-                        self.objects[d].angle.to_degrees(),
-                        ">=",
-                        c.door_open_deg,
-                        "door opening angle".into(),
-                    ));
-                }
-                if let Some(b) = b {
-                    out.push(check(
-                        "button_pressed",
-                        f64::from(u8::from(self.objects[b].was_pressed)),
-                        "==",
-                        1.0,
-                        "button pressed since reset".into(),
-                    ));
-                }
-            }
-            Some("tray") => {
-                let Some(t) = self.first_of_type("tray") else {
-                    return out;
-                };
-                let lift =
-                    self.objects[t].pose.translation.z - self.objects[t].initial.translation.z;
-                out.push(check(
-                    "tray_lift_m",
-                    lift,
-                    ">=",
-                    c.tray_lift_m,
-                    "tray height above its start".into(),
-                ));
-                out.push(check(
-                    "max_tilt_deg",
-                    self.acc.max_tray_tilt_rad.to_degrees(),
-                    "<=",
-                    c.tray_tilt_deg,
-                    "largest tilt from level while lifted since reset".into(),
-                ));
-            }
-            _ => {}
-        }
-        if self.support.is_some() {
-            out.push(check(
-                "max_com_outside_support_m",
-                self.acc.max_com_outside_m,
-                "<=",
-                0.0,
-                "largest distance of the centre of mass (ground projection) outside the feet's support polygon since reset (> 0 = fell)".into(),
-            ));
-            out.push(check(
-                "max_foot_drift_m",
-                self.acc.max_foot_drift_m,
-                "<=",
-                c.foot_drift_m,
-                "largest displacement of a foot from where it stood at the reset".into(),
-            ));
-        }
-        out
-    }
-
     /// Restore the initial scene (optionally randomised by the scene's groups with `seed`) and
     /// clear the checks' running values. With `reset_robot`, the robot goes back to its nominal
     /// posture (setpoint and target) with grippers open.
@@ -1031,16 +804,8 @@ impl Sim {
         reset_robot: bool,
         request_id: &str,
     ) -> Result<(), SimError> {
-        for (o, cfg) in self.objects.iter_mut().zip(&self.scene.objects) {
-            let p = cfg.pose.isometry();
-            *o = Object {
-                pose: p,
-                initial: p,
-                holders: Vec::new(),
-                angle: 0.0,
-                pressed: false,
-                was_pressed: false,
-            };
+        for o in self.objects.iter_mut() {
+            *o = Object::at_start(o.body);
         }
         if let Some(seed) = randomize {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -1048,16 +813,16 @@ impl Sim {
                 let dx = rng.gen_range(-g.position_m..=g.position_m);
                 let dy = rng.gen_range(-g.position_m..=g.position_m);
                 let yaw = rng.gen_range(-g.yaw_deg..=g.yaw_deg).to_radians();
-                let Some(first) = g.objects.first().and_then(|n| self.scene.object(n)) else {
+                let Some(first) = g.objects.first().and_then(|n| self.object_index(n)) else {
                     continue;
                 };
-                let c = first.pose.isometry().translation.vector;
+                let c = self.objects[first].body.start.translation.vector;
                 let about = Isometry3::from_parts(
                     Translation3::new(c.x + dx, c.y + dy, c.z),
                     UnitQuaternion::from_euler_angles(0.0, 0.0, yaw),
                 ) * Isometry3::translation(-c.x, -c.y, -c.z);
                 for n in &g.objects {
-                    if let Some(i) = self.scene.objects.iter().position(|o| &o.name == n) {
+                    if let Some(i) = self.object_index(n) {
                         let p = about * self.objects[i].pose;
                         self.objects[i].pose = p;
                         self.objects[i].initial = p;
@@ -1086,7 +851,7 @@ impl Sim {
                 self.effectors[e].closed = self.gripper_closed(e);
             }
         }
-        self.acc = Accumulators::default();
+        self.acc = checks::Accumulators::default();
         self.last_reset_id = request_id.to_string();
         Ok(())
     }
@@ -1210,7 +975,11 @@ impl Sim {
         sim_scene_state_t {
             utime: self.utime,
             scene: self.scene.name.clone(),
-            task: self.scene.task.clone().unwrap_or_default(),
+            task: self
+                .scene
+                .task
+                .map(|t| t.name().to_string())
+                .unwrap_or_default(),
             last_reset_id: self.last_reset_id.clone(),
             nobjects: objects.len() as i32,
             objects,
@@ -1245,19 +1014,13 @@ impl Sim {
     }
 
     /// Render boxes of every object for the current camera pose.
-    pub fn render_objects(&self) -> Vec<apprentice_perception::RenderObject> {
+    pub fn render_objects(&self) -> Vec<RenderObject> {
         let camera_from_base = self.camera_pose().inverse();
         self.scene
             .objects
             .iter()
             .zip(&self.objects)
-            .map(|(c, o)| self.scene.render_object(c, &(camera_from_base * o.pose)))
+            .filter_map(|(c, o)| self.scene.render_object(c, &(camera_from_base * o.pose)))
             .collect()
     }
-}
-
-/// Angle between an object's z axis and the base z axis.
-pub fn tilt(pose: &Isometry3<f64>) -> f64 {
-    let z = pose.rotation * Vector3::z();
-    z.z.clamp(-1.0, 1.0).acos()
 }

@@ -5,7 +5,7 @@
 use apprentice_lcmtypes::apprentice::{gripper_command_t, joint_command_t};
 use apprentice_robot::nalgebra::{DMatrix, DVector, Matrix6xX};
 use apprentice_robot::Robot;
-use apprentice_sim::{CommandError, Sim, SimConfig, SimScene, TrackingModel};
+use apprentice_sim::{CommandError, Sim, SimConfig, TrackingModel};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
 const DT: i64 = 10_000; // 10 ms
@@ -13,7 +13,7 @@ const DT: i64 = 10_000; // 10 ms
 fn sim(robot: &str, scene: &str) -> Sim {
     Sim::new(
         Robot::load(robot).unwrap(),
-        SimScene::load(scene).unwrap(),
+        apprentice_sim::scene::load(scene).unwrap(),
         SimConfig::default(),
     )
     .unwrap()
@@ -477,7 +477,7 @@ fn tracking_error_is_deterministic_per_seed_and_varies_over_the_workspace() {
         };
         let mut s = Sim::new(
             Robot::load("dual_arm").unwrap(),
-            SimScene::load("pick_drop").unwrap(),
+            apprentice_sim::scene::load("pick_drop").unwrap(),
             cfg,
         )
         .unwrap();
@@ -623,7 +623,7 @@ fn atlas_stands_where_the_scene_says_and_its_balance_is_checked() {
 
 #[test]
 fn a_stand_that_tilts_the_robot_is_refused() {
-    let mut scene = SimScene::load("door_button").unwrap();
+    let mut scene = apprentice_sim::scene::load("door_button").unwrap();
     scene.stand.get_mut("atlas").unwrap().rpy_deg[0] = 5.0;
     let e = Sim::new(Robot::load("atlas").unwrap(), scene, SimConfig::default())
         .err()

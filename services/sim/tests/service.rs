@@ -1,23 +1,22 @@
 //! The simulator service over an in-process bus (memq): commands in, robot state / clock /
 //! scene state / images out, on schedule in simulation time; bad commands answered, not fatal.
+//! (That perception reads the simulator's images: tests/sim_perception.rs in the workspace tests.)
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use apprentice_lcm::Lcm;
 use apprentice_lcmtypes::apprentice::{joint_command_t, request_header_t, sim_reset_t};
 use apprentice_lcmtypes::channels;
-use apprentice_perception::service::PerceptionService;
 use apprentice_robot::Robot;
 use apprentice_service::{ManualClock, ServiceStats, Shutdown};
 use apprentice_sim::service::{run, Rates, SimService};
-use apprentice_sim::{camera, Sim, SimConfig, SimScene};
-use rand::SeedableRng;
+use apprentice_sim::{Sim, SimConfig};
 use std::sync::Arc;
 use std::time::Duration;
 
 fn service(scene: &str, rates: Rates) -> SimService {
     let sim = Sim::new(
         Robot::load("dual_arm").unwrap(),
-        SimScene::load(scene).unwrap(),
+        apprentice_sim::scene::load(scene).unwrap(),
         SimConfig {
             start_utime: 1_000_000,
             ..SimConfig::default()
@@ -76,34 +75,6 @@ fn ticks_follow_the_rates_in_sim_time() {
         (rs.joint_position[k] - 0.5).abs() < 1e-6,
         "commanded joint reached its target"
     );
-}
-
-#[test]
-fn rendered_images_give_object_poses_through_perception() {
-    let mut s = service("pick_drop", Rates::default());
-    let out = s.tick().unwrap();
-    let (objects, pose, utime) = out.camera.unwrap();
-    let renderer = camera::renderer(s.sim().scene()).unwrap();
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-    let img = camera::render_image(&renderer, &objects, utime, &mut rng).unwrap();
-    assert_eq!((img.width, img.height, img.size), (640, 480, 640 * 480));
-    let scene = s.sim().scene().perception_scene();
-    let mut p = PerceptionService::new(scene, Arc::new(ManualClock::new(0))).unwrap();
-    p.set_camera_pose(&pose).unwrap();
-    let (_, poses) = p.handle_image(&img).unwrap();
-    for name in ["cylinder", "container"] {
-        let got = poses.objects.iter().find(|o| o.name == name).unwrap();
-        let truth = s.sim().object_pose(name).unwrap().translation.vector;
-        let err = ((got.position[0] - truth.x).powi(2)
-            + (got.position[1] - truth.y).powi(2)
-            + (got.position[2] - truth.z).powi(2))
-        .sqrt();
-        assert!(
-            err < 0.01,
-            "{name}: perceived {:?}, truth {truth:?}",
-            got.position
-        );
-    }
 }
 
 #[test]

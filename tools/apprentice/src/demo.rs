@@ -13,7 +13,7 @@ use apprentice_kb::generator::PaperTask;
 use apprentice_robot::Robot;
 use apprentice_sequencer::lockstep::{learn_paper_tasks, run_trial_tapped};
 use apprentice_sequencer::{kin, OperatorMode, Sequencer, SequencerConfig};
-use apprentice_sim::{Sim, SimConfig, SimScene, TrackingModel};
+use apprentice_sim::{Sim, SimConfig, TrackingModel};
 use std::io::Write;
 use std::path::PathBuf;
 
@@ -203,7 +203,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     for ((num, task), model) in tasks.iter().zip(models) {
         let scene_path = scene_file(&args, *task)?;
         let scene_spec = scene_path.display().to_string();
-        let scene = SimScene::load(&scene_spec).with_context(|| format!("scene {scene_spec}"))?;
+        let scene = apprentice_sim::scene::load(&scene_spec)
+            .with_context(|| format!("scene {scene_spec}"))?;
         let (mut planned, mut successes, mut interventions, mut sim_s) = (0, 0, 0, 0.0);
         let mut trials = Vec::new();
         let sim_seed = args.seed * 7919 + *num as u64;

@@ -3,7 +3,7 @@
 
 use anyhow::Context;
 use apprentice_perception::{
-    detections_json, estimate_tag_pose, Detector, DetectorConfig, Family, GrayImage, Intrinsics,
+    detections_json, estimate_tag_pose, Detector, DetectorConfig, Family, Intrinsics,
 };
 use std::path::PathBuf;
 
@@ -50,7 +50,7 @@ fn parse_camera(s: &str) -> Result<Intrinsics, String> {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let image = GrayImage::open(&args.image)
+    let image = apprentice_perception::image::open(&args.image)
         .with_context(|| format!("reading {}", args.image.display()))?;
     let mut detector = Detector::new(DetectorConfig {
         families: vec![args.family],

@@ -186,12 +186,15 @@ pub(crate) fn ensure_private_namespace() -> anyhow::Result<()> {
 
 fn service_specs(a: &Args, session: &Path, url: &str) -> anyhow::Result<Vec<Spec>> {
     let dir = bin_dir()?;
-    let sim_scene =
-        apprentice_sim::SimScene::load(&a.scene).with_context(|| format!("scene {}", a.scene))?;
-    let scene_path = apprentice_sim::scene::resolve_scene(&a.scene)?;
-    let perception_scene = session.join("perception_scene.toml");
-    std::fs::write(&perception_scene, sim_scene.perception_scene_toml()?)?;
     let simulated = a.bus.is_none();
+    // One scene file for the simulator, perception and the logger, checked before anything
+    // starts (a real robot's scene need not be simulable).
+    let scene_path = apprentice_sim::scene::resolve_scene(&a.scene)?;
+    if simulated {
+        apprentice_sim::scene::load(&a.scene).with_context(|| format!("scene {}", a.scene))?;
+    } else {
+        apprentice_scene::Scene::load(&scene_path).with_context(|| format!("scene {}", a.scene))?;
+    }
     let bus = ["--bus".to_string(), url.to_string()];
     let s = |v: &[&str]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>();
     let p = |p: &Path| p.to_string_lossy().into_owned();
@@ -209,7 +212,7 @@ fn service_specs(a: &Args, session: &Path, url: &str) -> anyhow::Result<Vec<Spec
         ),
         ("kb", vec!["--store".into(), p(&a.logs.join("kb"))]),
         ("perception", {
-            let mut v = vec!["--scene".to_string(), p(&perception_scene)];
+            let mut v = vec!["--scene".to_string(), p(&scene_path)];
             // With the simulator the camera pose comes on CAMERA_POSE before each image.
             if !simulated {
                 v.extend(s(&["--robot", &a.robot]));

@@ -10,7 +10,7 @@ use apprentice_lcm::Lcm;
 use apprentice_lcmtypes::bot_core::image_t;
 use apprentice_lcmtypes::channels;
 use apprentice_perception::service::{run as serve, PerceptionService};
-use apprentice_perception::{Renderer, SceneConfig};
+use apprentice_scene::{Renderer, Scene};
 use apprentice_service::{ServiceStats, Shutdown, SystemClock};
 use rand::SeedableRng;
 use std::collections::HashMap;
@@ -33,7 +33,7 @@ pub struct PerceptionArgs {
     scene: Option<std::path::PathBuf>,
 }
 
-fn scaled(mut scene: SceneConfig, w: usize, h: usize) -> SceneConfig {
+fn scaled(mut scene: Scene, w: usize, h: usize) -> Scene {
     let s = w as f64 / scene.camera.width as f64;
     scene.camera.width = w;
     scene.camera.height = h;
@@ -49,7 +49,7 @@ pub fn run(a: PerceptionArgs) -> anyhow::Result<()> {
         std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("../../services/perception/scenes/three_objects.toml")
     });
-    let base = SceneConfig::load(&path).with_context(|| format!("scene {}", path.display()))?;
+    let base = Scene::load(&path).with_context(|| format!("scene {}", path.display()))?;
     let lcm = Lcm::new(&a.url)?;
     println!(
         "perception end-to-end latency over {} ({} frames at {} Hz per resolution)",

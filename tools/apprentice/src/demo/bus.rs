@@ -100,9 +100,6 @@ impl Stack {
         let beats = lcm.subscribe_on(channels::HEARTBEAT, 256)?;
         let scenes = lcm.subscribe_on(channels::SIM_SCENE_STATE, 256)?;
         let poses = lcm.subscribe_on(channels::OBJECT_POSES, 64)?;
-        let perception_scene = cfg.logs.join("perception_scene.toml");
-        let scene = apprentice_sim::SimScene::load(&cfg.scene.display().to_string())?;
-        std::fs::write(&perception_scene, scene.perception_scene_toml()?)?;
         let s = |v: &[&str]| v.iter().map(|x| x.to_string()).collect::<Vec<String>>();
         let p = |p: &Path| p.display().to_string();
         // Logger first: it records everything the others say from their first message on.
@@ -117,10 +114,7 @@ impl Stack {
                 ]
                 .concat(),
             ),
-            (
-                "perception",
-                [s(&["--scene"]), vec![p(&perception_scene)]].concat(),
-            ),
+            ("perception", [s(&["--scene"]), vec![p(cfg.scene)]].concat()),
             ("planner", s(&["--robot", cfg.robot])),
             (
                 "sim",

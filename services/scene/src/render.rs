@@ -8,10 +8,11 @@
 //! caller's seeded RNG) are applied, then values are rounded and clamped to 0..=255.
 
 use crate::camera::Intrinsics;
-use crate::detector::tag_corners_in_tag_frame;
 use crate::error::RenderError;
 use crate::image::GrayImage;
-use crate::tag_image::{tag36h11_cells, tag_outer_size, TagCells, TAG36H11_COUNT};
+use crate::tag_image::{
+    tag36h11_cells, tag_corners_in_tag_frame, tag_outer_size, TagCells, TAG36H11_COUNT,
+};
 use nalgebra::{Isometry3, Point2, Point3, Vector3};
 use rand::RngCore;
 
@@ -54,7 +55,7 @@ impl RenderSettings {
         }
     }
 
-    fn validate(&self) -> Result<(), RenderError> {
+    pub fn validate(&self) -> Result<(), RenderError> {
         let bad = |name, value: f64, reason| {
             Err(RenderError::Setting {
                 name,

@@ -7,6 +7,7 @@
 //! (8 cells), so a cell is `size / 8`.
 
 use crate::tag36h11::{BIT_X, BIT_Y, CODES, NBITS, TOTAL_WIDTH, WIDTH_AT_BORDER};
+use nalgebra::Point3;
 
 /// Number of tag36h11 ids.
 pub const TAG36H11_COUNT: usize = CODES.len();
@@ -38,6 +39,19 @@ pub fn tag36h11_cells(id: u32) -> Option<TagCells> {
 /// Edge of the whole tag (white border included) for a tag of black-square edge `size`.
 pub fn tag_outer_size(size: f64) -> f64 {
     size * TOTAL_WIDTH as f64 / WIDTH_AT_BORDER as f64
+}
+
+/// Corners of a tag of edge `size` in its own frame, in the AprilTag detector's corner order:
+/// (-s, +s), (+s, +s), (+s, -s), (-s, -s) with s = size / 2 (tag frame x right, y down, z into
+/// the tag).
+pub fn tag_corners_in_tag_frame(size: f64) -> [Point3<f64>; 4] {
+    let s = size / 2.0;
+    [
+        Point3::new(-s, s, 0.0),
+        Point3::new(s, s, 0.0),
+        Point3::new(s, -s, 0.0),
+        Point3::new(-s, -s, 0.0),
+    ]
 }
 
 #[cfg(test)]
