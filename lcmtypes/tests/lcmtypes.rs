@@ -201,3 +201,62 @@ fn constants_are_generated() {
     assert_eq!(arrays_t::TINY, -1.5e-7);
     assert_eq!(arrays_t::F, 2.5f32);
 }
+
+#[test]
+fn every_schema_text_reparses_to_its_fingerprint() {
+    use apprentice_lcmgen::schema_data::SCHEMA_SEPARATOR;
+    for t in TYPES {
+        assert!(t.lcm_schema.starts_with(t.source), "{}", t.name);
+        let named: Vec<(String, &str)> = t
+            .lcm_schema
+            .split(SCHEMA_SEPARATOR)
+            .enumerate()
+            .map(|(i, s)| (format!("p{i}.lcm"), s))
+            .collect();
+        let refs: Vec<(&str, &str)> = named.iter().map(|(n, s)| (n.as_str(), *s)).collect();
+        let s = Schema::from_sources(&refs).unwrap();
+        let found = s
+            .fingerprints()
+            .into_iter()
+            .find(|(n, _)| n == t.name)
+            .unwrap();
+        assert_eq!(found.1, t.fingerprint, "{}", t.name);
+    }
+}
+
+#[test]
+fn json_schemas_name_every_member_of_the_json_form() {
+    let mut structs = 0;
+    for t in TYPES {
+        let Some(text) = t.json_schema else {
+            continue;
+        };
+        structs += 1;
+        let schema: serde_json::Value = serde_json::from_str(text).unwrap();
+        assert_eq!(schema["title"], t.name);
+        assert_eq!(
+            schema["$schema"],
+            "https://json-schema.org/draft/2020-12/schema"
+        );
+        // The JSON form of a default value has exactly the required keys.
+        let v = (t.encode_json)(serde_json::json!({})).unwrap();
+        let json = (t.decode_json)(&v).unwrap();
+        let mut keys: Vec<&str> = json
+            .as_object()
+            .unwrap()
+            .keys()
+            .map(String::as_str)
+            .collect();
+        let mut required: Vec<&str> = schema["required"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|k| k.as_str().unwrap())
+            .collect();
+        keys.sort_unstable();
+        required.sort_unstable();
+        assert_eq!(keys, required, "{}", t.name);
+    }
+    // Every struct carries one (enums none).
+    assert_eq!(structs, schema().structs().count());
+}

@@ -27,6 +27,9 @@ struct bench_t
 }
 "#;
 
+/// MCAP `lcm` schema data of the structs in `lcmtypes/lcm/apprentice/bench_t.lcm`: the file and the files of the types they use.
+pub const LCM_SCHEMA_0: &str = LCM_SOURCE_0;
+
 /// Source of `lcmtypes/lcm/apprentice/executor.lcm`.
 pub const LCM_SOURCE_1: &str = r#"package apprentice;
 
@@ -79,6 +82,91 @@ struct exec_status_t
 }
 "#;
 
+/// MCAP `lcm` schema data of the structs in `lcmtypes/lcm/apprentice/executor.lcm`: the file and the files of the types they use.
+pub const LCM_SCHEMA_1: &str = r#"package apprentice;
+
+// Executor (apprentice-executor): the only process that moves the robot. It executes a plan (plan_t
+// on PLAN) only after an approval naming that plan id, and reports on EXEC_STATUS.
+
+// Approve or reject a previewed plan (channel PLAN_APPROVAL). Refusals come back as an
+// error_reply_t echoing header.request_id, and as an exec_status_t with state REFUSED.
+struct plan_approval_t
+{
+    request_header_t header;
+    string  plan_id;
+    boolean approve;
+    // who approved (console user, "scripted-operator", ...)
+    string  operator_name;
+}
+
+// Stop, pause, resume (channel EXEC_CONTROL). STOP halts at once and refuses everything until
+// CLEAR_STOP; PAUSE holds the current position, RESUME continues the same plan, and an approval
+// of another plan while paused replaces the paused plan (pause, nudge, go on).
+struct exec_control_t
+{
+    request_header_t header;
+    int8_t command;
+
+    const int8_t STOP = 0, PAUSE = 1, RESUME = 2, CLEAR_STOP = 3;
+}
+
+// The executor's state (channel EXEC_STATUS), published at 10 Hz and on every change.
+struct exec_status_t
+{
+    int64_t utime;
+    // one of the STATE_* constants
+    int8_t  state;
+    // plan being (or last) executed
+    string  plan_id;
+    // request id of the approval or control message this status answers ("" = periodic)
+    string  request_id;
+    string  detail;
+    // fraction of the plan's duration executed, 0..1
+    double  progress;
+    // largest |commanded - measured| joint position so far in this plan (rad or m), and now
+    double  max_tracking_error;
+    double  tracking_error;
+    // knot the command is heading to
+    int32_t knot;
+
+    const int8_t STATE_IDLE = 0, STATE_EXECUTING = 1, STATE_PAUSED = 2, STATE_STOPPED = 3,
+                 STATE_DONE = 4, STATE_FAILED = 5, STATE_REFUSED = 6;
+}
+
+// ---- lcm source of a member type ----
+package apprentice;
+
+// The request/reply convention of the bus: every request message starts with a request_header_t;
+// the reply (or the error_reply_t sent instead of it) echoes request_id.
+struct request_header_t
+{
+    int64_t utime;
+    // unique per requester, e.g. "console-4312-17"
+    string  request_id;
+    // the requesting service or tool
+    string  sender;
+    // the requester gives up after this many microseconds (0: no deadline)
+    int64_t timeout_us;
+}
+
+// Sent on <SERVICE>_ERROR (see apprentice_lcmtypes::channels) when a request cannot be served.
+struct error_reply_t
+{
+    int64_t utime;
+    string  request_id;
+    // the service that refused the request
+    string  service;
+    // one of the CODE_* constants
+    int32_t code;
+    string  message;
+
+    const int32_t CODE_MALFORMED = 1, CODE_UNKNOWN_ROBOT = 2, CODE_TIMEOUT = 3, CODE_BUSY = 4,
+                  CODE_INTERNAL = 5, CODE_UNSUPPORTED = 6, CODE_NOT_FOUND = 7,
+                  // the request was understood and deliberately refused (stale plan, stop active, ...)
+                  CODE_REFUSED = 8;
+}
+"#;
+
 /// Source of `lcmtypes/lcm/apprentice/heartbeat_t.lcm`.
 pub const LCM_SOURCE_2: &str = r#"package apprentice;
 
@@ -105,6 +193,9 @@ struct heartbeat_t
     const int8_t STATE_STARTING = 0, STATE_OK = 1, STATE_DEGRADED = 2, STATE_STOPPING = 3;
 }
 "#;
+
+/// MCAP `lcm` schema data of the structs in `lcmtypes/lcm/apprentice/heartbeat_t.lcm`: the file and the files of the types they use.
+pub const LCM_SCHEMA_2: &str = LCM_SOURCE_2;
 
 /// Source of `lcmtypes/lcm/apprentice/kb.lcm`.
 pub const LCM_SOURCE_3: &str = r#"package apprentice;
@@ -189,6 +280,122 @@ struct kb_task_model_t
 }
 "#;
 
+/// MCAP `lcm` schema data of the structs in `lcmtypes/lcm/apprentice/kb.lcm`: the file and the files of the types they use.
+pub const LCM_SCHEMA_3: &str = r#"package apprentice;
+
+// C-LEARN knowledge base service (apprentice-kb). Requests start with a request_header_t; the
+// reply echoes its request_id on KB_REPLY (or KB_TASK_MODEL), failures on ERROR_REPLY.
+// Demonstrations, KB entries and task models travel as JSON (the documented serde form in
+// services/kb/README.md): their nesting and tagged unions have no natural LCM struct form, and
+// JSON keeps C/Python peers able to read them.
+
+// Submit a demonstration (channel KB_DEMO). demo_json: one apprentice_kb Demonstration.
+struct kb_demo_t
+{
+    request_header_t header;
+    string demo_json;
+}
+
+// Learn (or relearn) the KB entry for (object_type, mode) from its stored demos (KB_LEARN_ENTRY).
+struct kb_learn_entry_t
+{
+    request_header_t header;
+    string  object_type;
+    string  mode;
+    int64_t seed;
+}
+
+// List or fetch stored items (KB_QUERY).
+struct kb_query_t
+{
+    request_header_t header;
+    // one of the KIND_* constants
+    int8_t  kind;
+    // object type for entries, key otherwise; "" = all
+    string  filter;
+
+    const int8_t KIND_DEMO = 0, KIND_ENTRY = 1, KIND_TASK = 2;
+}
+
+// Learn a task model from one stored demonstration (KB_TASK_LEARN).
+struct kb_learn_task_t
+{
+    request_header_t header;
+    string demo_id;
+    // name to store the task under ("" = the demo's task name)
+    string task_name;
+}
+
+// Fetch a stored task model (KB_TASK_FETCH); answered on KB_TASK_MODEL.
+struct kb_fetch_task_t
+{
+    request_header_t header;
+    string task_name;
+}
+
+// Delete a stored item (KB_DELETE).
+struct kb_delete_t
+{
+    request_header_t header;
+    // kb_query_t.KIND_*
+    int8_t kind;
+    string key;
+}
+
+// Reply to kb_demo_t, kb_learn_entry_t, kb_query_t, kb_delete_t (KB_REPLY).
+struct kb_reply_t
+{
+    int64_t utime;
+    string  request_id;
+    int32_t nkeys;
+    string  keys[nkeys];
+    int32_t nitems;
+    string  items_json[nitems];
+}
+
+// A task model (KB_TASK_MODEL), reply to kb_learn_task_t and kb_fetch_task_t.
+struct kb_task_model_t
+{
+    int64_t utime;
+    string  request_id;
+    string  name;
+    string  model_json;
+}
+
+// ---- lcm source of a member type ----
+package apprentice;
+
+// The request/reply convention of the bus: every request message starts with a request_header_t;
+// the reply (or the error_reply_t sent instead of it) echoes request_id.
+struct request_header_t
+{
+    int64_t utime;
+    // unique per requester, e.g. "console-4312-17"
+    string  request_id;
+    // the requesting service or tool
+    string  sender;
+    // the requester gives up after this many microseconds (0: no deadline)
+    int64_t timeout_us;
+}
+
+// Sent on <SERVICE>_ERROR (see apprentice_lcmtypes::channels) when a request cannot be served.
+struct error_reply_t
+{
+    int64_t utime;
+    string  request_id;
+    // the service that refused the request
+    string  service;
+    // one of the CODE_* constants
+    int32_t code;
+    string  message;
+
+    const int32_t CODE_MALFORMED = 1, CODE_UNKNOWN_ROBOT = 2, CODE_TIMEOUT = 3, CODE_BUSY = 4,
+                  CODE_INTERNAL = 5, CODE_UNSUPPORTED = 6, CODE_NOT_FOUND = 7,
+                  // the request was understood and deliberately refused (stale plan, stop active, ...)
+                  CODE_REFUSED = 8;
+}
+"#;
+
 /// Source of `lcmtypes/lcm/apprentice/perception.lcm`.
 pub const LCM_SOURCE_4: &str = r#"package apprentice;
 
@@ -261,6 +468,9 @@ struct object_poses_t
 }
 "#;
 
+/// MCAP `lcm` schema data of the structs in `lcmtypes/lcm/apprentice/perception.lcm`: the file and the files of the types they use.
+pub const LCM_SCHEMA_4: &str = LCM_SOURCE_4;
+
 /// Source of `lcmtypes/lcm/apprentice/planner.lcm`.
 pub const LCM_SOURCE_5: &str = r#"package apprentice;
 
@@ -309,6 +519,87 @@ struct plan_t
 }
 "#;
 
+/// MCAP `lcm` schema data of the structs in `lcmtypes/lcm/apprentice/planner.lcm`: the file and the files of the types they use.
+pub const LCM_SCHEMA_5: &str = r#"package apprentice;
+
+// Planner service (apprentice-planner). A request starts with a request_header_t; the plan echoes
+// its request_id on PLAN; a request that cannot be served (malformed JSON, another robot) gets an
+// error_reply_t on ERROR_REPLY instead.
+
+// One segment to plan (channel PLAN_REQUEST). request_json: an apprentice_planner PlanRequest
+// (start configuration, effector requests as the KB makes them, knots, balance, options); its
+// nesting and tagged constraint unions have no natural LCM struct form.
+struct plan_request_t
+{
+    request_header_t header;
+    // robot the request is for; must match the planner's --robot ("" = any)
+    string robot;
+    string request_json;
+}
+
+// The planner's answer (channel PLAN). The trajectory is typed so that the console and executor
+// read it without JSON; report_json carries the per-constraint per-knot residuals and the SQP
+// history (an apprentice_planner Report).
+struct plan_t
+{
+    int64_t utime;
+    string  request_id;
+    // one of the STATUS_* constants
+    int8_t  status;
+    // unique per plan: "<robot>-<request_id>"
+    string  plan_id;
+    string  robot;
+    int32_t num_joints;
+    string  joint_names[num_joints];
+    int32_t num_knots;
+    // q[knot][joint], knot 0 = the start configuration
+    double  q[num_knots][num_joints];
+    // knot times in seconds from the segment start
+    double  t[num_knots];
+    // largest residual over all constraints and knots (m, rad)
+    double  max_position_m;
+    double  max_rotation_rad;
+    // wall time the solve took (microseconds)
+    int64_t solve_time_us;
+    string  report_json;
+
+    const int8_t STATUS_SOLVED = 0, STATUS_INFEASIBLE = 1, STATUS_ITERATION_LIMIT = 2, STATUS_TIMEOUT = 3;
+}
+
+// ---- lcm source of a member type ----
+package apprentice;
+
+// The request/reply convention of the bus: every request message starts with a request_header_t;
+// the reply (or the error_reply_t sent instead of it) echoes request_id.
+struct request_header_t
+{
+    int64_t utime;
+    // unique per requester, e.g. "console-4312-17"
+    string  request_id;
+    // the requesting service or tool
+    string  sender;
+    // the requester gives up after this many microseconds (0: no deadline)
+    int64_t timeout_us;
+}
+
+// Sent on <SERVICE>_ERROR (see apprentice_lcmtypes::channels) when a request cannot be served.
+struct error_reply_t
+{
+    int64_t utime;
+    string  request_id;
+    // the service that refused the request
+    string  service;
+    // one of the CODE_* constants
+    int32_t code;
+    string  message;
+
+    const int32_t CODE_MALFORMED = 1, CODE_UNKNOWN_ROBOT = 2, CODE_TIMEOUT = 3, CODE_BUSY = 4,
+                  CODE_INTERNAL = 5, CODE_UNSUPPORTED = 6, CODE_NOT_FOUND = 7,
+                  // the request was understood and deliberately refused (stale plan, stop active, ...)
+                  CODE_REFUSED = 8;
+}
+"#;
+
 /// Source of `lcmtypes/lcm/apprentice/request_t.lcm`.
 pub const LCM_SOURCE_6: &str = r#"package apprentice;
 
@@ -342,6 +633,9 @@ struct error_reply_t
                   CODE_REFUSED = 8;
 }
 "#;
+
+/// MCAP `lcm` schema data of the structs in `lcmtypes/lcm/apprentice/request_t.lcm`: the file and the files of the types they use.
+pub const LCM_SCHEMA_6: &str = LCM_SOURCE_6;
 
 /// Source of `lcmtypes/lcm/apprentice/sequencer.lcm`.
 pub const LCM_SOURCE_7: &str = r#"package apprentice;
@@ -413,6 +707,112 @@ struct sequencer_command_t
     double  displacement[3];
 
     const int8_t START = 0, RETRY = 1, SKIP = 2, ABORT = 3, NUDGE = 4;
+}
+"#;
+
+/// MCAP `lcm` schema data of the structs in `lcmtypes/lcm/apprentice/sequencer.lcm`: the file and the files of the types they use.
+pub const LCM_SCHEMA_7: &str = r#"package apprentice;
+
+// Task sequencer (apprentice-sequencer): steps a learned task model, one planner request per
+// keyframe, preview, approval, execution, gripper, keyframe check.
+
+// One step of the running task (channel TASK_STEP), published on every phase change. In phase
+// PREVIEW it names the plan to approve (plan_t on PLAN with the same plan_id).
+struct task_step_t
+{
+    int64_t utime;
+    string  task;
+    string  robot;
+    // index of the step in the task model, and how many it has
+    int32_t step;
+    int32_t num_steps;
+    // one of the PHASE_* constants
+    int8_t  phase;
+    // request id of the PLAN_REQUEST of this step (or of the nudge), and the plan's id
+    string  request_id;
+    string  plan_id;
+    // PHASE_NUDGE: the displacement (m, base frame) of effector nudge_effector
+    string  nudge_effector;
+    double  nudge[3];
+    // worst effector's distance of the measured pose from the step's target (after execution)
+    double  keyframe_error_m;
+    double  keyframe_error_rad;
+    // plans made for this step so far (retries and nudges included)
+    int32_t attempts;
+    string  detail;
+
+    const int8_t PHASE_WAIT_POSES = 0, PHASE_PLANNING = 1, PHASE_PREVIEW = 2,
+                 PHASE_EXECUTING = 3, PHASE_GRIPPER = 4, PHASE_CHECK = 5, PHASE_REACHED = 6,
+                 PHASE_FAILED = 7, PHASE_NUDGE = 8, PHASE_SKIPPED = 9;
+}
+
+// The task as a whole (channel TASK_STATUS), at 2 Hz and on every change.
+struct task_status_t
+{
+    int64_t utime;
+    string  task;
+    string  robot;
+    // one of the STATE_* constants
+    int8_t  state;
+    int32_t step;
+    int32_t num_steps;
+    // operator actions so far: nudges + retries + skips (approvals are not counted)
+    int32_t interventions;
+    int32_t nudges;
+    int32_t retries;
+    int32_t skips;
+    // request id of the sequencer_command_t this status answers ("" = periodic)
+    string  request_id;
+    string  detail;
+
+    const int8_t STATE_IDLE = 0, STATE_RUNNING = 1, STATE_WAITING_OPERATOR = 2,
+                 STATE_FINISHED = 3, STATE_ABORTED = 4;
+}
+
+// Operator decision for the sequencer (channel SEQUENCER_COMMAND): start the task, and after a
+// failed step retry it, skip it, abort the task, or nudge an effector by a small displacement
+// (base frame, metres; a short plan that is previewed and approved like any other).
+struct sequencer_command_t
+{
+    request_header_t header;
+    int8_t  command;
+    string  effector;
+    double  displacement[3];
+
+    const int8_t START = 0, RETRY = 1, SKIP = 2, ABORT = 3, NUDGE = 4;
+}
+
+// ---- lcm source of a member type ----
+package apprentice;
+
+// The request/reply convention of the bus: every request message starts with a request_header_t;
+// the reply (or the error_reply_t sent instead of it) echoes request_id.
+struct request_header_t
+{
+    int64_t utime;
+    // unique per requester, e.g. "console-4312-17"
+    string  request_id;
+    // the requesting service or tool
+    string  sender;
+    // the requester gives up after this many microseconds (0: no deadline)
+    int64_t timeout_us;
+}
+
+// Sent on <SERVICE>_ERROR (see apprentice_lcmtypes::channels) when a request cannot be served.
+struct error_reply_t
+{
+    int64_t utime;
+    string  request_id;
+    // the service that refused the request
+    string  service;
+    // one of the CODE_* constants
+    int32_t code;
+    string  message;
+
+    const int32_t CODE_MALFORMED = 1, CODE_UNKNOWN_ROBOT = 2, CODE_TIMEOUT = 3, CODE_BUSY = 4,
+                  CODE_INTERNAL = 5, CODE_UNSUPPORTED = 6, CODE_NOT_FOUND = 7,
+                  // the request was understood and deliberately refused (stale plan, stop active, ...)
+                  CODE_REFUSED = 8;
 }
 "#;
 
@@ -564,6 +964,187 @@ struct sim_scene_state_t
 }
 "#;
 
+/// MCAP `lcm` schema data of the structs in `lcmtypes/lcm/apprentice/sim.lcm`: the file and the files of the types they use.
+pub const LCM_SCHEMA_8: &str = r#"package apprentice;
+
+// Simulator (apprentice-sim) and robot command messages. The simulator is a peer on the bus
+// exactly where a real robot driver would be: it reads ROBOT_COMMAND / GRIPPER_COMMAND and
+// publishes EST_ROBOT_STATE (bot_core robot_state_t), CAMERA_IMAGE (bot_core image_t), SIM_CLOCK
+// and SIM_SCENE_STATE. See services/sim/README.md.
+
+// Joint position targets (channel ROBOT_COMMAND), sent by the executor. Every named joint moves
+// towards its target at no more than its velocity limit (and no more than max_velocity[i] when
+// that is > 0); joints not named keep their last target. Unknown names make the whole command
+// rejected (counted, logged, error reply on ERROR_REPLY with request id = plan_id).
+struct joint_command_t
+{
+    // sender's clock (sim time when following SIM_CLOCK)
+    int64_t utime;
+    // the plan this command executes ("" for teleop / nudges)
+    string  plan_id;
+    int32_t num_joints;
+    string  joint_names[num_joints];
+    // rad (revolute) or m (prismatic); clamped to the joint limits
+    double  positions[num_joints];
+    // per-joint speed cap, rad/s or m/s; 0 = the joint's velocity limit
+    double  max_velocity[num_joints];
+}
+
+// Open or close one end effector's gripper (channel GRIPPER_COMMAND). For an end effector with
+// gripper joints this sets their targets (closed = lower limit, open = the nominal posture); an
+// end effector without gripper joints (atlas hand mounts) has a virtual gripper that switches at
+// once. Grasping happens when a gripper becomes closed near an object's grasp region.
+struct gripper_command_t
+{
+    int64_t utime;
+    string  plan_id;
+    // end effector name from the robot config ("left", "right", "left_hand", ...)
+    string  effector;
+    boolean close;
+}
+
+// The simulation clock (channel SIM_CLOCK), published by the simulator on every step. Services
+// that follow it (apprentice_service::sim_clock::SimClockFollower) use utime instead of the wall
+// clock, so the whole stack runs at `speed` x real time.
+struct sim_clock_t
+{
+    // simulation time, microseconds (starts at the scene's start_utime)
+    int64_t utime;
+    // wall clock when this tick was published, microseconds since the epoch
+    int64_t wall_utime;
+    // simulated seconds per wall second (0 = paused / stepped externally)
+    double  speed;
+    // step counter since start
+    int64_t step;
+}
+
+// Restore the scene's initial state (channel SIM_RESET), optionally with object poses randomised
+// by the scene's [[randomize]] groups using `seed`. Answered by a sim_scene_state_t whose
+// last_reset_id echoes header.request_id (or an error_reply_t on ERROR_REPLY).
+struct sim_reset_t
+{
+    request_header_t header;
+    boolean randomize;
+    int64_t seed;
+    // also put the robot back to its nominal posture with open grippers
+    boolean reset_robot;
+}
+
+// One object of the simulated scene (ground truth).
+struct sim_object_t
+{
+    string  name;
+    // KB object type ("cylinder", "container", "box", "door", "button", "tray")
+    string  object_type;
+    // base frame: position (m) and orientation (w, x, y, z)
+    double  position[3];
+    double  orientation[4];
+    // end effector holding it ("" = none)
+    string  held_by;
+}
+
+// One end effector's ground truth.
+struct sim_effector_t
+{
+    string  name;
+    boolean closed;
+    // object held ("" = none)
+    string  holding;
+    // tool frame position in the base frame (m), as the robot actually is (with tracking error)
+    double  position[3];
+    // distance between where the commanded joints would put the tool and where it is (m)
+    double  tracking_error_m;
+}
+
+// A hinged door: angle 0 = closed, positive = open.
+struct sim_door_t
+{
+    string  name;
+    double  angle_rad;
+}
+
+// A push button.
+struct sim_button_t
+{
+    string  name;
+    // pressed now
+    boolean pressed;
+    // pressed at least once since the last reset
+    boolean was_pressed;
+}
+
+// One physical success check: `ok` iff value compares to threshold as `relation` says.
+struct sim_check_t
+{
+    // e.g. "cylinder_in_container", "max_tilt_rad"
+    string  name;
+    boolean ok;
+    double  value;
+    double  threshold;
+    // "<", "<=", ">", ">=", "==" (booleans as 0/1)
+    string  relation;
+    string  detail;
+}
+
+// The scene's ground truth and the task's success checks (channel SIM_SCENE_STATE), published at
+// the scene-state rate (default 10 Hz of sim time) and after every reset.
+struct sim_scene_state_t
+{
+    // sim time
+    int64_t utime;
+    string  scene;
+    // paper task whose checks apply ("pick-drop", "extract", "door-button", "tray", "" = none)
+    string  task;
+    // request id of the last sim_reset_t handled ("" = none yet)
+    string  last_reset_id;
+    int32_t nobjects;
+    sim_object_t objects[nobjects];
+    int32_t neffectors;
+    sim_effector_t effectors[neffectors];
+    int32_t ndoors;
+    sim_door_t doors[ndoors];
+    int32_t nbuttons;
+    sim_button_t buttons[nbuttons];
+    // every check ok (false when there are no checks)
+    boolean success;
+    int32_t nchecks;
+    sim_check_t checks[nchecks];
+}
+
+// ---- lcm source of a member type ----
+package apprentice;
+
+// The request/reply convention of the bus: every request message starts with a request_header_t;
+// the reply (or the error_reply_t sent instead of it) echoes request_id.
+struct request_header_t
+{
+    int64_t utime;
+    // unique per requester, e.g. "console-4312-17"
+    string  request_id;
+    // the requesting service or tool
+    string  sender;
+    // the requester gives up after this many microseconds (0: no deadline)
+    int64_t timeout_us;
+}
+
+// Sent on <SERVICE>_ERROR (see apprentice_lcmtypes::channels) when a request cannot be served.
+struct error_reply_t
+{
+    int64_t utime;
+    string  request_id;
+    // the service that refused the request
+    string  service;
+    // one of the CODE_* constants
+    int32_t code;
+    string  message;
+
+    const int32_t CODE_MALFORMED = 1, CODE_UNKNOWN_ROBOT = 2, CODE_TIMEOUT = 3, CODE_BUSY = 4,
+                  CODE_INTERNAL = 5, CODE_UNSUPPORTED = 6, CODE_NOT_FOUND = 7,
+                  // the request was understood and deliberately refused (stale plan, stop active, ...)
+                  CODE_REFUSED = 8;
+}
+"#;
+
 /// Payload of `apprentice bench lcm` (and its C peer).
 ///
 /// LCM type `apprentice.bench_t`.
@@ -591,6 +1172,9 @@ impl Message for bench_t {
     const TYPE_NAME: &'static str = "apprentice.bench_t";
     const FINGERPRINT: u64 = 0x5797c1fd77c1c34c;
     const SOURCE: &'static str = LCM_SOURCE_0;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_0;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Payload of `apprentice bench lcm` (and its C peer).","properties":{"data":{"items":{"maximum":255,"minimum":0,"type":"integer"},"type":"array"},"seq":{"type":"integer"},"size":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"utime":{"type":"integer"}},"required":["utime","seq","size","data"],"title":"apprentice.bench_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.i64(*&self.utime);
@@ -646,6 +1230,9 @@ impl Message for plan_approval_t {
     const TYPE_NAME: &'static str = "apprentice.plan_approval_t";
     const FINGERPRINT: u64 = 0x29d221d196686ce4;
     const SOURCE: &'static str = LCM_SOURCE_1;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_1;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Executor (apprentice-executor): the only process that moves the robot. It executes a plan (plan_t\non PLAN) only after an approval naming that plan id, and reports on EXEC_STATUS.\nApprove or reject a previewed plan (channel PLAN_APPROVAL). Refusals come back as an\nerror_reply_t echoing header.request_id, and as an exec_status_t with state REFUSED.","properties":{"approve":{"type":"boolean"},"header":{"description":"The request/reply convention of the bus: every request message starts with a request_header_t;\nthe reply (or the error_reply_t sent instead of it) echoes request_id.","properties":{"request_id":{"description":"unique per requester, e.g. \"console-4312-17\"","type":"string"},"sender":{"description":"the requesting service or tool","type":"string"},"timeout_us":{"description":"the requester gives up after this many microseconds (0: no deadline)","type":"integer"},"utime":{"type":"integer"}},"required":["utime","request_id","sender","timeout_us"],"type":"object"},"operator_name":{"description":"who approved (console user, \"scripted-operator\", ...)","type":"string"},"plan_id":{"type":"string"}},"required":["header","plan_id","approve","operator_name"],"title":"apprentice.plan_approval_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         (&self.header).encode_body(w)?;
@@ -701,6 +1288,9 @@ impl Message for exec_control_t {
     const TYPE_NAME: &'static str = "apprentice.exec_control_t";
     const FINGERPRINT: u64 = 0xc6e973c052f19cd4;
     const SOURCE: &'static str = LCM_SOURCE_1;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_1;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Stop, pause, resume (channel EXEC_CONTROL). STOP halts at once and refuses everything until\nCLEAR_STOP; PAUSE holds the current position, RESUME continues the same plan, and an approval\nof another plan while paused replaces the paused plan (pause, nudge, go on).","properties":{"command":{"maximum":127,"minimum":-128,"type":"integer"},"header":{"description":"The request/reply convention of the bus: every request message starts with a request_header_t;\nthe reply (or the error_reply_t sent instead of it) echoes request_id.","properties":{"request_id":{"description":"unique per requester, e.g. \"console-4312-17\"","type":"string"},"sender":{"description":"the requesting service or tool","type":"string"},"timeout_us":{"description":"the requester gives up after this many microseconds (0: no deadline)","type":"integer"},"utime":{"type":"integer"}},"required":["utime","request_id","sender","timeout_us"],"type":"object"}},"required":["header","command"],"title":"apprentice.exec_control_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         (&self.header).encode_body(w)?;
@@ -771,6 +1361,9 @@ impl Message for exec_status_t {
     const TYPE_NAME: &'static str = "apprentice.exec_status_t";
     const FINGERPRINT: u64 = 0x4f17d496069b635d;
     const SOURCE: &'static str = LCM_SOURCE_1;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_1;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"The executor's state (channel EXEC_STATUS), published at 10 Hz and on every change.","properties":{"detail":{"type":"string"},"knot":{"description":"knot the command is heading to","maximum":2147483647,"minimum":-2147483648,"type":"integer"},"max_tracking_error":{"description":"largest |commanded - measured| joint position so far in this plan (rad or m), and now","type":["number","null"]},"plan_id":{"description":"plan being (or last) executed","type":"string"},"progress":{"description":"fraction of the plan's duration executed, 0..1","type":["number","null"]},"request_id":{"description":"request id of the approval or control message this status answers (\"\" = periodic)","type":"string"},"state":{"description":"one of the STATE_* constants","maximum":127,"minimum":-128,"type":"integer"},"tracking_error":{"type":["number","null"]},"utime":{"type":"integer"}},"required":["utime","state","plan_id","request_id","detail","progress","max_tracking_error","tracking_error","knot"],"title":"apprentice.exec_status_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.i64(*&self.utime);
@@ -861,6 +1454,9 @@ impl Message for heartbeat_t {
     const TYPE_NAME: &'static str = "apprentice.heartbeat_t";
     const FINGERPRINT: u64 = 0xfff8245b7920f575;
     const SOURCE: &'static str = LCM_SOURCE_2;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_2;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Published by every service at 1 Hz on channel HEARTBEAT.","properties":{"detail":{"description":"human-readable detail for the current state (\"serving 2 requests\", an error message, ...)","type":"string"},"errors":{"type":"integer"},"instance":{"description":"distinguishes restarts and several instances of one service","type":"string"},"messages_in":{"description":"messages handled / published / rejected since start","type":"integer"},"messages_out":{"type":"integer"},"pid":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"service":{"description":"service name, e.g. \"planner\"","type":"string"},"state":{"description":"one of the STATE_* constants","maximum":127,"minimum":-128,"type":"integer"},"uptime_us":{"type":"integer"},"utime":{"description":"microseconds since the epoch (from the service's clock)","type":"integer"}},"required":["utime","service","instance","pid","state","detail","uptime_us","messages_in","messages_out","errors"],"title":"apprentice.heartbeat_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.i64(*&self.utime);
@@ -930,6 +1526,9 @@ impl Message for kb_demo_t {
     const TYPE_NAME: &'static str = "apprentice.kb_demo_t";
     const FINGERPRINT: u64 = 0xb4e4538e5e4f8147;
     const SOURCE: &'static str = LCM_SOURCE_3;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_3;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"C-LEARN knowledge base service (apprentice-kb). Requests start with a request_header_t; the\nreply echoes its request_id on KB_REPLY (or KB_TASK_MODEL), failures on ERROR_REPLY.\nDemonstrations, KB entries and task models travel as JSON (the documented serde form in\nservices/kb/README.md): their nesting and tagged unions have no natural LCM struct form, and\nJSON keeps C/Python peers able to read them.\nSubmit a demonstration (channel KB_DEMO). demo_json: one apprentice_kb Demonstration.","properties":{"demo_json":{"type":"string"},"header":{"description":"The request/reply convention of the bus: every request message starts with a request_header_t;\nthe reply (or the error_reply_t sent instead of it) echoes request_id.","properties":{"request_id":{"description":"unique per requester, e.g. \"console-4312-17\"","type":"string"},"sender":{"description":"the requesting service or tool","type":"string"},"timeout_us":{"description":"the requester gives up after this many microseconds (0: no deadline)","type":"integer"},"utime":{"type":"integer"}},"required":["utime","request_id","sender","timeout_us"],"type":"object"}},"required":["header","demo_json"],"title":"apprentice.kb_demo_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         (&self.header).encode_body(w)?;
@@ -974,6 +1573,9 @@ impl Message for kb_learn_entry_t {
     const TYPE_NAME: &'static str = "apprentice.kb_learn_entry_t";
     const FINGERPRINT: u64 = 0x5ae8795e186da839;
     const SOURCE: &'static str = LCM_SOURCE_3;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_3;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Learn (or relearn) the KB entry for (object_type, mode) from its stored demos (KB_LEARN_ENTRY).","properties":{"header":{"description":"The request/reply convention of the bus: every request message starts with a request_header_t;\nthe reply (or the error_reply_t sent instead of it) echoes request_id.","properties":{"request_id":{"description":"unique per requester, e.g. \"console-4312-17\"","type":"string"},"sender":{"description":"the requesting service or tool","type":"string"},"timeout_us":{"description":"the requester gives up after this many microseconds (0: no deadline)","type":"integer"},"utime":{"type":"integer"}},"required":["utime","request_id","sender","timeout_us"],"type":"object"},"mode":{"type":"string"},"object_type":{"type":"string"},"seed":{"type":"integer"}},"required":["header","object_type","mode","seed"],"title":"apprentice.kb_learn_entry_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         (&self.header).encode_body(w)?;
@@ -1030,6 +1632,9 @@ impl Message for kb_query_t {
     const TYPE_NAME: &'static str = "apprentice.kb_query_t";
     const FINGERPRINT: u64 = 0x20ce6319ecf2badc;
     const SOURCE: &'static str = LCM_SOURCE_3;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_3;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"List or fetch stored items (KB_QUERY).","properties":{"filter":{"description":"object type for entries, key otherwise; \"\" = all","type":"string"},"header":{"description":"The request/reply convention of the bus: every request message starts with a request_header_t;\nthe reply (or the error_reply_t sent instead of it) echoes request_id.","properties":{"request_id":{"description":"unique per requester, e.g. \"console-4312-17\"","type":"string"},"sender":{"description":"the requesting service or tool","type":"string"},"timeout_us":{"description":"the requester gives up after this many microseconds (0: no deadline)","type":"integer"},"utime":{"type":"integer"}},"required":["utime","request_id","sender","timeout_us"],"type":"object"},"kind":{"description":"one of the KIND_* constants","maximum":127,"minimum":-128,"type":"integer"}},"required":["header","kind","filter"],"title":"apprentice.kb_query_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         (&self.header).encode_body(w)?;
@@ -1076,6 +1681,9 @@ impl Message for kb_learn_task_t {
     const TYPE_NAME: &'static str = "apprentice.kb_learn_task_t";
     const FINGERPRINT: u64 = 0x54d88d21385a328b;
     const SOURCE: &'static str = LCM_SOURCE_3;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_3;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Learn a task model from one stored demonstration (KB_TASK_LEARN).","properties":{"demo_id":{"type":"string"},"header":{"description":"The request/reply convention of the bus: every request message starts with a request_header_t;\nthe reply (or the error_reply_t sent instead of it) echoes request_id.","properties":{"request_id":{"description":"unique per requester, e.g. \"console-4312-17\"","type":"string"},"sender":{"description":"the requesting service or tool","type":"string"},"timeout_us":{"description":"the requester gives up after this many microseconds (0: no deadline)","type":"integer"},"utime":{"type":"integer"}},"required":["utime","request_id","sender","timeout_us"],"type":"object"},"task_name":{"description":"name to store the task under (\"\" = the demo's task name)","type":"string"}},"required":["header","demo_id","task_name"],"title":"apprentice.kb_learn_task_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         (&self.header).encode_body(w)?;
@@ -1119,6 +1727,9 @@ impl Message for kb_fetch_task_t {
     const TYPE_NAME: &'static str = "apprentice.kb_fetch_task_t";
     const FINGERPRINT: u64 = 0xc4cc2d804e9779a3;
     const SOURCE: &'static str = LCM_SOURCE_3;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_3;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Fetch a stored task model (KB_TASK_FETCH); answered on KB_TASK_MODEL.","properties":{"header":{"description":"The request/reply convention of the bus: every request message starts with a request_header_t;\nthe reply (or the error_reply_t sent instead of it) echoes request_id.","properties":{"request_id":{"description":"unique per requester, e.g. \"console-4312-17\"","type":"string"},"sender":{"description":"the requesting service or tool","type":"string"},"timeout_us":{"description":"the requester gives up after this many microseconds (0: no deadline)","type":"integer"},"utime":{"type":"integer"}},"required":["utime","request_id","sender","timeout_us"],"type":"object"},"task_name":{"type":"string"}},"required":["header","task_name"],"title":"apprentice.kb_fetch_task_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         (&self.header).encode_body(w)?;
@@ -1162,6 +1773,9 @@ impl Message for kb_delete_t {
     const TYPE_NAME: &'static str = "apprentice.kb_delete_t";
     const FINGERPRINT: u64 = 0x5254c2a5bd8d9b3d;
     const SOURCE: &'static str = LCM_SOURCE_3;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_3;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Delete a stored item (KB_DELETE).","properties":{"header":{"description":"The request/reply convention of the bus: every request message starts with a request_header_t;\nthe reply (or the error_reply_t sent instead of it) echoes request_id.","properties":{"request_id":{"description":"unique per requester, e.g. \"console-4312-17\"","type":"string"},"sender":{"description":"the requesting service or tool","type":"string"},"timeout_us":{"description":"the requester gives up after this many microseconds (0: no deadline)","type":"integer"},"utime":{"type":"integer"}},"required":["utime","request_id","sender","timeout_us"],"type":"object"},"key":{"type":"string"},"kind":{"description":"kb_query_t.KIND_*","maximum":127,"minimum":-128,"type":"integer"}},"required":["header","kind","key"],"title":"apprentice.kb_delete_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         (&self.header).encode_body(w)?;
@@ -1213,6 +1827,9 @@ impl Message for kb_reply_t {
     const TYPE_NAME: &'static str = "apprentice.kb_reply_t";
     const FINGERPRINT: u64 = 0x65a79a2496d6ad8d;
     const SOURCE: &'static str = LCM_SOURCE_3;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_3;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Reply to kb_demo_t, kb_learn_entry_t, kb_query_t, kb_delete_t (KB_REPLY).","properties":{"items_json":{"items":{"type":"string"},"type":"array"},"keys":{"items":{"type":"string"},"type":"array"},"nitems":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"nkeys":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"request_id":{"type":"string"},"utime":{"type":"integer"}},"required":["utime","request_id","nkeys","keys","nitems","items_json"],"title":"apprentice.kb_reply_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.i64(*&self.utime);
@@ -1275,6 +1892,9 @@ impl Message for kb_task_model_t {
     const TYPE_NAME: &'static str = "apprentice.kb_task_model_t";
     const FINGERPRINT: u64 = 0x1c9a44dd007a8d03;
     const SOURCE: &'static str = LCM_SOURCE_3;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_3;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"A task model (KB_TASK_MODEL), reply to kb_learn_task_t and kb_fetch_task_t.","properties":{"model_json":{"type":"string"},"name":{"type":"string"},"request_id":{"type":"string"},"utime":{"type":"integer"}},"required":["utime","request_id","name","model_json"],"title":"apprentice.kb_task_model_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.i64(*&self.utime);
@@ -1350,6 +1970,9 @@ impl Message for tag_detection_t {
     const TYPE_NAME: &'static str = "apprentice.tag_detection_t";
     const FINGERPRINT: u64 = 0x43edcaf5aa44f3fa;
     const SOURCE: &'static str = LCM_SOURCE_4;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_4;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"One AprilTag seen in one image (apprentice-perception, channel TAG_DETECTIONS).","properties":{"center":{"description":"pixels, as the C library reports them (pixel centres at integer coordinates + 0.5)","items":{"type":["number","null"]},"maxItems":2,"minItems":2,"type":"array"},"corners":{"description":"pixels, in the detector's order","items":{"items":{"type":["number","null"]},"maxItems":2,"minItems":2,"type":"array"},"maxItems":4,"minItems":4,"type":"array"},"decision_margin":{"type":["number","null"]},"error":{"description":"object-space error of the pose solution, and RMS corner reprojection error in pixels","type":["number","null"]},"family":{"description":"\"tag36h11\", ...","type":"string"},"hamming":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"has_pose":{"description":"camera frame (x right, y down, z forward): position and orientation (w, x, y, z) of the tag","type":"boolean"},"id":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"low_margin":{"description":"decision margin below the scene's min_margin: flagged, not to be trusted blindly","type":"boolean"},"orientation":{"items":{"type":["number","null"]},"maxItems":4,"minItems":4,"type":"array"},"position":{"items":{"type":["number","null"]},"maxItems":3,"minItems":3,"type":"array"},"reprojection_px":{"type":["number","null"]},"tag_size":{"description":"metres","type":["number","null"]}},"required":["id","family","hamming","decision_margin","low_margin","center","corners","tag_size","has_pose","position","orientation","error","reprojection_px"],"title":"apprentice.tag_detection_t","type":"object"}"#);
+    const UTIME_FIRST: bool = false;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.i32(*&self.id);
@@ -1446,6 +2069,9 @@ impl Message for tag_detections_t {
     const TYPE_NAME: &'static str = "apprentice.tag_detections_t";
     const FINGERPRINT: u64 = 0xd27b89b403474ea1;
     const SOURCE: &'static str = LCM_SOURCE_4;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_4;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","properties":{"camera_channel":{"type":"string"},"cx":{"type":["number","null"]},"cy":{"type":["number","null"]},"detect_ms":{"description":"time spent detecting, milliseconds","type":["number","null"]},"detections":{"items":{"description":"One AprilTag seen in one image (apprentice-perception, channel TAG_DETECTIONS).","properties":{"center":{"description":"pixels, as the C library reports them (pixel centres at integer coordinates + 0.5)","items":{"type":["number","null"]},"maxItems":2,"minItems":2,"type":"array"},"corners":{"description":"pixels, in the detector's order","items":{"items":{"type":["number","null"]},"maxItems":2,"minItems":2,"type":"array"},"maxItems":4,"minItems":4,"type":"array"},"decision_margin":{"type":["number","null"]},"error":{"description":"object-space error of the pose solution, and RMS corner reprojection error in pixels","type":["number","null"]},"family":{"description":"\"tag36h11\", ...","type":"string"},"hamming":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"has_pose":{"description":"camera frame (x right, y down, z forward): position and orientation (w, x, y, z) of the tag","type":"boolean"},"id":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"low_margin":{"description":"decision margin below the scene's min_margin: flagged, not to be trusted blindly","type":"boolean"},"orientation":{"items":{"type":["number","null"]},"maxItems":4,"minItems":4,"type":"array"},"position":{"items":{"type":["number","null"]},"maxItems":3,"minItems":3,"type":"array"},"reprojection_px":{"type":["number","null"]},"tag_size":{"description":"metres","type":["number","null"]}},"required":["id","family","hamming","decision_margin","low_margin","center","corners","tag_size","has_pose","position","orientation","error","reprojection_px"],"type":"object"},"type":"array"},"fx":{"type":["number","null"]},"fy":{"type":["number","null"]},"image_utime":{"description":"utime of the image the detections come from","type":"integer"},"ndetections":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"utime":{"type":"integer"}},"required":["utime","image_utime","camera_channel","fx","fy","cx","cy","detect_ms","ndetections","detections"],"title":"apprentice.tag_detections_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.i64(*&self.utime);
@@ -1536,6 +2162,9 @@ impl Message for object_pose_t {
     const TYPE_NAME: &'static str = "apprentice.object_pose_t";
     const FINGERPRINT: u64 = 0xe067a9f58b9727d1;
     const SOURCE: &'static str = LCM_SOURCE_4;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_4;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"The pose of one tracked object (apprentice-perception, channel OBJECT_POSES).","properties":{"camera_orientation":{"items":{"type":["number","null"]},"maxItems":4,"minItems":4,"type":"array"},"camera_position":{"description":"in the camera frame","items":{"type":["number","null"]},"maxItems":3,"minItems":3,"type":"array"},"last_seen_utime":{"type":"integer"},"low_margin":{"type":"boolean"},"min_margin":{"type":["number","null"]},"name":{"type":"string"},"ntags":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"orientation":{"items":{"type":["number","null"]},"maxItems":4,"minItems":4,"type":"array"},"position":{"description":"in the robot base frame: position (m) and orientation (w, x, y, z)","items":{"type":["number","null"]},"maxItems":3,"minItems":3,"type":"array"},"rms_px":{"type":["number","null"]},"stale":{"description":"not seen in the latest image: this is the last known pose, from last_seen_utime","type":"boolean"},"tag_ids":{"items":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"type":"array"}},"required":["name","position","orientation","camera_position","camera_orientation","ntags","tag_ids","rms_px","min_margin","low_margin","stale","last_seen_utime"],"title":"apprentice.object_pose_t","type":"object"}"#);
+    const UTIME_FIRST: bool = false;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.string(Self::TYPE_NAME, "name", &self.name)?;
@@ -1616,6 +2245,9 @@ impl Message for object_poses_t {
     const TYPE_NAME: &'static str = "apprentice.object_poses_t";
     const FINGERPRINT: u64 = 0xd4be8b78103ec2db;
     const SOURCE: &'static str = LCM_SOURCE_4;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_4;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","properties":{"frame":{"description":"frame of position/orientation: \"base\"","type":"string"},"image_utime":{"type":"integer"},"nobjects":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"objects":{"items":{"description":"The pose of one tracked object (apprentice-perception, channel OBJECT_POSES).","properties":{"camera_orientation":{"items":{"type":["number","null"]},"maxItems":4,"minItems":4,"type":"array"},"camera_position":{"description":"in the camera frame","items":{"type":["number","null"]},"maxItems":3,"minItems":3,"type":"array"},"last_seen_utime":{"type":"integer"},"low_margin":{"type":"boolean"},"min_margin":{"type":["number","null"]},"name":{"type":"string"},"ntags":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"orientation":{"items":{"type":["number","null"]},"maxItems":4,"minItems":4,"type":"array"},"position":{"description":"in the robot base frame: position (m) and orientation (w, x, y, z)","items":{"type":["number","null"]},"maxItems":3,"minItems":3,"type":"array"},"rms_px":{"type":["number","null"]},"stale":{"description":"not seen in the latest image: this is the last known pose, from last_seen_utime","type":"boolean"},"tag_ids":{"items":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"type":"array"}},"required":["name","position","orientation","camera_position","camera_orientation","ntags","tag_ids","rms_px","min_margin","low_margin","stale","last_seen_utime"],"type":"object"},"type":"array"},"utime":{"type":"integer"}},"required":["utime","image_utime","frame","nobjects","objects"],"title":"apprentice.object_poses_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.i64(*&self.utime);
@@ -1676,6 +2308,9 @@ impl Message for plan_request_t {
     const TYPE_NAME: &'static str = "apprentice.plan_request_t";
     const FINGERPRINT: u64 = 0x4016adf1c03b4060;
     const SOURCE: &'static str = LCM_SOURCE_5;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_5;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Planner service (apprentice-planner). A request starts with a request_header_t; the plan echoes\nits request_id on PLAN; a request that cannot be served (malformed JSON, another robot) gets an\nerror_reply_t on ERROR_REPLY instead.\nOne segment to plan (channel PLAN_REQUEST). request_json: an apprentice_planner PlanRequest\n(start configuration, effector requests as the KB makes them, knots, balance, options); its\nnesting and tagged constraint unions have no natural LCM struct form.","properties":{"header":{"description":"The request/reply convention of the bus: every request message starts with a request_header_t;\nthe reply (or the error_reply_t sent instead of it) echoes request_id.","properties":{"request_id":{"description":"unique per requester, e.g. \"console-4312-17\"","type":"string"},"sender":{"description":"the requesting service or tool","type":"string"},"timeout_us":{"description":"the requester gives up after this many microseconds (0: no deadline)","type":"integer"},"utime":{"type":"integer"}},"required":["utime","request_id","sender","timeout_us"],"type":"object"},"request_json":{"type":"string"},"robot":{"description":"robot the request is for; must match the planner's --robot (\"\" = any)","type":"string"}},"required":["header","robot","request_json"],"title":"apprentice.plan_request_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         (&self.header).encode_body(w)?;
@@ -1758,6 +2393,9 @@ impl Message for plan_t {
     const TYPE_NAME: &'static str = "apprentice.plan_t";
     const FINGERPRINT: u64 = 0x8c1df0825e141e20;
     const SOURCE: &'static str = LCM_SOURCE_5;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_5;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"The planner's answer (channel PLAN). The trajectory is typed so that the console and executor\nread it without JSON; report_json carries the per-constraint per-knot residuals and the SQP\nhistory (an apprentice_planner Report).","properties":{"joint_names":{"items":{"type":"string"},"type":"array"},"max_position_m":{"description":"largest residual over all constraints and knots (m, rad)","type":["number","null"]},"max_rotation_rad":{"type":["number","null"]},"num_joints":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"num_knots":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"plan_id":{"description":"unique per plan: \"<robot>-<request_id>\"","type":"string"},"q":{"description":"q[knot][joint], knot 0 = the start configuration","items":{"items":{"type":["number","null"]},"type":"array"},"type":"array"},"report_json":{"type":"string"},"request_id":{"type":"string"},"robot":{"type":"string"},"solve_time_us":{"description":"wall time the solve took (microseconds)","type":"integer"},"status":{"description":"one of the STATUS_* constants","maximum":127,"minimum":-128,"type":"integer"},"t":{"description":"knot times in seconds from the segment start","items":{"type":["number","null"]},"type":"array"},"utime":{"type":"integer"}},"required":["utime","request_id","status","plan_id","robot","num_joints","joint_names","num_knots","q","t","max_position_m","max_rotation_rad","solve_time_us","report_json"],"title":"apprentice.plan_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.i64(*&self.utime);
@@ -1850,6 +2488,9 @@ impl Message for request_header_t {
     const TYPE_NAME: &'static str = "apprentice.request_header_t";
     const FINGERPRINT: u64 = 0x41469cb5ef5fa1f3;
     const SOURCE: &'static str = LCM_SOURCE_6;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_6;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"The request/reply convention of the bus: every request message starts with a request_header_t;\nthe reply (or the error_reply_t sent instead of it) echoes request_id.","properties":{"request_id":{"description":"unique per requester, e.g. \"console-4312-17\"","type":"string"},"sender":{"description":"the requesting service or tool","type":"string"},"timeout_us":{"description":"the requester gives up after this many microseconds (0: no deadline)","type":"integer"},"utime":{"type":"integer"}},"required":["utime","request_id","sender","timeout_us"],"title":"apprentice.request_header_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.i64(*&self.utime);
@@ -1915,6 +2556,9 @@ impl Message for error_reply_t {
     const TYPE_NAME: &'static str = "apprentice.error_reply_t";
     const FINGERPRINT: u64 = 0xe071e1229128f34f;
     const SOURCE: &'static str = LCM_SOURCE_6;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_6;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Sent on <SERVICE>_ERROR (see apprentice_lcmtypes::channels) when a request cannot be served.","properties":{"code":{"description":"one of the CODE_* constants","maximum":2147483647,"minimum":-2147483648,"type":"integer"},"message":{"type":"string"},"request_id":{"type":"string"},"service":{"description":"the service that refused the request","type":"string"},"utime":{"type":"integer"}},"required":["utime","request_id","service","code","message"],"title":"apprentice.error_reply_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.i64(*&self.utime);
@@ -2010,6 +2654,9 @@ impl Message for task_step_t {
     const TYPE_NAME: &'static str = "apprentice.task_step_t";
     const FINGERPRINT: u64 = 0xc3b52e4408b9775a;
     const SOURCE: &'static str = LCM_SOURCE_7;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_7;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Task sequencer (apprentice-sequencer): steps a learned task model, one planner request per\nkeyframe, preview, approval, execution, gripper, keyframe check.\nOne step of the running task (channel TASK_STEP), published on every phase change. In phase\nPREVIEW it names the plan to approve (plan_t on PLAN with the same plan_id).","properties":{"attempts":{"description":"plans made for this step so far (retries and nudges included)","maximum":2147483647,"minimum":-2147483648,"type":"integer"},"detail":{"type":"string"},"keyframe_error_m":{"description":"worst effector's distance of the measured pose from the step's target (after execution)","type":["number","null"]},"keyframe_error_rad":{"type":["number","null"]},"nudge":{"items":{"type":["number","null"]},"maxItems":3,"minItems":3,"type":"array"},"nudge_effector":{"description":"PHASE_NUDGE: the displacement (m, base frame) of effector nudge_effector","type":"string"},"num_steps":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"phase":{"description":"one of the PHASE_* constants","maximum":127,"minimum":-128,"type":"integer"},"plan_id":{"type":"string"},"request_id":{"description":"request id of the PLAN_REQUEST of this step (or of the nudge), and the plan's id","type":"string"},"robot":{"type":"string"},"step":{"description":"index of the step in the task model, and how many it has","maximum":2147483647,"minimum":-2147483648,"type":"integer"},"task":{"type":"string"},"utime":{"type":"integer"}},"required":["utime","task","robot","step","num_steps","phase","request_id","plan_id","nudge_effector","nudge","keyframe_error_m","keyframe_error_rad","attempts","detail"],"title":"apprentice.task_step_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.i64(*&self.utime);
@@ -2118,6 +2765,9 @@ impl Message for task_status_t {
     const TYPE_NAME: &'static str = "apprentice.task_status_t";
     const FINGERPRINT: u64 = 0x31de2e0b72f52416;
     const SOURCE: &'static str = LCM_SOURCE_7;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_7;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"The task as a whole (channel TASK_STATUS), at 2 Hz and on every change.","properties":{"detail":{"type":"string"},"interventions":{"description":"operator actions so far: nudges + retries + skips (approvals are not counted)","maximum":2147483647,"minimum":-2147483648,"type":"integer"},"nudges":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"num_steps":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"request_id":{"description":"request id of the sequencer_command_t this status answers (\"\" = periodic)","type":"string"},"retries":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"robot":{"type":"string"},"skips":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"state":{"description":"one of the STATE_* constants","maximum":127,"minimum":-128,"type":"integer"},"step":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"task":{"type":"string"},"utime":{"type":"integer"}},"required":["utime","task","robot","state","step","num_steps","interventions","nudges","retries","skips","request_id","detail"],"title":"apprentice.task_status_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.i64(*&self.utime);
@@ -2202,6 +2852,9 @@ impl Message for sequencer_command_t {
     const TYPE_NAME: &'static str = "apprentice.sequencer_command_t";
     const FINGERPRINT: u64 = 0x217d9adf4a1530ea;
     const SOURCE: &'static str = LCM_SOURCE_7;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_7;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Operator decision for the sequencer (channel SEQUENCER_COMMAND): start the task, and after a\nfailed step retry it, skip it, abort the task, or nudge an effector by a small displacement\n(base frame, metres; a short plan that is previewed and approved like any other).","properties":{"command":{"maximum":127,"minimum":-128,"type":"integer"},"displacement":{"items":{"type":["number","null"]},"maxItems":3,"minItems":3,"type":"array"},"effector":{"type":"string"},"header":{"description":"The request/reply convention of the bus: every request message starts with a request_header_t;\nthe reply (or the error_reply_t sent instead of it) echoes request_id.","properties":{"request_id":{"description":"unique per requester, e.g. \"console-4312-17\"","type":"string"},"sender":{"description":"the requesting service or tool","type":"string"},"timeout_us":{"description":"the requester gives up after this many microseconds (0: no deadline)","type":"integer"},"utime":{"type":"integer"}},"required":["utime","request_id","sender","timeout_us"],"type":"object"}},"required":["header","command","effector","displacement"],"title":"apprentice.sequencer_command_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         (&self.header).encode_body(w)?;
@@ -2268,6 +2921,9 @@ impl Message for joint_command_t {
     const TYPE_NAME: &'static str = "apprentice.joint_command_t";
     const FINGERPRINT: u64 = 0xd3d32bd72aa1318a;
     const SOURCE: &'static str = LCM_SOURCE_8;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_8;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Simulator (apprentice-sim) and robot command messages. The simulator is a peer on the bus\nexactly where a real robot driver would be: it reads ROBOT_COMMAND / GRIPPER_COMMAND and\npublishes EST_ROBOT_STATE (bot_core robot_state_t), CAMERA_IMAGE (bot_core image_t), SIM_CLOCK\nand SIM_SCENE_STATE. See services/sim/README.md.\nJoint position targets (channel ROBOT_COMMAND), sent by the executor. Every named joint moves\ntowards its target at no more than its velocity limit (and no more than max_velocity[i] when\nthat is > 0); joints not named keep their last target. Unknown names make the whole command\nrejected (counted, logged, error reply on ERROR_REPLY with request id = plan_id).","properties":{"joint_names":{"items":{"type":"string"},"type":"array"},"max_velocity":{"description":"per-joint speed cap, rad/s or m/s; 0 = the joint's velocity limit","items":{"type":["number","null"]},"type":"array"},"num_joints":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"plan_id":{"description":"the plan this command executes (\"\" for teleop / nudges)","type":"string"},"positions":{"description":"rad (revolute) or m (prismatic); clamped to the joint limits","items":{"type":["number","null"]},"type":"array"},"utime":{"description":"sender's clock (sim time when following SIM_CLOCK)","type":"integer"}},"required":["utime","plan_id","num_joints","joint_names","positions","max_velocity"],"title":"apprentice.joint_command_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.i64(*&self.utime);
@@ -2333,6 +2989,9 @@ impl Message for gripper_command_t {
     const TYPE_NAME: &'static str = "apprentice.gripper_command_t";
     const FINGERPRINT: u64 = 0x92086c66ce36612c;
     const SOURCE: &'static str = LCM_SOURCE_8;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_8;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Open or close one end effector's gripper (channel GRIPPER_COMMAND). For an end effector with\ngripper joints this sets their targets (closed = lower limit, open = the nominal posture); an\nend effector without gripper joints (atlas hand mounts) has a virtual gripper that switches at\nonce. Grasping happens when a gripper becomes closed near an object's grasp region.","properties":{"close":{"type":"boolean"},"effector":{"description":"end effector name from the robot config (\"left\", \"right\", \"left_hand\", ...)","type":"string"},"plan_id":{"type":"string"},"utime":{"type":"integer"}},"required":["utime","plan_id","effector","close"],"title":"apprentice.gripper_command_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.i64(*&self.utime);
@@ -2389,6 +3048,9 @@ impl Message for sim_clock_t {
     const TYPE_NAME: &'static str = "apprentice.sim_clock_t";
     const FINGERPRINT: u64 = 0xfa691494042a4438;
     const SOURCE: &'static str = LCM_SOURCE_8;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_8;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"The simulation clock (channel SIM_CLOCK), published by the simulator on every step. Services\nthat follow it (apprentice_service::sim_clock::SimClockFollower) use utime instead of the wall\nclock, so the whole stack runs at `speed` x real time.","properties":{"speed":{"description":"simulated seconds per wall second (0 = paused / stepped externally)","type":["number","null"]},"step":{"description":"step counter since start","type":"integer"},"utime":{"description":"simulation time, microseconds (starts at the scene's start_utime)","type":"integer"},"wall_utime":{"description":"wall clock when this tick was published, microseconds since the epoch","type":"integer"}},"required":["utime","wall_utime","speed","step"],"title":"apprentice.sim_clock_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.i64(*&self.utime);
@@ -2442,6 +3104,9 @@ impl Message for sim_reset_t {
     const TYPE_NAME: &'static str = "apprentice.sim_reset_t";
     const FINGERPRINT: u64 = 0xb32d88062f78aaa8;
     const SOURCE: &'static str = LCM_SOURCE_8;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_8;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Restore the scene's initial state (channel SIM_RESET), optionally with object poses randomised\nby the scene's [[randomize]] groups using `seed`. Answered by a sim_scene_state_t whose\nlast_reset_id echoes header.request_id (or an error_reply_t on ERROR_REPLY).","properties":{"header":{"description":"The request/reply convention of the bus: every request message starts with a request_header_t;\nthe reply (or the error_reply_t sent instead of it) echoes request_id.","properties":{"request_id":{"description":"unique per requester, e.g. \"console-4312-17\"","type":"string"},"sender":{"description":"the requesting service or tool","type":"string"},"timeout_us":{"description":"the requester gives up after this many microseconds (0: no deadline)","type":"integer"},"utime":{"type":"integer"}},"required":["utime","request_id","sender","timeout_us"],"type":"object"},"randomize":{"type":"boolean"},"reset_robot":{"description":"also put the robot back to its nominal posture with open grippers","type":"boolean"},"seed":{"type":"integer"}},"required":["header","randomize","seed","reset_robot"],"title":"apprentice.sim_reset_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         (&self.header).encode_body(w)?;
@@ -2497,6 +3162,9 @@ impl Message for sim_object_t {
     const TYPE_NAME: &'static str = "apprentice.sim_object_t";
     const FINGERPRINT: u64 = 0x58474796b9e87141;
     const SOURCE: &'static str = LCM_SOURCE_8;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_8;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"One object of the simulated scene (ground truth).","properties":{"held_by":{"description":"end effector holding it (\"\" = none)","type":"string"},"name":{"type":"string"},"object_type":{"description":"KB object type (\"cylinder\", \"container\", \"box\", \"door\", \"button\", \"tray\")","type":"string"},"orientation":{"items":{"type":["number","null"]},"maxItems":4,"minItems":4,"type":"array"},"position":{"description":"base frame: position (m) and orientation (w, x, y, z)","items":{"type":["number","null"]},"maxItems":3,"minItems":3,"type":"array"}},"required":["name","object_type","position","orientation","held_by"],"title":"apprentice.sim_object_t","type":"object"}"#);
+    const UTIME_FIRST: bool = false;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.string(Self::TYPE_NAME, "name", &self.name)?;
@@ -2557,6 +3225,9 @@ impl Message for sim_effector_t {
     const TYPE_NAME: &'static str = "apprentice.sim_effector_t";
     const FINGERPRINT: u64 = 0x628c566cfaff0733;
     const SOURCE: &'static str = LCM_SOURCE_8;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_8;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"One end effector's ground truth.","properties":{"closed":{"type":"boolean"},"holding":{"description":"object held (\"\" = none)","type":"string"},"name":{"type":"string"},"position":{"description":"tool frame position in the base frame (m), as the robot actually is (with tracking error)","items":{"type":["number","null"]},"maxItems":3,"minItems":3,"type":"array"},"tracking_error_m":{"description":"distance between where the commanded joints would put the tool and where it is (m)","type":["number","null"]}},"required":["name","closed","holding","position","tracking_error_m"],"title":"apprentice.sim_effector_t","type":"object"}"#);
+    const UTIME_FIRST: bool = false;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.string(Self::TYPE_NAME, "name", &self.name)?;
@@ -2607,6 +3278,9 @@ impl Message for sim_door_t {
     const TYPE_NAME: &'static str = "apprentice.sim_door_t";
     const FINGERPRINT: u64 = 0x303d3e34c9fa9d5f;
     const SOURCE: &'static str = LCM_SOURCE_8;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_8;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"A hinged door: angle 0 = closed, positive = open.","properties":{"angle_rad":{"type":["number","null"]},"name":{"type":"string"}},"required":["name","angle_rad"],"title":"apprentice.sim_door_t","type":"object"}"#);
+    const UTIME_FIRST: bool = false;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.string(Self::TYPE_NAME, "name", &self.name)?;
@@ -2651,6 +3325,9 @@ impl Message for sim_button_t {
     const TYPE_NAME: &'static str = "apprentice.sim_button_t";
     const FINGERPRINT: u64 = 0x70adf67245d5914b;
     const SOURCE: &'static str = LCM_SOURCE_8;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_8;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"A push button.","properties":{"name":{"type":"string"},"pressed":{"description":"pressed now","type":"boolean"},"was_pressed":{"description":"pressed at least once since the last reset","type":"boolean"}},"required":["name","pressed","was_pressed"],"title":"apprentice.sim_button_t","type":"object"}"#);
+    const UTIME_FIRST: bool = false;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.string(Self::TYPE_NAME, "name", &self.name)?;
@@ -2704,6 +3381,9 @@ impl Message for sim_check_t {
     const TYPE_NAME: &'static str = "apprentice.sim_check_t";
     const FINGERPRINT: u64 = 0x5742279a2eb10017;
     const SOURCE: &'static str = LCM_SOURCE_8;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_8;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"One physical success check: `ok` iff value compares to threshold as `relation` says.","properties":{"detail":{"type":"string"},"name":{"description":"e.g. \"cylinder_in_container\", \"max_tilt_rad\"","type":"string"},"ok":{"type":"boolean"},"relation":{"description":"\"<\", \"<=\", \">\", \">=\", \"==\" (booleans as 0/1)","type":"string"},"threshold":{"type":["number","null"]},"value":{"type":["number","null"]}},"required":["name","ok","value","threshold","relation","detail"],"title":"apprentice.sim_check_t","type":"object"}"#);
+    const UTIME_FIRST: bool = false;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.string(Self::TYPE_NAME, "name", &self.name)?;
@@ -2787,6 +3467,9 @@ impl Message for sim_scene_state_t {
     const TYPE_NAME: &'static str = "apprentice.sim_scene_state_t";
     const FINGERPRINT: u64 = 0x767328ed3c8547d7;
     const SOURCE: &'static str = LCM_SOURCE_8;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_8;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"The scene's ground truth and the task's success checks (channel SIM_SCENE_STATE), published at\nthe scene-state rate (default 10 Hz of sim time) and after every reset.","properties":{"buttons":{"items":{"description":"A push button.","properties":{"name":{"type":"string"},"pressed":{"description":"pressed now","type":"boolean"},"was_pressed":{"description":"pressed at least once since the last reset","type":"boolean"}},"required":["name","pressed","was_pressed"],"type":"object"},"type":"array"},"checks":{"items":{"description":"One physical success check: `ok` iff value compares to threshold as `relation` says.","properties":{"detail":{"type":"string"},"name":{"description":"e.g. \"cylinder_in_container\", \"max_tilt_rad\"","type":"string"},"ok":{"type":"boolean"},"relation":{"description":"\"<\", \"<=\", \">\", \">=\", \"==\" (booleans as 0/1)","type":"string"},"threshold":{"type":["number","null"]},"value":{"type":["number","null"]}},"required":["name","ok","value","threshold","relation","detail"],"type":"object"},"type":"array"},"doors":{"items":{"description":"A hinged door: angle 0 = closed, positive = open.","properties":{"angle_rad":{"type":["number","null"]},"name":{"type":"string"}},"required":["name","angle_rad"],"type":"object"},"type":"array"},"effectors":{"items":{"description":"One end effector's ground truth.","properties":{"closed":{"type":"boolean"},"holding":{"description":"object held (\"\" = none)","type":"string"},"name":{"type":"string"},"position":{"description":"tool frame position in the base frame (m), as the robot actually is (with tracking error)","items":{"type":["number","null"]},"maxItems":3,"minItems":3,"type":"array"},"tracking_error_m":{"description":"distance between where the commanded joints would put the tool and where it is (m)","type":["number","null"]}},"required":["name","closed","holding","position","tracking_error_m"],"type":"object"},"type":"array"},"last_reset_id":{"description":"request id of the last sim_reset_t handled (\"\" = none yet)","type":"string"},"nbuttons":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"nchecks":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"ndoors":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"neffectors":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"nobjects":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"objects":{"items":{"description":"One object of the simulated scene (ground truth).","properties":{"held_by":{"description":"end effector holding it (\"\" = none)","type":"string"},"name":{"type":"string"},"object_type":{"description":"KB object type (\"cylinder\", \"container\", \"box\", \"door\", \"button\", \"tray\")","type":"string"},"orientation":{"items":{"type":["number","null"]},"maxItems":4,"minItems":4,"type":"array"},"position":{"description":"base frame: position (m) and orientation (w, x, y, z)","items":{"type":["number","null"]},"maxItems":3,"minItems":3,"type":"array"}},"required":["name","object_type","position","orientation","held_by"],"type":"object"},"type":"array"},"scene":{"type":"string"},"success":{"description":"every check ok (false when there are no checks)","type":"boolean"},"task":{"description":"paper task whose checks apply (\"pick-drop\", \"extract\", \"door-button\", \"tray\", \"\" = none)","type":"string"},"utime":{"description":"sim time","type":"integer"}},"required":["utime","scene","task","last_reset_id","nobjects","objects","neffectors","effectors","ndoors","doors","nbuttons","buttons","success","nchecks","checks"],"title":"apprentice.sim_scene_state_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.i64(*&self.utime);

@@ -46,6 +46,9 @@ struct force_torque_t
 }
 "#;
 
+/// MCAP `lcm` schema data of the structs in `lcmtypes/lcm/bot_core/bot_core_force_torque_t.lcm`: the file and the files of the types they use.
+pub const LCM_SCHEMA_0: &str = LCM_SOURCE_0;
+
 /// Source of `lcmtypes/lcm/bot_core/bot_core_image_metadata_t.lcm`.
 pub const LCM_SOURCE_1: &str = r#"package bot_core;
 
@@ -55,6 +58,9 @@ struct image_metadata_t {
     byte value[n];
 }
 "#;
+
+/// MCAP `lcm` schema data of the structs in `lcmtypes/lcm/bot_core/bot_core_image_metadata_t.lcm`: the file and the files of the types they use.
+pub const LCM_SCHEMA_1: &str = LCM_SOURCE_1;
 
 /// Source of `lcmtypes/lcm/bot_core/bot_core_image_t.lcm`.
 pub const LCM_SOURCE_2: &str = r#"package bot_core;
@@ -122,6 +128,81 @@ struct image_t
 }
 "#;
 
+/// MCAP `lcm` schema data of the structs in `lcmtypes/lcm/bot_core/bot_core_image_t.lcm`: the file and the files of the types they use.
+pub const LCM_SCHEMA_2: &str = r#"package bot_core;
+
+// Describes an image
+//
+// This type should be kept compatible with camlcm.image_t, as defined
+// in camunits-extra
+
+struct image_t
+{
+    // microseconds since the epoch
+    int64_t  utime;
+
+    int32_t  width;
+    int32_t  height;
+    int32_t  row_stride;
+
+    int32_t  pixelformat;
+
+    int32_t  size;
+    byte     data[size];
+
+    // metadata dictionary
+    int32_t nmetadata;
+    image_metadata_t metadata[nmetadata];
+
+    // these values are to be kept in sync with the CamPixelFormat enumeration
+    // in the Camunits library.  See camunits/pixels.h in Camunits
+    const int32_t PIXEL_FORMAT_UYVY             = 1498831189;
+    const int32_t PIXEL_FORMAT_YUYV             = 1448695129;
+    const int32_t PIXEL_FORMAT_IYU1             = 827677001;
+    const int32_t PIXEL_FORMAT_IYU2             = 844454217;
+    const int32_t PIXEL_FORMAT_YUV420           = 842093913;
+    const int32_t PIXEL_FORMAT_YUV411P          = 1345401140;
+    const int32_t PIXEL_FORMAT_I420             = 808596553;
+    const int32_t PIXEL_FORMAT_NV12             = 842094158;
+    const int32_t PIXEL_FORMAT_GRAY             = 1497715271;
+    const int32_t PIXEL_FORMAT_RGB              = 859981650;
+    const int32_t PIXEL_FORMAT_BGR              = 861030210;
+    const int32_t PIXEL_FORMAT_RGBA             = 876758866;
+    const int32_t PIXEL_FORMAT_BGRA             = 877807426;
+    const int32_t PIXEL_FORMAT_BAYER_BGGR       = 825770306;
+    const int32_t PIXEL_FORMAT_BAYER_GBRG       = 844650584;
+    const int32_t PIXEL_FORMAT_BAYER_GRBG       = 861427800;
+    const int32_t PIXEL_FORMAT_BAYER_RGGB       = 878205016;
+    const int32_t PIXEL_FORMAT_BE_BAYER16_BGGR  = 826360386;
+    const int32_t PIXEL_FORMAT_BE_BAYER16_GBRG  = 843137602;
+    const int32_t PIXEL_FORMAT_BE_BAYER16_GRBG  = 859914818;
+    const int32_t PIXEL_FORMAT_BE_BAYER16_RGGB  = 876692034;
+    const int32_t PIXEL_FORMAT_LE_BAYER16_BGGR  = 826360396;
+    const int32_t PIXEL_FORMAT_LE_BAYER16_GBRG  = 843137612;
+    const int32_t PIXEL_FORMAT_LE_BAYER16_GRBG  = 859914828;
+    const int32_t PIXEL_FORMAT_LE_BAYER16_RGGB  = 876692044;
+    const int32_t PIXEL_FORMAT_MJPEG            = 1196444237;
+    const int32_t PIXEL_FORMAT_BE_GRAY16        = 357;
+    const int32_t PIXEL_FORMAT_LE_GRAY16        = 909199180;
+    const int32_t PIXEL_FORMAT_BE_RGB16         = 358;
+    const int32_t PIXEL_FORMAT_LE_RGB16         = 1279412050;
+    const int32_t PIXEL_FORMAT_BE_SIGNED_GRAY16 = 359;
+    const int32_t PIXEL_FORMAT_BE_SIGNED_RGB16  = 360;
+    const int32_t PIXEL_FORMAT_FLOAT_GRAY32     = 842221382;
+    const int32_t PIXEL_FORMAT_INVALID          = -2;
+    const int32_t PIXEL_FORMAT_ANY              = -1;
+}
+
+// ---- lcm source of a member type ----
+package bot_core;
+
+struct image_metadata_t {
+    string key;
+    int32_t n;
+    byte value[n];
+}
+"#;
+
 /// Source of `lcmtypes/lcm/bot_core/bot_core_images_t.lcm`.
 pub const LCM_SOURCE_3: &str = r#"package bot_core;
 
@@ -147,6 +228,105 @@ struct images_t
 }
 "#;
 
+/// MCAP `lcm` schema data of the structs in `lcmtypes/lcm/bot_core/bot_core_images_t.lcm`: the file and the files of the types they use.
+pub const LCM_SCHEMA_3: &str = r#"package bot_core;
+
+// simple array of images
+// originated in multisense driver
+
+struct images_t
+{
+  int64_t  utime;
+
+  int32_t  n_images;
+  int16_t image_types[n_images];     
+  image_t  images[n_images];
+ 
+  const int16_t LEFT=0;
+  const int16_t RIGHT=1;
+  const int16_t DISPARITY=2;         // 16bit as in the multisense
+  const int16_t MASK_ZIPPED=3;       // gray scale mask of left image, zipped with zlib
+  const int16_t DEPTH_MM=4;          // z depth, values similar to the OpenNI format
+  const int16_t DISPARITY_ZIPPED=5;  // 16bit as in the multisense, zipped with zlib 
+  const int16_t DEPTH_MM_ZIPPED=6;   // z depth, values similar to the OpenNI format, zipped with zlib
+  
+}
+
+// ---- lcm source of a member type ----
+package bot_core;
+
+struct image_metadata_t {
+    string key;
+    int32_t n;
+    byte value[n];
+}
+
+// ---- lcm source of a member type ----
+package bot_core;
+
+// Describes an image
+//
+// This type should be kept compatible with camlcm.image_t, as defined
+// in camunits-extra
+
+struct image_t
+{
+    // microseconds since the epoch
+    int64_t  utime;
+
+    int32_t  width;
+    int32_t  height;
+    int32_t  row_stride;
+
+    int32_t  pixelformat;
+
+    int32_t  size;
+    byte     data[size];
+
+    // metadata dictionary
+    int32_t nmetadata;
+    image_metadata_t metadata[nmetadata];
+
+    // these values are to be kept in sync with the CamPixelFormat enumeration
+    // in the Camunits library.  See camunits/pixels.h in Camunits
+    const int32_t PIXEL_FORMAT_UYVY             = 1498831189;
+    const int32_t PIXEL_FORMAT_YUYV             = 1448695129;
+    const int32_t PIXEL_FORMAT_IYU1             = 827677001;
+    const int32_t PIXEL_FORMAT_IYU2             = 844454217;
+    const int32_t PIXEL_FORMAT_YUV420           = 842093913;
+    const int32_t PIXEL_FORMAT_YUV411P          = 1345401140;
+    const int32_t PIXEL_FORMAT_I420             = 808596553;
+    const int32_t PIXEL_FORMAT_NV12             = 842094158;
+    const int32_t PIXEL_FORMAT_GRAY             = 1497715271;
+    const int32_t PIXEL_FORMAT_RGB              = 859981650;
+    const int32_t PIXEL_FORMAT_BGR              = 861030210;
+    const int32_t PIXEL_FORMAT_RGBA             = 876758866;
+    const int32_t PIXEL_FORMAT_BGRA             = 877807426;
+    const int32_t PIXEL_FORMAT_BAYER_BGGR       = 825770306;
+    const int32_t PIXEL_FORMAT_BAYER_GBRG       = 844650584;
+    const int32_t PIXEL_FORMAT_BAYER_GRBG       = 861427800;
+    const int32_t PIXEL_FORMAT_BAYER_RGGB       = 878205016;
+    const int32_t PIXEL_FORMAT_BE_BAYER16_BGGR  = 826360386;
+    const int32_t PIXEL_FORMAT_BE_BAYER16_GBRG  = 843137602;
+    const int32_t PIXEL_FORMAT_BE_BAYER16_GRBG  = 859914818;
+    const int32_t PIXEL_FORMAT_BE_BAYER16_RGGB  = 876692034;
+    const int32_t PIXEL_FORMAT_LE_BAYER16_BGGR  = 826360396;
+    const int32_t PIXEL_FORMAT_LE_BAYER16_GBRG  = 843137612;
+    const int32_t PIXEL_FORMAT_LE_BAYER16_GRBG  = 859914828;
+    const int32_t PIXEL_FORMAT_LE_BAYER16_RGGB  = 876692044;
+    const int32_t PIXEL_FORMAT_MJPEG            = 1196444237;
+    const int32_t PIXEL_FORMAT_BE_GRAY16        = 357;
+    const int32_t PIXEL_FORMAT_LE_GRAY16        = 909199180;
+    const int32_t PIXEL_FORMAT_BE_RGB16         = 358;
+    const int32_t PIXEL_FORMAT_LE_RGB16         = 1279412050;
+    const int32_t PIXEL_FORMAT_BE_SIGNED_GRAY16 = 359;
+    const int32_t PIXEL_FORMAT_BE_SIGNED_RGB16  = 360;
+    const int32_t PIXEL_FORMAT_FLOAT_GRAY32     = 842221382;
+    const int32_t PIXEL_FORMAT_INVALID          = -2;
+    const int32_t PIXEL_FORMAT_ANY              = -1;
+}
+"#;
+
 /// Source of `lcmtypes/lcm/bot_core/bot_core_joint_state_t.lcm`.
 pub const LCM_SOURCE_4: &str = r#"package bot_core;
 
@@ -165,6 +345,9 @@ struct joint_state_t
 
 }
 "#;
+
+/// MCAP `lcm` schema data of the structs in `lcmtypes/lcm/bot_core/bot_core_joint_state_t.lcm`: the file and the files of the types they use.
+pub const LCM_SCHEMA_4: &str = LCM_SOURCE_4;
 
 /// Source of `lcmtypes/lcm/bot_core/bot_core_pose_t.lcm`.
 pub const LCM_SOURCE_5: &str = r#"package bot_core;
@@ -192,6 +375,9 @@ struct pose_t
 }
 "#;
 
+/// MCAP `lcm` schema data of the structs in `lcmtypes/lcm/bot_core/bot_core_pose_t.lcm`: the file and the files of the types they use.
+pub const LCM_SCHEMA_5: &str = LCM_SOURCE_5;
+
 /// Source of `lcmtypes/lcm/bot_core/bot_core_position_3d_t.lcm`.
 pub const LCM_SOURCE_6: &str = r#"package bot_core;
 
@@ -199,6 +385,43 @@ struct position_3d_t
 {
    vector_3d_t translation;
    quaternion_t rotation;
+}
+
+"#;
+
+/// MCAP `lcm` schema data of the structs in `lcmtypes/lcm/bot_core/bot_core_position_3d_t.lcm`: the file and the files of the types they use.
+pub const LCM_SCHEMA_6: &str = r#"package bot_core;
+
+struct position_3d_t
+{
+   vector_3d_t translation;
+   quaternion_t rotation;
+}
+
+
+// ---- lcm source of a member type ----
+package bot_core;
+
+struct quaternion_t
+{
+ double w;
+ double x;
+ double y;
+ double z;
+}
+
+// ---- lcm source of a member type ----
+package bot_core;
+
+// When defining new types
+// dont used this type.
+// Regardless, its not depreciated 
+// and is used widely
+struct vector_3d_t
+{
+ double x;
+ double y;
+ double z;
 }
 
 "#;
@@ -215,6 +438,9 @@ struct quaternion_t
 }
 "#;
 
+/// MCAP `lcm` schema data of the structs in `lcmtypes/lcm/bot_core/bot_core_quaternion_t.lcm`: the file and the files of the types they use.
+pub const LCM_SCHEMA_7: &str = LCM_SOURCE_7;
+
 /// Source of `lcmtypes/lcm/bot_core/bot_core_rigid_transform_t.lcm`.
 pub const LCM_SOURCE_8: &str = r#"package bot_core;
 
@@ -229,6 +455,9 @@ struct rigid_transform_t
                                
 }
 "#;
+
+/// MCAP `lcm` schema data of the structs in `lcmtypes/lcm/bot_core/bot_core_rigid_transform_t.lcm`: the file and the files of the types they use.
+pub const LCM_SCHEMA_8: &str = LCM_SOURCE_8;
 
 /// Source of `lcmtypes/lcm/bot_core/bot_core_robot_state_t.lcm`.
 pub const LCM_SOURCE_9: &str = r#"package bot_core;
@@ -250,6 +479,105 @@ struct robot_state_t
 
   force_torque_t force_torque;
 }
+"#;
+
+/// MCAP `lcm` schema data of the structs in `lcmtypes/lcm/bot_core/bot_core_robot_state_t.lcm`: the file and the files of the types they use.
+pub const LCM_SCHEMA_9: &str = r#"package bot_core;
+
+// Full Combined Robot State
+// The velocity measurements are in inertial or local frame
+
+struct robot_state_t
+{
+  int64_t utime;
+  position_3d_t pose;
+  twist_t twist;
+
+  int16_t num_joints;
+  string joint_name[num_joints];
+  float joint_position [num_joints];
+  float joint_velocity [num_joints];
+  float joint_effort[num_joints];
+
+  force_torque_t force_torque;
+}
+
+// ---- lcm source of a member type ----
+package bot_core;
+
+// Force Torque Sensors in the feet and hands
+// Feet are only 3-axis: z-linear force, 
+// x and y-axis torques. 
+//
+// replaces drc_contact_state_t
+
+struct force_torque_t
+{
+   float l_foot_force_z;
+   float l_foot_torque_x;
+   float l_foot_torque_y;
+
+   float r_foot_force_z;
+   float r_foot_torque_x;
+   float r_foot_torque_y;
+
+   float l_hand_force[3];
+   float l_hand_torque[3];
+
+   float r_hand_force[3];
+   float r_hand_torque[3];
+}
+
+// ---- lcm source of a member type ----
+package bot_core;
+
+struct position_3d_t
+{
+   vector_3d_t translation;
+   quaternion_t rotation;
+}
+
+
+// ---- lcm source of a member type ----
+package bot_core;
+
+struct quaternion_t
+{
+ double w;
+ double x;
+ double y;
+ double z;
+}
+
+// ---- lcm source of a member type ----
+package bot_core;
+
+// This message contains no timestamp
+// otherwise it duplicates  the fields of drc_twist_timed_t.lcm
+// drc_twist_t is not to be used on its own
+// instead use drc_twist_timed_t.lcm
+
+struct twist_t
+{
+   vector_3d_t linear_velocity;
+   vector_3d_t angular_velocity;
+}
+
+
+// ---- lcm source of a member type ----
+package bot_core;
+
+// When defining new types
+// dont used this type.
+// Regardless, its not depreciated 
+// and is used widely
+struct vector_3d_t
+{
+ double x;
+ double y;
+ double z;
+}
+
 "#;
 
 /// Source of `lcmtypes/lcm/bot_core/bot_core_robot_urdf_t.lcm`.
@@ -277,6 +605,9 @@ struct robot_urdf_t
 
 "#;
 
+/// MCAP `lcm` schema data of the structs in `lcmtypes/lcm/bot_core/bot_core_robot_urdf_t.lcm`: the file and the files of the types they use.
+pub const LCM_SCHEMA_10: &str = LCM_SOURCE_10;
+
 /// Source of `lcmtypes/lcm/bot_core/bot_core_twist_t.lcm`.
 pub const LCM_SOURCE_11: &str = r#"package bot_core;
 
@@ -289,6 +620,37 @@ struct twist_t
 {
    vector_3d_t linear_velocity;
    vector_3d_t angular_velocity;
+}
+
+"#;
+
+/// MCAP `lcm` schema data of the structs in `lcmtypes/lcm/bot_core/bot_core_twist_t.lcm`: the file and the files of the types they use.
+pub const LCM_SCHEMA_11: &str = r#"package bot_core;
+
+// This message contains no timestamp
+// otherwise it duplicates  the fields of drc_twist_timed_t.lcm
+// drc_twist_t is not to be used on its own
+// instead use drc_twist_timed_t.lcm
+
+struct twist_t
+{
+   vector_3d_t linear_velocity;
+   vector_3d_t angular_velocity;
+}
+
+
+// ---- lcm source of a member type ----
+package bot_core;
+
+// When defining new types
+// dont used this type.
+// Regardless, its not depreciated 
+// and is used widely
+struct vector_3d_t
+{
+ double x;
+ double y;
+ double z;
 }
 
 "#;
@@ -306,6 +668,9 @@ struct utime_t
 }
 "#;
 
+/// MCAP `lcm` schema data of the structs in `lcmtypes/lcm/bot_core/bot_core_utime_t.lcm`: the file and the files of the types they use.
+pub const LCM_SCHEMA_12: &str = LCM_SOURCE_12;
+
 /// Source of `lcmtypes/lcm/bot_core/bot_core_vector_3d_t.lcm`.
 pub const LCM_SOURCE_13: &str = r#"package bot_core;
 
@@ -321,6 +686,9 @@ struct vector_3d_t
 }
 
 "#;
+
+/// MCAP `lcm` schema data of the structs in `lcmtypes/lcm/bot_core/bot_core_vector_3d_t.lcm`: the file and the files of the types they use.
+pub const LCM_SCHEMA_13: &str = LCM_SOURCE_13;
 
 /// Force Torque Sensors in the feet and hands
 /// Feet are only 3-axis: z-linear force,
@@ -364,6 +732,9 @@ impl Message for force_torque_t {
     const TYPE_NAME: &'static str = "bot_core.force_torque_t";
     const FINGERPRINT: u64 = 0x1ec53c5d2c3c03f8;
     const SOURCE: &'static str = LCM_SOURCE_0;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_0;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Force Torque Sensors in the feet and hands\nFeet are only 3-axis: z-linear force,\nx and y-axis torques.\nreplaces drc_contact_state_t","properties":{"l_foot_force_z":{"type":["number","null"]},"l_foot_torque_x":{"type":["number","null"]},"l_foot_torque_y":{"type":["number","null"]},"l_hand_force":{"items":{"type":["number","null"]},"maxItems":3,"minItems":3,"type":"array"},"l_hand_torque":{"items":{"type":["number","null"]},"maxItems":3,"minItems":3,"type":"array"},"r_foot_force_z":{"type":["number","null"]},"r_foot_torque_x":{"type":["number","null"]},"r_foot_torque_y":{"type":["number","null"]},"r_hand_force":{"items":{"type":["number","null"]},"maxItems":3,"minItems":3,"type":"array"},"r_hand_torque":{"items":{"type":["number","null"]},"maxItems":3,"minItems":3,"type":"array"}},"required":["l_foot_force_z","l_foot_torque_x","l_foot_torque_y","r_foot_force_z","r_foot_torque_x","r_foot_torque_y","l_hand_force","l_hand_torque","r_hand_force","r_hand_torque"],"title":"bot_core.force_torque_t","type":"object"}"#);
+    const UTIME_FIRST: bool = false;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.f32(*&self.l_foot_force_z);
@@ -432,6 +803,9 @@ impl Message for image_metadata_t {
     const TYPE_NAME: &'static str = "bot_core.image_metadata_t";
     const FINGERPRINT: u64 = 0x9a4b634d0577fb8e;
     const SOURCE: &'static str = LCM_SOURCE_1;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_1;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","properties":{"key":{"type":"string"},"n":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"value":{"items":{"maximum":255,"minimum":0,"type":"integer"},"type":"array"}},"required":["key","n","value"],"title":"bot_core.image_metadata_t","type":"object"}"#);
+    const UTIME_FIRST: bool = false;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.string(Self::TYPE_NAME, "key", &self.key)?;
@@ -534,6 +908,9 @@ impl Message for image_t {
     const TYPE_NAME: &'static str = "bot_core.image_t";
     const FINGERPRINT: u64 = 0x14739ffe13d5f5f0;
     const SOURCE: &'static str = LCM_SOURCE_2;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_2;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Describes an image\nThis type should be kept compatible with camlcm.image_t, as defined\nin camunits-extra","properties":{"data":{"items":{"maximum":255,"minimum":0,"type":"integer"},"type":"array"},"height":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"metadata":{"items":{"properties":{"key":{"type":"string"},"n":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"value":{"items":{"maximum":255,"minimum":0,"type":"integer"},"type":"array"}},"required":["key","n","value"],"type":"object"},"type":"array"},"nmetadata":{"description":"metadata dictionary","maximum":2147483647,"minimum":-2147483648,"type":"integer"},"pixelformat":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"row_stride":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"size":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"utime":{"description":"microseconds since the epoch","type":"integer"},"width":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"}},"required":["utime","width","height","row_stride","pixelformat","size","data","nmetadata","metadata"],"title":"bot_core.image_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.i64(*&self.utime);
@@ -618,6 +995,9 @@ impl Message for images_t {
     const TYPE_NAME: &'static str = "bot_core.images_t";
     const FINGERPRINT: u64 = 0x20ba4f05e8f5e33a;
     const SOURCE: &'static str = LCM_SOURCE_3;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_3;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"simple array of images\noriginated in multisense driver","properties":{"image_types":{"items":{"maximum":32767,"minimum":-32768,"type":"integer"},"type":"array"},"images":{"items":{"description":"Describes an image\nThis type should be kept compatible with camlcm.image_t, as defined\nin camunits-extra","properties":{"data":{"items":{"maximum":255,"minimum":0,"type":"integer"},"type":"array"},"height":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"metadata":{"items":{"properties":{"key":{"type":"string"},"n":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"value":{"items":{"maximum":255,"minimum":0,"type":"integer"},"type":"array"}},"required":["key","n","value"],"type":"object"},"type":"array"},"nmetadata":{"description":"metadata dictionary","maximum":2147483647,"minimum":-2147483648,"type":"integer"},"pixelformat":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"row_stride":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"size":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"utime":{"description":"microseconds since the epoch","type":"integer"},"width":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"}},"required":["utime","width","height","row_stride","pixelformat","size","data","nmetadata","metadata"],"type":"object"},"type":"array"},"n_images":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"utime":{"type":"integer"}},"required":["utime","n_images","image_types","images"],"title":"bot_core.images_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.i64(*&self.utime);
@@ -677,6 +1057,9 @@ impl Message for joint_state_t {
     const TYPE_NAME: &'static str = "bot_core.joint_state_t";
     const FINGERPRINT: u64 = 0x3e377b4cebc593a4;
     const SOURCE: &'static str = LCM_SOURCE_4;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_4;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Generic State Message\nequivalent to ROS joint states message","properties":{"joint_effort":{"items":{"type":["number","null"]},"type":"array"},"joint_name":{"items":{"type":"string"},"type":"array"},"joint_position":{"items":{"type":["number","null"]},"type":"array"},"joint_velocity":{"items":{"type":["number","null"]},"type":"array"},"num_joints":{"maximum":32767,"minimum":-32768,"type":"integer"},"utime":{"type":"integer"}},"required":["utime","num_joints","joint_name","joint_position","joint_velocity","joint_effort"],"title":"bot_core.joint_state_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.i64(*&self.utime);
@@ -753,6 +1136,9 @@ impl Message for pose_t {
     const TYPE_NAME: &'static str = "bot_core.pose_t";
     const FINGERPRINT: u64 = 0x2e16efb052b0105e;
     const SOURCE: &'static str = LCM_SOURCE_5;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_5;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"note that this message is defined in body coordinates.\nall velocity and accel values ARE IN BODY COORDINATES!","properties":{"accel":{"description":"angular velocity vector of the vehicle\nin rad/s.  This is expressed in the body\nframe.","items":{"type":["number","null"]},"maxItems":3,"minItems":3,"type":"array"},"orientation":{"description":"velocity in m/s, expressed in body frame","items":{"type":["number","null"]},"maxItems":4,"minItems":4,"type":"array"},"pos":{"description":"utime that the actual measurement took place","items":{"type":["number","null"]},"maxItems":3,"minItems":3,"type":"array"},"rotation_rate":{"description":"rotate vector in body coordinate frame\n(X-forward, Z-down) by this to get that vector\nin local frame","items":{"type":["number","null"]},"maxItems":3,"minItems":3,"type":"array"},"utime":{"type":"integer"},"vel":{"description":"position x,y,z in meters in local frame (ENU coordinates)","items":{"type":["number","null"]},"maxItems":3,"minItems":3,"type":"array"}},"required":["utime","pos","vel","orientation","rotation_rate","accel"],"title":"bot_core.pose_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.i64(*&self.utime);
@@ -808,6 +1194,9 @@ impl Message for position_3d_t {
     const TYPE_NAME: &'static str = "bot_core.position_3d_t";
     const FINGERPRINT: u64 = 0xee9ff44647af3f79;
     const SOURCE: &'static str = LCM_SOURCE_6;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_6;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","properties":{"rotation":{"properties":{"w":{"type":["number","null"]},"x":{"type":["number","null"]},"y":{"type":["number","null"]},"z":{"type":["number","null"]}},"required":["w","x","y","z"],"type":"object"},"translation":{"description":"When defining new types\ndont used this type.\nRegardless, its not depreciated\nand is used widely","properties":{"x":{"type":["number","null"]},"y":{"type":["number","null"]},"z":{"type":["number","null"]}},"required":["x","y","z"],"type":"object"}},"required":["translation","rotation"],"title":"bot_core.position_3d_t","type":"object"}"#);
+    const UTIME_FIRST: bool = false;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         (&self.translation).encode_body(w)?;
@@ -850,6 +1239,9 @@ impl Message for quaternion_t {
     const TYPE_NAME: &'static str = "bot_core.quaternion_t";
     const FINGERPRINT: u64 = 0x365bdd4bf9100a1f;
     const SOURCE: &'static str = LCM_SOURCE_7;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_7;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","properties":{"w":{"type":["number","null"]},"x":{"type":["number","null"]},"y":{"type":["number","null"]},"z":{"type":["number","null"]}},"required":["w","x","y","z"],"title":"bot_core.quaternion_t","type":"object"}"#);
+    const UTIME_FIRST: bool = false;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.f64(*&self.w);
@@ -898,6 +1290,9 @@ impl Message for rigid_transform_t {
     const TYPE_NAME: &'static str = "bot_core.rigid_transform_t";
     const FINGERPRINT: u64 = 0xea9ffbf2acc5c5ae;
     const SOURCE: &'static str = LCM_SOURCE_8;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_8;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","properties":{"quat":{"description":"translation vector component (x,y,z)","items":{"type":["number","null"]},"maxItems":4,"minItems":4,"type":"array"},"trans":{"description":"utime that the actual measurement took place","items":{"type":["number","null"]},"maxItems":3,"minItems":3,"type":"array"},"utime":{"type":"integer"}},"required":["utime","trans","quat"],"title":"bot_core.rigid_transform_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.i64(*&self.utime);
@@ -958,6 +1353,9 @@ impl Message for robot_state_t {
     const TYPE_NAME: &'static str = "bot_core.robot_state_t";
     const FINGERPRINT: u64 = 0x471cf11748df2b76;
     const SOURCE: &'static str = LCM_SOURCE_9;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_9;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Full Combined Robot State\nThe velocity measurements are in inertial or local frame","properties":{"force_torque":{"description":"Force Torque Sensors in the feet and hands\nFeet are only 3-axis: z-linear force,\nx and y-axis torques.\nreplaces drc_contact_state_t","properties":{"l_foot_force_z":{"type":["number","null"]},"l_foot_torque_x":{"type":["number","null"]},"l_foot_torque_y":{"type":["number","null"]},"l_hand_force":{"items":{"type":["number","null"]},"maxItems":3,"minItems":3,"type":"array"},"l_hand_torque":{"items":{"type":["number","null"]},"maxItems":3,"minItems":3,"type":"array"},"r_foot_force_z":{"type":["number","null"]},"r_foot_torque_x":{"type":["number","null"]},"r_foot_torque_y":{"type":["number","null"]},"r_hand_force":{"items":{"type":["number","null"]},"maxItems":3,"minItems":3,"type":"array"},"r_hand_torque":{"items":{"type":["number","null"]},"maxItems":3,"minItems":3,"type":"array"}},"required":["l_foot_force_z","l_foot_torque_x","l_foot_torque_y","r_foot_force_z","r_foot_torque_x","r_foot_torque_y","l_hand_force","l_hand_torque","r_hand_force","r_hand_torque"],"type":"object"},"joint_effort":{"items":{"type":["number","null"]},"type":"array"},"joint_name":{"items":{"type":"string"},"type":"array"},"joint_position":{"items":{"type":["number","null"]},"type":"array"},"joint_velocity":{"items":{"type":["number","null"]},"type":"array"},"num_joints":{"maximum":32767,"minimum":-32768,"type":"integer"},"pose":{"properties":{"rotation":{"properties":{"w":{"type":["number","null"]},"x":{"type":["number","null"]},"y":{"type":["number","null"]},"z":{"type":["number","null"]}},"required":["w","x","y","z"],"type":"object"},"translation":{"description":"When defining new types\ndont used this type.\nRegardless, its not depreciated\nand is used widely","properties":{"x":{"type":["number","null"]},"y":{"type":["number","null"]},"z":{"type":["number","null"]}},"required":["x","y","z"],"type":"object"}},"required":["translation","rotation"],"type":"object"},"twist":{"description":"This message contains no timestamp\notherwise it duplicates  the fields of drc_twist_timed_t.lcm\ndrc_twist_t is not to be used on its own\ninstead use drc_twist_timed_t.lcm","properties":{"angular_velocity":{"description":"When defining new types\ndont used this type.\nRegardless, its not depreciated\nand is used widely","properties":{"x":{"type":["number","null"]},"y":{"type":["number","null"]},"z":{"type":["number","null"]}},"required":["x","y","z"],"type":"object"},"linear_velocity":{"description":"When defining new types\ndont used this type.\nRegardless, its not depreciated\nand is used widely","properties":{"x":{"type":["number","null"]},"y":{"type":["number","null"]},"z":{"type":["number","null"]}},"required":["x","y","z"],"type":"object"}},"required":["linear_velocity","angular_velocity"],"type":"object"},"utime":{"type":"integer"}},"required":["utime","pose","twist","num_joints","joint_name","joint_position","joint_velocity","joint_effort","force_torque"],"title":"bot_core.robot_state_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.i64(*&self.utime);
@@ -1042,6 +1440,9 @@ impl Message for robot_urdf_t {
     const TYPE_NAME: &'static str = "bot_core.robot_urdf_t";
     const FINGERPRINT: u64 = 0x03074421f251a856;
     const SOURCE: &'static str = LCM_SOURCE_10;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_10;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","properties":{"left_hand":{"maximum":127,"minimum":-128,"type":"integer"},"right_hand":{"maximum":127,"minimum":-128,"type":"integer"},"robot_name":{"type":"string"},"urdf_xml_string":{"type":"string"},"utime":{"type":"integer"}},"required":["utime","robot_name","urdf_xml_string","left_hand","right_hand"],"title":"bot_core.robot_urdf_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.i64(*&self.utime);
@@ -1094,6 +1495,9 @@ impl Message for twist_t {
     const TYPE_NAME: &'static str = "bot_core.twist_t";
     const FINGERPRINT: u64 = 0x6505e8bef050b34b;
     const SOURCE: &'static str = LCM_SOURCE_11;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_11;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"This message contains no timestamp\notherwise it duplicates  the fields of drc_twist_timed_t.lcm\ndrc_twist_t is not to be used on its own\ninstead use drc_twist_timed_t.lcm","properties":{"angular_velocity":{"description":"When defining new types\ndont used this type.\nRegardless, its not depreciated\nand is used widely","properties":{"x":{"type":["number","null"]},"y":{"type":["number","null"]},"z":{"type":["number","null"]}},"required":["x","y","z"],"type":"object"},"linear_velocity":{"description":"When defining new types\ndont used this type.\nRegardless, its not depreciated\nand is used widely","properties":{"x":{"type":["number","null"]},"y":{"type":["number","null"]},"z":{"type":["number","null"]}},"required":["x","y","z"],"type":"object"}},"required":["linear_velocity","angular_velocity"],"title":"bot_core.twist_t","type":"object"}"#);
+    const UTIME_FIRST: bool = false;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         (&self.linear_velocity).encode_body(w)?;
@@ -1134,6 +1538,9 @@ impl Message for utime_t {
     const TYPE_NAME: &'static str = "bot_core.utime_t";
     const FINGERPRINT: u64 = 0x4d0d41c1f105b12f;
     const SOURCE: &'static str = LCM_SOURCE_12;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_12;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"This basic type is used as 'replacement'\nfor bot_timestamp_now() as gazebo creates its own non-uniform clock\nThis message will contain this clock (via ROS)","properties":{"utime":{"type":"integer"}},"required":["utime"],"title":"bot_core.utime_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.i64(*&self.utime);
@@ -1176,6 +1583,9 @@ impl Message for vector_3d_t {
     const TYPE_NAME: &'static str = "bot_core.vector_3d_t";
     const FINGERPRINT: u64 = 0xae7e5fba5eeca11e;
     const SOURCE: &'static str = LCM_SOURCE_13;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_13;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"When defining new types\ndont used this type.\nRegardless, its not depreciated\nand is used widely","properties":{"x":{"type":["number","null"]},"y":{"type":["number","null"]},"z":{"type":["number","null"]}},"required":["x","y","z"],"title":"bot_core.vector_3d_t","type":"object"}"#);
+    const UTIME_FIRST: bool = false;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.f64(*&self.x);

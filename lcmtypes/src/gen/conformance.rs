@@ -75,6 +75,101 @@ struct empty_t
 }
 "#;
 
+/// MCAP `lcm` schema data of the structs in `lcmtypes/lcm/conformance/conformance.lcm`: the file and the files of the types they use.
+pub const LCM_SCHEMA_0: &str = r#"/* Types that exercise every feature of the LCM language. They are not used on the bus; the
+ * interop tests check fingerprints and encodings against lcm-gen's Python output. */
+package conformance;
+
+/// Every primitive type, scalar and as a variable-length array.
+struct primitives_t
+{
+    int8_t   i8;
+    int16_t  i16;
+    int32_t  i32;
+    int64_t  i64;
+    float    f32;
+    double   f64;
+    string   s;
+    boolean  b;
+    byte     u8;
+
+    int16_t  n;
+    int8_t   a_i8[n];
+    int16_t  a_i16[n];
+    int32_t  a_i32[n];
+    int64_t  a_i64[n];
+    float    a_f32[n];
+    double   a_f64[n];
+    string   a_s[n];
+    boolean  a_b[n];
+    byte     a_u8[n];
+}
+
+struct arrays_t
+{
+    const int32_t ROWS = 3;
+    // (lcm-gen 1.5.3's Python emitter breaks on hex constants used as dimensions, so COLS is
+    // decimal; HEX checks hex parsing.)
+    const int8_t  COLS = 2;
+    const int16_t HEX = 0x7f;
+    const int64_t BIG = 9223372036854775807;
+    const double  HALF = 0.5, TINY = -1.5e-7;
+    const float   F = 2.5;
+
+    int32_t rows, cols;
+    // fixed, const-named, variable and mixed multi-dimensional arrays
+    double  fixed[4];
+    double  named[ROWS][COLS];
+    int64_t grid[rows][cols];
+    float   mixed[2][cols];
+    byte    blob[rows][3];
+    string  names[rows][2];
+    primitives_t items[cols];
+}
+
+// Cross-package and recursive members.
+struct tree_t
+{
+    int32_t nchildren;
+    tree_t  children[nchildren];
+    bot_core.vector_3d_t point;
+    bot_core.quaternion_t orientation;
+    arrays_t arrays;
+    // member names that are Rust keywords
+    int32_t type, move, ref, self;
+}
+
+struct empty_t
+{
+}
+
+// ---- lcm source of a member type ----
+package bot_core;
+
+struct quaternion_t
+{
+ double w;
+ double x;
+ double y;
+ double z;
+}
+
+// ---- lcm source of a member type ----
+package bot_core;
+
+// When defining new types
+// dont used this type.
+// Regardless, its not depreciated 
+// and is used widely
+struct vector_3d_t
+{
+ double x;
+ double y;
+ double z;
+}
+
+"#;
+
 /// Every primitive type, scalar and as a variable-length array.
 ///
 /// LCM type `conformance.primitives_t`.
@@ -132,6 +227,9 @@ impl Message for primitives_t {
     const TYPE_NAME: &'static str = "conformance.primitives_t";
     const FINGERPRINT: u64 = 0x3340b76ada978504;
     const SOURCE: &'static str = LCM_SOURCE_0;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_0;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Every primitive type, scalar and as a variable-length array.","properties":{"a_b":{"items":{"type":"boolean"},"type":"array"},"a_f32":{"items":{"type":["number","null"]},"type":"array"},"a_f64":{"items":{"type":["number","null"]},"type":"array"},"a_i16":{"items":{"maximum":32767,"minimum":-32768,"type":"integer"},"type":"array"},"a_i32":{"items":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"type":"array"},"a_i64":{"items":{"type":"integer"},"type":"array"},"a_i8":{"items":{"maximum":127,"minimum":-128,"type":"integer"},"type":"array"},"a_s":{"items":{"type":"string"},"type":"array"},"a_u8":{"items":{"maximum":255,"minimum":0,"type":"integer"},"type":"array"},"b":{"type":"boolean"},"f32":{"type":["number","null"]},"f64":{"type":["number","null"]},"i16":{"maximum":32767,"minimum":-32768,"type":"integer"},"i32":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"i64":{"type":"integer"},"i8":{"maximum":127,"minimum":-128,"type":"integer"},"n":{"maximum":32767,"minimum":-32768,"type":"integer"},"s":{"type":"string"},"u8":{"maximum":255,"minimum":0,"type":"integer"}},"required":["i8","i16","i32","i64","f32","f64","s","b","u8","n","a_i8","a_i16","a_i32","a_i64","a_f32","a_f64","a_s","a_b","a_u8"],"title":"conformance.primitives_t","type":"object"}"#);
+    const UTIME_FIRST: bool = false;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.i8(*&self.i8);
@@ -259,6 +357,9 @@ impl Message for arrays_t {
     const TYPE_NAME: &'static str = "conformance.arrays_t";
     const FINGERPRINT: u64 = 0x56db0b1d2127ddc4;
     const SOURCE: &'static str = LCM_SOURCE_0;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_0;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","properties":{"blob":{"items":{"items":{"maximum":255,"minimum":0,"type":"integer"},"maxItems":3,"minItems":3,"type":"array"},"type":"array"},"cols":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"fixed":{"description":"fixed, const-named, variable and mixed multi-dimensional arrays","items":{"type":["number","null"]},"maxItems":4,"minItems":4,"type":"array"},"grid":{"items":{"items":{"type":"integer"},"type":"array"},"type":"array"},"items":{"items":{"description":"Every primitive type, scalar and as a variable-length array.","properties":{"a_b":{"items":{"type":"boolean"},"type":"array"},"a_f32":{"items":{"type":["number","null"]},"type":"array"},"a_f64":{"items":{"type":["number","null"]},"type":"array"},"a_i16":{"items":{"maximum":32767,"minimum":-32768,"type":"integer"},"type":"array"},"a_i32":{"items":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"type":"array"},"a_i64":{"items":{"type":"integer"},"type":"array"},"a_i8":{"items":{"maximum":127,"minimum":-128,"type":"integer"},"type":"array"},"a_s":{"items":{"type":"string"},"type":"array"},"a_u8":{"items":{"maximum":255,"minimum":0,"type":"integer"},"type":"array"},"b":{"type":"boolean"},"f32":{"type":["number","null"]},"f64":{"type":["number","null"]},"i16":{"maximum":32767,"minimum":-32768,"type":"integer"},"i32":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"i64":{"type":"integer"},"i8":{"maximum":127,"minimum":-128,"type":"integer"},"n":{"maximum":32767,"minimum":-32768,"type":"integer"},"s":{"type":"string"},"u8":{"maximum":255,"minimum":0,"type":"integer"}},"required":["i8","i16","i32","i64","f32","f64","s","b","u8","n","a_i8","a_i16","a_i32","a_i64","a_f32","a_f64","a_s","a_b","a_u8"],"type":"object"},"type":"array"},"mixed":{"items":{"items":{"type":["number","null"]},"type":"array"},"maxItems":2,"minItems":2,"type":"array"},"named":{"items":{"items":{"type":["number","null"]},"maxItems":2,"minItems":2,"type":"array"},"maxItems":3,"minItems":3,"type":"array"},"names":{"items":{"items":{"type":"string"},"maxItems":2,"minItems":2,"type":"array"},"type":"array"},"rows":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"}},"required":["rows","cols","fixed","named","grid","mixed","blob","names","items"],"title":"conformance.arrays_t","type":"object"}"#);
+    const UTIME_FIRST: bool = false;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.i32(*&self.rows);
@@ -365,6 +466,9 @@ impl Message for tree_t {
     const TYPE_NAME: &'static str = "conformance.tree_t";
     const FINGERPRINT: u64 = 0x31a4c71c43cdb20f;
     const SOURCE: &'static str = LCM_SOURCE_0;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_0;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Cross-package and recursive members.","properties":{"arrays":{"properties":{"blob":{"items":{"items":{"maximum":255,"minimum":0,"type":"integer"},"maxItems":3,"minItems":3,"type":"array"},"type":"array"},"cols":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"fixed":{"description":"fixed, const-named, variable and mixed multi-dimensional arrays","items":{"type":["number","null"]},"maxItems":4,"minItems":4,"type":"array"},"grid":{"items":{"items":{"type":"integer"},"type":"array"},"type":"array"},"items":{"items":{"description":"Every primitive type, scalar and as a variable-length array.","properties":{"a_b":{"items":{"type":"boolean"},"type":"array"},"a_f32":{"items":{"type":["number","null"]},"type":"array"},"a_f64":{"items":{"type":["number","null"]},"type":"array"},"a_i16":{"items":{"maximum":32767,"minimum":-32768,"type":"integer"},"type":"array"},"a_i32":{"items":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"type":"array"},"a_i64":{"items":{"type":"integer"},"type":"array"},"a_i8":{"items":{"maximum":127,"minimum":-128,"type":"integer"},"type":"array"},"a_s":{"items":{"type":"string"},"type":"array"},"a_u8":{"items":{"maximum":255,"minimum":0,"type":"integer"},"type":"array"},"b":{"type":"boolean"},"f32":{"type":["number","null"]},"f64":{"type":["number","null"]},"i16":{"maximum":32767,"minimum":-32768,"type":"integer"},"i32":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"i64":{"type":"integer"},"i8":{"maximum":127,"minimum":-128,"type":"integer"},"n":{"maximum":32767,"minimum":-32768,"type":"integer"},"s":{"type":"string"},"u8":{"maximum":255,"minimum":0,"type":"integer"}},"required":["i8","i16","i32","i64","f32","f64","s","b","u8","n","a_i8","a_i16","a_i32","a_i64","a_f32","a_f64","a_s","a_b","a_u8"],"type":"object"},"type":"array"},"mixed":{"items":{"items":{"type":["number","null"]},"type":"array"},"maxItems":2,"minItems":2,"type":"array"},"named":{"items":{"items":{"type":["number","null"]},"maxItems":2,"minItems":2,"type":"array"},"maxItems":3,"minItems":3,"type":"array"},"names":{"items":{"items":{"type":"string"},"maxItems":2,"minItems":2,"type":"array"},"type":"array"},"rows":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"}},"required":["rows","cols","fixed","named","grid","mixed","blob","names","items"],"type":"object"},"children":{"items":{"type":"object"},"type":"array"},"move":{"description":"member names that are Rust keywords","maximum":2147483647,"minimum":-2147483648,"type":"integer"},"nchildren":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"orientation":{"properties":{"w":{"type":["number","null"]},"x":{"type":["number","null"]},"y":{"type":["number","null"]},"z":{"type":["number","null"]}},"required":["w","x","y","z"],"type":"object"},"point":{"description":"When defining new types\ndont used this type.\nRegardless, its not depreciated\nand is used widely","properties":{"x":{"type":["number","null"]},"y":{"type":["number","null"]},"z":{"type":["number","null"]}},"required":["x","y","z"],"type":"object"},"ref":{"description":"member names that are Rust keywords","maximum":2147483647,"minimum":-2147483648,"type":"integer"},"self":{"description":"member names that are Rust keywords","maximum":2147483647,"minimum":-2147483648,"type":"integer"},"type":{"description":"member names that are Rust keywords","maximum":2147483647,"minimum":-2147483648,"type":"integer"}},"required":["nchildren","children","point","orientation","arrays","type","move","ref","self"],"title":"conformance.tree_t","type":"object"}"#);
+    const UTIME_FIRST: bool = false;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         w.i32(*&self.nchildren);
@@ -423,6 +527,9 @@ impl Message for empty_t {
     const TYPE_NAME: &'static str = "conformance.empty_t";
     const FINGERPRINT: u64 = 0x000000002468acf0;
     const SOURCE: &'static str = LCM_SOURCE_0;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_0;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","properties":{},"required":[],"title":"conformance.empty_t","type":"object"}"#);
+    const UTIME_FIRST: bool = false;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         let _ = w;

@@ -12,6 +12,15 @@ pub trait Message: Sized {
     const FINGERPRINT: u64;
     /// The `.lcm` source text that declares the type.
     const SOURCE: &'static str;
+    /// The MCAP `lcm` schema data: [`Self::SOURCE`] followed by the `.lcm` file of every type
+    /// the file's structs use (transitively), each once, separated by
+    /// `// ---- lcm source of a member type ----` lines.
+    const LCM_SCHEMA: &'static str;
+    /// JSON Schema (draft 2020-12, compact text) of the type's serde JSON form; none for enums.
+    const JSON_SCHEMA: Option<&'static str>;
+    /// The encoding starts with an `int64_t utime` (own, or of a leading nested struct): wire
+    /// bytes 8..16 hold it, big-endian.
+    const UTIME_FIRST: bool;
 
     /// Encode the members (no fingerprint), as nested members are encoded.
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError>;

@@ -24,6 +24,12 @@ pub struct TypeInfo {
     pub name: &'static str,
     pub fingerprint: u64,
     pub source: &'static str,
+    /// [`Message::LCM_SCHEMA`]: the `.lcm` text an MCAP `lcm` schema record carries.
+    pub lcm_schema: &'static str,
+    /// [`Message::JSON_SCHEMA`]: the JSON Schema of the JSON form (structs).
+    pub json_schema: Option<&'static str>,
+    /// [`Message::UTIME_FIRST`].
+    pub utime_first: bool,
     /// Decode wire bytes (fingerprint included) to JSON.
     pub decode_json: fn(&[u8]) -> Result<serde_json::Value, JsonError>,
     /// Encode JSON (fields may be omitted: they take their defaults) to wire bytes.
@@ -58,6 +64,9 @@ impl TypeInfo {
             name: T::TYPE_NAME,
             fingerprint: T::FINGERPRINT,
             source: T::SOURCE,
+            lcm_schema: T::LCM_SCHEMA,
+            json_schema: T::JSON_SCHEMA,
+            utime_first: T::UTIME_FIRST,
             decode_json: decode_json::<T>,
             encode_json: encode_json::<T>,
         }

@@ -6,6 +6,7 @@
 //! or variable, is a `Vec`; its length is checked against the declared dimension when encoding.
 
 use crate::ast::*;
+use crate::schema_data;
 use crate::Schema;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -222,7 +223,7 @@ impl Ctx<'_> {
         }
     }
 
-    fn emit_struct(&self, s: &StructDef, source_const: &str, out: &mut String) {
+    fn emit_struct(&self, s: &StructDef, source_const: &str, schema_const: &str, out: &mut String) {
         let name = ident(&s.name.short).0;
         if let Some(c) = &s.comment {
             doc(out, "", c);
@@ -292,7 +293,19 @@ impl Ctx<'_> {
             "    const FINGERPRINT: u64 = {:#018x};",
             self.schema.fingerprint(&s.name)
         );
-        let _ = writeln!(out, "    const SOURCE: &'static str = {source_const};\n");
+        let _ = writeln!(out, "    const SOURCE: &'static str = {source_const};");
+        let _ = writeln!(out, "    const LCM_SCHEMA: &'static str = {schema_const};");
+        let json = schema_data::json_schema(self.schema, s).to_string();
+        let _ = writeln!(
+            out,
+            "    const JSON_SCHEMA: Option<&'static str> = Some({});",
+            raw_string(&json)
+        );
+        let _ = writeln!(
+            out,
+            "    const UTIME_FIRST: bool = {};\n",
+            schema_data::starts_with_utime(self.schema, s)
+        );
         let _ = writeln!(
             out,
             "    fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {{"
@@ -363,7 +376,11 @@ impl Ctx<'_> {
             "    const FINGERPRINT: u64 = {:#018x};",
             self.schema.fingerprint(&e.name)
         );
-        let _ = writeln!(out, "    const SOURCE: &'static str = {source_const};\n");
+        let _ = writeln!(out, "    const SOURCE: &'static str = {source_const};");
+        // An enum's schema text is its file alone.
+        let _ = writeln!(out, "    const LCM_SCHEMA: &'static str = {source_const};");
+        let _ = writeln!(out, "    const JSON_SCHEMA: Option<&'static str> = None;");
+        let _ = writeln!(out, "    const UTIME_FIRST: bool = false;\n");
         let _ = writeln!(
             out,
             "    fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {{"
@@ -428,11 +445,30 @@ pub fn generate(schema: &Schema, runtime: &str) -> Vec<GeneratedFile> {
                 "pub const LCM_SOURCE_{i}: &str = {};\n",
                 raw_string(&f.text)
             );
+            if f.structs.is_empty() {
+                continue;
+            }
+            let text = schema_data::lcm_schema(schema, f);
+            let _ = writeln!(
+                out,
+                "/// MCAP `lcm` schema data of the structs in `{}`: the file and the files of the types they use.",
+                display_path(&f.path)
+            );
+            if text == f.text {
+                let _ = writeln!(out, "pub const LCM_SCHEMA_{i}: &str = LCM_SOURCE_{i};\n");
+            } else {
+                let _ = writeln!(
+                    out,
+                    "pub const LCM_SCHEMA_{i}: &str = {};\n",
+                    raw_string(&text)
+                );
+            }
         }
         for (i, f) in sources.iter().enumerate() {
             let c = format!("LCM_SOURCE_{i}");
+            let sc = format!("LCM_SCHEMA_{i}");
             for s in f.structs.iter().filter(|s| &s.name.package == package) {
-                ctx.emit_struct(s, &c, &mut out);
+                ctx.emit_struct(s, &c, &sc, &mut out);
                 registry.push(format!("{module}::{}", ident(&s.name.short).0));
             }
             for e in f.enums.iter().filter(|e| &e.name.package == package) {

@@ -13,6 +13,7 @@ pub mod emit_rust;
 pub mod hash;
 pub mod parse;
 pub mod sample;
+pub mod schema_data;
 
 use ast::*;
 use std::collections::BTreeMap;
