@@ -786,3 +786,56 @@ fn a_full_filesystem_is_reported_with_its_error_not_a_panic() {
     assert!(err.contains("out.mcap"), "{err}");
     assert!(!err.contains("panicked"), "{err}");
 }
+
+/// The payload definition a JSON copy's field points at (`contentSchema` -> `$defs/<payload>`).
+fn payload_def<'a>(schema: &'a Value, field: &str) -> &'a Value {
+    let r = schema["properties"][field]["contentSchema"]["$ref"]
+        .as_str()
+        .unwrap();
+    &schema["$defs"][r.strip_prefix("#/$defs/").unwrap()]
+}
+
+#[test]
+fn logged_plan_requests_and_reports_fit_the_payload_schemas_of_their_json_copies() {
+    // The JSON text in the golden session's plan requests and plans, against the schemas the
+    // logger writes now for their JSON copies (apprentice_contract's payload schemas).
+    let catalog = Catalog::new(apprentice_lcmtypes::TYPES).unwrap();
+    let c = Contents::read(golden("plan_session.mcap")).unwrap();
+    let mut checked = 0;
+    for (topic, field) in [
+        ("PLAN_REQUEST/json", "request_json"),
+        ("PLAN/json", "report_json"),
+    ] {
+        for m in c.messages.iter().filter(|m| m.channel.topic == topic) {
+            let copy: Value = serde_json::from_slice(&m.data).unwrap();
+            let raw = c
+                .messages
+                .iter()
+                .find(|r| {
+                    r.channel.topic == topic.trim_end_matches("/json") && r.sequence == m.sequence
+                })
+                .unwrap();
+            let schema = catalog
+                .by_payload(&raw.data)
+                .unwrap()
+                .json_schema
+                .clone()
+                .unwrap();
+            let def = payload_def(&schema, field);
+            let payload: Value = serde_json::from_str(copy[field].as_str().unwrap()).unwrap();
+            let obj = payload.as_object().unwrap();
+            for k in def["required"].as_array().unwrap() {
+                assert!(
+                    obj.contains_key(k.as_str().unwrap()),
+                    "{topic}: {k} missing"
+                );
+            }
+            let props = def["properties"].as_object().unwrap();
+            for k in obj.keys() {
+                assert!(props.contains_key(k), "{topic}: {k} not in the schema");
+            }
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, 3 + 2, "3 requests, 2 plans");
+}

@@ -87,3 +87,54 @@ pub fn schema_text(p: &Payload) -> String {
     s.push('\n');
     s
 }
+
+/// One LCM string field that carries a payload (`carried_in` read as a path).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Carrier {
+    /// `package.type` of the LCM message.
+    pub lcm_type: &'static str,
+    /// The string (or string array) field holding the JSON text.
+    pub field: &'static str,
+}
+
+impl Payload {
+    /// [`Payload::carried_in`] as message type and field (a trailing note such as
+    /// `(kind demo)` says when the field carries this payload and is dropped); entries that are
+    /// not `package.type.field` are left out.
+    pub fn carriers(&self) -> impl Iterator<Item = Carrier> + '_ {
+        self.carried_in.iter().filter_map(|c| {
+            let path = c.split_whitespace().next()?;
+            let (lcm_type, field) = path.rsplit_once('.')?;
+            lcm_type
+                .contains('.')
+                .then_some(Carrier { lcm_type, field })
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_carrier_is_a_type_and_a_field() {
+        for p in PAYLOADS {
+            let carriers: Vec<Carrier> = p.carriers().collect();
+            assert_eq!(carriers.len(), p.carried_in.len(), "{}", p.name);
+        }
+        let demo = payload("demonstration").unwrap();
+        assert_eq!(
+            demo.carriers().collect::<Vec<_>>(),
+            [
+                Carrier {
+                    lcm_type: "apprentice.kb_demo_t",
+                    field: "demo_json"
+                },
+                Carrier {
+                    lcm_type: "apprentice.kb_reply_t",
+                    field: "items_json"
+                }
+            ]
+        );
+    }
+}

@@ -1,11 +1,19 @@
-//! What the log needs to know about every LCM type, all from the generated code
-//! (`apprentice_lcmtypes::TYPES`; the code generator computed it from the `.lcm` files): the
-//! MCAP schema text (`.lcm` source of the type and of every type it uses), the JSON schema of its
-//! JSON form, and whether the payload starts with a `utime` (then that is the message's publish
-//! time).
+//! What the log needs to know about every LCM type, all from generated code: from
+//! `apprentice_lcmtypes::TYPES` (the code generator computed it from the `.lcm` files) the MCAP
+//! schema text (`.lcm` source of the type and of every type it uses), the JSON schema of its JSON
+//! form, and whether the payload starts with a `utime` (then that is the message's publish time);
+//! from `apprentice_contract::schema::PAYLOADS` (schemars, from the Rust types) the JSON Schema of
+//! every JSON payload a string field carries (plan requests, plan reports, demonstrations, KB
+//! entries, skill models).
+//!
+//! A JSON copy keeps the LCM envelope (request id, robot, typed trajectory), so its schema is the
+//! envelope's; a field that carries a payload is described as JSON text of that payload with
+//! JSON Schema's `contentMediaType: "application/json"` and `contentSchema` (the payload's schema
+//! under the document's `$defs`, as `<payload>` and `<payload>.<definition>`).
 
+use apprentice_contract::schema::{Payload, PAYLOADS};
 use apprentice_lcm::registry::TypeInfo;
-use serde_json::Value;
+use serde_json::{json, Map, Value};
 use std::collections::HashMap;
 
 /// Types whose messages also get a JSON copy (the product's own queries, replies and plans), so
@@ -95,12 +103,14 @@ pub fn fingerprint_of(payload: &[u8]) -> Option<u64> {
 
 fn logged_type(t: &TypeInfo) -> Result<LoggedType, SchemaError> {
     let json_schema = match t.json_schema {
-        Some(text) if JSON_COPY_TYPES.contains(&t.name) => Some(
-            serde_json::from_str(text).map_err(|source| SchemaError::Json {
+        Some(text) if JSON_COPY_TYPES.contains(&t.name) => {
+            let mut v = serde_json::from_str(text).map_err(|source| SchemaError::Json {
                 type_name: t.name,
                 source,
-            })?,
-        ),
+            })?;
+            describe_payloads(t.name, &mut v);
+            Some(v)
+        }
         _ => None,
     };
     Ok(LoggedType {
@@ -109,6 +119,96 @@ fn logged_type(t: &TypeInfo) -> Result<LoggedType, SchemaError> {
         json_schema,
         utime_first: t.utime_first,
     })
+}
+
+/// Mark every field of `type_name` that carries a payload (several payloads: any of them) with
+/// the payloads' schemas, hoisted into the document's `$defs`.
+fn describe_payloads(type_name: &str, schema: &mut Value) {
+    let mut fields: Vec<(&str, Vec<&Payload>)> = Vec::new();
+    for p in PAYLOADS {
+        for c in p.carriers().filter(|c| c.lcm_type == type_name) {
+            match fields.iter_mut().find(|(f, _)| *f == c.field) {
+                Some((_, ps)) => ps.push(p),
+                None => fields.push((c.field, vec![p])),
+            }
+        }
+    }
+    for (field, payloads) in fields {
+        let refs: Vec<Value> = payloads
+            .iter()
+            .map(|p| json!({ "$ref": format!("#/$defs/{}", p.name) }))
+            .collect();
+        let content = match <[Value; 1]>::try_from(refs) {
+            Ok([one]) => one,
+            Err(refs) => json!({ "anyOf": refs }),
+        };
+        // The JSON text itself: the field, or the items of a string array.
+        let mut at = schema.pointer_mut(&format!("/properties/{field}"));
+        while let Some(v) = at {
+            if v["type"] == "array" {
+                at = v.get_mut("items");
+                continue;
+            }
+            if let Value::Object(o) = v {
+                o.insert("contentMediaType".into(), json!("application/json"));
+                o.insert("contentSchema".into(), content.clone());
+            }
+            break;
+        }
+        for p in payloads {
+            hoist(schema, p);
+        }
+    }
+}
+
+/// Put `p`'s schema under `$defs/<name>` and its definitions under `$defs/<name>.<definition>`,
+/// its `$ref`s rewritten to match.
+fn hoist(schema: &mut Value, p: &Payload) {
+    let Ok(Value::Object(mut root)) = serde_json::to_value((p.schema)()) else {
+        return;
+    };
+    root.remove("$schema");
+    let defs = match root.remove("$defs") {
+        Some(Value::Object(d)) => d,
+        _ => Map::new(),
+    };
+    let mut hoisted = Map::new();
+    let mut body = Value::Object(root);
+    rewrite_refs(&mut body, p.name);
+    hoisted.insert(p.name.to_string(), body);
+    for (name, mut def) in defs {
+        rewrite_refs(&mut def, p.name);
+        hoisted.insert(format!("{}.{name}", p.name), def);
+    }
+    if let Value::Object(o) = schema {
+        if let Value::Object(d) = o
+            .entry("$defs")
+            .or_insert_with(|| Value::Object(Map::new()))
+        {
+            d.extend(hoisted);
+        }
+    }
+}
+
+fn rewrite_refs(v: &mut Value, payload: &str) {
+    match v {
+        Value::Object(o) => {
+            for (k, x) in o.iter_mut() {
+                match (k.as_str(), x) {
+                    ("$ref", Value::String(r)) => {
+                        if let Some(name) = r.strip_prefix("#/$defs/") {
+                            *r = format!("#/$defs/{payload}.{name}");
+                        } else if r == "#" {
+                            *r = format!("#/$defs/{payload}");
+                        }
+                    }
+                    (_, x) => rewrite_refs(x, payload),
+                }
+            }
+        }
+        Value::Array(a) => a.iter_mut().for_each(|x| rewrite_refs(x, payload)),
+        _ => {}
+    }
 }
 
 #[cfg(test)]
@@ -135,6 +235,108 @@ mod tests {
                 assert_eq!(js["title"], t.name);
             }
         }
+    }
+
+    /// Every `$ref` in `v` points at a definition of `doc`; how many there are.
+    fn refs_resolve(doc: &Value, v: &Value) -> usize {
+        match v {
+            Value::Object(o) => o
+                .iter()
+                .map(|(k, x)| match (k.as_str(), x) {
+                    ("$ref", Value::String(r)) => {
+                        let target = r
+                            .strip_prefix("#/$defs/")
+                            .and_then(|name| doc["$defs"].get(name));
+                        assert!(target.is_some(), "dangling $ref {r}");
+                        1
+                    }
+                    (_, x) => refs_resolve(doc, x),
+                })
+                .sum(),
+            Value::Array(a) => a.iter().map(|x| refs_resolve(doc, x)).sum(),
+            _ => 0,
+        }
+    }
+
+    fn json_schema_of(cat: &Catalog, name: &str) -> Value {
+        let t = apprentice_lcmtypes::TYPES
+            .iter()
+            .find(|t| t.name == name)
+            .unwrap();
+        cat.by_fingerprint(t.fingerprint)
+            .unwrap()
+            .json_schema
+            .clone()
+            .unwrap()
+    }
+
+    #[test]
+    fn payload_fields_carry_the_contract_schemas() {
+        let cat = Catalog::new(apprentice_lcmtypes::TYPES).unwrap();
+        // Every carrier is a string field (or string array) of a JSON copy type.
+        for p in PAYLOADS {
+            for c in p.carriers() {
+                assert!(JSON_COPY_TYPES.contains(&c.lcm_type), "{}", c.lcm_type);
+                let s = json_schema_of(&cat, c.lcm_type);
+                let mut f = &s["properties"][c.field];
+                while f["type"] == "array" {
+                    f = &f["items"];
+                }
+                assert_eq!(f["type"], "string", "{}.{}", c.lcm_type, c.field);
+                assert_eq!(f["contentMediaType"], "application/json");
+            }
+        }
+        let req = json_schema_of(&cat, "apprentice.plan_request_t");
+        assert_eq!(
+            req["properties"]["request_json"]["contentSchema"],
+            json!({"$ref": "#/$defs/plan_request"})
+        );
+        // The payload's own schema and definitions are there, its references rewritten to them.
+        let contract = apprentice_contract::schema::payload("plan_request")
+            .map(|p| serde_json::to_value((p.schema)()).unwrap())
+            .unwrap();
+        assert_eq!(
+            req["$defs"]["plan_request"]["required"],
+            contract["required"]
+        );
+        let mut pose = contract["$defs"]["Pose"].clone();
+        rewrite_refs(&mut pose, "plan_request");
+        assert_eq!(req["$defs"]["plan_request.Pose"], pose);
+        assert!(refs_resolve(&req, &req) > 10);
+        // The envelope stays as generated: header, robot, request_json, all required.
+        assert_eq!(req["required"], json!(["header", "robot", "request_json"]));
+        // A KB reply's items are any of the three KB payloads.
+        let reply = json_schema_of(&cat, "apprentice.kb_reply_t");
+        assert_eq!(
+            reply["properties"]["items_json"]["items"]["contentSchema"]["anyOf"],
+            json!([
+                {"$ref": "#/$defs/demonstration"},
+                {"$ref": "#/$defs/kb_entry"},
+                {"$ref": "#/$defs/skill_model"}
+            ])
+        );
+        assert!(refs_resolve(&reply, &reply) > 10);
+        for n in [
+            "apprentice.plan_t",
+            "apprentice.kb_demo_t",
+            "apprentice.kb_task_model_t",
+        ] {
+            let s = json_schema_of(&cat, n);
+            assert!(refs_resolve(&s, &s) > 0, "{n}");
+        }
+        // Types without payload fields keep their generated schema byte for byte.
+        let hb = apprentice_lcmtypes::TYPES
+            .iter()
+            .find(|t| t.name == "apprentice.heartbeat_t")
+            .unwrap();
+        assert_eq!(
+            Some(
+                json_schema_of(&cat, "apprentice.heartbeat_t")
+                    .to_string()
+                    .as_str()
+            ),
+            hb.json_schema
+        );
     }
 
     #[test]
