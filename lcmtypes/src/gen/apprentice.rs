@@ -202,11 +202,12 @@ pub const LCM_SOURCE_3: &str = r#"package apprentice;
 
 // C-LEARN knowledge base service (apprentice-kb). Requests start with a request_header_t; the
 // reply echoes its request_id on KB_REPLY (or KB_TASK_MODEL), failures on ERROR_REPLY.
-// Demonstrations, KB entries and task models travel as JSON (the documented serde form in
-// services/kb/README.md): their nesting and tagged unions have no natural LCM struct form, and
-// JSON keeps C/Python peers able to read them.
+// Demonstrations, KB entries and task models travel as JSON, each with a JSON Schema under
+// lcmtypes/schemas/ (demonstration, kb_entry, skill_model): their nesting and tagged unions have
+// no natural LCM struct form, and the schemas keep C/Python peers able to read and write them.
 
-// Submit a demonstration (channel KB_DEMO). demo_json: one apprentice_kb Demonstration.
+// Submit a demonstration (channel KB_DEMO). demo_json: one Demonstration
+// (demonstration.schema.json).
 struct kb_demo_t
 {
     request_header_t header;
@@ -267,6 +268,7 @@ struct kb_reply_t
     int32_t nkeys;
     string  keys[nkeys];
     int32_t nitems;
+    // per the query's kind: Demonstration, KbEntry or SkillModel JSON
     string  items_json[nitems];
 }
 
@@ -276,6 +278,7 @@ struct kb_task_model_t
     int64_t utime;
     string  request_id;
     string  name;
+    // a SkillModel (skill_model.schema.json)
     string  model_json;
 }
 "#;
@@ -285,11 +288,12 @@ pub const LCM_SCHEMA_3: &str = r#"package apprentice;
 
 // C-LEARN knowledge base service (apprentice-kb). Requests start with a request_header_t; the
 // reply echoes its request_id on KB_REPLY (or KB_TASK_MODEL), failures on ERROR_REPLY.
-// Demonstrations, KB entries and task models travel as JSON (the documented serde form in
-// services/kb/README.md): their nesting and tagged unions have no natural LCM struct form, and
-// JSON keeps C/Python peers able to read them.
+// Demonstrations, KB entries and task models travel as JSON, each with a JSON Schema under
+// lcmtypes/schemas/ (demonstration, kb_entry, skill_model): their nesting and tagged unions have
+// no natural LCM struct form, and the schemas keep C/Python peers able to read and write them.
 
-// Submit a demonstration (channel KB_DEMO). demo_json: one apprentice_kb Demonstration.
+// Submit a demonstration (channel KB_DEMO). demo_json: one Demonstration
+// (demonstration.schema.json).
 struct kb_demo_t
 {
     request_header_t header;
@@ -350,6 +354,7 @@ struct kb_reply_t
     int32_t nkeys;
     string  keys[nkeys];
     int32_t nitems;
+    // per the query's kind: Demonstration, KbEntry or SkillModel JSON
     string  items_json[nitems];
 }
 
@@ -359,6 +364,7 @@ struct kb_task_model_t
     int64_t utime;
     string  request_id;
     string  name;
+    // a SkillModel (skill_model.schema.json)
     string  model_json;
 }
 
@@ -478,9 +484,10 @@ pub const LCM_SOURCE_5: &str = r#"package apprentice;
 // its request_id on PLAN; a request that cannot be served (malformed JSON, another robot) gets an
 // error_reply_t on ERROR_REPLY instead.
 
-// One segment to plan (channel PLAN_REQUEST). request_json: an apprentice_planner PlanRequest
-// (start configuration, effector requests as the KB makes them, knots, balance, options); its
-// nesting and tagged constraint unions have no natural LCM struct form.
+// One segment to plan (channel PLAN_REQUEST). request_json: a PlanRequest, JSON Schema
+// lcmtypes/schemas/plan_request.schema.json (start configuration, effector requests as a task
+// model resolves them, knots, balance, options); its nesting and tagged constraint unions have no
+// natural LCM struct form.
 struct plan_request_t
 {
     request_header_t header;
@@ -490,8 +497,8 @@ struct plan_request_t
 }
 
 // The planner's answer (channel PLAN). The trajectory is typed so that the console and executor
-// read it without JSON; report_json carries the per-constraint per-knot residuals and the SQP
-// history (an apprentice_planner Report).
+// read it without JSON; report_json carries the solver status, the per-constraint per-knot
+// residuals and the SQP history (a PlanReport, lcmtypes/schemas/plan_report.schema.json).
 struct plan_t
 {
     int64_t utime;
@@ -526,9 +533,10 @@ pub const LCM_SCHEMA_5: &str = r#"package apprentice;
 // its request_id on PLAN; a request that cannot be served (malformed JSON, another robot) gets an
 // error_reply_t on ERROR_REPLY instead.
 
-// One segment to plan (channel PLAN_REQUEST). request_json: an apprentice_planner PlanRequest
-// (start configuration, effector requests as the KB makes them, knots, balance, options); its
-// nesting and tagged constraint unions have no natural LCM struct form.
+// One segment to plan (channel PLAN_REQUEST). request_json: a PlanRequest, JSON Schema
+// lcmtypes/schemas/plan_request.schema.json (start configuration, effector requests as a task
+// model resolves them, knots, balance, options); its nesting and tagged constraint unions have no
+// natural LCM struct form.
 struct plan_request_t
 {
     request_header_t header;
@@ -538,8 +546,8 @@ struct plan_request_t
 }
 
 // The planner's answer (channel PLAN). The trajectory is typed so that the console and executor
-// read it without JSON; report_json carries the per-constraint per-knot residuals and the SQP
-// history (an apprentice_planner Report).
+// read it without JSON; report_json carries the solver status, the per-constraint per-knot
+// residuals and the SQP history (a PlanReport, lcmtypes/schemas/plan_report.schema.json).
 struct plan_t
 {
     int64_t utime;
@@ -1500,10 +1508,11 @@ impl Message for heartbeat_t {
 
 /// C-LEARN knowledge base service (apprentice-kb). Requests start with a request_header_t; the
 /// reply echoes its request_id on KB_REPLY (or KB_TASK_MODEL), failures on ERROR_REPLY.
-/// Demonstrations, KB entries and task models travel as JSON (the documented serde form in
-/// services/kb/README.md): their nesting and tagged unions have no natural LCM struct form, and
-/// JSON keeps C/Python peers able to read them.
-/// Submit a demonstration (channel KB_DEMO). demo_json: one apprentice_kb Demonstration.
+/// Demonstrations, KB entries and task models travel as JSON, each with a JSON Schema under
+/// lcmtypes/schemas/ (demonstration, kb_entry, skill_model): their nesting and tagged unions have
+/// no natural LCM struct form, and the schemas keep C/Python peers able to read and write them.
+/// Submit a demonstration (channel KB_DEMO). demo_json: one Demonstration
+/// (demonstration.schema.json).
 ///
 /// LCM type `apprentice.kb_demo_t`.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -1527,7 +1536,7 @@ impl Message for kb_demo_t {
     const FINGERPRINT: u64 = 0xb4e4538e5e4f8147;
     const SOURCE: &'static str = LCM_SOURCE_3;
     const LCM_SCHEMA: &'static str = LCM_SCHEMA_3;
-    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"C-LEARN knowledge base service (apprentice-kb). Requests start with a request_header_t; the\nreply echoes its request_id on KB_REPLY (or KB_TASK_MODEL), failures on ERROR_REPLY.\nDemonstrations, KB entries and task models travel as JSON (the documented serde form in\nservices/kb/README.md): their nesting and tagged unions have no natural LCM struct form, and\nJSON keeps C/Python peers able to read them.\nSubmit a demonstration (channel KB_DEMO). demo_json: one apprentice_kb Demonstration.","properties":{"demo_json":{"type":"string"},"header":{"description":"The request/reply convention of the bus: every request message starts with a request_header_t;\nthe reply (or the error_reply_t sent instead of it) echoes request_id.","properties":{"request_id":{"description":"unique per requester, e.g. \"console-4312-17\"","type":"string"},"sender":{"description":"the requesting service or tool","type":"string"},"timeout_us":{"description":"the requester gives up after this many microseconds (0: no deadline)","type":"integer"},"utime":{"type":"integer"}},"required":["utime","request_id","sender","timeout_us"],"type":"object"}},"required":["header","demo_json"],"title":"apprentice.kb_demo_t","type":"object"}"#);
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"C-LEARN knowledge base service (apprentice-kb). Requests start with a request_header_t; the\nreply echoes its request_id on KB_REPLY (or KB_TASK_MODEL), failures on ERROR_REPLY.\nDemonstrations, KB entries and task models travel as JSON, each with a JSON Schema under\nlcmtypes/schemas/ (demonstration, kb_entry, skill_model): their nesting and tagged unions have\nno natural LCM struct form, and the schemas keep C/Python peers able to read and write them.\nSubmit a demonstration (channel KB_DEMO). demo_json: one Demonstration\n(demonstration.schema.json).","properties":{"demo_json":{"type":"string"},"header":{"description":"The request/reply convention of the bus: every request message starts with a request_header_t;\nthe reply (or the error_reply_t sent instead of it) echoes request_id.","properties":{"request_id":{"description":"unique per requester, e.g. \"console-4312-17\"","type":"string"},"sender":{"description":"the requesting service or tool","type":"string"},"timeout_us":{"description":"the requester gives up after this many microseconds (0: no deadline)","type":"integer"},"utime":{"type":"integer"}},"required":["utime","request_id","sender","timeout_us"],"type":"object"}},"required":["header","demo_json"],"title":"apprentice.kb_demo_t","type":"object"}"#);
     const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
@@ -1807,6 +1816,7 @@ pub struct kb_reply_t {
     pub nkeys: i32,
     pub keys: Vec<String>,
     pub nitems: i32,
+    /// per the query's kind: Demonstration, KbEntry or SkillModel JSON
     pub items_json: Vec<String>,
 }
 
@@ -1828,7 +1838,7 @@ impl Message for kb_reply_t {
     const FINGERPRINT: u64 = 0x65a79a2496d6ad8d;
     const SOURCE: &'static str = LCM_SOURCE_3;
     const LCM_SCHEMA: &'static str = LCM_SCHEMA_3;
-    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Reply to kb_demo_t, kb_learn_entry_t, kb_query_t, kb_delete_t (KB_REPLY).","properties":{"items_json":{"items":{"type":"string"},"type":"array"},"keys":{"items":{"type":"string"},"type":"array"},"nitems":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"nkeys":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"request_id":{"type":"string"},"utime":{"type":"integer"}},"required":["utime","request_id","nkeys","keys","nitems","items_json"],"title":"apprentice.kb_reply_t","type":"object"}"#);
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Reply to kb_demo_t, kb_learn_entry_t, kb_query_t, kb_delete_t (KB_REPLY).","properties":{"items_json":{"description":"per the query's kind: Demonstration, KbEntry or SkillModel JSON","items":{"type":"string"},"type":"array"},"keys":{"items":{"type":"string"},"type":"array"},"nitems":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"nkeys":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"request_id":{"type":"string"},"utime":{"type":"integer"}},"required":["utime","request_id","nkeys","keys","nitems","items_json"],"title":"apprentice.kb_reply_t","type":"object"}"#);
     const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
@@ -1874,6 +1884,7 @@ pub struct kb_task_model_t {
     pub utime: i64,
     pub request_id: String,
     pub name: String,
+    /// a SkillModel (skill_model.schema.json)
     pub model_json: String,
 }
 
@@ -1893,7 +1904,7 @@ impl Message for kb_task_model_t {
     const FINGERPRINT: u64 = 0x1c9a44dd007a8d03;
     const SOURCE: &'static str = LCM_SOURCE_3;
     const LCM_SCHEMA: &'static str = LCM_SCHEMA_3;
-    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"A task model (KB_TASK_MODEL), reply to kb_learn_task_t and kb_fetch_task_t.","properties":{"model_json":{"type":"string"},"name":{"type":"string"},"request_id":{"type":"string"},"utime":{"type":"integer"}},"required":["utime","request_id","name","model_json"],"title":"apprentice.kb_task_model_t","type":"object"}"#);
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"A task model (KB_TASK_MODEL), reply to kb_learn_task_t and kb_fetch_task_t.","properties":{"model_json":{"description":"a SkillModel (skill_model.schema.json)","type":"string"},"name":{"type":"string"},"request_id":{"type":"string"},"utime":{"type":"integer"}},"required":["utime","request_id","name","model_json"],"title":"apprentice.kb_task_model_t","type":"object"}"#);
     const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
@@ -2280,9 +2291,10 @@ impl Message for object_poses_t {
 /// Planner service (apprentice-planner). A request starts with a request_header_t; the plan echoes
 /// its request_id on PLAN; a request that cannot be served (malformed JSON, another robot) gets an
 /// error_reply_t on ERROR_REPLY instead.
-/// One segment to plan (channel PLAN_REQUEST). request_json: an apprentice_planner PlanRequest
-/// (start configuration, effector requests as the KB makes them, knots, balance, options); its
-/// nesting and tagged constraint unions have no natural LCM struct form.
+/// One segment to plan (channel PLAN_REQUEST). request_json: a PlanRequest, JSON Schema
+/// lcmtypes/schemas/plan_request.schema.json (start configuration, effector requests as a task
+/// model resolves them, knots, balance, options); its nesting and tagged constraint unions have no
+/// natural LCM struct form.
 ///
 /// LCM type `apprentice.plan_request_t`.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -2309,7 +2321,7 @@ impl Message for plan_request_t {
     const FINGERPRINT: u64 = 0x4016adf1c03b4060;
     const SOURCE: &'static str = LCM_SOURCE_5;
     const LCM_SCHEMA: &'static str = LCM_SCHEMA_5;
-    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Planner service (apprentice-planner). A request starts with a request_header_t; the plan echoes\nits request_id on PLAN; a request that cannot be served (malformed JSON, another robot) gets an\nerror_reply_t on ERROR_REPLY instead.\nOne segment to plan (channel PLAN_REQUEST). request_json: an apprentice_planner PlanRequest\n(start configuration, effector requests as the KB makes them, knots, balance, options); its\nnesting and tagged constraint unions have no natural LCM struct form.","properties":{"header":{"description":"The request/reply convention of the bus: every request message starts with a request_header_t;\nthe reply (or the error_reply_t sent instead of it) echoes request_id.","properties":{"request_id":{"description":"unique per requester, e.g. \"console-4312-17\"","type":"string"},"sender":{"description":"the requesting service or tool","type":"string"},"timeout_us":{"description":"the requester gives up after this many microseconds (0: no deadline)","type":"integer"},"utime":{"type":"integer"}},"required":["utime","request_id","sender","timeout_us"],"type":"object"},"request_json":{"type":"string"},"robot":{"description":"robot the request is for; must match the planner's --robot (\"\" = any)","type":"string"}},"required":["header","robot","request_json"],"title":"apprentice.plan_request_t","type":"object"}"#);
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Planner service (apprentice-planner). A request starts with a request_header_t; the plan echoes\nits request_id on PLAN; a request that cannot be served (malformed JSON, another robot) gets an\nerror_reply_t on ERROR_REPLY instead.\nOne segment to plan (channel PLAN_REQUEST). request_json: a PlanRequest, JSON Schema\nlcmtypes/schemas/plan_request.schema.json (start configuration, effector requests as a task\nmodel resolves them, knots, balance, options); its nesting and tagged constraint unions have no\nnatural LCM struct form.","properties":{"header":{"description":"The request/reply convention of the bus: every request message starts with a request_header_t;\nthe reply (or the error_reply_t sent instead of it) echoes request_id.","properties":{"request_id":{"description":"unique per requester, e.g. \"console-4312-17\"","type":"string"},"sender":{"description":"the requesting service or tool","type":"string"},"timeout_us":{"description":"the requester gives up after this many microseconds (0: no deadline)","type":"integer"},"utime":{"type":"integer"}},"required":["utime","request_id","sender","timeout_us"],"type":"object"},"request_json":{"type":"string"},"robot":{"description":"robot the request is for; must match the planner's --robot (\"\" = any)","type":"string"}},"required":["header","robot","request_json"],"title":"apprentice.plan_request_t","type":"object"}"#);
     const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
@@ -2332,8 +2344,8 @@ impl Message for plan_request_t {
 }
 
 /// The planner's answer (channel PLAN). The trajectory is typed so that the console and executor
-/// read it without JSON; report_json carries the per-constraint per-knot residuals and the SQP
-/// history (an apprentice_planner Report).
+/// read it without JSON; report_json carries the solver status, the per-constraint per-knot
+/// residuals and the SQP history (a PlanReport, lcmtypes/schemas/plan_report.schema.json).
 ///
 /// LCM type `apprentice.plan_t`.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -2394,7 +2406,7 @@ impl Message for plan_t {
     const FINGERPRINT: u64 = 0x8c1df0825e141e20;
     const SOURCE: &'static str = LCM_SOURCE_5;
     const LCM_SCHEMA: &'static str = LCM_SCHEMA_5;
-    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"The planner's answer (channel PLAN). The trajectory is typed so that the console and executor\nread it without JSON; report_json carries the per-constraint per-knot residuals and the SQP\nhistory (an apprentice_planner Report).","properties":{"joint_names":{"items":{"type":"string"},"type":"array"},"max_position_m":{"description":"largest residual over all constraints and knots (m, rad)","type":["number","null"]},"max_rotation_rad":{"type":["number","null"]},"num_joints":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"num_knots":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"plan_id":{"description":"unique per plan: \"<robot>-<request_id>\"","type":"string"},"q":{"description":"q[knot][joint], knot 0 = the start configuration","items":{"items":{"type":["number","null"]},"type":"array"},"type":"array"},"report_json":{"type":"string"},"request_id":{"type":"string"},"robot":{"type":"string"},"solve_time_us":{"description":"wall time the solve took (microseconds)","type":"integer"},"status":{"description":"one of the STATUS_* constants","maximum":127,"minimum":-128,"type":"integer"},"t":{"description":"knot times in seconds from the segment start","items":{"type":["number","null"]},"type":"array"},"utime":{"type":"integer"}},"required":["utime","request_id","status","plan_id","robot","num_joints","joint_names","num_knots","q","t","max_position_m","max_rotation_rad","solve_time_us","report_json"],"title":"apprentice.plan_t","type":"object"}"#);
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"The planner's answer (channel PLAN). The trajectory is typed so that the console and executor\nread it without JSON; report_json carries the solver status, the per-constraint per-knot\nresiduals and the SQP history (a PlanReport, lcmtypes/schemas/plan_report.schema.json).","properties":{"joint_names":{"items":{"type":"string"},"type":"array"},"max_position_m":{"description":"largest residual over all constraints and knots (m, rad)","type":["number","null"]},"max_rotation_rad":{"type":["number","null"]},"num_joints":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"num_knots":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"plan_id":{"description":"unique per plan: \"<robot>-<request_id>\"","type":"string"},"q":{"description":"q[knot][joint], knot 0 = the start configuration","items":{"items":{"type":["number","null"]},"type":"array"},"type":"array"},"report_json":{"type":"string"},"request_id":{"type":"string"},"robot":{"type":"string"},"solve_time_us":{"description":"wall time the solve took (microseconds)","type":"integer"},"status":{"description":"one of the STATUS_* constants","maximum":127,"minimum":-128,"type":"integer"},"t":{"description":"knot times in seconds from the segment start","items":{"type":["number","null"]},"type":"array"},"utime":{"type":"integer"}},"required":["utime","request_id","status","plan_id","robot","num_joints","joint_names","num_knots","q","t","max_position_m","max_rotation_rad","solve_time_us","report_json"],"title":"apprentice.plan_t","type":"object"}"#);
     const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
