@@ -787,55 +787,111 @@ fn a_full_filesystem_is_reported_with_its_error_not_a_panic() {
     assert!(!err.contains("panicked"), "{err}");
 }
 
-/// The payload definition a JSON copy's field points at (`contentSchema` -> `$defs/<payload>`).
-fn payload_def<'a>(schema: &'a Value, field: &str) -> &'a Value {
-    let r = schema["properties"][field]["contentSchema"]["$ref"]
-        .as_str()
-        .unwrap();
-    &schema["$defs"][r.strip_prefix("#/$defs/").unwrap()]
-}
-
 #[test]
-fn logged_plan_requests_and_reports_fit_the_payload_schemas_of_their_json_copies() {
-    // The JSON text in the golden session's plan requests and plans, against the schemas the
-    // logger writes now for their JSON copies (apprentice_contract's payload schemas).
-    let catalog = Catalog::new(apprentice_lcmtypes::TYPES).unwrap();
-    let c = Contents::read(golden("plan_session.mcap")).unwrap();
-    let mut checked = 0;
-    for (topic, field) in [
-        ("PLAN_REQUEST/json", "request_json"),
-        ("PLAN/json", "report_json"),
-    ] {
-        for m in c.messages.iter().filter(|m| m.channel.topic == topic) {
-            let copy: Value = serde_json::from_slice(&m.data).unwrap();
-            let raw = c
-                .messages
-                .iter()
-                .find(|r| {
-                    r.channel.topic == topic.trim_end_matches("/json") && r.sequence == m.sequence
-                })
-                .unwrap();
-            let schema = catalog
-                .by_payload(&raw.data)
-                .unwrap()
-                .json_schema
-                .clone()
-                .unwrap();
-            let def = payload_def(&schema, field);
-            let payload: Value = serde_json::from_str(copy[field].as_str().unwrap()).unwrap();
-            let obj = payload.as_object().unwrap();
-            for k in def["required"].as_array().unwrap() {
-                assert!(
-                    obj.contains_key(k.as_str().unwrap()),
-                    "{topic}: {k} missing"
-                );
-            }
-            let props = def["properties"].as_object().unwrap();
-            for k in obj.keys() {
-                assert!(props.contains_key(k), "{topic}: {k} not in the schema");
-            }
-            checked += 1;
-        }
+fn json_copies_carry_payloads_valid_against_the_schemas_they_point_at() {
+    // The golden session's plan requests and plans, and KB messages carrying the golden payload
+    // examples, written by the logger now; Python `jsonschema` validates each payload text
+    // against the contentSchema of its copy's schema record (the contract's schema, resolved in
+    // the record's $defs).
+    use apprentice_lcmtypes::apprentice::{kb_demo_t, kb_task_model_t};
+    use apprentice_logger::writer::{FileWriter, WriterOptions};
+    let catalog = Arc::new(Catalog::new(apprentice_lcmtypes::TYPES).unwrap());
+    let golden_log = Contents::read(golden("plan_session.mcap")).unwrap();
+    let example = |name: &str| {
+        std::fs::read_to_string(repo_root().join("lcmtypes/schemas/examples").join(name)).unwrap()
+    };
+    let path = temp_dir("json-copy-schemas").join("copies.mcap");
+    let (mut w, _) = FileWriter::create(
+        &path,
+        catalog,
+        &Session::new(T0, "json copies"),
+        &WriterOptions::default(),
+    )
+    .unwrap();
+    let mut t = 1_000u64;
+    for m in golden_log
+        .messages
+        .iter()
+        .filter(|m| m.channel.message_encoding == "lcm")
+    {
+        w.write(&m.channel.topic, &m.data, t, None).unwrap();
+        t += 1_000;
     }
-    assert_eq!(checked, 3 + 2, "3 requests, 2 plans");
+    let demo = kb_demo_t {
+        demo_json: example("demonstration.json"),
+        ..Default::default()
+    };
+    w.write("KB_DEMO", &demo.encode().unwrap(), t, None)
+        .unwrap();
+    let reply = kb_reply_t {
+        nitems: 3,
+        items_json: ["demonstration.json", "kb_entry.json", "skill_model.json"]
+            .map(example)
+            .to_vec(),
+        ..Default::default()
+    };
+    w.write("KB_REPLY", &reply.encode().unwrap(), t + 1, None)
+        .unwrap();
+    let model = kb_task_model_t {
+        model_json: example("skill_model.json"),
+        ..Default::default()
+    };
+    w.write("KB_TASK_MODEL", &model.encode().unwrap(), t + 2, None)
+        .unwrap();
+    w.finish().unwrap();
+    let out = Command::new(apprentice_tests::python())
+        .arg(repo_root().join("tests/interop/json_copy_check.py"))
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["error_count"], 0, "{v}");
+    assert_eq!(
+        v["validated"],
+        serde_json::json!({
+            "PLAN_REQUEST/json.request_json": 3,
+            "PLAN/json.report_json": 2,
+            "KB_DEMO/json.demo_json": 1,
+            "KB_REPLY/json.items_json": 3,
+            "KB_TASK_MODEL/json.model_json": 1,
+        }),
+        "{v}"
+    );
+    // A payload that breaks its schema is caught: a plan request without its start.
+    let mut bad: Value = serde_json::from_str(&example("plan_request.json")).unwrap();
+    bad.as_object_mut().unwrap().remove("start");
+    let bad_path = temp_dir("json-copy-schemas-bad").join("bad.mcap");
+    let (mut w, _) = FileWriter::create(
+        &bad_path,
+        Arc::new(Catalog::new(apprentice_lcmtypes::TYPES).unwrap()),
+        &Session::new(T0, "bad copy"),
+        &WriterOptions::default(),
+    )
+    .unwrap();
+    let req = apprentice_lcmtypes::apprentice::plan_request_t {
+        request_json: bad.to_string(),
+        ..Default::default()
+    };
+    w.write("PLAN_REQUEST", &req.encode().unwrap(), 1, None)
+        .unwrap();
+    w.finish().unwrap();
+    let out = Command::new(apprentice_tests::python())
+        .arg(repo_root().join("tests/interop/json_copy_check.py"))
+        .arg(&bad_path)
+        .output()
+        .unwrap();
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["error_count"], 1, "{v}");
+    assert!(
+        v["errors"][0]["error"]
+            .as_str()
+            .unwrap()
+            .contains("'start' is a required property"),
+        "{v}"
+    );
 }
