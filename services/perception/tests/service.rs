@@ -239,27 +239,16 @@ fn over_the_bus_the_camera_follows_robot_states() {
     let lcm = Lcm::new("memq://perception-mount-test").unwrap();
     let poses = lcm.subscribe_on(channels::OBJECT_POSES, 10).unwrap();
     let shutdown = Shutdown::manual();
-    let stats = Arc::new(ServiceStats::default());
     let server = {
         let (lcm, shutdown, scene) = (lcm.clone(), shutdown.clone(), scene.clone());
-        let stats = stats.clone();
         std::thread::spawn(move || {
             let mut svc = PerceptionService::new(scene, Arc::new(ManualClock::new(0)))
                 .unwrap()
                 .with_robot_mount(RobotMount::new(pan_camera_robot()).unwrap());
-            run(&lcm, &mut svc, &stats, &shutdown)
+            run(&lcm, &mut svc, &ServiceStats::default(), &shutdown)
         })
     };
-    // The robot state must not be published before the service subscribes (memq keeps nothing
-    // for late subscribers): wait for the state it sets once subscribed.
-    let t0 = std::time::Instant::now();
-    while stats.state().1 != "waiting for images" {
-        assert!(
-            t0.elapsed() < Duration::from_secs(20),
-            "service never subscribed"
-        );
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    std::thread::sleep(Duration::from_millis(100));
     let pan = 0.3f32;
     let state = robot_state_t {
         num_joints: 1,
@@ -269,10 +258,21 @@ fn over_the_bus_the_camera_follows_robot_states() {
         joint_effort: vec![0.0],
         ..Default::default()
     };
-    lcm.publish_on(channels::ROBOT_STATE, &state).unwrap();
-    std::thread::sleep(Duration::from_millis(150));
-    lcm.publish_on(channels::CAMERA_IMAGE, &img).unwrap();
-    let p = poses.recv_timeout(Duration::from_secs(20)).unwrap().msg;
+    // The service subscribes once its thread has started (later on a loaded machine than the
+    // 100 ms above): a state sent before that is not seen, so the pair is sent until poses of
+    // the three objects come back.
+    let deadline = std::time::Instant::now() + Duration::from_secs(20);
+    let p = loop {
+        lcm.publish_on(channels::ROBOT_STATE, &state).unwrap();
+        std::thread::sleep(Duration::from_millis(150));
+        lcm.publish_on(channels::CAMERA_IMAGE, &img).unwrap();
+        if let Ok(m) = poses.recv_timeout(Duration::from_secs(3)) {
+            if m.msg.nobjects == 3 || std::time::Instant::now() > deadline {
+                break m.msg;
+            }
+        }
+        assert!(std::time::Instant::now() < deadline, "no object poses");
+    };
     shutdown.request();
     server.join().unwrap().unwrap();
     assert_eq!(p.nobjects, 3);
