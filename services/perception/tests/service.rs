@@ -6,15 +6,15 @@ use apprentice_lcm::Lcm;
 use apprentice_lcmtypes::bot_core::image_t;
 use apprentice_lcmtypes::channels;
 use apprentice_perception::service::{run, ImageRejected, PerceptionService};
-use apprentice_perception::{GrayImage, Renderer, SceneConfig};
+use apprentice_scene::{GrayImage, Renderer, Scene};
 use apprentice_service::{ManualClock, ServiceStats, Shutdown};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use rand::SeedableRng;
 use std::sync::Arc;
 use std::time::Duration;
 
-fn scene() -> SceneConfig {
-    SceneConfig::load(concat!(
+fn scene() -> Scene {
+    Scene::load(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/scenes/three_objects.toml"
     ))
@@ -35,7 +35,7 @@ fn camera_image(img: &GrayImage, utime: i64) -> image_t {
     }
 }
 
-fn rendered(scene: &SceneConfig, seed: u64) -> GrayImage {
+fn rendered(scene: &Scene, seed: u64) -> GrayImage {
     let mut settings = scene.render_settings();
     settings.blur_sigma = 0.8;
     settings.noise_sigma = 2.0;
