@@ -11,7 +11,7 @@ use apprentice_lcmtypes::channels;
 use apprentice_robot::Robot;
 use apprentice_service::{error_reply, Clock, ServiceStats, Shutdown};
 
-use crate::{plan, PlanError};
+use crate::{plan, PlanError, Stopwatch};
 use apprentice_contract::{Plan, PlanReport, PlanRequest};
 
 pub const SERVICE: &str = "planner";
@@ -44,9 +44,17 @@ impl PlannerService {
         Reply::Error(error_reply(self.clock.as_ref(), id, SERVICE, code, msg))
     }
 
-    /// Serves one request. The time budget is the smallest of the request's option, the header's
-    /// deadline and the service's cap.
+    /// Serves one request, timed by the wall clock. The time budget is the smallest of the
+    /// request's option, the header's deadline and the service's cap.
     pub fn handle(&self, msg: &plan_request_t) -> Reply {
+        self.handle_with(msg, &Instant::now())
+    }
+
+    /// [`Self::handle`] timed by `stopwatch` (started with the request): the solver's budget and
+    /// the reported solve time are its. The lock-step experiments pass [`crate::NoClock`] (no
+    /// wall-clock budget, solve time 0) so that a run is deterministic and publishes exactly what
+    /// the service would.
+    pub fn handle_with(&self, msg: &plan_request_t, stopwatch: &dyn Stopwatch) -> Reply {
         let id = msg.header.request_id.as_str();
         if !msg.robot.is_empty() && msg.robot != self.robot.name {
             return self.error(
@@ -69,9 +77,11 @@ impl PlannerService {
             budget = budget.min(msg.header.timeout_us as f64 * 1e-6);
         }
         req.options.time_budget_s = budget.max(1e-3);
-        let t0 = Instant::now();
-        match plan(&self.robot, &req, &t0) {
-            Ok(p) => Reply::Plan(Box::new(self.to_msg(id, &p, t0.elapsed()))),
+        match plan(&self.robot, &req, stopwatch) {
+            Ok(p) => {
+                let took = Duration::from_secs_f64(stopwatch.elapsed_s().max(0.0));
+                Reply::Plan(Box::new(self.to_msg(id, &p, took)))
+            }
             Err(e @ PlanError::WrongRobot { .. }) => {
                 self.error(id, error_reply_t::CODE_UNKNOWN_ROBOT, e.to_string())
             }
@@ -79,7 +89,7 @@ impl PlannerService {
         }
     }
 
-    /// The typed message of a plan.
+    /// The typed message of a plan (stamped with the service's clock).
     pub fn to_msg(&self, request_id: &str, p: &Plan, took: Duration) -> plan_t {
         let report_json = serde_json::to_string(&PlanReport::of(p)).unwrap_or_default();
         plan_t {
