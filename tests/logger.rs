@@ -522,7 +522,7 @@ fn regenerate_golden() {
     session.git_revision = "golden".into();
     let robot = Arc::new(apprentice_robot::Robot::load("iiwa14").unwrap());
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-    let reqs = apprentice_planner::problem_sets::pose_targets(&robot, 3, &mut rng).unwrap();
+    let reqs = apprentice_experiments::problem_sets::pose_targets(&robot, 3, &mut rng).unwrap();
     let path = golden("plan_session.mcap");
     let (mut w, _) =
         FileWriter::create(&path, catalog.clone(), &session, &WriterOptions::default()).unwrap();

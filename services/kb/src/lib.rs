@@ -5,7 +5,6 @@
 //!
 //! - [`features`], [`kmeans`], [`learn`]: learning a KB entry for (object type, mode).
 //! - [`task`]: learning a multi-step task model from one demonstration.
-//! - [`generator`]: synthetic teleoperation-like demos of the paper's four tasks, with ground truth.
 //! - [`store`]: the crash-safe append-only store.
 //! - [`service`]: the KB service's request handling, independent of the transport.
 //!
@@ -13,7 +12,6 @@
 
 pub mod bus;
 pub mod features;
-pub mod generator;
 pub mod kmeans;
 pub mod learn;
 pub mod service;
@@ -63,8 +61,6 @@ pub enum KbError {
     Config { message: String },
     #[error("task demo {demo}: {message}")]
     Task { demo: String, message: String },
-    #[error("unknown generator task {name:?} (expected one of {expected})")]
-    UnknownTask { name: String, expected: String },
     #[error("store {path}: {op}: {message}")]
     Io {
         path: String,

@@ -4,12 +4,9 @@
 
 use apprentice_contract::LearnConfig;
 use apprentice_kb::bus::{run, KbBus};
-use apprentice_kb::generator::{
-    entry_specs, generate_entry_demos, generate_task_demo, NoiseModel, PaperTask,
-};
 use apprentice_kb::service::KbService;
 use apprentice_kb::store::Store;
-use apprentice_kb::{seeded_rng, TaskConfig};
+use apprentice_kb::TaskConfig;
 use apprentice_lcm::Lcm;
 use apprentice_lcmtypes::apprentice::{
     error_reply_t, kb_delete_t, kb_demo_t, kb_fetch_task_t, kb_learn_entry_t, kb_learn_task_t,
@@ -19,6 +16,8 @@ use apprentice_lcmtypes::channels;
 use apprentice_service::{ManualClock, ServiceStats, Shutdown};
 use std::sync::Arc;
 use std::time::Duration;
+
+mod support;
 
 fn header(id: &str) -> request_header_t {
     request_header_t {
@@ -59,11 +58,10 @@ fn every_request_kind_over_the_bus() {
     lcm.publish_raw(channels::KB_DEMO.name(), b"garbage")
         .unwrap();
 
-    let noise = NoiseModel::default();
-    let mut rng = seeded_rng(3);
+    let fixture = support::demos();
     let mut n = 0;
-    for spec in entry_specs() {
-        for d in generate_entry_demos(&spec, 7, &noise, &mut rng, 0) {
+    for spec in &fixture.entries {
+        for d in &spec.demos {
             n += 1;
             let id = format!("demo-{n}");
             lcm.publish_on(
@@ -105,7 +103,7 @@ fn every_request_kind_over_the_bus() {
     let r = replies.recv_timeout(wait).unwrap().msg;
     assert_eq!((r.request_id.as_str(), r.nkeys, r.nitems), ("q1", 6, 6));
 
-    let task = generate_task_demo(PaperTask::Extract, 0, &noise, &mut rng, 0).unwrap();
+    let task = &fixture.task;
     lcm.publish_on(
         channels::KB_DEMO,
         &kb_demo_t {

@@ -17,7 +17,6 @@ pub mod constraints;
 pub mod eval;
 pub mod geom;
 mod problem;
-pub mod problem_sets;
 mod qp;
 pub mod service;
 mod sqp;

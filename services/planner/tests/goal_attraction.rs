@@ -7,22 +7,18 @@
 use apprentice_contract::constraints::{AxisLock, AxisRelation, Constraint, Interval, Tsr};
 use apprentice_contract::Pose;
 use apprentice_contract::{PlanRequest, Weights};
-use apprentice_planner::{plan, problem_sets, NoClock};
+use apprentice_planner::{plan, NoClock};
 use apprentice_robot::nalgebra::{UnitQuaternion, Vector3};
 use apprentice_robot::Robot;
+
+mod support;
 
 const FLANGE: &str = "iiwa_link_ee";
 
 /// A request whose only constraint is a 10 cm TSR box (orientation free) around a reachable
 /// pose `nominal`, 20+ cm from the start; `nominal_world` = that pose.
-fn tsr_request(r: &Robot, seed: u64) -> (PlanRequest, Pose) {
-    let mut req = problem_sets::pose_targets(
-        r,
-        1,
-        &mut apprentice_planner::problem_sets::seeded_rng(seed),
-    )
-    .unwrap()
-    .remove(0);
+fn tsr_request(seed: u64) -> (PlanRequest, Pose) {
+    let mut req = support::request("pose_targets", seed);
     let Constraint::PoseTarget(t) = req.effectors[0].constraints[0].clone() else {
         panic!("pose target expected")
     };
@@ -69,7 +65,7 @@ fn hand_goes_to_the_demonstrated_mean_inside_a_tsr() {
     let mut centred = Vec::new();
     let mut on_face = Vec::new();
     for seed in 0..5 {
-        let (mut req, nominal) = tsr_request(&r, seed);
+        let (mut req, nominal) = tsr_request(seed);
         req.weights.goal_orientation = 0.0; // orientation is free in this TSR
         let p = plan(&r, &req, &NoClock).unwrap();
         assert!(p.status.is_solved(), "seed {seed}: {:?}", p.status);
@@ -97,7 +93,7 @@ fn hand_axis_goes_to_the_locks_direction_not_its_edge() {
     let mut with = Vec::new();
     let mut without = Vec::new();
     for seed in 0..5 {
-        let (mut req, nominal) = tsr_request(&r, seed);
+        let (mut req, nominal) = tsr_request(seed);
         // the flange's z axis within 0.3 rad of the nominal's z axis
         let z = nominal.rotation() * Vector3::z();
         req.effectors[0]
@@ -140,7 +136,7 @@ fn hand_axis_goes_to_the_locks_direction_not_its_edge() {
 #[test]
 fn negative_or_nan_goal_weights_are_rejected() {
     let r = Robot::load("iiwa14").unwrap();
-    let (mut req, _) = tsr_request(&r, 0);
+    let (mut req, _) = tsr_request(0);
     req.weights.goal_axis = -1.0;
     let e = plan(&r, &req, &NoClock).unwrap_err();
     assert!(e.to_string().contains("weights.goal_axis"), "{e}");

@@ -5,15 +5,14 @@
 use apprentice_contract::constraints::{AxisLock, AxisRelation, Constraint, PoseTarget};
 use apprentice_contract::Pose;
 use apprentice_contract::{PlanRequest, Status};
-use apprentice_planner::{plan, problem_sets, NoClock, PlanError};
+use apprentice_planner::{plan, NoClock, PlanError};
 use apprentice_robot::nalgebra::{UnitQuaternion, Vector3};
 use apprentice_robot::Robot;
 
-fn request(r: &Robot, constraints: Vec<Constraint>) -> PlanRequest {
-    let mut req =
-        problem_sets::pose_targets(r, 1, &mut apprentice_planner::problem_sets::seeded_rng(9))
-            .unwrap()
-            .remove(0);
+mod support;
+
+fn request(constraints: Vec<Constraint>) -> PlanRequest {
+    let mut req = support::request("pose_targets", 9);
     req.effectors[0].constraints = constraints;
     req.options.max_starts = 1;
     req
@@ -23,14 +22,11 @@ fn request(r: &Robot, constraints: Vec<Constraint>) -> PlanRequest {
 fn target_out_of_reach_names_the_pose_target() {
     let r = Robot::load("iiwa14").unwrap();
     let far = Pose::from_parts(Vector3::new(2.0, 0.0, 0.5), UnitQuaternion::identity());
-    let req = request(
-        &r,
-        vec![Constraint::PoseTarget(PoseTarget {
-            pose: far,
-            position_tolerance_m: 0.001,
-            orientation_tolerance_rad: None,
-        })],
-    );
+    let req = request(vec![Constraint::PoseTarget(PoseTarget {
+        pose: far,
+        position_tolerance_m: 0.001,
+        orientation_tolerance_rad: None,
+    })]);
     let p = plan(&r, &req, &NoClock).unwrap();
     let Status::Infeasible { violated } = &p.status else {
         panic!("{:?}", p.status)
@@ -58,7 +54,7 @@ fn contradictory_axis_locks_name_only_axis_locks() {
             tolerance_rad: 0.01,
         })
     };
-    let req = request(&r, vec![lock([0.0, 0.0, -1.0]), lock([1.0, 0.0, 0.0])]);
+    let req = request(vec![lock([0.0, 0.0, -1.0]), lock([1.0, 0.0, 0.0])]);
     let p = plan(&r, &req, &NoClock).unwrap();
     let Status::Infeasible { violated } = &p.status else {
         panic!("{:?}", p.status)
@@ -77,7 +73,7 @@ fn contradictory_axis_locks_name_only_axis_locks() {
 #[test]
 fn malformed_requests_are_errors() {
     let r = Robot::load("iiwa14").unwrap();
-    let mut req = request(&r, vec![]);
+    let mut req = request(vec![]);
     req.start.pop();
     assert!(matches!(
         plan(&r, &req, &NoClock),
@@ -87,25 +83,25 @@ fn malformed_requests_are_errors() {
             ..
         })
     ));
-    let mut req = request(&r, vec![]);
+    let mut req = request(vec![]);
     req.effectors[0].ee_frame = "no_such_link".into();
     assert!(matches!(
         plan(&r, &req, &NoClock),
         Err(PlanError::UnknownFrame { .. })
     ));
-    let mut req = request(&r, vec![]);
+    let mut req = request(vec![]);
     req.robot = "atlas".into();
     assert!(matches!(
         plan(&r, &req, &NoClock),
         Err(PlanError::WrongRobot { .. })
     ));
-    let mut req = request(&r, vec![]);
+    let mut req = request(vec![]);
     req.start[3] = 5.0;
     assert!(matches!(
         plan(&r, &req, &NoClock),
         Err(PlanError::StartOutsideLimits { .. })
     ));
-    let mut req = request(&r, vec![]);
+    let mut req = request(vec![]);
     req.effectors[0].goal.frame = apprentice_contract::FrameRef::Object { name: "cup".into() };
     assert!(matches!(
         plan(&r, &req, &NoClock),
@@ -116,10 +112,7 @@ fn malformed_requests_are_errors() {
 #[test]
 fn same_request_and_seed_give_the_same_plan() {
     let r = Robot::load("iiwa14").unwrap();
-    let mut req =
-        problem_sets::axis_targets(&r, 1, &mut apprentice_planner::problem_sets::seeded_rng(5))
-            .unwrap()
-            .remove(0);
+    let mut req = support::request("axis_targets", 5);
     req.options.seed = 17;
     let a = plan(&r, &req, &NoClock).unwrap();
     let b = plan(&r, &req, &NoClock).unwrap();
@@ -130,10 +123,7 @@ fn same_request_and_seed_give_the_same_plan() {
 #[test]
 fn fixed_group_stays_at_start_and_timeout_is_reported() {
     let r = Robot::load("iiwa14").unwrap();
-    let mut req =
-        problem_sets::pose_targets(&r, 1, &mut apprentice_planner::problem_sets::seeded_rng(6))
-            .unwrap()
-            .remove(0);
+    let mut req = support::request("pose_targets", 6);
     req.effectors[0].constraints.truncate(1);
     req.fixed_joints = vec!["iiwa_joint_7".into()];
     let p = plan(&r, &req, &NoClock).unwrap();

@@ -8,10 +8,11 @@ use std::time::Duration;
 use apprentice_lcm::Lcm;
 use apprentice_lcmtypes::apprentice::{error_reply_t, plan_request_t, plan_t, request_header_t};
 use apprentice_lcmtypes::channels;
-use apprentice_planner::problem_sets;
 use apprentice_planner::service::{run, PlannerService};
 use apprentice_robot::Robot;
 use apprentice_service::{ManualClock, ServiceStats, Shutdown};
+
+mod support;
 
 fn request(id: &str, robot: &str, json: String) -> plan_request_t {
     plan_request_t {
@@ -44,13 +45,7 @@ fn plans_and_error_replies_over_memq() {
         std::thread::spawn(move || run(&lcm, svc, stats, &shutdown, 2).unwrap())
     };
     std::thread::sleep(Duration::from_millis(50));
-    let req = problem_sets::pose_targets(
-        &robot,
-        1,
-        &mut apprentice_planner::problem_sets::seeded_rng(1),
-    )
-    .unwrap()
-    .remove(0);
+    let req = support::request("pose_targets", 1);
     lcm.publish_on(
         channels::PLAN_REQUEST,
         &request("bad-1", "iiwa14", "{not json".into()),

@@ -3,9 +3,9 @@
 //! [`Sequencer`] is deterministic logic driven by messages and a clock (`now`, microseconds):
 //! object poses, robot states, plans, error replies, executor statuses and operator commands are
 //! recorded with the `on_*` methods; [`Sequencer::tick`] advances the state machine and returns
-//! what to publish ([`Output`]). [`service::run`] is the bus loop of the binary;
-//! [`lockstep`] wires it in-process to the simulator, planner and executor libraries for the
-//! experiments and tests.
+//! what to publish ([`Output`]). [`service::run`] is the bus loop of the binary; the lock-step
+//! harness of the experiments (`apprentice-experiments`) wires it in-process to the simulator,
+//! planner and executor libraries.
 //!
 //! Per step: build the step's planner request from the task model (object poses taken once, when
 //! the task starts; the start is the measured configuration; a move-in-line starts at the
@@ -27,7 +27,6 @@
 //! arms held), previewed, approved and executed like any other; then the step is checked again.
 
 pub mod kin;
-pub mod lockstep;
 pub mod service;
 
 use apprentice_contract::{Balance, KnotConstraint, PlanRequest, SolverOptions};

@@ -3,6 +3,7 @@
 use crate::{Output, Sequencer};
 use apprentice_contract::Pose;
 use apprentice_lcm::Lcm;
+use apprentice_lcmtypes::apprentice::{object_poses_t, sim_scene_state_t};
 use apprentice_lcmtypes::channels;
 use apprentice_service::{Clock, ServiceStats, Shutdown};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
@@ -19,6 +20,8 @@ pub enum PoseSource {
     SimGroundTruth,
 }
 
+/// A pose from a message's position [x, y, z] and orientation [w, x, y, z]; None when either
+/// has the wrong length.
 fn pose(p: &[f64], q: &[f64]) -> Option<Pose> {
     if p.len() != 3 || q.len() != 4 {
         return None;
@@ -27,6 +30,23 @@ fn pose(p: &[f64], q: &[f64]) -> Option<Pose> {
         Vector3::new(p[0], p[1], p[2]),
         UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3])),
     ))
+}
+
+/// The object poses of OBJECT_POSES (perception) that are not stale.
+pub fn perceived_poses(msg: &object_poses_t) -> BTreeMap<String, Pose> {
+    msg.objects
+        .iter()
+        .filter(|o| !o.stale)
+        .filter_map(|o| Some((o.name.clone(), pose(&o.position, &o.orientation)?)))
+        .collect()
+}
+
+/// The object poses of SIM_SCENE_STATE (the simulator's ground truth).
+pub fn scene_poses(msg: &sim_scene_state_t) -> BTreeMap<String, Pose> {
+    msg.objects
+        .iter()
+        .filter_map(|o| Some((o.name.clone(), pose(&o.position, &o.orientation)?)))
+        .collect()
 }
 
 /// Runs until the task finishes or aborts (then returns) or `shutdown`.
@@ -55,13 +75,7 @@ pub fn run(
         while let Ok(m) = poses.recv_timeout(Duration::ZERO) {
             stats.count_in();
             if source == PoseSource::Perception {
-                let map: BTreeMap<String, Pose> = m
-                    .msg
-                    .objects
-                    .iter()
-                    .filter(|o| !o.stale)
-                    .filter_map(|o| Some((o.name.clone(), pose(&o.position, &o.orientation)?)))
-                    .collect();
+                let map = perceived_poses(&m.msg);
                 // Before the start, a set with every object the first step needs; then any
                 // (an object hidden at the start is taken when it is first seen).
                 if !seq.waiting_start_inputs() || required.iter().all(|r| map.contains_key(r)) {
@@ -72,13 +86,7 @@ pub fn run(
         while let Ok(m) = scene.recv_timeout(Duration::ZERO) {
             stats.count_in();
             if source == PoseSource::SimGroundTruth {
-                let map: BTreeMap<String, Pose> = m
-                    .msg
-                    .objects
-                    .iter()
-                    .filter_map(|o| Some((o.name.clone(), pose(&o.position, &o.orientation)?)))
-                    .collect();
-                seq.on_object_poses(map);
+                seq.on_object_poses(scene_poses(&m.msg));
             }
         }
         let mut last = None;

@@ -1,7 +1,7 @@
 //! `apprentice demo`: the C-LEARN experiments (Table I). Builds the KB from generated demos,
 //! learns each task from one demo, and runs trials on randomised scenes with the sequencer, the
 //! planner, the executor and the simulator in lock step in this process (the loop of
-//! `apprentice_sequencer::lockstep`: the same messages the services exchange, on the simulation
+//! `apprentice_experiments::lockstep`: the same messages the services exchange, on the simulation
 //! clock, as fast as the CPU allows), or with `--processes` on the real stack: every service its
 //! own process on udpm in a private network namespace ([`bus`]). Success is the simulator's
 //! physical checks.
@@ -9,9 +9,10 @@
 use anyhow::{bail, Context};
 use apprentice_contract::LearnConfig;
 use apprentice_executor::{ExecConfig, Executor};
-use apprentice_kb::generator::PaperTask;
+use apprentice_experiments::generator::PaperTask;
+use apprentice_experiments::lockstep::run_trial_tapped;
+use apprentice_experiments::paper::learn_paper_tasks;
 use apprentice_robot::Robot;
-use apprentice_sequencer::lockstep::{learn_paper_tasks, run_trial_tapped};
 use apprentice_sequencer::{kin, OperatorMode, Sequencer, SequencerConfig};
 use apprentice_sim::{Sim, SimConfig, SimScene, TrackingModel};
 use std::io::Write;

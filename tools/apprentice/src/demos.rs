@@ -1,9 +1,9 @@
 //! `apprentice demos generate`: synthetic C-LEARN keyframe demonstrations with ground truth.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::Context;
-use apprentice_kb::generator::{generate, NoiseModel, PaperTask};
+use apprentice_experiments::generator::{generate, NoiseModel, PaperTask};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -39,14 +39,6 @@ enum Cmd {
     },
 }
 
-fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> anyhow::Result<()> {
-    if let Some(dir) = path.parent() {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
-    let text = serde_json::to_string_pretty(value)?;
-    std::fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))
-}
-
 pub fn run(args: Args) -> anyhow::Result<()> {
     match args.command {
         Cmd::Generate {
@@ -69,11 +61,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 None => NoiseModel::default(),
             };
             let g = generate(&tasks, n, task_demos, seed, &noise, utime)?;
+            g.write(&out)?;
             for (key, demos) in &g.entry_demos {
-                let dir = out.join("kb").join(key.replace('/', "__"));
-                for d in demos {
-                    write_json(&dir.join(format!("{}.json", d.id)), d)?;
-                }
                 let kfs: Vec<String> = demos
                     .iter()
                     .map(|d| d.keyframes.len().to_string())
@@ -85,10 +74,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 );
             }
             for d in &g.task_demos {
-                write_json(&out.join("tasks").join(format!("{}.json", d.id)), d)?;
                 println!("task {:<19} {} keyframes", d.id, d.keyframes.len());
             }
-            write_json(&out.join("ground_truth.json"), &g.truth)?;
             println!("wrote {}", out.display());
             Ok(())
         }

@@ -11,7 +11,7 @@ use apprentice_contract::{
     AxisRelation, Constraint, Demonstration, EffectorMap, FrameRef, KbEntry, LearnConfig, Pose,
     TaskModel,
 };
-use apprentice_kb::generator::{score_entry, score_task, GroundTruth};
+use apprentice_experiments::generator::{score_entry, score_task, GroundTruth};
 use apprentice_kb::store::{Kind, Store};
 use apprentice_kb::{config_from_toml, learn_entry, learn_task, seeded_rng, TaskConfig};
 

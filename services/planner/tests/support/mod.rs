@@ -1,0 +1,21 @@
+//! Reachable iiwa14 requests the planner's tests start from, read from
+//! `tests/data/iiwa14_requests.json`: the first problem of a seed's stream of
+//! `apprentice_experiments::problem_sets` (`pose_targets`: the flange to the pose of a random
+//! configuration, 2 knots; `axis_targets`: a position and two axis relations). The problem sets
+//! live above the services; apprentice-experiments' test `planner_fixture` checks that this file
+//! is still what they generate.
+
+use apprentice_contract::PlanRequest;
+
+/// The first request of `set` (`pose_targets` or `axis_targets`) drawn with `seed`.
+pub fn request(set: &str, seed: u64) -> PlanRequest {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/iiwa14_requests.json"
+    );
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{path}: {e}"));
+    let all: serde_json::Value = serde_json::from_str(&text).expect("fixture JSON");
+    let one = all[set][seed.to_string()].clone();
+    assert!(!one.is_null(), "{path} has no {set} seed {seed}");
+    serde_json::from_value(one).expect("a plan request")
+}

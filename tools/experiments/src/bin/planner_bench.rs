@@ -1,0 +1,107 @@
+//! `cargo run --release -p apprentice-experiments --bin planner-bench [-- OUT_DIR]`: writes the problem
+//! sets to OUT_DIR/problems.json once, solves them here and in Drake (tools/bench/planner_drake.py,
+//! SNOPT and IPOPT, run with .venv/bin/python in the same run) and prints median, p90, success
+//! count and max violation per set, with ratios.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use apprentice_contract::PlanRequest;
+use apprentice_experiments::problem_sets::{self, seeded_rng};
+use apprentice_planner::plan;
+use apprentice_robot::Robot;
+use std::time::Instant;
+
+fn stats(mut t: Vec<f64>) -> (f64, f64) {
+    t.sort_by(f64::total_cmp);
+    let at = |p: f64| t[((t.len() as f64 - 1.0) * p).round() as usize];
+    (at(0.5), at(0.9))
+}
+
+fn main() {
+    let out = std::env::args()
+        .nth(1)
+        .unwrap_or_else(|| "target/planner-bench".into());
+    std::fs::create_dir_all(&out).unwrap();
+    let iiwa = Robot::load("iiwa14").unwrap();
+    let atlas = Robot::load("atlas").unwrap();
+    let sets: Vec<(&str, &Robot, Vec<PlanRequest>)> = vec![
+        (
+            "pose_ik",
+            &iiwa,
+            problem_sets::pose_targets(&iiwa, 30, &mut seeded_rng(101)).unwrap(),
+        ),
+        (
+            "axis_ik",
+            &iiwa,
+            problem_sets::axis_targets(&iiwa, 30, &mut seeded_rng(102)).unwrap(),
+        ),
+        (
+            "line_8_knots",
+            &iiwa,
+            problem_sets::line_segments(&iiwa, 10, &mut seeded_rng(103)).unwrap(),
+        ),
+        (
+            "atlas_com_ik",
+            &atlas,
+            problem_sets::atlas_hand_targets(&atlas, 10, &mut seeded_rng(104)).unwrap(),
+        ),
+    ];
+    let json = serde_json::json!({
+        "sets": sets.iter().map(|(n, r, p)| serde_json::json!({
+            "name": n, "robot": r.name, "urdf": r.urdf_path, "problems": p,
+        })).collect::<Vec<_>>()
+    });
+    let path = format!("{out}/problems.json");
+    std::fs::write(&path, serde_json::to_string(&json).unwrap()).unwrap();
+    // Ours: one warm-up solve per set, then each problem once.
+    let mut ours = Vec::new();
+    for (name, robot, probs) in &sets {
+        let _ = plan(robot, &probs[0], &Instant::now());
+        let (mut times, mut ok, mut viol) = (Vec::new(), 0, 0.0f64);
+        for p in probs {
+            let t0 = Instant::now();
+            let r = plan(robot, p, &t0).unwrap();
+            times.push(t0.elapsed().as_secs_f64() * 1e3);
+            if r.status.is_solved() {
+                ok += 1;
+            }
+            viol = viol
+                .max(r.report.max_position_m)
+                .max(r.report.max_rotation_rad);
+        }
+        let (med, p90) = stats(times);
+        ours.push((name.to_string(), med, p90, ok, probs.len(), viol));
+    }
+    let py = std::path::Path::new(".venv/bin/python");
+    let drake: serde_json::Value = if py.exists() {
+        let o = std::process::Command::new(py)
+            .args(["tools/bench/planner_drake.py", &path])
+            .output()
+            .expect("run planner_drake.py");
+        if !o.status.success() {
+            eprintln!("drake peer failed: {}", String::from_utf8_lossy(&o.stderr));
+        }
+        serde_json::from_slice(&o.stdout).unwrap_or(serde_json::Value::Null)
+    } else {
+        eprintln!("no .venv: Drake columns skipped");
+        serde_json::Value::Null
+    };
+    println!("| set | ours median ms | ours p90 ms | ours solved | ours max viol | solver | Drake median ms | Drake p90 ms | Drake solved | Drake max viol | Drake/ours median |");
+    println!("|---|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|");
+    for (name, med, p90, ok, n, viol) in &ours {
+        for solver in ["snopt", "ipopt"] {
+            let d = &drake[name.as_str()][solver];
+            if d.is_null() {
+                println!("| {name} | {med:.2} | {p90:.2} | {ok}/{n} | {viol:.1e} | {solver} | - | - | - | - | - |");
+                continue;
+            }
+            let dm = d["median_ms"].as_f64().unwrap_or(f64::NAN);
+            println!(
+                "| {name} | {med:.2} | {p90:.2} | {ok}/{n} | {viol:.1e} | {solver} | {dm:.2} | {:.2} | {}/{n} | {:.1e} | {:.2} |",
+                d["p90_ms"].as_f64().unwrap_or(f64::NAN),
+                d["solved"].as_u64().unwrap_or(0),
+                d["max_violation"].as_f64().unwrap_or(f64::NAN),
+                dm / med
+            );
+        }
+    }
+}

@@ -1,0 +1,227 @@
+//! The whole loop in one thread, in lock step with the simulation clock: the simulator, planner
+//! and executor libraries exchange exactly the messages their services would publish (robot
+//! state, plans, approvals, joint and gripper commands, executor status), so a trial is
+//! deterministic and runs as fast as the CPU allows. Object poses are the simulator's ground
+//! truth (the bus stack uses perception instead).
+//!
+//! The messages are the services' own: plans and planner error replies come from
+//! [`PlannerService::handle_with`] (timed by [`NoClock`]: no wall-clock budget, so the same
+//! request always gives the same plan), object poses from the sequencer service's reading of
+//! SIM_SCENE_STATE ([`scene_poses`]), robot and scene state from the simulator library, executor
+//! status from the executor library.
+
+use apprentice_contract::Pose;
+use apprentice_executor::Executor;
+use apprentice_lcm::Message;
+use apprentice_lcmtypes::apprentice::{plan_request_t, plan_t, sim_check_t, task_step_t};
+use apprentice_lcmtypes::channels;
+use apprentice_planner::service::{PlannerService, Reply};
+use apprentice_planner::NoClock;
+use apprentice_robot::Robot;
+use apprentice_sequencer::service::scene_poses;
+use apprentice_sequencer::{Counts, Output, Sequencer};
+use apprentice_service::ManualClock;
+use apprentice_sim::Sim;
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+/// The result of one trial.
+#[derive(Debug, Clone)]
+pub struct TrialResult {
+    /// Every physical check of the simulator ok (and there is at least one).
+    pub success: bool,
+    pub checks: Vec<sim_check_t>,
+    pub counts: Counts,
+    pub finished: bool,
+    pub aborted: bool,
+    /// Steps reached (index of the step the sequencer ended on).
+    pub steps_done: usize,
+    pub sim_s: f64,
+    pub detail: String,
+    /// Every TASK_STEP message, for replays and tests.
+    pub steps: Vec<task_step_t>,
+}
+
+/// The simulator's ground-truth object poses, read as the sequencer service reads
+/// SIM_SCENE_STATE.
+pub fn ground_truth(sim: &Sim) -> BTreeMap<String, Pose> {
+    scene_poses(&sim.scene_state())
+}
+
+/// apprentice-planner in lock step: the planner service on the simulation clock (plans and error
+/// replies stamped with the simulated time), untimed, with no budget cap of its own (a request's
+/// budget is its own and its header's, as on the bus).
+pub struct LockstepPlanner {
+    clock: Arc<ManualClock>,
+    service: PlannerService,
+}
+
+impl LockstepPlanner {
+    pub fn new(robot: Robot) -> LockstepPlanner {
+        let clock = Arc::new(ManualClock::new(0));
+        let service = PlannerService::new(Arc::new(robot), clock.clone(), f64::INFINITY);
+        LockstepPlanner { clock, service }
+    }
+
+    /// What apprentice-planner answers to `request` at simulated time `now`.
+    pub fn answer(&self, request: &plan_request_t, now: i64) -> Reply {
+        self.clock.set(now);
+        self.service.handle_with(request, &NoClock)
+    }
+}
+
+/// Run one task until the sequencer finishes or aborts (or `max_sim_s` of simulated time),
+/// stepping the simulator by `dt_us`.
+pub fn run_trial(
+    sim: &mut Sim,
+    executor: &mut Executor,
+    seq: &mut Sequencer,
+    dt_us: i64,
+    max_sim_s: f64,
+) -> TrialResult {
+    run_trial_tapped(sim, executor, seq, dt_us, max_sim_s, &mut |_, _, _| {})
+}
+
+/// Robot states are handed to the tap at this fraction of the simulation steps (10 Hz at the
+/// usual 100 Hz step): enough to follow the motion in a log without swamping it.
+pub const TAP_STATE_EVERY: u64 = 10;
+
+/// [`run_trial`], handing `tap(channel, encoded message, sim utime)` every message the services
+/// would have published on the bus (plan requests, plans, approvals, gripper commands, task steps
+/// and status, executor status changes, robot state at 10 Hz, and the final scene state), so that
+/// a lockstep run can be logged and replayed like a bus session.
+pub fn run_trial_tapped(
+    sim: &mut Sim,
+    executor: &mut Executor,
+    seq: &mut Sequencer,
+    dt_us: i64,
+    max_sim_s: f64,
+    tap: &mut dyn FnMut(&str, &[u8], i64),
+) -> TrialResult {
+    fn send<T: Message>(
+        tap: &mut dyn FnMut(&str, &[u8], i64),
+        ch: apprentice_lcm::Channel<T>,
+        m: &T,
+        t: i64,
+    ) {
+        if let Ok(b) = m.encode() {
+            tap(ch.name(), &b, t);
+        }
+    }
+    let mut step_no: u64 = 0;
+    let mut last_exec: Option<(i8, String)> = None;
+    let planner = LockstepPlanner::new(executor.robot().clone());
+    let t0 = sim.utime();
+    let mut steps = Vec::new();
+    let mut pending_plans: Vec<plan_t> = Vec::new();
+    seq.on_object_poses(ground_truth(sim));
+    loop {
+        let now = sim.utime();
+        if seq.done() || (now - t0) as f64 * 1e-6 > max_sim_s {
+            break;
+        }
+        let rs = sim.robot_state();
+        if step_no.is_multiple_of(TAP_STATE_EVERY) {
+            send(tap, channels::ROBOT_STATE, &rs, now);
+        }
+        step_no += 1;
+        if let Err(e) = executor.on_robot_state(&rs) {
+            log::warn!("executor: {e}");
+        }
+        if let Err(e) = seq.on_robot_state(&rs) {
+            log::warn!("sequencer: {e}");
+        }
+        for p in pending_plans.drain(..) {
+            send(tap, channels::PLAN, &p, now);
+            executor.on_plan(p.clone());
+            seq.on_plan(&p);
+        }
+        for o in seq.tick(now) {
+            match o {
+                Output::PlanRequest(r) => {
+                    send(tap, channels::PLAN_REQUEST, &r, now);
+                    match planner.answer(&r, now) {
+                        Reply::Plan(p) => pending_plans.push(*p),
+                        Reply::Error(e) => {
+                            send(tap, channels::ERROR_REPLY, &e, now);
+                            seq.on_error_reply(&e);
+                        }
+                    }
+                }
+                Output::Approval(a) => {
+                    send(tap, channels::PLAN_APPROVAL, &a, now);
+                    if let Err(e) = executor.on_approval(&a.plan_id, a.approve, now) {
+                        log::warn!("executor refused {}: {e}", a.plan_id);
+                        // as the executor service answers a refusal
+                        let st = executor.last_status(now);
+                        send(tap, channels::EXEC_STATUS, &st, now);
+                        seq.on_exec_status(&st);
+                    }
+                }
+                Output::Control(c) => {
+                    send(tap, channels::EXEC_CONTROL, &c, now);
+                    if let Err(e) = executor.on_control(c.command, now) {
+                        log::warn!("executor control {}: {e}", c.command);
+                    }
+                }
+                Output::Gripper(g) => {
+                    send(tap, channels::GRIPPER_COMMAND, &g, now);
+                    if let Err(e) = sim.command_gripper(&g) {
+                        log::warn!("sim: gripper {}: {e}", g.effector);
+                    }
+                }
+                Output::Step(s) => {
+                    send(tap, channels::TASK_STEP, &s, now);
+                    log::debug!(
+                        "{} step {}/{} phase {} {} (keyframe error {:.4} m / {:.4} rad; nudge {} {:.4?})",
+                        s.task,
+                        s.step,
+                        s.num_steps,
+                        s.phase,
+                        s.detail,
+                        s.keyframe_error_m,
+                        s.keyframe_error_rad,
+                        s.nudge_effector,
+                        s.nudge
+                    );
+                    steps.push(s);
+                }
+                Output::Status(st) => send(tap, channels::TASK_STATUS, &st, now),
+            }
+        }
+        let (cmd, st) = executor.tick(now);
+        if let Some(cmd) = cmd {
+            if let Err(e) = sim.command_joints(&cmd) {
+                log::warn!("sim: command: {e}");
+            }
+        }
+        let key = (st.state, st.plan_id.clone());
+        if last_exec.as_ref() != Some(&key) {
+            send(tap, channels::EXEC_STATUS, &st, now);
+            last_exec = Some(key);
+        }
+        seq.on_exec_status(&st);
+        if let Err(e) = sim.step(dt_us) {
+            log::warn!("sim: {e}");
+            break;
+        }
+    }
+    send(
+        tap,
+        channels::SIM_SCENE_STATE,
+        &sim.scene_state(),
+        sim.utime(),
+    );
+    let checks = sim.checks();
+    TrialResult {
+        success: !checks.is_empty() && checks.iter().all(|c| c.ok),
+        checks,
+        counts: seq.counts(),
+        finished: seq.finished(),
+        aborted: seq.aborted(),
+        steps_done: seq.step(),
+        sim_s: (sim.utime() - t0) as f64 * 1e-6,
+        detail: seq.detail().to_string(),
+        steps,
+    }
+}
