@@ -1,10 +1,10 @@
-//! Robot-side helpers: the full configuration from a robot state, FK of end-effector frames, and
-//! the role -> end-effector map of a robot.
+//! Robot-side helpers: the full configuration from a robot state, its forward kinematics
+//! ([`Measured`]), and the role -> end-effector map of a robot.
 
 use crate::SequencerError;
 use apprentice_contract::{EffectorMap, Pose};
 use apprentice_lcmtypes::bot_core::robot_state_t;
-use apprentice_robot::Robot;
+use apprentice_robot::{KinematicState, Robot};
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 use std::collections::BTreeMap;
 
@@ -36,21 +36,54 @@ pub fn full_q(robot: &Robot, rs: &robot_state_t, base: &[f64]) -> Result<Vec<f64
     Ok(q)
 }
 
-/// World pose of frame `frame` at configuration `q`.
-pub fn frame_pose(robot: &Robot, frame: &str, q: &[f64]) -> Result<Pose, SequencerError> {
-    let m = &robot.model;
-    let id = m
-        .frame_id(frame)
-        .ok_or_else(|| SequencerError::UnknownFrame {
-            frame: frame.to_string(),
-        })?;
-    let mut st = m.new_state();
-    let fk = |e: &dyn std::fmt::Display| SequencerError::Kinematics {
+/// A configuration with the forward kinematics of every frame, computed once (when a robot state
+/// arrives, or once per planned knot checked): frame poses are then looked up, not recomputed
+/// per effector and check.
+#[derive(Debug, Clone)]
+pub struct Measured {
+    q: Vec<f64>,
+    fk: KinematicState,
+}
+
+impl Measured {
+    /// FK of `robot` at `q` (model order).
+    pub fn new(robot: &Robot, q: Vec<f64>) -> Result<Measured, SequencerError> {
+        let mut fk = robot.model.new_state();
+        robot
+            .model
+            .forward_kinematics(&q, &mut fk)
+            .map_err(|e| kinematics(&e))?;
+        Ok(Measured { q, fk })
+    }
+
+    /// The configuration (model order).
+    pub fn q(&self) -> &[f64] {
+        &self.q
+    }
+
+    /// World pose of frame `frame` (a URDF link of `robot`, the robot this was computed for).
+    pub fn pose(&self, robot: &Robot, frame: &str) -> Result<Pose, SequencerError> {
+        let id = robot
+            .model
+            .frame_id(frame)
+            .ok_or_else(|| SequencerError::UnknownFrame {
+                frame: frame.to_string(),
+            })?;
+        let iso = self.fk.pose(id).map_err(|e| kinematics(&e))?.to_isometry();
+        Ok(Pose::from_parts(iso.translation.vector, iso.rotation))
+    }
+}
+
+fn kinematics(e: &dyn std::fmt::Display) -> SequencerError {
+    SequencerError::Kinematics {
         message: e.to_string(),
-    };
-    m.forward_kinematics(q, &mut st).map_err(|e| fk(&e))?;
-    let iso = st.pose(id).map_err(|e| fk(&e))?.to_isometry();
-    Ok(Pose::from_parts(iso.translation.vector, iso.rotation))
+    }
+}
+
+/// World pose of frame `frame` at configuration `q` (FK for this one lookup: for several frames
+/// of one configuration use [`Measured`]).
+pub fn frame_pose(robot: &Robot, frame: &str, q: &[f64]) -> Result<Pose, SequencerError> {
+    Measured::new(robot, q.to_vec())?.pose(robot, frame)
 }
 
 /// The robot's realisation of the generator's roles (`left`, `right`): the end effector named
