@@ -2,7 +2,7 @@
 //! that is reopened in between; error kinds and their reply codes.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use apprentice_contract::LearnConfig;
+use apprentice_contract::{LearnConfig, SkillModel};
 use apprentice_kb::service::{codes, KbService};
 use apprentice_kb::store::{Kind, Store};
 use apprentice_kb::{KbError, TaskConfig};
@@ -38,7 +38,10 @@ fn requests_round_trip_through_a_reopened_store() {
         LearnConfig::default(),
         TaskConfig::default(),
     );
-    assert_eq!(svc.task_model("extract-a").unwrap(), model);
+    assert_eq!(
+        svc.task_model("extract-a").unwrap(),
+        SkillModel::Clearn(model)
+    );
     assert_eq!(svc.list(Kind::Demo).len(), 6 * 7 + 1);
     assert_eq!(svc.list(Kind::Entry).len(), 6);
     svc.delete(Kind::Task, "extract-a").unwrap();
