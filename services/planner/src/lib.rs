@@ -29,7 +29,6 @@ mod fixtures;
 pub mod geom;
 mod layout;
 mod problem;
-pub mod problem_sets;
 mod qp;
 pub mod service;
 mod sqp;
