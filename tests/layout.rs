@@ -2,6 +2,7 @@
 //! `cargo metadata`: every workspace crate has a row (floor, path), and each of its dependencies on
 //! another workspace crate (normal, dev or build) is on a lower floor or named in its row's
 //! "may depend on (same floor)" column.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use serde_json::Value;
 use std::collections::{BTreeMap, BTreeSet};
