@@ -189,8 +189,8 @@ mod tests {
         assert_eq!(j["required"], json!(["utime", "b", "c"]));
         assert_eq!(j["properties"]["b"]["minItems"], 2);
         assert_eq!(
-            j["properties"]["b"]["items"]["properties"]["x"]["type"],
-            json!(["number", "null"])
+            j["properties"]["b"]["items"]["properties"]["x"],
+            json!({"anyOf": [{"type": "number"}, {"enum": ["NaN", "Infinity", "-Infinity"]}]})
         );
         assert_eq!(
             j["properties"]["c"]["properties"]["k"],
