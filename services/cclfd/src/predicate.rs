@@ -602,3 +602,228 @@ impl Parser<'_> {
         expr.ok_or_else(none)
     }
 }
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    const CONFIG: &str = r#"{"constraints": [
+      {"class": "UprightConstraint", "init_args": {"id": 2, "item": 1, "threshold_angle": 20, "axis": "x"}},
+      {"class": "HeightConstraint", "init_args": {"id": 1, "item": 1, "reference_height": 0.0, "threshold_distance": 0.25}},
+      {"class": "OverUnderConstraint", "init_args": {"id": 3, "above_item": 1, "below_item": 7, "threshold_distance": 0.1}},
+      {"class": "PerimeterConstraint", "init_args": {"id": 4, "perimeter_item": 8, "traversing_item": 1}}],
+      "items": [
+      {"class": "StaticObject", "init_args": {"id": 7, "name": "laptop", "pose": {"position": [0.7, 0.0, -0.2], "orientation": [0, 0, 0, 1]}}},
+      {"class": "StaticObject", "init_args": {"id": 8, "name": "zone", "perimeter": [[0.5, -0.1], [0.9, -0.1], [0.9, 0.1], [0.5, 0.1]]}}],
+      "robots": [{"class": "SawyerRobot", "init_args": {"id": 1, "upright_pose":
+        {"position": [0.6, -0.4, 0.16], "orientation": [0.0, 0.0, 0.0, 1.0]}}}]}"#;
+
+    fn cfg() -> TaskConfig {
+        TaskConfig::from_str(Path::new("c.json"), CONFIG).unwrap()
+    }
+
+    fn state(p: [f64; 3], roll_about_y_deg: f64) -> State {
+        State {
+            robot: PoseState {
+                position: Vector3::from(p),
+                orientation: UnitQuaternion::from_euler_angles(
+                    0.0,
+                    roll_about_y_deg.to_radians(),
+                    0.0,
+                ),
+            },
+            items: vec![],
+        }
+    }
+
+    #[test]
+    fn upright_measures_the_reference_axis_angle() {
+        let up = UnitQuaternion::identity();
+        let tilted = UnitQuaternion::from_euler_angles(0.0, 19.0f64.to_radians(), 0.0);
+        assert!((upright_angle_deg(&up, &tilted, Axis::X) - 19.0).abs() < 1e-9);
+        assert!(upright(&up, &tilted, Axis::X, 20.0));
+        assert!(!upright(&up, &tilted, Axis::X, 18.9));
+        // A rotation about the reference axis itself does not tip it.
+        let spun = UnitQuaternion::from_euler_angles(1.0, 0.0, 0.0);
+        assert!(upright_angle_deg(&up, &spun, Axis::X) < 1e-9);
+        assert!((upright_angle_deg(&up, &spun, Axis::Z) - 1.0f64.to_degrees()).abs() < 1e-9);
+    }
+
+    #[test]
+    fn height_over_and_perimeter_classify() {
+        assert!(height(0.3, 0.0, 0.25, HeightDirection::Either));
+        assert!(height(-0.3, 0.0, 0.25, HeightDirection::Either));
+        assert!(!height(-0.3, 0.0, 0.25, HeightDirection::Above));
+        assert!(height(-0.3, 0.0, 0.25, HeightDirection::Below));
+        assert!(!height(0.2, 0.0, 0.25, HeightDirection::Above));
+        let below = Vector3::new(0.7, 0.0, -0.2);
+        assert!(over_under(
+            &Vector3::new(0.75, 0.05, 0.0),
+            &below,
+            0.1,
+            Axis::Z
+        ));
+        assert!(!over_under(
+            &Vector3::new(0.8, 0.1, 0.0),
+            &below,
+            0.1,
+            Axis::Z
+        ));
+        assert!(!over_under(
+            &Vector3::new(0.7, 0.0, -0.3),
+            &below,
+            0.1,
+            Axis::Z
+        ));
+        let square = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]];
+        assert!(inside_polygon([0.5, 0.5], &square));
+        assert!(!inside_polygon([1.5, 0.5], &square));
+    }
+
+    #[test]
+    fn constraints_evaluate_on_states_with_static_items() {
+        let c = cfg();
+        let s = state([0.72, 0.0, 0.3], 10.0);
+        assert!(evaluate(&c, 1, &s).unwrap());
+        assert!(evaluate(&c, 2, &s).unwrap());
+        assert!(evaluate(&c, 3, &s).unwrap());
+        assert!(evaluate(&c, 4, &s).unwrap());
+        let s = state([0.3, 0.5, 0.1], 30.0);
+        assert!(!evaluate(&c, 1, &s).unwrap());
+        assert!(!evaluate(&c, 2, &s).unwrap());
+        assert!(!evaluate(&c, 3, &s).unwrap());
+        assert!(!evaluate(&c, 4, &s).unwrap());
+        assert_eq!(
+            evaluate(&c, 9, &s),
+            Err(EvalError::UndefinedConstraint { id: 9 })
+        );
+    }
+
+    #[test]
+    fn expressions_parse_with_precedence_and_evaluate() {
+        let c = cfg();
+        let aliases: BTreeMap<String, u32> = [("cup".to_string(), 1)].into_iter().collect();
+        let e = Expr::parse("upright(cup) and not over(laptop)", &c, &aliases).unwrap();
+        assert_eq!(
+            e,
+            Expr::And(
+                Box::new(Expr::Constraint(2)),
+                Box::new(Expr::Not(Box::new(Expr::Constraint(3))))
+            )
+        );
+        // not > and > or.
+        let e = Expr::parse(
+            "height(robot) or upright(1) and not inside(zone)",
+            &c,
+            &aliases,
+        )
+        .unwrap();
+        assert_eq!(
+            e.to_string(),
+            "(constraint(1) or (constraint(2) and not constraint(4)))"
+        );
+        let e = Expr::parse(
+            "(height(cup) or upright(cup)) and constraint(4)",
+            &c,
+            &aliases,
+        )
+        .unwrap();
+        assert_eq!(
+            e.to_string(),
+            "((constraint(1) or constraint(2)) and constraint(4))"
+        );
+        assert_eq!(
+            Expr::parse("outside(zone)", &c, &aliases).unwrap(),
+            Expr::Not(Box::new(Expr::Constraint(4)))
+        );
+        assert_eq!(
+            Expr::parse("under(laptop, cup)", &c, &aliases).unwrap(),
+            Expr::Constraint(3)
+        );
+        let upright_not_over =
+            Expr::parse("upright(cup) and not over(laptop)", &c, &aliases).unwrap();
+        assert!(!upright_not_over
+            .eval(&c, &state([0.72, 0.0, 0.3], 10.0))
+            .unwrap());
+        assert!(upright_not_over
+            .eval(&c, &state([0.3, 0.5, 0.3], 10.0))
+            .unwrap());
+        assert!(!upright_not_over
+            .eval(&c, &state([0.3, 0.5, 0.3], 40.0))
+            .unwrap());
+    }
+
+    #[test]
+    fn parse_errors_are_named_with_offsets() {
+        let c = cfg();
+        let none = BTreeMap::new();
+        let p = |t: &str| Expr::parse(t, &c, &none).unwrap_err();
+        assert_eq!(p("  "), ParseError::Empty);
+        assert_eq!(
+            p("upright(robot) & height(robot)"),
+            ParseError::UnexpectedChar {
+                offset: 15,
+                found: '&'
+            }
+        );
+        assert_eq!(
+            p("tilted(robot)"),
+            ParseError::UnknownPredicate {
+                offset: 0,
+                name: "tilted".into()
+            }
+        );
+        assert_eq!(
+            p("upright(cup)"),
+            ParseError::UnknownName {
+                offset: 8,
+                name: "cup".into()
+            }
+        );
+        assert_eq!(
+            p("upright(laptop)"),
+            ParseError::NoDefinition {
+                offset: 8,
+                predicate: "upright".into(),
+                name: "laptop".into()
+            }
+        );
+        assert_eq!(
+            p("upright(robot"),
+            ParseError::Expected {
+                offset: 13,
+                expected: "`)` or `,`".into(),
+                found: "end of input".into()
+            }
+        );
+        assert_eq!(
+            p("upright(robot) and"),
+            ParseError::Expected {
+                offset: 18,
+                expected: "a predicate".into(),
+                found: "end of input".into()
+            }
+        );
+        assert_eq!(
+            p("upright(robot) height(robot)"),
+            ParseError::Trailing {
+                offset: 15,
+                rest: "height(robot)".into()
+            }
+        );
+        assert_eq!(
+            p("constraint(12)"),
+            ParseError::NoDefinition {
+                offset: 11,
+                predicate: "constraint".into(),
+                name: "12".into()
+            }
+        );
+        assert!(matches!(
+            p("(upright(robot)"),
+            ParseError::Expected { offset: 15, .. }
+        ));
+    }
+}
