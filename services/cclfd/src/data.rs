@@ -14,29 +14,11 @@
 use std::path::{Path, PathBuf};
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
-use serde::{Deserialize, Serialize};
 
 use crate::error::LoadError;
 use crate::json::{get, index, only_keys, opt, parse_file, parse_text, At};
 
-/// The kind of a keyframe (as in the labeled files).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, schemars::JsonSchema)]
-#[serde(rename_all = "snake_case")]
-pub enum KeyframeType {
-    /// One of the keyframes spread at uniform intervals between constraint changes.
-    Regular,
-    /// The keyframe around a change of the applied-constraint set.
-    ConstraintTransition,
-}
-
-impl KeyframeType {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            KeyframeType::Regular => "regular",
-            KeyframeType::ConstraintTransition => "constraint_transition",
-        }
-    }
-}
+pub use apprentice_contract::cclfd::KeyframeType;
 
 /// Robot state of one observation.
 #[derive(Debug, Clone, PartialEq)]

@@ -7,6 +7,7 @@ pub mod data;
 pub mod dtw;
 mod error;
 mod json;
+pub mod kde;
 pub mod keyframe;
 pub mod model;
 pub mod predicate;

@@ -135,7 +135,7 @@ pub fn inside_polygon(point: [f64; 2], polygon: &[[f64; 2]]) -> bool {
 }
 
 fn pose_of(cfg: &TaskConfig, state: &State, id: u32) -> Result<PoseState, EvalError> {
-    if cfg.robots.iter().any(|r| r.id == id) {
+    if cfg.is_robot(id) {
         return Ok(state.robot);
     }
     if let Some((_, p)) = state.items.iter().find(|(i, _)| *i == id) {
@@ -143,8 +143,8 @@ fn pose_of(cfg: &TaskConfig, state: &State, id: u32) -> Result<PoseState, EvalEr
     }
     match cfg.item(id).and_then(|i| i.pose) {
         Some(p) => Ok(PoseState {
-            position: p.position(),
-            orientation: p.orientation(),
+            position: p.translation(),
+            orientation: p.rotation(),
         }),
         None => Err(EvalError::MissingItem { item: id }),
     }
@@ -179,7 +179,7 @@ pub fn evaluate(cfg: &TaskConfig, id: u32, state: &State) -> Result<bool, EvalEr
             let up = cfg
                 .upright_pose(item)
                 .ok_or(EvalError::NoUprightPose { item })?
-                .orientation();
+                .rotation();
             let p = pose_of(cfg, state, item)?;
             upright(&up, &p.orientation, axis, threshold_angle_deg)
         }
@@ -434,7 +434,9 @@ impl Parser<'_> {
                     return Ok(*id);
                 }
                 if s == "robot" {
-                    return Ok(self.cfg.robot().id);
+                    if let Some(r) = self.cfg.robot() {
+                        return Ok(r.id);
+                    }
                 }
                 self.cfg
                     .items
@@ -539,7 +541,7 @@ impl Parser<'_> {
             .iter()
             .map(|a| self.name_id(a))
             .collect::<Result<Vec<u32>, _>>()?;
-        let robot = self.cfg.robot().id;
+        let robot = self.cfg.robot().map_or(0, |r| r.id);
         let label = args
             .iter()
             .map(|a| describe(Some(a)).trim_matches('`').to_string())
@@ -621,7 +623,7 @@ mod tests {
         {"position": [0.6, -0.4, 0.16], "orientation": [0.0, 0.0, 0.0, 1.0]}}}]}"#;
 
     fn cfg() -> TaskConfig {
-        TaskConfig::from_str(Path::new("c.json"), CONFIG).unwrap()
+        crate::config::from_str(Path::new("c.json"), CONFIG).unwrap()
     }
 
     fn state(p: [f64; 3], roll_about_y_deg: f64) -> State {

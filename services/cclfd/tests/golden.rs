@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use apprentice_cclfd::propagate::mismatches;
-use apprentice_cclfd::{Demonstration, TaskConfig};
+use apprentice_cclfd::Demonstration;
 
 fn data(task: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -20,7 +20,7 @@ fn replaying_triggered_constraints_reproduces_every_recorded_applied_set() {
         ("cup_pour_repair", "constrained_demonstration.json"),
         ("place_atop_repair", "constrained_repair.json"),
     ] {
-        let cfg = TaskConfig::load(&data(task).join("config.json")).unwrap();
+        let cfg = apprentice_cclfd::config::load(&data(task).join("config.json")).unwrap();
         let demo = Demonstration::load(&data(task).join("raw").join(file)).unwrap();
         let bad = mismatches(&cfg, &demo.observations).unwrap();
         assert!(
@@ -70,7 +70,7 @@ mod labeled {
 
     pub fn run(task: &str, set: &str) -> Vec<(String, Summary, Summary, usize, usize)> {
         let dir = data(task);
-        let cfg = TaskConfig::load(&dir.join("config.json")).unwrap();
+        let cfg = apprentice_cclfd::config::load(&dir.join("config.json")).unwrap();
         let summary: Value = serde_json::from_str(
             &std::fs::read_to_string(dir.join("labeled_summary.json")).unwrap(),
         )
@@ -170,7 +170,7 @@ fn every_keyframe_and_every_labeled_applied_set_matches_the_2018_labels() {
     let mut frames_checked = 0;
     for task in ["cup_pour_repair", "place_atop_repair"] {
         let dir = data(task);
-        let cfg = TaskConfig::load(&dir.join("config.json")).unwrap();
+        let cfg = apprentice_cclfd::config::load(&dir.join("config.json")).unwrap();
         let summary: serde_json::Value = serde_json::from_str(
             &std::fs::read_to_string(dir.join("labeled_summary.json")).unwrap(),
         )

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use apprentice_cclfd::config::{Axis, ConstraintKind, HeightDirection};
-use apprentice_cclfd::{Demonstration, LoadError, TaskConfig};
+use apprentice_cclfd::{Demonstration, LoadError};
 
 fn data(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -51,7 +51,7 @@ fn reads_a_recorded_demo_with_every_field() {
 
 #[test]
 fn reads_both_configs() {
-    let c = TaskConfig::load(&data("cup_pour_repair/config.json")).unwrap();
+    let c = apprentice_cclfd::config::load(&data("cup_pour_repair/config.json")).unwrap();
     assert_eq!(c.constraints.len(), 2);
     assert_eq!(
         c.constraint(1).unwrap().kind,
@@ -76,9 +76,9 @@ fn reads_both_configs() {
         Some("right_button_circle")
     );
     let up = c.upright_pose(1).unwrap();
-    assert!((up.orientation_wxyz[0] - -0.00430119065513).abs() < 1e-6);
-    assert!((up.orientation_wxyz[1] - 0.712590112587).abs() < 1e-6);
-    let p = TaskConfig::load(&data("place_atop_repair/config.json")).unwrap();
+    assert!((up.orientation.w - -0.00430119065513).abs() < 1e-6);
+    assert!((up.orientation.x - 0.712590112587).abs() < 1e-6);
+    let p = apprentice_cclfd::config::load(&data("place_atop_repair/config.json")).unwrap();
     assert!(
         matches!(p.constraint(1).unwrap().kind, ConstraintKind::Height { threshold_distance, .. } if threshold_distance == 0.235)
     );
@@ -199,8 +199,8 @@ const CONFIG: &str = r#"{"constraints": [{"class": "UprightConstraint", "init_ar
 #[test]
 fn malformed_configs_are_refused_by_file_and_field() {
     let p = Path::new("config.json");
-    TaskConfig::from_str(p, CONFIG).unwrap();
-    let e = TaskConfig::from_str(
+    apprentice_cclfd::config::from_str(p, CONFIG).unwrap();
+    let e = apprentice_cclfd::config::from_str(
         p,
         &CONFIG.replace("UprightConstraint", "UprightnessConstraint"),
     )
@@ -220,10 +220,13 @@ fn malformed_configs_are_refused_by_file_and_field() {
         }
         other => panic!("{other}"),
     }
-    let e =
-        TaskConfig::from_str(p, &CONFIG.replace("\"axis\": \"x\"", "\"axis\": \"w\"")).unwrap_err();
+    let e = apprentice_cclfd::config::from_str(
+        p,
+        &CONFIG.replace("\"axis\": \"x\"", "\"axis\": \"w\""),
+    )
+    .unwrap_err();
     assert_eq!(field_of(&e).1, "constraints[0].init_args.axis", "{e}");
-    let e = TaskConfig::from_str(
+    let e = apprentice_cclfd::config::from_str(
         p,
         &CONFIG.replace("\"threshold_angle\": 20", "\"threshold_angel\": 20"),
     )
@@ -232,7 +235,7 @@ fn malformed_configs_are_refused_by_file_and_field() {
         matches!(&e, LoadError::UnknownField { field, .. } if field == "constraints[0].init_args.threshold_angel"),
         "{e}"
     );
-    let e = TaskConfig::from_str(
+    let e = apprentice_cclfd::config::from_str(
         p,
         &CONFIG.replace("\"threshold_angle\": 20", "\"threshold_angle\": 200"),
     )
@@ -242,17 +245,19 @@ fn malformed_configs_are_refused_by_file_and_field() {
         "constraints[0].init_args.threshold_angle",
         "{e}"
     );
-    let e = TaskConfig::from_str(p, &CONFIG.replace("\"item\": 1", "\"item\": 5")).unwrap_err();
+    let e = apprentice_cclfd::config::from_str(p, &CONFIG.replace("\"item\": 1", "\"item\": 5"))
+        .unwrap_err();
     assert_eq!(field_of(&e).1, "constraints[0].init_args", "{e}");
-    let e = TaskConfig::from_str(p, &CONFIG.replace("SawyerRobot", "BaxterRobot")).unwrap_err();
+    let e = apprentice_cclfd::config::from_str(p, &CONFIG.replace("SawyerRobot", "BaxterRobot"))
+        .unwrap_err();
     assert_eq!(field_of(&e).1, "robots[0].class", "{e}");
     let two = CONFIG.replace("\"constraints\": [", "\"constraints\": [{\"class\": \"HeightConstraint\", \"init_args\": {\"id\": 2, \"item\": 1, \"reference_height\": 0.0, \"threshold_distance\": 0.25}}, ");
-    let e = TaskConfig::from_str(p, &two).unwrap_err();
+    let e = apprentice_cclfd::config::from_str(p, &two).unwrap_err();
     assert!(
         matches!(&e, LoadError::DuplicateId { field, id: 2, .. } if field == "constraints[1].init_args.id"),
         "{e}"
     );
-    let e = TaskConfig::from_str(
+    let e = apprentice_cclfd::config::from_str(
         p,
         &CONFIG.replace("\"items\": [],", "\"items\": [], \"extras\": 1,"),
     )
@@ -261,7 +266,7 @@ fn malformed_configs_are_refused_by_file_and_field() {
         matches!(&e, LoadError::UnknownField { field, .. } if field == "extras"),
         "{e}"
     );
-    let e = TaskConfig::from_str(
+    let e = apprentice_cclfd::config::from_str(
         p,
         &CONFIG.replace("\"threshold_angle\": 20", "\"threshold_angle\": \"20\""),
     )

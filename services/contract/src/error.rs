@@ -30,6 +30,11 @@ pub enum ContractError {
         role: Role,
         missing: String,
     },
+    #[error("skill model is of family {found}, expected {expected}")]
+    WrongFamily {
+        expected: &'static str,
+        found: &'static str,
+    },
     #[error("robot {robot} has no end effector for role {role}")]
     UnmappedRole { robot: String, role: Role },
 }

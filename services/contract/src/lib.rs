@@ -7,6 +7,7 @@
 //!   move-in-line) with residuals in metres and radians.
 //! - [`demo`]: keyframe demonstrations as an operator records them.
 //! - [`clearn`]: learned KB entries and task models, and their resolution into planner requests.
+//! - [`cclfd`]: CC-LfD keyframe models and the task's constraint definitions.
 //! - [`skill`]: [`SkillModel`], the tagged union of skill-model families.
 //! - [`request`]: [`PlanRequest`] and its parts.
 //! - [`report`]: the planner's [`Plan`], [`Status`] and residual [`Report`].
@@ -16,6 +17,7 @@
 //! Every type here is plain data with serde and `schemars` derives; logic is limited to what the
 //! data means (residuals, frame resolution, validation).
 
+pub mod cclfd;
 pub mod clearn;
 pub mod constraints;
 pub mod demo;
@@ -26,6 +28,7 @@ pub mod request;
 pub mod schema;
 pub mod skill;
 
+pub use cclfd::CclfdModel;
 pub use clearn::{EffectorBinding, EffectorMap, KbEntry, LearnConfig, TaskModel, TaskStep};
 pub use constraints::{
     AxisLock, AxisRelation, Constraint, FrameRef, GoalFrame, Gripper, Interval, MoveInLine,

@@ -7,6 +7,7 @@
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
+use crate::cclfd::CclfdModel;
 use crate::clearn::TaskModel;
 use crate::ContractError;
 
@@ -18,6 +19,9 @@ pub enum SkillModel {
     /// A C-LEARN multi-step task: keyframes with learned geometric constraints, planned per
     /// keyframe pair by trajectory optimisation.
     Clearn(TaskModel),
+    /// A CC-LfD keyframe skill: keyframe densities over joint configurations with the conceptual
+    /// constraints (predicates) applied at each, sampled by `apprentice-cclfd`.
+    Cclfd(CclfdModel),
 }
 
 impl SkillModel {
@@ -25,12 +29,14 @@ impl SkillModel {
     pub fn family(&self) -> &'static str {
         match self {
             SkillModel::Clearn(_) => "clearn",
+            SkillModel::Cclfd(_) => "cclfd",
         }
     }
 
     pub fn name(&self) -> &str {
         match self {
             SkillModel::Clearn(m) => &m.name,
+            SkillModel::Cclfd(m) => &m.name,
         }
     }
 
@@ -59,6 +65,21 @@ impl SkillModel {
     pub fn into_clearn(self) -> Result<TaskModel, ContractError> {
         match self {
             SkillModel::Clearn(m) => Ok(m),
+            other => Err(ContractError::WrongFamily {
+                expected: "clearn",
+                found: other.family(),
+            }),
+        }
+    }
+
+    /// The CC-LfD model, or an error naming the family this is.
+    pub fn into_cclfd(self) -> Result<CclfdModel, ContractError> {
+        match self {
+            SkillModel::Cclfd(m) => Ok(m),
+            other => Err(ContractError::WrongFamily {
+                expected: "cclfd",
+                found: other.family(),
+            }),
         }
     }
 }
