@@ -6,6 +6,7 @@
 use clap::{Parser, Subcommand};
 
 mod bench;
+mod cclfd;
 mod demo;
 mod demos;
 mod kb;
@@ -61,6 +62,8 @@ enum Command {
     Bench(bench::Args),
     /// C-LEARN knowledge base: learn entries and task models, score, planner requests, store.
     Kb(kb::Args),
+    /// CC-LfD skills from recorded demonstrations: learn, sample.
+    Cclfd(cclfd::Args),
     /// Synthetic keyframe demonstrations of the four C-LEARN tasks, with ground truth.
     Demos(demos::Args),
     /// The C-LEARN experiments (Table I): learn, then run trials of each task in the simulator.
@@ -94,6 +97,7 @@ fn main() -> std::process::ExitCode {
 fn dispatch(cli: Cli) -> anyhow::Result<Option<Unsuccessful>> {
     let done = match cli.command {
         Command::Plan(args) => return plan::run(args),
+        Command::Cclfd(args) => return cclfd::run(args),
         Command::Perceive(args) => perceive::run(args),
         Command::Lcm(args) => lcm::run(args),
         Command::Log2mcap(args) => log2mcap::run(args),

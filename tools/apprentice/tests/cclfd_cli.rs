@@ -1,0 +1,112 @@
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may unwrap
+//! `apprentice cclfd learn / sample` end to end on the recordings copied into apprentice-cclfd's
+//! test data (MIT, see services/cclfd/tests/data/LICENCE.md).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn apprentice(args: &[&str]) -> (Option<i32>, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_apprentice"))
+        .args(args)
+        .env("RUST_BACKTRACE", "0")
+        .output()
+        .unwrap();
+    (
+        out.status.code(),
+        String::from_utf8(out.stdout).unwrap(),
+        String::from_utf8(out.stderr).unwrap(),
+    )
+}
+
+fn data(rel: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../services/cclfd/tests/data")
+        .join(rel)
+        .to_string_lossy()
+        .into_owned()
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("apprentice-cclfd-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d.join(name)
+}
+
+#[test]
+fn learn_then_sample_prints_the_waypoint_sequence() {
+    let model = tmp("place.json");
+    let (code, _, stderr) = apprentice(&[
+        "cclfd",
+        "learn",
+        "--demos",
+        &data("place_atop_repair/raw"),
+        "--config",
+        &data("place_atop_repair/config.json"),
+        "--out",
+        model.to_str().unwrap(),
+    ]);
+    assert_eq!(code, Some(0), "{stderr}");
+    assert!(
+        stderr.contains(
+            "place_atop_repair: 4 demonstrations, 35 keyframes (3 constraint-transition)"
+        ),
+        "{stderr}"
+    );
+    let (code, stdout, stderr) = apprentice(&[
+        "cclfd",
+        "sample",
+        model.to_str().unwrap(),
+        "--seed",
+        "4",
+        "--json",
+    ]);
+    assert_eq!(code, Some(0), "{stderr}");
+    let v: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    let wps = v["waypoints"].as_array().unwrap();
+    assert!(wps.len() >= 4, "{v}");
+    for w in wps {
+        assert_eq!(w["q"].as_array().unwrap().len(), 7);
+        assert!(w["log_likelihood"].as_f64().unwrap().is_finite());
+        assert!(["regular", "constraint_transition"].contains(&w["type"].as_str().unwrap()));
+    }
+    let cts: Vec<u64> = wps
+        .iter()
+        .filter(|w| w["type"] == "constraint_transition")
+        .map(|w| w["keyframe"].as_u64().unwrap())
+        .collect();
+    assert_eq!(cts, vec![4, 21, 28]);
+    assert_eq!(v["failed"], serde_json::Value::Null);
+    assert!(v["skipped"].is_array() && v["culled"].is_array());
+    // The same seed prints the same sequence.
+    let (_, again, _) = apprentice(&[
+        "cclfd",
+        "sample",
+        model.to_str().unwrap(),
+        "--seed",
+        "4",
+        "--json",
+    ]);
+    assert_eq!(again, stdout);
+}
+
+#[test]
+fn a_bad_config_is_reported_by_file_and_field() {
+    let cfg = tmp("bad_config.json");
+    let text = std::fs::read_to_string(data("cup_pour_repair/config.json")).unwrap();
+    std::fs::write(&cfg, text.replace("\"axis\": \"x\"", "\"axis\": \"q\"")).unwrap();
+    let (code, _, stderr) = apprentice(&[
+        "cclfd",
+        "learn",
+        "--demos",
+        &data("cup_pour_repair/raw"),
+        "--config",
+        cfg.to_str().unwrap(),
+        "--out",
+        tmp("never.json").to_str().unwrap(),
+    ]);
+    assert_eq!(code, Some(1));
+    assert!(
+        stderr.contains("bad_config.json: field `constraints[1].init_args.axis`: unknown axis `q`"),
+        "{stderr}"
+    );
+}
