@@ -187,6 +187,13 @@ fn every_keyframe_and_every_labeled_applied_set_matches_the_2018_labels() {
                 .map(|f| Demonstration::load(&dir.join("raw").join(f)).unwrap())
                 .collect();
             let l = label_demos(&cfg, &demos, &LabelParams::default()).unwrap();
+            // Passes until one changes nothing: at most 3 that change (2018 ran exactly 3).
+            let passes = match (task, set) {
+                (_, "broken") => 1,
+                ("cup_pour_repair", _) => 4,
+                _ => 3,
+            };
+            assert_eq!(l.aligned.passes, passes, "{task}/{set}");
             for entry in summary[set]["labeled"].as_array().unwrap() {
                 let raw = entry["raw"].as_str().unwrap();
                 let d = files.iter().position(|f| *f == raw).unwrap();
