@@ -12,6 +12,7 @@ pub mod keyframe;
 pub mod model;
 pub mod predicate;
 pub mod propagate;
+pub mod repair;
 
 pub use config::TaskConfig;
 pub use data::{Demonstration, KeyframeType, Observation};
