@@ -110,3 +110,45 @@ fn a_bad_config_is_reported_by_file_and_field() {
         "{stderr}"
     );
 }
+
+#[test]
+fn repair_prints_the_conditions_as_json() {
+    // The layout of the recordings (repairs/{broken,constraint_repaired}/raw), from the copied
+    // data; without 28_repairs there are no hq conditions.
+    let dir = tmp("pour_layout");
+    for (sub, poor_only) in [("broken", true), ("constraint_repaired", false)] {
+        let raw = dir.join("repairs").join(sub).join("raw");
+        std::fs::create_dir_all(&raw).unwrap();
+        for e in std::fs::read_dir(data("cup_pour_repair/raw")).unwrap() {
+            let p = e.unwrap().path();
+            let name = p.file_name().unwrap().to_string_lossy().into_owned();
+            if !poor_only || name.starts_with("poor") {
+                std::fs::copy(&p, raw.join(&name)).unwrap();
+            }
+        }
+    }
+    std::fs::copy(data("cup_pour_repair/config.json"), dir.join("config.json")).unwrap();
+    let (code, stdout, stderr) = apprentice(&[
+        "cclfd",
+        "repair",
+        "--task",
+        "pour",
+        "--trials",
+        "2",
+        "--seed",
+        "5",
+        "--data",
+        dir.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(code, Some(0), "{stderr}");
+    assert!(stderr.contains("no hq conditions"), "{stderr}");
+    let v: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    assert_eq!(
+        v,
+        serde_json::json!({"task": "pour", "conditions": [
+            {"condition": "broken", "trials": 2, "successes": 0},
+            {"condition": "constrained", "trials": 2, "successes": 2},
+        ]})
+    );
+}
