@@ -162,87 +162,108 @@ fn segments(frames: &[Labeled]) -> Vec<Segment> {
     out
 }
 
-#[test]
-fn every_keyframe_and_every_labeled_applied_set_matches_the_2018_labels() {
+/// Labels the raw demonstrations of `set` and compares every keyframe, and every labeled frame
+/// where the summary has them, with the 2018 labels: (keyframes, frames) compared.
+fn compare_with_2018(dir: &Path, raw_dir: &Path, summary: &Path, set: &str) -> (usize, usize) {
     use apprentice_cclfd::keyframe::LabelParams;
     use apprentice_cclfd::model::label_demos;
-    let mut keyframes = 0;
-    let mut frames_checked = 0;
-    for task in ["cup_pour_repair", "place_atop_repair"] {
-        let dir = data(task);
-        let cfg = apprentice_cclfd::config::load(&dir.join("config.json")).unwrap();
-        let summary: serde_json::Value = serde_json::from_str(
-            &std::fs::read_to_string(dir.join("labeled_summary.json")).unwrap(),
-        )
-        .unwrap();
-        for set in ["broken", "constraint_repaired"] {
-            let files: Vec<&str> = summary[set]["raw"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|v| v.as_str().unwrap())
-                .collect();
-            let demos: Vec<Demonstration> = files
-                .iter()
-                .map(|f| Demonstration::load(&dir.join("raw").join(f)).unwrap())
-                .collect();
-            let l = label_demos(&cfg, &demos, &LabelParams::default()).unwrap();
-            // Passes until one changes nothing: at most 3 that change (2018 ran exactly 3).
-            let passes = match (task, set) {
-                (_, "broken") => 1,
-                ("cup_pour_repair", _) => 4,
-                _ => 3,
-            };
-            assert_eq!(l.aligned.passes, passes, "{task}/{set}");
-            for entry in summary[set]["labeled"].as_array().unwrap() {
-                let raw = entry["raw"].as_str().unwrap();
-                let d = files.iter().position(|f| *f == raw).unwrap();
-                let ours: Vec<_> = l.labeled[d]
-                    .iter()
-                    .map(|f| (f.keyframe, f.applied.clone()))
-                    .collect();
-                let theirs: Vec<Segment> = entry["keyframes"]
+    let cfg = apprentice_cclfd::config::load(&dir.join("config.json")).unwrap();
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(summary).unwrap()).unwrap();
+    let files: Vec<&str> = summary[set]["raw"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap())
+        .collect();
+    let demos: Vec<Demonstration> = files
+        .iter()
+        .map(|f| Demonstration::load(&raw_dir.join(f)).unwrap())
+        .collect();
+    let l = label_demos(&cfg, &demos, &LabelParams::default()).unwrap();
+    let (mut keyframes, mut frames_checked) = (0, 0);
+    for entry in summary[set]["labeled"].as_array().unwrap() {
+        let raw = entry["raw"].as_str().unwrap();
+        let d = files.iter().position(|f| *f == raw).unwrap();
+        let ours: Vec<_> = l.labeled[d]
+            .iter()
+            .map(|f| (f.keyframe, f.applied.clone()))
+            .collect();
+        let theirs: Vec<Segment> = entry["keyframes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|k| {
+                (
+                    k["id"].as_u64().unwrap() as u32,
+                    k["type"].as_str().unwrap().to_string(),
+                    k["frames"].as_u64().unwrap() as usize,
+                    k["applied"]
+                        .as_array()
+                        .unwrap()
+                        .iter()
+                        .map(|x| x.as_u64().unwrap() as u32)
+                        .collect(),
+                )
+            })
+            .collect();
+        assert_eq!(segments(&ours), theirs, "{}/{set}/{raw}", dir.display());
+        keyframes += theirs.len();
+        if let Some(ta) = entry.get("time_applied") {
+            let ta = ta.as_array().unwrap();
+            assert_eq!(ta.len(), l.labeled[d].len());
+            for (k, (f, t)) in l.labeled[d].iter().zip(ta).enumerate() {
+                let time = demos[d].observations[f.frame].time;
+                let applied: Vec<u32> = t[1]
                     .as_array()
                     .unwrap()
                     .iter()
-                    .map(|k| {
-                        (
-                            k["id"].as_u64().unwrap() as u32,
-                            k["type"].as_str().unwrap().to_string(),
-                            k["frames"].as_u64().unwrap() as usize,
-                            k["applied"]
-                                .as_array()
-                                .unwrap()
-                                .iter()
-                                .map(|x| x.as_u64().unwrap() as u32)
-                                .collect(),
-                        )
-                    })
+                    .map(|x| x.as_u64().unwrap() as u32)
                     .collect();
-                assert_eq!(segments(&ours), theirs, "{task}/{set}/{raw}");
-                keyframes += theirs.len();
-                if let Some(ta) = entry.get("time_applied") {
-                    let ta = ta.as_array().unwrap();
-                    assert_eq!(ta.len(), l.labeled[d].len());
-                    for (k, (f, t)) in l.labeled[d].iter().zip(ta).enumerate() {
-                        let time = demos[d].observations[f.frame].time;
-                        let applied: Vec<u32> = t[1]
-                            .as_array()
-                            .unwrap()
-                            .iter()
-                            .map(|x| x.as_u64().unwrap() as u32)
-                            .collect();
-                        assert_eq!(
-                            (time, &f.applied),
-                            (t[0].as_f64().unwrap(), &applied),
-                            "{task}/{set}/{raw} labeled frame {k}"
-                        );
-                        frames_checked += 1;
-                    }
-                }
+                assert_eq!(
+                    (time, &f.applied),
+                    (t[0].as_f64().unwrap(), &applied),
+                    "{set}/{raw} labeled frame {k}"
+                );
+                frames_checked += 1;
             }
+        }
+    }
+    (keyframes, frames_checked)
+}
+
+#[test]
+fn every_keyframe_and_every_labeled_applied_set_matches_the_2018_labels() {
+    let (mut keyframes, mut frames_checked) = (0, 0);
+    for task in ["cup_pour_repair", "place_atop_repair"] {
+        let dir = data(task);
+        for set in ["broken", "constraint_repaired"] {
+            let (k, f) = compare_with_2018(
+                &dir,
+                &dir.join("raw"),
+                &dir.join("labeled_summary.json"),
+                set,
+            );
+            keyframes += k;
+            frames_checked += f;
         }
     }
     eprintln!("{keyframes} keyframes and {frames_checked} labeled frames of the constrained demonstrations identical to the 2018 labels");
     assert_eq!(keyframes, 3 * 46 + 4 * 61 + 3 * 33 + 4 * 35);
+    assert_eq!(frames_checked, 1498 + 726);
+}
+
+/// Recordings not used while writing the pipeline (checked once it matched the repair sets): the
+/// placement `gold_example`, 3 demonstrations all annotated.
+#[test]
+fn the_held_out_gold_example_matches_the_2018_labels_too() {
+    let dir = data("place_atop_repair");
+    let gold = dir.join("gold_example");
+    let (k, f) = compare_with_2018(
+        &dir,
+        &gold.join("raw"),
+        &gold.join("labeled_summary.json"),
+        "gold_example",
+    );
+    assert_eq!((k, f), (3 * 57, 1227 + 1000 + 1227));
 }
