@@ -38,7 +38,31 @@ fn replaying_triggered_constraints_reproduces_every_recorded_applied_set() {
     }
     assert_eq!(frames, 1444 + 634);
     eprintln!("{frames} frames, {annotated} with constraints applied, 0 mismatches");
-    assert!(annotated > 500, "{annotated}");
+    assert_eq!(annotated, 1220);
+    // The held-out gold example: three annotated placement demonstrations.
+    let cfg =
+        apprentice_cclfd::config::load(&data("place_atop_repair").join("config.json")).unwrap();
+    let gold =
+        Demonstration::load_dir(&data("place_atop_repair").join("gold_example/raw")).unwrap();
+    let mut gold_annotated = 0;
+    for demo in &gold {
+        let bad = mismatches(&cfg, &demo.observations).unwrap();
+        assert!(
+            bad.is_empty(),
+            "{}: {} mismatches, first {:?}",
+            demo.name,
+            bad.len(),
+            bad.first()
+        );
+        gold_annotated += demo
+            .observations
+            .iter()
+            .filter(|o| !o.applied.is_empty())
+            .count();
+    }
+    let gold_frames: usize = gold.iter().map(|d| d.observations.len()).sum();
+    eprintln!("gold example: {gold_frames} frames, {gold_annotated} with constraints applied, 0 mismatches");
+    assert_eq!((gold_frames, gold_annotated), (2809, 869));
 }
 
 mod labeled {
