@@ -368,4 +368,10 @@
     <parent link="head" />
     <child link="head_camera" />
   </joint>
+  <link name="right_gripper_tip" />
+  <joint name="right_gripper_tip" type="fixed">
+    <origin xyz="0 0 0.135" rpy="0 0 0" />
+    <parent link="right_hand" />
+    <child link="right_gripper_tip" />
+  </joint>
 </robot>

@@ -133,3 +133,27 @@ fn models_round_trip_as_a_skill_model_of_family_cclfd() {
     assert_eq!(back.family(), "cclfd");
     assert_eq!(back.into_cclfd().unwrap(), model);
 }
+
+#[test]
+fn the_sawyer_gripper_tip_is_135_mm_along_the_hand_z_axis() {
+    use apprentice_robot::nalgebra::Vector3;
+    let robot = Robot::load("sawyer").unwrap();
+    let m = &robot.model;
+    let hand = m.frame_id("right_hand").unwrap();
+    let tip = m.frame_id("right_gripper_tip").unwrap();
+    let mut state = m.new_state();
+    let mut q = robot.nominal.clone();
+    // A recorded configuration: the first frame of the constrained pour demonstration.
+    let demo =
+        Demonstration::load(&data("cup_pour_repair").join("raw/constrained_demonstration.json"))
+            .unwrap();
+    for (i, v) in demo.observations[0].robot.joints.iter().enumerate() {
+        q[m.dof_index(&format!("right_j{i}")).unwrap()] = *v;
+    }
+    m.forward_kinematics(&q, &mut state).unwrap();
+    let (h, t) = (state.pose(hand).unwrap(), state.pose(tip).unwrap());
+    let want = h.translation + h.rotation * Vector3::new(0.0, 0.0, 0.135);
+    assert!((t.translation - want).norm() < 1e-12);
+    assert!(((t.translation - h.translation).norm() - 0.135).abs() < 1e-12);
+    assert!((t.rotation - h.rotation).norm() < 1e-12);
+}

@@ -233,7 +233,7 @@ fn wrong_sizes_are_errors_not_panics() {
         m.forward_kinematics(&[0.0; 7], &mut other),
         Err(E::StateMismatch {
             expected: 12,
-            got: 24
+            got: 25
         })
     );
     let mut jac = Matrix6xX::zeros(6);

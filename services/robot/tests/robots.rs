@@ -30,7 +30,7 @@ fn shipped_robots_have_the_expected_structure() {
     // (name, coordinates, frames, end effectors, support contacts)
     let expected = [
         ("iiwa14", 7, 12, 1, 0),
-        ("sawyer", 8, 24, 1, 0),
+        ("sawyer", 8, 25, 1, 0),
         ("dual_arm", 19, 34, 2, 0),
         ("atlas", 36, 66, 2, 2),
     ];
