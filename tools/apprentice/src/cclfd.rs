@@ -45,6 +45,10 @@ enum CclfdCommand {
         /// Valid samples per keyframe.
         #[arg(long, default_value_t = 50)]
         samples: usize,
+        /// The robot frame the recordings' positions and orientations are of [right_hand; the
+        /// lab's later recordings: right_gripper_tip].
+        #[arg(long)]
+        frame: Option<String>,
     },
     /// The skill-repair experiment in kinematic simulation: broken, constrained, hq7/14/21/28.
     Repair {
@@ -88,6 +92,7 @@ pub fn run(args: Args) -> anyhow::Result<Option<Unsuccessful>> {
             bandwidth,
             threshold,
             samples,
+            frame,
         } => {
             let cfg = apprentice_cclfd::config::load(&config)?;
             let ds = Demonstration::load_dir(&demos)?;
@@ -107,7 +112,16 @@ pub fn run(args: Args) -> anyhow::Result<Option<Unsuccessful>> {
             params.sampling.bandwidth = bandwidth;
             params.sampling.log_likelihood_threshold = threshold;
             params.sampling.samples = samples;
-            let model = learn(&name, &cfg, &ds, &params)?;
+            let mut model = learn(&name, &cfg, &ds, &params)?;
+            if let Some(f) = frame {
+                let robot = Robot::load(&model.robot)?;
+                anyhow::ensure!(
+                    robot.model.frame_id(&f).is_some(),
+                    "robot {} has no frame {f}",
+                    model.robot
+                );
+                model.frame = f;
+            }
             let ct = model
                 .keyframes
                 .iter()

@@ -152,3 +152,35 @@ fn repair_prints_the_conditions_as_json() {
         ]})
     );
 }
+
+#[test]
+fn learn_takes_the_recorded_frame_and_refuses_an_unknown_one() {
+    let model = tmp("tip.json");
+    let args = |frame: &'static str| {
+        vec![
+            "cclfd".to_string(),
+            "learn".into(),
+            "--demos".into(),
+            data("place_atop_repair/raw"),
+            "--config".into(),
+            data("place_atop_repair/config.json"),
+            "--out".into(),
+            model.to_string_lossy().into_owned(),
+            "--frame".into(),
+            frame.into(),
+        ]
+    };
+    let run = |a: Vec<String>| apprentice(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    let (code, _, stderr) = run(args("right_gripper_tip"));
+    assert_eq!(code, Some(0), "{stderr}");
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&model).unwrap()).unwrap();
+    assert_eq!(v["family"], "cclfd");
+    assert_eq!(v["frame"], "right_gripper_tip");
+    let (code, _, stderr) = run(args("right_gripper_nope"));
+    assert_eq!(code, Some(1));
+    assert!(
+        stderr.contains("robot sawyer has no frame right_gripper_nope"),
+        "{stderr}"
+    );
+}
