@@ -81,4 +81,31 @@ pub enum KbError {
     NotFound { kind: String, key: String },
     #[error("store {path}: not a KB log (bad magic)")]
     BadMagic { path: String },
+    #[error(
+        "store {path}: the record at offset {offset} is damaged ({reason}); {}; nothing was changed: `apprentice kb repair --store {dir}` keeps a copy of the log and rewrites it with every intact record",
+        match next_valid {
+            Some(next) => format!(
+                "the next intact record is at offset {next}, {records_after} intact records from there on ({damaged_spans} damaged spans, {damaged_bytes} bytes in all)"
+            ),
+            None => format!("no intact record follows ({damaged_bytes} bytes to the end of the file)"),
+        }
+    )]
+    Corrupt {
+        path: String,
+        dir: String,
+        offset: u64,
+        reason: String,
+        next_valid: Option<u64>,
+        records_after: u64,
+        damaged_spans: usize,
+        damaged_bytes: u64,
+    },
+    #[error("store {path} is in use: {} holds its lock {lock}; stop it first (reading commands such as `apprentice kb list --store` need no lock)", match holder { Some(pid) => format!("process {pid}"), None => "another process".to_string() })]
+    Locked {
+        path: String,
+        lock: String,
+        holder: Option<u32>,
+    },
+    #[error("store {path} is open read-only")]
+    ReadOnly { path: String },
 }

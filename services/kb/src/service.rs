@@ -24,9 +24,12 @@ impl KbError {
     pub fn reply_code(&self) -> i32 {
         match self {
             KbError::NotFound { .. } => codes::NOT_FOUND,
-            KbError::Io { .. } | KbError::SchemaVersion { .. } | KbError::BadMagic { .. } => {
-                codes::INTERNAL
-            }
+            KbError::Io { .. }
+            | KbError::SchemaVersion { .. }
+            | KbError::BadMagic { .. }
+            | KbError::Corrupt { .. }
+            | KbError::Locked { .. }
+            | KbError::ReadOnly { .. } => codes::INTERNAL,
             _ => codes::MALFORMED,
         }
     }

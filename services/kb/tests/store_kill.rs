@@ -109,3 +109,72 @@ fn store_survives_kill_9_during_write_burst() {
     assert!(total_acked >= 6 * 40);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+const LOCK_VAR: &str = "APPRENTICE_KB_LOCK_DIR";
+
+/// Holds the store open; only does something when started by
+/// `a_second_process_is_refused_naming_the_holder_pid`.
+#[test]
+#[ignore = "child process of a_second_process_is_refused_naming_the_holder_pid"]
+fn store_lock_child() {
+    let Ok(dir) = std::env::var(LOCK_VAR) else {
+        return;
+    };
+    let mut store = Store::open(std::path::Path::new(&dir)).unwrap();
+    store
+        .put_json(Kind::Demo, "held", serde_json::json!(1))
+        .unwrap();
+    println!("open {}", std::process::id());
+    // the parent kills this process; never outlive it by much
+    std::thread::sleep(std::time::Duration::from_secs(60));
+}
+
+/// Two writers on one store lost acknowledged writes (issue 19, finding 3): the second process now
+/// gets `Locked` naming the first's pid, and the lock goes with the holder when it is killed.
+#[test]
+fn a_second_process_is_refused_naming_the_holder_pid() {
+    let dir = std::env::temp_dir().join(format!("apprentice-kb-lock-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut child = Command::new(std::env::current_exe().unwrap())
+        .args([
+            "--ignored",
+            "--exact",
+            "store_lock_child",
+            "--nocapture",
+            "--test-threads=1",
+        ])
+        .env(LOCK_VAR, &dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    let pid: u32 = lines
+        .by_ref()
+        .map_while(Result::ok)
+        // libtest prints `test store_lock_child ... ` before the child's first line
+        .find_map(|l| {
+            l.split_once("open ")
+                .map(|(_, p)| p.trim().parse().unwrap())
+        })
+        .unwrap();
+    assert_eq!(pid, child.id());
+    let err = Store::open(&dir).unwrap_err();
+    match &err {
+        apprentice_kb::KbError::Locked { path, holder, .. } => {
+            assert_eq!(*holder, Some(pid));
+            assert!(path.ends_with("kb.log"), "{path}");
+        }
+        other => panic!("expected Locked, got {other}"),
+    }
+    let text = err.to_string();
+    assert!(text.contains(&format!("process {pid}")), "{text}");
+    assert!(text.contains(&dir.display().to_string()), "{text}");
+    child.kill().unwrap();
+    child.wait().unwrap();
+    // kill -9 leaves no stale lock
+    let store = Store::open(&dir).unwrap();
+    assert_eq!(store.keys(Kind::Demo), vec!["held".to_string()]);
+    drop(store);
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -74,14 +74,14 @@ enum Cmd {
         store: PathBuf,
         files: Vec<PathBuf>,
     },
-    /// Export every stored record as OUT/<kind>/<key>.json.
+    /// Export every stored record as OUT/<kind>/<key>.json (reads the store, never writes it).
     Export {
         #[arg(long)]
         store: PathBuf,
         #[arg(long)]
         out: PathBuf,
     },
-    /// List stored keys.
+    /// List stored keys (reads the store, never writes it).
     List {
         #[arg(long)]
         store: PathBuf,
@@ -89,7 +89,7 @@ enum Cmd {
         #[arg(long)]
         kind: Option<String>,
     },
-    /// Print one stored record.
+    /// Print one stored record (reads the store, never writes it).
     Show {
         #[arg(long)]
         store: PathBuf,
@@ -99,6 +99,12 @@ enum Cmd {
     },
     /// The KB operations through the running `apprentice-kb` service, over LCM.
     Remote(crate::kb_remote::Args),
+    /// Repair a damaged store: keep a copy of the log (kb.log.bak-<secs>), then rewrite it with
+    /// every intact record. Refused while the KB service (or anything else) holds the store.
+    Repair {
+        #[arg(long)]
+        store: PathBuf,
+    },
     /// Delete one stored record.
     Delete {
         #[arg(long)]
@@ -107,6 +113,21 @@ enum Cmd {
         kind: String,
         key: String,
     },
+}
+
+/// A store opened for reading: no lock, nothing created or written; a torn tail is reported.
+fn open_read_only(dir: &Path) -> anyhow::Result<Store> {
+    let s = Store::open_read_only(dir)?;
+    if let Some(t) = &s.recovery().torn_tail {
+        eprintln!(
+            "warning: {}: torn tail of {} bytes at offset {} ({}), ignored; the next writable open keeps a copy and cuts it",
+            s.path().display(),
+            t.len,
+            t.offset,
+            t.reason
+        );
+    }
+    Ok(s)
 }
 
 fn read_config(path: &Option<PathBuf>) -> anyhow::Result<LearnConfig> {
@@ -431,7 +452,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             }
         }
         Cmd::Export { store, out } => {
-            let s = Store::open(&store)?;
+            let s = open_read_only(&store)?;
             let mut n = 0;
             for kind in [Kind::Demo, Kind::Entry, Kind::Task] {
                 for key in s.keys(kind) {
@@ -445,7 +466,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             println!("exported {n} records to {}", out.display());
         }
         Cmd::List { store, kind } => {
-            let s = Store::open(&store)?;
+            let s = open_read_only(&store)?;
             let kinds = match kind {
                 Some(k) => vec![store_kind(&k)?],
                 None => vec![Kind::Demo, Kind::Entry, Kind::Task],
@@ -457,11 +478,41 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             }
         }
         Cmd::Show { store, kind, key } => {
-            let s = Store::open(&store)?;
+            let s = open_read_only(&store)?;
             let Some(v) = s.get_json(store_kind(&kind)?, &key) else {
                 bail!("no {kind} {key:?} in the store")
             };
             println!("{}", serde_json::to_string_pretty(v)?);
+        }
+        Cmd::Repair { store } => {
+            let r = apprentice_kb::store::repair(&store)?;
+            for d in &r.damaged {
+                println!(
+                    "damaged: {} bytes at offset {}: {}",
+                    d.len, d.offset, d.reason
+                );
+            }
+            if let Some(t) = &r.torn_tail {
+                println!(
+                    "torn tail: {} bytes at offset {}: {}",
+                    t.len, t.offset, t.reason
+                );
+            }
+            match &r.backup {
+                None => println!(
+                    "{}: intact, {} records; nothing written",
+                    r.path.display(),
+                    r.records_kept
+                ),
+                Some(b) => println!(
+                    "{}: kept {} intact records ({} -> {} bytes); the log as it was is in {}",
+                    r.path.display(),
+                    r.records_kept,
+                    r.bytes_before,
+                    r.bytes_after,
+                    b.display()
+                ),
+            }
         }
         Cmd::Delete { store, kind, key } => {
             let mut s = Store::open(&store)?;
