@@ -311,3 +311,128 @@ fn planner_plans_and_executor_runs_only_the_approved_plan() {
     assert!(planner.terminate(5).unwrap().success());
     assert!(executor.terminate(5).unwrap().success());
 }
+
+/// Issue 19, finding 1: STOP, kill -9 of the executor, a restart: the restarted executor came up
+/// idle and ran the next approved plan without a CLEAR_STOP. With `--state-dir` it starts
+/// stopped, its heartbeat says why, an approval is refused naming the latch, nothing is
+/// commanded; after `apprentice clear-stop` the same approval runs.
+#[test]
+fn a_stop_survives_kill_9_of_the_executor() {
+    use apprentice_lcmtypes::apprentice::plan_t;
+    use apprentice_lcmtypes::bot_core::robot_state_t;
+    if !isolated("a_stop_survives_kill_9_of_the_executor") {
+        return;
+    }
+    let state_dir = temp_dir("exec-latch");
+    let lcm = Lcm::new(URL).unwrap();
+    let heartbeats = lcm.subscribe_on(channels::HEARTBEAT, 1000).unwrap();
+    let commands = lcm.subscribe_on(channels::ROBOT_COMMAND, 1000).unwrap();
+    let start = || {
+        ChildGuard(Some(
+            Command::new(workspace_bin("apprentice-executor"))
+                .args(["--robot", "iiwa14", "--state-dir"])
+                .arg(&state_dir)
+                .stderr(Stdio::null())
+                .spawn()
+                .unwrap(),
+        ))
+    };
+    let cli = |args: &[&str]| {
+        let out = Command::new(workspace_bin("apprentice"))
+            .args(args)
+            .args(["--timeout", "3"])
+            .output()
+            .unwrap();
+        (
+            out.status.success(),
+            String::from_utf8_lossy(&out.stdout).into_owned(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    };
+    // a heartbeat of the executor with `pid`, in `state`
+    let heartbeat = |pid: u32, state: i8| {
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while Instant::now() < deadline {
+            if let Ok(h) = heartbeats.recv_timeout(Duration::from_millis(100)) {
+                if h.msg.service == "executor" && h.msg.pid == pid as i32 && h.msg.state == state {
+                    return h.msg;
+                }
+            }
+        }
+        panic!("no executor heartbeat from pid {pid} in state {state}");
+    };
+    let mut executor = start();
+    heartbeat(executor.0.as_ref().unwrap().id(), heartbeat_t::STATE_OK);
+    let (ok, _, stderr) = cli(&["stop"]);
+    assert!(ok, "{stderr}");
+    // the crash
+    let mut c = executor.0.take().unwrap();
+    c.kill().unwrap();
+    c.wait().unwrap();
+    let mut executor = start();
+    let pid = executor.0.as_ref().unwrap().id();
+    let h = heartbeat(pid, heartbeat_t::STATE_DEGRADED);
+    assert!(
+        h.detail.contains("stopped by operator at utime")
+            && h.detail.contains("before this executor started"),
+        "{}",
+        h.detail
+    );
+
+    let robot = apprentice_robot::Robot::load("iiwa14").unwrap();
+    let names: Vec<String> = (1..=7).map(|i| format!("iiwa_joint_{i}")).collect();
+    let q0 = robot.nominal.clone();
+    lcm.publish_on(
+        channels::ROBOT_STATE,
+        &robot_state_t {
+            num_joints: 7,
+            joint_name: names.clone(),
+            joint_position: q0.iter().map(|&v| v as f32).collect(),
+            joint_velocity: vec![0.0; 7],
+            joint_effort: vec![0.0; 7],
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let mut q1 = q0.clone();
+    q1[0] += 0.3;
+    lcm.publish_on(
+        channels::PLAN,
+        &plan_t {
+            request_id: "r".into(),
+            status: plan_t::STATUS_SOLVED,
+            plan_id: "after-restart".into(),
+            robot: "iiwa14".into(),
+            num_joints: 7,
+            joint_names: names,
+            num_knots: 2,
+            q: vec![q0, q1],
+            t: vec![0.0, 2.0],
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    std::thread::sleep(Duration::from_millis(200));
+    let (ok, stdout, stderr) = cli(&["approve", "after-restart"]);
+    assert!(!ok, "approved after a restart without CLEAR_STOP: {stdout}");
+    assert!(
+        stderr.contains("executor is stopped (stopped by operator at utime")
+            && stderr.contains("executor-stop.json before this executor started")
+            && stderr.contains("send CLEAR_STOP first"),
+        "{stderr}"
+    );
+    std::thread::sleep(Duration::from_millis(300));
+    assert!(
+        commands.recv_timeout(Duration::ZERO).is_err(),
+        "the robot was commanded"
+    );
+    let (ok, _, stderr) = cli(&["clear-stop"]);
+    assert!(ok, "{stderr}");
+    assert!(!state_dir.join("executor-stop.json").exists());
+    let (ok, stdout, stderr) = cli(&["approve", "after-restart"]);
+    assert!(ok && stdout.starts_with("executing"), "{stdout} {stderr}");
+    let c = commands.recv_timeout(Duration::from_secs(2)).unwrap().msg;
+    assert_eq!(c.plan_id, "after-restart");
+    assert!(executor.terminate(5).unwrap().success());
+    let _ = std::fs::remove_dir_all(&state_dir);
+}

@@ -10,7 +10,7 @@
 //! solved, for another robot, stale (the robot moved from the plan's start beyond
 //! [`ExecConfig::stale_tolerance`]), outside joint limits, faster than the joint velocity
 //! limits, while another plan runs (a paused plan gives way to a newly approved one), or during
-//! a stop. Execution follows the plan's knot times
+//! a stop (which [`Executor::with_stop_latch`] makes durable across restarts). Execution follows the plan's knot times
 //! with linear interpolation, tracks the measured joints, and finishes DONE when the robot is
 //! within [`ExecConfig::goal_tolerance`] of the last knot, FAILED when it does not get there
 //! within [`ExecConfig::settle_timeout_s`].
@@ -25,6 +25,7 @@
 //! [`ExecConfig::max_hold_offset`]). Where the error changes along a long motion the arm still
 //! drifts by the change, which is what the keyframe checks and the operator are for.
 
+pub mod latch;
 pub mod service;
 
 use apprentice_contract::PlanReport;
@@ -93,8 +94,8 @@ pub enum Refusal {
     },
     #[error("plan '{plan}' is malformed: {reason}")]
     Malformed { plan: String, reason: String },
-    #[error("executor is stopped: send CLEAR_STOP first")]
-    Stopped,
+    #[error("executor is stopped ({why}): send CLEAR_STOP first")]
+    Stopped { why: String },
     #[error("plan '{running}' is executing")]
     Busy { running: String },
     #[error("no robot state received yet")]
@@ -175,7 +176,10 @@ pub struct Executor {
     /// Last commanded position per robot coordinate (None: never commanded).
     commanded: Vec<Option<f64>>,
     current: Option<Execution>,
-    stopped: bool,
+    /// Why the executor is stopped (None: not stopped).
+    stopped: Option<String>,
+    /// Where a stop is made durable (None: in memory only).
+    latch: Option<latch::StopLatch>,
     /// The last terminal status (DONE, FAILED, REFUSED, ...) to report while idle.
     last: exec_status_t,
 }
@@ -200,9 +204,38 @@ impl Executor {
             measured: None,
             commanded: vec![None; n],
             current: None,
-            stopped: false,
+            stopped: None,
+            latch: None,
             last: status(exec_status_t::STATE_IDLE, "", "idle"),
         }
+    }
+
+    /// Makes stops durable in `latch`: every STOP is written (and fsynced) there before it is
+    /// acknowledged, CLEAR_STOP removes it, and an executor that finds a latched stop (or a latch
+    /// file it cannot read) starts stopped, saying why, until an explicit CLEAR_STOP.
+    pub fn with_stop_latch(mut self, latch: latch::StopLatch) -> Executor {
+        let why = match latch.load() {
+            Ok(None) => None,
+            Ok(Some(stop)) => Some(format!(
+                "{} at utime {}, latched in {} before this executor started",
+                stop.reason,
+                stop.utime,
+                latch.path().display()
+            )),
+            Err(e) => Some(format!("stop latch unreadable, starting stopped: {e}")),
+        };
+        if let Some(why) = why {
+            log::warn!("executor: starting stopped: {why}");
+            self.last = status(exec_status_t::STATE_STOPPED, "", why.clone());
+            self.stopped = Some(why);
+        }
+        self.latch = Some(latch);
+        self
+    }
+
+    /// Why the executor is stopped, if it is.
+    pub fn stopped(&self) -> Option<&str> {
+        self.stopped.as_deref()
     }
 
     pub fn robot(&self) -> &Robot {
@@ -394,8 +427,8 @@ impl Executor {
     }
 
     fn approve(&mut self, plan_id: &str, approve: bool, now: i64) -> Result<(), Refusal> {
-        if self.stopped {
-            return Err(Refusal::Stopped);
+        if let Some(why) = &self.stopped {
+            return Err(Refusal::Stopped { why: why.clone() });
         }
         // A paused plan gives way to the next approved one (pause, nudge, go on: the operator's
         // correction in the middle of a motion); a running one does not.
@@ -476,20 +509,40 @@ impl Executor {
     pub fn on_control(&mut self, command: i8, now: i64) -> Result<&'static str, String> {
         match command {
             exec_control_t::STOP => {
-                self.stopped = true;
-                if let Some(c) = self.current.take() {
-                    self.last = status(
-                        exec_status_t::STATE_STOPPED,
-                        &c.plan.plan_id,
-                        "stopped by operator",
-                    );
-                } else {
-                    self.last = status(exec_status_t::STATE_STOPPED, "", "stopped by operator");
+                // Motion ends first; making the stop durable comes after.
+                let plan = self
+                    .current
+                    .take()
+                    .map(|c| c.plan.plan_id)
+                    .unwrap_or_default();
+                let why = "stopped by operator".to_string();
+                self.last = status(exec_status_t::STATE_STOPPED, &plan, why.clone());
+                self.stopped = Some(why.clone());
+                if let Some(l) = &self.latch {
+                    if let Err(e) = l.set(&latch::LatchedStop {
+                        utime: now,
+                        reason: why,
+                    }) {
+                        let msg = format!(
+                            "stopped, but the stop could not be latched in {} (a restarted executor would not start stopped): {e}",
+                            l.path().display()
+                        );
+                        self.last = status(exec_status_t::STATE_STOPPED, &plan, msg.clone());
+                        return Err(msg);
+                    }
                 }
                 Ok("stopped")
             }
             exec_control_t::CLEAR_STOP => {
-                self.stopped = false;
+                if let Some(l) = &self.latch {
+                    if let Err(e) = l.clear() {
+                        return Err(format!(
+                            "stop not cleared: could not remove the latch {}: {e}",
+                            l.path().display()
+                        ));
+                    }
+                }
+                self.stopped = None;
                 self.last = status(exec_status_t::STATE_IDLE, "", "stop cleared");
                 Ok("stop cleared")
             }

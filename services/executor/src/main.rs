@@ -22,6 +22,11 @@ struct Args {
     /// Per-joint distance to the last knot that counts as arrived (rad or m).
     #[arg(long, default_value_t = ExecConfig::default().goal_tolerance)]
     goal_tolerance: f64,
+    /// Directory of the durable stop latch (executor-stop.json): a STOP is written there before it
+    /// is acknowledged, and an executor that finds it starts stopped until CLEAR_STOP. Without it
+    /// a stop lasts only as long as this process. `apprentice up` passes <logs>/state.
+    #[arg(long)]
+    state_dir: Option<std::path::PathBuf>,
     #[command(flatten)]
     bus: BusArgs,
     #[command(flatten)]
@@ -48,6 +53,14 @@ fn real_main() -> anyhow::Result<()> {
     // wall clock.
     let clock: Arc<dyn Clock> = Arc::new(SimClockFollower::new(&lcm, Arc::new(SystemClock))?);
     let mut ex = Executor::new(robot, cfg);
+    match &args.state_dir {
+        Some(dir) => {
+            let latch = apprentice_executor::latch::StopLatch::new(dir)
+                .with_context(|| format!("state directory {}", dir.display()))?;
+            ex = ex.with_stop_latch(latch);
+        }
+        None => log::warn!("executor: no --state-dir: a STOP does not survive a restart"),
+    }
     let stats = Arc::new(ServiceStats::default());
     let _heartbeat = Heartbeat::start(lcm.clone(), "executor", stats.clone(), clock.clone());
     let shutdown = Shutdown::install()?;

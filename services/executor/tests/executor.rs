@@ -160,7 +160,12 @@ fn every_refusal_reason() {
     );
     ex.on_control(exec_control_t::STOP, 10).unwrap();
     assert!(!ex.is_executing());
-    assert_eq!(ex.on_approval("second", true, 20), Err(Refusal::Stopped));
+    assert_eq!(
+        ex.on_approval("second", true, 20),
+        Err(Refusal::Stopped {
+            why: "stopped by operator".into()
+        })
+    );
     ex.on_control(exec_control_t::CLEAR_STOP, 30).unwrap();
     assert_eq!(ex.on_approval("second", true, 40), Ok(()));
     // A refusal shows in the status.
@@ -496,4 +501,61 @@ fn a_paused_plan_gives_way_to_the_next_approved_one() {
     assert!((c - (at - 0.05)).abs() < 1e-6, "{c} vs {}", at - 0.05);
     // The replaced plan is gone: resuming now resumes nothing paused.
     assert!(ex.on_control(exec_control_t::RESUME, 540_000).is_err());
+}
+
+/// Issue 19, finding 1: STOP did not survive an executor crash (the restarted executor came up
+/// idle and ran the next approved plan). With the latch the new executor starts stopped, says
+/// why, refuses approvals until CLEAR_STOP, and the clear is durable too.
+#[test]
+fn a_stop_survives_a_restart_until_clear_stop() {
+    use apprentice_executor::latch::StopLatch;
+    let dir = std::env::temp_dir().join(format!("apprentice-exec-latch-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let n0 = start_q()[0];
+    let latch = StopLatch::new(&dir).unwrap();
+    let mut ex = Executor::new(robot(), ExecConfig::default()).with_stop_latch(latch.clone());
+    assert_eq!(ex.stopped(), None);
+    ready(&mut ex);
+    ex.on_plan(plan("a", n0, n0 + 0.5, 2.0));
+    ex.on_approval("a", true, 0).unwrap();
+    ex.on_control(exec_control_t::STOP, 1_234_567).unwrap();
+    assert!(dir.join("executor-stop.json").exists());
+    drop(ex); // the crash: nothing of the process survives but the file
+
+    let mut ex = Executor::new(robot(), ExecConfig::default()).with_stop_latch(latch.clone());
+    let why = ex.stopped().unwrap().to_string();
+    assert!(
+        why.contains("stopped by operator at utime 1234567")
+            && why.contains(&dir.join("executor-stop.json").display().to_string()),
+        "{why}"
+    );
+    let (cmd, st) = ex.tick(2_000_000);
+    assert!(cmd.is_none());
+    assert_eq!(
+        (st.state, st.detail.as_str()),
+        (exec_status_t::STATE_STOPPED, why.as_str())
+    );
+    ready(&mut ex);
+    ex.on_plan(plan("b", n0, n0 + 0.3, 1.0));
+    let r = ex.on_approval("b", true, 2_000_000).unwrap_err();
+    assert_eq!(r, Refusal::Stopped { why: why.clone() });
+    assert!(r.to_string().contains("send CLEAR_STOP first"), "{r}");
+    ex.on_control(exec_control_t::CLEAR_STOP, 3_000_000)
+        .unwrap();
+    assert!(!dir.join("executor-stop.json").exists());
+    assert_eq!(ex.on_approval("b", true, 3_000_000), Ok(()));
+    drop(ex);
+
+    // cleared durably: the next start is not stopped
+    let ex = Executor::new(robot(), ExecConfig::default()).with_stop_latch(latch.clone());
+    assert_eq!(ex.stopped(), None);
+    // a latch file that does not read is not a cleared stop
+    std::fs::write(dir.join("executor-stop.json"), b"{\"stopped\": tr").unwrap();
+    let ex = Executor::new(robot(), ExecConfig::default()).with_stop_latch(latch);
+    let why = ex.stopped().unwrap();
+    assert!(
+        why.contains("unreadable") && why.contains("not JSON"),
+        "{why}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
 }

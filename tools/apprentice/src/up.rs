@@ -239,7 +239,16 @@ fn service_specs(a: &Args, session: &Path, url: &str) -> anyhow::Result<Vec<Spec
             .concat(),
         ));
     }
-    all.push(("executor", s(&["--robot", &a.robot])));
+    // The stop latch outlives sessions, like the KB store: a STOP survives a crash and restart of
+    // the executor and of the whole stack.
+    all.push((
+        "executor",
+        [
+            s(&["--robot", &a.robot, "--state-dir"]),
+            vec![p(&a.logs.join("state"))],
+        ]
+        .concat(),
+    ));
     let mut out = Vec::new();
     for (name, mut args) in all {
         if !a.only.is_empty() && !a.only.iter().any(|o| o == name) {
