@@ -270,6 +270,7 @@ fn synthetic_messages(robot: &Robot) -> Vec<(&'static str, Vec<u8>)> {
         plan_approval_t {
             header: header("a1"),
             plan_id: "dual_arm-r1".into(),
+            plan_digest: String::new(),
             approve: true,
             operator_name: "scripted-operator".into(),
         }

@@ -263,14 +263,38 @@ fn planner_plans_and_executor_runs_only_the_approved_plan() {
             .output()
             .unwrap()
     };
-    let out = cli(&["approve", "no-such-plan", "--timeout", "3"]);
+    let zeros = "0".repeat(64);
+    let out = cli(&[
+        "approve",
+        "no-such-plan",
+        "--digest",
+        &zeros,
+        "--timeout",
+        "3",
+    ]);
     assert!(!out.status.success());
     assert!(
         String::from_utf8_lossy(&out.stderr).contains("unknown plan"),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    let digest = apprentice_service::plan_digest(&p).unwrap();
+    // an approval that does not name the previewed content is refused
     let out = cli(&["approve", &p.plan_id, "--timeout", "3"]);
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("approve needs --digest"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = cli(&["approve", &p.plan_id, "--digest", &zeros, "--timeout", "3"]);
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("not the plan that was previewed"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = cli(&["approve", &p.plan_id, "--digest", &digest, "--timeout", "3"]);
     assert!(
         out.status.success(),
         "{}",
@@ -396,24 +420,22 @@ fn a_stop_survives_kill_9_of_the_executor() {
     .unwrap();
     let mut q1 = q0.clone();
     q1[0] += 0.3;
-    lcm.publish_on(
-        channels::PLAN,
-        &plan_t {
-            request_id: "r".into(),
-            status: plan_t::STATUS_SOLVED,
-            plan_id: "after-restart".into(),
-            robot: "iiwa14".into(),
-            num_joints: 7,
-            joint_names: names,
-            num_knots: 2,
-            q: vec![q0, q1],
-            t: vec![0.0, 2.0],
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let after = plan_t {
+        request_id: "r".into(),
+        status: plan_t::STATUS_SOLVED,
+        plan_id: "after-restart".into(),
+        robot: "iiwa14".into(),
+        num_joints: 7,
+        joint_names: names,
+        num_knots: 2,
+        q: vec![q0, q1],
+        t: vec![0.0, 2.0],
+        ..Default::default()
+    };
+    lcm.publish_on(channels::PLAN, &after).unwrap();
     std::thread::sleep(Duration::from_millis(200));
-    let (ok, stdout, stderr) = cli(&["approve", "after-restart"]);
+    let digest = apprentice_service::plan_digest(&after).unwrap();
+    let (ok, stdout, stderr) = cli(&["approve", "after-restart", "--digest", &digest]);
     assert!(!ok, "approved after a restart without CLEAR_STOP: {stdout}");
     assert!(
         stderr.contains("executor is stopped (stopped by operator at utime")
@@ -429,7 +451,7 @@ fn a_stop_survives_kill_9_of_the_executor() {
     let (ok, _, stderr) = cli(&["clear-stop"]);
     assert!(ok, "{stderr}");
     assert!(!state_dir.join("executor-stop.json").exists());
-    let (ok, stdout, stderr) = cli(&["approve", "after-restart"]);
+    let (ok, stdout, stderr) = cli(&["approve", "after-restart", "--digest", &digest]);
     assert!(ok && stdout.starts_with("executing"), "{stdout} {stderr}");
     let c = commands.recv_timeout(Duration::from_secs(2)).unwrap().msg;
     assert_eq!(c.plan_id, "after-restart");

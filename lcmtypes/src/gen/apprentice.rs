@@ -31,7 +31,9 @@ struct bench_t
 pub const LCM_SOURCE_1: &str = r#"package apprentice;
 
 // Executor (apprentice-executor): the only process that moves the robot. It executes a plan (plan_t
-// on PLAN) only after an approval naming that plan id, and reports on EXEC_STATUS.
+// on PLAN) only after an approval naming that plan id and its content digest, and reports on
+// EXEC_STATUS. A plan republished under an id it already holds or ran, with other content, is
+// refused.
 
 // Approve or reject a previewed plan (channel PLAN_APPROVAL). Refusals come back as an
 // error_reply_t echoing header.request_id, and as an exec_status_t with state REFUSED.
@@ -39,6 +41,10 @@ struct plan_approval_t
 {
     request_header_t header;
     string  plan_id;
+    // the plan's content digest: lowercase hex SHA-256 of the plan_t as encoded on the wire
+    // (fingerprint included), i.e. of the bytes the preview showed. An approval runs the plan
+    // only when the plan held under plan_id has this digest; a reject needs none.
+    string  plan_digest;
     boolean approve;
     // who approved (console user, "scripted-operator", ...)
     string  operator_name;
@@ -620,7 +626,9 @@ impl Message for bench_t {
 }
 
 /// Executor (apprentice-executor): the only process that moves the robot. It executes a plan (plan_t
-/// on PLAN) only after an approval naming that plan id, and reports on EXEC_STATUS.
+/// on PLAN) only after an approval naming that plan id and its content digest, and reports on
+/// EXEC_STATUS. A plan republished under an id it already holds or ran, with other content, is
+/// refused.
 /// Approve or reject a previewed plan (channel PLAN_APPROVAL). Refusals come back as an
 /// error_reply_t echoing header.request_id, and as an exec_status_t with state REFUSED.
 ///
@@ -630,6 +638,10 @@ impl Message for bench_t {
 pub struct plan_approval_t {
     pub header: request_header_t,
     pub plan_id: String,
+    /// the plan's content digest: lowercase hex SHA-256 of the plan_t as encoded on the wire
+    /// (fingerprint included), i.e. of the bytes the preview showed. An approval runs the plan
+    /// only when the plan held under plan_id has this digest; a reject needs none.
+    pub plan_digest: String,
     pub approve: bool,
     /// who approved (console user, "scripted-operator", ...)
     pub operator_name: String,
@@ -640,6 +652,7 @@ impl Default for plan_approval_t {
         Self {
             header: Default::default(),
             plan_id: Default::default(),
+            plan_digest: Default::default(),
             approve: Default::default(),
             operator_name: Default::default(),
         }
@@ -648,12 +661,13 @@ impl Default for plan_approval_t {
 
 impl Message for plan_approval_t {
     const TYPE_NAME: &'static str = "apprentice.plan_approval_t";
-    const FINGERPRINT: u64 = 0x29d221d196686ce4;
+    const FINGERPRINT: u64 = 0xf1ca0ddb96c90f41;
     const SOURCE: &'static str = LCM_SOURCE_1;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
         (&self.header).encode_body(w)?;
         w.string(Self::TYPE_NAME, "plan_id", &self.plan_id)?;
+        w.string(Self::TYPE_NAME, "plan_digest", &self.plan_digest)?;
         w.bool(*&self.approve);
         w.string(Self::TYPE_NAME, "operator_name", &self.operator_name)?;
         Ok(())
@@ -662,11 +676,13 @@ impl Message for plan_approval_t {
     fn decode_body(r: &mut Reader<'_>) -> Result<Self, DecodeError> {
         let m_header = <request_header_t as Message>::decode_body(r)?;
         let m_plan_id = r.string()?;
+        let m_plan_digest = r.string()?;
         let m_approve = r.bool()?;
         let m_operator_name = r.string()?;
         Ok(Self {
             header: m_header,
             plan_id: m_plan_id,
+            plan_digest: m_plan_digest,
             approve: m_approve,
             operator_name: m_operator_name,
         })

@@ -6,7 +6,11 @@
 //! [`Executor::on_control`]; [`Executor::tick`] (called at the command rate) returns the joint
 //! command to publish and the status. [`service::run`] is the loop of the binary.
 //!
-//! A plan runs only after an approval that names its plan id. It is refused when unknown, not
+//! A plan runs only after an approval that names its plan id and its content digest
+//! ([`apprentice_service::plan_digest`]: SHA-256 of the plan as encoded on the wire, the bytes the
+//! preview showed). A plan republished under an id the executor holds or has run, with other
+//! content, is refused ([`Executor::on_plan`]) and the first one kept, so an approval cannot run
+//! something other than what was previewed. A plan is refused when unknown, not
 //! solved, for another robot, stale (the robot moved from the plan's start beyond
 //! [`ExecConfig::stale_tolerance`]), outside joint limits, faster than the joint velocity
 //! limits, while another plan runs (a paused plan gives way to a newly approved one), or during
@@ -128,6 +132,29 @@ pub enum Refusal {
     },
     #[error("plan '{plan}' was rejected by the operator")]
     Rejected { plan: String },
+    #[error("approval of plan '{plan}' names no plan digest: an approval must name the digest of the plan it previewed")]
+    NoDigest { plan: String },
+    #[error("approval of plan '{plan}' names digest {approved}, but the plan held under that id has digest {held}: not the plan that was previewed")]
+    DigestMismatch {
+        plan: String,
+        approved: String,
+        held: String,
+    },
+}
+
+/// Why a received plan was not kept.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PlanRefusal {
+    #[error("plan '{plan}' republished with other content (digest {new}) under an id already {} with digest {first}: refused, the first plan is kept", if *ran { "approved" } else { "held" })]
+    Republished {
+        plan: String,
+        first: String,
+        new: String,
+        /// The id was already approved (or rejected): nothing can run under it again.
+        ran: bool,
+    },
+    #[error("plan '{plan}' does not encode: {reason}")]
+    Malformed { plan: String, reason: String },
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -165,12 +192,19 @@ fn moving_joints(plan: &plan_t) -> Vec<usize> {
         .collect()
 }
 
+/// How many approved or rejected plan ids the executor remembers, to refuse their republication.
+pub const USED_IDS: usize = 4096;
+
 /// The executor's state machine.
 pub struct Executor {
     robot: Robot,
     cfg: ExecConfig,
-    plans: HashMap<String, plan_t>,
+    /// Plans held for approval, with their digests.
+    plans: HashMap<String, (plan_t, String)>,
     order: VecDeque<String>,
+    /// Digests of plan ids already approved or rejected (the newest [`USED_IDS`]): an id is used once.
+    used: HashMap<String, String>,
+    used_order: VecDeque<String>,
     /// Last measured position of every robot coordinate, and when.
     measured: Option<(i64, Vec<f64>)>,
     /// Last commanded position per robot coordinate (None: never commanded).
@@ -201,6 +235,8 @@ impl Executor {
             cfg,
             plans: HashMap::new(),
             order: VecDeque::new(),
+            used: HashMap::new(),
+            used_order: VecDeque::new(),
             measured: None,
             commanded: vec![None; n],
             current: None,
@@ -242,15 +278,56 @@ impl Executor {
         &self.robot
     }
 
-    /// Remember a plan for a later approval (the newest `max_plans` are kept).
-    pub fn on_plan(&mut self, plan: plan_t) {
-        if !self.plans.contains_key(&plan.plan_id) {
-            self.order.push_back(plan.plan_id.clone());
+    /// Remember a plan for a later approval (the newest `max_plans` are kept). The same plan
+    /// again is a no-op; other content under an id that is held, or was approved or rejected, is
+    /// refused and the first plan kept.
+    pub fn on_plan(&mut self, plan: plan_t) -> Result<(), PlanRefusal> {
+        let digest =
+            apprentice_service::plan_digest(&plan).map_err(|e| PlanRefusal::Malformed {
+                plan: plan.plan_id.clone(),
+                reason: e.to_string(),
+            })?;
+        let first = match (self.plans.get(&plan.plan_id), self.used.get(&plan.plan_id)) {
+            (Some((_, d)), _) => Some((d.clone(), false)),
+            (None, Some(d)) => Some((d.clone(), true)),
+            (None, None) => None,
+        };
+        if let Some((first, ran)) = first {
+            if first == digest {
+                return Ok(());
+            }
+            return Err(PlanRefusal::Republished {
+                plan: plan.plan_id,
+                first,
+                new: digest,
+                ran,
+            });
         }
-        self.plans.insert(plan.plan_id.clone(), plan);
+        self.order.push_back(plan.plan_id.clone());
+        self.plans.insert(plan.plan_id.clone(), (plan, digest));
         while self.order.len() > self.cfg.max_plans {
             if let Some(old) = self.order.pop_front() {
                 self.plans.remove(&old);
+            }
+        }
+        Ok(())
+    }
+
+    /// The digest of the plan held under `plan_id` (what a preview shows with it).
+    pub fn held_digest(&self, plan_id: &str) -> Option<&str> {
+        self.plans.get(plan_id).map(|(_, d)| d.as_str())
+    }
+
+    /// Takes the held plan `plan_id` out; its id is used from now on.
+    fn take_plan(&mut self, plan_id: &str) {
+        if let Some((_, digest)) = self.plans.remove(plan_id) {
+            self.order.retain(|id| id != plan_id);
+            self.used.insert(plan_id.to_string(), digest);
+            self.used_order.push_back(plan_id.to_string());
+            while self.used_order.len() > USED_IDS {
+                if let Some(old) = self.used_order.pop_front() {
+                    self.used.remove(&old);
+                }
             }
         }
     }
@@ -417,16 +494,29 @@ impl Executor {
         Ok(idx)
     }
 
-    /// An operator's decision on a plan. On success the plan starts at `now`.
-    pub fn on_approval(&mut self, plan_id: &str, approve: bool, now: i64) -> Result<(), Refusal> {
-        let result = self.approve(plan_id, approve, now);
+    /// An operator's decision on a plan, naming the digest of the plan previewed (a reject needs
+    /// none). On success the plan starts at `now`.
+    pub fn on_approval(
+        &mut self,
+        plan_id: &str,
+        digest: &str,
+        approve: bool,
+        now: i64,
+    ) -> Result<(), Refusal> {
+        let result = self.approve(plan_id, digest, approve, now);
         if let Err(r) = &result {
             self.last = status(exec_status_t::STATE_REFUSED, plan_id, r.to_string());
         }
         result
     }
 
-    fn approve(&mut self, plan_id: &str, approve: bool, now: i64) -> Result<(), Refusal> {
+    fn approve(
+        &mut self,
+        plan_id: &str,
+        digest: &str,
+        approve: bool,
+        now: i64,
+    ) -> Result<(), Refusal> {
         if let Some(why) = &self.stopped {
             return Err(Refusal::Stopped { why: why.clone() });
         }
@@ -439,19 +529,31 @@ impl Executor {
                 });
             }
         }
-        let plan = self
+        let (plan, held) = self
             .plans
             .get(plan_id)
             .cloned()
             .ok_or_else(|| Refusal::UnknownPlan(plan_id.to_string()))?;
         if !approve {
-            self.plans.remove(plan_id);
+            self.take_plan(plan_id);
             return Err(Refusal::Rejected {
                 plan: plan_id.to_string(),
             });
         }
+        if digest.is_empty() {
+            return Err(Refusal::NoDigest {
+                plan: plan_id.to_string(),
+            });
+        }
+        if !digest.eq_ignore_ascii_case(&held) {
+            return Err(Refusal::DigestMismatch {
+                plan: plan_id.to_string(),
+                approved: digest.to_string(),
+                held,
+            });
+        }
         let dof = self.check(&plan)?;
-        self.plans.remove(plan_id);
+        self.take_plan(plan_id);
         let moving = moving_joints(&plan);
         let offset = self.hold_offset(&plan, &dof, &moving);
         if let Some(old) = &self.current {

@@ -74,13 +74,27 @@ pub fn run(
         }
         while let Ok(m) = plans.recv_timeout(Duration::ZERO) {
             stats.count_in();
-            ex.on_plan(m.msg);
+            let request_id = m.msg.request_id.clone();
+            if let Err(e) = ex.on_plan(m.msg) {
+                stats.count_error();
+                log::warn!("executor: {e}");
+                lcm.publish_on(
+                    channels::ERROR_REPLY,
+                    &error_reply(
+                        clock,
+                        &request_id,
+                        "executor",
+                        error_reply_t::CODE_REFUSED,
+                        e.to_string(),
+                    ),
+                )?;
+            }
         }
         while let Ok(m) = approvals.recv_timeout(Duration::ZERO) {
             stats.count_in();
             let a = m.msg;
             let now = clock.now_utime();
-            let result = ex.on_approval(&a.plan_id, a.approve, now);
+            let result = ex.on_approval(&a.plan_id, &a.plan_digest, a.approve, now);
             if let Err(r) = &result {
                 if !matches!(r, Refusal::Rejected { .. }) {
                     stats.count_error();

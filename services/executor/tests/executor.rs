@@ -56,6 +56,12 @@ fn plan(id: &str, a: f64, b: f64, secs: f64) -> plan_t {
     }
 }
 
+/// The operator's approval (or reject) of the plan held under `id`, naming its digest.
+fn approve(ex: &mut Executor, id: &str, yes: bool, now: i64) -> Result<(), Refusal> {
+    let digest = ex.held_digest(id).unwrap_or_default().to_string();
+    ex.on_approval(id, &digest, yes, now)
+}
+
 fn start_q() -> Vec<f64> {
     robot().nominal
 }
@@ -69,35 +75,35 @@ fn every_refusal_reason() {
     let mut ex = Executor::new(robot(), ExecConfig::default());
     let n0 = start_q()[0];
     assert_eq!(
-        ex.on_approval("nope", true, 0),
+        approve(&mut ex, "nope", true, 0),
         Err(Refusal::UnknownPlan("nope".into()))
     );
-    ex.on_plan(plan("p", n0, n0 + 0.5, 2.0));
-    assert_eq!(ex.on_approval("p", true, 0), Err(Refusal::NoRobotState));
+    ex.on_plan(plan("p", n0, n0 + 0.5, 2.0)).unwrap();
+    assert_eq!(approve(&mut ex, "p", true, 0), Err(Refusal::NoRobotState));
     ready(&mut ex);
 
     let mut p = plan("unsolved", n0, n0 + 0.5, 2.0);
     p.status = plan_t::STATUS_INFEASIBLE;
-    ex.on_plan(p);
+    ex.on_plan(p).unwrap();
     assert!(matches!(
-        ex.on_approval("unsolved", true, 0),
+        approve(&mut ex, "unsolved", true, 0),
         Err(Refusal::NotSolved { status: 1, .. })
     ));
     let mut p = plan("other", n0, n0 + 0.5, 2.0);
     p.robot = "sawyer".into();
-    ex.on_plan(p);
+    ex.on_plan(p).unwrap();
     assert!(matches!(
-        ex.on_approval("other", true, 0),
+        approve(&mut ex, "other", true, 0),
         Err(Refusal::WrongRobot { .. })
     ));
     let mut p = plan("joint", n0, n0 + 0.5, 2.0);
     p.joint_names[3] = "elbow".into();
-    ex.on_plan(p);
+    ex.on_plan(p).unwrap();
     assert!(
-        matches!(ex.on_approval("joint", true, 0), Err(Refusal::UnknownJoint { ref joint, .. }) if joint == "elbow")
+        matches!(approve(&mut ex, "joint", true, 0), Err(Refusal::UnknownJoint { ref joint, .. }) if joint == "elbow")
     );
-    ex.on_plan(plan("limits", n0, 3.5, 20.0)); // iiwa joint 1 limit is +-2.967 rad
-    match ex.on_approval("limits", true, 0) {
+    ex.on_plan(plan("limits", n0, 3.5, 20.0)).unwrap(); // iiwa joint 1 limit is +-2.967 rad
+    match approve(&mut ex, "limits", true, 0) {
         Err(Refusal::OutsideLimits {
             joint,
             knot,
@@ -110,17 +116,17 @@ fn every_refusal_reason() {
         }
         other => panic!("{other:?}"),
     }
-    ex.on_plan(plan("fast", n0, n0 + 2.0, 0.5)); // 4 rad/s > 1.48 rad/s
+    ex.on_plan(plan("fast", n0, n0 + 2.0, 0.5)).unwrap(); // 4 rad/s > 1.48 rad/s
     assert!(matches!(
-        ex.on_approval("fast", true, 0),
+        approve(&mut ex, "fast", true, 0),
         Err(Refusal::TooFast {
             knot: 0,
             next: 1,
             ..
         })
     ));
-    ex.on_plan(plan("stale", n0 + 0.1, n0 + 0.5, 2.0));
-    match ex.on_approval("stale", true, 0) {
+    ex.on_plan(plan("stale", n0 + 0.1, n0 + 0.5, 2.0)).unwrap();
+    match approve(&mut ex, "stale", true, 0) {
         Err(Refusal::Stale {
             joint,
             start,
@@ -134,26 +140,26 @@ fn every_refusal_reason() {
     }
     let mut p = plan("times", n0, n0 + 0.5, 2.0);
     p.t[2] = p.t[1];
-    ex.on_plan(p);
+    ex.on_plan(p).unwrap();
     assert!(matches!(
-        ex.on_approval("times", true, 0),
+        approve(&mut ex, "times", true, 0),
         Err(Refusal::Malformed { .. })
     ));
-    ex.on_plan(plan("no", n0, n0 + 0.5, 2.0));
+    ex.on_plan(plan("no", n0, n0 + 0.5, 2.0)).unwrap();
     assert!(matches!(
-        ex.on_approval("no", false, 0),
+        approve(&mut ex, "no", false, 0),
         Err(Refusal::Rejected { .. })
     ));
     assert!(matches!(
-        ex.on_approval("no", true, 0),
+        approve(&mut ex, "no", true, 0),
         Err(Refusal::UnknownPlan(_))
     ));
 
-    ex.on_plan(plan("ok", n0, n0 + 0.5, 2.0));
-    ex.on_plan(plan("second", n0, n0 + 0.5, 2.0));
-    assert_eq!(ex.on_approval("ok", true, 0), Ok(()));
+    ex.on_plan(plan("ok", n0, n0 + 0.5, 2.0)).unwrap();
+    ex.on_plan(plan("second", n0, n0 + 0.5, 2.0)).unwrap();
+    assert_eq!(approve(&mut ex, "ok", true, 0), Ok(()));
     assert_eq!(
-        ex.on_approval("second", true, 0),
+        approve(&mut ex, "second", true, 0),
         Err(Refusal::Busy {
             running: "ok".into()
         })
@@ -161,13 +167,13 @@ fn every_refusal_reason() {
     ex.on_control(exec_control_t::STOP, 10).unwrap();
     assert!(!ex.is_executing());
     assert_eq!(
-        ex.on_approval("second", true, 20),
+        approve(&mut ex, "second", true, 20),
         Err(Refusal::Stopped {
             why: "stopped by operator".into()
         })
     );
     ex.on_control(exec_control_t::CLEAR_STOP, 30).unwrap();
-    assert_eq!(ex.on_approval("second", true, 40), Ok(()));
+    assert_eq!(approve(&mut ex, "second", true, 40), Ok(()));
     // A refusal shows in the status.
     ex.on_control(exec_control_t::STOP, 50).unwrap();
     let (cmd, st) = ex.tick(60);
@@ -218,8 +224,8 @@ fn executes_with_interpolation_and_arrives() {
     let mut ex = Executor::new(robot(), ExecConfig::default());
     ready(&mut ex);
     let n0 = start_q()[0];
-    ex.on_plan(plan("go", n0, n0 + 0.6, 2.0));
-    ex.on_approval("go", true, 1_000_000).unwrap();
+    ex.on_plan(plan("go", n0, n0 + 0.6, 2.0)).unwrap();
+    approve(&mut ex, "go", true, 1_000_000).unwrap();
     let trace = follow(&mut ex, 1_000_000, 10_000_000, 1);
     // Half way through the first segment: a quarter of the way.
     let at = |t: i64| trace.iter().find(|(now, _, _)| *now == t).unwrap();
@@ -238,8 +244,8 @@ fn pause_holds_and_resume_continues() {
     let mut ex = Executor::new(robot(), ExecConfig::default());
     ready(&mut ex);
     let n0 = start_q()[0];
-    ex.on_plan(plan("p", n0, n0 + 0.6, 2.0));
-    ex.on_approval("p", true, 0).unwrap();
+    ex.on_plan(plan("p", n0, n0 + 0.6, 2.0)).unwrap();
+    approve(&mut ex, "p", true, 0).unwrap();
     follow(&mut ex, 0, 500_000, 0);
     ex.on_control(exec_control_t::PAUSE, 500_000).unwrap();
     let (c1, s1) = ex.tick(1_500_000);
@@ -260,8 +266,8 @@ fn a_robot_that_does_not_follow_fails_after_the_settle_timeout() {
     let mut ex = Executor::new(robot(), ExecConfig::default());
     ready(&mut ex);
     let n0 = start_q()[0];
-    ex.on_plan(plan("stuck", n0, n0 + 0.3, 1.0));
-    ex.on_approval("stuck", true, 0).unwrap();
+    ex.on_plan(plan("stuck", n0, n0 + 0.3, 1.0)).unwrap();
+    approve(&mut ex, "stuck", true, 0).unwrap();
     let mut now = 0;
     let st = loop {
         let (_, st) = ex.tick(now);
@@ -305,10 +311,13 @@ fn over_the_bus_approval_commands_and_refusals() {
     let n0 = start_q()[0];
     lcm.publish_on(channels::ROBOT_STATE, &state(&start_q()))
         .unwrap();
-    lcm.publish_on(channels::PLAN, &plan("bus-1", n0, n0 + 0.2, 0.3))
-        .unwrap();
-    lcm.publish_on(channels::PLAN, &plan("bus-stale", n0 + 0.5, n0 + 0.6, 0.3))
-        .unwrap();
+    let previewed = [
+        plan("bus-1", n0, n0 + 0.2, 0.3),
+        plan("bus-stale", n0 + 0.5, n0 + 0.6, 0.3),
+    ];
+    for p in &previewed {
+        lcm.publish_on(channels::PLAN, p).unwrap();
+    }
     std::thread::sleep(Duration::from_millis(50));
     let approve = |id: &str, req: &str| plan_approval_t {
         header: request_header_t {
@@ -318,6 +327,11 @@ fn over_the_bus_approval_commands_and_refusals() {
             timeout_us: 0,
         },
         plan_id: id.into(),
+        plan_digest: previewed
+            .iter()
+            .find(|p| p.plan_id == id)
+            .map(|p| apprentice_service::plan_digest(p).unwrap())
+            .unwrap(),
         approve: true,
         operator_name: "test".into(),
     };
@@ -390,11 +404,11 @@ fn floating_base_is_read_from_the_state_pose() {
     };
     let mut ex2 = Executor::new(atlas.clone(), ExecConfig::default());
     ex2.on_robot_state(&rs).unwrap();
-    ex.on_plan(mk("here", &q));
-    assert_eq!(ex.on_approval("here", true, 0), Ok(()));
+    ex.on_plan(mk("here", &q)).unwrap();
+    assert_eq!(approve(&mut ex, "here", true, 0), Ok(()));
     let mut ex = ex2;
-    ex.on_plan(mk("origin", &atlas.nominal));
-    match ex.on_approval("origin", true, 0) {
+    ex.on_plan(mk("origin", &atlas.nominal)).unwrap();
+    match approve(&mut ex, "origin", true, 0) {
         Err(Refusal::Stale { .. }) => {}
         other => panic!("expected stale, got {other:?}"),
     }
@@ -436,16 +450,16 @@ fn plans_are_streamed_relative_to_the_last_command() {
     let n0 = start_q()[0];
     let bias = 0.004;
     // First plan: nothing commanded before, so commanded as planned; it settles 4 mrad short.
-    ex.on_plan(plan("a", n0, n0 + 0.3, 1.0));
-    ex.on_approval("a", true, 0).unwrap();
+    ex.on_plan(plan("a", n0, n0 + 0.3, 1.0)).unwrap();
+    approve(&mut ex, "a", true, 0).unwrap();
     let (first, last, st, now) = follow_biased(&mut ex, 0, bias);
     assert_eq!(st.state, exec_status_t::STATE_DONE, "{}", st.detail);
     assert!((first - n0).abs() < 1e-9 && (last - (n0 + 0.3)).abs() < 1e-9);
     // The next plan starts where the robot is (measured, f32 on the wire), but its first command
     // is the last one (no step of the setpoint by the bias) and every knot is shifted by it.
     let measured = f64::from((n0 + 0.3 - bias) as f32);
-    ex.on_plan(plan("b", measured, n0 + 0.5, 1.0));
-    ex.on_approval("b", true, now).unwrap();
+    ex.on_plan(plan("b", measured, n0 + 0.5, 1.0)).unwrap();
+    approve(&mut ex, "b", true, now).unwrap();
     let (first, last, st, now) = follow_biased(&mut ex, now, bias);
     assert_eq!(st.state, exec_status_t::STATE_DONE, "{}", st.detail);
     assert!((first - (n0 + 0.3)).abs() < 1e-6, "first command {first}");
@@ -460,8 +474,8 @@ fn plans_are_streamed_relative_to_the_last_command() {
     let mut q = start_q();
     q[0] = n0 + 0.7;
     ex.on_robot_state(&state(&q)).unwrap();
-    ex.on_plan(plan("c", n0 + 0.7, n0 + 0.8, 1.0));
-    ex.on_approval("c", true, now).unwrap();
+    ex.on_plan(plan("c", n0 + 0.7, n0 + 0.8, 1.0)).unwrap();
+    approve(&mut ex, "c", true, now).unwrap();
     let (first, _, _, _) = follow_biased(&mut ex, now, 0.0);
     assert!((first - (n0 + 0.7)).abs() < 1e-6, "first command {first}");
 }
@@ -471,12 +485,12 @@ fn a_paused_plan_gives_way_to_the_next_approved_one() {
     let mut ex = Executor::new(robot(), ExecConfig::default());
     ready(&mut ex);
     let n0 = start_q()[0];
-    ex.on_plan(plan("long", n0, n0 + 0.6, 2.0));
-    ex.on_plan(plan("early", n0, n0 - 0.1, 1.0));
-    ex.on_approval("long", true, 0).unwrap();
+    ex.on_plan(plan("long", n0, n0 + 0.6, 2.0)).unwrap();
+    ex.on_plan(plan("early", n0, n0 - 0.1, 1.0)).unwrap();
+    approve(&mut ex, "long", true, 0).unwrap();
     // Running: another approval is refused.
     assert_eq!(
-        ex.on_approval("early", true, 10_000),
+        approve(&mut ex, "early", true, 10_000),
         Err(Refusal::Busy {
             running: "long".into()
         })
@@ -490,8 +504,8 @@ fn a_paused_plan_gives_way_to_the_next_approved_one() {
     ex.on_control(exec_control_t::PAUSE, 100_000).unwrap();
     assert_eq!(ex.tick(200_000).1.state, exec_status_t::STATE_PAUSED);
     let at = f64::from(at as f32);
-    ex.on_plan(plan("fix", at, at - 0.1, 1.0));
-    ex.on_approval("fix", true, 300_000).unwrap();
+    ex.on_plan(plan("fix", at, at - 0.1, 1.0)).unwrap();
+    approve(&mut ex, "fix", true, 300_000).unwrap();
     let (cmd, st) = ex.tick(800_000);
     assert_eq!(
         (st.state, st.plan_id.as_str()),
@@ -516,8 +530,8 @@ fn a_stop_survives_a_restart_until_clear_stop() {
     let mut ex = Executor::new(robot(), ExecConfig::default()).with_stop_latch(latch.clone());
     assert_eq!(ex.stopped(), None);
     ready(&mut ex);
-    ex.on_plan(plan("a", n0, n0 + 0.5, 2.0));
-    ex.on_approval("a", true, 0).unwrap();
+    ex.on_plan(plan("a", n0, n0 + 0.5, 2.0)).unwrap();
+    approve(&mut ex, "a", true, 0).unwrap();
     ex.on_control(exec_control_t::STOP, 1_234_567).unwrap();
     assert!(dir.join("executor-stop.json").exists());
     drop(ex); // the crash: nothing of the process survives but the file
@@ -536,14 +550,14 @@ fn a_stop_survives_a_restart_until_clear_stop() {
         (exec_status_t::STATE_STOPPED, why.as_str())
     );
     ready(&mut ex);
-    ex.on_plan(plan("b", n0, n0 + 0.3, 1.0));
-    let r = ex.on_approval("b", true, 2_000_000).unwrap_err();
+    ex.on_plan(plan("b", n0, n0 + 0.3, 1.0)).unwrap();
+    let r = approve(&mut ex, "b", true, 2_000_000).unwrap_err();
     assert_eq!(r, Refusal::Stopped { why: why.clone() });
     assert!(r.to_string().contains("send CLEAR_STOP first"), "{r}");
     ex.on_control(exec_control_t::CLEAR_STOP, 3_000_000)
         .unwrap();
     assert!(!dir.join("executor-stop.json").exists());
-    assert_eq!(ex.on_approval("b", true, 3_000_000), Ok(()));
+    assert_eq!(approve(&mut ex, "b", true, 3_000_000), Ok(()));
     drop(ex);
 
     // cleared durably: the next start is not stopped
@@ -558,4 +572,85 @@ fn a_stop_survives_a_restart_until_clear_stop() {
         "{why}"
     );
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Issue 19, finding 5: re-publishing PLAN under the previewed id replaced the plan, and the
+/// approval (naming only the id) moved a different joint by 0.3 rad. Now the approval names the
+/// previewed plan's digest; the republished plan is refused and the previewed one runs.
+#[test]
+fn an_approval_runs_only_the_previewed_plan_content() {
+    use apprentice_executor::PlanRefusal;
+    use apprentice_service::plan_digest;
+    let mut ex = Executor::new(robot(), ExecConfig::default());
+    ready(&mut ex);
+    let n0 = start_q()[0];
+    let previewed = plan("p", n0, n0 + 0.3, 1.0);
+    let digest = plan_digest(&previewed).unwrap();
+    ex.on_plan(previewed.clone()).unwrap();
+    assert_eq!(ex.held_digest("p"), Some(digest.as_str()));
+    // the same plan again (a duplicate datagram) is fine
+    ex.on_plan(previewed.clone()).unwrap();
+    // the attack: same id, joint 2 moved by 0.3 rad instead
+    let mut evil = previewed.clone();
+    for k in &mut evil.q {
+        k[0] = n0;
+    }
+    evil.q[1][1] += 0.15;
+    evil.q[2][1] += 0.3;
+    let evil_digest = plan_digest(&evil).unwrap();
+    let r = ex.on_plan(evil.clone()).unwrap_err();
+    assert_eq!(
+        r,
+        PlanRefusal::Republished {
+            plan: "p".into(),
+            first: digest.clone(),
+            new: evil_digest.clone(),
+            ran: false
+        }
+    );
+    assert!(
+        r.to_string().contains("refused, the first plan is kept"),
+        "{r}"
+    );
+    assert_eq!(ex.held_digest("p"), Some(digest.as_str()));
+    // approvals that do not name the previewed content are refused
+    assert_eq!(
+        ex.on_approval("p", "", true, 0),
+        Err(Refusal::NoDigest { plan: "p".into() })
+    );
+    assert_eq!(
+        ex.on_approval("p", &evil_digest, true, 0),
+        Err(Refusal::DigestMismatch {
+            plan: "p".into(),
+            approved: evil_digest.clone(),
+            held: digest.clone()
+        })
+    );
+    // the previewed approval runs the previewed plan: joint 1 moves, joint 2 is not commanded
+    ex.on_approval("p", &digest.to_uppercase(), true, 0)
+        .unwrap();
+    let (cmd, _) = ex.tick(1_000_000);
+    let cmd = cmd.unwrap();
+    assert_eq!(cmd.joint_names, vec!["iiwa_joint_1".to_string()]);
+    assert!(
+        (cmd.positions[0] - (n0 + 0.3)).abs() < 1e-9,
+        "{:?}",
+        cmd.positions
+    );
+    // once approved, the id is used: republishing under it is refused too
+    let r = ex.on_plan(evil).unwrap_err();
+    assert!(
+        matches!(r, PlanRefusal::Republished { ran: true, .. }),
+        "{r}"
+    );
+    assert!(r.to_string().contains("already approved"), "{r}");
+    // a reject needs no digest, and uses the id up as well
+    let mut ex = Executor::new(robot(), ExecConfig::default());
+    ready(&mut ex);
+    ex.on_plan(plan("q", n0, n0 + 0.1, 1.0)).unwrap();
+    assert_eq!(
+        ex.on_approval("q", "", false, 0),
+        Err(Refusal::Rejected { plan: "q".into() })
+    );
+    assert!(ex.on_plan(plan("q", n0, n0 + 0.2, 1.0)).is_err());
 }

@@ -300,6 +300,21 @@ pub fn exit_with<E: AsRef<dyn std::error::Error>>(r: Result<(), E>) -> std::proc
     }
 }
 
+/// A plan's content digest, as an approval names it: lowercase hex SHA-256 of the `plan_t` as
+/// encoded on the wire (fingerprint first), the bytes the preview showed. `Err` when the plan does
+/// not encode (its arrays disagree with their length members): such a plan was never sent.
+pub fn plan_digest(
+    plan: &apprentice_lcmtypes::apprentice::plan_t,
+) -> Result<String, apprentice_lcm::EncodeError> {
+    use apprentice_lcm::Message;
+    use sha2::Digest;
+    let bytes = plan.encode()?;
+    Ok(sha2::Sha256::digest(&bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -377,5 +392,37 @@ mod tests {
             "no robot 'x'",
         );
         assert_eq!((r.request_id, r.code, r.utime), (a, 2, 9));
+    }
+
+    #[test]
+    fn plan_digest_is_sha256_of_the_wire_bytes() {
+        use apprentice_lcm::Message;
+        use apprentice_lcmtypes::apprentice::plan_t;
+        use sha2::Digest;
+        let mut p = plan_t {
+            plan_id: "p".into(),
+            num_joints: 1,
+            joint_names: vec!["j".into()],
+            num_knots: 1,
+            q: vec![vec![0.5]],
+            t: vec![0.0],
+            ..Default::default()
+        };
+        let d = plan_digest(&p).unwrap();
+        assert_eq!(d.len(), 64);
+        let want: String = sha2::Sha256::digest(p.encode().unwrap())
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect();
+        assert_eq!(d, want);
+        // SHA-256 itself: the FIPS 180-2 "abc" vector
+        assert_eq!(
+            format!("{:x}", sha2::Sha256::digest(b"abc")),
+            "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
+        );
+        p.q[0][0] = 0.5000001;
+        assert_ne!(plan_digest(&p).unwrap(), d);
+        p.num_knots = 2;
+        assert!(plan_digest(&p).is_err());
     }
 }

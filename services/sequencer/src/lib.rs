@@ -596,6 +596,9 @@ impl Sequencer {
                         out.push(Output::Approval(plan_approval_t {
                             header: header(now, &id, &self.cfg.sender, 0.0),
                             plan_id: plan.plan_id.clone(),
+                            // what was previewed: the plan as received (a plan that does not
+                            // encode has no digest, and the executor refuses the approval)
+                            plan_digest: apprentice_service::plan_digest(&plan).unwrap_or_default(),
                             approve: true,
                             operator_name: "scripted-operator".into(),
                         }));

@@ -139,7 +139,9 @@ pub fn run_trial_tapped(
         }
         for p in pending_plans.drain(..) {
             send(tap, channels::PLAN, &p, now);
-            executor.on_plan(p.clone());
+            if let Err(e) = executor.on_plan(p.clone()) {
+                log::warn!("executor: {e}");
+            }
             seq.on_plan(&p);
         }
         for o in seq.tick(now) {
@@ -162,7 +164,8 @@ pub fn run_trial_tapped(
                 }
                 Output::Approval(a) => {
                     send(tap, channels::PLAN_APPROVAL, &a, now);
-                    if let Err(e) = executor.on_approval(&a.plan_id, a.approve, now) {
+                    if let Err(e) = executor.on_approval(&a.plan_id, &a.plan_digest, a.approve, now)
+                    {
                         log::warn!("executor refused {}: {e}", a.plan_id);
                         // as the executor service answers a refusal
                         let st = executor.last_status(now);

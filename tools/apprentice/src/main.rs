@@ -33,8 +33,12 @@ struct Cli {
 enum Command {
     /// AprilTag detection and tag poses for one image file (PGM/PNG/JPEG).
     Perceive(perceive::Args),
-    /// Approve a previewed plan for execution (the executor runs nothing else).
+    /// Approve a previewed plan for execution: `approve PLAN_ID --digest HEX` (the executor runs
+    /// nothing else, and only the plan content with that digest).
     Approve(operator::ApproveArgs),
+    /// Preview plans as they are published on PLAN: id, robot, status, joints, knots, duration,
+    /// residuals and the content digest an approval must name.
+    Plans(operator::PlansArgs),
     /// Reject a previewed plan.
     Reject(operator::ApproveArgs),
     /// Stop the robot now; everything is refused until `clear-stop`.
@@ -101,6 +105,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<Option<Unsuccessful>> {
         Command::Log(args) => log::run(args),
         Command::Approve(a) => operator::approve(a, true),
         Command::Reject(a) => operator::approve(a, false),
+        Command::Plans(a) => operator::plans(a),
         Command::Stop(a) => {
             operator::control(a, apprentice_lcmtypes::apprentice::exec_control_t::STOP)
         }

@@ -1,6 +1,8 @@
 //! Operator actions from the command line (until the console exists): `apprentice approve|reject
 //! PLAN_ID`, `apprentice stop|pause|resume|clear-stop`. Each waits for the executor's answer: the
-//! EXEC_STATUS or ERROR_REPLY that echoes the request id.
+//! EXEC_STATUS or ERROR_REPLY that echoes the request id. An approval names the previewed plan's
+//! content digest (`apprentice plans` prints it): the executor refuses one that does not match the
+//! plan it holds under that id.
 use anyhow::bail;
 use apprentice_lcm::{Lcm, RecvError};
 use apprentice_lcmtypes::apprentice::{
@@ -14,6 +16,10 @@ use std::time::{Duration, Instant};
 pub struct ApproveArgs {
     /// The plan id shown with the plan preview (plan_t.plan_id).
     plan_id: String,
+    /// The content digest shown with the preview (`apprentice plans`): lowercase hex SHA-256 of
+    /// the plan as published. Required to approve; a reject needs none.
+    #[arg(long, default_value = "")]
+    digest: String,
     #[command(flatten)]
     common: Common,
 }
@@ -104,11 +110,17 @@ fn ask(
 }
 
 pub fn approve(a: ApproveArgs, approve: bool) -> anyhow::Result<()> {
+    if approve && a.digest.is_empty() {
+        bail!(
+            "approve needs --digest HEX: the content digest of the plan you previewed (`apprentice plans` prints it beside the plan id)"
+        );
+    }
     let operator = a.common.operator.clone();
     ask(&a.common, |lcm, header| {
         let m = plan_approval_t {
             header,
             plan_id: a.plan_id.clone(),
+            plan_digest: a.digest.clone(),
             approve,
             operator_name: operator,
         };
@@ -120,4 +132,49 @@ pub fn control(a: ControlArgs, command: i8) -> anyhow::Result<()> {
     ask(&a.common, |lcm, header| {
         Ok(lcm.publish_on(channels::EXEC_CONTROL, &exec_control_t { header, command })?)
     })
+}
+
+#[derive(clap::Args)]
+pub struct PlansArgs {
+    #[command(flatten)]
+    bus: BusArgs,
+    /// Stop after this many plans (default: until --timeout).
+    #[arg(long)]
+    count: Option<usize>,
+    /// Seconds to listen.
+    #[arg(long, default_value_t = 60.0)]
+    timeout: f64,
+}
+
+/// One line per plan published on PLAN, with the digest an approval must name.
+pub fn plans(a: PlansArgs) -> anyhow::Result<()> {
+    let lcm = a.bus.open()?;
+    let plans = lcm.subscribe_on(channels::PLAN, 100)?;
+    let deadline = Instant::now() + Duration::from_secs_f64(a.timeout.max(0.0));
+    let mut n = 0;
+    while let Some(left) = deadline.checked_duration_since(Instant::now()) {
+        if a.count.is_some_and(|c| n >= c) {
+            break;
+        }
+        let p = match plans.recv_timeout(left) {
+            Ok(m) => m.msg,
+            Err(RecvError::Timeout) => break,
+            Err(RecvError::Closed) => bail!("bus closed"),
+        };
+        n += 1;
+        let digest = apprentice_service::plan_digest(&p)
+            .map_err(|e| anyhow::anyhow!("plan {} does not encode: {e}", p.plan_id))?;
+        println!(
+            "{} robot {} status {} {} joints {} knots {:.2} s residual {:.2e} m {:.2e} rad digest {digest}",
+            p.plan_id,
+            p.robot,
+            p.status,
+            p.num_joints,
+            p.num_knots,
+            p.t.last().copied().unwrap_or(0.0),
+            p.max_position_m,
+            p.max_rotation_rad
+        );
+    }
+    Ok(())
 }
