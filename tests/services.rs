@@ -458,3 +458,50 @@ fn a_stop_survives_kill_9_of_the_executor() {
     assert!(executor.terminate(5).unwrap().success());
     let _ = std::fs::remove_dir_all(&state_dir);
 }
+
+/// Issue 19, finding 12: a robot TOML error was printed twice. Every binary that loads a robot
+/// prints one `error:` line saying the TOML error once and the file once (the services are LCM
+/// programs, so this runs in the namespace too).
+#[test]
+fn a_robot_toml_error_is_said_once_by_every_binary() {
+    if !isolated("a_robot_toml_error_is_said_once_by_every_binary") {
+        return;
+    }
+    let dir = temp_dir("robot-toml-once");
+    std::fs::create_dir_all(dir.join("x")).unwrap();
+    let toml = dir.join("x/x.toml");
+    std::fs::write(&toml, "name = \"x\"\nbogus = 1\n").unwrap();
+    let t = toml.to_str().unwrap();
+    let store = dir.join("store");
+    let runs: Vec<(&str, Vec<&str>)> = vec![
+        ("apprentice-executor", vec!["--robot", t]),
+        ("apprentice-planner", vec!["--robot", t]),
+        ("apprentice-sim", vec!["--robot", t, "--scene", "pick_drop"]),
+        (
+            "apprentice-kb",
+            vec!["--store", store.to_str().unwrap(), "--robot", t],
+        ),
+        ("apprentice", vec!["robot", "show", t]),
+        (
+            "apprentice",
+            vec!["plan", "--robot", t, "--request", "/nonexistent.json"],
+        ),
+    ];
+    for (bin, args) in runs {
+        let out = Command::new(workspace_bin(bin))
+            .args(&args)
+            .env("RUST_LOG", "off")
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{bin} {args:?}");
+        assert_eq!(stderr.matches("error:").count(), 1, "{bin}: {stderr}");
+        assert_eq!(
+            stderr.matches("unknown field `bogus`").count(),
+            1,
+            "{bin}: {stderr}"
+        );
+        assert_eq!(stderr.matches(t).count(), 1, "{bin}: {stderr}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

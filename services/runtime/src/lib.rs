@@ -271,7 +271,8 @@ impl BusArgs {
 
 /// An error and its causes as one line, each said once: `outer: cause: root`. A cause whose
 /// text the previous message already ends with (a `Display` that repeats its `#[source]`) is
-/// left out, so nothing prints as `X: X`.
+/// left out, so nothing prints as `X: X`; a cause that starts by naming what the previous
+/// message ended with (`robot FILE` then `FILE: robot config: ...`) does not name it again.
 pub fn error_chain(e: &(dyn std::error::Error + 'static)) -> String {
     let mut out = e.to_string();
     let mut last = out.clone();
@@ -279,8 +280,17 @@ pub fn error_chain(e: &(dyn std::error::Error + 'static)) -> String {
     while let Some(c) = cause {
         let text = c.to_string();
         if !text.is_empty() && !last.ends_with(&text) {
+            let said = last
+                .rsplit(char::is_whitespace)
+                .next()
+                .unwrap_or("")
+                .trim_matches(|ch| matches!(ch, '`' | '\'' | '"'));
+            let rest = (!said.is_empty())
+                .then(|| text.strip_prefix(said))
+                .flatten()
+                .and_then(|r| r.strip_prefix(": "));
             out.push_str(": ");
-            out.push_str(&text);
+            out.push_str(rest.unwrap_or(&text));
         }
         last = text;
         cause = c.source();
@@ -346,6 +356,55 @@ mod tests {
             source: Inner::Field,
         };
         assert_eq!(error_chain(&e), "robot config: unknown field `bogus`");
+        // the context names the file, and so does the cause: said once
+        let e = anyhow_like(
+            "robot robots/x.toml",
+            Outer::Config {
+                source: Inner::Field,
+            },
+        );
+        assert_eq!(
+            error_chain(&e),
+            "robot robots/x.toml: unknown field `bogus`"
+        );
+        let e = anyhow_like(
+            "loading robot `robots/x.toml`",
+            Outer::Config {
+                source: Inner::Field,
+            },
+        );
+        assert_eq!(
+            error_chain(&e),
+            "loading robot `robots/x.toml`: unknown field `bogus`"
+        );
+        // a name, not the file: both are said
+        let e = anyhow_like(
+            "robot x",
+            Outer::Config {
+                source: Inner::Field,
+            },
+        );
+        assert_eq!(
+            error_chain(&e),
+            "robot x: robots/x.toml: unknown field `bogus`"
+        );
+    }
+
+    /// A context message over a source, as anyhow's `with_context` makes one.
+    #[derive(Debug)]
+    struct Context(&'static str, Outer);
+    impl std::fmt::Display for Context {
+        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            f.write_str(self.0)
+        }
+    }
+    impl std::error::Error for Context {
+        fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+            Some(&self.1)
+        }
+    }
+    fn anyhow_like(msg: &'static str, source: Outer) -> Context {
+        Context(msg, source)
     }
 
     #[test]
