@@ -207,3 +207,103 @@ fn launcher_runs_sim_perception_kb_and_stops_in_order() {
         assert!(log.contains(&format!("{s}: ")), "{s}.log: {log}");
     }
 }
+
+/// Is process `pid` gone (or a zombie nobody has reaped yet)?
+fn gone(pid: i32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        Err(_) => true,
+        // `pid (comm) S ...`: the state follows the last ')'
+        Ok(stat) => stat
+            .rsplit_once(')')
+            .is_some_and(|(_, rest)| rest.trim_start().starts_with('Z')),
+    }
+}
+
+/// Issue 19, finding 3 (launcher): after kill -9 of `apprentice up` its services kept running as
+/// orphans, and a second `up` on the same log directory started a second stack. Now a second
+/// `up` refuses naming the running session and its pid, and the services die with the launcher.
+#[test]
+fn services_die_with_the_launcher_and_a_second_up_on_the_logs_refuses() {
+    if !isolated("services_die_with_the_launcher_and_a_second_up_on_the_logs_refuses") {
+        return;
+    }
+    let logs = temp_dir("stack-single");
+    let lcm = Lcm::new(URL).unwrap();
+    let heartbeats = lcm.subscribe_on(channels::HEARTBEAT, 1000).unwrap();
+    let up = |logs: &std::path::Path| {
+        Command::new(workspace_bin("apprentice"))
+            .args(["up", "--robot", "dual_arm", "--scene", "pick_drop"])
+            .args(["--only", "sim,kb", "--logs"])
+            .arg(logs)
+            // (nobody reads the service lines: a full pipe would block the launcher)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let mut first = ChildGuard(Some(up(&logs)));
+    let launcher = first.0.as_ref().unwrap().id();
+    // the services' pids, from their heartbeats
+    let mut pids = std::collections::BTreeMap::new();
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while pids.len() < 2 && Instant::now() < deadline {
+        if let Ok(h) = heartbeats.recv_timeout(Duration::from_millis(200)) {
+            pids.insert(h.msg.service.clone(), h.msg.pid);
+        }
+    }
+    assert_eq!(pids.len(), 2, "{pids:?}");
+
+    let mut second = ChildGuard(Some(up(&logs)));
+    let deadline = Instant::now() + Duration::from_secs(15);
+    while second.0.as_mut().unwrap().try_wait().unwrap().is_none() {
+        // (the guard kills it when this fails)
+        assert!(
+            Instant::now() < deadline,
+            "a second up on the same logs kept running"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let second = second.0.take().unwrap().wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&second.stderr);
+    assert!(!second.status.success(), "a second up started");
+    assert!(
+        stderr.contains(&format!(
+            "{} is in use by `apprentice up` session",
+            logs.display()
+        )) && stderr.contains(&format!("pid {launcher}")),
+        "{stderr}"
+    );
+    // the second up started nothing: still one kb, one sim
+    let mut instances = BTreeSet::new();
+    let t0 = Instant::now();
+    while t0.elapsed() < Duration::from_millis(2500) {
+        if let Ok(h) = heartbeats.recv_timeout(Duration::from_millis(100)) {
+            instances.insert((h.msg.service.clone(), h.msg.pid));
+        }
+    }
+    assert_eq!(instances.len(), 2, "{instances:?}");
+
+    // kill -9 of the launcher: its services go with it
+    let mut c = first.0.take().unwrap();
+    c.kill().unwrap();
+    c.wait().unwrap();
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while !pids.values().all(|&p| gone(p)) && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let alive: Vec<_> = pids.iter().filter(|(_, &p)| !gone(p)).collect();
+    assert!(alive.is_empty(), "orphans after kill -9 of up: {alive:?}");
+    // and the log directory is free again
+    let mut third = ChildGuard(Some(up(&logs)));
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let mut back = BTreeSet::new();
+    while back.len() < 2 && Instant::now() < deadline {
+        if let Ok(h) = heartbeats.recv_timeout(Duration::from_millis(200)) {
+            if !pids.values().any(|&p| p == h.msg.pid) {
+                back.insert(h.msg.service.clone());
+            }
+        }
+    }
+    assert_eq!(back.len(), 2, "{back:?}");
+    assert!(third.terminate(20).unwrap().success());
+}

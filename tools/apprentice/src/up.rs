@@ -13,6 +13,12 @@
 //! to `--stop-timeout`, SIGKILL), a log file `<logs>/<session>/<service>.log`, and its lines on
 //! the terminal prefixed with `[service]`. A service that exits on its own is restarted after 1,
 //! 2, 4 ... 30 s (reset after 60 s of running).
+//!
+//! Services die with the launcher: each is started with `PR_SET_PDEATHSIG` = SIGTERM (Linux), so
+//! kill -9 of `apprentice up` leaves no orphans (they stop as on Ctrl-C). One launcher per log
+//! directory: `<logs>/up.lock` is held with an exclusive `flock` for the launcher's life (the
+//! kernel drops it when the launcher dies); a second `up` on the same `--logs` refuses, naming
+//! the running session, its pid and bus.
 
 use anyhow::{bail, Context};
 use apprentice_lcm::Lcm;
@@ -287,6 +293,101 @@ fn pump(
         });
 }
 
+/// Asks the kernel to send SIGTERM to the calling (child) process when the thread that spawned
+/// it exits: the launcher's main thread, which starts every service and lives as long as the
+/// launcher. Runs between fork and exec, so only async-signal-safe calls (prctl, getppid).
+fn die_with_parent(cmd: &mut Command) {
+    let parent = std::process::id() as libc::pid_t;
+    let hook = move || {
+        // SAFETY: prctl(PR_SET_PDEATHSIG) and getppid are async-signal-safe system calls
+        // without memory effects in this process.
+        #[allow(unsafe_code)]
+        let (rc, ppid) = unsafe {
+            (
+                libc::prctl(
+                    libc::PR_SET_PDEATHSIG,
+                    libc::SIGTERM as libc::c_ulong,
+                    0,
+                    0,
+                    0,
+                ),
+                libc::getppid(),
+            )
+        };
+        if rc != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        // the launcher died between fork and prctl: do not start an orphan
+        if ppid != parent {
+            return Err(std::io::Error::other("the launcher exited while starting"));
+        }
+        Ok(())
+    };
+    // SAFETY: the hook only makes the two system calls above (no allocation, no locks).
+    #[allow(unsafe_code)]
+    unsafe {
+        cmd.pre_exec(hook);
+    }
+}
+
+/// What `<logs>/up.lock` says about the launcher that holds it.
+fn lock_text(session_id: &str, session: &Path, url: &str) -> String {
+    serde_json::json!({
+        "pid": std::process::id(), "session": session_id,
+        "dir": session.display().to_string(), "bus": url,
+    })
+    .to_string()
+}
+
+/// Takes `<logs>/up.lock` for the life of the launcher, or names the session that holds it.
+fn lock_logs(
+    logs: &Path,
+    session_id: &str,
+    session: &Path,
+    url: &str,
+) -> anyhow::Result<std::fs::File> {
+    use std::io::{Read, Seek};
+    std::fs::create_dir_all(logs).with_context(|| format!("create {}", logs.display()))?;
+    let path = logs.join("up.lock");
+    let mut f = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(&path)
+        .with_context(|| format!("open {}", path.display()))?;
+    match f.try_lock() {
+        Ok(()) => {}
+        Err(std::fs::TryLockError::WouldBlock) => {
+            let mut text = String::new();
+            let _ = f.read_to_string(&mut text);
+            let v: serde_json::Value = serde_json::from_str(&text).unwrap_or_default();
+            let field = |k: &str| match &v[k] {
+                serde_json::Value::Null => "?".to_string(),
+                serde_json::Value::String(s) => s.clone(),
+                other => other.to_string(),
+            };
+            bail!(
+                "{} is in use by `apprentice up` session {} (pid {}, bus {}, logs in {}): stop it first (Ctrl-C, or kill {}), or give another --logs",
+                logs.display(),
+                field("session"),
+                field("pid"),
+                field("bus"),
+                field("dir"),
+                field("pid"),
+            );
+        }
+        Err(std::fs::TryLockError::Error(e)) => {
+            return Err(e).with_context(|| format!("lock {}", path.display()))
+        }
+    }
+    f.set_len(0)
+        .and_then(|_| f.rewind())
+        .and_then(|_| f.write_all(lock_text(session_id, session, url).as_bytes()))
+        .with_context(|| format!("write {}", path.display()))?;
+    Ok(f)
+}
+
 fn start(r: &mut Running) -> anyhow::Result<()> {
     let mut cmd = Command::new(&r.spec.exe);
     cmd.args(&r.spec.args)
@@ -295,6 +396,7 @@ fn start(r: &mut Running) -> anyhow::Result<()> {
         .stderr(Stdio::piped())
         // own process group: a terminal's Ctrl-C reaches only the launcher
         .process_group(0);
+    die_with_parent(&mut cmd);
     let mut child = cmd
         .spawn()
         .with_context(|| format!("start {}", r.spec.exe.display()))?;
@@ -373,6 +475,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     };
     let session_id = session_name();
     let session = a.logs.join(&session_id);
+    // (after the re-exec into the namespace: exec closes the lock's descriptor)
+    let _lock = lock_logs(&a.logs, &session_id, &session, &url)?;
     std::fs::create_dir_all(&session).with_context(|| format!("create {}", session.display()))?;
     std::fs::write(
         session.join("session.json"),
@@ -511,6 +615,28 @@ fn state_name(s: i8) -> &'static str {
     }
 }
 
+/// One line per service heard from more than one instance (two stacks on one bus, or an orphan
+/// of a killed launcher): `kb: 2 instances (pids 10, 11)`.
+fn duplicates(seen: &BTreeMap<String, heartbeat_t>) -> Vec<String> {
+    let mut by_service: BTreeMap<&str, Vec<i32>> = BTreeMap::new();
+    for h in seen.values() {
+        by_service.entry(&h.service).or_default().push(h.pid);
+    }
+    by_service
+        .into_iter()
+        .filter(|(_, pids)| pids.len() > 1)
+        .map(|(name, mut pids)| {
+            pids.sort_unstable();
+            let pids: Vec<String> = pids.iter().map(i32::to_string).collect();
+            format!(
+                "{name}: {} instances (pids {})",
+                pids.len(),
+                pids.join(", ")
+            )
+        })
+        .collect()
+}
+
 /// `apprentice status`: the services heard on the bus within `--listen` seconds.
 pub fn status(a: StatusArgs) -> anyhow::Result<()> {
     let lcm = Lcm::new_or_env(a.bus.as_deref())?;
@@ -549,12 +675,30 @@ pub fn status(a: StatusArgs) -> anyhow::Result<()> {
             h.detail
         );
     }
+    for d in duplicates(&seen) {
+        println!("DUPLICATE {d}: more than one stack on this bus?");
+    }
     Ok(())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn status_names_services_heard_from_two_instances() {
+        let hb = |service: &str, pid: i32| heartbeat_t {
+            service: service.into(),
+            pid,
+            instance: format!("{service}-{pid}"),
+            ..Default::default()
+        };
+        let seen: BTreeMap<String, heartbeat_t> = [hb("kb", 11), hb("sim", 12), hb("kb", 10)]
+            .into_iter()
+            .map(|h| (h.instance.clone(), h))
+            .collect();
+        assert_eq!(duplicates(&seen), vec!["kb: 2 instances (pids 10, 11)"]);
+    }
 
     #[test]
     fn restart_backoff_doubles_to_30_s() {
