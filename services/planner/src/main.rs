@@ -24,6 +24,9 @@ struct Args {
     /// Largest time budget any request gets, seconds.
     #[arg(long, default_value_t = 5.0)]
     max_budget_s: f64,
+    /// Requests waiting for a worker, at most; more are answered BUSY at once.
+    #[arg(long, default_value_t = apprentice_planner::service::QUEUE_CAPACITY)]
+    queue: usize,
     #[command(flatten)]
     bus: BusArgs,
     #[command(flatten)]
@@ -52,11 +55,10 @@ fn real_main() -> anyhow::Result<()> {
         format!("robot {}, {workers} workers", robot.name),
     );
     let _hb = Heartbeat::start(lcm.clone(), SERVICE, stats.clone(), clock.clone());
-    let service = Arc::new(PlannerService::new(
-        Arc::new(robot),
-        clock,
-        args.max_budget_s,
-    ));
+    let service = Arc::new(
+        PlannerService::new(Arc::new(robot), clock, args.max_budget_s)
+            .with_queue_capacity(args.queue),
+    );
     log::info!(
         "planner serving {} with {workers} workers",
         service.robot.name

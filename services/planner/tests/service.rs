@@ -109,3 +109,120 @@ fn plans_and_error_replies_over_memq() {
     );
     assert_eq!(stats.errors.load(std::sync::atomic::Ordering::Relaxed), 3);
 }
+
+/// A request that keeps one worker busy for a while: a target 2 m away (infeasible, 40 starts,
+/// every penalty raise tried).
+fn blocker(robot: &Robot) -> String {
+    use apprentice_contract::constraints::{Constraint, PoseTarget};
+    use apprentice_contract::Pose;
+    use apprentice_robot::nalgebra::{UnitQuaternion, Vector3};
+    let mut req = problem_sets::pose_targets(robot, 1, &mut problem_sets::seeded_rng(9))
+        .unwrap()
+        .remove(0);
+    req.effectors[0].constraints = vec![Constraint::PoseTarget(PoseTarget {
+        pose: Pose::from_parts(Vector3::new(2.0, 0.0, 0.5), UnitQuaternion::identity()),
+        position_tolerance_m: 0.001,
+        orientation_tolerance_rad: None,
+    })];
+    // many starts, each infeasible: hundreds of milliseconds at least, capped by the budget
+    req.options.max_starts = 40;
+    req.options.time_budget_s = 3.0;
+    serde_json::to_string(&req).unwrap()
+}
+
+fn with_timeout(mut r: plan_request_t, timeout_us: i64) -> plan_request_t {
+    r.header.timeout_us = timeout_us;
+    r
+}
+
+/// Issue 19, finding 8: after heavy requests a trivial one with a 1 s timeout was answered after
+/// 20 s, and most answers came after their requester's deadline. Now, with one worker busy: a
+/// request whose deadline passes in the queue is answered with an EXPIRED error (code TIMEOUT)
+/// and not planned, queued requests are served earliest deadline first, and the queue is bounded.
+#[test]
+fn expired_requests_are_answered_expired_and_the_queue_serves_deadlines_first() {
+    let lcm = Lcm::new("memq://planner-deadlines").unwrap();
+    let robot = Arc::new(Robot::load("iiwa14").unwrap());
+    let svc = Arc::new(
+        PlannerService::new(robot.clone(), Arc::new(ManualClock::new(42)), 5.0)
+            .with_queue_capacity(2),
+    );
+    let stats = Arc::new(ServiceStats::default());
+    let shutdown = Shutdown::manual();
+    let plans = lcm.subscribe_on(channels::PLAN, 100).unwrap();
+    let errors = lcm.subscribe_on(channels::ERROR_REPLY, 100).unwrap();
+    let th = {
+        let (lcm, stats, shutdown) = (lcm.clone(), stats.clone(), shutdown.clone());
+        std::thread::spawn(move || run(&lcm, svc, stats, &shutdown, 1).unwrap())
+    };
+    std::thread::sleep(Duration::from_millis(50));
+    let easy = serde_json::to_string(
+        &problem_sets::pose_targets(&robot, 1, &mut problem_sets::seeded_rng(1))
+            .unwrap()
+            .remove(0),
+    )
+    .unwrap();
+    let send = |r: plan_request_t| lcm.publish_on(channels::PLAN_REQUEST, &r).unwrap();
+    let collect = |n: usize| {
+        let mut answered = Vec::new();
+        let mut errs = std::collections::BTreeMap::new();
+        let deadline = std::time::Instant::now() + Duration::from_secs(60);
+        while answered.len() + errs.len() < n && std::time::Instant::now() < deadline {
+            while let Ok(e) = errors.recv_timeout(Duration::ZERO) {
+                errs.insert(e.msg.request_id.clone(), e.msg);
+            }
+            if let Ok(p) = plans.recv_timeout(Duration::from_millis(20)) {
+                answered.push(p.msg.request_id.clone());
+            }
+        }
+        (answered, errs)
+    };
+    // The worker takes the blocker; behind it two with deadlines (the later one sent first),
+    // then two more than the queue holds.
+    send(request("block", "iiwa14", blocker(&robot)));
+    std::thread::sleep(Duration::from_millis(50));
+    send(with_timeout(
+        request("late", "iiwa14", easy.clone()),
+        60_000_000,
+    ));
+    send(with_timeout(
+        request("soon", "iiwa14", easy.clone()),
+        30_000_000,
+    ));
+    send(with_timeout(
+        request("over-1", "iiwa14", easy.clone()),
+        60_000_000,
+    ));
+    send(with_timeout(
+        request("over-2", "iiwa14", easy.clone()),
+        60_000_000,
+    ));
+    let (answered, errs) = collect(5);
+    // planned, in this order: the blocker, then the earlier deadline
+    assert_eq!(answered, vec!["block", "soon", "late"], "errors {errs:?}");
+    for id in ["over-1", "over-2"] {
+        let e = &errs[id];
+        assert_eq!(e.code, error_reply_t::CODE_BUSY, "{id}");
+        assert!(
+            e.message.contains("queue is full (2 waiting)"),
+            "{}",
+            e.message
+        );
+    }
+    assert_eq!(errs.len(), 2, "{errs:?}");
+    // A request whose deadline passes while it waits is answered EXPIRED, not planned.
+    send(request("block-2", "iiwa14", blocker(&robot)));
+    std::thread::sleep(Duration::from_millis(50));
+    send(with_timeout(
+        request("expires", "iiwa14", easy.clone()),
+        1_000,
+    ));
+    let (answered, errs) = collect(2);
+    shutdown.request();
+    th.join().unwrap();
+    assert_eq!(answered, vec!["block-2"], "errors {errs:?}");
+    let e = &errs["expires"];
+    assert_eq!(e.code, error_reply_t::CODE_TIMEOUT);
+    assert!(e.message.starts_with("EXPIRED"), "{}", e.message);
+    assert!(e.message.contains("not planned"), "{}", e.message);
+}
