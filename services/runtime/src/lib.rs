@@ -271,7 +271,8 @@ impl BusArgs {
 
 /// An error and its causes as one line, each said once: `outer: cause: root`. A cause whose
 /// text the previous message already ends with (a `Display` that repeats its `#[source]`) is
-/// left out, so nothing prints as `X: X`.
+/// left out, so nothing prints as `X: X`; a cause that starts by naming what the previous
+/// message ended with (`robot FILE` then `FILE: robot config: ...`) does not name it again.
 pub fn error_chain(e: &(dyn std::error::Error + 'static)) -> String {
     let mut out = e.to_string();
     let mut last = out.clone();
@@ -279,8 +280,17 @@ pub fn error_chain(e: &(dyn std::error::Error + 'static)) -> String {
     while let Some(c) = cause {
         let text = c.to_string();
         if !text.is_empty() && !last.ends_with(&text) {
+            let said = last
+                .rsplit(char::is_whitespace)
+                .next()
+                .unwrap_or("")
+                .trim_matches(|ch| matches!(ch, '`' | '\'' | '"'));
+            let rest = (!said.is_empty())
+                .then(|| text.strip_prefix(said))
+                .flatten()
+                .and_then(|r| r.strip_prefix(": "));
             out.push_str(": ");
-            out.push_str(&text);
+            out.push_str(rest.unwrap_or(&text));
         }
         last = text;
         cause = c.source();
@@ -298,6 +308,21 @@ pub fn exit_with<E: AsRef<dyn std::error::Error>>(r: Result<(), E>) -> std::proc
             std::process::ExitCode::FAILURE
         }
     }
+}
+
+/// A plan's content digest, as an approval names it: lowercase hex SHA-256 of the `plan_t` as
+/// encoded on the wire (fingerprint first), the bytes the preview showed. `Err` when the plan does
+/// not encode (its arrays disagree with their length members): such a plan was never sent.
+pub fn plan_digest(
+    plan: &apprentice_lcmtypes::apprentice::plan_t,
+) -> Result<String, apprentice_lcm::EncodeError> {
+    use apprentice_lcm::Message;
+    use sha2::Digest;
+    let bytes = plan.encode()?;
+    Ok(sha2::Sha256::digest(&bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect())
 }
 
 #[cfg(test)]
@@ -331,6 +356,55 @@ mod tests {
             source: Inner::Field,
         };
         assert_eq!(error_chain(&e), "robot config: unknown field `bogus`");
+        // the context names the file, and so does the cause: said once
+        let e = anyhow_like(
+            "robot robots/x.toml",
+            Outer::Config {
+                source: Inner::Field,
+            },
+        );
+        assert_eq!(
+            error_chain(&e),
+            "robot robots/x.toml: unknown field `bogus`"
+        );
+        let e = anyhow_like(
+            "loading robot `robots/x.toml`",
+            Outer::Config {
+                source: Inner::Field,
+            },
+        );
+        assert_eq!(
+            error_chain(&e),
+            "loading robot `robots/x.toml`: unknown field `bogus`"
+        );
+        // a name, not the file: both are said
+        let e = anyhow_like(
+            "robot x",
+            Outer::Config {
+                source: Inner::Field,
+            },
+        );
+        assert_eq!(
+            error_chain(&e),
+            "robot x: robots/x.toml: unknown field `bogus`"
+        );
+    }
+
+    /// A context message over a source, as anyhow's `with_context` makes one.
+    #[derive(Debug)]
+    struct Context(&'static str, Outer);
+    impl std::fmt::Display for Context {
+        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            f.write_str(self.0)
+        }
+    }
+    impl std::error::Error for Context {
+        fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+            Some(&self.1)
+        }
+    }
+    fn anyhow_like(msg: &'static str, source: Outer) -> Context {
+        Context(msg, source)
     }
 
     #[test]
@@ -377,5 +451,37 @@ mod tests {
             "no robot 'x'",
         );
         assert_eq!((r.request_id, r.code, r.utime), (a, 2, 9));
+    }
+
+    #[test]
+    fn plan_digest_is_sha256_of_the_wire_bytes() {
+        use apprentice_lcm::Message;
+        use apprentice_lcmtypes::apprentice::plan_t;
+        use sha2::Digest;
+        let mut p = plan_t {
+            plan_id: "p".into(),
+            num_joints: 1,
+            joint_names: vec!["j".into()],
+            num_knots: 1,
+            q: vec![vec![0.5]],
+            t: vec![0.0],
+            ..Default::default()
+        };
+        let d = plan_digest(&p).unwrap();
+        assert_eq!(d.len(), 64);
+        let want: String = sha2::Sha256::digest(p.encode().unwrap())
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect();
+        assert_eq!(d, want);
+        // SHA-256 itself: the FIPS 180-2 "abc" vector
+        assert_eq!(
+            format!("{:x}", sha2::Sha256::digest(b"abc")),
+            "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
+        );
+        p.q[0][0] = 0.5000001;
+        assert_ne!(plan_digest(&p).unwrap(), d);
+        p.num_knots = 2;
+        assert!(plan_digest(&p).is_err());
     }
 }
