@@ -29,20 +29,29 @@ pub fn dtw<A: AsRef<[f64]>, B: AsRef<[f64]>>(a: &[A], b: &[B]) -> Alignment {
             path: Vec::new(),
         };
     }
-    // acc[i*m + j]: cost of the best path from (0,0) to (i,j).
+    // acc[i*m + j]: cost of the best path from (0,0) to (i,j). Filled row by row on slices of
+    // the previous and the current row (no index arithmetic or bounds checks in the inner loop).
     let mut acc = vec![0.0f64; n * m];
-    for i in 0..n {
-        for j in 0..m {
-            let d = dist(a[i].as_ref(), b[j].as_ref());
-            let best = match (i, j) {
-                (0, 0) => 0.0,
-                (0, _) => acc[j - 1],
-                (_, 0) => acc[(i - 1) * m],
-                _ => acc[(i - 1) * m + j - 1]
-                    .min(acc[(i - 1) * m + j])
-                    .min(acc[i * m + j - 1]),
-            };
-            acc[i * m + j] = best + d;
+    let b0 = b[0].as_ref();
+    {
+        let a0 = a[0].as_ref();
+        let mut run = 0.0;
+        for (cell, bj) in acc[..m].iter_mut().zip(b) {
+            run += dist(a0, bj.as_ref());
+            *cell = run;
+        }
+    }
+    for i in 1..n {
+        let ai = a[i].as_ref();
+        let (done, rest) = acc.split_at_mut(i * m);
+        let prev = &done[(i - 1) * m..];
+        let cur = &mut rest[..m];
+        let mut left = prev[0] + dist(ai, b0);
+        cur[0] = left;
+        for ((cell, bj), up) in cur[1..].iter_mut().zip(&b[1..]).zip(prev.windows(2)) {
+            // up[0] = acc[i-1][j-1] (diagonal), up[1] = acc[i-1][j].
+            left = up[0].min(up[1]).min(left) + dist(ai, bj.as_ref());
+            *cell = left;
         }
     }
     let mut path = Vec::with_capacity(n + m);

@@ -3,6 +3,7 @@
 
 use clap::Subcommand;
 
+mod cclfd;
 mod lcm;
 mod logger;
 mod perception;
@@ -30,6 +31,11 @@ enum BenchCommand {
     /// Must run inside a private network namespace:
     /// `tools/netns-run target/release/apprentice bench logger`.
     Logger(logger::LoggerArgs),
+    /// CC-LfD kernels (DTW of the pour demonstrations, keyframe KDE fit / sample / score)
+    /// against dtaidistance and scikit-learn on the same arrays, in the same run.
+    ///
+    /// No bus: `target/release/apprentice bench cclfd` (needs `tools/setup.sh --bench`).
+    Cclfd(cclfd::CclfdArgs),
     /// One side of the LCM benchmark (used by `bench lcm`; the C twin is tools/bench/lcm_peer.c).
     #[command(hide = true)]
     LcmPeer(lcm::PeerArgs),
@@ -41,5 +47,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         BenchCommand::LcmPeer(a) => lcm::peer(a),
         BenchCommand::Perception(a) => perception::run(a),
         BenchCommand::Logger(a) => logger::run(a),
+        BenchCommand::Cclfd(a) => cclfd::run(a),
     }
 }

@@ -495,7 +495,7 @@ impl Ctx {
     }
 }
 
-fn repo_root() -> Option<PathBuf> {
+pub(super) fn repo_root() -> Option<PathBuf> {
     let mut d = std::env::current_dir().ok()?;
     loop {
         if d.join("tools/bench/lcm_peer.c").is_file() {
