@@ -37,4 +37,12 @@ pub enum ContractError {
     },
     #[error("robot {robot} has no end effector for role {role}")]
     UnmappedRole { robot: String, role: Role },
+    /// A skill model learned for one robot (a CC-LfD model's joint configurations are that
+    /// robot's) offered to a service of another.
+    #[error("skill model {model} is for robot {model_robot}, not {robot}")]
+    WrongRobot {
+        model: String,
+        model_robot: String,
+        robot: String,
+    },
 }

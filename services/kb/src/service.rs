@@ -123,17 +123,61 @@ impl KbService {
         if let Some(n) = name {
             model.name = n.to_string();
         }
-        if let Some(map) = &self.robot {
-            if let Some(role) = model.roles.iter().find(|r| !map.effectors.contains_key(*r)) {
-                return Err(ContractError::UnmappedRole {
-                    robot: map.robot.clone(),
-                    role: role.clone(),
+        let model = SkillModel::Clearn(model);
+        self.check_robot(&model)?;
+        self.store.put_task(&model)?;
+        model.into_clearn().map_err(KbError::from)
+    }
+
+    /// Validates and stores a skill model of any family (the tagged [`SkillModel`] JSON, e.g. a
+    /// CC-LfD model from `apprentice cclfd learn`) under its name; returns it. With a robot, a
+    /// model it cannot run is refused and nothing is stored (see [`Self::for_robot`]).
+    pub fn submit_task(&mut self, json: &str) -> Result<SkillModel, KbError> {
+        let model = SkillModel::from_json(json)?;
+        if model.name().is_empty() {
+            return Err(ContractError::EmptyId {
+                what: format!("{} skill model name", model.family()),
+            }
+            .into());
+        }
+        self.check_robot(&model)?;
+        self.store.put_task(&model)?;
+        Ok(model)
+    }
+
+    /// With a robot: a C-LEARN task must have an effector for every role (`UnmappedRole`); a
+    /// CC-LfD model, whose keyframes are one robot's joint configurations, must be of this robot
+    /// (`WrongRobot`).
+    fn check_robot(&self, model: &SkillModel) -> Result<(), ContractError> {
+        let Some(map) = &self.robot else {
+            return Ok(());
+        };
+        match model {
+            SkillModel::Clearn(m) => {
+                if let Some(role) = m.roles.iter().find(|r| !map.effectors.contains_key(*r)) {
+                    return Err(ContractError::UnmappedRole {
+                        robot: map.robot.clone(),
+                        role: role.clone(),
+                    });
                 }
-                .into());
+            }
+            SkillModel::Cclfd(m) => {
+                if m.robot != map.robot {
+                    return Err(ContractError::WrongRobot {
+                        model: m.name.clone(),
+                        model_robot: m.robot.clone(),
+                        robot: map.robot.clone(),
+                    });
+                }
+            }
+            other => {
+                return Err(ContractError::WrongFamily {
+                    expected: "clearn or cclfd",
+                    found: other.family(),
+                })
             }
         }
-        self.store.put_task(&SkillModel::Clearn(model.clone()))?;
-        Ok(model)
+        Ok(())
     }
 
     pub fn task_model(&self, name: &str) -> Result<SkillModel, KbError> {
