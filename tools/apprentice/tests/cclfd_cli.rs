@@ -184,3 +184,60 @@ fn learn_takes_the_recorded_frame_and_refuses_an_unknown_one() {
         "{stderr}"
     );
 }
+
+#[test]
+fn a_learned_model_goes_through_the_kb_store_unchanged() {
+    let model = tmp("kb-place.json");
+    let (code, _, stderr) = apprentice(&[
+        "cclfd",
+        "learn",
+        "--demos",
+        &data("place_atop_repair/raw"),
+        "--config",
+        &data("place_atop_repair/config.json"),
+        "--out",
+        model.to_str().unwrap(),
+    ]);
+    assert_eq!(code, Some(0), "{stderr}");
+    let store = tmp("kb-store");
+    let _ = std::fs::remove_dir_all(&store);
+    let (code, stdout, stderr) = apprentice(&[
+        "kb",
+        "import",
+        "--store",
+        store.to_str().unwrap(),
+        model.to_str().unwrap(),
+    ]);
+    assert_eq!(code, Some(0), "{stderr}");
+    assert_eq!(stdout.trim(), "imported task place_atop_repair (cclfd)");
+    let out = tmp("kb-export");
+    let _ = std::fs::remove_dir_all(&out);
+    let (code, _, stderr) = apprentice(&[
+        "kb",
+        "export",
+        "--store",
+        store.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, Some(0), "{stderr}");
+    let exported = out.join("task/place_atop_repair.json");
+    let read = |p: &Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+    };
+    assert_eq!(read(&exported), read(&model));
+    // The exported model samples like the learned one.
+    let sample = |p: &Path| {
+        let (code, stdout, stderr) = apprentice(&[
+            "cclfd",
+            "sample",
+            p.to_str().unwrap(),
+            "--seed",
+            "4",
+            "--json",
+        ]);
+        assert_eq!(code, Some(0), "{stderr}");
+        stdout
+    };
+    assert_eq!(sample(&exported), sample(&model));
+}
