@@ -92,7 +92,9 @@ struct exec_status_t
 pub const LCM_SCHEMA_1: &str = r#"package apprentice;
 
 // Executor (apprentice-executor): the only process that moves the robot. It executes a plan (plan_t
-// on PLAN) only after an approval naming that plan id, and reports on EXEC_STATUS.
+// on PLAN) only after an approval naming that plan id and its content digest, and reports on
+// EXEC_STATUS. A plan republished under an id it already holds or ran, with other content, is
+// refused.
 
 // Approve or reject a previewed plan (channel PLAN_APPROVAL). Refusals come back as an
 // error_reply_t echoing header.request_id, and as an exec_status_t with state REFUSED.
@@ -100,6 +102,10 @@ struct plan_approval_t
 {
     request_header_t header;
     string  plan_id;
+    // the plan's content digest: lowercase hex SHA-256 of the plan_t as encoded on the wire
+    // (fingerprint included), i.e. of the bytes the preview showed. An approval runs the plan
+    // only when the plan held under plan_id has this digest; a reject needs none.
+    string  plan_digest;
     boolean approve;
     // who approved (console user, "scripted-operator", ...)
     string  operator_name;
@@ -1252,7 +1258,7 @@ impl Message for plan_approval_t {
     const FINGERPRINT: u64 = 0xf1ca0ddb96c90f41;
     const SOURCE: &'static str = LCM_SOURCE_1;
     const LCM_SCHEMA: &'static str = LCM_SCHEMA_1;
-    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Executor (apprentice-executor): the only process that moves the robot. It executes a plan (plan_t\non PLAN) only after an approval naming that plan id, and reports on EXEC_STATUS.\nApprove or reject a previewed plan (channel PLAN_APPROVAL). Refusals come back as an\nerror_reply_t echoing header.request_id, and as an exec_status_t with state REFUSED.","properties":{"approve":{"type":"boolean"},"header":{"description":"The request/reply convention of the bus: every request message starts with a request_header_t;\nthe reply (or the error_reply_t sent instead of it) echoes request_id.","properties":{"request_id":{"description":"unique per requester, e.g. \"console-4312-17\"","type":"string"},"sender":{"description":"the requesting service or tool","type":"string"},"timeout_us":{"description":"the requester gives up after this many microseconds (0: no deadline)","type":"integer"},"utime":{"type":"integer"}},"required":["utime","request_id","sender","timeout_us"],"type":"object"},"operator_name":{"description":"who approved (console user, \"scripted-operator\", ...)","type":"string"},"plan_id":{"type":"string"}},"required":["header","plan_id","approve","operator_name"],"title":"apprentice.plan_approval_t","type":"object"}"#);
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Executor (apprentice-executor): the only process that moves the robot. It executes a plan (plan_t\non PLAN) only after an approval naming that plan id and its content digest, and reports on\nEXEC_STATUS. A plan republished under an id it already holds or ran, with other content, is\nrefused.\nApprove or reject a previewed plan (channel PLAN_APPROVAL). Refusals come back as an\nerror_reply_t echoing header.request_id, and as an exec_status_t with state REFUSED.","properties":{"approve":{"type":"boolean"},"header":{"description":"The request/reply convention of the bus: every request message starts with a request_header_t;\nthe reply (or the error_reply_t sent instead of it) echoes request_id.","properties":{"request_id":{"description":"unique per requester, e.g. \"console-4312-17\"","type":"string"},"sender":{"description":"the requesting service or tool","type":"string"},"timeout_us":{"description":"the requester gives up after this many microseconds (0: no deadline)","type":"integer"},"utime":{"type":"integer"}},"required":["utime","request_id","sender","timeout_us"],"type":"object"},"operator_name":{"description":"who approved (console user, \"scripted-operator\", ...)","type":"string"},"plan_digest":{"description":"the plan's content digest: lowercase hex SHA-256 of the plan_t as encoded on the wire\n(fingerprint included), i.e. of the bytes the preview showed. An approval runs the plan\nonly when the plan held under plan_id has this digest; a reject needs none.","type":"string"},"plan_id":{"type":"string"}},"required":["header","plan_id","plan_digest","approve","operator_name"],"title":"apprentice.plan_approval_t","type":"object"}"#);
     const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
