@@ -22,6 +22,14 @@ pub enum ImageError {
     Png { message: String },
     #[error("JPEG decode failed: {message}")]
     Jpeg { message: String },
+    #[error("{format} image declares {width}x{height} ({bytes} bytes decoded), over the limit of {limit} bytes (--max-image-bytes); refused before decoding")]
+    TooLarge {
+        format: &'static str,
+        width: usize,
+        height: usize,
+        bytes: u128,
+        limit: usize,
+    },
     #[error("unsupported pixel layout: {what}")]
     Unsupported { what: String },
     #[error(transparent)]

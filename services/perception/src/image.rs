@@ -6,23 +6,43 @@ use apprentice_scene::image::luma;
 use apprentice_scene::{BufferSizeError, GrayImage};
 use std::path::Path;
 
-/// Read a PGM/PPM (binary P5/P6, 8-bit), PNG or JPEG file as grey.
+/// The default limit on an image's declared decoded size, in bytes: 48 MiB. A 4K camera frame
+/// at 4 bytes a pixel (4096 x 2160 x 4 = 35,389,440 bytes, 33.75 MiB) fits with 42 % to spare;
+/// a PNG or JPEG whose header declares more is refused ([`ImageError::TooLarge`]) before any
+/// pixel buffer is allocated. `--max-image-bytes` of `apprentice-perception` and
+/// `apprentice perceive` changes it.
+pub const DEFAULT_MAX_IMAGE_BYTES: usize = 48 << 20;
+
+/// Read a PGM/PPM (binary P5/P6, 8-bit), PNG or JPEG file as grey, with the default size limit
+/// ([`DEFAULT_MAX_IMAGE_BYTES`]).
 pub fn open(path: impl AsRef<Path>) -> Result<GrayImage, ImageError> {
+    open_limited(path, DEFAULT_MAX_IMAGE_BYTES)
+}
+
+/// [`open`] refusing an image whose header declares more than `max_bytes` decoded bytes.
+pub fn open_limited(path: impl AsRef<Path>, max_bytes: usize) -> Result<GrayImage, ImageError> {
     let path = path.as_ref();
     let bytes = std::fs::read(path).map_err(|source| ImageError::Io {
         path: path.to_path_buf(),
         source,
     })?;
-    decode(&bytes)
+    decode_limited(&bytes, max_bytes)
 }
 
-/// Decode PGM/PPM, PNG or JPEG bytes (format from the magic number). Colour is reduced to
-/// luma; JPEG is decoded straight to its Y plane.
+/// Decode PGM/PPM, PNG or JPEG bytes (format from the magic number) with the default size limit.
+/// Colour is reduced to luma; JPEG is decoded straight to its Y plane.
 pub fn decode(bytes: &[u8]) -> Result<GrayImage, ImageError> {
+    decode_limited(bytes, DEFAULT_MAX_IMAGE_BYTES)
+}
+
+/// [`decode`] refusing an image whose header declares more than `max_bytes` decoded bytes
+/// (width x height x the decoder's bytes per pixel: PNG's output buffer after expansion, JPEG's
+/// components, PNM's channels), checked before any pixel buffer is allocated.
+pub fn decode_limited(bytes: &[u8], max_bytes: usize) -> Result<GrayImage, ImageError> {
     match bytes {
-        [b'P', b'5' | b'6', ..] => decode_pnm(bytes),
-        [0x89, b'P', b'N', b'G', ..] => decode_png(bytes),
-        [0xff, 0xd8, ..] => decode_jpeg(bytes),
+        [b'P', b'5' | b'6', ..] => decode_pnm(bytes, max_bytes),
+        [0x89, b'P', b'N', b'G', ..] => decode_png(bytes, max_bytes),
+        [0xff, 0xd8, ..] => decode_jpeg(bytes, max_bytes),
         _ => Err(ImageError::UnknownFormat {
             magic: bytes.iter().take(4).copied().collect(),
         }),
@@ -31,6 +51,7 @@ pub fn decode(bytes: &[u8]) -> Result<GrayImage, ImageError> {
 
 /// Convert a camera frame as carried by bot_core `image_t` (`width`, `height`, `row_stride`,
 /// `pixelformat`, `data`): GRAY, RGB, BGR, RGBA, BGRA and MJPEG (JPEG bytes) are supported.
+/// The default size limit applies ([`from_camera_frame_limited`]).
 pub fn from_camera_frame(
     width: usize,
     height: usize,
@@ -38,12 +59,32 @@ pub fn from_camera_frame(
     pixelformat: i32,
     data: &[u8],
 ) -> Result<GrayImage, ImageError> {
+    from_camera_frame_limited(
+        width,
+        height,
+        row_stride,
+        pixelformat,
+        data,
+        DEFAULT_MAX_IMAGE_BYTES,
+    )
+}
+
+/// [`from_camera_frame`] refusing a frame that declares more than `max_bytes` (width x height x
+/// bytes per pixel; for MJPEG, what the JPEG header declares) before converting or decoding it.
+pub fn from_camera_frame_limited(
+    width: usize,
+    height: usize,
+    row_stride: usize,
+    pixelformat: i32,
+    data: &[u8],
+    max_bytes: usize,
+) -> Result<GrayImage, ImageError> {
     let channels = match pixelformat {
         pixel_format::GRAY => 1,
         pixel_format::RGB | pixel_format::BGR => 3,
         pixel_format::RGBA | pixel_format::BGRA => 4,
         pixel_format::MJPEG => {
-            let img = decode_jpeg(data)?;
+            let img = decode_jpeg(data, max_bytes)?;
             if (img.width(), img.height()) != (width, height) {
                 return Err(ImageError::Unsupported {
                     what: format!(
@@ -61,6 +102,7 @@ pub fn from_camera_frame(
             })
         }
     };
+    check_declared("image_t", width, height, channels, max_bytes)?;
     let row_bytes = width * channels;
     let needed = if height == 0 {
         0
@@ -105,7 +147,28 @@ pub mod pixel_format {
     pub const MJPEG: i32 = 1196444237;
 }
 
-fn decode_pnm(bytes: &[u8]) -> Result<GrayImage, ImageError> {
+/// Refuse an image whose declared `width x height x bytes_per_pixel` exceeds `max_bytes`.
+fn check_declared(
+    format: &'static str,
+    width: usize,
+    height: usize,
+    bytes_per_pixel: usize,
+    max_bytes: usize,
+) -> Result<(), ImageError> {
+    let bytes = width as u128 * height as u128 * bytes_per_pixel as u128;
+    if bytes > max_bytes as u128 {
+        return Err(ImageError::TooLarge {
+            format,
+            width,
+            height,
+            bytes,
+            limit: max_bytes,
+        });
+    }
+    Ok(())
+}
+
+fn decode_pnm(bytes: &[u8], max_bytes: usize) -> Result<GrayImage, ImageError> {
     let channels = if bytes.get(1) == Some(&b'6') { 3 } else { 1 };
     // Header: magic, width, height, maxval, separated by whitespace; '#' comments to end of line;
     // exactly one whitespace byte before the raster.
@@ -149,6 +212,7 @@ fn decode_pnm(bytes: &[u8]) -> Result<GrayImage, ImageError> {
     }
     pos += 1;
     let [width, height, maxval] = fields;
+    check_declared("PNM", width, height, channels, max_bytes)?;
     if maxval != 255 {
         return Err(ImageError::Unsupported {
             what: format!("PNM maxval {maxval} (only 255 is supported)"),
@@ -175,17 +239,36 @@ fn decode_pnm(bytes: &[u8]) -> Result<GrayImage, ImageError> {
     }
 }
 
-fn decode_png(bytes: &[u8]) -> Result<GrayImage, ImageError> {
+fn decode_png(bytes: &[u8], max_bytes: usize) -> Result<GrayImage, ImageError> {
     let png_err = |e: png::DecodingError| ImageError::Png {
         message: e.to_string(),
     };
     let mut decoder = png::Decoder::new(std::io::Cursor::new(bytes));
     // Expand palettes and low bit depths to 8 bits; strip 16-bit to 8.
     decoder.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
+    // read_info reads the chunks up to the first IDAT: the header, not the pixels.
     let mut reader = decoder.read_info().map_err(png_err)?;
-    let size = reader.output_buffer_size().ok_or(ImageError::Unsupported {
-        what: "PNG too large".to_string(),
-    })?;
+    let (declared_w, declared_h) = reader.info().size();
+    let (declared_w, declared_h) = (declared_w as usize, declared_h as usize);
+    let Some(size) = reader.output_buffer_size() else {
+        // The output size overflows usize: far over any limit.
+        return Err(ImageError::TooLarge {
+            format: "PNG",
+            width: declared_w,
+            height: declared_h,
+            bytes: u128::from(u64::MAX),
+            limit: max_bytes,
+        });
+    };
+    if size > max_bytes {
+        return Err(ImageError::TooLarge {
+            format: "PNG",
+            width: declared_w,
+            height: declared_h,
+            bytes: size as u128,
+            limit: max_bytes,
+        });
+    }
     let mut buf = vec![0u8; size];
     let info = reader.next_frame(&mut buf).map_err(png_err)?;
     let (width, height) = (info.width as usize, info.height as usize);
@@ -216,20 +299,33 @@ fn decode_png(bytes: &[u8]) -> Result<GrayImage, ImageError> {
     Ok(GrayImage::from_vec(width, height, data)?)
 }
 
-fn decode_jpeg(bytes: &[u8]) -> Result<GrayImage, ImageError> {
+fn decode_jpeg(bytes: &[u8], max_bytes: usize) -> Result<GrayImage, ImageError> {
     use zune_jpeg::zune_core::bytestream::ZCursor;
     use zune_jpeg::zune_core::colorspace::ColorSpace;
     use zune_jpeg::zune_core::options::DecoderOptions;
     let jpeg_err = |e: zune_jpeg::errors::DecodeErrors| ImageError::Jpeg {
         message: format!("{e:?}"),
     };
-    let options = DecoderOptions::default().jpeg_set_out_colorspace(ColorSpace::Luma);
+    // zune's own side limits (16384 by default) are lifted to the format's maximum so that the
+    // byte limit below decides, with its named error.
+    let options = DecoderOptions::default()
+        .jpeg_set_out_colorspace(ColorSpace::Luma)
+        .set_max_width(usize::from(u16::MAX))
+        .set_max_height(usize::from(u16::MAX));
     let mut decoder = zune_jpeg::JpegDecoder::new_with_options(ZCursor::new(bytes), options);
     decoder.decode_headers().map_err(jpeg_err)?;
     let info = decoder.info().ok_or(ImageError::Jpeg {
         message: "no image header".to_string(),
     })?;
     let (width, height) = (usize::from(info.width), usize::from(info.height));
+    // The decoder keeps a plane per component (progressive JPEG: all of them at once).
+    check_declared(
+        "JPEG",
+        width,
+        height,
+        usize::from(info.components.max(1)),
+        max_bytes,
+    )?;
     let size = decoder.output_buffer_size().ok_or(ImageError::Jpeg {
         message: "no output size".to_string(),
     })?;

@@ -20,6 +20,11 @@ struct Args {
     /// camera pose then follows EST_ROBOT_STATE instead of the scene's fixed mount.
     #[arg(long)]
     robot: Option<String>,
+    /// Refuse camera images whose declared decoded size (width x height x bytes per pixel; for
+    /// MJPEG what the JPEG header declares) exceeds this many bytes, before decoding them. The
+    /// default, 48 MiB, holds a 4096x2160 frame at 4 bytes a pixel with 42 % to spare.
+    #[arg(long, value_name = "BYTES", default_value_t = apprentice_perception::image::DEFAULT_MAX_IMAGE_BYTES)]
+    max_image_bytes: usize,
     #[command(flatten)]
     bus: BusArgs,
     #[command(flatten)]
@@ -38,7 +43,8 @@ fn real_main() -> anyhow::Result<()> {
         Scene::load(&args.scene).with_context(|| format!("scene {}", args.scene.display()))?;
     let lcm = args.bus.open()?;
     let clock = Arc::new(SystemClock);
-    let mut service = PerceptionService::new(scene, clock.clone())?;
+    let mut service =
+        PerceptionService::new(scene, clock.clone())?.with_max_image_bytes(args.max_image_bytes);
     if let Some(r) = &args.robot {
         let robot = apprentice_robot::Robot::load(r).with_context(|| format!("robot {r}"))?;
         service = service.with_robot_mount(apprentice_perception::mount::RobotMount::new(robot)?);

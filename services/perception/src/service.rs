@@ -53,6 +53,10 @@ pub struct PerceptionService {
     mount: Option<crate::mount::RobotMount>,
     /// With a robot mount: whether a robot state has arrived yet.
     mount_known: bool,
+    /// Images whose declared decoded size exceeds this are refused before decoding.
+    max_image_bytes: usize,
+    /// How many images were refused for their declared size.
+    too_large: u64,
 }
 
 impl PerceptionService {
@@ -64,7 +68,22 @@ impl PerceptionService {
             last: BTreeMap::new(),
             mount: None,
             mount_known: true,
+            max_image_bytes: crate::image::DEFAULT_MAX_IMAGE_BYTES,
+            too_large: 0,
         })
+    }
+
+    /// Refuse images whose declared decoded size (width x height x bytes per pixel; for MJPEG
+    /// what the JPEG header declares) exceeds `max_bytes`
+    /// (default [`crate::image::DEFAULT_MAX_IMAGE_BYTES`]).
+    pub fn with_max_image_bytes(mut self, max_bytes: usize) -> Self {
+        self.max_image_bytes = max_bytes;
+        self
+    }
+
+    /// How many images were refused for their declared size ([`crate::ImageError::TooLarge`]).
+    pub fn images_too_large(&self) -> u64 {
+        self.too_large
     }
 
     /// Take the camera pose from the robot's `camera_mount` frame (by forward kinematics of each
@@ -135,7 +154,19 @@ impl PerceptionService {
         if w == 0 || h == 0 {
             return Err(bad());
         }
-        let gray = crate::image::from_camera_frame(w, h, stride, img.pixelformat, &img.data)?;
+        let gray = crate::image::from_camera_frame_limited(
+            w,
+            h,
+            stride,
+            img.pixelformat,
+            &img.data,
+            self.max_image_bytes,
+        )
+        .inspect_err(|e| {
+            if matches!(e, crate::ImageError::TooLarge { .. }) {
+                self.too_large += 1;
+            }
+        })?;
         let t0 = std::time::Instant::now();
         let frame = self.perception.process(&gray)?;
         let detect_ms = t0.elapsed().as_secs_f64() * 1e3;
@@ -277,7 +308,13 @@ pub fn run(
         stats.count_in();
         match service.handle_image(&m.msg) {
             Ok((tags, poses)) => {
-                let detail = format!("{} tags, {} objects", tags.ndetections, poses.nobjects);
+                let mut detail = format!("{} tags, {} objects", tags.ndetections, poses.nobjects);
+                if service.images_too_large() > 0 {
+                    detail += &format!(
+                        "; {} images refused as too large",
+                        service.images_too_large()
+                    );
+                }
                 lcm.publish_on(channels::TAG_DETECTIONS, &tags)?;
                 lcm.publish_on(channels::OBJECT_POSES, &poses)?;
                 stats.count_out();
@@ -289,9 +326,16 @@ pub fn run(
             }
             Err(e) => {
                 stats.count_error();
+                let mut detail = e.to_string();
+                if service.images_too_large() > 0 {
+                    detail += &format!(
+                        "; {} images refused as too large",
+                        service.images_too_large()
+                    );
+                }
                 stats.set_state(
                     apprentice_lcmtypes::apprentice::heartbeat_t::STATE_DEGRADED,
-                    e.to_string(),
+                    detail,
                 );
                 log::warn!("image on {} rejected: {e}", m.channel);
             }

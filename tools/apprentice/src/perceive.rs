@@ -30,6 +30,10 @@ pub struct Args {
     /// Detector threads.
     #[arg(long, default_value_t = 1)]
     threads: u32,
+    /// Refuse an image whose header declares more decoded bytes than this (width x height x bytes
+    /// per pixel), before decoding it. Default 48 MiB: a 4096x2160 frame at 4 bytes a pixel.
+    #[arg(long, value_name = "BYTES", default_value_t = apprentice_perception::image::DEFAULT_MAX_IMAGE_BYTES)]
+    max_image_bytes: usize,
     /// Print JSON: {"detections": [{"id", "corners", "margin", "pose": {"t", "R"}, "error"}]}.
     #[arg(long)]
     json: bool,
@@ -50,7 +54,7 @@ fn parse_camera(s: &str) -> Result<Intrinsics, String> {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let image = apprentice_perception::image::open(&args.image)
+    let image = apprentice_perception::image::open_limited(&args.image, args.max_image_bytes)
         .with_context(|| format!("reading {}", args.image.display()))?;
     let mut detector = Detector::new(DetectorConfig {
         families: vec![args.family],
