@@ -43,6 +43,14 @@ pub enum CommandError {
     UnknownJoint { name: String },
     #[error("joint '{name}': {field} is NaN or infinite")]
     NotFinite { name: String, field: &'static str },
+    #[error("joint '{name}': max_velocity {value} is negative (a speed cap is >= 0, 0 = the joint's limit)")]
+    NegativeVelocity { name: String, value: f64 },
+    #[error("joint '{name}' named twice (entries {first} and {second})")]
+    DuplicateJoint {
+        name: String,
+        first: usize,
+        second: usize,
+    },
     #[error("unknown end effector '{name}' (robot has {known:?})")]
     UnknownEffector { name: String, known: Vec<String> },
 }

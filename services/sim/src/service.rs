@@ -231,6 +231,18 @@ fn command_reply(clock: &dyn Clock, plan_id: &str, e: &CommandError) -> error_re
     error_reply(clock, plan_id, SERVICE, code, e.to_string())
 }
 
+/// The heartbeat detail while running: what was skipped or refused so far.
+fn running_detail(camera_skipped: u64, undecodable: u64) -> String {
+    let mut d = "running".to_string();
+    if camera_skipped > 0 {
+        d += &format!("; {camera_skipped} camera frames skipped (renderer busy)");
+    }
+    if undecodable > 0 {
+        d += &format!("; {undecodable} undecodable commands refused");
+    }
+    d
+}
+
 /// The render worker: renders and publishes CAMERA_POSE then CAMERA_IMAGE.
 fn spawn_renderer(
     lcm: Lcm,
@@ -297,6 +309,7 @@ pub fn run(
     let time = service.time();
     let period = Duration::from_secs_f64(1.0 / (service.rates().rate_hz * service.rates().speed));
     let mut skipped: u64 = 0;
+    let mut counted_undecodable: u64 = 0;
     let start = Instant::now();
     let mut ticks: u32 = 0;
     stats.set_state(heartbeat_t::STATE_OK, "running");
@@ -322,6 +335,17 @@ pub fn run(
                     &command_reply(&time, &m.msg.plan_id, &e),
                 )?;
             }
+        }
+        // Undecodable commands have no plan id to answer: counted as errors and named in the
+        // heartbeat detail.
+        let undecodable = commands.decode_errors() + grippers.decode_errors();
+        if undecodable > counted_undecodable {
+            for _ in counted_undecodable..undecodable {
+                stats.count_error();
+            }
+            counted_undecodable = undecodable;
+            log::warn!("sim: {undecodable} undecodable commands refused so far");
+            stats.set_state(heartbeat_t::STATE_OK, running_detail(skipped, undecodable));
         }
         while let Ok(m) = resets.recv_timeout(Duration::ZERO) {
             stats.count_in();
@@ -356,7 +380,7 @@ pub fn run(
                 skipped += 1;
                 stats.set_state(
                     heartbeat_t::STATE_OK,
-                    format!("running; {skipped} camera frames skipped (renderer busy)"),
+                    running_detail(skipped, counted_undecodable),
                 );
             }
         }

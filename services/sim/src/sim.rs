@@ -398,8 +398,9 @@ impl Sim {
         &mut self.scene
     }
 
-    /// Set joint targets. Every named coordinate must exist and be finite; nothing is applied
-    /// otherwise. Targets are clamped to the joint limits.
+    /// Set joint targets. Every named coordinate must exist, be named once, its position be
+    /// finite and its `max_velocity` finite and >= 0 (0 = the joint's limit); nothing is applied
+    /// otherwise. Targets are clamped to the joint limits. An empty command changes nothing.
     pub fn command_joints(&mut self, cmd: &joint_command_t) -> Result<(), CommandError> {
         let n = cmd.num_joints;
         for (field, got) in [
@@ -434,11 +435,24 @@ impl Sim {
                     field: "max_velocity",
                 });
             }
+            if cmd.max_velocity[k] < 0.0 {
+                return Err(CommandError::NegativeVelocity {
+                    name: name.clone(),
+                    value: cmd.max_velocity[k],
+                });
+            }
+            if let Some(first) = idx.iter().position(|&j| j == i) {
+                return Err(CommandError::DuplicateJoint {
+                    name: name.clone(),
+                    first,
+                    second: k,
+                });
+            }
             idx.push(i);
         }
         for (k, &i) in idx.iter().enumerate() {
             self.target[i] = cmd.positions[k].clamp(self.lower[i], self.upper[i]);
-            let v = cmd.max_velocity[k].abs();
+            let v = cmd.max_velocity[k];
             self.cap[i] = if v > 0.0 {
                 v.min(self.limit[i])
             } else {

@@ -230,6 +230,53 @@ fn bad_commands_are_rejected_whole() {
     ));
 }
 
+/// Issue 19, finding 6: `max_velocity = -5` was taken (as 5 rad/s); a joint named twice was
+/// taken (the last one won). Each is now refused by name and nothing is applied.
+#[test]
+fn nonsense_in_commands_is_refused_by_name() {
+    let mut s = sim("dual_arm", "pick_drop");
+    let j = "left_iiwa_joint_1";
+    let before = s.target().to_vec();
+    let refused = |s: &mut Sim, cmd: &joint_command_t| -> String {
+        s.command_joints(cmd)
+            .expect_err("nonsense command refused")
+            .to_string()
+    };
+    assert_eq!(
+        refused(&mut s, &joints(&[j], &[0.1], &[-5.0])),
+        "joint 'left_iiwa_joint_1': max_velocity -5 is negative (a speed cap is >= 0, 0 = the joint's limit)"
+    );
+    assert_eq!(
+        refused(&mut s, &joints(&["right_iiwa_joint_2", j], &[0.0, 0.1], &[0.0, -1e-9])),
+        "joint 'left_iiwa_joint_1': max_velocity -0.000000001 is negative (a speed cap is >= 0, 0 = the joint's limit)"
+    );
+    assert_eq!(
+        refused(&mut s, &joints(&[j], &[0.1], &[f64::NEG_INFINITY])),
+        "joint 'left_iiwa_joint_1': max_velocity is NaN or infinite"
+    );
+    assert_eq!(
+        refused(&mut s, &joints(&[j], &[f64::INFINITY], &[0.0])),
+        "joint 'left_iiwa_joint_1': positions is NaN or infinite"
+    );
+    assert_eq!(
+        refused(
+            &mut s,
+            &joints(&[j, "right_iiwa_joint_1", j], &[0.1, 0.0, 0.2], &[0.0; 3])
+        ),
+        "joint 'left_iiwa_joint_1' named twice (entries 0 and 2)"
+    );
+    let mut negative = joints(&[], &[], &[]);
+    negative.num_joints = -1;
+    assert_eq!(
+        refused(&mut s, &negative),
+        "joint_names has 0 entries for num_joints = -1"
+    );
+    assert_eq!(s.target(), &before[..]);
+    // -0.0 is zero (the joint's limit), and an empty command changes nothing.
+    s.command_joints(&joints(&[j], &[0.1], &[-0.0])).unwrap();
+    s.command_joints(&joints(&[], &[], &[])).unwrap();
+}
+
 #[test]
 fn grasped_object_follows_the_hand_and_falls_when_released() {
     let mut s = sim("dual_arm", "pick_drop");

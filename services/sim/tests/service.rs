@@ -122,8 +122,31 @@ fn bus_loop_serves_commands_resets_and_rejects_bad_input() {
         (e.request_id.as_str(), e.service.as_str(), e.code),
         ("plan-7", "sim", 7)
     );
-    // Undecodable bytes on the command channel are counted by the subscription, not fatal.
+    // Nonsense values (issue 19, finding 6: max_velocity = -5 was taken as 5 rad/s): a named
+    // MALFORMED reply, nothing applied.
+    let negative = joint_command_t {
+        utime: 0,
+        plan_id: "plan-8".into(),
+        num_joints: 1,
+        joint_names: vec!["right_iiwa_joint_1".into()],
+        positions: vec![0.1],
+        max_velocity: vec![-5.0],
+    };
+    lcm.publish_on(channels::ROBOT_COMMAND, &negative).unwrap();
+    let e = errors.recv_timeout(Duration::from_secs(5)).unwrap().msg;
+    assert_eq!(
+        (e.request_id.as_str(), e.code, e.message.as_str()),
+        (
+            "plan-8",
+            apprentice_lcmtypes::apprentice::error_reply_t::CODE_MALFORMED,
+            "joint 'right_iiwa_joint_1': max_velocity -5 is negative (a speed cap is >= 0, 0 = the joint's limit)"
+        )
+    );
+    // Undecodable bytes on the command channels (no plan id to answer) are counted as errors
+    // and named in the heartbeat detail; not fatal.
     lcm.publish_raw(channels::ROBOT_COMMAND.name(), b"garbage")
+        .unwrap();
+    lcm.publish_raw(channels::GRIPPER_COMMAND.name(), b"garbage")
         .unwrap();
     let reset = sim_reset_t {
         header: request_header_t {
@@ -151,6 +174,7 @@ fn bus_loop_serves_commands_resets_and_rejects_bad_input() {
     assert!(echoed, "reset answered on SIM_SCENE_STATE");
     // Run ~1 s of wall time at 4x: about 400 steps.
     std::thread::sleep(Duration::from_millis(1000));
+    let (_, detail) = stats.state();
     shutdown.request();
     let svc = h.join().unwrap();
     let mut n = 1;
@@ -179,5 +203,10 @@ fn bus_loop_serves_commands_resets_and_rejects_bad_input() {
         nimg >= 1 && nimg as f64 <= sim_s * 2.0 + 1.0,
         "{nimg} images in {sim_s} s"
     );
-    assert_eq!(stats.errors.load(std::sync::atomic::Ordering::Relaxed), 1);
+    // Unknown joint, negative velocity, two undecodable commands.
+    assert_eq!(stats.errors.load(std::sync::atomic::Ordering::Relaxed), 4);
+    assert!(
+        detail.contains("2 undecodable commands refused"),
+        "{detail}"
+    );
 }
