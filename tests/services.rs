@@ -114,6 +114,67 @@ fn kb_and_perception_serve_rust_and_python_peers() {
         "{err}"
     );
 
+    // A demo under a stored id is refused (issue 19, finding 9: it was replaced silently);
+    // `submit --replace` deletes and submits.
+    let data = repo_root().join("services/kb/tests/data/extract-seed5/kb/button__push");
+    let first = data.join("button__push__000.json");
+    let mut other: Value = serde_json::from_str(
+        &std::fs::read_to_string(data.join("button__push__001.json")).unwrap(),
+    )
+    .unwrap();
+    other["id"] = "button__push__000".into();
+    let second = dir.join("second.json");
+    std::fs::write(&second, other.to_string()).unwrap();
+    let out = cli(&["submit", first.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = cli(&["submit", second.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success()
+            && err
+                .contains("(code 8): ALREADY_EXISTS: demo \"button__push__000\" is already stored"),
+        "{err}"
+    );
+    // What the store holds (a read-only look, beside the running service).
+    let store_dir = dir.join("store");
+    let shown = |key: &str| -> Value {
+        let out = Command::new(workspace_bin("apprentice"))
+            .args([
+                "kb",
+                "show",
+                "--store",
+                store_dir.to_str().unwrap(),
+                "--kind",
+                "demo",
+                key,
+            ])
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let want_first: Value =
+        serde_json::from_str(&std::fs::read_to_string(&first).unwrap()).unwrap();
+    assert_eq!(
+        shown("button__push__000")["keyframes"],
+        want_first["keyframes"]
+    );
+    let out = cli(&["submit", "--replace", second.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(shown("button__push__000")["keyframes"], other["keyframes"]);
+
     // A rendered camera image in; a Python subscriber decodes the object poses.
     let mut sub = Command::new(python())
         .current_dir(repo_root())

@@ -79,9 +79,15 @@ pub struct Demonstration {
 }
 
 impl Demonstration {
-    /// Checks that the demo is usable: keyframes present, and for a labelled demo every keyframe holds
-    /// the labelled object and effectors.
+    /// Checks that the demo is usable: a non-blank id, keyframes present, and for a labelled demo
+    /// every keyframe holds the labelled object and effectors. (Orientations are checked when
+    /// read: [`crate::pose::Quat`] refuses a quaternion whose norm is not 1 within 0.001.)
     pub fn validate(&self) -> Result<(), ContractError> {
+        if self.id.trim().is_empty() {
+            return Err(ContractError::EmptyId {
+                what: "demonstration".into(),
+            });
+        }
         if self.keyframes.is_empty() {
             return Err(ContractError::EmptyDemo {
                 demo: self.id.clone(),
@@ -185,6 +191,17 @@ mod tests {
         assert!(
             matches!(err, ContractError::MissingEffector { keyframe: 0, ref role, .. } if role == "left")
         );
+
+        for id in ["", " \t"] {
+            let mut blank = demo.clone();
+            blank.id = id.into();
+            assert_eq!(
+                Demonstration::from_json(&blank.to_json().unwrap()),
+                Err(ContractError::EmptyId {
+                    what: "demonstration".into()
+                })
+            );
+        }
 
         let unknown = text.replacen("\"utime\"", "\"bogus\": 1, \"utime\"", 1);
         assert!(matches!(

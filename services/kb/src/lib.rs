@@ -75,6 +75,10 @@ pub enum KbError {
     },
     #[error("no {kind} {key:?}")]
     NotFound { kind: String, key: String },
+    /// A demonstration submitted under an id that is stored already (overwrites are explicit:
+    /// [`crate::service::KbService::replace_demo`], `apprentice kb import --replace`).
+    #[error("ALREADY_EXISTS: {kind} {key:?} is already stored; delete it first or submit with --replace")]
+    AlreadyExists { kind: &'static str, key: String },
     #[error("store {path}: not a KB log (bad magic)")]
     BadMagic { path: String },
     #[error(

@@ -17,6 +17,7 @@ pub mod codes {
     pub const MALFORMED: i32 = error_reply_t::CODE_MALFORMED;
     pub const INTERNAL: i32 = error_reply_t::CODE_INTERNAL;
     pub const NOT_FOUND: i32 = error_reply_t::CODE_NOT_FOUND;
+    pub const REFUSED: i32 = error_reply_t::CODE_REFUSED;
 }
 
 impl KbError {
@@ -24,6 +25,7 @@ impl KbError {
     pub fn reply_code(&self) -> i32 {
         match self {
             KbError::NotFound { .. } => codes::NOT_FOUND,
+            KbError::AlreadyExists { .. } => codes::REFUSED,
             KbError::Io { .. }
             | KbError::SchemaVersion { .. }
             | KbError::BadMagic { .. }
@@ -65,10 +67,25 @@ impl KbService {
         &self.store
     }
 
-    /// Validates and stores a demonstration (JSON); returns its id.
+    /// Validates and stores a demonstration (JSON); returns its id. An id that is stored already
+    /// is refused ([`KbError::AlreadyExists`], nothing written): overwrites are explicit, see
+    /// [`Self::replace_demo`].
     pub fn submit_demo(&mut self, json: &str) -> Result<String, KbError> {
+        self.store_demo(json, false)
+    }
+
+    /// [`Self::submit_demo`] that replaces a stored demonstration of the same id.
+    pub fn replace_demo(&mut self, json: &str) -> Result<String, KbError> {
+        self.store_demo(json, true)
+    }
+
+    fn store_demo(&mut self, json: &str, replace: bool) -> Result<String, KbError> {
         let demo = Demonstration::from_json(json)?;
-        self.store.put_demo(&demo)?;
+        if replace {
+            self.store.put_demo(&demo)?;
+        } else {
+            self.store.insert_demo(&demo)?;
+        }
         Ok(demo.id)
     }
 

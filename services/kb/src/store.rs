@@ -512,6 +512,19 @@ impl Store {
         serde_json::to_value(v).map_err(|e| io_err(&self.path, "encode", e))
     }
 
+    /// [`Self::put_demo`] refusing an id that is stored already ([`KbError::AlreadyExists`],
+    /// nothing written).
+    pub fn insert_demo(&mut self, demo: &Demonstration) -> Result<u64, KbError> {
+        if self.get_json(Kind::Demo, &demo.id).is_some() {
+            return Err(KbError::AlreadyExists {
+                kind: "demo",
+                key: demo.id.clone(),
+            });
+        }
+        self.put_demo(demo)
+    }
+
+    /// Stores a demonstration, replacing one of the same id.
     pub fn put_demo(&mut self, demo: &Demonstration) -> Result<u64, KbError> {
         let v = self.to_value(demo)?;
         self.put_json(Kind::Demo, &demo.id, v)

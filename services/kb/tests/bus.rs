@@ -169,7 +169,16 @@ fn every_request_kind_over_the_bus() {
         },
     )
     .unwrap();
-    let got: Vec<error_reply_t> = (0..3)
+    // The task demo again under its id: refused (issue 19, finding 9: it replaced it silently).
+    lcm.publish_on(
+        channels::KB_DEMO,
+        &kb_demo_t {
+            header: header("e4"),
+            demo_json: task.to_json().unwrap(),
+        },
+    )
+    .unwrap();
+    let got: Vec<error_reply_t> = (0..4)
         .map(|_| errors.recv_timeout(wait).unwrap().msg)
         .collect();
     let codes: Vec<(&str, i32)> = got
@@ -181,8 +190,16 @@ fn every_request_kind_over_the_bus() {
         [
             ("e1", error_reply_t::CODE_NOT_FOUND),
             ("e2", error_reply_t::CODE_MALFORMED),
-            ("e3", error_reply_t::CODE_MALFORMED)
+            ("e3", error_reply_t::CODE_MALFORMED),
+            ("e4", error_reply_t::CODE_REFUSED)
         ]
+    );
+    assert!(
+        got[3]
+            .message
+            .starts_with(&format!("ALREADY_EXISTS: demo {:?}", task.id)),
+        "{}",
+        got[3].message
     );
     assert!(got
         .iter()
@@ -200,8 +217,8 @@ fn every_request_kind_over_the_bus() {
     assert_eq!(replies.recv_timeout(wait).unwrap().msg.request_id, "d1");
     shutdown.request();
     server.join().unwrap().unwrap();
-    // garbage + 3 error replies
-    assert_eq!(stats.errors.load(std::sync::atomic::Ordering::Relaxed), 4);
+    // garbage + 4 error replies
+    assert_eq!(stats.errors.load(std::sync::atomic::Ordering::Relaxed), 5);
     // Nothing was lost: the store reopens with every demo and entry.
     let store = Store::open(&dir).unwrap();
     assert_eq!(

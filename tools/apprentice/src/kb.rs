@@ -68,10 +68,15 @@ enum Cmd {
         #[arg(long)]
         out: PathBuf,
     },
-    /// Import demos / entries / task models (JSON files, or arrays of them) into a store.
+    /// Import demos / entries / task models (JSON files, or arrays of them) into a store. A demo
+    /// whose id is stored already is refused (ALREADY_EXISTS) unless --replace is given;
+    /// entries and task models replace those of the same key (learning again replaces too).
     Import {
         #[arg(long)]
         store: PathBuf,
+        /// Replace stored demos of the same id instead of refusing them.
+        #[arg(long)]
+        replace: bool,
         files: Vec<PathBuf>,
     },
     /// Export every stored record as OUT/<kind>/<key>.json (reads the store, never writes it).
@@ -297,18 +302,22 @@ fn store_kind(s: &str) -> anyhow::Result<Kind> {
     Kind::parse(s).with_context(|| format!("unknown kind {s:?} (demo, entry, task)"))
 }
 
-fn import_value(store: &mut Store, v: serde_json::Value) -> anyhow::Result<String> {
+fn import_value(store: &mut Store, v: serde_json::Value, replace: bool) -> anyhow::Result<String> {
     if let serde_json::Value::Array(items) = v {
         let mut names = Vec::new();
         for item in items {
-            names.push(import_value(store, item)?);
+            names.push(import_value(store, item, replace)?);
         }
         return Ok(names.join(", "));
     }
     if v.get("keyframes").is_some() && v.get("id").is_some() {
         let d: Demonstration = serde_json::from_value(v)?;
         d.validate()?;
-        store.put_demo(&d)?;
+        if replace {
+            store.put_demo(&d)?;
+        } else {
+            store.insert_demo(&d)?;
+        }
         Ok(format!("demo {}", d.id))
     } else if v.get("mode").is_some() {
         let e: KbEntry = serde_json::from_value(v)?;
@@ -442,11 +451,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             println!("{} segment requests for robot {}", reqs.len(), map.robot);
             write_json(&out, &reqs)?;
         }
-        Cmd::Import { store, files } => {
+        Cmd::Import {
+            store,
+            replace,
+            files,
+        } => {
             let mut s = Store::open(&store)?;
             for f in files {
                 let v: serde_json::Value = read_json(&f)?;
-                let what = import_value(&mut s, v)
+                let what = import_value(&mut s, v, replace)
                     .with_context(|| format!("importing {}", f.display()))?;
                 println!("imported {what}");
             }

@@ -2,8 +2,8 @@
 use anyhow::{bail, Context};
 use apprentice_lcm::{Lcm, RecvError};
 use apprentice_lcmtypes::apprentice::{
-    kb_delete_t, kb_demo_t, kb_fetch_task_t, kb_learn_entry_t, kb_learn_task_t, kb_query_t,
-    request_header_t,
+    error_reply_t, kb_delete_t, kb_demo_t, kb_fetch_task_t, kb_learn_entry_t, kb_learn_task_t,
+    kb_query_t, request_header_t,
 };
 use apprentice_lcmtypes::channels;
 use apprentice_service::{BusArgs, Clock, RequestIds, SystemClock};
@@ -24,8 +24,15 @@ pub struct Args {
 
 #[derive(clap::Subcommand)]
 enum Cmd {
-    /// Submit demonstrations (JSON files, one Demonstration each).
-    Submit { files: Vec<PathBuf> },
+    /// Submit demonstrations (JSON files, one Demonstration each). The KB refuses a demo whose id
+    /// is stored already (ALREADY_EXISTS, code 8) unless --replace is given.
+    Submit {
+        /// Replace a stored demo of the same id: a KB_DELETE of that id (a missing one is fine)
+        /// before the KB_DEMO. Two requests, not one transaction.
+        #[arg(long)]
+        replace: bool,
+        files: Vec<PathBuf>,
+    },
     /// Learn the entry for (object type, mode) from the stored demos.
     LearnEntry {
         object_type: String,
@@ -81,6 +88,14 @@ impl Client {
 
     /// Wait for the reply (or error reply) that echoes `id`.
     fn wait(&self, id: &str) -> anyhow::Result<Value> {
+        match self.wait_reply(id)? {
+            Ok(v) => Ok(v),
+            Err((code, message)) => bail!("kb refused request {id} (code {code}): {message}"),
+        }
+    }
+
+    /// Wait for the reply that echoes `id`: its content, or an error reply's (code, message).
+    fn wait_reply(&self, id: &str) -> anyhow::Result<Result<Value, (i32, String)>> {
         let deadline = Instant::now() + self.timeout;
         while Instant::now() < deadline {
             let step = Duration::from_millis(20);
@@ -92,7 +107,7 @@ impl Client {
                         .iter()
                         .map(|s| serde_json::from_str(s).unwrap_or(Value::Null))
                         .collect();
-                    return Ok(json!({"keys": r.msg.keys, "items": items}));
+                    return Ok(Ok(json!({"keys": r.msg.keys, "items": items})));
                 }
                 Ok(_) | Err(RecvError::Timeout) => {}
                 Err(RecvError::Closed) => bail!("bus closed"),
@@ -101,17 +116,12 @@ impl Client {
                 if m.msg.request_id == id {
                     let model: Value =
                         serde_json::from_str(&m.msg.model_json).context("task model JSON")?;
-                    return Ok(json!({"name": m.msg.name, "model": model}));
+                    return Ok(Ok(json!({"name": m.msg.name, "model": model})));
                 }
             }
             if let Ok(e) = self.errors.recv_timeout(Duration::ZERO) {
                 if e.msg.request_id == id {
-                    bail!(
-                        "{} refused request {id} (code {}): {}",
-                        e.msg.service,
-                        e.msg.code,
-                        e.msg.message
-                    );
+                    return Ok(Err((e.msg.code, e.msg.message)));
                 }
             }
         }
@@ -133,11 +143,36 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         lcm,
     };
     let out = match args.command {
-        Cmd::Submit { files } => {
+        Cmd::Submit { replace, files } => {
             let mut ids = Vec::new();
             for f in files {
                 let demo_json = std::fs::read_to_string(&f)
                     .with_context(|| format!("reading {}", f.display()))?;
+                if replace {
+                    let demo: Value = serde_json::from_str(&demo_json)
+                        .with_context(|| format!("reading {}", f.display()))?;
+                    let key = demo["id"]
+                        .as_str()
+                        .with_context(|| format!("{}: no string \"id\"", f.display()))?
+                        .to_string();
+                    let header = c.header();
+                    let id = header.request_id.clone();
+                    c.lcm.publish_on(
+                        channels::KB_DELETE,
+                        &kb_delete_t {
+                            header,
+                            kind: kb_query_t::KIND_DEMO,
+                            key,
+                        },
+                    )?;
+                    match c.wait_reply(&id)? {
+                        Ok(_) => {}
+                        Err((code, _)) if code == error_reply_t::CODE_NOT_FOUND => {}
+                        Err((code, message)) => {
+                            bail!("kb refused request {id} (code {code}): {message}")
+                        }
+                    }
+                }
                 let header = c.header();
                 let id = header.request_id.clone();
                 c.lcm

@@ -136,3 +136,67 @@ fn reading_commands_refuse_a_damaged_store_and_write_nothing_repair_keeps_a_copy
     drop(held);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Issue 19, finding 9: `kb import` of a demo under a stored id replaced it silently. Now it is
+/// refused by name and the store keeps the first; `--replace` overwrites.
+#[test]
+fn import_refuses_a_stored_demo_id_unless_replace() {
+    let dir = std::env::temp_dir().join(format!("apprentice-kb-import-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let data = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../services/kb/tests/data/extract-seed5/kb/button__push"
+    );
+    let read = |n: &str| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(format!("{data}/{n}")).unwrap()).unwrap()
+    };
+    let first = read("button__push__000.json");
+    let mut second = read("button__push__001.json");
+    second["id"] = first["id"].clone();
+    assert_ne!(first, second);
+    let (a, b) = (dir.join("a.json"), dir.join("b.json"));
+    std::fs::write(&a, first.to_string()).unwrap();
+    std::fs::write(&b, second.to_string()).unwrap();
+    let store = dir.join("store");
+    let s = store.to_str().unwrap();
+    let (ok, _, err) = apprentice(&["kb", "import", "--store", s, a.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    let (ok, _, err) = apprentice(&["kb", "import", "--store", s, b.to_str().unwrap()]);
+    assert!(!ok);
+    assert!(
+        err.contains(&format!("importing {}", b.display()))
+            && err.contains(
+                "ALREADY_EXISTS: demo \"button__push__000\" is already stored; delete it first or submit with --replace"
+            ),
+        "{err}"
+    );
+    let shown = |store: &Path| {
+        let s = Store::open_read_only(store).unwrap();
+        serde_json::to_value(s.get_demo("button__push__000").unwrap().unwrap()).unwrap()
+    };
+    assert_eq!(shown(&store)["keyframes"], first["keyframes"]);
+    let (ok, out, err) = apprentice(&[
+        "kb",
+        "import",
+        "--store",
+        s,
+        "--replace",
+        b.to_str().unwrap(),
+    ]);
+    assert!(
+        ok && out.contains("imported demo button__push__000"),
+        "{err}"
+    );
+    assert_eq!(shown(&store)["keyframes"], second["keyframes"]);
+    // An empty id is refused by name.
+    let mut blank = first.clone();
+    blank["id"] = "".into();
+    std::fs::write(&a, blank.to_string()).unwrap();
+    let (ok, _, err) = apprentice(&["kb", "import", "--store", s, a.to_str().unwrap()]);
+    assert!(
+        !ok && err.contains("demonstration has an empty id"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
