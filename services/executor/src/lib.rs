@@ -52,6 +52,9 @@ pub struct ExecConfig {
     pub velocity_factor: f64,
     /// Plans remembered for approval (32).
     pub max_plans: usize,
+    /// Bytes (their wire encoding) of the plans remembered for approval, together (64 MiB): the
+    /// oldest are dropped to stay within it, and a plan larger than it alone is refused.
+    pub max_plan_bytes: usize,
     /// Largest per-joint |last command - measured| (rad or m) held as the controller's offset
     /// for a new plan (0.1). Beyond it (the robot was moved or reset behind the executor's back)
     /// the plan is commanded as planned. 0 disables offsets.
@@ -67,6 +70,7 @@ impl Default for ExecConfig {
             limit_margin: 1e-6,
             velocity_factor: 1.0,
             max_plans: 32,
+            max_plan_bytes: DEFAULT_MAX_PLAN_BYTES,
             max_hold_offset: 0.1,
         }
     }
@@ -155,6 +159,12 @@ pub enum PlanRefusal {
     },
     #[error("plan '{plan}' does not encode: {reason}")]
     Malformed { plan: String, reason: String },
+    #[error("plan '{plan}' is {bytes} bytes, more than the {budget}-byte budget for plans awaiting approval (--max-plan-bytes): refused")]
+    TooLarge {
+        plan: String,
+        bytes: usize,
+        budget: usize,
+    },
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -192,6 +202,11 @@ fn moving_joints(plan: &plan_t) -> Vec<usize> {
         .collect()
 }
 
+/// The default of [`ExecConfig::max_plan_bytes`]: 64 MiB. A plan of 1000 knots for 14 joints
+/// encodes to about 120 kB, so this holds the 32 plans of `max_plans` many times over and stops
+/// only floods of huge ones.
+pub const DEFAULT_MAX_PLAN_BYTES: usize = 64 << 20;
+
 /// How many approved or rejected plan ids the executor remembers, to refuse their republication.
 pub const USED_IDS: usize = 4096;
 
@@ -199,9 +214,15 @@ pub const USED_IDS: usize = 4096;
 pub struct Executor {
     robot: Robot,
     cfg: ExecConfig,
-    /// Plans held for approval, with their digests.
-    plans: HashMap<String, (plan_t, String)>,
+    /// Plans held for approval, with their digests and encoded sizes.
+    plans: HashMap<String, (plan_t, String, usize)>,
     order: VecDeque<String>,
+    /// Encoded bytes of the plans held, together.
+    held_bytes: usize,
+    /// Held plans dropped unapproved to make room (count or byte budget).
+    plans_dropped: u64,
+    /// Plans refused for being larger than the byte budget alone.
+    plans_too_large: u64,
     /// Digests of plan ids already approved or rejected (the newest [`USED_IDS`]): an id is used once.
     used: HashMap<String, String>,
     used_order: VecDeque<String>,
@@ -235,6 +256,9 @@ impl Executor {
             cfg,
             plans: HashMap::new(),
             order: VecDeque::new(),
+            held_bytes: 0,
+            plans_dropped: 0,
+            plans_too_large: 0,
             used: HashMap::new(),
             used_order: VecDeque::new(),
             measured: None,
@@ -282,13 +306,14 @@ impl Executor {
     /// again is a no-op; other content under an id that is held, or was approved or rejected, is
     /// refused and the first plan kept.
     pub fn on_plan(&mut self, plan: plan_t) -> Result<(), PlanRefusal> {
-        let digest =
-            apprentice_service::plan_digest(&plan).map_err(|e| PlanRefusal::Malformed {
+        let (digest, size) = apprentice_service::plan_digest_and_size(&plan).map_err(|e| {
+            PlanRefusal::Malformed {
                 plan: plan.plan_id.clone(),
                 reason: e.to_string(),
-            })?;
+            }
+        })?;
         let first = match (self.plans.get(&plan.plan_id), self.used.get(&plan.plan_id)) {
-            (Some((_, d)), _) => Some((d.clone(), false)),
+            (Some((_, d, _)), _) => Some((d.clone(), false)),
             (None, Some(d)) => Some((d.clone(), true)),
             (None, None) => None,
         };
@@ -303,24 +328,53 @@ impl Executor {
                 ran,
             });
         }
+        if size > self.cfg.max_plan_bytes {
+            self.plans_too_large += 1;
+            return Err(PlanRefusal::TooLarge {
+                plan: plan.plan_id,
+                bytes: size,
+                budget: self.cfg.max_plan_bytes,
+            });
+        }
         self.order.push_back(plan.plan_id.clone());
-        self.plans.insert(plan.plan_id.clone(), (plan, digest));
-        while self.order.len() > self.cfg.max_plans {
-            if let Some(old) = self.order.pop_front() {
-                self.plans.remove(&old);
+        self.plans
+            .insert(plan.plan_id.clone(), (plan, digest, size));
+        self.held_bytes += size;
+        while self.order.len() > self.cfg.max_plans || self.held_bytes > self.cfg.max_plan_bytes {
+            let Some(old) = self.order.pop_front() else {
+                break;
+            };
+            if let Some((_, _, n)) = self.plans.remove(&old) {
+                self.held_bytes -= n;
+                self.plans_dropped += 1;
+                log::warn!(
+                    "executor: plan '{old}' dropped unapproved to keep within the plan budget"
+                );
             }
         }
         Ok(())
     }
 
+    /// Bytes (wire encoding) of the plans held for approval.
+    pub fn held_plan_bytes(&self) -> usize {
+        self.held_bytes
+    }
+
+    /// Plans dropped unapproved to keep within `max_plans` / `max_plan_bytes`, and plans refused
+    /// for being larger than `max_plan_bytes` alone.
+    pub fn plans_dropped(&self) -> (u64, u64) {
+        (self.plans_dropped, self.plans_too_large)
+    }
+
     /// The digest of the plan held under `plan_id` (what a preview shows with it).
     pub fn held_digest(&self, plan_id: &str) -> Option<&str> {
-        self.plans.get(plan_id).map(|(_, d)| d.as_str())
+        self.plans.get(plan_id).map(|(_, d, _)| d.as_str())
     }
 
     /// Takes the held plan `plan_id` out; its id is used from now on.
     fn take_plan(&mut self, plan_id: &str) {
-        if let Some((_, digest)) = self.plans.remove(plan_id) {
+        if let Some((_, digest, size)) = self.plans.remove(plan_id) {
+            self.held_bytes -= size;
             self.order.retain(|id| id != plan_id);
             self.used.insert(plan_id.to_string(), digest);
             self.used_order.push_back(plan_id.to_string());
@@ -529,7 +583,7 @@ impl Executor {
                 });
             }
         }
-        let (plan, held) = self
+        let (plan, held, _) = self
             .plans
             .get(plan_id)
             .cloned()

@@ -27,6 +27,10 @@ struct Args {
     /// a stop lasts only as long as this process. `apprentice up` passes <logs>/state.
     #[arg(long)]
     state_dir: Option<std::path::PathBuf>,
+    /// Bytes (wire encoding) of the plans awaiting approval, together: the oldest are dropped
+    /// (counted in the heartbeat) to stay within it, a plan larger than it alone is refused.
+    #[arg(long, value_name = "BYTES", default_value_t = apprentice_executor::DEFAULT_MAX_PLAN_BYTES)]
+    max_plan_bytes: usize,
     #[command(flatten)]
     bus: BusArgs,
     #[command(flatten)]
@@ -46,6 +50,7 @@ fn real_main() -> anyhow::Result<()> {
     let cfg = ExecConfig {
         stale_tolerance: args.stale_tolerance,
         goal_tolerance: args.goal_tolerance,
+        max_plan_bytes: args.max_plan_bytes,
         ..Default::default()
     };
     let lcm = args.bus.open()?;

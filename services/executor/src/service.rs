@@ -141,7 +141,15 @@ pub fn run(
             } else {
                 heartbeat_t::STATE_OK
             };
-            stats.set_state(hb, st.detail.clone());
+            let mut detail = st.detail.clone();
+            let (dropped, too_large) = ex.plans_dropped();
+            if dropped + too_large > 0 {
+                detail += &format!(
+                    "; plans awaiting approval: {dropped} dropped unapproved, {too_large} refused as too large ({} bytes held)",
+                    ex.held_plan_bytes()
+                );
+            }
+            stats.set_state(hb, detail);
         }
         if let Some(rest) = scaled(COMMAND_HZ).checked_sub(t0.elapsed()) {
             std::thread::sleep(rest);

@@ -654,3 +654,131 @@ fn an_approval_runs_only_the_previewed_plan_content() {
     );
     assert!(ex.on_plan(plan("q", n0, n0 + 0.2, 1.0)).is_err());
 }
+
+/// Issue 19, finding 10 (executor): 40 unsolicited 32 MB plans raised the executor to 414 MB;
+/// only a count (32) bounded the plans held for approval. The default byte budget (64 MiB)
+/// keeps two 24 MiB plans of three, the oldest dropped and counted; a held plan still runs.
+#[test]
+fn unapproved_plans_are_kept_within_a_byte_budget() {
+    let mut ex = Executor::new(robot(), ExecConfig::default());
+    ready(&mut ex);
+    let big = |id: &str| {
+        let mut p = plan(id, start_q()[0], start_q()[0] + 0.1, 1.0);
+        p.report_json = "x".repeat(24 << 20);
+        p
+    };
+    for id in ["big-1", "big-2", "big-3"] {
+        ex.on_plan(big(id)).unwrap();
+    }
+    assert!(ex.held_digest("big-1").is_none(), "oldest dropped");
+    assert!(ex.held_digest("big-2").is_some() && ex.held_digest("big-3").is_some());
+    assert_eq!(ex.plans_dropped(), (1, 0));
+    let held = ex.held_plan_bytes();
+    assert!(held > 48 << 20 && held <= 64 << 20, "{held} bytes held");
+    // The newest kept plan can still be approved and run.
+    approve(&mut ex, "big-3", true, 1).unwrap();
+    let (_, st) = ex.tick(2);
+    assert_eq!(st.state, exec_status_t::STATE_EXECUTING);
+    assert!(ex.held_plan_bytes() < 25 << 20);
+
+    // A configured budget: a plan larger than it alone is refused by name, nothing held.
+    let small = plan("small", start_q()[0], start_q()[0] + 0.1, 1.0);
+    let size = apprentice_service::plan_digest_and_size(&small).unwrap().1;
+    let mut ex = Executor::new(
+        robot(),
+        ExecConfig {
+            max_plan_bytes: 2 * size,
+            ..ExecConfig::default()
+        },
+    );
+    let mut huge = small.clone();
+    huge.plan_id = "huge".into();
+    huge.report_json = "x".repeat(2 * size);
+    let huge_size = apprentice_service::plan_digest_and_size(&huge).unwrap().1;
+    assert!(huge_size > 2 * size);
+    let e = ex.on_plan(huge).unwrap_err();
+    assert_eq!(
+        e,
+        apprentice_executor::PlanRefusal::TooLarge {
+            plan: "huge".into(),
+            bytes: huge_size,
+            budget: 2 * size
+        },
+        "{e}"
+    );
+    assert_eq!((ex.held_plan_bytes(), ex.plans_dropped()), (0, (0, 1)));
+    // Two small plans fit, a third drops the first.
+    for id in ["a", "b", "c"] {
+        let mut p = small.clone();
+        p.plan_id = id.into();
+        ex.on_plan(p).unwrap();
+    }
+    assert!(ex.held_digest("a").is_none() && ex.held_digest("c").is_some());
+    assert_eq!(ex.plans_dropped(), (1, 1));
+}
+
+/// The plan budget over the bus: a plan over it alone is answered REFUSED naming the budget, and
+/// the heartbeat detail counts the refused and the dropped plans.
+#[test]
+fn over_the_bus_the_plan_budget_is_counted_in_the_heartbeat() {
+    use apprentice_lcm::Lcm;
+    use apprentice_lcmtypes::apprentice::error_reply_t;
+    use apprentice_lcmtypes::channels;
+    use apprentice_service::{ServiceStats, Shutdown, SystemClock};
+    use std::sync::Arc;
+    use std::time::{Duration, Instant};
+    let small = plan("p-0", start_q()[0], start_q()[0] + 0.1, 1.0);
+    let size = apprentice_service::plan_digest_and_size(&small).unwrap().1;
+    let lcm = Lcm::new("memq://executor-budget-test").unwrap();
+    let errors = lcm.subscribe_on(channels::ERROR_REPLY, 10).unwrap();
+    let shutdown = Shutdown::manual();
+    let stats = Arc::new(ServiceStats::default());
+    let server = {
+        let (lcm, shutdown, stats) = (lcm.clone(), shutdown.clone(), stats.clone());
+        std::thread::spawn(move || {
+            let mut ex = Executor::new(
+                robot(),
+                ExecConfig {
+                    max_plan_bytes: 2 * size,
+                    ..ExecConfig::default()
+                },
+            );
+            apprentice_executor::service::run(&lcm, &mut ex, &SystemClock, &stats, &shutdown)
+        })
+    };
+    std::thread::sleep(Duration::from_millis(50));
+    let mut huge = small.clone();
+    huge.plan_id = "p-huge".into();
+    huge.request_id = "req-huge".into();
+    huge.report_json = "x".repeat(2 * size);
+    lcm.publish_on(channels::PLAN, &huge).unwrap();
+    let e = errors.recv_timeout(Duration::from_secs(2)).unwrap().msg;
+    assert_eq!(
+        (e.request_id.as_str(), e.code),
+        ("req-huge", error_reply_t::CODE_REFUSED)
+    );
+    assert!(
+        e.message.contains(&format!(
+            "more than the {}-byte budget for plans awaiting approval",
+            2 * size
+        )),
+        "{}",
+        e.message
+    );
+    for id in ["p-1", "p-2", "p-3"] {
+        let mut p = small.clone();
+        p.plan_id = id.into();
+        lcm.publish_on(channels::PLAN, &p).unwrap();
+    }
+    let want = "plans awaiting approval: 1 dropped unapproved, 1 refused as too large";
+    let deadline = Instant::now() + Duration::from_secs(5);
+    let mut detail = String::new();
+    while Instant::now() < deadline && !detail.contains(want) {
+        std::thread::sleep(Duration::from_millis(20));
+        detail = stats.state().1;
+    }
+    shutdown.request();
+    server.join().unwrap().unwrap();
+    assert!(detail.contains(want), "{detail}");
+    assert_eq!(stats.errors.load(std::sync::atomic::Ordering::Relaxed), 1);
+}

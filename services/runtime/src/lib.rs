@@ -316,13 +316,21 @@ pub fn exit_with<E: AsRef<dyn std::error::Error>>(r: Result<(), E>) -> std::proc
 pub fn plan_digest(
     plan: &apprentice_lcmtypes::apprentice::plan_t,
 ) -> Result<String, apprentice_lcm::EncodeError> {
+    plan_digest_and_size(plan).map(|(digest, _)| digest)
+}
+
+/// [`plan_digest`] and the length in bytes of the encoding it digests (one encoding for both).
+pub fn plan_digest_and_size(
+    plan: &apprentice_lcmtypes::apprentice::plan_t,
+) -> Result<(String, usize), apprentice_lcm::EncodeError> {
     use apprentice_lcm::Message;
     use sha2::Digest;
     let bytes = plan.encode()?;
-    Ok(sha2::Sha256::digest(&bytes)
+    let digest = sha2::Sha256::digest(&bytes)
         .iter()
         .map(|b| format!("{b:02x}"))
-        .collect())
+        .collect();
+    Ok((digest, bytes.len()))
 }
 
 #[cfg(test)]
