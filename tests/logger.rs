@@ -304,6 +304,262 @@ fn kill_9_leaves_every_message_before_the_last_flush_readable() {
         sent.len(),
         py["error"]
     );
+    // Issue 19 finding 11: the ordinary reader fails on it; `apprentice log recover` makes it
+    // a complete file that the ordinary reader reads whole.
+    let out = dir.join("recovered.mcap");
+    let printed = assert_recovers(&path, &out, &rust);
+    assert!(
+        printed.contains("bytes dropped at the torn tail"),
+        "{printed}"
+    );
+}
+
+#[test]
+fn kill_9_with_rotation_leaves_only_the_newest_file_without_its_summary() {
+    if !isolated("kill_9_with_rotation_leaves_only_the_newest_file_without_its_summary") {
+        return;
+    }
+    let dir = temp_dir("mcap-kill9-rotate");
+    let mut logger = start_logger(&dir, &["--rotate-s", "1"]);
+    let lcm = Lcm::new(URL).unwrap();
+    let mut sent = Vec::new();
+    for i in 0..350i64 {
+        let bytes = state(i).encode().unwrap();
+        lcm.publish_raw("EST_ROBOT_STATE", &bytes).unwrap();
+        sent.push(bytes);
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let mut child = logger.0.take().unwrap();
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    files.sort(); // <prefix>-<start>-<index>.mcap: index order
+    assert!(files.len() >= 3, "{files:?}");
+    let (newest, older) = files.split_last().unwrap();
+    let mut states = Vec::new();
+    for (i, f) in older.iter().enumerate() {
+        // Every rotated file is complete: the ordinary reader opens it.
+        let py = ordinary_python_read(f);
+        assert!(py["error"].is_null(), "{}: {py}", f.display());
+        let c = Contents::read(f).unwrap();
+        assert!(c.error.is_none(), "{}: {:?}", f.display(), c.error);
+        assert_eq!(c.metadata[0].1["file_index"], i.to_string());
+        states.extend(
+            c.messages
+                .into_iter()
+                .filter(|m| m.channel.topic == "EST_ROBOT_STATE")
+                .map(|m| m.data),
+        );
+    }
+    let last = Contents::read(newest).unwrap();
+    assert!(last.error.as_ref().unwrap().is_truncation());
+    states.extend(
+        last.messages
+            .iter()
+            .filter(|m| m.channel.topic == "EST_ROBOT_STATE")
+            .map(|m| m.data.clone()),
+    );
+    // Across the files, a prefix of what was sent, byte for byte.
+    assert!(
+        states.len() <= sent.len() && states.len() >= 100,
+        "{}",
+        states.len()
+    );
+    assert_eq!(states[..], sent[..states.len()]);
+    eprintln!(
+        "kill -9 with --rotate-s 1: {} files, {} of {} states readable, the newest cut",
+        files.len(),
+        states.len(),
+        sent.len()
+    );
+}
+
+/// The ordinary Python reader (`make_reader(f, validate_crcs=True).iter_messages()`, which
+/// reads the summary first): each message as [topic, sequence, log_time, publish_time, hex],
+/// or `{"error": ...}` when it raises.
+const ORDINARY_READER: &str = r#"
+import json, sys
+from mcap.reader import make_reader
+try:
+    with open(sys.argv[1], "rb") as f:
+        r = make_reader(f, validate_crcs=True)
+        out = [[c.topic, m.sequence, m.log_time, m.publish_time, m.data.hex()]
+               for _, c, m in r.iter_messages()]
+        s = r.get_summary()
+        print(json.dumps({"messages": out, "count": s.statistics.message_count,
+                          "chunks": len(s.chunk_indexes), "attachments": len(s.attachment_indexes),
+                          "metadata": len(s.metadata_indexes)}))
+except Exception as e:
+    print(json.dumps({"error": f"{type(e).__name__}: {e}"}))
+"#;
+
+fn ordinary_python_read(path: &Path) -> Value {
+    let out = Command::new(apprentice_tests::python())
+        .arg("-c")
+        .arg(ORDINARY_READER)
+        .arg(path)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// `cut` (Rust's streaming reading of it: `prefix`) fails the ordinary Python reader;
+/// `apprentice log recover cut out` succeeds, and the ordinary reader reads from `out` every
+/// message of the prefix with equal bytes, sequence and times. Returns the command's stdout.
+fn assert_recovers(cut: &Path, out: &Path, prefix: &Contents) -> String {
+    let before = ordinary_python_read(cut);
+    assert!(
+        before["error"].is_string(),
+        "the ordinary reader read a cut file: {before}"
+    );
+    let r = Command::new(workspace_bin("apprentice"))
+        .args(["log", "recover"])
+        .arg(cut)
+        .arg(out)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&r.stdout).into_owned();
+    assert!(
+        r.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    let n = prefix.messages.len();
+    assert!(
+        stdout.starts_with(&format!(
+            "recovered {n} messages on {} channels",
+            prefix.channels.len()
+        )),
+        "{stdout}"
+    );
+    let after = ordinary_python_read(out);
+    assert!(after["error"].is_null(), "{after}");
+    let want: Vec<Value> = prefix
+        .messages
+        .iter()
+        .map(|m| {
+            serde_json::json!([
+                m.channel.topic,
+                m.sequence,
+                m.log_time,
+                m.publish_time,
+                m.data
+                    .iter()
+                    .map(|b| format!("{b:02x}"))
+                    .collect::<String>()
+            ])
+        })
+        .collect();
+    assert!(n > 0);
+    assert_eq!(after["messages"].as_array().unwrap(), &want);
+    assert_eq!(after["count"], n);
+    assert_eq!(after["attachments"], prefix.attachments.len());
+    assert_eq!(after["metadata"], prefix.metadata.len());
+    // And the product's reader finds it complete, with the same schemas and channels.
+    let back = Contents::read(out).unwrap();
+    assert!(back.error.is_none(), "{:?}", back.error);
+    assert_eq!(back.schemas, prefix.schemas);
+    assert_eq!(back.channels, prefix.channels);
+    assert_eq!(back.attachments, prefix.attachments);
+    assert_eq!(back.metadata, prefix.metadata);
+    eprintln!("{}: {stdout}", cut.display());
+    stdout
+}
+
+#[test]
+fn log_recover_completes_cut_logs_for_the_ordinary_reader() {
+    let golden = repo_root().join("logs/golden/plan_session.mcap");
+    let full = Contents::read(&golden).unwrap();
+    assert!(full.error.is_none());
+    let index = apprentice_logger::reader::read_summary(&golden).unwrap();
+    assert!(index.chunks.len() >= 3, "{:?}", index.chunks);
+    let bytes = std::fs::read(&golden).unwrap();
+    let dir = temp_dir("mcap-recover");
+    let (last, last_len) = *index.chunks.last().unwrap();
+    let cuts = [
+        // No summary: the file ends after its last chunk's message indexes (data end cut off).
+        ("no-summary", index.data_end as usize),
+        // A torn last chunk, and a torn record header.
+        ("mid-chunk", (last + last_len / 2) as usize),
+        ("mid-record-header", last as usize + 5),
+    ];
+    for (name, at) in cuts {
+        let cut = dir.join(format!("{name}.mcap"));
+        std::fs::write(&cut, &bytes[..at]).unwrap();
+        let prefix = Contents::read(&cut).unwrap();
+        assert!(prefix.error.as_ref().unwrap().is_truncation(), "{name}");
+        let out = dir.join(format!("{name}.recovered.mcap"));
+        let printed = assert_recovers(&cut, &out, &prefix);
+        if name == "no-summary" {
+            // Every message of the complete file survives.
+            assert_eq!(prefix.messages.len(), full.messages.len());
+            assert!(
+                printed.contains("0 bytes dropped at the torn tail"),
+                "{printed}"
+            );
+        } else {
+            assert!(prefix.messages.len() < full.messages.len(), "{name}");
+            let dropped = at as u64 - last;
+            assert!(
+                printed.contains(&format!(
+                    "{dropped} bytes dropped at the torn tail (from offset {last} of {at})"
+                )),
+                "{name}: {printed}"
+            );
+        }
+    }
+    // Refusals: OUT == IN, and an input that is not MCAP; neither writes anything.
+    let cut = dir.join("mid-chunk.mcap");
+    let before = std::fs::read(&cut).unwrap();
+    let same = Command::new(workspace_bin("apprentice"))
+        .args(["log", "recover"])
+        .arg(&cut)
+        .arg(dir.join(".").join("mid-chunk.mcap"))
+        .output()
+        .unwrap();
+    assert_eq!(same.status.code(), Some(1));
+    assert!(
+        String::from_utf8_lossy(&same.stderr).contains("onto itself"),
+        "{}",
+        String::from_utf8_lossy(&same.stderr)
+    );
+    assert_eq!(std::fs::read(&cut).unwrap(), before);
+    let text = dir.join("notes.txt");
+    std::fs::write(&text, "not a log at all\n").unwrap();
+    let out = dir.join("notes.mcap");
+    let bad = Command::new(workspace_bin("apprentice"))
+        .args(["log", "recover"])
+        .arg(&text)
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_eq!(bad.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        err.contains("notes.txt: not an MCAP file: its first 8 bytes are not the MCAP magic"),
+        "{err}"
+    );
+    assert!(!out.exists());
+    assert_eq!(
+        std::fs::read_dir(&dir)
+            .unwrap()
+            .filter(|e| e
+                .as_ref()
+                .unwrap()
+                .file_name()
+                .to_string_lossy()
+                .starts_with(".notes"))
+            .count(),
+        0
+    );
 }
 
 #[test]

@@ -8,6 +8,7 @@
 //!   Foxglove's published JSON Schemas.
 //! - [`log2mcap`]: LCM event logs to the same layout.
 //! - [`reader`]: a CRC-checking streaming reader whose errors name byte offsets.
+//! - [`recover`]: a cut log (killed logger) rewritten as a complete MCAP.
 //! - [`replay`]: republish with the original timing; `info`.
 //!
 //! ```
@@ -30,6 +31,7 @@
 pub mod foxglove;
 pub mod log2mcap;
 pub mod reader;
+pub mod recover;
 pub mod replay;
 pub mod schema;
 pub mod service;

@@ -111,6 +111,7 @@ pub enum Item {
         name: String,
         media_type: String,
         log_time: u64,
+        create_time: u64,
         data: Vec<u8>,
     },
     Metadata {
@@ -780,6 +781,7 @@ impl<R: Read> McapReader<R> {
                 name: header.name,
                 media_type: header.media_type,
                 log_time: header.log_time,
+                create_time: header.create_time,
                 data: data.into_owned(),
             }),
             Record::Metadata(m) => self.pending.push_back(Item::Metadata {

@@ -1,5 +1,6 @@
 //! `apprentice log foxglove IN.mcap OUT.mcap`: a log with Foxglove's well-known channels added
-//! (see `apprentice_logger::foxglove`).
+//! (see `apprentice_logger::foxglove`); `apprentice log recover IN.mcap OUT.mcap`: a log cut
+//! short by a killed logger rewritten as a complete MCAP (see `apprentice_logger::recover`).
 
 use apprentice_logger::foxglove::{add_to_log, FoxgloveOptions};
 use apprentice_logger::schema::Catalog;
@@ -28,6 +29,13 @@ enum LogCommand {
         #[arg(long, default_value_t = 5.0)]
         image_hz: f64,
     },
+    /// Rewrite a log cut short (a killed logger: no summary or footer, maybe a torn last
+    /// chunk) as a complete MCAP holding every intact record, which ordinary readers open.
+    Recover {
+        input: PathBuf,
+        /// Written only when the recovery succeeds; must not be IN.
+        output: PathBuf,
+    },
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -55,6 +63,26 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     )
                 } else {
                     String::new()
+                }
+            );
+            Ok(())
+        }
+        LogCommand::Recover { input, output } => {
+            let s = apprentice_logger::recover::recover(&input, &output)?;
+            println!(
+                "recovered {} messages on {} channels ({} schemas, {} attachments, {} metadata) -> {}; {}",
+                s.messages,
+                s.channels,
+                s.schemas,
+                s.attachments,
+                s.metadata,
+                output.display(),
+                match s.cut_at {
+                    Some(at) => format!(
+                        "{} bytes dropped at the torn tail (from offset {at} of {})",
+                        s.dropped_bytes, s.input_bytes
+                    ),
+                    None => "the input was complete, 0 bytes dropped".to_string(),
                 }
             );
             Ok(())
