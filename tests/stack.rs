@@ -307,3 +307,67 @@ fn services_die_with_the_launcher_and_a_second_up_on_the_logs_refuses() {
     assert_eq!(back.len(), 2, "{back:?}");
     assert!(third.terminate(20).unwrap().success());
 }
+
+fn mcap_files(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            out.extend(mcap_files(&p));
+        } else if p.extension().is_some_and(|x| x == "mcap") {
+            out.push(p);
+        }
+    }
+    out.sort();
+    out
+}
+
+/// Issue 19, finding 11: `apprentice up` has its logger rotate files (every 600 s unless told),
+/// so a crash leaves at most the newest file without its summary; a nonsense period is refused
+/// before anything starts.
+#[test]
+fn up_rotates_the_session_log_and_refuses_a_negative_period() {
+    if !isolated("up_rotates_the_session_log_and_refuses_a_negative_period") {
+        return;
+    }
+    let logs = temp_dir("stack-rotate");
+    let bad = Command::new(workspace_bin("apprentice"))
+        .args(["up", "--robot", "dual_arm", "--scene", "pick_drop"])
+        .args(["--only", "sim,logger", "--log-rotate-s=-1", "--logs"])
+        .arg(&logs)
+        .output()
+        .unwrap();
+    assert_eq!(bad.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        err.contains("--log-rotate-s -1: seconds, 0 or more"),
+        "{err}"
+    );
+    assert!(mcap_files(&logs).is_empty());
+
+    let ok = Command::new(workspace_bin("apprentice"))
+        .args(["up", "--robot", "dual_arm", "--scene", "pick_drop"])
+        .args([
+            "--only",
+            "sim,logger",
+            "--log-rotate-s",
+            "1",
+            "--duration",
+            "3.6",
+        ])
+        .arg("--logs")
+        .arg(&logs)
+        .output()
+        .unwrap();
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    let files = mcap_files(&logs);
+    assert!(
+        (3..=5).contains(&files.len()),
+        "{} files: {files:?}",
+        files.len()
+    );
+}

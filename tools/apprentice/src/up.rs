@@ -71,6 +71,10 @@ pub struct Args {
     /// Stop after this many seconds (default: run until Ctrl-C / SIGTERM).
     #[arg(long)]
     duration: Option<f64>,
+    /// The logger starts a new MCAP file every N seconds (0: one file for the session), so after
+    /// a crash at most the newest file lacks its summary (`apprentice log recover` completes it).
+    #[arg(long, default_value_t = 600.0)]
+    log_rotate_s: f64,
 }
 
 #[derive(Debug, clap::Args)]
@@ -201,6 +205,12 @@ fn service_specs(a: &Args, session: &Path, url: &str) -> anyhow::Result<Vec<Spec
     } else {
         apprentice_scene::Scene::load(&scene_path).with_context(|| format!("scene {}", a.scene))?;
     }
+    if !(a.log_rotate_s.is_finite() && a.log_rotate_s >= 0.0) {
+        bail!(
+            "--log-rotate-s {}: seconds, 0 or more (0: one file)",
+            a.log_rotate_s
+        );
+    }
     let bus = ["--bus".to_string(), url.to_string()];
     let s = |v: &[&str]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>();
     let p = |p: &Path| p.to_string_lossy().into_owned();
@@ -213,6 +223,11 @@ fn service_specs(a: &Args, session: &Path, url: &str) -> anyhow::Result<Vec<Spec
                 s(&["--robot", &a.robot, "--scene"]),
                 // The resolved scene file: the logger attaches it.
                 vec![p(&scene_path)],
+                if a.log_rotate_s > 0.0 {
+                    vec!["--rotate-s".into(), a.log_rotate_s.to_string()]
+                } else {
+                    vec![]
+                },
             ]
             .concat(),
         ),
