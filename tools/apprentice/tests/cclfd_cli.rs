@@ -32,9 +32,10 @@ fn tmp(name: &str) -> PathBuf {
     d.join(name)
 }
 
-#[test]
-fn learn_then_sample_prints_the_waypoint_sequence() {
-    let model = tmp("place.json");
+/// `apprentice cclfd learn` on the copied placement recordings into a temporary `name`: the
+/// model's path and what learn printed on stderr.
+fn learn_place(name: &str) -> (PathBuf, String) {
+    let model = tmp(name);
     let (code, _, stderr) = apprentice(&[
         "cclfd",
         "learn",
@@ -46,6 +47,12 @@ fn learn_then_sample_prints_the_waypoint_sequence() {
         model.to_str().unwrap(),
     ]);
     assert_eq!(code, Some(0), "{stderr}");
+    (model, stderr)
+}
+
+#[test]
+fn learn_then_sample_prints_the_waypoint_sequence() {
+    let (model, stderr) = learn_place("place.json");
     assert!(
         stderr.contains(
             "place_atop_repair: 4 demonstrations, 35 keyframes (3 constraint-transition)"
@@ -187,18 +194,7 @@ fn learn_takes_the_recorded_frame_and_refuses_an_unknown_one() {
 
 #[test]
 fn a_learned_model_goes_through_the_kb_store_unchanged() {
-    let model = tmp("kb-place.json");
-    let (code, _, stderr) = apprentice(&[
-        "cclfd",
-        "learn",
-        "--demos",
-        &data("place_atop_repair/raw"),
-        "--config",
-        &data("place_atop_repair/config.json"),
-        "--out",
-        model.to_str().unwrap(),
-    ]);
-    assert_eq!(code, Some(0), "{stderr}");
+    let (model, _) = learn_place("kb-place.json");
     let store = tmp("kb-store");
     let _ = std::fs::remove_dir_all(&store);
     let (code, stdout, stderr) = apprentice(&[
