@@ -5,8 +5,8 @@ use apprentice_lcm::Channel;
 
 use crate::apprentice::{
     bench_t, error_reply_t, heartbeat_t, kb_delete_t, kb_demo_t, kb_fetch_task_t, kb_learn_entry_t,
-    kb_learn_task_t, kb_query_t, kb_reply_t, kb_task_model_t, object_poses_t, plan_request_t,
-    plan_t, tag_detections_t,
+    kb_learn_task_t, kb_query_t, kb_reply_t, kb_submit_task_t, kb_task_model_t, object_poses_t,
+    plan_request_t, plan_t, tag_detections_t,
 };
 use crate::apprentice::{exec_control_t, exec_status_t, plan_approval_t};
 use crate::apprentice::{
@@ -36,6 +36,7 @@ pub const KB_QUERY: Channel<kb_query_t> = Channel::new("KB_QUERY");
 pub const KB_TASK_LEARN: Channel<kb_learn_task_t> = Channel::new("KB_TASK_LEARN");
 pub const KB_TASK_FETCH: Channel<kb_fetch_task_t> = Channel::new("KB_TASK_FETCH");
 pub const KB_DELETE: Channel<kb_delete_t> = Channel::new("KB_DELETE");
+pub const KB_TASK_SUBMIT: Channel<kb_submit_task_t> = Channel::new("KB_TASK_SUBMIT");
 pub const KB_REPLY: Channel<kb_reply_t> = Channel::new("KB_REPLY");
 pub const KB_TASK_MODEL: Channel<kb_task_model_t> = Channel::new("KB_TASK_MODEL");
 /// Plan requests to the planner (request id echoed on PLAN or ERROR_REPLY).
@@ -88,6 +89,7 @@ pub const ALL: &[(&str, &str)] = &[
     (KB_TASK_LEARN.name(), KB_TASK_LEARN.type_name()),
     (KB_TASK_FETCH.name(), KB_TASK_FETCH.type_name()),
     (KB_DELETE.name(), KB_DELETE.type_name()),
+    (KB_TASK_SUBMIT.name(), KB_TASK_SUBMIT.type_name()),
     (KB_REPLY.name(), KB_REPLY.type_name()),
     (KB_TASK_MODEL.name(), KB_TASK_MODEL.type_name()),
     (PLAN_REQUEST.name(), PLAN_REQUEST.type_name()),

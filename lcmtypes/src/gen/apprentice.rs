@@ -263,6 +263,16 @@ struct kb_fetch_task_t
     string task_name;
 }
 
+// Store a skill model of any family under its name (KB_TASK_SUBMIT), e.g. a CC-LfD model from
+// `apprentice cclfd learn`; a KB serving a robot refuses a model that robot cannot run. Answered
+// on KB_TASK_MODEL with the model as stored.
+struct kb_submit_task_t
+{
+    request_header_t header;
+    // a SkillModel (skill_model.schema.json)
+    string model_json;
+}
+
 // Delete a stored item (KB_DELETE).
 struct kb_delete_t
 {
@@ -284,7 +294,7 @@ struct kb_reply_t
     string  items_json[nitems];
 }
 
-// A task model (KB_TASK_MODEL), reply to kb_learn_task_t and kb_fetch_task_t.
+// A task model (KB_TASK_MODEL), reply to kb_learn_task_t, kb_fetch_task_t and kb_submit_task_t.
 struct kb_task_model_t
 {
     int64_t utime;
@@ -349,6 +359,16 @@ struct kb_fetch_task_t
     string task_name;
 }
 
+// Store a skill model of any family under its name (KB_TASK_SUBMIT), e.g. a CC-LfD model from
+// `apprentice cclfd learn`; a KB serving a robot refuses a model that robot cannot run. Answered
+// on KB_TASK_MODEL with the model as stored.
+struct kb_submit_task_t
+{
+    request_header_t header;
+    // a SkillModel (skill_model.schema.json)
+    string model_json;
+}
+
 // Delete a stored item (KB_DELETE).
 struct kb_delete_t
 {
@@ -370,7 +390,7 @@ struct kb_reply_t
     string  items_json[nitems];
 }
 
-// A task model (KB_TASK_MODEL), reply to kb_learn_task_t and kb_fetch_task_t.
+// A task model (KB_TASK_MODEL), reply to kb_learn_task_t, kb_fetch_task_t and kb_submit_task_t.
 struct kb_task_model_t
 {
     int64_t utime;
@@ -1778,6 +1798,52 @@ impl Message for kb_fetch_task_t {
     }
 }
 
+/// Store a skill model of any family under its name (KB_TASK_SUBMIT), e.g. a CC-LfD model from
+/// `apprentice cclfd learn`; a KB serving a robot refuses a model that robot cannot run. Answered
+/// on KB_TASK_MODEL with the model as stored.
+///
+/// LCM type `apprentice.kb_submit_task_t`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct kb_submit_task_t {
+    pub header: request_header_t,
+    /// a SkillModel (skill_model.schema.json)
+    pub model_json: String,
+}
+
+impl Default for kb_submit_task_t {
+    fn default() -> Self {
+        Self {
+            header: Default::default(),
+            model_json: Default::default(),
+        }
+    }
+}
+
+impl Message for kb_submit_task_t {
+    const TYPE_NAME: &'static str = "apprentice.kb_submit_task_t";
+    const FINGERPRINT: u64 = 0xd797160588f7c05d;
+    const SOURCE: &'static str = LCM_SOURCE_3;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_3;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Store a skill model of any family under its name (KB_TASK_SUBMIT), e.g. a CC-LfD model from\n`apprentice cclfd learn`; a KB serving a robot refuses a model that robot cannot run. Answered\non KB_TASK_MODEL with the model as stored.","properties":{"header":{"description":"The request/reply convention of the bus: every request message starts with a request_header_t;\nthe reply (or the error_reply_t sent instead of it) echoes request_id.","properties":{"request_id":{"description":"unique per requester, e.g. \"console-4312-17\"","type":"string"},"sender":{"description":"the requesting service or tool","type":"string"},"timeout_us":{"description":"the requester gives up after this many microseconds (0: no deadline)","type":"integer"},"utime":{"type":"integer"}},"required":["utime","request_id","sender","timeout_us"],"type":"object"},"model_json":{"description":"a SkillModel (skill_model.schema.json)","type":"string"}},"required":["header","model_json"],"title":"apprentice.kb_submit_task_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
+
+    fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
+        (&self.header).encode_body(w)?;
+        w.string(Self::TYPE_NAME, "model_json", &self.model_json)?;
+        Ok(())
+    }
+
+    fn decode_body(r: &mut Reader<'_>) -> Result<Self, DecodeError> {
+        let m_header = <request_header_t as Message>::decode_body(r)?;
+        let m_model_json = r.string()?;
+        Ok(Self {
+            header: m_header,
+            model_json: m_model_json,
+        })
+    }
+}
+
 /// Delete a stored item (KB_DELETE).
 ///
 /// LCM type `apprentice.kb_delete_t`.
@@ -1897,7 +1963,7 @@ impl Message for kb_reply_t {
     }
 }
 
-/// A task model (KB_TASK_MODEL), reply to kb_learn_task_t and kb_fetch_task_t.
+/// A task model (KB_TASK_MODEL), reply to kb_learn_task_t, kb_fetch_task_t and kb_submit_task_t.
 ///
 /// LCM type `apprentice.kb_task_model_t`.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -1926,7 +1992,7 @@ impl Message for kb_task_model_t {
     const FINGERPRINT: u64 = 0x1c9a44dd007a8d03;
     const SOURCE: &'static str = LCM_SOURCE_3;
     const LCM_SCHEMA: &'static str = LCM_SCHEMA_3;
-    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"A task model (KB_TASK_MODEL), reply to kb_learn_task_t and kb_fetch_task_t.","properties":{"model_json":{"description":"a SkillModel (skill_model.schema.json)","type":"string"},"name":{"type":"string"},"request_id":{"type":"string"},"utime":{"type":"integer"}},"required":["utime","request_id","name","model_json"],"title":"apprentice.kb_task_model_t","type":"object"}"#);
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"A task model (KB_TASK_MODEL), reply to kb_learn_task_t, kb_fetch_task_t and kb_submit_task_t.","properties":{"model_json":{"description":"a SkillModel (skill_model.schema.json)","type":"string"},"name":{"type":"string"},"request_id":{"type":"string"},"utime":{"type":"integer"}},"required":["utime","request_id","name","model_json"],"title":"apprentice.kb_task_model_t","type":"object"}"#);
     const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {

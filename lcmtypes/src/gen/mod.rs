@@ -16,6 +16,7 @@ pub static TYPES: &[apprentice_lcm::registry::TypeInfo] = &[
     apprentice_lcm::registry::TypeInfo::of::<apprentice::kb_query_t>(),
     apprentice_lcm::registry::TypeInfo::of::<apprentice::kb_learn_task_t>(),
     apprentice_lcm::registry::TypeInfo::of::<apprentice::kb_fetch_task_t>(),
+    apprentice_lcm::registry::TypeInfo::of::<apprentice::kb_submit_task_t>(),
     apprentice_lcm::registry::TypeInfo::of::<apprentice::kb_delete_t>(),
     apprentice_lcm::registry::TypeInfo::of::<apprentice::kb_reply_t>(),
     apprentice_lcm::registry::TypeInfo::of::<apprentice::kb_task_model_t>(),

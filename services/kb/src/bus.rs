@@ -9,7 +9,7 @@ use apprentice_contract::SkillModel;
 use apprentice_lcm::{Lcm, LcmError, Message, RecvError};
 use apprentice_lcmtypes::apprentice::{
     error_reply_t, heartbeat_t, kb_delete_t, kb_demo_t, kb_fetch_task_t, kb_learn_entry_t,
-    kb_learn_task_t, kb_query_t, kb_reply_t, kb_task_model_t,
+    kb_learn_task_t, kb_query_t, kb_reply_t, kb_submit_task_t, kb_task_model_t,
 };
 use apprentice_lcmtypes::channels;
 use apprentice_service::{error_reply, Clock, ServiceStats, Shutdown};
@@ -35,6 +35,7 @@ pub fn request_pattern() -> String {
         channels::KB_TASK_LEARN.name(),
         channels::KB_TASK_FETCH.name(),
         channels::KB_DELETE.name(),
+        channels::KB_TASK_SUBMIT.name(),
     ]
     .join("|")
 }
@@ -168,6 +169,14 @@ impl KbBus {
                 let r = self
                     .svc
                     .task_model(&m.task_name)
+                    .and_then(|t| Ok((t.name().to_string(), Self::to_json(&t)?)));
+                self.task_outcome(&m.header.request_id, r)
+            }
+            c if c == channels::KB_TASK_SUBMIT.name() => {
+                let m = decode!(kb_submit_task_t);
+                let r = self
+                    .svc
+                    .submit_task(&m.model_json)
                     .and_then(|t| Ok((t.name().to_string(), Self::to_json(&t)?)));
                 self.task_outcome(&m.header.request_id, r)
             }

@@ -12,7 +12,9 @@ use apprentice_kb::service::KbService;
 use apprentice_kb::store::{Kind, Store};
 use apprentice_kb::{KbError, TaskConfig};
 use apprentice_lcm::Message;
-use apprentice_lcmtypes::apprentice::{kb_fetch_task_t, request_header_t};
+use apprentice_lcmtypes::apprentice::{
+    error_reply_t, kb_fetch_task_t, kb_submit_task_t, request_header_t,
+};
 use apprentice_lcmtypes::channels;
 use apprentice_robot::{effector_map, Robot};
 use apprentice_service::ManualClock;
@@ -124,5 +126,71 @@ fn a_malformed_or_unnamed_model_is_refused_by_name() {
         "{err}"
     );
     assert_eq!(svc.list(Kind::Task), Vec::<String>::new());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn header(id: &str) -> request_header_t {
+    request_header_t {
+        utime: 1,
+        request_id: id.into(),
+        sender: "test".into(),
+        timeout_us: 0,
+    }
+}
+
+#[test]
+fn kb_task_submit_stores_a_cclfd_model_and_answers_with_it_or_refuses_by_name() {
+    let model = place_model();
+    let json = serde_json::to_string(&model).unwrap();
+    let dir = store_dir("submit");
+    let mut kb = KbBus::new(service(&dir, "sawyer"), Arc::new(ManualClock::new(7)));
+    let req = kb_submit_task_t {
+        header: header("s1"),
+        model_json: json.clone(),
+    };
+    match kb.handle(channels::KB_TASK_SUBMIT.name(), &req.encode().unwrap()) {
+        Outcome::Task(t) => {
+            assert_eq!((t.request_id.as_str(), t.name.as_str()), ("s1", "place"));
+            assert_eq!(SkillModel::from_json(&t.model_json).unwrap(), model);
+        }
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(kb.service().task_model("place").unwrap(), model);
+    let _ = std::fs::remove_dir_all(&dir);
+
+    // The iiwa's KB refuses it with a named error reply echoing the request id; nothing stored.
+    let dir = store_dir("submit-iiwa");
+    let mut kb = KbBus::new(service(&dir, "iiwa14"), Arc::new(ManualClock::new(7)));
+    let req = kb_submit_task_t {
+        header: header("s2"),
+        model_json: json,
+    };
+    match kb.handle(channels::KB_TASK_SUBMIT.name(), &req.encode().unwrap()) {
+        Outcome::Error(e) => {
+            assert_eq!(e.request_id, "s2");
+            assert_ne!(e.code, 0);
+            assert_eq!(
+                e.message,
+                "skill model place is for robot sawyer, not iiwa14"
+            );
+        }
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(kb.service().list(Kind::Task), Vec::<String>::new());
+    // A model that is not JSON: a malformed-request reply naming the skill model.
+    let req = kb_submit_task_t {
+        header: header("s3"),
+        model_json: "{".into(),
+    };
+    match kb.handle(channels::KB_TASK_SUBMIT.name(), &req.encode().unwrap()) {
+        Outcome::Error(e) => {
+            assert_eq!(
+                (e.request_id.as_str(), e.code),
+                ("s3", error_reply_t::CODE_MALFORMED)
+            );
+            assert!(e.message.contains("skill model"), "{}", e.message);
+        }
+        other => panic!("{other:?}"),
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
