@@ -143,6 +143,19 @@ pub struct ChecksConfig {
     /// Legged robots (every task): no foot may move more than this from where it stood at the
     /// reset, m [0.005]. (Their centre of mass must also stay over the support polygon.)
     pub foot_drift_m: f64,
+    /// pour: the end effector holding the cup ("" = the robot's first).
+    pub pour_effector: String,
+    /// pour: the cup is upright while this axis of the effector frame is within
+    /// `pour_upright_deg` of `pour_upright_direction` [x, as the 2018 config's `"axis": "x"`].
+    pub pour_effector_axis: [f64; 3],
+    /// pour: where that axis points when the cup is upright, base frame [the 2018 Sawyer
+    /// config's `upright_pose` applied to x: (0.0156, -0.0202, 0.9997)].
+    pub pour_upright_direction: [f64; 3],
+    /// pour: the upright threshold, degrees [20, the 2018 config's].
+    pub pour_upright_deg: f64,
+    /// pour: "over the plate" = the tool point within this distance (x, y) of the plate's
+    /// origin, m [0.10].
+    pub pour_over_radius_m: f64,
 }
 
 impl Default for ChecksConfig {
@@ -153,6 +166,11 @@ impl Default for ChecksConfig {
             tray_tilt_deg: 6.0,
             foot_drift_m: 0.005,
             extract_clear_m: 0.01,
+            pour_effector: String::new(),
+            pour_effector_axis: [1.0, 0.0, 0.0],
+            pour_upright_direction: [0.015606, -0.020207, 0.999674],
+            pour_upright_deg: 20.0,
+            pour_over_radius_m: 0.10,
         }
     }
 }

@@ -190,7 +190,7 @@ pub struct Scene {
     /// Scene name (messages, logs). Default: the file stem ([`Scene::load`]).
     #[serde(default)]
     pub name: String,
-    /// Task whose success checks apply (`pick-drop`, `extract`, `door-button`, `tray`).
+    /// Task whose success checks apply (`pick-drop`, `extract`, `door-button`, `tray`, `pour`).
     /// Default none.
     #[serde(default)]
     pub task: Option<Task>,
@@ -202,6 +202,10 @@ pub struct Scene {
     /// bolted at the origin and ignore it. Default: every robot at its nominal pose.
     #[serde(default)]
     pub stand: BTreeMap<String, PoseConfig>,
+    /// The posture robots start in (and return to on a robot reset), by robot name: one of the
+    /// robot's named poses (`[poses.NAME]` of its TOML). Default: its nominal posture.
+    #[serde(default)]
+    pub start_pose: BTreeMap<String, String>,
     /// Height of the table top in the base frame: released objects fall onto it. Default none
     /// (released objects stay where they are).
     #[serde(default)]
@@ -621,7 +625,7 @@ tags = [{ id = 1 }]
             Err(SceneError::Parse { source, .. }) => {
                 let m = source.to_string();
                 assert!(
-                    m.contains("unknown task 'juggle' (expected one of pick-drop, extract, door-button, tray)"),
+                    m.contains("unknown task 'juggle' (expected one of pick-drop, extract, door-button, tray, pour)"),
                     "{m}"
                 );
             }

@@ -1,5 +1,6 @@
 //! The tasks whose physical success checks a scene can carry (`task = "..."` in the scene file):
-//! the four C-LEARN paper tasks, named as apprentice-kb's demo generator names them.
+//! the four C-LEARN paper tasks, named as apprentice-kb's demo generator names them, and the
+//! CC-LfD pouring task of the 2018 Sawyer recordings.
 
 use crate::error::UnknownTask;
 use serde::{Deserialize, Serialize};
@@ -17,10 +18,19 @@ pub enum Task {
     DoorButton,
     /// (4) lift a tray with both hands keeping it level.
     Tray,
+    /// CC-LfD (Mueller et al. 2018): carry the cup held in the hand upright to the plate and
+    /// tip it over the plate.
+    Pour,
 }
 
 impl Task {
-    pub const ALL: [Task; 4] = [Task::PickDrop, Task::Extract, Task::DoorButton, Task::Tray];
+    pub const ALL: [Task; 5] = [
+        Task::PickDrop,
+        Task::Extract,
+        Task::DoorButton,
+        Task::Tray,
+        Task::Pour,
+    ];
 
     /// The name scene files, `sim_scene_state_t.task` and the demo generator use.
     pub fn name(self) -> &'static str {
@@ -29,6 +39,7 @@ impl Task {
             Task::Extract => "extract",
             Task::DoorButton => "door-button",
             Task::Tray => "tray",
+            Task::Pour => "pour",
         }
     }
 
@@ -39,6 +50,7 @@ impl Task {
             Task::Extract => &["box", "cylinder"],
             Task::DoorButton => &["door", "button"],
             Task::Tray => &["tray"],
+            Task::Pour => &["plate"],
         }
     }
 }
@@ -91,12 +103,12 @@ mod tests {
             e,
             UnknownTask {
                 name: "juggle".into(),
-                expected: "pick-drop, extract, door-button, tray".into()
+                expected: "pick-drop, extract, door-button, tray, pour".into()
             }
         );
         assert_eq!(
             e.to_string(),
-            "unknown task 'juggle' (expected one of pick-drop, extract, door-button, tray)"
+            "unknown task 'juggle' (expected one of pick-drop, extract, door-button, tray, pour)"
         );
     }
 
@@ -115,7 +127,7 @@ mod tests {
         let e = toml::from_str::<S>("task = \"DoorButton\"").unwrap_err();
         assert!(
             e.to_string().contains(
-                "unknown task 'DoorButton' (expected one of pick-drop, extract, door-button, tray)"
+                "unknown task 'DoorButton' (expected one of pick-drop, extract, door-button, tray, pour)"
             ),
             "{e}"
         );

@@ -21,6 +21,7 @@
 //!    (the checks of each task are in the `checks` submodule).
 
 mod checks;
+mod pour;
 
 use crate::error::{CommandError, SimError};
 use crate::scene::Body;
@@ -179,9 +180,22 @@ fn wrap_pi(a: f64) -> f64 {
     x
 }
 
-/// The robot's nominal posture with its floating base moved to where `scene` has it stand.
-fn standing(robot: &Robot, scene: &Scene) -> Vec<f64> {
-    let mut q = robot.nominal.clone();
+/// The robot's nominal posture (or the named pose the scene starts it in) with its floating base
+/// moved to where `scene` has it stand.
+fn standing(robot: &Robot, scene: &Scene) -> Result<Vec<f64>, SimError> {
+    let mut q = match scene.start_pose.get(&robot.name) {
+        Some(name) => robot
+            .pose(name)
+            .ok_or_else(|| {
+                robot_err(
+                    robot,
+                    format!("scene start_pose '{name}' is not one of the robot's named poses"),
+                )
+            })?
+            .q
+            .clone(),
+        None => robot.nominal.clone(),
+    };
     if let (Some(f), Some(p)) = (robot.model.floating_base(), scene.stand.get(&robot.name)) {
         let yaw = p.rpy_deg[2].to_radians();
         let (c, s) = (yaw.cos(), yaw.sin());
@@ -191,7 +205,7 @@ fn standing(robot: &Robot, scene: &Scene) -> Vec<f64> {
         q[f[2]] += p.translation[2];
         q[f[5]] += yaw;
     }
-    q
+    Ok(q)
 }
 
 impl Sim {
@@ -251,7 +265,7 @@ impl Sim {
             .iter()
             .map(|o| Body::of(o).map(Object::at_start))
             .collect::<Result<Vec<_>, _>>()?;
-        let home = standing(&robot, &scene);
+        let home = standing(&robot, &scene)?;
         let mut sim = Sim {
             fk: model.new_state(),
             jac: Matrix6xX::zeros(n),

@@ -15,11 +15,13 @@ pub(super) struct Accumulators {
     /// Legged robots: centre of mass outside the support polygon (m), foot drift (m).
     max_com_outside_m: f64,
     max_foot_drift_m: f64,
+    /// Pour: the cup's largest tilt from upright (deg) while the tool was not over the plate.
+    pub(super) max_tilt_away_deg: f64,
 }
 
 /// How a check's value must compare with its threshold (`sim_check_t.relation`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Relation {
+pub(super) enum Relation {
     AtMost,
     Greater,
     AtLeast,
@@ -46,7 +48,13 @@ impl Relation {
     }
 }
 
-fn check(name: &str, value: f64, rel: Relation, threshold: f64, detail: &str) -> sim_check_t {
+pub(super) fn check(
+    name: &str,
+    value: f64,
+    rel: Relation,
+    threshold: f64,
+    detail: &str,
+) -> sim_check_t {
     sim_check_t {
         name: name.to_string(),
         ok: rel.holds(value, threshold),
@@ -82,6 +90,7 @@ impl Sim {
             Some(Task::Extract) => self.extract_checks(),
             Some(Task::DoorButton) => self.door_button_checks(),
             Some(Task::Tray) => self.tray_checks(),
+            Some(Task::Pour) => self.pour_checks(),
             None => Vec::new(),
         };
         if self.support.is_some() {
@@ -118,11 +127,12 @@ impl Sim {
                     }
                 }
             }
+            Some(Task::Pour) => self.update_pour(),
             Some(Task::PickDrop | Task::DoorButton) | None => {}
         }
     }
 
-    fn first_of_type(&self, ty: &str) -> Option<usize> {
+    pub(super) fn first_of_type(&self, ty: &str) -> Option<usize> {
         self.scene
             .objects
             .iter()
