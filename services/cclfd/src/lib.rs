@@ -10,6 +10,7 @@ mod json;
 pub mod kde;
 pub mod keyframe;
 pub mod model;
+pub mod plan;
 pub mod predicate;
 pub mod propagate;
 pub mod repair;

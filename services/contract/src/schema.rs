@@ -69,6 +69,7 @@ pub const PAYLOADS: &[Payload] = &[
         rust_type: "apprentice_contract::SkillModel",
         carried_in: &[
             "apprentice.kb_task_model_t.model_json",
+            "apprentice.kb_submit_task_t.model_json",
             "apprentice.kb_reply_t.items_json (kind task)",
         ],
         schema: || schema_for!(SkillModel),

@@ -26,6 +26,7 @@ pub const JSON_COPY_TYPES: &[&str] = &[
     "apprentice.kb_learn_task_t",
     "apprentice.kb_fetch_task_t",
     "apprentice.kb_delete_t",
+    "apprentice.kb_submit_task_t",
     "apprentice.kb_reply_t",
     "apprentice.kb_task_model_t",
     "apprentice.error_reply_t",

@@ -2,7 +2,9 @@
 //!
 //! - `learn --demos DIR --config config.json --out MODEL.json`: every `*.json` file of DIR (the raw
 //!   demonstrations as recorded, any names) -> a `SkillModel` of family `cclfd`;
-//! - `sample MODEL --seed S [--json]`: one waypoint sequence.
+//! - `sample MODEL --seed S [--json]`: one waypoint sequence;
+//! - `run NAME --bus ...`: the model served by apprentice-kb, executed through the services
+//!   (`cclfd_run`).
 use std::path::PathBuf;
 
 use anyhow::Context;
@@ -68,6 +70,10 @@ enum CclfdCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Run a model served by apprentice-kb on the bus: sample, plan each waypoint
+    /// (apprentice-planner), approve solved plans, execute (apprentice-executor), and print a
+    /// JSON summary with the simulator's verdict (exit 3 unless executed and successful).
+    Run(crate::cclfd_run::RunArgs),
     /// Sample one waypoint sequence from a learned model (exit 3 when a constraint-transition
     /// keyframe has no valid sample).
     Sample {
@@ -84,6 +90,7 @@ enum CclfdCommand {
 
 pub fn run(args: Args) -> anyhow::Result<Option<Unsuccessful>> {
     match args.command {
+        CclfdCommand::Run(a) => crate::cclfd_run::run(a),
         CclfdCommand::Learn {
             demos,
             config,

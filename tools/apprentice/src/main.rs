@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand};
 
 mod bench;
 mod cclfd;
+mod cclfd_run;
 mod demo;
 mod demos;
 mod kb;
