@@ -13,7 +13,7 @@ use apprentice_contract::SkillModel;
 use apprentice_lcm::{Lcm, RecvError, TypedSubscription};
 use apprentice_lcmtypes::apprentice::{
     error_reply_t, exec_status_t, kb_fetch_task_t, kb_submit_task_t, kb_task_model_t,
-    plan_approval_t, plan_request_t, plan_t, request_header_t, sim_scene_state_t,
+    plan_approval_t, plan_request_t, plan_t, request_header_t, sim_reset_t, sim_scene_state_t,
 };
 use apprentice_lcmtypes::bot_core::robot_state_t;
 use apprentice_lcmtypes::channels;
@@ -38,6 +38,10 @@ pub struct RunArgs {
     /// Approve each plan whose report is solved; without it an operator approves on the bus.
     #[arg(long)]
     auto_approve: bool,
+    /// First reset the simulator (`SIM_RESET` with the robot back to its start posture; the
+    /// checks' running values start again) and wait for its acknowledgement.
+    #[arg(long)]
+    reset_sim: bool,
     /// Seconds to wait for the KB, for each plan, and for each execution.
     #[arg(long, default_value_t = 60.0)]
     timeout: f64,
@@ -128,6 +132,41 @@ impl Bus {
         bail!(
             "no robot state on {} within {:?}",
             channels::ROBOT_STATE.name(),
+            self.timeout
+        )
+    }
+
+    /// Reset the simulator, robot included; returns when a scene state echoes the reset.
+    fn reset_sim(&self) -> anyhow::Result<()> {
+        let header = self.header();
+        let id = header.request_id.clone();
+        self.lcm.publish_on(
+            channels::SIM_RESET,
+            &sim_reset_t {
+                header,
+                randomize: false,
+                seed: 0,
+                reset_robot: true,
+            },
+        )?;
+        let deadline = Instant::now() + self.timeout;
+        while Instant::now() < deadline {
+            match self.scenes.recv_timeout(Duration::from_millis(50)) {
+                Ok(s) if s.msg.last_reset_id == id => return Ok(()),
+                Ok(_) | Err(RecvError::Timeout) => {}
+                Err(RecvError::Closed) => bail!("bus closed"),
+            }
+            if let Some(e) = self.error_for(&id) {
+                bail!(
+                    "{} refused reset {id} (code {}): {}",
+                    e.service,
+                    e.code,
+                    e.message
+                );
+            }
+        }
+        bail!(
+            "simulator did not acknowledge reset {id} within {:?}",
             self.timeout
         )
     }
@@ -249,9 +288,13 @@ pub fn run(a: RunArgs) -> anyhow::Result<Option<Unsuccessful>> {
         bail!("KB model '{}' is not a CC-LfD model", a.name);
     };
     let robot = Robot::load(&model.robot)?;
+    if a.reset_sim {
+        bus.reset_sim()?;
+    }
     let s = sample(&model, &robot, a.seed)?;
     let mut steps = Vec::new();
     let mut outcome: Option<String> = s.failed.as_ref().map(|f| format!("sampling: {f}"));
+    // Robot states and scene states from now on (after a reset: from after it).
     let mut since = SystemClock.now_utime();
     if outcome.is_none() {
         for (i, w) in s.waypoints.iter().enumerate() {
