@@ -62,8 +62,8 @@ fn each_waypoint_becomes_a_request_with_its_predicates_as_catalogue_constraints(
                 (2, Constraint::AxisLock(l)) => {
                     assert_eq!(l.effector_axis, [1.0, 0.0, 0.0]);
                     let want = [0.015606, -0.020207, 0.999674];
-                    for k in 0..3 {
-                        assert!((l.frame_axis[k] - want[k]).abs() < 1e-5, "{l:?}");
+                    for (a, b) in l.frame_axis.iter().zip(want) {
+                        assert!((a - b).abs() < 1e-5, "{l:?}");
                     }
                     assert!((l.tolerance_rad.to_degrees() - 17.0).abs() < 1e-9);
                     assert!(l.deviation(&at) < 20f64.to_radians());
