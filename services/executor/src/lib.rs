@@ -59,6 +59,24 @@ pub struct ExecConfig {
     /// for a new plan (0.1). Beyond it (the robot was moved or reset behind the executor's back)
     /// the plan is commanded as planned. 0 disables offsets.
     pub max_hold_offset: f64,
+    /// Per-joint bound on |setpoint - measured| while a plan runs (rad or m): beyond it the plan
+    /// is aborted ([`Fault::Tracking`]) and the robot held where it is measured. 0 (the default)
+    /// takes each joint's velocity limit x [`ExecConfig::tracking_horizon_s`].
+    pub tracking_bound: f64,
+    /// Seconds of motion at the velocity limit that make the default tracking bound (0.25: 0.37
+    /// rad for the iiwa14's first joint, 0.25 rad for the dual arm's torso).
+    pub tracking_horizon_s: f64,
+    /// Two consecutive robot states are inconsistent (a jump: a spoofed state, a restarted
+    /// driver) when a joint moved more than its velocity limit x `jump_factor` x their time
+    /// difference (the states' utimes) + `jump_slack`, or when time went backwards (1.5, 0.05).
+    pub jump_factor: f64,
+    pub jump_slack: f64,
+    /// Robot states must keep arriving: none for this long (executor clock) while a plan runs, or
+    /// none newer than the approval within it, aborts the plan (0.5 s).
+    pub state_timeout_s: f64,
+    /// The service name of the robot's driver in heartbeats ("sim"): a new heartbeat instance
+    /// of it while a plan runs aborts the plan ([`Fault::DriverRestart`]).
+    pub driver_service: String,
 }
 
 impl Default for ExecConfig {
@@ -72,6 +90,12 @@ impl Default for ExecConfig {
             max_plans: 32,
             max_plan_bytes: DEFAULT_MAX_PLAN_BYTES,
             max_hold_offset: 0.1,
+            tracking_bound: 0.0,
+            tracking_horizon_s: 0.25,
+            jump_factor: 1.5,
+            jump_slack: 0.05,
+            state_timeout_s: 0.5,
+            driver_service: "sim".into(),
         }
     }
 }
@@ -134,6 +158,14 @@ pub enum Refusal {
         velocity: f64,
         limit: f64,
     },
+    #[error(
+        "plan '{plan}' not started: the robot state jumped ({jump}): a spoofed or restarted robot"
+    )]
+    Inconsistent { plan: String, jump: String },
+    #[error(
+        "plan '{plan}' not started: no robot state newer than the approval within {limit_s} s"
+    )]
+    NoFreshState { plan: String, limit_s: f64 },
     #[error("plan '{plan}' was rejected by the operator")]
     Rejected { plan: String },
     #[error("approval of plan '{plan}' names no plan digest: an approval must name the digest of the plan it previewed")]
@@ -167,10 +199,47 @@ pub enum PlanRefusal {
     },
 }
 
+/// Why a running plan was aborted while the executor watched the robot. The plan ends FAILED
+/// with this as its detail, and the moving joints are commanded once to where they were measured
+/// (the robot is held there).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Fault {
+    #[error("tracking fault in plan '{plan}': joint '{joint}' is {error:.4} from its setpoint (bound {bound:.4}); aborted, holding the measured state")]
+    Tracking {
+        plan: String,
+        joint: String,
+        error: f64,
+        bound: f64,
+    },
+    #[error("robot state jumped during plan '{plan}' ({jump}): a spoofed or restarted robot; aborted, holding the measured state")]
+    Jump { plan: String, jump: String },
+    #[error("robot state stale during plan '{plan}': none for {age_s:.3} s (limit {limit_s} s); aborted, holding the last measured state")]
+    StateStale {
+        plan: String,
+        age_s: f64,
+        limit_s: f64,
+    },
+    #[error("robot driver '{service}' restarted during plan '{plan}' (heartbeat instance '{old}' -> '{new}'); aborted, holding the measured state")]
+    DriverRestart {
+        plan: String,
+        service: String,
+        old: String,
+        new: String,
+    },
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Phase {
+    /// Approved and checked; waiting for a robot state received after the approval (index
+    /// greater than `after`) to confirm the start before anything is commanded.
+    Starting {
+        approved: i64,
+        after: u64,
+    },
     Running,
-    Paused { since: i64 },
+    Paused {
+        since: i64,
+    },
     Settling,
 }
 
@@ -237,6 +306,19 @@ pub struct Executor {
     latch: Option<latch::StopLatch>,
     /// The last terminal status (DONE, FAILED, REFUSED, ...) to report while idle.
     last: exec_status_t,
+    /// Robot states received, and when the last one arrived (executor clock).
+    states_seen: u64,
+    last_arrival: Option<i64>,
+    /// The last state that was inconsistent with its predecessor: its index and what jumped.
+    last_jump: Option<(u64, String)>,
+    /// A hold command to send once after a fault.
+    pending_hold: Option<joint_command_t>,
+    /// Plans aborted by a fault, and the last fault.
+    faults: u64,
+    start_refusals: u64,
+    last_fault: Option<Fault>,
+    /// The driver's heartbeat instance last seen.
+    driver_instance: Option<String>,
 }
 
 fn status(state: i8, plan_id: &str, detail: impl Into<String>) -> exec_status_t {
@@ -267,6 +349,14 @@ impl Executor {
             stopped: None,
             latch: None,
             last: status(exec_status_t::STATE_IDLE, "", "idle"),
+            states_seen: 0,
+            last_arrival: None,
+            last_jump: None,
+            pending_hold: None,
+            faults: 0,
+            start_refusals: 0,
+            last_fault: None,
+            driver_instance: None,
         }
     }
 
@@ -300,6 +390,11 @@ impl Executor {
 
     pub fn robot(&self) -> &Robot {
         &self.robot
+    }
+
+    /// The last measured position of every robot coordinate.
+    pub fn measured(&self) -> Option<&[f64]> {
+        self.measured.as_ref().map(|(_, q)| q.as_slice())
     }
 
     /// Remember a plan for a later approval (the newest `max_plans` are kept). The same plan
@@ -386,9 +481,19 @@ impl Executor {
         }
     }
 
-    /// Record the measured joints and floating base. Unknown names are ignored; NaN values are
-    /// refused.
+    /// Record the measured joints and floating base, arrived at the state's own utime (the
+    /// lock-step harness, where both clocks are the simulation's). See [`Executor::on_robot_state_at`].
     pub fn on_robot_state(&mut self, rs: &robot_state_t) -> Result<(), String> {
+        self.on_robot_state_at(rs, rs.utime)
+    }
+
+    /// Record the measured joints and floating base, arrived at `now` (executor clock). Unknown
+    /// names are ignored; NaN values are refused. A state inconsistent with the previous one (a
+    /// joint faster than its velocity limit allows between their utimes, or time going
+    /// backwards) aborts a running plan ([`Fault::Jump`]) and refuses a plan waiting to start.
+    /// The first state after an approval confirms the plan's start (or refuses it: stale,
+    /// inconsistent) before anything is commanded.
+    pub fn on_robot_state_at(&mut self, rs: &robot_state_t, now: i64) -> Result<(), String> {
         if rs.joint_name.len() != rs.joint_position.len()
             || rs.joint_name.len() != rs.num_joints.max(0) as usize
         {
@@ -428,8 +533,183 @@ impl Executor {
                 }
             }
         }
+        let jump = self
+            .measured
+            .as_ref()
+            .and_then(|(t0, old)| self.jump(*t0, old, rs.utime, &q));
+        self.states_seen += 1;
+        if let Some(j) = &jump {
+            log::warn!("executor: robot state inconsistent with the previous one: {j}");
+            self.last_jump = Some((self.states_seen, j.clone()));
+        }
         self.measured = Some((rs.utime, q));
+        self.last_arrival = Some(now);
+        let Some(c) = &self.current else {
+            return Ok(());
+        };
+        let plan_id = c.plan.plan_id.clone();
+        match c.phase {
+            Phase::Starting { approved, after } if self.states_seen > after => {
+                let confirmed = match &jump {
+                    Some(j) => Err(Refusal::Inconsistent {
+                        plan: plan_id.clone(),
+                        jump: j.clone(),
+                    }),
+                    None => self.check_start(&c.plan, &c.dof),
+                };
+                match confirmed {
+                    Ok(()) => {
+                        if let Some(c) = self.current.as_mut() {
+                            c.phase = Phase::Running;
+                            c.started = now.max(approved);
+                        }
+                    }
+                    Err(r) => self.refuse_start(r),
+                }
+            }
+            Phase::Starting { .. } => {}
+            _ => {
+                if let Some(j) = jump {
+                    self.abort(
+                        Fault::Jump {
+                            plan: plan_id,
+                            jump: j,
+                        },
+                        now,
+                    );
+                }
+            }
+        }
         Ok(())
+    }
+
+    /// What jumped between the state `old` at `t0` and `q` at `t1`, if anything.
+    fn jump(&self, t0: i64, old: &[f64], t1: i64, q: &[f64]) -> Option<String> {
+        if t1 < t0 {
+            return Some(format!("its time went backwards from utime {t0} to {t1}"));
+        }
+        let dt = (t1 - t0) as f64 * 1e-6;
+        let vmax = self.robot.velocity_limits();
+        let dofs = self.robot.model.dofs();
+        old.iter().zip(q).enumerate().find_map(|(i, (a, b))| {
+            let v = vmax.get(i).copied().unwrap_or(f64::INFINITY);
+            if !v.is_finite() {
+                return None;
+            }
+            let allowed = v * self.cfg.jump_factor * dt + self.cfg.jump_slack;
+            let moved = (b - a).abs();
+            (moved > allowed).then(|| {
+                format!(
+                    "'{}' moved {moved:.4} in {dt:.4} s, at most {allowed:.4} at its velocity limit",
+                    dofs[i].name
+                )
+            })
+        })
+    }
+
+    /// The plan's first knot against the measured state.
+    fn check_start(&self, plan: &plan_t, idx: &[usize]) -> Result<(), Refusal> {
+        let Some((_, q)) = &self.measured else {
+            return Err(Refusal::NoRobotState);
+        };
+        for (j, &i) in idx.iter().enumerate() {
+            let (start, current) = (plan.q[0][j], q[i]);
+            if (start - current).abs() > self.cfg.stale_tolerance {
+                return Err(Refusal::Stale {
+                    plan: plan.plan_id.clone(),
+                    joint: plan.joint_names[j].clone(),
+                    start,
+                    current,
+                    tolerance: self.cfg.stale_tolerance,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// A plan waiting to start is refused (nothing was commanded for it).
+    fn refuse_start(&mut self, r: Refusal) {
+        if let Some(c) = self.current.take() {
+            log::warn!("executor: {r}");
+            self.last = status(exec_status_t::STATE_REFUSED, &c.plan.plan_id, r.to_string());
+            self.start_refusals += 1;
+        }
+    }
+
+    /// Abort the running plan for `fault`: FAILED naming it, and the moving joints held where
+    /// they are measured (sent by the next [`Executor::tick`]).
+    fn abort(&mut self, fault: Fault, now: i64) {
+        let Some(c) = self.current.take() else {
+            return;
+        };
+        log::warn!("executor: {fault}");
+        let p = &c.plan;
+        if let Some((_, m)) = &self.measured {
+            let hold = joint_command_t {
+                utime: now,
+                plan_id: p.plan_id.clone(),
+                num_joints: c.moving.len() as i32,
+                joint_names: c.moving.iter().map(|&j| p.joint_names[j].clone()).collect(),
+                positions: c.moving.iter().map(|&j| m[c.dof[j]]).collect(),
+                max_velocity: vec![0.0; c.moving.len()],
+            };
+            for (&j, v) in c.moving.iter().zip(&hold.positions) {
+                self.commanded[c.dof[j]] = Some(*v);
+            }
+            self.pending_hold = Some(hold);
+        }
+        let mut st = status(exec_status_t::STATE_FAILED, &p.plan_id, fault.to_string());
+        st.max_tracking_error = c.max_tracking;
+        self.last = st;
+        self.faults += 1;
+        self.last_fault = Some(fault);
+    }
+
+    /// A heartbeat of the robot's driver (`service` = [`ExecConfig::driver_service`]): a new
+    /// instance while a plan runs or waits to start means the driver restarted under it (a
+    /// simulator back at its nominal posture), and the plan is aborted.
+    pub fn on_driver_heartbeat(&mut self, service: &str, instance: &str, now: i64) {
+        if service != self.cfg.driver_service {
+            return;
+        }
+        let old = self.driver_instance.replace(instance.to_string());
+        let Some(old) = old.filter(|o| o != instance) else {
+            return;
+        };
+        log::warn!("executor: driver '{service}' restarted ('{old}' -> '{instance}')");
+        if let Some(c) = &self.current {
+            let fault = Fault::DriverRestart {
+                plan: c.plan.plan_id.clone(),
+                service: service.to_string(),
+                old,
+                new: instance.to_string(),
+            };
+            if matches!(c.phase, Phase::Starting { .. }) {
+                let plan = c.plan.plan_id.clone();
+                self.refuse_start(Refusal::Inconsistent {
+                    plan,
+                    jump: fault.to_string(),
+                });
+            } else {
+                self.abort(fault, now);
+            }
+        }
+    }
+
+    /// Plans aborted by a fault, plans refused when their start was confirmed, and the last fault.
+    pub fn faults(&self) -> (u64, u64, Option<&Fault>) {
+        (self.faults, self.start_refusals, self.last_fault.as_ref())
+    }
+
+    /// The per-joint tracking bound ([`ExecConfig::tracking_bound`]) of robot coordinate `dof`.
+    pub fn tracking_bound(&self, dof: usize) -> f64 {
+        if self.cfg.tracking_bound > 0.0 {
+            return self.cfg.tracking_bound;
+        }
+        self.robot
+            .velocity_limits()
+            .get(dof)
+            .map_or(f64::INFINITY, |v| v * self.cfg.tracking_horizon_s)
     }
 
     /// Check every refusal reason for `plan`.
@@ -530,21 +810,7 @@ impl Executor {
                 }
             }
         }
-        let Some((_, q)) = &self.measured else {
-            return Err(Refusal::NoRobotState);
-        };
-        for (j, &i) in idx.iter().enumerate() {
-            let (start, current) = (plan.q[0][j], q[i]);
-            if (start - current).abs() > self.cfg.stale_tolerance {
-                return Err(Refusal::Stale {
-                    plan: id,
-                    joint: plan.joint_names[j].clone(),
-                    start,
-                    current,
-                    tolerance: self.cfg.stale_tolerance,
-                });
-            }
-        }
+        self.check_start(plan, &idx)?;
         Ok(idx)
     }
 
@@ -620,7 +886,10 @@ impl Executor {
             dof,
             started: now,
             paused_us: 0,
-            phase: Phase::Running,
+            phase: Phase::Starting {
+                approved: now,
+                after: self.states_seen,
+            },
             max_tracking: 0.0,
         });
         Ok(())
@@ -704,6 +973,9 @@ impl Executor {
             }
             // (settling on the last knot pauses too: the operator wants the arm held, now)
             exec_control_t::PAUSE => match self.current.as_mut() {
+                Some(c) if matches!(c.phase, Phase::Starting { .. }) => {
+                    Err("the plan has not started (waiting for a robot state newer than the approval): nothing to pause; STOP cancels it".into())
+                }
                 Some(c) if !matches!(c.phase, Phase::Paused { .. }) => {
                     c.phase = Phase::Paused { since: now };
                     Ok("paused")
@@ -727,10 +999,58 @@ impl Executor {
 
     /// Advance to `now`: the command to send (while a plan runs) and the current status.
     pub fn tick(&mut self, now: i64) -> (Option<joint_command_t>, exec_status_t) {
+        if let Some(hold) = self.pending_hold.take() {
+            return (Some(hold), self.last_status(now));
+        }
+        let timeout_us = (self.cfg.state_timeout_s * 1e6) as i64;
+        match self
+            .current
+            .as_ref()
+            .map(|c| (c.phase, c.plan.plan_id.clone()))
+        {
+            None => return (None, self.last_status(now)),
+            Some((Phase::Starting { approved, .. }, plan)) => {
+                if now - approved > timeout_us {
+                    self.refuse_start(Refusal::NoFreshState {
+                        plan,
+                        limit_s: self.cfg.state_timeout_s,
+                    });
+                    return (None, self.last_status(now));
+                }
+                let mut st = status(
+                    exec_status_t::STATE_EXECUTING,
+                    &plan,
+                    "starting: waiting for a robot state newer than the approval",
+                );
+                st.utime = now;
+                return (None, st);
+            }
+            Some((_, plan)) => {
+                let age = now - self.last_arrival.unwrap_or(i64::MIN / 2);
+                if age > timeout_us {
+                    self.abort(
+                        Fault::StateStale {
+                            plan,
+                            age_s: age as f64 * 1e-6,
+                            limit_s: self.cfg.state_timeout_s,
+                        },
+                        now,
+                    );
+                    return self.tick(now);
+                }
+            }
+        }
+        let bounds: Vec<f64> = (0..self.robot.model.dofs().len())
+            .map(|i| self.tracking_bound(i))
+            .collect();
+        let fingers: Vec<usize> = self
+            .robot
+            .end_effectors
+            .iter()
+            .flat_map(|e| e.gripper_dofs.iter().copied())
+            .collect();
         let Some(c) = self.current.as_mut() else {
-            let mut s = self.last.clone();
-            s.utime = now;
-            return (None, s);
+            return (None, self.last_status(now));
         };
         let p = &c.plan;
         let end = *p.t.last().unwrap_or(&0.0);
@@ -765,6 +1085,24 @@ impl Executor {
                 .fold(0.0, f64::max)
         });
         c.max_tracking = c.max_tracking.max(err);
+        // Beyond its bound on any moving joint (not a finger: the gripper commands those too, and
+        // an object stops them), the robot is not where the plan has it: abort and hold.
+        if let Some(m) = measured {
+            let over = c.moving.iter().find_map(|&j| {
+                let (i, e) = (c.dof[j], (m[c.dof[j]] - q_cmd[j]).abs());
+                (!fingers.contains(&i) && e > bounds[i]).then(|| (j, e, bounds[i]))
+            });
+            if let Some((j, error, bound)) = over {
+                let fault = Fault::Tracking {
+                    plan: p.plan_id.clone(),
+                    joint: p.joint_names[j].clone(),
+                    error,
+                    bound,
+                };
+                self.abort(fault, now);
+                return self.tick(now);
+            }
+        }
         if c.phase == Phase::Running && tau >= end {
             c.phase = Phase::Settling;
         }
@@ -784,6 +1122,8 @@ impl Executor {
                 st.state = exec_status_t::STATE_PAUSED;
                 st.detail = "paused".into();
             }
+            // (handled above: nothing is commanded before the start is confirmed)
+            Phase::Starting { .. } => {}
             Phase::Running => st.detail = format!("executing, knot {knot}/{}", p.q.len() - 1),
             Phase::Settling => {
                 let last = &p.q[p.q.len() - 1];

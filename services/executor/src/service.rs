@@ -33,7 +33,11 @@ pub fn run(
     let plans = lcm.subscribe_on(channels::PLAN, 100)?;
     let approvals = lcm.subscribe_on(channels::PLAN_APPROVAL, 100)?;
     let controls = lcm.subscribe_on(channels::EXEC_CONTROL, 100)?;
-    let states = lcm.subscribe_on(channels::ROBOT_STATE, 10)?;
+    // (1 kHz states drained at 100 Hz: room for several cycles of them, so that consecutive states
+    // are compared with each other, not with one 10 states older)
+    let states = lcm.subscribe_on(channels::ROBOT_STATE, 100)?;
+    // The driver's heartbeat: a new instance is a restart under a running plan.
+    let heartbeats = lcm.subscribe_on(channels::HEARTBEAT, 100)?;
     stats.set_state(heartbeat_t::STATE_OK, "idle");
     // (the speed as the clock announces it, bounded so that a paused simulation still gets a
     // responsive loop and a runaway one a sane rate)
@@ -66,8 +70,11 @@ pub fn run(
             st.request_id = m.msg.header.request_id.clone();
             lcm.publish_on(channels::EXEC_STATUS, &st)?;
         }
+        while let Ok(m) = heartbeats.recv_timeout(Duration::ZERO) {
+            ex.on_driver_heartbeat(&m.msg.service, &m.msg.instance, clock.now_utime());
+        }
         while let Ok(m) = states.recv_timeout(Duration::ZERO) {
-            if let Err(e) = ex.on_robot_state(&m.msg) {
+            if let Err(e) = ex.on_robot_state_at(&m.msg, clock.now_utime()) {
                 stats.count_error();
                 log::warn!("executor: {e}");
             }
@@ -147,6 +154,15 @@ pub fn run(
                 detail += &format!(
                     "; plans awaiting approval: {dropped} dropped unapproved, {too_large} refused as too large ({} bytes held)",
                     ex.held_plan_bytes()
+                );
+            }
+            let (faults, start_refusals, last_fault) = ex.faults();
+            if faults + start_refusals > 0 {
+                detail += &format!(
+                    "; robot watch: {faults} plans aborted, {start_refusals} starts refused{}",
+                    last_fault
+                        .map(|f| format!(" (last: {f})"))
+                        .unwrap_or_default()
                 );
             }
             stats.set_state(hb, detail);

@@ -22,8 +22,12 @@ fn robot() -> Robot {
 }
 
 fn state(q: &[f64]) -> robot_state_t {
+    state_at(q, 0)
+}
+
+fn state_at(q: &[f64], utime: i64) -> robot_state_t {
     robot_state_t {
-        utime: 0,
+        utime,
         num_joints: q.len() as i16,
         joint_name: ARM.iter().map(|s| s.to_string()).collect(),
         joint_position: q.iter().map(|&v| v as f32).collect(),
@@ -68,6 +72,17 @@ fn start_q() -> Vec<f64> {
 
 fn ready(ex: &mut Executor) {
     ex.on_robot_state(&state(&start_q())).unwrap();
+}
+
+/// The arm's measured joints (the iiwa14 has no others).
+fn arm(ex: &Executor) -> Vec<f64> {
+    ex.measured().unwrap()[..ARM.len()].to_vec()
+}
+
+/// The robot reports, at `now`, that it is where it was (a robot standing still).
+fn hold_state(ex: &mut Executor, now: i64) {
+    let q = arm(ex);
+    ex.on_robot_state(&state_at(&q, now)).unwrap();
 }
 
 #[test]
@@ -191,21 +206,23 @@ fn follow(
     let mut out = Vec::new();
     let mut queue: std::collections::VecDeque<Vec<f64>> = Default::default();
     let mut now = from;
+    let mut robot = arm(ex);
     while now <= until {
         let (cmd, st) = ex.tick(now);
         if let Some(c) = &cmd {
             // Only the joints the plan moves are commanded; the others hold their setpoints.
-            let mut q = queue.back().cloned().unwrap_or_else(start_q);
+            let mut q = queue.back().cloned().unwrap_or_else(|| robot.clone());
             for (n, v) in c.joint_names.iter().zip(&c.positions) {
                 let i = ARM.iter().position(|a| a == n).unwrap();
                 q[i] = *v;
             }
             queue.push_back(q);
-            if queue.len() > lag {
-                let q = queue.pop_front().unwrap();
-                ex.on_robot_state(&state(&q)).unwrap();
-            }
         }
+        while queue.len() > lag {
+            robot = queue.pop_front().unwrap();
+        }
+        // The robot reports at every tick (the first one after an approval confirms the start).
+        ex.on_robot_state(&state_at(&robot, now)).unwrap();
         let done = matches!(
             st.state,
             exec_status_t::STATE_DONE | exec_status_t::STATE_FAILED
@@ -248,11 +265,13 @@ fn pause_holds_and_resume_continues() {
     approve(&mut ex, "p", true, 0).unwrap();
     follow(&mut ex, 0, 500_000, 0);
     ex.on_control(exec_control_t::PAUSE, 500_000).unwrap();
+    hold_state(&mut ex, 1_500_000);
     let (c1, s1) = ex.tick(1_500_000);
     assert_eq!(s1.state, exec_status_t::STATE_PAUSED);
     assert!((s1.progress - 0.25).abs() < 1e-9);
     assert!((c1.unwrap().positions[0] - (n0 + 0.15)).abs() < 1e-9);
     assert!(ex.on_control(exec_control_t::PAUSE, 1_600_000).is_err());
+    hold_state(&mut ex, 2_000_000);
     ex.on_control(exec_control_t::RESUME, 2_000_000).unwrap();
     let trace = follow(&mut ex, 2_000_000, 10_000_000, 0);
     let (end, last, _) = trace.last().unwrap();
@@ -270,6 +289,8 @@ fn a_robot_that_does_not_follow_fails_after_the_settle_timeout() {
     approve(&mut ex, "stuck", true, 0).unwrap();
     let mut now = 0;
     let st = loop {
+        // the robot reports, standing still
+        hold_state(&mut ex, now);
         let (_, st) = ex.tick(now);
         if st.state != exec_status_t::STATE_EXECUTING {
             break st;
@@ -309,8 +330,21 @@ fn over_the_bus_approval_commands_and_refusals() {
     };
     std::thread::sleep(Duration::from_millis(50));
     let n0 = start_q()[0];
-    lcm.publish_on(channels::ROBOT_STATE, &state(&start_q()))
-        .unwrap();
+    // A robot that reports at 100 Hz and does not move.
+    let robot_up = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(true));
+    let reporter = {
+        let (lcm, up) = (lcm.clone(), robot_up.clone());
+        std::thread::spawn(move || {
+            let t0 = std::time::Instant::now();
+            while up.load(std::sync::atomic::Ordering::SeqCst) {
+                let t = t0.elapsed().as_micros() as i64;
+                lcm.publish_on(channels::ROBOT_STATE, &state_at(&start_q(), t))
+                    .unwrap();
+                std::thread::sleep(Duration::from_millis(10));
+            }
+        })
+    };
+    std::thread::sleep(Duration::from_millis(50));
     let previewed = [
         plan("bus-1", n0, n0 + 0.2, 0.3),
         plan("bus-stale", n0 + 0.5, n0 + 0.6, 0.3),
@@ -359,10 +393,12 @@ fn over_the_bus_approval_commands_and_refusals() {
             final_state = s.msg.state;
         }
     }
+    robot_up.store(false, std::sync::atomic::Ordering::SeqCst);
+    reporter.join().unwrap();
     shutdown.request();
     server.join().unwrap().unwrap();
     assert!(saw_request);
-    // Nobody fed robot states back, so the arm "did not move": FAILED after the settle time.
+    // The arm reports but does not move: FAILED after the settle time.
     assert_eq!(final_state, exec_status_t::STATE_FAILED);
 }
 
@@ -423,15 +459,17 @@ fn follow_biased(ex: &mut Executor, from: i64, bias: f64) -> (f64, f64, exec_sta
     let mut first = None;
     let mut last = f64::NAN;
     let mut now = from;
+    // (the state that confirms the start, so that the first tick commands the first knot)
+    hold_state(ex, now);
     loop {
         let (cmd, st) = ex.tick(now);
+        let mut q = arm(ex);
         if let Some(c) = &cmd {
-            let mut q = start_q();
             q[0] = c.positions[0] - bias;
             first.get_or_insert(c.positions[0]);
             last = c.positions[0];
-            ex.on_robot_state(&state(&q)).unwrap();
         }
+        ex.on_robot_state(&state_at(&q, now)).unwrap();
         if matches!(
             st.state,
             exec_status_t::STATE_DONE | exec_status_t::STATE_FAILED
@@ -473,7 +511,8 @@ fn plans_are_streamed_relative_to_the_last_command() {
     // forgotten, so the plan is commanded as planned.
     let mut q = start_q();
     q[0] = n0 + 0.7;
-    ex.on_robot_state(&state(&q)).unwrap();
+    ex.on_robot_state(&state_at(&q, now + 1_000_000)).unwrap();
+    let now = now + 1_000_000;
     ex.on_plan(plan("c", n0 + 0.7, n0 + 0.8, 1.0)).unwrap();
     approve(&mut ex, "c", true, now).unwrap();
     let (first, _, _, _) = follow_biased(&mut ex, now, 0.0);
@@ -488,6 +527,7 @@ fn a_paused_plan_gives_way_to_the_next_approved_one() {
     ex.on_plan(plan("long", n0, n0 + 0.6, 2.0)).unwrap();
     ex.on_plan(plan("early", n0, n0 - 0.1, 1.0)).unwrap();
     approve(&mut ex, "long", true, 0).unwrap();
+    hold_state(&mut ex, 0);
     // Running: another approval is refused.
     assert_eq!(
         approve(&mut ex, "early", true, 10_000),
@@ -500,12 +540,14 @@ fn a_paused_plan_gives_way_to_the_next_approved_one() {
     let at = cmd.unwrap().positions[0];
     let mut q = start_q();
     q[0] = at;
-    ex.on_robot_state(&state(&q)).unwrap();
+    ex.on_robot_state(&state_at(&q, 100_000)).unwrap();
     ex.on_control(exec_control_t::PAUSE, 100_000).unwrap();
     assert_eq!(ex.tick(200_000).1.state, exec_status_t::STATE_PAUSED);
     let at = f64::from(at as f32);
     ex.on_plan(plan("fix", at, at - 0.1, 1.0)).unwrap();
     approve(&mut ex, "fix", true, 300_000).unwrap();
+    hold_state(&mut ex, 300_000);
+    hold_state(&mut ex, 800_000);
     let (cmd, st) = ex.tick(800_000);
     assert_eq!(
         (st.state, st.plan_id.as_str()),
@@ -629,6 +671,8 @@ fn an_approval_runs_only_the_previewed_plan_content() {
     // the previewed approval runs the previewed plan: joint 1 moves, joint 2 is not commanded
     ex.on_approval("p", &digest.to_uppercase(), true, 0)
         .unwrap();
+    hold_state(&mut ex, 0);
+    hold_state(&mut ex, 1_000_000);
     let (cmd, _) = ex.tick(1_000_000);
     let cmd = cmd.unwrap();
     assert_eq!(cmd.joint_names, vec!["iiwa_joint_1".to_string()]);
@@ -781,4 +825,199 @@ fn over_the_bus_the_plan_budget_is_counted_in_the_heartbeat() {
     server.join().unwrap().unwrap();
     assert!(detail.contains(want), "{detail}");
     assert_eq!(stats.errors.load(std::sync::atomic::Ordering::Relaxed), 1);
+}
+
+/// Issue 19, finding 4: the executor watches the robot. A robot that leaves the setpoint by
+/// more than the tracking bound (here pushed back by 0.5 rad mid-plan, slowly enough not to be a
+/// jump) aborts the plan FAILED with a named tracking fault, and the moving joint is held where
+/// it is measured.
+#[test]
+fn a_robot_that_leaves_the_setpoint_is_held_where_it_is() {
+    use apprentice_executor::Fault;
+    let mut ex = Executor::new(robot(), ExecConfig::default());
+    ready(&mut ex);
+    let n0 = start_q()[0];
+    // default bound: joint 1's velocity limit (1.4835 rad/s) x 0.25 s
+    assert!((ex.tracking_bound(0) - 1.4835298641951802 * 0.25).abs() < 1e-12);
+    ex.on_plan(plan("drift", n0, n0 + 0.8, 2.0)).unwrap();
+    approve(&mut ex, "drift", true, 0).unwrap();
+    hold_state(&mut ex, 0);
+    // The robot stays at the start (something holds it) and reports every tick.
+    let mut now = 0;
+    let (cmd, st) = loop {
+        now += 10_000;
+        hold_state(&mut ex, now);
+        let (cmd, st) = ex.tick(now);
+        if st.state != exec_status_t::STATE_EXECUTING {
+            break (cmd, st);
+        }
+        assert!(now < 5_000_000);
+    };
+    assert_eq!(st.state, exec_status_t::STATE_FAILED, "{}", st.detail);
+    // The setpoint moves 0.4 rad/s: the bound 0.3709 is passed at 0.93 s.
+    assert!((920_000..=940_000).contains(&now), "{now}");
+    match ex.faults().2 {
+        Some(Fault::Tracking {
+            plan, joint, error, ..
+        }) => {
+            assert_eq!((plan.as_str(), joint.as_str()), ("drift", "iiwa_joint_1"));
+            assert!(*error > 0.3709 && *error < 0.38, "{error}");
+        }
+        other => panic!("{other:?}"),
+    }
+    assert!(
+        st.detail.starts_with("tracking fault in plan 'drift'"),
+        "{}",
+        st.detail
+    );
+    // Held: the moving joint commanded once to the measured position, then nothing.
+    let hold = cmd.unwrap();
+    assert_eq!(hold.joint_names, vec!["iiwa_joint_1".to_string()]);
+    assert!((hold.positions[0] - f64::from(n0 as f32)).abs() < 1e-12);
+    assert!(ex.tick(now + 10_000).0.is_none());
+    assert!(!ex.is_executing());
+}
+
+/// Issue 19, finding 4 (the simulator restarted mid-plan, robot back at nominal 0.75 rad from
+/// the setpoint; the plan went on to DONE): a state that jumps faster than the velocity limits
+/// allow, a state stream that goes silent, a driver whose heartbeat instance changes, each abort
+/// the running plan by name and hold the robot.
+#[test]
+fn a_jumping_silent_or_restarted_robot_aborts_the_plan() {
+    use apprentice_executor::Fault;
+    let n0 = start_q()[0];
+    let running = |id: &str| {
+        let mut ex = Executor::new(robot(), ExecConfig::default());
+        ready(&mut ex);
+        ex.on_driver_heartbeat("sim", "sim-1", 0);
+        ex.on_plan(plan(id, n0, n0 + 0.8, 1.0)).unwrap();
+        approve(&mut ex, id, true, 0).unwrap();
+        let trace = follow(&mut ex, 0, 900_000, 0);
+        assert_eq!(
+            trace.last().unwrap().1.state,
+            exec_status_t::STATE_EXECUTING
+        );
+        ex
+    };
+    // back at nominal, 0.72 rad from where it was 10 ms earlier
+    let mut ex = running("jump");
+    let (t, q) = (910_000, start_q());
+    ex.on_robot_state(&state_at(&q, t)).unwrap();
+    let (cmd, st) = ex.tick(t);
+    assert_eq!(st.state, exec_status_t::STATE_FAILED);
+    assert!(
+        st.detail.contains("robot state jumped during plan 'jump'")
+            && st.detail.contains("'iiwa_joint_1' moved 0.72"),
+        "{}",
+        st.detail
+    );
+    assert!(matches!(ex.faults().2, Some(Fault::Jump { .. })));
+    assert!((cmd.unwrap().positions[0] - f64::from(n0 as f32)).abs() < 1e-12);
+    // time going backwards (a restarted driver's clock), positions unchanged
+    let mut ex = running("clock");
+    let q = arm(&ex);
+    ex.on_robot_state(&state_at(&q, 5_000)).unwrap();
+    let st = ex.tick(910_000).1;
+    assert!(
+        st.detail
+            .contains("its time went backwards from utime 900000 to 5000"),
+        "{}",
+        st.detail
+    );
+    // silence: no state for more than 0.5 s
+    let mut ex = running("silent");
+    assert_eq!(ex.tick(1_400_000).1.state, exec_status_t::STATE_EXECUTING);
+    let st = ex.tick(1_410_000).1;
+    assert_eq!(st.state, exec_status_t::STATE_FAILED);
+    assert!(
+        st.detail
+            .starts_with("robot state stale during plan 'silent': none for 0.510 s"),
+        "{}",
+        st.detail
+    );
+    // the driver's heartbeat instance changes; another service's heartbeat is ignored
+    let mut ex = running("restart");
+    ex.on_driver_heartbeat("planner", "planner-9", 900_000);
+    ex.on_driver_heartbeat("sim", "sim-1", 900_000);
+    assert!(ex.is_executing());
+    ex.on_driver_heartbeat("sim", "sim-2", 905_000);
+    let (cmd, st) = ex.tick(910_000);
+    assert_eq!(st.state, exec_status_t::STATE_FAILED);
+    assert!(cmd.is_some());
+    assert_eq!(
+        ex.faults().2,
+        Some(&Fault::DriverRestart {
+            plan: "restart".into(),
+            service: "sim".into(),
+            old: "sim-1".into(),
+            new: "sim-2".into()
+        })
+    );
+    assert_eq!(ex.faults().0, 1);
+}
+
+/// Issue 19, finding 4 (five spoofed robot states just before an approval let a plan starting
+/// 0.5 rad away run): nothing is commanded until a robot state newer than the approval confirms
+/// the start, and that state must be consistent with the one before it. The spoofed states pass
+/// the approval's check, the real state after it is a jump: refused, nothing commanded. A robot
+/// that was reset while idle (a jump, then consistent states) starts normally.
+#[test]
+fn spoofed_states_before_an_approval_do_not_start_a_plan() {
+    let mut ex = Executor::new(robot(), ExecConfig::default());
+    let n0 = start_q()[0];
+    let real = start_q();
+    let mut spoof = start_q();
+    spoof[0] = n0 + 0.5;
+    for k in 0..10 {
+        ex.on_robot_state(&state_at(&real, k * 10_000)).unwrap();
+    }
+    ex.on_plan(plan("far", n0 + 0.5, n0 + 0.6, 1.0)).unwrap();
+    for k in 0..5 {
+        ex.on_robot_state(&state_at(&spoof, 95_000 + k * 100))
+            .unwrap();
+    }
+    // the approval's check sees the spoofed start
+    approve(&mut ex, "far", true, 96_000).unwrap();
+    let (cmd, st) = ex.tick(96_000);
+    assert!(cmd.is_none());
+    assert_eq!(
+        (st.state, st.detail.as_str()),
+        (
+            exec_status_t::STATE_EXECUTING,
+            "starting: waiting for a robot state newer than the approval"
+        )
+    );
+    // the real robot reports
+    ex.on_robot_state(&state_at(&real, 100_000)).unwrap();
+    let (cmd, st) = ex.tick(100_000);
+    assert!(cmd.is_none());
+    assert_eq!(st.state, exec_status_t::STATE_REFUSED);
+    assert!(
+        st.detail.starts_with(
+            "plan 'far' not started: the robot state jumped ('iiwa_joint_1' moved 0.5000"
+        ),
+        "{}",
+        st.detail
+    );
+    assert_eq!(ex.faults().1, 1);
+    // No state after the approval at all: refused after the state timeout, nothing commanded.
+    ex.on_plan(plan("mute", n0, n0 + 0.1, 1.0)).unwrap();
+    approve(&mut ex, "mute", true, 200_000).unwrap();
+    assert!(ex.tick(700_000).0.is_none());
+    let (cmd, st) = ex.tick(710_000);
+    assert!(cmd.is_none());
+    assert_eq!(
+        st.detail,
+        "plan 'mute' not started: no robot state newer than the approval within 0.5 s"
+    );
+    // Reset while idle: one jump, then consistent states; a plan from there runs.
+    ex.on_robot_state(&state_at(&spoof, 800_000)).unwrap();
+    ex.on_robot_state(&state_at(&spoof, 810_000)).unwrap();
+    ex.on_plan(plan("after-reset", n0 + 0.5, n0 + 0.6, 1.0))
+        .unwrap();
+    approve(&mut ex, "after-reset", true, 810_000).unwrap();
+    ex.on_robot_state(&state_at(&spoof, 820_000)).unwrap();
+    let (cmd, st) = ex.tick(830_000);
+    assert_eq!(st.state, exec_status_t::STATE_EXECUTING, "{}", st.detail);
+    assert!(cmd.is_some());
 }
