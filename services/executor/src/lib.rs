@@ -74,6 +74,11 @@ pub struct ExecConfig {
     /// Robot states must keep arriving: none for this long (executor clock) while a plan runs, or
     /// none newer than the approval within it, aborts the plan (0.5 s).
     pub state_timeout_s: f64,
+    /// A plan is neither approved nor started while a jump arrived within this many seconds
+    /// (executor clock) before: the state stream must be consistent, not only its newest state
+    /// (a peer publishing robot states beside the driver makes them alternate) (0.03 s: three
+    /// states at 100 Hz; a reset while idle is one jump, over once the window has passed).
+    pub consistency_s: f64,
     /// The service name of the robot's driver in heartbeats ("sim"): a new heartbeat instance
     /// of it while a plan runs aborts the plan ([`Fault::DriverRestart`]).
     pub driver_service: String,
@@ -95,6 +100,7 @@ impl Default for ExecConfig {
             jump_factor: 1.5,
             jump_slack: 0.05,
             state_timeout_s: 0.5,
+            consistency_s: 0.03,
             driver_service: "sim".into(),
         }
     }
@@ -200,8 +206,9 @@ pub enum PlanRefusal {
 }
 
 /// Why a running plan was aborted while the executor watched the robot. The plan ends FAILED
-/// with this as its detail, and the moving joints are commanded once to where they were measured
-/// (the robot is held there).
+/// with this as its detail. After a tracking fault the moving joints are commanded once to where
+/// they are measured (held there); after the others nothing more is commanded (the measured
+/// state is not to be trusted).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum Fault {
     #[error("tracking fault in plan '{plan}': joint '{joint}' is {error:.4} from its setpoint (bound {bound:.4}); aborted, holding the measured state")]
@@ -211,15 +218,15 @@ pub enum Fault {
         error: f64,
         bound: f64,
     },
-    #[error("robot state jumped during plan '{plan}' ({jump}): a spoofed or restarted robot; aborted, holding the measured state")]
+    #[error("robot state jumped during plan '{plan}' ({jump}): a spoofed or restarted robot; aborted, nothing more commanded")]
     Jump { plan: String, jump: String },
-    #[error("robot state stale during plan '{plan}': none for {age_s:.3} s (limit {limit_s} s); aborted, holding the last measured state")]
+    #[error("robot state stale during plan '{plan}': none for {age_s:.3} s (limit {limit_s} s); aborted, nothing more commanded")]
     StateStale {
         plan: String,
         age_s: f64,
         limit_s: f64,
     },
-    #[error("robot driver '{service}' restarted during plan '{plan}' (heartbeat instance '{old}' -> '{new}'); aborted, holding the measured state")]
+    #[error("robot driver '{service}' restarted during plan '{plan}' (heartbeat instance '{old}' -> '{new}'); aborted, nothing more commanded")]
     DriverRestart {
         plan: String,
         service: String,
@@ -309,8 +316,8 @@ pub struct Executor {
     /// Robot states received, and when the last one arrived (executor clock).
     states_seen: u64,
     last_arrival: Option<i64>,
-    /// The last state that was inconsistent with its predecessor: its index and what jumped.
-    last_jump: Option<(u64, String)>,
+    /// The last state that was inconsistent with its predecessor: its arrival and what jumped.
+    last_jump: Option<(i64, String)>,
     /// A hold command to send once after a fault.
     pending_hold: Option<joint_command_t>,
     /// Plans aborted by a fault, and the last fault.
@@ -540,7 +547,7 @@ impl Executor {
         self.states_seen += 1;
         if let Some(j) = &jump {
             log::warn!("executor: robot state inconsistent with the previous one: {j}");
-            self.last_jump = Some((self.states_seen, j.clone()));
+            self.last_jump = Some((now, j.clone()));
         }
         self.measured = Some((rs.utime, q));
         self.last_arrival = Some(now);
@@ -550,13 +557,9 @@ impl Executor {
         let plan_id = c.plan.plan_id.clone();
         match c.phase {
             Phase::Starting { approved, after } if self.states_seen > after => {
-                let confirmed = match &jump {
-                    Some(j) => Err(Refusal::Inconsistent {
-                        plan: plan_id.clone(),
-                        jump: j.clone(),
-                    }),
-                    None => self.check_start(&c.plan, &c.dof),
-                };
+                let confirmed = self
+                    .check_consistent(&plan_id, now)
+                    .and_then(|()| self.check_start(&c.plan, &c.dof));
                 match confirmed {
                     Ok(()) => {
                         if let Some(c) = self.current.as_mut() {
@@ -607,6 +610,19 @@ impl Executor {
         })
     }
 
+    /// No jump arrived within [`ExecConfig::consistency_s`] before `now`.
+    fn check_consistent(&self, plan: &str, now: i64) -> Result<(), Refusal> {
+        match &self.last_jump {
+            Some((at, jump)) if ((now - at) as f64) < self.cfg.consistency_s * 1e6 => {
+                Err(Refusal::Inconsistent {
+                    plan: plan.to_string(),
+                    jump: jump.clone(),
+                })
+            }
+            _ => Ok(()),
+        }
+    }
+
     /// The plan's first knot against the measured state.
     fn check_start(&self, plan: &plan_t, idx: &[usize]) -> Result<(), Refusal> {
         let Some((_, q)) = &self.measured else {
@@ -636,15 +652,20 @@ impl Executor {
         }
     }
 
-    /// Abort the running plan for `fault`: FAILED naming it, and the moving joints held where
-    /// they are measured (sent by the next [`Executor::tick`]).
+    /// Abort the running plan for `fault`: FAILED naming it. After a tracking fault (the state
+    /// stream is consistent, so the measured state is where the robot is) the moving joints are
+    /// held there (a command sent by the next [`Executor::tick`]). After a jump, a silent stream
+    /// or a driver restart the measured state cannot be trusted (a spoofed state, the posture
+    /// before the restart): nothing more is commanded, the driver keeps its last target (a
+    /// restarted one its own posture), since commanding a stale position would move the robot.
     fn abort(&mut self, fault: Fault, now: i64) {
         let Some(c) = self.current.take() else {
             return;
         };
         log::warn!("executor: {fault}");
         let p = &c.plan;
-        if let Some((_, m)) = &self.measured {
+        let hold = matches!(fault, Fault::Tracking { .. });
+        if let (true, Some((_, m))) = (hold, &self.measured) {
             let hold = joint_command_t {
                 utime: now,
                 plan_id: p.plan_id.clone(),
@@ -873,6 +894,7 @@ impl Executor {
             });
         }
         let dof = self.check(&plan)?;
+        self.check_consistent(plan_id, now)?;
         self.take_plan(plan_id);
         let moving = moving_joints(&plan);
         let offset = self.hold_offset(&plan, &dof, &moving);

@@ -31,6 +31,13 @@ struct Args {
     /// (counted in the heartbeat) to stay within it, a plan larger than it alone is refused.
     #[arg(long, value_name = "BYTES", default_value_t = apprentice_executor::DEFAULT_MAX_PLAN_BYTES)]
     max_plan_bytes: usize,
+    /// Per-joint bound on |setpoint - measured| while a plan runs (rad or m): beyond it the plan
+    /// is aborted and the robot held. 0: each joint's velocity limit x 0.25 s.
+    #[arg(long, default_value_t = 0.0)]
+    tracking_bound: f64,
+    /// The robot driver's service name in heartbeats: a new instance of it aborts a running plan.
+    #[arg(long, default_value = "sim")]
+    driver_service: String,
     #[command(flatten)]
     bus: BusArgs,
     #[command(flatten)]
@@ -51,8 +58,16 @@ fn real_main() -> anyhow::Result<()> {
         stale_tolerance: args.stale_tolerance,
         goal_tolerance: args.goal_tolerance,
         max_plan_bytes: args.max_plan_bytes,
+        tracking_bound: args.tracking_bound,
+        driver_service: args.driver_service.clone(),
         ..Default::default()
     };
+    if !(args.tracking_bound >= 0.0 && args.tracking_bound.is_finite()) {
+        anyhow::bail!(
+            "--tracking-bound {} must be a finite number >= 0 (0: from the velocity limits)",
+            args.tracking_bound
+        );
+    }
     let lcm = args.bus.open()?;
     // The simulator's clock when one publishes SIM_CLOCK (plans run in simulated time), else the
     // wall clock.

@@ -881,7 +881,7 @@ fn a_robot_that_leaves_the_setpoint_is_held_where_it_is() {
 /// Issue 19, finding 4 (the simulator restarted mid-plan, robot back at nominal 0.75 rad from
 /// the setpoint; the plan went on to DONE): a state that jumps faster than the velocity limits
 /// allow, a state stream that goes silent, a driver whose heartbeat instance changes, each abort
-/// the running plan by name and hold the robot.
+/// the running plan by name; nothing more is commanded.
 #[test]
 fn a_jumping_silent_or_restarted_robot_aborts_the_plan() {
     use apprentice_executor::Fault;
@@ -912,7 +912,8 @@ fn a_jumping_silent_or_restarted_robot_aborts_the_plan() {
         st.detail
     );
     assert!(matches!(ex.faults().2, Some(Fault::Jump { .. })));
-    assert!((cmd.unwrap().positions[0] - f64::from(n0 as f32)).abs() < 1e-12);
+    // (a jumped state is not trusted: nothing more is commanded)
+    assert!(cmd.is_none());
     // time going backwards (a restarted driver's clock), positions unchanged
     let mut ex = running("clock");
     let q = arm(&ex);
@@ -943,7 +944,8 @@ fn a_jumping_silent_or_restarted_robot_aborts_the_plan() {
     ex.on_driver_heartbeat("sim", "sim-2", 905_000);
     let (cmd, st) = ex.tick(910_000);
     assert_eq!(st.state, exec_status_t::STATE_FAILED);
-    assert!(cmd.is_some());
+    // (a stale position sent to a restarted driver would move it: nothing is commanded)
+    assert!(cmd.is_none());
     assert_eq!(
         ex.faults().2,
         Some(&Fault::DriverRestart {
@@ -958,8 +960,9 @@ fn a_jumping_silent_or_restarted_robot_aborts_the_plan() {
 
 /// Issue 19, finding 4 (five spoofed robot states just before an approval let a plan starting
 /// 0.5 rad away run): nothing is commanded until a robot state newer than the approval confirms
-/// the start, and that state must be consistent with the one before it. The spoofed states pass
-/// the approval's check, the real state after it is a jump: refused, nothing commanded. A robot
+/// the start, and the states must be consistent (no jump within 30 ms before the approval or the
+/// start). Spoofed states just before the approval: refused at once. Spoofed states that pass
+/// the approval's check: the real state after it is a jump, refused, nothing commanded. A robot
 /// that was reset while idle (a jump, then consistent states) starts normally.
 #[test]
 fn spoofed_states_before_an_approval_do_not_start_a_plan() {
@@ -976,9 +979,24 @@ fn spoofed_states_before_an_approval_do_not_start_a_plan() {
         ex.on_robot_state(&state_at(&spoof, 95_000 + k * 100))
             .unwrap();
     }
-    // the approval's check sees the spoofed start
-    approve(&mut ex, "far", true, 96_000).unwrap();
-    let (cmd, st) = ex.tick(96_000);
+    // the jump to the spoofed states arrived 1 ms before the approval
+    match approve(&mut ex, "far", true, 96_000) {
+        Err(Refusal::Inconsistent { plan, jump }) => {
+            assert_eq!(plan, "far");
+            assert!(
+                jump.starts_with("'iiwa_joint_1' moved 0.5000 in 0.0050 s"),
+                "{jump}"
+            );
+        }
+        other => panic!("{other:?}"),
+    }
+    assert!(!ex.is_executing());
+    // 40 ms later, the spoofed states consistent among themselves since: the approval's check
+    // sees the spoofed start and passes
+    ex.on_plan(plan("far2", n0 + 0.5, n0 + 0.6, 1.0)).unwrap();
+    ex.on_robot_state(&state_at(&spoof, 135_000)).unwrap();
+    approve(&mut ex, "far2", true, 136_000).unwrap();
+    let (cmd, st) = ex.tick(136_000);
     assert!(cmd.is_none());
     assert_eq!(
         (st.state, st.detail.as_str()),
@@ -988,13 +1006,13 @@ fn spoofed_states_before_an_approval_do_not_start_a_plan() {
         )
     );
     // the real robot reports
-    ex.on_robot_state(&state_at(&real, 100_000)).unwrap();
-    let (cmd, st) = ex.tick(100_000);
+    ex.on_robot_state(&state_at(&real, 140_000)).unwrap();
+    let (cmd, st) = ex.tick(140_000);
     assert!(cmd.is_none());
     assert_eq!(st.state, exec_status_t::STATE_REFUSED);
     assert!(
         st.detail.starts_with(
-            "plan 'far' not started: the robot state jumped ('iiwa_joint_1' moved 0.5000"
+            "plan 'far2' not started: the robot state jumped ('iiwa_joint_1' moved 0.5000"
         ),
         "{}",
         st.detail
@@ -1010,14 +1028,15 @@ fn spoofed_states_before_an_approval_do_not_start_a_plan() {
         st.detail,
         "plan 'mute' not started: no robot state newer than the approval within 0.5 s"
     );
-    // Reset while idle: one jump, then consistent states; a plan from there runs.
-    ex.on_robot_state(&state_at(&spoof, 800_000)).unwrap();
-    ex.on_robot_state(&state_at(&spoof, 810_000)).unwrap();
+    // Reset while idle: one jump, then consistent states for 30 ms; a plan from there runs.
+    for t in [800_000, 810_000, 820_000, 830_000] {
+        ex.on_robot_state(&state_at(&spoof, t)).unwrap();
+    }
     ex.on_plan(plan("after-reset", n0 + 0.5, n0 + 0.6, 1.0))
         .unwrap();
-    approve(&mut ex, "after-reset", true, 810_000).unwrap();
-    ex.on_robot_state(&state_at(&spoof, 820_000)).unwrap();
-    let (cmd, st) = ex.tick(830_000);
+    approve(&mut ex, "after-reset", true, 835_000).unwrap();
+    ex.on_robot_state(&state_at(&spoof, 840_000)).unwrap();
+    let (cmd, st) = ex.tick(850_000);
     assert_eq!(st.state, exec_status_t::STATE_EXECUTING, "{}", st.detail);
     assert!(cmd.is_some());
 }
