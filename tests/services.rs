@@ -277,7 +277,9 @@ fn planner_plans_and_executor_runs_only_the_approved_plan() {
         joint_effort: vec![0.0; 7],
         ..Default::default()
     };
-    lcm.publish_on(channels::ROBOT_STATE, &rs).unwrap();
+    // A robot that reports at 100 Hz and does not move (the executor starts a plan only on a
+    // state newer than the approval).
+    let _robot = RobotReporter::start(&lcm, rs);
 
     let header = |id: &str| request_header_t {
         utime: 1,
@@ -467,9 +469,9 @@ fn a_stop_survives_kill_9_of_the_executor() {
     let robot = apprentice_robot::Robot::load("iiwa14").unwrap();
     let names: Vec<String> = (1..=7).map(|i| format!("iiwa_joint_{i}")).collect();
     let q0 = robot.nominal.clone();
-    lcm.publish_on(
-        channels::ROBOT_STATE,
-        &robot_state_t {
+    let _robot = RobotReporter::start(
+        &lcm,
+        robot_state_t {
             num_joints: 7,
             joint_name: names.clone(),
             joint_position: q0.iter().map(|&v| v as f32).collect(),
@@ -477,8 +479,7 @@ fn a_stop_survives_kill_9_of_the_executor() {
             joint_effort: vec![0.0; 7],
             ..Default::default()
         },
-    )
-    .unwrap();
+    );
     let mut q1 = q0.clone();
     q1[0] += 0.3;
     let after = plan_t {
@@ -565,4 +566,43 @@ fn a_robot_toml_error_is_said_once_by_every_binary() {
         assert_eq!(stderr.matches(t).count(), 1, "{bin}: {stderr}");
     }
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Publishes one robot state at 100 Hz, stamped with the wall clock, until dropped: a robot that
+/// stands still and reports (the executor confirms a plan's start on a state newer than the
+/// approval, and aborts a plan whose state stream goes silent).
+struct RobotReporter {
+    up: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl RobotReporter {
+    fn start(
+        lcm: &apprentice_lcm::Lcm,
+        mut rs: apprentice_lcmtypes::bot_core::robot_state_t,
+    ) -> RobotReporter {
+        use apprentice_service::Clock;
+        let up = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(true));
+        let (lcm, flag) = (lcm.clone(), up.clone());
+        let thread = std::thread::spawn(move || {
+            while flag.load(std::sync::atomic::Ordering::SeqCst) {
+                rs.utime = apprentice_service::SystemClock.now_utime();
+                let _ = lcm.publish_on(apprentice_lcmtypes::channels::ROBOT_STATE, &rs);
+                std::thread::sleep(std::time::Duration::from_millis(10));
+            }
+        });
+        RobotReporter {
+            up,
+            thread: Some(thread),
+        }
+    }
+}
+
+impl Drop for RobotReporter {
+    fn drop(&mut self) {
+        self.up.store(false, std::sync::atomic::Ordering::SeqCst);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
 }
