@@ -2,9 +2,10 @@
 //! request id) or an `error_reply_t`. [`KbBus::handle`] works on raw (channel, bytes) so tests and
 //! replays drive it without a bus; [`run`] is the binary's loop.
 
-use crate::service::{codes, KbService};
+use crate::service::{codes, KbService, LearnJob};
 use crate::store::Kind;
 use crate::KbError;
+use apprentice_contract::clearn::KbEntry;
 use apprentice_contract::SkillModel;
 use apprentice_lcm::{Lcm, LcmError, Message, RecvError};
 use apprentice_lcmtypes::apprentice::{
@@ -110,12 +111,9 @@ impl KbBus {
                 let m = decode!(kb_learn_entry_t);
                 let r = self
                     .svc
-                    .learn_entry(&m.object_type, &m.mode, m.seed as u64)
-                    .and_then(|e| Ok((e.key(), Self::to_json(&e)?)));
-                match r {
-                    Ok((key, json)) => self.reply(&m.header.request_id, vec![key], vec![json]),
-                    Err(e) => self.kb_error(&m.header.request_id, e),
-                }
+                    .learn_job(&m.object_type, &m.mode, m.seed as u64)
+                    .and_then(|job| job.run());
+                self.learned(&m.header.request_id, r)
             }
             c if c == channels::KB_QUERY.name() => {
                 let m = decode!(kb_query_t);
@@ -189,6 +187,29 @@ impl KbBus {
         }
     }
 
+    /// Stores a learned entry and answers `request_id` with it (or with the learn's error).
+    pub fn learned(&mut self, request_id: &str, r: Result<KbEntry, KbError>) -> Outcome {
+        let r = r.and_then(|e| {
+            self.svc.store_entry(&e)?;
+            Ok((e.key(), Self::to_json(&e)?))
+        });
+        match r {
+            Ok((key, json)) => self.reply(request_id, vec![key], vec![json]),
+            Err(e) => self.kb_error(request_id, e),
+        }
+    }
+
+    /// A KB_LEARN_ENTRY request as a job for the worker, or the outcome to answer at once
+    /// (undecodable, no such demos, too many keyframes).
+    fn learn_request(&self, data: &[u8]) -> Result<(String, LearnJob), Outcome> {
+        let m = kb_learn_entry_t::decode(data)
+            .map_err(|e| Outcome::Dropped(format!("{}: {e}", channels::KB_LEARN_ENTRY.name())))?;
+        self.svc
+            .learn_job(&m.object_type, &m.mode, m.seed as u64)
+            .map(|job| (m.header.request_id.clone(), job))
+            .map_err(|e| self.kb_error(&m.header.request_id, e))
+    }
+
     fn task_outcome(&self, request_id: &str, r: Result<(String, String), KbError>) -> Outcome {
         match r {
             Ok((name, model_json)) => Outcome::Task(kb_task_model_t {
@@ -202,42 +223,123 @@ impl KbBus {
     }
 }
 
-/// Serve requests until `shutdown`.
+/// Learns waiting behind the running one, at most (the bus loop answers BUSY beyond).
+pub const LEARN_QUEUE: usize = 4;
+
+fn publish(lcm: &Lcm, stats: &ServiceStats, outcome: Outcome) {
+    let sent = match outcome {
+        Outcome::Reply(r) => lcm.publish_on(channels::KB_REPLY, &r),
+        Outcome::Task(t) => lcm.publish_on(channels::KB_TASK_MODEL, &t),
+        Outcome::Error(e) => {
+            stats.count_error();
+            lcm.publish_on(channels::ERROR_REPLY, &e)
+        }
+        Outcome::Dropped(why) => {
+            stats.count_error();
+            log::warn!("kb: dropped undecodable request: {why}");
+            return;
+        }
+    };
+    match sent {
+        Ok(()) => stats.count_out(),
+        Err(e) => {
+            stats.count_error();
+            log::warn!("kb: reply not sent: {e}");
+        }
+    }
+}
+
+/// The heartbeat detail: what the worker learns and how many learns wait.
+fn busy_detail(learning: &std::collections::VecDeque<String>) -> String {
+    match learning.front() {
+        None => "serving".to_string(),
+        Some(now) => format!(
+            "busy learning {now} ({} queued); serving queries",
+            learning.len() - 1
+        ),
+    }
+}
+
+/// Serve requests until `shutdown`, with at most [`LEARN_QUEUE`] learns waiting.
 pub fn run(
     lcm: &Lcm,
     kb: &mut KbBus,
     stats: &ServiceStats,
     shutdown: &Shutdown,
 ) -> Result<(), LcmError> {
+    run_with_queue(lcm, kb, stats, shutdown, LEARN_QUEUE)
+}
+
+/// Serve requests until `shutdown`. Learning (KB_LEARN_ENTRY, whose time grows with the square
+/// of the keyframe count) runs on a worker thread, one learn at a time: the loop answers every
+/// other request meanwhile, and the heartbeat says "busy learning OBJECT/MODE (N queued)". The
+/// demos are read from the store when the request arrives and the entry is stored (durably)
+/// when the learn finishes, both on this thread, so the store has one user. Learns beyond
+/// `queue` waiting behind the running one are answered BUSY (error_reply_t CODE_BUSY).
+pub fn run_with_queue(
+    lcm: &Lcm,
+    kb: &mut KbBus,
+    stats: &ServiceStats,
+    shutdown: &Shutdown,
+    queue: usize,
+) -> Result<(), LcmError> {
     let requests = lcm.subscribe_raw(&request_pattern(), 1000)?;
+    let (jobs, job_rx) = std::sync::mpsc::sync_channel::<(String, LearnJob)>(queue);
+    let (done_tx, done) = std::sync::mpsc::channel::<(String, Result<KbEntry, KbError>)>();
+    // (it ends when this loop drops `jobs`, after the learn it runs, if any)
+    std::thread::spawn(move || {
+        while let Ok((request_id, job)) = job_rx.recv() {
+            let r = job.run();
+            if done_tx.send((request_id, r)).is_err() {
+                break;
+            }
+        }
+    });
+    // The learn running, then those waiting, by name.
+    let mut learning = std::collections::VecDeque::new();
     stats.set_state(heartbeat_t::STATE_OK, "serving");
     while !shutdown.requested() {
-        let m = match requests.recv_timeout(Duration::from_millis(100)) {
+        while let Ok((request_id, r)) = done.try_recv() {
+            learning.pop_front();
+            stats.set_state(heartbeat_t::STATE_OK, busy_detail(&learning));
+            let outcome = kb.learned(&request_id, r);
+            publish(lcm, stats, outcome);
+        }
+        let m = match requests.recv_timeout(Duration::from_millis(if learning.is_empty() {
+            100
+        } else {
+            10
+        })) {
             Ok(m) => m,
             Err(RecvError::Timeout) => continue,
             Err(RecvError::Closed) => break,
         };
         stats.count_in();
-        let sent = match kb.handle(&m.channel, &m.data) {
-            Outcome::Reply(r) => lcm.publish_on(channels::KB_REPLY, &r),
-            Outcome::Task(t) => lcm.publish_on(channels::KB_TASK_MODEL, &t),
-            Outcome::Error(e) => {
-                stats.count_error();
-                lcm.publish_on(channels::ERROR_REPLY, &e)
+        if m.channel == channels::KB_LEARN_ENTRY.name() {
+            match kb.learn_request(&m.data) {
+                Ok((request_id, job)) => {
+                    let name = job.name();
+                    match jobs.try_send((request_id.clone(), job)) {
+                        Ok(()) => {
+                            learning.push_back(name);
+                            stats.set_state(heartbeat_t::STATE_OK, busy_detail(&learning));
+                        }
+                        Err(_) => {
+                            let busy = KbError::Busy {
+                                learning: learning.front().cloned().unwrap_or_default(),
+                                queued: learning.len().saturating_sub(1),
+                                capacity: queue,
+                            };
+                            publish(lcm, stats, kb.kb_error(&request_id, busy));
+                        }
+                    }
+                }
+                Err(outcome) => publish(lcm, stats, outcome),
             }
-            Outcome::Dropped(why) => {
-                stats.count_error();
-                log::warn!("kb: dropped undecodable request: {why}");
-                continue;
-            }
-        };
-        match sent {
-            Ok(()) => stats.count_out(),
-            Err(e) => {
-                stats.count_error();
-                log::warn!("kb: reply not sent: {e}");
-            }
+            continue;
         }
+        let outcome = kb.handle(&m.channel, &m.data);
+        publish(lcm, stats, outcome);
     }
     Ok(())
 }

@@ -108,4 +108,22 @@ pub enum KbError {
     },
     #[error("store {path} is open read-only")]
     ReadOnly { path: String },
+    /// Learning's work grows with keyframes x clusters (k-means with k = the mean keyframe count
+    /// per demo), faster than linearly: one learn is bounded by
+    /// [`crate::service::MAX_LEARN_WORK`].
+    #[error("TOO_LARGE: learning {entry} would cluster {keyframes} keyframes from {demos} demos into {clusters} clusters ({keyframes} x {clusters} = {work}), more than the limit of {limit} (learning time grows faster than that product); split or thin the demonstrations")]
+    TooManyKeyframes {
+        entry: String,
+        keyframes: usize,
+        demos: usize,
+        clusters: usize,
+        work: usize,
+        limit: usize,
+    },
+    #[error("BUSY: {queued} learns queued behind {learning} (queue capacity {capacity}); try again later")]
+    Busy {
+        learning: String,
+        queued: usize,
+        capacity: usize,
+    },
 }

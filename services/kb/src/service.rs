@@ -18,14 +18,25 @@ pub mod codes {
     pub const INTERNAL: i32 = error_reply_t::CODE_INTERNAL;
     pub const NOT_FOUND: i32 = error_reply_t::CODE_NOT_FOUND;
     pub const REFUSED: i32 = error_reply_t::CODE_REFUSED;
+    pub const BUSY: i32 = error_reply_t::CODE_BUSY;
 }
+
+/// The most work one learn may do, as keyframes x clusters (all keyframes of the demos of one
+/// (object type, mode) x their mean count per demo, the k of k-means). Measured in a debug
+/// build: 7 demos x 2 keyframes (the experiments' entries: 14 x 2 = 28) learn in milliseconds,
+/// 7 x 9 (567) in 35 ms, 1 x 64 (4096) in 1.4 s, 1 x 100 (10000) in 5.6 s, 1 x 200 (40000) in
+/// 44 s: growing faster than the product, so the bound is on it. 8192 leaves room for hundreds
+/// of ordinary demos and refuses the pathological ones (a 658 kB demo blocked the KB for 48 s)
+/// before any work.
+pub const MAX_LEARN_WORK: usize = 8192;
 
 impl KbError {
     /// The `error_reply_t` code for a request that failed with this error.
     pub fn reply_code(&self) -> i32 {
         match self {
             KbError::NotFound { .. } => codes::NOT_FOUND,
-            KbError::AlreadyExists { .. } => codes::REFUSED,
+            KbError::AlreadyExists { .. } | KbError::TooManyKeyframes { .. } => codes::REFUSED,
+            KbError::Busy { .. } => codes::BUSY,
             KbError::Io { .. }
             | KbError::SchemaVersion { .. }
             | KbError::BadMagic { .. }
@@ -44,6 +55,31 @@ pub struct KbService {
     task: TaskConfig,
     /// With a robot: how it realises task roles; a task it cannot perform is refused.
     robot: Option<EffectorMap>,
+    /// The most work (keyframes x clusters) one learn does ([`MAX_LEARN_WORK`]).
+    max_work: usize,
+}
+
+/// What learning one entry needs, gathered from the store: the part of a learn that runs on the
+/// bus loop's worker thread ([`LearnJob::run`]) without the store.
+#[derive(Debug, Clone)]
+pub struct LearnJob {
+    pub object_type: String,
+    pub mode: String,
+    pub seed: u64,
+    demos: Vec<Demonstration>,
+    learn: LearnConfig,
+}
+
+impl LearnJob {
+    /// "object_type/mode", as errors and the heartbeat name it.
+    pub fn name(&self) -> String {
+        format!("{}/{}", self.object_type, self.mode)
+    }
+
+    /// The learning itself (CPU only).
+    pub fn run(&self) -> Result<KbEntry, KbError> {
+        learn_entry(&self.demos, &self.learn, &mut crate::seeded_rng(self.seed))
+    }
 }
 
 impl KbService {
@@ -53,7 +89,14 @@ impl KbService {
             learn,
             task,
             robot: None,
+            max_work: MAX_LEARN_WORK,
         }
+    }
+
+    /// Bounds one learn to `max` keyframes x clusters (default [`MAX_LEARN_WORK`]).
+    pub fn with_max_learn_work(mut self, max: usize) -> KbService {
+        self.max_work = max;
+        self
     }
 
     /// Serves task models for the robot of `map`: learning a task whose roles the robot does
@@ -96,6 +139,20 @@ impl KbService {
         mode: &str,
         seed: u64,
     ) -> Result<KbEntry, KbError> {
+        let job = self.learn_job(object_type, mode, seed)?;
+        let entry = job.run()?;
+        self.store_entry(&entry)?;
+        Ok(entry)
+    }
+
+    /// Stores a learned entry (durably, as every change).
+    pub fn store_entry(&mut self, entry: &KbEntry) -> Result<(), KbError> {
+        self.store.put_entry(entry).map(|_| ())
+    }
+
+    /// Gathers the demos for (object type, mode) and checks the keyframe bound: the job to run
+    /// (anywhere), whose entry [`Self::store_entry`] then stores.
+    pub fn learn_job(&self, object_type: &str, mode: &str, seed: u64) -> Result<LearnJob, KbError> {
         let mut demos = Vec::new();
         for id in self.store.keys(Kind::Demo) {
             if let Some(d) = self.store.get_demo(&id)? {
@@ -113,9 +170,27 @@ impl KbService {
                 key: format!("{object_type}/{mode}"),
             });
         }
-        let entry = learn_entry(&demos, &self.learn, &mut crate::seeded_rng(seed))?;
-        self.store.put_entry(&entry)?;
-        Ok(entry)
+        let keyframes: usize = demos.iter().map(|d| d.keyframes.len()).sum();
+        // (as the learner picks k: the rounded mean keyframe count)
+        let clusters = (keyframes as f64 / demos.len() as f64).round() as usize;
+        let work = keyframes.saturating_mul(clusters);
+        if work > self.max_work {
+            return Err(KbError::TooManyKeyframes {
+                entry: format!("{object_type}/{mode}"),
+                keyframes,
+                demos: demos.len(),
+                clusters,
+                work,
+                limit: self.max_work,
+            });
+        }
+        Ok(LearnJob {
+            object_type: object_type.to_string(),
+            mode: mode.to_string(),
+            seed,
+            demos,
+            learn: self.learn.clone(),
+        })
     }
 
     /// Stored entries, optionally only those of one object type.

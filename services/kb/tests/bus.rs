@@ -229,3 +229,139 @@ fn every_request_kind_over_the_bus() {
     assert!(store.keys(apprentice_kb::store::Kind::Task).is_empty());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// One labelled demo of `n` keyframes for a new entry ("big"/`mode`): the first fixture demo's
+/// keyframes repeated with their times moved on, its label renamed.
+fn big_demo(id: &str, mode: &str, n: usize) -> apprentice_contract::Demonstration {
+    let mut d = support::demos().entries[0].demos[0].clone();
+    let label = d.label.as_mut().unwrap();
+    label.object_type = "big".into();
+    label.mode = mode.into();
+    d.id = id.into();
+    let base = d.keyframes.clone();
+    d.keyframes = (0..n)
+        .map(|i| {
+            let mut k = base[i % base.len()].clone();
+            k.utime += (i / base.len()) as i64 * 10_000_000;
+            k
+        })
+        .collect();
+    d
+}
+
+/// Issue 19, finding 7: one large KB_DEMO plus KB_LEARN_ENTRY blocked the single-threaded KB
+/// (48 s), a query waited as long, the heartbeat said "ok serving". Now learning runs on a
+/// worker: a query sent while a learn runs is answered before the learn's reply, the heartbeat
+/// says what is learned and how many wait, learns beyond the queue are BUSY, and a learn over
+/// the keyframe limit is refused by name before any work.
+#[test]
+fn queries_are_answered_while_a_learn_runs() {
+    use apprentice_kb::bus::run_with_queue;
+    let dir = std::env::temp_dir().join(format!("apprentice-kb-worker-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let lcm = Lcm::new("memq://kb-worker-test").unwrap();
+    let replies = lcm.subscribe_on(channels::KB_REPLY, 1000).unwrap();
+    let errors = lcm.subscribe_on(channels::ERROR_REPLY, 10).unwrap();
+    let shutdown = Shutdown::manual();
+    let stats = Arc::new(ServiceStats::default());
+    let server = {
+        let (lcm, shutdown, stats, dir) =
+            (lcm.clone(), shutdown.clone(), stats.clone(), dir.clone());
+        std::thread::spawn(move || {
+            let svc = KbService::new(
+                Store::open(&dir).unwrap(),
+                LearnConfig::default(),
+                TaskConfig::default(),
+            );
+            let mut kb = KbBus::new(svc, Arc::new(ManualClock::new(42)));
+            // one learn running, one waiting
+            run_with_queue(&lcm, &mut kb, &stats, &shutdown, 1)
+        })
+    };
+    std::thread::sleep(Duration::from_millis(50));
+    let wait = Duration::from_secs(120);
+    // Three entries of one 64-keyframe demo each (64 x 64 = 4096 of the 8192 limit: seconds in
+    // a debug build), and one over the limit.
+    for (id, mode, n) in [
+        ("big-a", "a", 64),
+        ("big-b", "b", 64),
+        ("big-c", "c", 64),
+        ("huge", "d", 91),
+    ] {
+        lcm.publish_on(
+            channels::KB_DEMO,
+            &kb_demo_t {
+                header: header(id),
+                demo_json: big_demo(id, mode, n).to_json().unwrap(),
+            },
+        )
+        .unwrap();
+        assert_eq!(replies.recv_timeout(wait).unwrap().msg.request_id, id);
+    }
+    let learn = |id: &str, mode: &str| {
+        lcm.publish_on(
+            channels::KB_LEARN_ENTRY,
+            &kb_learn_entry_t {
+                header: header(id),
+                object_type: "big".into(),
+                mode: mode.into(),
+                seed: 1,
+            },
+        )
+        .unwrap();
+    };
+    // Over the limit: refused at once, by name, nothing learned.
+    learn("learn-d", "d");
+    let e = errors.recv_timeout(wait).unwrap().msg;
+    assert_eq!(
+        (e.request_id.as_str(), e.code),
+        ("learn-d", error_reply_t::CODE_REFUSED)
+    );
+    assert!(
+        e.message.starts_with(
+            "TOO_LARGE: learning big/d would cluster 91 keyframes from 1 demos into 91 clusters (91 x 91 = 8281), more than the limit of 8192"
+        ),
+        "{}",
+        e.message
+    );
+    learn("learn-a", "a");
+    // The heartbeat names the learn while it runs.
+    let deadline = std::time::Instant::now() + wait;
+    while !stats.state().1.starts_with("busy learning big/a") {
+        assert!(std::time::Instant::now() < deadline, "{:?}", stats.state());
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    learn("learn-b", "b");
+    learn("learn-c", "c");
+    lcm.publish_on(
+        channels::KB_QUERY,
+        &kb_query_t {
+            header: header("q-during"),
+            kind: kb_query_t::KIND_DEMO,
+            filter: String::new(),
+        },
+    )
+    .unwrap();
+    // learn-c finds the queue full (a running, b waiting): BUSY.
+    let e = errors.recv_timeout(wait).unwrap().msg;
+    assert_eq!(
+        (e.request_id.as_str(), e.code),
+        ("learn-c", error_reply_t::CODE_BUSY)
+    );
+    assert_eq!(
+        e.message,
+        "BUSY: 1 learns queued behind big/a (queue capacity 1); try again later"
+    );
+    let order: Vec<String> = (0..3)
+        .map(|_| replies.recv_timeout(wait).unwrap().msg.request_id)
+        .collect();
+    // The query was sent after learn-a started and is answered before it finishes.
+    assert_eq!(order, ["q-during", "learn-a", "learn-b"]);
+    shutdown.request();
+    server.join().unwrap().unwrap();
+    let store = Store::open(&dir).unwrap();
+    let mut entries: Vec<String> = store.entries().unwrap().iter().map(|e| e.key()).collect();
+    entries.sort();
+    assert_eq!(entries, ["big/a", "big/b"]);
+    let _ = std::fs::remove_dir_all(&dir);
+}
