@@ -408,6 +408,12 @@ impl Executor {
     /// again is a no-op; other content under an id that is held, or was approved or rejected, is
     /// refused and the first plan kept.
     pub fn on_plan(&mut self, plan: plan_t) -> Result<(), PlanRefusal> {
+        if plan.plan_id.trim().is_empty() {
+            return Err(PlanRefusal::Malformed {
+                plan: plan.plan_id,
+                reason: "empty plan id: a plan must be named to be approved".into(),
+            });
+        }
         let (digest, size) = apprentice_service::plan_digest_and_size(&plan).map_err(|e| {
             PlanRefusal::Malformed {
                 plan: plan.plan_id.clone(),
@@ -521,8 +527,24 @@ impl Executor {
             .model
             .set_named(&mut q, &rs.joint_name, &rs.joint_position)
             .map_err(bad)?;
-        // A floating base (legged robots) is the state's pose, as bot_core carries it.
+        // A floating base (legged robots) is the state's pose, as bot_core carries it; its
+        // rotation must be a unit quaternion within the contract's tolerance (a zero one would
+        // leave the previous orientation in place).
         let (t, r) = (&rs.pose.translation, &rs.pose.rotation);
+        if self.robot.model.floating_base().is_some() {
+            let n = (r.w * r.w + r.x * r.x + r.y * r.y + r.z * r.z).sqrt();
+            // (a NaN is refused by name below)
+            if (n - 1.0).abs() > apprentice_contract::Quat::NORM_TOLERANCE {
+                return Err(format!(
+                    "robot state: the base rotation (w, x, y, z) = ({}, {}, {}, {}) is not a unit quaternion (norm {n:e}, tolerance {})",
+                    r.w,
+                    r.x,
+                    r.y,
+                    r.z,
+                    apprentice_contract::Quat::NORM_TOLERANCE
+                ));
+            }
+        }
         self.robot
             .model
             .set_floating_base(&mut q, [t.x, t.y, t.z], [r.w, r.x, r.y, r.z])

@@ -328,7 +328,8 @@ fn over_the_bus_approval_commands_and_refusals() {
             )
         })
     };
-    std::thread::sleep(Duration::from_millis(50));
+    // Serving once its first status is out.
+    statuses.recv_timeout(Duration::from_secs(10)).unwrap();
     let n0 = start_q()[0];
     // A robot that reports at 100 Hz and does not move.
     let robot_up = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(true));
@@ -775,6 +776,7 @@ fn over_the_bus_the_plan_budget_is_counted_in_the_heartbeat() {
     let size = apprentice_service::plan_digest_and_size(&small).unwrap().1;
     let lcm = Lcm::new("memq://executor-budget-test").unwrap();
     let errors = lcm.subscribe_on(channels::ERROR_REPLY, 10).unwrap();
+    let serving = lcm.subscribe_on(channels::EXEC_STATUS, 10).unwrap();
     let shutdown = Shutdown::manual();
     let stats = Arc::new(ServiceStats::default());
     let server = {
@@ -790,7 +792,8 @@ fn over_the_bus_the_plan_budget_is_counted_in_the_heartbeat() {
             apprentice_executor::service::run(&lcm, &mut ex, &SystemClock, &stats, &shutdown)
         })
     };
-    std::thread::sleep(Duration::from_millis(50));
+    // Serving once its first status is out (a fixed sleep lost the plan on a loaded machine).
+    serving.recv_timeout(Duration::from_secs(10)).unwrap();
     let mut huge = small.clone();
     huge.plan_id = "p-huge".into();
     huge.request_id = "req-huge".into();
@@ -1039,4 +1042,61 @@ fn spoofed_states_before_an_approval_do_not_start_a_plan() {
     let (cmd, st) = ex.tick(850_000);
     assert_eq!(st.state, exec_status_t::STATE_EXECUTING, "{}", st.detail);
     assert!(cmd.is_some());
+}
+
+/// Issue 19, finding 9 (audit beyond demos): a plan with an empty id is refused when it arrives
+/// (an approval of "" could otherwise run it), and a legged robot's state whose base rotation is
+/// not a unit quaternion within the contract's tolerance (zero, 1e-13, a typo) is refused by
+/// name instead of keeping the previous orientation.
+#[test]
+fn empty_plan_ids_and_meaningless_base_rotations_are_refused() {
+    use apprentice_executor::PlanRefusal;
+    let mut ex = Executor::new(robot(), ExecConfig::default());
+    let n0 = start_q()[0];
+    let mut p = plan("", n0, n0 + 0.1, 1.0);
+    p.plan_id = " ".into();
+    assert_eq!(
+        ex.on_plan(p.clone()),
+        Err(PlanRefusal::Malformed {
+            plan: " ".into(),
+            reason: "empty plan id: a plan must be named to be approved".into()
+        })
+    );
+    assert!(ex.held_digest(" ").is_none());
+    let atlas = Robot::load("atlas").unwrap();
+    let m = &atlas.model;
+    let fb = m.floating_base().unwrap();
+    let joints: Vec<usize> = (0..m.dof_count()).filter(|i| !fb.contains(i)).collect();
+    let mut rs = robot_state_t {
+        num_joints: joints.len() as i16,
+        joint_name: joints.iter().map(|&i| m.dofs()[i].name.clone()).collect(),
+        joint_position: joints.iter().map(|&i| atlas.nominal[i] as f32).collect(),
+        joint_velocity: vec![0.0; joints.len()],
+        joint_effort: vec![0.0; joints.len()],
+        ..Default::default()
+    };
+    rs.pose.translation.z = atlas.nominal[fb[2]];
+    let mut ex = Executor::new(atlas.clone(), ExecConfig::default());
+    for (w, x) in [(0.0, 0.0), (1e-13, 0.0), (0.9, 0.0), (0.7072, 0.7)] {
+        rs.pose.rotation.w = w;
+        rs.pose.rotation.x = x;
+        let e = ex.on_robot_state(&rs).unwrap_err();
+        assert!(
+            e.starts_with("robot state: the base rotation (w, x, y, z) = (")
+                && e.contains("is not a unit quaternion (norm")
+                && e.contains("tolerance 0.001"),
+            "{e}"
+        );
+    }
+    assert!(ex.measured().is_none(), "a refused state was taken");
+    // within the tolerance: taken (normalised)
+    rs.pose.rotation.w = 0.7072;
+    rs.pose.rotation.x = 0.7072;
+    ex.on_robot_state(&rs).unwrap();
+    assert!((ex.measured().unwrap()[fb[3]] - std::f64::consts::FRAC_PI_2).abs() < 1e-3);
+    // a fixed-base robot's state pose is not its base: not checked (a driver may leave it zero)
+    let mut ex = Executor::new(robot(), ExecConfig::default());
+    let mut s = state(&start_q());
+    s.pose.rotation.w = 0.0;
+    ex.on_robot_state(&s).unwrap();
 }

@@ -82,6 +82,14 @@ impl LearnJob {
     }
 }
 
+/// A request field that names something must not be empty or blank.
+fn named(value: &str, what: &str) -> Result<(), KbError> {
+    if value.trim().is_empty() {
+        return Err(ContractError::EmptyId { what: what.into() }.into());
+    }
+    Ok(())
+}
+
 impl KbService {
     pub fn new(store: Store, learn: LearnConfig, task: TaskConfig) -> KbService {
         KbService {
@@ -153,6 +161,8 @@ impl KbService {
     /// Gathers the demos for (object type, mode) and checks the keyframe bound: the job to run
     /// (anywhere), whose entry [`Self::store_entry`] then stores.
     pub fn learn_job(&self, object_type: &str, mode: &str, seed: u64) -> Result<LearnJob, KbError> {
+        named(object_type, "learn request's object type")?;
+        named(mode, "learn request's mode")?;
         let mut demos = Vec::new();
         for id in self.store.keys(Kind::Demo) {
             if let Some(d) = self.store.get_demo(&id)? {
@@ -206,6 +216,10 @@ impl KbService {
     /// Learns a task model from stored demo `demo_id` against every stored entry and stores it under
     /// `name` (default: the demo's task name).
     pub fn learn_task(&mut self, demo_id: &str, name: Option<&str>) -> Result<TaskModel, KbError> {
+        named(demo_id, "task learn request's demo")?;
+        if let Some(n) = name {
+            named(n, "task learn request's task name")?;
+        }
         let demo = self
             .store
             .get_demo(demo_id)?
@@ -276,6 +290,7 @@ impl KbService {
     }
 
     pub fn task_model(&self, name: &str) -> Result<SkillModel, KbError> {
+        named(name, "task fetch request's task name")?;
         self.store.get_task(name)?.ok_or_else(|| KbError::NotFound {
             kind: "task".into(),
             key: name.to_string(),
@@ -287,6 +302,7 @@ impl KbService {
     }
 
     pub fn delete(&mut self, kind: Kind, key: &str) -> Result<(), KbError> {
+        named(key, "delete request's key")?;
         if self.store.delete(kind, key)? {
             Ok(())
         } else {

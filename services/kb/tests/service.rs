@@ -154,3 +154,53 @@ fn empty_ids_zero_quaternions_and_silent_overwrites_are_refused() {
     drop(store);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Issue 19, finding 9 (audit beyond demos): every KB request that names something refuses an
+/// empty or blank name as MALFORMED (`EmptyId`, saying which), instead of looking it up (NOT_FOUND
+/// "no demos labelled /") or, for a delete, reporting an empty key missing.
+#[test]
+fn requests_naming_nothing_are_malformed() {
+    let dir = std::env::temp_dir().join(format!("apprentice-kb-empty-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut svc = KbService::new(
+        Store::open(&dir).unwrap(),
+        LearnConfig::default(),
+        TaskConfig::default(),
+    );
+    let empty = |e: KbError| match e {
+        KbError::Contract(apprentice_contract::ContractError::EmptyId { what }) => {
+            assert_eq!(e_code(&what), codes::MALFORMED);
+            what
+        }
+        other => panic!("{other:?}"),
+    };
+    fn e_code(what: &str) -> i32 {
+        KbError::Contract(apprentice_contract::ContractError::EmptyId { what: what.into() })
+            .reply_code()
+    }
+    assert_eq!(
+        empty(svc.learn_entry("", "side-grasp", 1).unwrap_err()),
+        "learn request's object type"
+    );
+    assert_eq!(
+        empty(svc.learn_entry("cylinder", " ", 1).unwrap_err()),
+        "learn request's mode"
+    );
+    assert_eq!(
+        empty(svc.learn_task("", None).unwrap_err()),
+        "task learn request's demo"
+    );
+    assert_eq!(
+        empty(svc.learn_task("demo-1", Some("")).unwrap_err()),
+        "task learn request's task name"
+    );
+    assert_eq!(
+        empty(svc.task_model("").unwrap_err()),
+        "task fetch request's task name"
+    );
+    assert_eq!(
+        empty(svc.delete(Kind::Demo, "\t").unwrap_err()),
+        "delete request's key"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
