@@ -22,6 +22,23 @@ pub enum SimError {
     },
     #[error("tracking error model '{spec}': {reason} (expected none | field:RMS_M[:LENGTH_M])")]
     TrackingModel { spec: String, reason: &'static str },
+    #[error("contact model: {field} = {value}: {reason}")]
+    Contact {
+        field: String,
+        value: f64,
+        reason: &'static str,
+    },
+    #[error("contact model file {path}: {message}")]
+    ContactFile { path: String, message: String },
+    #[error("push '{spec}': {reason} (expected EFFECTOR:FX,FY,FZ:START_S:DURATION_S, e.g. right:0,20,0:1:0.5)")]
+    PushSpec { spec: String, reason: &'static str },
+    #[error("push on '{effector}': no such end effector (robot has {known:?})")]
+    PushEffector {
+        effector: String,
+        known: Vec<String>,
+    },
+    #[error("calibration error model '{spec}': {reason} (expected none | MM:MRAD, e.g. 5:5)")]
+    Calibration { spec: String, reason: &'static str },
     #[error("robot '{robot}': {message}")]
     Robot { robot: String, message: String },
     #[error(transparent)]

@@ -19,9 +19,18 @@
 //! 5. buttons: pressed while a tool point is in the press region (and a blocking door is open);
 //! 6. the success checks' running maxima (wall clearance while extracting, tray tilt) update
 //!    (the checks of each task are in the `checks` submodule).
+//!
+//! Optional models, all off by default (then none of the above changes): contacts and pushes
+//! ([`crate::contact`]; solved right after step 2 by the `wrench` submodule, which deflects the
+//! arm and keeps the wrench for `robot_state_t.force_torque`), and the calibration error
+//! ([`crate::calibration`]: step 2's forward kinematics use the true arm, not the URDF).
 
 mod checks;
+mod wrench;
 
+pub use wrench::Wrench;
+
+use crate::calibration::{self, CalibrationModel};
 use crate::error::{CommandError, SimError};
 use crate::scene::Body;
 use crate::tracking::{TrackingField, TrackingModel};
@@ -34,7 +43,7 @@ use apprentice_lcmtypes::bot_core::{
 };
 use apprentice_robot::nalgebra::{DMatrix, DVector, Matrix6xX};
 use apprentice_robot::support::SupportPolygon;
-use apprentice_robot::{FrameId, KinematicState, Robot};
+use apprentice_robot::{FrameId, KinematicState, Model, Robot};
 use apprentice_scene::{RenderObject, Scene};
 use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
@@ -154,6 +163,13 @@ pub struct Sim {
     /// Coordinates published as joints (all but the floating base's).
     joint_dofs: Vec<usize>,
     last_reset_id: String,
+    /// Contacts and pushes (`None`: off).
+    compliance: Option<wrench::Compliance>,
+    /// The true arm under a calibration error (`None`: the URDF).
+    true_model: Option<Model>,
+    calibration: CalibrationModel,
+    /// Sim time of the last reset (the start until then), microseconds.
+    reset_utime: i64,
 }
 
 fn robot_err(robot: &Robot, e: impl std::fmt::Display) -> SimError {
@@ -273,6 +289,10 @@ impl Sim {
             utime: cfg.start_utime,
             step: 0,
             last_reset_id: String::new(),
+            compliance: None,
+            true_model: None,
+            calibration: CalibrationModel::None,
+            reset_utime: cfg.start_utime,
             robot,
             scene,
             cfg,
@@ -396,6 +416,21 @@ impl Sim {
     /// except for the objects' sizes, poses and radii, which are read when the simulation is made.
     pub fn scene_mut(&mut self) -> &mut Scene {
         &mut self.scene
+    }
+
+    /// Simulate the arm with a kinematic calibration error ([`crate::calibration`], offsets
+    /// drawn from the config's seed); [`CalibrationModel::None`] restores the URDF. The robot is
+    /// re-evaluated at once (and a legged robot's support taken again).
+    pub fn set_calibration(&mut self, model: CalibrationModel) -> Result<(), SimError> {
+        self.true_model = calibration::true_model(&self.robot, model, self.cfg.seed)?;
+        self.calibration = model;
+        self.update_robot(0.0)?;
+        self.support = self.support_now()?;
+        Ok(())
+    }
+
+    pub fn calibration(&self) -> CalibrationModel {
+        self.calibration
     }
 
     /// Set joint targets. Every named coordinate must exist, be named once, its position be
@@ -547,7 +582,10 @@ impl Sim {
                 );
             }
         }
-        model
+        // The arm as it is: the URDF, or the true arm under a calibration error.
+        self.true_model
+            .as_ref()
+            .unwrap_or(model)
             .forward_kinematics(&q, &mut self.fk)
             .map_err(|e| robot_err(&self.robot, e))?;
         for (k, eff) in self.effectors.iter_mut().enumerate() {
@@ -575,6 +613,8 @@ impl Sim {
             self.setpoint[i] += d;
         }
         self.update_robot(dt)?;
+        let since_reset = (self.utime + dt_us.max(0) - self.reset_utime) as f64 * 1e-6;
+        self.apply_compliance(dt, since_reset)?;
         self.update_grippers();
         self.update_objects();
         self.update_buttons();
@@ -867,6 +907,10 @@ impl Sim {
         }
         self.acc = checks::Accumulators::default();
         self.last_reset_id = request_id.to_string();
+        self.reset_utime = self.utime;
+        if let Some(c) = &mut self.compliance {
+            c.reset();
+        }
         Ok(())
     }
 
@@ -917,7 +961,7 @@ impl Sim {
             joint_position: self.joint_dofs.iter().map(|&i| self.q[i] as f32).collect(),
             joint_velocity: self.joint_dofs.iter().map(|&i| self.qd[i] as f32).collect(),
             joint_effort: vec![0.0; self.joint_dofs.len()],
-            force_torque: Default::default(),
+            force_torque: self.force_torque(),
         }
     }
 
