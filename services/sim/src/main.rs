@@ -3,7 +3,7 @@ use anyhow::Context;
 use apprentice_robot::Robot;
 use apprentice_service::{BusArgs, Clock, Heartbeat, ServiceStats, Shutdown, SystemClock};
 use apprentice_sim::service::{run, Rates, SimService, SERVICE};
-use apprentice_sim::{Sim, SimConfig, TrackingModel};
+use apprentice_sim::{CalibrationModel, ContactConfig, Push, Sim, SimConfig, TrackingModel};
 use clap::Parser;
 use std::sync::Arc;
 
@@ -35,7 +35,20 @@ struct Args {
     /// Tracking error model: none | field:RMS_M[:LENGTH_M] (e.g. field:0.02, the experiments' 2 cm RMS).
     #[arg(long, default_value = "none")]
     tracking_error: String,
-    /// Seed of the tracking field and the render noise.
+    /// Contact and wrench model: none | on (the documented defaults) | PATH of a contact TOML
+    /// file (see the README's "Contacts, wrench, pushes"). The wrist wrench is reported in
+    /// EST_ROBOT_STATE's force_torque.
+    #[arg(long, default_value = "none")]
+    contact: String,
+    /// Scripted push on a tool, EFFECTOR:FX,FY,FZ:START_S:DURATION_S (N in the base frame,
+    /// seconds of sim time after each reset), e.g. right:0,20,0:1:0.5. Repeatable.
+    #[arg(long)]
+    push: Vec<String>,
+    /// Kinematic calibration error: none | MM:MRAD (every moving joint's origin off by MM
+    /// millimetres and MRAD milliradians, seeded by --seed; e.g. 5:5). Encoders stay exact.
+    #[arg(long, default_value = "none")]
+    calibration_error: String,
+    /// Seed of the tracking field, the calibration offsets and the render noise.
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Simulation time at start, microseconds (default: the wall clock at start).
@@ -76,7 +89,21 @@ fn real_main() -> anyhow::Result<()> {
         scene_hz: args.scene_hz,
         speed: args.speed,
     };
-    let sim = Sim::new(robot, scene, cfg)?;
+    let contact = ContactConfig::parse_spec(&args.contact)?;
+    let pushes = args
+        .push
+        .iter()
+        .map(|p| Push::parse(p))
+        .collect::<Result<Vec<_>, _>>()?;
+    let calibration = CalibrationModel::parse(&args.calibration_error)?;
+    let mut sim = Sim::new(robot, scene, cfg)?;
+    if let Some(c) = contact {
+        sim.set_contact(c)?;
+    }
+    for p in pushes {
+        sim.add_push(p)?;
+    }
+    sim.set_calibration(calibration)?;
     let mut service = SimService::new(sim, rates, wall)?;
     let lcm = args.bus.open()?;
     let stats = Arc::new(ServiceStats::default());
@@ -88,13 +115,16 @@ fn real_main() -> anyhow::Result<()> {
     );
     let shutdown = Shutdown::install()?;
     log::info!(
-        "sim: {} in scene {} at {} Hz, camera {} Hz, speed {}x on {:?}",
+        "sim: {} in scene {} at {} Hz, camera {} Hz, speed {}x on {:?}; contact {}, {} push(es), calibration error {}",
         args.robot,
         service.sim().scene().name,
         rates.rate_hz,
         rates.camera_hz,
         rates.speed,
-        lcm.url()
+        lcm.url(),
+        args.contact,
+        args.push.len(),
+        args.calibration_error
     );
     run(&lcm, &mut service, stats, &shutdown)?;
     log::info!("sim: stopped");

@@ -401,3 +401,38 @@ fn calibration_error_moves_the_tool_off_the_urdf_fk_of_the_reported_joints() {
     assert_eq!(offset(4), offset(4));
     assert!((offset(4) - offset(5)).norm() > 1e-4);
 }
+
+#[test]
+fn tool_pushed_into_the_closed_door_reads_the_door_spring() {
+    let cfg = ContactConfig::default();
+    let (k_arm, k_door) = (cfg.arm.stiffness_n_per_m, cfg.door.stiffness_n_per_m);
+    let mut s = sim("dual_arm", "door_button");
+    s.scene_mut().table_z = None;
+    let tcp = s.effector_pose("right").unwrap().translation.vector;
+    // The door (2 cm thick along its x, face at x = 0, panel behind it towards -x) turned to
+    // face -x and placed so the tool point is 5 mm behind the face: the nearest face is the
+    // front one, whose outward normal is base -x after the turn.
+    let door = s.scene().object("door").unwrap().clone();
+    let vis = Vector3::from(door.visual_offset);
+    let rot = UnitQuaternion::from_euler_angles(0.0, 0.0, std::f64::consts::PI);
+    // tool at door-local (-0.005, -0.225, 0): 5 mm inside the front face, mid-panel
+    let local = Vector3::new(-0.005, vis.y, 0.0);
+    let origin = tcp - rot * local;
+    s.set_object_pose(
+        "door",
+        Isometry3::from_parts(Translation3::from(origin), rot),
+    );
+    s.set_contact(cfg).unwrap();
+    step_n(&mut s, 100);
+    let w = s.wrench("right").unwrap();
+    let want = 0.005 * k_arm * k_door / (k_arm + k_door);
+    assert_eq!(w.contacts, 1, "{w:?}");
+    assert!(
+        (w.force - Vector3::new(-want, 0.0, 0.0)).norm() < 2e-3 * want,
+        "{w:?} want {want} N along -x"
+    );
+    // Opened out of the way (90 degrees about its hinge): nothing.
+    assert!(s.set_door_angle("door", std::f64::consts::FRAC_PI_2));
+    step_n(&mut s, 50);
+    assert_eq!(s.wrench("right").unwrap().force, Vector3::zeros());
+}

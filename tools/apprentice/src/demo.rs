@@ -14,7 +14,7 @@ use apprentice_experiments::lockstep::run_trial_tapped;
 use apprentice_experiments::paper::learn_paper_tasks;
 use apprentice_robot::Robot;
 use apprentice_sequencer::{kin, OperatorMode, Sequencer, SequencerConfig};
-use apprentice_sim::{Sim, SimConfig, TrackingModel};
+use apprentice_sim::{CalibrationModel, ContactConfig, Sim, SimConfig, TrackingModel};
 use std::io::Write;
 use std::path::PathBuf;
 
@@ -52,6 +52,13 @@ pub struct Args {
     /// Simulator tracking error: none | field:RMS_M[:LENGTH_M] (e.g. field:0.02, the experiments' 2 cm RMS).
     #[arg(long, default_value = "none")]
     tracking_error: String,
+    /// Simulator kinematic calibration error, unobservable in the joint state: none | MM:MRAD
+    /// (every moving joint's origin off by MM mm and MRAD mrad, seeded; e.g. 5:5).
+    #[arg(long, default_value = "none")]
+    calibration_error: String,
+    /// Simulator contact and wrench model: none | on | PATH of a contact TOML file.
+    #[arg(long, default_value = "none")]
+    contact: String,
     /// Learning ablation: none | no-cad-posture | no-cad-trajectory | tsr-only.
     #[arg(long, default_value = "none")]
     ablation: String,
@@ -147,6 +154,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
     }
     let tracking = TrackingModel::parse(&args.tracking_error)?;
+    let calibration = CalibrationModel::parse(&args.calibration_error)?;
+    let contact = ContactConfig::parse_spec(&args.contact)?;
     let weights = match args.planner.as_str() {
         "attract" => apprentice_contract::Weights::default(),
         "eq1" => apprentice_contract::Weights {
@@ -166,6 +175,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if tracking != TrackingModel::None {
         stem.push('-');
         stem.push_str(&args.tracking_error.replace(':', ""));
+    }
+    if !calibration.is_none() {
+        stem.push_str("-cal");
+        stem.push_str(&args.calibration_error.replace(':', "x"));
+    }
+    if contact.is_some() {
+        stem.push_str("-contact");
     }
     if args.planner != "attract" {
         stem.push('-');
@@ -221,6 +237,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     robot: &args.robot,
                     scene: &scene_path,
                     tracking_error: &args.tracking_error,
+                    calibration_error: &args.calibration_error,
+                    contact: &args.contact,
                     sim_seed,
                     speed: args.speed,
                     logs: &task_dir,
@@ -263,6 +281,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                         start_utime: 0,
                     },
                 )?;
+                sim.set_calibration(calibration)?;
+                if let Some(c) = contact {
+                    sim.set_contact(c)?;
+                }
                 sim.reset(Some(reset_seed), true, "demo")?;
                 let mut ex = Executor::new(robot.clone(), ExecConfig::default());
                 let scfg = SequencerConfig {
@@ -352,6 +374,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let result = serde_json::json!({
         "robot": args.robot, "mode": mode, "seed": args.seed, "tracking_error": args.tracking_error,
+        "calibration_error": args.calibration_error, "contact": args.contact,
         "ablation": args.ablation, "planner": args.planner, "wall_s": wall.elapsed().as_secs_f64(),
         "stack": if args.processes { "processes" } else { "lockstep" },
         "speed": if args.processes { Some(args.speed) } else { None },

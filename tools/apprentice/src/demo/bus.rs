@@ -61,6 +61,9 @@ pub struct StackConfig<'a> {
     pub robot: &'a str,
     pub scene: &'a Path,
     pub tracking_error: &'a str,
+    /// `--calibration-error` and `--contact` of the simulator.
+    pub calibration_error: &'a str,
+    pub contact: &'a str,
     pub sim_seed: u64,
     pub speed: f64,
     /// Where service logs (and the MCAP) go.
@@ -123,6 +126,8 @@ impl Stack {
                     vec![p(cfg.scene)],
                     s(&["--speed", &cfg.speed.to_string()]),
                     s(&["--tracking-error", cfg.tracking_error]),
+                    s(&["--calibration-error", cfg.calibration_error]),
+                    s(&["--contact", cfg.contact]),
                     s(&["--seed", &cfg.sim_seed.to_string()]),
                     // Poses are taken once per trial: 2 images per simulated second are plenty
                     // and leave the CPU to the planner.
