@@ -217,7 +217,8 @@ fn held_cylinder_pushed_sideways_in_its_bore_reads_a_lateral_force() {
     // The bore 1.5 cm off along +y: the cylinder's near side is 5 mm into the wall along its
     // whole length in the bore (two contacts, bottom and mouth), which pushes it towards +y.
     let mut s = cylinder_in_bore(0.015);
-    let free = s.effector_pose("right").unwrap().translation.vector;
+    let free_pose = s.effector_pose("right").unwrap();
+    let free = free_pose.translation.vector;
     step_n(&mut s, 100);
     let w = s.wrench("right").unwrap();
     let want = 0.005 * k_arm * 2.0 * k_wall / (k_arm + 2.0 * k_wall);
@@ -231,7 +232,18 @@ fn held_cylinder_pushed_sideways_in_its_bore_reads_a_lateral_force() {
     // The two contacts sit at different heights about the grasp: a torque about base x.
     assert!(w.torque.x.abs() > 0.01, "{w:?}");
     let moved = s.effector_pose("right").unwrap().translation.vector - free;
-    assert!((moved.y - want / k_arm).abs() < 2e-5, "moved {moved:?}");
+    assert!((moved.y - want / k_arm).abs() < 1e-6, "moved {moved:?}");
+    // The deflection translates the hand without turning it, so the cylinder is exactly
+    // force / (2 k_wall) into the wall: the extraction check sees the touch.
+    let turned = s.effector_pose("right").unwrap().rotation.angle_to(&free_pose.rotation);
+    assert!(turned < 1e-9, "turned {turned} rad");
+    let c = s.object_pose("cylinder").unwrap().translation.vector;
+    let b = s.object_pose("box").unwrap().translation.vector;
+    let offset = (c - b).xy().norm();
+    assert!(
+        (offset - 0.01 - want / (2.0 * k_wall)).abs() < 1e-7,
+        "axis offset {offset}"
+    );
     // And it is reported by the right hand.
     let ft = s.robot_state().force_torque;
     assert!((f32v(&ft.r_hand_force).y - want).abs() < 1e-3 * want);
@@ -435,4 +447,36 @@ fn tool_pushed_into_the_closed_door_reads_the_door_spring() {
     assert!(s.set_door_angle("door", std::f64::consts::FRAC_PI_2));
     step_n(&mut s, 50);
     assert_eq!(s.wrench("right").unwrap().force, Vector3::zeros());
+}
+
+#[test]
+fn the_service_publishes_the_wrench_in_est_robot_state() {
+    use apprentice_lcm::Message;
+    use apprentice_lcmtypes::bot_core::robot_state_t;
+    use apprentice_service::ManualClock;
+    use apprentice_sim::service::{Rates, SimService};
+    let mut s = sim("dual_arm", "pick_drop");
+    s.add_push(Push::parse("left:0,0,-12.5:0.2:1").unwrap())
+        .unwrap();
+    let mut svc = SimService::new(
+        s,
+        Rates {
+            rate_hz: 100.0,
+            camera_hz: 0.0,
+            scene_hz: 10.0,
+            speed: 1.0,
+        },
+        std::sync::Arc::new(ManualClock::new(0)),
+    )
+    .unwrap();
+    let mut last = None;
+    for _ in 0..50 {
+        last = Some(svc.tick().unwrap().robot_state);
+    }
+    // What goes on the wire decodes to the push in the left hand, nothing in the right.
+    let bytes = last.unwrap().encode().unwrap();
+    let rs = robot_state_t::decode(&bytes).unwrap();
+    assert_eq!(rs.force_torque.l_hand_force, vec![0.0, 0.0, -12.5]);
+    assert_eq!(rs.force_torque.r_hand_force, vec![0.0, 0.0, 0.0]);
+    assert_eq!(rs.force_torque.l_hand_torque, vec![0.0, 0.0, 0.0]);
 }

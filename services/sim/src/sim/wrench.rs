@@ -417,7 +417,7 @@ impl Sim {
             s.contacts = sol.active.len();
             s.x = sol.x;
             if sol.x != Vector3::zeros() {
-                self.deflect(e, &tool)?;
+                self.deflect(e, &(Translation3::from(sol.x) * tcp0))?;
                 moved = true;
             }
         }
@@ -432,9 +432,10 @@ impl Sim {
         Ok(())
     }
 
-    /// Move end effector `e`'s joint group so its tool point is at `target` (damped least
+    /// Move end effector `e`'s joint group so its tool frame is at `target`, position and
+    /// orientation (the deflection translates the tool without turning it; damped least
     /// squares, a few Newton steps, joint limits kept).
-    fn deflect(&mut self, e: usize, target: &Vector3<f64>) -> Result<(), SimError> {
+    fn deflect(&mut self, e: usize, target: &Isometry3<f64>) -> Result<(), SimError> {
         let group = self.effectors[e].group_dofs.clone();
         if group.is_empty() {
             return Ok(());
@@ -445,22 +446,20 @@ impl Sim {
             model
                 .forward_kinematics(&self.q, &mut self.fk)
                 .map_err(|x| robot_err(&self.robot, x))?;
-            let r = target
-                - self
-                    .fk
-                    .translation(frame)
-                    .map_err(|x| robot_err(&self.robot, x))?;
-            if r.norm() < 1e-9 {
+            let now = pose_to_iso(&self.fk.pose(frame).map_err(|x| robot_err(&self.robot, x))?);
+            let dp = target.translation.vector - now.translation.vector;
+            let dr = (target.rotation * now.rotation.inverse()).scaled_axis();
+            if dp.norm() < 1e-10 && dr.norm() < 1e-10 {
                 break;
             }
             model
                 .frame_jacobian(&self.fk, frame, &mut self.jac)
                 .map_err(|x| robot_err(&self.robot, x))?;
-            let jp = DMatrix::from_fn(3, group.len(), |a, c| self.jac[(a, group[c])]);
-            let a = &jp * jp.transpose() + DMatrix::identity(3, 3) * DEFLECT_DLS_DAMPING.powi(2);
+            let j = DMatrix::from_fn(6, group.len(), |a, c| self.jac[(a, group[c])]);
+            let a = &j * j.transpose() + DMatrix::identity(6, 6) * DEFLECT_DLS_DAMPING.powi(2);
             let Some(inv) = a.try_inverse() else { break };
-            let dq: DVector<f64> =
-                jp.transpose() * (inv * DVector::from_column_slice(r.as_slice()));
+            let r = DVector::from_vec(vec![dp.x, dp.y, dp.z, dr.x, dr.y, dr.z]);
+            let dq: DVector<f64> = j.transpose() * (inv * r);
             for (c, &d) in group.iter().enumerate() {
                 self.q[d] = (self.q[d] + dq[c]).clamp(self.lower[d], self.upper[d]);
             }
