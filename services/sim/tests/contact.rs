@@ -235,7 +235,11 @@ fn held_cylinder_pushed_sideways_in_its_bore_reads_a_lateral_force() {
     assert!((moved.y - want / k_arm).abs() < 1e-6, "moved {moved:?}");
     // The deflection translates the hand without turning it, so the cylinder is exactly
     // force / (2 k_wall) into the wall: the extraction check sees the touch.
-    let turned = s.effector_pose("right").unwrap().rotation.angle_to(&free_pose.rotation);
+    let turned = s
+        .effector_pose("right")
+        .unwrap()
+        .rotation
+        .angle_to(&free_pose.rotation);
     assert!(turned < 1e-9, "turned {turned} rad");
     let c = s.object_pose("cylinder").unwrap().translation.vector;
     let b = s.object_pose("box").unwrap().translation.vector;
