@@ -115,6 +115,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             bail!("--speed must be positive");
         }
     }
+    // The simulator models' flags refused before anything is learned or started.
+    let calibration = CalibrationModel::parse(&args.calibration_error)?;
+    let contact = ContactConfig::parse_spec(&args.contact)?;
     let tasks: Vec<(usize, PaperTask)> = match args.task.as_str() {
         "all" => PaperTask::ALL
             .iter()
@@ -154,8 +157,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
     }
     let tracking = TrackingModel::parse(&args.tracking_error)?;
-    let calibration = CalibrationModel::parse(&args.calibration_error)?;
-    let contact = ContactConfig::parse_spec(&args.contact)?;
     let weights = match args.planner.as_str() {
         "attract" => apprentice_contract::Weights::default(),
         "eq1" => apprentice_contract::Weights {
