@@ -9,12 +9,13 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use apprentice_lcm::Message;
-use apprentice_lcmtypes::apprentice::plan_t;
+use apprentice_lcmtypes::apprentice::{heartbeat_t, plan_t};
 use apprentice_tests::{isolated, repo_root, temp_dir, workspace_bin, ChildGuard};
 use serde_json::Value;
 use std::collections::BTreeSet;
 use std::path::Path;
 use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
 
 fn learn(demos: &Path, name: &str, out: &Path) {
     let config = repo_root().join("services/cclfd/tests/data/cup_pour_repair/config.json");
@@ -95,6 +96,10 @@ fn a_cclfd_pour_learned_from_the_recordings_runs_on_the_simulated_sawyer_through
     }
     learn(&poor, "pour-broken", &dir.join("broken.json"));
 
+    let lcm = apprentice_lcm::Lcm::new("udpm://239.255.76.67:7667?ttl=0").unwrap();
+    let heartbeats = lcm
+        .subscribe_on(apprentice_lcmtypes::channels::HEARTBEAT, 1000)
+        .unwrap();
     let logs = dir.join("logs");
     let spawn = |bin: &str, args: &[&str]| {
         ChildGuard(Some(
@@ -137,6 +142,25 @@ fn a_cclfd_pour_learned_from_the_recordings_runs_on_the_simulated_sawyer_through
         spawn("apprentice-planner", &["--robot", "sawyer"]),
         spawn("apprentice-executor", &["--robot", "sawyer"]),
     ];
+
+    // Every service up and serving (the logger subscribed) before the first request.
+    let mut waiting: BTreeSet<u32> = services
+        .iter()
+        .chain(std::iter::once(&logger))
+        .map(|g| g.0.as_ref().unwrap().id())
+        .collect();
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while !waiting.is_empty() {
+        assert!(
+            Instant::now() < deadline,
+            "no heartbeat from pids {waiting:?}"
+        );
+        if let Ok(h) = heartbeats.recv_timeout(Duration::from_millis(100)) {
+            if h.msg.state == heartbeat_t::STATE_OK {
+                waiting.remove(&(h.msg.pid as u32));
+            }
+        }
+    }
 
     let (code, good) = run("pour", &dir.join("pour.json"));
     assert_eq!(code, Some(0), "{good}");
