@@ -156,6 +156,13 @@ pub struct ChecksConfig {
     /// pour: "over the plate" = the tool point within this distance (x, y) of the plate's
     /// origin, m [0.10].
     pub pour_over_radius_m: f64,
+    /// place: the effector carrying the item ("" = the robot's first).
+    pub place_effector: String,
+    /// place: the tool point may pass over the obstacle's box below its top only within this
+    /// distance (x, y) of the zone's origin (the item is set down there), m [0.10].
+    pub place_zone_radius_m: f64,
+    /// place: the tool point must end within this height of the zone's origin, m [0.05].
+    pub place_height_tolerance_m: f64,
 }
 
 impl Default for ChecksConfig {
@@ -171,6 +178,9 @@ impl Default for ChecksConfig {
             pour_upright_direction: [0.015606, -0.020207, 0.999674],
             pour_upright_deg: 20.0,
             pour_over_radius_m: 0.10,
+            place_effector: String::new(),
+            place_zone_radius_m: 0.10,
+            place_height_tolerance_m: 0.05,
         }
     }
 }

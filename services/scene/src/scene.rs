@@ -625,7 +625,7 @@ tags = [{ id = 1 }]
             Err(SceneError::Parse { source, .. }) => {
                 let m = source.to_string();
                 assert!(
-                    m.contains("unknown task 'juggle' (expected one of pick-drop, extract, door-button, tray, pour)"),
+                    m.contains("unknown task 'juggle' (expected one of pick-drop, extract, door-button, tray, pour, place)"),
                     "{m}"
                 );
             }

@@ -21,15 +21,19 @@ pub enum Task {
     /// CC-LfD (Mueller et al. 2018): carry the cup held in the hand upright to the plate and
     /// tip it over the plate.
     Pour,
+    /// CC-LfD (Mueller et al. 2018): carry the held item to the placement zone without entering
+    /// the (hidden) obstacle between.
+    Place,
 }
 
 impl Task {
-    pub const ALL: [Task; 5] = [
+    pub const ALL: [Task; 6] = [
         Task::PickDrop,
         Task::Extract,
         Task::DoorButton,
         Task::Tray,
         Task::Pour,
+        Task::Place,
     ];
 
     /// The name scene files, `sim_scene_state_t.task` and the demo generator use.
@@ -40,6 +44,7 @@ impl Task {
             Task::DoorButton => "door-button",
             Task::Tray => "tray",
             Task::Pour => "pour",
+            Task::Place => "place",
         }
     }
 
@@ -51,6 +56,7 @@ impl Task {
             Task::DoorButton => &["door", "button"],
             Task::Tray => &["tray"],
             Task::Pour => &["plate"],
+            Task::Place => &["obstacle", "zone"],
         }
     }
 }
@@ -103,12 +109,12 @@ mod tests {
             e,
             UnknownTask {
                 name: "juggle".into(),
-                expected: "pick-drop, extract, door-button, tray, pour".into()
+                expected: "pick-drop, extract, door-button, tray, pour, place".into()
             }
         );
         assert_eq!(
             e.to_string(),
-            "unknown task 'juggle' (expected one of pick-drop, extract, door-button, tray, pour)"
+            "unknown task 'juggle' (expected one of pick-drop, extract, door-button, tray, pour, place)"
         );
     }
 
@@ -127,7 +133,7 @@ mod tests {
         let e = toml::from_str::<S>("task = \"DoorButton\"").unwrap_err();
         assert!(
             e.to_string().contains(
-                "unknown task 'DoorButton' (expected one of pick-drop, extract, door-button, tray, pour)"
+                "unknown task 'DoorButton' (expected one of pick-drop, extract, door-button, tray, pour, place)"
             ),
             "{e}"
         );

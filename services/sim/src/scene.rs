@@ -132,7 +132,7 @@ mod tests {
         let e = Scene::from_toml_str(&task, p).unwrap_err().to_string();
         assert!(
             e.contains(
-                "unknown task 'juggle' (expected one of pick-drop, extract, door-button, tray, pour)"
+                "unknown task 'juggle' (expected one of pick-drop, extract, door-button, tray, pour, place)"
             ),
             "{e}"
         );

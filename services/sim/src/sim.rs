@@ -21,6 +21,7 @@
 //!    (the checks of each task are in the `checks` submodule).
 
 mod checks;
+mod place;
 mod pour;
 
 use crate::error::{CommandError, SimError};

@@ -1,5 +1,6 @@
-//! The CC-LfD pouring scene (`scenes/cclfd_pour.toml`, task `pour`) on the Sawyer: the cup's
-//! attitude is checked along the executed motion, not only at its end. Motions are the joint
+//! The CC-LfD scenes on the Sawyer (`scenes/cclfd_pour.toml`, task `pour`; `cclfd_place.toml`,
+//! task `place`): the cup's attitude and the obstacle are checked along the executed motion, not
+//! only at its end. Motions are the joint
 //! configurations of the 2018 recordings (services/cclfd/tests/data, MIT).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -13,9 +14,13 @@ const JOINTS: [&str; 7] = [
 ];
 
 fn sim() -> Sim {
+    sim_in("cclfd_pour")
+}
+
+fn sim_in(scene: &str) -> Sim {
     Sim::new(
         Robot::load("sawyer").unwrap(),
-        apprentice_sim::scene::load("cclfd_pour").unwrap(),
+        apprentice_sim::scene::load(scene).unwrap(),
         SimConfig::default(),
     )
     .unwrap()
@@ -23,8 +28,14 @@ fn sim() -> Sim {
 
 /// The recorded joint configurations of one demonstration of the repaired pour.
 fn demo(name: &str) -> Vec<Vec<f64>> {
+    demo_of("cup_pour_repair", name)
+}
+
+fn demo_of(task: &str, name: &str) -> Vec<Vec<f64>> {
     let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../cclfd/tests/data/cup_pour_repair/raw")
+        .join("../cclfd/tests/data")
+        .join(task)
+        .join("raw")
         .join(format!("{name}.json"));
     let v: serde_json::Value = serde_json::from_slice(&std::fs::read(p).unwrap()).unwrap();
     v.as_array()
@@ -114,4 +125,46 @@ fn the_constrained_demonstration_pours_and_a_poor_one_tips_the_cup_on_the_way() 
     assert!(!c[0].1 && c[0].2 > 40.0, "{c:?}");
     assert!(c[1].1 && c[2].1, "{c:?}");
     assert!(!s.scene_state().success);
+}
+
+#[test]
+fn the_constrained_placement_stays_out_of_the_obstacle_and_poor_ones_enter_it() {
+    let mut s = sim_in("cclfd_place");
+    let c = checks(&s);
+    let names: Vec<&str> = c.iter().map(|c| c.0.as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "max_obstacle_depth_m",
+            "zone_distance_m",
+            "zone_height_error_m"
+        ]
+    );
+    assert!(c[0].1 && !c[1].1, "{c:?}");
+    let d = demo_of("place_atop_repair", "constrained_repair");
+    for q in d.iter().step_by(10).chain(d.last()) {
+        go(&mut s, q);
+    }
+    let c = checks(&s);
+    assert!(c.iter().all(|c| c.1), "{c:?}");
+    assert!(s.scene_state().success);
+    // Each poor demonstration ends in the zone but passes through the obstacle on the way
+    // (0.11, 0.07 and 0.23 m deep).
+    for poor in [
+        "poor_demonstration0",
+        "poor_demonstration1",
+        "poor_demonstration2",
+    ] {
+        s.reset(None, true, "r").unwrap();
+        let d = demo_of("place_atop_repair", poor);
+        for q in d.iter().step_by(10).chain(d.last()) {
+            go(&mut s, q);
+        }
+        let c = checks(&s);
+        assert!(
+            !c[0].1 && c[0].2 > 0.05 && c[1].1 && c[2].1,
+            "{poor}: {c:?}"
+        );
+        assert!(!s.scene_state().success);
+    }
 }

@@ -17,6 +17,8 @@ pub(super) struct Accumulators {
     max_foot_drift_m: f64,
     /// Pour: the cup's largest tilt from upright (deg) while the tool was not over the plate.
     pub(super) max_tilt_away_deg: f64,
+    /// Place: the tool point's deepest entry below the obstacle's top inside its box (m).
+    pub(super) max_obstacle_depth_m: f64,
 }
 
 /// How a check's value must compare with its threshold (`sim_check_t.relation`).
@@ -91,6 +93,7 @@ impl Sim {
             Some(Task::DoorButton) => self.door_button_checks(),
             Some(Task::Tray) => self.tray_checks(),
             Some(Task::Pour) => self.pour_checks(),
+            Some(Task::Place) => self.place_checks(),
             None => Vec::new(),
         };
         if self.support.is_some() {
@@ -128,6 +131,7 @@ impl Sim {
                 }
             }
             Some(Task::Pour) => self.update_pour(),
+            Some(Task::Place) => self.update_place(),
             Some(Task::PickDrop | Task::DoorButton) | None => {}
         }
     }
