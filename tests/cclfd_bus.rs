@@ -18,7 +18,14 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 fn learn(demos: &Path, name: &str, out: &Path) {
-    let config = repo_root().join("services/cclfd/tests/data/cup_pour_repair/config.json");
+    learn_task("cup_pour_repair", demos, name, out)
+}
+
+fn learn_task(task: &str, demos: &Path, name: &str, out: &Path) {
+    let config = repo_root()
+        .join("services/cclfd/tests/data")
+        .join(task)
+        .join("config.json");
     let o = Command::new(workspace_bin("apprentice"))
         .args(["cclfd", "learn", "--demos"])
         .arg(demos)
@@ -56,6 +63,26 @@ fn run(name: &str, model: &Path) -> (Option<i32>, Value) {
         )
     });
     (o.status.code(), summary)
+}
+
+/// Waits until every child has published a heartbeat in state OK.
+fn wait_serving<'a>(
+    heartbeats: &apprentice_lcm::TypedSubscription<heartbeat_t>,
+    children: impl Iterator<Item = &'a ChildGuard>,
+) {
+    let mut waiting: BTreeSet<u32> = children.map(|g| g.0.as_ref().unwrap().id()).collect();
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while !waiting.is_empty() {
+        assert!(
+            Instant::now() < deadline,
+            "no heartbeat from pids {waiting:?}"
+        );
+        if let Ok(h) = heartbeats.recv_timeout(Duration::from_millis(100)) {
+            if h.msg.state == heartbeat_t::STATE_OK {
+                waiting.remove(&(h.msg.pid as u32));
+            }
+        }
+    }
 }
 
 fn check(summary: &Value, name: &str) -> (bool, f64) {
@@ -144,23 +171,7 @@ fn a_cclfd_pour_learned_from_the_recordings_runs_on_the_simulated_sawyer_through
     ];
 
     // Every service up and serving (the logger subscribed) before the first request.
-    let mut waiting: BTreeSet<u32> = services
-        .iter()
-        .chain(std::iter::once(&logger))
-        .map(|g| g.0.as_ref().unwrap().id())
-        .collect();
-    let deadline = Instant::now() + Duration::from_secs(60);
-    while !waiting.is_empty() {
-        assert!(
-            Instant::now() < deadline,
-            "no heartbeat from pids {waiting:?}"
-        );
-        if let Ok(h) = heartbeats.recv_timeout(Duration::from_millis(100)) {
-            if h.msg.state == heartbeat_t::STATE_OK {
-                waiting.remove(&(h.msg.pid as u32));
-            }
-        }
-    }
+    wait_serving(&heartbeats, services.iter().chain(std::iter::once(&logger)));
 
     let (code, good) = run("pour", &dir.join("pour.json"));
     assert_eq!(code, Some(0), "{good}");
@@ -265,5 +276,94 @@ fn a_cclfd_pour_learned_from_the_recordings_runs_on_the_simulated_sawyer_through
     assert_eq!(submits.len(), 2);
     assert!(on("EXEC_STATUS").len() > ran.len());
     assert!(!on("SIM_SCENE_STATE").is_empty());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_cclfd_placement_learned_from_the_recordings_avoids_the_hidden_obstacle_through_the_services() {
+    if !isolated(
+        "a_cclfd_placement_learned_from_the_recordings_avoids_the_hidden_obstacle_through_the_services",
+    ) {
+        return;
+    }
+    let dir = temp_dir("cclfd-bus-place");
+    let task = "place_atop_repair";
+    let data = repo_root()
+        .join("services/cclfd/tests/data")
+        .join(task)
+        .join("raw");
+    learn_task(task, &data, "place", &dir.join("place.json"));
+    let poor = dir.join("poor");
+    std::fs::create_dir_all(&poor).unwrap();
+    for i in 0..3 {
+        let f = format!("poor_demonstration{i}.json");
+        std::fs::copy(data.join(&f), poor.join(&f)).unwrap();
+    }
+    learn_task(task, &poor, "place-broken", &dir.join("broken.json"));
+    let lcm = apprentice_lcm::Lcm::new("udpm://239.255.76.67:7667?ttl=0").unwrap();
+    let heartbeats = lcm
+        .subscribe_on(apprentice_lcmtypes::channels::HEARTBEAT, 1000)
+        .unwrap();
+    let spawn = |bin: &str, args: &[&str]| {
+        ChildGuard(Some(
+            Command::new(workspace_bin(bin))
+                .args(args)
+                .stderr(Stdio::null())
+                .spawn()
+                .unwrap(),
+        ))
+    };
+    let store = dir.join("kb");
+    let mut services = [
+        spawn(
+            "apprentice-sim",
+            &[
+                "--robot",
+                "sawyer",
+                "--scene",
+                "cclfd_place",
+                "--camera-hz",
+                "0",
+                "--speed",
+                "4",
+            ],
+        ),
+        spawn(
+            "apprentice-kb",
+            &["--store", store.to_str().unwrap(), "--robot", "sawyer"],
+        ),
+        spawn("apprentice-planner", &["--robot", "sawyer"]),
+        spawn("apprentice-executor", &["--robot", "sawyer"]),
+    ];
+    wait_serving(&heartbeats, services.iter());
+    // The repaired skill keeps the hand above the safe height over the obstacle and ends in
+    // the zone.
+    let (code, good) = run("place", &dir.join("place.json"));
+    assert_eq!(code, Some(0), "{good}");
+    assert_eq!(good["sim"]["task"], "place");
+    let steps = good["steps"].as_array().unwrap();
+    assert!(steps.len() >= 5, "{good}");
+    assert!(
+        steps
+            .iter()
+            .all(|s| s["plan_status"] == 0 && s["exec_state"] == "done"),
+        "{good}"
+    );
+    assert!(steps
+        .iter()
+        .any(|s| s["constraints"] == serde_json::json!([1, 2])));
+    assert_eq!(check(&good, "max_obstacle_depth_m"), (true, 0.0), "{good}");
+    let (ok, d) = check(&good, "zone_distance_m");
+    assert!(ok && d < 0.05, "{good}");
+    // The skill of the poor demonstrations ends in the zone too, through the obstacle.
+    let (code, bad) = run("place-broken", &dir.join("broken.json"));
+    assert_eq!(code, Some(3), "{bad}");
+    assert_eq!(bad["executed"], true, "{bad}");
+    let (ok, depth) = check(&bad, "max_obstacle_depth_m");
+    assert!(!ok && depth > 0.05, "{bad}");
+    assert!(check(&bad, "zone_distance_m").0, "{bad}");
+    for g in services.iter_mut().rev() {
+        assert!(g.terminate(5).unwrap().success());
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
