@@ -26,6 +26,7 @@
 //! ([`crate::calibration`]: step 2's forward kinematics use the true arm, not the URDF).
 
 mod checks;
+mod place;
 mod pour;
 mod wrench;
 
