@@ -33,3 +33,13 @@ fi
 
 # Foxglove's published JSON Schemas (npm @foxglove/schemas), for tests/foxglove.rs.
 tools/foxglove-schemas.sh
+
+# The operator console's build dependencies (three.js, esbuild, playwright-core; pinned in
+# services/console/web/package-lock.json, never committed): services/console/build.rs bundles
+# the page with them. Reinstalled when the lock file changes.
+web=services/console/web
+web_stamp="$web/node_modules/.installed-$(sha256sum "$web/package-lock.json" | cut -c1-16)"
+if [ ! -f "$web_stamp" ]; then
+    npm ci --silent --no-audit --no-fund --prefix "$web" >/dev/null
+    touch "$web_stamp"
+fi

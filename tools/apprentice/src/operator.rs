@@ -1,15 +1,14 @@
-//! Operator actions from the command line (until the console exists): `apprentice approve|reject
+//! Operator actions from the command line (the console, `apprentice-console`, sends the same
+//! messages, built by `apprentice_service::operator`): `apprentice approve|reject
 //! PLAN_ID`, `apprentice stop|pause|resume|clear-stop`. Each waits for the executor's answer: the
 //! EXEC_STATUS or ERROR_REPLY that echoes the request id. An approval names the previewed plan's
 //! content digest (`apprentice plans` prints it): the executor refuses one that does not match the
 //! plan it holds under that id.
 use anyhow::bail;
 use apprentice_lcm::{Lcm, RecvError};
-use apprentice_lcmtypes::apprentice::{
-    exec_control_t, exec_status_t, plan_approval_t, request_header_t,
-};
+use apprentice_lcmtypes::apprentice::{exec_status_t, request_header_t};
 use apprentice_lcmtypes::channels;
-use apprentice_service::{BusArgs, Clock, RequestIds, SystemClock};
+use apprentice_service::{operator, BusArgs, RequestIds, SystemClock};
 use std::time::{Duration, Instant};
 
 #[derive(clap::Args)]
@@ -42,26 +41,10 @@ struct Common {
     operator: String,
 }
 
-pub fn state_name(s: i8) -> &'static str {
-    match s {
-        exec_status_t::STATE_IDLE => "idle",
-        exec_status_t::STATE_EXECUTING => "executing",
-        exec_status_t::STATE_PAUSED => "paused",
-        exec_status_t::STATE_STOPPED => "stopped",
-        exec_status_t::STATE_DONE => "done",
-        exec_status_t::STATE_FAILED => "failed",
-        exec_status_t::STATE_REFUSED => "refused",
-        _ => "?",
-    }
-}
+pub use apprentice_service::operator::exec_state_name as state_name;
 
 fn header(ids: &RequestIds, timeout: Duration) -> request_header_t {
-    request_header_t {
-        utime: SystemClock.now_utime(),
-        request_id: ids.next_id(),
-        sender: "apprentice-cli".into(),
-        timeout_us: timeout.as_micros() as i64,
-    }
+    operator::header(&SystemClock, ids, "apprentice-cli", timeout)
 }
 
 /// Send with `send`, then wait for the answer that echoes the request id.
@@ -117,20 +100,14 @@ pub fn approve(a: ApproveArgs, approve: bool) -> anyhow::Result<()> {
     }
     let operator = a.common.operator.clone();
     ask(&a.common, |lcm, header| {
-        let m = plan_approval_t {
-            header,
-            plan_id: a.plan_id.clone(),
-            plan_digest: a.digest.clone(),
-            approve,
-            operator_name: operator,
-        };
+        let m = operator::approval(header, &a.plan_id, &a.digest, approve, &operator);
         Ok(lcm.publish_on(channels::PLAN_APPROVAL, &m)?)
     })
 }
 
 pub fn control(a: ControlArgs, command: i8) -> anyhow::Result<()> {
     ask(&a.common, |lcm, header| {
-        Ok(lcm.publish_on(channels::EXEC_CONTROL, &exec_control_t { header, command })?)
+        Ok(lcm.publish_on(channels::EXEC_CONTROL, &operator::control(header, command))?)
     })
 }
 

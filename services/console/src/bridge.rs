@@ -1,0 +1,452 @@
+//! Bus <-> page. Each forwarded channel has a thread that turns its typed messages into one JSON
+//! text per message (`{"channel", "type", "msg"}`; a plan also carries `digest`, the content
+//! digest an approval must name, and `report`, its parsed `report_json`) and broadcasts it to every
+//! WebSocket; the latest message per channel (per service for heartbeats, the last plans) is kept
+//! so that a page that connects later starts from the current picture.
+//!
+//! The page's actions come back as [`Action`]s and leave as the bus messages the command line
+//! sends (`apprentice_service::operator`), from sender `console`, so they land in the session log
+//! like any operator's. An approval is checked here first: the plan must be one this console has
+//! seen, the digest must be that plan's, and a plan that is not solved needs `override_unsolved`.
+use apprentice_lcm::{Channel, Lcm, Message, RecvError};
+use apprentice_lcmtypes::apprentice::{exec_control_t, plan_t, sequencer_command_t};
+use apprentice_lcmtypes::channels;
+use apprentice_service::{operator, Clock, RequestIds, ServiceStats, Shutdown};
+use serde::{Deserialize, Serialize};
+use serde_json::{json, Value};
+use std::collections::{BTreeMap, VecDeque};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use tokio::sync::broadcast;
+
+/// Plans kept for approval checks and for pages that connect later.
+pub const KEPT_PLANS: usize = 32;
+/// Largest nudge, m per axis (a typo must not send the hand across the table).
+pub const MAX_NUDGE_M: f64 = 0.25;
+
+/// What the page may ask for.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(tag = "action", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Action {
+    Approve {
+        plan_id: String,
+        digest: String,
+        #[serde(default)]
+        override_unsolved: bool,
+    },
+    Reject {
+        plan_id: String,
+    },
+    Stop,
+    Pause,
+    Resume,
+    ClearStop,
+    /// start | retry | skip | abort
+    Sequencer {
+        command: String,
+    },
+    /// Move `effector` by `displacement` (m, robot base frame): the sequencer replans the step.
+    Nudge {
+        effector: String,
+        displacement: [f64; 3],
+    },
+}
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum ActionError {
+    #[error("unknown plan {0}: this console has not seen it on PLAN")]
+    UnknownPlan(String),
+    #[error("plan {plan_id}: the digest {given} is not the previewed plan's ({expected})")]
+    DigestMismatch {
+        plan_id: String,
+        given: String,
+        expected: String,
+    },
+    #[error(
+        "plan {plan_id} is not solved (status {status}: {name}): approving it needs the explicit override"
+    )]
+    NotSolved {
+        plan_id: String,
+        status: i8,
+        name: &'static str,
+    },
+    #[error("sequencer command {0:?}: one of start, retry, skip, abort")]
+    BadSequencerCommand(String),
+    #[error("nudge: {0}")]
+    BadNudge(String),
+    #[error("not sent: {0}")]
+    Bus(String),
+}
+
+pub fn plan_status_name(s: i8) -> &'static str {
+    match s {
+        plan_t::STATUS_SOLVED => "solved",
+        plan_t::STATUS_INFEASIBLE => "infeasible",
+        plan_t::STATUS_ITERATION_LIMIT => "iteration limit",
+        plan_t::STATUS_TIMEOUT => "timeout",
+        _ => "unknown",
+    }
+}
+
+#[derive(Debug, Clone)]
+struct KnownPlan {
+    plan_id: String,
+    digest: String,
+    status: i8,
+}
+
+#[derive(Default)]
+struct Snapshot {
+    latest: BTreeMap<String, Arc<str>>,
+    plans: VecDeque<(KnownPlan, Arc<str>)>,
+}
+
+/// The bus side of the console.
+pub struct Bridge {
+    lcm: Lcm,
+    tx: broadcast::Sender<Arc<str>>,
+    snapshot: Mutex<Snapshot>,
+    ids: RequestIds,
+    clock: Arc<dyn Clock>,
+    stats: Arc<ServiceStats>,
+    operator: String,
+    robot: Value,
+}
+
+impl Bridge {
+    /// `robot`: what `/api/robot` serves (name, URDF, end effectors).
+    pub fn new(
+        lcm: Lcm,
+        clock: Arc<dyn Clock>,
+        stats: Arc<ServiceStats>,
+        operator: &str,
+        robot: Value,
+    ) -> Arc<Bridge> {
+        let (tx, _) = broadcast::channel(4096);
+        Arc::new(Bridge {
+            lcm,
+            tx,
+            snapshot: Mutex::new(Snapshot::default()),
+            ids: RequestIds::new(crate::SERVICE),
+            clock,
+            stats,
+            operator: operator.into(),
+            robot,
+        })
+    }
+
+    pub fn robot(&self) -> &Value {
+        &self.robot
+    }
+
+    /// Every message from now on.
+    pub fn subscribe(&self) -> broadcast::Receiver<Arc<str>> {
+        self.tx.subscribe()
+    }
+
+    /// The latest message per channel (and per service for heartbeats), then the kept plans
+    /// oldest first.
+    pub fn snapshot(&self) -> Vec<Arc<str>> {
+        let s = self.snapshot.lock().unwrap_or_else(|p| p.into_inner());
+        s.latest
+            .values()
+            .cloned()
+            .chain(s.plans.iter().map(|(_, t)| t.clone()))
+            .collect()
+    }
+
+    fn emit(&self, key: Option<String>, text: String) {
+        let text: Arc<str> = text.into();
+        if let Some(k) = key {
+            self.snapshot
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .latest
+                .insert(k, text.clone());
+        }
+        self.stats.count_out();
+        // No page connected is not an error.
+        let _ = self.tx.send(text);
+    }
+
+    /// A plan as the page sees it; remembered for approval checks.
+    pub fn on_plan(&self, p: &plan_t) {
+        let digest = match apprentice_service::plan_digest(p) {
+            Ok(d) => d,
+            Err(e) => {
+                log::warn!("console: plan {} does not encode: {e}", p.plan_id);
+                self.stats.count_error();
+                return;
+            }
+        };
+        let report = serde_json::from_str::<Value>(&p.report_json).unwrap_or(Value::Null);
+        let text: Arc<str> = envelope(
+            channels::PLAN,
+            p,
+            &[
+                ("digest", Value::String(digest.clone())),
+                (
+                    "status_name",
+                    Value::String(plan_status_name(p.status).into()),
+                ),
+                ("report", report),
+            ],
+        )
+        .into();
+        {
+            let mut s = self.snapshot.lock().unwrap_or_else(|p| p.into_inner());
+            s.plans.retain(|(k, _)| k.plan_id != p.plan_id);
+            s.plans.push_back((
+                KnownPlan {
+                    plan_id: p.plan_id.clone(),
+                    digest,
+                    status: p.status,
+                },
+                text.clone(),
+            ));
+            while s.plans.len() > KEPT_PLANS {
+                s.plans.pop_front();
+            }
+        }
+        self.stats.count_out();
+        let _ = self.tx.send(text);
+    }
+
+    fn known_plan(&self, id: &str) -> Option<KnownPlan> {
+        let s = self.snapshot.lock().unwrap_or_else(|p| p.into_inner());
+        s.plans
+            .iter()
+            .rev()
+            .find(|(k, _)| k.plan_id == id)
+            .map(|(k, _)| k.clone())
+    }
+
+    /// Check and publish an action; returns the request id it was sent with.
+    pub fn act(&self, a: &Action) -> Result<String, ActionError> {
+        self.stats.count_in();
+        let h = operator::header(
+            &*self.clock,
+            &self.ids,
+            crate::SERVICE,
+            Duration::from_secs(5),
+        );
+        let id = h.request_id.clone();
+        let bus = |e: apprentice_lcm::LcmError| ActionError::Bus(e.to_string());
+        match a {
+            Action::Stop => self
+                .lcm
+                .publish_on(
+                    channels::EXEC_CONTROL,
+                    &operator::control(h, exec_control_t::STOP),
+                )
+                .map_err(bus)?,
+            Action::Pause | Action::Resume | Action::ClearStop => {
+                let c = match a {
+                    Action::Pause => exec_control_t::PAUSE,
+                    Action::Resume => exec_control_t::RESUME,
+                    _ => exec_control_t::CLEAR_STOP,
+                };
+                self.lcm
+                    .publish_on(channels::EXEC_CONTROL, &operator::control(h, c))
+                    .map_err(bus)?
+            }
+            Action::Approve {
+                plan_id,
+                digest,
+                override_unsolved,
+            } => {
+                let k = self
+                    .known_plan(plan_id)
+                    .ok_or_else(|| ActionError::UnknownPlan(plan_id.clone()))?;
+                if &k.digest != digest {
+                    return Err(ActionError::DigestMismatch {
+                        plan_id: plan_id.clone(),
+                        given: digest.clone(),
+                        expected: k.digest,
+                    });
+                }
+                if k.status != plan_t::STATUS_SOLVED && !override_unsolved {
+                    return Err(ActionError::NotSolved {
+                        plan_id: plan_id.clone(),
+                        status: k.status,
+                        name: plan_status_name(k.status),
+                    });
+                }
+                let m = operator::approval(h, plan_id, digest, true, &self.operator);
+                self.lcm
+                    .publish_on(channels::PLAN_APPROVAL, &m)
+                    .map_err(bus)?
+            }
+            Action::Reject { plan_id } => {
+                let m = operator::approval(h, plan_id, "", false, &self.operator);
+                self.lcm
+                    .publish_on(channels::PLAN_APPROVAL, &m)
+                    .map_err(bus)?
+            }
+            Action::Sequencer { command } => {
+                let c = match command.as_str() {
+                    "start" => sequencer_command_t::START,
+                    "retry" => sequencer_command_t::RETRY,
+                    "skip" => sequencer_command_t::SKIP,
+                    "abort" => sequencer_command_t::ABORT,
+                    _ => return Err(ActionError::BadSequencerCommand(command.clone())),
+                };
+                self.lcm
+                    .publish_on(
+                        channels::SEQUENCER_COMMAND,
+                        &operator::sequencer(h, c, "", [0.0; 3]),
+                    )
+                    .map_err(bus)?
+            }
+            Action::Nudge {
+                effector,
+                displacement,
+            } => {
+                if effector.is_empty() {
+                    return Err(ActionError::BadNudge("no end effector named".into()));
+                }
+                if let Some(d) = displacement
+                    .iter()
+                    .find(|d| !d.is_finite() || d.abs() > MAX_NUDGE_M)
+                {
+                    return Err(ActionError::BadNudge(format!(
+                        "displacement {d} m: each axis finite and at most {MAX_NUDGE_M} m"
+                    )));
+                }
+                self.lcm
+                    .publish_on(
+                        channels::SEQUENCER_COMMAND,
+                        &operator::sequencer(
+                            h,
+                            sequencer_command_t::NUDGE,
+                            effector,
+                            *displacement,
+                        ),
+                    )
+                    .map_err(bus)?
+            }
+        }
+        self.stats.count_out();
+        Ok(id)
+    }
+
+    /// Start the forwarding threads; they end when `shutdown` is requested.
+    pub fn start(self: &Arc<Self>, shutdown: &Shutdown) -> Result<(), apprentice_lcm::LcmError> {
+        let ms = Duration::from_millis;
+        self.forward(channels::ROBOT_STATE, ms(30), shutdown, |_| {
+            Some("EST_ROBOT_STATE".into())
+        })?;
+        self.forward(channels::OBJECT_POSES, ms(50), shutdown, |_| {
+            Some("OBJECT_POSES".into())
+        })?;
+        self.forward(channels::SIM_SCENE_STATE, ms(50), shutdown, |_| {
+            Some("SIM_SCENE_STATE".into())
+        })?;
+        self.forward(channels::SIM_CLOCK, ms(100), shutdown, |_| {
+            Some("SIM_CLOCK".into())
+        })?;
+        self.forward(channels::EXEC_STATUS, ms(0), shutdown, |_| {
+            Some("EXEC_STATUS".into())
+        })?;
+        self.forward(channels::HEARTBEAT, ms(0), shutdown, |h| {
+            Some(format!("HEARTBEAT/{}", h.service))
+        })?;
+        self.forward(channels::TASK_STEP, ms(0), shutdown, |_| {
+            Some("TASK_STEP".into())
+        })?;
+        self.forward(channels::TASK_STATUS, ms(0), shutdown, |_| {
+            Some("TASK_STATUS".into())
+        })?;
+        self.forward(channels::TAG_DETECTIONS, ms(50), shutdown, |_| {
+            Some("TAG_DETECTIONS".into())
+        })?;
+        self.forward(channels::ERROR_REPLY, ms(0), shutdown, |_| None)?;
+        self.forward(channels::PLAN_REQUEST, ms(0), shutdown, |_| None)?;
+        self.forward(channels::PLAN_APPROVAL, ms(0), shutdown, |_| None)?;
+        self.forward(channels::SEQUENCER_COMMAND, ms(0), shutdown, |_| None)?;
+        let plans = self.lcm.subscribe_on(channels::PLAN, 100)?;
+        let me = self.clone();
+        let sd = shutdown.clone();
+        spawn("console-PLAN", move || {
+            while !sd.requested() {
+                match plans.recv_timeout(Duration::from_millis(100)) {
+                    Ok(m) => {
+                        me.stats.count_in();
+                        me.on_plan(&m.msg);
+                    }
+                    Err(RecvError::Timeout) => {}
+                    Err(_) => break,
+                }
+            }
+        });
+        Ok(())
+    }
+
+    /// Forward `ch`: at most one message per `min_period` (the newest wins; a quiet channel's
+    /// last message always goes out), kept in the snapshot under `key`.
+    fn forward<T>(
+        self: &Arc<Self>,
+        ch: Channel<T>,
+        min_period: Duration,
+        shutdown: &Shutdown,
+        key: fn(&T) -> Option<String>,
+    ) -> Result<(), apprentice_lcm::LcmError>
+    where
+        T: Message + Serialize + Send + 'static,
+    {
+        let sub = self.lcm.subscribe_on(ch, 1000)?;
+        let me = self.clone();
+        let sd = shutdown.clone();
+        spawn(&format!("console-{}", ch.name()), move || {
+            let mut last_sent = Instant::now() - Duration::from_secs(3600);
+            let mut pending: Option<T> = None;
+            while !sd.requested() {
+                let wait = if pending.is_some() {
+                    min_period.saturating_sub(last_sent.elapsed())
+                } else {
+                    Duration::from_millis(100)
+                };
+                match sub.recv_timeout(wait) {
+                    Ok(m) => {
+                        me.stats.count_in();
+                        pending = Some(m.msg);
+                    }
+                    Err(RecvError::Timeout) => {}
+                    Err(_) => break,
+                }
+                if last_sent.elapsed() >= min_period {
+                    if let Some(msg) = pending.take() {
+                        me.emit(key(&msg), envelope(ch, &msg, &[]));
+                        last_sent = Instant::now();
+                    }
+                }
+            }
+        });
+        Ok(())
+    }
+}
+
+fn spawn(name: &str, f: impl FnOnce() + Send + 'static) {
+    if let Err(e) = std::thread::Builder::new().name(name.into()).spawn(f) {
+        log::error!("console: thread {name} not started: {e}");
+    }
+}
+
+/// `{"channel", "type", "msg", ...extra}` as one line of JSON.
+pub fn envelope<T: Message + Serialize>(
+    ch: Channel<T>,
+    msg: &T,
+    extra: &[(&str, Value)],
+) -> String {
+    let mut v = json!({
+        "channel": ch.name(),
+        "type": ch.type_name(),
+        "msg": serde_json::to_value(msg).unwrap_or(Value::Null),
+    });
+    if let Value::Object(o) = &mut v {
+        for (k, x) in extra {
+            o.insert((*k).into(), x.clone());
+        }
+    }
+    v.to_string()
+}
