@@ -10,8 +10,11 @@ need=()
 for pkg in iproute2 util-linux liblcm-bin libglib2.0-0 python3-venv gcc pkg-config; do
     dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || need+=("$pkg")
 done
-# npm installs Foxglove's schema package for the Foxglove log tests (tools/foxglove-schemas.sh).
+# npm installs Foxglove's schema package for the Foxglove log tests (tools/foxglove-schemas.sh)
+# and the operator console's build and browser-test packages (services/console/web).
 command -v npm >/dev/null 2>&1 || need+=(nodejs npm)
+# The console's browser tests (tests/console.rs) drive Debian's chromium headless.
+dpkg-query -W -f='${Status}' chromium 2>/dev/null | grep -q "install ok installed" || need+=(chromium)
 if [ ${#need[@]} -gt 0 ]; then
     if [ "$(id -u)" != "0" ]; then
         echo "setup: missing Debian packages: ${need[*]} (run as root, or apt-get install them)" >&2

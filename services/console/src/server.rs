@@ -9,7 +9,8 @@
 //! | `GET /ws` | the bus as JSON text frames; the page's actions as text frames (`{"id", "action", ...}` answered by `{"reply": {"id", "ok", ...}}`) |
 //!
 //! When the console has a token (a non-loopback address), every route answers 401 unless the
-//! request carries `?token=T` or `Authorization: Bearer T`.
+//! request carries `?token=T`, `Authorization: Bearer T` or the cookie set by an answer to such a
+//! request (so the page's own requests for app.js and the WebSocket pass).
 use crate::assets;
 use crate::bridge::{Action, Bridge};
 use axum::extract::ws::{Message as WsMessage, WebSocket, WebSocketUpgrade};
@@ -63,6 +64,12 @@ pub async fn serve(
         .await
 }
 
+macro_rules! cookie_name {
+    () => {
+        "apprentice_console_token"
+    };
+}
+
 fn query_token(q: &str) -> Option<&str> {
     q.split('&').find_map(|kv| kv.strip_prefix("token="))
 }
@@ -75,7 +82,14 @@ async fn check_token(State(st): State<AppState>, req: Request, next: Next) -> Re
             .get(header::AUTHORIZATION)
             .and_then(|v| v.to_str().ok())
             .and_then(|v| v.strip_prefix("Bearer "));
-        let ok = [from_query, from_header]
+        let from_cookie = req
+            .headers()
+            .get_all(header::COOKIE)
+            .iter()
+            .filter_map(|v| v.to_str().ok())
+            .flat_map(|v| v.split(';'))
+            .find_map(|kv| kv.trim().strip_prefix(concat!(cookie_name!(), "=")));
+        let ok = [from_query, from_header, from_cookie]
             .into_iter()
             .flatten()
             .any(|t| crate::access::token_matches(expected, t));
@@ -87,7 +101,15 @@ async fn check_token(State(st): State<AppState>, req: Request, next: Next) -> Re
                 .into_response();
         }
     }
-    next.run(req).await
+    let mut resp = next.run(req).await;
+    // The page's own requests (app.js, the WebSocket) then carry the token as a cookie.
+    if let Some(t) = &st.token {
+        let c = format!("{}={t}; HttpOnly; SameSite=Strict; Path=/", cookie_name!());
+        if let Ok(v) = header::HeaderValue::from_str(&c) {
+            resp.headers_mut().insert(header::SET_COOKIE, v);
+        }
+    }
+    resp
 }
 
 async fn index() -> impl IntoResponse {

@@ -337,6 +337,14 @@ async fn a_console_with_a_token_refuses_requests_without_it() {
     let (code, body) = http(c.addr, get("/api/robot?token=s3cret", "")).await;
     assert_eq!(code, 200, "{body}");
     assert!(body.ends_with(r#"{"name":"r"}"#), "{body}");
+    assert!(
+        body.to_ascii_lowercase()
+            .contains("set-cookie: apprentice_console_token=s3cret;"),
+        "{body}"
+    );
+    let cookie = |v: &str| format!("Cookie: a=b; apprentice_console_token={v}\r\n");
+    assert_eq!(http(c.addr, get("/app.js", &cookie("s3cret"))).await.0, 200);
+    assert_eq!(http(c.addr, get("/app.js", &cookie("nope"))).await.0, 401);
     assert_eq!(
         http(c.addr, get("/", "Authorization: Bearer s3cret\r\n"))
             .await

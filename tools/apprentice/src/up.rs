@@ -8,7 +8,8 @@
 //! network. `--bus URL` runs on that bus instead (a real robot).
 //!
 //! Services are the binaries next to `apprentice` that exist, started in this order (stopped in
-//! the reverse one): logger, kb, perception, planner, sim, executor. Each gets its own process
+//! the reverse one): logger, kb, perception, planner, sim, executor, console (`--no-console`
+//! leaves the operator console out). Each gets its own process
 //! group (Ctrl-C reaches only the launcher, which then stops them one by one: SIGTERM, wait up
 //! to `--stop-timeout`, SIGKILL), a log file `<logs>/<session>/<service>.log`, and its lines on
 //! the terminal prefixed with `[service]`. A service that exits on its own is restarted after 1,
@@ -75,6 +76,17 @@ pub struct Args {
     /// a crash at most the newest file lacks its summary (`apprentice log recover` completes it).
     #[arg(long, default_value_t = 600.0)]
     log_rotate_s: f64,
+    /// Leave out the operator console (apprentice-console, started by default).
+    #[arg(long)]
+    no_console: bool,
+    /// Where the operator console listens (its URL is printed at start-up and shown by
+    /// `apprentice status`); a non-loopback address also needs --console-allow-remote.
+    #[arg(long, default_value = "127.0.0.1:8642")]
+    console_addr: String,
+    /// Let the console listen on a non-loopback address (it then prints a token that every
+    /// request must carry).
+    #[arg(long)]
+    console_allow_remote: bool,
 }
 
 #[derive(Debug, clap::Args)]
@@ -273,6 +285,13 @@ fn service_specs(a: &Args, session: &Path, url: &str) -> anyhow::Result<Vec<Spec
         ]
         .concat(),
     ));
+    if !a.no_console {
+        let mut v = s(&["--robot", &a.robot, "--console-addr", &a.console_addr]);
+        if a.console_allow_remote {
+            v.push("--allow-remote".into());
+        }
+        all.push(("console", v));
+    }
     let mut out = Vec::new();
     for (name, mut args) in all {
         if !a.only.is_empty() && !a.only.iter().any(|o| o == name) {
@@ -695,6 +714,12 @@ pub fn status(a: StatusArgs) -> anyhow::Result<()> {
     }
     for d in duplicates(&seen) {
         println!("DUPLICATE {d}: more than one stack on this bus?");
+    }
+    // The console's heartbeat names its URL.
+    for h in seen.values().filter(|h| h.service == "console") {
+        if h.detail.starts_with("http") {
+            println!("console: {}", h.detail);
+        }
     }
     Ok(())
 }

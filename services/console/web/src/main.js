@@ -1,1 +1,537 @@
-import * as THREE from "three"; console.log(THREE.REVISION);
+// The operator console page. Everything it shows comes from the console's WebSocket (bus
+// messages as JSON); everything it does goes back over it as actions the console checks and
+// publishes as bus messages. Stop (button or Space) works whatever else the page is doing: it is
+// handled before anything else and falls back to a plain POST when the socket is down.
+import * as THREE from "three";
+import { OrbitControls } from "three/examples/jsm/controls/OrbitControls.js";
+import { CSS2DRenderer, CSS2DObject } from "three/examples/jsm/renderers/CSS2DRenderer.js";
+import { parseUrdf, buildRobot } from "./urdf.js";
+import { planAt, residualRows, statusMessage } from "./plan.js";
+
+const $ = (id) => document.getElementById(id);
+const token = new URLSearchParams(location.search).get("token");
+const withToken = (p) => (token ? `${p}?token=${encodeURIComponent(token)}` : p);
+
+// What the tests (and a curious operator in the dev tools) can read.
+const hook = {
+  frames: 0,
+  messages: 0,
+  plans: 0,
+  robotLoaded: false,
+  ghostVisible: false,
+  ghostTime: 0,
+  playing: false,
+  lastReply: null,
+  replies: [],
+  stopsSent: 0,
+  selectedPlan: null,
+  wsOpen: false,
+};
+window.__console = hook;
+
+// ---------------------------------------------------------------- connection
+let ws = null;
+let nextId = 1;
+const pending = new Map();
+
+function logEvent(text) {
+  const el = $("log");
+  const line = document.createElement("div");
+  line.textContent = `${new Date().toISOString().slice(11, 23)} ${text}`;
+  el.prepend(line);
+  while (el.childElementCount > 200) el.lastChild.remove();
+}
+
+function send(action) {
+  const id = nextId++;
+  const msg = { id, ...action };
+  return new Promise((resolve) => {
+    if (ws && ws.readyState === WebSocket.OPEN) {
+      pending.set(id, resolve);
+      ws.send(JSON.stringify(msg));
+    } else {
+      fetch(withToken("/api/action"), {
+        method: "POST",
+        headers: { "Content-Type": "application/json" },
+        body: JSON.stringify(action),
+      })
+        .then((r) => r.json())
+        .then((r) => resolve({ ...r, id }))
+        .catch((e) => resolve({ ok: false, error: `console unreachable: ${e}`, id }));
+    }
+  }).then((r) => {
+    hook.lastReply = { action: action.action, ...r };
+    hook.replies.push(hook.lastReply);
+    const text = r.ok ? `${action.action}: sent (${r.request_id})` : `${action.action}: ${r.error}`;
+    $("action-result").textContent = text;
+    $("action-result").className = r.ok ? "state-ok" : "state-bad";
+    logEvent(text);
+    return r;
+  });
+}
+
+function connect() {
+  const proto = location.protocol === "https:" ? "wss" : "ws";
+  ws = new WebSocket(`${proto}://${location.host}${withToken("/ws")}`);
+  ws.onopen = () => {
+    hook.wsOpen = true;
+    $("conn").textContent = "connected";
+    $("conn").className = "state-ok";
+  };
+  ws.onclose = () => {
+    hook.wsOpen = false;
+    $("conn").textContent = "disconnected: retrying";
+    $("conn").className = "state-bad";
+    for (const [, resolve] of pending) resolve({ ok: false, error: "connection lost" });
+    pending.clear();
+    setTimeout(connect, 1000);
+  };
+  ws.onmessage = (ev) => {
+    const m = JSON.parse(ev.data);
+    if (m.reply) {
+      const r = pending.get(m.reply.id);
+      pending.delete(m.reply.id);
+      if (r) r(m.reply);
+      return;
+    }
+    if (m.channel) {
+      hook.messages++;
+      onBus(m);
+    }
+  };
+}
+
+// ---------------------------------------------------------------- the stop, first of all
+function stop() {
+  hook.stopsSent++;
+  send({ action: "stop" });
+}
+window.addEventListener(
+  "keydown",
+  (e) => {
+    if (e.code === "Space" || e.key === " ") {
+      e.preventDefault();
+      e.stopPropagation();
+      stop();
+    } else if (e.key === "Enter" && (e.ctrlKey || e.metaKey)) {
+      e.preventDefault();
+      approve();
+    }
+  },
+  { capture: true },
+);
+$("stop").addEventListener("click", stop);
+$("pause").addEventListener("click", () => send({ action: "pause" }));
+$("resume").addEventListener("click", () => send({ action: "resume" }));
+$("clear-stop").addEventListener("click", () => send({ action: "clear_stop" }));
+// Buttons must not keep the focus: Space on a focused button would click it as well.
+for (const b of document.querySelectorAll("button")) b.addEventListener("mouseup", () => b.blur());
+
+// ---------------------------------------------------------------- 3D view
+const view = $("view");
+// Software WebGL (no GPU) is common on operator laptops in VMs and in CI: no antialiasing, one
+// pixel per CSS pixel, and a frame only when something changed.
+const renderer = new THREE.WebGLRenderer({ antialias: false, preserveDrawingBuffer: true });
+renderer.setPixelRatio(1);
+let dirty = true;
+const redraw = () => {
+  dirty = true;
+};
+view.prepend(renderer.domElement);
+const labels = new CSS2DRenderer({ element: $("labels") });
+const scene = new THREE.Scene();
+scene.background = new THREE.Color(0x262b31);
+const camera = new THREE.PerspectiveCamera(50, 1, 0.01, 100);
+camera.up.set(0, 0, 1);
+const controls = new OrbitControls(camera, renderer.domElement);
+controls.addEventListener("change", redraw);
+controls.target.set(0.4, 0, 0.5);
+scene.add(new THREE.HemisphereLight(0xffffff, 0x404040, 2.0));
+const sun = new THREE.DirectionalLight(0xffffff, 1.5);
+sun.position.set(2, -1, 4);
+scene.add(sun);
+const grid = new THREE.GridHelper(4, 40, 0x56606b, 0x3a4149);
+grid.rotation.x = Math.PI / 2;
+scene.add(grid);
+scene.add(new THREE.AxesHelper(0.3));
+
+const VIEWS = {
+  front: [3, 0, 1],
+  side: [0, -3, 1],
+  top: [0.01, 0, 4],
+  iso: [2.2, -2.2, 1.8],
+};
+function setView(name) {
+  const [x, y, z] = VIEWS[name];
+  camera.position.set(controls.target.x + x, controls.target.y + y, controls.target.z + z - 0.5);
+  controls.update();
+}
+for (const b of document.querySelectorAll("#views button")) {
+  b.addEventListener("click", () => setView(b.dataset.view));
+}
+setView("iso");
+
+function resize() {
+  const w = view.clientWidth;
+  const h = view.clientHeight;
+  renderer.setSize(w, h, false);
+  labels.setSize(w, h);
+  camera.aspect = w / Math.max(h, 1);
+  camera.updateProjectionMatrix();
+  redraw();
+}
+window.addEventListener("resize", resize);
+resize();
+
+function label(text) {
+  const d = document.createElement("div");
+  d.className = "label";
+  d.textContent = text;
+  return new CSS2DObject(d);
+}
+
+// ---------------------------------------------------------------- robot and ghost
+let robotInfo = null;
+let robot = null;
+let ghost = null;
+const eePaths = new THREE.Group();
+scene.add(eePaths);
+
+async function loadRobot() {
+  const r = await fetch(withToken("/api/robot"));
+  robotInfo = await r.json();
+  $("robot-name").textContent = robotInfo.name;
+  const urdf = parseUrdf(robotInfo.urdf);
+  robot = buildRobot(urdf, { floatingJoint: robotInfo.floating_joint });
+  ghost = buildRobot(urdf, {
+    floatingJoint: robotInfo.floating_joint,
+    ghost: true,
+  });
+  ghost.root.visible = false;
+  scene.add(robot.root);
+  scene.add(ghost.root);
+  const sel = $("nudge-effector");
+  for (const e of robotInfo.end_effectors) {
+    const o = document.createElement("option");
+    o.value = e.name;
+    o.textContent = e.name;
+    sel.append(o);
+  }
+  hook.robotLoaded = true;
+  hook.links = urdf.links.size;
+  hook.joints = urdf.joints.length;
+  hook.linkStats = robot.stats;
+}
+
+let lastQ = "";
+function onRobotState(m) {
+  if (!robot) return;
+  const key = JSON.stringify([m.joint_position, m.pose]);
+  if (key === lastQ) return;
+  lastQ = key;
+  redraw();
+  robot.setState(m.joint_name, m.joint_position, m.pose);
+  hook.robotState = { names: m.joint_name, q: m.joint_position };
+}
+
+// ---------------------------------------------------------------- plans
+const plans = new Map();
+let selected = null;
+let playback = { t: 0, playing: false, last: 0 };
+
+function selectPlan(p) {
+  selected = p;
+  hook.selectedPlan = p.msg.plan_id;
+  const m = p.msg;
+  const dur = m.t.length ? m.t[m.t.length - 1] : 0;
+  $("plan-id").textContent = m.plan_id;
+  $("plan-request").textContent = m.request_id;
+  $("plan-status").textContent = p.status_name;
+  $("plan-status").className = m.status === 0 ? "state-ok" : "state-bad";
+  $("plan-duration").textContent = `${dur.toFixed(2)} s, ${m.num_knots} knots, solved in ${(m.solve_time_us / 1e3).toFixed(0)} ms`;
+  $("plan-max").textContent = `${m.max_position_m.toExponential(2)} m, ${m.max_rotation_rad.toExponential(2)} rad`;
+  $("plan-message").textContent = statusMessage(p);
+  $("plan-digest").textContent = p.digest;
+  const body = $("plan-residuals");
+  body.replaceChildren();
+  for (const r of residualRows(p.report)) {
+    const tr = document.createElement("tr");
+    if (!r.satisfied) tr.className = "violated";
+    for (const v of [r.constraint, r.effector, r.target, r.position_m.toExponential(1), r.rotation_rad.toExponential(1)]) {
+      const td = document.createElement("td");
+      td.textContent = v;
+      tr.append(td);
+    }
+    body.append(tr);
+  }
+  $("override").checked = false;
+  updateApproveButtons();
+  playback = { t: 0, playing: true, last: performance.now() };
+  if (ghost) {
+    ghost.root.visible = true;
+    drawPaths(p);
+  }
+  redraw();
+}
+
+function updateApproveButtons() {
+  const solved = selected && selected.msg.status === 0;
+  $("approve").disabled = !selected || (!solved && !$("override").checked);
+  $("reject").disabled = !selected;
+}
+$("override").addEventListener("change", updateApproveButtons);
+
+function drawPaths(p) {
+  eePaths.clear();
+  if (!robotInfo) return;
+  const m = p.msg;
+  const dur = m.t.length ? m.t[m.t.length - 1] : 0;
+  const colors = [0xffb000, 0x3fb7ff, 0xff4fd8, 0x7dff6a];
+  robotInfo.end_effectors.forEach((e, i) => {
+    const pts = [];
+    const n = Math.max(2, m.num_knots * 4);
+    for (let k = 0; k <= n; k++) {
+      ghost.setPlanPoint(m.joint_names, planAt(m, (dur * k) / n));
+      const w = ghost.framePosition(e.frame);
+      if (w) pts.push(w);
+    }
+    if (pts.length > 1) {
+      const g = new THREE.BufferGeometry().setFromPoints(pts);
+      eePaths.add(new THREE.Line(g, new THREE.LineBasicMaterial({ color: colors[i % colors.length] })));
+    }
+  });
+  hook.pathPoints = eePaths.children.map((l) => l.geometry.attributes.position.count);
+}
+
+function onPlan(p) {
+  plans.set(p.msg.plan_id, p);
+  hook.plans = plans.size;
+  logEvent(`plan ${p.msg.plan_id}: ${p.status_name}`);
+  selectPlan(p);
+}
+
+function approve() {
+  if (!selected || $("approve").disabled) {
+    $("action-result").textContent = !selected
+      ? "approve: no plan to approve"
+      : "approve: the plan is not solved: tick the override to execute it anyway";
+    $("action-result").className = "state-bad";
+    return;
+  }
+  send({
+    action: "approve",
+    plan_id: selected.msg.plan_id,
+    digest: selected.digest,
+    override_unsolved: $("override").checked,
+  });
+}
+$("approve").addEventListener("click", approve);
+$("reject").addEventListener("click", () => selected && send({ action: "reject", plan_id: selected.msg.plan_id }));
+$("play").addEventListener("click", () => {
+  playback.playing = !playback.playing;
+  playback.last = performance.now();
+});
+$("scrub").addEventListener("input", () => {
+  if (!selected) return;
+  const m = selected.msg;
+  const dur = m.t.length ? m.t[m.t.length - 1] : 0;
+  playback.playing = false;
+  playback.t = (dur * Number($("scrub").value)) / 1000;
+});
+
+function stepPlayback(now) {
+  if (!selected || !ghost) return;
+  if (playback.playing || hook.ghostTime !== Math.min(playback.t, selected.msg.t.at(-1) ?? 0)) redraw();
+  const m = selected.msg;
+  const dur = m.t.length ? m.t[m.t.length - 1] : 0;
+  if (playback.playing) {
+    playback.t += ((now - playback.last) / 1000) * Number($("speed").value);
+    if (playback.t > dur + 0.5) playback.t = 0; // loop, with a short rest on the last knot
+    $("scrub").value = String(Math.round((1000 * Math.min(playback.t, dur)) / Math.max(dur, 1e-9)));
+  }
+  playback.last = now;
+  const t = Math.min(playback.t, dur);
+  ghost.setPlanPoint(m.joint_names, planAt(m, t));
+  $("plan-time").textContent = `${t.toFixed(2)} s`;
+  $("play").textContent = playback.playing ? "Pause" : "Play";
+  hook.ghostVisible = ghost.root.visible;
+  hook.ghostTime = t;
+  hook.playing = playback.playing;
+}
+
+// ---------------------------------------------------------------- executor, task, status
+const EXEC = ["idle", "executing", "paused", "stopped", "done", "failed", "refused"];
+const PHASES = ["waiting for poses", "planning", "preview", "executing", "gripper", "check", "reached", "failed", "nudge", "skipped"];
+const TASK = ["idle", "running", "waiting for the operator", "finished", "aborted"];
+const HB = ["starting", "ok", "degraded", "stopping"];
+const heartbeats = new Map();
+
+function onExecStatus(m) {
+  const s = EXEC[m.state] ?? "?";
+  $("exec-state").textContent = s;
+  $("exec-state").className = m.state === 3 || m.state >= 5 ? "state-bad" : "state-ok";
+  $("exec-state-bar").textContent = `executor: ${s}`;
+  $("exec-plan").textContent = m.plan_id;
+  $("exec-progress").textContent = `${(100 * m.progress).toFixed(0)} % (knot ${m.knot})`;
+  $("exec-tracking").textContent = `${m.tracking_error.toFixed(4)} m (max ${m.max_tracking_error.toFixed(4)})`;
+  $("exec-detail").textContent = m.detail;
+  hook.exec = { state: s, plan_id: m.plan_id, progress: m.progress };
+}
+
+function onTaskStatus(m) {
+  $("task-name").textContent = `${m.task} (${m.robot})`;
+  $("task-state").textContent = `${TASK[m.state] ?? "?"}; ${m.interventions} interventions, ${m.nudges} nudges, ${m.retries} retries, ${m.skips} skips`;
+  const ol = $("task-steps");
+  if (ol.childElementCount !== m.num_steps) {
+    ol.replaceChildren();
+    for (let i = 0; i < m.num_steps; i++) {
+      const li = document.createElement("li");
+      li.textContent = `step ${i + 1}`;
+      ol.append(li);
+    }
+  }
+  [...ol.children].forEach((li, i) => li.classList.toggle("current", i === m.step));
+  $("task-detail").textContent = m.detail;
+}
+
+function onTaskStep(m) {
+  $("task-phase").textContent = `step ${m.step + 1}/${m.num_steps}: ${PHASES[m.phase] ?? "?"} (attempt ${m.attempts})`;
+  $("plan-step").textContent = `${m.task} step ${m.step + 1}/${m.num_steps}, ${PHASES[m.phase] ?? "?"}`;
+  if (m.detail) $("task-detail").textContent = m.detail;
+}
+
+function renderServices() {
+  const now = performance.now();
+  const body = $("services");
+  body.replaceChildren();
+  for (const [name, { m, at }] of [...heartbeats].sort()) {
+    const tr = document.createElement("tr");
+    const age = (now - at) / 1000;
+    const cells = [name, HB[m.state] ?? "?", `${age.toFixed(0)} s`, m.messages_in, m.messages_out, m.detail];
+    cells.forEach((v, i) => {
+      const td = document.createElement("td");
+      td.textContent = v;
+      if (i === 1) td.className = age > 3 ? "state-bad" : m.state === 1 ? "state-ok" : "state-warn";
+      tr.append(td);
+    });
+    body.append(tr);
+  }
+  hook.services = [...heartbeats.keys()].sort();
+}
+setInterval(renderServices, 500);
+
+// ---------------------------------------------------------------- objects
+const objects = new Map(); // key -> { mesh, label, seen }
+function objectMarker(key, color, wire) {
+  let o = objects.get(key);
+  if (!o) {
+    const mesh = new THREE.Mesh(
+      new THREE.BoxGeometry(0.06, 0.06, 0.06),
+      new THREE.MeshStandardMaterial({ color, wireframe: wire, transparent: true, opacity: wire ? 0.9 : 0.7 }),
+    );
+    const l = label(key);
+    l.position.set(0, 0, 0.07);
+    mesh.add(l);
+    scene.add(mesh);
+    o = { mesh, label: l };
+    objects.set(key, o);
+  }
+  return o;
+}
+function place(mesh, p, q) {
+  redraw();
+  mesh.position.set(p[0], p[1], p[2]);
+  if (q && q.length === 4 && Math.hypot(...q) > 0.5) mesh.quaternion.set(q[1], q[2], q[3], q[0]);
+}
+let perceived = [];
+function onObjectPoses(m) {
+  perceived = m.objects.map((o) => ({ ...o, rx: m.utime }));
+  const body = $("objects");
+  body.replaceChildren();
+  for (const o of m.objects) {
+    const mk = objectMarker(`seen:${o.name}`, 0xff9f1c, false);
+    place(mk.mesh, o.position, o.orientation);
+    const age = Math.max(0, (m.utime - o.last_seen_utime) / 1e6);
+    mk.label.element.textContent = `${o.name} tags ${o.tag_ids.join(",")} ${age.toFixed(1)} s${o.stale ? " STALE" : ""}`;
+    const tr = document.createElement("tr");
+    for (const v of [o.name, o.tag_ids.join(","), `${age.toFixed(1)} s`, o.position.map((x) => x.toFixed(3)).join(" ")]) {
+      const td = document.createElement("td");
+      td.textContent = v;
+      tr.append(td);
+    }
+    if (o.stale) tr.className = "violated";
+    body.append(tr);
+  }
+}
+function onSimScene(m) {
+  for (const o of m.objects) {
+    const mk = objectMarker(`sim:${o.name}`, 0x9ad1ff, true);
+    place(mk.mesh, o.position, o.orientation);
+    mk.label.element.textContent = `${o.name} (sim${o.held_by ? `, held by ${o.held_by}` : ""})`;
+  }
+  $("sim-scene").textContent = `${m.scene} / ${m.task}`;
+  const checks = m.checks.map((c) => `${c.ok ? "ok" : "no"} ${c.name}`).join(", ");
+  $("sim-checks").textContent = `${m.success ? "SUCCESS" : "not yet"}${checks ? `: ${checks}` : ""}`;
+  hook.simObjects = m.objects.length;
+}
+
+// ---------------------------------------------------------------- nudges
+const AXES = [["+x", [1, 0, 0]], ["-x", [-1, 0, 0]], ["+y", [0, 1, 0]], ["-y", [0, -1, 0]], ["+z", [0, 0, 1]], ["-z", [0, 0, -1]]];
+for (const [name, d] of AXES) {
+  const b = document.createElement("button");
+  b.textContent = name;
+  b.dataset.nudge = name;
+  b.addEventListener("click", () => {
+    const s = Number($("nudge-step").value);
+    send({ action: "nudge", effector: $("nudge-effector").value, displacement: d.map((x) => x * s) });
+  });
+  b.addEventListener("mouseup", () => b.blur());
+  $("nudge-buttons").append(b);
+}
+for (const b of document.querySelectorAll("[data-seq]")) {
+  b.addEventListener("click", () => send({ action: "sequencer", command: b.dataset.seq }));
+}
+
+// ---------------------------------------------------------------- dispatch
+function onBus(m) {
+  switch (m.channel) {
+    case "EST_ROBOT_STATE": return onRobotState(m.msg);
+    case "PLAN": return onPlan(m);
+    case "EXEC_STATUS": return onExecStatus(m.msg);
+    case "HEARTBEAT": heartbeats.set(m.msg.service, { m: m.msg, at: performance.now() }); return undefined;
+    case "OBJECT_POSES": return onObjectPoses(m.msg);
+    case "SIM_SCENE_STATE": return onSimScene(m.msg);
+    case "SIM_CLOCK": $("sim-time").textContent = `${(m.msg.utime / 1e6).toFixed(2)} s (x${m.msg.speed})`; return undefined;
+    case "TASK_STATUS": return onTaskStatus(m.msg);
+    case "TASK_STEP": return onTaskStep(m.msg);
+    case "ERROR_REPLY": logEvent(`error from ${m.msg.service}: ${m.msg.message}`); return undefined;
+    case "PLAN_APPROVAL": logEvent(`${m.msg.approve ? "approval" : "rejection"} of ${m.msg.plan_id} by ${m.msg.operator_name}`); return undefined;
+    case "PLAN_REQUEST": logEvent(`plan request ${m.msg.header.request_id} for ${m.msg.robot}`); return undefined;
+    default: return undefined;
+  }
+}
+
+let lastRender = -1e9;
+function frame(now) {
+  stepPlayback(now);
+  controls.update();
+  // at most 20 frames a second
+  if (dirty && now - lastRender >= 50) {
+    dirty = false;
+    lastRender = now;
+    renderer.render(scene, camera);
+    labels.render(scene, camera);
+    hook.frames++;
+  }
+  requestAnimationFrame(frame);
+}
+
+loadRobot()
+  .catch((e) => {
+    logEvent(`robot not loaded: ${e}`);
+    console.error(`robot not loaded: ${e}`);
+  })
+  .finally(() => {
+    connect();
+    requestAnimationFrame(frame);
+  });

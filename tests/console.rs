@@ -1,0 +1,564 @@
+//! The operator console in a real browser: Debian's chromium, headless, driven through
+//! playwright-core (`services/console/web/test-driver.mjs`), against the real stack (simulator,
+//! planner, executor, console as separate processes on udpm) in a private network namespace.
+//!
+//! Why playwright-core rather than WebDriver (chromium-driver): it reports the page's console
+//! messages and uncaught errors as events (classic WebDriver has no console log without vendor
+//! extensions), takes element screenshots, and is pinned in the same npm lock file as three.js
+//! and esbuild, so one `npm ci` in tools/setup.sh installs everything the page and its tests
+//! need. It drives the system chromium; no browser is downloaded.
+//!
+//! Screenshots are kept in target/console-artifacts/ (the README's come from there).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use apprentice_lcm::Lcm;
+use apprentice_lcmtypes::apprentice::{
+    exec_control_t, exec_status_t, plan_request_t, plan_t, request_header_t, sequencer_command_t,
+};
+use apprentice_lcmtypes::bot_core::robot_state_t;
+use apprentice_lcmtypes::channels;
+use apprentice_robot::Robot;
+use apprentice_tests::{isolated, repo_root, workspace_bin, ChildGuard};
+use serde_json::{json, Value};
+use std::io::{BufRead, BufReader, Write};
+use std::path::PathBuf;
+use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
+use std::time::{Duration, Instant};
+
+const URL: &str = "udpm://239.255.76.67:7667?ttl=0";
+const CONSOLE: &str = "http://127.0.0.1:8642/";
+
+/// The browser, through test-driver.mjs.
+struct Browser {
+    child: Child,
+    stdin: ChildStdin,
+    stdout: BufReader<ChildStdout>,
+}
+
+impl Browser {
+    fn start() -> Browser {
+        let chromium = std::env::var("CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into());
+        assert!(
+            std::path::Path::new(&chromium).exists(),
+            "{chromium} missing: the console's browser tests need Debian's chromium; run tools/setup.sh (installs chromium and the npm packages)"
+        );
+        let web = repo_root().join("services/console/web");
+        assert!(
+            web.join("node_modules/playwright-core/package.json").exists(),
+            "services/console/web/node_modules/playwright-core missing: run tools/setup.sh (npm ci in services/console/web)"
+        );
+        let mut child = Command::new("node")
+            .arg(web.join("test-driver.mjs"))
+            .env("CHROMIUM", &chromium)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .spawn()
+            .expect("run node (tools/setup.sh installs nodejs)");
+        let stdin = child.stdin.take().unwrap();
+        let stdout = BufReader::new(child.stdout.take().unwrap());
+        Browser {
+            child,
+            stdin,
+            stdout,
+        }
+    }
+
+    fn try_cmd(&mut self, c: Value) -> Result<Value, String> {
+        writeln!(self.stdin, "{c}").unwrap();
+        self.stdin.flush().unwrap();
+        let mut line = String::new();
+        self.stdout.read_line(&mut line).unwrap();
+        let v: Value = serde_json::from_str(&line)
+            .unwrap_or_else(|e| panic!("driver answered {line:?} to {c}: {e}"));
+        if v["ok"] == true {
+            Ok(v["value"].clone())
+        } else {
+            Err(v["error"].as_str().unwrap_or("?").to_string())
+        }
+    }
+
+    fn cmd(&mut self, c: Value) -> Value {
+        let shown = c.to_string();
+        self.try_cmd(c)
+            .unwrap_or_else(|e| panic!("browser: {shown}: {e}"))
+    }
+
+    fn eval(&mut self, js: &str) -> Value {
+        self.cmd(json!({"cmd": "eval", "js": js}))
+    }
+
+    fn wait(&mut self, js: &str, ms: u64) -> Value {
+        let state = json!({"cmd": "eval", "js": "JSON.stringify(window.__console)"});
+        match self.try_cmd(json!({"cmd": "wait", "js": js, "ms": ms})) {
+            Ok(v) => v,
+            Err(e) => {
+                let s = self.try_cmd(state);
+                panic!("browser: waiting for {js}: {e}\npage state: {s:?}")
+            }
+        }
+    }
+
+    fn click(&mut self, selector: &str) {
+        self.cmd(json!({"cmd": "click", "selector": selector}));
+    }
+
+    fn key(&mut self, key: &str) {
+        self.cmd(json!({"cmd": "key", "key": key}));
+    }
+
+    fn screenshot(&mut self, name: &str, selector: Option<&str>) -> PathBuf {
+        let dir = repo_root().join("target/console-artifacts");
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join(name);
+        let mut c = json!({"cmd": "screenshot", "path": path});
+        if let Some(s) = selector {
+            c["selector"] = s.into();
+        }
+        self.cmd(c);
+        assert!(std::fs::metadata(&path).unwrap().len() > 1000);
+        path
+    }
+
+    fn text(&mut self, id: &str) -> String {
+        self.eval(&format!("document.getElementById('{id}').textContent"))
+            .as_str()
+            .unwrap()
+            .to_string()
+    }
+}
+
+impl Drop for Browser {
+    fn drop(&mut self) {
+        let _ = writeln!(self.stdin, "{}", json!({"cmd": "close"}));
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while Instant::now() < deadline {
+            if let Ok(Some(_)) = self.child.try_wait() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// The joint vector (model order) of a robot state.
+fn q_of(robot: &Robot, s: &robot_state_t) -> Vec<f64> {
+    let mut q = robot.nominal.clone();
+    robot
+        .model
+        .set_named(&mut q, &s.joint_name, &s.joint_position)
+        .unwrap();
+    q
+}
+
+/// Where the left gripper's tool frame is at `q`, and its orientation (w, x, y, z).
+fn left_tcp(robot: &Robot, q: &[f64]) -> ([f64; 3], [f64; 4]) {
+    let f = robot.model.frame_id("left_gripper_tcp").unwrap();
+    let mut st = robot.model.new_state();
+    robot.model.forward_kinematics(q, &mut st).unwrap();
+    let p = st.pose(f).unwrap();
+    let r = nalgebra::UnitQuaternion::from_matrix(&p.rotation);
+    (
+        [p.translation.x, p.translation.y, p.translation.z],
+        [r.w, r.i, r.j, r.k],
+    )
+}
+
+/// A request moving the left gripper by `d` (m, base frame), orientation kept, over `secs`.
+fn move_request(robot: &Robot, q: &[f64], d: [f64; 3], secs: f64, id: &str) -> plan_request_t {
+    let (p, o) = left_tcp(robot, q);
+    let goal = [p[0] + d[0], p[1] + d[1], p[2] + d[2]];
+    let pose = json!({
+        "position": goal,
+        "orientation": {"w": o[0], "x": o[1], "y": o[2], "z": o[3]},
+    });
+    let req = json!({
+        "robot": "dual_arm",
+        "start": q,
+        "num_knots": 8,
+        "duration_s": secs,
+        "effectors": [{
+            "role": "left",
+            "ee_frame": "left_gripper_tcp",
+            "goal": {"frame": {"kind": "fixed", "pose": pose.clone()}},
+            "nominal_world": pose,
+            "gripper": "open",
+            "hold": false,
+            "constraints": [{
+                "type": "pose_target",
+                "pose": {"position": [0.0, 0.0, 0.0], "orientation": {"w": 1.0, "x": 0.0, "y": 0.0, "z": 0.0}},
+                "position_tolerance_m": 0.001,
+            }],
+        }],
+    });
+    plan_request_t {
+        header: request_header_t {
+            utime: 1,
+            request_id: id.into(),
+            sender: "console-test".into(),
+            timeout_us: 0,
+        },
+        robot: "dual_arm".into(),
+        request_json: req.to_string(),
+    }
+}
+
+#[test]
+fn the_console_in_chromium_previews_approves_stops_and_nudges_on_the_real_stack() {
+    if !isolated("the_console_in_chromium_previews_approves_stops_and_nudges_on_the_real_stack") {
+        return;
+    }
+    let robot = Robot::load("dual_arm").unwrap();
+    let lcm = Lcm::new(URL).unwrap();
+    let states = lcm.subscribe_on(channels::ROBOT_STATE, 100_000).unwrap();
+    let plans = lcm.subscribe_on(channels::PLAN, 100).unwrap();
+    let approvals = lcm.subscribe_on(channels::PLAN_APPROVAL, 100).unwrap();
+    let controls = lcm.subscribe_on(channels::EXEC_CONTROL, 100).unwrap();
+    let statuses = lcm.subscribe_on(channels::EXEC_STATUS, 10_000).unwrap();
+    let seq_commands = lcm.subscribe_on(channels::SEQUENCER_COMMAND, 100).unwrap();
+    let errors = lcm.subscribe_on(channels::ERROR_REPLY, 100).unwrap();
+    // The planner's answer to `id`: its plan, or the test fails with its error reply.
+    let plan_for = |id: &str, secs: u64| -> plan_t {
+        let deadline = Instant::now() + Duration::from_secs(secs);
+        while Instant::now() < deadline {
+            if let Ok(p) = plans.recv_timeout(Duration::from_millis(100)) {
+                if p.msg.request_id == id {
+                    return p.msg;
+                }
+            }
+            if let Ok(e) = errors.recv_timeout(Duration::ZERO) {
+                assert_ne!(e.msg.request_id, id, "{}: {}", e.msg.service, e.msg.message);
+            }
+        }
+        panic!("no plan for {id} within {secs} s");
+    };
+    let scene = repo_root().join("services/sim/scenes/pick_drop.toml");
+    let scene = scene.to_str().unwrap();
+    let state_dir = apprentice_tests::temp_dir("console-state");
+    let spawn = |bin: &str, args: &[&str]| {
+        ChildGuard(Some(
+            Command::new(workspace_bin(bin))
+                .args(args)
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .spawn()
+                .unwrap(),
+        ))
+    };
+    let _services = [
+        spawn("apprentice-sim", &["--robot", "dual_arm", "--scene", scene]),
+        spawn("apprentice-planner", &["--robot", "dual_arm"]),
+        spawn(
+            "apprentice-executor",
+            &[
+                "--robot",
+                "dual_arm",
+                "--state-dir",
+                state_dir.to_str().unwrap(),
+            ],
+        ),
+        spawn("apprentice-console", &["--robot", "dual_arm"]),
+    ];
+    let latest_state = |timeout: Duration| {
+        let mut last = states.recv_timeout(timeout).unwrap().msg;
+        while let Ok(m) = states.recv_timeout(Duration::ZERO) {
+            last = m.msg;
+        }
+        last
+    };
+    let s0 = latest_state(Duration::from_secs(20));
+
+    // ---- the page loads, draws the robot, hears every service, logs no error
+    let mut b = Browser::start();
+    b.cmd(json!({"cmd": "open", "url": CONSOLE}));
+    b.wait(
+        "window.__console && __console.robotLoaded && __console.wsOpen && __console.robotState \
+         && ['console','executor','planner','sim'].every(s => (__console.services || []).includes(s))",
+        20_000,
+    );
+    assert_eq!(b.eval("__console.links"), json!(robot.model.frame_count()));
+    // dual_arm's URDF has collision primitives and no visuals: every link is drawn from them or
+    // as capsules
+    let stats = b.eval("__console.linkStats");
+    assert!(stats["drawn"].as_u64().unwrap() >= 14, "{stats}");
+    let page_q = b.eval("__console.robotState.q");
+    assert_eq!(page_q.as_array().unwrap().len(), s0.joint_position.len());
+    b.wait("__console.frames > 3", 20_000);
+    let px = b.cmd(json!({"cmd": "canvas"}));
+    assert!(
+        px["colors"].as_u64().unwrap() >= 50 && px["non_background"].as_f64().unwrap() > 0.05,
+        "the 3D view looks blank: {px}"
+    );
+    b.screenshot("console.png", None);
+    b.screenshot("status-panel.png", Some("#status-panel"));
+
+    // ---- a plan arrives: panel, residuals, ghost, end-effector paths
+    let s1 = latest_state(Duration::from_secs(2));
+    let q1 = q_of(&robot, &s1);
+    lcm.publish_on(
+        channels::PLAN_REQUEST,
+        &move_request(&robot, &q1, [0.0, 0.0, 0.15], 3.0, "console-test-1"),
+    )
+    .unwrap();
+    let p1 = plan_for("console-test-1", 60);
+    assert_eq!(
+        (p1.request_id.as_str(), p1.status),
+        ("console-test-1", plan_t::STATUS_SOLVED)
+    );
+    let digest1 = apprentice_service::plan_digest(&p1).unwrap();
+    b.wait(
+        &format!(
+            "__console.selectedPlan === '{}' && __console.ghostVisible && __console.ghostTime > 0.3",
+            p1.plan_id
+        ),
+        10_000,
+    );
+    assert_eq!(b.text("plan-id"), p1.plan_id);
+    assert_eq!(b.text("plan-digest"), digest1);
+    assert_eq!(b.text("plan-status"), "solved");
+    let rows = b.eval("[...document.querySelectorAll('#plan-residuals tr')].map(r => [r.className, r.cells[0].textContent])");
+    let rows = rows.as_array().unwrap();
+    assert!(rows.iter().any(|r| r[1] == "pose_target"), "{rows:?}");
+    assert!(
+        rows.iter().all(|r| r[0] == ""),
+        "a solved plan shows a violated row: {rows:?}"
+    );
+    let paths = b.eval("__console.pathPoints");
+    assert_eq!(paths.as_array().unwrap().len(), 2, "{paths}");
+    assert!(paths
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|n| n.as_u64().unwrap() > 8));
+    b.screenshot("plan-preview.png", None);
+    b.screenshot("plan-panel.png", Some("#plan-panel"));
+    assert!(approvals.recv_timeout(Duration::from_millis(300)).is_err());
+
+    // ---- Ctrl+Enter approves it (the previewed digest), the executor runs it, Space stops it
+    while statuses.recv_timeout(Duration::ZERO).is_ok() {}
+    b.key("Control+Enter");
+    let a = approvals.recv_timeout(Duration::from_secs(5)).unwrap().msg;
+    assert_eq!(
+        (
+            a.plan_id.as_str(),
+            a.plan_digest.as_str(),
+            a.approve,
+            a.header.sender.as_str()
+        ),
+        (p1.plan_id.as_str(), digest1.as_str(), true, "console")
+    );
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        let s = statuses.recv_timeout(Duration::from_secs(5)).unwrap().msg;
+        if s.plan_id == p1.plan_id && s.state == exec_status_t::STATE_EXECUTING && s.progress > 0.3
+        {
+            break;
+        }
+        assert!(
+            s.state != exec_status_t::STATE_REFUSED,
+            "refused: {}",
+            s.detail
+        );
+        assert!(Instant::now() < deadline, "the approved plan did not run");
+    }
+    while states.recv_timeout(Duration::ZERO).is_ok() {}
+    b.key("Space");
+    let c = controls.recv_timeout(Duration::from_secs(2)).unwrap();
+    assert_eq!(c.msg.command, exec_control_t::STOP);
+    // The robot's states from the STOP on (state utimes are simulated time).
+    let stop_wall = c.recv_utime;
+    let mut after: Vec<robot_state_t> = Vec::new();
+    let mut before: Vec<robot_state_t> = Vec::new();
+    let t_end = Instant::now() + Duration::from_millis(1500);
+    while let Some(left) = t_end.checked_duration_since(Instant::now()) {
+        if let Ok(m) = states.recv_timeout(left) {
+            if m.recv_utime >= stop_wall {
+                after.push(m.msg);
+            } else {
+                before.push(m.msg);
+            }
+        }
+    }
+    // It was moving when Space was pressed: the states between the key press and the STOP.
+    let speed = |a: &robot_state_t, b: &robot_state_t| {
+        let d = a
+            .joint_position
+            .iter()
+            .zip(&b.joint_position)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0f32, f32::max);
+        f64::from(d) / ((b.utime - a.utime).max(1) as f64 / 1e6)
+    };
+    assert!(
+        before.len() >= 2,
+        "{} states between the key press and the STOP",
+        before.len()
+    );
+    let v_before = speed(&before[0], before.last().unwrap());
+    assert!(
+        v_before > 0.01,
+        "the arm was not moving before the stop ({v_before} rad/s)"
+    );
+    assert!(after.len() > 20, "{} states after the stop", after.len());
+    let last = after.last().unwrap().clone();
+    let moving = |s: &robot_state_t| {
+        s.joint_position
+            .iter()
+            .zip(&last.joint_position)
+            .any(|(a, b)| (a - b).abs() > 1e-5)
+    };
+    let t_stop = after[0].utime;
+    let t_still = after
+        .iter()
+        .rposition(moving)
+        .map_or(t_stop, |i| after[(i + 1).min(after.len() - 1)].utime);
+    let halt_ms = (t_still - t_stop) as f64 / 1e3;
+    println!(
+        "moving at {v_before:.3} rad/s (fastest joint) before Space; halted {halt_ms:.1} ms of simulated time after the STOP reached the bus ({} states after)",
+        after.len()
+    );
+    assert!(
+        halt_ms <= 100.0,
+        "the robot moved for {halt_ms} ms after Stop"
+    );
+    let q_stopped = q_of(&robot, &last);
+    let z_moved = left_tcp(&robot, &q_stopped).0[2] - left_tcp(&robot, &q1).0[2];
+    assert!(
+        z_moved > 0.02 && z_moved < 0.14,
+        "stopped after {z_moved} m of 0.15"
+    );
+    let st = (0..50)
+        .filter_map(|_| statuses.recv_timeout(Duration::from_millis(100)).ok())
+        .map(|m| m.msg)
+        .find(|s| s.state == exec_status_t::STATE_STOPPED);
+    assert!(st.is_some(), "the executor did not report stopped");
+    b.wait(
+        "document.getElementById('exec-state').textContent === 'stopped'",
+        5_000,
+    );
+    b.screenshot("executor-stopped.png", Some("#exec-panel"));
+
+    // ---- clear the stop, plan from where it stopped, click Approve: it runs to the goal
+    b.click("#clear-stop");
+    b.wait("__console.lastReply && __console.lastReply.action === 'clear_stop' && __console.lastReply.ok", 5_000);
+    std::thread::sleep(Duration::from_millis(300));
+    let s2 = latest_state(Duration::from_secs(2));
+    let q2 = q_of(&robot, &s2);
+    lcm.publish_on(
+        channels::PLAN_REQUEST,
+        &move_request(&robot, &q2, [0.0, 0.05, 0.0], 1.5, "console-test-2"),
+    )
+    .unwrap();
+    let p2 = plan_for("console-test-2", 60);
+    assert_eq!(p2.status, plan_t::STATUS_SOLVED);
+    b.wait(
+        &format!("__console.selectedPlan === '{}'", p2.plan_id),
+        10_000,
+    );
+    b.click("#approve");
+    let a = approvals.recv_timeout(Duration::from_secs(5)).unwrap().msg;
+    assert_eq!(a.plan_id, p2.plan_id);
+    let deadline = Instant::now() + Duration::from_secs(15);
+    loop {
+        let s = statuses.recv_timeout(Duration::from_secs(5)).unwrap().msg;
+        if s.plan_id == p2.plan_id && s.state == exec_status_t::STATE_DONE {
+            break;
+        }
+        assert!(
+            !(s.plan_id == p2.plan_id && s.state >= exec_status_t::STATE_STOPPED),
+            "plan 2 ended {}: {}",
+            s.state,
+            s.detail
+        );
+        assert!(Instant::now() < deadline, "plan 2 did not finish");
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    let q3 = q_of(&robot, &latest_state(Duration::from_secs(2)));
+    let (p_before, p_after) = (left_tcp(&robot, &q2).0, left_tcp(&robot, &q3).0);
+    let dy = p_after[1] - p_before[1];
+    assert!(
+        (dy - 0.05).abs() < 0.01,
+        "the gripper moved {dy} m in y, not 0.05"
+    );
+
+    // ---- a plan that is not solved: marked, and approving it needs the override
+    let s4 = latest_state(Duration::from_secs(2));
+    lcm.publish_on(
+        channels::PLAN_REQUEST,
+        &move_request(
+            &robot,
+            &q_of(&robot, &s4),
+            [3.0, 0.0, 0.0],
+            2.0,
+            "console-test-far",
+        ),
+    )
+    .unwrap();
+    let p3 = plan_for("console-test-far", 90);
+    assert_ne!(p3.status, plan_t::STATUS_SOLVED);
+    b.wait(
+        &format!("__console.selectedPlan === '{}'", p3.plan_id),
+        10_000,
+    );
+    assert_eq!(
+        b.eval("document.querySelectorAll('#plan-residuals tr.violated').length > 0"),
+        json!(true)
+    );
+    assert_eq!(
+        b.eval("document.getElementById('approve').disabled"),
+        json!(true)
+    );
+    b.key("Control+Enter");
+    assert!(b.text("action-result").contains("tick the override"));
+    assert!(approvals.recv_timeout(Duration::from_millis(500)).is_err());
+    b.screenshot("plan-unsolved.png", Some("#plan-panel"));
+    b.click("#override");
+    assert_eq!(
+        b.eval("document.getElementById('approve').disabled"),
+        json!(false)
+    );
+    b.click("#reject");
+    let a = approvals.recv_timeout(Duration::from_secs(5)).unwrap().msg;
+    assert_eq!(
+        (a.plan_id.as_str(), a.approve),
+        (p3.plan_id.as_str(), false)
+    );
+
+    // ---- the stop button, and a nudge of the right hand 2 cm down
+    while controls.recv_timeout(Duration::ZERO).is_ok() {}
+    b.click("#stop");
+    assert_eq!(
+        controls
+            .recv_timeout(Duration::from_secs(2))
+            .unwrap()
+            .msg
+            .command,
+        exec_control_t::STOP
+    );
+    b.eval("document.getElementById('nudge-effector').value = 'right'");
+    b.eval("document.getElementById('nudge-step').value = '0.02'");
+    b.click("[data-nudge='-z']");
+    let n = seq_commands
+        .recv_timeout(Duration::from_secs(2))
+        .unwrap()
+        .msg;
+    assert_eq!(
+        (
+            n.command,
+            n.effector.as_str(),
+            n.displacement.clone(),
+            n.header.sender.as_str()
+        ),
+        (
+            sequencer_command_t::NUDGE,
+            "right",
+            vec![0.0, 0.0, -0.02],
+            "console"
+        )
+    );
+    b.screenshot("nudge-panel.png", Some("#nudge-panel"));
+
+    let errors = b.cmd(json!({"cmd": "errors"}));
+    assert_eq!(errors, json!([]), "the page logged errors");
+}
