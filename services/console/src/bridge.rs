@@ -10,6 +10,7 @@
 //! seen, the digest must be that plan's, and a plan that is not solved needs `override_unsolved`.
 use apprentice_lcm::{Channel, Lcm, Message, RecvError};
 use apprentice_lcmtypes::apprentice::{exec_control_t, plan_t, sequencer_command_t};
+use apprentice_lcmtypes::bot_core::image_t;
 use apprentice_lcmtypes::channels;
 use apprentice_service::{operator, Clock, RequestIds, ServiceStats, Shutdown};
 use serde::{Deserialize, Serialize};
@@ -360,6 +361,15 @@ impl Bridge {
         self.forward(channels::TAG_DETECTIONS, ms(50), shutdown, |_| {
             Some("TAG_DETECTIONS".into())
         })?;
+        // Camera images at most 2 a second, pixels as base64 (a JSON array of numbers would be
+        // ~4x larger).
+        self.forward_as(
+            channels::CAMERA_IMAGE,
+            ms(500),
+            shutdown,
+            |_| Some("CAMERA_IMAGE".into()),
+            camera_json,
+        )?;
         self.forward(channels::ERROR_REPLY, ms(0), shutdown, |_| None)?;
         self.forward(channels::PLAN_REQUEST, ms(0), shutdown, |_| None)?;
         self.forward(channels::PLAN_APPROVAL, ms(0), shutdown, |_| None)?;
@@ -394,6 +404,21 @@ impl Bridge {
     where
         T: Message + Serialize + Send + 'static,
     {
+        self.forward_as(ch, min_period, shutdown, key, |ch, m| envelope(ch, m, &[]))
+    }
+
+    /// [`Self::forward`] with its own JSON rendering.
+    fn forward_as<T>(
+        self: &Arc<Self>,
+        ch: Channel<T>,
+        min_period: Duration,
+        shutdown: &Shutdown,
+        key: fn(&T) -> Option<String>,
+        render: fn(Channel<T>, &T) -> String,
+    ) -> Result<(), apprentice_lcm::LcmError>
+    where
+        T: Message + Send + 'static,
+    {
         let sub = self.lcm.subscribe_on(ch, 1000)?;
         let me = self.clone();
         let sd = shutdown.clone();
@@ -416,7 +441,7 @@ impl Bridge {
                 }
                 if last_sent.elapsed() >= min_period {
                     if let Some(msg) = pending.take() {
-                        me.emit(key(&msg), envelope(ch, &msg, &[]));
+                        me.emit(key(&msg), render(ch, &msg));
                         last_sent = Instant::now();
                     }
                 }
@@ -449,4 +474,60 @@ pub fn envelope<T: Message + Serialize>(
         }
     }
     v.to_string()
+}
+
+/// A camera image for the page: its header fields, the pixel format's name and the bytes as
+/// base64 (`data_b64`).
+pub fn camera_json(ch: Channel<image_t>, m: &image_t) -> String {
+    use base64::Engine;
+    let format = match m.pixelformat {
+        image_t::PIXEL_FORMAT_GRAY => "gray",
+        image_t::PIXEL_FORMAT_RGB => "rgb",
+        image_t::PIXEL_FORMAT_BGR => "bgr",
+        image_t::PIXEL_FORMAT_RGBA => "rgba",
+        image_t::PIXEL_FORMAT_BGRA => "bgra",
+        image_t::PIXEL_FORMAT_MJPEG => "mjpeg",
+        _ => "unsupported",
+    };
+    json!({
+        "channel": ch.name(),
+        "type": ch.type_name(),
+        "msg": {
+            "utime": m.utime, "width": m.width, "height": m.height,
+            "row_stride": m.row_stride, "size": m.size,
+        },
+        "format": format,
+        "data_b64": base64::engine::general_purpose::STANDARD.encode(&m.data),
+    })
+    .to_string()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_camera_image_travels_as_base64_with_its_format() {
+        let m = image_t {
+            utime: 7,
+            width: 2,
+            height: 1,
+            row_stride: 2,
+            pixelformat: image_t::PIXEL_FORMAT_GRAY,
+            size: 2,
+            data: vec![0, 255],
+            ..Default::default()
+        };
+        let v: Value = serde_json::from_str(&camera_json(channels::CAMERA_IMAGE, &m)).unwrap();
+        assert_eq!(v["format"], "gray");
+        assert_eq!(v["data_b64"], "AP8=");
+        assert_eq!(v["msg"]["width"], 2);
+        assert_eq!(v["channel"], "CAMERA_IMAGE");
+        let yuv = image_t {
+            pixelformat: image_t::PIXEL_FORMAT_UYVY,
+            ..m
+        };
+        let v: Value = serde_json::from_str(&camera_json(channels::CAMERA_IMAGE, &yuv)).unwrap();
+        assert_eq!(v["format"], "unsupported");
+    }
 }

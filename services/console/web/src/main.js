@@ -475,6 +475,70 @@ function onSimScene(m) {
   hook.simObjects = m.objects.length;
 }
 
+// ---------------------------------------------------------------- camera image and tags
+let lastTags = null;
+function onCamera(m) {
+  const { width: w, height: h } = m.msg;
+  if (m.format === "unsupported" || w <= 0 || h <= 0) {
+    $("camera-info").textContent = `camera: pixel format not shown`;
+    return;
+  }
+  const cv = $("camera");
+  const g = cv.getContext("2d");
+  const draw = (src) => {
+    cv.height = Math.round((cv.width * h) / w);
+    g.drawImage(src, 0, 0, cv.width, cv.height);
+    drawTags(g, cv.width / w);
+    hook.cameraFrames = (hook.cameraFrames ?? 0) + 1;
+    $("camera-info").textContent = `${w} x ${h} ${m.format}, ${lastTags ? lastTags.ndetections : 0} tags`;
+  };
+  const bin = atob(m.data_b64);
+  if (m.format === "mjpeg") {
+    const img = new Image();
+    img.onload = () => draw(img);
+    img.src = `data:image/jpeg;base64,${m.data_b64}`;
+    return;
+  }
+  const bytes = Uint8Array.from(bin, (c) => c.charCodeAt(0));
+  const px = new ImageData(w, h);
+  const out = new Uint32Array(px.data.buffer); // little-endian: 0xAABBGGRR
+  const stride = m.msg.row_stride;
+  const ch = { gray: 1, rgb: 3, bgr: 3, rgba: 4, bgra: 4 }[m.format];
+  const [ri, bi] = m.format.startsWith("bgr") ? [2, 0] : [0, 2];
+  for (let y = 0; y < h; y++) {
+    let i = y * stride;
+    let o = y * w;
+    if (ch === 1) {
+      for (let x = 0; x < w; x++, i++, o++) {
+        const v = bytes[i];
+        out[o] = 0xff000000 | (v << 16) | (v << 8) | v;
+      }
+    } else {
+      for (let x = 0; x < w; x++, i += ch, o++) {
+        out[o] = 0xff000000 | (bytes[i + bi] << 16) | (bytes[i + 1] << 8) | bytes[i + ri];
+      }
+    }
+  }
+  const off = new OffscreenCanvas(w, h);
+  off.getContext("2d").putImageData(px, 0, 0);
+  draw(off);
+}
+function drawTags(g, scale) {
+  if (!lastTags) return;
+  g.lineWidth = 2;
+  g.font = "12px monospace";
+  for (const d of lastTags.detections) {
+    g.strokeStyle = d.low_margin ? "#e3b341" : "#56d364";
+    g.beginPath();
+    d.corners.forEach(([x, y], k) => (k ? g.lineTo(x * scale, y * scale) : g.moveTo(x * scale, y * scale)));
+    g.closePath();
+    g.stroke();
+    g.fillStyle = "#ff7b72";
+    g.fillText(String(d.id), d.center[0] * scale + 4, d.center[1] * scale - 4);
+  }
+  hook.tagsDrawn = lastTags.detections.length;
+}
+
 // ---------------------------------------------------------------- nudges
 const AXES = [["+x", [1, 0, 0]], ["-x", [-1, 0, 0]], ["+y", [0, 1, 0]], ["-y", [0, -1, 0]], ["+z", [0, 0, 1]], ["-z", [0, 0, -1]]];
 for (const [name, d] of AXES) {
@@ -504,6 +568,8 @@ function onBus(m) {
     case "SIM_CLOCK": $("sim-time").textContent = `${(m.msg.utime / 1e6).toFixed(2)} s (x${m.msg.speed})`; return undefined;
     case "TASK_STATUS": return onTaskStatus(m.msg);
     case "TASK_STEP": return onTaskStep(m.msg);
+    case "CAMERA_IMAGE": return onCamera(m);
+    case "TAG_DETECTIONS": lastTags = m.msg; return undefined;
     case "ERROR_REPLY": logEvent(`error from ${m.msg.service}: ${m.msg.message}`); return undefined;
     case "PLAN_APPROVAL": logEvent(`${m.msg.approve ? "approval" : "rejection"} of ${m.msg.plan_id} by ${m.msg.operator_name}`); return undefined;
     case "PLAN_REQUEST": logEvent(`plan request ${m.msg.header.request_id} for ${m.msg.robot}`); return undefined;
