@@ -596,3 +596,98 @@ fn the_console_in_chromium_previews_approves_stops_and_nudges_on_the_real_stack(
     let errors = b.cmd(json!({"cmd": "errors"}));
     assert_eq!(errors, json!([]), "the page logged errors");
 }
+
+/// GET `path` from the console; (status code, whole answer).
+fn http_get(path: &str) -> (u16, String) {
+    use std::io::Read;
+    let mut s = std::net::TcpStream::connect("127.0.0.1:8642").unwrap();
+    write!(
+        s,
+        "GET {path} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n"
+    )
+    .unwrap();
+    let mut out = String::new();
+    s.read_to_string(&mut out).unwrap();
+    (out[9..12].parse().unwrap(), out)
+}
+
+#[test]
+fn up_starts_the_console_by_default_and_status_shows_its_url() {
+    use apprentice_lcmtypes::apprentice::heartbeat_t;
+    if !isolated("up_starts_the_console_by_default_and_status_shows_its_url") {
+        return;
+    }
+    let lcm = Lcm::new(URL).unwrap();
+    let heartbeats = lcm.subscribe_on(channels::HEARTBEAT, 1000).unwrap();
+    let console_heartbeat = |secs: u64| {
+        let deadline = Instant::now() + Duration::from_secs(secs);
+        while Instant::now() < deadline {
+            if let Ok(h) = heartbeats.recv_timeout(Duration::from_millis(100)) {
+                if h.msg.service == "console" && h.msg.state == heartbeat_t::STATE_OK {
+                    return Some(h.msg);
+                }
+            }
+        }
+        None
+    };
+    let up = |extra: &[&str], logs: &std::path::Path| {
+        ChildGuard(Some(
+            Command::new(workspace_bin("apprentice"))
+                .args(["up", "--robot", "dual_arm", "--scene", "pick_drop"])
+                .args(["--only", "sim,console", "--logs"])
+                .arg(logs)
+                .args(extra)
+                .stdout(Stdio::piped())
+                .spawn()
+                .unwrap(),
+        ))
+    };
+    let logs = apprentice_tests::temp_dir("console-up");
+    let mut launcher = up(&[], &logs);
+    let out = launcher.0.as_mut().unwrap().stdout.take().unwrap();
+    let lines = std::sync::Arc::new(std::sync::Mutex::new(Vec::<String>::new()));
+    let l2 = lines.clone();
+    std::thread::spawn(move || {
+        for line in BufReader::new(out).lines() {
+            l2.lock().unwrap().push(line.unwrap());
+        }
+    });
+    let h = console_heartbeat(30).unwrap_or_else(|| {
+        panic!(
+            "no console heartbeat; launcher said:\n{}",
+            lines.lock().unwrap().join("\n")
+        )
+    });
+    assert_eq!(h.detail, CONSOLE);
+    let (code, body) = http_get("/");
+    assert_eq!(code, 200);
+    assert!(body.contains("<script src=\"app.js\">"));
+    let (code, body) = http_get("/api/robot");
+    assert_eq!(code, 200);
+    let robot: Value = serde_json::from_str(body.split("\r\n\r\n").nth(1).unwrap()).unwrap();
+    assert_eq!(robot["name"], "dual_arm");
+    assert_eq!(robot["end_effectors"][0]["frame"], "left_gripper_tcp");
+    let status = Command::new(workspace_bin("apprentice"))
+        .args(["status", "--listen", "2"])
+        .output()
+        .unwrap();
+    let status = String::from_utf8_lossy(&status.stdout);
+    assert!(
+        status.lines().any(|l| l == format!("console: {CONSOLE}")),
+        "{status}"
+    );
+    assert!(launcher.terminate(10).is_some_and(|s| s.success()));
+    let said = lines.lock().unwrap().join("\n");
+    assert!(
+        said.contains(&format!("[console] console: {CONSOLE}")),
+        "{said}"
+    );
+
+    // --no-console leaves it out
+    while heartbeats.recv_timeout(Duration::ZERO).is_ok() {}
+    let logs = apprentice_tests::temp_dir("console-up-none");
+    let mut launcher = up(&["--no-console"], &logs);
+    assert!(console_heartbeat(4).is_none());
+    assert!(std::net::TcpStream::connect("127.0.0.1:8642").is_err());
+    assert!(launcher.terminate(10).is_some_and(|s| s.success()));
+}
