@@ -457,7 +457,7 @@ fn the_console_in_chromium_previews_approves_stops_and_nudges_on_the_real_stack(
     assert!(st.is_some(), "the executor did not report stopped");
     b.wait(
         "document.getElementById('exec-state').textContent === 'stopped'",
-        15_000,
+        30_000,
     );
     b.screenshot("executor-stopped.png", Some("#exec-panel"));
 

@@ -334,13 +334,13 @@ impl Bridge {
     /// Start the forwarding threads; they end when `shutdown` is requested.
     pub fn start(self: &Arc<Self>, shutdown: &Shutdown) -> Result<(), apprentice_lcm::LcmError> {
         let ms = Duration::from_millis;
-        self.forward(channels::ROBOT_STATE, ms(30), shutdown, |_| {
+        self.forward(channels::ROBOT_STATE, ms(50), shutdown, |_| {
             Some("EST_ROBOT_STATE".into())
         })?;
-        self.forward(channels::OBJECT_POSES, ms(50), shutdown, |_| {
+        self.forward(channels::OBJECT_POSES, ms(100), shutdown, |_| {
             Some("OBJECT_POSES".into())
         })?;
-        self.forward(channels::SIM_SCENE_STATE, ms(50), shutdown, |_| {
+        self.forward(channels::SIM_SCENE_STATE, ms(100), shutdown, |_| {
             Some("SIM_SCENE_STATE".into())
         })?;
         self.forward(channels::SIM_CLOCK, ms(100), shutdown, |_| {
@@ -358,14 +358,14 @@ impl Bridge {
         self.forward(channels::TASK_STATUS, ms(0), shutdown, |_| {
             Some("TASK_STATUS".into())
         })?;
-        self.forward(channels::TAG_DETECTIONS, ms(50), shutdown, |_| {
+        self.forward(channels::TAG_DETECTIONS, ms(100), shutdown, |_| {
             Some("TAG_DETECTIONS".into())
         })?;
-        // Camera images at most 2 a second, pixels as base64 (a JSON array of numbers would be
+        // Camera images at most 1 a second, pixels as base64 (a JSON array of numbers would be
         // ~4x larger).
         self.forward_as(
             channels::CAMERA_IMAGE,
-            ms(500),
+            ms(1000),
             shutdown,
             |_| Some("CAMERA_IMAGE".into()),
             camera_json,

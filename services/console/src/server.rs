@@ -184,9 +184,16 @@ async fn session(mut socket: WebSocket, bridge: Arc<Bridge>) {
                     }
                 }
                 Err(RecvError::Lagged(n)) => {
+                    // A slow page missed n messages: send the latest of every channel again, so
+                    // that what it shows (executor state, robot, plans) is current.
                     let note = json!({"lagged": n}).to_string();
                     if socket.send(WsMessage::Text(note.into())).await.is_err() {
                         return;
+                    }
+                    for t in bridge.snapshot() {
+                        if socket.send(WsMessage::Text(t.to_string().into())).await.is_err() {
+                            return;
+                        }
                     }
                 }
                 Err(RecvError::Closed) => return,

@@ -581,8 +581,8 @@ let lastRender = -1e9;
 function frame(now) {
   stepPlayback(now);
   controls.update();
-  // at most 20 frames a second
-  if (dirty && now - lastRender >= 50) {
+  // at most 15 frames a second
+  if (dirty && now - lastRender >= 66) {
     dirty = false;
     lastRender = now;
     renderer.render(scene, camera);
