@@ -10,8 +10,11 @@ need=()
 for pkg in iproute2 util-linux liblcm-bin libglib2.0-0 python3-venv gcc pkg-config; do
     dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || need+=("$pkg")
 done
-# npm installs Foxglove's schema package for the Foxglove log tests (tools/foxglove-schemas.sh).
+# npm installs Foxglove's schema package for the Foxglove log tests (tools/foxglove-schemas.sh)
+# and the operator console's build and browser-test packages (services/console/web).
 command -v npm >/dev/null 2>&1 || need+=(nodejs npm)
+# The console's browser tests (tests/console.rs) drive Debian's chromium headless.
+dpkg-query -W -f='${Status}' chromium 2>/dev/null | grep -q "install ok installed" || need+=(chromium)
 if [ ${#need[@]} -gt 0 ]; then
     if [ "$(id -u)" != "0" ]; then
         echo "setup: missing Debian packages: ${need[*]} (run as root, or apt-get install them)" >&2
@@ -33,3 +36,13 @@ fi
 
 # Foxglove's published JSON Schemas (npm @foxglove/schemas), for tests/foxglove.rs.
 tools/foxglove-schemas.sh
+
+# The operator console's build dependencies (three.js, esbuild, playwright-core; pinned in
+# services/console/web/package-lock.json, never committed): services/console/build.rs bundles
+# the page with them. Reinstalled when the lock file changes.
+web=services/console/web
+web_stamp="$web/node_modules/.installed-$(sha256sum "$web/package-lock.json" | cut -c1-16)"
+if [ ! -f "$web_stamp" ]; then
+    npm ci --silent --no-audit --no-fund --prefix "$web" >/dev/null
+    touch "$web_stamp"
+fi
