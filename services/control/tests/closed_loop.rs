@@ -649,3 +649,41 @@ effector = "right"
         assert!(gx <= s.h[r] + 1e-6, "ineq row {r}: {gx} > {}", s.h[r]);
     }
 }
+
+#[test]
+fn a_joint_driven_into_its_position_limit_stops_at_it() {
+    let mut sim = Sim::new("iiwa14");
+    let t0 = sim.tool("flange");
+    // Only joint 1 moves; perception's target runs ahead of the tool, 0.3 rad further about the
+    // base axis on every tick, so it pulls joint 1 into its +2.97 rad limit.
+    let toml = r#"
+[limits]
+joints = ["iiwa_joint_1"]
+[[target]]
+effector = "flange"
+orientation_weight = 0.0
+max_speed_mps = 1.0
+"#;
+    let mut ctl = controller(&sim, toml);
+    let _ = t0;
+    let j1 = sim.robot.model.dof_index("iiwa_joint_1").unwrap();
+    let hi = sim.robot.model.upper_limits()[j1];
+    let lo = sim.robot.model.lower_limits()[j1];
+    let mut extreme = 0.0f64;
+    let ahead = UnitQuaternion::from_scaled_axis(Vector3::new(0.0, 0.0, 0.3));
+    for _ in 0..1000 {
+        let p = sim.tool("flange").translation;
+        ctl.inputs.targets[0] = Some(pose_at(ahead * p, UnitQuaternion::identity()));
+        sim.step(&mut ctl); // asserts within_limits on every tick
+        extreme = extreme.max(sim.q[j1].abs());
+    }
+    let q1 = sim.q[j1];
+    let gap = (hi - q1).min(q1 - lo);
+    assert!(gap < 1e-3, "joint 1 at {q1}, {gap} from its limit");
+    assert!(gap >= 0.0 && extreme <= hi.max(-lo));
+    assert!(ctl
+        .report()
+        .active_hard
+        .iter()
+        .any(|(k, d)| *k == HardKind::Joint && *d == j1));
+}
