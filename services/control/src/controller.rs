@@ -109,6 +109,8 @@ pub struct TickReport {
     /// Hard rows (kind, constraint index) whose multiplier is positive this tick.
     pub active_hard: Vec<(HardKind, usize)>,
     pub iterations: u32,
+    /// Wall time of the QP solve alone (data update + Clarabel), s.
+    pub solve_time_s: f64,
 }
 
 /// What the controller reads besides `q` each tick.
@@ -154,6 +156,8 @@ pub struct Controller {
     lines: Vec<Polyline>,
     s: Vec<f64>,
     adm_basis: Vec<Vec<Vector3<f64>>>,
+    /// Per tube: its unit direction and two lateral unit vectors.
+    tube_basis: Vec<Vec<Vector3<f64>>>,
     orient_ref: Vec<Option<UnitQuaternion<f64>>>,
     target_ref: Vec<Option<Isometry3<f64>>>,
     tube_ref: Vec<Option<UnitQuaternion<f64>>>,
@@ -372,6 +376,14 @@ impl Controller {
         p_diag.extend(weights);
         let qp = Qp::new(nvar, neq, nin, nsoc, p_diag, task.solver.max_iter);
 
+        let mut tube_basis = Vec::new();
+        for (i, t) in task.line_tube.iter().enumerate() {
+            let u = [0, 1, 2].map(|k| t.end[k] - t.start[k]);
+            tube_basis.push(orthonormal_basis(&[u]).ok_or_else(|| TaskError::Invalid {
+                field: format!("line_tube[{i}].end"),
+                detail: "must differ from start".into(),
+            })?);
+        }
         let lines: Vec<Polyline> = task
             .path
             .iter()
@@ -418,6 +430,7 @@ impl Controller {
             tube_eff,
             lines,
             adm_basis,
+            tube_basis,
             state,
             qp,
             nq,
@@ -568,9 +581,11 @@ impl Controller {
             self.qp.freeze();
             self.declared = true;
         }
+        let t0 = std::time::Instant::now();
         self.qp
             .solve()
             .map_err(|f| ControlError::Solver { status: f.status })?;
+        self.report.solve_time_s = t0.elapsed().as_secs_f64();
         // Outputs.
         self.report.qdot.fill(0.0);
         for (c, &d) in self.active.iter().enumerate() {
