@@ -913,9 +913,7 @@ impl Controller {
         for (i, t) in cfg.line_tube.iter().enumerate() {
             let e = self.tube_eff[i];
             let a = Vector3::from(t.start);
-            let u = (Vector3::from(t.end) - a).normalize();
-            let basis = orthonormal_basis(&[[u.x, u.y, u.z]])
-                .ok_or_else(|| ControlError::Internal("line_tube direction has no basis".into()))?;
+            let basis = &self.tube_basis[i];
             let l = self.tools[e].p - a;
             let h = 1.0 / kh;
             // s = b - A x in SOC: (r, e1·l + h e1·v, e2·l + h e2·v)

@@ -4,6 +4,7 @@
 use clap::Subcommand;
 
 mod cclfd;
+mod control;
 mod lcm;
 mod logger;
 mod perception;
@@ -36,6 +37,11 @@ enum BenchCommand {
     ///
     /// No bus: `target/release/apprentice bench cclfd` (needs `tools/setup.sh --bench`).
     Cclfd(cclfd::CclfdArgs),
+    /// Reactive controller tick (apprentice-control) on iiwa14 and dual_arm, against the same
+    /// QPs solved by qpsolvers (OSQP, proxqp) and proxsuite in the same run.
+    ///
+    /// No bus: `target/release/apprentice bench control` (needs `tools/setup.sh --bench`).
+    Control(control::ControlArgs),
     /// One side of the LCM benchmark (used by `bench lcm`; the C twin is tools/bench/lcm_peer.c).
     #[command(hide = true)]
     LcmPeer(lcm::PeerArgs),
@@ -48,5 +54,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         BenchCommand::Perception(a) => perception::run(a),
         BenchCommand::Logger(a) => logger::run(a),
         BenchCommand::Cclfd(a) => cclfd::run(a),
+        BenchCommand::Control(a) => control::run(a),
     }
 }

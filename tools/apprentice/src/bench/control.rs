@@ -1,0 +1,385 @@
+//! `apprentice bench control`: the reactive controller's tick (apprentice-control) in a closed
+//! loop at 200 Hz on iiwa14 and on dual_arm (14 arm joints, two path-progress variables), and the
+//! same QPs (exported matrices of every `--every`-th tick) solved by Python peers in the same run:
+//! qpsolvers with OSQP and with proxqp, and proxsuite's dense ProxQP called directly.
+//!
+//! Timed for ours: the whole tick (forward kinematics, Jacobians, task functions, the Clarabel
+//! data update and solve) and the solve alone; for the peers: one solve call per problem
+//! (`--repeat` times each). Each peer's solution is compared with Clarabel's (infinity norm).
+//! The scenario: the tool follows a two-segment path (trapezoidal progress) with its orientation
+//! held, compliant translation, a workspace box, a TSR box around the path and an axis-lock cone,
+//! joint position and velocity limits; a scripted 5 N push along the path for 0.5 s.
+//! The peers have no second-order cones, so the scenario has no line tube.
+
+use anyhow::{bail, Context};
+use apprentice_control::{Controller, Outcome, QpSnapshot, TaskConfig};
+use apprentice_robot::nalgebra::Vector3;
+use apprentice_robot::Robot;
+use serde::Deserialize;
+use std::path::PathBuf;
+use std::process::Command;
+use std::time::Instant;
+
+#[derive(clap::Args)]
+pub struct ControlArgs {
+    /// Ticks per robot (200 Hz simulated).
+    #[arg(long, default_value_t = 2000)]
+    ticks: usize,
+    /// Export every N-th tick's QP to the peers.
+    #[arg(long, default_value_t = 10)]
+    every: usize,
+    /// Solves per exported QP for each peer.
+    #[arg(long, default_value_t = 3)]
+    repeat: usize,
+    /// Peers' absolute tolerance (Clarabel keeps its defaults, 1e-8).
+    #[arg(long, default_value_t = 1e-6)]
+    eps: f64,
+    /// Python virtualenv with qpsolvers, osqp and proxsuite (tools/python/requirements-bench.txt).
+    #[arg(long)]
+    venv: Option<PathBuf>,
+    /// Print one JSON object instead of the table.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Deserialize)]
+struct PeerRun {
+    times_s: Vec<f64>,
+    max_abs_diff: f64,
+    failed: usize,
+}
+
+#[derive(Deserialize)]
+struct Peer {
+    qpsolvers: String,
+    osqp: String,
+    proxsuite: String,
+    qpsolvers_osqp: PeerRun,
+    qpsolvers_proxqp: PeerRun,
+    proxqp_dense: PeerRun,
+}
+
+fn pct(v: &[f64], p: f64) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    if s.is_empty() {
+        return f64::NAN;
+    }
+    let i = ((p / 100.0) * (s.len() - 1) as f64).round() as usize;
+    s[i.min(s.len() - 1)]
+}
+
+fn v3(v: Vector3<f64>) -> String {
+    format!("[{}, {}, {}]", v.x, v.y, v.z)
+}
+
+/// The task block for one effector starting at tool pose (`p`, `r`).
+fn effector_task(
+    name: &str,
+    p: Vector3<f64>,
+    r: &apprentice_robot::nalgebra::Matrix3<f64>,
+    sign: f64,
+) -> String {
+    let p1 = p + Vector3::new(0.0, sign * 0.12, 0.0);
+    let p2 = p1 + Vector3::new(0.0, 0.0, -0.08);
+    let x = r.column(0).into_owned();
+    format!(
+        r#"
+[[path]]
+effector = "{name}"
+waypoints = [{}, {}, {}]
+max_speed_mps = 0.08
+max_accel_mps2 = 0.4
+force_gain_mps_per_n = 0.005
+[[orientation]]
+effector = "{name}"
+[[admittance]]
+effector = "{name}"
+directions = []
+force_n = []
+gain_mps_per_n = 0.001
+compliance_mps_per_n = 0.002
+compliance_weight = 1.0
+[[workspace]]
+effector = "{name}"
+min = [{}, {}, {}]
+max = [{}, {}, {}]
+[[tsr]]
+effector = "{name}"
+[tsr.constraint]
+origin = {{ position = {}, orientation = {{ w = 1.0, x = 0.0, y = 0.0, z = 0.0 }} }}
+ee_offset = {{ position = [0.0, 0.0, 0.0], orientation = {{ w = 1.0, x = 0.0, y = 0.0, z = 0.0 }} }}
+position_bounds_m = [[-0.03, 0.03], [-0.2, 0.2], [-0.15, 0.05]]
+rpy_bounds_rad = [[-3.141592653589793, 3.141592653589793], [-3.141592653589793, 3.141592653589793], [-3.141592653589793, 3.141592653589793]]
+[[axis_lock]]
+effector = "{name}"
+[axis_lock.constraint]
+effector_axis = [1.0, 0.0, 0.0]
+frame_axis = {}
+relation = "parallel"
+tolerance_rad = 0.2
+"#,
+        v3(p),
+        v3(p1),
+        v3(p2),
+        p.x - 0.3,
+        p.y - 0.3,
+        p.z - 0.2,
+        p.x + 0.3,
+        p.y + 0.3,
+        p.z + 0.3,
+        v3(p),
+        v3(x),
+    )
+}
+
+struct Run {
+    robot: String,
+    dofs: usize,
+    size: (usize, usize, usize, usize),
+    tick_s: Vec<f64>,
+    solve_s: Vec<f64>,
+    iterations: Vec<u32>,
+    snapshots: Vec<QpSnapshot>,
+    path_end_m: f64,
+}
+
+fn run_robot(name: &str, effectors: &[&str], joints: &str, a: &ControlArgs) -> anyhow::Result<Run> {
+    let robot = Robot::load(name)?;
+    let mut q = robot.nominal.clone();
+    let mut state = robot.model.new_state();
+    robot.model.forward_kinematics(&q, &mut state)?;
+    let mut toml = format!("[limits]\njoints = {joints}\nforce_limit_n = 60.0\n");
+    let mut ends = Vec::new();
+    for (k, e) in effectors.iter().enumerate() {
+        let f = robot
+            .end_effector(e)
+            .with_context(|| format!("{name} has no effector {e}"))?
+            .frame;
+        let pose = state.pose(f)?;
+        let sign = if k == 0 { 1.0 } else { -1.0 };
+        toml += &effector_task(e, pose.translation, &pose.rotation, sign);
+        ends.push((f, pose.translation + Vector3::new(0.0, sign * 0.12, -0.08)));
+    }
+    let task = TaskConfig::from_toml_str(&toml).context("bench task")?;
+    let mut ctl = Controller::new(&robot, task)?;
+    let dt = 0.005;
+    let mut run = Run {
+        robot: name.to_string(),
+        dofs: ctl.active_dofs().len(),
+        size: (0, 0, 0, 0),
+        tick_s: Vec::with_capacity(a.ticks),
+        solve_s: Vec::with_capacity(a.ticks),
+        iterations: Vec::with_capacity(a.ticks),
+        snapshots: Vec::new(),
+        path_end_m: 0.0,
+    };
+    for k in 0..a.ticks {
+        // A 5 N push against the first path's motion from 1.0 s to 1.5 s.
+        let push = if (200..300).contains(&k) { -5.0 } else { 0.0 };
+        ctl.inputs.wrench[0] = [0.0, push, 0.0, 0.0, 0.0, 0.0];
+        let t0 = Instant::now();
+        let out = ctl.tick(&q, dt)?;
+        run.tick_s.push(t0.elapsed().as_secs_f64());
+        if out != Outcome::Move {
+            bail!("{name}: tick {k} stopped: {out:?}");
+        }
+        let rep = ctl.report();
+        run.solve_s.push(rep.solve_time_s);
+        run.iterations.push(rep.iterations);
+        for (qi, v) in q.iter_mut().zip(&rep.qdot) {
+            *qi += v * dt;
+        }
+        if a.every > 0 && k % a.every == 0 {
+            run.snapshots.push(ctl.snapshot());
+        }
+    }
+    run.size = ctl.qp_size();
+    robot.model.forward_kinematics(&q, &mut state)?;
+    for (f, end) in ends {
+        run.path_end_m = run
+            .path_end_m
+            .max((state.pose(f)?.translation - end).norm());
+    }
+    Ok(run)
+}
+
+pub fn run(a: ControlArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        a.ticks >= 1 && a.every >= 1 && a.repeat >= 1,
+        "--ticks, --every and --repeat must be >= 1"
+    );
+    let root = super::lcm::repo_root()
+        .context("cannot find the checkout (tools/bench/control_qp.py); run from it")?;
+    let runs = [
+        run_robot("iiwa14", &["flange"], "[\"arm\"]", &a)?,
+        run_robot(
+            "dual_arm",
+            &["left", "right"],
+            "[\"left_arm\", \"right_arm\"]",
+            &a,
+        )?,
+    ];
+    let venv = a.venv.clone().unwrap_or_else(|| root.join(".venv"));
+    let python = venv.join("bin/python");
+    anyhow::ensure!(
+        python.exists(),
+        "{} not found: run tools/setup.sh --bench (or pass --venv DIR with qpsolvers, osqp and proxsuite)",
+        python.display()
+    );
+    let mut results = Vec::new();
+    for r in &runs {
+        let problems: Vec<_> = r
+            .snapshots
+            .iter()
+            .map(|s| {
+                serde_json::json!({"n": s.n, "p_diag": s.p_diag, "a_eq": s.a_eq, "b_eq": s.b_eq,
+                                   "g": s.g, "h": s.h, "x": s.x})
+            })
+            .collect();
+        let job = serde_json::json!({"repeat": a.repeat, "eps": a.eps, "problems": problems});
+        let tmp = std::env::temp_dir().join(format!(
+            "apprentice-bench-control-{}-{}.json",
+            r.robot,
+            std::process::id()
+        ));
+        std::fs::write(&tmp, serde_json::to_vec(&job)?)
+            .with_context(|| format!("writing {}", tmp.display()))?;
+        let out = Command::new(&python)
+            .arg(root.join("tools/bench/control_qp.py"))
+            .arg(&tmp)
+            .output()
+            .with_context(|| format!("running {}", python.display()))?;
+        let _ = std::fs::remove_file(&tmp);
+        if !out.status.success() {
+            bail!(
+                "tools/bench/control_qp.py failed ({}): {}",
+                out.status,
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        let peer: Peer = serde_json::from_slice(&out.stdout).context("control_qp.py output")?;
+        results.push(peer);
+    }
+
+    if a.json {
+        let v: Vec<_> = runs
+            .iter()
+            .zip(&results)
+            .map(|(r, p)| {
+                let peer = |name: &str, pr: &PeerRun| {
+                    serde_json::json!({"peer": name, "p50_s": pct(&pr.times_s, 50.0),
+                        "p99_s": pct(&pr.times_s, 99.0), "max_abs_diff": pr.max_abs_diff,
+                        "failed": pr.failed})
+                };
+                serde_json::json!({
+                    "robot": r.robot, "joints": r.dofs, "variables": r.size.0,
+                    "eq_rows": r.size.1, "ineq_rows": r.size.2, "ticks": r.tick_s.len(),
+                    "tick_p50_s": pct(&r.tick_s, 50.0), "tick_p99_s": pct(&r.tick_s, 99.0),
+                    "tick_max_s": pct(&r.tick_s, 100.0),
+                    "solve_p50_s": pct(&r.solve_s, 50.0), "solve_p99_s": pct(&r.solve_s, 99.0),
+                    "iterations_p50": pct(&r.iterations.iter().map(|&i| f64::from(i)).collect::<Vec<_>>(), 50.0),
+                    "path_end_error_m": r.path_end_m,
+                    "exported": r.snapshots.len(),
+                    "qpsolvers": p.qpsolvers, "osqp": p.osqp, "proxsuite": p.proxsuite,
+                    "peers": [peer("qpsolvers+osqp", &p.qpsolvers_osqp),
+                              peer("qpsolvers+proxqp", &p.qpsolvers_proxqp),
+                              peer("proxqp dense", &p.proxqp_dense)],
+                })
+            })
+            .collect();
+        println!(
+            "{}",
+            serde_json::json!({"eps": a.eps, "repeat": a.repeat, "runs": v})
+        );
+        return Ok(());
+    }
+    let us = |s: f64| format!("{:.1} us", s * 1e6);
+    if let Some(p) = results.first() {
+        println!(
+            "controller tick, 200 Hz closed loop, {} ticks per robot; peers on every {}-th tick's QP x {} \
+             (qpsolvers {}, osqp {}, proxsuite {}; eps {:e}; Clarabel 0.11.1 defaults)",
+            a.ticks, a.every, a.repeat, p.qpsolvers, p.osqp, p.proxsuite, a.eps
+        );
+    }
+    println!(
+        "{:<9} {:>6} {:>13} {:<26} {:>10} {:>10} {:>9} {:>9} {:>10}",
+        "robot",
+        "joints",
+        "vars/eq/ineq",
+        "what",
+        "p50",
+        "p99",
+        "p50 ratio",
+        "p99 ratio",
+        "max |dx|"
+    );
+    for (r, p) in runs.iter().zip(&results) {
+        let size = format!("{}/{}/{}", r.size.0, r.size.1, r.size.2);
+        let (t50, t99) = (pct(&r.tick_s, 50.0), pct(&r.tick_s, 99.0));
+        let (s50, s99) = (pct(&r.solve_s, 50.0), pct(&r.solve_s, 99.0));
+        println!(
+            "{:<9} {:>6} {:>13} {:<26} {:>10} {:>10} {:>9} {:>9} {:>10}",
+            r.robot,
+            r.dofs,
+            size,
+            "ours: whole tick",
+            us(t50),
+            us(t99),
+            "",
+            "",
+            ""
+        );
+        println!(
+            "{:<9} {:>6} {:>13} {:<26} {:>10} {:>10} {:>9} {:>9} {:>10}",
+            "",
+            "",
+            "",
+            "ours: Clarabel solve",
+            us(s50),
+            us(s99),
+            "",
+            "",
+            ""
+        );
+        for (name, pr) in [
+            ("qpsolvers + OSQP", &p.qpsolvers_osqp),
+            ("qpsolvers + proxqp", &p.qpsolvers_proxqp),
+            ("proxsuite dense (direct)", &p.proxqp_dense),
+        ] {
+            let (p50, p99) = (pct(&pr.times_s, 50.0), pct(&pr.times_s, 99.0));
+            println!(
+                "{:<9} {:>6} {:>13} {:<26} {:>10} {:>10} {:>9.2} {:>9.2} {:>10.1e}{}",
+                "",
+                "",
+                "",
+                name,
+                us(p50),
+                us(p99),
+                t50 / p50,
+                t99 / p99,
+                pr.max_abs_diff,
+                if pr.failed > 0 {
+                    format!("  ({} failed)", pr.failed)
+                } else {
+                    String::new()
+                }
+            );
+        }
+        println!(
+            "{:<9} tick max {}, Clarabel iterations p50 {}, path end error {:.2e} m",
+            "",
+            us(pct(&r.tick_s, 100.0)),
+            pct(
+                &r.iterations
+                    .iter()
+                    .map(|&i| f64::from(i))
+                    .collect::<Vec<_>>(),
+                50.0
+            ),
+            r.path_end_m
+        );
+    }
+    println!("ratios: our whole tick / the peer's solve alone (< 1: ours faster)");
+    Ok(())
+}
