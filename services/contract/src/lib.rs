@@ -19,6 +19,7 @@
 
 pub mod cclfd;
 pub mod clearn;
+pub mod collision;
 pub mod constraints;
 pub mod demo;
 mod error;
@@ -30,6 +31,7 @@ pub mod skill;
 
 pub use cclfd::CclfdModel;
 pub use clearn::{EffectorBinding, EffectorMap, KbEntry, LearnConfig, TaskModel, TaskStep};
+pub use collision::{AllowedContact, CollisionObject, CollisionRequest, CollisionShape};
 pub use constraints::{
     AxisLock, AxisRelation, Constraint, FrameRef, GoalFrame, Gripper, Interval, MoveInLine,
     PoseTarget, Residual, Role, Tsr,

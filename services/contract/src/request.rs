@@ -91,6 +91,10 @@ pub struct PlanRequest {
     pub weights: Weights,
     #[serde(default)]
     pub options: SolverOptions,
+    /// Collision avoidance (scene objects, clearance, allowed contacts). Absent: no collision
+    /// term.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub collision: Option<crate::collision::CollisionRequest>,
 }
 
 fn default_knots() -> usize {

@@ -97,6 +97,7 @@ pub fn request() -> PlanRequest {
         nominal: None,
         weights: Weights::default(),
         options: SolverOptions::default(),
+        collision: None,
     }
 }
 

@@ -13,6 +13,7 @@ use apprentice_robot::{FrameId, KinematicState, Model, Robot};
 
 use crate::attraction::{self, AttractionTerm};
 use crate::constraints::balance::{ComSupport, FootFixed};
+use crate::constraints::collision::CollisionTerm;
 use crate::constraints::{learned, limits, Linearize};
 use crate::cost::{Cost, CostRow};
 use crate::eval::Goal;
@@ -67,6 +68,8 @@ pub(crate) struct Problem<'r> {
     pub hi: Vec<f64>,
     pub vmax: Vec<f64>,
     needs_com: bool,
+    /// Collision avoidance, when the request asks for it.
+    pub collision: Option<CollisionTerm>,
 }
 
 impl<'r> Problem<'r> {
@@ -88,6 +91,7 @@ impl<'r> Problem<'r> {
             .flat_map(|(g, (e, t))| attraction::for_effector(e, t.frame, g, &t.goal, &req.weights))
             .collect();
         let cost = Cost::eq1(&layout, &checked.nominal, &req.weights, checked.dt);
+        let collision = CollisionTerm::new(robot, req)?;
         let m = &robot.model;
         Ok(Problem {
             robot,
@@ -102,6 +106,7 @@ impl<'r> Problem<'r> {
             lo: m.lower_limits().to_vec(),
             hi: m.upper_limits().to_vec(),
             vmax: robot.velocity_limits().to_vec(),
+            collision,
         })
     }
 
@@ -208,6 +213,16 @@ impl<'r> Problem<'r> {
                     report.push(limits::entry("joint_velocity", kk, e, dof(j)));
                 }
             }
+        }
+        if let Some(c) = &self.collision {
+            c.evaluate(
+                self.robot,
+                &self.layout,
+                &traj,
+                &mut ws.state,
+                &mut pieces,
+                want_report.then_some(&mut report),
+            )?;
         }
         Ok(Evaluation {
             pieces,

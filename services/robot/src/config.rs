@@ -50,6 +50,54 @@ pub struct RobotConfig {
     /// Support contacts for legged robots (feet), by name. Default: none.
     #[serde(default)]
     pub support_contacts: BTreeMap<String, SupportContactConfig>,
+    /// Collision geometry beyond the URDF's, and the allowed-collision list. Default: the URDF's
+    /// primitives only, every pair of links checked.
+    #[serde(default)]
+    pub collision: CollisionConfig,
+}
+
+/// `[collision]`: primitives for links whose URDF has none, and the pairs of links that are not
+/// checked against each other (written by `apprentice robot collision-setup`).
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CollisionConfig {
+    /// `[[collision.shapes]]`: one primitive on one link, added to the URDF's.
+    #[serde(default)]
+    pub shapes: Vec<ShapeConfig>,
+    /// `[[collision.allowed]]`: pairs of links whose contact is not a collision.
+    #[serde(default)]
+    pub allowed: Vec<AllowedPairConfig>,
+}
+
+/// `[[collision.shapes]]`
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ShapeConfig {
+    /// The link (URDF link name) the shape is fixed to.
+    pub link: String,
+    /// `box`, `cylinder`, `capsule` or `sphere`.
+    pub kind: String,
+    /// `box`: `[x, y, z]` edge lengths; `cylinder` and `capsule`: `[radius, length]` (the
+    /// capsule's length between its two sphere centres, along z); `sphere`: `[radius]`. Metres.
+    pub size: Vec<f64>,
+    /// Origin of the shape in link coordinates (as a URDF `<origin xyz>`). Default: 0.
+    #[serde(default)]
+    pub xyz: [f64; 3],
+    /// Orientation of the shape in link coordinates (as a URDF `<origin rpy>`). Default: 0.
+    #[serde(default)]
+    pub rpy: [f64; 3],
+}
+
+/// `[[collision.allowed]]`
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AllowedPairConfig {
+    pub a: String,
+    pub b: String,
+    /// Why: `adjacent` (joined by a joint), `always` (in contact in every sampled
+    /// configuration), `default` (in contact at the nominal posture), `never` (in contact in
+    /// none), or `user`.
+    pub reason: String,
 }
 
 /// `[end_effectors.<name>]`

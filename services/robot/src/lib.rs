@@ -22,6 +22,7 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+pub mod collision;
 mod config;
 mod error;
 mod kinematics;
@@ -33,7 +34,11 @@ pub mod support;
 
 pub use nalgebra;
 
-pub use config::{EndEffectorConfig, RobotConfig, SupportContactConfig};
+pub use collision::{CollisionModel, Primitive, Proximity};
+pub use config::{
+    AllowedPairConfig, CollisionConfig, EndEffectorConfig, RobotConfig, ShapeConfig,
+    SupportContactConfig,
+};
 pub use error::{ConfigError, KinematicsError, ModelError, NonFinite, RobotError};
 pub use kinematics::{KinematicState, Pose};
 pub use model::{Dof, DofKind, Frame, FrameId, LimitViolation, Model};

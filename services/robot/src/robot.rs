@@ -4,6 +4,7 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::Vector3;
 
+use crate::collision::CollisionModel;
 use crate::config::RobotConfig;
 use crate::error::{ConfigError, RobotError};
 use crate::model::{FrameId, Model};
@@ -68,6 +69,8 @@ pub struct Robot {
     pub poses: Vec<NamedPose>,
     pub camera_mount: Option<FrameId>,
     pub support_contacts: Vec<SupportContact>,
+    /// Collision geometry (URDF primitives and `[[collision.shapes]]`) and the allowed pairs.
+    pub collision: CollisionModel,
 }
 
 impl Robot {
@@ -137,6 +140,13 @@ impl Robot {
             path: config_path.clone(),
             source,
         })?;
+        let collision =
+            CollisionModel::build(&parsed, &model, &config.collision).map_err(|source| {
+                RobotError::Config {
+                    path: config_path.clone(),
+                    source,
+                }
+            })?;
         Ok(Robot {
             name: config.name.clone(),
             description: config.description.clone(),
@@ -150,6 +160,7 @@ impl Robot {
             poses: resolved.poses,
             camera_mount: resolved.camera_mount,
             support_contacts: resolved.support_contacts,
+            collision,
             config,
         })
     }

@@ -201,6 +201,7 @@ impl Task {
                 time_budget_s: cfg.plan_budget_s,
                 ..Default::default()
             },
+            collision: None,
         }
     }
 

@@ -19,6 +19,7 @@ mod perceive;
 mod plan;
 mod replay;
 mod robot;
+mod robot_collision;
 mod up;
 
 #[derive(Parser)]

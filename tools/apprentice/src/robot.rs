@@ -19,6 +19,31 @@ enum RobotCommand {
     Show {
         /// Robot name (see `robot list`) or path to its TOML/directory.
         robot: String,
+        /// Also draw the collision geometry as a PNG (three orthographic views; links of a
+        /// checked pair in contact in red) and list the shapes and the allowed pairs.
+        #[arg(long)]
+        collision: bool,
+        /// With --collision: the PNG to write [<robot>-collision.png].
+        #[arg(long)]
+        out: Option<std::path::PathBuf>,
+        /// With --collision: draw this named pose instead of the nominal posture.
+        #[arg(long)]
+        pose: Option<String>,
+    },
+    /// Generate the allowed-collision list by sampling the configuration space (pairs adjacent,
+    /// always or never in contact) and write it into the robot's TOML (a marked block that a
+    /// rerun replaces; the rest of the file is kept).
+    CollisionSetup {
+        /// Robot name or path, as for `show`.
+        robot: String,
+        /// Configurations to sample.
+        #[arg(long, default_value_t = 10000)]
+        samples: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Print the pairs; leave the TOML alone.
+        #[arg(long)]
+        dry_run: bool,
     },
     /// Print the pose of one frame in the base frame for a configuration.
     Fk {
@@ -72,7 +97,25 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        RobotCommand::Show { robot } => show(&load(&robot)?),
+        RobotCommand::Show {
+            robot,
+            collision,
+            out,
+            pose,
+        } => {
+            let robot = load(&robot)?;
+            show(&robot)?;
+            if collision {
+                show_collision(&robot, out, pose)?;
+            }
+            Ok(())
+        }
+        RobotCommand::CollisionSetup {
+            robot,
+            samples,
+            seed,
+            dry_run,
+        } => crate::robot_collision::setup(&load(&robot)?, samples, seed, dry_run),
         RobotCommand::Fk {
             robot,
             frame,
@@ -197,6 +240,51 @@ fn show(robot: &Robot) -> anyhow::Result<()> {
         let names: Vec<&str> = robot.poses.iter().map(|p| p.name.as_str()).collect();
         println!("\nnamed poses: {}", names.join(", "));
     }
+    Ok(())
+}
+
+fn show_collision(
+    robot: &Robot,
+    out: Option<std::path::PathBuf>,
+    pose: Option<String>,
+) -> anyhow::Result<()> {
+    let cm = &robot.collision;
+    println!("\ncollision shapes ({}):", cm.shapes().len());
+    for s in cm.shapes() {
+        let src = match s.source {
+            apprentice_robot::collision::ShapeSource::Urdf => "urdf",
+            apprentice_robot::collision::ShapeSource::Toml => "toml",
+        };
+        let t = s.origin.translation;
+        println!(
+            "  {:<28} {:?} at [{:.3}, {:.3}, {:.3}] ({src})",
+            frame_name(robot, s.frame),
+            s.primitive,
+            t.x,
+            t.y,
+            t.z
+        );
+    }
+    let allowed: Vec<_> = cm.allowed_pairs().collect();
+    println!(
+        "allowed pairs: {} (checked: {})",
+        allowed.len(),
+        cm.checked_pairs().len()
+    );
+    let q = match &pose {
+        Some(p) => robot
+            .pose(p)
+            .with_context(|| format!("robot `{}` has no named pose `{p}`", robot.name))?
+            .q
+            .clone(),
+        None => robot.nominal.clone(),
+    };
+    let out = out.unwrap_or_else(|| format!("{}-collision.png", robot.name).into());
+    let contacts = crate::robot_collision::draw(robot, &q, &out)?;
+    for (a, b, d) in &contacts {
+        println!("in contact: {a} / {b} ({d:.4} m)");
+    }
+    println!("wrote {}", out.display());
     Ok(())
 }
 

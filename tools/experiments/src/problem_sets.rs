@@ -95,6 +95,7 @@ fn base_request(robot: &Robot, start: Vec<f64>, knots: usize) -> PlanRequest {
             ..Weights::default()
         },
         options: SolverOptions::default(),
+        collision: None,
     }
 }
 

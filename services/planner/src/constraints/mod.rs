@@ -10,12 +10,15 @@
 //! - [`axis_lock`]: CAD posture, an effector axis parallel / perpendicular to a frame axis.
 //! - [`move_in_line`]: lateral distance to a straight line and constant orientation.
 //! - [`balance`]: feet fixed, centre of mass inside the shrunk support polygon.
+//! - [`collision`]: signed distances of links, held and scene objects above a margin, at knots
+//!   and between them (its own entry point: a pair needs two frames and two knots).
 //! - [`limits`]: joint position and velocity limits. They are not linearised: they bound every
 //!   subproblem's step (`crate::qp`), so an iterate never leaves them; the module measures them
 //!   for the report.
 
 pub mod axis_lock;
 pub mod balance;
+pub mod collision;
 pub mod limits;
 pub mod move_in_line;
 pub mod pose_target;

@@ -1,0 +1,390 @@
+//! Collision-aware planning: a plan that must go around a box, the two arms of dual_arm kept
+//! apart, a thin wall between two knots (tunnelling), and a contact the step allows. Every plan
+//! is checked independently of the planner's own samples: 200 configurations per segment,
+//! interpolated in joint space, against the robot's collision model.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use apprentice_contract::collision::{
+    AllowedContact, CollisionObject, CollisionRequest, CollisionShape,
+};
+use apprentice_contract::constraints::{Constraint, PoseTarget};
+use apprentice_contract::{Plan, PlanRequest, Pose, Status};
+use apprentice_planner::{plan, NoClock};
+use apprentice_robot::collision::Primitive;
+use apprentice_robot::nalgebra::{UnitQuaternion, Vector3};
+use apprentice_robot::{Pose as RPose, Robot};
+
+mod support;
+
+fn shape(s: &CollisionShape) -> Primitive {
+    match *s {
+        CollisionShape::Box { size } => Primitive::Box { size },
+        CollisionShape::Cylinder { radius, length } => Primitive::Cylinder { radius, length },
+        CollisionShape::Capsule { radius, length } => Primitive::Capsule { radius, length },
+        CollisionShape::Sphere { radius } => Primitive::Sphere { radius },
+    }
+}
+
+/// The smallest distance of any link to any world object along the plan, and the pair.
+fn clearance(robot: &Robot, q: &[Vec<f64>], objects: &[CollisionObject]) -> (f64, String) {
+    let m = &robot.model;
+    let mut st = m.new_state();
+    let mut best = (f64::INFINITY, String::new());
+    let mut check = |qq: &[f64]| {
+        m.forward_kinematics(qq, &mut st).unwrap();
+        for o in objects {
+            let (s, fix) = shape(&o.shape).parry_shape();
+            let iso = o.pose.iso();
+            let pose = RPose {
+                rotation: iso.rotation.to_rotation_matrix().into_inner(),
+                translation: iso.translation.vector,
+            }
+            .compose(&fix);
+            for &l in robot.collision.links() {
+                if let Some(p) = robot
+                    .collision
+                    .link_shape_proximity(&st, l, &s, &pose, 2.0, 1.0)
+                {
+                    if p.distance < best.0 {
+                        best = (
+                            p.distance,
+                            format!("{} / {}", m.frame(l).unwrap().name, o.name),
+                        );
+                    }
+                }
+            }
+        }
+    };
+    for w in q.windows(2) {
+        for i in 0..=200 {
+            let s = i as f64 / 200.0;
+            let qq: Vec<f64> = w[0]
+                .iter()
+                .zip(&w[1])
+                .map(|(a, b)| a + s * (b - a))
+                .collect();
+            check(&qq);
+        }
+    }
+    best
+}
+
+/// Self-collision clearance of the checked pairs along the plan.
+fn self_clearance(robot: &Robot, q: &[Vec<f64>]) -> (f64, String) {
+    let m = &robot.model;
+    let mut st = m.new_state();
+    let mut best = (f64::INFINITY, String::new());
+    for w in q.windows(2) {
+        for i in 0..=200 {
+            let s = i as f64 / 200.0;
+            let qq: Vec<f64> = w[0]
+                .iter()
+                .zip(&w[1])
+                .map(|(a, b)| a + s * (b - a))
+                .collect();
+            m.forward_kinematics(&qq, &mut st).unwrap();
+            for (a, b) in robot.collision.checked_pairs() {
+                if let Some(p) = robot.collision.link_proximity(&st, a, b, 0.5) {
+                    if p.distance < best.0 {
+                        let n = |f| m.frame(f).unwrap().name.clone();
+                        best = (p.distance, format!("{} / {}", n(a), n(b)));
+                    }
+                }
+            }
+        }
+    }
+    best
+}
+
+fn boxed(
+    name: &str,
+    size: [f64; 3],
+    at: Vector3<f64>,
+    rot: UnitQuaternion<f64>,
+) -> CollisionObject {
+    CollisionObject {
+        name: name.into(),
+        shape: CollisionShape::Box { size },
+        pose: Pose::from_parts(at, rot),
+        attached_to: None,
+    }
+}
+
+fn flange_path(robot: &Robot, q: &[Vec<f64>]) -> Vec<Vector3<f64>> {
+    let m = &robot.model;
+    let ee = m.frame_id("iiwa_link_ee").unwrap();
+    let mut st = m.new_state();
+    q.iter()
+        .map(|qq| {
+            m.forward_kinematics(qq, &mut st).unwrap();
+            st.translation(ee).unwrap()
+        })
+        .collect()
+}
+
+fn solved(p: &Plan) -> bool {
+    p.status.is_solved()
+}
+
+fn collision_entries(p: &Plan) -> usize {
+    p.report
+        .residuals
+        .iter()
+        .filter(|r| r.constraint == "collision")
+        .count()
+}
+
+/// An 8-knot reach whose free plan passes through the middle of the path: with a box there the
+/// plan goes around it (the planner's report and the dense check agree), and the unchanged
+/// request without `collision` still gives the free plan, to the bit.
+#[test]
+fn a_plan_goes_around_a_box_in_its_path() {
+    let r = Robot::load("iiwa14").unwrap();
+    let mut req = support::request("pose_targets", 0);
+    req.num_knots = 8;
+    let free = plan(&r, &req, &NoClock).unwrap();
+    assert!(solved(&free), "{:?}", free.status);
+    assert_eq!(collision_entries(&free), 0);
+    let path = flange_path(&r, &free.q);
+    let mid = path[4];
+    let ob = boxed("box", [0.08, 0.08, 0.08], mid, UnitQuaternion::identity());
+    let (d_free, pair) = clearance(&r, &free.q, std::slice::from_ref(&ob));
+    assert!(
+        d_free < -0.03,
+        "the free plan must pass through the box: {d_free} {pair}"
+    );
+    let mut with = req.clone();
+    with.collision = Some(CollisionRequest {
+        self_collision: false,
+        objects: vec![ob.clone()],
+        ..Default::default()
+    });
+    let p = plan(&r, &with, &NoClock).unwrap();
+    assert!(solved(&p), "{:?}", p.status);
+    let (d, pair) = clearance(&r, &p.q, std::slice::from_ref(&ob));
+    // The margin is 1 cm; between the planner's checks (1 cm of motion apart) a little of it may
+    // be used up, never the contact.
+    assert!(d > 0.005, "clearance {d} at {pair}");
+    // The report names the nearby pairs in metres; all satisfied.
+    let near: Vec<_> = p
+        .report
+        .residuals
+        .iter()
+        .filter(|e| e.constraint == "collision")
+        .collect();
+    assert!(!near.is_empty());
+    assert!(near.iter().all(|e| e.satisfied && e.target_frame == "box"));
+    assert!(near.iter().any(|e| e.frame.starts_with("iiwa_link_")));
+    // Without the term the request is the old one: same plan.
+    let again = plan(&r, &req, &NoClock).unwrap();
+    assert_eq!(again.q, free.q);
+}
+
+/// A thin plate across the path between two knots: checked at the knots only
+/// (`max_step_m = 0`) the plan "solves" with its knots either side of the plate and the motion
+/// between them through it; with the between-knot checks it does not pass through.
+#[test]
+fn a_thin_wall_between_two_knots_is_not_tunnelled() {
+    let r = Robot::load("iiwa14").unwrap();
+    let mut req = support::request("pose_targets", 0);
+    req.num_knots = 3;
+    let free = plan(&r, &req, &NoClock).unwrap();
+    assert!(solved(&free), "{:?}", free.status);
+    let path = flange_path(&r, &free.q);
+    // Across the first segment, normal along its flange motion.
+    let dir = (path[1] - path[0]).normalize();
+    let rot = UnitQuaternion::rotation_between(&Vector3::z(), &dir).unwrap();
+    let wall = boxed("wall", [0.25, 0.25, 0.004], (path[0] + path[1]) / 2.0, rot);
+    let (d_free, _) = clearance(&r, &free.q, std::slice::from_ref(&wall));
+    assert!(d_free < 0.0, "the free plan must cross the wall: {d_free}");
+    let mut knots_only = req.clone();
+    knots_only.collision = Some(CollisionRequest {
+        self_collision: false,
+        max_step_m: 0.0,
+        objects: vec![wall.clone()],
+        ..Default::default()
+    });
+    let p = plan(&r, &knots_only, &NoClock).unwrap();
+    let (d_knots, pair) = clearance(&r, &p.q, std::slice::from_ref(&wall));
+    assert!(
+        solved(&p) && d_knots < 0.0,
+        "knots only: {:?}, clearance {d_knots} ({pair})",
+        p.status
+    );
+    let mut swept = knots_only.clone();
+    swept.collision.as_mut().unwrap().max_step_m = 0.01;
+    let p = plan(&r, &swept, &NoClock).unwrap();
+    let (d, pair) = clearance(&r, &p.q, std::slice::from_ref(&wall));
+    match &p.status {
+        Status::Solved => assert!(d > 0.0, "solved through the wall: {d} at {pair}"),
+        Status::Infeasible { violated } => {
+            assert!(
+                violated
+                    .iter()
+                    .any(|v| v.constraint == "collision" && v.target_frame == "wall"),
+                "{violated:?}"
+            );
+        }
+        other => panic!("{other:?}"),
+    }
+}
+
+/// dual_arm: the left hand sent to the right hand's place (right arm held) with a loose target:
+/// without collision the hands meet; with self-collision the plan keeps every checked pair apart.
+#[test]
+fn dual_arm_keeps_its_arms_apart() {
+    let r = Robot::load("dual_arm").unwrap();
+    let m = &r.model;
+    let mut st = m.new_state();
+    m.forward_kinematics(&r.nominal, &mut st).unwrap();
+    let right_tcp = st
+        .translation(m.frame_id("right_gripper_tcp").unwrap())
+        .unwrap();
+    let left = m.frame_id("left_gripper_tcp").unwrap();
+    let left_pose = st.pose(left).unwrap().to_isometry();
+    let target = Pose::from_parts(right_tcp + Vector3::new(0.0, 0.06, 0.0), left_pose.rotation);
+    let mut req = support::request("pose_targets", 0);
+    req.robot = "dual_arm".into();
+    req.start = r.nominal.clone();
+    req.num_knots = 6;
+    req.fixed_groups = vec!["right_arm".into(), "torso".into()];
+    req.effectors[0].ee_frame = "left_gripper_tcp".into();
+    req.effectors[0].nominal_world = target;
+    req.effectors[0].constraints = vec![Constraint::PoseTarget(PoseTarget {
+        pose: target,
+        position_tolerance_m: 0.12,
+        orientation_tolerance_rad: None,
+    })];
+    req.weights.goal_position = 10000.0;
+    let free = plan(&r, &req, &NoClock).unwrap();
+    assert!(solved(&free), "{:?}", free.status);
+    let (d_free, pair) = self_clearance(&r, &free.q);
+    assert!(
+        d_free < 0.0,
+        "the free plan must bring the hands together: {d_free} {pair}"
+    );
+    let mut with = req.clone();
+    with.collision = Some(CollisionRequest::default());
+    let p = plan(&r, &with, &NoClock).unwrap();
+    assert!(solved(&p), "{:?}", p.status);
+    let (d, pair) = self_clearance(&r, &p.q);
+    assert!(d > 0.005, "self clearance {d} at {pair}");
+}
+
+/// A peg at the goal the flange must touch: not allowed, the plan cannot reach it and says so,
+/// naming the pair; allowed at the last knot only, it reaches it; allowed at the knot before
+/// only, it still cannot.
+#[test]
+fn a_contact_the_step_needs_is_allowed_at_its_knot() {
+    let r = Robot::load("iiwa14").unwrap();
+    let mut req = support::request("pose_targets", 0);
+    req.num_knots = 4;
+    req.options.max_starts = 1;
+    let Constraint::PoseTarget(t) = &req.effectors[0].constraints[0] else {
+        panic!("pose target expected")
+    };
+    let goal = t.pose.iso();
+    // A 3 cm ball 2 cm beyond the flange along its axis: the flange body overlaps it at the goal.
+    let centre = goal.translation.vector + goal.rotation * Vector3::new(0.0, 0.0, -0.02);
+    let peg = CollisionObject {
+        name: "peg".into(),
+        shape: CollisionShape::Sphere { radius: 0.03 },
+        pose: Pose::from_parts(centre, UnitQuaternion::identity()),
+        attached_to: None,
+    };
+    let with = |allowed: Vec<AllowedContact>| {
+        let mut q = req.clone();
+        q.collision = Some(CollisionRequest {
+            self_collision: false,
+            objects: vec![peg.clone()],
+            allowed,
+            ..Default::default()
+        });
+        plan(&r, &q, &NoClock).unwrap()
+    };
+    let refused = with(vec![]);
+    let Status::Infeasible { violated } = &refused.status else {
+        panic!("{:?}", refused.status)
+    };
+    assert!(
+        violated
+            .iter()
+            .any(|v| v.constraint == "collision" && v.target_frame == "peg" && v.knot == 3),
+        "{violated:?}"
+    );
+    let allowed = with(vec![AllowedContact {
+        a: "iiwa_link_*".into(),
+        b: "peg".into(),
+        knots: vec![3],
+    }]);
+    assert!(solved(&allowed), "{:?}", allowed.status);
+    let wrong_knot = with(vec![AllowedContact {
+        a: "iiwa_link_*".into(),
+        b: "peg".into(),
+        knots: vec![2],
+    }]);
+    assert!(!solved(&wrong_knot), "{:?}", wrong_knot.status);
+}
+
+#[test]
+fn bad_collision_fields_are_named() {
+    let r = Robot::load("iiwa14").unwrap();
+    let base = support::request("pose_targets", 0);
+    let err = |c: CollisionRequest| {
+        let mut q: PlanRequest = base.clone();
+        q.collision = Some(c);
+        plan(&r, &q, &NoClock).unwrap_err().to_string()
+    };
+    let ob = boxed(
+        "b",
+        [0.1, 0.1, 0.1],
+        Vector3::new(1.0, 0.0, 0.0),
+        UnitQuaternion::identity(),
+    );
+    let e = err(CollisionRequest {
+        margin_m: -0.1,
+        ..Default::default()
+    });
+    assert!(e.contains("collision.margin_m"), "{e}");
+    let e = err(CollisionRequest {
+        objects: vec![CollisionObject {
+            shape: CollisionShape::Sphere { radius: 0.0 },
+            ..ob.clone()
+        }],
+        ..Default::default()
+    });
+    assert!(e.contains("collision.objects[0].shape"), "{e}");
+    let e = err(CollisionRequest {
+        objects: vec![ob.clone(), ob.clone()],
+        ..Default::default()
+    });
+    assert!(e.contains("collision.objects[1].name"), "{e}");
+    let e = err(CollisionRequest {
+        objects: vec![CollisionObject {
+            attached_to: Some("no_link".into()),
+            ..ob.clone()
+        }],
+        ..Default::default()
+    });
+    assert!(e.contains("no_link"), "{e}");
+    let e = err(CollisionRequest {
+        objects: vec![ob.clone()],
+        allowed: vec![AllowedContact {
+            a: "iiwa_link_7".into(),
+            b: "nothing".into(),
+            knots: vec![],
+        }],
+        ..Default::default()
+    });
+    assert!(e.contains("collision.allowed[0].b"), "{e}");
+    let e = err(CollisionRequest {
+        objects: vec![ob],
+        allowed: vec![AllowedContact {
+            a: "iiwa_link_7".into(),
+            b: "b".into(),
+            knots: vec![5],
+        }],
+        ..Default::default()
+    });
+    assert!(e.contains("collision.allowed[0].knots"), "{e}");
+}

@@ -1,0 +1,239 @@
+//! Collision geometry: the shipped robots' shapes, parry's signed distances through our poses
+//! (URDF cylinders along z), `[collision]` validation, the sampling setup assistant and the
+//! generated TOML block.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use apprentice_robot::collision::{
+    allowed_by_sampling, proximity, write_setup_block, AllowedReason, ShapeSource, SETUP_BEGIN,
+    SETUP_END,
+};
+use apprentice_robot::nalgebra::{Matrix3, Vector3};
+use apprentice_robot::{ConfigError, Pose, Primitive, Robot, RobotError};
+
+fn at(x: f64, y: f64, z: f64) -> Pose {
+    Pose {
+        rotation: Matrix3::identity(),
+        translation: Vector3::new(x, y, z),
+    }
+}
+
+#[test]
+fn every_shipped_robot_has_collision_geometry() {
+    // (robot, shapes, of which from the TOML)
+    for (name, shapes, toml) in [
+        ("iiwa14", 8, 2),
+        ("dual_arm", 24, 4),
+        ("sawyer", 17, 0),
+        ("atlas", 19, 19),
+    ] {
+        let r = Robot::load(name).unwrap();
+        let cm = &r.collision;
+        assert_eq!(cm.shapes().len(), shapes, "{name}");
+        let from_toml = cm
+            .shapes()
+            .iter()
+            .filter(|s| s.source == ShapeSource::Toml)
+            .count();
+        assert_eq!(from_toml, toml, "{name}");
+        // The generated allowed list leaves pairs to check.
+        assert!(!cm.checked_pairs().is_empty(), "{name}");
+    }
+    // Every moving link of the iiwa carries geometry now (links 6 and 7 from the TOML).
+    let r = Robot::load("iiwa14").unwrap();
+    for l in 0..=7 {
+        let f = r.model.frame_id(&format!("iiwa_link_{l}")).unwrap();
+        assert!(!r.collision.shapes_of(f).is_empty(), "iiwa_link_{l}");
+    }
+}
+
+#[test]
+fn signed_distance_and_witness_points_of_two_boxes() {
+    let (b, _) = Primitive::Box {
+        size: [0.2, 0.2, 0.2],
+    }
+    .parry_shape();
+    let p = proximity(&b, &at(0.0, 0.0, 0.0), &b, &at(0.5, 0.0, 0.0), 1.0).unwrap();
+    assert!((p.distance - 0.3).abs() < 1e-9, "{p:?}");
+    assert!((p.point_a.x - 0.1).abs() < 1e-9 && (p.point_b.x - 0.4).abs() < 1e-9);
+    assert!((p.normal - Vector3::x()).norm() < 1e-9);
+    // Penetrating by 5 cm: negative distance.
+    let p = proximity(&b, &at(0.0, 0.0, 0.0), &b, &at(0.15, 0.0, 0.0), 1.0).unwrap();
+    assert!((p.distance + 0.05).abs() < 1e-9, "{p:?}");
+    // Beyond the query distance: none.
+    assert!(proximity(&b, &at(0.0, 0.0, 0.0), &b, &at(0.5, 0.0, 0.0), 0.2).is_none());
+}
+
+#[test]
+fn cylinders_run_along_z_as_in_urdf() {
+    let cyl = Primitive::Cylinder {
+        radius: 0.1,
+        length: 0.4,
+    };
+    let (c, fix) = cyl.parry_shape();
+    let (ball, _) = Primitive::Sphere { radius: 0.05 }.parry_shape();
+    let above = proximity(&c, &fix, &ball, &at(0.0, 0.0, 0.5), 1.0).unwrap();
+    assert!((above.distance - 0.25).abs() < 1e-6, "{above:?}");
+    let beside = proximity(&c, &fix, &ball, &at(0.5, 0.0, 0.0), 1.0).unwrap();
+    assert!((beside.distance - 0.35).abs() < 1e-6, "{beside:?}");
+    let capsule = Primitive::Capsule {
+        radius: 0.1,
+        length: 0.4,
+    };
+    let (c, fix) = capsule.parry_shape();
+    let above = proximity(&c, &fix, &ball, &at(0.0, 0.0, 0.5), 1.0).unwrap();
+    assert!((above.distance - 0.15).abs() < 1e-6, "{above:?}");
+}
+
+#[test]
+fn self_contacts_are_found_and_allowed_pairs_skipped() {
+    let r = Robot::load("iiwa14").unwrap();
+    let m = &r.model;
+    let mut st = m.new_state();
+    // Nominal posture: the overlapping shells of neighbours are allowed, nothing is reported.
+    m.forward_kinematics(&r.nominal, &mut st).unwrap();
+    assert_eq!(r.collision.self_contacts(&st, 0.0), vec![]);
+    // Within 80 cm: the checked pairs only (the base against the forearm and flange), each with
+    // a positive distance.
+    let near = r.collision.self_contacts(&st, 0.8);
+    assert!(!near.is_empty());
+    for (a, b, p) in &near {
+        assert!(r.collision.allowed(*a, *b).is_none());
+        assert!(p.distance > 0.0 && p.distance < 0.8, "{p:?}");
+    }
+}
+
+#[test]
+fn sampling_finds_adjacent_always_and_never_pairs_deterministically() {
+    let r = Robot::load("iiwa14").unwrap();
+    let a = allowed_by_sampling(&r.model, &r.collision, &r.nominal, 2000, 7);
+    let b = allowed_by_sampling(&r.model, &r.collision, &r.nominal, 2000, 7);
+    assert_eq!(a, b);
+    assert_eq!(a.samples, 2000);
+    // 8 links with geometry: 28 pairs.
+    assert_eq!(a.pairs, 28);
+    let reason = |x: &str, y: &str| {
+        a.allowed
+            .iter()
+            .find(|p| (p.a == x && p.b == y) || (p.a == y && p.b == x))
+            .map(|p| p.reason)
+    };
+    for l in 0..7 {
+        assert_eq!(
+            reason(&format!("iiwa_link_{l}"), &format!("iiwa_link_{}", l + 1)),
+            Some(AllowedReason::Adjacent),
+            "link {l}"
+        );
+    }
+    // The flange can fold back onto the base: in contact in some samples, so it stays checked.
+    assert_eq!(reason("iiwa_link_0", "iiwa_link_7"), None);
+    // The flange's TOML cylinder overlaps link 5's shell at the nominal posture.
+    assert_eq!(
+        reason("iiwa_link_5", "iiwa_link_7"),
+        Some(AllowedReason::Default)
+    );
+    // Counts: an always pair was in contact in all samples, a never pair in none.
+    for p in &a.allowed {
+        match p.reason {
+            AllowedReason::Always => assert_eq!(p.contacts, 2000),
+            AllowedReason::Never => assert_eq!(p.contacts, 0),
+            _ => {}
+        }
+    }
+}
+
+#[test]
+fn the_setup_block_is_replaced_and_the_rest_kept() {
+    let r = Robot::load("iiwa14").unwrap();
+    let report = allowed_by_sampling(&r.model, &r.collision, &r.nominal, 50, 1);
+    let original = "name = \"x\" # a comment\n\n[nominal]\nj = 1.0\n";
+    let once = write_setup_block(original, &report).unwrap();
+    assert!(once.starts_with(original));
+    assert!(once.contains(SETUP_BEGIN) && once.contains(SETUP_END));
+    let entries = once.matches("[[collision.allowed]]").count();
+    assert_eq!(entries, report.allowed.len());
+    // Idempotent, and text after the block survives a rerun.
+    let with_tail = format!("{once}\n# tail\n");
+    let twice = write_setup_block(&with_tail, &report).unwrap();
+    assert_eq!(twice, with_tail);
+    // A stray entry outside the block is refused, the input untouched.
+    let stray =
+        format!("{original}[[collision.allowed]]\na = \"p\"\nb = \"q\"\nreason = \"user\"\n");
+    assert!(matches!(
+        write_setup_block(&stray, &report),
+        Err(ConfigError::Invalid { .. })
+    ));
+    // Half a block is refused too.
+    let half = format!("{original}{SETUP_BEGIN}\n");
+    assert!(write_setup_block(&half, &report).is_err());
+}
+
+const URDF: &str = r#"<robot name="two">
+  <link name="base"><collision><geometry><box size="0.2 0.2 0.1"/></geometry></collision></link>
+  <link name="upper"><collision><origin xyz="0 0 0.1"/><geometry><cylinder radius="0.05" length="0.2"/></geometry></collision></link>
+  <link name="bare"/>
+  <link name="meshy"><collision><geometry><mesh filename="x.stl"/></geometry></collision></link>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="upper"/>
+    <axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="10" velocity="2"/></joint>
+  <joint name="j2" type="fixed"><parent link="upper"/><child link="bare"/></joint>
+  <joint name="j3" type="fixed"><parent link="upper"/><child link="meshy"/></joint>
+</robot>"#;
+
+const MESHY: &str = "[[collision.shapes]]\nlink = \"meshy\"\nkind = \"sphere\"\nsize = [0.05]\n";
+
+fn config_error(extra: &str) -> (String, String) {
+    let toml = format!("name = \"two\"\n{extra}");
+    match Robot::from_strs(&toml, URDF) {
+        Err(RobotError::Config { source, .. }) => match source {
+            ConfigError::Invalid { key, detail } => (key, detail),
+            ConfigError::UnknownLink { key, link } => (key, link),
+            ConfigError::Toml { message } => ("toml".into(), message),
+            other => panic!("{other:?}"),
+        },
+        other => panic!("expected a config error, got {other:?}"),
+    }
+}
+
+#[test]
+fn collision_config_errors_name_the_key() {
+    // A link with only a mesh needs primitives.
+    let (key, detail) = config_error("");
+    assert_eq!(key, "collision.shapes");
+    assert!(detail.contains("meshy"), "{detail}");
+    // With them it loads: box, cylinder, sphere.
+    let r = Robot::from_strs(&format!("name = \"two\"\n{MESHY}"), URDF).unwrap();
+    assert_eq!(r.collision.shapes().len(), 3);
+    let cases = [
+        ("[[collision.shapes]]\nlink = \"nope\"\nkind = \"box\"\nsize = [1, 1, 1]\n", "collision.shapes[1].link"),
+        ("[[collision.shapes]]\nlink = \"bare\"\nkind = \"cone\"\nsize = [1]\n", "collision.shapes[1].kind"),
+        ("[[collision.shapes]]\nlink = \"bare\"\nkind = \"box\"\nsize = [1, 1]\n", "collision.shapes[1].size"),
+        ("[[collision.shapes]]\nlink = \"bare\"\nkind = \"sphere\"\nsize = [-0.1]\n", "collision.shapes[1].size"),
+        ("[[collision.allowed]]\na = \"base\"\nb = \"nope\"\nreason = \"user\"\n", "collision.allowed[0].b"),
+        ("[[collision.allowed]]\na = \"base\"\nb = \"bare\"\nreason = \"user\"\n", "collision.allowed[0].b"),
+        ("[[collision.allowed]]\na = \"base\"\nb = \"base\"\nreason = \"user\"\n", "collision.allowed[0].b"),
+        ("[[collision.allowed]]\na = \"base\"\nb = \"upper\"\nreason = \"maybe\"\n", "collision.allowed[0].reason"),
+        ("[[collision.allowed]]\na = \"base\"\nb = \"upper\"\nreason = \"user\"\n[[collision.allowed]]\na = \"upper\"\nb = \"base\"\nreason = \"user\"\n", "collision.allowed[1].b"),
+    ];
+    for (extra, want) in cases {
+        let (key, detail) = config_error(&format!("{MESHY}{extra}"));
+        assert_eq!(key, want, "{extra}: {detail}");
+    }
+    // Unknown keys are TOML errors naming the key.
+    let (key, detail) = config_error(&format!("{MESHY}[collision]\nmargin = 1\n"));
+    assert_eq!(key, "toml");
+    assert!(detail.contains("margin"), "{detail}");
+    // A valid allowed pair takes effect.
+    let r = Robot::from_strs(
+        &format!("name = \"two\"\n{MESHY}[[collision.allowed]]\na = \"upper\"\nb = \"base\"\nreason = \"adjacent\"\n"),
+        URDF,
+    )
+    .unwrap();
+    let f = |n: &str| r.model.frame_id(n).unwrap();
+    assert_eq!(
+        r.collision.allowed(f("base"), f("upper")),
+        Some(AllowedReason::Adjacent)
+    );
+    assert_eq!(
+        r.collision.checked_pairs(),
+        vec![(f("base"), f("meshy")), (f("upper"), f("meshy"))]
+    );
+}
