@@ -1,5 +1,4 @@
-//! Collision-aware planning: a plan that must go around a box, the two arms of dual_arm kept
-//! apart, a thin wall between two knots (tunnelling), and a contact the step allows. Every plan
+//! Collision-aware planning: a plan that must go around a box, a thin wall between two knots (tunnelling), and a contact the step allows. Every plan
 //! is checked independently of the planner's own samples: 200 configurations per segment,
 //! interpolated in joint space, against the robot's collision model.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
@@ -7,7 +6,7 @@
 use apprentice_contract::collision::{
     AllowedContact, CollisionObject, CollisionRequest, CollisionShape,
 };
-use apprentice_contract::constraints::{Constraint, PoseTarget};
+use apprentice_contract::constraints::Constraint;
 use apprentice_contract::{Plan, PlanRequest, Pose, Status};
 use apprentice_planner::{plan, NoClock};
 use apprentice_robot::collision::Primitive;
@@ -64,33 +63,6 @@ fn clearance(robot: &Robot, q: &[Vec<f64>], objects: &[CollisionObject]) -> (f64
                 .map(|(a, b)| a + s * (b - a))
                 .collect();
             check(&qq);
-        }
-    }
-    best
-}
-
-/// Self-collision clearance of the checked pairs along the plan.
-fn self_clearance(robot: &Robot, q: &[Vec<f64>]) -> (f64, String) {
-    let m = &robot.model;
-    let mut st = m.new_state();
-    let mut best = (f64::INFINITY, String::new());
-    for w in q.windows(2) {
-        for i in 0..=200 {
-            let s = i as f64 / 200.0;
-            let qq: Vec<f64> = w[0]
-                .iter()
-                .zip(&w[1])
-                .map(|(a, b)| a + s * (b - a))
-                .collect();
-            m.forward_kinematics(&qq, &mut st).unwrap();
-            for (a, b) in robot.collision.checked_pairs() {
-                if let Some(p) = robot.collision.link_proximity(&st, a, b, 0.5) {
-                    if p.distance < best.0 {
-                        let n = |f| m.frame(f).unwrap().name.clone();
-                        best = (p.distance, format!("{} / {}", n(a), n(b)));
-                    }
-                }
-            }
         }
     }
     best
