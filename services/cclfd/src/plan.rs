@@ -314,6 +314,8 @@ pub fn plan_request(
             seed,
             ..Default::default()
         },
+        // The Sawyer's scene geometry is not yet turned into collision objects (issue 18).
+        collision: None,
     })
 }
 
