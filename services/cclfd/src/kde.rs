@@ -3,10 +3,13 @@
 //!
 //! `log p(x) = logsumexp_i(-|x - x_i|² / 2h²) - ln n - (d/2) ln(2π h²)`.
 //!
-//! Sampling picks a centre uniformly and adds `N(0, h² I)`. Written here (30 lines) because the
-//! Rust KDE crates found are univariate or pull in a statistics stack for this one formula.
+//! Sampling picks a centre uniformly and adds `N(0, h² I)`, the normal variates from
+//! `rand_distr`'s ziggurat (Box–Muller's ln, sqrt and cos per variate made sampling 1.4x slower
+//! than numpy's batched draws). Written here (30 lines) because the Rust KDE crates found are
+//! univariate or pull in a statistics stack for this one formula.
 
 use rand::Rng;
+use rand_distr::StandardNormal;
 
 /// A fitted density: the centres and the bandwidth.
 #[derive(Debug, Clone, PartialEq)]
@@ -54,18 +57,10 @@ impl Kde<'_> {
         let c = &self.points[rng.gen_range(0..self.points.len())];
         Some(
             c.iter()
-                .map(|m| m + self.bandwidth * std_normal(rng))
+                .map(|m| m + self.bandwidth * rng.sample::<f64, _>(StandardNormal))
                 .collect(),
         )
     }
-}
-
-/// A standard normal draw (Box–Muller).
-pub fn std_normal<R: Rng>(rng: &mut R) -> f64 {
-    // 1 - u in (0, 1]: ln never sees 0.
-    let u1: f64 = 1.0 - rng.gen::<f64>();
-    let u2: f64 = rng.gen();
-    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
 }
 
 #[cfg(test)]
