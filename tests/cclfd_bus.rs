@@ -62,6 +62,14 @@ fn run(name: &str, model: &Path) -> (Option<i32>, Value) {
             String::from_utf8_lossy(&o.stderr)
         )
     });
+    // Kept as a test artifact: the README's figures for these runs are read from here.
+    let dir = repo_root().join("target/cclfd-bus-artifacts");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(
+        dir.join(format!("{name}.json")),
+        out.lines().last().unwrap_or(""),
+    )
+    .unwrap();
     (o.status.code(), summary)
 }
 
