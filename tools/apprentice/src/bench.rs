@@ -47,6 +47,67 @@ enum BenchCommand {
     LcmPeer(lcm::PeerArgs),
 }
 
+/// A Python peer of a benchmark: `<venv>/bin/python` (`venv`, default the checkout's `.venv`
+/// that `tools/setup.sh --bench` makes) runs `tools/bench/<script>` on one JSON job file and
+/// prints its figures as JSON on stdout. `needs` names the packages for the error message when
+/// the interpreter is missing.
+pub(crate) struct PythonPeer {
+    python: std::path::PathBuf,
+    script: std::path::PathBuf,
+}
+
+impl PythonPeer {
+    pub(crate) fn new(
+        root: &std::path::Path,
+        venv: Option<&std::path::Path>,
+        script: &str,
+        needs: &str,
+    ) -> anyhow::Result<Self> {
+        let venv = venv.map_or_else(|| root.join(".venv"), std::path::Path::to_path_buf);
+        let python = venv.join("bin/python");
+        anyhow::ensure!(
+            python.exists(),
+            "{} not found: run tools/setup.sh --bench (or pass --venv DIR with {needs})",
+            python.display()
+        );
+        Ok(Self {
+            python,
+            script: root.join("tools/bench").join(script),
+        })
+    }
+
+    /// Runs the script on `job` (written to a temporary file, removed afterwards) and parses
+    /// its stdout; a failing script is an error carrying its stderr.
+    pub(crate) fn run<T: serde::de::DeserializeOwned>(
+        &self,
+        tag: &str,
+        job: &serde_json::Value,
+    ) -> anyhow::Result<T> {
+        use anyhow::Context;
+        let tmp = std::env::temp_dir().join(format!(
+            "apprentice-bench-{tag}-{}.json",
+            std::process::id()
+        ));
+        std::fs::write(&tmp, serde_json::to_vec(job)?)
+            .with_context(|| format!("writing {}", tmp.display()))?;
+        let out = std::process::Command::new(&self.python)
+            .arg(&self.script)
+            .arg(&tmp)
+            .output()
+            .with_context(|| format!("running {}", self.python.display()));
+        let _ = std::fs::remove_file(&tmp);
+        let out = out?;
+        let name = self.script.display();
+        anyhow::ensure!(
+            out.status.success(),
+            "{name} failed ({}): {}",
+            out.status,
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).with_context(|| format!("{name} output"))
+    }
+}
+
 pub fn run(args: Args) -> anyhow::Result<()> {
     match args.command {
         BenchCommand::Lcm(a) => lcm::run(a),

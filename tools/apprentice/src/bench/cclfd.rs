@@ -21,7 +21,6 @@ use apprentice_cclfd::Demonstration;
 use rand::SeedableRng;
 use serde::Deserialize;
 use std::path::PathBuf;
-use std::process::Command;
 use std::time::Instant;
 
 #[derive(clap::Args)]
@@ -123,12 +122,6 @@ pub fn run(a: CclfdArgs) -> anyhow::Result<()> {
         "dtw": {"reference": reference, "others": others},
         "kde": {"bandwidth": h, "draws": a.draws, "seed": seed, "keyframes": kfs},
     });
-    let tmp = std::env::temp_dir().join(format!(
-        "apprentice-bench-cclfd-{}.json",
-        std::process::id()
-    ));
-    std::fs::write(&tmp, serde_json::to_vec(&job)?)
-        .with_context(|| format!("writing {}", tmp.display()))?;
 
     // Ours.
     let (t_dtw, ours_dtw) = timed(a.rounds, || {
@@ -166,27 +159,13 @@ pub fn run(a: CclfdArgs) -> anyhow::Result<()> {
     });
 
     // Peers.
-    let venv = a.venv.clone().unwrap_or_else(|| root.join(".venv"));
-    let python = venv.join("bin/python");
-    anyhow::ensure!(
-        python.exists(),
-        "{} not found: run tools/setup.sh --bench (or pass --venv DIR with dtaidistance and scikit-learn)",
-        python.display()
-    );
-    let out = Command::new(&python)
-        .arg(root.join("tools/bench/cclfd_python.py"))
-        .arg(&tmp)
-        .output()
-        .with_context(|| format!("running {}", python.display()))?;
-    let _ = std::fs::remove_file(&tmp);
-    if !out.status.success() {
-        bail!(
-            "tools/bench/cclfd_python.py failed ({}): {}",
-            out.status,
-            String::from_utf8_lossy(&out.stderr)
-        );
-    }
-    let peer: Peer = serde_json::from_slice(&out.stdout).context("cclfd_python.py output")?;
+    let peer: Peer = super::PythonPeer::new(
+        &root,
+        a.venv.as_deref(),
+        "cclfd_python.py",
+        "dtaidistance and scikit-learn",
+    )?
+    .run("cclfd", &job)?;
 
     // Same results?
     let cost_rel = ours_dtw

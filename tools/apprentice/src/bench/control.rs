@@ -17,7 +17,6 @@ use apprentice_robot::nalgebra::Vector3;
 use apprentice_robot::Robot;
 use serde::Deserialize;
 use std::path::PathBuf;
-use std::process::Command;
 use std::time::Instant;
 
 #[derive(clap::Args)]
@@ -220,13 +219,12 @@ pub fn run(a: ControlArgs) -> anyhow::Result<()> {
             &a,
         )?,
     ];
-    let venv = a.venv.clone().unwrap_or_else(|| root.join(".venv"));
-    let python = venv.join("bin/python");
-    anyhow::ensure!(
-        python.exists(),
-        "{} not found: run tools/setup.sh --bench (or pass --venv DIR with qpsolvers, osqp and proxsuite)",
-        python.display()
-    );
+    let peer = super::PythonPeer::new(
+        &root,
+        a.venv.as_deref(),
+        "control_qp.py",
+        "qpsolvers, osqp and proxsuite",
+    )?;
     let mut results = Vec::new();
     for r in &runs {
         let problems: Vec<_> = r
@@ -238,28 +236,8 @@ pub fn run(a: ControlArgs) -> anyhow::Result<()> {
             })
             .collect();
         let job = serde_json::json!({"repeat": a.repeat, "eps": a.eps, "problems": problems});
-        let tmp = std::env::temp_dir().join(format!(
-            "apprentice-bench-control-{}-{}.json",
-            r.robot,
-            std::process::id()
-        ));
-        std::fs::write(&tmp, serde_json::to_vec(&job)?)
-            .with_context(|| format!("writing {}", tmp.display()))?;
-        let out = Command::new(&python)
-            .arg(root.join("tools/bench/control_qp.py"))
-            .arg(&tmp)
-            .output()
-            .with_context(|| format!("running {}", python.display()))?;
-        let _ = std::fs::remove_file(&tmp);
-        if !out.status.success() {
-            bail!(
-                "tools/bench/control_qp.py failed ({}): {}",
-                out.status,
-                String::from_utf8_lossy(&out.stderr)
-            );
-        }
-        let peer: Peer = serde_json::from_slice(&out.stdout).context("control_qp.py output")?;
-        results.push(peer);
+        let p: Peer = peer.run(&format!("control-{}", r.robot), &job)?;
+        results.push(p);
     }
 
     if a.json {
