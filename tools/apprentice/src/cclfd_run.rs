@@ -10,7 +10,7 @@ use anyhow::{bail, Context};
 use apprentice_cclfd::model::{sample, Waypoint};
 use apprentice_cclfd::plan::plan_request;
 use apprentice_contract::SkillModel;
-use apprentice_lcm::{Lcm, RecvError, TypedSubscription};
+use apprentice_lcm::{Lcm, Received, RecvError, TypedSubscription};
 use apprentice_lcmtypes::apprentice::{
     error_reply_t, exec_status_t, kb_fetch_task_t, kb_submit_task_t, kb_task_model_t,
     plan_approval_t, plan_request_t, plan_t, request_header_t, sim_reset_t, sim_scene_state_t,
@@ -80,59 +80,79 @@ impl Bus {
         None
     }
 
-    fn kb_model(&self, id: &str) -> anyhow::Result<SkillModel> {
+    /// Waits up to the timeout for a message on `sub` that `pick` accepts, polling every
+    /// `poll`; an error reply naming `refusal` (a request id) ends the wait with its error.
+    /// `silence` says what no answer at all means.
+    fn wait_for<T: apprentice_lcm::Message, R>(
+        &self,
+        sub: &TypedSubscription<T>,
+        poll: Duration,
+        refusal: Option<&str>,
+        mut pick: impl FnMut(Received<T>) -> Option<anyhow::Result<R>>,
+        silence: impl FnOnce() -> String,
+    ) -> anyhow::Result<R> {
         let deadline = Instant::now() + self.timeout;
         while Instant::now() < deadline {
-            match self.models.recv_timeout(Duration::from_millis(20)) {
-                Ok(m) if m.msg.request_id == id => {
-                    return SkillModel::from_json(&m.msg.model_json).context("the KB's model JSON");
+            match sub.recv_timeout(poll) {
+                Ok(m) => {
+                    if let Some(r) = pick(m) {
+                        return r;
+                    }
                 }
-                Ok(_) | Err(RecvError::Timeout) => {}
+                Err(RecvError::Timeout) => {}
                 Err(RecvError::Closed) => bail!("bus closed"),
             }
-            if let Some(e) = self.error_for(id) {
+            if let Some(e) = refusal.and_then(|id| self.error_for(id)) {
                 bail!(
-                    "{} refused request {id} (code {}): {}",
+                    "{} refused {} (code {}): {}",
                     e.service,
+                    e.request_id,
                     e.code,
                     e.message
                 );
             }
         }
-        bail!(
-            "no reply to {id} within {:?}: is apprentice-kb running?",
-            self.timeout
+        bail!("{} within {:?}", silence(), self.timeout)
+    }
+
+    fn kb_model(&self, id: &str) -> anyhow::Result<SkillModel> {
+        self.wait_for(
+            &self.models,
+            Duration::from_millis(20),
+            Some(id),
+            |m| {
+                (m.msg.request_id == id).then(|| {
+                    SkillModel::from_json(&m.msg.model_json).context("the KB's model JSON")
+                })
+            },
+            || format!("no reply to {id}: is apprentice-kb running?"),
         )
     }
 
     /// The measured configuration (every coordinate of `robot`, model order, clamped to the
     /// limits: the state is f32 on the wire), from a state received after `after` (utime).
     fn measured(&self, robot: &Robot, after: i64) -> anyhow::Result<Vec<f64>> {
-        let deadline = Instant::now() + self.timeout;
-        let mut q = robot.nominal.clone();
-        while Instant::now() < deadline {
-            match self.states.recv_timeout(Duration::from_millis(50)) {
-                Ok(s) if s.recv_utime >= after => {
+        let lo = robot.model.lower_limits();
+        let hi = robot.model.upper_limits();
+        self.wait_for(
+            &self.states,
+            Duration::from_millis(50),
+            None,
+            |s| {
+                (s.recv_utime >= after).then(|| {
+                    let mut q = robot.nominal.clone();
                     for (n, v) in s.msg.joint_name.iter().zip(&s.msg.joint_position) {
                         if let Some(d) = robot.model.dof_index(n) {
                             q[d] = f64::from(*v);
                         }
                     }
-                    let lo = robot.model.lower_limits();
-                    let hi = robot.model.upper_limits();
                     for (i, v) in q.iter_mut().enumerate() {
                         *v = v.clamp(lo[i], hi[i]);
                     }
-                    return Ok(q);
-                }
-                Ok(_) | Err(RecvError::Timeout) => {}
-                Err(RecvError::Closed) => bail!("bus closed"),
-            }
-        }
-        bail!(
-            "no robot state on {} within {:?}",
-            channels::ROBOT_STATE.name(),
-            self.timeout
+                    Ok(q)
+                })
+            },
+            || format!("no robot state on {}", channels::ROBOT_STATE.name()),
         )
     }
 
@@ -149,89 +169,59 @@ impl Bus {
                 reset_robot: true,
             },
         )?;
-        let deadline = Instant::now() + self.timeout;
-        while Instant::now() < deadline {
-            match self.scenes.recv_timeout(Duration::from_millis(50)) {
-                Ok(s) if s.msg.last_reset_id == id => return Ok(()),
-                Ok(_) | Err(RecvError::Timeout) => {}
-                Err(RecvError::Closed) => bail!("bus closed"),
-            }
-            if let Some(e) = self.error_for(&id) {
-                bail!(
-                    "{} refused reset {id} (code {}): {}",
-                    e.service,
-                    e.code,
-                    e.message
-                );
-            }
-        }
-        bail!(
-            "simulator did not acknowledge reset {id} within {:?}",
-            self.timeout
+        self.wait_for(
+            &self.scenes,
+            Duration::from_millis(50),
+            Some(&id),
+            |s| (s.msg.last_reset_id == id).then_some(Ok(())),
+            || format!("simulator did not acknowledge reset {id}"),
         )
     }
 
     fn plan(&self, id: &str) -> anyhow::Result<plan_t> {
-        let deadline = Instant::now() + self.timeout;
-        while Instant::now() < deadline {
-            match self.plans.recv_timeout(Duration::from_millis(20)) {
-                Ok(p) if p.msg.request_id == id => return Ok(p.msg),
-                Ok(_) | Err(RecvError::Timeout) => {}
-                Err(RecvError::Closed) => bail!("bus closed"),
-            }
-            if let Some(e) = self.error_for(id) {
-                bail!(
-                    "{} refused request {id} (code {}): {}",
-                    e.service,
-                    e.code,
-                    e.message
-                );
-            }
-        }
-        bail!(
-            "no plan for {id} within {:?}: is apprentice-planner running?",
-            self.timeout
+        self.wait_for(
+            &self.plans,
+            Duration::from_millis(20),
+            Some(id),
+            |p| (p.msg.request_id == id).then_some(Ok(p.msg)),
+            || format!("no plan for {id}: is apprentice-planner running?"),
         )
     }
 
     /// The executor's final state for `plan_id` (done, failed, refused, stopped) and its detail.
     fn executed(&self, plan_id: &str) -> anyhow::Result<(i8, String)> {
-        let deadline = Instant::now() + self.timeout;
-        while Instant::now() < deadline {
-            match self.status.recv_timeout(Duration::from_millis(20)) {
-                Ok(s) if s.msg.plan_id == plan_id => {
-                    let st = s.msg.state;
-                    if matches!(
-                        st,
-                        exec_status_t::STATE_DONE
-                            | exec_status_t::STATE_FAILED
-                            | exec_status_t::STATE_REFUSED
-                            | exec_status_t::STATE_STOPPED
-                    ) {
-                        return Ok((st, s.msg.detail));
-                    }
-                }
-                Ok(_) | Err(RecvError::Timeout) => {}
-                Err(RecvError::Closed) => bail!("bus closed"),
-            }
-        }
-        bail!("plan {plan_id} not executed within {:?}", self.timeout)
+        self.wait_for(
+            &self.status,
+            Duration::from_millis(20),
+            None,
+            |s| {
+                let st = s.msg.state;
+                let last = matches!(
+                    st,
+                    exec_status_t::STATE_DONE
+                        | exec_status_t::STATE_FAILED
+                        | exec_status_t::STATE_REFUSED
+                        | exec_status_t::STATE_STOPPED
+                );
+                (s.msg.plan_id == plan_id && last).then_some(Ok((st, s.msg.detail)))
+            },
+            || format!("plan {plan_id} not executed"),
+        )
     }
 
     /// A scene state received after `after` (utime).
     fn scene(&self, after: i64) -> anyhow::Result<sim_scene_state_t> {
-        let deadline = Instant::now() + self.timeout;
-        while Instant::now() < deadline {
-            match self.scenes.recv_timeout(Duration::from_millis(50)) {
-                Ok(s) if s.recv_utime >= after => return Ok(s.msg),
-                Ok(_) | Err(RecvError::Timeout) => {}
-                Err(RecvError::Closed) => bail!("bus closed"),
-            }
-        }
-        bail!(
-            "no {} within {:?}: is apprentice-sim running?",
-            channels::SIM_SCENE_STATE.name(),
-            self.timeout
+        self.wait_for(
+            &self.scenes,
+            Duration::from_millis(50),
+            None,
+            |s| (s.recv_utime >= after).then_some(Ok(s.msg)),
+            || {
+                format!(
+                    "no {}: is apprentice-sim running?",
+                    channels::SIM_SCENE_STATE.name()
+                )
+            },
         )
     }
 }
