@@ -17,10 +17,6 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-fn learn(demos: &Path, name: &str, out: &Path) {
-    learn_task("cup_pour_repair", demos, name, out)
-}
-
 fn learn_task(task: &str, demos: &Path, name: &str, out: &Path) {
     let config = repo_root()
         .join("services/cclfd/tests/data")
@@ -37,6 +33,111 @@ fn learn_task(task: &str, demos: &Path, name: &str, out: &Path) {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// Learns `NAME.json` (every raw demonstration of `task`: the repaired skill) and
+/// `NAME-broken.json` (the poor ones alone, `poor_file(i)` for `i` in `poor`) into `dir`.
+fn learn_repaired_and_broken(
+    dir: &Path,
+    task: &str,
+    name: &str,
+    poor: std::ops::RangeInclusive<u32>,
+    poor_file: impl Fn(u32) -> String,
+) {
+    let data = repo_root()
+        .join("services/cclfd/tests/data")
+        .join(task)
+        .join("raw");
+    learn_task(task, &data, name, &dir.join(format!("{name}.json")));
+    let only_poor = dir.join("poor");
+    std::fs::create_dir_all(&only_poor).unwrap();
+    for i in poor {
+        let f = poor_file(i);
+        std::fs::copy(data.join(&f), only_poor.join(&f)).unwrap();
+    }
+    let broken = format!("{name}-broken");
+    learn_task(
+        task,
+        &only_poor,
+        &broken,
+        &dir.join(format!("{broken}.json")),
+    );
+}
+
+fn spawn(bin: &str, args: &[&str]) -> ChildGuard {
+    ChildGuard(Some(
+        Command::new(workspace_bin(bin))
+            .args(args)
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    ))
+}
+
+/// Simulator (Sawyer in `scene`), KB (a store in `dir`), planner and executor, each its own
+/// process; and the logger into `logs` when given. Returns once every one of them serves.
+fn start_stack(
+    scene: &str,
+    dir: &Path,
+    logs: Option<&Path>,
+) -> (Vec<ChildGuard>, Option<ChildGuard>) {
+    let lcm = apprentice_lcm::Lcm::new("udpm://239.255.76.67:7667?ttl=0").unwrap();
+    let heartbeats = lcm
+        .subscribe_on(apprentice_lcmtypes::channels::HEARTBEAT, 1000)
+        .unwrap();
+    let logger = logs.map(|logs| {
+        spawn(
+            "apprentice-logger",
+            &[
+                "--out",
+                logs.to_str().unwrap(),
+                "--robot",
+                "sawyer",
+                "--no-foxglove",
+            ],
+        )
+    });
+    let store = dir.join("kb");
+    let services = vec![
+        spawn(
+            "apprentice-sim",
+            &[
+                "--robot",
+                "sawyer",
+                "--scene",
+                scene,
+                "--camera-hz",
+                "0",
+                "--speed",
+                "4",
+            ],
+        ),
+        spawn(
+            "apprentice-kb",
+            &["--store", store.to_str().unwrap(), "--robot", "sawyer"],
+        ),
+        spawn("apprentice-planner", &["--robot", "sawyer"]),
+        spawn("apprentice-executor", &["--robot", "sawyer"]),
+    ];
+    // Every service up and serving (the logger subscribed) before the first request.
+    wait_serving(&heartbeats, services.iter().chain(logger.iter()));
+    (services, logger)
+}
+
+/// Every step planned (solved) and executed (done); at least `min` of them, one holding
+/// constraints 1 and 2 together.
+fn all_steps_ran(summary: &Value, min: usize) {
+    let steps = summary["steps"].as_array().unwrap();
+    assert!(steps.len() >= min, "{summary}");
+    assert!(
+        steps
+            .iter()
+            .all(|s| s["plan_status"] == 0 && s["exec_state"] == "done"),
+        "{summary}"
+    );
+    assert!(steps
+        .iter()
+        .any(|s| s["constraints"] == serde_json::json!([1, 2])));
 }
 
 /// `apprentice cclfd run NAME --submit MODEL --seed 0 --auto-approve --reset-sim`: exit code
@@ -120,80 +221,20 @@ fn a_cclfd_pour_learned_from_the_recordings_runs_on_the_simulated_sawyer_through
         return;
     }
     let dir = temp_dir("cclfd-bus");
-    let data = repo_root().join("services/cclfd/tests/data/cup_pour_repair/raw");
     // Repaired: the 3 poor demonstrations + the constrained one; broken: the 3 poor ones.
-    learn(&data, "pour", &dir.join("pour.json"));
-    let poor = dir.join("poor");
-    std::fs::create_dir_all(&poor).unwrap();
-    for i in 1..=3 {
-        let f = format!("poor_raw_demonstration{i}.json");
-        std::fs::copy(data.join(&f), poor.join(&f)).unwrap();
-    }
-    learn(&poor, "pour-broken", &dir.join("broken.json"));
-
-    let lcm = apprentice_lcm::Lcm::new("udpm://239.255.76.67:7667?ttl=0").unwrap();
-    let heartbeats = lcm
-        .subscribe_on(apprentice_lcmtypes::channels::HEARTBEAT, 1000)
-        .unwrap();
+    learn_repaired_and_broken(&dir, "cup_pour_repair", "pour", 1..=3, |i| {
+        format!("poor_raw_demonstration{i}.json")
+    });
     let logs = dir.join("logs");
-    let spawn = |bin: &str, args: &[&str]| {
-        ChildGuard(Some(
-            Command::new(workspace_bin(bin))
-                .args(args)
-                .stderr(Stdio::null())
-                .spawn()
-                .unwrap(),
-        ))
-    };
-    let store = dir.join("kb");
-    let mut logger = spawn(
-        "apprentice-logger",
-        &[
-            "--out",
-            logs.to_str().unwrap(),
-            "--robot",
-            "sawyer",
-            "--no-foxglove",
-        ],
-    );
-    let mut services = [
-        spawn(
-            "apprentice-sim",
-            &[
-                "--robot",
-                "sawyer",
-                "--scene",
-                "cclfd_pour",
-                "--camera-hz",
-                "0",
-                "--speed",
-                "4",
-            ],
-        ),
-        spawn(
-            "apprentice-kb",
-            &["--store", store.to_str().unwrap(), "--robot", "sawyer"],
-        ),
-        spawn("apprentice-planner", &["--robot", "sawyer"]),
-        spawn("apprentice-executor", &["--robot", "sawyer"]),
-    ];
-
-    // Every service up and serving (the logger subscribed) before the first request.
-    wait_serving(&heartbeats, services.iter().chain(std::iter::once(&logger)));
+    let (mut services, logger) = start_stack("cclfd_pour", &dir, Some(&logs));
 
     let (code, good) = run("pour", &dir.join("pour.json"));
     assert_eq!(code, Some(0), "{good}");
     assert_eq!(good["executed"], true, "{good}");
     assert!(good["failed"].is_null(), "{good}");
+    all_steps_ran(&good, 10);
     let steps = good["steps"].as_array().unwrap();
     assert_eq!(steps.len() as u64, good["waypoints"].as_u64().unwrap());
-    assert!(steps.len() >= 10, "{good}");
-    assert!(
-        steps
-            .iter()
-            .all(|s| s["plan_status"] == 0 && s["exec_state"] == "done"),
-        "{good}"
-    );
     // The 4 constraint-transition keyframes of the repaired pour are among the waypoints, and
     // the upright constraint (2) reached the planner.
     let ct = steps
@@ -201,9 +242,6 @@ fn a_cclfd_pour_learned_from_the_recordings_runs_on_the_simulated_sawyer_through
         .filter(|s| s["type"] == "constraint_transition")
         .count();
     assert_eq!(ct, 4, "{good}");
-    assert!(steps
-        .iter()
-        .any(|s| s["constraints"] == serde_json::json!([1, 2])));
     assert_eq!(good["sim"]["task"], "pour");
     assert_eq!(good["sim"]["success"], true, "{good}");
     let (ok, tilt_away) = check(&good, "cup_max_tilt_away_from_plate_deg");
@@ -215,7 +253,7 @@ fn a_cclfd_pour_learned_from_the_recordings_runs_on_the_simulated_sawyer_through
 
     // The skill learned from the poor demonstrations plans and executes too, and the simulator
     // sees the cup tip far from the plate.
-    let (code, bad) = run("pour-broken", &dir.join("broken.json"));
+    let (code, bad) = run("pour-broken", &dir.join("pour-broken.json"));
     assert_eq!(code, Some(3), "{bad}");
     assert_eq!(bad["executed"], true, "{bad}");
     assert_eq!(bad["sim"]["success"], false, "{bad}");
@@ -225,7 +263,7 @@ fn a_cclfd_pour_learned_from_the_recordings_runs_on_the_simulated_sawyer_through
     for g in services.iter_mut().rev() {
         assert!(g.terminate(5).unwrap().success());
     }
-    assert!(logger.terminate(10).unwrap().success());
+    assert!(logger.unwrap().terminate(10).unwrap().success());
 
     // The log holds both runs' queries and plans, as LCM and as JSON copies.
     let files: Vec<_> = std::fs::read_dir(&logs)
@@ -295,76 +333,21 @@ fn a_cclfd_placement_learned_from_the_recordings_avoids_the_hidden_obstacle_thro
         return;
     }
     let dir = temp_dir("cclfd-bus-place");
-    let task = "place_atop_repair";
-    let data = repo_root()
-        .join("services/cclfd/tests/data")
-        .join(task)
-        .join("raw");
-    learn_task(task, &data, "place", &dir.join("place.json"));
-    let poor = dir.join("poor");
-    std::fs::create_dir_all(&poor).unwrap();
-    for i in 0..3 {
-        let f = format!("poor_demonstration{i}.json");
-        std::fs::copy(data.join(&f), poor.join(&f)).unwrap();
-    }
-    learn_task(task, &poor, "place-broken", &dir.join("broken.json"));
-    let lcm = apprentice_lcm::Lcm::new("udpm://239.255.76.67:7667?ttl=0").unwrap();
-    let heartbeats = lcm
-        .subscribe_on(apprentice_lcmtypes::channels::HEARTBEAT, 1000)
-        .unwrap();
-    let spawn = |bin: &str, args: &[&str]| {
-        ChildGuard(Some(
-            Command::new(workspace_bin(bin))
-                .args(args)
-                .stderr(Stdio::null())
-                .spawn()
-                .unwrap(),
-        ))
-    };
-    let store = dir.join("kb");
-    let mut services = [
-        spawn(
-            "apprentice-sim",
-            &[
-                "--robot",
-                "sawyer",
-                "--scene",
-                "cclfd_place",
-                "--camera-hz",
-                "0",
-                "--speed",
-                "4",
-            ],
-        ),
-        spawn(
-            "apprentice-kb",
-            &["--store", store.to_str().unwrap(), "--robot", "sawyer"],
-        ),
-        spawn("apprentice-planner", &["--robot", "sawyer"]),
-        spawn("apprentice-executor", &["--robot", "sawyer"]),
-    ];
-    wait_serving(&heartbeats, services.iter());
+    learn_repaired_and_broken(&dir, "place_atop_repair", "place", 0..=2, |i| {
+        format!("poor_demonstration{i}.json")
+    });
+    let (mut services, _) = start_stack("cclfd_place", &dir, None);
     // The repaired skill keeps the hand above the safe height over the obstacle and ends in
     // the zone.
     let (code, good) = run("place", &dir.join("place.json"));
     assert_eq!(code, Some(0), "{good}");
     assert_eq!(good["sim"]["task"], "place");
-    let steps = good["steps"].as_array().unwrap();
-    assert!(steps.len() >= 5, "{good}");
-    assert!(
-        steps
-            .iter()
-            .all(|s| s["plan_status"] == 0 && s["exec_state"] == "done"),
-        "{good}"
-    );
-    assert!(steps
-        .iter()
-        .any(|s| s["constraints"] == serde_json::json!([1, 2])));
+    all_steps_ran(&good, 5);
     assert_eq!(check(&good, "max_obstacle_depth_m"), (true, 0.0), "{good}");
     let (ok, d) = check(&good, "zone_distance_m");
     assert!(ok && d < 0.05, "{good}");
     // The skill of the poor demonstrations ends in the zone too, through the obstacle.
-    let (code, bad) = run("place-broken", &dir.join("broken.json"));
+    let (code, bad) = run("place-broken", &dir.join("place-broken.json"));
     assert_eq!(code, Some(3), "{bad}");
     assert_eq!(bad["executed"], true, "{bad}");
     let (ok, depth) = check(&bad, "max_obstacle_depth_m");
