@@ -548,6 +548,28 @@ impl CollisionModel {
         best
     }
 
+    /// The smallest gap between the bounding spheres of a shape of `a` and one of `b` at the
+    /// state (negative when they overlap; infinite when either has no geometry).
+    pub fn sphere_gap(&self, state: &KinematicState, a: FrameId, b: FrameId) -> f64 {
+        let (Ok(pa), Ok(pb)) = (state.pose(a), state.pose(b)) else {
+            return f64::INFINITY;
+        };
+        let mut best = f64::INFINITY;
+        for &i in self.shapes_of(a) {
+            let si = &self.shapes[i];
+            let ci = si.parry_pose(&pa).translation;
+            for &j in self.shapes_of(b) {
+                let sj = &self.shapes[j];
+                let cj = sj.parry_pose(&pb).translation;
+                let gap = (ci - cj).norm()
+                    - si.primitive.bounding_radius()
+                    - sj.primitive.bounding_radius();
+                best = best.min(gap);
+            }
+        }
+        best
+    }
+
     /// Pairs of checked links closer than `margin` at the state (negative = penetrating).
     pub fn self_contacts(
         &self,
@@ -582,6 +604,75 @@ pub struct SetupReport {
     /// Pairs of links with geometry considered.
     pub pairs: usize,
     pub allowed: Vec<AllowedPair>,
+    /// Pairs in contact in none of the samples that the contact search
+    /// ([`search_contact`]) brought into contact: they stay checked. Names.
+    pub found_by_search: Vec<(String, String)>,
+}
+
+/// Descent steps of [`search_contact`] from one start.
+const SEARCH_STEPS: usize = 40;
+/// Starts of the contact search per pair (the samples where it came closest).
+const SEARCH_STARTS: usize = 3;
+
+/// A local search for a configuration where links `a` and `b` touch, from `start`: Gauss-Newton
+/// steps on the pair's signed distance `d(q)` towards `d = -5 mm`, with the gradient through the
+/// witness points' Jacobians (`∇d = nᵀ (J_b(p_b) − J_a(p_a))`, as the planner's collision term
+/// linearises it), each step at most 0.2 rad per coordinate, clamped to the joint limits;
+/// `frozen` coordinates (a floating base) do not move. The configuration in contact, if one is
+/// reached within [`SEARCH_STEPS`] steps.
+///
+/// Uniform sampling misses contacts that need several joints at once: on the dual-arm robot both
+/// arms must reach across the mid-plane, and in 10 000 samples ten pairs of its 121 cross-arm
+/// pairs touched once each, the others never (several came within 6 mm), so every cross-arm pair
+/// was listed `never` and nothing kept the arms apart.
+pub fn search_contact(
+    model: &Model,
+    collision: &CollisionModel,
+    a: FrameId,
+    b: FrameId,
+    start: &[f64],
+    frozen: &BTreeSet<usize>,
+) -> Option<Vec<f64>> {
+    let n = model.dof_count();
+    let mut q = start.to_vec();
+    let mut state = model.new_state();
+    let mut ja = nalgebra::Matrix6xX::zeros(n);
+    let mut jb = nalgebra::Matrix6xX::zeros(n);
+    for _ in 0..=SEARCH_STEPS {
+        model.forward_kinematics(&q, &mut state).ok()?;
+        let p = collision.link_proximity(&state, a, b, 100.0)?;
+        if p.distance < 0.0 {
+            return Some(q);
+        }
+        let (fa, fb) = (state.pose(a).ok()?, state.pose(b).ok()?);
+        let la = fa.inverse().transform_point(&p.point_a);
+        let lb = fb.inverse().transform_point(&p.point_b);
+        model.point_jacobian(&state, a, &la, &mut ja).ok()?;
+        model.point_jacobian(&state, b, &lb, &mut jb).ok()?;
+        let mut g = vec![0.0; n];
+        let mut g2 = 0.0;
+        for (d, gd) in g.iter_mut().enumerate() {
+            if frozen.contains(&d) {
+                continue;
+            }
+            let col = jb.fixed_view::<3, 1>(0, d) - ja.fixed_view::<3, 1>(0, d);
+            *gd = p.normal.dot(&col);
+            g2 += *gd * *gd;
+        }
+        if g2 < 1e-12 {
+            return None;
+        }
+        let scale = (p.distance + 0.005) / g2;
+        for (d, x) in q.iter_mut().enumerate() {
+            let step = (scale * g[d]).clamp(-0.2, 0.2);
+            *x -= step;
+            let (lo, hi) = (model.lower_limits()[d], model.upper_limits()[d]);
+            if lo.is_finite() && hi.is_finite() {
+                *x = x.clamp(lo, hi);
+            }
+        }
+    }
+    None
 }
 
 /// The setup assistant: samples `samples` configurations uniformly within the joint limits
@@ -589,7 +680,10 @@ pub struct SetupReport {
 /// ChaCha generator, and lists the pairs of links (with geometry) that are adjacent (joined by a
 /// joint, across frames without geometry), in contact at the `nominal` posture (`default`), in
 /// every sample (`always`), or in none (`never`), as MoveIt's setup assistant does. A contact is
-/// a signed distance below zero. Hand-written `user` pairs of the model's current list are kept.
+/// a signed distance below zero. A pair in contact in none of the samples is `never` only when
+/// [`search_contact`], started from the three samples where the pair came closest, cannot bring it into
+/// contact either (rare contacts, such as the two arms of the dual-arm robot reaching across,
+/// escape uniform sampling). Hand-written `user` pairs of the model's current list are kept.
 /// Deterministic for a seed.
 pub fn allowed_by_sampling(
     model: &Model,
@@ -619,6 +713,9 @@ pub fn allowed_by_sampling(
         }
     }
     let mut contacts = vec![0usize; pairs.len()];
+    // Per pair, the samples whose shapes came closest (bounding spheres' gap), closest first:
+    // where the contact search starts for a pair never in contact.
+    let mut closest: Vec<Vec<(f64, Vec<f64>)>> = vec![Vec::new(); pairs.len()];
     let mut at_nominal = vec![false; pairs.len()];
     let mut state = model.new_state();
     if model.forward_kinematics(nominal, &mut state).is_ok() {
@@ -654,8 +751,26 @@ pub fn allowed_by_sampling(
                 .is_some_and(|p| p.distance < 0.0)
             {
                 contacts[k] += 1;
+            } else if contacts[k] == 0 {
+                let gap = collision.sphere_gap(&state, a, b);
+                let c = &mut closest[k];
+                if c.len() < SEARCH_STARTS || gap < c[c.len() - 1].0 {
+                    let at = c.partition_point(|(g, _)| *g <= gap);
+                    c.insert(at, (gap, q.clone()));
+                    c.truncate(SEARCH_STARTS);
+                }
             }
         }
+    }
+    let mut found_by_search = Vec::new();
+    let mut searched = vec![false; pairs.len()];
+    for (k, &(a, b)) in pairs.iter().enumerate() {
+        if samples == 0 || contacts[k] > 0 || adjacent.contains(&(a, b)) || at_nominal[k] {
+            continue;
+        }
+        searched[k] = closest[k]
+            .iter()
+            .any(|(_, start)| search_contact(model, collision, a, b, start, &floating).is_some());
     }
     let name = |f: FrameId| model.frames()[f.index()].name.clone();
     let mut allowed = Vec::new();
@@ -668,9 +783,12 @@ pub fn allowed_by_sampling(
             Some(AllowedReason::Always)
         } else if at_nominal[k] {
             Some(AllowedReason::Default)
-        } else if contacts[k] == 0 {
+        } else if contacts[k] == 0 && !searched[k] {
             Some(AllowedReason::Never)
         } else {
+            if searched[k] {
+                found_by_search.push((name(a), name(b)));
+            }
             None
         };
         if let Some(reason) = reason {
@@ -686,6 +804,7 @@ pub fn allowed_by_sampling(
         samples,
         pairs: pairs.len(),
         allowed,
+        found_by_search,
     }
 }
 

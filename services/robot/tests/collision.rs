@@ -4,8 +4,8 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use apprentice_robot::collision::{
-    allowed_by_sampling, proximity, write_setup_block, AllowedReason, ShapeSource, SETUP_BEGIN,
-    SETUP_END,
+    allowed_by_sampling, proximity, search_contact, write_setup_block, AllowedReason, ShapeSource,
+    SETUP_BEGIN, SETUP_END,
 };
 use apprentice_robot::nalgebra::{Matrix3, Vector3};
 use apprentice_robot::{ConfigError, Pose, Primitive, Robot, RobotError};
@@ -139,6 +139,82 @@ fn sampling_finds_adjacent_always_and_never_pairs_deterministically() {
             _ => {}
         }
     }
+}
+
+/// Cross-arm pairs of the dual-arm robot: uniform sampling alone lists (almost) all of them
+/// `never`; the contact search brings the ones that can touch into contact, so they stay checked.
+#[test]
+fn dual_arm_cross_arm_pairs_that_can_touch_stay_checked() {
+    let r = Robot::load("dual_arm").unwrap();
+    let name = |f: apprentice_robot::FrameId| r.model.frames()[f.index()].name.clone();
+    let cross = |a: &str, b: &str| {
+        (a.starts_with("left_") && b.starts_with("right_"))
+            || (a.starts_with("right_") && b.starts_with("left_"))
+    };
+    let report = allowed_by_sampling(&r.model, &r.collision, &r.nominal, 300, 3);
+    let never_cross: Vec<&_> = report
+        .allowed
+        .iter()
+        .filter(|p| p.reason == AllowedReason::Never && cross(&p.a, &p.b))
+        .collect();
+    let searched_cross = report
+        .found_by_search
+        .iter()
+        .filter(|(a, b)| cross(a, b))
+        .count();
+    // 11 x 11 links with geometry on the two arms.
+    assert!(searched_cross >= 40, "{searched_cross} found by the search");
+    println!(
+        "cross-arm pairs: {searched_cross} brought into contact by the search, {} never",
+        never_cross.len()
+    );
+    for (a, b) in [
+        ("left_gripper_palm", "right_gripper_palm"),
+        ("left_iiwa_link_7", "right_iiwa_link_7"),
+        ("left_iiwa_link_5", "right_iiwa_link_6"),
+    ] {
+        assert!(
+            report
+                .found_by_search
+                .iter()
+                .any(|(x, y)| (x == a && y == b) || (x == b && y == a)),
+            "{a} / {b}"
+        );
+    }
+    // The two arm bases are bolted to the torso 0.44 m apart: never in contact.
+    let bases = report
+        .allowed
+        .iter()
+        .find(|p| {
+            (p.a == "left_iiwa_link_0" && p.b == "right_iiwa_link_0")
+                || (p.a == "right_iiwa_link_0" && p.b == "left_iiwa_link_0")
+        })
+        .map(|p| p.reason);
+    assert_eq!(bases, Some(AllowedReason::Never));
+
+    // The shipped list (generated with the search) checks the cross-arm pairs that can touch, and
+    // the search's configuration is a real contact.
+    let checked: Vec<_> = r
+        .collision
+        .checked_pairs()
+        .into_iter()
+        .filter(|&(a, b)| cross(&name(a), &name(b)))
+        .collect();
+    assert!(
+        checked.len() >= 40,
+        "{} cross-arm pairs checked",
+        checked.len()
+    );
+    let palm = |side: &str| r.model.frame_id(&format!("{side}_gripper_palm")).unwrap();
+    let (a, b) = (palm("left"), palm("right"));
+    assert!(checked.contains(&(a.min(b), a.max(b))));
+    let frozen = Default::default();
+    let q = search_contact(&r.model, &r.collision, a, b, &r.nominal, &frozen).unwrap();
+    assert!(r.model.within_limits(&q, 1e-12));
+    let mut st = r.model.new_state();
+    r.model.forward_kinematics(&q, &mut st).unwrap();
+    let p = r.collision.link_proximity(&st, a, b, 0.0).unwrap();
+    assert!(p.distance < 0.0, "{p:?}");
 }
 
 #[test]

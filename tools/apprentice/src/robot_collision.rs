@@ -38,7 +38,16 @@ pub fn setup(robot: &Robot, samples: usize, seed: u64, dry_run: bool) -> anyhow:
         count(AllowedReason::User),
         report.pairs - report.allowed.len()
     );
+    if !report.found_by_search.is_empty() {
+        println!(
+            "{} pairs in contact in none of the samples were brought into contact by the search and stay checked",
+            report.found_by_search.len()
+        );
+    }
     if dry_run {
+        for (a, b) in &report.found_by_search {
+            println!("  {a} / {b}: checked (found by the contact search)");
+        }
         for p in &report.allowed {
             println!("  {} / {}: {}", p.a, p.b, p.reason.as_str());
         }
