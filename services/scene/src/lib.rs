@@ -5,6 +5,7 @@
 //!   boxes, poses and physical roles, the [`Task`] whose success checks apply, randomisation.
 //! - [`physical`]: the simulator's part of a scene file (grasp regions, container, bore, hinge,
 //!   button, check thresholds, randomisation groups, render settings).
+//! - [`collision`]: the scene's collision solids (table, container walls, bore walls, boxes).
 //! - [`task`]: [`Task`], the tasks a scene can carry.
 //! - [`detector`]: the AprilTag detector settings of a scene file and the tag family names (the
 //!   detector itself is apprentice-perception's).
@@ -22,6 +23,7 @@
 #![deny(unsafe_code)]
 
 pub mod camera;
+pub mod collision;
 pub mod detector;
 pub mod error;
 pub mod image;
@@ -34,6 +36,7 @@ pub mod task;
 pub mod tag36h11;
 
 pub use camera::Intrinsics;
+pub use collision::{SceneSolid, Solid};
 pub use detector::{DetectorConfig, Family};
 pub use error::{
     BufferSizeError, DetectorConfigError, IntrinsicsError, RenderError, SceneError, UnknownFamily,
