@@ -341,3 +341,105 @@ fn bad_collision_fields_are_named() {
     });
     assert!(e.contains("collision.allowed[0].knots"), "{e}");
 }
+
+/// The smallest distance between a link of the left arm and one of the right along the plan
+/// (200 configurations per segment), and the pair.
+fn cross_arm_clearance(robot: &Robot, q: &[Vec<f64>]) -> (f64, String) {
+    let m = &robot.model;
+    let name = |f: apprentice_robot::FrameId| m.frame(f).unwrap().name.clone();
+    let lefts: Vec<_> = robot
+        .collision
+        .links()
+        .iter()
+        .copied()
+        .filter(|&l| name(l).starts_with("left_"))
+        .collect();
+    let rights: Vec<_> = robot
+        .collision
+        .links()
+        .iter()
+        .copied()
+        .filter(|&l| name(l).starts_with("right_"))
+        .collect();
+    let mut st = m.new_state();
+    let mut best = (f64::INFINITY, String::new());
+    for w in q.windows(2) {
+        for i in 0..=200 {
+            let s = i as f64 / 200.0;
+            let qq: Vec<f64> = w[0]
+                .iter()
+                .zip(&w[1])
+                .map(|(a, b)| a + s * (b - a))
+                .collect();
+            m.forward_kinematics(&qq, &mut st).unwrap();
+            for &a in &lefts {
+                for &b in &rights {
+                    if let Some(p) = robot.collision.link_proximity(&st, a, b, 1.0) {
+                        if p.distance < best.0 {
+                            best = (p.distance, format!("{} / {}", name(a), name(b)));
+                        }
+                    }
+                }
+            }
+        }
+    }
+    best
+}
+
+/// Self-collision on the dual-arm robot: both hands sent to points 10 cm apart in front of the
+/// torso (position only). Without the term the two open grippers (16 cm wide along their
+/// closing axes) end inside each other; with it the plan keeps every cross-arm pair apart, so
+/// the robot's allowed-collision list must leave those pairs checked.
+#[test]
+fn the_two_arms_plans_avoid_each_other() {
+    let r = Robot::load("dual_arm").unwrap();
+    let m = &r.model;
+    let mut st = m.new_state();
+    m.forward_kinematics(&r.nominal, &mut st).unwrap();
+    let effector = |side: &str, y: f64| {
+        let tcp = m.frame_id(&format!("{side}_gripper_tcp")).unwrap();
+        let now = st.pose(tcp).unwrap();
+        let goal = Pose::from_parts(
+            Vector3::new(0.6, y, 0.95),
+            UnitQuaternion::from_matrix(&now.rotation),
+        );
+        serde_json::json!({
+            "role": side,
+            "ee_frame": format!("{side}_gripper_tcp"),
+            "goal": {"frame": {"kind": "world"}},
+            "constraints": [{"type": "pose_target", "pose": goal, "position_tolerance_m": 0.005}],
+            "nominal_world": goal,
+            "gripper": "open",
+            "hold": false,
+        })
+    };
+    let req: PlanRequest = serde_json::from_value(serde_json::json!({
+        "robot": "dual_arm",
+        "start": r.nominal,
+        "effectors": [effector("left", 0.05), effector("right", -0.05)],
+        "num_knots": 8,
+    }))
+    .unwrap();
+    let free = plan(&r, &req, &NoClock).unwrap();
+    assert!(solved(&free), "{:?}", free.status);
+    let (d_free, pair_free) = cross_arm_clearance(&r, &free.q);
+    assert!(
+        d_free < 0.0,
+        "the free plan must collide: {d_free} {pair_free}"
+    );
+    let mut with = req.clone();
+    with.collision = Some(CollisionRequest::default());
+    let p = plan(&r, &with, &NoClock).unwrap();
+    assert!(solved(&p), "{:?}", p.status);
+    let (d, pair) = cross_arm_clearance(&r, &p.q);
+    println!("free plan: {d_free:.4} m at {pair_free}; with the term: {d:.4} m at {pair}");
+    assert!(d > 0.005, "clearance {d} at {pair}");
+    // The report names cross-arm pairs it kept apart.
+    assert!(p.report.residuals.iter().any(|e| {
+        let sides = [e.frame.split('_').next(), e.target_frame.split('_').next()];
+        e.constraint == "collision"
+            && e.satisfied
+            && sides.contains(&Some("left"))
+            && sides.contains(&Some("right"))
+    }));
+}
