@@ -23,13 +23,17 @@
 //! Optional models, all off by default (then none of the above changes): contacts and pushes
 //! ([`crate::contact`]; solved right after step 2 by the `wrench` submodule, which deflects the
 //! arm and keeps the wrench for `robot_state_t.force_torque`), and the calibration error
-//! ([`crate::calibration`]: step 2's forward kinematics use the true arm, not the URDF).
+//! ([`crate::calibration`]: step 2's forward kinematics use the true arm, not the URDF), and the
+//! collision check (the `collision` submodule, [`Sim::set_collision_check`]: links and held
+//! objects against the scene's solids and each other; a collision fails the trial).
 
 mod checks;
+mod collision;
 mod place;
 mod pour;
 mod wrench;
 
+pub use collision::{CollisionEvent, PENETRATION_TOLERANCE_M};
 pub use wrench::Wrench;
 
 use crate::calibration::{self, CalibrationModel};
@@ -172,6 +176,8 @@ pub struct Sim {
     calibration: CalibrationModel,
     /// Sim time of the last reset (the start until then), microseconds.
     reset_utime: i64,
+    /// The collision check (`None`: off; see the `collision` submodule).
+    collision: Option<Box<collision::CollisionWatch>>,
 }
 
 fn robot_err(robot: &Robot, e: impl std::fmt::Display) -> SimError {
@@ -308,6 +314,7 @@ impl Sim {
             true_model: None,
             calibration: CalibrationModel::None,
             reset_utime: cfg.start_utime,
+            collision: None,
             robot,
             scene,
             cfg,
@@ -634,6 +641,7 @@ impl Sim {
         self.update_objects();
         self.update_buttons();
         self.update_accumulators();
+        self.update_collisions();
         self.utime += dt_us.max(0);
         self.step += 1;
         Ok(())
@@ -924,6 +932,9 @@ impl Sim {
         self.last_reset_id = request_id.to_string();
         self.reset_utime = self.utime;
         if let Some(c) = &mut self.compliance {
+            c.reset();
+        }
+        if let Some(c) = &mut self.collision {
             c.reset();
         }
         Ok(())

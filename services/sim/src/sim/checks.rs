@@ -99,6 +99,7 @@ impl Sim {
         if self.support.is_some() {
             out.extend(self.balance_checks());
         }
+        out.extend(self.collision_checks());
         out
     }
 

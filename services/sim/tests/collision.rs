@@ -1,0 +1,110 @@
+//! The simulator's collision check: off by default; on, a clean start passes, a hand driven into
+//! a container wall and a held cylinder pushed into one fail the `collision` check with the pair
+//! named, a hand at an object's grasp region may touch that object, and a reset clears the
+//! record.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use apprentice_lcmtypes::apprentice::gripper_command_t;
+use apprentice_robot::Robot;
+use apprentice_sim::{Sim, SimConfig, PENETRATION_TOLERANCE_M};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+
+const DT: i64 = 10_000; // 10 ms
+
+fn sim(scene: &str) -> Sim {
+    Sim::new(
+        Robot::load("dual_arm").unwrap(),
+        apprentice_sim::scene::load(scene).unwrap(),
+        SimConfig::default(),
+    )
+    .unwrap()
+}
+
+fn step_n(sim: &mut Sim, n: usize) {
+    for _ in 0..n {
+        sim.step(DT).unwrap();
+    }
+}
+
+fn at(p: Vector3<f64>) -> Isometry3<f64> {
+    Isometry3::from_parts(Translation3::from(p), UnitQuaternion::identity())
+}
+
+fn collision_check(sim: &Sim) -> Option<(bool, f64, String)> {
+    sim.checks()
+        .into_iter()
+        .find(|c| c.name == "collision")
+        .map(|c| (c.ok, c.value, c.detail))
+}
+
+#[test]
+fn off_by_default_and_a_clean_start_passes() {
+    for scene in ["pick_drop", "extract", "door_button", "tray"] {
+        let mut s = sim(scene);
+        step_n(&mut s, 10);
+        assert_eq!(collision_check(&s), None, "{scene}");
+        s.set_collision_check(true);
+        step_n(&mut s, 10);
+        assert_eq!(
+            collision_check(&s),
+            Some((true, 0.0, String::new())),
+            "{scene}"
+        );
+        assert!(s.first_collision().is_none());
+    }
+}
+
+#[test]
+fn a_hand_in_a_container_wall_fails_with_the_pair_named_until_the_reset() {
+    let mut s = sim("pick_drop");
+    s.set_collision_check(true);
+    let tcp = s.effector_pose("left").unwrap().translation.vector;
+    // The container's +x wall (7-8 cm from its axis, 1-12 cm up) through the tool point.
+    s.set_object_pose("container", at(tcp - Vector3::new(0.075, 0.0, 0.06)));
+    step_n(&mut s, 1);
+    let e = s.first_collision().cloned().expect("a collision");
+    assert!(e.a.starts_with("left_gripper_"), "{e:?}");
+    assert_eq!(e.b, "container/wall+x", "{e:?}");
+    assert!(e.depth_m > PENETRATION_TOLERANCE_M, "{e:?}");
+    let (ok, value, detail) = collision_check(&s).unwrap();
+    assert!(!ok && value >= e.depth_m, "{value}");
+    assert!(
+        detail.starts_with(&format!("{} / container/wall+x", e.a)),
+        "{detail}"
+    );
+    assert!(!s.scene_state().success);
+    // A reset (objects back at their scene poses) clears the record.
+    s.reset(None, true, "r").unwrap();
+    step_n(&mut s, 1);
+    assert_eq!(collision_check(&s), Some((true, 0.0, String::new())));
+}
+
+#[test]
+fn a_grasp_may_touch_its_object_and_the_held_object_collides() {
+    let mut s = sim("pick_drop");
+    s.set_collision_check(true);
+    let tcp = s.effector_pose("left").unwrap().translation.vector;
+    // The cylinder at the tool point: the open fingers around it, the hand at its grasp region.
+    s.set_object_pose("cylinder", at(tcp));
+    s.command_gripper(&gripper_command_t {
+        utime: 0,
+        plan_id: String::new(),
+        effector: "left".into(),
+        close: true,
+    })
+    .unwrap();
+    step_n(&mut s, 100);
+    assert_eq!(s.held_by("cylinder"), vec!["left".to_string()]);
+    assert_eq!(collision_check(&s), Some((true, 0.0, String::new())));
+    // The container's +x wall through the lower half of the held cylinder (its top 2.5 cm
+    // below the tool point, clear of the fingers).
+    s.set_object_pose("container", at(tcp - Vector3::new(0.075, 0.0, 0.145)));
+    step_n(&mut s, 1);
+    let e = s.first_collision().cloned().expect("a collision");
+    assert_eq!(
+        (e.a.as_str(), e.b.as_str()),
+        ("cylinder", "container/wall+x")
+    );
+    assert!(e.depth_m > 0.01, "{e:?}");
+    assert!(!collision_check(&s).unwrap().0);
+}
