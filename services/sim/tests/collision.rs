@@ -68,6 +68,8 @@ fn a_hand_in_a_container_wall_fails_with_the_pair_named_until_the_reset() {
     assert!(e.depth_m > PENETRATION_TOLERANCE_M, "{e:?}");
     let (ok, value, detail) = collision_check(&s).unwrap();
     assert!(!ok && value >= e.depth_m, "{value}");
+    let deepest = s.deepest_collision().unwrap();
+    assert!((deepest.depth_m - value).abs() < 1e-12, "{deepest:?}");
     assert!(
         detail.starts_with(&format!("{} / container/wall+x", e.a)),
         "{detail}"

@@ -62,6 +62,11 @@ pub struct Args {
     /// Learning ablation: none | no-cad-posture | no-cad-trajectory | tsr-only.
     #[arg(long, default_value = "none")]
     ablation: String,
+    /// Lock step: the simulator checks every link and held object against the scene and the
+    /// robot itself along the executed motion; a collision fails the trial (`"failed":
+    /// "collision: <link> / <object> (.. mm deep)"` in the JSON).
+    #[arg(long, conflicts_with = "processes")]
+    collision_check: bool,
     /// Planner cost: `attract` (eq. 1 plus the goal attraction, the product's default) or `eq1`
     /// (the paper's eq. 1 alone: the goal weights 0), e.g. to measure ablations as the paper did.
     #[arg(long, default_value = "attract")]
@@ -88,6 +93,17 @@ pub struct Args {
     /// Where to save the JSON result [logs/].
     #[arg(long, default_value = "logs")]
     out: PathBuf,
+}
+
+/// What failed a trial: `collision: <pair> (.. mm deep)` when the collision check failed, else
+/// the first failed check's name; null when every check held.
+fn failed_check(checks: &[apprentice_lcmtypes::apprentice::sim_check_t]) -> serde_json::Value {
+    let collided = checks.iter().find(|c| !c.ok && c.name == "collision");
+    match collided.or_else(|| checks.iter().find(|c| !c.ok)) {
+        Some(c) if c.name == "collision" => format!("collision: {}", c.detail).into(),
+        Some(c) => c.name.clone().into(),
+        None => serde_json::Value::Null,
+    }
 }
 
 fn scene_name(t: PaperTask) -> &'static str {
@@ -183,6 +199,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     if contact.is_some() {
         stem.push_str("-contact");
+    }
+    if args.collision_check {
+        stem.push_str("-collide");
     }
     if args.planner != "attract" {
         stem.push('-');
@@ -286,6 +305,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 if let Some(c) = contact {
                     sim.set_contact(c)?;
                 }
+                sim.set_collision_check(args.collision_check);
                 sim.reset(Some(reset_seed), true, "demo")?;
                 let mut ex = Executor::new(robot.clone(), ExecConfig::default());
                 let scfg = SequencerConfig {
@@ -361,6 +381,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 "interventions": iv, "nudges": r.counts.nudges, "corrections": r.counts.corrections,
                 "retries": r.counts.retries,
                 "missed_keyframes": r.counts.missed_keyframes, "sim_s": r.sim_s,
+                "failed": failed_check(&r.checks),
                 "checks": r.checks.iter().map(|c| serde_json::json!({"name": c.name, "ok": c.ok, "value": c.value})).collect::<Vec<_>>(),
             }));
         }
@@ -376,6 +397,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let result = serde_json::json!({
         "robot": args.robot, "mode": mode, "seed": args.seed, "tracking_error": args.tracking_error,
         "calibration_error": args.calibration_error, "contact": args.contact,
+        "collision_check": args.collision_check,
         "ablation": args.ablation, "planner": args.planner, "wall_s": wall.elapsed().as_secs_f64(),
         "stack": if args.processes { "processes" } else { "lockstep" },
         "speed": if args.processes { Some(args.speed) } else { None },
@@ -447,4 +469,42 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         png_path.display()
     )?;
     Ok(())
+}
+
+#[cfg(test)]
+mod failed_tests {
+    use super::failed_check;
+    use apprentice_lcmtypes::apprentice::sim_check_t;
+
+    fn check(name: &str, ok: bool, detail: &str) -> sim_check_t {
+        sim_check_t {
+            name: name.into(),
+            ok,
+            value: 0.0,
+            threshold: 0.0,
+            relation: "<=".into(),
+            detail: detail.into(),
+        }
+    }
+
+    #[test]
+    fn a_collision_names_the_pair_before_other_failures() {
+        let pair = "left_gripper_palm / container/wall+x (4.0 mm deep)";
+        let checks = [
+            check("cylinder_in_container", false, ""),
+            check("collision", false, pair),
+        ];
+        assert_eq!(
+            failed_check(&checks),
+            serde_json::json!(format!("collision: {pair}"))
+        );
+        assert_eq!(
+            failed_check(&checks[..1]),
+            serde_json::json!("cylinder_in_container")
+        );
+        assert_eq!(
+            failed_check(&[check("collision", true, "")]),
+            serde_json::Value::Null
+        );
+    }
 }

@@ -3,8 +3,8 @@
 //! ([`apprentice_scene::collision`]: the table, container and bore walls, boxes, at the objects'
 //! poses now), and the robot's links against each other (its checked self-collision pairs). A
 //! pair deeper in contact than [`PENETRATION_TOLERANCE_M`] is a collision; the first one (and
-//! the deepest depth since the reset) make the `collision` check, which then fails the trial:
-//! `detail` names the pair (`left_gripper_palm / container/wall+x`).
+//! the deepest one since the reset) make the `collision` check, which then fails the trial:
+//! `detail` names the pairs (`left_gripper_palm / container/wall+x (3.2 mm deep; deepest ...)`).
 //!
 //! Contacts the task needs are not collisions: an effector's hand (the nearest link with
 //! geometry above its tool frame and every link below that one) against an object it holds or
@@ -56,6 +56,7 @@ pub(super) struct CollisionWatch {
     /// Per end effector: its hand links.
     hands: Vec<BTreeSet<FrameId>>,
     pub(super) first: Option<CollisionEvent>,
+    pub(super) deepest: Option<CollisionEvent>,
     pub(super) deepest_m: f64,
 }
 
@@ -136,12 +137,14 @@ impl CollisionWatch {
                 .map(|e| hand_links(robot, e.frame))
                 .collect(),
             first: None,
+            deepest: None,
             deepest_m: 0.0,
         }
     }
 
     pub(super) fn reset(&mut self) {
         self.first = None;
+        self.deepest = None;
         self.deepest_m = 0.0;
     }
 }
@@ -155,6 +158,11 @@ impl Sim {
     /// The first collision since the reset, when the check is on and one happened.
     pub fn first_collision(&self) -> Option<&CollisionEvent> {
         self.collision.as_ref().and_then(|w| w.first.as_ref())
+    }
+
+    /// The deepest collision since the reset.
+    pub fn deepest_collision(&self) -> Option<&CollisionEvent> {
+        self.collision.as_ref().and_then(|w| w.deepest.as_ref())
     }
 
     /// Whether effector `e`'s hand may touch object `i` now: it holds it, its tool point is at
@@ -263,28 +271,42 @@ impl Sim {
             hits.push((name(a), name(b), -p.distance));
         }
         for (a, b, depth) in hits {
-            watch.deepest_m = watch.deepest_m.max(depth);
+            let event = CollisionEvent {
+                a,
+                b,
+                depth_m: depth,
+                utime: self.utime,
+            };
+            if depth > watch.deepest_m {
+                watch.deepest_m = depth;
+                watch.deepest = Some(event.clone());
+            }
             if watch.first.is_none() {
-                watch.first = Some(CollisionEvent {
-                    a,
-                    b,
-                    depth_m: depth,
-                    utime: self.utime,
-                });
+                watch.first = Some(event);
             }
         }
         self.collision = Some(watch);
     }
 
     /// The `collision` check (with the check on): the deepest penetration since the reset
-    /// (0 without contact) at most [`PENETRATION_TOLERANCE_M`]; `detail` the first pair.
+    /// (0 without contact) at most [`PENETRATION_TOLERANCE_M`]; `detail` the first pair, its
+    /// depth then, and the deepest pair (`a / b (3.2 mm deep; deepest c / d, 55.5 mm)`).
     pub(super) fn collision_checks(&self) -> Vec<sim_check_t> {
         let Some(w) = &self.collision else {
             return Vec::new();
         };
-        let detail = w.first.as_ref().map_or(String::new(), |e| {
-            format!("{} / {} ({:.1} mm deep)", e.a, e.b, e.depth_m * 1e3)
-        });
+        let detail = match (&w.first, &w.deepest) {
+            (Some(e), Some(d)) => format!(
+                "{} / {} ({:.1} mm deep; deepest {} / {}, {:.1} mm)",
+                e.a,
+                e.b,
+                e.depth_m * 1e3,
+                d.a,
+                d.b,
+                d.depth_m * 1e3
+            ),
+            _ => String::new(),
+        };
         vec![super::checks::check(
             "collision",
             w.deepest_m,
