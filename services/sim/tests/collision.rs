@@ -110,3 +110,55 @@ fn a_grasp_may_touch_its_object_and_the_held_object_collides() {
     assert!(e.depth_m > 0.01, "{e:?}");
     assert!(!collision_check(&s).unwrap().0);
 }
+
+/// The two arms driven into each other: the left palm onto the right one, at the configuration
+/// the setup assistant's contact search finds; with no table and the objects far away, the
+/// check fails on a pair of the robot's own links.
+#[test]
+fn the_arms_driven_into_each_other_fail_on_a_self_collision() {
+    use apprentice_lcmtypes::apprentice::joint_command_t;
+    use apprentice_robot::collision::search_contact;
+    let mut s = sim("pick_drop");
+    s.scene_mut().table_z = None;
+    for o in ["cylinder", "container"] {
+        s.set_object_pose(o, at(Vector3::new(5.0, 0.0, 0.0)));
+    }
+    s.set_collision_check(true);
+    let robot = s.robot().clone();
+    let palm = |side: &str| {
+        robot
+            .model
+            .frame_id(&format!("{side}_gripper_palm"))
+            .unwrap()
+    };
+    let q = search_contact(
+        &robot.model,
+        &robot.collision,
+        palm("left"),
+        palm("right"),
+        &robot.nominal,
+        &Default::default(),
+    )
+    .unwrap();
+    let names: Vec<String> = robot.model.dofs().iter().map(|d| d.name.clone()).collect();
+    s.command_joints(&joint_command_t {
+        utime: 0,
+        plan_id: "test".into(),
+        num_joints: names.len() as i32,
+        positions: q.clone(),
+        max_velocity: vec![0.0; names.len()],
+        joint_names: names,
+    })
+    .unwrap();
+    for _ in 0..3000 {
+        s.step(DT).unwrap();
+        if s.setpoint() == s.target() {
+            break;
+        }
+    }
+    assert_eq!(s.setpoint(), &q[..]);
+    let e = s.first_collision().cloned().expect("a collision");
+    let link = |n: &str| robot.model.frame_id(n).is_some();
+    assert!(link(&e.a) && link(&e.b), "{e:?}");
+    assert!(!collision_check(&s).unwrap().0);
+}
