@@ -1,6 +1,7 @@
 //! The launched stack as separate processes on udpm inside a private network namespace:
 //! `apprentice up` starts apprentice-sim, apprentice-perception and apprentice-kb; their
-//! heartbeats arrive, robot states come at >= 95 Hz, joint commands move the simulated robot,
+//! heartbeats arrive, robot states come at >= 95 Hz, joint commands signed with the session's
+//! key move the simulated robot (unsigned or wrongly signed ones do not),
 //! the simulator's camera images become object poses within 1 cm of the simulator's ground
 //! truth, a SIGKILLed service is restarted (new pid, heartbeats again), and SIGTERM stops the
 //! services in reverse start order with exit status 0.
@@ -9,6 +10,8 @@
 use apprentice_lcm::Lcm;
 use apprentice_lcmtypes::apprentice::{heartbeat_t, joint_command_t};
 use apprentice_lcmtypes::channels;
+use apprentice_service::command_auth::{CommandKey, Signer};
+use apprentice_service::{Clock, SystemClock};
 use apprentice_tests::{isolated, temp_dir, workspace_bin, ChildGuard};
 use std::collections::BTreeSet;
 use std::io::{BufRead, BufReader};
@@ -84,7 +87,15 @@ fn launcher_runs_sim_perception_kb_and_stops_in_order() {
     // sim time advances 10 ms per state
     assert_eq!(last - first, (n - 1) * 10_000);
 
-    // A joint command moves the robot.
+    // Commands are authenticated (issue 19, finding 6): `up` wrote this session's key (0600),
+    // and a command without its tag, or with a tag under another key, does not move the robot.
+    let key_path = logs.join("state").join("command.key");
+    let mode = std::os::unix::fs::PermissionsExt::mode(
+        &std::fs::metadata(&key_path).unwrap().permissions(),
+    ) & 0o777;
+    assert_eq!(mode, 0o600, "{}", key_path.display());
+    let key = CommandKey::load(&key_path).unwrap();
+    let errors = lcm.subscribe_on(channels::ERROR_REPLY, 100).unwrap();
     let cmd = joint_command_t {
         utime: 0,
         plan_id: "stack-test".into(),
@@ -92,19 +103,56 @@ fn launcher_runs_sim_perception_kb_and_stops_in_order() {
         joint_names: vec!["torso_yaw".into()],
         positions: vec![0.05],
         max_velocity: vec![0.0],
+        ..Default::default()
+    };
+    let torso = |m: &apprentice_lcmtypes::bot_core::robot_state_t| {
+        let k = m.joint_name.iter().position(|j| j == "torso_yaw").unwrap();
+        m.joint_position[k]
     };
     lcm.publish_on(channels::ROBOT_COMMAND, &cmd).unwrap();
+    let mut forged = cmd.clone();
+    Signer::new(CommandKey::generate()).sign(
+        channels::ROBOT_COMMAND.name(),
+        &mut forged,
+        SystemClock.now_utime(),
+    );
+    lcm.publish_on(channels::ROBOT_COMMAND, &forged).unwrap();
+    let mut refusals = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while refusals.len() < 2 && Instant::now() < deadline {
+        if let Ok(e) = errors.recv_timeout(Duration::from_millis(100)) {
+            if e.msg.request_id == "stack-test" {
+                refusals.push(e.msg.message);
+            }
+        }
+    }
+    assert_eq!(refusals.len(), 2, "{refusals:?}");
+    assert!(
+        refusals[0].contains("carries no authentication tag"),
+        "{refusals:?}"
+    );
+    assert!(refusals[1].contains("does not verify"), "{refusals:?}");
+    // a second of robot states: still at 0
+    while states.recv_timeout(Duration::ZERO).is_ok() {}
+    let t0 = Instant::now();
+    while t0.elapsed() < Duration::from_secs(1) {
+        if let Ok(m) = states.recv_timeout(Duration::from_millis(100)) {
+            assert!(torso(&m.msg).abs() < 1e-9, "moved by an unsigned command");
+        }
+    }
+    // Signed with the session's key, it moves the robot.
+    let mut signed = cmd.clone();
+    Signer::new(key).sign(
+        channels::ROBOT_COMMAND.name(),
+        &mut signed,
+        SystemClock.now_utime(),
+    );
+    lcm.publish_on(channels::ROBOT_COMMAND, &signed).unwrap();
     let deadline = Instant::now() + Duration::from_secs(5);
     let mut moved = false;
     while !moved && Instant::now() < deadline {
         if let Ok(m) = states.recv_timeout(Duration::from_millis(100)) {
-            let k = m
-                .msg
-                .joint_name
-                .iter()
-                .position(|j| j == "torso_yaw")
-                .unwrap();
-            moved = (m.msg.joint_position[k] - 0.05).abs() < 1e-6;
+            moved = (torso(&m.msg) - 0.05).abs() < 1e-6;
         }
     }
     assert!(moved, "torso_yaw reached 0.05 rad");

@@ -867,7 +867,8 @@ pub const LCM_SOURCE_8: &str = r#"package apprentice;
 // Joint position targets (channel ROBOT_COMMAND), sent by the executor. Every named joint moves
 // towards its target at no more than its velocity limit (and no more than max_velocity[i] when
 // that is > 0); joints not named keep their last target. Unknown names make the whole command
-// rejected (counted, logged, error reply on ERROR_REPLY with request id = plan_id).
+// rejected (counted, logged, error reply on ERROR_REPLY with request id = plan_id). Negative or
+// non-finite speed caps, non-finite targets, a joint named twice are refused the same way.
 struct joint_command_t
 {
     // sender's clock (sim time when following SIM_CLOCK)
@@ -880,6 +881,13 @@ struct joint_command_t
     double  positions[num_joints];
     // per-joint speed cap, rad/s or m/s; 0 = the joint's velocity limit
     double  max_velocity[num_joints];
+    // command authentication (apprentice_service::command_auth): a counter the sender raises
+    // with every command it signs (its wall clock in microseconds, strictly increasing), and the
+    // lowercase hex HMAC-SHA256, under the session's command key, of the channel name and this
+    // message as encoded with auth_tag = "". A simulator started with a key refuses a command
+    // without a valid tag or whose counter is not above the last one accepted on its channel.
+    int64_t auth_counter;
+    string  auth_tag;
 }
 
 // Open or close one end effector's gripper (channel GRIPPER_COMMAND). For an end effector with
@@ -893,6 +901,9 @@ struct gripper_command_t
     // end effector name from the robot config ("left", "right", "left_hand", ...)
     string  effector;
     boolean close;
+    // as in joint_command_t
+    int64_t auth_counter;
+    string  auth_tag;
 }
 
 // The simulation clock (channel SIM_CLOCK), published by the simulator on every step. Services
@@ -1015,7 +1026,8 @@ pub const LCM_SCHEMA_8: &str = r#"package apprentice;
 // Joint position targets (channel ROBOT_COMMAND), sent by the executor. Every named joint moves
 // towards its target at no more than its velocity limit (and no more than max_velocity[i] when
 // that is > 0); joints not named keep their last target. Unknown names make the whole command
-// rejected (counted, logged, error reply on ERROR_REPLY with request id = plan_id).
+// rejected (counted, logged, error reply on ERROR_REPLY with request id = plan_id). Negative or
+// non-finite speed caps, non-finite targets, a joint named twice are refused the same way.
 struct joint_command_t
 {
     // sender's clock (sim time when following SIM_CLOCK)
@@ -1028,6 +1040,13 @@ struct joint_command_t
     double  positions[num_joints];
     // per-joint speed cap, rad/s or m/s; 0 = the joint's velocity limit
     double  max_velocity[num_joints];
+    // command authentication (apprentice_service::command_auth): a counter the sender raises
+    // with every command it signs (its wall clock in microseconds, strictly increasing), and the
+    // lowercase hex HMAC-SHA256, under the session's command key, of the channel name and this
+    // message as encoded with auth_tag = "". A simulator started with a key refuses a command
+    // without a valid tag or whose counter is not above the last one accepted on its channel.
+    int64_t auth_counter;
+    string  auth_tag;
 }
 
 // Open or close one end effector's gripper (channel GRIPPER_COMMAND). For an end effector with
@@ -1041,6 +1060,9 @@ struct gripper_command_t
     // end effector name from the robot config ("left", "right", "left_hand", ...)
     string  effector;
     boolean close;
+    // as in joint_command_t
+    int64_t auth_counter;
+    string  auth_tag;
 }
 
 // The simulation clock (channel SIM_CLOCK), published by the simulator on every step. Services
@@ -2986,7 +3008,8 @@ impl Message for sequencer_command_t {
 /// Joint position targets (channel ROBOT_COMMAND), sent by the executor. Every named joint moves
 /// towards its target at no more than its velocity limit (and no more than max_velocity[i] when
 /// that is > 0); joints not named keep their last target. Unknown names make the whole command
-/// rejected (counted, logged, error reply on ERROR_REPLY with request id = plan_id).
+/// rejected (counted, logged, error reply on ERROR_REPLY with request id = plan_id). Negative or
+/// non-finite speed caps, non-finite targets, a joint named twice are refused the same way.
 ///
 /// LCM type `apprentice.joint_command_t`.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -3002,6 +3025,13 @@ pub struct joint_command_t {
     pub positions: Vec<f64>,
     /// per-joint speed cap, rad/s or m/s; 0 = the joint's velocity limit
     pub max_velocity: Vec<f64>,
+    /// command authentication (apprentice_service::command_auth): a counter the sender raises
+    /// with every command it signs (its wall clock in microseconds, strictly increasing), and the
+    /// lowercase hex HMAC-SHA256, under the session's command key, of the channel name and this
+    /// message as encoded with auth_tag = "". A simulator started with a key refuses a command
+    /// without a valid tag or whose counter is not above the last one accepted on its channel.
+    pub auth_counter: i64,
+    pub auth_tag: String,
 }
 
 impl Default for joint_command_t {
@@ -3013,16 +3043,18 @@ impl Default for joint_command_t {
             joint_names: Vec::new(),
             positions: Vec::new(),
             max_velocity: Vec::new(),
+            auth_counter: Default::default(),
+            auth_tag: Default::default(),
         }
     }
 }
 
 impl Message for joint_command_t {
     const TYPE_NAME: &'static str = "apprentice.joint_command_t";
-    const FINGERPRINT: u64 = 0xd3d32bd72aa1318a;
+    const FINGERPRINT: u64 = 0xad36ffb858746f0d;
     const SOURCE: &'static str = LCM_SOURCE_8;
     const LCM_SCHEMA: &'static str = LCM_SCHEMA_8;
-    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Simulator (apprentice-sim) and robot command messages. The simulator is a peer on the bus\nexactly where a real robot driver would be: it reads ROBOT_COMMAND / GRIPPER_COMMAND and\npublishes EST_ROBOT_STATE (bot_core robot_state_t), CAMERA_IMAGE (bot_core image_t), SIM_CLOCK\nand SIM_SCENE_STATE. See services/sim/README.md.\nJoint position targets (channel ROBOT_COMMAND), sent by the executor. Every named joint moves\ntowards its target at no more than its velocity limit (and no more than max_velocity[i] when\nthat is > 0); joints not named keep their last target. Unknown names make the whole command\nrejected (counted, logged, error reply on ERROR_REPLY with request id = plan_id).","properties":{"joint_names":{"items":{"type":"string"},"type":"array"},"max_velocity":{"description":"per-joint speed cap, rad/s or m/s; 0 = the joint's velocity limit","items":{"anyOf":[{"type":"number"},{"enum":["NaN","Infinity","-Infinity"]}]},"type":"array"},"num_joints":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"plan_id":{"description":"the plan this command executes (\"\" for teleop / nudges)","type":"string"},"positions":{"description":"rad (revolute) or m (prismatic); clamped to the joint limits","items":{"anyOf":[{"type":"number"},{"enum":["NaN","Infinity","-Infinity"]}]},"type":"array"},"utime":{"description":"sender's clock (sim time when following SIM_CLOCK)","type":"integer"}},"required":["utime","plan_id","num_joints","joint_names","positions","max_velocity"],"title":"apprentice.joint_command_t","type":"object"}"#);
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Simulator (apprentice-sim) and robot command messages. The simulator is a peer on the bus\nexactly where a real robot driver would be: it reads ROBOT_COMMAND / GRIPPER_COMMAND and\npublishes EST_ROBOT_STATE (bot_core robot_state_t), CAMERA_IMAGE (bot_core image_t), SIM_CLOCK\nand SIM_SCENE_STATE. See services/sim/README.md.\nJoint position targets (channel ROBOT_COMMAND), sent by the executor. Every named joint moves\ntowards its target at no more than its velocity limit (and no more than max_velocity[i] when\nthat is > 0); joints not named keep their last target. Unknown names make the whole command\nrejected (counted, logged, error reply on ERROR_REPLY with request id = plan_id). Negative or\nnon-finite speed caps, non-finite targets, a joint named twice are refused the same way.","properties":{"auth_counter":{"description":"command authentication (apprentice_service::command_auth): a counter the sender raises\nwith every command it signs (its wall clock in microseconds, strictly increasing), and the\nlowercase hex HMAC-SHA256, under the session's command key, of the channel name and this\nmessage as encoded with auth_tag = \"\". A simulator started with a key refuses a command\nwithout a valid tag or whose counter is not above the last one accepted on its channel.","type":"integer"},"auth_tag":{"type":"string"},"joint_names":{"items":{"type":"string"},"type":"array"},"max_velocity":{"description":"per-joint speed cap, rad/s or m/s; 0 = the joint's velocity limit","items":{"anyOf":[{"type":"number"},{"enum":["NaN","Infinity","-Infinity"]}]},"type":"array"},"num_joints":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"plan_id":{"description":"the plan this command executes (\"\" for teleop / nudges)","type":"string"},"positions":{"description":"rad (revolute) or m (prismatic); clamped to the joint limits","items":{"anyOf":[{"type":"number"},{"enum":["NaN","Infinity","-Infinity"]}]},"type":"array"},"utime":{"description":"sender's clock (sim time when following SIM_CLOCK)","type":"integer"}},"required":["utime","plan_id","num_joints","joint_names","positions","max_velocity","auth_counter","auth_tag"],"title":"apprentice.joint_command_t","type":"object"}"#);
     const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
@@ -3037,6 +3069,8 @@ impl Message for joint_command_t {
         w.f64_slice(&self.positions);
         codec::check_len(Self::TYPE_NAME, "max_velocity", "num_joints", self.num_joints as i64, (&self.max_velocity).len())?;
         w.f64_slice(&self.max_velocity);
+        w.i64(*&self.auth_counter);
+        w.string(Self::TYPE_NAME, "auth_tag", &self.auth_tag)?;
         Ok(())
     }
 
@@ -3047,6 +3081,8 @@ impl Message for joint_command_t {
         let m_joint_names = { let n = codec::dim(Self::TYPE_NAME, "joint_names", m_num_joints as i64)?; let mut v = Vec::with_capacity(r.capacity_for(n, 5)); for _ in 0..n { v.push(r.string()?); } v };
         let m_positions = r.f64_vec(codec::dim(Self::TYPE_NAME, "positions", m_num_joints as i64)?)?;
         let m_max_velocity = r.f64_vec(codec::dim(Self::TYPE_NAME, "max_velocity", m_num_joints as i64)?)?;
+        let m_auth_counter = r.i64()?;
+        let m_auth_tag = r.string()?;
         Ok(Self {
             utime: m_utime,
             plan_id: m_plan_id,
@@ -3054,6 +3090,8 @@ impl Message for joint_command_t {
             joint_names: m_joint_names,
             positions: m_positions,
             max_velocity: m_max_velocity,
+            auth_counter: m_auth_counter,
+            auth_tag: m_auth_tag,
         })
     }
 }
@@ -3072,6 +3110,9 @@ pub struct gripper_command_t {
     /// end effector name from the robot config ("left", "right", "left_hand", ...)
     pub effector: String,
     pub close: bool,
+    /// as in joint_command_t
+    pub auth_counter: i64,
+    pub auth_tag: String,
 }
 
 impl Default for gripper_command_t {
@@ -3081,16 +3122,18 @@ impl Default for gripper_command_t {
             plan_id: Default::default(),
             effector: Default::default(),
             close: Default::default(),
+            auth_counter: Default::default(),
+            auth_tag: Default::default(),
         }
     }
 }
 
 impl Message for gripper_command_t {
     const TYPE_NAME: &'static str = "apprentice.gripper_command_t";
-    const FINGERPRINT: u64 = 0x92086c66ce36612c;
+    const FINGERPRINT: u64 = 0xcd0d31d622c57e20;
     const SOURCE: &'static str = LCM_SOURCE_8;
     const LCM_SCHEMA: &'static str = LCM_SCHEMA_8;
-    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Open or close one end effector's gripper (channel GRIPPER_COMMAND). For an end effector with\ngripper joints this sets their targets (closed = lower limit, open = the nominal posture); an\nend effector without gripper joints (atlas hand mounts) has a virtual gripper that switches at\nonce. Grasping happens when a gripper becomes closed near an object's grasp region.","properties":{"close":{"type":"boolean"},"effector":{"description":"end effector name from the robot config (\"left\", \"right\", \"left_hand\", ...)","type":"string"},"plan_id":{"type":"string"},"utime":{"type":"integer"}},"required":["utime","plan_id","effector","close"],"title":"apprentice.gripper_command_t","type":"object"}"#);
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Open or close one end effector's gripper (channel GRIPPER_COMMAND). For an end effector with\ngripper joints this sets their targets (closed = lower limit, open = the nominal posture); an\nend effector without gripper joints (atlas hand mounts) has a virtual gripper that switches at\nonce. Grasping happens when a gripper becomes closed near an object's grasp region.","properties":{"auth_counter":{"description":"as in joint_command_t","type":"integer"},"auth_tag":{"type":"string"},"close":{"type":"boolean"},"effector":{"description":"end effector name from the robot config (\"left\", \"right\", \"left_hand\", ...)","type":"string"},"plan_id":{"type":"string"},"utime":{"type":"integer"}},"required":["utime","plan_id","effector","close","auth_counter","auth_tag"],"title":"apprentice.gripper_command_t","type":"object"}"#);
     const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
@@ -3098,6 +3141,8 @@ impl Message for gripper_command_t {
         w.string(Self::TYPE_NAME, "plan_id", &self.plan_id)?;
         w.string(Self::TYPE_NAME, "effector", &self.effector)?;
         w.bool(*&self.close);
+        w.i64(*&self.auth_counter);
+        w.string(Self::TYPE_NAME, "auth_tag", &self.auth_tag)?;
         Ok(())
     }
 
@@ -3106,11 +3151,15 @@ impl Message for gripper_command_t {
         let m_plan_id = r.string()?;
         let m_effector = r.string()?;
         let m_close = r.bool()?;
+        let m_auth_counter = r.i64()?;
+        let m_auth_tag = r.string()?;
         Ok(Self {
             utime: m_utime,
             plan_id: m_plan_id,
             effector: m_effector,
             close: m_close,
+            auth_counter: m_auth_counter,
+            auth_tag: m_auth_tag,
         })
     }
 }

@@ -695,6 +695,8 @@ impl Executor {
                 joint_names: c.moving.iter().map(|&j| p.joint_names[j].clone()).collect(),
                 positions: c.moving.iter().map(|&j| m[c.dof[j]]).collect(),
                 max_velocity: vec![0.0; c.moving.len()],
+                // (signed by the service loop when it has the session's command key)
+                ..Default::default()
             };
             for (&j, v) in c.moving.iter().zip(&hold.positions) {
                 self.commanded[c.dof[j]] = Some(*v);
@@ -1201,6 +1203,8 @@ impl Executor {
             joint_names: c.moving.iter().map(|&j| p.joint_names[j].clone()).collect(),
             positions: c.moving.iter().map(|&j| q_cmd[j] + c.offset[j]).collect(),
             max_velocity: vec![0.0; c.moving.len()],
+            // (signed by the service loop when it has the session's command key)
+            ..Default::default()
         };
         for (&j, v) in c.moving.iter().zip(&cmd.positions) {
             self.commanded[c.dof[j]] = Some(*v);

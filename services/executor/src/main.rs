@@ -1,6 +1,6 @@
 //! `apprentice-executor --robot R`: executes approved plans, the only process that moves the robot.
 use anyhow::Context;
-use apprentice_executor::{service::run, ExecConfig, Executor};
+use apprentice_executor::{service::run_signed, ExecConfig, Executor};
 use apprentice_service::sim_clock::SimClockFollower;
 use apprentice_service::{BusArgs, Clock, Heartbeat, ServiceStats, Shutdown, SystemClock};
 use clap::Parser;
@@ -39,6 +39,8 @@ struct Args {
     #[arg(long, default_value = "sim")]
     driver_service: String,
     #[command(flatten)]
+    key: apprentice_service::command_auth::CommandKeyArgs,
+    #[command(flatten)]
     bus: BusArgs,
     #[command(flatten)]
     robots: apprentice_robot::RobotsDirArgs,
@@ -68,6 +70,13 @@ fn real_main() -> anyhow::Result<()> {
             args.tracking_bound
         );
     }
+    let signer = args
+        .key
+        .load()?
+        .map(apprentice_service::command_auth::Signer::new);
+    if signer.is_none() {
+        log::warn!("executor: no --command-key: ROBOT_COMMAND is sent unsigned");
+    }
     let lcm = args.bus.open()?;
     // The simulator's clock when one publishes SIM_CLOCK (plans run in simulated time), else the
     // wall clock.
@@ -84,6 +93,6 @@ fn real_main() -> anyhow::Result<()> {
     let stats = Arc::new(ServiceStats::default());
     let _heartbeat = Heartbeat::start(lcm.clone(), "executor", stats.clone(), clock.clone());
     let shutdown = Shutdown::install()?;
-    run(&lcm, &mut ex, &*clock, &stats, &shutdown)?;
+    run_signed(&lcm, &mut ex, &*clock, &stats, &shutdown, signer)?;
     Ok(())
 }

@@ -4,7 +4,8 @@ use crate::{Executor, Refusal};
 use apprentice_lcm::{Lcm, LcmError};
 use apprentice_lcmtypes::apprentice::{error_reply_t, exec_status_t, heartbeat_t};
 use apprentice_lcmtypes::channels;
-use apprentice_service::{error_reply, Clock, ServiceStats, Shutdown};
+use apprentice_service::command_auth::Signer;
+use apprentice_service::{error_reply, Clock, ServiceStats, Shutdown, SystemClock};
 use std::time::{Duration, Instant};
 
 /// Command rate (Hz) and status rate while idle, in clock time (a simulation at 5x real time gets
@@ -22,13 +23,27 @@ fn refusal_code(r: &Refusal) -> i32 {
     }
 }
 
-/// Serve until `shutdown`: remember plans, act on approvals and controls, stream commands.
+/// Serve until `shutdown`: remember plans, act on approvals and controls, stream commands
+/// (unsigned).
 pub fn run(
     lcm: &Lcm,
     ex: &mut Executor,
     clock: &dyn Clock,
     stats: &ServiceStats,
     shutdown: &Shutdown,
+) -> Result<(), LcmError> {
+    run_signed(lcm, ex, clock, stats, shutdown, None)
+}
+
+/// [`run`], signing every ROBOT_COMMAND with `signer` when given (its counter from the wall
+/// clock, `apprentice_service::command_auth`).
+pub fn run_signed(
+    lcm: &Lcm,
+    ex: &mut Executor,
+    clock: &dyn Clock,
+    stats: &ServiceStats,
+    shutdown: &Shutdown,
+    mut signer: Option<Signer>,
 ) -> Result<(), LcmError> {
     let plans = lcm.subscribe_on(channels::PLAN, 100)?;
     let approvals = lcm.subscribe_on(channels::PLAN_APPROVAL, 100)?;
@@ -135,7 +150,14 @@ pub fn run(
             last_state = st.state;
         }
         let (cmd, st) = ex.tick(clock.now_utime());
-        if let Some(c) = cmd {
+        if let Some(mut c) = cmd {
+            if let Some(s) = &mut signer {
+                s.sign(
+                    channels::ROBOT_COMMAND.name(),
+                    &mut c,
+                    SystemClock.now_utime(),
+                );
+            }
             lcm.publish_on(channels::ROBOT_COMMAND, &c)?;
             stats.count_out();
         }

@@ -14,6 +14,7 @@
 //! A service is a library (`lib.rs`: state + `handle(msg) -> replies`) and a thin binary
 //! (`main.rs`: parse args, open the bus, start the heartbeat, loop until shutdown).
 
+pub mod command_auth;
 pub mod operator;
 pub mod sim_clock;
 

@@ -968,6 +968,8 @@ impl Sequencer {
                     .unwrap_or_default(),
                 effector,
                 close: e.gripper == Gripper::Closed,
+                // (signed by the service loop when it has the session's command key)
+                ..Default::default()
             }));
             any = true;
         }

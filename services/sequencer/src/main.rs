@@ -2,7 +2,7 @@
 use anyhow::{bail, Context};
 use apprentice_contract::{SkillModel, TaskModel};
 use apprentice_robot::Robot;
-use apprentice_sequencer::service::{run, PoseSource};
+use apprentice_sequencer::service::{run_signed, PoseSource};
 use apprentice_sequencer::{kin, OperatorMode, Sequencer, SequencerConfig, SERVICE};
 use apprentice_service::sim_clock::SimClockFollower;
 use apprentice_service::{BusArgs, Clock, Heartbeat, ServiceStats, Shutdown, SystemClock};
@@ -52,6 +52,8 @@ struct Args {
     #[arg(long, default_value = SERVICE)]
     sender: String,
     #[command(flatten)]
+    key: apprentice_service::command_auth::CommandKeyArgs,
+    #[command(flatten)]
     bus: BusArgs,
     #[command(flatten)]
     robots: apprentice_robot::RobotsDirArgs,
@@ -97,6 +99,13 @@ fn real_main() -> anyhow::Result<()> {
         sender: args.sender.clone(),
         ..Default::default()
     };
+    let signer = args
+        .key
+        .load()?
+        .map(apprentice_service::command_auth::Signer::new);
+    if signer.is_none() {
+        log::warn!("sequencer: no --command-key: GRIPPER_COMMAND is sent unsigned");
+    }
     let map = kin::effector_map(&robot);
     let mut seq = Sequencer::new(robot, model, map, cfg)?;
     let lcm = args.bus.open()?;
@@ -109,7 +118,15 @@ fn real_main() -> anyhow::Result<()> {
     } else {
         PoseSource::Perception
     };
-    run(&lcm, &mut seq, source, clock.clone(), stats, &shutdown)?;
+    run_signed(
+        &lcm,
+        &mut seq,
+        source,
+        clock.clone(),
+        stats,
+        &shutdown,
+        signer,
+    )?;
     let st = seq.final_status(clock.now_utime());
     // One line: the final task_status_t, plus the run's counters and whether every step planned.
     let mut out = serde_json::to_value(&st)?;

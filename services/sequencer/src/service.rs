@@ -5,7 +5,8 @@ use apprentice_contract::Pose;
 use apprentice_lcm::Lcm;
 use apprentice_lcmtypes::apprentice::{object_poses_t, sim_scene_state_t};
 use apprentice_lcmtypes::channels;
-use apprentice_service::{Clock, ServiceStats, Shutdown};
+use apprentice_service::command_auth::Signer;
+use apprentice_service::{Clock, ServiceStats, Shutdown, SystemClock};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -49,7 +50,7 @@ pub fn scene_poses(msg: &sim_scene_state_t) -> BTreeMap<String, Pose> {
         .collect()
 }
 
-/// Runs until the task finishes or aborts (then returns) or `shutdown`.
+/// Runs until the task finishes or aborts (then returns) or `shutdown`; gripper commands unsigned.
 pub fn run(
     lcm: &Lcm,
     seq: &mut Sequencer,
@@ -57,6 +58,20 @@ pub fn run(
     clock: Arc<dyn Clock>,
     stats: Arc<ServiceStats>,
     shutdown: &Shutdown,
+) -> Result<(), apprentice_lcm::LcmError> {
+    run_signed(lcm, seq, source, clock, stats, shutdown, None)
+}
+
+/// [`run`], signing every GRIPPER_COMMAND with `signer` when given
+/// (`apprentice_service::command_auth`).
+pub fn run_signed(
+    lcm: &Lcm,
+    seq: &mut Sequencer,
+    source: PoseSource,
+    clock: Arc<dyn Clock>,
+    stats: Arc<ServiceStats>,
+    shutdown: &Shutdown,
+    mut signer: Option<Signer>,
 ) -> Result<(), apprentice_lcm::LcmError> {
     let poses = lcm.subscribe_on(channels::OBJECT_POSES, 16)?;
     let scene = lcm.subscribe_on(channels::SIM_SCENE_STATE, 16)?;
@@ -116,7 +131,17 @@ pub fn run(
             let r = match &o {
                 Output::PlanRequest(m) => lcm.publish_on(channels::PLAN_REQUEST, m),
                 Output::Approval(m) => lcm.publish_on(channels::PLAN_APPROVAL, m),
-                Output::Gripper(m) => lcm.publish_on(channels::GRIPPER_COMMAND, m),
+                Output::Gripper(m) => {
+                    let mut m = m.clone();
+                    if let Some(s) = &mut signer {
+                        s.sign(
+                            channels::GRIPPER_COMMAND.name(),
+                            &mut m,
+                            SystemClock.now_utime(),
+                        );
+                    }
+                    lcm.publish_on(channels::GRIPPER_COMMAND, &m)
+                }
                 Output::Control(m) => lcm.publish_on(channels::EXEC_CONTROL, m),
                 Output::Step(m) => {
                     log::info!(

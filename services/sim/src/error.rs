@@ -70,4 +70,6 @@ pub enum CommandError {
     },
     #[error("unknown end effector '{name}' (robot has {known:?})")]
     UnknownEffector { name: String, known: Vec<String> },
+    #[error("refused: {0}")]
+    Unauthenticated(#[from] apprentice_service::command_auth::AuthError),
 }

@@ -57,6 +57,12 @@ struct Args {
     /// Keep the camera at the scene's fixed mount even when the robot has a camera_mount.
     #[arg(long)]
     fixed_camera: bool,
+    /// Oldest command counter accepted behind this process's wall clock, seconds (with
+    /// --command-key; 0: counter order only).
+    #[arg(long, default_value_t = 5.0)]
+    command_max_age_s: f64,
+    #[command(flatten)]
+    key: apprentice_service::command_auth::CommandKeyArgs,
     #[command(flatten)]
     bus: BusArgs,
     #[command(flatten)]
@@ -104,7 +110,16 @@ fn real_main() -> anyhow::Result<()> {
         sim.add_push(p)?;
     }
     sim.set_calibration(calibration)?;
+    if !(args.command_max_age_s.is_finite() && args.command_max_age_s >= 0.0) {
+        anyhow::bail!(
+            "--command-max-age-s {}: seconds, 0 or more",
+            args.command_max_age_s
+        );
+    }
     let mut service = SimService::new(sim, rates, wall)?;
+    if let Some(key) = args.key.load()? {
+        service = service.with_command_key(key, (args.command_max_age_s * 1e6).round() as i64);
+    }
     let lcm = args.bus.open()?;
     let stats = Arc::new(ServiceStats::default());
     let _heartbeat = Heartbeat::start(
@@ -115,7 +130,7 @@ fn real_main() -> anyhow::Result<()> {
     );
     let shutdown = Shutdown::install()?;
     log::info!(
-        "sim: {} in scene {} at {} Hz, camera {} Hz, speed {}x on {:?}; contact {}, {} push(es), calibration error {}",
+        "sim: {} in scene {} at {} Hz, camera {} Hz, speed {}x on {:?}; contact {}, {} push(es), calibration error {}; commands {}",
         args.robot,
         service.sim().scene().name,
         rates.rate_hz,
@@ -124,7 +139,12 @@ fn real_main() -> anyhow::Result<()> {
         lcm.url(),
         args.contact,
         args.push.len(),
-        args.calibration_error
+        args.calibration_error,
+        if service.auth_counts().is_some() {
+            "authenticated"
+        } else {
+            "NOT authenticated"
+        }
     );
     run(&lcm, &mut service, stats, &shutdown)?;
     log::info!("sim: stopped");

@@ -17,6 +17,7 @@ use apprentice_lcmtypes::apprentice::{
 use apprentice_lcmtypes::bot_core::{image_t, pose_t, robot_state_t};
 use apprentice_lcmtypes::channels;
 use apprentice_scene::{RenderObject, Renderer};
+use apprentice_service::command_auth::{AuthCounts, CommandKey, Verifier};
 use apprentice_service::{error_reply, Clock, ServiceStats, Shutdown};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -113,6 +114,8 @@ pub struct SimService {
     next_scene: i64,
     time: SimTime,
     wall: Arc<dyn Clock>,
+    /// With a session key: commands must carry a valid tag and a rising counter.
+    auth: Option<Verifier>,
 }
 
 fn pose_msg(iso: &nalgebra::Isometry3<f64>, utime: i64) -> pose_t {
@@ -142,7 +145,21 @@ impl SimService {
             next_scene: t,
             time,
             wall,
+            auth: None,
         })
+    }
+
+    /// Refuse every ROBOT_COMMAND / GRIPPER_COMMAND that does not carry a valid tag under `key`
+    /// with a counter above the last accepted one on its channel and at most `max_age_us` behind
+    /// the wall clock (`apprentice_service::command_auth`).
+    pub fn with_command_key(mut self, key: CommandKey, max_age_us: i64) -> SimService {
+        self.auth = Some(Verifier::new(key, max_age_us));
+        self
+    }
+
+    /// Commands refused for their authentication so far (None: commands are not authenticated).
+    pub fn auth_counts(&self) -> Option<AuthCounts> {
+        self.auth.as_ref().map(Verifier::counts)
     }
 
     pub fn sim(&self) -> &Sim {
@@ -159,11 +176,20 @@ impl SimService {
         self.time.clone()
     }
 
+    /// A joint command from the bus: authenticated first (when the service has a key), then
+    /// validated and applied by the simulation.
     pub fn handle_joint_command(&mut self, cmd: &joint_command_t) -> Result<(), CommandError> {
+        if let Some(v) = &mut self.auth {
+            v.verify(channels::ROBOT_COMMAND.name(), cmd, self.wall.now_utime())?;
+        }
         self.sim.command_joints(cmd)
     }
 
+    /// A gripper command from the bus, as [`SimService::handle_joint_command`].
     pub fn handle_gripper_command(&mut self, cmd: &gripper_command_t) -> Result<(), CommandError> {
+        if let Some(v) = &mut self.auth {
+            v.verify(channels::GRIPPER_COMMAND.name(), cmd, self.wall.now_utime())?;
+        }
         self.sim.command_gripper(cmd)
     }
 
@@ -226,14 +252,19 @@ fn command_reply(clock: &dyn Clock, plan_id: &str, e: &CommandError) -> error_re
         CommandError::UnknownJoint { .. } | CommandError::UnknownEffector { .. } => {
             error_reply_t::CODE_NOT_FOUND
         }
+        CommandError::Unauthenticated(_) => error_reply_t::CODE_REFUSED,
         _ => error_reply_t::CODE_MALFORMED,
     };
     error_reply(clock, plan_id, SERVICE, code, e.to_string())
 }
 
 /// The heartbeat detail while running: what was skipped or refused so far.
-fn running_detail(camera_skipped: u64, undecodable: u64) -> String {
-    let mut d = "running".to_string();
+fn running_detail(camera_skipped: u64, undecodable: u64, auth: Option<AuthCounts>) -> String {
+    let mut d = match auth {
+        Some(c) if c.total() > 0 => format!("running; {c}"),
+        Some(_) => "running".to_string(),
+        None => "running; commands NOT authenticated (no --command-key)".to_string(),
+    };
     if camera_skipped > 0 {
         d += &format!("; {camera_skipped} camera frames skipped (renderer busy)");
     }
@@ -241,6 +272,20 @@ fn running_detail(camera_skipped: u64, undecodable: u64) -> String {
         d += &format!("; {undecodable} undecodable commands refused");
     }
     d
+}
+
+/// Logs a refused command: every content error, but an authentication refusal only the first
+/// time and then every 1000th (a peer flooding unsigned commands must not flood the log).
+fn refused(e: &CommandError, what: &str, auth: Option<AuthCounts>) {
+    if let CommandError::Unauthenticated(_) = e {
+        let n = auth.map_or(0, |c| c.total());
+        if n != 1 && !n.is_multiple_of(1000) {
+            return;
+        }
+        log::warn!("sim: {what} command refused: {e} ({n} so far)");
+    } else {
+        log::warn!("sim: {what} command rejected: {e}");
+    }
 }
 
 /// The render worker: renders and publishes CAMERA_POSE then CAMERA_IMAGE.
@@ -310,15 +355,22 @@ pub fn run(
     let period = Duration::from_secs_f64(1.0 / (service.rates().rate_hz * service.rates().speed));
     let mut skipped: u64 = 0;
     let mut counted_undecodable: u64 = 0;
+    let mut counted_auth = service.auth_counts().unwrap_or_default();
     let start = Instant::now();
     let mut ticks: u32 = 0;
-    stats.set_state(heartbeat_t::STATE_OK, "running");
+    if service.auth_counts().is_none() {
+        log::warn!("sim: no --command-key: any bus peer can command the robot");
+    }
+    stats.set_state(
+        heartbeat_t::STATE_OK,
+        running_detail(0, 0, service.auth_counts()),
+    );
     while !shutdown.requested() {
         while let Ok(m) = commands.recv_timeout(Duration::ZERO) {
             stats.count_in();
             if let Err(e) = service.handle_joint_command(&m.msg) {
                 stats.count_error();
-                log::warn!("sim: joint command rejected: {e}");
+                refused(&e, "joint", service.auth_counts());
                 lcm.publish_on(
                     channels::ERROR_REPLY,
                     &command_reply(&time, &m.msg.plan_id, &e),
@@ -329,7 +381,7 @@ pub fn run(
             stats.count_in();
             if let Err(e) = service.handle_gripper_command(&m.msg) {
                 stats.count_error();
-                log::warn!("sim: gripper command rejected: {e}");
+                refused(&e, "gripper", service.auth_counts());
                 lcm.publish_on(
                     channels::ERROR_REPLY,
                     &command_reply(&time, &m.msg.plan_id, &e),
@@ -337,15 +389,22 @@ pub fn run(
             }
         }
         // Undecodable commands have no plan id to answer: counted as errors and named in the
-        // heartbeat detail.
+        // heartbeat detail, as are the commands refused for their authentication.
         let undecodable = commands.decode_errors() + grippers.decode_errors();
-        if undecodable > counted_undecodable {
+        let auth = service.auth_counts().unwrap_or_default();
+        if undecodable > counted_undecodable || auth != counted_auth {
             for _ in counted_undecodable..undecodable {
                 stats.count_error();
             }
+            if undecodable > counted_undecodable {
+                log::warn!("sim: {undecodable} undecodable commands refused so far");
+            }
             counted_undecodable = undecodable;
-            log::warn!("sim: {undecodable} undecodable commands refused so far");
-            stats.set_state(heartbeat_t::STATE_OK, running_detail(skipped, undecodable));
+            counted_auth = auth;
+            stats.set_state(
+                heartbeat_t::STATE_OK,
+                running_detail(skipped, undecodable, service.auth_counts()),
+            );
         }
         while let Ok(m) = resets.recv_timeout(Duration::ZERO) {
             stats.count_in();
@@ -380,7 +439,7 @@ pub fn run(
                 skipped += 1;
                 stats.set_state(
                     heartbeat_t::STATE_OK,
-                    running_detail(skipped, counted_undecodable),
+                    running_detail(skipped, counted_undecodable, service.auth_counts()),
                 );
             }
         }

@@ -33,6 +33,7 @@ fn gripper(sim: &mut Sim, effector: &str, close: bool) {
         plan_id: String::new(),
         effector: effector.into(),
         close,
+        ..Default::default()
     })
     .unwrap();
     step_n(sim, 100);
@@ -81,6 +82,7 @@ fn shift_setpoint(sim: &mut Sim, effector: &str, d: Vector3<f64>) {
         positions: group.dofs.iter().map(|&k| q[k]).collect(),
         max_velocity: vec![0.0; names.len()],
         joint_names: names,
+        ..Default::default()
     };
     sim.command_joints(&cmd).unwrap();
     for _ in 0..2000 {

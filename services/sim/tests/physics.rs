@@ -27,6 +27,7 @@ fn joints(names: &[&str], q: &[f64], vmax: &[f64]) -> joint_command_t {
         joint_names: names.iter().map(|s| s.to_string()).collect(),
         positions: q.to_vec(),
         max_velocity: vmax.to_vec(),
+        ..Default::default()
     }
 }
 
@@ -36,6 +37,7 @@ fn gripper(sim: &mut Sim, effector: &str, close: bool) {
         plan_id: String::new(),
         effector: effector.into(),
         close,
+        ..Default::default()
     })
     .unwrap();
     for _ in 0..100 {
@@ -223,6 +225,7 @@ fn bad_commands_are_rejected_whole() {
         plan_id: String::new(),
         effector: "middle".into(),
         close: true,
+        ..Default::default()
     };
     assert!(matches!(
         s.command_gripper(&g),
@@ -624,6 +627,7 @@ fn robot_state_layout_fixed_and_floating_base_and_virtual_grippers() {
         plan_id: String::new(),
         effector: "left_hand".into(),
         close: true,
+        ..Default::default()
     })
     .unwrap();
     a.step(DT).unwrap();

@@ -61,6 +61,7 @@ fn go(sim: &mut Sim, q: &[f64]) {
         joint_names: JOINTS.iter().map(|s| s.to_string()).collect(),
         positions: q.to_vec(),
         max_velocity: vec![1.0; 7],
+        ..Default::default()
     })
     .unwrap();
     for _ in 0..2000 {

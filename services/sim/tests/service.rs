@@ -44,6 +44,7 @@ fn ticks_follow_the_rates_in_sim_time() {
         joint_names: vec!["right_iiwa_joint_1".into()],
         positions: vec![0.5],
         max_velocity: vec![0.0],
+        ..Default::default()
     };
     s.handle_joint_command(&cmd).unwrap();
     let (mut states, mut images, mut scenes) = (0, 0, 0);
@@ -115,6 +116,7 @@ fn bus_loop_serves_commands_resets_and_rejects_bad_input() {
         joint_names: vec!["elbow".into()],
         positions: vec![0.1],
         max_velocity: vec![0.0],
+        ..Default::default()
     };
     lcm.publish_on(channels::ROBOT_COMMAND, &bad).unwrap();
     let e = errors.recv_timeout(Duration::from_secs(5)).unwrap().msg;
@@ -131,6 +133,7 @@ fn bus_loop_serves_commands_resets_and_rejects_bad_input() {
         joint_names: vec!["right_iiwa_joint_1".into()],
         positions: vec![0.1],
         max_velocity: vec![-5.0],
+        ..Default::default()
     };
     lcm.publish_on(channels::ROBOT_COMMAND, &negative).unwrap();
     let e = errors.recv_timeout(Duration::from_secs(5)).unwrap().msg;
@@ -209,4 +212,146 @@ fn bus_loop_serves_commands_resets_and_rejects_bad_input() {
         detail.contains("2 undecodable commands refused"),
         "{detail}"
     );
+}
+
+/// Issue 19, finding 6: any bus peer could move the robot. With a session key, a ROBOT_COMMAND
+/// without a tag, with a tag under another key, altered after signing, or replayed (its counter
+/// not above the last accepted) is refused with a named REFUSED reply and counted in the
+/// heartbeat; the robot does not move. Signed commands move it.
+#[test]
+fn over_the_bus_only_commands_signed_with_the_session_key_move_the_robot() {
+    use apprentice_lcmtypes::apprentice::{error_reply_t, gripper_command_t};
+    use apprentice_service::command_auth::{CommandKey, Signer, DEFAULT_MAX_AGE_US};
+    use apprentice_service::{Clock, SystemClock};
+    let lcm = Lcm::new("memq://sim-auth-test").unwrap();
+    let states = lcm.subscribe_on(channels::ROBOT_STATE, 10_000).unwrap();
+    let errors = lcm.subscribe_on(channels::ERROR_REPLY, 100).unwrap();
+    let key = CommandKey::from_bytes([9; 32]);
+    let sim = Sim::new(
+        Robot::load("dual_arm").unwrap(),
+        apprentice_sim::scene::load("pick_drop").unwrap(),
+        SimConfig {
+            start_utime: 1_000_000,
+            ..SimConfig::default()
+        },
+    )
+    .unwrap();
+    let mut svc = SimService::new(
+        sim,
+        Rates {
+            rate_hz: 100.0,
+            camera_hz: 0.0,
+            scene_hz: 10.0,
+            speed: 4.0,
+        },
+        Arc::new(SystemClock),
+    )
+    .unwrap()
+    .with_command_key(key.clone(), DEFAULT_MAX_AGE_US);
+    let stats = Arc::new(ServiceStats::default());
+    let shutdown = Shutdown::manual();
+    let (l2, s2, st2) = (lcm.clone(), shutdown.clone(), stats.clone());
+    let h = std::thread::spawn(move || {
+        run(&l2, &mut svc, st2, &s2).unwrap();
+        svc
+    });
+    states.recv_timeout(Duration::from_secs(5)).unwrap();
+    let joint = "right_iiwa_joint_1";
+    let cmd = |id: &str, q: f64| joint_command_t {
+        plan_id: id.into(),
+        num_joints: 1,
+        joint_names: vec![joint.into()],
+        positions: vec![q],
+        max_velocity: vec![0.0],
+        ..Default::default()
+    };
+    let position = |wait_s: f64| {
+        // the latest state after `wait_s` of wall time
+        std::thread::sleep(Duration::from_secs_f64(wait_s));
+        let mut last = None;
+        while let Ok(m) = states.recv_timeout(Duration::ZERO) {
+            last = Some(m.msg);
+        }
+        let s = last.unwrap();
+        f64::from(s.joint_position[s.joint_name.iter().position(|n| n == joint).unwrap()])
+    };
+    let refusal = |id: &str| {
+        let deadline = std::time::Instant::now() + Duration::from_secs(5);
+        while std::time::Instant::now() < deadline {
+            if let Ok(m) = errors.recv_timeout(Duration::from_millis(50)) {
+                if m.msg.request_id == id {
+                    assert_eq!(m.msg.code, error_reply_t::CODE_REFUSED, "{}", m.msg.message);
+                    return m.msg.message;
+                }
+            }
+        }
+        panic!("no refusal for {id}");
+    };
+    let mut signer = Signer::new(key);
+    let now = || SystemClock.now_utime();
+    let q0 = position(0.1);
+    // untagged
+    lcm.publish_on(channels::ROBOT_COMMAND, &cmd("untagged", q0 + 0.5))
+        .unwrap();
+    assert!(refusal("untagged").contains("carries no authentication tag"));
+    // tagged under another key
+    let mut forged = cmd("forged", q0 + 0.5);
+    Signer::new(CommandKey::from_bytes([8; 32])).sign(
+        channels::ROBOT_COMMAND.name(),
+        &mut forged,
+        now(),
+    );
+    lcm.publish_on(channels::ROBOT_COMMAND, &forged).unwrap();
+    assert!(refusal("forged").contains("does not verify"));
+    // a wrong gripper tag is refused the same way (nothing closes)
+    let mut g = gripper_command_t {
+        plan_id: "gripper".into(),
+        effector: "right".into(),
+        close: true,
+        ..Default::default()
+    };
+    g.auth_tag = "ab".repeat(32);
+    g.auth_counter = now();
+    lcm.publish_on(channels::GRIPPER_COMMAND, &g).unwrap();
+    assert!(refusal("gripper").contains("GRIPPER_COMMAND: authentication tag does not verify"));
+    assert!(
+        (position(0.3) - q0).abs() < 1e-9,
+        "moved by a refused command"
+    );
+    // signed: moves
+    let mut a = cmd("a", q0 + 0.2);
+    signer.sign(channels::ROBOT_COMMAND.name(), &mut a, now());
+    lcm.publish_on(channels::ROBOT_COMMAND, &a).unwrap();
+    assert!((position(0.5) - q0 - 0.2).abs() < 1e-6);
+    // altered after signing (same tag, another target)
+    let mut altered = a.clone();
+    altered.positions[0] = 0.6;
+    altered.plan_id = "altered".into();
+    lcm.publish_on(channels::ROBOT_COMMAND, &altered).unwrap();
+    assert!(refusal("altered").contains("does not verify"));
+    let mut b = cmd("b", q0);
+    signer.sign(channels::ROBOT_COMMAND.name(), &mut b, now());
+    lcm.publish_on(channels::ROBOT_COMMAND, &b).unwrap();
+    assert!((position(0.5) - q0).abs() < 1e-6);
+    // replay of a: refused, the robot stays at b's target
+    lcm.publish_on(channels::ROBOT_COMMAND, &a).unwrap();
+    let m = refusal("a");
+    assert!(m.contains("is not above the last accepted"), "{m}");
+    assert!(
+        (position(0.3) - q0).abs() < 1e-6,
+        "moved by a replayed command"
+    );
+    std::thread::sleep(Duration::from_millis(100));
+    let (_, detail) = stats.state();
+    shutdown.request();
+    let svc = h.join().unwrap();
+    let c = svc.auth_counts().unwrap();
+    assert_eq!((c.untagged, c.bad_tag, c.replayed, c.stale), (1, 3, 1, 0));
+    assert!(
+        detail.contains(
+            "5 unauthenticated commands refused (untagged 1, bad_tag 3, replayed 1, stale 0)"
+        ),
+        "{detail}"
+    );
+    assert_eq!(stats.errors.load(std::sync::atomic::Ordering::Relaxed), 5);
 }

@@ -224,6 +224,10 @@ fn service_specs(a: &Args, session: &Path, url: &str) -> anyhow::Result<Vec<Spec
         );
     }
     let bus = ["--bus".to_string(), url.to_string()];
+    // A new command key per session (0600, in the state directory): the executor signs
+    // ROBOT_COMMAND with it, the simulator refuses commands that do not verify.
+    let key = command_key_file(&a.logs)?;
+    let key_arg = vec!["--command-key".to_string(), p_(&key)];
     let s = |v: &[&str]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>();
     let p = |p: &Path| p.to_string_lossy().into_owned();
     let mut all: Vec<(&'static str, Vec<String>)> = vec![
@@ -271,6 +275,7 @@ fn service_specs(a: &Args, session: &Path, url: &str) -> anyhow::Result<Vec<Spec
                 s(&["--speed", &a.speed.to_string()]),
                 s(&["--tracking-error", &a.tracking_error]),
                 s(&["--seed", &a.seed.to_string()]),
+                key_arg.clone(),
             ]
             .concat(),
         ));
@@ -282,6 +287,7 @@ fn service_specs(a: &Args, session: &Path, url: &str) -> anyhow::Result<Vec<Spec
         [
             s(&["--robot", &a.robot, "--state-dir"]),
             vec![p(&a.logs.join("state"))],
+            key_arg,
         ]
         .concat(),
     ));
@@ -309,6 +315,20 @@ fn service_specs(a: &Args, session: &Path, url: &str) -> anyhow::Result<Vec<Spec
         bail!("apprentice-sim is not built next to apprentice (cargo build --bins)");
     }
     Ok(out)
+}
+
+fn p_(p: &Path) -> String {
+    p.to_string_lossy().into_owned()
+}
+
+/// Writes this session's command key, `<logs>/state/command.key` (mode 0600, replacing the
+/// previous session's), and returns its path.
+pub(crate) fn command_key_file(logs: &Path) -> anyhow::Result<PathBuf> {
+    let dir = logs.join("state");
+    std::fs::create_dir_all(&dir).with_context(|| format!("create {}", dir.display()))?;
+    let path = dir.join(apprentice_service::command_auth::KEY_FILE);
+    apprentice_service::command_auth::CommandKey::write_new(&path)?;
+    Ok(path)
 }
 
 fn pump(

@@ -47,6 +47,8 @@ impl Drop for Service {
 /// The per-task services and the bus.
 pub struct Stack {
     bin: PathBuf,
+    /// This run's command key (the executor and the sequencer sign, the simulator verifies).
+    key: PathBuf,
     logs: PathBuf,
     robot: String,
     lcm: Lcm,
@@ -105,6 +107,9 @@ impl Stack {
         let poses = lcm.subscribe_on(channels::OBJECT_POSES, 64)?;
         let s = |v: &[&str]| v.iter().map(|x| x.to_string()).collect::<Vec<String>>();
         let p = |p: &Path| p.display().to_string();
+        // A command key for this task's stack, as `apprentice up` writes one per session.
+        let key = crate::up::command_key_file(cfg.logs)?;
+        let key_arg = vec!["--command-key".to_string(), p(&key)];
         // Logger first: it records everything the others say from their first message on.
         let specs: [(&str, Vec<String>); 5] = [
             (
@@ -132,10 +137,14 @@ impl Stack {
                     // Poses are taken once per trial: 2 images per simulated second are plenty
                     // and leave the CPU to the planner.
                     s(&["--camera-hz", "2"]),
+                    key_arg.clone(),
                 ]
                 .concat(),
             ),
-            ("executor", s(&["--robot", cfg.robot])),
+            (
+                "executor",
+                [s(&["--robot", cfg.robot]), key_arg.clone()].concat(),
+            ),
         ];
         let mut services = Vec::with_capacity(specs.len());
         for (name, args) in &specs {
@@ -175,6 +184,7 @@ impl Stack {
         }
         let stack = Stack {
             bin: bin.to_path_buf(),
+            key,
             logs: cfg.logs.to_path_buf(),
             robot: cfg.robot.to_string(),
             lcm,
@@ -268,6 +278,8 @@ impl Stack {
             .args(["--robot", &self.robot, "--task", task, "--model"])
             .arg(model)
             .arg("--auto-approve")
+            .arg("--command-key")
+            .arg(&self.key)
             .args(sequencer_args)
             .args(["--bus", URL])
             .stdin(Stdio::null())
