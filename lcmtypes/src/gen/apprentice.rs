@@ -698,6 +698,10 @@ struct task_step_t
     // request id of the PLAN_REQUEST of this step (or of the nudge), and the plan's id
     string  request_id;
     string  plan_id;
+    // PHASE_PREVIEW and after: the plan's content digest (lowercase hex SHA-256 of the plan_t as
+    // received, apprentice_service::plan_digest), the one an approval of this plan must name
+    // (`apprentice approve PLAN_ID --digest HEX`); "" before a plan arrived
+    string  plan_digest;
     // PHASE_NUDGE: the displacement (m, base frame) of effector nudge_effector
     string  nudge_effector;
     double  nudge[3];
@@ -771,6 +775,10 @@ struct task_step_t
     // request id of the PLAN_REQUEST of this step (or of the nudge), and the plan's id
     string  request_id;
     string  plan_id;
+    // PHASE_PREVIEW and after: the plan's content digest (lowercase hex SHA-256 of the plan_t as
+    // received, apprentice_service::plan_digest), the one an approval of this plan must name
+    // (`apprentice approve PLAN_ID --digest HEX`); "" before a plan arrived
+    string  plan_digest;
     // PHASE_NUDGE: the displacement (m, base frame) of effector nudge_effector
     string  nudge_effector;
     double  nudge[3];
@@ -2727,6 +2735,10 @@ pub struct task_step_t {
     /// request id of the PLAN_REQUEST of this step (or of the nudge), and the plan's id
     pub request_id: String,
     pub plan_id: String,
+    /// PHASE_PREVIEW and after: the plan's content digest (lowercase hex SHA-256 of the plan_t as
+    /// received, apprentice_service::plan_digest), the one an approval of this plan must name
+    /// (`apprentice approve PLAN_ID --digest HEX`); "" before a plan arrived
+    pub plan_digest: String,
     /// PHASE_NUDGE: the displacement (m, base frame) of effector nudge_effector
     pub nudge_effector: String,
     pub nudge: Vec<f64>,
@@ -2762,6 +2774,7 @@ impl Default for task_step_t {
             phase: Default::default(),
             request_id: Default::default(),
             plan_id: Default::default(),
+            plan_digest: Default::default(),
             nudge_effector: Default::default(),
             nudge: vec![Default::default(); 3],
             keyframe_error_m: Default::default(),
@@ -2774,10 +2787,10 @@ impl Default for task_step_t {
 
 impl Message for task_step_t {
     const TYPE_NAME: &'static str = "apprentice.task_step_t";
-    const FINGERPRINT: u64 = 0xc3b52e4408b9775a;
+    const FINGERPRINT: u64 = 0x73fa9856fb12c8b8;
     const SOURCE: &'static str = LCM_SOURCE_7;
     const LCM_SCHEMA: &'static str = LCM_SCHEMA_7;
-    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Task sequencer (apprentice-sequencer): steps a learned task model, one planner request per\nkeyframe, preview, approval, execution, gripper, keyframe check.\nOne step of the running task (channel TASK_STEP), published on every phase change. In phase\nPREVIEW it names the plan to approve (plan_t on PLAN with the same plan_id).","properties":{"attempts":{"description":"plans made for this step so far (retries and nudges included)","maximum":2147483647,"minimum":-2147483648,"type":"integer"},"detail":{"type":"string"},"keyframe_error_m":{"anyOf":[{"type":"number"},{"enum":["NaN","Infinity","-Infinity"]}],"description":"worst effector's distance of the measured pose from the step's target (after execution)"},"keyframe_error_rad":{"anyOf":[{"type":"number"},{"enum":["NaN","Infinity","-Infinity"]}]},"nudge":{"items":{"anyOf":[{"type":"number"},{"enum":["NaN","Infinity","-Infinity"]}]},"maxItems":3,"minItems":3,"type":"array"},"nudge_effector":{"description":"PHASE_NUDGE: the displacement (m, base frame) of effector nudge_effector","type":"string"},"num_steps":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"phase":{"description":"one of the PHASE_* constants","maximum":127,"minimum":-128,"type":"integer"},"plan_id":{"type":"string"},"request_id":{"description":"request id of the PLAN_REQUEST of this step (or of the nudge), and the plan's id","type":"string"},"robot":{"type":"string"},"step":{"description":"index of the step in the task model, and how many it has","maximum":2147483647,"minimum":-2147483648,"type":"integer"},"task":{"type":"string"},"utime":{"type":"integer"}},"required":["utime","task","robot","step","num_steps","phase","request_id","plan_id","nudge_effector","nudge","keyframe_error_m","keyframe_error_rad","attempts","detail"],"title":"apprentice.task_step_t","type":"object"}"#);
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Task sequencer (apprentice-sequencer): steps a learned task model, one planner request per\nkeyframe, preview, approval, execution, gripper, keyframe check.\nOne step of the running task (channel TASK_STEP), published on every phase change. In phase\nPREVIEW it names the plan to approve (plan_t on PLAN with the same plan_id).","properties":{"attempts":{"description":"plans made for this step so far (retries and nudges included)","maximum":2147483647,"minimum":-2147483648,"type":"integer"},"detail":{"type":"string"},"keyframe_error_m":{"anyOf":[{"type":"number"},{"enum":["NaN","Infinity","-Infinity"]}],"description":"worst effector's distance of the measured pose from the step's target (after execution)"},"keyframe_error_rad":{"anyOf":[{"type":"number"},{"enum":["NaN","Infinity","-Infinity"]}]},"nudge":{"items":{"anyOf":[{"type":"number"},{"enum":["NaN","Infinity","-Infinity"]}]},"maxItems":3,"minItems":3,"type":"array"},"nudge_effector":{"description":"PHASE_NUDGE: the displacement (m, base frame) of effector nudge_effector","type":"string"},"num_steps":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"phase":{"description":"one of the PHASE_* constants","maximum":127,"minimum":-128,"type":"integer"},"plan_digest":{"description":"PHASE_PREVIEW and after: the plan's content digest (lowercase hex SHA-256 of the plan_t as\nreceived, apprentice_service::plan_digest), the one an approval of this plan must name\n(`apprentice approve PLAN_ID --digest HEX`); \"\" before a plan arrived","type":"string"},"plan_id":{"type":"string"},"request_id":{"description":"request id of the PLAN_REQUEST of this step (or of the nudge), and the plan's id","type":"string"},"robot":{"type":"string"},"step":{"description":"index of the step in the task model, and how many it has","maximum":2147483647,"minimum":-2147483648,"type":"integer"},"task":{"type":"string"},"utime":{"type":"integer"}},"required":["utime","task","robot","step","num_steps","phase","request_id","plan_id","plan_digest","nudge_effector","nudge","keyframe_error_m","keyframe_error_rad","attempts","detail"],"title":"apprentice.task_step_t","type":"object"}"#);
     const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
@@ -2789,6 +2802,7 @@ impl Message for task_step_t {
         w.i8(*&self.phase);
         w.string(Self::TYPE_NAME, "request_id", &self.request_id)?;
         w.string(Self::TYPE_NAME, "plan_id", &self.plan_id)?;
+        w.string(Self::TYPE_NAME, "plan_digest", &self.plan_digest)?;
         w.string(Self::TYPE_NAME, "nudge_effector", &self.nudge_effector)?;
         codec::check_len(Self::TYPE_NAME, "nudge", "3", 3, (&self.nudge).len())?;
         w.f64_slice(&self.nudge);
@@ -2808,6 +2822,7 @@ impl Message for task_step_t {
         let m_phase = r.i8()?;
         let m_request_id = r.string()?;
         let m_plan_id = r.string()?;
+        let m_plan_digest = r.string()?;
         let m_nudge_effector = r.string()?;
         let m_nudge = r.f64_vec(3usize)?;
         let m_keyframe_error_m = r.f64()?;
@@ -2823,6 +2838,7 @@ impl Message for task_step_t {
             phase: m_phase,
             request_id: m_request_id,
             plan_id: m_plan_id,
+            plan_digest: m_plan_digest,
             nudge_effector: m_nudge_effector,
             nudge: m_nudge,
             keyframe_error_m: m_keyframe_error_m,

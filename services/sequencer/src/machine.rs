@@ -301,6 +301,13 @@ impl Sequencer {
             phase,
             request_id: request_id.to_string(),
             plan_id: plan_id.to_string(),
+            plan_digest: self
+                .motion
+                .plan
+                .as_ref()
+                .filter(|p| p.plan_id == plan_id && !plan_id.is_empty())
+                .and_then(|p| apprentice_service::plan_digest(p).ok())
+                .unwrap_or_default(),
             nudge_effector: String::new(),
             nudge: vec![0.0; 3],
             keyframe_error_m: e.position_m,
@@ -452,21 +459,24 @@ impl Sequencer {
             return;
         }
         self.report.counts.solved += 1;
-        self.report.detail = format!("preview plan {}", plan.plan_id);
-        out.push(Output::Step(self.step_msg(
-            now,
-            task_step_t::PHASE_PREVIEW,
-            request_id,
-            &plan.plan_id,
-        )));
+        // The preview names the content (what an approval must name), so that approving
+        // from this prompt approves exactly the plan shown; a plan that does not encode has no
+        // digest, and the executor refuses any approval of it.
+        let digest = apprentice_service::plan_digest(&plan).unwrap_or_default();
+        self.report.detail = format!(
+            "preview plan {} (digest {digest}): approve with `apprentice approve {} --digest {digest}`",
+            plan.plan_id, plan.plan_id
+        );
+        let mut step = self.step_msg(now, task_step_t::PHASE_PREVIEW, request_id, &plan.plan_id);
+        step.plan_digest = digest.clone();
+        out.push(Output::Step(step));
         if self.cfg.auto_approve {
             let id = self.new_id();
             out.push(Output::Approval(plan_approval_t {
                 header: header(now, &id, &self.cfg.sender, 0.0),
                 plan_id: plan.plan_id.clone(),
-                // what was previewed: the plan as received (a plan that does not
-                // encode has no digest, and the executor refuses the approval)
-                plan_digest: apprentice_service::plan_digest(&plan).unwrap_or_default(),
+                // what was previewed: the plan as received
+                plan_digest: digest,
                 approve: true,
                 operator_name: "scripted-operator".into(),
             }));

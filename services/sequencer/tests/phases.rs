@@ -965,3 +965,67 @@ fn the_forward_kinematics_of_a_state_is_the_robots() {
     let here = seq.measured_q().unwrap();
     assert!(here.iter().zip(&q2).all(|(a, b)| (a - b).abs() < 1e-6));
 }
+
+/// Issue 19: the preview names the plan's content, so that an operator approving from the
+/// sequencer's prompt (TASK_STEP PREVIEW, its log line) names the digest the executor checks.
+#[test]
+fn the_preview_carries_the_plan_digest_and_the_approval_names_it() {
+    let cfg = SequencerConfig {
+        auto_approve: false,
+        ..config(OperatorMode::Manual)
+    };
+    let (robot, mut seq) = sequencer(two_steps, cfg);
+    let [q0, q1, _] = configs(&robot);
+    let id = start(&mut seq, 0);
+    let p = plan(&robot, &id, &q0, &q1);
+    let digest = apprentice_service::plan_digest(&p).unwrap();
+    assert_eq!(digest.len(), 64);
+    seq.on_plan(&p);
+    let out = seq.tick(S);
+    let preview = out
+        .iter()
+        .find_map(|o| match o {
+            Output::Step(s) if s.phase == task_step_t::PHASE_PREVIEW => Some(s),
+            _ => None,
+        })
+        .unwrap();
+    assert_eq!(preview.plan_id, p.plan_id);
+    assert_eq!(preview.plan_digest, digest);
+    assert_eq!(
+        preview.detail,
+        format!(
+            "preview plan {0} (digest {digest}): approve with `apprentice approve {0} --digest {digest}`",
+            p.plan_id
+        )
+    );
+    // no approval without the scripted operator
+    assert!(!out.iter().any(|o| matches!(o, Output::Approval(_))));
+    // the executing step names the same content
+    seq.on_exec_status(&exec(exec_status_t::STATE_EXECUTING, &p.plan_id));
+    let out = seq.tick(S + 10_000);
+    let step = out
+        .iter()
+        .find_map(|o| match o {
+            Output::Step(s) => Some(s),
+            _ => None,
+        })
+        .unwrap();
+    assert_eq!(
+        (step.phase, step.plan_digest.as_str()),
+        (task_step_t::PHASE_EXECUTING, digest.as_str())
+    );
+    // the scripted operator's approval names it too
+    let (robot, mut seq) = sequencer(two_steps, config(OperatorMode::Manual));
+    let id = start(&mut seq, 0);
+    let p = plan(&robot, &id, &q0, &q1);
+    seq.on_plan(&p);
+    let out = seq.tick(S);
+    let a = out
+        .iter()
+        .find_map(|o| match o {
+            Output::Approval(a) => Some(a),
+            _ => None,
+        })
+        .unwrap();
+    assert_eq!(a.plan_digest, apprentice_service::plan_digest(&p).unwrap());
+}
