@@ -23,6 +23,12 @@ pub enum MountError {
     NoKnownJoint { first: String },
     #[error("forward kinematics: {0}")]
     Kinematics(String),
+    #[error("robot state: base rotation {quat:?} (w, x, y, z) has norm {norm:.6}; a unit quaternion is required (norm 1 within {tolerance})")]
+    BaseRotation {
+        quat: [f64; 4],
+        norm: f64,
+        tolerance: f64,
+    },
 }
 
 pub struct RobotMount {
@@ -78,6 +84,18 @@ impl RobotMount {
             });
         }
         let (t, r) = (&rs.pose.translation, &rs.pose.rotation);
+        if model.floating_base().is_some() {
+            let quat = [r.w, r.x, r.y, r.z];
+            let norm = quat.iter().map(|v| v * v).sum::<f64>().sqrt();
+            let tolerance = crate::service::QUAT_NORM_TOLERANCE;
+            if norm.is_nan() || (norm - 1.0).abs() > tolerance {
+                return Err(MountError::BaseRotation {
+                    quat,
+                    norm,
+                    tolerance,
+                });
+            }
+        }
         model
             .set_floating_base(&mut q, [t.x, t.y, t.z], [r.w, r.x, r.y, r.z])
             .map_err(not_finite)?;

@@ -16,6 +16,10 @@ use std::collections::BTreeMap;
 use std::sync::Arc;
 use std::time::Duration;
 
+/// How far from 1 a quaternion's norm may be in a pose a peer sends (CAMERA_POSE, a floating
+/// base's rotation in EST_ROBOT_STATE): the contract's `Quat::NORM_TOLERANCE`, 0.001.
+pub const QUAT_NORM_TOLERANCE: f64 = 1e-3;
+
 /// Why one image could not be processed (the service logs it, counts it and goes on).
 #[derive(Debug, thiserror::Error)]
 pub enum ImageRejected {
@@ -111,21 +115,30 @@ impl PerceptionService {
     }
 
     /// A camera pose in the robot base frame (bot_core pose_t: orientation w, x, y, z) replaces
-    /// the scene's camera mount.
-    pub fn set_camera_pose(&mut self, pose: &pose_t) -> Result<(), &'static str> {
-        let finite = pose
+    /// the scene's camera mount. Refused (the previous pose kept) when a value is not finite or
+    /// the quaternion's norm is not 1 within [`QUAT_NORM_TOLERANCE`] (a zero or 1e-13 one was
+    /// normalised into some rotation before issue 19).
+    pub fn set_camera_pose(&mut self, pose: &pose_t) -> Result<(), String> {
+        if let Some(v) = pose
             .pos
             .iter()
             .chain(pose.orientation.iter())
-            .all(|v| v.is_finite());
+            .find(|v| !v.is_finite())
+        {
+            return Err(format!("camera pose refused: {v} is not finite"));
+        }
         let q = Quaternion::new(
             pose.orientation[0],
             pose.orientation[1],
             pose.orientation[2],
             pose.orientation[3],
         );
-        if !finite || q.norm() < 1e-9 {
-            return Err("camera pose with NaN/infinite values or a zero quaternion");
+        let n = q.norm();
+        if (n - 1.0).abs() > QUAT_NORM_TOLERANCE {
+            return Err(format!(
+                "camera pose refused: orientation {:?} has norm {n:.6}; a unit quaternion (w, x, y, z) is required (norm 1 within {QUAT_NORM_TOLERANCE})",
+                pose.orientation
+            ));
         }
         let iso = Isometry3::from_parts(
             Translation3::new(pose.pos[0], pose.pos[1], pose.pos[2]),

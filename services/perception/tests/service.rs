@@ -293,3 +293,80 @@ fn over_the_bus_the_camera_follows_robot_states() {
         assert!(dt < 3e-3, "{}: {dt} m", o.name);
     }
 }
+
+/// Issue 19 input audit: every pose a peer can send perception (CAMERA_POSE, a floating base's
+/// rotation in EST_ROBOT_STATE) must have a unit quaternion within 0.001 (the contract's
+/// tolerance); a zero, 1e-13 or doubled one was normalised into some rotation before (the camera
+/// pose check refused only norms below 1e-9; the mount took any base rotation).
+#[test]
+fn poses_from_peers_need_unit_quaternions() {
+    use apprentice_lcmtypes::bot_core::{pose_t, robot_state_t};
+    use apprentice_perception::mount::{MountError, RobotMount};
+    use apprentice_perception::service::QUAT_NORM_TOLERANCE;
+    assert_eq!(
+        QUAT_NORM_TOLERANCE,
+        apprentice_contract::Quat::NORM_TOLERANCE
+    );
+    let scene = scene();
+    let mut svc = PerceptionService::new(scene.clone(), Arc::new(ManualClock::new(0))).unwrap();
+    let camera = |q: [f64; 4]| pose_t {
+        pos: vec![0.0, 0.0, 1.0],
+        vel: vec![0.0; 3],
+        orientation: q.to_vec(),
+        rotation_rate: vec![0.0; 3],
+        accel: vec![0.0; 3],
+        ..Default::default()
+    };
+    for q in [
+        [0.0; 4],
+        [1e-13, 0.0, 0.0, 0.0],
+        [1e-8, 0.0, 0.0, 0.0],
+        [2.0, 0.0, 0.0, 0.0],
+        [0.998, 0.0, 0.0, 0.0],
+    ] {
+        let e = svc.set_camera_pose(&camera(q)).unwrap_err();
+        assert!(
+            e.contains("a unit quaternion (w, x, y, z) is required"),
+            "{e}"
+        );
+    }
+    let e = svc
+        .set_camera_pose(&camera([f64::NAN, 0.0, 0.0, 1.0]))
+        .unwrap_err();
+    assert!(e.contains("NaN is not finite"), "{e}");
+    // four typed decimals (0.7072: norm 1.00013) are taken
+    svc.set_camera_pose(&camera([0.7072, 0.7072, 0.0, 0.0]))
+        .unwrap();
+    svc.set_camera_pose(&camera([1.0, 0.0, 0.0, 0.0])).unwrap();
+
+    // atlas: a floating base and a camera mount
+    let mut m = RobotMount::new(apprentice_robot::Robot::load("atlas").unwrap()).unwrap();
+    let state = |w: f64, x: f64| {
+        let mut s = robot_state_t::default();
+        s.pose.rotation.w = w;
+        s.pose.rotation.x = x;
+        s
+    };
+    for (w, x) in [(0.0, 0.0), (1e-13, 0.0), (1.5, 0.0), (f64::NAN, 0.0)] {
+        assert!(
+            matches!(
+                m.base_from_camera(&state(w, x)),
+                Err(MountError::BaseRotation { .. })
+            ),
+            "{w} {x}"
+        );
+    }
+    let e = m
+        .base_from_camera(&state(0.0, 0.0))
+        .unwrap_err()
+        .to_string();
+    assert_eq!(
+        e,
+        "robot state: base rotation [0.0, 0.0, 0.0, 0.0] (w, x, y, z) has norm 0.000000; a unit quaternion is required (norm 1 within 0.001)"
+    );
+    m.base_from_camera(&state(1.0, 0.0)).unwrap();
+    m.base_from_camera(&state(0.7072, 0.7072)).unwrap();
+    // a fixed-base robot ignores the base pose (bot_core's default state has a zero rotation)
+    let mut fixed = RobotMount::new(pan_camera_robot()).unwrap();
+    fixed.base_from_camera(&state(0.0, 0.0)).unwrap();
+}

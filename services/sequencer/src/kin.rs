@@ -27,6 +27,20 @@ pub fn full_q(robot: &Robot, rs: &robot_state_t, base: &[f64]) -> Result<Vec<f64
         .set_named(&mut q, &rs.joint_name, &rs.joint_position)
         .map_err(bad)?;
     let (t, r) = (&rs.pose.translation, &rs.pose.rotation);
+    // A floating base's rotation must be a unit quaternion within the contract's tolerance (a
+    // zero or 1e-13 one was taken as some rotation, or ignored); fixed-base robots ignore it.
+    if robot.model.floating_base().is_some() {
+        apprentice_contract::Quat {
+            w: r.w,
+            x: r.x,
+            y: r.y,
+            z: r.z,
+        }
+        .checked()
+        .map_err(|e| SequencerError::BadRobotState {
+            reason: format!("base rotation: {e}"),
+        })?;
+    }
     robot
         .model
         .set_floating_base(&mut q, [t.x, t.y, t.z], [r.w, r.x, r.y, r.z])

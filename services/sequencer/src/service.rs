@@ -1,7 +1,7 @@
 //! The bus loop of `apprentice-sequencer`: subscribe, feed the [`Sequencer`], publish its output.
 
 use crate::{Output, Sequencer};
-use apprentice_contract::Pose;
+use apprentice_contract::{Pose, Quat};
 use apprentice_lcm::Lcm;
 use apprentice_lcmtypes::apprentice::{object_poses_t, sim_scene_state_t};
 use apprentice_lcmtypes::channels;
@@ -21,33 +21,118 @@ pub enum PoseSource {
     SimGroundTruth,
 }
 
-/// A pose from a message's position [x, y, z] and orientation [w, x, y, z]; None when either
-/// has the wrong length.
-fn pose(p: &[f64], q: &[f64]) -> Option<Pose> {
+/// A pose from a message's position [x, y, z] and orientation [w, x, y, z]: finite, and the
+/// quaternion unit within the contract's tolerance (`apprentice_contract::Quat::NORM_TOLERANCE`,
+/// 0.001; normalised within it), else why not.
+fn pose(p: &[f64], q: &[f64]) -> Result<Pose, String> {
     if p.len() != 3 || q.len() != 4 {
-        return None;
+        return Err(format!(
+            "position has {} values and orientation {} (3 and 4 expected)",
+            p.len(),
+            q.len()
+        ));
     }
-    Some(Pose::from_parts(
+    if let Some(v) = p.iter().find(|v| !v.is_finite()) {
+        return Err(format!("position {v} is not finite"));
+    }
+    let quat = Quat {
+        w: q[0],
+        x: q[1],
+        y: q[2],
+        z: q[3],
+    }
+    .checked()?;
+    Ok(Pose::from_parts(
         Vector3::new(p[0], p[1], p[2]),
-        UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3])),
+        UnitQuaternion::new_unchecked(Quaternion::new(quat.w, quat.x, quat.y, quat.z)),
     ))
 }
 
-/// The object poses of OBJECT_POSES (perception) that are not stale.
-pub fn perceived_poses(msg: &object_poses_t) -> BTreeMap<String, Pose> {
-    msg.objects
-        .iter()
-        .filter(|o| !o.stale)
-        .filter_map(|o| Some((o.name.clone(), pose(&o.position, &o.orientation)?)))
-        .collect()
+/// Object poses read from a message, and what was refused in it (one line per object naming
+/// it and why: an empty name, a name given twice in one message (the first is kept: an
+/// overwrite is never silent), a non-finite position, a quaternion that is not unit).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct CheckedPoses {
+    pub poses: BTreeMap<String, Pose>,
+    pub refused: Vec<String>,
 }
 
-/// The object poses of SIM_SCENE_STATE (the simulator's ground truth).
+fn checked<'a>(
+    channel: &str,
+    objects: impl Iterator<Item = (&'a str, &'a [f64], &'a [f64])>,
+) -> CheckedPoses {
+    let mut out = CheckedPoses::default();
+    for (name, p, q) in objects {
+        if name.trim().is_empty() {
+            out.refused
+                .push(format!("{channel}: an object with an empty name refused"));
+            continue;
+        }
+        if out.poses.contains_key(name) {
+            out.refused.push(format!(
+                "{channel}: object '{name}' given twice in one message: the second refused"
+            ));
+            continue;
+        }
+        match pose(p, q) {
+            Ok(pose) => {
+                out.poses.insert(name.to_string(), pose);
+            }
+            Err(e) => out
+                .refused
+                .push(format!("{channel}: object '{name}' refused: {e}")),
+        }
+    }
+    out
+}
+
+/// The object poses of OBJECT_POSES (perception) that are not stale, checked.
+pub fn checked_perceived_poses(msg: &object_poses_t) -> CheckedPoses {
+    checked(
+        "OBJECT_POSES",
+        msg.objects
+            .iter()
+            .filter(|o| !o.stale)
+            .map(|o| (o.name.as_str(), &o.position[..], &o.orientation[..])),
+    )
+}
+
+/// The object poses of SIM_SCENE_STATE (the simulator's ground truth), checked.
+pub fn checked_scene_poses(msg: &sim_scene_state_t) -> CheckedPoses {
+    checked(
+        "SIM_SCENE_STATE",
+        msg.objects
+            .iter()
+            .map(|o| (o.name.as_str(), &o.position[..], &o.orientation[..])),
+    )
+}
+
+/// The valid object poses of OBJECT_POSES that are not stale ([`checked_perceived_poses`]
+/// without the refusals).
+pub fn perceived_poses(msg: &object_poses_t) -> BTreeMap<String, Pose> {
+    checked_perceived_poses(msg).poses
+}
+
+/// The valid object poses of SIM_SCENE_STATE ([`checked_scene_poses`] without the refusals).
 pub fn scene_poses(msg: &sim_scene_state_t) -> BTreeMap<String, Pose> {
-    msg.objects
-        .iter()
-        .filter_map(|o| Some((o.name.clone(), pose(&o.position, &o.orientation)?)))
-        .collect()
+    checked_scene_poses(msg).poses
+}
+
+/// Counts every refused object pose as an error and logs the first of each message.
+fn count_refused(c: &CheckedPoses, stats: &ServiceStats) {
+    for _ in &c.refused {
+        stats.count_error();
+    }
+    if let Some(first) = c.refused.first() {
+        log::warn!(
+            "{first}{}",
+            if c.refused.len() > 1 {
+                format!(" (and {} more in the message)", c.refused.len() - 1)
+            } else {
+                String::new()
+            }
+        );
+    }
 }
 
 /// Runs until the task finishes or aborts (then returns) or `shutdown`; gripper commands unsigned.
@@ -90,7 +175,9 @@ pub fn run_signed(
         while let Ok(m) = poses.recv_timeout(Duration::ZERO) {
             stats.count_in();
             if source == PoseSource::Perception {
-                let map = perceived_poses(&m.msg);
+                let c = checked_perceived_poses(&m.msg);
+                count_refused(&c, &stats);
+                let map = c.poses;
                 // Before the start, a set with every object the first step needs; then any
                 // (an object hidden at the start is taken when it is first seen).
                 if !seq.waiting_start_inputs() || required.iter().all(|r| map.contains_key(r)) {
@@ -101,7 +188,9 @@ pub fn run_signed(
         while let Ok(m) = scene.recv_timeout(Duration::ZERO) {
             stats.count_in();
             if source == PoseSource::SimGroundTruth {
-                seq.on_object_poses(scene_poses(&m.msg));
+                let c = checked_scene_poses(&m.msg);
+                count_refused(&c, &stats);
+                seq.on_object_poses(c.poses);
             }
         }
         let mut last = None;
