@@ -7,7 +7,7 @@
 //! `cargo test` on stable (random inputs, no coverage feedback), and the same targets run under
 //! libFuzzer / AFL through `cargo bolero` where those are available.
 //!
-//! Every target asserts what must hold for any input: no panic, termination, bounded memory
+//! Also the KB store reader. Every target asserts what must hold for any input: no panic, termination, bounded memory
 //! (the reassembler's budget), and for the readers an error or a value, never both nor a hang.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
@@ -130,6 +130,21 @@ fn json_payloads() {
     });
 }
 
+/// The KB store reader (read-only open): any log opens or fails with a named error, and the
+/// read-only open never writes (the file is byte for byte what it was).
+#[test]
+fn kb_store() {
+    let dir = std::env::temp_dir().join(format!("apprentice-fuzz-kb-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let log = dir.join("kb.log");
+    bolero::check!().for_each(|data: &[u8]| {
+        std::fs::write(&log, data).unwrap();
+        let _ = apprentice_kb::store::Store::open_read_only(&dir);
+        assert_eq!(std::fs::read(&log).unwrap(), data, "a read-only open wrote");
+    });
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// The kept inputs are where bolero looks for them (`tests/__fuzz__/<target>/corpus`): a moved
 /// or emptied directory would make every target above run on random bytes alone, silently.
 #[test]
@@ -144,6 +159,7 @@ fn every_target_has_its_kept_corpus() {
         "scene_toml",
         "robot_toml_and_urdf",
         "json_payloads",
+        "kb_store",
     ] {
         let corpus = dir.join(target).join("corpus");
         let n = std::fs::read_dir(&corpus)
