@@ -20,6 +20,11 @@
 //! directory: `<logs>/up.lock` is held with an exclusive `flock` for the launcher's life (the
 //! kernel drops it when the launcher dies); a second `up` on the same `--logs` refuses, naming
 //! the running session, its pid and bus.
+//!
+//! Robot commands are authenticated: each session writes a new key to
+//! `<logs>/state/command.key` (mode 0600) and passes `--command-key` to the executor (which
+//! signs ROBOT_COMMAND) and the simulator (which refuses commands that do not verify);
+//! `apprentice_service::command_auth`.
 
 use anyhow::{bail, Context};
 use apprentice_lcm::Lcm;
