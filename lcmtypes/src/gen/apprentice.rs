@@ -698,6 +698,10 @@ struct task_step_t
     // request id of the PLAN_REQUEST of this step (or of the nudge), and the plan's id
     string  request_id;
     string  plan_id;
+    // PHASE_PREVIEW and after: the plan's content digest (lowercase hex SHA-256 of the plan_t as
+    // received, apprentice_service::plan_digest), the one an approval of this plan must name
+    // (`apprentice approve PLAN_ID --digest HEX`); "" before a plan arrived
+    string  plan_digest;
     // PHASE_NUDGE: the displacement (m, base frame) of effector nudge_effector
     string  nudge_effector;
     double  nudge[3];
@@ -771,6 +775,10 @@ struct task_step_t
     // request id of the PLAN_REQUEST of this step (or of the nudge), and the plan's id
     string  request_id;
     string  plan_id;
+    // PHASE_PREVIEW and after: the plan's content digest (lowercase hex SHA-256 of the plan_t as
+    // received, apprentice_service::plan_digest), the one an approval of this plan must name
+    // (`apprentice approve PLAN_ID --digest HEX`); "" before a plan arrived
+    string  plan_digest;
     // PHASE_NUDGE: the displacement (m, base frame) of effector nudge_effector
     string  nudge_effector;
     double  nudge[3];
@@ -867,7 +875,8 @@ pub const LCM_SOURCE_8: &str = r#"package apprentice;
 // Joint position targets (channel ROBOT_COMMAND), sent by the executor. Every named joint moves
 // towards its target at no more than its velocity limit (and no more than max_velocity[i] when
 // that is > 0); joints not named keep their last target. Unknown names make the whole command
-// rejected (counted, logged, error reply on ERROR_REPLY with request id = plan_id).
+// rejected (counted, logged, error reply on ERROR_REPLY with request id = plan_id). Negative or
+// non-finite speed caps, non-finite targets, a joint named twice are refused the same way.
 struct joint_command_t
 {
     // sender's clock (sim time when following SIM_CLOCK)
@@ -880,6 +889,13 @@ struct joint_command_t
     double  positions[num_joints];
     // per-joint speed cap, rad/s or m/s; 0 = the joint's velocity limit
     double  max_velocity[num_joints];
+    // command authentication (apprentice_service::command_auth): a counter the sender raises
+    // with every command it signs (its wall clock in microseconds, strictly increasing), and the
+    // lowercase hex HMAC-SHA256, under the session's command key, of the channel name and this
+    // message as encoded with auth_tag = "". A simulator started with a key refuses a command
+    // without a valid tag or whose counter is not above the last one accepted on its channel.
+    int64_t auth_counter;
+    string  auth_tag;
 }
 
 // Open or close one end effector's gripper (channel GRIPPER_COMMAND). For an end effector with
@@ -893,6 +909,9 @@ struct gripper_command_t
     // end effector name from the robot config ("left", "right", "left_hand", ...)
     string  effector;
     boolean close;
+    // as in joint_command_t
+    int64_t auth_counter;
+    string  auth_tag;
 }
 
 // The simulation clock (channel SIM_CLOCK), published by the simulator on every step. Services
@@ -1015,7 +1034,8 @@ pub const LCM_SCHEMA_8: &str = r#"package apprentice;
 // Joint position targets (channel ROBOT_COMMAND), sent by the executor. Every named joint moves
 // towards its target at no more than its velocity limit (and no more than max_velocity[i] when
 // that is > 0); joints not named keep their last target. Unknown names make the whole command
-// rejected (counted, logged, error reply on ERROR_REPLY with request id = plan_id).
+// rejected (counted, logged, error reply on ERROR_REPLY with request id = plan_id). Negative or
+// non-finite speed caps, non-finite targets, a joint named twice are refused the same way.
 struct joint_command_t
 {
     // sender's clock (sim time when following SIM_CLOCK)
@@ -1028,6 +1048,13 @@ struct joint_command_t
     double  positions[num_joints];
     // per-joint speed cap, rad/s or m/s; 0 = the joint's velocity limit
     double  max_velocity[num_joints];
+    // command authentication (apprentice_service::command_auth): a counter the sender raises
+    // with every command it signs (its wall clock in microseconds, strictly increasing), and the
+    // lowercase hex HMAC-SHA256, under the session's command key, of the channel name and this
+    // message as encoded with auth_tag = "". A simulator started with a key refuses a command
+    // without a valid tag or whose counter is not above the last one accepted on its channel.
+    int64_t auth_counter;
+    string  auth_tag;
 }
 
 // Open or close one end effector's gripper (channel GRIPPER_COMMAND). For an end effector with
@@ -1041,6 +1068,9 @@ struct gripper_command_t
     // end effector name from the robot config ("left", "right", "left_hand", ...)
     string  effector;
     boolean close;
+    // as in joint_command_t
+    int64_t auth_counter;
+    string  auth_tag;
 }
 
 // The simulation clock (channel SIM_CLOCK), published by the simulator on every step. Services
@@ -2705,6 +2735,10 @@ pub struct task_step_t {
     /// request id of the PLAN_REQUEST of this step (or of the nudge), and the plan's id
     pub request_id: String,
     pub plan_id: String,
+    /// PHASE_PREVIEW and after: the plan's content digest (lowercase hex SHA-256 of the plan_t as
+    /// received, apprentice_service::plan_digest), the one an approval of this plan must name
+    /// (`apprentice approve PLAN_ID --digest HEX`); "" before a plan arrived
+    pub plan_digest: String,
     /// PHASE_NUDGE: the displacement (m, base frame) of effector nudge_effector
     pub nudge_effector: String,
     pub nudge: Vec<f64>,
@@ -2740,6 +2774,7 @@ impl Default for task_step_t {
             phase: Default::default(),
             request_id: Default::default(),
             plan_id: Default::default(),
+            plan_digest: Default::default(),
             nudge_effector: Default::default(),
             nudge: vec![Default::default(); 3],
             keyframe_error_m: Default::default(),
@@ -2752,10 +2787,10 @@ impl Default for task_step_t {
 
 impl Message for task_step_t {
     const TYPE_NAME: &'static str = "apprentice.task_step_t";
-    const FINGERPRINT: u64 = 0xc3b52e4408b9775a;
+    const FINGERPRINT: u64 = 0x73fa9856fb12c8b8;
     const SOURCE: &'static str = LCM_SOURCE_7;
     const LCM_SCHEMA: &'static str = LCM_SCHEMA_7;
-    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Task sequencer (apprentice-sequencer): steps a learned task model, one planner request per\nkeyframe, preview, approval, execution, gripper, keyframe check.\nOne step of the running task (channel TASK_STEP), published on every phase change. In phase\nPREVIEW it names the plan to approve (plan_t on PLAN with the same plan_id).","properties":{"attempts":{"description":"plans made for this step so far (retries and nudges included)","maximum":2147483647,"minimum":-2147483648,"type":"integer"},"detail":{"type":"string"},"keyframe_error_m":{"anyOf":[{"type":"number"},{"enum":["NaN","Infinity","-Infinity"]}],"description":"worst effector's distance of the measured pose from the step's target (after execution)"},"keyframe_error_rad":{"anyOf":[{"type":"number"},{"enum":["NaN","Infinity","-Infinity"]}]},"nudge":{"items":{"anyOf":[{"type":"number"},{"enum":["NaN","Infinity","-Infinity"]}]},"maxItems":3,"minItems":3,"type":"array"},"nudge_effector":{"description":"PHASE_NUDGE: the displacement (m, base frame) of effector nudge_effector","type":"string"},"num_steps":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"phase":{"description":"one of the PHASE_* constants","maximum":127,"minimum":-128,"type":"integer"},"plan_id":{"type":"string"},"request_id":{"description":"request id of the PLAN_REQUEST of this step (or of the nudge), and the plan's id","type":"string"},"robot":{"type":"string"},"step":{"description":"index of the step in the task model, and how many it has","maximum":2147483647,"minimum":-2147483648,"type":"integer"},"task":{"type":"string"},"utime":{"type":"integer"}},"required":["utime","task","robot","step","num_steps","phase","request_id","plan_id","nudge_effector","nudge","keyframe_error_m","keyframe_error_rad","attempts","detail"],"title":"apprentice.task_step_t","type":"object"}"#);
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Task sequencer (apprentice-sequencer): steps a learned task model, one planner request per\nkeyframe, preview, approval, execution, gripper, keyframe check.\nOne step of the running task (channel TASK_STEP), published on every phase change. In phase\nPREVIEW it names the plan to approve (plan_t on PLAN with the same plan_id).","properties":{"attempts":{"description":"plans made for this step so far (retries and nudges included)","maximum":2147483647,"minimum":-2147483648,"type":"integer"},"detail":{"type":"string"},"keyframe_error_m":{"anyOf":[{"type":"number"},{"enum":["NaN","Infinity","-Infinity"]}],"description":"worst effector's distance of the measured pose from the step's target (after execution)"},"keyframe_error_rad":{"anyOf":[{"type":"number"},{"enum":["NaN","Infinity","-Infinity"]}]},"nudge":{"items":{"anyOf":[{"type":"number"},{"enum":["NaN","Infinity","-Infinity"]}]},"maxItems":3,"minItems":3,"type":"array"},"nudge_effector":{"description":"PHASE_NUDGE: the displacement (m, base frame) of effector nudge_effector","type":"string"},"num_steps":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"phase":{"description":"one of the PHASE_* constants","maximum":127,"minimum":-128,"type":"integer"},"plan_digest":{"description":"PHASE_PREVIEW and after: the plan's content digest (lowercase hex SHA-256 of the plan_t as\nreceived, apprentice_service::plan_digest), the one an approval of this plan must name\n(`apprentice approve PLAN_ID --digest HEX`); \"\" before a plan arrived","type":"string"},"plan_id":{"type":"string"},"request_id":{"description":"request id of the PLAN_REQUEST of this step (or of the nudge), and the plan's id","type":"string"},"robot":{"type":"string"},"step":{"description":"index of the step in the task model, and how many it has","maximum":2147483647,"minimum":-2147483648,"type":"integer"},"task":{"type":"string"},"utime":{"type":"integer"}},"required":["utime","task","robot","step","num_steps","phase","request_id","plan_id","plan_digest","nudge_effector","nudge","keyframe_error_m","keyframe_error_rad","attempts","detail"],"title":"apprentice.task_step_t","type":"object"}"#);
     const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
@@ -2767,6 +2802,7 @@ impl Message for task_step_t {
         w.i8(*&self.phase);
         w.string(Self::TYPE_NAME, "request_id", &self.request_id)?;
         w.string(Self::TYPE_NAME, "plan_id", &self.plan_id)?;
+        w.string(Self::TYPE_NAME, "plan_digest", &self.plan_digest)?;
         w.string(Self::TYPE_NAME, "nudge_effector", &self.nudge_effector)?;
         codec::check_len(Self::TYPE_NAME, "nudge", "3", 3, (&self.nudge).len())?;
         w.f64_slice(&self.nudge);
@@ -2786,6 +2822,7 @@ impl Message for task_step_t {
         let m_phase = r.i8()?;
         let m_request_id = r.string()?;
         let m_plan_id = r.string()?;
+        let m_plan_digest = r.string()?;
         let m_nudge_effector = r.string()?;
         let m_nudge = r.f64_vec(3usize)?;
         let m_keyframe_error_m = r.f64()?;
@@ -2801,6 +2838,7 @@ impl Message for task_step_t {
             phase: m_phase,
             request_id: m_request_id,
             plan_id: m_plan_id,
+            plan_digest: m_plan_digest,
             nudge_effector: m_nudge_effector,
             nudge: m_nudge,
             keyframe_error_m: m_keyframe_error_m,
@@ -2986,7 +3024,8 @@ impl Message for sequencer_command_t {
 /// Joint position targets (channel ROBOT_COMMAND), sent by the executor. Every named joint moves
 /// towards its target at no more than its velocity limit (and no more than max_velocity[i] when
 /// that is > 0); joints not named keep their last target. Unknown names make the whole command
-/// rejected (counted, logged, error reply on ERROR_REPLY with request id = plan_id).
+/// rejected (counted, logged, error reply on ERROR_REPLY with request id = plan_id). Negative or
+/// non-finite speed caps, non-finite targets, a joint named twice are refused the same way.
 ///
 /// LCM type `apprentice.joint_command_t`.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -3002,6 +3041,13 @@ pub struct joint_command_t {
     pub positions: Vec<f64>,
     /// per-joint speed cap, rad/s or m/s; 0 = the joint's velocity limit
     pub max_velocity: Vec<f64>,
+    /// command authentication (apprentice_service::command_auth): a counter the sender raises
+    /// with every command it signs (its wall clock in microseconds, strictly increasing), and the
+    /// lowercase hex HMAC-SHA256, under the session's command key, of the channel name and this
+    /// message as encoded with auth_tag = "". A simulator started with a key refuses a command
+    /// without a valid tag or whose counter is not above the last one accepted on its channel.
+    pub auth_counter: i64,
+    pub auth_tag: String,
 }
 
 impl Default for joint_command_t {
@@ -3013,16 +3059,18 @@ impl Default for joint_command_t {
             joint_names: Vec::new(),
             positions: Vec::new(),
             max_velocity: Vec::new(),
+            auth_counter: Default::default(),
+            auth_tag: Default::default(),
         }
     }
 }
 
 impl Message for joint_command_t {
     const TYPE_NAME: &'static str = "apprentice.joint_command_t";
-    const FINGERPRINT: u64 = 0xd3d32bd72aa1318a;
+    const FINGERPRINT: u64 = 0xad36ffb858746f0d;
     const SOURCE: &'static str = LCM_SOURCE_8;
     const LCM_SCHEMA: &'static str = LCM_SCHEMA_8;
-    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Simulator (apprentice-sim) and robot command messages. The simulator is a peer on the bus\nexactly where a real robot driver would be: it reads ROBOT_COMMAND / GRIPPER_COMMAND and\npublishes EST_ROBOT_STATE (bot_core robot_state_t), CAMERA_IMAGE (bot_core image_t), SIM_CLOCK\nand SIM_SCENE_STATE. See services/sim/README.md.\nJoint position targets (channel ROBOT_COMMAND), sent by the executor. Every named joint moves\ntowards its target at no more than its velocity limit (and no more than max_velocity[i] when\nthat is > 0); joints not named keep their last target. Unknown names make the whole command\nrejected (counted, logged, error reply on ERROR_REPLY with request id = plan_id).","properties":{"joint_names":{"items":{"type":"string"},"type":"array"},"max_velocity":{"description":"per-joint speed cap, rad/s or m/s; 0 = the joint's velocity limit","items":{"anyOf":[{"type":"number"},{"enum":["NaN","Infinity","-Infinity"]}]},"type":"array"},"num_joints":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"plan_id":{"description":"the plan this command executes (\"\" for teleop / nudges)","type":"string"},"positions":{"description":"rad (revolute) or m (prismatic); clamped to the joint limits","items":{"anyOf":[{"type":"number"},{"enum":["NaN","Infinity","-Infinity"]}]},"type":"array"},"utime":{"description":"sender's clock (sim time when following SIM_CLOCK)","type":"integer"}},"required":["utime","plan_id","num_joints","joint_names","positions","max_velocity"],"title":"apprentice.joint_command_t","type":"object"}"#);
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Simulator (apprentice-sim) and robot command messages. The simulator is a peer on the bus\nexactly where a real robot driver would be: it reads ROBOT_COMMAND / GRIPPER_COMMAND and\npublishes EST_ROBOT_STATE (bot_core robot_state_t), CAMERA_IMAGE (bot_core image_t), SIM_CLOCK\nand SIM_SCENE_STATE. See services/sim/README.md.\nJoint position targets (channel ROBOT_COMMAND), sent by the executor. Every named joint moves\ntowards its target at no more than its velocity limit (and no more than max_velocity[i] when\nthat is > 0); joints not named keep their last target. Unknown names make the whole command\nrejected (counted, logged, error reply on ERROR_REPLY with request id = plan_id). Negative or\nnon-finite speed caps, non-finite targets, a joint named twice are refused the same way.","properties":{"auth_counter":{"description":"command authentication (apprentice_service::command_auth): a counter the sender raises\nwith every command it signs (its wall clock in microseconds, strictly increasing), and the\nlowercase hex HMAC-SHA256, under the session's command key, of the channel name and this\nmessage as encoded with auth_tag = \"\". A simulator started with a key refuses a command\nwithout a valid tag or whose counter is not above the last one accepted on its channel.","type":"integer"},"auth_tag":{"type":"string"},"joint_names":{"items":{"type":"string"},"type":"array"},"max_velocity":{"description":"per-joint speed cap, rad/s or m/s; 0 = the joint's velocity limit","items":{"anyOf":[{"type":"number"},{"enum":["NaN","Infinity","-Infinity"]}]},"type":"array"},"num_joints":{"maximum":2147483647,"minimum":-2147483648,"type":"integer"},"plan_id":{"description":"the plan this command executes (\"\" for teleop / nudges)","type":"string"},"positions":{"description":"rad (revolute) or m (prismatic); clamped to the joint limits","items":{"anyOf":[{"type":"number"},{"enum":["NaN","Infinity","-Infinity"]}]},"type":"array"},"utime":{"description":"sender's clock (sim time when following SIM_CLOCK)","type":"integer"}},"required":["utime","plan_id","num_joints","joint_names","positions","max_velocity","auth_counter","auth_tag"],"title":"apprentice.joint_command_t","type":"object"}"#);
     const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
@@ -3037,6 +3085,8 @@ impl Message for joint_command_t {
         w.f64_slice(&self.positions);
         codec::check_len(Self::TYPE_NAME, "max_velocity", "num_joints", self.num_joints as i64, (&self.max_velocity).len())?;
         w.f64_slice(&self.max_velocity);
+        w.i64(*&self.auth_counter);
+        w.string(Self::TYPE_NAME, "auth_tag", &self.auth_tag)?;
         Ok(())
     }
 
@@ -3047,6 +3097,8 @@ impl Message for joint_command_t {
         let m_joint_names = { let n = codec::dim(Self::TYPE_NAME, "joint_names", m_num_joints as i64)?; let mut v = Vec::with_capacity(r.capacity_for(n, 5)); for _ in 0..n { v.push(r.string()?); } v };
         let m_positions = r.f64_vec(codec::dim(Self::TYPE_NAME, "positions", m_num_joints as i64)?)?;
         let m_max_velocity = r.f64_vec(codec::dim(Self::TYPE_NAME, "max_velocity", m_num_joints as i64)?)?;
+        let m_auth_counter = r.i64()?;
+        let m_auth_tag = r.string()?;
         Ok(Self {
             utime: m_utime,
             plan_id: m_plan_id,
@@ -3054,6 +3106,8 @@ impl Message for joint_command_t {
             joint_names: m_joint_names,
             positions: m_positions,
             max_velocity: m_max_velocity,
+            auth_counter: m_auth_counter,
+            auth_tag: m_auth_tag,
         })
     }
 }
@@ -3072,6 +3126,9 @@ pub struct gripper_command_t {
     /// end effector name from the robot config ("left", "right", "left_hand", ...)
     pub effector: String,
     pub close: bool,
+    /// as in joint_command_t
+    pub auth_counter: i64,
+    pub auth_tag: String,
 }
 
 impl Default for gripper_command_t {
@@ -3081,16 +3138,18 @@ impl Default for gripper_command_t {
             plan_id: Default::default(),
             effector: Default::default(),
             close: Default::default(),
+            auth_counter: Default::default(),
+            auth_tag: Default::default(),
         }
     }
 }
 
 impl Message for gripper_command_t {
     const TYPE_NAME: &'static str = "apprentice.gripper_command_t";
-    const FINGERPRINT: u64 = 0x92086c66ce36612c;
+    const FINGERPRINT: u64 = 0xcd0d31d622c57e20;
     const SOURCE: &'static str = LCM_SOURCE_8;
     const LCM_SCHEMA: &'static str = LCM_SCHEMA_8;
-    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Open or close one end effector's gripper (channel GRIPPER_COMMAND). For an end effector with\ngripper joints this sets their targets (closed = lower limit, open = the nominal posture); an\nend effector without gripper joints (atlas hand mounts) has a virtual gripper that switches at\nonce. Grasping happens when a gripper becomes closed near an object's grasp region.","properties":{"close":{"type":"boolean"},"effector":{"description":"end effector name from the robot config (\"left\", \"right\", \"left_hand\", ...)","type":"string"},"plan_id":{"type":"string"},"utime":{"type":"integer"}},"required":["utime","plan_id","effector","close"],"title":"apprentice.gripper_command_t","type":"object"}"#);
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Open or close one end effector's gripper (channel GRIPPER_COMMAND). For an end effector with\ngripper joints this sets their targets (closed = lower limit, open = the nominal posture); an\nend effector without gripper joints (atlas hand mounts) has a virtual gripper that switches at\nonce. Grasping happens when a gripper becomes closed near an object's grasp region.","properties":{"auth_counter":{"description":"as in joint_command_t","type":"integer"},"auth_tag":{"type":"string"},"close":{"type":"boolean"},"effector":{"description":"end effector name from the robot config (\"left\", \"right\", \"left_hand\", ...)","type":"string"},"plan_id":{"type":"string"},"utime":{"type":"integer"}},"required":["utime","plan_id","effector","close","auth_counter","auth_tag"],"title":"apprentice.gripper_command_t","type":"object"}"#);
     const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
@@ -3098,6 +3157,8 @@ impl Message for gripper_command_t {
         w.string(Self::TYPE_NAME, "plan_id", &self.plan_id)?;
         w.string(Self::TYPE_NAME, "effector", &self.effector)?;
         w.bool(*&self.close);
+        w.i64(*&self.auth_counter);
+        w.string(Self::TYPE_NAME, "auth_tag", &self.auth_tag)?;
         Ok(())
     }
 
@@ -3106,11 +3167,15 @@ impl Message for gripper_command_t {
         let m_plan_id = r.string()?;
         let m_effector = r.string()?;
         let m_close = r.bool()?;
+        let m_auth_counter = r.i64()?;
+        let m_auth_tag = r.string()?;
         Ok(Self {
             utime: m_utime,
             plan_id: m_plan_id,
             effector: m_effector,
             close: m_close,
+            auth_counter: m_auth_counter,
+            auth_tag: m_auth_tag,
         })
     }
 }
