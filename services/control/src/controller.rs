@@ -84,7 +84,7 @@ pub struct SoftError {
     pub index: usize,
     /// Norm of the task function (m, rad or N as the kind says).
     pub error: f64,
-    /// Orientation part for targets, rad (0 otherwise).
+    /// Orientation part for targets and for paths with orientations, rad (0 otherwise).
     pub rotation: f64,
 }
 
@@ -308,6 +308,9 @@ impl Controller {
         for p in &task.path {
             weights.extend([p.weight; 3]);
             weights.push(p.progress_weight);
+            if !p.orientations.is_empty() {
+                weights.extend([p.orientation_weight; 3]);
+            }
         }
         for o in &task.orientation {
             weights.extend([o.weight; 3]);
@@ -668,11 +671,34 @@ impl Controller {
             w.set(r, fcol, 1.0);
             w.slack(r, nq + nchi);
             w.rhs(r, v_ref);
+            // Orientation along the path (optional): slerp of the waypoints' orientations at s,
+            // the segment's rotation rate per metre as the feed-forward on ṡ.
+            let mut rot_err = 0.0;
+            if !p.orientations.is_empty() {
+                let (k, a) = line.segment_at(self.s[i]);
+                let (q0, q1) = (p.orientations[k].unit(), p.orientations[k + 1].unit());
+                let rd = q0.slerp(&q1, a);
+                let seg = line.segment_length(k);
+                let w_s = if seg > 1e-9 {
+                    (q1 * q0.inverse()).scaled_axis() / seg
+                } else {
+                    zero
+                };
+                let er = rotation_error(&tool.r, &rd);
+                rot_err = er.norm();
+                for k in 0..3 {
+                    let r = w.eq_row();
+                    w.jrow(r, e, &zero, &axis(k));
+                    w.set(r, fcol, -w_s[k]);
+                    w.slack(r, nq + nchi);
+                    w.rhs(r, -p.orientation_gain * er[k]);
+                }
+            }
             self.report.soft.push(SoftError {
                 kind: SoftKind::Path,
                 index: i,
                 error: err.norm(),
-                rotation: 0.0,
+                rotation: rot_err,
             });
             self.report.paths.push(PathProgress {
                 s: self.s[i],

@@ -82,6 +82,29 @@ impl Polyline {
         (self.points[i] + t * (s - self.cum[i]), t)
     }
 
+    /// The segment holding arc length `s` (as [`Polyline::at`] picks it) and the fraction of it
+    /// at `s`, in [0, 1].
+    pub fn segment_at(&self, s: f64) -> (usize, f64) {
+        let s = s.clamp(0.0, self.length());
+        let mut i = 0;
+        while i + 2 < self.points.len() && (s > self.cum[i + 1] || self.cum[i + 1] <= self.cum[i]) {
+            i += 1;
+        }
+        let seg = self.cum[i + 1] - self.cum[i];
+        if seg <= 1e-12 {
+            return (i, 1.0);
+        }
+        (i, ((s - self.cum[i]) / seg).clamp(0.0, 1.0))
+    }
+
+    /// Length of segment `i` (0 beyond the last).
+    pub fn segment_length(&self, i: usize) -> f64 {
+        match (self.cum.get(i), self.cum.get(i + 1)) {
+            (Some(a), Some(b)) => b - a,
+            _ => 0.0,
+        }
+    }
+
     /// Distance from `p` to the polyline.
     pub fn distance(&self, p: &Vector3<f64>) -> f64 {
         self.points

@@ -142,6 +142,16 @@ pub struct PathConfig {
     /// against the motion slows it down and, larger, reverses it. m/s per N, >= 0.
     #[serde(default)]
     pub force_gain_mps_per_n: f64,
+    /// Optional tool orientation at each waypoint (base frame; empty: the orientation is free).
+    /// Between waypoints it is the slerp at the progress; its rows carry the path's rotation
+    /// rate as feed-forward: `J_ω q̇ - ω_s ṡ + σ = -k_o log(R R_d(s)ᵀ)`.
+    #[serde(default)]
+    pub orientations: Vec<Quat>,
+    /// Gain and slack weight of the orientation rows (defaults 5 and 100).
+    #[serde(default = "default_gain")]
+    pub orientation_gain: f64,
+    #[serde(default = "default_weight")]
+    pub orientation_weight: f64,
 }
 
 /// `[[orientation]]`: the tool keeps a fixed orientation.
@@ -361,6 +371,24 @@ impl TaskConfig {
                 ));
             }
             non_negative(&f("force_gain_mps_per_n"), p.force_gain_mps_per_n)?;
+            if !p.orientations.is_empty() {
+                if p.orientations.len() != p.waypoints.len() {
+                    return Err(invalid(
+                        f("orientations"),
+                        format!(
+                            "needs one orientation per waypoint ({} waypoints, {} orientations)",
+                            p.waypoints.len(),
+                            p.orientations.len()
+                        ),
+                    ));
+                }
+                for (j, q) in p.orientations.iter().enumerate() {
+                    q.checked()
+                        .map_err(|e| invalid(format!("path[{i}].orientations[{j}]"), e))?;
+                }
+                positive(&f("orientation_gain"), p.orientation_gain)?;
+                positive(&f("orientation_weight"), p.orientation_weight)?;
+            }
         }
         for (i, o) in self.orientation.iter().enumerate() {
             positive(&format!("orientation[{i}].gain"), o.gain)?;

@@ -687,3 +687,84 @@ max_speed_mps = 1.0
         .iter()
         .any(|(k, d)| *k == HardKind::Joint && *d == j1));
 }
+
+#[test]
+fn path_orientations_are_followed_along_the_progress() {
+    // The tool turns 0.4 rad about the base z axis over the first segment and 0.3 rad about x
+    // over the second, while its point follows the path: the orientation rows (slerp at s, the
+    // segment's rotation rate as feed-forward on ṡ) keep it within a few mrad all the way.
+    let mut sim = Sim::new("iiwa14");
+    let t0 = sim.tool("flange");
+    let (p0, r0) = (t0.translation, t0.quaternion());
+    let p1 = p0 + Vector3::new(0.0, 0.12, 0.0);
+    let p2 = p1 + Vector3::new(0.0, 0.0, -0.08);
+    let r1 = UnitQuaternion::from_scaled_axis(Vector3::new(0.0, 0.0, 0.4)) * r0;
+    let r2 = UnitQuaternion::from_scaled_axis(Vector3::new(0.3, 0.0, 0.0)) * r1;
+    let q = |r: &UnitQuaternion<f64>| {
+        format!("{{ w = {}, x = {}, y = {}, z = {} }}", r.w, r.i, r.j, r.k)
+    };
+    let toml = format!(
+        r#"
+[[path]]
+effector = "flange"
+waypoints = [{}, {}, {}]
+orientations = [{}, {}, {}]
+max_speed_mps = 0.08
+max_accel_mps2 = 0.3
+"#,
+        v3(p0),
+        v3(p1),
+        v3(p2),
+        q(&r0),
+        q(&r1),
+        q(&r2)
+    );
+    let mut ctl = controller(&sim, &toml);
+    let mut worst: f64 = 0.0;
+    let mut done = false;
+    for _ in 0..1200 {
+        assert_eq!(sim.step(&mut ctl), Outcome::Move);
+        worst = worst.max(ctl.report().soft[0].rotation);
+        if ctl.paths_done(1e-3) {
+            done = true;
+            break;
+        }
+    }
+    assert!(done, "path never finished");
+    let end = sim.tool("flange");
+    assert!((end.translation - p2).norm() < 1e-3);
+    let err = end.quaternion().angle_to(&r2);
+    assert!(
+        err < 2e-3,
+        "end orientation {err} rad from the last waypoint's"
+    );
+    // along the way: within 0.02 rad of the slerped reference
+    assert!(worst < 0.02, "orientation lagged {worst} rad");
+}
+
+#[test]
+fn path_orientations_need_one_unit_quaternion_per_waypoint() {
+    let base = r#"
+[[path]]
+effector = "flange"
+waypoints = [[0.5, 0.0, 0.5], [0.5, 0.1, 0.5]]
+max_speed_mps = 0.1
+max_accel_mps2 = 0.4
+"#;
+    let e = TaskConfig::from_toml_str(&format!(
+        "{base}orientations = [{{ w = 1.0, x = 0.0, y = 0.0, z = 0.0 }}]\n"
+    ))
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("path[0].orientations") && e.contains("one orientation per waypoint"),
+        "{e}"
+    );
+    let e = TaskConfig::from_toml_str(&format!(
+        "{base}orientations = [{{ w = 1.0, x = 0.0, y = 0.0, z = 0.0 }}, {{ w = 2.0, x = 0.0, y = 0.0, z = 0.0 }}]\n"
+    ))
+    .unwrap_err()
+    .to_string();
+    // (the contract's quaternion reader refuses it while parsing, naming the line)
+    assert!(e.contains("line 7") && e.contains("unit quaternion"), "{e}");
+}

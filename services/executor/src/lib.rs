@@ -30,6 +30,7 @@
 //! drifts by the change, which is what the keyframe checks and the operator are for.
 
 pub mod latch;
+pub mod reactive;
 pub mod service;
 
 use apprentice_contract::PlanReport;
@@ -82,6 +83,9 @@ pub struct ExecConfig {
     /// The service name of the robot's driver in heartbeats ("sim"): a new heartbeat instance
     /// of it while a plan runs aborts the plan ([`Fault::DriverRestart`]).
     pub driver_service: String,
+    /// Run approved plans through the reactive controller ([`reactive`]) instead of streaming
+    /// their knots (None, the default: stream).
+    pub reactive: Option<reactive::ReactiveConfig>,
 }
 
 impl Default for ExecConfig {
@@ -102,6 +106,7 @@ impl Default for ExecConfig {
             state_timeout_s: 0.5,
             consistency_s: 0.03,
             driver_service: "sim".into(),
+            reactive: None,
         }
     }
 }
@@ -182,6 +187,8 @@ pub enum Refusal {
         approved: String,
         held: String,
     },
+    #[error("plan '{plan}' cannot run on the reactive controller: {reason}")]
+    Reactive { plan: String, reason: String },
 }
 
 /// Why a received plan was not kept.
@@ -233,6 +240,17 @@ pub enum Fault {
         old: String,
         new: String,
     },
+    /// Reactive mode: the measured contact force exceeded the force limit.
+    #[error("force limit in plan '{plan}': effector '{effector}' measured {force_n:.1} N, limit {limit_n:.1} N; motion stopped, holding the setpoint")]
+    ForceLimit {
+        plan: String,
+        effector: String,
+        force_n: f64,
+        limit_n: f64,
+    },
+    /// Reactive mode: the controller could not compute a tick.
+    #[error("controller failed in plan '{plan}': {error}; aborted, holding the setpoint")]
+    Controller { plan: String, error: String },
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -265,6 +283,8 @@ struct Execution {
     paused_us: i64,
     phase: Phase,
     max_tracking: f64,
+    /// Reactive mode: the controller running this plan.
+    reactive: Option<Box<reactive::ReactiveRun>>,
 }
 
 /// Indices of the plan's joints whose value changes between knots.
@@ -326,6 +346,11 @@ pub struct Executor {
     last_fault: Option<Fault>,
     /// The driver's heartbeat instance last seen.
     driver_instance: Option<String>,
+    /// Reactive mode: the last measured wrist wrench, and counters over all plans.
+    wrench: apprentice_lcmtypes::bot_core::force_torque_t,
+    reactive_stats: reactive::ReactiveStats,
+    /// Logged ticks of reactive plans that ended since the last [`Executor::take_tick_log`].
+    finished_tick_log: Vec<reactive::TickRecord>,
 }
 
 fn status(state: i8, plan_id: &str, detail: impl Into<String>) -> exec_status_t {
@@ -364,6 +389,9 @@ impl Executor {
             start_refusals: 0,
             last_fault: None,
             driver_instance: None,
+            wrench: Default::default(),
+            reactive_stats: Default::default(),
+            finished_tick_log: Vec::new(),
         }
     }
 
@@ -572,6 +600,7 @@ impl Executor {
             self.last_jump = Some((now, j.clone()));
         }
         self.measured = Some((rs.utime, q));
+        self.wrench = rs.force_torque.clone();
         self.last_arrival = Some(now);
         let Some(c) = &self.current else {
             return Ok(());
@@ -920,6 +949,7 @@ impl Executor {
         self.take_plan(plan_id);
         let moving = moving_joints(&plan);
         let offset = self.hold_offset(&plan, &dof, &moving);
+        let reactive = self.reactive_run(&plan, &dof, &moving)?;
         if let Some(old) = &self.current {
             log::info!("paused plan {} replaced by {plan_id}", old.plan.plan_id);
         }
@@ -935,6 +965,7 @@ impl Executor {
                 after: self.states_seen,
             },
             max_tracking: 0.0,
+            reactive,
         });
         Ok(())
     }
@@ -1096,6 +1127,9 @@ impl Executor {
         let Some(c) = self.current.as_mut() else {
             return (None, self.last_status(now));
         };
+        if c.reactive.is_some() {
+            return self.tick_reactive(now, &bounds, &fingers);
+        }
         let p = &c.plan;
         let end = *p.t.last().unwrap_or(&0.0);
         let tau = match c.phase {
