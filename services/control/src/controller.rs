@@ -75,6 +75,8 @@ pub enum SoftKind {
     Target,
     /// Force error along the admittance directions, N.
     Admittance,
+    /// Joint-space distance to the posture reference (rad / m, norm over the active coordinates).
+    Posture,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -122,6 +124,12 @@ pub struct Inputs {
     /// Latest perceived pose of each `[[target]]` (base frame); None keeps the previous one
     /// (before any, the tool's pose at the first tick).
     pub targets: Vec<Option<apprentice_contract::Pose>>,
+    /// The `[posture]` reference, one value per model coordinate; None keeps the previous one
+    /// (before any, the configuration at the first tick).
+    pub posture: Option<Vec<f64>>,
+    /// d(posture reference)/ds along `[posture] path`, per model coordinate (None keeps the
+    /// previous; before any, zero).
+    pub posture_rate: Option<Vec<f64>>,
 }
 
 struct Eff {
@@ -161,6 +169,8 @@ pub struct Controller {
     orient_ref: Vec<Option<UnitQuaternion<f64>>>,
     target_ref: Vec<Option<Isometry3<f64>>>,
     tube_ref: Vec<Option<UnitQuaternion<f64>>>,
+    posture_ref: Option<Vec<f64>>,
+    posture_rate: Vec<f64>,
     state: KinematicState,
     jac: Vec<Matrix6xX<f64>>,
     tools: Vec<Tool>,
@@ -336,6 +346,9 @@ impl Controller {
             }
             adm_basis.push(basis);
         }
+        if let Some(p) = &task.posture {
+            weights.extend(std::iter::repeat_n(p.weight, active.len()));
+        }
         let neq = weights.len();
 
         // Hard rows, in fill order.
@@ -406,6 +419,8 @@ impl Controller {
             inputs: Inputs {
                 wrench: vec![[0.0; 6]; ne],
                 targets: vec![None; task.target.len()],
+                posture: None,
+                posture_rate: None,
             },
             report: TickReport {
                 qdot: vec![0.0; n],
@@ -419,6 +434,8 @@ impl Controller {
                 .collect(),
             target_ref: vec![None; task.target.len()],
             tube_ref: vec![None; task.line_tube.len()],
+            posture_ref: None,
+            posture_rate: vec![0.0; n],
             model,
             active,
             vmax,
@@ -576,6 +593,28 @@ impl Controller {
                     t.p.into(),
                     UnitQuaternion::from_matrix(&t.r),
                 ));
+            }
+        }
+        if self.cfg.posture.is_some() {
+            match self.inputs.posture.take() {
+                Some(p) if p.len() != n || p.iter().any(|v| !v.is_finite()) => {
+                    return Err(ControlError::Input(format!(
+                        "posture reference: {} values (the robot has {n} coordinates), all finite",
+                        p.len()
+                    )));
+                }
+                Some(p) => self.posture_ref = Some(p),
+                None if self.posture_ref.is_none() => self.posture_ref = Some(q.to_vec()),
+                None => {}
+            }
+            if let Some(r) = self.inputs.posture_rate.take() {
+                if r.len() != n || r.iter().any(|v| !v.is_finite()) {
+                    return Err(ControlError::Input(format!(
+                        "posture rate: {} values (the robot has {n} coordinates), all finite",
+                        r.len()
+                    )));
+                }
+                self.posture_rate = r;
             }
         }
         let declare = !self.declared;
@@ -798,6 +837,27 @@ impl Controller {
             });
         }
 
+        // Soft: posture.
+        if let (Some(pc), Some(qr)) = (&cfg.posture, &self.posture_ref) {
+            let mut e2 = 0.0;
+            for (c, &d) in self.active.iter().enumerate() {
+                let e = q[d] - qr[d];
+                e2 += e * e;
+                let r = w.eq_row();
+                w.set(r, c, 1.0);
+                if let Some(i) = pc.path {
+                    w.set(r, nq + i, -self.posture_rate[d]);
+                }
+                w.slack(r, nq + nchi);
+                w.rhs(r, -pc.gain * e);
+            }
+            self.report.soft.push(SoftError {
+                kind: SoftKind::Posture,
+                index: 0,
+                error: e2.sqrt(),
+                rotation: 0.0,
+            });
+        }
         // Hard: joint position and velocity limits.
         let lo = self.model.lower_limits();
         let hi = self.model.upper_limits();

@@ -62,6 +62,27 @@ pub struct TaskConfig {
     pub axis_lock: Vec<AxisLockConfig>,
     #[serde(default)]
     pub line_tube: Vec<LineTubeConfig>,
+    /// Optional joint-space posture task (redundancy resolution): every active coordinate
+    /// towards a reference configuration given per tick ([`crate::Inputs::posture`]).
+    #[serde(default)]
+    pub posture: Option<PostureConfig>,
+}
+
+/// `[posture]`: `q̇ + σ = -k (q - q_ref)` per active coordinate, with a (usually small) weight:
+/// it decides what the other task functions leave free (an arm's elbow, a torso).
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PostureConfig {
+    #[serde(default = "default_gain")]
+    pub gain: f64,
+    /// Slack weight per coordinate row (default 1).
+    #[serde(default = "default_progress_weight")]
+    pub weight: f64,
+    /// The `[[path]]` whose progress the reference follows: its rate along that progress
+    /// ([`crate::Inputs::posture_rate`], per metre) is the rows' feed-forward on `ṡ`, so that
+    /// moving along the path costs the posture nothing.
+    #[serde(default)]
+    pub path: Option<usize>,
 }
 
 /// `[solver]`: the QP's regularisation and Clarabel's limits.
@@ -485,6 +506,18 @@ impl TaskConfig {
                     format!("axis_lock[{i}].constraint.tolerance_rad"),
                     format!("must be in (0, pi/2), got {t}"),
                 ));
+            }
+        }
+        if let Some(p) = &self.posture {
+            positive("posture.gain", p.gain)?;
+            positive("posture.weight", p.weight)?;
+            if let Some(i) = p.path {
+                if i >= self.path.len() {
+                    return Err(invalid(
+                        "posture.path",
+                        format!("path {i} does not exist ({} paths)", self.path.len()),
+                    ));
+                }
             }
         }
         for (i, t) in self.line_tube.iter().enumerate() {

@@ -768,3 +768,90 @@ max_accel_mps2 = 0.4
     // (the contract's quaternion reader refuses it while parsing, naming the line)
     assert!(e.contains("line 7") && e.contains("unit quaternion"), "{e}");
 }
+
+#[test]
+fn posture_converges_to_its_reference_and_follows_a_path_without_holding_it_back() {
+    // Alone: every active joint to the reference (ė = -k e, k = 5: < 1e-3 of 0.3 rad in 2 s).
+    let mut sim = Sim::new("iiwa14");
+    let mut ctl = controller(&sim, "[posture]\ngain = 5.0\nweight = 1.0\n");
+    let mut reference = sim.q.clone();
+    reference[2] += 0.3;
+    reference[5] -= 0.2;
+    ctl.inputs.posture = Some(reference.clone());
+    for _ in 0..400 {
+        assert_eq!(sim.step(&mut ctl), Outcome::Move);
+    }
+    let err: f64 = sim
+        .q
+        .iter()
+        .zip(&reference)
+        .map(|(a, b)| (a - b).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!(err < 1e-3, "posture error {err}");
+    // With a path: a joint motion q(λ) = q0 + λ u, its tool curve (FK at 11 points) as the
+    // path, and the posture reference at the progress with its rate along it as the
+    // feed-forward: the path finishes on the trapezoid's time and the joints end on the
+    // reference (without the feed-forward, `path` unset, they end 0.016 rad off: checked by hand).
+    let mut sim = Sim::new("iiwa14");
+    let q0 = sim.q.clone();
+    let u = [0.3, 0.2, -0.1, -0.3, 0.1, 0.2, 0.0];
+    let at = |l: f64| -> Vec<f64> {
+        let mut q = q0.clone();
+        for (i, ui) in u.iter().enumerate() {
+            q[i] += l * ui;
+        }
+        q
+    };
+    let mut pts = Vec::new();
+    for i in 0..=10 {
+        sim.q = at(i as f64 / 10.0);
+        pts.push(sim.tool("flange").translation);
+    }
+    sim.q = q0.clone();
+    let cum: Vec<f64> = std::iter::once(0.0)
+        .chain(pts.windows(2).scan(0.0, |a, w| {
+            *a += (w[1] - w[0]).norm();
+            Some(*a)
+        }))
+        .collect();
+    let toml = format!(
+        "[[path]]\neffector = \"flange\"\nwaypoints = [{}]\nmax_speed_mps = 0.1\nmax_accel_mps2 = 0.4\nprogress_weight = 100.0\n[posture]\npath = 0\n",
+        pts.iter().map(|p| v3(*p)).collect::<Vec<_>>().join(", ")
+    );
+    let mut ctl = controller(&sim, &toml);
+    let len = cum[10];
+    let mut done = None;
+    for k in 0..1000 {
+        let s = ctl.progress(0).unwrap();
+        let j = cum.partition_point(|&c| c <= s).clamp(1, 10) - 1;
+        let seg = cum[j + 1] - cum[j];
+        let l = (j as f64 + ((s - cum[j]) / seg).clamp(0.0, 1.0)) / 10.0;
+        ctl.inputs.posture = Some(at(l));
+        ctl.inputs.posture_rate = Some(
+            (0..q0.len())
+                .map(|i| u.get(i).copied().unwrap_or(0.0) * 0.1 / seg)
+                .collect(),
+        );
+        assert_eq!(sim.step(&mut ctl), Outcome::Move);
+        if ctl.paths_done(1e-3) {
+            done = Some(k);
+            break;
+        }
+    }
+    let k = done.expect("path with a posture never finished");
+    // length / top speed plus the ramps, in ticks of 5 ms
+    let nominal = (len / 0.1 + 0.1 / 0.4) / DT;
+    assert!(
+        (k as f64) < 1.2 * nominal,
+        "finished at tick {k}, the trapezoid takes {nominal:.0} ({len:.3} m)"
+    );
+    let err: f64 = sim
+        .q
+        .iter()
+        .zip(at(1.0))
+        .map(|(a, b)| (a - b).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!(err < 0.01, "ended {err} rad from the reference's end");
+}

@@ -38,6 +38,21 @@ struct Args {
     /// The robot driver's service name in heartbeats: a new instance of it aborts a running plan.
     #[arg(long, default_value = "sim")]
     driver_service: String,
+    /// stream: the plan's knots streamed open loop (default). reactive: each plan run through
+    /// the constraint-based controller (apprentice-control) on the measured joints and wrist
+    /// wrench, at --rate-hz.
+    #[arg(long, default_value = "stream", value_parser = ["stream", "reactive"])]
+    mode: String,
+    /// Reactive mode: control rate in clock time (Hz).
+    #[arg(long, default_value_t = 200.0)]
+    rate_hz: f64,
+    /// Reactive mode: a tick whose computation takes longer than this (wall ms) holds the robot
+    /// and is counted; default one period (1000 / --rate-hz); 0: no deadline.
+    #[arg(long)]
+    tick_deadline_ms: Option<f64>,
+    /// Reactive mode: a measured contact force above this (N) stops the motion.
+    #[arg(long, default_value_t = 50.0)]
+    force_limit: f64,
     #[command(flatten)]
     bus: BusArgs,
     #[command(flatten)]
@@ -54,7 +69,22 @@ fn real_main() -> anyhow::Result<()> {
     args.robots.apply();
     let robot = apprentice_robot::Robot::load(&args.robot)
         .with_context(|| format!("robot {}", args.robot))?;
+    let reactive = match args.mode.as_str() {
+        "reactive" => {
+            let deadline = args.tick_deadline_ms.unwrap_or(1000.0 / args.rate_hz);
+            let rc = apprentice_executor::reactive::ReactiveConfig {
+                rate_hz: args.rate_hz,
+                deadline_s: (deadline > 0.0).then_some(deadline * 1e-3),
+                force_limit_n: args.force_limit,
+                ..Default::default()
+            };
+            rc.validate().map_err(anyhow::Error::msg)?;
+            Some(rc)
+        }
+        _ => None,
+    };
     let cfg = ExecConfig {
+        reactive,
         stale_tolerance: args.stale_tolerance,
         goal_tolerance: args.goal_tolerance,
         max_plan_bytes: args.max_plan_bytes,

@@ -36,7 +36,8 @@
 
 use apprentice_contract::{MoveInLine, PlanReport, Pose, Quat};
 use apprentice_control::task::{
-    AdmittanceConfig, LimitsConfig, LineTubeConfig, PathConfig, SolverConfig, TargetConfig,
+    AdmittanceConfig, LimitsConfig, LineTubeConfig, PathConfig, PostureConfig, SolverConfig,
+    TargetConfig,
 };
 use apprentice_control::{Controller, Outcome, SoftKind, Stop, TaskConfig, TickReport};
 use apprentice_lcmtypes::apprentice::plan_t;
@@ -78,6 +79,9 @@ pub struct ReactiveConfig {
     pub goal_tolerance_rad: f64,
     /// Every `log_every`-th tick is kept for the CONTROL_TICK log (10: 20 Hz at 200 Hz); 1 = all.
     pub log_every: u32,
+    /// Weight of the joint-space posture task towards the plan's configuration at the
+    /// progress (1: it decides what the paths leave free, the elbows and the torso).
+    pub posture_weight: f64,
 }
 
 impl Default for ReactiveConfig {
@@ -98,6 +102,7 @@ impl Default for ReactiveConfig {
             goal_tolerance_m: 0.002,
             goal_tolerance_rad: 0.02,
             log_every: 10,
+            posture_weight: 1.0,
         }
     }
 }
@@ -140,6 +145,7 @@ impl ReactiveConfig {
         }
         pos("goal_tolerance_m", self.goal_tolerance_m)?;
         pos("goal_tolerance_rad", self.goal_tolerance_rad)?;
+        pos("posture_weight", self.posture_weight)?;
         if self.log_every == 0 {
             return Err("reactive log_every must be >= 1".into());
         }
@@ -150,8 +156,9 @@ impl ReactiveConfig {
 /// How one effector is driven.
 #[derive(Debug, Clone)]
 enum Drive {
-    /// A path with the knots' orientations.
-    Path,
+    /// A path with the knots' orientations (`path`: its controller index; `cum[k]`: the arc
+    /// length at knot k + 1).
+    Path { path: usize, cum: Vec<f64> },
     /// Target `target` follows the plan's pose at the plan time.
     Timed { target: usize },
 }
@@ -160,9 +167,11 @@ enum Drive {
 pub(crate) struct ReactiveRun {
     pub(crate) ctl: Controller,
     /// (plan joint index, model dof) of the coordinates the controller moves.
-    pub(crate) joints: Vec<(usize, usize)>,
+    pub(crate) joints: Vec<usize>,
     /// Plan joints streamed by time (finger joints among the moving ones).
     pub(crate) streamed: Vec<usize>,
+    /// The plan's knots as full configurations (the posture references).
+    knots: Vec<Vec<f64>>,
     /// The commanded setpoint per entry of `joints` (None until the first running tick).
     pub(crate) setpoint: Option<Vec<f64>>,
     /// Per controller effector: its frame and how it is driven.
@@ -241,9 +250,10 @@ fn task_for_plan(
 ) -> Result<
     (
         TaskConfig,
-        Vec<(usize, usize)>,
+        Vec<usize>,
         Vec<usize>,
         Vec<(String, apprentice_robot::FrameId, Drive)>,
+        Vec<Vec<f64>>,
     ),
     String,
 > {
@@ -252,11 +262,36 @@ fn task_for_plan(
         .iter()
         .flat_map(|e| e.gripper_dofs.iter().copied())
         .collect();
-    let joints: Vec<(usize, usize)> = moving
+    // Coordinates in the chains of two or more effectors (a torso) are controlled when the
+    // plan moves them; an effector that only such joints move (the other hand while the torso
+    // turns) is a passenger: no task of its own; the posture task keeps the torso on the plan.
+    let chains: Vec<Vec<usize>> = robot
+        .end_effectors
         .iter()
-        .filter(|&&j| !fingers.contains(&dof[j]))
-        .map(|&j| (j, dof[j]))
+        .map(|e| robot.model.chain_dofs(e.frame))
         .collect();
+    let shared = |d: usize| chains.iter().filter(|c| c.contains(&d)).count() > 1;
+    let own = |d: usize| !fingers.contains(&d) && !shared(d);
+    // Every own joint of each effector whose own joints the plan moves (not only the moving
+    // ones: the controller needs the arm's whole freedom).
+    let mut joints: Vec<usize> = Vec::new();
+    for c in &chains {
+        if moving.iter().any(|&j| own(dof[j]) && c.contains(&dof[j])) {
+            joints.extend(c.iter().copied().filter(|&d| own(d)));
+        }
+    }
+    let passengers: Vec<bool> = chains
+        .iter()
+        .map(|c| !c.iter().any(|d| joints.contains(d)))
+        .collect();
+    joints.extend(
+        moving
+            .iter()
+            .map(|&j| dof[j])
+            .filter(|&d| !fingers.contains(&d) && shared(d)),
+    );
+    joints.sort_unstable();
+    joints.dedup();
     let streamed: Vec<usize> = moving
         .iter()
         .copied()
@@ -266,7 +301,7 @@ fn task_for_plan(
         return Err("the plan moves no joint the controller can drive".into());
     }
     let dofs = robot.model.dofs();
-    let names: Vec<String> = joints.iter().map(|&(_, d)| dofs[d].name.clone()).collect();
+    let names: Vec<String> = joints.iter().map(|&d| dofs[d].name.clone()).collect();
     let knots = knot_configs(plan, dof, measured);
     let duration = plan.t.last().copied().unwrap_or(0.0) - plan.t[0];
     let report: Option<PlanReport> = serde_json::from_str(&plan.report_json).ok();
@@ -293,12 +328,16 @@ fn task_for_plan(
         tsr: Vec::new(),
         axis_lock: Vec::new(),
         line_tube: Vec::new(),
+        posture: Some(PostureConfig {
+            gain: cfg.gain,
+            weight: cfg.posture_weight,
+            path: None,
+        }),
     };
     let mut drives = Vec::new();
     let mut state = robot.model.new_state();
-    for e in &robot.end_effectors {
-        let chain = robot.model.chain_dofs(e.frame);
-        if !joints.iter().any(|(_, d)| chain.contains(d)) {
+    for (ei, e) in robot.end_effectors.iter().enumerate() {
+        if passengers[ei] {
             continue;
         }
         let mut pts: Vec<Vector3<f64>> = Vec::with_capacity(knots.len());
@@ -330,7 +369,7 @@ fn task_for_plan(
                 waypoints: way,
                 gain: cfg.gain,
                 weight: cfg.weight,
-                progress_weight: 1.0,
+                progress_weight: cfg.weight,
                 max_speed_mps: vmax,
                 max_accel_mps2: vmax * vmax / (2.0 * cfg.ramp_fraction * len),
                 start_speed_mps: 0.1 * vmax,
@@ -369,7 +408,20 @@ fn task_for_plan(
                     compliance_weight: cfg.compliance_weight,
                 });
             }
-            drives.push((e.name.clone(), e.frame, Drive::Path));
+            drives.push((
+                e.name.clone(),
+                e.frame,
+                Drive::Path {
+                    path: task.path.len() - 1,
+                    cum: pts
+                        .windows(2)
+                        .scan(0.0, |acc, w| {
+                            *acc += (w[1] - w[0]).norm();
+                            Some(*acc)
+                        })
+                        .collect(),
+                },
+            ));
         } else {
             task.target.push(TargetConfig {
                 effector: e.name.clone(),
@@ -390,7 +442,20 @@ fn task_for_plan(
     if drives.is_empty() {
         return Err("the plan's joints move no end effector".into());
     }
-    Ok((task, joints, streamed, drives))
+    // The posture follows the longest path's progress.
+    if let Some(p) = task.posture.as_mut() {
+        p.path = (0..task.path.len()).max_by(|&a, &b| {
+            let l = |i: usize| -> f64 {
+                task.path[i]
+                    .waypoints
+                    .windows(2)
+                    .map(|w| (Vector3::from(w[1]) - Vector3::from(w[0])).norm())
+                    .sum()
+            };
+            l(a).total_cmp(&l(b))
+        });
+    }
+    Ok((task, joints, streamed, drives, knots))
 }
 
 /// The left hand's force_torque fields serve effectors named `left*` / `l_*`; the right hand's
@@ -419,7 +484,7 @@ impl ReactiveRun {
         moving: &[usize],
         measured: &[f64],
     ) -> Result<ReactiveRun, String> {
-        let (task, joints, streamed, drives) =
+        let (task, joints, streamed, drives, knots) =
             task_for_plan(robot, cfg, plan, dof, moving, measured)?;
         let ctl = Controller::new(robot, task).map_err(err)?;
         let mut out_drives = Vec::with_capacity(drives.len());
@@ -434,6 +499,7 @@ impl ReactiveRun {
             ctl,
             joints,
             streamed,
+            knots,
             setpoint: None,
             drives: out_drives,
             left,
@@ -450,10 +516,50 @@ impl ReactiveRun {
     /// Sets the per-tick references: path orientations at the current progress, timed targets
     /// at the plan's pose at `q_tau` (the full configuration the plan has at this time).
     fn set_references(&mut self, robot: &Robot, q_tau: &[f64]) -> Result<(), String> {
+        // Posture: the plan's configuration where the longest path's progress is (by arc
+        // length between its knots), else at the plan time.
+        let primary = self
+            .drives
+            .iter()
+            .filter_map(|(_, d)| match d {
+                Drive::Path { path, cum } => Some((*path, cum)),
+                Drive::Timed { .. } => None,
+            })
+            .max_by(|a, b| {
+                let la = a.1.last().copied().unwrap_or(0.0);
+                let lb = b.1.last().copied().unwrap_or(0.0);
+                la.total_cmp(&lb)
+            });
+        let mut rate = vec![0.0; q_tau.len()];
+        let posture = match primary {
+            Some((path, cum)) => {
+                let s = self.ctl.progress(path).unwrap_or(0.0);
+                // knot k + 1 sits at cum[k]
+                let k = cum
+                    .partition_point(|&c| c < s)
+                    .min(cum.len().saturating_sub(1));
+                let (c0, c1) = (if k == 0 { 0.0 } else { cum[k - 1] }, cum[k]);
+                let a = if c1 - c0 > 1e-12 {
+                    ((s - c0) / (c1 - c0)).clamp(0.0, 1.0)
+                } else {
+                    1.0
+                };
+                let (q0, q1) = (&self.knots[k], &self.knots[k + 1]);
+                if c1 - c0 > 1e-12 {
+                    for (r, (x, y)) in rate.iter_mut().zip(q0.iter().zip(q1)) {
+                        *r = (y - x) / (c1 - c0);
+                    }
+                }
+                q0.iter().zip(q1).map(|(x, y)| x + a * (y - x)).collect()
+            }
+            None => q_tau.to_vec(),
+        };
+        self.ctl.inputs.posture = Some(posture);
+        self.ctl.inputs.posture_rate = Some(rate);
         let mut state = None;
         for (frame, d) in &self.drives {
             match d {
-                Drive::Path => {}
+                Drive::Path { .. } => {}
                 Drive::Timed { target } => {
                     if state.is_none() {
                         let mut st = robot.model.new_state();
@@ -534,7 +640,7 @@ impl ReactiveRun {
         };
         self.last_tick = Some(now);
         if self.setpoint.is_none() {
-            self.setpoint = Some(self.joints.iter().map(|&(_, d)| q[d]).collect());
+            self.setpoint = Some(self.joints.iter().map(|&d| q[d]).collect());
         }
         for (k, &l) in self.left.iter().enumerate() {
             self.ctl.inputs.wrench[k] = hand_wrench(ft, l);
@@ -587,7 +693,7 @@ impl ReactiveRun {
                 let lo = robot.model.lower_limits();
                 let hi = robot.model.upper_limits();
                 if let Some(sp) = self.setpoint.as_mut() {
-                    for (k, &(_, d)) in self.joints.iter().enumerate() {
+                    for (k, &d) in self.joints.iter().enumerate() {
                         sp[k] = (sp[k] + qdot[d] * dt).clamp(lo[d], hi[d]);
                     }
                 }
@@ -626,12 +732,8 @@ impl ReactiveRun {
             tick: self.ticks,
             missed,
             dt_s: dt,
-            joints: self
-                .joints
-                .iter()
-                .map(|&(_, d)| dofs[d].name.clone())
-                .collect(),
-            q: self.joints.iter().map(|&(_, d)| q[d]).collect(),
+            joints: self.joints.iter().map(|&d| dofs[d].name.clone()).collect(),
+            q: self.joints.iter().map(|&d| q[d]).collect(),
             effectors: self.ctl.effectors().iter().map(|s| s.to_string()).collect(),
             force_n: self
                 .ctl
@@ -658,7 +760,7 @@ impl ReactiveRun {
             qdot: if missed {
                 vec![0.0; self.joints.len()]
             } else {
-                self.joints.iter().map(|&(_, d)| r.qdot[d]).collect()
+                self.joints.iter().map(|&d| r.qdot[d]).collect()
             },
             iterations: r.iterations,
             solve_time_s: r.solve_time_s,
@@ -699,6 +801,17 @@ impl Executor {
         let Some((_, m)) = &self.measured else {
             return Err(Refusal::NoRobotState);
         };
+        // A plan that moves no arm joint (only fingers, or nothing: the robot is already there)
+        // has nothing to control: it is streamed.
+        let fingers: Vec<usize> = self
+            .robot
+            .end_effectors
+            .iter()
+            .flat_map(|e| e.gripper_dofs.iter().copied())
+            .collect();
+        if moving.iter().all(|&j| fingers.contains(&dof[j])) {
+            return Ok(None);
+        }
         ReactiveRun::new(&self.robot, rc, plan, dof, moving, m)
             .map(|r| Some(Box::new(r)))
             .map_err(|reason| Refusal::Reactive {
@@ -784,6 +897,21 @@ impl Executor {
         let Some(r) = c.reactive.as_mut() else {
             return (None, self.last_status(now));
         };
+        if r.setpoint.is_none() && !paused {
+            // Start from the controller's setpoint where the last commands say it is (an arm
+            // with a tracking error is not where it was commanded: commanding the measured
+            // state would add the error once more), else from the measured state.
+            let lim = self.cfg.max_hold_offset;
+            r.setpoint = Some(
+                r.joints
+                    .iter()
+                    .map(|&d| match self.commanded[d] {
+                        Some(cmd) if (cmd - m[d]).abs() <= lim => cmd,
+                        _ => m[d],
+                    })
+                    .collect(),
+            );
+        }
         let result = if paused {
             // Held: no controller tick, the setpoint stays; no time passes for the controller.
             r.last_tick = Some(now);
@@ -800,7 +928,7 @@ impl Executor {
         let names: Vec<String> = r
             .joints
             .iter()
-            .map(|&(j, _)| c.plan.joint_names[j].clone())
+            .map(|&d| robot.model.dofs()[d].name.clone())
             .chain(r.streamed.iter().map(|&j| c.plan.joint_names[j].clone()))
             .collect();
         let positions: Vec<f64> = sp
@@ -820,12 +948,12 @@ impl Executor {
             .joints
             .iter()
             .zip(&sp)
-            .map(|(&(_, d), s)| (m[d] - s).abs())
+            .map(|(&d, s)| (m[d] - s).abs())
             .fold(0.0, f64::max);
         c.max_tracking = c.max_tracking.max(err);
-        let over = r.joints.iter().zip(&sp).find_map(|(&(j, d), s)| {
+        let over = r.joints.iter().zip(&sp).find_map(|(&d, s)| {
             let e = (m[d] - s).abs();
-            (!fingers.contains(&d) && e > bounds[d]).then(|| (j, e, bounds[d]))
+            (!fingers.contains(&d) && e > bounds[d]).then(|| (d, e, bounds[d]))
         });
         let arrived = !paused && r.arrived(&rc);
         let progress = r.progress();
@@ -843,7 +971,7 @@ impl Executor {
         if let Some((j, error, bound)) = over {
             let fault = Fault::Tracking {
                 plan: plan_id.clone(),
-                joint: c.plan.joint_names[j].clone(),
+                joint: robot.model.dofs()[j].name.clone(),
                 error,
                 bound,
             };

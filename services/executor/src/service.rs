@@ -167,7 +167,7 @@ pub fn run(
             }
             stats.set_state(hb, detail);
         }
-        if let Some(rest) = scaled(COMMAND_HZ).checked_sub(t0.elapsed()) {
+        if let Some(rest) = scaled(ex.command_hz()).checked_sub(t0.elapsed()) {
             std::thread::sleep(rest);
         }
     }

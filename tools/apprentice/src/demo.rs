@@ -82,6 +82,11 @@ pub struct Args {
     /// With --processes: simulated seconds per wall second.
     #[arg(long, default_value_t = 5.0)]
     speed: f64,
+    /// Executor mode: `stream` (the plan's knots streamed open loop, the default) or
+    /// `reactive` (each plan run through apprentice-control at 200 Hz on the measured joints
+    /// and wrench; in lock step the simulation then steps at 5 ms).
+    #[arg(long, default_value = "stream")]
+    executor: String,
     /// Print one JSON object on stdout instead of the table.
     #[arg(long)]
     json: bool,
@@ -167,6 +172,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         },
         other => bail!("--planner {other}: attract | eq1"),
     };
+    let reactive = match args.executor.as_str() {
+        "stream" => None,
+        "reactive" => Some(apprentice_executor::reactive::ReactiveConfig::default()),
+        other => bail!("--executor {other}: stream | reactive"),
+    };
+    // The lock-step simulation steps at the executor's command rate.
+    let dt_us = reactive
+        .as_ref()
+        .map_or(10_000, |r| (1e6 / r.rate_hz).round() as i64);
     // Every trial's messages go to one MCAP beside the JSON result (robot attached, so that
     // `apprentice replay replan` can re-solve the logged plan requests).
     std::fs::create_dir_all(&args.out).ok();
@@ -187,6 +201,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.planner != "attract" {
         stem.push('-');
         stem.push_str(&args.planner);
+    }
+    if reactive.is_some() {
+        stem.push_str("-reactive");
     }
     if args.processes {
         stem.push_str("-processes");
@@ -287,7 +304,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     sim.set_contact(c)?;
                 }
                 sim.reset(Some(reset_seed), true, "demo")?;
-                let mut ex = Executor::new(robot.clone(), ExecConfig::default());
+                let mut ex = Executor::new(
+                    robot.clone(),
+                    ExecConfig {
+                        reactive: reactive.clone(),
+                        ..ExecConfig::default()
+                    },
+                );
                 let scfg = SequencerConfig {
                     auto_approve: true,
                     operator: if args.shared {
@@ -313,7 +336,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                         }
                     }
                 };
-                let r = run_trial_tapped(&mut sim, &mut ex, &mut seq, 10_000, 600.0, &mut tap);
+                let r = run_trial_tapped(&mut sim, &mut ex, &mut seq, dt_us, 600.0, &mut tap);
                 offset_us += (r.sim_s * 1e6) as i64 + 1_000_000;
                 Outcome {
                     success: r.success,
@@ -374,7 +397,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }));
     }
     let result = serde_json::json!({
-        "robot": args.robot, "mode": mode, "seed": args.seed, "tracking_error": args.tracking_error,
+        "robot": args.robot, "mode": mode, "executor": args.executor, "seed": args.seed, "tracking_error": args.tracking_error,
         "calibration_error": args.calibration_error, "contact": args.contact,
         "ablation": args.ablation, "planner": args.planner, "wall_s": wall.elapsed().as_secs_f64(),
         "stack": if args.processes { "processes" } else { "lockstep" },
