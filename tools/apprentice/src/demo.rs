@@ -261,6 +261,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     speed: args.speed,
                     logs: &task_dir,
                     log_prefix: "demo",
+                    executor_mode: &args.executor,
                 },
             )?)
         } else {

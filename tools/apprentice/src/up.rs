@@ -60,6 +60,10 @@ pub struct Args {
     /// Simulator tracking error model (none | field:RMS_M[:LENGTH_M]).
     #[arg(long, default_value = "none")]
     tracking_error: String,
+    /// Executor mode: stream (the plan's knots open loop, default) or reactive (the
+    /// constraint-based controller at 200 Hz; the simulator then steps at 200 Hz too).
+    #[arg(long, default_value = "stream", value_parser = ["stream", "reactive"])]
+    executor: String,
     /// Simulator seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -271,6 +275,11 @@ fn service_specs(a: &Args, session: &Path, url: &str) -> anyhow::Result<Vec<Spec
                 s(&["--speed", &a.speed.to_string()]),
                 s(&["--tracking-error", &a.tracking_error]),
                 s(&["--seed", &a.seed.to_string()]),
+                if a.executor == "reactive" {
+                    s(&["--rate-hz", "200"])
+                } else {
+                    Vec::new()
+                },
             ]
             .concat(),
         ));
@@ -282,6 +291,7 @@ fn service_specs(a: &Args, session: &Path, url: &str) -> anyhow::Result<Vec<Spec
         [
             s(&["--robot", &a.robot, "--state-dir"]),
             vec![p(&a.logs.join("state"))],
+            s(&["--mode", &a.executor]),
         ]
         .concat(),
     ));

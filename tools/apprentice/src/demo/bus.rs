@@ -69,6 +69,8 @@ pub struct StackConfig<'a> {
     /// Where service logs (and the MCAP) go.
     pub logs: &'a Path,
     pub log_prefix: &'a str,
+    /// `apprentice-executor --mode` (stream | reactive); reactive runs the simulator at 200 Hz.
+    pub executor_mode: &'a str,
 }
 
 fn spawn(bin: &Path, logs: &Path, name: &str, args: &[String]) -> anyhow::Result<Service> {
@@ -132,10 +134,19 @@ impl Stack {
                     // Poses are taken once per trial: 2 images per simulated second are plenty
                     // and leave the CPU to the planner.
                     s(&["--camera-hz", "2"]),
+                    // (the reactive executor's 200 Hz ticks want a state each)
+                    if cfg.executor_mode == "reactive" {
+                        s(&["--rate-hz", "200"])
+                    } else {
+                        Vec::new()
+                    },
                 ]
                 .concat(),
             ),
-            ("executor", s(&["--robot", cfg.robot])),
+            (
+                "executor",
+                s(&["--robot", cfg.robot, "--mode", cfg.executor_mode]),
+            ),
         ];
         let mut services = Vec::with_capacity(specs.len());
         for (name, args) in &specs {
