@@ -393,3 +393,83 @@ fn the_demo_on_separate_processes_corrects_an_extraction_over_the_bus() {
     let channels = v["channels"].to_string();
     assert!(channels.contains("EXEC_CONTROL"), "{channels}");
 }
+
+/// Issue 15: the reactive executor (apprentice-control on the measured joints and wrist wrench)
+/// extracts the cylinder under the 2 cm tracking field with the contact model on, autonomously,
+/// on separate processes (simulator at 200 Hz, executor `--mode reactive`, planner, perception,
+/// sequencer, logger over udpm). Where streaming leaves the bore axis by more than the 1 cm
+/// clearance (the test above), the controller keeps the cylinder off the wall, so the wrist
+/// feels almost no lateral force.
+#[test]
+fn a_reactive_extraction_over_the_bus_keeps_off_the_bore_wall() {
+    use apprentice_lcm::Message;
+    use apprentice_lcmtypes::apprentice::exec_status_t;
+    use apprentice_lcmtypes::bot_core::robot_state_t;
+    let dir = temp_dir("demo-reactive");
+    let r = demo_json(
+        &dir,
+        &[
+            "--processes",
+            "--task",
+            "2",
+            "--trials",
+            "1",
+            "--autonomous",
+            "--tracking-error",
+            "field:0.02",
+            "--contact",
+            "on",
+            "--executor",
+            "reactive",
+            // (half the usual 5x: 200 Hz of simulation and control is 400 Hz of wall time)
+            "--speed",
+            "2",
+        ],
+    );
+    let t = &r["tasks"][0]["trial_results"][0];
+    let wall = t["checks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["name"] == "max_wall_offset_m")
+        .unwrap()["value"]
+        .as_f64()
+        .unwrap();
+    assert!(t["success"].as_bool().unwrap(), "{t}");
+    assert!(wall < 0.009, "the cylinder left the bore axis by {wall} m");
+    let logs =
+        dir.join("demo-dual_arm-autonomous-none-field0.02-contact-reactive-processes-seed0/task2");
+    let mcap = std::fs::read_dir(&logs)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|x| x == "mcap"))
+        .unwrap();
+    let contents = apprentice_logger::reader::Contents::read(&mcap).unwrap();
+    // The largest wrist force (either hand) the simulator reported during the trial.
+    let mut fmax: f64 = 0.0;
+    let mut states = 0;
+    for m in contents
+        .messages
+        .iter()
+        .filter(|m| m.channel.topic == "EST_ROBOT_STATE")
+    {
+        let s = robot_state_t::decode(&m.data).unwrap();
+        states += 1;
+        for f in [&s.force_torque.l_hand_force, &s.force_torque.r_hand_force] {
+            let n = f.iter().map(|v| (*v as f64).powi(2)).sum::<f64>().sqrt();
+            fmax = fmax.max(n);
+        }
+    }
+    assert!(states > 1000, "{states} robot states logged");
+    assert!(fmax < 5.0, "wrist force up to {fmax} N");
+    // The executor ran the plans reactively and said so in its status.
+    let reactive = contents
+        .messages
+        .iter()
+        .filter(|m| m.channel.topic == "EXEC_STATUS")
+        .map(|m| exec_status_t::decode(&m.data).unwrap())
+        .filter(|s| s.detail.contains("reactive: tick"))
+        .count();
+    assert!(reactive > 10, "{reactive} reactive statuses");
+    eprintln!("reactive extraction over the bus: wall offset {wall:.4} m, wrist force up to {fmax:.2} N, {states} states");
+}
