@@ -122,6 +122,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     // The simulator models' flags refused before anything is learned or started.
     let calibration = CalibrationModel::parse(&args.calibration_error)?;
+    let reactive = match args.executor.as_str() {
+        "stream" => None,
+        "reactive" => Some(apprentice_executor::reactive::ReactiveConfig::default()),
+        other => bail!("--executor {other}: stream | reactive"),
+    };
     let contact = ContactConfig::parse_spec(&args.contact)?;
     let tasks: Vec<(usize, PaperTask)> = match args.task.as_str() {
         "all" => PaperTask::ALL
@@ -171,11 +176,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             ..Default::default()
         },
         other => bail!("--planner {other}: attract | eq1"),
-    };
-    let reactive = match args.executor.as_str() {
-        "stream" => None,
-        "reactive" => Some(apprentice_executor::reactive::ReactiveConfig::default()),
-        other => bail!("--executor {other}: stream | reactive"),
     };
     // The lock-step simulation steps at the executor's command rate.
     let dt_us = reactive

@@ -1,5 +1,5 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers may unwrap
-//! `apprentice demo --calibration-error / --contact`: bad values refused by name before
+//! `apprentice demo --calibration-error / --contact / --executor`: bad values refused by name before
 //! anything is learned or run (nothing written).
 
 use std::process::Command;
@@ -31,6 +31,10 @@ fn bad_sim_model_flags_are_refused_by_name() {
         (
             &["--contact", "/no/such/contact.toml"][..],
             "contact model file /no/such/contact.toml",
+        ),
+        (
+            &["--executor", "fast"][..],
+            "--executor fast: stream | reactive",
         ),
     ] {
         let (ok, stderr) = demo(args, &dir);
