@@ -463,13 +463,30 @@ fn a_reactive_extraction_over_the_bus_keeps_off_the_bore_wall() {
     assert!(states > 1000, "{states} robot states logged");
     assert!(fmax < 5.0, "wrist force up to {fmax} N");
     // The executor ran the plans reactively and said so in its status.
-    let reactive = contents
+    let details: Vec<String> = contents
         .messages
         .iter()
         .filter(|m| m.channel.topic == "EXEC_STATUS")
-        .map(|m| exec_status_t::decode(&m.data).unwrap())
-        .filter(|s| s.detail.contains("reactive: tick"))
-        .count();
-    assert!(reactive > 10, "{reactive} reactive statuses");
-    eprintln!("reactive extraction over the bus: wall offset {wall:.4} m, wrist force up to {fmax:.2} N, {states} states");
+        .map(|m| exec_status_t::decode(&m.data).unwrap().detail)
+        .filter(|d| d.contains("reactive: tick"))
+        .collect();
+    assert!(details.len() > 10, "{} reactive statuses", details.len());
+    // Deadline misses per plan (the status says how many ticks were held), summed over the
+    // plans' final statuses: reported, not asserted (wall-clock on a shared machine).
+    let mut ends: Vec<&String> = details
+        .iter()
+        .filter(|d| d.starts_with("reached") || d.starts_with("did not"))
+        .collect();
+    // (the executor repeats its last terminal status while idle)
+    ends.dedup();
+    let misses: Vec<u64> = ends
+        .iter()
+        .filter_map(|d| {
+            let i = d.find(" deadline misses")?;
+            d[..i].rsplit(' ').next()?.parse().ok()
+        })
+        .collect();
+    eprintln!(
+        "reactive extraction over the bus: wall offset {wall:.4} m, wrist force up to {fmax:.2} N, {states} states, deadline misses per plan {misses:?}"
+    );
 }
