@@ -3,14 +3,18 @@
 //!
 //! At approval the plan becomes a controller task ([`task_for_plan`]):
 //!
-//! - the controller moves the plan's moving joints (finger joints excepted: those are streamed
-//!   from the plan's knots by time, as in stream mode);
-//! - per end effector that those joints move: when its tool point travels (FK of the knots, more
-//!   than 1 mm) a `[[path]]` through the knots' tool points with a progress variable on the
-//!   trapezoid (top speed `speed_factor` x length / plan duration), and a `[[target]]` whose
-//!   orientation follows the knots' orientations at the current progress (its position rows
-//!   weigh almost nothing: the path does that); otherwise a `[[target]]` on the plan's pose at
-//!   the plan time (an effector held still, or turned in place);
+//! - the controller moves every own joint (not a finger, not shared with another effector's
+//!   chain) of each end effector whose own joints the plan moves, and the shared joints (a
+//!   torso) the plan moves; finger joints are streamed from the knots by time, as in stream
+//!   mode; an effector that only shared joints move is a passenger (no task);
+//! - per controlled effector: when its tool point travels (FK of the knots, more than 1 mm) a
+//!   `[[path]]` through the knots' tool points and orientations, its progress on the trapezoid
+//!   (top speed `speed_factor` x length / plan duration; progress weight = path weight);
+//!   otherwise a `[[target]]` on the plan's pose at the plan time (held still, or turned in
+//!   place);
+//! - a `[posture]` task (weight [`ReactiveConfig::posture_weight`]) towards the plan's
+//!   configuration at the longest path's progress, its rate along that progress as
+//!   feed-forward: the redundancy (elbows, the torso) follows the plan;
 //! - every learned move-in-line of the plan (a `move_in_line` row in the plan's report, by
 //!   effector frame) is a hard `[[line_tube]]` from the tool's start to its end point (lateral
 //!   tolerance and orientation tolerance from [`ReactiveConfig`], the KB's defaults), and makes the
