@@ -392,3 +392,116 @@ fn pause_holds_the_setpoint_and_resume_goes_on() {
     assert_eq!(last.state, exec_status_t::STATE_DONE, "{}", last.detail);
     // No jump at the resume: the first ticks after it move less than the velocity limit allows.
 }
+
+/// dual_arm: a plan that turns the torso and moves the right arm. The right hand follows its
+/// path, the torso follows the plan through the posture task (shared by both arms' chains), so
+/// the left hand, which only the torso moves, ends where the plan has it (with a posture
+/// weight of 1e-9 it ends 5 cm off: checked by hand).
+#[test]
+fn a_torso_plan_on_dual_arm_moves_the_passenger_hand_as_planned() {
+    let robot = Robot::load("dual_arm").unwrap();
+    let torso = robot.model.dof_index("torso_yaw").unwrap();
+    let right = robot.joint_group("right_arm").unwrap().dofs.clone();
+    let mut joints = vec![torso];
+    joints.extend(&right);
+    let names: Vec<String> = joints
+        .iter()
+        .map(|&d| robot.model.dofs()[d].name.clone())
+        .collect();
+    let n = 6;
+    let dir = [0.3, 0.2, 0.1, 0.0, -0.2, 0.0, 0.1, 0.0];
+    let q: Vec<Vec<f64>> = (0..n)
+        .map(|k| {
+            let a = k as f64 / (n - 1) as f64;
+            joints
+                .iter()
+                .zip(dir)
+                .map(|(&d, u)| robot.nominal[d] + a * u)
+                .collect()
+        })
+        .collect();
+    let plan = plan_t {
+        status: plan_t::STATUS_SOLVED,
+        plan_id: "torso".into(),
+        robot: "dual_arm".into(),
+        num_joints: names.len() as i32,
+        joint_names: names.clone(),
+        num_knots: n,
+        t: (0..n).map(|k| 2.0 * k as f64 / (n - 1) as f64).collect(),
+        q: q.clone(),
+        ..Default::default()
+    };
+    let full = |vals: &[f64]| {
+        let mut f = robot.nominal.clone();
+        for (&d, v) in joints.iter().zip(vals) {
+            f[d] = *v;
+        }
+        f
+    };
+    let tool = |f: &[f64], e: &str| {
+        let mut st = robot.model.new_state();
+        robot.model.forward_kinematics(f, &mut st).unwrap();
+        st.pose(robot.end_effector(e).unwrap().frame)
+            .unwrap()
+            .translation
+    };
+    let goal_l = tool(&full(q.last().unwrap()), "left");
+    let goal_r = tool(&full(q.last().unwrap()), "right");
+    let mut ex = Executor::new(
+        robot.clone(),
+        ExecConfig {
+            reactive: Some(ReactiveConfig::default()),
+            ..Default::default()
+        },
+    );
+    let all: Vec<String> = robot.model.dofs().iter().map(|d| d.name.clone()).collect();
+    let state = |f: &[f64], t: i64| robot_state_t {
+        utime: t,
+        num_joints: f.len() as i16,
+        joint_name: all.clone(),
+        joint_position: f.iter().map(|&v| v as f32).collect(),
+        joint_velocity: vec![0.0; f.len()],
+        joint_effort: vec![0.0; f.len()],
+        ..Default::default()
+    };
+    let mut cur = robot.nominal.clone();
+    ex.on_robot_state(&state(&cur, 0)).unwrap();
+    ex.on_plan(plan).unwrap();
+    let digest = ex.held_digest("torso").unwrap().to_string();
+    ex.on_approval("torso", &digest, true, 0).unwrap();
+    let mut now = 0;
+    let mut last = exec_status_t::default();
+    let mut commanded_left = false;
+    while now < 8_000_000 {
+        now += DT_US;
+        ex.on_robot_state(&state(&cur, now)).unwrap();
+        let (c, st) = ex.tick(now);
+        if let Some(c) = c {
+            for (n, v) in c.joint_names.iter().zip(&c.positions) {
+                commanded_left |= n.starts_with("left_");
+                cur[robot.model.dof_index(n).unwrap()] = *v;
+            }
+        }
+        last = st;
+        if last.state == exec_status_t::STATE_DONE || last.state == exec_status_t::STATE_FAILED {
+            break;
+        }
+    }
+    assert_eq!(last.state, exec_status_t::STATE_DONE, "{}", last.detail);
+    assert!(!commanded_left, "the passenger arm's joints were commanded");
+    let (el, er) = (
+        (tool(&cur, "left") - goal_l).norm(),
+        (tool(&cur, "right") - goal_r).norm(),
+    );
+    assert!(er < 0.002, "right hand {er} m from the plan's end");
+    assert!(
+        el < 0.005,
+        "left hand (torso passenger) {el} m from the plan's end"
+    );
+    assert!(
+        (cur[torso] - q.last().unwrap()[0]).abs() < 0.01,
+        "torso at {} (plan {})",
+        cur[torso],
+        q.last().unwrap()[0]
+    );
+}
