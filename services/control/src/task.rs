@@ -62,6 +62,27 @@ pub struct TaskConfig {
     pub axis_lock: Vec<AxisLockConfig>,
     #[serde(default)]
     pub line_tube: Vec<LineTubeConfig>,
+    /// Optional joint-space posture task (redundancy resolution): every active coordinate
+    /// towards a reference configuration given per tick ([`crate::Inputs::posture`]).
+    #[serde(default)]
+    pub posture: Option<PostureConfig>,
+}
+
+/// `[posture]`: `q̇ + σ = -k (q - q_ref)` per active coordinate, with a (usually small) weight:
+/// it decides what the other task functions leave free (an arm's elbow, a torso).
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PostureConfig {
+    #[serde(default = "default_gain")]
+    pub gain: f64,
+    /// Slack weight per coordinate row (default 1).
+    #[serde(default = "default_progress_weight")]
+    pub weight: f64,
+    /// The `[[path]]` whose progress the reference follows: its rate along that progress
+    /// ([`crate::Inputs::posture_rate`], per metre) is the rows' feed-forward on `ṡ`, so that
+    /// moving along the path costs the posture nothing.
+    #[serde(default)]
+    pub path: Option<usize>,
 }
 
 /// `[solver]`: the QP's regularisation and Clarabel's limits.
@@ -142,6 +163,16 @@ pub struct PathConfig {
     /// against the motion slows it down and, larger, reverses it. m/s per N, >= 0.
     #[serde(default)]
     pub force_gain_mps_per_n: f64,
+    /// Optional tool orientation at each waypoint (base frame; empty: the orientation is free).
+    /// Between waypoints it is the slerp at the progress; its rows carry the path's rotation
+    /// rate as feed-forward: `J_ω q̇ - ω_s ṡ + σ = -k_o log(R R_d(s)ᵀ)`.
+    #[serde(default)]
+    pub orientations: Vec<Quat>,
+    /// Gain and slack weight of the orientation rows (defaults 5 and 100).
+    #[serde(default = "default_gain")]
+    pub orientation_gain: f64,
+    #[serde(default = "default_weight")]
+    pub orientation_weight: f64,
 }
 
 /// `[[orientation]]`: the tool keeps a fixed orientation.
@@ -361,6 +392,24 @@ impl TaskConfig {
                 ));
             }
             non_negative(&f("force_gain_mps_per_n"), p.force_gain_mps_per_n)?;
+            if !p.orientations.is_empty() {
+                if p.orientations.len() != p.waypoints.len() {
+                    return Err(invalid(
+                        f("orientations"),
+                        format!(
+                            "needs one orientation per waypoint ({} waypoints, {} orientations)",
+                            p.waypoints.len(),
+                            p.orientations.len()
+                        ),
+                    ));
+                }
+                for (j, q) in p.orientations.iter().enumerate() {
+                    q.checked()
+                        .map_err(|e| invalid(format!("path[{i}].orientations[{j}]"), e))?;
+                }
+                positive(&f("orientation_gain"), p.orientation_gain)?;
+                positive(&f("orientation_weight"), p.orientation_weight)?;
+            }
         }
         for (i, o) in self.orientation.iter().enumerate() {
             positive(&format!("orientation[{i}].gain"), o.gain)?;
@@ -457,6 +506,18 @@ impl TaskConfig {
                     format!("axis_lock[{i}].constraint.tolerance_rad"),
                     format!("must be in (0, pi/2), got {t}"),
                 ));
+            }
+        }
+        if let Some(p) = &self.posture {
+            positive("posture.gain", p.gain)?;
+            positive("posture.weight", p.weight)?;
+            if let Some(i) = p.path {
+                if i >= self.path.len() {
+                    return Err(invalid(
+                        "posture.path",
+                        format!("path {i} does not exist ({} paths)", self.path.len()),
+                    ));
+                }
             }
         }
         for (i, t) in self.line_tube.iter().enumerate() {

@@ -687,3 +687,171 @@ max_speed_mps = 1.0
         .iter()
         .any(|(k, d)| *k == HardKind::Joint && *d == j1));
 }
+
+#[test]
+fn path_orientations_are_followed_along_the_progress() {
+    // The tool turns 0.4 rad about the base z axis over the first segment and 0.3 rad about x
+    // over the second, while its point follows the path: the orientation rows (slerp at s, the
+    // segment's rotation rate as feed-forward on ṡ) keep it within a few mrad all the way.
+    let mut sim = Sim::new("iiwa14");
+    let t0 = sim.tool("flange");
+    let (p0, r0) = (t0.translation, t0.quaternion());
+    let p1 = p0 + Vector3::new(0.0, 0.12, 0.0);
+    let p2 = p1 + Vector3::new(0.0, 0.0, -0.08);
+    let r1 = UnitQuaternion::from_scaled_axis(Vector3::new(0.0, 0.0, 0.4)) * r0;
+    let r2 = UnitQuaternion::from_scaled_axis(Vector3::new(0.3, 0.0, 0.0)) * r1;
+    let q = |r: &UnitQuaternion<f64>| {
+        format!("{{ w = {}, x = {}, y = {}, z = {} }}", r.w, r.i, r.j, r.k)
+    };
+    let toml = format!(
+        r#"
+[[path]]
+effector = "flange"
+waypoints = [{}, {}, {}]
+orientations = [{}, {}, {}]
+max_speed_mps = 0.08
+max_accel_mps2 = 0.3
+"#,
+        v3(p0),
+        v3(p1),
+        v3(p2),
+        q(&r0),
+        q(&r1),
+        q(&r2)
+    );
+    let mut ctl = controller(&sim, &toml);
+    let mut worst: f64 = 0.0;
+    let mut done = false;
+    for _ in 0..1200 {
+        assert_eq!(sim.step(&mut ctl), Outcome::Move);
+        worst = worst.max(ctl.report().soft[0].rotation);
+        if ctl.paths_done(1e-3) {
+            done = true;
+            break;
+        }
+    }
+    assert!(done, "path never finished");
+    let end = sim.tool("flange");
+    assert!((end.translation - p2).norm() < 1e-3);
+    let err = end.quaternion().angle_to(&r2);
+    assert!(
+        err < 2e-3,
+        "end orientation {err} rad from the last waypoint's"
+    );
+    // along the way: within 0.02 rad of the slerped reference
+    assert!(worst < 0.02, "orientation lagged {worst} rad");
+}
+
+#[test]
+fn path_orientations_need_one_unit_quaternion_per_waypoint() {
+    let base = r#"
+[[path]]
+effector = "flange"
+waypoints = [[0.5, 0.0, 0.5], [0.5, 0.1, 0.5]]
+max_speed_mps = 0.1
+max_accel_mps2 = 0.4
+"#;
+    let e = TaskConfig::from_toml_str(&format!(
+        "{base}orientations = [{{ w = 1.0, x = 0.0, y = 0.0, z = 0.0 }}]\n"
+    ))
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("path[0].orientations") && e.contains("one orientation per waypoint"),
+        "{e}"
+    );
+    let e = TaskConfig::from_toml_str(&format!(
+        "{base}orientations = [{{ w = 1.0, x = 0.0, y = 0.0, z = 0.0 }}, {{ w = 2.0, x = 0.0, y = 0.0, z = 0.0 }}]\n"
+    ))
+    .unwrap_err()
+    .to_string();
+    // (the contract's quaternion reader refuses it while parsing, naming the line)
+    assert!(e.contains("line 7") && e.contains("unit quaternion"), "{e}");
+}
+
+#[test]
+fn posture_converges_to_its_reference_and_follows_a_path_without_holding_it_back() {
+    // Alone: every active joint to the reference (ė = -k e, k = 5: < 1e-3 of 0.3 rad in 2 s).
+    let mut sim = Sim::new("iiwa14");
+    let mut ctl = controller(&sim, "[posture]\ngain = 5.0\nweight = 1.0\n");
+    let mut reference = sim.q.clone();
+    reference[2] += 0.3;
+    reference[5] -= 0.2;
+    ctl.inputs.posture = Some(reference.clone());
+    for _ in 0..400 {
+        assert_eq!(sim.step(&mut ctl), Outcome::Move);
+    }
+    let err: f64 = sim
+        .q
+        .iter()
+        .zip(&reference)
+        .map(|(a, b)| (a - b).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!(err < 1e-3, "posture error {err}");
+    // With a path: a joint motion q(λ) = q0 + λ u, its tool curve (FK at 11 points) as the
+    // path, and the posture reference at the progress with its rate along it as the
+    // feed-forward: the path finishes on the trapezoid's time and the joints end on the
+    // reference (without the feed-forward, `path` unset, they end 0.016 rad off: checked by hand).
+    let mut sim = Sim::new("iiwa14");
+    let q0 = sim.q.clone();
+    let u = [0.3, 0.2, -0.1, -0.3, 0.1, 0.2, 0.0];
+    let at = |l: f64| -> Vec<f64> {
+        let mut q = q0.clone();
+        for (i, ui) in u.iter().enumerate() {
+            q[i] += l * ui;
+        }
+        q
+    };
+    let mut pts = Vec::new();
+    for i in 0..=10 {
+        sim.q = at(i as f64 / 10.0);
+        pts.push(sim.tool("flange").translation);
+    }
+    sim.q = q0.clone();
+    let cum: Vec<f64> = std::iter::once(0.0)
+        .chain(pts.windows(2).scan(0.0, |a, w| {
+            *a += (w[1] - w[0]).norm();
+            Some(*a)
+        }))
+        .collect();
+    let toml = format!(
+        "[[path]]\neffector = \"flange\"\nwaypoints = [{}]\nmax_speed_mps = 0.1\nmax_accel_mps2 = 0.4\nprogress_weight = 100.0\n[posture]\npath = 0\n",
+        pts.iter().map(|p| v3(*p)).collect::<Vec<_>>().join(", ")
+    );
+    let mut ctl = controller(&sim, &toml);
+    let len = cum[10];
+    let mut done = None;
+    for k in 0..1000 {
+        let s = ctl.progress(0).unwrap();
+        let j = cum.partition_point(|&c| c <= s).clamp(1, 10) - 1;
+        let seg = cum[j + 1] - cum[j];
+        let l = (j as f64 + ((s - cum[j]) / seg).clamp(0.0, 1.0)) / 10.0;
+        ctl.inputs.posture = Some(at(l));
+        ctl.inputs.posture_rate = Some(
+            (0..q0.len())
+                .map(|i| u.get(i).copied().unwrap_or(0.0) * 0.1 / seg)
+                .collect(),
+        );
+        assert_eq!(sim.step(&mut ctl), Outcome::Move);
+        if ctl.paths_done(1e-3) {
+            done = Some(k);
+            break;
+        }
+    }
+    let k = done.expect("path with a posture never finished");
+    // length / top speed plus the ramps, in ticks of 5 ms
+    let nominal = (len / 0.1 + 0.1 / 0.4) / DT;
+    assert!(
+        (k as f64) < 1.2 * nominal,
+        "finished at tick {k}, the trapezoid takes {nominal:.0} ({len:.3} m)"
+    );
+    let err: f64 = sim
+        .q
+        .iter()
+        .zip(at(1.0))
+        .map(|(a, b)| (a - b).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!(err < 0.01, "ended {err} rad from the reference's end");
+}

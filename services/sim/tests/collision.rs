@@ -93,6 +93,7 @@ fn a_grasp_may_touch_its_object_and_the_held_object_collides() {
         plan_id: String::new(),
         effector: "left".into(),
         close: true,
+        ..Default::default()
     })
     .unwrap();
     step_n(&mut s, 100);
@@ -148,6 +149,7 @@ fn the_arms_driven_into_each_other_fail_on_a_self_collision() {
         positions: q.clone(),
         max_velocity: vec![0.0; names.len()],
         joint_names: names,
+        ..Default::default()
     })
     .unwrap();
     for _ in 0..3000 {

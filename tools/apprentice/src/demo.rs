@@ -87,6 +87,11 @@ pub struct Args {
     /// With --processes: simulated seconds per wall second.
     #[arg(long, default_value_t = 5.0)]
     speed: f64,
+    /// Executor mode: `stream` (the plan's knots streamed open loop, the default) or
+    /// `reactive` (each plan run through apprentice-control at 200 Hz on the measured joints
+    /// and wrench; in lock step the simulation then steps at 5 ms).
+    #[arg(long, default_value = "stream")]
+    executor: String,
     /// Print one JSON object on stdout instead of the table.
     #[arg(long)]
     json: bool,
@@ -133,6 +138,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     // The simulator models' flags refused before anything is learned or started.
     let calibration = CalibrationModel::parse(&args.calibration_error)?;
+    let reactive = match args.executor.as_str() {
+        "stream" => None,
+        "reactive" => Some(apprentice_executor::reactive::ReactiveConfig::default()),
+        other => bail!("--executor {other}: stream | reactive"),
+    };
     let contact = ContactConfig::parse_spec(&args.contact)?;
     let tasks: Vec<(usize, PaperTask)> = match args.task.as_str() {
         "all" => PaperTask::ALL
@@ -183,6 +193,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         },
         other => bail!("--planner {other}: attract | eq1"),
     };
+    // The lock-step simulation steps at the executor's command rate.
+    let dt_us = reactive
+        .as_ref()
+        .map_or(10_000, |r| (1e6 / r.rate_hz).round() as i64);
     // Every trial's messages go to one MCAP beside the JSON result (robot attached, so that
     // `apprentice replay replan` can re-solve the logged plan requests).
     std::fs::create_dir_all(&args.out).ok();
@@ -206,6 +220,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.planner != "attract" {
         stem.push('-');
         stem.push_str(&args.planner);
+    }
+    if reactive.is_some() {
+        stem.push_str("-reactive");
     }
     if args.processes {
         stem.push_str("-processes");
@@ -263,6 +280,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     speed: args.speed,
                     logs: &task_dir,
                     log_prefix: "demo",
+                    executor_mode: &args.executor,
                 },
             )?)
         } else {
@@ -307,7 +325,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 }
                 sim.set_collision_check(args.collision_check);
                 sim.reset(Some(reset_seed), true, "demo")?;
-                let mut ex = Executor::new(robot.clone(), ExecConfig::default());
+                let mut ex = Executor::new(
+                    robot.clone(),
+                    ExecConfig {
+                        reactive: reactive.clone(),
+                        ..ExecConfig::default()
+                    },
+                );
                 let scfg = SequencerConfig {
                     auto_approve: true,
                     operator: if args.shared {
@@ -333,7 +357,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                         }
                     }
                 };
-                let r = run_trial_tapped(&mut sim, &mut ex, &mut seq, 10_000, 600.0, &mut tap);
+                let r = run_trial_tapped(&mut sim, &mut ex, &mut seq, dt_us, 600.0, &mut tap);
                 offset_us += (r.sim_s * 1e6) as i64 + 1_000_000;
                 Outcome {
                     success: r.success,
@@ -395,7 +419,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }));
     }
     let result = serde_json::json!({
-        "robot": args.robot, "mode": mode, "seed": args.seed, "tracking_error": args.tracking_error,
+        "robot": args.robot, "mode": mode, "executor": args.executor, "seed": args.seed, "tracking_error": args.tracking_error,
         "calibration_error": args.calibration_error, "contact": args.contact,
         "collision_check": args.collision_check,
         "ablation": args.ablation, "planner": args.planner, "wall_s": wall.elapsed().as_secs_f64(),

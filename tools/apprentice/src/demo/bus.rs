@@ -71,6 +71,8 @@ pub struct StackConfig<'a> {
     /// Where service logs (and the MCAP) go.
     pub logs: &'a Path,
     pub log_prefix: &'a str,
+    /// `apprentice-executor --mode` (stream | reactive); reactive runs the simulator at 200 Hz.
+    pub executor_mode: &'a str,
 }
 
 fn spawn(bin: &Path, logs: &Path, name: &str, args: &[String]) -> anyhow::Result<Service> {
@@ -138,12 +140,22 @@ impl Stack {
                     // and leave the CPU to the planner.
                     s(&["--camera-hz", "2"]),
                     key_arg.clone(),
+                    // (the reactive executor's 200 Hz ticks want a state each)
+                    if cfg.executor_mode == "reactive" {
+                        s(&["--rate-hz", "200"])
+                    } else {
+                        Vec::new()
+                    },
                 ]
                 .concat(),
             ),
             (
                 "executor",
-                [s(&["--robot", cfg.robot]), key_arg.clone()].concat(),
+                [
+                    s(&["--robot", cfg.robot, "--mode", cfg.executor_mode]),
+                    key_arg.clone(),
+                ]
+                .concat(),
             ),
         ];
         let mut services = Vec::with_capacity(specs.len());
