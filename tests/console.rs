@@ -299,6 +299,14 @@ fn the_console_in_chromium_previews_approves_stops_and_nudges_on_the_real_stack(
         "the 3D view looks blank: {px}"
     );
     b.screenshot("console.png", None);
+    // channel rates, as the console receives them (the simulator's state at its rate, every
+    // service's 1 Hz heartbeat)
+    b.wait(
+        "__console.rates && __console.rates.EST_ROBOT_STATE > 5 && __console.rates.HEARTBEAT >= 2",
+        20_000,
+    );
+    let rows = b.eval("document.querySelectorAll('#rates tr').length");
+    assert!(rows.as_u64().unwrap() >= 5, "{rows} rate rows");
     b.screenshot("status-panel.png", Some("#status-panel"));
 
     // ---- a plan arrives: panel, residuals, ghost, end-effector paths
@@ -690,4 +698,494 @@ fn up_starts_the_console_by_default_and_status_shows_its_url() {
     assert!(console_heartbeat(4).is_none());
     assert!(std::net::TcpStream::connect("127.0.0.1:8642").is_err());
     assert!(launcher.terminate(10).is_some_and(|s| s.success()));
+}
+
+/// `apprentice ARGS`, which must succeed.
+fn run_ok(args: &[&str]) {
+    let out = Command::new(workspace_bin("apprentice"))
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "apprentice {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// Where tool frame `frame` is at `q` (base = world for the fixed-base dual_arm).
+fn tcp(robot: &Robot, q: &[f64], frame: &str) -> [f64; 3] {
+    let f = robot.model.frame_id(frame).unwrap();
+    let mut st = robot.model.new_state();
+    robot.model.forward_kinematics(q, &mut st).unwrap();
+    let p = st.pose(f).unwrap();
+    [p.translation.x, p.translation.y, p.translation.z]
+}
+
+/// Knot `k` of a plan as a configuration (model order).
+fn knot(robot: &Robot, p: &plan_t, k: usize) -> Vec<f64> {
+    let mut q = robot.nominal.clone();
+    robot
+        .model
+        .set_named(&mut q, &p.joint_names, &p.q[k])
+        .unwrap();
+    q
+}
+
+fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+/// Shared autonomy entirely from the page: `apprentice up --task pick-drop` starts the
+/// sequencer, which fetches the learned model from the KB and waits; the page names the steps,
+/// Continue starts the task, every plan is previewed and approved on the page (the Approve
+/// button and Ctrl+Enter in turn), one motion is paused from the task panel and the hand
+/// nudged 2 cm up: a new plan arrives as a ghost whose goal is the paused hand moved by the
+/// step; approved, the rest of the step is replanned, and the task ends passing every check of
+/// the simulator.
+#[test]
+fn a_task_started_by_up_runs_from_the_page_with_one_nudge_and_passes_the_simulators_checks() {
+    use apprentice_lcmtypes::apprentice::{task_status_t, task_step_t};
+    if !isolated(
+        "a_task_started_by_up_runs_from_the_page_with_one_nudge_and_passes_the_simulators_checks",
+    ) {
+        return;
+    }
+    // Teach (as tests/e2e.rs): generated demos, the KB, the task from one demo; the model goes
+    // into the store the stack's KB serves (<logs>/kb).
+    let dir = apprentice_tests::temp_dir("console-task");
+    let d = |p: &str| dir.join(p).to_str().unwrap().to_string();
+    run_ok(&[
+        "demos", "generate", "--task", "all", "--n", "7", "--seed", "1", "--out", &d("demos"),
+    ]);
+    run_ok(&[
+        "kb",
+        "learn",
+        "--demos",
+        &d("demos/kb"),
+        "--out",
+        &d("kb.json"),
+        "--seed",
+        "1",
+    ]);
+    run_ok(&[
+        "kb",
+        "learn-task",
+        "--kb",
+        &d("kb.json"),
+        "--demo",
+        &d("demos/tasks/pick-drop__000.json"),
+        "--out",
+        &d("pick.json"),
+    ]);
+    run_ok(&["kb", "import", "--store", &d("logs/kb"), &d("pick.json")]);
+
+    let robot = Robot::load("dual_arm").unwrap();
+    let lcm = Lcm::new(URL).unwrap();
+    let states = lcm.subscribe_on(channels::ROBOT_STATE, 100_000).unwrap();
+    let plans = lcm.subscribe_on(channels::PLAN, 100).unwrap();
+    let steps = lcm.subscribe_on(channels::TASK_STEP, 1000).unwrap();
+    let task_status = lcm.subscribe_on(channels::TASK_STATUS, 1000).unwrap();
+    let statuses = lcm.subscribe_on(channels::EXEC_STATUS, 10_000).unwrap();
+    let seq_commands = lcm.subscribe_on(channels::SEQUENCER_COMMAND, 100).unwrap();
+    let approvals = lcm.subscribe_on(channels::PLAN_APPROVAL, 100).unwrap();
+    let scene_states = lcm.subscribe_on(channels::SIM_SCENE_STATE, 100).unwrap();
+    // Half of real time: room to pause a motion from the page on a loaded machine.
+    let mut up = ChildGuard(Some(
+        Command::new(workspace_bin("apprentice"))
+            .args(["up", "--robot", "dual_arm", "--scene", "pick_drop"])
+            .args(["--task", "pick-drop", "--speed", "0.5", "--logs", &d("logs")])
+            .args([
+                "--only",
+                "logger,kb,perception,planner,sim,executor,sequencer,console",
+            ])
+            .stdout(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    ));
+    let out = up.0.as_mut().unwrap().stdout.take().unwrap();
+    let said = std::sync::Arc::new(std::sync::Mutex::new(Vec::<String>::new()));
+    let said2 = said.clone();
+    std::thread::spawn(move || {
+        for line in BufReader::new(out).lines() {
+            let Ok(line) = line else { break };
+            said2.lock().unwrap().push(line);
+        }
+    });
+    let launcher_said = || said.lock().unwrap().join("\n");
+
+    // ---- the page names the learned steps and prompts for Continue
+    let mut b = Browser::start();
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while std::net::TcpStream::connect("127.0.0.1:8642").is_err() {
+        assert!(
+            Instant::now() < deadline,
+            "no console; the launcher said:\n{}",
+            launcher_said()
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    b.cmd(json!({"cmd": "open", "url": CONSOLE}));
+    b.wait(
+        "__console.task && __console.task.modelLoaded && __console.task.state === 'idle'",
+        60_000,
+    );
+    let task = b.eval("__console.task");
+    assert_eq!(task["name"], "pick-drop", "{task}");
+    assert_eq!(task["num_steps"], 6, "{task}");
+    let labels: Vec<String> = task["steps"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|l| l.as_str().unwrap().to_string())
+        .collect();
+    assert!(
+        labels.iter().any(|l| l.contains("cylinder/")) && labels.iter().all(|l| l != "step 1"),
+        "steps not named from the model: {labels:?}"
+    );
+    assert_eq!(task["prompt"], "press Continue to start the task");
+    // the status panel names the logger's file
+    b.wait("(__console.logFile || '').includes('.mcap')", 30_000);
+    b.screenshot("task-panel.png", Some("#task-panel"));
+    b.click("#task-continue");
+    let start = seq_commands.recv_timeout(Duration::from_secs(5)).unwrap().msg;
+    assert_eq!(
+        (start.command, start.header.sender.as_str()),
+        (sequencer_command_t::START, "console")
+    );
+
+    // ---- every preview approved on the page; one motion paused and nudged
+    let mut approved: Vec<String> = Vec::new();
+    let mut known: std::collections::BTreeMap<String, plan_t> = Default::default();
+    let mut nudged: Option<(String, String)> = None; // (paused plan, nudge plan)
+    let mut nudge_goal: Option<(String, [f64; 3])> = None; // (tool frame, expected goal)
+    let mut pause_tried: Vec<String> = Vec::new();
+    let mut executing: Option<String> = None;
+    let deadline = Instant::now() + Duration::from_secs(900);
+    let finished = loop {
+        assert!(
+            Instant::now() < deadline,
+            "the task did not end in 900 s; approved {approved:?}; launcher:\n{}",
+            launcher_said()
+        );
+        while let Ok(p) = plans.recv_timeout(Duration::ZERO) {
+            known.insert(p.msg.plan_id.clone(), p.msg);
+        }
+        if let Ok(s) = task_status.recv_timeout(Duration::ZERO) {
+            match s.msg.state {
+                task_status_t::STATE_FINISHED => break s.msg,
+                task_status_t::STATE_ABORTED | task_status_t::STATE_WAITING_OPERATOR => panic!(
+                    "the task stopped at step {}: {} (approved {approved:?})",
+                    s.msg.step, s.msg.detail
+                ),
+                _ => {}
+            }
+        }
+        // a motion of a task step, under way: pause it from the page, nudge the hand up
+        if nudged.is_none() {
+            while let Ok(s) = statuses.recv_timeout(Duration::ZERO) {
+                let s = s.msg;
+                if s.state == exec_status_t::STATE_EXECUTING
+                    && Some(&s.plan_id) == executing.as_ref()
+                    && s.progress > 0.05
+                    && s.progress < 0.6
+                    && !pause_tried.contains(&s.plan_id)
+                {
+                    pause_tried.push(s.plan_id.clone());
+                    b.click("#task-pause");
+                    let t = Instant::now() + Duration::from_secs(20);
+                    let mut paused = false;
+                    while Instant::now() < t {
+                        let Ok(m) = statuses.recv_timeout(Duration::from_millis(200)) else {
+                            continue;
+                        };
+                        if m.msg.plan_id != s.plan_id {
+                            continue;
+                        }
+                        if m.msg.state == exec_status_t::STATE_PAUSED {
+                            paused = true;
+                            break;
+                        }
+                        if m.msg.state >= exec_status_t::STATE_DONE {
+                            break; // it ended first: try the next step's motion
+                        }
+                    }
+                    if !paused {
+                        continue;
+                    }
+                    b.wait("__console.exec && __console.exec.state === 'paused'", 20_000);
+                    // the hand this plan moves
+                    let p = &known[&s.plan_id];
+                    let (q0, q1) = (knot(&robot, p, 0), knot(&robot, p, p.q.len() - 1));
+                    let e = robot
+                        .end_effectors
+                        .iter()
+                        .max_by(|a, b| {
+                            let fa = robot.model.frame(a.frame).unwrap().name.clone();
+                            let fb = robot.model.frame(b.frame).unwrap().name.clone();
+                            dist(tcp(&robot, &q0, &fa), tcp(&robot, &q1, &fa))
+                                .total_cmp(&dist(tcp(&robot, &q0, &fb), tcp(&robot, &q1, &fb)))
+                        })
+                        .unwrap();
+                    let frame = robot.model.frame(e.frame).unwrap().name.clone();
+                    std::thread::sleep(Duration::from_millis(300));
+                    let mut last = states.recv_timeout(Duration::from_secs(5)).unwrap().msg;
+                    while let Ok(m) = states.recv_timeout(Duration::ZERO) {
+                        last = m.msg;
+                    }
+                    let here = tcp(&robot, &q_of(&robot, &last), &frame);
+                    b.eval(&format!(
+                        "document.getElementById('nudge-effector').value = '{}'",
+                        e.name
+                    ));
+                    b.eval("document.getElementById('nudge-step').value = '0.02'");
+                    b.click("[data-nudge='+z']");
+                    nudged = Some((s.plan_id.clone(), String::new()));
+                    nudge_goal = Some((frame, [here[0], here[1], here[2] + 0.02]));
+                    break;
+                }
+            }
+        }
+        let Ok(step) = steps.recv_timeout(Duration::from_millis(50)) else {
+            continue;
+        };
+        let step = step.msg;
+        if step.phase == task_step_t::PHASE_EXECUTING {
+            executing = Some(step.plan_id.clone());
+        }
+        if step.phase != task_step_t::PHASE_PREVIEW || approved.contains(&step.plan_id) {
+            continue;
+        }
+        // The plan of this preview, shown on the page.
+        let plan_id = step.plan_id.clone();
+        b.wait(
+            &format!(
+                "__console.selectedPlan === '{plan_id}' && __console.ghostVisible \
+                 && __console.task.plan_id === '{plan_id}'"
+            ),
+            60_000,
+        );
+        while !known.contains_key(&plan_id) {
+            let p = plans.recv_timeout(Duration::from_secs(10)).unwrap().msg;
+            known.insert(p.plan_id.clone(), p);
+        }
+        if let Some((paused, nudge_plan)) = nudged.as_mut() {
+            if nudge_plan.is_empty() {
+                // the first preview after the nudge is the nudge's own plan
+                assert_ne!(&plan_id, paused);
+                *nudge_plan = plan_id.clone();
+                let (frame, goal) = nudge_goal.clone().unwrap();
+                let p = &known[&plan_id];
+                assert_eq!(p.status, plan_t::STATUS_SOLVED);
+                let end = tcp(&robot, &knot(&robot, p, p.q.len() - 1), &frame);
+                println!(
+                    "nudge plan {plan_id}: goal {end:?}, expected {goal:?} ({:.4} m off)",
+                    dist(end, goal)
+                );
+                assert!(
+                    dist(end, goal) < 0.003,
+                    "the nudge plan ends at {end:?}, not the paused hand + 2 cm up {goal:?}"
+                );
+                assert!(b.text("plan-step").contains("nudge"), "{}", b.text("plan-step"));
+                b.screenshot("nudge-plan.png", None);
+            }
+        }
+        while approvals.recv_timeout(Duration::ZERO).is_ok() {}
+        if approved.len() % 2 == 0 {
+            b.click("#approve");
+        } else {
+            b.key("Control+Enter");
+        }
+        let a = approvals.recv_timeout(Duration::from_secs(10)).unwrap().msg;
+        assert_eq!(
+            (a.plan_id.as_str(), a.approve, a.header.sender.as_str()),
+            (plan_id.as_str(), true, "console")
+        );
+        approved.push(plan_id);
+    };
+    println!(
+        "task finished: {} plans approved from the page, {} nudges, {} interventions",
+        approved.len(),
+        finished.nudges,
+        finished.interventions
+    );
+    let (_, nudge_plan) = nudged.expect("no motion could be paused from the page");
+    assert!(!nudge_plan.is_empty(), "the nudge produced no plan");
+    assert!(approved.contains(&nudge_plan));
+    assert_eq!(finished.nudges, 1);
+    b.wait("__console.task && __console.task.state === 'finished'", 30_000);
+    b.screenshot("task-finished.png", Some("#task-panel"));
+
+    // the simulator's physical checks, on a scene state published after the task
+    while scene_states.recv_timeout(Duration::ZERO).is_ok() {}
+    let s = scene_states
+        .recv_timeout(Duration::from_secs(10))
+        .unwrap()
+        .msg;
+    let checks: Vec<(&str, bool)> = s.checks.iter().map(|c| (c.name.as_str(), c.ok)).collect();
+    println!("simulator checks: {checks:?}");
+    assert!(!checks.is_empty() && s.success, "checks: {checks:?}");
+    b.wait("document.getElementById('sim-checks').textContent.startsWith('SUCCESS')", 20_000);
+    let errors = b.cmd(json!({"cmd": "errors"}));
+    assert_eq!(errors, json!([]), "the page logged errors");
+    drop(b);
+    assert!(up.terminate(20).is_some());
+}
+
+/// Every shipped robot, and one added by configuration only (a folder with a URDF and a TOML,
+/// no code), drawn by the page at a robot state the test publishes: every link present, each
+/// end effector's drawn frame where the robot's forward kinematics puts it (atlas's through its
+/// floating base's pose), the canvas not blank. One screenshot per robot.
+#[test]
+fn every_shipped_robot_and_one_added_by_config_only_is_drawn_at_its_state() {
+    use apprentice_lcmtypes::bot_core::{position_3d_t, quaternion_t, vector_3d_t};
+    if !isolated("every_shipped_robot_and_one_added_by_config_only_is_drawn_at_its_state") {
+        return;
+    }
+    // The robot added by config: the iiwa14's URDF under another name, its own TOML.
+    let extra = apprentice_tests::temp_dir("console-robots");
+    std::fs::create_dir_all(extra.join("arm7")).unwrap();
+    std::fs::copy(
+        repo_root().join("robots/iiwa14/iiwa14.urdf"),
+        extra.join("arm7/arm7.urdf"),
+    )
+    .unwrap();
+    let toml = std::fs::read_to_string(repo_root().join("robots/iiwa14/iiwa14.toml"))
+        .unwrap()
+        .replace("name = \"iiwa14\"", "name = \"arm7\"")
+        .replace("[end_effectors.flange]", "[end_effectors.tool]");
+    std::fs::write(extra.join("arm7/arm7.toml"), toml).unwrap();
+    let arm7 = extra.join("arm7/arm7.toml");
+    let robots: Vec<(String, String)> = ["sawyer", "iiwa14", "dual_arm", "atlas"]
+        .iter()
+        .map(|r| (r.to_string(), r.to_string()))
+        .chain([("arm7".to_string(), arm7.to_str().unwrap().to_string())])
+        .collect();
+    let lcm = Lcm::new(URL).unwrap();
+    let mut b = Browser::start();
+    for (i, (name, arg)) in robots.iter().enumerate() {
+        let robot = Robot::load(arg).unwrap();
+        assert_eq!(&robot.name, name);
+        // A configuration off the nominal one: every coordinate but the floating base's moved
+        // by 0.15 rad (clamped to its limits); a floating base placed and turned.
+        let mut q = robot.nominal.clone();
+        let floating = robot.model.floating_base();
+        let fb: Vec<usize> = floating.map(|f| f.to_vec()).unwrap_or_default();
+        let dofs = robot.model.dofs();
+        for (k, d) in dofs.iter().enumerate() {
+            if !fb.contains(&k) {
+                q[k] = (q[k] + 0.15).clamp(d.lower, d.upper);
+            }
+        }
+        let (t, r) = ([0.3, -0.2, 0.95], nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, 0.4));
+        if !fb.is_empty() {
+            robot
+                .model
+                .set_floating_base(&mut q, t, [r.w, r.i, r.j, r.k])
+                .unwrap();
+        }
+        let joints: Vec<usize> = (0..dofs.len()).filter(|k| !fb.contains(k)).collect();
+        let state = robot_state_t {
+            utime: 1,
+            pose: position_3d_t {
+                translation: if fb.is_empty() {
+                    vector_3d_t::default()
+                } else {
+                    vector_3d_t {
+                        x: t[0],
+                        y: t[1],
+                        z: t[2],
+                    }
+                },
+                rotation: if fb.is_empty() {
+                    quaternion_t {
+                        w: 1.0,
+                        ..Default::default()
+                    }
+                } else {
+                    quaternion_t {
+                        w: r.w,
+                        x: r.i,
+                        y: r.j,
+                        z: r.k,
+                    }
+                },
+            },
+            num_joints: joints.len() as i16,
+            joint_name: joints.iter().map(|&k| dofs[k].name.clone()).collect(),
+            joint_position: joints.iter().map(|&k| q[k] as f32).collect(),
+            joint_velocity: vec![0.0; joints.len()],
+            joint_effort: vec![0.0; joints.len()],
+            ..Default::default()
+        };
+        // what the page is shown, as f32 on the wire
+        let mut q_wire = q.clone();
+        for &k in &joints {
+            q_wire[k] = f64::from(q[k] as f32);
+        }
+        let addr = format!("127.0.0.1:{}", 8650 + i);
+        let _console = ChildGuard(Some(
+            Command::new(workspace_bin("apprentice-console"))
+                .args(["--robot", arg, "--console-addr", &addr])
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .spawn()
+                .unwrap(),
+        ));
+        let deadline = Instant::now() + Duration::from_secs(30);
+        while std::net::TcpStream::connect(&addr).is_err() {
+            assert!(Instant::now() < deadline, "{name}: no console at {addr}");
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let publisher = {
+            let (lcm, stop, state) = (lcm.clone(), stop.clone(), state.clone());
+            std::thread::spawn(move || {
+                while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                    lcm.publish_on(channels::ROBOT_STATE, &state).unwrap();
+                    std::thread::sleep(Duration::from_millis(100));
+                }
+            })
+        };
+        b.cmd(json!({"cmd": "open", "url": format!("http://{addr}/")}));
+        b.wait(
+            "window.__console && __console.robotLoaded && __console.robotState && __console.frames > 2",
+            30_000,
+        );
+        assert_eq!(
+            b.eval("__console.links"),
+            json!(robot.model.frame_count()),
+            "{name}"
+        );
+        let mut st = robot.model.new_state();
+        robot.model.forward_kinematics(&q_wire, &mut st).unwrap();
+        for e in &robot.end_effectors {
+            let frame = robot.model.frame(e.frame).unwrap().name.clone();
+            let want = st.pose(e.frame).unwrap().translation;
+            // the page draws at the newest state: wait until the drawn frame got there
+            let js = format!(
+                "(() => {{ const p = __console.framePosition('{frame}'); return p && Math.hypot(p[0] - {}, p[1] - {}, p[2] - {}) < 1e-3 ? p : null; }})()",
+                want.x, want.y, want.z
+            );
+            match b.try_cmd(json!({"cmd": "wait", "js": js, "ms": 10_000})) {
+                Ok(_) => {}
+                Err(e) => panic!(
+                    "{name}: {frame} drawn at {} not at {:?}: {e}",
+                    b.eval(&format!("__console.framePosition('{frame}')")),
+                    [want.x, want.y, want.z]
+                ),
+            }
+        }
+        let px = b.cmd(json!({"cmd": "canvas"}));
+        assert!(
+            px["colors"].as_u64().unwrap() >= 20 && px["non_background"].as_f64().unwrap() > 0.02,
+            "{name}: the 3D view looks blank: {px}"
+        );
+        println!("{name}: {} links, end effectors where FK puts them, canvas {px}", robot.model.frame_count());
+        b.screenshot(&format!("robot-{name}.png"), Some("#view"));
+        let errors = b.cmd(json!({"cmd": "errors"}));
+        assert_eq!(errors, json!([]), "{name}: the page logged errors");
+        stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        publisher.join().unwrap();
+    }
 }

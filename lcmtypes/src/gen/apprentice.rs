@@ -738,15 +738,23 @@ struct task_status_t
 
 // Operator decision for the sequencer (channel SEQUENCER_COMMAND): start the task, and after a
 // failed step retry it, skip it, abort the task, or nudge an effector by a small displacement
-// (base frame, metres; a short plan that is previewed and approved like any other).
+// and rotation (a short plan that is previewed and approved like any other).
 struct sequencer_command_t
 {
     request_header_t header;
     int8_t  command;
     string  effector;
+    // NUDGE: metres, in nudge_frame
     double  displacement[3];
+    // NUDGE: a rotation vector (axis * angle, rad: roll, pitch, yaw about x, y, z of
+    // nudge_frame) turning the hand about its tool point; zero keeps its orientation
+    double  rotation[3];
+    // NUDGE: FRAME_BASE (the robot's base frame) or FRAME_TOOL (the effector's tool frame as it
+    // stands when the nudge is planned)
+    int8_t  nudge_frame;
 
     const int8_t START = 0, RETRY = 1, SKIP = 2, ABORT = 3, NUDGE = 4;
+    const int8_t FRAME_BASE = 0, FRAME_TOOL = 1;
 }
 "#;
 
@@ -811,15 +819,23 @@ struct task_status_t
 
 // Operator decision for the sequencer (channel SEQUENCER_COMMAND): start the task, and after a
 // failed step retry it, skip it, abort the task, or nudge an effector by a small displacement
-// (base frame, metres; a short plan that is previewed and approved like any other).
+// and rotation (a short plan that is previewed and approved like any other).
 struct sequencer_command_t
 {
     request_header_t header;
     int8_t  command;
     string  effector;
+    // NUDGE: metres, in nudge_frame
     double  displacement[3];
+    // NUDGE: a rotation vector (axis * angle, rad: roll, pitch, yaw about x, y, z of
+    // nudge_frame) turning the hand about its tool point; zero keeps its orientation
+    double  rotation[3];
+    // NUDGE: FRAME_BASE (the robot's base frame) or FRAME_TOOL (the effector's tool frame as it
+    // stands when the nudge is planned)
+    int8_t  nudge_frame;
 
     const int8_t START = 0, RETRY = 1, SKIP = 2, ABORT = 3, NUDGE = 4;
+    const int8_t FRAME_BASE = 0, FRAME_TOOL = 1;
 }
 
 // ---- lcm source of a member type ----
@@ -2917,7 +2933,7 @@ impl Message for task_status_t {
 
 /// Operator decision for the sequencer (channel SEQUENCER_COMMAND): start the task, and after a
 /// failed step retry it, skip it, abort the task, or nudge an effector by a small displacement
-/// (base frame, metres; a short plan that is previewed and approved like any other).
+/// and rotation (a short plan that is previewed and approved like any other).
 ///
 /// LCM type `apprentice.sequencer_command_t`.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -2926,7 +2942,14 @@ pub struct sequencer_command_t {
     pub header: request_header_t,
     pub command: i8,
     pub effector: String,
+    /// NUDGE: metres, in nudge_frame
     pub displacement: Vec<f64>,
+    /// NUDGE: a rotation vector (axis * angle, rad: roll, pitch, yaw about x, y, z of
+    /// nudge_frame) turning the hand about its tool point; zero keeps its orientation
+    pub rotation: Vec<f64>,
+    /// NUDGE: FRAME_BASE (the robot's base frame) or FRAME_TOOL (the effector's tool frame as it
+    /// stands when the nudge is planned)
+    pub nudge_frame: i8,
 }
 
 impl sequencer_command_t {
@@ -2935,6 +2958,8 @@ impl sequencer_command_t {
     pub const SKIP: i8 = 2;
     pub const ABORT: i8 = 3;
     pub const NUDGE: i8 = 4;
+    pub const FRAME_BASE: i8 = 0;
+    pub const FRAME_TOOL: i8 = 1;
 }
 
 impl Default for sequencer_command_t {
@@ -2944,16 +2969,18 @@ impl Default for sequencer_command_t {
             command: Default::default(),
             effector: Default::default(),
             displacement: vec![Default::default(); 3],
+            rotation: vec![Default::default(); 3],
+            nudge_frame: Default::default(),
         }
     }
 }
 
 impl Message for sequencer_command_t {
     const TYPE_NAME: &'static str = "apprentice.sequencer_command_t";
-    const FINGERPRINT: u64 = 0x217d9adf4a1530ea;
+    const FINGERPRINT: u64 = 0x80b71470eaa5de38;
     const SOURCE: &'static str = LCM_SOURCE_7;
     const LCM_SCHEMA: &'static str = LCM_SCHEMA_7;
-    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Operator decision for the sequencer (channel SEQUENCER_COMMAND): start the task, and after a\nfailed step retry it, skip it, abort the task, or nudge an effector by a small displacement\n(base frame, metres; a short plan that is previewed and approved like any other).","properties":{"command":{"maximum":127,"minimum":-128,"type":"integer"},"displacement":{"items":{"anyOf":[{"type":"number"},{"enum":["NaN","Infinity","-Infinity"]}]},"maxItems":3,"minItems":3,"type":"array"},"effector":{"type":"string"},"header":{"description":"The request/reply convention of the bus: every request message starts with a request_header_t;\nthe reply (or the error_reply_t sent instead of it) echoes request_id.","properties":{"request_id":{"description":"unique per requester, e.g. \"console-4312-17\"","type":"string"},"sender":{"description":"the requesting service or tool","type":"string"},"timeout_us":{"description":"the requester gives up after this many microseconds (0: no deadline)","type":"integer"},"utime":{"type":"integer"}},"required":["utime","request_id","sender","timeout_us"],"type":"object"}},"required":["header","command","effector","displacement"],"title":"apprentice.sequencer_command_t","type":"object"}"#);
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Operator decision for the sequencer (channel SEQUENCER_COMMAND): start the task, and after a\nfailed step retry it, skip it, abort the task, or nudge an effector by a small displacement\nand rotation (a short plan that is previewed and approved like any other).","properties":{"command":{"maximum":127,"minimum":-128,"type":"integer"},"displacement":{"description":"NUDGE: metres, in nudge_frame","items":{"anyOf":[{"type":"number"},{"enum":["NaN","Infinity","-Infinity"]}]},"maxItems":3,"minItems":3,"type":"array"},"effector":{"type":"string"},"header":{"description":"The request/reply convention of the bus: every request message starts with a request_header_t;\nthe reply (or the error_reply_t sent instead of it) echoes request_id.","properties":{"request_id":{"description":"unique per requester, e.g. \"console-4312-17\"","type":"string"},"sender":{"description":"the requesting service or tool","type":"string"},"timeout_us":{"description":"the requester gives up after this many microseconds (0: no deadline)","type":"integer"},"utime":{"type":"integer"}},"required":["utime","request_id","sender","timeout_us"],"type":"object"},"nudge_frame":{"description":"NUDGE: FRAME_BASE (the robot's base frame) or FRAME_TOOL (the effector's tool frame as it\nstands when the nudge is planned)","maximum":127,"minimum":-128,"type":"integer"},"rotation":{"description":"NUDGE: a rotation vector (axis * angle, rad: roll, pitch, yaw about x, y, z of\nnudge_frame) turning the hand about its tool point; zero keeps its orientation","items":{"anyOf":[{"type":"number"},{"enum":["NaN","Infinity","-Infinity"]}]},"maxItems":3,"minItems":3,"type":"array"}},"required":["header","command","effector","displacement","rotation","nudge_frame"],"title":"apprentice.sequencer_command_t","type":"object"}"#);
     const UTIME_FIRST: bool = true;
 
     fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
@@ -2962,6 +2989,9 @@ impl Message for sequencer_command_t {
         w.string(Self::TYPE_NAME, "effector", &self.effector)?;
         codec::check_len(Self::TYPE_NAME, "displacement", "3", 3, (&self.displacement).len())?;
         w.f64_slice(&self.displacement);
+        codec::check_len(Self::TYPE_NAME, "rotation", "3", 3, (&self.rotation).len())?;
+        w.f64_slice(&self.rotation);
+        w.i8(*&self.nudge_frame);
         Ok(())
     }
 
@@ -2970,11 +3000,15 @@ impl Message for sequencer_command_t {
         let m_command = r.i8()?;
         let m_effector = r.string()?;
         let m_displacement = r.f64_vec(3usize)?;
+        let m_rotation = r.f64_vec(3usize)?;
+        let m_nudge_frame = r.i8()?;
         Ok(Self {
             header: m_header,
             command: m_command,
             effector: m_effector,
             displacement: m_displacement,
+            rotation: m_rotation,
+            nudge_frame: m_nudge_frame,
         })
     }
 }

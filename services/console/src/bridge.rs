@@ -9,7 +9,9 @@
 //! like any operator's. An approval is checked here first: the plan must be one this console has
 //! seen, the digest must be that plan's, and a plan that is not solved needs `override_unsolved`.
 use apprentice_lcm::{Channel, Lcm, Message, RecvError};
-use apprentice_lcmtypes::apprentice::{exec_control_t, plan_t, sequencer_command_t};
+use apprentice_lcmtypes::apprentice::{
+    exec_control_t, kb_fetch_task_t, plan_t, sequencer_command_t,
+};
 use apprentice_lcmtypes::bot_core::image_t;
 use apprentice_lcmtypes::channels;
 use apprentice_service::{operator, Clock, RequestIds, ServiceStats, Shutdown};
@@ -24,6 +26,8 @@ use tokio::sync::broadcast;
 pub const KEPT_PLANS: usize = 32;
 /// Largest nudge, m per axis (a typo must not send the hand across the table).
 pub const MAX_NUDGE_M: f64 = 0.25;
+/// Largest nudge rotation, rad per axis (the sequencer refuses more than 0.5 rad in all).
+pub const MAX_NUDGE_RAD: f64 = 0.5;
 
 /// What the page may ask for.
 #[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
@@ -46,11 +50,33 @@ pub enum Action {
     Sequencer {
         command: String,
     },
-    /// Move `effector` by `displacement` (m, robot base frame): the sequencer replans the step.
+    /// Move `effector` by `displacement` (m) and turn it by `rotation` (a rotation vector,
+    /// rad: roll, pitch, yaw about the axes of `frame`, the robot's base or the hand's tool
+    /// frame): the sequencer plans the nudge.
     Nudge {
         effector: String,
         displacement: [f64; 3],
+        #[serde(default)]
+        rotation: [f64; 3],
+        #[serde(default)]
+        frame: NudgeFrame,
     },
+    /// Ask the KB for the learned task model `name` (KB_TASK_FETCH; the answer comes on
+    /// KB_TASK_MODEL, or ERROR_REPLY with the request id).
+    FetchTask {
+        name: String,
+    },
+}
+
+/// The frame a nudge's axes are in.
+#[derive(Debug, Clone, Copy, Default, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum NudgeFrame {
+    /// The robot's base frame.
+    #[default]
+    Base,
+    /// The end effector's tool frame, as it stands when the sequencer plans the nudge.
+    Tool,
 }
 
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -75,6 +101,8 @@ pub enum ActionError {
     BadSequencerCommand(String),
     #[error("nudge: {0}")]
     BadNudge(String),
+    #[error("fetch_task: no task name given")]
+    NoTaskName,
     #[error("not sent: {0}")]
     Bus(String),
 }
@@ -302,6 +330,8 @@ impl Bridge {
             Action::Nudge {
                 effector,
                 displacement,
+                rotation,
+                frame,
             } => {
                 if effector.is_empty() {
                     return Err(ActionError::BadNudge("no end effector named".into()));
@@ -314,15 +344,36 @@ impl Bridge {
                         "displacement {d} m: each axis finite and at most {MAX_NUDGE_M} m"
                     )));
                 }
+                if let Some(r) = rotation
+                    .iter()
+                    .find(|r| !r.is_finite() || r.abs() > MAX_NUDGE_RAD)
+                {
+                    return Err(ActionError::BadNudge(format!(
+                        "rotation {r} rad: each axis finite and at most {MAX_NUDGE_RAD} rad"
+                    )));
+                }
+                let frame = match frame {
+                    NudgeFrame::Base => sequencer_command_t::FRAME_BASE,
+                    NudgeFrame::Tool => sequencer_command_t::FRAME_TOOL,
+                };
                 self.lcm
                     .publish_on(
                         channels::SEQUENCER_COMMAND,
-                        &operator::sequencer(
-                            h,
-                            sequencer_command_t::NUDGE,
-                            effector,
-                            *displacement,
-                        ),
+                        &operator::nudge(h, effector, *displacement, *rotation, frame),
+                    )
+                    .map_err(bus)?
+            }
+            Action::FetchTask { name } => {
+                if name.trim().is_empty() {
+                    return Err(ActionError::NoTaskName);
+                }
+                self.lcm
+                    .publish_on(
+                        channels::KB_TASK_FETCH,
+                        &kb_fetch_task_t {
+                            header: h,
+                            task_name: name.clone(),
+                        },
                     )
                     .map_err(bus)?
             }
@@ -358,6 +409,11 @@ impl Bridge {
         self.forward(channels::TASK_STATUS, ms(0), shutdown, |_| {
             Some("TASK_STATUS".into())
         })?;
+        // The learned task models the KB serves (the sequencer fetches its model at start):
+        // the task panel names each step from them.
+        self.forward(channels::KB_TASK_MODEL, ms(0), shutdown, |m| {
+            Some(format!("KB_TASK_MODEL/{}", m.name))
+        })?;
         self.forward(channels::TAG_DETECTIONS, ms(100), shutdown, |_| {
             Some("TAG_DETECTIONS".into())
         })?;
@@ -374,6 +430,29 @@ impl Bridge {
         self.forward(channels::PLAN_REQUEST, ms(0), shutdown, |_| None)?;
         self.forward(channels::PLAN_APPROVAL, ms(0), shutdown, |_| None)?;
         self.forward(channels::SEQUENCER_COMMAND, ms(0), shutdown, |_| None)?;
+        // Every channel's rate, once a second.
+        let all = self.lcm.subscribe_raw(".*", 20_000)?;
+        let me = self.clone();
+        let sd = shutdown.clone();
+        spawn("console-rates", move || {
+            let mut meter = crate::rates::RateMeter::new(Duration::from_secs(2));
+            let t0 = Instant::now();
+            let mut last = Instant::now();
+            while !sd.requested() {
+                match all.recv_timeout(Duration::from_millis(100)) {
+                    Ok(m) => meter.add(&m.channel, m.data.len(), t0.elapsed().as_micros() as i64),
+                    Err(RecvError::Timeout) => {}
+                    Err(_) => break,
+                }
+                if last.elapsed() >= Duration::from_secs(1) {
+                    last = Instant::now();
+                    let mut r = meter.report(t0.elapsed().as_micros() as i64);
+                    r["dropped"] = all.dropped().into();
+                    let text = json!({"channel": "CONSOLE_RATES", "type": "console.rates", "msg": r});
+                    me.emit(Some("CONSOLE_RATES".into()), text.to_string());
+                }
+            }
+        });
         let plans = self.lcm.subscribe_on(channels::PLAN, 100)?;
         let me = self.clone();
         let sd = shutdown.clone();

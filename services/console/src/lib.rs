@@ -5,12 +5,14 @@
 //!   digest and parsed report), and the page's actions (approve, reject, stop, pause, resume,
 //!   clear-stop, sequencer commands, nudges) to bus messages built by
 //!   `apprentice_service::operator`, as the command line builds them.
+//! - [`rates`]: every channel's message and byte rate for the status panel.
 //! - [`access`]: where the server may listen and the token a non-loopback address needs.
 //! - [`server`]: the HTTP routes (page, `/api/robot`, `/api/action`, `/ws`) and the token check.
 
 pub mod access;
 pub mod assets;
 pub mod bridge;
+pub mod rates;
 pub mod server;
 
 /// The service name in heartbeats and request ids.

@@ -290,6 +290,11 @@ async fn stop_nudge_and_sequencer_commands_go_on_the_bus() {
         (n.command, n.effector.as_str(), n.displacement.clone()),
         (sequencer_command_t::NUDGE, "left", vec![0.0, 0.02, -0.01])
     );
+    // without rotation and frame: none, in the base frame
+    assert_eq!(
+        (n.rotation.clone(), n.nudge_frame),
+        (vec![0.0; 3], sequencer_command_t::FRAME_BASE)
+    );
     let (code, body) = http(
         c.addr,
         post(json!({"action": "nudge", "effector": "left", "displacement": [0.0, 0.5, 0.0]})),
@@ -297,6 +302,44 @@ async fn stop_nudge_and_sequencer_commands_go_on_the_bus() {
     .await;
     assert_eq!(code, 400);
     assert!(body.contains("at most 0.25 m"), "{body}");
+    // a rotation nudge in the tool frame: roll 0.1 rad
+    let (code, _) = http(
+        c.addr,
+        post(json!({"action": "nudge", "effector": "right", "displacement": [0.0, 0.0, 0.0],
+                    "rotation": [0.1, 0.0, 0.0], "frame": "tool"})),
+    )
+    .await;
+    assert_eq!(code, 200);
+    let n = commands.recv_timeout(Duration::from_secs(2)).unwrap().msg;
+    assert_eq!(
+        (
+            n.command,
+            n.effector.as_str(),
+            n.rotation.clone(),
+            n.nudge_frame
+        ),
+        (
+            sequencer_command_t::NUDGE,
+            "right",
+            vec![0.1, 0.0, 0.0],
+            sequencer_command_t::FRAME_TOOL
+        )
+    );
+    let (code, body) = http(
+        c.addr,
+        post(json!({"action": "nudge", "effector": "right", "displacement": [0.0, 0.0, 0.0],
+                    "rotation": [0.0, 0.0, 0.9]})),
+    )
+    .await;
+    assert_eq!(code, 400);
+    assert!(body.contains("rotation 0.9 rad"), "{body}");
+    let (code, body) = http(
+        c.addr,
+        post(json!({"action": "nudge", "effector": "right", "displacement": [0.0, 0.0, 0.0],
+                    "frame": "world"})),
+    )
+    .await;
+    assert_eq!(code, 400, "{body}");
     let (code, body) = http(
         c.addr,
         post(json!({"action": "sequencer", "command": "jump"})),
@@ -319,6 +362,23 @@ async fn stop_nudge_and_sequencer_commands_go_on_the_bus() {
         sequencer_command_t::SKIP
     );
     assert!(commands.recv_timeout(Duration::from_millis(100)).is_err());
+
+    // the page asks the KB for a task model by name
+    let fetches = c.lcm.subscribe_on(channels::KB_TASK_FETCH, 10).unwrap();
+    let (code, body) = http(
+        c.addr,
+        post(json!({"action": "fetch_task", "name": "pick-drop"})),
+    )
+    .await;
+    assert_eq!(code, 200, "{body}");
+    let f = fetches.recv_timeout(Duration::from_secs(2)).unwrap().msg;
+    assert_eq!(
+        (f.task_name.as_str(), f.header.sender.as_str()),
+        ("pick-drop", "console")
+    );
+    let (code, body) = http(c.addr, post(json!({"action": "fetch_task", "name": " "}))).await;
+    assert_eq!(code, 400);
+    assert!(body.contains("no task name"), "{body}");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

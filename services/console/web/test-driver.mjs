@@ -2,7 +2,7 @@
 // command per line on stdin, one JSON answer per line on stdout ({"ok": true, "value"} or
 // {"ok": false, "error"}). The Rust test decides what to do and checks the answers; this script
 // only carries the commands to the browser.
-//   {"cmd": "open", "url": U}                 launch chromium (CHROMIUM or /usr/bin/chromium), load U
+//   {"cmd": "open", "url": U}                 launch chromium (CHROMIUM or /usr/bin/chromium) once, load U in a new page
 //   {"cmd": "eval", "js": EXPR}               the value of EXPR in the page
 //   {"cmd": "wait", "js": EXPR, "ms": N}      wait until EXPR is truthy (its value)
 //   {"cmd": "click", "selector": S}
@@ -23,11 +23,15 @@ const out = (v) => process.stdout.write(`${JSON.stringify(v)}\n`);
 async function run(c) {
   switch (c.cmd) {
     case "open": {
-      browser = await chromium.launch({
-        executablePath: process.env.CHROMIUM || "/usr/bin/chromium",
-        headless: true,
-        args: ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist"],
-      });
+      // one browser for the session; a second open replaces the page
+      if (!browser) {
+        browser = await chromium.launch({
+          executablePath: process.env.CHROMIUM || "/usr/bin/chromium",
+          headless: true,
+          args: ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist"],
+        });
+      }
+      if (page) await page.close();
       page = await browser.newPage({ viewport: { width: 1280, height: 800 } });
       page.on("console", (m) => {
         if (m.type() === "error") errors.push(`console: ${m.text()}`);

@@ -58,6 +58,29 @@ pub fn sequencer(
         command,
         effector: effector.into(),
         displacement: displacement.to_vec(),
+        rotation: vec![0.0; 3],
+        nudge_frame: sequencer_command_t::FRAME_BASE,
+    }
+}
+
+/// A NUDGE of `effector`: `displacement` (m) and `rotation` (a rotation vector, rad) in `frame`
+/// (`sequencer_command_t::FRAME_BASE` or `FRAME_TOOL`).
+pub fn nudge(
+    header: request_header_t,
+    effector: &str,
+    displacement: [f64; 3],
+    rotation: [f64; 3],
+    frame: i8,
+) -> sequencer_command_t {
+    sequencer_command_t {
+        rotation: rotation.to_vec(),
+        nudge_frame: frame,
+        ..sequencer(
+            header,
+            sequencer_command_t::NUDGE,
+            effector,
+            displacement,
+        )
     }
 }
 

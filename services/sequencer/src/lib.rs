@@ -38,6 +38,7 @@
 
 mod checks;
 pub mod config;
+pub mod kb_fetch;
 pub mod kin;
 mod machine;
 pub mod messages;

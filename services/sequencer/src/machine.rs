@@ -830,6 +830,44 @@ impl Sequencer {
         );
     }
 
+    /// An operator's nudge: `m`'s displacement and rotation in the base frame or in the tool
+    /// frame as the hand stands (measured), turned into a base-frame displacement and, when it
+    /// rotates, the hand's orientation after it (turned about its tool point).
+    pub(crate) fn nudge_by(
+        &mut self,
+        now: i64,
+        effector: &str,
+        m: crate::operator::NudgeMotion,
+        purpose: Purpose,
+        out: &mut Vec<Output>,
+    ) {
+        let frame = self.task.tool_frame(effector);
+        let measured = match self
+            .inbox
+            .measured
+            .as_ref()
+            .map(|s| s.pose(&self.task.robot, &frame))
+        {
+            Some(Ok(p)) => p,
+            Some(Err(e)) => {
+                self.fail_step(now, format!("nudge: {e}"), out);
+                return;
+            }
+            None => return,
+        };
+        let r_hand = measured.rotation();
+        let d = nalgebra::Vector3::from(m.displacement);
+        let w = nalgebra::Vector3::from(m.rotation);
+        let (d, turn) = if m.tool_frame {
+            (r_hand * d, r_hand * w)
+        } else {
+            (d, w)
+        };
+        let rotation = (w.norm() > 0.0)
+            .then(|| nalgebra::UnitQuaternion::from_scaled_axis(turn) * r_hand);
+        self.nudge(now, effector, [d.x, d.y, d.z], rotation, purpose, out);
+    }
+
     /// A nudge of the effector with tool frame `frame` (or effector name) by `d` (base frame).
     /// `rotation`: the hand's orientation after the nudge (None: the step target's after a
     /// keyframe, its own in the middle of a motion).

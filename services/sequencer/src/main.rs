@@ -1,7 +1,9 @@
-//! `apprentice-sequencer --robot R --task T (--model FILE.json | --kb)`: steps a learned task.
+//! `apprentice-sequencer --robot R --task T (--model FILE.json | --kb)`: steps a learned task
+//! (from a file, or fetched by name from the running apprentice-kb).
 use anyhow::{bail, Context};
 use apprentice_contract::{SkillModel, TaskModel};
 use apprentice_robot::Robot;
+use apprentice_sequencer::kb_fetch::fetch_task_model;
 use apprentice_sequencer::service::{run, PoseSource};
 use apprentice_sequencer::{kin, OperatorMode, Sequencer, SequencerConfig, SERVICE};
 use apprentice_service::sim_clock::SimClockFollower;
@@ -26,9 +28,12 @@ struct Args {
     /// The learned task model (JSON, as `apprentice kb learn-task` writes it).
     #[arg(long)]
     model: Option<PathBuf>,
-    /// Fetch the model from the KB service (not implemented yet: use --model).
+    /// Fetch the model named --task from the KB service over the bus (KB_TASK_FETCH).
     #[arg(long)]
     kb: bool,
+    /// --kb: seconds to wait for the KB's answer (the fetch is sent again every 2 s).
+    #[arg(long, default_value_t = 30.0)]
+    kb_timeout: f64,
     /// Approve every plan (scripted operator) instead of waiting for an operator's PLAN_APPROVAL.
     #[arg(long)]
     auto_approve: bool,
@@ -66,14 +71,37 @@ fn real_main() -> anyhow::Result<()> {
     let args = Args::parse();
     args.robots.apply();
     let robot = Robot::load(&args.robot).with_context(|| format!("robot {}", args.robot))?;
+    let lcm = args.bus.open()?;
+    let clock: Arc<dyn Clock> = Arc::new(SimClockFollower::new(&lcm, Arc::new(SystemClock))?);
+    // (heartbeat from the start: fetching the model from the KB may take a while)
+    let stats = Arc::new(ServiceStats::default());
+    // named as `apprentice up` names it (its heartbeat watch)
+    let _hb = Heartbeat::start(lcm.clone(), "sequencer", stats.clone(), clock.clone());
     let model: TaskModel = match (&args.model, args.kb) {
-        (Some(p), _) => SkillModel::from_json(
+        (Some(_), true) => bail!("--model and --kb: give one"),
+        (Some(p), false) => SkillModel::from_json(
             &std::fs::read_to_string(p).with_context(|| format!("read {}", p.display()))?,
         )
         .and_then(SkillModel::into_clearn)
         .with_context(|| format!("parse {}", p.display()))?,
         (None, true) => {
-            bail!("--kb: fetching the model from apprentice-kb is not implemented; pass --model")
+            if !(args.kb_timeout.is_finite() && args.kb_timeout > 0.0) {
+                bail!("--kb-timeout {}: seconds, more than 0", args.kb_timeout);
+            }
+            let m = fetch_task_model(
+                &lcm,
+                &args.task,
+                &args.sender,
+                &*clock,
+                std::time::Duration::from_secs_f64(args.kb_timeout),
+                std::time::Duration::from_secs(2),
+            )?;
+            log::info!(
+                "task model {} fetched from the KB ({} steps)",
+                m.name,
+                m.steps.len()
+            );
+            m
         }
         (None, false) => bail!("one of --model FILE or --kb is required"),
     };
@@ -99,10 +127,6 @@ fn real_main() -> anyhow::Result<()> {
     };
     let map = kin::effector_map(&robot);
     let mut seq = Sequencer::new(robot, model, map, cfg)?;
-    let lcm = args.bus.open()?;
-    let clock: Arc<dyn Clock> = Arc::new(SimClockFollower::new(&lcm, Arc::new(SystemClock))?);
-    let stats = Arc::new(ServiceStats::default());
-    let _hb = Heartbeat::start(lcm.clone(), SERVICE, stats.clone(), clock.clone());
     let shutdown = Shutdown::install()?;
     let source = if args.sim_ground_truth {
         PoseSource::SimGroundTruth

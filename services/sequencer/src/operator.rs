@@ -64,17 +64,50 @@ pub(crate) fn watches_lines(cfg: &SequencerConfig, paused: bool, corrections: u3
         && corrections < cfg.max_corrections
 }
 
-/// A NUDGE command's displacement: three finite values (missing ones 0), at most 0.1 m long.
-pub(crate) fn nudge_displacement(cmd: &sequencer_command_t) -> Result<[f64; 3], String> {
-    let d = [
-        cmd.displacement.first().copied().unwrap_or(0.0),
-        cmd.displacement.get(1).copied().unwrap_or(0.0),
-        cmd.displacement.get(2).copied().unwrap_or(0.0),
-    ];
+/// Largest nudge rotation, rad (about 29 degrees).
+pub(crate) const MAX_NUDGE_ROTATION_RAD: f64 = 0.5;
+
+/// What a NUDGE command asks for: a displacement (m) and a rotation vector (rad), in the base
+/// frame or in the tool frame as it stands.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct NudgeMotion {
+    pub displacement: [f64; 3],
+    pub rotation: [f64; 3],
+    pub tool_frame: bool,
+}
+
+/// A NUDGE command's motion: three finite values each (missing ones 0), the displacement at
+/// most 0.1 m long, the rotation at most [`MAX_NUDGE_ROTATION_RAD`], a known frame.
+pub(crate) fn nudge_motion(cmd: &sequencer_command_t) -> Result<NudgeMotion, String> {
+    let three = |v: &[f64]| {
+        [
+            v.first().copied().unwrap_or(0.0),
+            v.get(1).copied().unwrap_or(0.0),
+            v.get(2).copied().unwrap_or(0.0),
+        ]
+    };
+    let d = three(&cmd.displacement);
+    let r = three(&cmd.rotation);
     if d.iter().any(|v| !v.is_finite()) || d.iter().map(|v| v * v).sum::<f64>() > 0.01 {
         return Err("nudge refused: displacement not finite or over 0.1 m".into());
     }
-    Ok(d)
+    if r.iter().any(|v| !v.is_finite())
+        || r.iter().map(|v| v * v).sum::<f64>().sqrt() > MAX_NUDGE_ROTATION_RAD
+    {
+        return Err(format!(
+            "nudge refused: rotation not finite or over {MAX_NUDGE_ROTATION_RAD} rad"
+        ));
+    }
+    let tool_frame = match cmd.nudge_frame {
+        sequencer_command_t::FRAME_BASE => false,
+        sequencer_command_t::FRAME_TOOL => true,
+        f => return Err(format!("nudge refused: unknown frame {f} (0 base, 1 tool)")),
+    };
+    Ok(NudgeMotion {
+        displacement: d,
+        rotation: r,
+        tool_frame,
+    })
 }
 
 impl Sequencer {
@@ -106,10 +139,10 @@ impl Sequencer {
                         "nudge refused: the paused motion is not a task step".into();
                     return;
                 };
-                match nudge_displacement(cmd) {
-                    Ok(d) => {
+                match nudge_motion(cmd) {
+                    Ok(m) => {
                         self.motion.paused_plan = Some(plan_id);
-                        self.nudge(now, &cmd.effector, d, None, Purpose::Correction, out);
+                        self.nudge_by(now, &cmd.effector, m, Purpose::Correction, out);
                     }
                     Err(why) => self.report.detail = why,
                 }
@@ -131,8 +164,8 @@ impl Sequencer {
                 )));
                 self.grip(now, out);
             }
-            sequencer_command_t::NUDGE => match nudge_displacement(cmd) {
-                Ok(d) => self.nudge(now, &cmd.effector, d, None, Purpose::Nudge, out),
+            sequencer_command_t::NUDGE => match nudge_motion(cmd) {
+                Ok(m) => self.nudge_by(now, &cmd.effector, m, Purpose::Nudge, out),
                 Err(why) => self.report.detail = why,
             },
             _ => self.report.detail = format!("unknown command {}", cmd.command),

@@ -212,6 +212,7 @@ fn command(command: i8, displacement: Vec<f64>) -> sequencer_command_t {
         command,
         effector: "right".into(),
         displacement,
+        ..Default::default()
     }
 }
 
@@ -615,6 +616,76 @@ fn a_missed_keyframe_waits_for_the_manual_operator_whose_nudge_moves_the_hand() 
     ));
     let c = seq.counts();
     assert_eq!((c.nudges, c.corrections, c.interventions()), (1, 0, 1));
+}
+
+#[test]
+fn a_nudge_in_the_tool_frame_moves_and_turns_the_hand_about_its_own_axes() {
+    let (robot, mut seq) = sequencer(two_steps, config(OperatorMode::Manual));
+    let [_, q1, _] = configs(&robot);
+    let id = start(&mut seq, 0);
+    let plan_id = execute(&robot, &mut seq, &id, &q1, 10_000);
+    seq.on_exec_status(&exec(exec_status_t::STATE_FAILED, &plan_id));
+    seq.tick(S);
+    let nudge = |d: Vec<f64>, r: Vec<f64>, frame: i8| sequencer_command_t {
+        displacement: d,
+        rotation: r,
+        nudge_frame: frame,
+        ..command(sequencer_command_t::NUDGE, vec![])
+    };
+    // refused: a rotation over 0.5 rad, an unknown frame
+    seq.on_command(&nudge(vec![0.0; 3], vec![0.0, 0.6, 0.0], 0));
+    seq.tick(2 * S);
+    assert_eq!(seq.detail(), "nudge refused: rotation not finite or over 0.5 rad");
+    seq.on_command(&nudge(vec![0.0; 3], vec![0.0; 3], 7));
+    seq.tick(2 * S + 1);
+    assert_eq!(seq.detail(), "nudge refused: unknown frame 7 (0 base, 1 tool)");
+    // 1 cm along the tool's own z (its approach axis) and 0.1 rad about its own x
+    seq.on_command(&nudge(
+        vec![0.0, 0.0, 0.01],
+        vec![0.1, 0.0, 0.0],
+        sequencer_command_t::FRAME_TOOL,
+    ));
+    let out = seq.tick(3 * S);
+    assert_eq!(
+        phases(&out),
+        [task_step_t::PHASE_NUDGE, task_step_t::PHASE_PLANNING]
+    );
+    let (_, req) = request(&out);
+    let Constraint::PoseTarget(t) = &req.effectors[0].constraints[0] else {
+        panic!("{:?}", req.effectors[0].constraints)
+    };
+    let here = tcp(&robot, seq.measured_q().unwrap());
+    let r = here.rotation();
+    let d = t.pose.translation() - here.translation();
+    let along = r * nalgebra::Vector3::new(0.0, 0.0, 0.01);
+    assert!((d - along).norm() < 1e-9, "{d:?} vs {along:?}");
+    let want = r * nalgebra::UnitQuaternion::from_scaled_axis(nalgebra::Vector3::new(0.1, 0.0, 0.0));
+    assert!(
+        t.pose.rotation().angle_to(&want) < 1e-9,
+        "turned {} rad away from the tool-frame roll",
+        t.pose.rotation().angle_to(&want)
+    );
+    assert!((t.pose.rotation().angle_to(&r) - 0.1).abs() < 1e-9);
+    // the same rotation in the base frame turns it about the base's x instead
+    let (robot, mut seq) = sequencer(two_steps, config(OperatorMode::Manual));
+    let id = start(&mut seq, 0);
+    let plan_id = execute(&robot, &mut seq, &id, &q1, 10_000);
+    seq.on_exec_status(&exec(exec_status_t::STATE_FAILED, &plan_id));
+    seq.tick(S);
+    seq.on_command(&nudge(
+        vec![0.0; 3],
+        vec![0.1, 0.0, 0.0],
+        sequencer_command_t::FRAME_BASE,
+    ));
+    let (_, req) = request(&seq.tick(2 * S));
+    let Constraint::PoseTarget(t) = &req.effectors[0].constraints[0] else {
+        panic!("{:?}", req.effectors[0].constraints)
+    };
+    let here = tcp(&robot, seq.measured_q().unwrap());
+    let want = nalgebra::UnitQuaternion::from_scaled_axis(nalgebra::Vector3::new(0.1, 0.0, 0.0))
+        * here.rotation();
+    assert!(t.pose.rotation().angle_to(&want) < 1e-9);
+    assert!((t.pose.translation() - here.translation()).norm() < 1e-9);
 }
 
 #[test]

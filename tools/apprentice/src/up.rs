@@ -8,8 +8,8 @@
 //! network. `--bus URL` runs on that bus instead (a real robot).
 //!
 //! Services are the binaries next to `apprentice` that exist, started in this order (stopped in
-//! the reverse one): logger, kb, perception, planner, sim, executor, console (`--no-console`
-//! leaves the operator console out). Each gets its own process
+//! the reverse one): logger, kb, perception, planner, sim, executor, sequencer (with `--task`),
+//! console (`--no-console` leaves the operator console out). Each gets its own process
 //! group (Ctrl-C reaches only the launcher, which then stops them one by one: SIGTERM, wait up
 //! to `--stop-timeout`, SIGKILL), a log file `<logs>/<session>/<service>.log`, and its lines on
 //! the terminal prefixed with `[service]`. A service that exits on its own is restarted after 1,
@@ -45,9 +45,15 @@ pub struct Args {
     /// Scene (a shipped apprentice-sim scene name such as pick_drop, or a path).
     #[arg(long)]
     scene: String,
-    /// Task to run (recorded in the session; handed to the sequencer once it exists).
+    /// Learned task to run: starts apprentice-sequencer, which fetches the model of that name
+    /// from the KB (<logs>/kb) and waits for the operator's START (the console's Continue); it
+    /// is started again after the task ends, waiting for the next START.
     #[arg(long)]
     task: Option<String>,
+    /// With --task: what the sequencer does on a failed step (manual: wait for the operator's
+    /// retry / skip / abort / nudge; shared: the scripted operator; autonomous: carry on).
+    #[arg(long, default_value = "manual", value_parser = ["manual", "shared", "autonomous"])]
+    task_operator: String,
     /// Bus of a real robot: no simulator, no private namespace.
     #[arg(long)]
     bus: Option<String>,
@@ -285,6 +291,21 @@ fn service_specs(a: &Args, session: &Path, url: &str) -> anyhow::Result<Vec<Spec
         ]
         .concat(),
     ));
+    if let Some(task) = &a.task {
+        all.push((
+            "sequencer",
+            s(&[
+                "--robot",
+                &a.robot,
+                "--task",
+                task,
+                "--kb",
+                "--wait-start",
+                "--operator",
+                &a.task_operator,
+            ]),
+        ));
+    }
     if !a.no_console {
         let mut v = s(&["--robot", &a.robot, "--console-addr", &a.console_addr]);
         if a.console_allow_remote {

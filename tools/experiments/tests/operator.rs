@@ -105,6 +105,7 @@ fn a_nudge_while_paused_corrects_and_replans_the_rest_of_the_step() {
         command: sequencer_command_t::NUDGE,
         effector: "right".into(),
         displacement: vec![0.0, 0.0, 0.01],
+        ..Default::default()
     });
     now += 10_000;
     let out = seq.tick(now);

@@ -217,6 +217,11 @@ async function loadRobot() {
     o.textContent = e.name;
     sel.append(o);
   }
+  // where the drawn robot has a link (world frame), for the tests
+  hook.framePosition = (name) => {
+    const p = robot.framePosition(name);
+    return p ? p.toArray() : null;
+  };
   hook.robotLoaded = true;
   hook.links = urdf.links.size;
   hook.joints = urdf.joints.length;
@@ -366,7 +371,16 @@ const TASK = ["idle", "running", "waiting for the operator", "finished", "aborte
 const HB = ["starting", "ok", "degraded", "stopping"];
 const heartbeats = new Map();
 
+const refusals = [];
+hook.refusals = refusals;
 function onExecStatus(m) {
+  if (m.state === 6 && !refusals.some((r) => r.utime === m.utime && r.plan_id === m.plan_id)) {
+    refusals.push({ utime: m.utime, plan_id: m.plan_id, detail: m.detail });
+    while (refusals.length > 5) refusals.shift();
+    $("exec-refusals").textContent = refusals.map((r) => `${r.plan_id || "?"}: ${r.detail}`).join("; ");
+    $("exec-refusals").className = "state-bad";
+    logEvent(`executor refused ${m.plan_id}: ${m.detail}`);
+  }
   const s = EXEC[m.state] ?? "?";
   $("exec-state").textContent = s;
   $("exec-state").className = m.state === 3 || m.state >= 5 ? "state-bad" : "state-ok";
@@ -378,26 +392,119 @@ function onExecStatus(m) {
   hook.exec = { state: s, plan_id: m.plan_id, progress: m.progress };
 }
 
-function onTaskStatus(m) {
+// The task panel: the learned task's steps (named from the model the KB serves), the current one
+// highlighted, the sequencer's phase and prompts.
+const taskModels = new Map(); // task name -> model (C-LEARN)
+const fetchedTasks = new Set();
+let taskStatus = null;
+let taskStep = null;
+hook.task = null;
+
+function stepLabel(st) {
+  const parts = st.effectors
+    .filter((e) => !e.hold)
+    .map((e) => {
+      const src = e.source.kind === "kb" ? `${e.source.entry}#${e.source.keyframe}` : e.source.kind;
+      const f = e.goal.frame;
+      const on = f.kind === "object" ? f.name : f.kind === "previous_keyframe" ? `prev ${f.role}` : f.kind;
+      return `${e.role}: ${src} on ${on}, ${e.gripper}${e.move_in_line ? ", in line" : ""}`;
+    });
+  return parts.length ? parts.join("; ") : "hold";
+}
+
+function onTaskModel(m) {
+  let model;
+  try {
+    model = JSON.parse(m.model_json);
+  } catch (e) {
+    logEvent(`task model ${m.name}: not JSON (${e})`);
+    return;
+  }
+  if (model.family !== "clearn" || !Array.isArray(model.steps)) return;
+  taskModels.set(m.name, model);
+  renderTask();
+}
+
+const WAITING = 2;
+function renderTask() {
+  const m = taskStatus;
+  if (!m) return;
+  const model = taskModels.get(m.task);
+  if (!model && m.task && !fetchedTasks.has(m.task)) {
+    fetchedTasks.add(m.task);
+    send({ action: "fetch_task", name: m.task });
+  }
   $("task-name").textContent = `${m.task} (${m.robot})`;
   $("task-state").textContent = `${TASK[m.state] ?? "?"}; ${m.interventions} interventions, ${m.nudges} nudges, ${m.retries} retries, ${m.skips} skips`;
+  $("task-state").className = m.state === WAITING ? "state-warn" : m.state === 4 ? "state-bad" : "state-ok";
+  const current = taskStep && taskStep.task === m.task ? taskStep.step : m.step;
+  const labels = [];
+  for (let i = 0; i < m.num_steps; i++) labels.push(model && model.steps[i] ? stepLabel(model.steps[i]) : `step ${i + 1}`);
   const ol = $("task-steps");
-  if (ol.childElementCount !== m.num_steps) {
+  if (ol.childElementCount !== m.num_steps || [...ol.children].some((li, i) => li.dataset.label !== labels[i])) {
     ol.replaceChildren();
-    for (let i = 0; i < m.num_steps; i++) {
+    for (const l of labels) {
       const li = document.createElement("li");
-      li.textContent = `step ${i + 1}`;
+      li.textContent = l;
+      li.dataset.label = l;
       ol.append(li);
     }
   }
-  [...ol.children].forEach((li, i) => li.classList.toggle("current", i === m.step));
-  $("task-detail").textContent = m.detail;
+  [...ol.children].forEach((li, i) => {
+    li.classList.toggle("current", i === current && m.state !== 3);
+    li.classList.toggle("done", i < current || m.state === 3);
+  });
+  // The sequencer's prompt: what it waits for.
+  let prompt = "";
+  if (m.state === 0) prompt = "press Continue to start the task";
+  else if (m.state === WAITING) prompt = `step ${current + 1} failed: ${m.detail || taskStep?.detail || "?"}; Retry, Skip, Abort or nudge`;
+  else if (taskStep && taskStep.phase === 2) prompt = `preview plan ${taskStep.plan_id}: Approve (Ctrl+Enter) or Reject`;
+  else if (m.state === 3) prompt = "task finished";
+  else if (m.state === 4) prompt = `task aborted: ${m.detail}`;
+  $("task-prompt").textContent = prompt;
+  hook.task = {
+    name: m.task,
+    state: TASK[m.state] ?? "?",
+    step: current,
+    num_steps: m.num_steps,
+    phase: taskStep ? PHASES[taskStep.phase] : null,
+    plan_id: taskStep ? taskStep.plan_id : null,
+    steps: labels,
+    modelLoaded: !!model,
+    prompt,
+    nudges: m.nudges,
+  };
+}
+
+function onTaskStatus(m) {
+  taskStatus = m;
+  if (m.detail) $("task-detail").textContent = m.detail;
+  renderTask();
 }
 
 function onTaskStep(m) {
-  $("task-phase").textContent = `step ${m.step + 1}/${m.num_steps}: ${PHASES[m.phase] ?? "?"} (attempt ${m.attempts})`;
-  $("plan-step").textContent = `${m.task} step ${m.step + 1}/${m.num_steps}, ${PHASES[m.phase] ?? "?"}`;
+  taskStep = m;
+  const phase = PHASES[m.phase] ?? "?";
+  const nudge = m.phase === 8 ? ` of ${m.nudge_effector} by [${m.nudge.map((x) => x.toFixed(3)).join(", ")}] m` : "";
+  $("task-phase").textContent = `step ${m.step + 1}/${m.num_steps}: ${phase}${nudge} (attempt ${m.attempts})`;
+  $("plan-step").textContent = `${m.task} step ${m.step + 1}/${m.num_steps}, ${phase}${nudge}`;
   if (m.detail) $("task-detail").textContent = m.detail;
+  renderTask();
+}
+
+function onRates(m) {
+  const body = $("rates");
+  body.replaceChildren();
+  for (const c of m.channels) {
+    const tr = document.createElement("tr");
+    for (const v of [c.channel, c.hz.toFixed(1), (c.bytes_per_s / 1e3).toFixed(1), c.total]) {
+      const td = document.createElement("td");
+      td.textContent = v;
+      tr.append(td);
+    }
+    body.append(tr);
+  }
+  hook.rates = Object.fromEntries(m.channels.map((c) => [c.channel, c.hz]));
 }
 
 function renderServices() {
@@ -547,14 +654,32 @@ for (const [name, d] of AXES) {
   b.dataset.nudge = name;
   b.addEventListener("click", () => {
     const s = Number($("nudge-step").value);
-    send({ action: "nudge", effector: $("nudge-effector").value, displacement: d.map((x) => x * s) });
+    send({ action: "nudge", effector: $("nudge-effector").value, displacement: d.map((x) => x * s), frame: $("nudge-frame").value });
   });
   b.addEventListener("mouseup", () => b.blur());
   $("nudge-buttons").append(b);
 }
+// Rotations about the tool point: roll / pitch / yaw = about x / y / z of the chosen frame.
+const TURNS = [["+roll", [1, 0, 0]], ["-roll", [-1, 0, 0]], ["+pitch", [0, 1, 0]], ["-pitch", [0, -1, 0]], ["+yaw", [0, 0, 1]], ["-yaw", [0, 0, -1]]];
+for (const [name, w] of TURNS) {
+  const b = document.createElement("button");
+  b.textContent = name;
+  b.dataset.nudge = name;
+  b.addEventListener("click", () => {
+    const a = Number($("nudge-angle").value);
+    send({ action: "nudge", effector: $("nudge-effector").value, displacement: [0, 0, 0], rotation: w.map((x) => x * a), frame: $("nudge-frame").value });
+  });
+  b.addEventListener("mouseup", () => b.blur());
+  $("nudge-rotations").append(b);
+}
 for (const b of document.querySelectorAll("[data-seq]")) {
   b.addEventListener("click", () => send({ action: "sequencer", command: b.dataset.seq }));
 }
+// Continue: resume a paused motion, else start the task (a sequencer waiting for START).
+$("task-continue").addEventListener("click", () =>
+  hook.exec && hook.exec.state === "paused" ? send({ action: "resume" }) : send({ action: "sequencer", command: "start" }),
+);
+$("task-pause").addEventListener("click", () => send({ action: "pause" }));
 
 // ---------------------------------------------------------------- dispatch
 function onBus(m) {
@@ -562,12 +687,20 @@ function onBus(m) {
     case "EST_ROBOT_STATE": return onRobotState(m.msg);
     case "PLAN": return onPlan(m);
     case "EXEC_STATUS": return onExecStatus(m.msg);
-    case "HEARTBEAT": heartbeats.set(m.msg.service, { m: m.msg, at: performance.now() }); return undefined;
+    case "HEARTBEAT":
+      heartbeats.set(m.msg.service, { m: m.msg, at: performance.now() });
+      if (m.msg.service === "logger") {
+        $("log-file").textContent = m.msg.detail;
+        hook.logFile = m.msg.detail;
+      }
+      return undefined;
+    case "CONSOLE_RATES": return onRates(m.msg);
     case "OBJECT_POSES": return onObjectPoses(m.msg);
     case "SIM_SCENE_STATE": return onSimScene(m.msg);
     case "SIM_CLOCK": $("sim-time").textContent = `${(m.msg.utime / 1e6).toFixed(2)} s (x${m.msg.speed})`; return undefined;
     case "TASK_STATUS": return onTaskStatus(m.msg);
     case "TASK_STEP": return onTaskStep(m.msg);
+    case "KB_TASK_MODEL": return onTaskModel(m.msg);
     case "CAMERA_IMAGE": return onCamera(m);
     case "TAG_DETECTIONS": lastTags = m.msg; return undefined;
     case "ERROR_REPLY": logEvent(`error from ${m.msg.service}: ${m.msg.message}`); return undefined;
