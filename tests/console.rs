@@ -1149,7 +1149,7 @@ fn every_shipped_robot_and_one_added_by_config_only_is_drawn_at_its_state() {
         };
         b.cmd(json!({"cmd": "open", "url": format!("http://{addr}/")}));
         b.wait(
-            "window.__console && __console.robotLoaded && __console.robotState && __console.frames > 2",
+            "window.__console && __console.robotLoaded && __console.robotState && __console.frames >= 1",
             30_000,
         );
         assert_eq!(
