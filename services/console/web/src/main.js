@@ -228,6 +228,21 @@ async function loadRobot() {
   hook.linkStats = robot.stats;
 }
 
+// The first state frames the robot (a humanoid is taller than the default view; the named
+// views keep this target).
+let fitted = false;
+function fitView() {
+  const box = new THREE.Box3().setFromObject(robot.root);
+  if (box.isEmpty()) return;
+  const c = box.getCenter(new THREE.Vector3());
+  const size = box.getSize(new THREE.Vector3()).length();
+  controls.target.copy(c);
+  const dir = new THREE.Vector3(1, -1, 0.8).normalize();
+  camera.position.copy(c).addScaledVector(dir, Math.max(1.5, size * 1.4));
+  controls.update();
+  fitted = true;
+}
+
 let lastQ = "";
 function onRobotState(m) {
   if (!robot) return;
@@ -236,6 +251,7 @@ function onRobotState(m) {
   lastQ = key;
   redraw();
   robot.setState(m.joint_name, m.joint_position, m.pose);
+  if (!fitted) fitView();
   hook.robotState = { names: m.joint_name, q: m.joint_position };
 }
 
@@ -482,10 +498,14 @@ function onTaskStatus(m) {
   renderTask();
 }
 
+// A nudge's plan is previewed after NUDGE, PLANNING: the preview says whose nudge it is.
+let nudgeText = "";
 function onTaskStep(m) {
   taskStep = m;
   const phase = PHASES[m.phase] ?? "?";
-  const nudge = m.phase === 8 ? ` of ${m.nudge_effector} by [${m.nudge.map((x) => x.toFixed(3)).join(", ")}] m` : "";
+  if (m.phase === 8) nudgeText = ` of ${m.nudge_effector} by [${m.nudge.map((x) => x.toFixed(3)).join(", ")}] m`;
+  else if (m.phase !== 1 && m.phase !== 2) nudgeText = "";
+  const nudge = m.phase === 8 ? nudgeText : m.phase === 2 && nudgeText ? ` (the nudge${nudgeText})` : "";
   $("task-phase").textContent = `step ${m.step + 1}/${m.num_steps}: ${phase}${nudge} (attempt ${m.attempts})`;
   $("plan-step").textContent = `${m.task} step ${m.step + 1}/${m.num_steps}, ${phase}${nudge}`;
   if (m.detail) $("task-detail").textContent = m.detail;
