@@ -756,7 +756,16 @@ fn a_task_started_by_up_runs_from_the_page_with_one_nudge_and_passes_the_simulat
     let dir = apprentice_tests::temp_dir("console-task");
     let d = |p: &str| dir.join(p).to_str().unwrap().to_string();
     run_ok(&[
-        "demos", "generate", "--task", "all", "--n", "7", "--seed", "1", "--out", &d("demos"),
+        "demos",
+        "generate",
+        "--task",
+        "all",
+        "--n",
+        "7",
+        "--seed",
+        "1",
+        "--out",
+        &d("demos"),
     ]);
     run_ok(&[
         "kb",
@@ -779,6 +788,10 @@ fn a_task_started_by_up_runs_from_the_page_with_one_nudge_and_passes_the_simulat
         &d("pick.json"),
     ]);
     run_ok(&["kb", "import", "--store", &d("logs/kb"), &d("pick.json")]);
+    let model: Value =
+        serde_json::from_str(&std::fs::read_to_string(d("pick.json")).unwrap()).unwrap();
+    assert_eq!(model["roles"], json!(["right"]), "{}", model["roles"]);
+    let role = "right";
 
     let robot = Robot::load("dual_arm").unwrap();
     let lcm = Lcm::new(URL).unwrap();
@@ -794,7 +807,14 @@ fn a_task_started_by_up_runs_from_the_page_with_one_nudge_and_passes_the_simulat
     let mut up = ChildGuard(Some(
         Command::new(workspace_bin("apprentice"))
             .args(["up", "--robot", "dual_arm", "--scene", "pick_drop"])
-            .args(["--task", "pick-drop", "--speed", "0.5", "--logs", &d("logs")])
+            .args([
+                "--task",
+                "pick-drop",
+                "--speed",
+                "0.5",
+                "--logs",
+                &d("logs"),
+            ])
             .args([
                 "--only",
                 "logger,kb,perception,planner,sim,executor,sequencer,console",
@@ -840,7 +860,10 @@ fn a_task_started_by_up_runs_from_the_page_with_one_nudge_and_passes_the_simulat
         .map(|l| l.as_str().unwrap().to_string())
         .collect();
     assert!(
-        labels.iter().any(|l| l.contains("cylinder/")) && labels.iter().all(|l| l != "step 1"),
+        labels
+            .iter()
+            .any(|l| l.contains("right: cylinder/side-grasp#0 on cylinder, open"))
+            && labels.iter().all(|l| l != "step 1"),
         "steps not named from the model: {labels:?}"
     );
     assert_eq!(task["prompt"], "press Continue to start the task");
@@ -848,7 +871,10 @@ fn a_task_started_by_up_runs_from_the_page_with_one_nudge_and_passes_the_simulat
     b.wait("(__console.logFile || '').includes('.mcap')", 30_000);
     b.screenshot("task-panel.png", Some("#task-panel"));
     b.click("#task-continue");
-    let start = seq_commands.recv_timeout(Duration::from_secs(5)).unwrap().msg;
+    let start = seq_commands
+        .recv_timeout(Duration::from_secs(5))
+        .unwrap()
+        .msg;
     assert_eq!(
         (start.command, start.header.sender.as_str()),
         (sequencer_command_t::START, "console")
@@ -913,20 +939,16 @@ fn a_task_started_by_up_runs_from_the_page_with_one_nudge_and_passes_the_simulat
                     if !paused {
                         continue;
                     }
-                    b.wait("__console.exec && __console.exec.state === 'paused'", 20_000);
-                    // the hand this plan moves
-                    let p = &known[&s.plan_id];
-                    let (q0, q1) = (knot(&robot, p, 0), knot(&robot, p, p.q.len() - 1));
+                    b.wait(
+                        "__console.exec && __console.exec.state === 'paused'",
+                        20_000,
+                    );
+                    // the task's hand (pick-drop is learned for one role, "right")
                     let e = robot
                         .end_effectors
                         .iter()
-                        .max_by(|a, b| {
-                            let fa = robot.model.frame(a.frame).unwrap().name.clone();
-                            let fb = robot.model.frame(b.frame).unwrap().name.clone();
-                            dist(tcp(&robot, &q0, &fa), tcp(&robot, &q1, &fa))
-                                .total_cmp(&dist(tcp(&robot, &q0, &fb), tcp(&robot, &q1, &fb)))
-                        })
-                        .unwrap();
+                        .find(|e| e.name == role)
+                        .unwrap_or_else(|| panic!("dual_arm has no effector {role}"));
                     let frame = robot.model.frame(e.frame).unwrap().name.clone();
                     std::thread::sleep(Duration::from_millis(300));
                     let mut last = states.recv_timeout(Duration::from_secs(5)).unwrap().msg;
@@ -986,7 +1008,11 @@ fn a_task_started_by_up_runs_from_the_page_with_one_nudge_and_passes_the_simulat
                     dist(end, goal) < 0.003,
                     "the nudge plan ends at {end:?}, not the paused hand + 2 cm up {goal:?}"
                 );
-                assert!(b.text("plan-step").contains("nudge"), "{}", b.text("plan-step"));
+                assert!(
+                    b.text("plan-step").contains("nudge"),
+                    "{}",
+                    b.text("plan-step")
+                );
                 b.screenshot("nudge-plan.png", None);
             }
         }
@@ -1013,7 +1039,11 @@ fn a_task_started_by_up_runs_from_the_page_with_one_nudge_and_passes_the_simulat
     assert!(!nudge_plan.is_empty(), "the nudge produced no plan");
     assert!(approved.contains(&nudge_plan));
     assert_eq!(finished.nudges, 1);
-    b.wait("__console.task && __console.task.state === 'finished'", 30_000);
+    // (the launcher starts the sequencer again, idle: the panel keeps the last run's outcome)
+    b.wait(
+        "__console.task && __console.task.lastOutcome === 'finished'",
+        30_000,
+    );
     b.screenshot("task-finished.png", Some("#task-panel"));
 
     // the simulator's physical checks, on a scene state published after the task
@@ -1025,11 +1055,20 @@ fn a_task_started_by_up_runs_from_the_page_with_one_nudge_and_passes_the_simulat
     let checks: Vec<(&str, bool)> = s.checks.iter().map(|c| (c.name.as_str(), c.ok)).collect();
     println!("simulator checks: {checks:?}");
     assert!(!checks.is_empty() && s.success, "checks: {checks:?}");
-    b.wait("document.getElementById('sim-checks').textContent.startsWith('SUCCESS')", 20_000);
+    b.wait(
+        "document.getElementById('sim-checks').textContent.startsWith('SUCCESS')",
+        20_000,
+    );
     let errors = b.cmd(json!({"cmd": "errors"}));
     assert_eq!(errors, json!([]), "the page logged errors");
     drop(b);
-    assert!(up.terminate(20).is_some());
+    // every service stops cleanly (the sequencer started again, waiting for START, too)
+    let st = up.terminate(20);
+    assert!(
+        st.is_some_and(|s| s.success()),
+        "apprentice up ended {st:?}:\n{}",
+        launcher_said()
+    );
 }
 
 /// Every shipped robot, and one added by configuration only (a folder with a URDF and a TOML,
@@ -1077,7 +1116,10 @@ fn every_shipped_robot_and_one_added_by_config_only_is_drawn_at_its_state() {
                 q[k] = (q[k] + 0.15).clamp(d.lower, d.upper);
             }
         }
-        let (t, r) = ([0.3, -0.2, 0.95], nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, 0.4));
+        let (t, r) = (
+            [0.3, -0.2, 0.95],
+            nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, 0.4),
+        );
         if !fb.is_empty() {
             robot
                 .model
@@ -1181,7 +1223,10 @@ fn every_shipped_robot_and_one_added_by_config_only_is_drawn_at_its_state() {
             px["colors"].as_u64().unwrap() >= 20 && px["non_background"].as_f64().unwrap() > 0.02,
             "{name}: the 3D view looks blank: {px}"
         );
-        println!("{name}: {} links, end effectors where FK puts them, canvas {px}", robot.model.frame_count());
+        println!(
+            "{name}: {} links, end effectors where FK puts them, canvas {px}",
+            robot.model.frame_count()
+        );
         b.screenshot(&format!("robot-{name}.png"), Some("#view"));
         let errors = b.cmd(json!({"cmd": "errors"}));
         assert_eq!(errors, json!([]), "{name}: the page logged errors");

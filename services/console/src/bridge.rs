@@ -448,7 +448,8 @@ impl Bridge {
                     last = Instant::now();
                     let mut r = meter.report(t0.elapsed().as_micros() as i64);
                     r["dropped"] = all.dropped().into();
-                    let text = json!({"channel": "CONSOLE_RATES", "type": "console.rates", "msg": r});
+                    let text =
+                        json!({"channel": "CONSOLE_RATES", "type": "console.rates", "msg": r});
                     me.emit(Some("CONSOLE_RATES".into()), text.to_string());
                 }
             }

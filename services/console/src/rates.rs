@@ -74,7 +74,10 @@ mod tests {
         let ch = r["channels"].as_array().unwrap();
         assert_eq!(ch[0]["channel"], "CAMERA_IMAGE");
         // the image is older than the window: 0 Hz, but counted in the total
-        assert_eq!((ch[0]["hz"].as_f64(), ch[0]["total"].as_u64()), (Some(0.0), Some(1)));
+        assert_eq!(
+            (ch[0]["hz"].as_f64(), ch[0]["total"].as_u64()),
+            (Some(0.0), Some(1))
+        );
         assert_eq!(ch[1]["channel"], "EST_ROBOT_STATE");
         // (1.0, 3.0] s: the 19 states at 1.1 ... 2.9 s (1.0 s itself is out)
         assert_eq!(ch[1]["hz"].as_f64(), Some(9.5));

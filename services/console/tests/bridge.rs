@@ -305,8 +305,10 @@ async fn stop_nudge_and_sequencer_commands_go_on_the_bus() {
     // a rotation nudge in the tool frame: roll 0.1 rad
     let (code, _) = http(
         c.addr,
-        post(json!({"action": "nudge", "effector": "right", "displacement": [0.0, 0.0, 0.0],
-                    "rotation": [0.1, 0.0, 0.0], "frame": "tool"})),
+        post(
+            json!({"action": "nudge", "effector": "right", "displacement": [0.0, 0.0, 0.0],
+                    "rotation": [0.1, 0.0, 0.0], "frame": "tool"}),
+        ),
     )
     .await;
     assert_eq!(code, 200);
@@ -327,16 +329,20 @@ async fn stop_nudge_and_sequencer_commands_go_on_the_bus() {
     );
     let (code, body) = http(
         c.addr,
-        post(json!({"action": "nudge", "effector": "right", "displacement": [0.0, 0.0, 0.0],
-                    "rotation": [0.0, 0.0, 0.9]})),
+        post(
+            json!({"action": "nudge", "effector": "right", "displacement": [0.0, 0.0, 0.0],
+                    "rotation": [0.0, 0.0, 0.9]}),
+        ),
     )
     .await;
     assert_eq!(code, 400);
     assert!(body.contains("rotation 0.9 rad"), "{body}");
     let (code, body) = http(
         c.addr,
-        post(json!({"action": "nudge", "effector": "right", "displacement": [0.0, 0.0, 0.0],
-                    "frame": "world"})),
+        post(
+            json!({"action": "nudge", "effector": "right", "displacement": [0.0, 0.0, 0.0],
+                    "frame": "world"}),
+        ),
     )
     .await;
     assert_eq!(code, 400, "{body}");

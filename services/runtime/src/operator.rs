@@ -75,12 +75,7 @@ pub fn nudge(
     sequencer_command_t {
         rotation: rotation.to_vec(),
         nudge_frame: frame,
-        ..sequencer(
-            header,
-            sequencer_command_t::NUDGE,
-            effector,
-            displacement,
-        )
+        ..sequencer(header, sequencer_command_t::NUDGE, effector, displacement)
     }
 }
 

@@ -863,8 +863,8 @@ impl Sequencer {
         } else {
             (d, w)
         };
-        let rotation = (w.norm() > 0.0)
-            .then(|| nalgebra::UnitQuaternion::from_scaled_axis(turn) * r_hand);
+        let rotation =
+            (w.norm() > 0.0).then(|| nalgebra::UnitQuaternion::from_scaled_axis(turn) * r_hand);
         self.nudge(now, effector, [d.x, d.y, d.z], rotation, purpose, out);
     }
 

@@ -5,7 +5,7 @@ use apprentice_contract::{SkillModel, TaskModel};
 use apprentice_robot::Robot;
 use apprentice_sequencer::kb_fetch::fetch_task_model;
 use apprentice_sequencer::service::{run, PoseSource};
-use apprentice_sequencer::{kin, OperatorMode, Sequencer, SequencerConfig, SERVICE};
+use apprentice_sequencer::{kin, OperatorMode, Phase, Sequencer, SequencerConfig, SERVICE};
 use apprentice_service::sim_clock::SimClockFollower;
 use apprentice_service::{BusArgs, Clock, Heartbeat, ServiceStats, Shutdown, SystemClock};
 use clap::Parser;
@@ -141,6 +141,10 @@ fn real_main() -> anyhow::Result<()> {
     out["finished"] = seq.finished().into();
     println!("{out}");
     if seq.finished() {
+        Ok(())
+    } else if shutdown.requested() && matches!(seq.phase(), Phase::WaitStart) {
+        // stopped (SIGTERM / Ctrl-C) while waiting for START: nothing was run, nothing failed
+        log::info!("stopped before the task was started");
         Ok(())
     } else {
         bail!("task {}: {}", st.task, st.detail)

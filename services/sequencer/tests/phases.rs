@@ -635,10 +635,16 @@ fn a_nudge_in_the_tool_frame_moves_and_turns_the_hand_about_its_own_axes() {
     // refused: a rotation over 0.5 rad, an unknown frame
     seq.on_command(&nudge(vec![0.0; 3], vec![0.0, 0.6, 0.0], 0));
     seq.tick(2 * S);
-    assert_eq!(seq.detail(), "nudge refused: rotation not finite or over 0.5 rad");
+    assert_eq!(
+        seq.detail(),
+        "nudge refused: rotation not finite or over 0.5 rad"
+    );
     seq.on_command(&nudge(vec![0.0; 3], vec![0.0; 3], 7));
     seq.tick(2 * S + 1);
-    assert_eq!(seq.detail(), "nudge refused: unknown frame 7 (0 base, 1 tool)");
+    assert_eq!(
+        seq.detail(),
+        "nudge refused: unknown frame 7 (0 base, 1 tool)"
+    );
     // 1 cm along the tool's own z (its approach axis) and 0.1 rad about its own x
     seq.on_command(&nudge(
         vec![0.0, 0.0, 0.01],
@@ -659,7 +665,8 @@ fn a_nudge_in_the_tool_frame_moves_and_turns_the_hand_about_its_own_axes() {
     let d = t.pose.translation() - here.translation();
     let along = r * nalgebra::Vector3::new(0.0, 0.0, 0.01);
     assert!((d - along).norm() < 1e-9, "{d:?} vs {along:?}");
-    let want = r * nalgebra::UnitQuaternion::from_scaled_axis(nalgebra::Vector3::new(0.1, 0.0, 0.0));
+    let want =
+        r * nalgebra::UnitQuaternion::from_scaled_axis(nalgebra::Vector3::new(0.1, 0.0, 0.0));
     assert!(
         t.pose.rotation().angle_to(&want) < 1e-9,
         "turned {} rad away from the tool-frame roll",

@@ -414,18 +414,18 @@ const taskModels = new Map(); // task name -> model (C-LEARN)
 const fetchedTasks = new Set();
 let taskStatus = null;
 let taskStep = null;
+let lastOutcome = null;
 hook.task = null;
 
 function stepLabel(st) {
-  const parts = st.effectors
-    .filter((e) => !e.hold)
-    .map((e) => {
+  const parts = st.effectors.map((e) => {
+      if (e.hold) return `${e.role}: holds where it is, ${e.gripper}`;
       const src = e.source.kind === "kb" ? `${e.source.entry}#${e.source.keyframe}` : e.source.kind;
       const f = e.goal.frame;
       const on = f.kind === "object" ? f.name : f.kind === "previous_keyframe" ? `prev ${f.role}` : f.kind;
       return `${e.role}: ${src} on ${on}, ${e.gripper}${e.move_in_line ? ", in line" : ""}`;
     });
-  return parts.length ? parts.join("; ") : "hold";
+  return parts.length ? parts.join("; ") : "no effector";
 }
 
 function onTaskModel(m) {
@@ -453,7 +453,9 @@ function renderTask() {
   $("task-name").textContent = `${m.task} (${m.robot})`;
   $("task-state").textContent = `${TASK[m.state] ?? "?"}; ${m.interventions} interventions, ${m.nudges} nudges, ${m.retries} retries, ${m.skips} skips`;
   $("task-state").className = m.state === WAITING ? "state-warn" : m.state === 4 ? "state-bad" : "state-ok";
-  const current = taskStep && taskStep.task === m.task ? taskStep.step : m.step;
+  // (a sequencer started again after a run is idle at step 0: nothing is current)
+  const current = m.state === 0 ? -1 : taskStep && taskStep.task === m.task ? taskStep.step : m.step;
+  if (m.state === 3 || m.state === 4) lastOutcome = { task: m.task, state: TASK[m.state], interventions: m.interventions, detail: m.detail };
   const labels = [];
   for (let i = 0; i < m.num_steps; i++) labels.push(model && model.steps[i] ? stepLabel(model.steps[i]) : `step ${i + 1}`);
   const ol = $("task-steps");
@@ -472,7 +474,9 @@ function renderTask() {
   });
   // The sequencer's prompt: what it waits for.
   let prompt = "";
-  if (m.state === 0) prompt = "press Continue to start the task";
+  if (m.state === 0 && lastOutcome && lastOutcome.task === m.task) {
+    prompt = `last run ${lastOutcome.state} (${lastOutcome.interventions} interventions); press Continue to run it again`;
+  } else if (m.state === 0) prompt = "press Continue to start the task";
   else if (m.state === WAITING) prompt = `step ${current + 1} failed: ${m.detail || taskStep?.detail || "?"}; Retry, Skip, Abort or nudge`;
   else if (taskStep && taskStep.phase === 2) prompt = `preview plan ${taskStep.plan_id}: Approve (Ctrl+Enter) or Reject`;
   else if (m.state === 3) prompt = "task finished";
@@ -489,6 +493,7 @@ function renderTask() {
     modelLoaded: !!model,
     prompt,
     nudges: m.nudges,
+    lastOutcome: lastOutcome ? lastOutcome.state : null,
   };
 }
 
