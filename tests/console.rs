@@ -1017,7 +1017,7 @@ fn a_task_started_by_up_runs_from_the_page_with_one_nudge_and_passes_the_simulat
             }
         }
         while approvals.recv_timeout(Duration::ZERO).is_ok() {}
-        if approved.len() % 2 == 0 {
+        if approved.len().is_multiple_of(2) {
             b.click("#approve");
         } else {
             b.key("Control+Enter");
