@@ -1234,3 +1234,43 @@ fn every_shipped_robot_and_one_added_by_config_only_is_drawn_at_its_state() {
         publisher.join().unwrap();
     }
 }
+
+/// `apprentice-sequencer --kb` (what `apprentice up --task` runs): a task the KB does not hold
+/// ends it with the KB's refusal, and without a KB on the bus it says so after --kb-timeout.
+#[test]
+fn the_sequencer_names_the_kbs_refusal_or_its_absence() {
+    if !isolated("the_sequencer_names_the_kbs_refusal_or_its_absence") {
+        return;
+    }
+    let seq = |timeout: &str| {
+        Command::new(workspace_bin("apprentice-sequencer"))
+            .args(["--robot", "dual_arm", "--task", "no-such-task", "--kb"])
+            .args(["--kb-timeout", timeout, "--wait-start"])
+            .output()
+            .unwrap()
+    };
+    let out = seq("3");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        err.contains("no answer from apprentice-kb for task 'no-such-task' within 3 s"),
+        "{err}"
+    );
+    let store = apprentice_tests::temp_dir("console-kb-refusal");
+    let _kb = ChildGuard(Some(
+        Command::new(workspace_bin("apprentice-kb"))
+            .args(["--store", store.to_str().unwrap(), "--robot", "dual_arm"])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    ));
+    let out = seq("30");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        err.contains("the KB refused task 'no-such-task'") && err.contains("no-such-task"),
+        "{err}"
+    );
+    println!("{}", err.lines().last().unwrap_or(""));
+}
