@@ -587,6 +587,30 @@ fn the_console_in_chromium_previews_approves_stops_and_nudges_on_the_real_stack(
             "console"
         )
     );
+    // a rotation: +roll by 5 degrees about the hand's own x axis
+    b.eval("document.getElementById('nudge-frame').value = 'tool'");
+    b.eval("document.getElementById('nudge-angle').value = '0.0872665'");
+    b.click("[data-nudge='+roll']");
+    let n = seq_commands
+        .recv_timeout(Duration::from_secs(2))
+        .unwrap()
+        .msg;
+    assert_eq!(
+        (
+            n.command,
+            n.effector.as_str(),
+            n.displacement.clone(),
+            n.rotation.clone(),
+            n.nudge_frame
+        ),
+        (
+            sequencer_command_t::NUDGE,
+            "right",
+            vec![0.0; 3],
+            vec![0.0872665, 0.0, 0.0],
+            sequencer_command_t::FRAME_TOOL
+        )
+    );
     b.screenshot("nudge-panel.png", Some("#nudge-panel"));
 
     // ---- the camera image with the detected tags drawn on it
