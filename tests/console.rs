@@ -612,6 +612,60 @@ fn the_console_in_chromium_previews_approves_stops_and_nudges_on_the_real_stack(
         )
     );
     b.screenshot("nudge-panel.png", Some("#nudge-panel"));
+    // the drag handle on the right hand: a mouse drag of 16 px to the right and 8 up nudges the
+    // hand by the drag (base frame), in the plane facing the camera
+    b.click("#nudge-drag");
+    let from = b.wait("__console.handleScreen()", 10_000);
+    let (x, y) = (from[0].as_f64().unwrap(), from[1].as_f64().unwrap());
+    b.cmd(json!({"cmd": "drag", "from": [x, y], "to": [x + 16.0, y - 8.0]}));
+    let n = match seq_commands.recv_timeout(Duration::from_secs(5)) {
+        Ok(n) => n.msg,
+        Err(e) => panic!(
+            "no nudge after the drag ({e:?}): drag {}, page says {:?}",
+            b.eval("__console.lastDrag"),
+            b.text("action-result")
+        ),
+    };
+    let dragged = b.eval("__console.lastDrag");
+    let want: Vec<f64> = dragged["base"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    let len = want.iter().map(|v| v * v).sum::<f64>().sqrt();
+    println!("dragged the handle {len:.4} m: nudge {:?}", n.displacement);
+    assert!((0.005..=0.1).contains(&len), "dragged {len} m");
+    assert_eq!(
+        (n.command, n.effector.as_str(), n.nudge_frame),
+        (
+            sequencer_command_t::NUDGE,
+            "right",
+            sequencer_command_t::FRAME_BASE
+        )
+    );
+    for (a, b) in n.displacement.iter().zip(&want) {
+        assert!((a - b).abs() < 1e-12, "{:?} vs {want:?}", n.displacement);
+    }
+    // to the right and up on the screen: not along the view
+    let view = b.eval("(() => { const c = __console.cameraDirection(); return c; })()");
+    let dot: f64 = (0..3).map(|k| view[k].as_f64().unwrap() * want[k]).sum();
+    assert!(
+        dot.abs() < 1e-6 * len.max(1.0),
+        "drag along the view: {dot}"
+    );
+    // a drag of more than 10 cm is refused on the page: nothing on the bus
+    let from = b.wait("__console.handleScreen()", 10_000);
+    let (x, y) = (from[0].as_f64().unwrap(), from[1].as_f64().unwrap());
+    b.cmd(json!({"cmd": "drag", "from": [x, y], "to": [x + 80.0, y]}));
+    b.wait(
+        "(__console.lastDrag && Math.hypot(...__console.lastDrag.base) > 0.1)",
+        10_000,
+    );
+    assert!(b.text("action-result").contains("at most 10 cm per nudge"));
+    assert!(seq_commands
+        .recv_timeout(Duration::from_millis(500))
+        .is_err());
 
     // ---- the camera image with the detected tags drawn on it
     b.wait(

@@ -7,6 +7,7 @@
 //   {"cmd": "wait", "js": EXPR, "ms": N}      wait until EXPR is truthy (its value)
 //   {"cmd": "click", "selector": S}
 //   {"cmd": "key", "key": K}                  e.g. "Space", "Control+Enter"
+//   {"cmd": "drag", "from": [x, y], "to": [x, y]}  a mouse drag
 //   {"cmd": "screenshot", "path": P, "selector": S?}
 //   {"cmd": "canvas"}                         pixel statistics of the 3D view's canvas
 //   {"cmd": "errors"}                         console errors and page errors so far
@@ -49,6 +50,14 @@ async function run(c) {
     case "click":
       await page.click(c.selector);
       return null;
+    case "drag": {
+      // press at `from`, move to `to` in 10 steps, release (CSS pixels of the page)
+      await page.mouse.move(c.from[0], c.from[1]);
+      await page.mouse.down();
+      await page.mouse.move(c.to[0], c.to[1], { steps: 10 });
+      await page.mouse.up();
+      return null;
+    }
     case "key":
       await page.keyboard.press(c.key);
       return null;

@@ -252,6 +252,7 @@ function onRobotState(m) {
   redraw();
   robot.setState(m.joint_name, m.joint_position, m.pose);
   if (!fitted) fitView();
+  placeHandle();
   hook.robotState = { names: m.joint_name, q: m.joint_position };
 }
 
@@ -705,6 +706,82 @@ $("task-continue").addEventListener("click", () =>
   hook.exec && hook.exec.state === "paused" ? send({ action: "resume" }) : send({ action: "sequencer", command: "start" }),
 );
 $("task-pause").addEventListener("click", () => send({ action: "pause" }));
+
+// ---------------------------------------------------------------- drag handle
+// A sphere on the chosen end effector: drag it (in the plane facing the camera) and let go, and
+// the hand is nudged by the drag (base frame, at most 10 cm: a longer drag is refused here).
+const handle = new THREE.Mesh(
+  new THREE.SphereGeometry(0.03, 16, 12),
+  new THREE.MeshBasicMaterial({ color: 0xffd33d, transparent: true, opacity: 0.8, depthTest: false }),
+);
+handle.renderOrder = 10;
+handle.visible = false;
+scene.add(handle);
+const raycaster = new THREE.Raycaster();
+let drag = null; // { start, plane }
+function effectorFrame() {
+  const e = robotInfo && robotInfo.end_effectors.find((x) => x.name === $("nudge-effector").value);
+  return e ? e.frame : null;
+}
+function placeHandle() {
+  if (drag || !robot || !$("nudge-drag").checked) {
+    if (!$("nudge-drag").checked) handle.visible = false;
+    return;
+  }
+  const f = effectorFrame();
+  const p = f && robot.framePosition(f);
+  handle.visible = !!p;
+  if (p) handle.position.copy(p);
+  redraw();
+}
+$("nudge-drag").addEventListener("change", placeHandle);
+$("nudge-effector").addEventListener("change", placeHandle);
+function pointerRay(ev) {
+  const r = renderer.domElement.getBoundingClientRect();
+  const ndc = new THREE.Vector2(((ev.clientX - r.left) / r.width) * 2 - 1, -((ev.clientY - r.top) / r.height) * 2 + 1);
+  raycaster.setFromCamera(ndc, camera);
+  return raycaster.ray;
+}
+renderer.domElement.addEventListener("pointerdown", (ev) => {
+  if (!handle.visible) return;
+  const ray = pointerRay(ev);
+  if (!raycaster.intersectObject(handle).length) return;
+  const normal = camera.getWorldDirection(new THREE.Vector3());
+  drag = { start: handle.position.clone(), plane: new THREE.Plane().setFromNormalAndCoplanarPoint(normal, handle.position) };
+  controls.enabled = false;
+  renderer.domElement.setPointerCapture(ev.pointerId);
+  ev.stopImmediatePropagation(); // the orbit controls do not see this press
+}, { capture: true });
+renderer.domElement.addEventListener("pointermove", (ev) => {
+  if (!drag) return;
+  const p = pointerRay(ev).intersectPlane(drag.plane, new THREE.Vector3());
+  if (p) handle.position.copy(p);
+  redraw();
+});
+renderer.domElement.addEventListener("pointerup", () => {
+  if (!drag) return;
+  const world = handle.position.clone().sub(drag.start);
+  drag = null;
+  controls.enabled = true;
+  // world -> base frame (a floating base may be turned)
+  const d = world.clone().applyQuaternion(robot.baseQuaternion().invert());
+  hook.lastDrag = { world: world.toArray(), base: d.toArray() };
+  if (d.length() > 0.1) {
+    $("action-result").textContent = `drag of ${(100 * d.length()).toFixed(1)} cm: at most 10 cm per nudge`;
+    $("action-result").className = "state-bad";
+  } else if (d.length() >= 0.001) {
+    send({ action: "nudge", effector: $("nudge-effector").value, displacement: d.toArray(), frame: "base" });
+  }
+  placeHandle();
+});
+hook.cameraDirection = () => camera.getWorldDirection(new THREE.Vector3()).toArray();
+// where the handle is on the screen (CSS pixels), for the tests
+hook.handleScreen = () => {
+  if (!handle.visible) return null;
+  const v = handle.position.clone().project(camera);
+  const r = renderer.domElement.getBoundingClientRect();
+  return [r.left + ((v.x + 1) / 2) * r.width, r.top + ((1 - v.y) / 2) * r.height];
+};
 
 // ---------------------------------------------------------------- dispatch
 function onBus(m) {

@@ -195,6 +195,16 @@ export function buildRobot(urdf, opts = {}) {
         base.rotation.set(fbv[3], fbv[4], fbv[5], "ZYX");
       }
     },
+    // the floating base's world pose (identity for a fixed base): nudges are in the base frame
+    baseQuaternion() {
+      return base.quaternion.clone();
+    },
+    frameQuaternion(name) {
+      const o = linkObj.get(name);
+      if (!o) return null;
+      root.updateMatrixWorld(true);
+      return new THREE.Quaternion().setFromRotationMatrix(o.matrixWorld);
+    },
     framePosition(name) {
       const o = linkObj.get(name);
       if (!o) return null;
