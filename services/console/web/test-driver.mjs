@@ -2,11 +2,12 @@
 // command per line on stdin, one JSON answer per line on stdout ({"ok": true, "value"} or
 // {"ok": false, "error"}). The Rust test decides what to do and checks the answers; this script
 // only carries the commands to the browser.
-//   {"cmd": "open", "url": U}                 launch chromium (CHROMIUM or /usr/bin/chromium), load U
+//   {"cmd": "open", "url": U}                 launch chromium (CHROMIUM or /usr/bin/chromium) once, load U in a new page
 //   {"cmd": "eval", "js": EXPR}               the value of EXPR in the page
 //   {"cmd": "wait", "js": EXPR, "ms": N}      wait until EXPR is truthy (its value)
 //   {"cmd": "click", "selector": S}
 //   {"cmd": "key", "key": K}                  e.g. "Space", "Control+Enter"
+//   {"cmd": "drag", "from": [x, y], "to": [x, y]}  a mouse drag
 //   {"cmd": "screenshot", "path": P, "selector": S?}
 //   {"cmd": "canvas"}                         pixel statistics of the 3D view's canvas
 //   {"cmd": "errors"}                         console errors and page errors so far
@@ -23,11 +24,15 @@ const out = (v) => process.stdout.write(`${JSON.stringify(v)}\n`);
 async function run(c) {
   switch (c.cmd) {
     case "open": {
-      browser = await chromium.launch({
-        executablePath: process.env.CHROMIUM || "/usr/bin/chromium",
-        headless: true,
-        args: ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist"],
-      });
+      // one browser for the session; a second open replaces the page
+      if (!browser) {
+        browser = await chromium.launch({
+          executablePath: process.env.CHROMIUM || "/usr/bin/chromium",
+          headless: true,
+          args: ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist"],
+        });
+      }
+      if (page) await page.close();
       page = await browser.newPage({ viewport: { width: 1280, height: 800 } });
       page.on("console", (m) => {
         if (m.type() === "error") errors.push(`console: ${m.text()}`);
@@ -45,6 +50,14 @@ async function run(c) {
     case "click":
       await page.click(c.selector);
       return null;
+    case "drag": {
+      // press at `from`, move to `to` in 10 steps, release (CSS pixels of the page)
+      await page.mouse.move(c.from[0], c.from[1]);
+      await page.mouse.down();
+      await page.mouse.move(c.to[0], c.to[1], { steps: 10 });
+      await page.mouse.up();
+      return null;
+    }
     case "key":
       await page.keyboard.press(c.key);
       return null;

@@ -217,10 +217,30 @@ async function loadRobot() {
     o.textContent = e.name;
     sel.append(o);
   }
+  // where the drawn robot has a link (world frame), for the tests
+  hook.framePosition = (name) => {
+    const p = robot.framePosition(name);
+    return p ? p.toArray() : null;
+  };
   hook.robotLoaded = true;
   hook.links = urdf.links.size;
   hook.joints = urdf.joints.length;
   hook.linkStats = robot.stats;
+}
+
+// The first state frames the robot (a humanoid is taller than the default view; the named
+// views keep this target).
+let fitted = false;
+function fitView() {
+  const box = new THREE.Box3().setFromObject(robot.root);
+  if (box.isEmpty()) return;
+  const c = box.getCenter(new THREE.Vector3());
+  const size = box.getSize(new THREE.Vector3()).length();
+  controls.target.copy(c);
+  const dir = new THREE.Vector3(1, -1, 0.8).normalize();
+  camera.position.copy(c).addScaledVector(dir, Math.max(1.5, size * 1.4));
+  controls.update();
+  fitted = true;
 }
 
 let lastQ = "";
@@ -231,6 +251,8 @@ function onRobotState(m) {
   lastQ = key;
   redraw();
   robot.setState(m.joint_name, m.joint_position, m.pose);
+  if (!fitted) fitView();
+  placeHandle();
   hook.robotState = { names: m.joint_name, q: m.joint_position };
 }
 
@@ -366,7 +388,16 @@ const TASK = ["idle", "running", "waiting for the operator", "finished", "aborte
 const HB = ["starting", "ok", "degraded", "stopping"];
 const heartbeats = new Map();
 
+const refusals = [];
+hook.refusals = refusals;
 function onExecStatus(m) {
+  if (m.state === 6 && !refusals.some((r) => r.utime === m.utime && r.plan_id === m.plan_id)) {
+    refusals.push({ utime: m.utime, plan_id: m.plan_id, detail: m.detail });
+    while (refusals.length > 5) refusals.shift();
+    $("exec-refusals").textContent = refusals.map((r) => `${r.plan_id || "?"}: ${r.detail}`).join("; ");
+    $("exec-refusals").className = "state-bad";
+    logEvent(`executor refused ${m.plan_id}: ${m.detail}`);
+  }
   const s = EXEC[m.state] ?? "?";
   $("exec-state").textContent = s;
   $("exec-state").className = m.state === 3 || m.state >= 5 ? "state-bad" : "state-ok";
@@ -378,26 +409,128 @@ function onExecStatus(m) {
   hook.exec = { state: s, plan_id: m.plan_id, progress: m.progress };
 }
 
-function onTaskStatus(m) {
+// The task panel: the learned task's steps (named from the model the KB serves), the current one
+// highlighted, the sequencer's phase and prompts.
+const taskModels = new Map(); // task name -> model (C-LEARN)
+const fetchedTasks = new Set();
+let taskStatus = null;
+let taskStep = null;
+let lastOutcome = null;
+hook.task = null;
+
+function stepLabel(st) {
+  const parts = st.effectors.map((e) => {
+      if (e.hold) return `${e.role}: holds where it is, ${e.gripper}`;
+      const src = e.source.kind === "kb" ? `${e.source.entry}#${e.source.keyframe}` : e.source.kind;
+      const f = e.goal.frame;
+      const on = f.kind === "object" ? f.name : f.kind === "previous_keyframe" ? `prev ${f.role}` : f.kind;
+      return `${e.role}: ${src} on ${on}, ${e.gripper}${e.move_in_line ? ", in line" : ""}`;
+    });
+  return parts.length ? parts.join("; ") : "no effector";
+}
+
+function onTaskModel(m) {
+  let model;
+  try {
+    model = JSON.parse(m.model_json);
+  } catch (e) {
+    logEvent(`task model ${m.name}: not JSON (${e})`);
+    return;
+  }
+  if (model.family !== "clearn" || !Array.isArray(model.steps)) return;
+  taskModels.set(m.name, model);
+  renderTask();
+}
+
+const WAITING = 2;
+function renderTask() {
+  const m = taskStatus;
+  if (!m) return;
+  const model = taskModels.get(m.task);
+  if (!model && m.task && !fetchedTasks.has(m.task)) {
+    fetchedTasks.add(m.task);
+    send({ action: "fetch_task", name: m.task });
+  }
   $("task-name").textContent = `${m.task} (${m.robot})`;
   $("task-state").textContent = `${TASK[m.state] ?? "?"}; ${m.interventions} interventions, ${m.nudges} nudges, ${m.retries} retries, ${m.skips} skips`;
+  $("task-state").className = m.state === WAITING ? "state-warn" : m.state === 4 ? "state-bad" : "state-ok";
+  // (a sequencer started again after a run is idle at step 0: nothing is current)
+  const current = m.state === 0 ? -1 : taskStep && taskStep.task === m.task ? taskStep.step : m.step;
+  if (m.state === 3 || m.state === 4) lastOutcome = { task: m.task, state: TASK[m.state], interventions: m.interventions, detail: m.detail };
+  const labels = [];
+  for (let i = 0; i < m.num_steps; i++) labels.push(model && model.steps[i] ? stepLabel(model.steps[i]) : `step ${i + 1}`);
   const ol = $("task-steps");
-  if (ol.childElementCount !== m.num_steps) {
+  if (ol.childElementCount !== m.num_steps || [...ol.children].some((li, i) => li.dataset.label !== labels[i])) {
     ol.replaceChildren();
-    for (let i = 0; i < m.num_steps; i++) {
+    for (const l of labels) {
       const li = document.createElement("li");
-      li.textContent = `step ${i + 1}`;
+      li.textContent = l;
+      li.dataset.label = l;
       ol.append(li);
     }
   }
-  [...ol.children].forEach((li, i) => li.classList.toggle("current", i === m.step));
-  $("task-detail").textContent = m.detail;
+  [...ol.children].forEach((li, i) => {
+    li.classList.toggle("current", i === current && m.state !== 3);
+    li.classList.toggle("done", i < current || m.state === 3);
+  });
+  // The sequencer's prompt: what it waits for.
+  let prompt = "";
+  if (m.state === 0 && lastOutcome && lastOutcome.task === m.task) {
+    prompt = `last run ${lastOutcome.state} (${lastOutcome.interventions} interventions); press Continue to run it again`;
+  } else if (m.state === 0) prompt = "press Continue to start the task";
+  else if (m.state === WAITING) prompt = `step ${current + 1} failed: ${m.detail || taskStep?.detail || "?"}; Retry, Skip, Abort or nudge`;
+  else if (taskStep && taskStep.phase === 2) prompt = `preview plan ${taskStep.plan_id}: Approve (Ctrl+Enter) or Reject`;
+  else if (m.state === 3) prompt = "task finished";
+  else if (m.state === 4) prompt = `task aborted: ${m.detail}`;
+  $("task-prompt").textContent = prompt;
+  hook.task = {
+    name: m.task,
+    state: TASK[m.state] ?? "?",
+    step: current,
+    num_steps: m.num_steps,
+    phase: taskStep ? PHASES[taskStep.phase] : null,
+    plan_id: taskStep ? taskStep.plan_id : null,
+    steps: labels,
+    modelLoaded: !!model,
+    prompt,
+    nudges: m.nudges,
+    lastOutcome: lastOutcome ? lastOutcome.state : null,
+  };
 }
 
-function onTaskStep(m) {
-  $("task-phase").textContent = `step ${m.step + 1}/${m.num_steps}: ${PHASES[m.phase] ?? "?"} (attempt ${m.attempts})`;
-  $("plan-step").textContent = `${m.task} step ${m.step + 1}/${m.num_steps}, ${PHASES[m.phase] ?? "?"}`;
+function onTaskStatus(m) {
+  taskStatus = m;
   if (m.detail) $("task-detail").textContent = m.detail;
+  renderTask();
+}
+
+// A nudge's plan is previewed after NUDGE, PLANNING: the preview says whose nudge it is.
+let nudgeText = "";
+function onTaskStep(m) {
+  taskStep = m;
+  const phase = PHASES[m.phase] ?? "?";
+  if (m.phase === 8) nudgeText = ` of ${m.nudge_effector} by [${m.nudge.map((x) => x.toFixed(3)).join(", ")}] m`;
+  else if (m.phase !== 1 && m.phase !== 2) nudgeText = "";
+  const nudge = m.phase === 8 ? nudgeText : m.phase === 2 && nudgeText ? ` (the nudge${nudgeText})` : "";
+  $("task-phase").textContent = `step ${m.step + 1}/${m.num_steps}: ${phase}${nudge} (attempt ${m.attempts})`;
+  $("plan-step").textContent = `${m.task} step ${m.step + 1}/${m.num_steps}, ${phase}${nudge}`;
+  if (m.detail) $("task-detail").textContent = m.detail;
+  renderTask();
+}
+
+function onRates(m) {
+  const body = $("rates");
+  body.replaceChildren();
+  for (const c of m.channels) {
+    const tr = document.createElement("tr");
+    for (const v of [c.channel, c.hz.toFixed(1), (c.bytes_per_s / 1e3).toFixed(1), c.total]) {
+      const td = document.createElement("td");
+      td.textContent = v;
+      tr.append(td);
+    }
+    body.append(tr);
+  }
+  hook.rates = Object.fromEntries(m.channels.map((c) => [c.channel, c.hz]));
 }
 
 function renderServices() {
@@ -547,14 +680,108 @@ for (const [name, d] of AXES) {
   b.dataset.nudge = name;
   b.addEventListener("click", () => {
     const s = Number($("nudge-step").value);
-    send({ action: "nudge", effector: $("nudge-effector").value, displacement: d.map((x) => x * s) });
+    send({ action: "nudge", effector: $("nudge-effector").value, displacement: d.map((x) => x * s), frame: $("nudge-frame").value });
   });
   b.addEventListener("mouseup", () => b.blur());
   $("nudge-buttons").append(b);
 }
+// Rotations about the tool point: roll / pitch / yaw = about x / y / z of the chosen frame.
+const TURNS = [["+roll", [1, 0, 0]], ["-roll", [-1, 0, 0]], ["+pitch", [0, 1, 0]], ["-pitch", [0, -1, 0]], ["+yaw", [0, 0, 1]], ["-yaw", [0, 0, -1]]];
+for (const [name, w] of TURNS) {
+  const b = document.createElement("button");
+  b.textContent = name;
+  b.dataset.nudge = name;
+  b.addEventListener("click", () => {
+    const a = Number($("nudge-angle").value);
+    send({ action: "nudge", effector: $("nudge-effector").value, displacement: [0, 0, 0], rotation: w.map((x) => x * a), frame: $("nudge-frame").value });
+  });
+  b.addEventListener("mouseup", () => b.blur());
+  $("nudge-rotations").append(b);
+}
 for (const b of document.querySelectorAll("[data-seq]")) {
   b.addEventListener("click", () => send({ action: "sequencer", command: b.dataset.seq }));
 }
+// Continue: resume a paused motion, else start the task (a sequencer waiting for START).
+$("task-continue").addEventListener("click", () =>
+  hook.exec && hook.exec.state === "paused" ? send({ action: "resume" }) : send({ action: "sequencer", command: "start" }),
+);
+$("task-pause").addEventListener("click", () => send({ action: "pause" }));
+
+// ---------------------------------------------------------------- drag handle
+// A sphere on the chosen end effector: drag it (in the plane facing the camera) and let go, and
+// the hand is nudged by the drag (base frame, at most 10 cm: a longer drag is refused here).
+const handle = new THREE.Mesh(
+  new THREE.SphereGeometry(0.03, 16, 12),
+  new THREE.MeshBasicMaterial({ color: 0xffd33d, transparent: true, opacity: 0.8, depthTest: false }),
+);
+handle.renderOrder = 10;
+handle.visible = false;
+scene.add(handle);
+const raycaster = new THREE.Raycaster();
+let drag = null; // { start, plane }
+function effectorFrame() {
+  const e = robotInfo && robotInfo.end_effectors.find((x) => x.name === $("nudge-effector").value);
+  return e ? e.frame : null;
+}
+function placeHandle() {
+  if (drag || !robot || !$("nudge-drag").checked) {
+    if (!$("nudge-drag").checked) handle.visible = false;
+    return;
+  }
+  const f = effectorFrame();
+  const p = f && robot.framePosition(f);
+  handle.visible = !!p;
+  if (p) handle.position.copy(p);
+  redraw();
+}
+$("nudge-drag").addEventListener("change", placeHandle);
+$("nudge-effector").addEventListener("change", placeHandle);
+function pointerRay(ev) {
+  const r = renderer.domElement.getBoundingClientRect();
+  const ndc = new THREE.Vector2(((ev.clientX - r.left) / r.width) * 2 - 1, -((ev.clientY - r.top) / r.height) * 2 + 1);
+  raycaster.setFromCamera(ndc, camera);
+  return raycaster.ray;
+}
+renderer.domElement.addEventListener("pointerdown", (ev) => {
+  if (!handle.visible) return;
+  const ray = pointerRay(ev);
+  if (!raycaster.intersectObject(handle).length) return;
+  const normal = camera.getWorldDirection(new THREE.Vector3());
+  drag = { start: handle.position.clone(), plane: new THREE.Plane().setFromNormalAndCoplanarPoint(normal, handle.position) };
+  controls.enabled = false;
+  renderer.domElement.setPointerCapture(ev.pointerId);
+  ev.stopImmediatePropagation(); // the orbit controls do not see this press
+}, { capture: true });
+renderer.domElement.addEventListener("pointermove", (ev) => {
+  if (!drag) return;
+  const p = pointerRay(ev).intersectPlane(drag.plane, new THREE.Vector3());
+  if (p) handle.position.copy(p);
+  redraw();
+});
+renderer.domElement.addEventListener("pointerup", () => {
+  if (!drag) return;
+  const world = handle.position.clone().sub(drag.start);
+  drag = null;
+  controls.enabled = true;
+  // world -> base frame (a floating base may be turned)
+  const d = world.clone().applyQuaternion(robot.baseQuaternion().invert());
+  hook.lastDrag = { world: world.toArray(), base: d.toArray() };
+  if (d.length() > 0.1) {
+    $("action-result").textContent = `drag of ${(100 * d.length()).toFixed(1)} cm: at most 10 cm per nudge`;
+    $("action-result").className = "state-bad";
+  } else if (d.length() >= 0.001) {
+    send({ action: "nudge", effector: $("nudge-effector").value, displacement: d.toArray(), frame: "base" });
+  }
+  placeHandle();
+});
+hook.cameraDirection = () => camera.getWorldDirection(new THREE.Vector3()).toArray();
+// where the handle is on the screen (CSS pixels), for the tests
+hook.handleScreen = () => {
+  if (!handle.visible) return null;
+  const v = handle.position.clone().project(camera);
+  const r = renderer.domElement.getBoundingClientRect();
+  return [r.left + ((v.x + 1) / 2) * r.width, r.top + ((1 - v.y) / 2) * r.height];
+};
 
 // ---------------------------------------------------------------- dispatch
 function onBus(m) {
@@ -562,12 +789,20 @@ function onBus(m) {
     case "EST_ROBOT_STATE": return onRobotState(m.msg);
     case "PLAN": return onPlan(m);
     case "EXEC_STATUS": return onExecStatus(m.msg);
-    case "HEARTBEAT": heartbeats.set(m.msg.service, { m: m.msg, at: performance.now() }); return undefined;
+    case "HEARTBEAT":
+      heartbeats.set(m.msg.service, { m: m.msg, at: performance.now() });
+      if (m.msg.service === "logger") {
+        $("log-file").textContent = m.msg.detail;
+        hook.logFile = m.msg.detail;
+      }
+      return undefined;
+    case "CONSOLE_RATES": return onRates(m.msg);
     case "OBJECT_POSES": return onObjectPoses(m.msg);
     case "SIM_SCENE_STATE": return onSimScene(m.msg);
     case "SIM_CLOCK": $("sim-time").textContent = `${(m.msg.utime / 1e6).toFixed(2)} s (x${m.msg.speed})`; return undefined;
     case "TASK_STATUS": return onTaskStatus(m.msg);
     case "TASK_STEP": return onTaskStep(m.msg);
+    case "KB_TASK_MODEL": return onTaskModel(m.msg);
     case "CAMERA_IMAGE": return onCamera(m);
     case "TAG_DETECTIONS": lastTags = m.msg; return undefined;
     case "ERROR_REPLY": logEvent(`error from ${m.msg.service}: ${m.msg.message}`); return undefined;
