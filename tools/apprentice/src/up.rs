@@ -308,23 +308,28 @@ fn service_specs(a: &Args, session: &Path, url: &str) -> anyhow::Result<Vec<Spec
             s(&["--robot", &a.robot, "--state-dir"]),
             vec![p(&a.logs.join("state"))],
             s(&["--mode", &a.executor]),
-            key_arg,
+            key_arg.clone(),
         ]
         .concat(),
     ));
     if let Some(task) = &a.task {
+        // (the key signs its gripper commands: the simulator refuses unsigned ones)
         all.push((
             "sequencer",
-            s(&[
-                "--robot",
-                &a.robot,
-                "--task",
-                task,
-                "--kb",
-                "--wait-start",
-                "--operator",
-                &a.task_operator,
-            ]),
+            [
+                s(&[
+                    "--robot",
+                    &a.robot,
+                    "--task",
+                    task,
+                    "--kb",
+                    "--wait-start",
+                    "--operator",
+                    &a.task_operator,
+                ]),
+                key_arg,
+            ]
+            .concat(),
         ));
     }
     if !a.no_console {
