@@ -58,6 +58,9 @@ pub struct SequencerConfig {
     pub sender: String,
     /// Planner cost weights of every request [the planner's defaults].
     pub weights: apprentice_contract::Weights,
+    /// Collision avoidance in step requests: the scene's solids, held objects and the step's
+    /// allowed contacts (see [`crate::collision`]) [None: requests without `collision`].
+    pub collision: Option<crate::collision::CollisionConfig>,
 }
 
 impl Default for SequencerConfig {
@@ -84,6 +87,7 @@ impl Default for SequencerConfig {
             autostart: true,
             sender: SERVICE.to_string(),
             weights: apprentice_contract::Weights::default(),
+            collision: None,
         }
     }
 }

@@ -34,9 +34,12 @@
 //! - `operator`: the manual, scripted and autonomous decisions, and SEQUENCER_COMMANDs;
 //! - `machine`: the phases and their transitions ([`Sequencer`], [`Phase`]);
 //! - [`messages`]: what is published and the run's counters;
+//! - [`collision`]: a step's `PlanRequest.collision` (scene solids, held objects, the step's
+//!   allowed contacts);
 //! - [`kin`]: robot state to configuration, its forward kinematics once per state ([`kin::Measured`]).
 
 mod checks;
+pub mod collision;
 pub mod config;
 pub mod kin;
 mod machine;
@@ -45,6 +48,7 @@ mod operator;
 mod requests;
 pub mod service;
 
+pub use collision::CollisionConfig;
 pub use config::{OperatorMode, SequencerConfig};
 pub use machine::{worst_violation, Phase, Purpose, Sequencer};
 pub use messages::{Counts, KeyframeError, Output};

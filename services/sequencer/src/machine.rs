@@ -10,7 +10,7 @@ use crate::operator::{self, Decision};
 use crate::requests::{rest_of_step, Task};
 use crate::{Counts, SequencerError};
 use apprentice_contract::{
-    EffectorMap, Gripper, PlanReport, PlanRequest, Pose, SegmentRequest, TaskModel,
+    EffectorMap, FrameRef, Gripper, PlanReport, PlanRequest, Pose, SegmentRequest, TaskModel,
 };
 use apprentice_lcmtypes::apprentice::{
     error_reply_t, exec_control_t, exec_status_t, gripper_command_t, plan_approval_t,
@@ -92,6 +92,8 @@ pub(crate) struct Progress {
     /// Per role holding an object: measured − planned tool position when its gripper closed, so
     /// later steps move the object, not the hand, as shown (`plan_requests_holding`).
     pub grasps: BTreeMap<String, [f64; 3]>,
+    /// Per role holding an object: which, and where in its hand link (collision requests).
+    pub held: BTreeMap<String, crate::collision::Held>,
 }
 
 /// Effort spent on the current step (reset when the next one starts).
@@ -650,6 +652,7 @@ impl Sequencer {
             self.effort.attempts,
             seg.effectors.clone(),
         );
+        let req = self.with_collision(req);
         self.request(now, &req, Purpose::Step, out);
     }
 
@@ -671,7 +674,43 @@ impl Sequencer {
             self.effort.attempts,
             rest.effectors,
         );
+        let req = self.with_collision(req);
         self.request(now, &req, Purpose::Step, out);
+    }
+
+    /// `req` with the step's collision request when collision avoidance is on (the scene's
+    /// solids at the known poses, held objects with their hands, the step's allowed contacts).
+    fn with_collision(&self, mut req: PlanRequest) -> PlanRequest {
+        let Some(cfg) = &self.cfg.collision else {
+            return req;
+        };
+        let empty = BTreeMap::new();
+        let step = self.progress.step;
+        let mut contacts = Vec::new();
+        for s in [step.checked_sub(1), Some(step)].into_iter().flatten() {
+            for e in self
+                .task
+                .model
+                .steps
+                .get(s)
+                .into_iter()
+                .flat_map(|s| &s.effectors)
+            {
+                if let (FrameRef::Object { name }, Some(b)) =
+                    (&e.goal.frame, self.task.map.effectors.get(&e.role))
+                {
+                    contacts.push((b.frame.clone(), name.clone()));
+                }
+            }
+        }
+        req.collision = Some(crate::collision::step_collision(
+            cfg,
+            &self.task.robot,
+            self.inbox.poses.as_ref().unwrap_or(&empty),
+            &self.progress.held,
+            &contacts,
+        ));
+        req
     }
 
     fn plan_failed(&mut self, now: i64, purpose: Purpose, why: String, out: &mut Vec<Output>) {
@@ -911,10 +950,14 @@ impl Sequencer {
 
     /// A gripper closing records how the hand really stands against the pose it was planned to
     /// grasp at; opening forgets it.
-    fn record_grasp(&mut self, role: &str, ee_frame: &str, gripper: Gripper) {
+    fn record_grasp(&mut self, role: &str, ee_frame: &str, gripper: Gripper, object: Option<&str>) {
         self.progress.grasps.remove(role);
+        self.progress.held.remove(role);
         if gripper != Gripper::Closed {
             return;
+        }
+        if let Some(held) = object.and_then(|o| self.held_object(ee_frame, o)) {
+            self.progress.held.insert(role.to_string(), held);
         }
         let (Some(measured), Some(planned)) = (
             self.inbox.measured.as_ref(),
@@ -928,6 +971,34 @@ impl Sequencer {
                 .grasps
                 .insert(role.to_string(), [d.x, d.y, d.z]);
         }
+    }
+
+    /// Object `object` grasped by the hand of tool frame `ee_frame`: its pose (perceived, else
+    /// the scene file's) in the hand link's frame as measured now.
+    fn held_object(&self, ee_frame: &str, object: &str) -> Option<crate::collision::Held> {
+        let cfg = self.cfg.collision.as_ref()?;
+        let link = crate::collision::hand_links(&self.task.robot, ee_frame)
+            .into_iter()
+            .next()?;
+        let at = self
+            .inbox
+            .poses
+            .as_ref()
+            .and_then(|p| p.get(object))
+            .map(Pose::iso)
+            .or_else(|| cfg.scene.object(object)?.pose.map(|p| p.isometry()))?;
+        let hand = self
+            .inbox
+            .measured
+            .as_ref()?
+            .pose(&self.task.robot, &link)
+            .ok()?
+            .iso();
+        Some(crate::collision::Held {
+            object: object.to_string(),
+            link,
+            link_from_object: hand.inverse() * at,
+        })
     }
 
     fn prev_gripper(&self, role: &str) -> Gripper {
@@ -957,7 +1028,17 @@ impl Sequencer {
                 .end_effector_at(&e.ee_frame)
                 .map(|x| x.name.clone())
                 .unwrap_or_else(|| e.role.clone());
-            self.record_grasp(&e.role, &e.ee_frame, e.gripper);
+            let object = self
+                .task
+                .model
+                .steps
+                .get(step)
+                .and_then(|s| s.effectors.iter().find(|m| m.role == e.role))
+                .and_then(|m| match &m.goal.frame {
+                    FrameRef::Object { name } => Some(name.clone()),
+                    _ => None,
+                });
+            self.record_grasp(&e.role, &e.ee_frame, e.gripper, object.as_deref());
             out.push(Output::Gripper(gripper_command_t {
                 utime: now,
                 plan_id: self

@@ -51,6 +51,13 @@ struct Args {
     /// Sender name in request headers (request ids are SENDER-TASK-N).
     #[arg(long, default_value = SERVICE)]
     sender: String,
+    /// The scene (TOML): step requests then avoid its solids at the perceived poses, with the
+    /// held objects and each step's allowed contacts (`PlanRequest.collision`).
+    #[arg(long)]
+    scene: Option<PathBuf>,
+    /// Plan without the collision term even with --scene (the ablation).
+    #[arg(long)]
+    no_collision: bool,
     #[command(flatten)]
     bus: BusArgs,
     #[command(flatten)]
@@ -84,7 +91,14 @@ fn real_main() -> anyhow::Result<()> {
             args.task
         );
     }
+    let collision = match (&args.scene, args.no_collision) {
+        (Some(p), false) => Some(apprentice_sequencer::CollisionConfig::new(
+            apprentice_scene::Scene::load(p).with_context(|| format!("scene {}", p.display()))?,
+        )),
+        _ => None,
+    };
     let cfg = SequencerConfig {
+        collision,
         auto_approve: args.auto_approve,
         operator: match args.operator.as_str() {
             "shared" => OperatorMode::Scripted,

@@ -965,3 +965,141 @@ fn the_forward_kinematics_of_a_state_is_the_robots() {
     let here = seq.measured_q().unwrap();
     assert!(here.iter().zip(&q2).all(|(a, b)| (a - b).abs() < 1e-6));
 }
+
+/// A scene for [`pick_task`]: the table, the cylinder (its file pose away from where it is
+/// perceived) and a container (not perceived: at its file pose).
+const PICK_SCENE: &str = r#"
+tag_size = 0.05
+table_z = 0.8
+[camera]
+width = 640
+height = 480
+fx = 500.0
+fy = 500.0
+cx = 320.0
+cy = 240.0
+[[objects]]
+name = "cylinder"
+type = "cylinder"
+size = [0.06, 0.06, 0.12]
+pose = { translation = [0.6, -0.15, 0.86] }
+[[objects]]
+name = "container"
+size = [0.16, 0.16, 0.12]
+visual_offset = [0.0, 0.0, 0.06]
+pose = { translation = [0.6, 0.25, 0.8] }
+container = { inner_radius = 0.07, floor_z = 0.01, rim_z = 0.12 }
+"#;
+
+/// Grasp the cylinder (the right hand to configs[1] in the cylinder's frame, closing), then
+/// lift it (to configs[2], world, closed).
+fn pick_task(robot: &Robot) -> TaskModel {
+    let map = kin::effector_map(robot);
+    let [_, q1, q2] = configs(robot);
+    let cylinder = FrameRef::Object {
+        name: "cylinder".into(),
+    };
+    let mut m = model(vec![
+        step_to(robot, &map, &q1, Gripper::Closed, cylinder, None),
+        step_to(robot, &map, &q2, Gripper::Closed, FrameRef::World, None),
+    ]);
+    m.objects = BTreeMap::from([("cylinder".to_string(), "cylinder".to_string())]);
+    m
+}
+
+#[test]
+fn a_pick_steps_request_carries_the_scene_and_allows_the_grasp_then_the_held_object_moves_with_the_hand(
+) {
+    use apprentice_sequencer::collision::hand_links;
+    use apprentice_sequencer::CollisionConfig;
+    let scene =
+        apprentice_scene::Scene::from_toml_str(PICK_SCENE, std::path::Path::new("pick.toml"))
+            .unwrap();
+    let perceived = BTreeMap::from([("cylinder".to_string(), Pose::IDENTITY)]);
+    // Without collision avoidance (the ablation) the request has none.
+    let (_, mut off) = sequencer_with(pick_task, config(OperatorMode::Manual), perceived.clone());
+    assert!(request(&off.tick(0)).1.collision.is_none());
+
+    let cfg = SequencerConfig {
+        collision: Some(CollisionConfig::new(scene)),
+        ..config(OperatorMode::Manual)
+    };
+    let (robot, mut seq) = sequencer_with(pick_task, cfg, perceived);
+    let [_, q1, q2] = configs(&robot);
+    let out = seq.tick(0);
+    let (id, req) = request(&out);
+    let c = req.collision.expect("collision request");
+    assert_eq!(c.margin_m, 0.01);
+    let names: Vec<&str> = c.objects.iter().map(|o| o.name.as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "table",
+            "cylinder",
+            "container/floor",
+            "container/wall+x",
+            "container/wall-x",
+            "container/wall+y",
+            "container/wall-y",
+        ]
+    );
+    assert!(c.objects.iter().all(|o| o.attached_to.is_none()));
+    // The cylinder where it is perceived (its centre half its height above the frame), the
+    // container at its file pose.
+    let at = |name: &str| {
+        c.objects
+            .iter()
+            .find(|o| o.name == name)
+            .unwrap()
+            .pose
+            .translation()
+    };
+    assert!((at("cylinder") - nalgebra::Vector3::new(0.0, 0.0, 0.0)).norm() < 1e-9);
+    assert!((at("container/floor") - nalgebra::Vector3::new(0.6, 0.25, 0.805)).norm() < 1e-9);
+    // The grasp: every link of the right hand may touch the cylinder (this step only), nothing
+    // may touch the container or the table.
+    let hand = hand_links(&robot, TCP);
+    assert!(hand.len() >= 3, "{hand:?}");
+    assert!(hand.iter().all(|l| l.starts_with("right_")), "{hand:?}");
+    for l in &hand {
+        assert!(
+            c.allowed
+                .iter()
+                .any(|a| a.a == *l && a.b == "cylinder" && a.knots.is_empty()),
+            "{l}: {:?}",
+            c.allowed
+        );
+    }
+    assert!(!c
+        .allowed
+        .iter()
+        .any(|a| a.matches("right_gripper_palm", "container/wall+x")
+            || a.matches("right_gripper_palm", "table")
+            || a.matches("left_gripper_palm", "cylinder")));
+
+    // The hand closes at q1: the next step's cylinder is attached to the hand's link where it
+    // was relative to it, and may rest on the table.
+    let plan_id = execute(&robot, &mut seq, &id, &q1, 10_000);
+    seq.on_robot_state(&state(&robot, &q1)).unwrap();
+    seq.on_exec_status(&exec(exec_status_t::STATE_DONE, &plan_id));
+    seq.tick(S);
+    let (_, req) = request(&seq.tick(S + 800_000));
+    assert_eq!(req.step, 1);
+    let c = req.collision.expect("collision request");
+    let cyl: Vec<_> = c.objects.iter().filter(|o| o.name == "cylinder").collect();
+    assert_eq!(cyl.len(), 1);
+    assert_eq!(cyl[0].attached_to.as_deref(), Some(hand[0].as_str()));
+    let link = kin::frame_pose(&robot, &hand[0], &q1).unwrap();
+    let expect = link.iso().inverse();
+    assert!(
+        (cyl[0].pose.iso().translation.vector - expect.translation.vector).norm() < 1e-6,
+        "{:?} vs {expect:?}",
+        cyl[0].pose
+    );
+    assert!(c.allowed.iter().any(|a| a.matches("cylinder", "table")));
+    assert!(!c
+        .allowed
+        .iter()
+        .any(|a| a.matches("cylinder", "container/floor")));
+    let _ = q2;
+}

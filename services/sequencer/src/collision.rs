@@ -1,0 +1,229 @@
+//! The collision part of a step's request (`PlanRequest.collision`): the scene's solids
+//! ([`apprentice_scene::collision`]) at the perceived object poses (the file's for objects not
+//! perceived), an object a hand holds attached to that hand's link (where it was, relative to the
+//! link, when the gripper closed) instead of standing in the world, and the contacts the step
+//! needs allowed for that step only:
+//!
+//! - the hand (the nearest link with geometry above the tool frame and every link below it, as
+//!   the simulator's check counts it) against the objects the step's goals and the previous
+//!   step's goals refer to (grasping, releasing, the hand that starts at the object it left);
+//! - a hand against a button (the push);
+//! - a held object against the hand that holds it, against the table (it rests there when it
+//!   is picked up or put down), against an object with a bore (the cylinder in its bore) and
+//!   against the objects the step's goals refer to (a container it is dropped into).
+//!
+//! Everything else (the other arm, the table, the door, the container walls the hand does not
+//! aim at) keeps the margin.
+
+use apprentice_contract::{
+    AllowedContact, CollisionObject, CollisionRequest, CollisionShape, Pose,
+};
+use apprentice_robot::{FrameId, Robot};
+use apprentice_scene::collision::TABLE;
+use apprentice_scene::{Scene, SceneSolid, Solid};
+use nalgebra::Isometry3;
+use std::collections::{BTreeMap, BTreeSet};
+
+/// Collision avoidance in the sequencer's step requests.
+#[derive(Debug, Clone)]
+pub struct CollisionConfig {
+    /// The scene whose solids the plans avoid.
+    pub scene: Scene,
+    /// Clearance every plan keeps from everything not allowed (m) [0.01].
+    pub margin_m: f64,
+}
+
+impl CollisionConfig {
+    pub fn new(scene: Scene) -> CollisionConfig {
+        CollisionConfig {
+            scene,
+            margin_m: CollisionRequest::default().margin_m,
+        }
+    }
+}
+
+/// An object held by a hand.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Held {
+    pub object: String,
+    /// The link it moves with (the hand's root link).
+    pub link: String,
+    /// The object's pose in that link's frame.
+    pub link_from_object: Isometry3<f64>,
+}
+
+/// The hand links of the tool frame `tool`: the nearest frame at or above it with geometry, and
+/// every link with geometry below that one; the root first.
+pub fn hand_links(robot: &Robot, tool: &str) -> Vec<String> {
+    let frames = robot.model.frames();
+    let Some(tool) = robot.model.frame_id(tool) else {
+        return Vec::new();
+    };
+    let has = |f: FrameId| !robot.collision.shapes_of(f).is_empty();
+    let mut root = Some(tool);
+    while let Some(f) = root {
+        if has(f) {
+            break;
+        }
+        root = frames[f.index()].parent;
+    }
+    let Some(root) = root else {
+        return Vec::new();
+    };
+    let below = |l: FrameId| {
+        let mut p = Some(l);
+        while let Some(f) = p {
+            if f == root {
+                return true;
+            }
+            p = frames[f.index()].parent;
+        }
+        false
+    };
+    let mut out = vec![frames[root.index()].name.clone()];
+    out.extend(
+        robot
+            .collision
+            .links()
+            .iter()
+            .copied()
+            .filter(|&l| l != root && below(l))
+            .map(|l| frames[l.index()].name.clone()),
+    );
+    out
+}
+
+fn shape(s: &Solid) -> CollisionShape {
+    match *s {
+        Solid::Box { size } => CollisionShape::Box { size },
+        Solid::Cylinder { radius, length } => CollisionShape::Cylinder { radius, length },
+    }
+}
+
+/// Every solid of `object` (by object name) matches `object` and `object/*`.
+fn patterns(object: &str) -> [String; 2] {
+    [object.to_string(), format!("{object}/*")]
+}
+
+fn allow(out: &mut Vec<AllowedContact>, a: &str, b: &str) {
+    let e = AllowedContact {
+        a: a.to_string(),
+        b: b.to_string(),
+        knots: Vec::new(),
+    };
+    if !out.contains(&e) {
+        out.push(e);
+    }
+}
+
+/// The collision request of a step against the object poses `poses` (base frame), with `held`
+/// per role; `contacts`: (tool frame, object) per effector of this step and the previous one whose
+/// goal is in that object's frame.
+pub fn step_collision(
+    cfg: &CollisionConfig,
+    robot: &Robot,
+    poses: &BTreeMap<String, Pose>,
+    held: &BTreeMap<String, Held>,
+    contacts: &[(String, String)],
+) -> CollisionRequest {
+    let scene = &cfg.scene;
+    let held_objects: BTreeMap<&str, &Held> =
+        held.values().map(|h| (h.object.as_str(), h)).collect();
+    let isos: BTreeMap<String, Isometry3<f64>> =
+        poses.iter().map(|(k, p)| (k.clone(), p.iso())).collect();
+    let mut objects = Vec::new();
+    let push = |objects: &mut Vec<CollisionObject>, s: &SceneSolid, pose, attached_to| {
+        objects.push(CollisionObject {
+            name: s.name.clone(),
+            shape: shape(&s.solid),
+            pose: Pose::from_iso(&pose),
+            attached_to,
+        })
+    };
+    for s in scene.collision_solids(&isos) {
+        if !held_objects.contains_key(s.object.as_str()) {
+            push(&mut objects, &s, s.object_from_solid, None);
+        }
+    }
+    for h in held_objects.values() {
+        if let Some(o) = scene.object(&h.object) {
+            for s in scene.object_solids(o) {
+                let pose = h.link_from_object * s.object_from_solid;
+                push(&mut objects, &s, pose, Some(h.link.clone()));
+            }
+        }
+    }
+    let present = |pat: &str| {
+        objects.iter().any(|o| match pat.strip_suffix('*') {
+            Some(p) => o.name.starts_with(p),
+            None => o.name == pat,
+        })
+    };
+    let mut allowed = Vec::new();
+    let goals: BTreeSet<&str> = contacts.iter().map(|(_, o)| o.as_str()).collect();
+    let buttons: Vec<&str> = scene
+        .objects
+        .iter()
+        .filter(|o| o.button.is_some())
+        .map(|o| o.name.as_str())
+        .collect();
+    let bores: Vec<&str> = scene
+        .objects
+        .iter()
+        .filter(|o| o.bore.is_some())
+        .map(|o| o.name.as_str())
+        .collect();
+    let hand_of = |tool: &str| hand_links(robot, tool);
+    let all_hands: Vec<String> = robot
+        .end_effectors
+        .iter()
+        .filter_map(|e| robot.model.frames().get(e.frame.index()))
+        .flat_map(|f| hand_of(&f.name))
+        .collect();
+    let add = |allowed: &mut Vec<AllowedContact>, links: &[String], object: &str| {
+        for link in links {
+            for p in patterns(object) {
+                if present(&p) {
+                    allow(allowed, link, &p);
+                }
+            }
+        }
+    };
+    for (tool, object) in contacts {
+        add(&mut allowed, &hand_of(tool), object);
+    }
+    for b in &buttons {
+        add(&mut allowed, &all_hands, b);
+    }
+    for h in held.values() {
+        let links: Vec<String> = all_hands
+            .iter()
+            .filter(|l| **l != h.link)
+            .cloned()
+            .collect();
+        add(&mut allowed, &links, &h.object);
+    }
+    for h in held_objects.values() {
+        let others = goals
+            .iter()
+            .copied()
+            .chain(bores.iter().copied())
+            .chain([TABLE])
+            .filter(|o| *o != h.object);
+        for o in others {
+            for q in patterns(o) {
+                for p in patterns(&h.object) {
+                    if present(&p) && present(&q) {
+                        allow(&mut allowed, &p, &q);
+                    }
+                }
+            }
+        }
+    }
+    CollisionRequest {
+        margin_m: cfg.margin_m,
+        objects,
+        allowed,
+        ..Default::default()
+    }
+}
