@@ -29,15 +29,21 @@ use std::collections::{BTreeMap, BTreeSet};
 pub struct CollisionConfig {
     /// The scene whose solids the plans avoid.
     pub scene: Scene,
-    /// Clearance every plan keeps from everything not allowed (m) [0.01].
+    /// Clearance every plan keeps from everything not allowed (m) [[`DEFAULT_MARGIN_M`]].
     pub margin_m: f64,
 }
+
+/// The sequencer's clearance, 5 mm: half the planner's default, because an arm a step does not
+/// move is held where it is, and at the shipped scenes' nominal posture dual_arm's idle left
+/// hand rests 9.6 mm from the pick-drop container's wall (with 10 mm every pick-drop plan was
+/// infeasible by 0.4 mm at knot 1).
+pub const DEFAULT_MARGIN_M: f64 = 0.005;
 
 impl CollisionConfig {
     pub fn new(scene: Scene) -> CollisionConfig {
         CollisionConfig {
             scene,
-            margin_m: CollisionRequest::default().margin_m,
+            margin_m: DEFAULT_MARGIN_M,
         }
     }
 }

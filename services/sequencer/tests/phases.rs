@@ -1029,7 +1029,7 @@ fn a_pick_steps_request_carries_the_scene_and_allows_the_grasp_then_the_held_obj
     let out = seq.tick(0);
     let (id, req) = request(&out);
     let c = req.collision.expect("collision request");
-    assert_eq!(c.margin_m, 0.01);
+    assert_eq!(c.margin_m, 0.005);
     let names: Vec<&str> = c.objects.iter().map(|o| o.name.as_str()).collect();
     assert_eq!(
         names,

@@ -67,6 +67,13 @@ pub struct Args {
     /// "collision: <link> / <object> (.. mm deep)"` in the JSON).
     #[arg(long, conflicts_with = "processes")]
     collision_check: bool,
+    /// Plan without the collision term (the ablation): the sequencer's requests carry no
+    /// `collision` (by default they avoid the scene's solids, with each step's allowed contacts).
+    #[arg(long)]
+    no_collision: bool,
+    /// The clearance the collision term keeps (m).
+    #[arg(long, default_value_t = apprentice_sequencer::collision::DEFAULT_MARGIN_M)]
+    collision_margin: f64,
     /// Planner cost: `attract` (eq. 1 plus the goal attraction, the product's default) or `eq1`
     /// (the paper's eq. 1 alone: the goal weights 0), e.g. to measure ablations as the paper did.
     #[arg(long, default_value = "attract")]
@@ -203,6 +210,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.collision_check {
         stem.push_str("-collide");
     }
+    if args.no_collision {
+        stem.push_str("-nocollision");
+    }
     if args.planner != "attract" {
         stem.push('-');
         stem.push_str(&args.planner);
@@ -271,7 +281,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         for trial in 0..args.trials {
             let reset_seed = args.seed * 100_000 + (*num as u64) * 1000 + trial as u64;
             let r = if let Some(stack) = stack.as_mut() {
-                let seq_args: Vec<String> = [
+                let mut seq_args: Vec<String> = [
                     "--operator",
                     if args.shared { "shared" } else { "autonomous" },
                     "--plan-seed",
@@ -284,6 +294,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 .iter()
                 .map(|s| s.to_string())
                 .collect();
+                if !args.no_collision {
+                    seq_args.extend(["--scene".to_string(), scene_spec.clone()]);
+                }
                 stack.trial(
                     &model_path,
                     task.name(),
@@ -317,6 +330,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     },
                     plan_seed: trial as u64,
                     weights: weights.clone(),
+                    collision: (!args.no_collision).then(|| {
+                        apprentice_sequencer::CollisionConfig {
+                            margin_m: args.collision_margin,
+                            ..apprentice_sequencer::CollisionConfig::new(scene.clone())
+                        }
+                    }),
                     line_watch_fraction: args.line_watch,
                     // Unique request ids across trials: the log pairs requests and plans by id.
                     sender: format!("demo-trial{}", trial + 1),
@@ -398,6 +417,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "robot": args.robot, "mode": mode, "seed": args.seed, "tracking_error": args.tracking_error,
         "calibration_error": args.calibration_error, "contact": args.contact,
         "collision_check": args.collision_check,
+        "collision_term": !args.no_collision,
+        "collision_margin_m": (!args.no_collision).then_some(args.collision_margin),
         "ablation": args.ablation, "planner": args.planner, "wall_s": wall.elapsed().as_secs_f64(),
         "stack": if args.processes { "processes" } else { "lockstep" },
         "speed": if args.processes { Some(args.speed) } else { None },
