@@ -67,8 +67,11 @@ pub struct Args {
     /// "collision: <link> / <object> (.. mm deep)"` in the JSON).
     #[arg(long, conflicts_with = "processes")]
     collision_check: bool,
-    /// Plan without the collision term (the ablation): the sequencer's requests carry no
-    /// `collision` (by default they avoid the scene's solids, with each step's allowed contacts).
+    /// Plan with the collision term: the sequencer's requests avoid the scene's solids, with
+    /// each step's allowed contacts. Off by default until Table I passes with it (README).
+    #[arg(long, conflicts_with = "no_collision")]
+    collision: bool,
+    /// Plan without the collision term (the ablation; today's default).
     #[arg(long)]
     no_collision: bool,
     /// The clearance the collision term keeps (m).
@@ -210,8 +213,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.collision_check {
         stem.push_str("-collide");
     }
-    if args.no_collision {
-        stem.push_str("-nocollision");
+    let term = args.collision && !args.no_collision;
+    if term {
+        stem.push_str("-term");
     }
     if args.planner != "attract" {
         stem.push('-');
@@ -294,7 +298,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 .iter()
                 .map(|s| s.to_string())
                 .collect();
-                if !args.no_collision {
+                if term {
                     seq_args.extend(["--scene".to_string(), scene_spec.clone()]);
                 }
                 stack.trial(
@@ -330,11 +334,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     },
                     plan_seed: trial as u64,
                     weights: weights.clone(),
-                    collision: (!args.no_collision).then(|| {
-                        apprentice_sequencer::CollisionConfig {
-                            margin_m: args.collision_margin,
-                            ..apprentice_sequencer::CollisionConfig::new(scene.clone())
-                        }
+                    collision: term.then(|| apprentice_sequencer::CollisionConfig {
+                        margin_m: args.collision_margin,
+                        ..apprentice_sequencer::CollisionConfig::new(scene.clone())
                     }),
                     line_watch_fraction: args.line_watch,
                     // Unique request ids across trials: the log pairs requests and plans by id.
@@ -417,8 +419,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "robot": args.robot, "mode": mode, "seed": args.seed, "tracking_error": args.tracking_error,
         "calibration_error": args.calibration_error, "contact": args.contact,
         "collision_check": args.collision_check,
-        "collision_term": !args.no_collision,
-        "collision_margin_m": (!args.no_collision).then_some(args.collision_margin),
+        "collision_term": term,
+        "collision_margin_m": term.then_some(args.collision_margin),
         "ablation": args.ablation, "planner": args.planner, "wall_s": wall.elapsed().as_secs_f64(),
         "stack": if args.processes { "processes" } else { "lockstep" },
         "speed": if args.processes { Some(args.speed) } else { None },
