@@ -8,6 +8,7 @@
 //! - [`demo`]: keyframe demonstrations as an operator records them.
 //! - [`clearn`]: learned KB entries and task models, and their resolution into planner requests.
 //! - [`cclfd`]: CC-LfD keyframe models and the task's constraint definitions.
+//! - [`ppca`]: PPCA path models `f(s, χ) = W(s) χ + b(s)` and their evaluation.
 //! - [`skill`]: [`SkillModel`], the tagged union of skill-model families.
 //! - [`request`]: [`PlanRequest`] and its parts.
 //! - [`report`]: the planner's [`Plan`], [`Status`] and residual [`Report`].
@@ -24,6 +25,7 @@ pub mod constraints;
 pub mod demo;
 mod error;
 pub mod pose;
+pub mod ppca;
 pub mod report;
 pub mod request;
 pub mod schema;
@@ -39,6 +41,7 @@ pub use constraints::{
 pub use demo::{DemoLabel, Demonstration, EffectorState, Keyframe, ObjectState};
 pub use error::ContractError;
 pub use pose::{Pose, Quat};
+pub use ppca::PpcaModel;
 pub use report::{Plan, PlanReport, Report, ResidualEntry, SqpIteration, Status};
 pub use request::{
     Balance, EffectorRequest, KnotConstraint, LineRequest, PlanRequest, SegmentRequest,

@@ -1,0 +1,213 @@
+//! Probabilistic PCA by maximum likelihood (Tipping and Bishop, 1999, section 3.2).
+//!
+//! Each aligned demonstration is one sample `t_k ∈ R^D`, `D = n · dim` (its points one after the
+//! other). With the sample covariance `S = 1/N Σ (t_k - μ)(t_k - μ)ᵀ`, eigenvalues
+//! `λ_1 >= ... >= λ_D` and eigenvectors `U`:
+//!
+//! ```text
+//! b = μ,   σ² = 1/(D - m) Σ_{j>m} λ_j,   W = U_m (Λ_m - σ² I)^{1/2}
+//! ```
+//!
+//! (the rotation `R` of the paper taken as `I`). `S` is never formed: with `N` demonstrations
+//! (`N << D`) the eigenpairs of `S` with non-zero eigenvalues are the right singular vectors of
+//! the centred `N x D` data matrix `X` and `s_j² / N` (faer's thin SVD, `O(N² D)`); the other
+//! `D - N` eigenvalues are exactly 0 and enter `σ²` only through `D - m`.
+
+use faer::Mat;
+use serde::{Deserialize, Serialize};
+
+use crate::{PpcaError, PpcaModel};
+
+/// How many basis functions to keep.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Components {
+    /// Exactly this many (at most `N - 1` for `N` demonstrations).
+    Fixed(usize),
+    /// The fewest whose eigenvalues explain at least this fraction of the total variance.
+    ExplainedVariance(f64),
+}
+
+/// Fits the model to aligned demonstrations (equal length `n`, equal dimension; checked by
+/// [`crate::prepare`]).
+pub fn fit_aligned(
+    name: &str,
+    demos: &[Vec<Vec<f64>>],
+    components: Components,
+) -> Result<PpcaModel, PpcaError> {
+    let n_demos = demos.len();
+    if n_demos < 2 {
+        return Err(PpcaError::TooFewDemos { found: n_demos });
+    }
+    let n = demos[0].len();
+    let dim = demos[0][0].len();
+    let d = n * dim;
+    let flat: Vec<Vec<f64>> = demos
+        .iter()
+        .map(|p| p.iter().flatten().copied().collect())
+        .collect();
+    let mut mean = vec![0.0; d];
+    for t in &flat {
+        for (m, x) in mean.iter_mut().zip(t) {
+            *m += x;
+        }
+    }
+    for m in &mut mean {
+        *m /= n_demos as f64;
+    }
+    let x = Mat::from_fn(n_demos, d, |k, j| flat[k][j] - mean[j]);
+    let svd = x.thin_svd().map_err(|_| PpcaError::Svd)?;
+    let sv = svd.S().column_vector();
+    let mut lambda: Vec<f64> = (0..sv.nrows())
+        .map(|j| sv[j] * sv[j] / n_demos as f64)
+        .collect();
+    // faer sorts singular values in non-increasing order; keep the order explicit anyway.
+    let mut order: Vec<usize> = (0..lambda.len()).collect();
+    order.sort_by(|&a, &b| lambda[b].total_cmp(&lambda[a]));
+    lambda = order.iter().map(|&j| lambda[j]).collect();
+    let total: f64 = lambda.iter().sum();
+    let scale = mean.iter().map(|m| m * m).sum::<f64>() / d as f64;
+    if total <= 1e-24 * scale.max(1.0) {
+        return Err(PpcaError::IdenticalDemos {
+            demos: n_demos,
+            variance: total,
+        });
+    }
+    // The centred data has rank at most N - 1.
+    let max = (n_demos - 1).min(d - 1);
+    let m = match components {
+        Components::Fixed(m) => {
+            if m > max {
+                return Err(PpcaError::TooManyComponents {
+                    requested: m,
+                    demos: n_demos,
+                    max,
+                });
+            }
+            m
+        }
+        Components::ExplainedVariance(f) => {
+            if !(f > 0.0 && f <= 1.0) {
+                return Err(PpcaError::BadFraction(f));
+            }
+            let mut acc = 0.0;
+            let mut m = 0;
+            while m < max && acc < f * total * (1.0 - 1e-12) {
+                acc += lambda[m];
+                m += 1;
+            }
+            m
+        }
+    };
+    let sigma2 = lambda[m..].iter().sum::<f64>() / (d - m) as f64;
+    let v = svd.V();
+    let basis = (0..m)
+        .map(|k| {
+            let col = order[k];
+            let a = (lambda[k] - sigma2).max(0.0).sqrt();
+            (0..n)
+                .map(|i| (0..dim).map(|c| v[(i * dim + c, col)] * a).collect())
+                .collect()
+        })
+        .collect();
+    let mean_rows = mean.chunks(dim).map(<[f64]>::to_vec).collect();
+    Ok(PpcaModel {
+        name: name.into(),
+        dim,
+        mean: mean_rows,
+        basis,
+        sigma2,
+        eigenvalues: lambda.iter().copied().take(n_demos).collect(),
+        demos: n_demos,
+        explained_variance: lambda[..m].iter().sum::<f64>() / total,
+    })
+}
+
+fn flat_len(model: &PpcaModel, y: &[Vec<f64>]) -> Result<Vec<f64>, PpcaError> {
+    let flat: Vec<f64> = y.iter().flatten().copied().collect();
+    let want = model.points() * model.dim;
+    if flat.len() != want || y.len() != model.points() {
+        return Err(PpcaError::WrongLength {
+            expected: want,
+            found: flat.len(),
+        });
+    }
+    Ok(flat)
+}
+
+/// `Wᵀ W` (m x m) and `Wᵀ (y - b)` (m) for a path `y` of the model's shape.
+fn normal_equations(model: &PpcaModel, y: &[Vec<f64>]) -> Result<(Mat<f64>, Vec<f64>), PpcaError> {
+    let flat = flat_len(model, y)?;
+    let m = model.components();
+    let w: Vec<Vec<f64>> = model
+        .basis
+        .iter()
+        .map(|b| b.iter().flatten().copied().collect())
+        .collect();
+    let mean: Vec<f64> = model.mean.iter().flatten().copied().collect();
+    let r: Vec<f64> = flat.iter().zip(&mean).map(|(a, b)| a - b).collect();
+    let wtw = Mat::from_fn(m, m, |a, b| {
+        w[a].iter().zip(&w[b]).map(|(x, y)| x * y).sum()
+    });
+    let wtr = w
+        .iter()
+        .map(|c| c.iter().zip(&r).map(|(x, y)| x * y).sum())
+        .collect();
+    Ok((wtw, wtr))
+}
+
+fn solve(mut a: Mat<f64>, rhs: Vec<f64>, ridge: f64) -> Vec<f64> {
+    let m = rhs.len();
+    for k in 0..m {
+        a[(k, k)] += ridge;
+    }
+    // W's columns are orthogonal (U_m scaled), so Wᵀ W is diagonal up to rounding; a diagonal
+    // solve would do, the general one keeps this right for any W read from JSON.
+    match a.llt(faer::Side::Lower) {
+        Ok(llt) => {
+            let mut b = Mat::from_fn(m, 1, |i, _| rhs[i]);
+            faer::linalg::solvers::SolveCore::solve_in_place_with_conj(
+                &llt,
+                faer::Conj::No,
+                b.as_mut(),
+            );
+            (0..m).map(|i| b[(i, 0)]).collect()
+        }
+        Err(_) => vec![0.0; m],
+    }
+}
+
+/// The least-squares latent vector of a path `y` (`n` rows of `dim`): `χ = (WᵀW)⁻¹ Wᵀ (y - b)`,
+/// the orthogonal projection onto the model's subspace (what PCA's transform gives).
+pub fn project(model: &PpcaModel, y: &[Vec<f64>]) -> Result<Vec<f64>, PpcaError> {
+    let (wtw, wtr) = normal_equations(model, y)?;
+    Ok(solve(wtw, wtr, 0.0))
+}
+
+/// The posterior mean of `χ` given `y` (Tipping and Bishop eq. 7): `M⁻¹ Wᵀ (y - b)`,
+/// `M = WᵀW + σ² I` (shrunk towards 0 where the model is uncertain).
+pub fn posterior_mean(model: &PpcaModel, y: &[Vec<f64>]) -> Result<Vec<f64>, PpcaError> {
+    let (wtw, wtr) = normal_equations(model, y)?;
+    Ok(solve(wtw, wtr, model.sigma2))
+}
+
+/// `W χ + b` at the model's points, `χ` the projection of `y`.
+pub fn reconstruct(model: &PpcaModel, y: &[Vec<f64>]) -> Result<Vec<Vec<f64>>, PpcaError> {
+    let chi = project(model, y)?;
+    let n = model.points();
+    Ok((0..n)
+        .map(|i| {
+            (0..model.dim)
+                .map(|c| {
+                    model.mean[i][c]
+                        + model
+                            .basis
+                            .iter()
+                            .zip(&chi)
+                            .map(|(w, x)| w[i][c] * x)
+                            .sum::<f64>()
+                })
+                .collect()
+        })
+        .collect())
+}
