@@ -37,6 +37,9 @@ pub enum ContractError {
     },
     #[error("robot {robot} has no end effector for role {role}")]
     UnmappedRole { robot: String, role: Role },
+    /// A skill model whose data do not hold together (shapes, non-finite values).
+    #[error("skill model {model}: {message}")]
+    InvalidModel { model: String, message: String },
     /// A skill model learned for one robot (a CC-LfD model's joint configurations are that
     /// robot's) offered to a service of another.
     #[error("skill model {model} is for robot {model_robot}, not {robot}")]

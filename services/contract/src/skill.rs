@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::cclfd::CclfdModel;
 use crate::clearn::TaskModel;
+use crate::ppca::PpcaModel;
 use crate::ContractError;
 
 /// One learned skill, of one of the families.
@@ -22,6 +23,9 @@ pub enum SkillModel {
     /// A CC-LfD keyframe skill: keyframe densities over joint configurations with the conceptual
     /// constraints (predicates) applied at each, sampled by `apprentice-cclfd`.
     Cclfd(CclfdModel),
+    /// A PPCA path model `f(s, χ) = W(s) χ + b(s)` (tool positions in the robot's base frame),
+    /// learned by `apprentice-ppca`, run by the reactive controller with `χ` as feature variables.
+    Ppca(PpcaModel),
 }
 
 impl SkillModel {
@@ -30,6 +34,7 @@ impl SkillModel {
         match self {
             SkillModel::Clearn(_) => "clearn",
             SkillModel::Cclfd(_) => "cclfd",
+            SkillModel::Ppca(_) => "ppca",
         }
     }
 
@@ -37,6 +42,7 @@ impl SkillModel {
         match self {
             SkillModel::Clearn(m) => &m.name,
             SkillModel::Cclfd(m) => &m.name,
+            SkillModel::Ppca(m) => &m.name,
         }
     }
 
@@ -78,6 +84,17 @@ impl SkillModel {
             SkillModel::Cclfd(m) => Ok(m),
             other => Err(ContractError::WrongFamily {
                 expected: "cclfd",
+                found: other.family(),
+            }),
+        }
+    }
+
+    /// The PPCA model, or an error naming the family this is.
+    pub fn into_ppca(self) -> Result<PpcaModel, ContractError> {
+        match self {
+            SkillModel::Ppca(m) => Ok(m),
+            other => Err(ContractError::WrongFamily {
+                expected: "ppca",
                 found: other.family(),
             }),
         }

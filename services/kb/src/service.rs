@@ -249,6 +249,12 @@ impl KbService {
             }
             .into());
         }
+        if let SkillModel::Ppca(m) = &model {
+            m.validate().map_err(|message| ContractError::InvalidModel {
+                model: m.name.clone(),
+                message,
+            })?;
+        }
         self.check_robot(&model)?;
         self.store.put_task(&model)?;
         Ok(model)
@@ -256,7 +262,7 @@ impl KbService {
 
     /// With a robot: a C-LEARN task must have an effector for every role (`UnmappedRole`); a
     /// CC-LfD model, whose keyframes are one robot's joint configurations, must be of this robot
-    /// (`WrongRobot`).
+    /// (`WrongRobot`); a PPCA model (tool positions in the base frame) is accepted.
     fn check_robot(&self, model: &SkillModel) -> Result<(), ContractError> {
         let Some(map) = &self.robot else {
             return Ok(());
@@ -279,9 +285,11 @@ impl KbService {
                     });
                 }
             }
+            // Tool positions in the base frame: any robot with an effector runs it.
+            SkillModel::Ppca(_) => {}
             other => {
                 return Err(ContractError::WrongFamily {
-                    expected: "clearn or cclfd",
+                    expected: "clearn, cclfd or ppca",
                     found: other.family(),
                 })
             }

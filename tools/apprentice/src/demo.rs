@@ -19,7 +19,7 @@ use std::io::Write;
 use std::path::PathBuf;
 
 mod bus;
-mod plot;
+pub(crate) mod plot;
 
 /// What one trial gave, however it ran.
 pub(crate) struct Outcome {

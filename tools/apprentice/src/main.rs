@@ -18,6 +18,8 @@ mod log2mcap;
 mod operator;
 mod perceive;
 mod plan;
+mod ppca;
+mod ppca_plot;
 mod replay;
 mod robot;
 mod robot_collision;
@@ -70,6 +72,8 @@ enum Command {
     Kb(kb::Args),
     /// CC-LfD skills from recorded demonstrations: learn, sample.
     Cclfd(cclfd::Args),
+    /// PPCA path models: learn from demonstrations, show (summary and PNG plot).
+    Ppca(ppca::Args),
     /// Synthetic keyframe demonstrations of the four C-LEARN tasks, with ground truth.
     Demos(demos::Args),
     /// The C-LEARN experiments (Table I): learn, then run trials of each task in the simulator.
@@ -104,6 +108,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<Option<Unsuccessful>> {
     let done = match cli.command {
         Command::Plan(args) => return plan::run(args),
         Command::Cclfd(args) => return cclfd::run(args),
+        Command::Ppca(args) => ppca::run(args),
         Command::Perceive(args) => perceive::run(args),
         Command::Lcm(args) => lcm::run(args),
         Command::Log2mcap(args) => log2mcap::run(args),

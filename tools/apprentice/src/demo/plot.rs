@@ -78,7 +78,7 @@ impl Canvas {
 }
 
 /// The classic 5x7 dot-matrix glyphs (rows top to bottom, bit 4 = leftmost column).
-fn glyph(c: char) -> [u8; 7] {
+pub(crate) fn glyph(c: char) -> [u8; 7] {
     match c {
         'A' => [14, 17, 17, 31, 17, 17, 17],
         'B' => [30, 17, 17, 30, 17, 17, 30],

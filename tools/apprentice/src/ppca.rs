@@ -1,0 +1,183 @@
+//! `apprentice ppca ...`: PPCA path models (apprentice-ppca).
+//!
+//! - `learn --demos DIR --out MODEL.json`: every `*.json` file of DIR (in name order), each
+//!   `{"points": [[x, y, z], ...]}`, -> a `SkillModel` of family `ppca`;
+//! - `show MODEL [--png PLOT.png]`: the model's summary, and a plot of `b(s)` with the model's
+//!   ±2 standard deviations and the basis functions `W(s)`, per coordinate.
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use apprentice_contract::SkillModel;
+use apprentice_ppca::{Components, LearnConfig};
+use clap::Subcommand;
+use serde::Deserialize;
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(subcommand)]
+    command: PpcaCommand,
+}
+
+#[derive(Subcommand)]
+enum PpcaCommand {
+    /// Learn a PPCA path model from a directory of demonstrations.
+    Learn {
+        /// Directory of `*.json` files, each `{"points": [[x, y, z], ...]}`.
+        #[arg(long)]
+        demos: PathBuf,
+        /// Where to write the model (SkillModel JSON, family `ppca`).
+        #[arg(long)]
+        out: PathBuf,
+        /// Model name [the demo directory's name].
+        #[arg(long)]
+        name: Option<String>,
+        /// Points per demonstration after arc-length resampling.
+        #[arg(long, default_value_t = 100)]
+        points: usize,
+        /// Basis functions kept [by --explained].
+        #[arg(long)]
+        components: Option<usize>,
+        /// Explained-variance fraction that picks the number of basis functions.
+        #[arg(long, default_value_t = 0.95)]
+        explained: f64,
+        /// DTW-against-the-average passes (0: none).
+        #[arg(long, default_value_t = 5)]
+        align: usize,
+    },
+    /// Print a model's summary and plot its mean, variance and basis functions as a PNG.
+    Show {
+        model: PathBuf,
+        /// The plot [MODEL with .png].
+        #[arg(long)]
+        png: Option<PathBuf>,
+    },
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct DemoFile {
+    points: Vec<Vec<f64>>,
+}
+
+/// The demonstrations of DIR (`*.json`, name order), each named on error.
+pub fn load_demos(dir: &Path) -> anyhow::Result<Vec<(PathBuf, Vec<Vec<f64>>)>> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("reading {}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "json"))
+        .collect();
+    files.sort();
+    if files.is_empty() {
+        anyhow::bail!("{} has no *.json demonstrations", dir.display());
+    }
+    files
+        .into_iter()
+        .map(|p| {
+            let text =
+                std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))?;
+            let d: DemoFile =
+                serde_json::from_str(&text).with_context(|| format!("{}", p.display()))?;
+            Ok((p, d.points))
+        })
+        .collect()
+}
+
+pub fn read_model(path: &Path) -> anyhow::Result<apprentice_contract::PpcaModel> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let m = SkillModel::from_json(&text)
+        .and_then(SkillModel::into_ppca)
+        .with_context(|| format!("{}", path.display()))?;
+    m.validate()
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    Ok(m)
+}
+
+pub fn run(args: Args) -> anyhow::Result<()> {
+    match args.command {
+        PpcaCommand::Learn {
+            demos,
+            out,
+            name,
+            points,
+            components,
+            explained,
+            align,
+        } => {
+            let loaded = load_demos(&demos)?;
+            let name = name.unwrap_or_else(|| {
+                demos
+                    .file_name()
+                    .map(|n| n.to_string_lossy().into_owned())
+                    .unwrap_or_else(|| "ppca".into())
+            });
+            let config = LearnConfig {
+                points,
+                components: components
+                    .map_or(Components::ExplainedVariance(explained), Components::Fixed),
+                align_iterations: align,
+            };
+            let paths: Vec<&PathBuf> = loaded.iter().map(|(p, _)| p).collect();
+            let demos: Vec<Vec<Vec<f64>>> = loaded.iter().map(|(_, d)| d.clone()).collect();
+            // Errors carry the demo's index: name its file.
+            let model = apprentice_ppca::learn(&name, &demos, &config).map_err(|e| {
+                let file = match &e {
+                    apprentice_ppca::PpcaError::DimensionMismatch { demo, .. }
+                    | apprentice_ppca::PpcaError::NonFinite { demo, .. }
+                    | apprentice_ppca::PpcaError::TooShort { demo, .. }
+                    | apprentice_ppca::PpcaError::ZeroLength { demo }
+                    | apprentice_ppca::PpcaError::EmptyPoint { demo } => {
+                        paths.get(*demo).map(|p| p.display().to_string())
+                    }
+                    _ => None,
+                };
+                match file {
+                    Some(f) => anyhow::anyhow!("{f}: {e}"),
+                    None => anyhow::anyhow!("{}: {e}", demos_dir_label(&paths)),
+                }
+            })?;
+            println!("{}", summary(&model));
+            let text = serde_json::to_string(&SkillModel::Ppca(model))?;
+            std::fs::write(&out, text).with_context(|| format!("writing {}", out.display()))?;
+            println!("wrote {}", out.display());
+            Ok(())
+        }
+        PpcaCommand::Show { model, png } => {
+            let m = read_model(&model)?;
+            println!("{}", summary(&m));
+            let png = png.unwrap_or_else(|| model.with_extension("png"));
+            crate::ppca_plot::save(&m, &png)?;
+            println!("wrote {}", png.display());
+            Ok(())
+        }
+    }
+}
+
+fn demos_dir_label(paths: &[&PathBuf]) -> String {
+    paths
+        .first()
+        .and_then(|p| p.parent())
+        .map_or_else(|| "demos".into(), |d| d.display().to_string())
+}
+
+/// One line per fact: demos, points, dim, m, σ², explained variance, variance range along s.
+pub fn summary(m: &apprentice_contract::PpcaModel) -> String {
+    let sd: Vec<f64> = (0..=20)
+        .map(|k| m.variance_at(k as f64 / 20.0).iter().sum::<f64>().sqrt())
+        .collect();
+    let (lo, hi) = sd
+        .iter()
+        .fold((f64::INFINITY, 0.0f64), |(a, b), x| (a.min(*x), b.max(*x)));
+    format!(
+        "ppca model {}: {} demos, {} points x {} dims, {} basis functions ({:.1} % of the variance), sigma2 {:.3e}, standard deviation along s {:.4} .. {:.4}",
+        m.name,
+        m.demos,
+        m.points(),
+        m.dim,
+        m.components(),
+        100.0 * m.explained_variance,
+        m.sigma2,
+        lo,
+        hi
+    )
+}

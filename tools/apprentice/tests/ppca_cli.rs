@@ -1,0 +1,145 @@
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+//! `apprentice ppca learn / show`: a model from a directory of demo files, its summary and PNG;
+//! a bad demo file named in the error.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn apprentice(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_apprentice"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn dir(tag: &str) -> PathBuf {
+    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("ppca-cli-{tag}"));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Arcs over a hump of height `h`, lateral offset `y0` at the start.
+fn demo(h: f64, y0: f64) -> String {
+    let pts: Vec<[f64; 3]> = (0..60)
+        .map(|i| {
+            let s = i as f64 / 59.0;
+            [
+                0.4 + 0.3 * s,
+                y0 * (1.0 - s),
+                0.1 + h * (std::f64::consts::PI * s).sin(),
+            ]
+        })
+        .collect();
+    serde_json::json!({ "points": pts }).to_string()
+}
+
+#[test]
+fn learn_then_show_writes_a_model_and_a_plot() {
+    let d = dir("ok");
+    let demos = d.join("transfer");
+    std::fs::create_dir_all(&demos).unwrap();
+    for (k, (h, y)) in [(0.15, 0.0), (0.2, 0.05), (0.25, -0.05), (0.18, 0.02)]
+        .iter()
+        .enumerate()
+    {
+        std::fs::write(demos.join(format!("d{k}.json")), demo(*h, *y)).unwrap();
+    }
+    let model = d.join("model.json");
+    let out = apprentice(&[
+        "ppca",
+        "learn",
+        "--demos",
+        demos.to_str().unwrap(),
+        "--out",
+        model.to_str().unwrap(),
+        "--components",
+        "2",
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains("ppca model transfer: 4 demos, 100 points x 3 dims, 2 basis functions"),
+        "{stdout}"
+    );
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&model).unwrap()).unwrap();
+    assert_eq!(m["family"], "ppca");
+    assert_eq!(m["basis"].as_array().unwrap().len(), 2);
+    assert_eq!(m["mean"].as_array().unwrap().len(), 100);
+
+    let png = d.join("plot.png");
+    let out = apprentice(&[
+        "ppca",
+        "show",
+        model.to_str().unwrap(),
+        "--png",
+        png.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&png).unwrap()));
+    let mut r = dec.read_info().unwrap();
+    let mut buf = vec![0; r.output_buffer_size().unwrap()];
+    let info = r.next_frame(&mut buf).unwrap();
+    assert_eq!((info.width, info.height), (900, 40 + 3 * 220 + 20));
+    // The variance band, the mean and at least two basis colours are drawn.
+    let px: Vec<[u8; 3]> = buf[..info.buffer_size()]
+        .chunks(3)
+        .map(|c| [c[0], c[1], c[2]])
+        .collect();
+    let count = |c: [u8; 3]| px.iter().filter(|p| **p == c).count();
+    assert!(
+        count([190, 210, 235]) > 5000,
+        "band {}",
+        count([190, 210, 235])
+    );
+    assert!(count([204, 0, 0]) > 300 && count([52, 101, 164]) > 300);
+}
+
+#[test]
+fn a_bad_demo_file_is_named() {
+    let d = dir("bad");
+    let demos = d.join("demos");
+    std::fs::create_dir_all(&demos).unwrap();
+    std::fs::write(demos.join("a.json"), demo(0.2, 0.0)).unwrap();
+    std::fs::write(demos.join("b.json"), r#"{"points": [[0, 0], [1, 1]]}"#).unwrap();
+    let model = d.join("model.json");
+    let out = apprentice(&[
+        "ppca",
+        "learn",
+        "--demos",
+        demos.to_str().unwrap(),
+        "--out",
+        model.to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("b.json: demonstration 1, point 0: 2 coordinates, demonstration 0 has 3"),
+        "{err}"
+    );
+    assert!(!model.exists());
+    // One demo only.
+    std::fs::remove_file(demos.join("b.json")).unwrap();
+    let out = apprentice(&[
+        "ppca",
+        "learn",
+        "--demos",
+        demos.to_str().unwrap(),
+        "--out",
+        model.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("PPCA needs at least 2 demonstrations, got 1"),
+        "{err}"
+    );
+}
