@@ -441,6 +441,29 @@ impl Controller {
         })
     }
 
+    /// Replaces path `i`'s waypoints (a path model re-evaluated per tick: [`crate::ppca`]); the
+    /// progress keeps its fraction of the path's length.
+    pub fn set_path_waypoints(
+        &mut self,
+        i: usize,
+        waypoints: &[[f64; 3]],
+    ) -> Result<(), ControlError> {
+        if i >= self.lines.len() {
+            return Err(ControlError::Input(format!("path {i} does not exist")));
+        }
+        if waypoints.len() < 2 || waypoints.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(ControlError::Input(format!(
+                "path {i}: new waypoints need >= 2 finite points"
+            )));
+        }
+        let old = self.lines[i].length();
+        let line = Polyline::new(waypoints);
+        let frac = if old > 0.0 { self.s[i] / old } else { 0.0 };
+        self.s[i] = (frac * line.length()).clamp(0.0, line.length());
+        self.lines[i] = line;
+        Ok(())
+    }
+
     /// Effector names in the order of [`Inputs::wrench`].
     pub fn effectors(&self) -> Vec<&str> {
         self.effs.iter().map(|e| e.name.as_str()).collect()

@@ -18,6 +18,7 @@
 
 mod controller;
 pub mod geometry;
+pub mod ppca;
 mod qp;
 pub mod task;
 
