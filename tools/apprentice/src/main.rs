@@ -19,6 +19,7 @@ mod operator;
 mod perceive;
 mod plan;
 mod ppca;
+mod ppca_experiment;
 mod ppca_plot;
 mod replay;
 mod robot;

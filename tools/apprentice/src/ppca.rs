@@ -44,6 +44,17 @@ enum PpcaCommand {
         #[arg(long, default_value_t = 5)]
         align: usize,
     },
+    /// Table II in process (kinematic): models from N demonstrations bent to 18 targets.
+    Experiment {
+        /// Demonstration counts, e.g. 4,5,6.
+        #[arg(long, value_delimiter = ',', default_value = "4,5,6")]
+        demos: Vec<usize>,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// One JSON object instead of the table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Print a model's summary and plot its mean, variance and basis functions as a PNG.
     Show {
         model: PathBuf,
@@ -140,6 +151,39 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             let text = serde_json::to_string(&SkillModel::Ppca(model))?;
             std::fs::write(&out, text).with_context(|| format!("writing {}", out.display()))?;
             println!("wrote {}", out.display());
+            Ok(())
+        }
+        PpcaCommand::Experiment { demos, seed, json } => {
+            if demos.iter().any(|&n| n < 2) {
+                anyhow::bail!("--demos: every count must be >= 2");
+            }
+            let res = crate::ppca_experiment::run(&demos, seed)?;
+            // Insertion by force is not run in this version: nothing attempted.
+            let out = serde_json::json!({
+                "models": res,
+                "insertions": {"attempted": 0, "succeeded": 0},
+            });
+            if json {
+                println!("{out}");
+            } else {
+                let paper = |n: usize| match n {
+                    4 => "10",
+                    5 => "15",
+                    6 => "18",
+                    _ => "-",
+                };
+                println!("demos  targets  successes (ours, kinematic)  paper (Table II)");
+                for r in &res {
+                    println!(
+                        "{:>5}  {:>7}  {:>27}  {:>16}",
+                        r.demos,
+                        r.targets,
+                        r.successes,
+                        paper(r.demos)
+                    );
+                }
+                println!("insertions: not run in this version (0 attempted)");
+            }
             Ok(())
         }
         PpcaCommand::Show { model, png } => {

@@ -143,3 +143,39 @@ fn a_bad_demo_file_is_named() {
         "{err}"
     );
 }
+
+#[test]
+fn the_table_ii_experiment_prints_its_json() {
+    // Short version of the README's run: seed 1, models from 4 and 6 demonstrations.
+    let out = apprentice(&[
+        "ppca",
+        "experiment",
+        "--demos",
+        "4,6",
+        "--seed",
+        "1",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let models = v["models"].as_array().unwrap();
+    let got: Vec<(u64, u64, u64)> = models
+        .iter()
+        .map(|m| {
+            (
+                m["demos"].as_u64().unwrap(),
+                m["targets"].as_u64().unwrap(),
+                m["successes"].as_u64().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(got, vec![(4, 18, 18), (6, 18, 18)]);
+    assert_eq!(v["insertions"]["attempted"], 0);
+    let out = apprentice(&["ppca", "experiment", "--demos", "1", "--seed", "1"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--demos: every count must be >= 2"));
+}
