@@ -8,6 +8,7 @@ mod control;
 mod lcm;
 mod logger;
 mod perception;
+mod ppca;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -42,6 +43,11 @@ enum BenchCommand {
     ///
     /// No bus: `target/release/apprentice bench control` (needs `tools/setup.sh --bench`).
     Control(control::ControlArgs),
+    /// PPCA fit (apprentice-ppca) on 6 demos x 100 points x 7 dims and on LASA shapes, against
+    /// NumPy and scikit-learn on the same arrays, in the same run.
+    ///
+    /// No bus: `target/release/apprentice bench ppca` (needs tools/setup.sh's .venv).
+    Ppca(ppca::PpcaArgs),
     /// One side of the LCM benchmark (used by `bench lcm`; the C twin is tools/bench/lcm_peer.c).
     #[command(hide = true)]
     LcmPeer(lcm::PeerArgs),
@@ -55,5 +61,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         BenchCommand::Logger(a) => logger::run(a),
         BenchCommand::Cclfd(a) => cclfd::run(a),
         BenchCommand::Control(a) => control::run(a),
+        BenchCommand::Ppca(a) => ppca::run(a),
     }
 }
