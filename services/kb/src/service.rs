@@ -250,10 +250,11 @@ impl KbService {
             .into());
         }
         if let SkillModel::Ppca(m) = &model {
-            m.validate().map_err(|message| ContractError::InvalidModel {
-                model: m.name.clone(),
-                message,
-            })?;
+            m.validate()
+                .map_err(|message| ContractError::InvalidModel {
+                    model: m.name.clone(),
+                    message,
+                })?;
         }
         self.check_robot(&model)?;
         self.store.put_task(&model)?;

@@ -26,7 +26,11 @@ fn model() -> SkillModel {
             (0..80)
                 .map(|i| {
                     let s = i as f64 / 79.0;
-                    vec![0.5, -0.3 + 0.6 * s, 0.2 + h * (std::f64::consts::PI * s).sin()]
+                    vec![
+                        0.5,
+                        -0.3 + 0.6 * s,
+                        0.2 + h * (std::f64::consts::PI * s).sin(),
+                    ]
                 })
                 .collect()
         })
@@ -38,8 +42,7 @@ fn model() -> SkillModel {
 }
 
 fn store_dir(tag: &str) -> PathBuf {
-    let dir =
-        std::env::temp_dir().join(format!("apprentice-kb-ppca-{tag}-{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!("apprentice-kb-ppca-{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     dir
 }
@@ -66,7 +69,11 @@ fn header(id: &str) -> request_header_t {
 fn a_ppca_model_is_submitted_stored_and_served() {
     let model = model();
     let json = serde_json::to_string(&model).unwrap();
-    assert!(json.starts_with(r#"{"family":"ppca","name":"transfer""#), "{}", &json[..60]);
+    assert!(
+        json.starts_with(r#"{"family":"ppca","name":"transfer""#),
+        "{}",
+        &json[..60]
+    );
     let dir = store_dir("submit");
     let mut kb = KbBus::new(service(&dir), Arc::new(ManualClock::new(7)));
     let req = kb_submit_task_t {
@@ -92,7 +99,10 @@ fn a_ppca_model_is_submitted_stored_and_served() {
         Outcome::Task(t) => {
             let served = SkillModel::from_json(&t.model_json).unwrap();
             assert_eq!(served.family(), "ppca");
-            assert_eq!(served.into_ppca().unwrap(), model.clone().into_ppca().unwrap());
+            assert_eq!(
+                served.into_ppca().unwrap(),
+                model.clone().into_ppca().unwrap()
+            );
         }
         other => panic!("{other:?}"),
     }
