@@ -1106,6 +1106,7 @@ fn the_preview_carries_the_plan_digest_and_the_approval_names_it() {
         })
         .unwrap();
     assert_eq!(a.plan_digest, apprentice_service::plan_digest(&p).unwrap());
+}
 
 /// A scene for [`pick_task`]: the table, the cylinder (its file pose away from where it is
 /// perceived) and a container (not perceived: at its file pose).
