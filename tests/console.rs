@@ -19,7 +19,7 @@ use apprentice_lcmtypes::apprentice::{
 use apprentice_lcmtypes::bot_core::robot_state_t;
 use apprentice_lcmtypes::channels;
 use apprentice_robot::Robot;
-use apprentice_tests::{isolated, repo_root, workspace_bin, ChildGuard};
+use apprentice_tests::{isolated, repo_root, run_ok, workspace_bin, ChildGuard};
 use serde_json::{json, Value};
 use std::io::{BufRead, BufReader, Write};
 use std::path::PathBuf;
@@ -778,19 +778,6 @@ fn up_starts_the_console_by_default_and_status_shows_its_url() {
     assert!(launcher.terminate(10).is_some_and(|s| s.success()));
 }
 
-/// `apprentice ARGS`, which must succeed.
-fn run_ok(args: &[&str]) {
-    let out = Command::new(workspace_bin("apprentice"))
-        .args(args)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "apprentice {args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
-
 /// Where tool frame `frame` is at `q` (base = world for the fixed-base dual_arm).
 fn tcp(robot: &Robot, q: &[f64], frame: &str) -> [f64; 3] {
     let f = robot.model.frame_id(frame).unwrap();
@@ -833,38 +820,7 @@ fn a_task_started_by_up_runs_from_the_page_with_one_nudge_and_passes_the_simulat
     // into the store the stack's KB serves (<logs>/kb).
     let dir = apprentice_tests::temp_dir("console-task");
     let d = |p: &str| dir.join(p).to_str().unwrap().to_string();
-    run_ok(&[
-        "demos",
-        "generate",
-        "--task",
-        "all",
-        "--n",
-        "7",
-        "--seed",
-        "1",
-        "--out",
-        &d("demos"),
-    ]);
-    run_ok(&[
-        "kb",
-        "learn",
-        "--demos",
-        &d("demos/kb"),
-        "--out",
-        &d("kb.json"),
-        "--seed",
-        "1",
-    ]);
-    run_ok(&[
-        "kb",
-        "learn-task",
-        "--kb",
-        &d("kb.json"),
-        "--demo",
-        &d("demos/tasks/pick-drop__000.json"),
-        "--out",
-        &d("pick.json"),
-    ]);
+    apprentice_tests::learn_pick_drop_task(&dir);
     run_ok(&["kb", "import", "--store", &d("logs/kb"), &d("pick.json")]);
     let model: Value =
         serde_json::from_str(&std::fs::read_to_string(d("pick.json")).unwrap()).unwrap();

@@ -11,18 +11,6 @@ use serde_json::Value;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-fn run_ok(args: &[&str]) {
-    let out = Command::new(workspace_bin("apprentice"))
-        .args(args)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "apprentice {args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
-
 #[test]
 fn pick_drop_learned_from_one_demo_succeeds_over_lcm_as_separate_processes() {
     if !isolated("pick_drop_learned_from_one_demo_succeeds_over_lcm_as_separate_processes") {
@@ -31,38 +19,7 @@ fn pick_drop_learned_from_one_demo_succeeds_over_lcm_as_separate_processes() {
     let dir = temp_dir("e2e");
     let d = |p: &str| dir.join(p).to_str().unwrap().to_string();
     // Teach: 7 generated demos per (object, mode), the KB, then the task from one demo.
-    run_ok(&[
-        "demos",
-        "generate",
-        "--task",
-        "all",
-        "--n",
-        "7",
-        "--seed",
-        "1",
-        "--out",
-        &d("demos"),
-    ]);
-    run_ok(&[
-        "kb",
-        "learn",
-        "--demos",
-        &d("demos/kb"),
-        "--out",
-        &d("kb.json"),
-        "--seed",
-        "1",
-    ]);
-    run_ok(&[
-        "kb",
-        "learn-task",
-        "--kb",
-        &d("kb.json"),
-        "--demo",
-        &d("demos/tasks/pick-drop__000.json"),
-        "--out",
-        &d("pick.json"),
-    ]);
+    apprentice_tests::learn_pick_drop_task(&dir);
 
     // One scene file for the simulator and perception.
     let scene = repo_root().join("services/sim/scenes/pick_drop.toml");

@@ -167,3 +167,56 @@ pub fn mcap_check(path: &Path, prefix: bool) -> serde_json::Value {
     );
     serde_json::from_slice(&out.stdout).unwrap()
 }
+
+/// `apprentice ARGS`, which must succeed (its stderr in the panic message otherwise).
+pub fn run_ok(args: &[&str]) {
+    let out = std::process::Command::new(workspace_bin("apprentice"))
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "apprentice {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// Teaches pick-drop as the C-LEARN operator does, into `dir`: 7 generated demonstrations per
+/// (object, mode) (`demos/`), the KB learned from them (`kb.json`), the task learned from one
+/// demonstration. Returns the task model's path (`pick.json`).
+pub fn learn_pick_drop_task(dir: &Path) -> PathBuf {
+    let d = |p: &str| dir.join(p).to_str().unwrap().to_string();
+    run_ok(&[
+        "demos",
+        "generate",
+        "--task",
+        "all",
+        "--n",
+        "7",
+        "--seed",
+        "1",
+        "--out",
+        &d("demos"),
+    ]);
+    run_ok(&[
+        "kb",
+        "learn",
+        "--demos",
+        &d("demos/kb"),
+        "--out",
+        &d("kb.json"),
+        "--seed",
+        "1",
+    ]);
+    run_ok(&[
+        "kb",
+        "learn-task",
+        "--kb",
+        &d("kb.json"),
+        "--demo",
+        &d("demos/tasks/pick-drop__000.json"),
+        "--out",
+        &d("pick.json"),
+    ]);
+    dir.join("pick.json")
+}
