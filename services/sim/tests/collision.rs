@@ -5,25 +5,14 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use apprentice_lcmtypes::apprentice::gripper_command_t;
-use apprentice_robot::Robot;
-use apprentice_sim::{Sim, SimConfig, PENETRATION_TOLERANCE_M};
+use apprentice_sim::{Sim, PENETRATION_TOLERANCE_M};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
-const DT: i64 = 10_000; // 10 ms
+mod common;
+use common::{step_n, DT};
 
 fn sim(scene: &str) -> Sim {
-    Sim::new(
-        Robot::load("dual_arm").unwrap(),
-        apprentice_sim::scene::load(scene).unwrap(),
-        SimConfig::default(),
-    )
-    .unwrap()
-}
-
-fn step_n(sim: &mut Sim, n: usize) {
-    for _ in 0..n {
-        sim.step(DT).unwrap();
-    }
+    common::sim("dual_arm", scene)
 }
 
 fn at(p: Vector3<f64>) -> Isometry3<f64> {

@@ -3,42 +3,15 @@
 //! in free space, a push's deflection and return, a bounded nonzero calibration offset).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use apprentice_lcmtypes::apprentice::{gripper_command_t, joint_command_t};
+use apprentice_lcmtypes::apprentice::joint_command_t;
 use apprentice_robot::nalgebra::{DMatrix, DVector, Matrix6xX};
 use apprentice_robot::Robot;
 use apprentice_sim::calibration::first_order_bound;
 use apprentice_sim::{CalibrationModel, ContactConfig, Push, Sim, SimConfig, SimError};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
-const DT: i64 = 10_000; // 10 ms
-
-fn sim(robot: &str, scene: &str) -> Sim {
-    Sim::new(
-        Robot::load(robot).unwrap(),
-        apprentice_sim::scene::load(scene).unwrap(),
-        SimConfig::default(),
-    )
-    .unwrap()
-}
-
-fn step_n(sim: &mut Sim, n: usize) {
-    for _ in 0..n {
-        sim.step(DT).unwrap();
-    }
-}
-
-fn gripper(sim: &mut Sim, effector: &str, close: bool) {
-    sim.command_gripper(&gripper_command_t {
-        utime: 0,
-        plan_id: String::new(),
-        effector: effector.into(),
-        close,
-        ..Default::default()
-    })
-    .unwrap();
-    step_n(sim, 100);
-    assert_eq!(sim.gripper_is_closed(effector), Some(close));
-}
+mod common;
+use common::{gripper, sim, step_n, DT};
 
 /// Joint targets putting an end effector's tool point `d` from where its setpoint puts it now
 /// (damped least squares on the URDF, orientation kept).

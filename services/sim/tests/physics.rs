@@ -8,16 +8,8 @@ use apprentice_robot::Robot;
 use apprentice_sim::{CommandError, Sim, SimConfig, TrackingModel};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
-const DT: i64 = 10_000; // 10 ms
-
-fn sim(robot: &str, scene: &str) -> Sim {
-    Sim::new(
-        Robot::load(robot).unwrap(),
-        apprentice_sim::scene::load(scene).unwrap(),
-        SimConfig::default(),
-    )
-    .unwrap()
-}
+mod common;
+use common::{gripper, sim, step_n, DT};
 
 fn joints(names: &[&str], q: &[f64], vmax: &[f64]) -> joint_command_t {
     joint_command_t {
@@ -28,27 +20,6 @@ fn joints(names: &[&str], q: &[f64], vmax: &[f64]) -> joint_command_t {
         positions: q.to_vec(),
         max_velocity: vmax.to_vec(),
         ..Default::default()
-    }
-}
-
-fn gripper(sim: &mut Sim, effector: &str, close: bool) {
-    sim.command_gripper(&gripper_command_t {
-        utime: 0,
-        plan_id: String::new(),
-        effector: effector.into(),
-        close,
-        ..Default::default()
-    })
-    .unwrap();
-    for _ in 0..100 {
-        sim.step(DT).unwrap();
-    }
-    assert_eq!(sim.gripper_is_closed(effector), Some(close));
-}
-
-fn step_n(sim: &mut Sim, n: usize) {
-    for _ in 0..n {
-        sim.step(DT).unwrap();
     }
 }
 
