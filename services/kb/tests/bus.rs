@@ -10,7 +10,7 @@ use apprentice_kb::TaskConfig;
 use apprentice_lcm::Lcm;
 use apprentice_lcmtypes::apprentice::{
     error_reply_t, kb_delete_t, kb_demo_t, kb_fetch_task_t, kb_learn_entry_t, kb_learn_task_t,
-    kb_query_t, request_header_t,
+    kb_query_t,
 };
 use apprentice_lcmtypes::channels;
 use apprentice_service::{ManualClock, ServiceStats, Shutdown};
@@ -18,15 +18,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 mod support;
-
-fn header(id: &str) -> request_header_t {
-    request_header_t {
-        utime: 1,
-        request_id: id.into(),
-        sender: "test".into(),
-        timeout_us: 0,
-    }
-}
+use support::header;
 
 #[test]
 fn every_request_kind_over_the_bus() {

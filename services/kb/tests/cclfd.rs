@@ -4,21 +4,31 @@
 //! (from the reopened store too, and as `kb_task_model_t` through the request handler), and
 //! refused by name by a KB serving another robot.
 
+mod support;
+use support::header;
+
+fn store_dir(tag: &str) -> std::path::PathBuf {
+    support::store_dir("cclfd", tag)
+}
+
+fn service(dir: &std::path::Path, robot: &str) -> KbService {
+    support::service_for(dir, robot)
+}
+
 use apprentice_cclfd::model::{learn, LearnParams};
 use apprentice_cclfd::Demonstration;
-use apprentice_contract::{ContractError, LearnConfig, SkillModel};
+use apprentice_contract::{ContractError, SkillModel};
 use apprentice_kb::bus::{KbBus, Outcome};
 use apprentice_kb::service::KbService;
-use apprentice_kb::store::{Kind, Store};
-use apprentice_kb::{KbError, TaskConfig};
+use apprentice_kb::store::Kind;
+use apprentice_kb::KbError;
 use apprentice_lcm::Message;
 use apprentice_lcmtypes::apprentice::{
     error_reply_t, kb_fetch_task_t, kb_submit_task_t, request_header_t,
 };
 use apprentice_lcmtypes::channels;
-use apprentice_robot::{effector_map, Robot};
 use apprentice_service::ManualClock;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 
 fn place_model() -> SkillModel {
@@ -29,22 +39,6 @@ fn place_model() -> SkillModel {
     assert_eq!(m.robot, "sawyer");
     assert_eq!(m.keyframes.len(), 35);
     SkillModel::Cclfd(m)
-}
-
-fn store_dir(tag: &str) -> PathBuf {
-    let dir =
-        std::env::temp_dir().join(format!("apprentice-kb-cclfd-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
-}
-
-fn service(dir: &Path, robot: &str) -> KbService {
-    KbService::new(
-        Store::open(dir).unwrap(),
-        LearnConfig::default(),
-        TaskConfig::default(),
-    )
-    .for_robot(effector_map(&Robot::load(robot).unwrap()))
 }
 
 #[test]
@@ -127,15 +121,6 @@ fn a_malformed_or_unnamed_model_is_refused_by_name() {
     );
     assert_eq!(svc.list(Kind::Task), Vec::<String>::new());
     let _ = std::fs::remove_dir_all(&dir);
-}
-
-fn header(id: &str) -> request_header_t {
-    request_header_t {
-        utime: 1,
-        request_id: id.into(),
-        sender: "test".into(),
-        timeout_us: 0,
-    }
 }
 
 #[test]

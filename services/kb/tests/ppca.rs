@@ -3,17 +3,25 @@
 //! `apprentice-ppca` is submitted over KB_TASK_SUBMIT, stored, fetched back unchanged (from the
 //! reopened store too); an inconsistent model is refused by name and nothing is stored.
 
-use apprentice_contract::{ContractError, LearnConfig, SkillModel};
+mod support;
+use support::header;
+
+fn store_dir(tag: &str) -> PathBuf {
+    support::store_dir("ppca", tag)
+}
+
+fn service(dir: &Path) -> KbService {
+    support::service_for(dir, "iiwa14")
+}
+
+use apprentice_contract::{ContractError, SkillModel};
 use apprentice_kb::bus::{KbBus, Outcome};
 use apprentice_kb::service::KbService;
-use apprentice_kb::store::{Kind, Store};
-use apprentice_kb::{KbError, TaskConfig};
+use apprentice_kb::store::Kind;
+use apprentice_kb::KbError;
 use apprentice_lcm::Message;
-use apprentice_lcmtypes::apprentice::{
-    error_reply_t, kb_fetch_task_t, kb_submit_task_t, request_header_t,
-};
+use apprentice_lcmtypes::apprentice::{error_reply_t, kb_fetch_task_t, kb_submit_task_t};
 use apprentice_lcmtypes::channels;
-use apprentice_robot::{effector_map, Robot};
 use apprentice_service::ManualClock;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -39,30 +47,6 @@ fn model() -> SkillModel {
         .unwrap();
     assert_eq!((m.demos, m.components()), (3, 1));
     SkillModel::Ppca(m)
-}
-
-fn store_dir(tag: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("apprentice-kb-ppca-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
-}
-
-fn service(dir: &Path) -> KbService {
-    KbService::new(
-        Store::open(dir).unwrap(),
-        LearnConfig::default(),
-        TaskConfig::default(),
-    )
-    .for_robot(effector_map(&Robot::load("iiwa14").unwrap()))
-}
-
-fn header(id: &str) -> request_header_t {
-    request_header_t {
-        utime: 1,
-        request_id: id.into(),
-        sender: "test".into(),
-        timeout_us: 0,
-    }
 }
 
 #[test]

@@ -4,6 +4,8 @@
 //! generator lives in apprentice-experiments, above the services; its test `kb_fixture` checks
 //! that these files are still what it generates.
 
+#![allow(dead_code)]
+
 use apprentice_contract::Demonstration;
 use std::path::PathBuf;
 
@@ -61,4 +63,37 @@ pub fn demos() -> Fixture {
     let task =
         Demonstration::from_json(&read(&dir().join("tasks/extract__000.json"))).expect("task demo");
     Fixture { entries, task }
+}
+
+/// A request header from the test (`utime` 1, no timeout).
+pub fn header(id: &str) -> apprentice_lcmtypes::apprentice::request_header_t {
+    apprentice_lcmtypes::apprentice::request_header_t {
+        utime: 1,
+        request_id: id.into(),
+        sender: "test".into(),
+        timeout_us: 0,
+    }
+}
+
+/// An empty store directory for one test (`apprentice-kb-<family>-<tag>-<pid>` under the
+/// temporary directory).
+pub fn store_dir(family: &str, tag: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!(
+        "apprentice-kb-{family}-{tag}-{}",
+        std::process::id()
+    ));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+/// A KB service on the store in `dir` serving `robot` (default learning and task settings).
+pub fn service_for(dir: &std::path::Path, robot: &str) -> apprentice_kb::service::KbService {
+    apprentice_kb::service::KbService::new(
+        apprentice_kb::store::Store::open(dir).unwrap(),
+        apprentice_contract::LearnConfig::default(),
+        apprentice_kb::TaskConfig::default(),
+    )
+    .for_robot(apprentice_robot::effector_map(
+        &apprentice_robot::Robot::load(robot).unwrap(),
+    ))
 }
