@@ -203,11 +203,7 @@ impl Controller {
         // Active coordinates.
         let mut active: Vec<usize> = Vec::new();
         if task.limits.joints.is_empty() {
-            let grip: Vec<usize> = robot
-                .end_effectors
-                .iter()
-                .flat_map(|e| e.gripper_dofs.iter().copied())
-                .collect();
+            let grip = robot.gripper_dofs();
             active.extend((0..n).filter(|d| !grip.contains(d)));
         } else {
             for (i, name) in task.limits.joints.iter().enumerate() {

@@ -981,12 +981,7 @@ impl Executor {
         };
         // Finger joints are commanded by GRIPPER_COMMAND as well: their last command here says
         // nothing about their setpoint.
-        let fingers: Vec<usize> = self
-            .robot
-            .end_effectors
-            .iter()
-            .flat_map(|e| e.gripper_dofs.iter().copied())
-            .collect();
+        let fingers = self.robot.gripper_dofs();
         for &j in moving {
             if fingers.contains(&dof[j]) {
                 continue;
@@ -1120,12 +1115,7 @@ impl Executor {
         let bounds: Vec<f64> = (0..self.robot.model.dofs().len())
             .map(|i| self.tracking_bound(i))
             .collect();
-        let fingers: Vec<usize> = self
-            .robot
-            .end_effectors
-            .iter()
-            .flat_map(|e| e.gripper_dofs.iter().copied())
-            .collect();
+        let fingers = self.robot.gripper_dofs();
         let Some(c) = self.current.as_mut() else {
             return (None, self.last_status(now));
         };

@@ -261,11 +261,7 @@ fn task_for_plan(
     ),
     String,
 > {
-    let fingers: Vec<usize> = robot
-        .end_effectors
-        .iter()
-        .flat_map(|e| e.gripper_dofs.iter().copied())
-        .collect();
+    let fingers = robot.gripper_dofs();
     // Coordinates in the chains of two or more effectors (a torso) are controlled when the
     // plan moves them; an effector that only such joints move (the other hand while the torso
     // turns) is a passenger: no task of its own; the posture task keeps the torso on the plan.
@@ -807,12 +803,7 @@ impl Executor {
         };
         // A plan that moves no arm joint (only fingers, or nothing: the robot is already there)
         // has nothing to control: it is streamed.
-        let fingers: Vec<usize> = self
-            .robot
-            .end_effectors
-            .iter()
-            .flat_map(|e| e.gripper_dofs.iter().copied())
-            .collect();
+        let fingers = self.robot.gripper_dofs();
         if moving.iter().all(|&j| fingers.contains(&dof[j])) {
             return Ok(None);
         }

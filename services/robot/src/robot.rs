@@ -181,6 +181,14 @@ impl Robot {
     }
 
     /// The joint group called `name`.
+    /// Every end effector's gripper (finger) coordinates, in end-effector order.
+    pub fn gripper_dofs(&self) -> Vec<usize> {
+        self.end_effectors
+            .iter()
+            .flat_map(|e| e.gripper_dofs.iter().copied())
+            .collect()
+    }
+
     pub fn joint_group(&self, name: &str) -> Option<&JointGroup> {
         self.joint_groups.iter().find(|g| g.name == name)
     }
