@@ -8,7 +8,7 @@ use crate::apprentice::{
     kb_learn_task_t, kb_query_t, kb_reply_t, kb_submit_task_t, kb_task_model_t, object_poses_t,
     plan_request_t, plan_t, tag_detections_t,
 };
-use crate::apprentice::{exec_control_t, exec_status_t, plan_approval_t};
+use crate::apprentice::{control_tick_t, exec_control_t, exec_status_t, plan_approval_t};
 use crate::apprentice::{
     gripper_command_t, joint_command_t, sim_clock_t, sim_reset_t, sim_scene_state_t,
 };
@@ -63,6 +63,9 @@ pub const PLAN_APPROVAL: Channel<plan_approval_t> = Channel::new("PLAN_APPROVAL"
 pub const EXEC_CONTROL: Channel<exec_control_t> = Channel::new("EXEC_CONTROL");
 /// Execution state and tracking error (apprentice-executor).
 pub const EXEC_STATUS: Channel<exec_status_t> = Channel::new("EXEC_STATUS");
+/// The reactive executor's controller ticks: inputs, active constraints, outputs, solve time
+/// (apprentice-executor --mode reactive, at a decimated rate or every tick with --log-ticks all).
+pub const CONTROL_TICK: Channel<control_tick_t> = Channel::new("CONTROL_TICK");
 
 /// The running task's current step, phase and plan to preview (apprentice-sequencer).
 pub const TASK_STEP: Channel<task_step_t> = Channel::new("TASK_STEP");
@@ -76,6 +79,7 @@ pub const ALL: &[(&str, &str)] = &[
     (PLAN_APPROVAL.name(), PLAN_APPROVAL.type_name()),
     (EXEC_CONTROL.name(), EXEC_CONTROL.type_name()),
     (EXEC_STATUS.name(), EXEC_STATUS.type_name()),
+    (CONTROL_TICK.name(), CONTROL_TICK.type_name()),
     (HEARTBEAT.name(), HEARTBEAT.type_name()),
     (ERROR_REPLY.name(), ERROR_REPLY.type_name()),
     (CAMERA_IMAGE.name(), CAMERA_IMAGE.type_name()),

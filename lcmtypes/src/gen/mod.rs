@@ -7,6 +7,10 @@ pub mod conformance;
 /// Every generated type, for tools that handle any message (spy, pub, loggers).
 pub static TYPES: &[apprentice_lcm::registry::TypeInfo] = &[
     apprentice_lcm::registry::TypeInfo::of::<apprentice::bench_t>(),
+    apprentice_lcm::registry::TypeInfo::of::<apprentice::control_path_t>(),
+    apprentice_lcm::registry::TypeInfo::of::<apprentice::control_soft_t>(),
+    apprentice_lcm::registry::TypeInfo::of::<apprentice::control_hard_t>(),
+    apprentice_lcm::registry::TypeInfo::of::<apprentice::control_tick_t>(),
     apprentice_lcm::registry::TypeInfo::of::<apprentice::plan_approval_t>(),
     apprentice_lcm::registry::TypeInfo::of::<apprentice::exec_control_t>(),
     apprentice_lcm::registry::TypeInfo::of::<apprentice::exec_status_t>(),

@@ -53,6 +53,11 @@ struct Args {
     /// Reactive mode: a measured contact force above this (N) stops the motion.
     #[arg(long, default_value_t = 50.0)]
     force_limit: f64,
+    /// Reactive mode: controller ticks published on CONTROL_TICK (the logger records them):
+    /// a rate in Hz of clock time (the nearest divisor of --rate-hz; ticks held for a missed
+    /// deadline are always published) or `all` (every tick).
+    #[arg(long, default_value = "20")]
+    log_ticks: String,
     #[command(flatten)]
     key: apprentice_service::command_auth::CommandKeyArgs,
     #[command(flatten)]
@@ -78,6 +83,11 @@ fn real_main() -> anyhow::Result<()> {
                 rate_hz: args.rate_hz,
                 deadline_s: (deadline > 0.0).then_some(deadline * 1e-3),
                 force_limit_n: args.force_limit,
+                log_every: apprentice_executor::reactive::log_every_for(
+                    &args.log_ticks,
+                    args.rate_hz,
+                )
+                .map_err(anyhow::Error::msg)?,
                 ..Default::default()
             };
             rc.validate().map_err(anyhow::Error::msg)?;

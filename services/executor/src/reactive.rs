@@ -44,7 +44,9 @@ use apprentice_control::task::{
     TargetConfig,
 };
 use apprentice_control::{Controller, Outcome, SoftKind, Stop, TaskConfig, TickReport};
-use apprentice_lcmtypes::apprentice::plan_t;
+use apprentice_lcmtypes::apprentice::{
+    control_hard_t, control_path_t, control_soft_t, control_tick_t, plan_t,
+};
 use apprentice_lcmtypes::bot_core::force_torque_t;
 use apprentice_robot::nalgebra::{UnitQuaternion, Vector3};
 use apprentice_robot::Robot;
@@ -207,6 +209,8 @@ pub struct TickRecord {
     /// Per effector (names in `effectors`): measured force, N, base frame.
     pub effectors: Vec<String>,
     pub force_n: Vec<[f64; 3]>,
+    /// Per effector: measured torque, N m, base frame.
+    pub torque_nm: Vec<[f64; 3]>,
     /// Per path: progress s, length, rate, reference speed, tangential force.
     pub paths: Vec<[f64; 5]>,
     /// Soft task functions: kind, index, error (m, rad or N), rotation part.
@@ -219,6 +223,86 @@ pub struct TickRecord {
     pub solve_time_s: f64,
     /// The whole tick (FK, rows, solve), s.
     pub tick_time_s: f64,
+}
+
+impl TickRecord {
+    /// The record as it is published on CONTROL_TICK.
+    pub fn to_lcm(&self) -> control_tick_t {
+        let n = |v: usize| i32::try_from(v).unwrap_or(i32::MAX);
+        control_tick_t {
+            utime: self.utime,
+            plan_id: self.plan_id.clone(),
+            tick: i64::try_from(self.tick).unwrap_or(i64::MAX),
+            missed: self.missed,
+            dt: self.dt_s,
+            num_joints: n(self.joints.len()),
+            joint_names: self.joints.clone(),
+            q: self.q.clone(),
+            qdot: self.qdot.clone(),
+            num_effectors: n(self.effectors.len()),
+            effectors: self.effectors.clone(),
+            wrench: self
+                .force_n
+                .iter()
+                .zip(&self.torque_nm)
+                .map(|(f, t)| f.iter().chain(t).copied().collect())
+                .collect(),
+            num_paths: n(self.paths.len()),
+            paths: self
+                .paths
+                .iter()
+                .map(|p| control_path_t {
+                    s: p[0],
+                    length: p[1],
+                    s_rate: p[2],
+                    v_ref: p[3],
+                    tangential_force: p[4],
+                })
+                .collect(),
+            num_soft: n(self.soft.len()),
+            soft: self
+                .soft
+                .iter()
+                .map(|(kind, index, error, rotation)| control_soft_t {
+                    kind: kind.clone(),
+                    index: n(*index),
+                    error: *error,
+                    rotation: *rotation,
+                })
+                .collect(),
+            num_active_hard: n(self.active_hard.len()),
+            active_hard: self
+                .active_hard
+                .iter()
+                .map(|(kind, index)| control_hard_t {
+                    kind: kind.clone(),
+                    index: n(*index),
+                })
+                .collect(),
+            iterations: i32::try_from(self.iterations).unwrap_or(i32::MAX),
+            solve_time_s: self.solve_time_s,
+            tick_time_s: self.tick_time_s,
+        }
+    }
+}
+
+/// `log_every` for a CONTROL_TICK rate: `"all"` (every tick) or a rate in Hz (at most
+/// `rate_hz`; the nearest whole divisor of the control rate).
+pub fn log_every_for(spec: &str, rate_hz: f64) -> Result<u32, String> {
+    if spec == "all" {
+        return Ok(1);
+    }
+    let hz: f64 = spec
+        .parse()
+        .map_err(|_| format!("--log-ticks {spec}: 'all' or a rate in Hz (e.g. 20)"))?;
+    if !(hz.is_finite() && hz > 0.0) {
+        return Err(format!("--log-ticks {spec}: the rate must be > 0 Hz"));
+    }
+    let every = (rate_hz / hz).round().max(1.0);
+    if every > f64::from(u32::MAX) {
+        return Err(format!("--log-ticks {spec}: below one tick per 2^32"));
+    }
+    Ok(every as u32)
 }
 
 /// The full model configuration at each knot: the plan's joints over `base`.
@@ -741,6 +825,13 @@ impl ReactiveRun {
                 .wrench
                 .iter()
                 .map(|w| [w[0], w[1], w[2]])
+                .collect(),
+            torque_nm: self
+                .ctl
+                .inputs
+                .wrench
+                .iter()
+                .map(|w| [w[3], w[4], w[5]])
                 .collect(),
             paths: r
                 .paths

@@ -150,6 +150,11 @@ pub fn run_signed(
             last_state = st.state;
         }
         let (cmd, st) = ex.tick(clock.now_utime());
+        // The reactive controller's logged ticks (decimated, every held one; none in stream
+        // mode).
+        for r in ex.take_tick_log() {
+            lcm.publish_on(channels::CONTROL_TICK, &r.to_lcm())?;
+        }
         if let Some(mut c) = cmd {
             if let Some(s) = &mut signer {
                 s.sign(

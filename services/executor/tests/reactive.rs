@@ -505,3 +505,17 @@ fn a_torso_plan_on_dual_arm_moves_the_passenger_hand_as_planned() {
         q.last().unwrap()[0]
     );
 }
+
+#[test]
+fn log_ticks_takes_all_or_a_rate_and_names_bad_values() {
+    use apprentice_executor::reactive::log_every_for;
+    assert_eq!(log_every_for("all", 200.0), Ok(1));
+    assert_eq!(log_every_for("20", 200.0), Ok(10));
+    assert_eq!(log_every_for("30", 200.0), Ok(7));
+    // (a rate above the control rate logs every tick)
+    assert_eq!(log_every_for("1000", 200.0), Ok(1));
+    for bad in ["0", "-5", "fast", "NaN"] {
+        let e = log_every_for(bad, 200.0).unwrap_err();
+        assert!(e.starts_with(&format!("--log-ticks {bad}:")), "{e}");
+    }
+}

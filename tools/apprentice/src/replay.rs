@@ -9,6 +9,7 @@ use std::io::BufRead;
 use std::path::PathBuf;
 
 mod replan;
+pub mod ticks;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -58,6 +59,18 @@ enum ReplayCommand {
         #[arg(long)]
         skip_damaged: bool,
     },
+    /// The reactive executor's controller ticks (CONTROL_TICK) per plan: ticks logged and held
+    /// for a missed deadline, the logged rate, every soft constraint's largest residual (and
+    /// its tick), how often each hard row was active, the largest force, solve and tick times.
+    Ticks {
+        log: PathBuf,
+        /// Only this plan.
+        #[arg(long)]
+        plan: Option<String>,
+        /// One JSON document instead of lines.
+        #[arg(long)]
+        json: bool,
+    },
     /// Write each logged plan request as DIR/<request id>.json (a `PlanRequest`, for
     /// `apprentice plan --robot R --request FILE`), listing the logged answer beside it.
     Requests {
@@ -90,6 +103,24 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             log,
             allow_truncated,
         } => info(&log, allow_truncated),
+        ReplayCommand::Ticks { log, plan, json } => {
+            let mut plans = ticks::summarize(&log)?;
+            if let Some(id) = &plan {
+                plans.retain(|p| &p.plan_id == id);
+                if plans.is_empty() {
+                    anyhow::bail!("{}: no CONTROL_TICK messages of plan '{id}'", log.display());
+                }
+            }
+            if json {
+                let v: Vec<serde_json::Value> = plans.iter().map(|p| p.to_json()).collect();
+                println!("{}", serde_json::to_string_pretty(&v)?);
+            } else {
+                for line in ticks::lines(&plans) {
+                    println!("{line}");
+                }
+            }
+            Ok(())
+        }
         ReplayCommand::Requests { log, out, id } => {
             let n =
                 replan::dump_requests(&log, &out, id.as_deref(), &mut |line| println!("{line}"))?;
