@@ -10,6 +10,7 @@ mod cclfd;
 mod cclfd_run;
 mod demo;
 mod demos;
+mod experiment;
 mod kb;
 mod kb_remote;
 mod lcm;
@@ -83,6 +84,8 @@ enum Command {
     Up(up::Args),
     /// Services whose heartbeats are on the bus.
     Status(up::StatusArgs),
+    /// Experiments outside the demo: `experiment push` (the reactive executor under a push).
+    Experiment(experiment::Args),
 }
 
 /// Exit status of a command that ran but whose answer is "no" (`apprentice plan`: the plan is not
@@ -114,6 +117,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<Option<Unsuccessful>> {
         Command::Lcm(args) => lcm::run(args),
         Command::Log2mcap(args) => log2mcap::run(args),
         Command::Replay(args) => replay::run(args),
+        Command::Experiment(args) => experiment::run(args),
         Command::Log(args) => log::run(args),
         Command::Approve(a) => operator::approve(a, true),
         Command::Reject(a) => operator::approve(a, false),

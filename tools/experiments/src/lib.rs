@@ -6,6 +6,7 @@
 //! - [`paper`]: the KB and the task models as `apprentice demo` learns them.
 //! - [`lockstep`]: the whole loop in one thread: the sequencer, planner, executor and simulator
 //!   libraries exchanging the messages their services would, on the simulation clock.
+//! - [`push`]: the reactive executor's disturbance experiment (`apprentice experiment push`).
 //! - [`problem_sets`]: the planner's seeded benchmark and test problems (`planner-bench`).
 //!
 //! Randomness and time are inputs: everything here takes a seed or a seeded RNG.
@@ -14,6 +15,7 @@ pub mod generator;
 pub mod lockstep;
 pub mod paper;
 pub mod problem_sets;
+pub mod push;
 
 /// Errors of the experiment code.
 #[derive(Debug, thiserror::Error)]
