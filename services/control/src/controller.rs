@@ -77,6 +77,10 @@ pub enum SoftKind {
     Admittance,
     /// Joint-space distance to the posture reference (rad / m, norm over the active coordinates).
     Posture,
+    /// A `[[ppca]]` path's end `f(1, χ)` to its target, m (0 before any target).
+    PpcaTarget,
+    /// A `[[ppca]]` model's latent variables, `|χ|` (dimensionless: prior N(0, I)).
+    PpcaLatent,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -130,6 +134,20 @@ pub struct Inputs {
     /// d(posture reference)/ds along `[posture] path`, per model coordinate (None keeps the
     /// previous; before any, zero).
     pub posture_rate: Option<Vec<f64>>,
+    /// Target of each `[[ppca]]` path's end (base frame, m); None keeps the previous one
+    /// (before any, no target: only the pull of `χ` to zero acts).
+    pub ppca_targets: Vec<Option<[f64; 3]>>,
+}
+
+/// A `[[ppca]]` entry's model and latent state.
+struct Latent {
+    model: apprentice_contract::PpcaModel,
+    chi: Vec<f64>,
+    /// First QP column of its `χ̇`.
+    col0: usize,
+    /// Its path (index into the task's paths, after the `[[path]]` ones).
+    path: usize,
+    target: Option<Vector3<f64>>,
 }
 
 struct Eff {
@@ -177,6 +195,11 @@ pub struct Controller {
     qp: Qp,
     nq: usize,
     nchi: usize,
+    /// Latent columns (all `[[ppca]]` models) after the progress ones.
+    nlat: usize,
+    latents: Vec<Latent>,
+    /// Per path: the `latents` entry driving it.
+    path_latent: Vec<Option<usize>>,
     hard_rows: Vec<(HardKind, usize)>,
     declared: bool,
     pub inputs: Inputs,
@@ -198,6 +221,7 @@ impl Controller {
     /// A controller for `task` on `robot`; every name in the task is checked against the robot.
     pub fn new(robot: &Robot, task: TaskConfig) -> Result<Controller, ControlError> {
         task.validate()?;
+        let mut task = task;
         let model = robot.model.clone();
         let n = model.dof_count();
         // Active coordinates.
@@ -224,6 +248,68 @@ impl Controller {
             active.dedup();
         }
         let nq = active.len();
+        // Each [[ppca]] becomes a path (its mean to start with) plus latent columns.
+        let mut path_latent: Vec<Option<usize>> = vec![None; task.path.len()];
+        let mut latents: Vec<Latent> = Vec::new();
+        let mut nlat = 0;
+        let npath = task.path.len();
+        let extra: Vec<(Latent, crate::task::PathConfig)> = task
+            .ppca
+            .iter()
+            .enumerate()
+            .map(|(j, pc)| {
+                let model = pc.model.clone().ok_or_else(|| TaskError::Invalid {
+                    field: format!("ppca[{j}].model"),
+                    detail: "not set (TaskConfig::set_ppca_model)".into(),
+                })?;
+                find_effector(robot, format!("ppca[{j}].effector"), &pc.effector)?;
+                let pts = model.points();
+                let waypoints: Vec<[f64; 3]> =
+                    model.mean.iter().map(|p| [p[0], p[1], p[2]]).collect();
+                let orientations = if pc.orientations.len() == 2 {
+                    let (a, b) = (pc.orientations[0].unit(), pc.orientations[1].unit());
+                    (0..pts)
+                        .map(|i| {
+                            apprentice_contract::Quat::from_unit(
+                                &a.slerp(&b, i as f64 / (pts - 1) as f64),
+                            )
+                        })
+                        .collect()
+                } else {
+                    Vec::new()
+                };
+                let m = model.components();
+                let lat = Latent {
+                    chi: vec![0.0; m],
+                    col0: 0,
+                    path: npath + j,
+                    target: None,
+                    model,
+                };
+                let path = crate::task::PathConfig {
+                    effector: pc.effector.clone(),
+                    waypoints,
+                    gain: pc.gain,
+                    weight: pc.weight,
+                    progress_weight: pc.progress_weight,
+                    max_speed_mps: pc.max_speed_mps,
+                    max_accel_mps2: pc.max_accel_mps2,
+                    start_speed_mps: pc.start_speed_mps,
+                    force_gain_mps_per_n: pc.force_gain_mps_per_n,
+                    orientations,
+                    orientation_gain: pc.orientation_gain,
+                    orientation_weight: pc.orientation_weight,
+                };
+                Ok((lat, path))
+            })
+            .collect::<Result<_, TaskError>>()?;
+        for (mut lat, path) in extra {
+            lat.col0 = nlat;
+            nlat += lat.chi.len();
+            path_latent.push(Some(latents.len()));
+            latents.push(lat);
+            task.path.push(path);
+        }
         let nchi = task.path.len();
         let vel = robot.velocity_limits();
         let vmax: Vec<f64> = active
@@ -345,6 +431,10 @@ impl Controller {
         if let Some(p) = &task.posture {
             weights.extend(std::iter::repeat_n(p.weight, active.len()));
         }
+        for (pc, lat) in task.ppca.iter().zip(&latents) {
+            weights.extend(std::iter::repeat_n(pc.latent_weight, lat.chi.len()));
+            weights.extend([pc.target_weight; 3]);
+        }
         let neq = weights.len();
 
         // Hard rows, in fill order.
@@ -381,10 +471,13 @@ impl Controller {
         let nin = hard_rows.len();
         let nsoc = task.line_tube.len();
 
-        let nvar = nq + nchi + neq;
+        let nvar = nq + nchi + nlat + neq;
         let mut p_diag = Vec::with_capacity(nvar);
         p_diag.extend(std::iter::repeat_n(task.solver.joint_weight, nq));
         p_diag.extend(std::iter::repeat_n(task.solver.feature_weight, nchi));
+        for (pc, lat) in task.ppca.iter().zip(&latents) {
+            p_diag.extend(std::iter::repeat_n(pc.rate_weight, lat.chi.len()));
+        }
         p_diag.extend(weights);
         let qp = Qp::new(nvar, neq, nin, nsoc, p_diag, task.solver.max_iter);
 
@@ -417,6 +510,7 @@ impl Controller {
                 targets: vec![None; task.target.len()],
                 posture: None,
                 posture_rate: None,
+                ppca_targets: vec![None; latents.len()],
             },
             report: TickReport {
                 qdot: vec![0.0; n],
@@ -451,6 +545,9 @@ impl Controller {
             qp,
             nq,
             nchi,
+            nlat,
+            latents,
+            path_latent,
             hard_rows,
             declared: false,
             cfg: task,
@@ -478,6 +575,44 @@ impl Controller {
         self.s[i] = (frac * line.length()).clamp(0.0, line.length());
         self.lines[i] = line;
         Ok(())
+    }
+
+    /// The latent variables `χ` of `[[ppca]]` entry `j`.
+    pub fn ppca_latent(&self, j: usize) -> Option<&[f64]> {
+        self.latents.get(j).map(|l| l.chi.as_slice())
+    }
+
+    /// Sets `χ` of `[[ppca]]` entry `j` (e.g. a posterior from a partial demonstration); the
+    /// path is re-evaluated, the progress kept at its model parameter.
+    pub fn set_ppca_latent(&mut self, j: usize, chi: &[f64]) -> Result<(), ControlError> {
+        let Some(lat) = self.latents.get_mut(j) else {
+            return Err(ControlError::Input(format!("ppca {j} does not exist")));
+        };
+        if chi.len() != lat.chi.len() || chi.iter().any(|v| !v.is_finite()) {
+            return Err(ControlError::Input(format!(
+                "ppca {j}: χ needs {} finite values, got {}",
+                lat.chi.len(),
+                chi.len()
+            )));
+        }
+        lat.chi.copy_from_slice(chi);
+        let (k, a) = self.lines[lat.path].segment_at(self.s[lat.path]);
+        let line = Polyline::new(&latent_waypoints(&lat.model, &lat.chi));
+        self.s[lat.path] = line.arc_at(k, a);
+        self.lines[lat.path] = line;
+        Ok(())
+    }
+
+    /// `[[ppca]]` entry `j`'s path now, `f(s_i, χ)` at the model's points.
+    pub fn ppca_path(&self, j: usize) -> Option<Vec<[f64; 3]>> {
+        self.latents
+            .get(j)
+            .map(|l| latent_waypoints(&l.model, &l.chi))
+    }
+
+    /// The path index (in [`TickReport::paths`], [`Controller::progress`]) of `[[ppca]]` `j`.
+    pub fn ppca_path_index(&self, j: usize) -> Option<usize> {
+        self.latents.get(j).map(|l| l.path)
     }
 
     /// Effector names in the order of [`Inputs::wrench`].
@@ -553,10 +688,21 @@ impl Controller {
         }
         if self.inputs.wrench.len() != self.effs.len()
             || self.inputs.targets.len() != self.cfg.target.len()
+            || self.inputs.ppca_targets.len() != self.latents.len()
         {
             return Err(ControlError::Input(
-                "inputs resized: one wrench per effector, one entry per target".into(),
+                "inputs resized: one wrench per effector, one entry per target and per ppca".into(),
             ));
+        }
+        for (j, t) in self.inputs.ppca_targets.iter_mut().enumerate() {
+            if let Some(p) = t.take() {
+                if p.iter().any(|v| !v.is_finite()) {
+                    return Err(ControlError::Input(format!(
+                        "ppca target[{j}] is not finite"
+                    )));
+                }
+                self.latents[j].target = Some(Vector3::from(p));
+            }
         }
         // Force limit first: nothing moves above it.
         for (e, w) in self.effs.iter().zip(&self.inputs.wrench) {
@@ -657,6 +803,18 @@ impl Controller {
             self.report.paths[i].s_rate = rate;
             self.s[i] = (self.s[i] + rate * dt).clamp(0.0, self.lines[i].length());
         }
+        // Latent variables: χ += χ̇ dt, the path re-evaluated as f(s_i, χ), the progress kept at
+        // the same model parameter (segment and fraction along it).
+        let lat0 = self.nq + self.nchi;
+        for lat in &mut self.latents {
+            for (c, x) in lat.chi.iter_mut().enumerate() {
+                *x += self.qp.x[lat0 + lat.col0 + c] * dt;
+            }
+            let (k, a) = self.lines[lat.path].segment_at(self.s[lat.path]);
+            let line = Polyline::new(&latent_waypoints(&lat.model, &lat.chi));
+            self.s[lat.path] = line.arc_at(k, a);
+            self.lines[lat.path] = line;
+        }
         self.report.iterations = self.qp.iterations;
         self.report.active_hard.clear();
         for (k, h) in self.hard_rows.iter().enumerate() {
@@ -688,6 +846,9 @@ impl Controller {
         };
         let nq = self.nq;
         let nchi = self.nchi;
+        // Slack columns start after the latent ones.
+        let s0 = nq + nchi + self.nlat;
+        let lat0 = nq + nchi;
         let cfg = &self.cfg;
         let kh = cfg.limits.hard_gain;
         self.report.soft.clear();
@@ -702,12 +863,25 @@ impl Controller {
             let (pd, t) = line.at(self.s[i]);
             let err = tool.p - pd;
             let fcol = nq + i;
+            // A PPCA path: the point moves with χ too, d/dt f = t ṡ + W(u) χ̇ at the model
+            // parameter u of the progress.
+            let wu = self.path_latent[i].map(|j| {
+                let lat = &self.latents[j];
+                let (k, a) = line.segment_at(self.s[i]);
+                let u = (k as f64 + a) / (lat.model.points() - 1) as f64;
+                (lat.col0, lat.model.basis_at(u))
+            });
             for k in 0..3 {
                 let r = w.eq_row();
                 let u = axis(k);
                 w.jrow(r, e, &u, &zero);
                 w.set(r, fcol, -t[k]);
-                w.slack(r, nq + nchi);
+                if let Some((c0, wu)) = &wu {
+                    for (c, v) in wu[k].iter().enumerate() {
+                        w.set(r, lat0 + c0 + c, -v);
+                    }
+                }
+                w.slack(r, s0);
                 w.rhs(r, -p.gain * err[k]);
             }
             let f = Vector3::new(
@@ -727,7 +901,7 @@ impl Controller {
             let v_ref = (vp + p.force_gain_mps_per_n * ft).clamp(-p.max_speed_mps, vp);
             let r = w.eq_row();
             w.set(r, fcol, 1.0);
-            w.slack(r, nq + nchi);
+            w.slack(r, s0);
             w.rhs(r, v_ref);
             // Orientation along the path (optional): slerp of the waypoints' orientations at s,
             // the segment's rotation rate per metre as the feed-forward on ṡ.
@@ -748,7 +922,7 @@ impl Controller {
                     let r = w.eq_row();
                     w.jrow(r, e, &zero, &axis(k));
                     w.set(r, fcol, -w_s[k]);
-                    w.slack(r, nq + nchi);
+                    w.slack(r, s0);
                     w.rhs(r, -p.orientation_gain * er[k]);
                 }
             }
@@ -776,7 +950,7 @@ impl Controller {
             for k in 0..3 {
                 let r = w.eq_row();
                 w.jrow(r, e, &zero, &axis(k));
-                w.slack(r, nq + nchi);
+                w.slack(r, s0);
                 w.rhs(r, -o.gain * err[k]);
             }
             self.report.soft.push(SoftError {
@@ -803,7 +977,7 @@ impl Controller {
             for k in 0..3 {
                 let r = w.eq_row();
                 w.jrow(r, e, &axis(k), &zero);
-                w.slack(r, nq + nchi);
+                w.slack(r, s0);
                 w.rhs(r, -t.gain * epc[k]);
             }
             let er = rotation_error(&tool.r, &tref.rotation);
@@ -811,7 +985,7 @@ impl Controller {
                 for k in 0..3 {
                     let r = w.eq_row();
                     w.jrow(r, e, &zero, &axis(k));
-                    w.slack(r, nq + nchi);
+                    w.slack(r, s0);
                     w.rhs(r, -t.gain * er[k]);
                 }
             }
@@ -839,12 +1013,12 @@ impl Controller {
                     ferr2 += fe * fe;
                     let r = w.eq_row();
                     w.jrow(r, e, d, &zero);
-                    w.slack(r, nq + nchi);
+                    w.slack(r, s0);
                     w.rhs(r, a.gain_mps_per_n * fe);
                 } else if a.compliance_weight > 0.0 {
                     let r = w.eq_row();
                     w.jrow(r, e, d, &zero);
-                    w.slack(r, nq + nchi);
+                    w.slack(r, s0);
                     w.rhs(r, a.compliance_mps_per_n * f.dot(d));
                 }
             }
@@ -867,13 +1041,50 @@ impl Controller {
                 if let Some(i) = pc.path {
                     w.set(r, nq + i, -self.posture_rate[d]);
                 }
-                w.slack(r, nq + nchi);
+                w.slack(r, s0);
                 w.rhs(r, -pc.gain * e);
             }
             self.report.soft.push(SoftError {
                 kind: SoftKind::Posture,
                 index: 0,
                 error: e2.sqrt(),
+                rotation: 0.0,
+            });
+        }
+        // Soft: PPCA latent variables pulled to zero, the path's end driven to the target.
+        for (j, (pc, lat)) in cfg.ppca.iter().zip(&self.latents).enumerate() {
+            for (c, x) in lat.chi.iter().enumerate() {
+                let r = w.eq_row();
+                w.set(r, lat0 + lat.col0 + c, 1.0);
+                w.slack(r, s0);
+                w.rhs(r, -pc.latent_gain * x);
+            }
+            let w1 = lat.model.basis_at(1.0);
+            let end = lat.model.eval(1.0, &lat.chi);
+            let mut e2 = 0.0;
+            for (k, row) in w1.iter().enumerate() {
+                let r = w.eq_row();
+                let on = lat.target.is_some();
+                for (c, v) in row.iter().enumerate() {
+                    w.set(r, lat0 + lat.col0 + c, if on { *v } else { 0.0 });
+                }
+                w.slack(r, s0);
+                if let Some(t) = lat.target {
+                    let e = end[k] - t[k];
+                    e2 += e * e;
+                    w.rhs(r, -e / pc.time_constant_s);
+                }
+            }
+            self.report.soft.push(SoftError {
+                kind: SoftKind::PpcaTarget,
+                index: j,
+                error: e2.sqrt(),
+                rotation: 0.0,
+            });
+            self.report.soft.push(SoftError {
+                kind: SoftKind::PpcaLatent,
+                index: j,
+                error: lat.chi.iter().map(|x| x * x).sum::<f64>().sqrt(),
                 rotation: 0.0,
             });
         }
@@ -1044,6 +1255,17 @@ impl Controller {
         }
         Ok(())
     }
+}
+
+/// `f(s_i, χ)` at the model's points (the path the controller follows).
+fn latent_waypoints(model: &apprentice_contract::PpcaModel, chi: &[f64]) -> Vec<[f64; 3]> {
+    let n = model.points();
+    (0..n)
+        .map(|i| {
+            let p = model.eval(i as f64 / (n - 1) as f64, chi);
+            [p[0], p[1], p[2]]
+        })
+        .collect()
 }
 
 fn axis(k: usize) -> Vector3<f64> {

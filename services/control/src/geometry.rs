@@ -97,6 +97,12 @@ impl Polyline {
         (i, ((s - self.cum[i]) / seg).clamp(0.0, 1.0))
     }
 
+    /// Arc length at fraction `a` of segment `i` (the inverse of [`Polyline::segment_at`]).
+    pub fn arc_at(&self, i: usize, a: f64) -> f64 {
+        let i = i.min(self.cum.len().saturating_sub(2));
+        (self.cum[i] + a.clamp(0.0, 1.0) * self.segment_length(i)).clamp(0.0, self.length())
+    }
+
     /// Length of segment `i` (0 beyond the last).
     pub fn segment_length(&self, i: usize) -> f64 {
         match (self.cum.get(i), self.cum.get(i + 1)) {

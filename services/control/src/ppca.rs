@@ -3,24 +3,36 @@
 //! (stay close to what was demonstrated) and the path's end is pulled to a target with a
 //! first-order time constant (0.125 s in the paper).
 //!
-//! Here `χ` is integrated beside the QP, not inside it: per tick its two soft task functions
+//! In the controller (`[[ppca]]` in the task file, [`crate::task::PpcaConfig`]) `χ̇` are
+//! feature variables of the QP, beside `q̇` and the progress `ṡ`:
 //!
 //! ```text
-//! W(1) χ̇ = -(f(1, χ) - target) / τ     weight target_weight
-//!      χ̇ = -latent_gain · χ            weight latent_weight
+//! J_v q̇ - t(s) ṡ - W(u) χ̇ + σ = -k (p - f(u, χ))     tool attached to the path (u: s as a model parameter)
+//!                      ṡ + σ = v_ref(s)             progress: trapezoid, force hold / reverse
+//!                   W(1) χ̇ + σ = -(f(1, χ) - target) / τ
+//!                        χ̇ + σ = -k_χ χ
 //! ```
 //!
-//! are solved by the same weighted least squares the QP would apply to them
-//! (`(w_t W₁ᵀW₁ + w_χ I) χ̇ = -w_t W₁ᵀ e / τ - w_χ k_χ χ`), and the path `f(·, χ)` is handed
-//! to a `[[path]]` of the task (`Controller::set_path_waypoints`), whose rows (progress with the
-//! trapezoid, force-driven hold and reverse), orientation and limits do the rest. What this
-//! leaves out of the paper's formulation: the coupling of `χ̇` with `q̇` through the tool
-//! attachment rows (there the robot's limits can bend `χ`; here the tool follows a path that
-//! moved, within the path rows' gain).
+//! so the robot's limits (joint, workspace) bend `χ` through the attachment rows. The default
+//! task file (the paper's Table I of constraints) is [`TABLE_I_TOML`], `services/control/tasks/
+//! ppca_table1.toml`.
+//!
+//! [`PpcaReference`] is the model alone, without the robot: the same two latent task functions
+//! integrated by weighted least squares (the kinematic prediction of where the path goes).
 
 use apprentice_contract::PpcaModel;
 
-use crate::ControlError;
+use crate::{ControlError, TaskConfig, TaskError};
+
+/// The default task file for a PPCA model on iiwa14's `flange` (Table I; see the file's header).
+pub const TABLE_I_TOML: &str = include_str!("../tasks/ppca_table1.toml");
+
+/// [`TABLE_I_TOML`] with `model` in its `[[ppca]]` entry.
+pub fn default_task(model: PpcaModel) -> Result<TaskConfig, TaskError> {
+    let mut t = TaskConfig::from_toml_str(TABLE_I_TOML)?;
+    t.set_ppca_model(0, model)?;
+    Ok(t)
+}
 
 /// A PPCA model and its latent state.
 #[derive(Debug, Clone)]

@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use apprentice_contract::{AxisLock, MoveInLine, Pose, Quat, Tsr};
+use apprentice_contract::{AxisLock, MoveInLine, Pose, PpcaModel, Quat, Tsr};
 use serde::Deserialize;
 
 /// A task file that cannot be used.
@@ -66,6 +66,61 @@ pub struct TaskConfig {
     /// towards a reference configuration given per tick ([`crate::Inputs::posture`]).
     #[serde(default)]
     pub posture: Option<PostureConfig>,
+    /// PPCA path models driven inside the QP ([`crate::ppca`]): each adds a path (after the
+    /// `[[path]]` ones, in the report too) and its latent variables `χ` as feature variables.
+    #[serde(default)]
+    pub ppca: Vec<PpcaConfig>,
+}
+
+/// `[[ppca]]`: the tool point attached to `f(s, χ) = W(s) χ + b(s)` of a learned model, its
+/// latent variables `χ` feature variables of the QP pulled to zero, the path's end driven to a
+/// target given per tick ([`crate::Inputs::ppca_targets`]) with a first-order time constant,
+/// the progress along the path with the `[[path]]` trapezoid and force-driven hold / reverse.
+/// The model is not in the file: [`TaskConfig::set_ppca_model`] (from the KB or a JSON file).
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PpcaConfig {
+    pub effector: String,
+    /// The learned model (3-D tool positions); set in code, never read from the TOML.
+    #[serde(skip)]
+    pub model: Option<PpcaModel>,
+    /// Tool attachment `p - f(s, χ)`: gain (1/s) and slack weight of its three rows.
+    #[serde(default = "default_gain")]
+    pub gain: f64,
+    #[serde(default = "default_weight")]
+    pub weight: f64,
+    /// The progress row `ṡ = v_ref` (as `[[path]]`).
+    #[serde(default = "default_progress_weight")]
+    pub progress_weight: f64,
+    pub max_speed_mps: f64,
+    pub max_accel_mps2: f64,
+    #[serde(default = "default_start_speed")]
+    pub start_speed_mps: f64,
+    #[serde(default)]
+    pub force_gain_mps_per_n: f64,
+    /// Orientation along the path: empty (free), or two orientations, at `s = 0` and `s = 1`,
+    /// slerped over the model's points (each point gets its own, as `[[path]] orientations`).
+    #[serde(default)]
+    pub orientations: Vec<Quat>,
+    #[serde(default = "default_gain")]
+    pub orientation_gain: f64,
+    #[serde(default = "default_weight")]
+    pub orientation_weight: f64,
+    /// τ of the end-to-target rows `W(1) χ̇ = -(f(1, χ) - target) / τ`, s (paper: 0.125).
+    #[serde(default = "default_time_constant")]
+    pub time_constant_s: f64,
+    #[serde(default = "default_target_weight")]
+    pub target_weight: f64,
+    /// `χ̇ = -k_χ χ`: gain (1/s) and weight (small: among the `χ` that reach the target the
+    /// smallest, without biasing the end).
+    #[serde(default = "default_latent_gain")]
+    pub latent_gain: f64,
+    #[serde(default = "default_latent_weight")]
+    pub latent_weight: f64,
+    /// Regularisation `½ w |χ̇|²` of the latent columns (far below `latent_weight`, so that
+    /// `χ` relaxes at `k_χ`; `[solver] feature_weight` is the progress columns').
+    #[serde(default = "default_rate_weight")]
+    pub rate_weight: f64,
 }
 
 /// `[posture]`: `q̇ + σ = -k (q - q_ref)` per active coordinate, with a (usually small) weight:
@@ -288,6 +343,21 @@ fn default_target_speed() -> f64 {
 fn default_compliance_weight() -> f64 {
     10.0
 }
+fn default_time_constant() -> f64 {
+    0.125
+}
+fn default_target_weight() -> f64 {
+    100.0
+}
+fn default_latent_gain() -> f64 {
+    1.0
+}
+fn default_latent_weight() -> f64 {
+    1e-4
+}
+fn default_rate_weight() -> f64 {
+    1e-8
+}
 
 fn positive(field: &str, v: f64) -> Result<(), TaskError> {
     if v.is_finite() && v > 0.0 {
@@ -329,6 +399,20 @@ impl TaskConfig {
         })?;
         cfg.validate()?;
         Ok(cfg)
+    }
+
+    /// Sets the model of `[[ppca]]` entry `i` (checked: a valid model of 3-D points).
+    pub fn set_ppca_model(&mut self, i: usize, model: PpcaModel) -> Result<(), TaskError> {
+        let n = self.ppca.len();
+        let Some(p) = self.ppca.get_mut(i) else {
+            return Err(invalid(
+                format!("ppca[{i}]"),
+                format!("does not exist ({n} entries)"),
+            ));
+        };
+        check_ppca_model(i, &model)?;
+        p.model = Some(model);
+        Ok(())
     }
 
     pub fn from_file(path: &Path) -> Result<TaskConfig, TaskError> {
@@ -520,6 +604,45 @@ impl TaskConfig {
                 }
             }
         }
+        for (i, p) in self.ppca.iter().enumerate() {
+            let f = |k: &str| format!("ppca[{i}].{k}");
+            positive(&f("gain"), p.gain)?;
+            positive(&f("weight"), p.weight)?;
+            positive(&f("progress_weight"), p.progress_weight)?;
+            positive(&f("max_speed_mps"), p.max_speed_mps)?;
+            positive(&f("max_accel_mps2"), p.max_accel_mps2)?;
+            positive(&f("start_speed_mps"), p.start_speed_mps)?;
+            if p.start_speed_mps > p.max_speed_mps {
+                return Err(invalid(
+                    f("start_speed_mps"),
+                    format!("must be <= max_speed_mps ({})", p.max_speed_mps),
+                ));
+            }
+            non_negative(&f("force_gain_mps_per_n"), p.force_gain_mps_per_n)?;
+            if !(p.orientations.is_empty() || p.orientations.len() == 2) {
+                return Err(invalid(
+                    f("orientations"),
+                    format!(
+                        "needs none or two (at s = 0 and s = 1), got {}",
+                        p.orientations.len()
+                    ),
+                ));
+            }
+            for (j, q) in p.orientations.iter().enumerate() {
+                q.checked()
+                    .map_err(|e| invalid(format!("ppca[{i}].orientations[{j}]"), e))?;
+            }
+            positive(&f("orientation_gain"), p.orientation_gain)?;
+            positive(&f("orientation_weight"), p.orientation_weight)?;
+            positive(&f("time_constant_s"), p.time_constant_s)?;
+            positive(&f("target_weight"), p.target_weight)?;
+            positive(&f("latent_gain"), p.latent_gain)?;
+            positive(&f("latent_weight"), p.latent_weight)?;
+            positive(&f("rate_weight"), p.rate_weight)?;
+            if let Some(m) = &p.model {
+                check_ppca_model(i, m)?;
+            }
+        }
         for (i, t) in self.line_tube.iter().enumerate() {
             finite3(&format!("line_tube[{i}].start"), &t.start)?;
             finite3(&format!("line_tube[{i}].end"), &t.end)?;
@@ -543,4 +666,36 @@ impl TaskConfig {
         }
         Ok(())
     }
+}
+
+fn check_ppca_model(i: usize, m: &PpcaModel) -> Result<(), TaskError> {
+    let field = format!("ppca[{i}].model");
+    m.validate()
+        .map_err(|e| invalid(field.clone(), format!("model `{}`: {e}", m.name)))?;
+    if m.dim != 3 {
+        return Err(invalid(
+            field,
+            format!(
+                "model `{}` has dim {} (tool positions need 3)",
+                m.name, m.dim
+            ),
+        ));
+    }
+    let len: f64 = m
+        .mean
+        .windows(2)
+        .map(|w| {
+            (0..3)
+                .map(|k| (w[1][k] - w[0][k]).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        })
+        .sum();
+    if len < 1e-6 {
+        return Err(invalid(
+            field,
+            format!("model `{}`: mean path length is zero", m.name),
+        ));
+    }
+    Ok(())
 }

@@ -328,6 +328,7 @@ fn task_for_plan(
         tsr: Vec::new(),
         axis_lock: Vec::new(),
         line_tube: Vec::new(),
+        ppca: Vec::new(),
         posture: Some(PostureConfig {
             gain: cfg.gain,
             weight: cfg.posture_weight,
