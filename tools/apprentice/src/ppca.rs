@@ -54,6 +54,9 @@ enum PpcaCommand {
         /// One JSON object instead of the table.
         #[arg(long)]
         json: bool,
+        /// The model's path bent alone (no robot, no simulator), as before the closed loop.
+        #[arg(long)]
+        kinematic: bool,
     },
     /// Print a model's summary and plot its mean, variance and basis functions as a PNG.
     Show {
@@ -153,11 +156,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             println!("wrote {}", out.display());
             Ok(())
         }
-        PpcaCommand::Experiment { demos, seed, json } => {
+        PpcaCommand::Experiment {
+            demos,
+            seed,
+            json,
+            kinematic,
+        } => {
             if demos.iter().any(|&n| n < 2) {
                 anyhow::bail!("--demos: every count must be >= 2");
             }
-            let res = crate::ppca_experiment::run(&demos, seed)?;
+            let res = crate::ppca_experiment::run(&demos, seed, kinematic)?;
             // Insertion by force is not run in this version: nothing attempted.
             let out = serde_json::json!({
                 "models": res,
@@ -172,10 +180,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     6 => "18",
                     _ => "-",
                 };
-                println!("demos  targets  successes (ours, kinematic)  paper (Table II)");
+                let how = if kinematic {
+                    "kinematic"
+                } else {
+                    "closed loop"
+                };
+                println!("demos  targets  successes (ours, {how:>11})  paper (Table II)");
                 for r in &res {
                     println!(
-                        "{:>5}  {:>7}  {:>27}  {:>16}",
+                        "{:>5}  {:>7}  {:>29}  {:>16}",
                         r.demos,
                         r.targets,
                         r.successes,

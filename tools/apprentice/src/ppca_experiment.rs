@@ -1,5 +1,7 @@
 //! `apprentice ppca experiment`: the generalisation experiment of the paper's Table II, in
-//! process and kinematic (the model's path, not yet the closed loop on the robot).
+//! process: iiwa14 in the simulator (lock step, 200 Hz) driven by the controller with the
+//! model inside its QP (`[[ppca]]`, the Table I task file); success measured on the executed
+//! tool path. `--kinematic` keeps the earlier version (the model's path bent alone).
 //!
 //! Scene (metres, robot base frame of iiwa14): a pick area around (0.45, -0.40, 0.20); a wall
 //! across y in [-0.05, 0.05] up to z = 0.32 between it and the workspace rectangle x in
@@ -22,7 +24,12 @@
 //! axis.
 
 use apprentice_control::ppca::PpcaReference;
+use apprentice_control::{Controller, Outcome, TaskConfig};
+use apprentice_lcmtypes::apprentice::joint_command_t;
 use apprentice_ppca::{Components, LearnConfig};
+use apprentice_robot::nalgebra::{Isometry3, UnitQuaternion, Vector3};
+use apprentice_robot::Robot;
+use apprentice_sim::{Sim, SimConfig};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -180,6 +187,130 @@ pub fn bent_path(
         .collect())
 }
 
+/// Control period of the closed loop (s) and the simulator's step (µs).
+const DT: f64 = 0.005;
+const DT_US: i64 = 5_000;
+
+/// iiwa14 in the simulator (the `extract` scene's objects, no contact: joints at their
+/// velocity caps), tool pointing down at the pick area's start, ready for a run.
+pub struct Cell {
+    robot: Robot,
+    sim: Sim,
+    /// The configuration every run starts from.
+    q0: Vec<f64>,
+}
+
+fn command(robot: &Robot, q: &[f64]) -> joint_command_t {
+    let dofs = robot.model.dofs();
+    joint_command_t {
+        num_joints: q.len() as i32,
+        joint_names: dofs.iter().map(|d| d.name.clone()).collect(),
+        positions: q.to_vec(),
+        max_velocity: vec![0.0; q.len()],
+        ..Default::default()
+    }
+}
+
+impl Cell {
+    /// Drives the tool from the nominal posture to `start` with the flange's z axis down
+    /// (a `[[target]]` task through the simulator), up to 10 s.
+    pub fn new(start: [f64; 3]) -> anyhow::Result<Cell> {
+        let robot = Robot::load("iiwa14")?;
+        let mut scene = apprentice_sim::scene::load("extract")?;
+        scene.table_z = None;
+        let mut sim = Sim::new(robot.clone(), scene, SimConfig::default())?;
+        let task = TaskConfig::from_toml_str(
+            "[limits]\nvelocity_scale = 0.5\n[[target]]\neffector = \"flange\"\nmax_speed_mps = 0.2\n",
+        )?;
+        let mut ctl = Controller::new(&robot, task)?;
+        let down = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
+        let goal = Isometry3::from_parts(Vector3::from(start).into(), down);
+        for _ in 0..2000 {
+            ctl.inputs.targets[0] = Some(apprentice_contract::Pose::from_iso(&goal));
+            let q = sim.q().to_vec();
+            if let Outcome::Stop(s) = ctl.tick(&q, DT)? {
+                anyhow::bail!("moving to the start: {s:?}");
+            }
+            let next: Vec<f64> = q
+                .iter()
+                .zip(&ctl.report().qdot)
+                .map(|(a, v)| a + v * DT)
+                .collect();
+            sim.command_joints(&command(&robot, &next))?;
+            sim.step(DT_US)?;
+            let e = ctl.report().soft[0];
+            if e.error < 2e-4 && e.rotation < 1e-3 {
+                break;
+            }
+        }
+        let p = sim
+            .effector_pose("flange")
+            .ok_or_else(|| anyhow::anyhow!("iiwa14 has no flange"))?;
+        let miss = (p.translation.vector - Vector3::from(start)).norm();
+        if miss > 1e-3 {
+            anyhow::bail!("the tool did not reach the start ({miss} m off)");
+        }
+        let q0 = sim.q().to_vec();
+        Ok(Cell { robot, sim, q0 })
+    }
+
+    /// One run: the model's path end driven to `hole` (the perceived hole, table height),
+    /// the tool on `f(s, χ)` to the path's end (at most 20 s); the executed tool positions.
+    pub fn run(
+        &mut self,
+        model: &apprentice_contract::PpcaModel,
+        hole: [f64; 3],
+    ) -> anyhow::Result<Vec<P3>> {
+        self.sim.command_joints(&command(&self.robot, &self.q0))?;
+        for _ in 0..400 {
+            self.sim.step(DT_US)?;
+            if self.sim.q() == self.q0.as_slice() {
+                break;
+            }
+        }
+        // Table I, with the tool's axis (not its whole orientation) held down: a hard axis
+        // lock leaves the yaw free, which the sweep from the pick area (y = -0.4) to the
+        // rectangle needs (a fixed yaw drives the wrist into its joint limit half-way).
+        let mut task = apprentice_control::ppca::default_task(model.clone())?;
+        task.orientation.clear();
+        task.axis_lock
+            .push(apprentice_control::task::AxisLockConfig {
+                effector: "flange".into(),
+                goal: apprentice_contract::Pose::default(),
+                constraint: apprentice_contract::AxisLock {
+                    effector_axis: [0.0, 0.0, 1.0],
+                    frame_axis: [0.0, 0.0, -1.0],
+                    relation: apprentice_contract::AxisRelation::Parallel,
+                    tolerance_rad: 0.02,
+                },
+            });
+        let mut ctl = Controller::new(&self.robot, task)?;
+        ctl.inputs.ppca_targets[0] = Some(hole);
+        let mut out = Vec::new();
+        for _ in 0..4000 {
+            let q = self.sim.q().to_vec();
+            if let Outcome::Stop(s) = ctl.tick(&q, DT)? {
+                anyhow::bail!("run stopped: {s:?}");
+            }
+            let next: Vec<f64> = q
+                .iter()
+                .zip(&ctl.report().qdot)
+                .map(|(a, v)| a + v * DT)
+                .collect();
+            self.sim.command_joints(&command(&self.robot, &next))?;
+            self.sim.step(DT_US)?;
+            if let Some(p) = self.sim.effector_pose("flange") {
+                let v = p.translation.vector;
+                out.push([v.x, v.y, v.z]);
+            }
+            if ctl.paths_done(1e-3) {
+                break;
+            }
+        }
+        Ok(out)
+    }
+}
+
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct ModelResult {
     pub demos: usize,
@@ -187,8 +318,9 @@ pub struct ModelResult {
     pub successes: usize,
 }
 
-/// Models from the first N demonstrations of the seed's set, for each N in `counts`.
-pub fn run(counts: &[usize], seed: u64) -> anyhow::Result<Vec<ModelResult>> {
+/// Models from the first N demonstrations of the seed's set, for each N in `counts`; closed
+/// loop through the simulator unless `kinematic`.
+pub fn run(counts: &[usize], seed: u64, kinematic: bool) -> anyhow::Result<Vec<ModelResult>> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let tg = targets(&mut rng);
     let max = counts.iter().copied().max().unwrap_or(0);
@@ -201,6 +333,18 @@ pub fn run(counts: &[usize], seed: u64) -> anyhow::Result<Vec<ModelResult>> {
             demonstration(&mut rng, hole)
         })
         .collect();
+    let mut cell = if kinematic {
+        None
+    } else {
+        // Every run starts at the demonstrations' mean start.
+        let mut st = [0.0; 3];
+        for d in &demos {
+            for (c, v) in st.iter_mut().zip(&d[0]) {
+                *c += v / demos.len() as f64;
+            }
+        }
+        Some(Cell::new(st)?)
+    };
     counts
         .iter()
         .map(|&n| {
@@ -214,7 +358,11 @@ pub fn run(counts: &[usize], seed: u64) -> anyhow::Result<Vec<ModelResult>> {
             )?;
             let mut ok = 0;
             for t in &tg {
-                if enters_through_top(&bent_path(&model, *t)?, *t) {
+                let path = match cell.as_mut() {
+                    Some(c) => c.run(&model, [t[0], t[1], TABLE_Z])?,
+                    None => bent_path(&model, *t)?,
+                };
+                if enters_through_top(&path, *t) {
                     ok += 1;
                 }
             }

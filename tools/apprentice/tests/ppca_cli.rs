@@ -146,7 +146,8 @@ fn a_bad_demo_file_is_named() {
 
 #[test]
 fn the_table_ii_experiment_prints_its_json() {
-    // Short version of the README's run: seed 1, models from 4 and 6 demonstrations.
+    // Short version of the README's run: seed 1, models from 4 and 6 demonstrations, closed
+    // loop (iiwa14 in the simulator through the controller).
     let out = apprentice(&[
         "ppca",
         "experiment",
@@ -175,6 +176,20 @@ fn the_table_ii_experiment_prints_its_json() {
         .collect();
     assert_eq!(got, vec![(4, 18, 18), (6, 18, 18)]);
     assert_eq!(v["insertions"]["attempted"], 0);
+    // The model's path alone (--kinematic): seed 1 reaches every target too.
+    let out = apprentice(&[
+        "ppca",
+        "experiment",
+        "--demos",
+        "4",
+        "--seed",
+        "1",
+        "--json",
+        "--kinematic",
+    ]);
+    assert!(out.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["models"][0]["successes"], 18);
     let out = apprentice(&["ppca", "experiment", "--demos", "1", "--seed", "1"]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--demos: every count must be >= 2"));
