@@ -219,7 +219,6 @@ impl<'r> Problem<'r> {
                 self.robot,
                 &self.layout,
                 &traj,
-                &mut ws.state,
                 &mut pieces,
                 want_report.then_some(&mut report),
             )?;

@@ -443,3 +443,94 @@ fn the_two_arms_plans_avoid_each_other() {
             && sides.contains(&Some("right"))
     }));
 }
+
+/// A 4 cm box `gap` from `link` at the configuration `q`: placed 0.3 m out from the link's
+/// origin along `dir`, then moved along the witness normal until that link's distance is `gap`.
+fn box_beside(
+    robot: &Robot,
+    q: &[f64],
+    link: &str,
+    dir: Vector3<f64>,
+    gap: f64,
+) -> CollisionObject {
+    let m = &robot.model;
+    let mut st = m.new_state();
+    m.forward_kinematics(q, &mut st).unwrap();
+    let l = m.frame_id(link).unwrap();
+    let mut at = st.translation(l).unwrap() + 0.3 * dir;
+    let (s, fix) = Primitive::Box {
+        size: [0.04, 0.04, 0.04],
+    }
+    .parry_shape();
+    for _ in 0..20 {
+        let pose = RPose {
+            rotation: apprentice_robot::nalgebra::Matrix3::identity(),
+            translation: at,
+        }
+        .compose(&fix);
+        let p = robot
+            .collision
+            .link_shape_proximity(&st, l, &s, &pose, 2.0, 1.0)
+            .unwrap();
+        if (p.distance - gap).abs() < 1e-7 {
+            break;
+        }
+        at -= p.normal * (p.distance - gap);
+    }
+    boxed("box", [0.04, 0.04, 0.04], at, UnitQuaternion::identity())
+}
+
+/// "Do not get worse": a pair already closer than the margin at the start (knot 0, which no
+/// plan can move) keeps the distance it starts at. A box 3 mm from the fixed base link made every
+/// plan infeasible (1 cm margin, distance constant); now the plan solves and the report says the
+/// pair started under the margin. A box 4 mm from link 3, which the plan moves: the dense check
+/// never sees it closer than it started (less the between-check allowance).
+#[test]
+fn a_pair_starting_inside_the_margin_is_kept_no_closer() {
+    let r = Robot::load("iiwa14").unwrap();
+    let mut req = support::request("pose_targets", 0);
+    req.num_knots = 6;
+    for (link, gap) in [("iiwa_link_0", 0.003), ("iiwa_link_3", 0.004)] {
+        // The first side where the box is nearest to that link.
+        let still = [req.start.clone(), req.start.clone()];
+        let ob = [
+            Vector3::x(),
+            -Vector3::x(),
+            Vector3::y(),
+            -Vector3::y(),
+            Vector3::z(),
+        ]
+        .into_iter()
+        .map(|dir| box_beside(&r, &req.start, link, dir, gap))
+        .find(|ob| {
+            let (d0, _) = clearance(&r, &still, std::slice::from_ref(ob));
+            (d0 - gap).abs() < 1e-4
+        })
+        .expect("a side of the link with room for the box");
+        let mut with = req.clone();
+        with.collision = Some(CollisionRequest {
+            self_collision: false,
+            objects: vec![ob.clone()],
+            ..Default::default()
+        });
+        let p = plan(&r, &with, &NoClock).unwrap();
+        assert!(solved(&p), "{link}: {:?}", p.status);
+        let (d, pair) = clearance(&r, &p.q, std::slice::from_ref(&ob));
+        assert!(d > gap - 0.002, "{link}: {d} at {pair}, started at {gap}");
+        assert!(
+            p.report
+                .residuals
+                .iter()
+                .any(|e| e.constraint == "collision"
+                    && e.frame == link
+                    && e.satisfied
+                    && e.detail.contains("kept no closer")),
+            "{link}: {:?}",
+            p.report
+                .residuals
+                .iter()
+                .filter(|e| e.constraint == "collision")
+                .collect::<Vec<_>>()
+        );
+    }
+}

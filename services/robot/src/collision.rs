@@ -207,9 +207,11 @@ pub struct Proximity {
     pub normal: Vector3<f64>,
 }
 
-/// The parry pose of a [`Pose`].
+/// The parry pose of a [`Pose`]. Its rotation is taken as orthonormal (Shepperd's direct
+/// conversion, then normalised): `UnitQuaternion::from_matrix`'s iterative nearest-rotation
+/// search took a third of a collision-aware plan's time.
 pub fn to_parry(p: &Pose) -> DPose3 {
-    let q = UnitQuaternion::from_matrix(&p.rotation);
+    let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(p.rotation));
     DPose3::from_parts(
         DVec3::new(p.translation.x, p.translation.y, p.translation.z),
         DQuat::from_xyzw(q.i, q.j, q.k, q.w),

@@ -449,6 +449,37 @@ impl Model {
         out
     }
 
+    /// Lever arms of the points rigidly attached to `frame` within `reach` of its origin: per
+    /// coordinate on its chain (in `q` order), a bound `L_j` on `|∂p/∂q_j|` valid in every
+    /// configuration (for a revolute coordinate the largest distance such a point can have from
+    /// its axis, by the triangle inequality over the chain's origin offsets and the prismatic
+    /// coordinates' ranges; 1 for a prismatic one). Along the straight joint-space motion
+    /// `q(s) = q_a + s (q_b − q_a)` every such point moves by at most `s Σ_j |Δq_j| L_j`, the
+    /// bound of conservative advancement (Schwarzer, Saha and Latombe, 2005). Infinite when a
+    /// prismatic coordinate between the axis and the frame is unbounded. Empty for a foreign id.
+    pub fn lever_arms(&self, frame: FrameId, reach: f64) -> Vec<(usize, f64)> {
+        let mut out = Vec::new();
+        let mut b = self.frame_body.get(frame.0).copied().unwrap_or(NO_PARENT);
+        let mut arm = reach;
+        while b != NO_PARENT {
+            let body = &self.bodies[b];
+            if let Some(d) = body.dof {
+                match body.motion {
+                    Motion::Revolute { .. } => out.push((d, arm)),
+                    Motion::Prismatic { .. } => {
+                        out.push((d, 1.0));
+                        arm += self.lower[d].abs().max(self.upper[d].abs());
+                    }
+                    Motion::Fixed => {}
+                }
+            }
+            arm += body.origin_pos.norm();
+            b = body.parent;
+        }
+        out.sort_unstable_by_key(|&(d, _)| d);
+        out
+    }
+
     /// Lower position limits, in `q` order.
     pub fn lower_limits(&self) -> &[f64] {
         &self.lower

@@ -257,3 +257,61 @@ fn wrong_sizes_are_errors_not_panics() {
         })
     );
 }
+
+/// `Model::lever_arms` bounds the motion of every point near a frame along a straight joint-space
+/// motion (conservative advancement): over 40 random segments per robot, every frame, points up to
+/// 0.2 m from its origin, 64 steps per segment, `|p(s) − p(0)| <= s Σ |Δq_j| L_j`; and the bound
+/// is not vacuous (finite, and within 20x of the largest motion seen).
+#[test]
+fn lever_arms_bound_the_motion_of_points_near_a_frame() {
+    let reach = 0.2;
+    for name in ROBOTS {
+        let robot = Robot::load(name).unwrap();
+        let m = &robot.model;
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let (mut sa, mut ss) = (m.new_state(), m.new_state());
+        let mut worst_ratio: f64 = 0.0;
+        for _ in 0..40 {
+            let qa = random_q(m, &mut rng);
+            let qb = random_q(m, &mut rng);
+            m.forward_kinematics(&qa, &mut sa).unwrap();
+            for frame in m.frames() {
+                let id = m.frame_id(&frame.name).unwrap();
+                let bound: f64 = m
+                    .lever_arms(id, reach)
+                    .iter()
+                    .map(|&(d, l)| (qb[d] - qa[d]).abs() * l)
+                    .sum();
+                assert!(bound.is_finite(), "{name} {}", frame.name);
+                let dir = Vector3::new(
+                    rng.gen_range(-1.0..1.0),
+                    rng.gen_range(-1.0..1.0),
+                    rng.gen_range(-1.0..1.0),
+                );
+                let local = dir.normalize() * reach * rng.gen_range(0.0..=1.0);
+                let pa = sa.pose(id).unwrap();
+                let p0 = pa.translation + pa.rotation * local;
+                for i in 1..=64 {
+                    let s = i as f64 / 64.0;
+                    let q: Vec<f64> = qa.iter().zip(&qb).map(|(a, b)| a + s * (b - a)).collect();
+                    m.forward_kinematics(&q, &mut ss).unwrap();
+                    let ps = ss.pose(id).unwrap();
+                    let moved = (ps.translation + ps.rotation * local - p0).norm();
+                    assert!(
+                        moved <= s * bound + 1e-9,
+                        "{name} {} s={s}: moved {moved} > {}",
+                        frame.name,
+                        s * bound
+                    );
+                    if bound > 1e-9 {
+                        worst_ratio = worst_ratio.max(moved / (s * bound));
+                    }
+                }
+            }
+        }
+        assert!(
+            worst_ratio > 0.05,
+            "{name}: the bound is 20x loose or more ({worst_ratio})"
+        );
+    }
+}

@@ -9,11 +9,22 @@
 //! links against each other (its allowed-collision list applies). Contacts a step needs are
 //! allowed by the request's `allowed` entries at their knots only.
 //!
-//! Between two knots the motion is checked at interpolated configurations
-//! `q(s) = (1 − s) q_{k−1} + s q_k`, as many as keep every shape's motion between two checks under
-//! `max_step_m` (bounded by its origin's displacement plus its bounding radius times the rotation
-//! angle), so a fast motion cannot jump through a thin wall; such a check's gradient is split
-//! between the two knots by `1 − s` and `s`.
+//! Between two knots the motion `q(s) = (1 − s) q_{k−1} + s q_k` is checked per pair, with a
+//! broad phase first (conservative advancement, Schwarzer, Saha and Latombe, 2005): every body's
+//! points move by at most `s Σ_j |Δq_j| L_j` along the segment ([`apprentice_robot::Model::lever_arms`], a bound
+//! valid in every configuration), so a pair whose lower bound (bounding spheres, or a sphere's
+//! distance to a world object) at both knots stays beyond the margin plus the check distance
+//! over the whole segment is not queried at all. The other pairs are checked at as many
+//! interpolated configurations as keep their own motion between two checks under `max_step_m`
+//! (a power of two, at most 64, shared grid), skipping each check whose lower bound from the
+//! last one is still out of range; a check's gradient is split between the two knots by `1 − s`
+//! and `s`. Of a pair's checks on a segment the subproblem gets the one at the knot and each
+//! closer local minimum between knots (TrajOpt's one constraint per pair and step, not one per
+//! check), so a fast motion still cannot jump through a thin wall.
+//!
+//! A pair that starts (at knot 0, which the plan cannot move) closer than the margin keeps the
+//! distance it starts at instead ("do not get worse"): an arm the step holds still beside a wall
+//! would otherwise make every plan infeasible.
 //!
 //! Unlike the other modules this term is not measured at one frame site (the [`super::Linearize`]
 //! trait's [`crate::geom::FrameEval`]): a pair needs two frames' Jacobians at the witness points,
@@ -22,9 +33,10 @@
 
 use apprentice_contract::collision::{AllowedContact, CollisionRequest, CollisionShape};
 use apprentice_contract::{PlanRequest, ResidualEntry};
+use apprentice_robot::collision::parry::glamx::{DPose3, DVec3};
 use apprentice_robot::collision::parry::shape::SharedShape;
-use apprentice_robot::collision::{proximity, Primitive, Proximity};
-use apprentice_robot::nalgebra::{Matrix6xX, UnitQuaternion};
+use apprentice_robot::collision::{proximity, to_parry, Primitive, Proximity};
+use apprentice_robot::nalgebra::{Matrix6xX, Vector3};
 use apprentice_robot::{FrameId, KinematicState, Pose, Robot};
 
 use crate::layout::{Layout, Piece};
@@ -39,8 +51,41 @@ pub(crate) struct Object {
     shape: SharedShape,
     /// Primitive-to-parry fix composed with the request's pose (world, or in `holder`'s frame).
     pose: Pose,
+    /// `pose` as parry's, for the broad phase of a world object.
+    parry_pose: DPose3,
     radius: f64,
     pub holder: Option<FrameId>,
+}
+
+/// What the broad phase knows of one body (a link with geometry or an object).
+struct Bounds {
+    /// The frame that moves it (None: fixed in the world).
+    frame: Option<FrameId>,
+    /// Lever arms of its points ([`apprentice_robot::Model::lever_arms`]).
+    levers: Vec<(usize, f64)>,
+    /// Bounding spheres (centre in the frame's coordinates, or the world's; radius).
+    spheres: Vec<(Vector3<f64>, f64)>,
+}
+
+/// A checked pair.
+struct Pair {
+    a: Body,
+    b: Body,
+    /// Indices into [`CollisionTerm::bounds`].
+    ba: usize,
+    bb: usize,
+    /// The allowed entries (indices into `allowed`) that may lift it.
+    lifts: Vec<usize>,
+    /// The distance it keeps: the margin, or its distance at the start when that is smaller.
+    floor: f64,
+}
+
+/// One check of a pair on a segment.
+struct Check {
+    /// Grid index (the knot is the grid's size).
+    i: usize,
+    s: f64,
+    p: Proximity,
 }
 
 /// One side of a pair.
@@ -56,10 +101,10 @@ pub(crate) struct CollisionTerm {
     check: f64,
     max_step: f64,
     objects: Vec<Object>,
-    /// Pairs to check, with the allowed entries (indices into `allowed`) that may lift them.
-    pairs: Vec<(Body, Body, Vec<usize>)>,
+    pairs: Vec<Pair>,
     allowed: Vec<AllowedContact>,
-    links: Vec<FrameId>,
+    /// Per link of the robot's collision model (in its order), then per object.
+    bounds: Vec<Bounds>,
 }
 
 fn invalid(field: String, reason: impl Into<String>) -> PlanError {
@@ -145,15 +190,16 @@ impl CollisionTerm {
             };
             let prim = primitive(&o.shape);
             let (shape, fix) = prim.parry_shape();
+            let pose = pose.compose(&fix);
             objects.push(Object {
                 name: o.name.clone(),
                 shape,
-                pose: pose.compose(&fix),
+                parry_pose: to_parry(&pose),
+                pose,
                 radius: prim.bounding_radius(),
                 holder,
             });
         }
-        let link_name = |f: FrameId| m.frame(f).map(|x| x.name.as_str()).unwrap_or("");
         for (i, a) in c.allowed.iter().enumerate() {
             for (side, pat) in [("a", &a.a), ("b", &a.b)] {
                 let known = |name: &str| match pat.strip_suffix('*') {
@@ -204,33 +250,76 @@ impl CollisionTerm {
                 pairs.push((Body::Link(a), Body::Link(b)));
             }
         }
-        let name_of = |b: Body| match b {
-            Body::Link(f) => link_name(f).to_string(),
-            Body::Object(i) => objects[i].name.clone(),
-        };
-        let pairs = pairs
-            .into_iter()
-            .map(|(a, b)| {
-                let (na, nb) = (name_of(a), name_of(b));
-                let lifts = c
-                    .allowed
+        let mut bounds: Vec<Bounds> = links
+            .iter()
+            .map(|&l| {
+                let spheres: Vec<(Vector3<f64>, f64)> = cm
+                    .shapes_of(l)
                     .iter()
-                    .enumerate()
-                    .filter(|(_, e)| e.matches(&na, &nb))
-                    .map(|(i, _)| i)
+                    .map(|&i| {
+                        let s = &cm.shapes()[i];
+                        (s.origin.translation, s.primitive.bounding_radius())
+                    })
                     .collect();
-                (a, b, lifts)
+                let reach = spheres
+                    .iter()
+                    .map(|(c, r)| c.norm() + r)
+                    .fold(0.0, f64::max);
+                Bounds {
+                    frame: Some(l),
+                    levers: m.lever_arms(l, reach),
+                    spheres,
+                }
             })
             .collect();
-        Ok(Some(CollisionTerm {
+        for o in &objects {
+            let centre = o.pose.translation;
+            bounds.push(Bounds {
+                frame: o.holder,
+                levers: o
+                    .holder
+                    .map(|h| m.lever_arms(h, centre.norm() + o.radius))
+                    .unwrap_or_default(),
+                spheres: vec![(centre, o.radius)],
+            });
+        }
+        let bound_of = |b: Body| match b {
+            Body::Link(f) => links.iter().position(|&l| l == f).unwrap_or(0),
+            Body::Object(i) => links.len() + i,
+        };
+        let mut term = CollisionTerm {
             margin: c.margin_m,
             check: c.check_distance_m,
             max_step: c.max_step_m,
             objects,
-            pairs,
+            pairs: Vec::new(),
             allowed: c.allowed.clone(),
-            links,
-        }))
+            bounds,
+        };
+        let mut start = m.new_state();
+        m.forward_kinematics(&req.start, &mut start)?;
+        for (a, b) in pairs {
+            let (na, nb) = (term.name(robot, a), term.name(robot, b));
+            let lifts = c
+                .allowed
+                .iter()
+                .enumerate()
+                .filter(|(_, e)| e.matches(&na, &nb))
+                .map(|(i, _)| i)
+                .collect();
+            let floor = term
+                .pair(robot, &start, a, b, term.margin)
+                .map_or(term.margin, |p| p.distance.min(term.margin));
+            term.pairs.push(Pair {
+                a,
+                b,
+                ba: bound_of(a),
+                bb: bound_of(b),
+                lifts,
+                floor,
+            });
+        }
+        Ok(Some(term))
     }
 
     fn name(&self, robot: &Robot, b: Body) -> String {
@@ -330,36 +419,43 @@ impl CollisionTerm {
         Ok(g)
     }
 
-    /// How many checks the motion from `qa` to `qb` needs (1: the knot alone).
-    fn substeps(&self, robot: &Robot, sa: &KinematicState, sb: &KinematicState) -> usize {
-        if self.max_step <= 0.0 {
-            return 1;
-        }
-        let cm = &robot.collision;
-        let mut sweep: f64 = 0.0;
-        let mut moved = |f: FrameId, r: f64| {
-            if let (Ok(pa), Ok(pb)) = (sa.pose(f), sb.pose(f)) {
-                let rot = UnitQuaternion::from_matrix(&(pa.rotation.transpose() * pb.rotation));
-                sweep = sweep.max((pb.translation - pa.translation).norm() + r * rot.angle());
-            }
+    /// A lower bound of the pair's distance at the state: a world object's distance to each
+    /// bounding sphere of the other body, or the gap between the two bodies' bounding spheres.
+    fn lower_bound(&self, st: &KinematicState, pair: &Pair) -> f64 {
+        let centre = |b: &Bounds, c: &Vector3<f64>| match b.frame {
+            Some(f) => st.pose(f).map_or(*c, |p| p.translation + p.rotation * c),
+            None => *c,
         };
-        for &l in &self.links {
-            let r = cm
-                .shapes_of(l)
+        let (ba, bb) = (&self.bounds[pair.ba], &self.bounds[pair.bb]);
+        let world = |b: Body| match b {
+            Body::Object(i) if self.objects[i].holder.is_none() => Some(&self.objects[i]),
+            _ => None,
+        };
+        let (obj, other) = match (world(pair.a), world(pair.b)) {
+            (Some(o), _) => (Some(o), bb),
+            (_, Some(o)) => (Some(o), ba),
+            _ => (None, bb),
+        };
+        if let Some(o) = obj {
+            return other
+                .spheres
                 .iter()
-                .map(|&i| {
-                    let s = &cm.shapes()[i];
-                    s.origin.translation.norm() + s.primitive.bounding_radius()
+                .map(|(c, r)| {
+                    let w = centre(other, c);
+                    o.shape
+                        .distance_to_point(&o.parry_pose, DVec3::new(w.x, w.y, w.z), true)
+                        - r
                 })
-                .fold(0.0, f64::max);
-            moved(l, r);
+                .fold(f64::INFINITY, f64::min);
         }
-        for o in &self.objects {
-            if let Some(h) = o.holder {
-                moved(h, o.pose.translation.norm() + o.radius);
+        let mut best = f64::INFINITY;
+        for (ca, ra) in &ba.spheres {
+            let wa = centre(ba, ca);
+            for (cb, rb) in &bb.spheres {
+                best = best.min((wa - centre(bb, cb)).norm() - ra - rb);
             }
         }
-        ((sweep / self.max_step).ceil() as usize).clamp(1, MAX_SUBSTEPS)
+        best
     }
 
     /// Appends the pieces at every knot and between knots, and (with `report`) one `collision`
@@ -370,42 +466,132 @@ impl CollisionTerm {
         robot: &Robot,
         layout: &Layout,
         traj: &[Vec<f64>],
-        st: &mut KinematicState,
         pieces: &mut Vec<Piece>,
         report: Option<&mut Vec<ResidualEntry>>,
     ) -> Result<(), PlanError> {
         let m = &robot.model;
         let n = m.dof_count();
         let mut jac = Matrix6xX::zeros(n);
-        let mut prev = m.new_state();
         let mut entries = Vec::new();
-        let max = self.margin + self.check;
-        m.forward_kinematics(&traj[0], &mut prev)?;
+        let range = self.margin + self.check;
+        let mut knots = Vec::with_capacity(traj.len());
+        for q in traj {
+            let mut st = m.new_state();
+            m.forward_kinematics(q, &mut st)?;
+            knots.push(st);
+        }
         let mut q = vec![0.0; n];
+        let mut active = Vec::new();
+        let mut checks = Vec::new();
         for kk in 1..traj.len() {
-            m.forward_kinematics(&traj[kk], st)?;
-            let steps = self.substeps(robot, &prev, st);
-            // Closest check of each pair on the motion into this knot: (distance, s).
-            let mut closest: Vec<Option<(f64, f64)>> = vec![None; self.pairs.len()];
-            for i in 1..=steps {
-                let s = i as f64 / steps as f64;
-                if i < steps {
-                    for (j, x) in q.iter_mut().enumerate() {
-                        *x = (1.0 - s) * traj[kk - 1][j] + s * traj[kk][j];
-                    }
-                    m.forward_kinematics(&q, &mut prev)?;
+            let (sa, sb) = (&knots[kk - 1], &knots[kk]);
+            let motion: Vec<f64> = self
+                .bounds
+                .iter()
+                .map(|b| {
+                    b.levers
+                        .iter()
+                        .map(|&(d, l)| (traj[kk][d] - traj[kk - 1][d]).abs() * l)
+                        .sum()
+                })
+                .collect();
+            // Broad phase: the pairs that can come within range on this segment, with their
+            // lower bounds at both knots, motion bound and number of checks.
+            active.clear();
+            let mut grid = 1;
+            for (pi, pair) in self.pairs.iter().enumerate() {
+                if pair.lifts.iter().any(|&e| self.allowed[e].at_knot(kk)) {
+                    continue;
                 }
-                let at = if i < steps { &prev } else { &*st };
-                for (pi, (a, b, lifts)) in self.pairs.iter().enumerate() {
-                    if lifts.iter().any(|&e| self.allowed[e].at_knot(kk)) {
+                let mm = motion[pair.ba] + motion[pair.bb];
+                let g1 = self.lower_bound(sb, pair);
+                let (g0, checks_needed) = if self.max_step > 0.0 {
+                    let g0 = self.lower_bound(sa, pair);
+                    let need = (mm / self.max_step).ceil();
+                    let need = if need.is_finite() {
+                        (need as usize).clamp(1, MAX_SUBSTEPS)
+                    } else {
+                        MAX_SUBSTEPS
+                    };
+                    (g0, need.next_power_of_two())
+                } else {
+                    (f64::NEG_INFINITY, 1)
+                };
+                if segment_lower_bound(g0, g1, mm) > range {
+                    continue;
+                }
+                grid = grid.max(checks_needed);
+                active.push((pi, g0, g1, mm, checks_needed));
+            }
+            let mut mids: Vec<Option<KinematicState>> = (0..grid).map(|_| None).collect();
+            for &(pi, g0, g1, mm, count) in &active {
+                let pair = &self.pairs[pi];
+                let stride = grid / count;
+                checks.clear();
+                let (mut last_s, mut last_d) = (0.0, g0);
+                for i in (stride..=grid).step_by(stride) {
+                    let s = i as f64 / grid as f64;
+                    let lb = if mm.is_finite() {
+                        (g1 - mm * (1.0 - s))
+                            .max(g0 - mm * s)
+                            .max(last_d - mm * (s - last_s))
+                    } else {
+                        f64::NEG_INFINITY
+                    };
+                    if lb > range {
                         continue;
                     }
-                    let Some(p) = self.pair(robot, at, *a, *b, max) else {
-                        continue;
+                    let st = if i == grid {
+                        sb
+                    } else {
+                        let slot = &mut mids[i];
+                        if slot.is_none() {
+                            for (j, x) in q.iter_mut().enumerate() {
+                                *x = (1.0 - s) * traj[kk - 1][j] + s * traj[kk][j];
+                            }
+                            let mut st = m.new_state();
+                            m.forward_kinematics(&q, &mut st)?;
+                            *slot = Some(st);
+                        }
+                        slot.as_ref().unwrap_or(sb)
                     };
-                    let g = self.gradient(robot, at, *a, *b, &p, &mut jac)?;
+                    last_s = s;
+                    match self.pair(robot, st, pair.a, pair.b, range) {
+                        Some(p) => {
+                            last_d = p.distance;
+                            checks.push(Check { i, s, p });
+                        }
+                        None => last_d = range,
+                    }
+                }
+                // The knot's check and each closer local minimum between knots.
+                let d_at = |j: usize, i: usize| -> f64 {
+                    checks
+                        .get(j)
+                        .filter(|c: &&Check| c.i == i)
+                        .map_or(f64::INFINITY, |c| c.p.distance)
+                };
+                for (j, c) in checks.iter().enumerate() {
+                    let keep = c.i == grid || {
+                        let before = if j > 0 && c.i >= stride {
+                            d_at(j - 1, c.i - stride)
+                        } else {
+                            f64::INFINITY
+                        };
+                        let after = d_at(j + 1, c.i + stride);
+                        c.p.distance <= before && c.p.distance < after
+                    };
+                    if !keep {
+                        continue;
+                    }
+                    let st = if c.i == grid {
+                        sb
+                    } else {
+                        mids[c.i].as_ref().unwrap_or(sb)
+                    };
+                    let g = self.gradient(robot, st, pair.a, pair.b, &c.p, &mut jac)?;
                     let mut grad = Vec::new();
-                    for (knot, w) in [(kk - 1, 1.0 - s), (kk, s)] {
+                    for (knot, w) in [(kk - 1, 1.0 - c.s), (kk, c.s)] {
                         if w == 0.0 {
                             continue;
                         }
@@ -418,45 +604,70 @@ impl CollisionTerm {
                         }
                     }
                     pieces.push(Piece::Ineq {
-                        g: self.margin - p.distance,
+                        g: pair.floor - c.p.distance,
                         grad,
                     });
-                    let c = &mut closest[pi];
-                    if c.is_none_or(|(d, _)| p.distance < d) {
-                        *c = Some((p.distance, s));
-                    }
                 }
-            }
-            if report.is_some() {
-                for (pi, c) in closest.iter().enumerate() {
-                    let Some((d, s)) = *c else { continue };
-                    let (a, b, _) = &self.pairs[pi];
-                    let excess = (self.margin - d).max(0.0);
-                    let between = if s < 1.0 {
-                        format!(" between knots {} and {kk} (s = {s:.3})", kk - 1)
-                    } else {
-                        String::new()
-                    };
-                    entries.push(ResidualEntry {
-                        constraint: "collision".into(),
-                        effector: String::new(),
-                        frame: self.name(robot, *a),
-                        target_frame: self.name(robot, *b),
-                        knot: kk,
-                        position_m: excess,
-                        rotation_rad: 0.0,
-                        detail: format!("distance {d:.4} m, margin {:.4} m{between}", self.margin),
-                        satisfied: excess <= REPORT_TOLERANCE,
-                    });
+                if report.is_none() {
+                    continue;
                 }
+                let Some(c) = checks
+                    .iter()
+                    .min_by(|x, y| x.p.distance.total_cmp(&y.p.distance))
+                else {
+                    continue;
+                };
+                let (d, s) = (c.p.distance, c.s);
+                let excess = (pair.floor - d).max(0.0);
+                let between = if s < 1.0 {
+                    format!(" between knots {} and {kk} (s = {s:.3})", kk - 1)
+                } else {
+                    String::new()
+                };
+                let floor = if pair.floor < self.margin {
+                    format!(" (starts at {:.4} m: kept no closer)", pair.floor)
+                } else {
+                    String::new()
+                };
+                entries.push(ResidualEntry {
+                    constraint: "collision".into(),
+                    effector: String::new(),
+                    frame: self.name(robot, pair.a),
+                    target_frame: self.name(robot, pair.b),
+                    knot: kk,
+                    position_m: excess,
+                    rotation_rad: 0.0,
+                    detail: format!(
+                        "distance {d:.4} m, margin {:.4} m{floor}{between}",
+                        self.margin
+                    ),
+                    satisfied: excess <= REPORT_TOLERANCE,
+                });
             }
-            m.forward_kinematics(&traj[kk], &mut prev)?;
         }
         if let Some(r) = report {
+            entries.sort_by_key(|e| e.knot);
             r.extend(entries);
         }
         Ok(())
     }
+}
+
+/// The smallest value over `s` in [0, 1] of the best lower bound a pair can have at `s` from
+/// its bounds `g0` at `s = 0` and `g1` at `s = 1`, its points closing in at most `mm` per unit
+/// of `s`: `min_s max(g0 − mm s, g1 − mm (1 − s))`.
+fn segment_lower_bound(g0: f64, g1: f64, mm: f64) -> f64 {
+    if !mm.is_finite() {
+        return f64::NEG_INFINITY;
+    }
+    if g0 == f64::NEG_INFINITY {
+        return g1;
+    }
+    let at = |s: f64| (g0 - mm * s).max(g1 - mm * (1.0 - s));
+    if mm <= 0.0 {
+        return g0.min(g1);
+    }
+    at(((g0 - g1 + mm) / (2.0 * mm)).clamp(0.0, 1.0))
 }
 
 fn check_request(c: &CollisionRequest) -> Result<(), PlanError> {

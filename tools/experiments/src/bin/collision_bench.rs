@@ -144,11 +144,14 @@ fn main() {
         (all_m - fk_m) / fk_m,
         near as f64 / configs.len() as f64
     );
-    let req = two_arm_request(&r);
+    let mut req = two_arm_request(&r);
+    // Wall-clock budgets would turn a loaded machine's slow plans into timeouts.
+    req.options.time_budget_s = 120.0;
     let mut with = req.clone();
     with.collision = Some(CollisionRequest::default());
     let _ = plan(&r, &req, &Instant::now());
     let (mut free_t, mut coll_t) = (Vec::new(), Vec::new());
+    let mut qps = 0;
     for _ in 0..10 {
         let t0 = Instant::now();
         let p = plan(&r, &req, &t0).unwrap();
@@ -157,12 +160,16 @@ fn main() {
         let t0 = Instant::now();
         let p = plan(&r, &with, &t0).unwrap();
         coll_t.push(t0.elapsed().as_secs_f64() * 1e3);
-        assert!(p.status.is_solved());
+        assert!(p.status.is_solved(), "{:?}", p.status);
+        qps = p.report.qp_solves;
     }
     let (fm, fp) = stats(free_t);
     let (cm, cp) = stats(coll_t);
     println!("| two-arm plan (8 knots) | median ms | p90 ms |\n|---|---:|---:|");
     println!("| without the collision term | {fm:.1} | {fp:.1} |");
     println!("| with it (self-collision, margin 1 cm, between-knot checks) | {cm:.1} | {cp:.1} |");
-    println!("ratio with / without: {:.2}", cm / fm);
+    println!(
+        "ratio with / without: {:.2}; {qps} QPs with the term",
+        cm / fm
+    );
 }
