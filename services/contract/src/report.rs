@@ -117,15 +117,66 @@ impl PlanReport {
     }
 
     /// The most violated constraint (an infeasible status lists them worst first), as
-    /// "move_in_line right line:right knot 7 0.0000 m / 0.0101 rad"; None when none is named.
+    /// "move_in_line right line:right knot 7 0.0000 m / 0.0101 rad", or for a collision entry
+    /// the pair and the planner's detail, "collision right_gripper_palm / container/wall+y knot 1
+    /// 0.0014 m inside the margin (distance 0.0036 m, margin 0.0050 m)"; None when none is named.
     pub fn worst_violation(&self) -> Option<String> {
         let Status::Infeasible { violated } = &self.status else {
             return None;
         };
         let w = violated.first()?;
+        if w.constraint == "collision" {
+            return Some(format!(
+                "collision {} / {} knot {} {:.4} m inside the margin ({})",
+                w.frame, w.target_frame, w.knot, w.position_m, w.detail
+            ));
+        }
         Some(format!(
             "{} {} {} knot {} {:.4} m / {:.4} rad",
             w.constraint, w.effector, w.target_frame, w.knot, w.position_m, w.rotation_rad
         ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn infeasible(constraint: &str, effector: &str, frame: &str, target: &str) -> PlanReport {
+        PlanReport {
+            status: Status::Infeasible {
+                violated: vec![ResidualEntry {
+                    constraint: constraint.into(),
+                    effector: effector.into(),
+                    frame: frame.into(),
+                    target_frame: target.into(),
+                    knot: 1,
+                    position_m: 0.0014,
+                    rotation_rad: 0.0,
+                    detail: "distance 0.0036 m, margin 0.0050 m".into(),
+                    satisfied: false,
+                }],
+            },
+            report: Report::default(),
+        }
+    }
+
+    /// A collision entry names both sides of the pair (the link and the object) and the
+    /// planner's distance; other entries keep their effector / target form.
+    #[test]
+    fn the_worst_violation_names_a_collision_pair() {
+        let c = infeasible("collision", "", "right_gripper_palm", "container/wall+y");
+        assert_eq!(
+            c.worst_violation().as_deref(),
+            Some(
+                "collision right_gripper_palm / container/wall+y knot 1 0.0014 m inside the \
+                 margin (distance 0.0036 m, margin 0.0050 m)"
+            )
+        );
+        let t = infeasible("tsr", "right", "right_gripper_tcp", "goal:right");
+        assert_eq!(
+            t.worst_violation().as_deref(),
+            Some("tsr right goal:right knot 1 0.0014 m / 0.0000 rad")
+        );
     }
 }
