@@ -71,6 +71,9 @@ pub enum Phase {
 pub(crate) struct Inbox {
     /// Object poses (base frame), see [`Sequencer::on_object_poses`].
     pub poses: Option<BTreeMap<String, Pose>>,
+    /// The latest pose of every object seen (the collision request's solids: a door the robot
+    /// opened stands where it is now, not where it stood when the task started).
+    pub latest: BTreeMap<String, Pose>,
     /// The last robot state's configuration and its FK.
     pub measured: Option<Measured>,
     /// The plan answering the request being waited for, or the planner's error reply to it.
@@ -233,7 +236,12 @@ impl Sequencer {
     /// runs, an object's pose is the first one seen (the task-start pose, or the first sighting
     /// of an object that was hidden when the task started): objects the robot moves are not
     /// re-read.
+    ///
+    /// The collision request's solids stand at the latest pose seen of each object instead.
     pub fn on_object_poses(&mut self, poses: BTreeMap<String, Pose>) {
+        for (name, p) in &poses {
+            self.inbox.latest.insert(name.clone(), p.clone());
+        }
         if self.inbox.poses.is_none() || matches!(self.phase, Phase::WaitInputs | Phase::WaitStart)
         {
             self.inbox.poses = Some(poses);
@@ -694,7 +702,6 @@ impl Sequencer {
         let Some(cfg) = &self.cfg.collision else {
             return req;
         };
-        let empty = BTreeMap::new();
         let step = self.progress.step;
         let mut contacts = Vec::new();
         for s in [step.checked_sub(1), Some(step)].into_iter().flatten() {
@@ -713,10 +720,17 @@ impl Sequencer {
                 }
             }
         }
+        let mut poses = self.inbox.poses.clone().unwrap_or_default();
+        poses.extend(
+            self.inbox
+                .latest
+                .iter()
+                .map(|(k, v)| (k.clone(), v.clone())),
+        );
         req.collision = Some(crate::collision::step_collision(
             cfg,
             &self.task.robot,
-            self.inbox.poses.as_ref().unwrap_or(&empty),
+            &poses,
             &self.progress.held,
             &contacts,
         ));

@@ -1225,9 +1225,26 @@ fn a_pick_steps_request_carries_the_scene_and_allows_the_grasp_then_the_held_obj
     seq.on_robot_state(&state(&robot, &q1)).unwrap();
     seq.on_exec_status(&exec(exec_status_t::STATE_DONE, &plan_id));
     seq.tick(S);
+    // The container is seen 10 cm further on (as a door is seen open after a step swung it):
+    // the next request's solids stand where it is now.
+    let moved = Pose::from_parts(
+        nalgebra::Vector3::new(0.7, 0.25, 0.8),
+        nalgebra::UnitQuaternion::identity(),
+    );
+    seq.on_object_poses(BTreeMap::from([("container".to_string(), moved)]));
     let (_, req) = request(&seq.tick(S + 800_000));
     assert_eq!(req.step, 1);
     let c = req.collision.expect("collision request");
+    let floor = c
+        .objects
+        .iter()
+        .find(|o| o.name == "container/floor")
+        .unwrap();
+    assert!(
+        (floor.pose.translation() - nalgebra::Vector3::new(0.7, 0.25, 0.805)).norm() < 1e-9,
+        "{:?}",
+        floor.pose
+    );
     let cyl: Vec<_> = c.objects.iter().filter(|o| o.name == "cylinder").collect();
     assert_eq!(cyl.len(), 1);
     assert_eq!(cyl[0].attached_to.as_deref(), Some(hand[0].as_str()));

@@ -125,6 +125,11 @@ pub fn run_trial_tapped(
             send(tap, channels::ROBOT_STATE, &rs, now);
         }
         step_no += 1;
+        if step_no.is_multiple_of(TAP_STATE_EVERY) {
+            // As perception keeps publishing on the bus: the sequencer's goal frames keep the
+            // first poses, its collision requests follow the objects (a door that swung open).
+            seq.on_object_poses(ground_truth(sim));
+        }
         if let Err(e) = executor.on_robot_state(&rs) {
             log::warn!("executor: {e}");
         }
