@@ -240,7 +240,7 @@ impl Sequencer {
     /// The collision request's solids stand at the latest pose seen of each object instead.
     pub fn on_object_poses(&mut self, poses: BTreeMap<String, Pose>) {
         for (name, p) in &poses {
-            self.inbox.latest.insert(name.clone(), p.clone());
+            self.inbox.latest.insert(name.clone(), *p);
         }
         if self.inbox.poses.is_none() || matches!(self.phase, Phase::WaitInputs | Phase::WaitStart)
         {
@@ -721,12 +721,7 @@ impl Sequencer {
             }
         }
         let mut poses = self.inbox.poses.clone().unwrap_or_default();
-        poses.extend(
-            self.inbox
-                .latest
-                .iter()
-                .map(|(k, v)| (k.clone(), v.clone())),
-        );
+        poses.extend(self.inbox.latest.iter().map(|(k, v)| (k.clone(), *v)));
         req.collision = Some(crate::collision::step_collision(
             cfg,
             &self.task.robot,
