@@ -1308,3 +1308,522 @@ fn the_sequencer_names_the_kbs_refusal_or_its_absence() {
     );
     println!("{}", err.lines().last().unwrap_or(""));
 }
+
+/// The world pose of a perceived object (OBJECT_POSES: the robot base frame, the world for the
+/// fixed-base dual_arm).
+fn object_pose(o: &apprentice_lcmtypes::apprentice::object_pose_t) -> nalgebra::Isometry3<f64> {
+    let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+        o.orientation[0],
+        o.orientation[1],
+        o.orientation[2],
+        o.orientation[3],
+    ));
+    let p = nalgebra::Vector3::new(o.position[0], o.position[1], o.position[2]);
+    nalgebra::Isometry3::from_parts(p.into(), q)
+}
+
+/// Teach mode on the page, then a task learned on the page and started from it. On `apprentice
+/// up` without `--task` (KB store: the generated KB demos and entries and one generated task
+/// demo): teach moves of the right hand (a nudge button in teach mode and the move fields) are
+/// planned by the console, previewed, approved and executed; two keyframes are marked (open,
+/// closed), named container / touch and sent: the KB stores the demo (its keyframes are the
+/// measured hand poses, in the canonical hand frame); the entry is learned from it on the page
+/// and previewed; cylinder/side-grasp is learned from its stored demos and its TSR boxes and axis
+/// cones are drawn on the perceived cylinder where the entry puts them. A task is learned from
+/// the stored task demo on the page, listed, started from the page (TASK_START: the launcher
+/// starts the sequencer), every preview approved on the page: it ends passing the simulator's
+/// checks.
+#[test]
+fn teach_mode_records_a_demo_into_the_kb_and_a_task_learned_on_the_page_is_started_from_it() {
+    use apprentice_lcmtypes::apprentice::{
+        kb_query_t, object_poses_t, request_header_t, task_status_t, task_step_t,
+    };
+    if !isolated(
+        "teach_mode_records_a_demo_into_the_kb_and_a_task_learned_on_the_page_is_started_from_it",
+    ) {
+        return;
+    }
+    let dir = apprentice_tests::temp_dir("console-teach");
+    let d = |p: &str| dir.join(p).to_str().unwrap().to_string();
+    apprentice_tests::learn_pick_drop_task(&dir);
+    // the KB store the stack serves: the side-grasp demos, every entry, the task demo
+    let mut files: Vec<String> = std::fs::read_dir(dir.join("demos/kb"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| {
+            p.file_name()
+                .unwrap()
+                .to_str()
+                .unwrap()
+                .starts_with("cylinder__side-grasp")
+        })
+        .map(|p| p.to_str().unwrap().to_string())
+        .collect();
+    assert_eq!(files.len(), 7, "{files:?}");
+    files.push(d("kb.json"));
+    files.push(d("demos/tasks/pick-drop__000.json"));
+    let mut args = vec!["kb", "import", "--store"];
+    let store = d("logs/kb");
+    args.push(&store);
+    args.extend(files.iter().map(String::as_str));
+    run_ok(&args);
+
+    let robot = Robot::load("dual_arm").unwrap();
+    let map = apprentice_robot::effector_map(&robot);
+    let lcm = Lcm::new(URL).unwrap();
+    let states = lcm.subscribe_on(channels::ROBOT_STATE, 100_000).unwrap();
+    let objects = lcm.subscribe_on(channels::OBJECT_POSES, 1000).unwrap();
+    let requests = lcm.subscribe_on(channels::PLAN_REQUEST, 100).unwrap();
+    let plans = lcm.subscribe_on(channels::PLAN, 100).unwrap();
+    let approvals = lcm.subscribe_on(channels::PLAN_APPROVAL, 100).unwrap();
+    let statuses = lcm.subscribe_on(channels::EXEC_STATUS, 10_000).unwrap();
+    let demos = lcm.subscribe_on(channels::KB_DEMO, 10).unwrap();
+    let replies = lcm.subscribe_on(channels::KB_REPLY, 100).unwrap();
+    let starts = lcm.subscribe_on(channels::TASK_START, 10).unwrap();
+    let steps = lcm.subscribe_on(channels::TASK_STEP, 1000).unwrap();
+    let task_status = lcm.subscribe_on(channels::TASK_STATUS, 1000).unwrap();
+    let seq_commands = lcm.subscribe_on(channels::SEQUENCER_COMMAND, 100).unwrap();
+    let scene_states = lcm.subscribe_on(channels::SIM_SCENE_STATE, 100).unwrap();
+    let mut up = ChildGuard(Some(
+        Command::new(workspace_bin("apprentice"))
+            .args(["up", "--robot", "dual_arm", "--scene", "pick_drop"])
+            .args(["--speed", "0.5", "--logs", &d("logs")])
+            .args([
+                "--only",
+                "logger,kb,perception,planner,sim,executor,sequencer,console",
+            ])
+            .stdout(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    ));
+    let out = up.0.as_mut().unwrap().stdout.take().unwrap();
+    let said = std::sync::Arc::new(std::sync::Mutex::new(Vec::<String>::new()));
+    let said2 = said.clone();
+    std::thread::spawn(move || {
+        for line in BufReader::new(out).lines() {
+            let Ok(line) = line else { break };
+            said2.lock().unwrap().push(line);
+        }
+    });
+    let launcher_said = || said.lock().unwrap().join("\n");
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while std::net::TcpStream::connect("127.0.0.1:8642").is_err() {
+        assert!(
+            Instant::now() < deadline,
+            "no console; the launcher said:\n{}",
+            launcher_said()
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    let mut b = Browser::start();
+    b.cmd(json!({"cmd": "open", "url": CONSOLE}));
+    b.wait(
+        "__console.robotLoaded && __console.wsOpen && __console.robotState \
+         && __console.teach.roles.length === 2 \
+         && document.querySelectorAll('#teach-object option').length >= 2",
+        60_000,
+    );
+    let latest = |timeout: Duration| {
+        let mut last = states.recv_timeout(timeout).unwrap().msg;
+        while let Ok(m) = states.recv_timeout(Duration::ZERO) {
+            last = m.msg;
+        }
+        last
+    };
+    let right = &map.effectors["right"];
+    // the right hand (canonical hand frame) at a robot state
+    let hand = |s: &robot_state_t| {
+        let q = q_of(&robot, s);
+        let f = robot.model.frame_id(&right.frame).unwrap();
+        let mut st = robot.model.new_state();
+        robot.model.forward_kinematics(&q, &mut st).unwrap();
+        st.pose(f).unwrap().to_isometry() * right.hand_to_ee.iso().inverse()
+    };
+    // One teach move: the console's request (task "teach"), its plan previewed on the page,
+    // approved there, run to its end; returns the hand's displacement.
+    let run_move = |b: &mut Browser, click: &dyn Fn(&mut Browser)| -> nalgebra::Vector3<f64> {
+        while requests.recv_timeout(Duration::ZERO).is_ok() {}
+        std::thread::sleep(Duration::from_millis(300));
+        let before = hand(&latest(Duration::from_secs(5)));
+        click(b);
+        let r = requests.recv_timeout(Duration::from_secs(5)).unwrap().msg;
+        assert_eq!(r.header.sender, "console");
+        let req: Value = serde_json::from_str(&r.request_json).unwrap();
+        assert_eq!(req["task"], "teach", "{req}");
+        let plan = loop {
+            let p = plans.recv_timeout(Duration::from_secs(60)).unwrap().msg;
+            if p.request_id == r.header.request_id {
+                break p;
+            }
+        };
+        assert_eq!(plan.status, plan_t::STATUS_SOLVED, "{}", plan.report_json);
+        b.wait(
+            &format!("__console.selectedPlan === '{}'", plan.plan_id),
+            20_000,
+        );
+        while approvals.recv_timeout(Duration::ZERO).is_ok() {}
+        b.click("#approve");
+        let a = approvals.recv_timeout(Duration::from_secs(5)).unwrap().msg;
+        assert_eq!(a.plan_id, plan.plan_id);
+        let deadline = Instant::now() + Duration::from_secs(60);
+        loop {
+            let s = statuses.recv_timeout(Duration::from_secs(10)).unwrap().msg;
+            if s.plan_id == plan.plan_id && s.state == exec_status_t::STATE_DONE {
+                break;
+            }
+            assert!(
+                !(s.plan_id == plan.plan_id && s.state >= exec_status_t::STATE_STOPPED),
+                "teach move ended {}: {}",
+                s.state,
+                s.detail
+            );
+            assert!(Instant::now() < deadline, "the teach move did not finish");
+        }
+        std::thread::sleep(Duration::from_millis(500));
+        hand(&latest(Duration::from_secs(5))).translation.vector - before.translation.vector
+    };
+
+    // ---- teach: a nudge button in teach mode, then the move fields
+    b.eval("document.getElementById('teach-mode').checked = true");
+    b.eval("document.getElementById('nudge-effector').value = 'right'");
+    b.eval("document.getElementById('nudge-step').value = '0.02'");
+    let moved = run_move(&mut b, &|b| b.click("[data-nudge='+z']"));
+    println!("teach nudge +z 2 cm: the hand moved {moved:?}");
+    assert!((moved - nalgebra::Vector3::new(0.0, 0.0, 0.02)).norm() < 0.003);
+    assert!(seq_commands.recv_timeout(Duration::ZERO).is_err());
+    let mark = |b: &mut Browser, right_gripper: &str, n: u64| {
+        b.eval(&format!(
+            "document.getElementById('teach-gripper-right').value = '{right_gripper}'"
+        ));
+        std::thread::sleep(Duration::from_millis(300));
+        let s = latest(Duration::from_secs(5));
+        b.click("#teach-mark");
+        b.wait(&format!("__console.teach.keyframes === {n}"), 10_000);
+        hand(&s)
+    };
+    let kf1 = mark(&mut b, "open", 1);
+    b.eval("document.getElementById('teach-effector').value = 'right'");
+    b.eval("document.getElementById('teach-dx').value = '0.03'");
+    b.eval("document.getElementById('teach-rz').value = '10'");
+    let moved = run_move(&mut b, &|b| b.click("#teach-move"));
+    println!("teach move 3 cm in x, 10 degrees about z: the hand moved {moved:?}");
+    assert!((moved - nalgebra::Vector3::new(0.03, 0.0, 0.0)).norm() < 0.003);
+    let kf2 = mark(&mut b, "closed", 2);
+    let turned = kf1.rotation.angle_to(&kf2.rotation);
+    assert!(
+        (turned - 10f64.to_radians()).abs() < 0.02,
+        "turned {turned}"
+    );
+    b.screenshot("teach-panel.png", Some("#teach-panel"));
+
+    // ---- the demo goes to the KB
+    let id = "container__touch__page";
+    b.eval(&format!(
+        "document.getElementById('teach-id').value = '{id}'"
+    ));
+    b.eval("document.getElementById('teach-object').value = 'container'");
+    b.eval("document.getElementById('teach-type').value = 'container'");
+    b.eval("document.getElementById('teach-mode-name').value = 'touch'");
+    b.eval("document.getElementById('teach-roles').value = 'right'");
+    b.click("#teach-send");
+    let sent = demos.recv_timeout(Duration::from_secs(5)).unwrap().msg;
+    let demo: Value = serde_json::from_str(&sent.demo_json).unwrap();
+    assert_eq!(
+        (sent.header.sender.as_str(), demo["id"].as_str()),
+        ("console", Some(id))
+    );
+    assert_eq!(
+        demo["label"],
+        json!({"object_type": "container", "mode": "touch", "object": "container", "roles": ["right"]})
+    );
+    let kfs = demo["keyframes"].as_array().unwrap();
+    assert_eq!(kfs.len(), 2);
+    for (k, (want, gripper)) in kfs.iter().zip([(kf1, "open"), (kf2, "closed")]) {
+        let e = &k["effectors"]["right"];
+        assert_eq!(e["gripper"], gripper);
+        let p: Vec<f64> = e["pose"]["position"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        let off = (nalgebra::Vector3::new(p[0], p[1], p[2]) - want.translation.vector).norm();
+        assert!(off < 1e-3, "keyframe hand {p:?} vs measured {want:?}");
+        assert!(k["objects"]["container"]["pose"]["position"].is_array());
+        assert!(k["effectors"].get("left").is_none());
+    }
+    let stored = loop {
+        let r = replies.recv_timeout(Duration::from_secs(10)).unwrap().msg;
+        if r.request_id == sent.header.request_id {
+            break r;
+        }
+    };
+    assert_eq!(stored.keys, vec![id.to_string()]);
+    b.wait(
+        &format!("__console.teach.sent.includes('{id}') && __console.teach.keyframes === 0"),
+        10_000,
+    );
+    // the KB lists it
+    lcm.publish_on(
+        channels::KB_QUERY,
+        &kb_query_t {
+            header: request_header_t {
+                utime: 1,
+                request_id: "console-test-q1".into(),
+                sender: "console-test".into(),
+                timeout_us: 0,
+            },
+            kind: kb_query_t::KIND_DEMO,
+            filter: id.into(),
+        },
+    )
+    .unwrap();
+    let listed = loop {
+        let r = replies.recv_timeout(Duration::from_secs(10)).unwrap().msg;
+        if r.request_id == "console-test-q1" {
+            break r;
+        }
+    };
+    assert_eq!(listed.keys, vec![id.to_string()]);
+
+    // ---- the entry learned from it on the page, previewed
+    b.click("#teach-learn-entry");
+    b.wait(
+        "__console.teach.learned.includes('container/touch') && __console.preview && __console.preview.key === 'container/touch'",
+        30_000,
+    );
+    let pv = b.eval("__console.preview");
+    println!(
+        "container/touch preview: {} boxes, {} cones, {} rings, {} spheres",
+        pv["boxes"].as_array().unwrap().len(),
+        pv["cones"].as_array().unwrap().len(),
+        pv["rings"].as_array().unwrap().len(),
+        pv["spheres"].as_array().unwrap().len()
+    );
+    assert_eq!(
+        pv["boxes"].as_array().unwrap().len() + pv["spheres"].as_array().unwrap().len(),
+        2,
+        "{pv}"
+    );
+
+    // ---- cylinder/side-grasp learned from its 7 stored demos: its TSR boxes and axis cones on
+    // the perceived cylinder
+    b.eval("document.getElementById('teach-object').value = 'cylinder'");
+    b.eval("document.getElementById('teach-type').value = 'cylinder'");
+    b.eval("document.getElementById('teach-mode-name').value = 'side-grasp'");
+    while replies.recv_timeout(Duration::ZERO).is_ok() {}
+    b.click("#teach-learn-entry");
+    let entry: Value = loop {
+        let r = replies.recv_timeout(Duration::from_secs(30)).unwrap().msg;
+        if r.keys == vec!["cylinder/side-grasp".to_string()] && r.nitems == 1 {
+            break serde_json::from_str(&r.items_json[0]).unwrap();
+        }
+    };
+    assert_eq!(entry["demos"], 7);
+    b.wait(
+        "__console.preview && __console.preview.key === 'cylinder/side-grasp'",
+        30_000,
+    );
+    let pv = b.eval("__console.preview");
+    let cyl = loop {
+        let m: object_poses_t = objects.recv_timeout(Duration::from_secs(10)).unwrap().msg;
+        if let Some(o) = m.objects.iter().find(|o| o.name == "cylinder") {
+            break o.clone();
+        }
+    };
+    let page_pose = &pv["objectPose"];
+    let cyl_pose = object_pose(&cyl);
+    let page_pos = nalgebra::Vector3::new(
+        page_pose["position"][0].as_f64().unwrap(),
+        page_pose["position"][1].as_f64().unwrap(),
+        page_pose["position"][2].as_f64().unwrap(),
+    );
+    // (the cylinder stands still: the page drew on the same perceived pose, within perception's
+    // noise)
+    assert!(
+        (page_pos - cyl_pose.translation.vector).norm() < 0.005,
+        "{page_pos} vs {cyl_pose}"
+    );
+    let quat = |v: &Value| {
+        nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+            v["w"].as_f64().unwrap(),
+            v["x"].as_f64().unwrap(),
+            v["y"].as_f64().unwrap(),
+            v["z"].as_f64().unwrap(),
+        ))
+    };
+    let drawn_on =
+        nalgebra::Isometry3::from_parts(page_pos.into(), quat(&page_pose["orientation"]));
+    // every TSR of the entry, where the entry puts it on the drawn object pose
+    let mut want_boxes = Vec::new();
+    let mut want_cones = 0;
+    for k in entry["keyframes"].as_array().unwrap() {
+        for e in k["effectors"].as_array().unwrap() {
+            for c in e["constraints"].as_array().unwrap() {
+                match c["type"].as_str().unwrap() {
+                    "tsr" => {
+                        let o = &c["origin"];
+                        let origin = nalgebra::Isometry3::from_parts(
+                            nalgebra::Vector3::new(
+                                o["position"][0].as_f64().unwrap(),
+                                o["position"][1].as_f64().unwrap(),
+                                o["position"][2].as_f64().unwrap(),
+                            )
+                            .into(),
+                            quat(&o["orientation"]),
+                        );
+                        let b = c["position_bounds_m"].as_array().unwrap();
+                        let mid: Vec<f64> = b
+                            .iter()
+                            .map(|i| (i[0].as_f64().unwrap() + i[1].as_f64().unwrap()) / 2.0)
+                            .collect();
+                        let p = drawn_on * origin * nalgebra::Point3::new(mid[0], mid[1], mid[2]);
+                        want_boxes.push(p.coords);
+                    }
+                    "axis_lock" if c["relation"] == "parallel" => want_cones += 1,
+                    _ => {}
+                }
+            }
+        }
+    }
+    let boxes = pv["boxes"].as_array().unwrap();
+    assert_eq!(boxes.len(), want_boxes.len(), "{pv}");
+    assert!(!boxes.is_empty());
+    for (got, want) in boxes.iter().zip(&want_boxes) {
+        let g = nalgebra::Vector3::new(
+            got["center"][0].as_f64().unwrap(),
+            got["center"][1].as_f64().unwrap(),
+            got["center"][2].as_f64().unwrap(),
+        );
+        assert!(
+            (g - want).norm() < 1e-6,
+            "box at {g}, the entry puts it at {want}"
+        );
+    }
+    assert_eq!(pv["cones"].as_array().unwrap().len(), want_cones, "{pv}");
+    assert!(want_cones > 0);
+    println!(
+        "cylinder/side-grasp preview: {} TSR boxes, {want_cones} axis cones on the cylinder",
+        boxes.len()
+    );
+    b.wait("__console.frames > 3", 10_000);
+    b.screenshot("teach-preview.png", Some("#view"));
+
+    // ---- a task learned on the page from the stored task demo, listed, started from the page
+    b.eval("document.getElementById('teach-learn-demo').value = 'pick-drop__000'");
+    b.eval("document.getElementById('teach-learn-name').value = 'pick-page'");
+    b.click("#teach-learn-task");
+    b.wait(
+        "__console.teach.tasks.includes('pick-page') && __console.preview.key === 'pick-page'",
+        30_000,
+    );
+    b.click("#task-refresh");
+    b.wait("(__console.taskList || []).includes('pick-page')", 10_000);
+    b.eval("document.getElementById('task-list').value = 'pick-page'");
+    b.click("#task-load");
+    b.wait(
+        "__console.loadedTask && __console.loadedTask.name === 'pick-page'",
+        10_000,
+    );
+    assert_eq!(b.eval("__console.loadedTask.steps.length"), json!(6));
+    b.click("#task-start");
+    let st = starts.recv_timeout(Duration::from_secs(5)).unwrap().msg;
+    assert_eq!(
+        (st.task_name.as_str(), st.header.sender.as_str()),
+        ("pick-page", "console")
+    );
+    // the launcher starts the sequencer; once it is idle, the page sends START
+    let start = loop {
+        let c = seq_commands
+            .recv_timeout(Duration::from_secs(60))
+            .unwrap_or_else(|e| panic!("no START ({e:?}); launcher:\n{}", launcher_said()))
+            .msg;
+        if c.command == sequencer_command_t::START {
+            break c;
+        }
+    };
+    assert_eq!(start.header.sender, "console");
+    let mut approved: Vec<String> = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(900);
+    let finished = loop {
+        assert!(
+            Instant::now() < deadline,
+            "the task did not end in 900 s; approved {approved:?}; launcher:\n{}",
+            launcher_said()
+        );
+        if let Ok(s) = task_status.recv_timeout(Duration::ZERO) {
+            assert_eq!(s.msg.task, "pick-page");
+            match s.msg.state {
+                task_status_t::STATE_FINISHED => break s.msg,
+                task_status_t::STATE_ABORTED | task_status_t::STATE_WAITING_OPERATOR => panic!(
+                    "the task stopped at step {}: {} (approved {approved:?})",
+                    s.msg.step, s.msg.detail
+                ),
+                _ => {}
+            }
+        }
+        let Ok(step) = steps.recv_timeout(Duration::from_millis(50)) else {
+            continue;
+        };
+        let step = step.msg;
+        if step.phase != task_step_t::PHASE_PREVIEW || approved.contains(&step.plan_id) {
+            continue;
+        }
+        b.wait(
+            &format!(
+                "__console.selectedPlan === '{}' && __console.task && __console.task.plan_id === '{}'",
+                step.plan_id, step.plan_id
+            ),
+            60_000,
+        );
+        while approvals.recv_timeout(Duration::ZERO).is_ok() {}
+        b.click("#approve");
+        let a = approvals.recv_timeout(Duration::from_secs(10)).unwrap().msg;
+        assert_eq!(a.plan_id, step.plan_id);
+        approved.push(step.plan_id);
+    };
+    println!(
+        "task pick-page started from the page: {} plans approved, {} interventions",
+        approved.len(),
+        finished.interventions
+    );
+    while scene_states.recv_timeout(Duration::ZERO).is_ok() {}
+    let s = scene_states
+        .recv_timeout(Duration::from_secs(10))
+        .unwrap()
+        .msg;
+    let checks: Vec<(&str, bool)> = s.checks.iter().map(|c| (c.name.as_str(), c.ok)).collect();
+    println!("simulator checks: {checks:?}");
+    assert!(!checks.is_empty() && s.success, "checks: {checks:?}");
+    b.wait(
+        "__console.task && __console.task.lastOutcome === 'finished'",
+        30_000,
+    );
+    b.screenshot("task-started-from-page.png", Some("#task-panel"));
+    let errors = b.cmd(json!({"cmd": "errors"}));
+    assert_eq!(errors, json!([]), "the page logged errors");
+    drop(b);
+    let st = up.terminate(20);
+    assert!(
+        st.is_some_and(|s| s.success()),
+        "apprentice up ended {st:?}:\n{}",
+        launcher_said()
+    );
+    // the demo as the KB stored it
+    let out = Command::new(workspace_bin("apprentice"))
+        .args(["kb", "show", "--store", &store, "--kind", "demo", id])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let kept: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(kept["keyframes"].as_array().unwrap().len(), 2);
+    assert_eq!(kept["label"]["mode"], "touch");
+    assert_eq!(
+        kept["keyframes"][1]["effectors"]["right"]["gripper"],
+        "closed"
+    );
+}

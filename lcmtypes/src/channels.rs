@@ -70,6 +70,9 @@ pub const TASK_STEP: Channel<task_step_t> = Channel::new("TASK_STEP");
 pub const TASK_STATUS: Channel<task_status_t> = Channel::new("TASK_STATUS");
 /// Operator decisions for the sequencer: start, retry, skip, abort, nudge.
 pub const SEQUENCER_COMMAND: Channel<sequencer_command_t> = Channel::new("SEQUENCER_COMMAND");
+/// Start the learned task `task_name` (the operator console's Start): `apprentice up` starts
+/// apprentice-sequencer for it (the model fetched from the KB), replacing an idle one.
+pub const TASK_START: Channel<kb_fetch_task_t> = Channel::new("TASK_START");
 
 /// Every channel in this table with its type name, for tools and tests.
 pub const ALL: &[(&str, &str)] = &[
@@ -104,6 +107,7 @@ pub const ALL: &[(&str, &str)] = &[
     (TASK_STEP.name(), TASK_STEP.type_name()),
     (TASK_STATUS.name(), TASK_STATUS.type_name()),
     (SEQUENCER_COMMAND.name(), SEQUENCER_COMMAND.type_name()),
+    (TASK_START.name(), TASK_START.type_name()),
 ];
 
 #[cfg(test)]

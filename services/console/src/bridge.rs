@@ -10,7 +10,8 @@
 //! seen, the digest must be that plan's, and a plan that is not solved needs `override_unsolved`.
 use apprentice_lcm::{Channel, Lcm, Message, RecvError};
 use apprentice_lcmtypes::apprentice::{
-    exec_control_t, kb_fetch_task_t, plan_t, sequencer_command_t,
+    exec_control_t, kb_demo_t, kb_fetch_task_t, kb_learn_entry_t, kb_learn_task_t, kb_query_t,
+    plan_request_t, plan_t, sequencer_command_t,
 };
 use apprentice_lcmtypes::bot_core::image_t;
 use apprentice_lcmtypes::channels;
@@ -66,6 +67,56 @@ pub enum Action {
     FetchTask {
         name: String,
     },
+    /// Teach mode: move `effector` by `displacement` (m) and turn it by `rotation` (rad) in
+    /// `frame`: a plan request from the measured state (PLAN_REQUEST), previewed and approved
+    /// like any plan.
+    TeachMove {
+        effector: String,
+        displacement: [f64; 3],
+        #[serde(default)]
+        rotation: [f64; 3],
+        #[serde(default)]
+        frame: NudgeFrame,
+    },
+    /// Teach mode: mark a keyframe (every hand's pose, `grippers[role]` = "open" | "closed",
+    /// default open; every perceived object's pose).
+    TeachMark {
+        #[serde(default)]
+        grippers: BTreeMap<String, String>,
+    },
+    /// Teach mode: forget the last keyframe.
+    TeachUndo,
+    /// Teach mode: forget every keyframe.
+    TeachClear,
+    /// Teach mode: send the marked keyframes to the KB as one demonstration (KB_DEMO); they are
+    /// kept until the KB has stored it (the page clears them then).
+    TeachSend {
+        demo: crate::teach::DemoSpec,
+    },
+    /// Learn (or relearn) the KB entry (object type, mode) from its stored demos
+    /// (KB_LEARN_ENTRY); the entry comes back on KB_REPLY.
+    KbLearnEntry {
+        object_type: String,
+        mode: String,
+        #[serde(default)]
+        seed: i64,
+    },
+    /// Learn a task model from one stored demo (KB_TASK_LEARN); it comes back on KB_TASK_MODEL.
+    KbLearnTask {
+        demo_id: String,
+        #[serde(default)]
+        task_name: String,
+    },
+    /// List (or fetch, for entries) stored items: kind demo | entry | task (KB_QUERY).
+    KbQuery {
+        kind: String,
+        #[serde(default)]
+        filter: String,
+    },
+    /// Start the learned task `name` (TASK_START: `apprentice up` starts the sequencer for it).
+    StartTask {
+        name: String,
+    },
 }
 
 /// The frame a nudge's axes are in.
@@ -103,6 +154,12 @@ pub enum ActionError {
     BadNudge(String),
     #[error("fetch_task: no task name given")]
     NoTaskName,
+    #[error("teach: {0}")]
+    Teach(#[from] crate::teach::TeachError),
+    #[error("teach mode needs the robot model (this console was started without one)")]
+    NoTeacher,
+    #[error("kb: {0}")]
+    BadKbRequest(String),
     #[error("not sent: {0}")]
     Bus(String),
 }
@@ -140,6 +197,7 @@ pub struct Bridge {
     stats: Arc<ServiceStats>,
     operator: String,
     robot: Value,
+    teacher: Option<Mutex<crate::teach::Teacher>>,
 }
 
 impl Bridge {
@@ -151,6 +209,18 @@ impl Bridge {
         operator: &str,
         robot: Value,
     ) -> Arc<Bridge> {
+        Self::with_teacher(lcm, clock, stats, operator, robot, None)
+    }
+
+    /// [`Self::new`] with teach mode: `model` records keyframes and plans teach moves.
+    pub fn with_teacher(
+        lcm: Lcm,
+        clock: Arc<dyn Clock>,
+        stats: Arc<ServiceStats>,
+        operator: &str,
+        robot: Value,
+        model: Option<apprentice_robot::Robot>,
+    ) -> Arc<Bridge> {
         let (tx, _) = broadcast::channel(4096);
         Arc::new(Bridge {
             lcm,
@@ -161,6 +231,7 @@ impl Bridge {
             stats,
             operator: operator.into(),
             robot,
+            teacher: model.map(|m| Mutex::new(crate::teach::Teacher::new(m))),
         })
     }
 
@@ -363,6 +434,134 @@ impl Bridge {
                     )
                     .map_err(bus)?
             }
+            Action::TeachMove {
+                effector,
+                displacement,
+                rotation,
+                frame,
+            } => {
+                let req = self.teacher()?.move_request(
+                    effector,
+                    *displacement,
+                    *rotation,
+                    *frame == NudgeFrame::Tool,
+                )?;
+                let json = serde_json::to_string(&req)
+                    .map_err(|e| ActionError::Bus(format!("request JSON: {e}")))?;
+                self.lcm
+                    .publish_on(
+                        channels::PLAN_REQUEST,
+                        &plan_request_t {
+                            header: h,
+                            robot: req.robot.clone(),
+                            request_json: json,
+                        },
+                    )
+                    .map_err(bus)?
+            }
+            Action::TeachMark { grippers } => {
+                let now = self.clock.now_utime();
+                self.teacher()?.mark(now, grippers)?;
+                self.emit_teach();
+            }
+            Action::TeachUndo => {
+                self.teacher()?.undo();
+                self.emit_teach();
+            }
+            Action::TeachClear => {
+                self.teacher()?.clear();
+                self.emit_teach();
+            }
+            Action::TeachSend { demo } => {
+                let d = self.teacher()?.demonstration(demo)?;
+                let json = d.to_json().map_err(|e| {
+                    ActionError::Teach(crate::teach::TeachError::BadDemo(e.to_string()))
+                })?;
+                self.lcm
+                    .publish_on(
+                        channels::KB_DEMO,
+                        &kb_demo_t {
+                            header: h,
+                            demo_json: json,
+                        },
+                    )
+                    .map_err(bus)?
+            }
+            Action::KbLearnEntry {
+                object_type,
+                mode,
+                seed,
+            } => {
+                if object_type.trim().is_empty() || mode.trim().is_empty() {
+                    return Err(ActionError::BadKbRequest(
+                        "learn an entry: name its object type and mode".into(),
+                    ));
+                }
+                self.lcm
+                    .publish_on(
+                        channels::KB_LEARN_ENTRY,
+                        &kb_learn_entry_t {
+                            header: h,
+                            object_type: object_type.clone(),
+                            mode: mode.clone(),
+                            seed: *seed,
+                        },
+                    )
+                    .map_err(bus)?
+            }
+            Action::KbLearnTask { demo_id, task_name } => {
+                if demo_id.trim().is_empty() {
+                    return Err(ActionError::BadKbRequest(
+                        "learn a task: name the stored demo to learn it from".into(),
+                    ));
+                }
+                self.lcm
+                    .publish_on(
+                        channels::KB_TASK_LEARN,
+                        &kb_learn_task_t {
+                            header: h,
+                            demo_id: demo_id.clone(),
+                            task_name: task_name.clone(),
+                        },
+                    )
+                    .map_err(bus)?
+            }
+            Action::KbQuery { kind, filter } => {
+                let kind = match kind.as_str() {
+                    "demo" => kb_query_t::KIND_DEMO,
+                    "entry" => kb_query_t::KIND_ENTRY,
+                    "task" => kb_query_t::KIND_TASK,
+                    k => {
+                        return Err(ActionError::BadKbRequest(format!(
+                            "kind {k:?}: one of demo, entry, task"
+                        )))
+                    }
+                };
+                self.lcm
+                    .publish_on(
+                        channels::KB_QUERY,
+                        &kb_query_t {
+                            header: h,
+                            kind,
+                            filter: filter.clone(),
+                        },
+                    )
+                    .map_err(bus)?
+            }
+            Action::StartTask { name } => {
+                if name.trim().is_empty() {
+                    return Err(ActionError::NoTaskName);
+                }
+                self.lcm
+                    .publish_on(
+                        channels::TASK_START,
+                        &kb_fetch_task_t {
+                            header: h,
+                            task_name: name.clone(),
+                        },
+                    )
+                    .map_err(bus)?
+            }
             Action::FetchTask { name } => {
                 if name.trim().is_empty() {
                     return Err(ActionError::NoTaskName);
@@ -382,9 +581,55 @@ impl Bridge {
         Ok(id)
     }
 
+    fn teacher(&self) -> Result<std::sync::MutexGuard<'_, crate::teach::Teacher>, ActionError> {
+        self.teacher
+            .as_ref()
+            .map(|t| t.lock().unwrap_or_else(|p| p.into_inner()))
+            .ok_or(ActionError::NoTeacher)
+    }
+
+    /// The teach session as the page sees it (`TEACH`): the roles and the marked keyframes.
+    fn emit_teach(&self) {
+        let Ok(t) = self.teacher() else { return };
+        let msg = json!({"roles": t.roles(), "keyframes": t.keyframes()});
+        drop(t);
+        let text = json!({"channel": "TEACH", "type": "console.teach", "msg": msg});
+        self.emit(Some("TEACH".into()), text.to_string());
+    }
+
     /// Start the forwarding threads; they end when `shutdown` is requested.
     pub fn start(self: &Arc<Self>, shutdown: &Shutdown) -> Result<(), apprentice_lcm::LcmError> {
         let ms = Duration::from_millis;
+        if self.teacher.is_some() {
+            self.emit_teach();
+            // every robot state and object list, for the keyframes and teach moves
+            let states = self.lcm.subscribe_on(channels::ROBOT_STATE, 100)?;
+            let objects = self.lcm.subscribe_on(channels::OBJECT_POSES, 100)?;
+            let me = self.clone();
+            let sd = shutdown.clone();
+            spawn("console-teach", move || {
+                while !sd.requested() {
+                    let mut got = false;
+                    while let Ok(m) = states.recv_timeout(Duration::ZERO) {
+                        got = true;
+                        if let Ok(mut t) = me.teacher() {
+                            t.on_state(m.msg);
+                        }
+                    }
+                    while let Ok(m) = objects.recv_timeout(Duration::ZERO) {
+                        got = true;
+                        if let Ok(mut t) = me.teacher() {
+                            t.on_objects(m.msg);
+                        }
+                    }
+                    if !got {
+                        std::thread::sleep(Duration::from_millis(10));
+                    }
+                }
+            });
+        }
+        // the KB's answers to the page's queries, learns and demos (by request id)
+        self.forward(channels::KB_REPLY, ms(0), shutdown, |_| None)?;
         self.forward(channels::ROBOT_STATE, ms(50), shutdown, |_| {
             Some("EST_ROBOT_STATE".into())
         })?;

@@ -8,12 +8,15 @@
 //! - [`rates`]: every channel's message and byte rate for the status panel.
 //! - [`access`]: where the server may listen and the token a non-loopback address needs.
 //! - [`server`]: the HTTP routes (page, `/api/robot`, `/api/action`, `/ws`) and the token check.
+//! - [`teach`]: teach mode: teach moves, keyframes from the live state, the demonstration sent to
+//!   the KB.
 
 pub mod access;
 pub mod assets;
 pub mod bridge;
 pub mod rates;
 pub mod server;
+pub mod teach;
 
 /// The service name in heartbeats and request ids.
 pub const SERVICE: &str = "console";

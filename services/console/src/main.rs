@@ -71,12 +71,13 @@ fn real_main() -> anyhow::Result<()> {
     stats.set_state(heartbeat_t::STATE_STARTING, "binding");
     let _heartbeat = Heartbeat::start(lcm.clone(), SERVICE, stats.clone(), clock.clone());
     let shutdown = Shutdown::install()?;
-    let bridge = Bridge::new(
+    let bridge = Bridge::with_teacher(
         lcm,
         clock,
         stats.clone(),
         &args.operator,
         robot_json(&robot),
+        Some(robot),
     );
     bridge.start(&shutdown)?;
     let rt = tokio::runtime::Builder::new_multi_thread()

@@ -313,24 +313,7 @@ fn service_specs(a: &Args, session: &Path, url: &str) -> anyhow::Result<Vec<Spec
         .concat(),
     ));
     if let Some(task) = &a.task {
-        // (the key signs its gripper commands: the simulator refuses unsigned ones)
-        all.push((
-            "sequencer",
-            [
-                s(&[
-                    "--robot",
-                    &a.robot,
-                    "--task",
-                    task,
-                    "--kb",
-                    "--wait-start",
-                    "--operator",
-                    &a.task_operator,
-                ]),
-                key_arg,
-            ]
-            .concat(),
-        ));
+        all.push(("sequencer", sequencer_args(a, task, &key)));
     }
     if !a.no_console {
         let mut v = s(&["--robot", &a.robot, "--console-addr", &a.console_addr]);
@@ -356,6 +339,91 @@ fn service_specs(a: &Args, session: &Path, url: &str) -> anyhow::Result<Vec<Spec
         bail!("apprentice-sim is not built next to apprentice (cargo build --bins)");
     }
     Ok(out)
+}
+
+/// apprentice-sequencer's arguments for `task` (without the bus): the model fetched from the KB,
+/// waiting for the operator's START; the session's command key signs its gripper commands (the
+/// simulator refuses unsigned ones).
+fn sequencer_args(a: &Args, task: &str, key: &Path) -> Vec<String> {
+    [
+        "--robot",
+        &a.robot,
+        "--task",
+        task,
+        "--kb",
+        "--wait-start",
+        "--operator",
+        &a.task_operator,
+        "--command-key",
+        &p_(key),
+    ]
+    .iter()
+    .map(|x| x.to_string())
+    .collect()
+}
+
+/// A TASK_START from the operator console: (re)start the sequencer for that task, unless a task
+/// is under way (its last TASK_STATUS running or waiting for the operator). Returns the refusal
+/// to answer on ERROR_REPLY, if any.
+fn start_task(
+    a: &Args,
+    running: &mut Vec<Running>,
+    task: &str,
+    task_state: Option<(&str, i8)>,
+    url: &str,
+    session: &Path,
+) -> Result<(), String> {
+    use apprentice_lcmtypes::apprentice::task_status_t;
+    if task.trim().is_empty() || task.contains(char::is_whitespace) {
+        return Err(format!("task name {task:?}: a stored task's name"));
+    }
+    if !a.only.is_empty() && !a.only.iter().any(|o| o == "sequencer") {
+        return Err("this stack runs without the sequencer (--only)".into());
+    }
+    if let Some((t, st)) = task_state {
+        if st == task_status_t::STATE_RUNNING || st == task_status_t::STATE_WAITING_OPERATOR {
+            return Err(format!(
+                "task {t} is under way: abort it before starting {task}"
+            ));
+        }
+    }
+    let key = a
+        .logs
+        .join("state")
+        .join(apprentice_service::command_auth::KEY_FILE);
+    let mut args = sequencer_args(a, task, &key);
+    args.extend(["--bus".to_string(), url.to_string()]);
+    let exe = bin_dir()
+        .map_err(|e| e.to_string())?
+        .join("apprentice-sequencer");
+    if let Some(r) = running.iter_mut().find(|r| r.spec.name == "sequencer") {
+        stop(r, Duration::from_secs(5));
+        r.spec.args = args;
+        r.restarts = 0;
+        start(r).map_err(|e| format!("{e:#}"))?;
+        return Ok(());
+    }
+    let file = std::fs::File::create(session.join("sequencer.log")).map_err(|e| e.to_string())?;
+    let mut r = Running {
+        spec: Spec {
+            name: "sequencer",
+            exe,
+            args,
+        },
+        child: None,
+        started: Instant::now(),
+        restarts: 0,
+        restart_at: None,
+        log: Arc::new(Mutex::new(file)),
+    };
+    start(&mut r).map_err(|e| format!("{e:#}"))?;
+    // the sequencer runs before the console, as at start-up (stopped after it)
+    let at = running
+        .iter()
+        .position(|r| r.spec.name == "console")
+        .unwrap_or(running.len());
+    running.insert(at, r);
+    Ok(())
 }
 
 fn p_(p: &Path) -> String {
@@ -588,6 +656,10 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let shutdown = Shutdown::install()?;
     let lcm = Lcm::new(&url).with_context(|| format!("open bus {url}"))?;
     let heartbeats = lcm.subscribe_on(channels::HEARTBEAT, 1000)?;
+    // The console's Start (TASK_START) and the running task's state.
+    let task_starts = lcm.subscribe_on(channels::TASK_START, 10)?;
+    let task_statuses = lcm.subscribe_on(channels::TASK_STATUS, 100)?;
+    let mut task_state: Option<(String, i8)> = None;
     println!(
         "[up] session {} ({}), bus {url}, logs in {}",
         session_id,
@@ -630,6 +702,31 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             }
             warned.insert(name.clone(), false);
             last_seen.insert(name, (Instant::now(), m.msg));
+        }
+        while let Ok(m) = task_statuses.recv_timeout(Duration::ZERO) {
+            task_state = Some((m.msg.task.clone(), m.msg.state));
+        }
+        while let Ok(m) = task_starts.recv_timeout(Duration::ZERO) {
+            let task = m.msg.task_name.clone();
+            let state = task_state.as_ref().map(|(t, s)| (t.as_str(), *s));
+            match start_task(&a, &mut running, &task, state, &url, &session) {
+                Ok(()) => {
+                    println!("[up] task {task} started for {}", m.msg.header.sender);
+                    task_state = None;
+                }
+                Err(why) => {
+                    println!("[up] task {task} not started: {why}");
+                    let clock = apprentice_service::SystemClock;
+                    let e = apprentice_service::error_reply(
+                        &clock,
+                        &m.msg.header.request_id,
+                        "up",
+                        apprentice_lcmtypes::apprentice::error_reply_t::CODE_REFUSED,
+                        why,
+                    );
+                    let _ = lcm.publish_on(channels::ERROR_REPLY, &e);
+                }
+            }
         }
         for r in &mut running {
             if let Some(c) = r.child.as_mut() {

@@ -7,6 +7,7 @@ import { OrbitControls } from "three/examples/jsm/controls/OrbitControls.js";
 import { CSS2DRenderer, CSS2DObject } from "three/examples/jsm/renderers/CSS2DRenderer.js";
 import { parseUrdf, buildRobot } from "./urdf.js";
 import { planAt, residualRows, statusMessage } from "./plan.js";
+import { drawConstraints, entryItems, poseMatrix, taskItems } from "./learned.js";
 
 const $ = (id) => document.getElementById(id);
 const token = new URLSearchParams(location.search).get("token");
@@ -579,6 +580,7 @@ function place(mesh, p, q) {
 let perceived = [];
 function onObjectPoses(m) {
   perceived = m.objects.map((o) => ({ ...o, rx: m.utime }));
+  fillObjects();
   const body = $("objects");
   body.replaceChildren();
   for (const o of m.objects) {
@@ -673,6 +675,11 @@ function drawTags(g, scale) {
 }
 
 // ---------------------------------------------------------------- nudges
+// In teach mode a nudge is a teach move: the console plans it from the measured state (no
+// sequencer needed), and its plan is previewed and approved like any other.
+function nudgeOrTeach(n) {
+  return send({ action: $("teach-mode").checked ? "teach_move" : "nudge", ...n });
+}
 const AXES = [["+x", [1, 0, 0]], ["-x", [-1, 0, 0]], ["+y", [0, 1, 0]], ["-y", [0, -1, 0]], ["+z", [0, 0, 1]], ["-z", [0, 0, -1]]];
 for (const [name, d] of AXES) {
   const b = document.createElement("button");
@@ -680,7 +687,7 @@ for (const [name, d] of AXES) {
   b.dataset.nudge = name;
   b.addEventListener("click", () => {
     const s = Number($("nudge-step").value);
-    send({ action: "nudge", effector: $("nudge-effector").value, displacement: d.map((x) => x * s), frame: $("nudge-frame").value });
+    nudgeOrTeach({ effector: $("nudge-effector").value, displacement: d.map((x) => x * s), frame: $("nudge-frame").value });
   });
   b.addEventListener("mouseup", () => b.blur());
   $("nudge-buttons").append(b);
@@ -693,7 +700,7 @@ for (const [name, w] of TURNS) {
   b.dataset.nudge = name;
   b.addEventListener("click", () => {
     const a = Number($("nudge-angle").value);
-    send({ action: "nudge", effector: $("nudge-effector").value, displacement: [0, 0, 0], rotation: w.map((x) => x * a), frame: $("nudge-frame").value });
+    nudgeOrTeach({ effector: $("nudge-effector").value, displacement: [0, 0, 0], rotation: w.map((x) => x * a), frame: $("nudge-frame").value });
   });
   b.addEventListener("mouseup", () => b.blur());
   $("nudge-rotations").append(b);
@@ -770,7 +777,7 @@ renderer.domElement.addEventListener("pointerup", () => {
     $("action-result").textContent = `drag of ${(100 * d.length()).toFixed(1)} cm: at most 10 cm per nudge`;
     $("action-result").className = "state-bad";
   } else if (d.length() >= 0.001) {
-    send({ action: "nudge", effector: $("nudge-effector").value, displacement: d.toArray(), frame: "base" });
+    nudgeOrTeach({ effector: $("nudge-effector").value, displacement: d.toArray(), frame: "base" });
   }
   placeHandle();
 });
@@ -782,6 +789,276 @@ hook.handleScreen = () => {
   const r = renderer.domElement.getBoundingClientRect();
   return [r.left + ((v.x + 1) / 2) * r.width, r.top + ((1 - v.y) / 2) * r.height];
 };
+
+
+// ---------------------------------------------------------------- teach
+// Keyframes live in the console (TEACH); the KB's answers come back by request id.
+const kbWaiting = new Map(); // request id -> what the page does with the answer
+const kbEarly = new Map(); // answers that came before the action's reply
+hook.teach = { keyframes: 0, roles: [], sent: [], learned: [], tasks: [] };
+let teachRoles = null;
+function teachResult(text, ok) {
+  $("teach-result").textContent = text;
+  $("teach-result").className = ok ? "state-ok" : "state-bad";
+  logEvent(text);
+}
+function onTeach(m) {
+  const roles = Object.keys(m.roles);
+  if (!teachRoles) {
+    teachRoles = roles;
+    hook.teach.roles = roles;
+    for (const r of roles) {
+      for (const id of ["teach-effector", "teach-roles"]) {
+        const o = document.createElement("option");
+        o.value = r;
+        o.textContent = r;
+        $(id).append(o);
+      }
+      const l = document.createElement("label");
+      l.textContent = `${r} gripper `;
+      const sel = document.createElement("select");
+      sel.id = `teach-gripper-${r}`;
+      for (const g of ["open", "closed"]) {
+        const o = document.createElement("option");
+        o.value = g;
+        o.textContent = g;
+        sel.append(o);
+      }
+      l.append(sel);
+      $("teach-grippers").append(l);
+    }
+    if (roles.length > 1) {
+      const o = document.createElement("option");
+      o.value = roles.join(",");
+      o.textContent = "all hands";
+      $("teach-roles").append(o);
+    }
+  }
+  const ol = $("teach-keyframes");
+  ol.replaceChildren();
+  for (const k of m.keyframes) {
+    const li = document.createElement("li");
+    li.textContent = Object.entries(k.effectors)
+      .map(([r, e]) => `${r} ${e.gripper} (${e.pose.position.map((x) => x.toFixed(3)).join(" ")})`)
+      .join("; ");
+    ol.append(li);
+  }
+  $("teach-count").textContent = `${m.keyframes.length} keyframes`;
+  hook.teach.keyframes = m.keyframes.length;
+}
+function fillObjects() {
+  const sel = $("teach-object");
+  const names = perceived.map((o) => o.name);
+  if ([...sel.options].map((o) => o.value).join() === names.join()) return;
+  const was = sel.value;
+  sel.replaceChildren();
+  for (const n of names) {
+    const o = document.createElement("option");
+    o.value = n;
+    o.textContent = n;
+    sel.append(o);
+  }
+  if (names.includes(was)) sel.value = was;
+  if (!$("teach-type").value) $("teach-type").value = sel.value;
+}
+$("teach-object").addEventListener("change", () => {
+  $("teach-type").value = $("teach-object").value;
+});
+const num = (id) => Number($(id).value) || 0;
+$("teach-move").addEventListener("click", () =>
+  send({
+    action: "teach_move",
+    effector: $("teach-effector").value,
+    displacement: [num("teach-dx"), num("teach-dy"), num("teach-dz")],
+    rotation: [num("teach-rx"), num("teach-ry"), num("teach-rz")].map((d) => (d * Math.PI) / 180),
+    frame: $("teach-frame").value,
+  }),
+);
+$("teach-mark").addEventListener("click", () => {
+  const grippers = {};
+  for (const r of teachRoles || []) grippers[r] = $(`teach-gripper-${r}`).value;
+  send({ action: "teach_mark", grippers }).then((r) => !r.ok && teachResult(`mark: ${r.error}`, false));
+});
+$("teach-undo").addEventListener("click", () => send({ action: "teach_undo" }));
+$("teach-clear").addEventListener("click", () => send({ action: "teach_clear" }));
+
+// Send an action whose answer comes from the KB: `then(reply)` gets KB_REPLY / KB_TASK_MODEL,
+// errors show in the teach panel.
+function kbAsk(action, what, then) {
+  return send(action).then((r) => {
+    if (!r.ok) {
+      teachResult(`${what}: ${r.error}`, false);
+      return;
+    }
+    const w = { what, then };
+    const early = kbEarly.get(r.request_id);
+    if (early) {
+      kbEarly.delete(r.request_id);
+      kbAnswer(w, early);
+    } else kbWaiting.set(r.request_id, w);
+  });
+}
+function kbAnswer(w, a) {
+  if (a.error) teachResult(`${w.what}: ${a.error.message}`, false);
+  else w.then(a.msg);
+}
+function onKbAnswer(m, isError) {
+  const id = m.request_id;
+  const a = isError ? { error: m } : { msg: m };
+  const w = kbWaiting.get(id);
+  if (w) {
+    kbWaiting.delete(id);
+    kbAnswer(w, a);
+  } else if (id && id.startsWith("console-")) {
+    kbEarly.set(id, a);
+    while (kbEarly.size > 50) kbEarly.delete(kbEarly.keys().next().value);
+  }
+}
+
+$("teach-send").addEventListener("click", () => {
+  const id = $("teach-id").value.trim();
+  const object = $("teach-object").value;
+  const objects = {};
+  for (const o of perceived) {
+    objects[o.name] = {
+      object_type: o.name === object ? $("teach-type").value.trim() || o.name : o.name,
+      symmetry_axis: o.name === object && $("teach-sym").checked ? [0, 0, 1] : null,
+    };
+  }
+  const demo = { id, objects };
+  if ($("teach-kind").value === "entry") {
+    demo.label = { object_type: $("teach-type").value.trim(), mode: $("teach-mode-name").value.trim(), object, roles: $("teach-roles").value.split(",") };
+  } else demo.task = $("teach-task").value.trim();
+  kbAsk({ action: "teach_send", demo }, "send demo", (reply) => {
+    const stored = reply.keys[0];
+    teachResult(`the KB stored demo ${stored}`, true);
+    hook.teach.sent.push(stored);
+    $("teach-learn-demo").value = stored;
+    send({ action: "teach_clear" });
+  });
+});
+
+// ---- previews of what was learned
+const learned = new THREE.Group();
+scene.add(learned);
+function objectPose(name) {
+  const o = perceived.find((x) => x.name === name);
+  if (!o) return null;
+  const [w, x, y, z] = o.orientation;
+  return { position: o.position, orientation: { w, x, y, z } };
+}
+function showPreview(kind, key, object, items) {
+  learned.clear();
+  const pose = objectPose(object);
+  if (!pose) {
+    teachResult(`preview of ${key}: object ${object} not perceived`, false);
+    return;
+  }
+  const drawn = drawConstraints(learned, poseMatrix(pose), items);
+  hook.preview = { kind, key, object, objectPose: pose, ...drawn };
+  $("teach-preview-info").textContent = `${kind} ${key} on ${object}: ${drawn.boxes.length} TSR boxes, ${drawn.cones.length} axis cones, ${drawn.rings.length} rings, ${drawn.spheres.length} pose targets`;
+  redraw();
+}
+function previewEntry(entry) {
+  const object = perceived.some((o) => o.name === $("teach-object").value) ? $("teach-object").value : entry.object_type;
+  showPreview("entry", `${entry.object_type}/${entry.mode}`, object, entryItems(entry));
+}
+$("teach-learn-entry").addEventListener("click", () => {
+  const [object_type, mode] = [$("teach-type").value.trim(), $("teach-mode-name").value.trim()];
+  kbAsk({ action: "kb_learn_entry", object_type, mode, seed: 1 }, "learn entry", (reply) => {
+    const entry = JSON.parse(reply.items_json[0]);
+    teachResult(`learned ${reply.keys[0]} from ${entry.demos} demos (${entry.keyframes.length} keyframes)`, true);
+    hook.teach.learned.push(reply.keys[0]);
+    previewEntry(entry);
+  });
+});
+$("teach-preview-entry").addEventListener("click", () => {
+  const [object_type, mode] = [$("teach-type").value.trim(), $("teach-mode-name").value.trim()];
+  kbAsk({ action: "kb_query", kind: "entry", filter: object_type }, "preview entry", (reply) => {
+    const entry = reply.items_json.map((j) => JSON.parse(j)).find((e) => e.mode === mode);
+    if (!entry) teachResult(`the KB has no entry ${object_type}/${mode}`, false);
+    else previewEntry(entry);
+  });
+});
+$("teach-learn-task").addEventListener("click", () => {
+  const demo_id = $("teach-learn-demo").value.trim();
+  kbAsk({ action: "kb_learn_task", demo_id, task_name: $("teach-learn-name").value.trim() }, "learn task", (m) => {
+    const model = JSON.parse(m.model_json);
+    teachResult(`learned task ${m.name} (${model.steps.length} steps) from ${demo_id}`, true);
+    hook.teach.tasks.push(m.name);
+    addTaskName(m.name);
+    $("task-list").value = m.name;
+    previewTask(model);
+  });
+});
+function previewTask(model) {
+  // the object most steps are relative to
+  const count = new Map();
+  for (const st of model.steps) for (const e of st.effectors) if (e.goal.frame.kind === "object") count.set(e.goal.frame.name, (count.get(e.goal.frame.name) ?? 0) + 1);
+  const object = [...count].sort((a, b) => b[1] - a[1])[0]?.[0];
+  if (object) showPreview("task", model.name, object, taskItems(model, object));
+}
+$("teach-preview-clear").addEventListener("click", () => {
+  learned.clear();
+  hook.preview = null;
+  $("teach-preview-info").textContent = "";
+  redraw();
+});
+
+// ---- tasks from the KB: list, load, start
+function addTaskName(name) {
+  if ([...$("task-list").options].some((o) => o.value === name)) return;
+  const o = document.createElement("option");
+  o.value = name;
+  o.textContent = name;
+  $("task-list").append(o);
+}
+$("task-refresh").addEventListener("click", () =>
+  kbAsk({ action: "kb_query", kind: "task" }, "list tasks", (reply) => {
+    for (const k of reply.keys) addTaskName(k);
+    hook.taskList = reply.keys;
+  }),
+);
+$("task-load").addEventListener("click", () => {
+  const name = $("task-list").value;
+  if (name) kbAsk({ action: "fetch_task", name }, "load task", (m) => showLoaded(m.name));
+});
+function showLoaded(name) {
+  const model = taskModels.get(name);
+  if (!model) return;
+  hook.loadedTask = { name, steps: model.steps.map(stepLabel) };
+  if (!taskStatus || taskStatus.task !== name) {
+    $("task-name").textContent = `${name} (loaded, not running)`;
+    const ol = $("task-steps");
+    ol.replaceChildren();
+    for (const l of hook.loadedTask.steps) {
+      const li = document.createElement("li");
+      li.textContent = l;
+      li.dataset.label = l;
+      ol.append(li);
+    }
+  }
+}
+// Start: `apprentice up` starts the sequencer for the task; once it is idle for that task, the
+// page sends its START.
+let startWanted = null;
+$("task-start").addEventListener("click", () => {
+  const name = $("task-list").value;
+  if (!name) return;
+  send({ action: "start_task", name }).then((r) => {
+    if (r.ok) {
+      startWanted = { name, at: Date.now(), request_id: r.request_id };
+      hook.startWanted = name;
+    }
+  });
+});
+function maybeStart(m) {
+  if (startWanted && m.task === startWanted.name && m.state === 0) {
+    startWanted = null;
+    hook.startWanted = null;
+    send({ action: "sequencer", command: "start" });
+  }
+}
 
 // ---------------------------------------------------------------- dispatch
 function onBus(m) {
@@ -800,12 +1077,14 @@ function onBus(m) {
     case "OBJECT_POSES": return onObjectPoses(m.msg);
     case "SIM_SCENE_STATE": return onSimScene(m.msg);
     case "SIM_CLOCK": $("sim-time").textContent = `${(m.msg.utime / 1e6).toFixed(2)} s (x${m.msg.speed})`; return undefined;
-    case "TASK_STATUS": return onTaskStatus(m.msg);
+    case "TASK_STATUS": maybeStart(m.msg); return onTaskStatus(m.msg);
+    case "TEACH": return onTeach(m.msg);
+    case "KB_REPLY": return onKbAnswer(m.msg, false);
     case "TASK_STEP": return onTaskStep(m.msg);
-    case "KB_TASK_MODEL": return onTaskModel(m.msg);
+    case "KB_TASK_MODEL": onTaskModel(m.msg); return onKbAnswer(m.msg, false);
     case "CAMERA_IMAGE": return onCamera(m);
     case "TAG_DETECTIONS": lastTags = m.msg; return undefined;
-    case "ERROR_REPLY": logEvent(`error from ${m.msg.service}: ${m.msg.message}`); return undefined;
+    case "ERROR_REPLY": logEvent(`error from ${m.msg.service}: ${m.msg.message}`); return onKbAnswer(m.msg, true);
     case "PLAN_APPROVAL": logEvent(`${m.msg.approve ? "approval" : "rejection"} of ${m.msg.plan_id} by ${m.msg.operator_name}`); return undefined;
     case "PLAN_REQUEST": logEvent(`plan request ${m.msg.header.request_id} for ${m.msg.robot}`); return undefined;
     default: return undefined;
