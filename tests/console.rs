@@ -1347,17 +1347,9 @@ fn teach_mode_records_a_demo_into_the_kb_and_a_task_learned_on_the_page_is_start
     let d = |p: &str| dir.join(p).to_str().unwrap().to_string();
     apprentice_tests::learn_pick_drop_task(&dir);
     // the KB store the stack serves: the side-grasp demos, every entry, the task demo
-    let mut files: Vec<String> = std::fs::read_dir(dir.join("demos/kb"))
+    let mut files: Vec<String> = std::fs::read_dir(dir.join("demos/kb/cylinder__side-grasp"))
         .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| {
-            p.file_name()
-                .unwrap()
-                .to_str()
-                .unwrap()
-                .starts_with("cylinder__side-grasp")
-        })
-        .map(|p| p.to_str().unwrap().to_string())
+        .map(|e| e.unwrap().path().to_str().unwrap().to_string())
         .collect();
     assert_eq!(files.len(), 7, "{files:?}");
     files.push(d("kb.json"));
@@ -1387,7 +1379,15 @@ fn teach_mode_records_a_demo_into_the_kb_and_a_task_learned_on_the_page_is_start
     let mut up = ChildGuard(Some(
         Command::new(workspace_bin("apprentice"))
             .args(["up", "--robot", "dual_arm", "--scene", "pick_drop"])
-            .args(["--speed", "0.5", "--logs", &d("logs")])
+            // (a loaded 2-core machine: the logger's final flush may take more than 5 s)
+            .args([
+                "--speed",
+                "0.5",
+                "--stop-timeout",
+                "20",
+                "--logs",
+                &d("logs"),
+            ])
             .args([
                 "--only",
                 "logger,kb,perception,planner,sim,executor,sequencer,console",
@@ -1803,7 +1803,7 @@ fn teach_mode_records_a_demo_into_the_kb_and_a_task_learned_on_the_page_is_start
     let errors = b.cmd(json!({"cmd": "errors"}));
     assert_eq!(errors, json!([]), "the page logged errors");
     drop(b);
-    let st = up.terminate(20);
+    let st = up.terminate(60);
     assert!(
         st.is_some_and(|s| s.success()),
         "apprentice up ended {st:?}:\n{}",

@@ -387,7 +387,7 @@ impl Teacher {
             effectors,
             objects: objs,
         });
-        Ok(self.keyframes.last().expect("just pushed"))
+        self.keyframes.last().ok_or(TeachError::NoKeyframes)
     }
 
     /// Forget the last keyframe; false when there was none.

@@ -955,6 +955,12 @@ function showPreview(kind, key, object, items) {
     return;
   }
   const drawn = drawConstraints(learned, poseMatrix(pose), items);
+  // frame the object: the view turns to it from where the camera is, 0.7 m away
+  const target = new THREE.Vector3(...pose.position);
+  const dir = camera.position.clone().sub(controls.target).normalize();
+  controls.target.copy(target);
+  camera.position.copy(target).addScaledVector(dir, 0.7);
+  controls.update();
   hook.preview = { kind, key, object, objectPose: pose, ...drawn };
   $("teach-preview-info").textContent = `${kind} ${key} on ${object}: ${drawn.boxes.length} TSR boxes, ${drawn.cones.length} axis cones, ${drawn.rings.length} rings, ${drawn.spheres.length} pose targets`;
   redraw();
