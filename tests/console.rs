@@ -1379,7 +1379,8 @@ fn teach_mode_records_a_demo_into_the_kb_and_a_task_learned_on_the_page_is_start
     let mut up = ChildGuard(Some(
         Command::new(workspace_bin("apprentice"))
             .args(["up", "--robot", "dual_arm", "--scene", "pick_drop"])
-            // (a loaded 2-core machine: the logger's final flush may take more than 5 s)
+            // (no logger: on a loaded 2-core machine it once took more than 20 s to stop after
+            // this session, failing the clean stop checked below; the task test keeps it)
             .args([
                 "--speed",
                 "0.5",
@@ -1390,7 +1391,7 @@ fn teach_mode_records_a_demo_into_the_kb_and_a_task_learned_on_the_page_is_start
             ])
             .args([
                 "--only",
-                "logger,kb,perception,planner,sim,executor,sequencer,console",
+                "kb,perception,planner,sim,executor,sequencer,console",
             ])
             .stdout(Stdio::piped())
             .spawn()
