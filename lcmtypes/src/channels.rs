@@ -8,7 +8,7 @@ use crate::apprentice::{
     kb_learn_task_t, kb_query_t, kb_reply_t, kb_submit_task_t, kb_task_model_t, object_poses_t,
     plan_request_t, plan_t, tag_detections_t,
 };
-use crate::apprentice::{exec_control_t, exec_status_t, plan_approval_t};
+use crate::apprentice::{exec_control_t, exec_status_t, gripper_request_t, plan_approval_t};
 use crate::apprentice::{
     gripper_command_t, joint_command_t, sim_clock_t, sim_reset_t, sim_scene_state_t,
 };
@@ -47,6 +47,9 @@ pub const PLAN: Channel<plan_t> = Channel::new("PLAN");
 pub const ROBOT_COMMAND: Channel<joint_command_t> = Channel::new("ROBOT_COMMAND");
 /// Open/close one end effector's gripper (executor -> robot driver / apprentice-sim).
 pub const GRIPPER_COMMAND: Channel<gripper_command_t> = Channel::new("GRIPPER_COMMAND");
+/// Gripper requests to the executor (sequencer / console / CLI -> executor), forwarded by it on
+/// GRIPPER_COMMAND unless stopped or paused (refusals on ERROR_REPLY).
+pub const GRIPPER_REQUEST: Channel<gripper_request_t> = Channel::new("GRIPPER_REQUEST");
 /// The simulation clock (apprentice-sim, every step); services may follow it instead of wall time.
 pub const SIM_CLOCK: Channel<sim_clock_t> = Channel::new("SIM_CLOCK");
 /// Reset the simulated scene (answered on SIM_SCENE_STATE with last_reset_id echoed).
@@ -96,6 +99,7 @@ pub const ALL: &[(&str, &str)] = &[
     (PLAN.name(), PLAN.type_name()),
     (ROBOT_COMMAND.name(), ROBOT_COMMAND.type_name()),
     (GRIPPER_COMMAND.name(), GRIPPER_COMMAND.type_name()),
+    (GRIPPER_REQUEST.name(), GRIPPER_REQUEST.type_name()),
     (SIM_CLOCK.name(), SIM_CLOCK.type_name()),
     (SIM_RESET.name(), SIM_RESET.type_name()),
     (SIM_SCENE_STATE.name(), SIM_SCENE_STATE.type_name()),

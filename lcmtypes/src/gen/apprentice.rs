@@ -86,6 +86,22 @@ struct exec_status_t
     const int8_t STATE_IDLE = 0, STATE_EXECUTING = 1, STATE_PAUSED = 2, STATE_STOPPED = 3,
                  STATE_DONE = 4, STATE_FAILED = 5, STATE_REFUSED = 6;
 }
+
+// Ask the executor to open or close one end effector's gripper (channel GRIPPER_REQUEST, from the
+// sequencer, the console or a CLI). The executor is the only sender of GRIPPER_COMMAND: it
+// forwards the request there (signed with the session's command key) unless it is stopped or
+// paused, so a latched STOP blocks the grippers as well as the arm. A refusal (stopped, paused,
+// unknown effector) comes back as an error_reply_t echoing header.request_id, code REFUSED (or
+// MALFORMED), its message naming why, and is counted in the executor's heartbeat.
+struct gripper_request_t
+{
+    request_header_t header;
+    // the plan whose step this grip belongs to ("" for a manual one)
+    string  plan_id;
+    // end effector name from the robot config ("left", "right", "left_hand", ...)
+    string  effector;
+    boolean close;
+}
 "#;
 
 /// MCAP `lcm` schema data of the structs in `lcmtypes/lcm/apprentice/executor.lcm`: the file and the files of the types they use.
@@ -143,6 +159,22 @@ struct exec_status_t
 
     const int8_t STATE_IDLE = 0, STATE_EXECUTING = 1, STATE_PAUSED = 2, STATE_STOPPED = 3,
                  STATE_DONE = 4, STATE_FAILED = 5, STATE_REFUSED = 6;
+}
+
+// Ask the executor to open or close one end effector's gripper (channel GRIPPER_REQUEST, from the
+// sequencer, the console or a CLI). The executor is the only sender of GRIPPER_COMMAND: it
+// forwards the request there (signed with the session's command key) unless it is stopped or
+// paused, so a latched STOP blocks the grippers as well as the arm. A refusal (stopped, paused,
+// unknown effector) comes back as an error_reply_t echoing header.request_id, code REFUSED (or
+// MALFORMED), its message naming why, and is counted in the executor's heartbeat.
+struct gripper_request_t
+{
+    request_header_t header;
+    // the plan whose step this grip belongs to ("" for a manual one)
+    string  plan_id;
+    // end effector name from the robot config ("left", "right", "left_hand", ...)
+    string  effector;
+    boolean close;
 }
 
 // ---- lcm source of a member type ----
@@ -1494,6 +1526,66 @@ impl Message for exec_status_t {
             max_tracking_error: m_max_tracking_error,
             tracking_error: m_tracking_error,
             knot: m_knot,
+        })
+    }
+}
+
+/// Ask the executor to open or close one end effector's gripper (channel GRIPPER_REQUEST, from the
+/// sequencer, the console or a CLI). The executor is the only sender of GRIPPER_COMMAND: it
+/// forwards the request there (signed with the session's command key) unless it is stopped or
+/// paused, so a latched STOP blocks the grippers as well as the arm. A refusal (stopped, paused,
+/// unknown effector) comes back as an error_reply_t echoing header.request_id, code REFUSED (or
+/// MALFORMED), its message naming why, and is counted in the executor's heartbeat.
+///
+/// LCM type `apprentice.gripper_request_t`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct gripper_request_t {
+    pub header: request_header_t,
+    /// the plan whose step this grip belongs to ("" for a manual one)
+    pub plan_id: String,
+    /// end effector name from the robot config ("left", "right", "left_hand", ...)
+    pub effector: String,
+    pub close: bool,
+}
+
+impl Default for gripper_request_t {
+    fn default() -> Self {
+        Self {
+            header: Default::default(),
+            plan_id: Default::default(),
+            effector: Default::default(),
+            close: Default::default(),
+        }
+    }
+}
+
+impl Message for gripper_request_t {
+    const TYPE_NAME: &'static str = "apprentice.gripper_request_t";
+    const FINGERPRINT: u64 = 0xf18d273c8a8bad1e;
+    const SOURCE: &'static str = LCM_SOURCE_1;
+    const LCM_SCHEMA: &'static str = LCM_SCHEMA_1;
+    const JSON_SCHEMA: Option<&'static str> = Some(r#"{"$schema":"https://json-schema.org/draft/2020-12/schema","description":"Ask the executor to open or close one end effector's gripper (channel GRIPPER_REQUEST, from the\nsequencer, the console or a CLI). The executor is the only sender of GRIPPER_COMMAND: it\nforwards the request there (signed with the session's command key) unless it is stopped or\npaused, so a latched STOP blocks the grippers as well as the arm. A refusal (stopped, paused,\nunknown effector) comes back as an error_reply_t echoing header.request_id, code REFUSED (or\nMALFORMED), its message naming why, and is counted in the executor's heartbeat.","properties":{"close":{"type":"boolean"},"effector":{"description":"end effector name from the robot config (\"left\", \"right\", \"left_hand\", ...)","type":"string"},"header":{"description":"The request/reply convention of the bus: every request message starts with a request_header_t;\nthe reply (or the error_reply_t sent instead of it) echoes request_id.","properties":{"request_id":{"description":"unique per requester, e.g. \"console-4312-17\"","type":"string"},"sender":{"description":"the requesting service or tool","type":"string"},"timeout_us":{"description":"the requester gives up after this many microseconds (0: no deadline)","type":"integer"},"utime":{"type":"integer"}},"required":["utime","request_id","sender","timeout_us"],"type":"object"},"plan_id":{"description":"the plan whose step this grip belongs to (\"\" for a manual one)","type":"string"}},"required":["header","plan_id","effector","close"],"title":"apprentice.gripper_request_t","type":"object"}"#);
+    const UTIME_FIRST: bool = true;
+
+    fn encode_body(&self, w: &mut Writer) -> Result<(), EncodeError> {
+        (&self.header).encode_body(w)?;
+        w.string(Self::TYPE_NAME, "plan_id", &self.plan_id)?;
+        w.string(Self::TYPE_NAME, "effector", &self.effector)?;
+        w.bool(*&self.close);
+        Ok(())
+    }
+
+    fn decode_body(r: &mut Reader<'_>) -> Result<Self, DecodeError> {
+        let m_header = <request_header_t as Message>::decode_body(r)?;
+        let m_plan_id = r.string()?;
+        let m_effector = r.string()?;
+        let m_close = r.bool()?;
+        Ok(Self {
+            header: m_header,
+            plan_id: m_plan_id,
+            effector: m_effector,
+            close: m_close,
         })
     }
 }

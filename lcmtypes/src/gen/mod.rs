@@ -10,6 +10,7 @@ pub static TYPES: &[apprentice_lcm::registry::TypeInfo] = &[
     apprentice_lcm::registry::TypeInfo::of::<apprentice::plan_approval_t>(),
     apprentice_lcm::registry::TypeInfo::of::<apprentice::exec_control_t>(),
     apprentice_lcm::registry::TypeInfo::of::<apprentice::exec_status_t>(),
+    apprentice_lcm::registry::TypeInfo::of::<apprentice::gripper_request_t>(),
     apprentice_lcm::registry::TypeInfo::of::<apprentice::heartbeat_t>(),
     apprentice_lcm::registry::TypeInfo::of::<apprentice::kb_demo_t>(),
     apprentice_lcm::registry::TypeInfo::of::<apprentice::kb_learn_entry_t>(),

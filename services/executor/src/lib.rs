@@ -28,13 +28,19 @@
 //! `q_0` the measured start; the offset is held for the whole plan (see
 //! [`ExecConfig::max_hold_offset`]). Where the error changes along a long motion the arm still
 //! drifts by the change, which is what the keyframe checks and the operator are for.
+//!
+//! Grippers go through the executor too: a GRIPPER_REQUEST becomes the GRIPPER_COMMAND the
+//! driver obeys only through [`Executor::on_gripper_request`], which refuses it while stopped or
+//! paused ([`GripperRefusal`], counted), so a latched STOP holds the fingers as well as the arm.
 
 pub mod latch;
 pub mod reactive;
 pub mod service;
 
 use apprentice_contract::PlanReport;
-use apprentice_lcmtypes::apprentice::{exec_control_t, exec_status_t, joint_command_t, plan_t};
+use apprentice_lcmtypes::apprentice::{
+    exec_control_t, exec_status_t, gripper_command_t, gripper_request_t, joint_command_t, plan_t,
+};
 use apprentice_lcmtypes::bot_core::robot_state_t;
 use apprentice_robot::Robot;
 use std::collections::{HashMap, VecDeque};
@@ -298,6 +304,43 @@ fn moving_joints(plan: &plan_t) -> Vec<usize> {
         .collect()
 }
 
+/// Why a gripper request was not forwarded to the driver (GRIPPER_REQUEST -> GRIPPER_COMMAND).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GripperRefusal {
+    #[error("gripper request '{request}' ({effector} {action}) refused: executor is stopped ({why}): send CLEAR_STOP first")]
+    Stopped {
+        request: String,
+        effector: String,
+        action: &'static str,
+        why: String,
+    },
+    #[error("gripper request '{request}' ({effector} {action}) refused: plan '{plan}' is paused: RESUME or STOP it first")]
+    Paused {
+        request: String,
+        effector: String,
+        action: &'static str,
+        plan: String,
+    },
+    #[error("gripper request '{request}': end effector '{effector}' unknown to robot '{robot}' (known: {known})")]
+    UnknownEffector {
+        request: String,
+        effector: String,
+        robot: String,
+        known: String,
+    },
+}
+
+impl GripperRefusal {
+    /// A short name of the kind, for counters ("stopped", "paused", "unknown_effector").
+    pub fn kind(&self) -> &'static str {
+        match self {
+            GripperRefusal::Stopped { .. } => "stopped",
+            GripperRefusal::Paused { .. } => "paused",
+            GripperRefusal::UnknownEffector { .. } => "unknown_effector",
+        }
+    }
+}
+
 /// The default of [`ExecConfig::max_plan_bytes`]: 64 MiB. A plan of 1000 knots for 14 joints
 /// encodes to about 120 kB, so this holds the 32 plans of `max_plans` many times over and stops
 /// only floods of huge ones.
@@ -351,6 +394,10 @@ pub struct Executor {
     reactive_stats: reactive::ReactiveStats,
     /// Logged ticks of reactive plans that ended since the last [`Executor::take_tick_log`].
     finished_tick_log: Vec<reactive::TickRecord>,
+    /// Gripper requests forwarded, refused, and the last refusal.
+    grippers_forwarded: u64,
+    grippers_refused: u64,
+    last_gripper_refusal: Option<GripperRefusal>,
 }
 
 fn status(state: i8, plan_id: &str, detail: impl Into<String>) -> exec_status_t {
@@ -392,6 +439,9 @@ impl Executor {
             wrench: Default::default(),
             reactive_stats: Default::default(),
             finished_tick_log: Vec::new(),
+            grippers_forwarded: 0,
+            grippers_refused: 0,
+            last_gripper_refusal: None,
         }
     }
 
@@ -1000,6 +1050,74 @@ impl Executor {
             off.iter_mut().for_each(|o| *o = 0.0);
         }
         off
+    }
+
+    /// A gripper request: the GRIPPER_COMMAND to send to the driver (unsigned; the service loop
+    /// signs it), or why not. Refused while stopped (a latched stop included) or while the plan
+    /// is paused, and for an end effector the robot does not have; every refusal is counted
+    /// ([`Executor::gripper_counts`]).
+    pub fn on_gripper_request(
+        &mut self,
+        req: &gripper_request_t,
+        now: i64,
+    ) -> Result<gripper_command_t, GripperRefusal> {
+        let action = if req.close { "close" } else { "open" };
+        let refusal = if let Some(why) = &self.stopped {
+            Some(GripperRefusal::Stopped {
+                request: req.header.request_id.clone(),
+                effector: req.effector.clone(),
+                action,
+                why: why.clone(),
+            })
+        } else if let Some(c) = self
+            .current
+            .as_ref()
+            .filter(|c| matches!(c.phase, Phase::Paused { .. }))
+        {
+            Some(GripperRefusal::Paused {
+                request: req.header.request_id.clone(),
+                effector: req.effector.clone(),
+                action,
+                plan: c.plan.plan_id.clone(),
+            })
+        } else if self.robot.end_effector(&req.effector).is_none() {
+            Some(GripperRefusal::UnknownEffector {
+                request: req.header.request_id.clone(),
+                effector: req.effector.clone(),
+                robot: self.robot.name.clone(),
+                known: self
+                    .robot
+                    .end_effectors
+                    .iter()
+                    .map(|e| e.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            })
+        } else {
+            None
+        };
+        if let Some(r) = refusal {
+            self.grippers_refused += 1;
+            self.last_gripper_refusal = Some(r.clone());
+            return Err(r);
+        }
+        self.grippers_forwarded += 1;
+        Ok(gripper_command_t {
+            utime: now,
+            plan_id: req.plan_id.clone(),
+            effector: req.effector.clone(),
+            close: req.close,
+            ..Default::default()
+        })
+    }
+
+    /// Gripper requests forwarded and refused so far, and the last refusal.
+    pub fn gripper_counts(&self) -> (u64, u64, Option<&GripperRefusal>) {
+        (
+            self.grippers_forwarded,
+            self.grippers_refused,
+            self.last_gripper_refusal.as_ref(),
+        )
     }
 
     /// STOP / PAUSE / RESUME / CLEAR_STOP. Returns a description of what happened.

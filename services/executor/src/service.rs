@@ -23,8 +23,8 @@ fn refusal_code(r: &Refusal) -> i32 {
     }
 }
 
-/// Serve until `shutdown`: remember plans, act on approvals and controls, stream commands
-/// (unsigned).
+/// Serve until `shutdown`: remember plans, act on approvals and controls, stream commands and
+/// forward gripper requests (unsigned).
 pub fn run(
     lcm: &Lcm,
     ex: &mut Executor,
@@ -35,7 +35,7 @@ pub fn run(
     run_signed(lcm, ex, clock, stats, shutdown, None)
 }
 
-/// [`run`], signing every ROBOT_COMMAND with `signer` when given (its counter from the wall
+/// [`run`], signing every ROBOT_COMMAND and forwarded GRIPPER_COMMAND with `signer` when given (its counter from the wall
 /// clock, `apprentice_service::command_auth`).
 pub fn run_signed(
     lcm: &Lcm,
@@ -53,6 +53,8 @@ pub fn run_signed(
     let states = lcm.subscribe_on(channels::ROBOT_STATE, 100)?;
     // The driver's heartbeat: a new instance is a restart under a running plan.
     let heartbeats = lcm.subscribe_on(channels::HEARTBEAT, 100)?;
+    // Gripper requests: forwarded (signed) on GRIPPER_COMMAND unless stopped or paused.
+    let grippers = lcm.subscribe_on(channels::GRIPPER_REQUEST, 100)?;
     stats.set_state(heartbeat_t::STATE_OK, "idle");
     // (the speed as the clock announces it, bounded so that a paused simulation still gets a
     // responsive loop and a runaway one a sane rate)
@@ -84,6 +86,43 @@ pub fn run_signed(
             let (_, mut st) = ex.tick(now);
             st.request_id = m.msg.header.request_id.clone();
             lcm.publish_on(channels::EXEC_STATUS, &st)?;
+        }
+        // (after the controls: a STOP in the same cycle blocks a gripper request behind it)
+        while let Ok(m) = grippers.recv_timeout(Duration::ZERO) {
+            stats.count_in();
+            match ex.on_gripper_request(&m.msg, clock.now_utime()) {
+                Ok(mut c) => {
+                    if let Some(s) = &mut signer {
+                        s.sign(
+                            channels::GRIPPER_COMMAND.name(),
+                            &mut c,
+                            SystemClock.now_utime(),
+                        );
+                    }
+                    lcm.publish_on(channels::GRIPPER_COMMAND, &c)?;
+                    stats.count_out();
+                }
+                Err(r) => {
+                    stats.count_error();
+                    log::warn!("executor: {r}");
+                    let code = match r {
+                        crate::GripperRefusal::UnknownEffector { .. } => {
+                            error_reply_t::CODE_MALFORMED
+                        }
+                        _ => error_reply_t::CODE_REFUSED,
+                    };
+                    lcm.publish_on(
+                        channels::ERROR_REPLY,
+                        &error_reply(
+                            clock,
+                            &m.msg.header.request_id,
+                            "executor",
+                            code,
+                            r.to_string(),
+                        ),
+                    )?;
+                }
+            }
         }
         while let Ok(m) = heartbeats.recv_timeout(Duration::ZERO) {
             ex.on_driver_heartbeat(&m.msg.service, &m.msg.instance, clock.now_utime());
@@ -184,6 +223,15 @@ pub fn run_signed(
                     "; robot watch: {faults} plans aborted, {start_refusals} starts refused{}",
                     last_fault
                         .map(|f| format!(" (last: {f})"))
+                        .unwrap_or_default()
+                );
+            }
+            let (_, refused, last_refusal) = ex.gripper_counts();
+            if refused > 0 {
+                detail += &format!(
+                    "; gripper requests refused: {refused}{}",
+                    last_refusal
+                        .map(|r| format!(" (last: {}: {r})", r.kind()))
                         .unwrap_or_default()
                 );
             }

@@ -1100,3 +1100,101 @@ fn empty_plan_ids_and_meaningless_base_rotations_are_refused() {
     s.pose.rotation.w = 0.0;
     ex.on_robot_state(&s).unwrap();
 }
+
+#[test]
+fn gripper_requests_are_refused_while_stopped_or_paused_and_counted() {
+    use apprentice_executor::GripperRefusal;
+    use apprentice_lcmtypes::apprentice::{gripper_request_t, request_header_t};
+    let req = |id: &str, effector: &str, close: bool| gripper_request_t {
+        header: request_header_t {
+            request_id: id.into(),
+            ..Default::default()
+        },
+        plan_id: "p".into(),
+        effector: effector.into(),
+        close,
+    };
+    let mut ex = Executor::new(robot(), ExecConfig::default());
+    ready(&mut ex);
+    // Idle: forwarded as the command the driver obeys (unsigned here; the service signs it).
+    let c = ex
+        .on_gripper_request(&req("g1", "flange", true), 5)
+        .unwrap();
+    assert_eq!(
+        (c.utime, c.plan_id.as_str(), c.effector.as_str(), c.close),
+        (5, "p", "flange", true)
+    );
+    assert!(c.auth_tag.is_empty());
+    // Unknown effector: named, with the known ones.
+    let e = ex
+        .on_gripper_request(&req("g2", "left", true), 6)
+        .unwrap_err();
+    assert_eq!(e.kind(), "unknown_effector");
+    assert_eq!(
+        e.to_string(),
+        "gripper request 'g2': end effector 'left' unknown to robot 'iiwa14' (known: flange)"
+    );
+    // Stopped: refused, naming the stop; CLEAR_STOP lets it through again.
+    ex.on_control(exec_control_t::STOP, 10).unwrap();
+    let e = ex
+        .on_gripper_request(&req("g3", "flange", false), 11)
+        .unwrap_err();
+    assert!(matches!(e, GripperRefusal::Stopped { .. }));
+    assert_eq!(
+        e.to_string(),
+        "gripper request 'g3' (flange open) refused: executor is stopped (stopped by operator): send CLEAR_STOP first"
+    );
+    ex.on_control(exec_control_t::CLEAR_STOP, 12).unwrap();
+    assert!(ex
+        .on_gripper_request(&req("g4", "flange", false), 13)
+        .is_ok());
+    // Paused: refused, naming the plan; RESUME lets it through.
+    let n0 = start_q()[0];
+    ex.on_plan(plan("p", n0, n0 + 0.6, 2.0)).unwrap();
+    approve(&mut ex, "p", true, 0).unwrap();
+    follow(&mut ex, 0, 500_000, 0);
+    ex.on_control(exec_control_t::PAUSE, 500_000).unwrap();
+    let e = ex
+        .on_gripper_request(&req("g5", "flange", true), 600_000)
+        .unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "gripper request 'g5' (flange close) refused: plan 'p' is paused: RESUME or STOP it first"
+    );
+    ex.on_control(exec_control_t::RESUME, 700_000).unwrap();
+    assert!(ex
+        .on_gripper_request(&req("g6", "flange", true), 700_001)
+        .is_ok());
+    let (forwarded, refused, last) = ex.gripper_counts();
+    assert_eq!((forwarded, refused), (3, 3));
+    assert_eq!(last.map(|r| r.kind()), Some("paused"));
+}
+
+#[test]
+fn a_latched_stop_refuses_gripper_requests_after_a_restart() {
+    use apprentice_executor::latch::StopLatch;
+    use apprentice_lcmtypes::apprentice::gripper_request_t;
+    let dir = std::env::temp_dir().join(format!("exec-grip-latch-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut ex = Executor::new(robot(), ExecConfig::default())
+        .with_stop_latch(StopLatch::new(&dir).unwrap());
+    ex.on_control(exec_control_t::STOP, 42).unwrap();
+    drop(ex);
+    // (a restarted executor: the latch says stopped)
+    let mut ex = Executor::new(robot(), ExecConfig::default())
+        .with_stop_latch(StopLatch::new(&dir).unwrap());
+    let r = gripper_request_t {
+        effector: "flange".into(),
+        close: true,
+        ..Default::default()
+    };
+    let e = ex.on_gripper_request(&r, 50).unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("refused: executor is stopped (stopped by operator at utime 42, latched in"),
+        "{e}"
+    );
+    ex.on_control(exec_control_t::CLEAR_STOP, 60).unwrap();
+    assert!(ex.on_gripper_request(&r, 61).is_ok());
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -13,7 +13,7 @@ use apprentice_contract::{
     EffectorMap, FrameRef, Gripper, PlanReport, PlanRequest, Pose, SegmentRequest, TaskModel,
 };
 use apprentice_lcmtypes::apprentice::{
-    error_reply_t, exec_control_t, exec_status_t, gripper_command_t, plan_approval_t,
+    error_reply_t, exec_control_t, exec_status_t, gripper_request_t, plan_approval_t,
     plan_request_t, plan_t, sequencer_command_t, task_status_t, task_step_t,
 };
 use apprentice_lcmtypes::bot_core::robot_state_t;
@@ -56,9 +56,12 @@ pub enum Phase {
         purpose: Purpose,
         started: bool,
     },
-    /// The step's gripper commands are out: settling until `until`.
+    /// The step's gripper requests are out (to the executor, which forwards them to the robot
+    /// unless it is stopped or paused): settling until `until`; a refusal of one of `requests`
+    /// fails the step.
     Gripper {
         until: i64,
+        requests: Vec<String>,
     },
     /// A step failed: waiting for SEQUENCER_COMMAND.
     WaitOperator,
@@ -76,6 +79,8 @@ pub(crate) struct Inbox {
     /// The plan answering the request being waited for, or the planner's error reply to it.
     pub plan: Option<plan_t>,
     pub plan_error: Option<String>,
+    /// The executor's refusal of a gripper request of the current step.
+    pub gripper_error: Option<String>,
     /// The executor's last status of the plan being executed.
     pub exec: Option<exec_status_t>,
     pub commands: Vec<sequencer_command_t>,
@@ -263,10 +268,14 @@ impl Sequencer {
     }
 
     pub fn on_error_reply(&mut self, e: &error_reply_t) {
-        if let Phase::Planning { request_id, .. } = &self.phase {
-            if &e.request_id == request_id {
+        match &self.phase {
+            Phase::Planning { request_id, .. } if &e.request_id == request_id => {
                 self.inbox.plan_error = Some(format!("{}: {}", e.service, e.message));
             }
+            Phase::Gripper { requests, .. } if requests.contains(&e.request_id) => {
+                self.inbox.gripper_error = Some(format!("{}: {}", e.service, e.message));
+            }
+            _ => {}
         }
     }
 
@@ -380,8 +389,12 @@ impl Sequencer {
                 purpose,
                 started,
             } => self.executing(now, plan_id, since, purpose, started, out),
-            Phase::Gripper { until } => {
-                if now >= until {
+            Phase::Gripper { until, .. } => {
+                if let Some(why) = self.inbox.gripper_error.take() {
+                    // (a stop or pause blocks the gripper as it blocks the arm: the step waits
+                    // for the operator, RETRY or SKIP after CLEAR_STOP / RESUME grips again)
+                    self.fail_step(now, format!("gripper refused by {why}"), out);
+                } else if now >= until {
                     self.next_step(now, out);
                 }
             }
@@ -1066,6 +1079,8 @@ impl Sequencer {
             return;
         };
         let mut any = false;
+        let mut requests = Vec::new();
+        self.inbox.gripper_error = None;
         for e in &seg.effectors {
             if e.gripper == self.prev_gripper(&e.role) && step > 0 {
                 continue;
@@ -1087,8 +1102,9 @@ impl Sequencer {
                     _ => None,
                 });
             self.record_grasp(&e.role, &e.ee_frame, e.gripper, object.as_deref());
-            out.push(Output::Gripper(gripper_command_t {
-                utime: now,
+            let id = self.new_id();
+            out.push(Output::Gripper(gripper_request_t {
+                header: header(now, &id, &self.cfg.sender, self.cfg.gripper_settle_s),
                 plan_id: self
                     .motion
                     .plan
@@ -1097,9 +1113,8 @@ impl Sequencer {
                     .unwrap_or_default(),
                 effector,
                 close: e.gripper == Gripper::Closed,
-                // (signed by the service loop when it has the session's command key)
-                ..Default::default()
             }));
+            requests.push(id);
             any = true;
         }
         self.report.detail = format!("step {step} reached");
@@ -1116,6 +1131,7 @@ impl Sequencer {
         };
         self.phase = Phase::Gripper {
             until: now + settle,
+            requests,
         };
     }
 

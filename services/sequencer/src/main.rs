@@ -4,7 +4,7 @@ use anyhow::{bail, Context};
 use apprentice_contract::{SkillModel, TaskModel};
 use apprentice_robot::Robot;
 use apprentice_sequencer::kb_fetch::fetch_task_model;
-use apprentice_sequencer::service::{run_signed, PoseSource};
+use apprentice_sequencer::service::{run, PoseSource};
 use apprentice_sequencer::{kin, OperatorMode, Phase, Sequencer, SequencerConfig, SERVICE};
 use apprentice_service::sim_clock::SimClockFollower;
 use apprentice_service::{BusArgs, Clock, Heartbeat, ServiceStats, Shutdown, SystemClock};
@@ -63,8 +63,6 @@ struct Args {
     /// Plan without the collision term even with --scene (the ablation).
     #[arg(long)]
     no_collision: bool,
-    #[command(flatten)]
-    key: apprentice_service::command_auth::CommandKeyArgs,
     #[command(flatten)]
     bus: BusArgs,
     #[command(flatten)]
@@ -141,13 +139,6 @@ fn real_main() -> anyhow::Result<()> {
         sender: args.sender.clone(),
         ..Default::default()
     };
-    let signer = args
-        .key
-        .load()?
-        .map(apprentice_service::command_auth::Signer::new);
-    if signer.is_none() {
-        log::warn!("sequencer: no --command-key: GRIPPER_COMMAND is sent unsigned");
-    }
     let map = kin::effector_map(&robot);
     let mut seq = Sequencer::new(robot, model, map, cfg)?;
     let shutdown = Shutdown::install()?;
@@ -156,15 +147,7 @@ fn real_main() -> anyhow::Result<()> {
     } else {
         PoseSource::Perception
     };
-    run_signed(
-        &lcm,
-        &mut seq,
-        source,
-        clock.clone(),
-        stats,
-        &shutdown,
-        signer,
-    )?;
+    run(&lcm, &mut seq, source, clock.clone(), stats, &shutdown)?;
     let st = seq.final_status(clock.now_utime());
     // One line: the final task_status_t, plus the run's counters and whether every step planned.
     let mut out = serde_json::to_value(&st)?;

@@ -2,7 +2,7 @@
 //! operator-facing detail, the last keyframe check, request ids and the TASK_STATUS cadence.
 
 use apprentice_lcmtypes::apprentice::{
-    exec_control_t, gripper_command_t, plan_approval_t, plan_request_t, request_header_t,
+    exec_control_t, gripper_request_t, plan_approval_t, plan_request_t, request_header_t,
     task_status_t, task_step_t,
 };
 
@@ -13,7 +13,8 @@ pub enum Output {
     Approval(plan_approval_t),
     /// EXEC_CONTROL (the scripted operator pausing a motion to correct it).
     Control(exec_control_t),
-    Gripper(gripper_command_t),
+    /// GRIPPER_REQUEST to the executor (it forwards them to the robot unless stopped or paused).
+    Gripper(gripper_request_t),
     Step(task_step_t),
     Status(task_status_t),
 }

@@ -5,8 +5,7 @@ use apprentice_contract::{Pose, Quat};
 use apprentice_lcm::Lcm;
 use apprentice_lcmtypes::apprentice::{object_poses_t, sim_scene_state_t};
 use apprentice_lcmtypes::channels;
-use apprentice_service::command_auth::Signer;
-use apprentice_service::{Clock, ServiceStats, Shutdown, SystemClock};
+use apprentice_service::{Clock, ServiceStats, Shutdown};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -135,7 +134,9 @@ fn count_refused(c: &CheckedPoses, stats: &ServiceStats) {
     }
 }
 
-/// Runs until the task finishes or aborts (then returns) or `shutdown`; gripper commands unsigned.
+/// Runs until the task finishes or aborts (then returns) or `shutdown`. Gripper requests go to
+/// the executor (GRIPPER_REQUEST), which signs and forwards them to the robot unless it is stopped
+/// or paused; its refusals (ERROR_REPLY) fail the step.
 pub fn run(
     lcm: &Lcm,
     seq: &mut Sequencer,
@@ -143,20 +144,6 @@ pub fn run(
     clock: Arc<dyn Clock>,
     stats: Arc<ServiceStats>,
     shutdown: &Shutdown,
-) -> Result<(), apprentice_lcm::LcmError> {
-    run_signed(lcm, seq, source, clock, stats, shutdown, None)
-}
-
-/// [`run`], signing every GRIPPER_COMMAND with `signer` when given
-/// (`apprentice_service::command_auth`).
-pub fn run_signed(
-    lcm: &Lcm,
-    seq: &mut Sequencer,
-    source: PoseSource,
-    clock: Arc<dyn Clock>,
-    stats: Arc<ServiceStats>,
-    shutdown: &Shutdown,
-    mut signer: Option<Signer>,
 ) -> Result<(), apprentice_lcm::LcmError> {
     let poses = lcm.subscribe_on(channels::OBJECT_POSES, 16)?;
     let scene = lcm.subscribe_on(channels::SIM_SCENE_STATE, 16)?;
@@ -220,17 +207,7 @@ pub fn run_signed(
             let r = match &o {
                 Output::PlanRequest(m) => lcm.publish_on(channels::PLAN_REQUEST, m),
                 Output::Approval(m) => lcm.publish_on(channels::PLAN_APPROVAL, m),
-                Output::Gripper(m) => {
-                    let mut m = m.clone();
-                    if let Some(s) = &mut signer {
-                        s.sign(
-                            channels::GRIPPER_COMMAND.name(),
-                            &mut m,
-                            SystemClock.now_utime(),
-                        );
-                    }
-                    lcm.publish_on(channels::GRIPPER_COMMAND, &m)
-                }
+                Output::Gripper(m) => lcm.publish_on(channels::GRIPPER_REQUEST, m),
                 Output::Control(m) => lcm.publish_on(channels::EXEC_CONTROL, m),
                 Output::Step(m) => {
                     log::info!(

@@ -324,7 +324,20 @@ fn reached_keyframes_grip_settle_and_finish_the_task() {
         .collect();
     assert_eq!(grips.len(), 1);
     assert!(grips[0].close && grips[0].effector == "right" && grips[0].plan_id == plan_id);
-    assert_eq!(seq.phase(), &Phase::Gripper { until: S + 800_000 });
+    assert_eq!(
+        seq.phase(),
+        &Phase::Gripper {
+            until: S + 800_000,
+            requests: vec![grips[0].header.request_id.clone()]
+        }
+    );
+    // (an error reply to some other request is not the gripper's)
+    seq.on_error_reply(&error_reply_t {
+        request_id: "someone-else".into(),
+        service: "executor".into(),
+        message: "refused".into(),
+        ..Default::default()
+    });
     assert!(seq.last_keyframe_error().position_m < 1e-6);
     // Settling: nothing until 0.8 s later, then the next step is planned.
     assert!(phases(&seq.tick(S + 700_000)).is_empty());
@@ -342,7 +355,13 @@ fn reached_keyframes_grip_settle_and_finish_the_task() {
     // Step 1 keeps the gripper closed: no command, no settle.
     let out = seq.tick(3 * S);
     assert!(!out.iter().any(|o| matches!(o, Output::Gripper(_))));
-    assert_eq!(seq.phase(), &Phase::Gripper { until: 3 * S });
+    assert_eq!(
+        seq.phase(),
+        &Phase::Gripper {
+            until: 3 * S,
+            requests: vec![]
+        }
+    );
     let out = seq.tick(3 * S + 10_000);
     assert_eq!(phases(&out), [task_step_t::PHASE_REACHED]);
     assert!(seq.finished());
@@ -352,6 +371,57 @@ fn reached_keyframes_grip_settle_and_finish_the_task() {
         (c.plans, c.solved, c.interventions(), c.missed_keyframes),
         (2, 2, 0, 0)
     );
+}
+
+#[test]
+fn a_gripper_request_the_executor_refuses_fails_the_step_and_retry_grips_again() {
+    // (issue 19: a stop blocks the gripper; the sequencer reports the executor's refusal)
+    let (robot, mut seq) = sequencer(two_steps, config(OperatorMode::Manual));
+    let [_, q1, _] = configs(&robot);
+    let id = start(&mut seq, 0);
+    let plan_id = execute(&robot, &mut seq, &id, &q1, 10_000);
+    seq.on_robot_state(&state(&robot, &q1)).unwrap();
+    seq.on_exec_status(&exec(exec_status_t::STATE_DONE, &plan_id));
+    let out = seq.tick(S);
+    let grip = out
+        .iter()
+        .find_map(|o| match o {
+            Output::Gripper(g) => Some(g.clone()),
+            _ => None,
+        })
+        .unwrap();
+    assert!(grip.close && !grip.header.request_id.is_empty(), "{grip:?}");
+    let why = format!(
+        "gripper request '{}' (right close) refused: executor is stopped (stopped by operator): send CLEAR_STOP first",
+        grip.header.request_id
+    );
+    seq.on_error_reply(&error_reply_t {
+        request_id: grip.header.request_id.clone(),
+        service: "executor".into(),
+        code: error_reply_t::CODE_REFUSED,
+        message: why.clone(),
+        ..Default::default()
+    });
+    let out = seq.tick(S + 10_000);
+    assert_eq!(phases(&out), [task_step_t::PHASE_FAILED]);
+    assert_eq!(seq.phase(), &Phase::WaitOperator);
+    assert_eq!(seq.detail(), format!("gripper refused by executor: {why}"));
+    // RETRY replans the step; once executed, the gripper is requested again (a new id).
+    seq.on_command(&command(sequencer_command_t::RETRY, vec![]));
+    let out = seq.tick(S + 20_000);
+    let (id, _) = request(&out);
+    let plan_id = execute(&robot, &mut seq, &id, &q1, S + 30_000);
+    seq.on_exec_status(&exec(exec_status_t::STATE_DONE, &plan_id));
+    let out = seq.tick(2 * S);
+    let again = out
+        .iter()
+        .find_map(|o| match o {
+            Output::Gripper(g) => Some(g.clone()),
+            _ => None,
+        })
+        .unwrap();
+    assert!(again.close && again.header.request_id != grip.header.request_id);
+    assert!(matches!(seq.phase(), Phase::Gripper { .. }));
 }
 
 #[test]
@@ -540,12 +610,10 @@ fn a_refused_approval_fails_the_step_and_skip_goes_on_to_the_gripper() {
     assert!(out
         .iter()
         .any(|o| matches!(o, Output::Gripper(g) if g.close)));
-    assert_eq!(
+    assert!(matches!(
         seq.phase(),
-        &Phase::Gripper {
-            until: 30_000 + 800_000
-        }
-    );
+        Phase::Gripper { until: 830_000, requests } if requests.len() == 1
+    ));
     assert_eq!((seq.counts().skips, seq.counts().interventions()), (1, 1));
     // A STOPPED motion after its start fails the step too.
     let out = seq.tick(S);

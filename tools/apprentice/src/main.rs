@@ -24,6 +24,7 @@ mod ppca_plot;
 mod replay;
 mod robot;
 mod robot_collision;
+mod soak;
 mod up;
 
 #[derive(Parser)]
@@ -83,6 +84,10 @@ enum Command {
     Up(up::Args),
     /// Services whose heartbeats are on the bus.
     Status(up::StatusArgs),
+    /// The stack under load and faults for a while (private namespace): 1 kHz robot states,
+    /// 30 Hz 1280x720 images, plan requests with deadlines, KB writes read back, kill -9 of a
+    /// random service; prints drops, late plans, memory, restarts, missing writes.
+    Soak(soak::Args),
 }
 
 /// Exit status of a command that ran but whose answer is "no" (`apprentice plan`: the plan is not
@@ -138,6 +143,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<Option<Unsuccessful>> {
         Command::Demo(args) => demo::run(args),
         Command::Up(args) => up::run(args),
         Command::Status(args) => up::status(args),
+        Command::Soak(args) => soak::run(args),
     };
     done.map(|()| None)
 }

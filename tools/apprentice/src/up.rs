@@ -23,7 +23,8 @@
 //!
 //! Robot commands are authenticated: each session writes a new key to
 //! `<logs>/state/command.key` (mode 0600) and passes `--command-key` to the executor (which
-//! signs ROBOT_COMMAND) and the simulator (which refuses commands that do not verify);
+//! signs ROBOT_COMMAND and the GRIPPER_COMMANDs it forwards) and the simulator (which refuses
+//! commands that do not verify);
 //! `apprentice_service::command_auth`.
 
 use anyhow::{bail, Context};
@@ -75,6 +76,13 @@ pub struct Args {
     /// constraint-based controller at 200 Hz; the simulator then steps at 200 Hz too).
     #[arg(long, default_value = "stream", value_parser = ["stream", "reactive"])]
     executor: String,
+    /// Simulator steps (robot states) per simulated second (default: the simulator's 100, or
+    /// 200 with --executor reactive); `apprentice soak` runs it at 1000.
+    #[arg(long)]
+    sim_rate_hz: Option<f64>,
+    /// Simulated camera images per simulated second (default: the simulator's 10).
+    #[arg(long)]
+    camera_hz: Option<f64>,
     /// Simulator seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -291,11 +299,14 @@ fn service_specs(a: &Args, session: &Path, url: &str) -> anyhow::Result<Vec<Spec
                 s(&["--tracking-error", &a.tracking_error]),
                 s(&["--seed", &a.seed.to_string()]),
                 key_arg.clone(),
-                if a.executor == "reactive" {
-                    s(&["--rate-hz", "200"])
-                } else {
-                    Vec::new()
+                match (a.sim_rate_hz, a.executor.as_str()) {
+                    (Some(hz), _) => s(&["--rate-hz", &hz.to_string()]),
+                    (None, "reactive") => s(&["--rate-hz", "200"]),
+                    _ => Vec::new(),
                 },
+                a.camera_hz
+                    .map(|hz| s(&["--camera-hz", &hz.to_string()]))
+                    .unwrap_or_default(),
             ]
             .concat(),
         ));
@@ -308,28 +319,24 @@ fn service_specs(a: &Args, session: &Path, url: &str) -> anyhow::Result<Vec<Spec
             s(&["--robot", &a.robot, "--state-dir"]),
             vec![p(&a.logs.join("state"))],
             s(&["--mode", &a.executor]),
-            key_arg.clone(),
+            key_arg,
         ]
         .concat(),
     ));
     if let Some(task) = &a.task {
-        // (the key signs its gripper commands: the simulator refuses unsigned ones)
+        // (no key: its gripper requests go through the executor, which signs what it forwards)
         all.push((
             "sequencer",
-            [
-                s(&[
-                    "--robot",
-                    &a.robot,
-                    "--task",
-                    task,
-                    "--kb",
-                    "--wait-start",
-                    "--operator",
-                    &a.task_operator,
-                ]),
-                key_arg,
-            ]
-            .concat(),
+            s(&[
+                "--robot",
+                &a.robot,
+                "--task",
+                task,
+                "--kb",
+                "--wait-start",
+                "--operator",
+                &a.task_operator,
+            ]),
         ));
     }
     if !a.no_console {

@@ -13,7 +13,9 @@
 use apprentice_contract::Pose;
 use apprentice_executor::Executor;
 use apprentice_lcm::Message;
-use apprentice_lcmtypes::apprentice::{plan_request_t, plan_t, sim_check_t, task_step_t};
+use apprentice_lcmtypes::apprentice::{
+    error_reply_t, plan_request_t, plan_t, sim_check_t, task_step_t,
+};
 use apprentice_lcmtypes::channels;
 use apprentice_planner::service::{PlannerService, Reply};
 use apprentice_planner::NoClock;
@@ -167,10 +169,28 @@ pub fn run_trial_tapped(
                         log::warn!("executor control {}: {e}", c.command);
                     }
                 }
-                Output::Gripper(g) => {
-                    send(tap, channels::GRIPPER_COMMAND, &g, now);
-                    if let Err(e) = sim.command_gripper(&g) {
-                        log::warn!("sim: gripper {}: {e}", g.effector);
+                // (through the executor, as on the bus: a stop or pause refuses it)
+                Output::Gripper(r) => {
+                    send(tap, channels::GRIPPER_REQUEST, &r, now);
+                    match executor.on_gripper_request(&r, now) {
+                        Ok(g) => {
+                            send(tap, channels::GRIPPER_COMMAND, &g, now);
+                            if let Err(e) = sim.command_gripper(&g) {
+                                log::warn!("sim: gripper {}: {e}", g.effector);
+                            }
+                        }
+                        Err(e) => {
+                            log::warn!("executor: {e}");
+                            let reply = error_reply_t {
+                                utime: now,
+                                request_id: r.header.request_id.clone(),
+                                service: "executor".into(),
+                                code: error_reply_t::CODE_REFUSED,
+                                message: e.to_string(),
+                            };
+                            send(tap, channels::ERROR_REPLY, &reply, now);
+                            seq.on_error_reply(&reply);
+                        }
                     }
                 }
                 Output::Step(s) => {

@@ -47,8 +47,6 @@ impl Drop for Service {
 /// The per-task services and the bus.
 pub struct Stack {
     bin: PathBuf,
-    /// This run's command key (the executor and the sequencer sign, the simulator verifies).
-    key: PathBuf,
     logs: PathBuf,
     robot: String,
     lcm: Lcm,
@@ -196,7 +194,6 @@ impl Stack {
         }
         let stack = Stack {
             bin: bin.to_path_buf(),
-            key,
             logs: cfg.logs.to_path_buf(),
             robot: cfg.robot.to_string(),
             lcm,
@@ -290,8 +287,6 @@ impl Stack {
             .args(["--robot", &self.robot, "--task", task, "--model"])
             .arg(model)
             .arg("--auto-approve")
-            .arg("--command-key")
-            .arg(&self.key)
             .args(sequencer_args)
             .args(["--bus", URL])
             .stdin(Stdio::null())
