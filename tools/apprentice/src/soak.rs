@@ -683,6 +683,8 @@ fn drive(
             },
         );
     }
+    // (rates over all the time the subscriptions were read: the run and the settling after it)
+    let counted_s = t0.elapsed().as_secs_f64();
     let mut channel_counts = BTreeMap::new();
     for (name, s) in [
         (channels::ROBOT_STATE.name(), seq_states),
@@ -690,7 +692,7 @@ fn drive(
         (channels::CAMERA_IMAGE.name(), seq_images),
     ] {
         let mut c = s.count;
-        c.rate_hz = c.received as f64 / seconds;
+        c.rate_hz = c.received as f64 / counted_s;
         channel_counts.insert(name.to_string(), c);
     }
     Ok(Report {
