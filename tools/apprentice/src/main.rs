@@ -25,6 +25,7 @@ mod ppca_plot;
 mod replay;
 mod robot;
 mod robot_collision;
+mod soak;
 mod up;
 
 #[derive(Parser)]
@@ -86,6 +87,10 @@ enum Command {
     Status(up::StatusArgs),
     /// Experiments outside the demo: `experiment push` (the reactive executor under a push).
     Experiment(experiment::Args),
+    /// The stack under load and faults for a while (private namespace): 1 kHz robot states,
+    /// 30 Hz 1280x720 images, plan requests with deadlines, KB writes read back, kill -9 of a
+    /// random service; prints drops, late plans, memory, restarts, missing writes.
+    Soak(soak::Args),
 }
 
 /// Exit status of a command that ran but whose answer is "no" (`apprentice plan`: the plan is not
@@ -142,6 +147,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<Option<Unsuccessful>> {
         Command::Demo(args) => demo::run(args),
         Command::Up(args) => up::run(args),
         Command::Status(args) => up::status(args),
+        Command::Soak(args) => soak::run(args),
     };
     done.map(|()| None)
 }
