@@ -6,12 +6,10 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use apprentice_lcm::{Lcm, Message};
-use apprentice_lcmtypes::apprentice::{
-    control_tick_t, exec_status_t, plan_approval_t, plan_t, request_header_t,
-};
+use apprentice_lcmtypes::apprentice::{control_tick_t, exec_status_t, plan_t};
 use apprentice_lcmtypes::channels;
 use apprentice_robot::Robot;
-use apprentice_tests::{isolated, run_apprentice, temp_dir, workspace_bin, ChildGuard};
+use apprentice_tests::{approval, isolated, run_apprentice, temp_dir, workspace_bin, ChildGuard};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
@@ -43,21 +41,6 @@ fn plan(id: &str, robot: &Robot, from: &[f64], sign: f64) -> plan_t {
             })
             .collect(),
         ..Default::default()
-    }
-}
-
-fn approval(p: &plan_t) -> plan_approval_t {
-    plan_approval_t {
-        header: request_header_t {
-            utime: 0,
-            request_id: format!("approve-{}", p.plan_id),
-            sender: "test".into(),
-            timeout_us: 0,
-        },
-        plan_id: p.plan_id.clone(),
-        plan_digest: apprentice_service::plan_digest(p).unwrap(),
-        approve: true,
-        operator_name: "test".into(),
     }
 }
 

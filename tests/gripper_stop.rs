@@ -16,10 +16,8 @@ use apprentice_lcmtypes::apprentice::{
 use apprentice_lcmtypes::bot_core::robot_state_t;
 use apprentice_lcmtypes::channels;
 use apprentice_robot::Robot;
-use apprentice_tests::{isolated, temp_dir, workspace_bin, ChildGuard};
-use std::io::{BufRead, BufReader};
-use std::process::{Command, Stdio};
-use std::sync::{Arc, Mutex};
+use apprentice_tests::{isolated, spawn_up, temp_dir};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 const URL: &str = "udpm://239.255.76.67:7667?ttl=0";
@@ -123,23 +121,7 @@ fn a_stop_blocks_gripper_requests_across_an_executor_restart_until_cleared() {
     let states = lcm.subscribe_on(channels::ROBOT_STATE, 10_000).unwrap();
     let status = lcm.subscribe_on(channels::EXEC_STATUS, 1000).unwrap();
     let errors = lcm.subscribe_on(channels::ERROR_REPLY, 100).unwrap();
-    let mut up = ChildGuard(Some(
-        Command::new(workspace_bin("apprentice"))
-            .args(["up", "--robot", "dual_arm", "--scene", "pick_drop"])
-            .args(["--only", "sim,executor", "--logs"])
-            .arg(&logs)
-            .stdout(Stdio::piped())
-            .spawn()
-            .unwrap(),
-    ));
-    let out = up.0.as_mut().unwrap().stdout.take().unwrap();
-    let lines = Arc::new(Mutex::new(Vec::<String>::new()));
-    let l2 = lines.clone();
-    let reader = std::thread::spawn(move || {
-        for line in BufReader::new(out).lines() {
-            l2.lock().unwrap().push(line.unwrap());
-        }
-    });
+    let (mut up, lines, reader) = spawn_up("sim,executor", &logs);
     let executor_pid = |nth: usize| -> Option<u32> {
         lines
             .lock()
@@ -149,11 +131,16 @@ fn a_stop_blocks_gripper_requests_across_an_executor_restart_until_cleared() {
             .nth(nth)
             .and_then(|l| l.split("(pid ").nth(1)?.split(')').next()?.parse().ok())
     };
+    // A heartbeat past STARTING: the service has subscribed (its heartbeat thread beats from
+    // before the loop's subscriptions, so a request sent on the first beat could be missed).
     let heartbeat_of = |service: &str, pid: Option<u32>, secs: u64| -> Option<heartbeat_t> {
         let deadline = Instant::now() + Duration::from_secs(secs);
         while Instant::now() < deadline {
             if let Ok(h) = heartbeats.recv_timeout(Duration::from_millis(200)) {
-                if h.msg.service == service && pid.is_none_or(|p| h.msg.pid == p as i32) {
+                if h.msg.service == service
+                    && h.msg.state != heartbeat_t::STATE_STARTING
+                    && pid.is_none_or(|p| h.msg.pid == p as i32)
+                {
                     return Some(h.msg);
                 }
             }

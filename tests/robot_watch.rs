@@ -7,13 +7,14 @@
 
 use apprentice_executor::{ExecConfig, Executor};
 use apprentice_lcm::Lcm;
-use apprentice_lcmtypes::apprentice::{exec_status_t, plan_approval_t, plan_t, request_header_t};
+use apprentice_lcmtypes::apprentice::{exec_status_t, plan_t};
 use apprentice_lcmtypes::bot_core::robot_state_t;
 use apprentice_lcmtypes::channels;
 use apprentice_robot::Robot;
 use apprentice_service::{Clock, Heartbeat, ServiceStats, Shutdown, SystemClock};
 use apprentice_sim::service::{Rates, SimService, SERVICE};
 use apprentice_sim::{Sim, SimConfig};
+use apprentice_tests::approval;
 use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -114,21 +115,6 @@ fn plan(id: &str, a: f64, b: f64, secs: f64) -> plan_t {
         q: vec![vec![a], vec![b]],
         t: vec![0.0, secs],
         ..Default::default()
-    }
-}
-
-fn approval(p: &plan_t) -> plan_approval_t {
-    plan_approval_t {
-        header: request_header_t {
-            utime: 0,
-            request_id: format!("approve-{}", p.plan_id),
-            sender: "test".into(),
-            timeout_us: 0,
-        },
-        plan_id: p.plan_id.clone(),
-        plan_digest: apprentice_service::plan_digest(p).unwrap(),
-        approve: true,
-        operator_name: "test".into(),
     }
 }
 

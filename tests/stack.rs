@@ -12,11 +12,9 @@ use apprentice_lcmtypes::apprentice::{heartbeat_t, joint_command_t};
 use apprentice_lcmtypes::channels;
 use apprentice_service::command_auth::{CommandKey, Signer};
 use apprentice_service::{Clock, SystemClock};
-use apprentice_tests::{isolated, temp_dir, workspace_bin, ChildGuard};
+use apprentice_tests::{isolated, spawn_up, temp_dir, workspace_bin, ChildGuard};
 use std::collections::BTreeSet;
-use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
-use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 const URL: &str = "udpm://239.255.76.67:7667?ttl=0";
@@ -32,23 +30,7 @@ fn launcher_runs_sim_perception_kb_and_stops_in_order() {
     let states = lcm.subscribe_on(channels::ROBOT_STATE, 10_000).unwrap();
     let poses = lcm.subscribe_on(channels::OBJECT_POSES, 100).unwrap();
     let scene_states = lcm.subscribe_on(channels::SIM_SCENE_STATE, 100).unwrap();
-    let mut up = ChildGuard(Some(
-        Command::new(workspace_bin("apprentice"))
-            .args(["up", "--robot", "dual_arm", "--scene", "pick_drop"])
-            .args(["--only", "sim,perception,kb", "--logs"])
-            .arg(&logs)
-            .stdout(Stdio::piped())
-            .spawn()
-            .unwrap(),
-    ));
-    let out = up.0.as_mut().unwrap().stdout.take().unwrap();
-    let lines = Arc::new(Mutex::new(Vec::<String>::new()));
-    let l2 = lines.clone();
-    let reader = std::thread::spawn(move || {
-        for line in BufReader::new(out).lines() {
-            l2.lock().unwrap().push(line.unwrap());
-        }
-    });
+    let (mut up, lines, reader) = spawn_up("sim,perception,kb", &logs);
 
     // Heartbeats of the three services (state ok).
     let mut seen = BTreeSet::new();

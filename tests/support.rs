@@ -148,6 +148,55 @@ impl Drop for ChildGuard {
     }
 }
 
+/// `apprentice up --robot dual_arm --scene pick_drop --only ONLY --logs LOGS`, its stdout (the
+/// launcher's `[up] ...` lines) collected on a thread; join the thread after terminating `up`.
+pub fn spawn_up(
+    only: &str,
+    logs: &Path,
+) -> (
+    ChildGuard,
+    std::sync::Arc<std::sync::Mutex<Vec<String>>>,
+    std::thread::JoinHandle<()>,
+) {
+    use std::io::BufRead;
+    let mut up = ChildGuard(Some(
+        Command::new(workspace_bin("apprentice"))
+            .args(["up", "--robot", "dual_arm", "--scene", "pick_drop"])
+            .args(["--only", only, "--logs"])
+            .arg(logs)
+            .stdout(std::process::Stdio::piped())
+            .spawn()
+            .unwrap(),
+    ));
+    let out = up.0.as_mut().unwrap().stdout.take().unwrap();
+    let lines = std::sync::Arc::new(std::sync::Mutex::new(Vec::<String>::new()));
+    let l2 = lines.clone();
+    let reader = std::thread::spawn(move || {
+        for line in std::io::BufReader::new(out).lines() {
+            l2.lock().unwrap().push(line.unwrap());
+        }
+    });
+    (up, lines, reader)
+}
+
+/// The operator's approval of `p`: its id and content digest, as the console and CLI send it.
+pub fn approval(
+    p: &apprentice_lcmtypes::apprentice::plan_t,
+) -> apprentice_lcmtypes::apprentice::plan_approval_t {
+    apprentice_lcmtypes::apprentice::plan_approval_t {
+        header: apprentice_lcmtypes::apprentice::request_header_t {
+            utime: 0,
+            request_id: format!("approve-{}", p.plan_id),
+            sender: "test".into(),
+            timeout_us: 0,
+        },
+        plan_id: p.plan_id.clone(),
+        plan_digest: apprentice_service::plan_digest(p).unwrap(),
+        approve: true,
+        operator_name: "test".into(),
+    }
+}
+
 /// What the independent Python reader (`tests/interop/mcap_check.py`, PyPI `mcap` with CRC
 /// validation) sees in an MCAP file, messages included; `prefix`: a file cut short is expected.
 pub fn mcap_check(path: &Path, prefix: bool) -> serde_json::Value {
