@@ -9,32 +9,8 @@ use apprentice_control::{Controller, TaskConfig};
 use apprentice_robot::nalgebra::Vector3;
 use apprentice_robot::Robot;
 
-const DT: f64 = 0.005;
-
-fn arcs(p0: Vector3<f64>) -> Vec<Vec<Vec<f64>>> {
-    // Ends spread ±4 cm around p0 + (0.1, 0.25, -0.05); humps 12-18 cm high.
-    [
-        (0.0, 0.0, 0.15),
-        (0.04, 0.02, 0.12),
-        (-0.04, 0.03, 0.18),
-        (0.02, -0.04, 0.14),
-        (-0.03, -0.02, 0.16),
-    ]
-    .iter()
-    .map(|(dx, dy, h)| {
-        (0..120)
-            .map(|i| {
-                let s = i as f64 / 119.0;
-                let end = p0 + Vector3::new(0.1 + dx, 0.25 + dy, -0.05);
-                let p = p0
-                    + (end - p0) * s
-                    + Vector3::new(0.0, 0.0, h * (std::f64::consts::PI * s).sin());
-                vec![p.x, p.y, p.z]
-            })
-            .collect()
-    })
-    .collect()
-}
+mod common;
+use common::{arcs, DT};
 
 #[test]
 fn the_path_bends_to_an_undemonstrated_target_and_the_tool_follows_it() {
