@@ -9,9 +9,8 @@
 //! The keyframes are kept here, in the console, until they are sent or cleared: a page that
 //! reloads finds them again (`TEACH` envelope).
 use apprentice_contract::{
-    Balance, Constraint, DemoLabel, Demonstration, EffectorMap, EffectorRequest, EffectorState,
-    FrameRef, GoalFrame, Gripper, Keyframe, ObjectState, PlanRequest, Pose, PoseTarget, Quat,
-    SolverOptions,
+    Balance, DemoLabel, Demonstration, EffectorMap, EffectorRequest, EffectorState, Gripper,
+    Keyframe, ObjectState, PlanRequest, Pose, Quat, SolverOptions,
 };
 use apprentice_lcmtypes::apprentice::object_poses_t;
 use apprentice_lcmtypes::bot_core::robot_state_t;
@@ -275,23 +274,7 @@ impl Teacher {
             task: "teach".into(),
             step: self.keyframes.len(),
             start: q,
-            effectors: vec![EffectorRequest {
-                role: frame.clone(),
-                ee_frame: frame,
-                goal: GoalFrame {
-                    frame: FrameRef::World,
-                    free_axis: None,
-                },
-                constraints: vec![Constraint::PoseTarget(PoseTarget {
-                    pose: goal,
-                    position_tolerance_m: 5e-4,
-                    orientation_tolerance_rad: Some(0.01),
-                })],
-                nominal_world: goal,
-                gripper: Gripper::Open,
-                hold: false,
-                line: None,
-            }],
+            effectors: vec![EffectorRequest::to_world_pose(&frame, goal, Gripper::Open)],
             knot_constraints: Vec::new(),
             num_knots: if balancing { 16 } else { 8 },
             duration_s: Some(duration),
@@ -456,6 +439,7 @@ impl Teacher {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use apprentice_contract::Constraint;
     use apprentice_lcmtypes::apprentice::object_pose_t;
 
     fn state(robot: &Robot, q: &[f64]) -> robot_state_t {

@@ -8,7 +8,7 @@
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
-use crate::constraints::{Constraint, GoalFrame, Gripper, MoveInLine, Role};
+use crate::constraints::{Constraint, FrameRef, GoalFrame, Gripper, MoveInLine, PoseTarget, Role};
 use crate::pose::Pose;
 
 /// Straight-line segment in the world for one effector frame.
@@ -35,6 +35,30 @@ pub struct EffectorRequest {
     pub hold: bool,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub line: Option<LineRequest>,
+}
+
+impl EffectorRequest {
+    /// `frame` moved to the world pose `goal` (0.5 mm, 0.01 rad), the gripper as given: an
+    /// operator's nudge or a teach move.
+    pub fn to_world_pose(frame: &str, goal: Pose, gripper: Gripper) -> Self {
+        EffectorRequest {
+            role: frame.to_string(),
+            ee_frame: frame.to_string(),
+            goal: GoalFrame {
+                frame: FrameRef::World,
+                free_axis: None,
+            },
+            constraints: vec![Constraint::PoseTarget(PoseTarget {
+                pose: goal,
+                position_tolerance_m: 5e-4,
+                orientation_tolerance_rad: Some(0.01),
+            })],
+            nominal_world: goal,
+            gripper,
+            hold: false,
+            line: None,
+        }
+    }
 }
 
 /// One planner request: the segment from the previous step to step `step`.

@@ -221,23 +221,7 @@ impl Task {
         gripper: Gripper,
     ) -> PlanRequest {
         let robot = &self.robot;
-        let eff = EffectorRequest {
-            role: frame.to_string(),
-            ee_frame: frame.to_string(),
-            goal: GoalFrame {
-                frame: FrameRef::World,
-                free_axis: None,
-            },
-            constraints: vec![Constraint::PoseTarget(PoseTarget {
-                pose: goal,
-                position_tolerance_m: 5e-4,
-                orientation_tolerance_rad: Some(0.01),
-            })],
-            nominal_world: goal,
-            gripper,
-            hold: false,
-            line: None,
-        };
+        let eff = EffectorRequest::to_world_pose(frame, goal, gripper);
         let mut req = self.base_request(cfg, measured, step, attempt, vec![eff]);
         req.duration_s = Some(cfg.min_duration_s);
         // A shared joint (a torso) would move the other hand, whose own error then changes
