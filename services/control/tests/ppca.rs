@@ -10,7 +10,7 @@ use apprentice_robot::nalgebra::Vector3;
 use apprentice_robot::Robot;
 
 mod common;
-use common::{arcs, DT};
+use common::{arcs_model, DT};
 
 #[test]
 fn the_path_bends_to_an_undemonstrated_target_and_the_tool_follows_it() {
@@ -23,15 +23,7 @@ fn the_path_bends_to_an_undemonstrated_target_and_the_tool_follows_it() {
         state.pose(frame).unwrap().translation
     };
     let p0 = tool(&q);
-    let model = apprentice_ppca::learn(
-        "arcs",
-        &arcs(p0),
-        &apprentice_ppca::LearnConfig {
-            components: apprentice_ppca::Components::Fixed(4),
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let model = arcs_model(p0);
     let mut r = PpcaReference::new(model).unwrap();
     let target = p0 + Vector3::new(0.12, 0.22, -0.05);
     let wp = r.waypoints();

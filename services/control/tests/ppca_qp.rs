@@ -12,7 +12,7 @@ use apprentice_robot::nalgebra::Vector3;
 use apprentice_robot::Robot;
 
 mod common;
-use common::{arcs, DT};
+use common::{arcs_model, DT};
 
 struct Rig {
     robot: Robot,
@@ -25,15 +25,7 @@ fn rig() -> Rig {
     let robot = Robot::load("iiwa14").unwrap();
     let q = robot.nominal.clone();
     let p0 = tool(&robot, &q);
-    let model = apprentice_ppca::learn(
-        "arcs",
-        &arcs(p0),
-        &apprentice_ppca::LearnConfig {
-            components: apprentice_ppca::Components::Fixed(4),
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let model = arcs_model(p0);
     Rig {
         robot,
         q,

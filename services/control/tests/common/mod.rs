@@ -30,3 +30,16 @@ pub fn arcs(p0: Vector3<f64>) -> Vec<Vec<Vec<f64>>> {
     })
     .collect()
 }
+
+/// The model of the five arcs with four basis functions.
+pub fn arcs_model(p0: Vector3<f64>) -> apprentice_contract::PpcaModel {
+    apprentice_ppca::learn(
+        "arcs",
+        &arcs(p0),
+        &apprentice_ppca::LearnConfig {
+            components: apprentice_ppca::Components::Fixed(4),
+            ..Default::default()
+        },
+    )
+    .unwrap()
+}
