@@ -28,11 +28,23 @@ fn nearest(p: &[f64], centroids: &[Vec<f64>]) -> (usize, f64) {
     best
 }
 
-fn seed_plus_plus<R: Rng>(points: &[Vec<f64>], k: usize, rng: &mut R) -> Vec<Vec<f64>> {
+/// Asked between seedings and iterations: `true` stops the clustering (a learn over its time
+/// budget).
+pub type Expired<'a> = &'a dyn Fn() -> bool;
+
+fn seed_plus_plus<R: Rng>(
+    points: &[Vec<f64>],
+    k: usize,
+    rng: &mut R,
+    expired: Expired,
+) -> Option<Vec<Vec<f64>>> {
     let mut centroids = Vec::with_capacity(k);
     let first = rng.gen_range(0..points.len());
     centroids.push(points[first].clone());
     while centroids.len() < k {
+        if expired() {
+            return None;
+        }
         let d: Vec<f64> = points.iter().map(|p| nearest(p, &centroids).1).collect();
         let total: f64 = d.iter().sum();
         let pick = if total <= 0.0 {
@@ -51,13 +63,21 @@ fn seed_plus_plus<R: Rng>(points: &[Vec<f64>], k: usize, rng: &mut R) -> Vec<Vec
         };
         centroids.push(points[pick].clone());
     }
-    centroids
+    Some(centroids)
 }
 
-fn lloyd(points: &[Vec<f64>], mut centroids: Vec<Vec<f64>>, max_iter: usize) -> Clustering {
+fn lloyd(
+    points: &[Vec<f64>],
+    mut centroids: Vec<Vec<f64>>,
+    max_iter: usize,
+    expired: Expired,
+) -> Option<Clustering> {
     let dim = points.first().map_or(0, Vec::len);
     let mut assignment = vec![usize::MAX; points.len()];
     for _ in 0..max_iter.max(1) {
+        if expired() {
+            return None;
+        }
         let mut changed = false;
         for (i, p) in points.iter().enumerate() {
             let (c, _) = nearest(p, &centroids);
@@ -88,11 +108,11 @@ fn lloyd(points: &[Vec<f64>], mut centroids: Vec<Vec<f64>>, max_iter: usize) -> 
         .zip(&assignment)
         .map(|(p, &c)| dist2(p, &centroids[c]))
         .sum();
-    Clustering {
+    Some(Clustering {
         centroids,
         assignment,
         inertia,
-    }
+    })
 }
 
 /// Clusters `points` into `k` groups; `restarts` independent k-means++ seedings drawn from `rng`.
@@ -103,6 +123,20 @@ pub fn kmeans<R: Rng>(
     max_iter: usize,
     rng: &mut R,
 ) -> Result<Clustering, KbError> {
+    Ok(kmeans_until(points, k, restarts, max_iter, rng, &|| false)?
+        .expect("a clustering that never expires ends"))
+}
+
+/// [`kmeans`] that gives up (`Ok(None)`) as soon as `expired` says so; it is asked before every
+/// seeding step and every Lloyd iteration, so a stop costs at most one of them.
+pub fn kmeans_until<R: Rng>(
+    points: &[Vec<f64>],
+    k: usize,
+    restarts: usize,
+    max_iter: usize,
+    rng: &mut R,
+    expired: Expired,
+) -> Result<Option<Clustering>, KbError> {
     if k == 0 || points.len() < k {
         return Err(KbError::TooFewPoints {
             points: points.len(),
@@ -119,12 +153,17 @@ pub fn kmeans<R: Rng>(
     }
     let mut best: Option<Clustering> = None;
     for _ in 0..restarts.max(1) {
-        let c = lloyd(points, seed_plus_plus(points, k, rng), max_iter);
+        let Some(seeds) = seed_plus_plus(points, k, rng, expired) else {
+            return Ok(None);
+        };
+        let Some(c) = lloyd(points, seeds, max_iter, expired) else {
+            return Ok(None);
+        };
         if best.as_ref().is_none_or(|b| c.inertia < b.inertia) {
             best = Some(c);
         }
     }
-    best.ok_or(KbError::TooFewPoints {
+    best.map(Some).ok_or(KbError::TooFewPoints {
         points: points.len(),
         k,
     })

@@ -20,7 +20,7 @@ use apprentice_contract::constraints::{
 use apprentice_contract::demo::Demonstration;
 
 use crate::features::keyframe_features;
-use crate::kmeans::kmeans;
+use crate::kmeans::kmeans_until;
 use crate::KbError;
 use apprentice_contract::pose::{angle_between, basis, mean_rotation, rpy, Pose};
 
@@ -236,6 +236,20 @@ pub fn learn_entry<R: Rng>(
     cfg: &LearnConfig,
     rng: &mut R,
 ) -> Result<KbEntry, KbError> {
+    learn_entry_within(demos, cfg, rng, None)
+}
+
+/// [`learn_entry`] that stops with [`KbError::OverBudget`] once `budget` has passed since it
+/// began (checked between k-means seedings and iterations and between learned keyframes, so it
+/// overruns by at most one of those steps); `None` learns to the end.
+pub fn learn_entry_within<R: Rng>(
+    demos: &[Demonstration],
+    cfg: &LearnConfig,
+    rng: &mut R,
+    budget: Option<std::time::Duration>,
+) -> Result<KbEntry, KbError> {
+    let start = std::time::Instant::now();
+    let expired = || budget.is_some_and(|b| start.elapsed() > b);
     let first = demos.first().ok_or(KbError::NoDemos)?;
     let label = first.label.clone().ok_or_else(|| KbError::Unlabelled {
         demo: first.id.clone(),
@@ -280,7 +294,22 @@ pub fn learn_entry<R: Rng>(
     let mean_len =
         demos.iter().map(|d| d.keyframes.len()).sum::<usize>() as f64 / demos.len() as f64;
     let k = (mean_len.round() as usize).clamp(1, points.len());
-    let mut clustering = kmeans(&points, k, cfg.kmeans_restarts, cfg.kmeans_max_iter, rng)?;
+    let over_budget = || KbError::OverBudget {
+        entry: label.key(),
+        keyframes: points.len(),
+        clusters: k,
+        elapsed_s: start.elapsed().as_secs_f64(),
+        budget_s: budget.map_or(f64::INFINITY, |b| b.as_secs_f64()),
+    };
+    let mut clustering = kmeans_until(
+        &points,
+        k,
+        cfg.kmeans_restarts,
+        cfg.kmeans_max_iter,
+        rng,
+        &expired,
+    )?
+    .ok_or_else(over_budget)?;
     // A demo contributes at most one keyframe per cluster: an extra keyframe (marked twice, or an
     // intermediate one) is the member farther from the centroid and is left out of the statistics.
     let mut best: BTreeMap<(usize, usize), (usize, f64)> = BTreeMap::new();
@@ -336,6 +365,9 @@ pub fn learn_entry<R: Rng>(
     };
     let mut keyframes: Vec<LearnedKeyframe> = Vec::new();
     for (mode, _, c) in order {
+        if expired() {
+            return Err(over_budget());
+        }
         let members: Vec<&Sample> = samples
             .iter()
             .zip(&clustering.assignment)

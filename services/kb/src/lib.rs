@@ -120,6 +120,16 @@ pub enum KbError {
         work: usize,
         limit: usize,
     },
+    /// A learn stopped at its time budget ([`crate::service::DEFAULT_LEARN_BUDGET`], the KB's
+    /// `--learn-budget-s`): nothing is stored, the worker goes on with the next learn.
+    #[error("TIMEOUT: learning {entry} ({keyframes} keyframes into {clusters} clusters) stopped after {elapsed_s:.3} s, over the learn budget of {budget_s:.3} s; nothing stored (raise `apprentice-kb --learn-budget-s` or learn from fewer keyframes)")]
+    OverBudget {
+        entry: String,
+        keyframes: usize,
+        clusters: usize,
+        elapsed_s: f64,
+        budget_s: f64,
+    },
     #[error("BUSY: {queued} learns queued behind {learning} (queue capacity {capacity}); try again later")]
     Busy {
         learning: String,

@@ -3,7 +3,7 @@
 //! [`KbError::reply_code`]). Every method that changes state returns only after the store has made the
 //! change durable.
 
-use crate::learn::learn_entry;
+use crate::learn::learn_entry_within;
 use crate::store::{Kind, Store};
 use crate::task::{learn_task, TaskConfig};
 use crate::KbError;
@@ -19,6 +19,7 @@ pub mod codes {
     pub const NOT_FOUND: i32 = error_reply_t::CODE_NOT_FOUND;
     pub const REFUSED: i32 = error_reply_t::CODE_REFUSED;
     pub const BUSY: i32 = error_reply_t::CODE_BUSY;
+    pub const TIMEOUT: i32 = error_reply_t::CODE_TIMEOUT;
 }
 
 /// The most work one learn may do, as keyframes x clusters (all keyframes of the demos of one
@@ -30,6 +31,13 @@ pub mod codes {
 /// before any work.
 pub const MAX_LEARN_WORK: usize = 8192;
 
+/// The longest one learn may run before it stops with [`KbError::OverBudget`] (TIMEOUT),
+/// `apprentice-kb --learn-budget-s`. The work bound above keeps ordinary learns far inside it
+/// (the largest allowed, 8192, took about 3 s in a debug build); the budget is the second fence,
+/// for a slow machine or a learn whose k-means converges slowly: the worker is freed for the
+/// next learn, and nothing is stored.
+pub const DEFAULT_LEARN_BUDGET: std::time::Duration = std::time::Duration::from_secs(30);
+
 impl KbError {
     /// The `error_reply_t` code for a request that failed with this error.
     pub fn reply_code(&self) -> i32 {
@@ -37,6 +45,7 @@ impl KbError {
             KbError::NotFound { .. } => codes::NOT_FOUND,
             KbError::AlreadyExists { .. } | KbError::TooManyKeyframes { .. } => codes::REFUSED,
             KbError::Busy { .. } => codes::BUSY,
+            KbError::OverBudget { .. } => codes::TIMEOUT,
             KbError::Io { .. }
             | KbError::SchemaVersion { .. }
             | KbError::BadMagic { .. }
@@ -57,6 +66,8 @@ pub struct KbService {
     robot: Option<EffectorMap>,
     /// The most work (keyframes x clusters) one learn does ([`MAX_LEARN_WORK`]).
     max_work: usize,
+    /// How long one learn may run ([`DEFAULT_LEARN_BUDGET`]; `None`: no limit).
+    budget: Option<std::time::Duration>,
 }
 
 /// What learning one entry needs, gathered from the store: the part of a learn that runs on the
@@ -68,6 +79,7 @@ pub struct LearnJob {
     pub seed: u64,
     demos: Vec<Demonstration>,
     learn: LearnConfig,
+    budget: Option<std::time::Duration>,
 }
 
 impl LearnJob {
@@ -76,9 +88,15 @@ impl LearnJob {
         format!("{}/{}", self.object_type, self.mode)
     }
 
-    /// The learning itself (CPU only).
+    /// The learning itself (CPU only), within the service's time budget, counted from when it
+    /// starts (not from when it was queued).
     pub fn run(&self) -> Result<KbEntry, KbError> {
-        learn_entry(&self.demos, &self.learn, &mut crate::seeded_rng(self.seed))
+        learn_entry_within(
+            &self.demos,
+            &self.learn,
+            &mut crate::seeded_rng(self.seed),
+            self.budget,
+        )
     }
 }
 
@@ -98,7 +116,14 @@ impl KbService {
             task,
             robot: None,
             max_work: MAX_LEARN_WORK,
+            budget: Some(DEFAULT_LEARN_BUDGET),
         }
+    }
+
+    /// Bounds how long one learn runs (default [`DEFAULT_LEARN_BUDGET`]; `None`: no limit).
+    pub fn with_learn_budget(mut self, budget: Option<std::time::Duration>) -> KbService {
+        self.budget = budget;
+        self
     }
 
     /// Bounds one learn to `max` keyframes x clusters (default [`MAX_LEARN_WORK`]).
@@ -200,6 +225,7 @@ impl KbService {
             seed,
             demos,
             learn: self.learn.clone(),
+            budget: self.budget,
         })
     }
 

@@ -357,3 +357,95 @@ fn queries_are_answered_while_a_learn_runs() {
     assert_eq!(entries, ["big/a", "big/b"]);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Issue 19, "the KB learns on a worker with a time budget": a learn that outruns the budget stops
+/// with a TIMEOUT error reply naming the entry and the budget, stores nothing, and frees the
+/// worker: the heartbeat says "serving" again, a query is answered and the next learn runs (and
+/// stops the same way). A 64-keyframe demo (64 x 64 = 4096 of the 8192 work limit: seconds in a
+/// debug build, well over 100 ms in a release one) under a 1 ms budget.
+#[test]
+fn a_learn_over_its_time_budget_stops_with_timeout_and_frees_the_worker() {
+    let dir = std::env::temp_dir().join(format!("apprentice-kb-budget-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let lcm = Lcm::new("memq://kb-budget-test").unwrap();
+    let replies = lcm.subscribe_on(channels::KB_REPLY, 1000).unwrap();
+    let errors = lcm.subscribe_on(channels::ERROR_REPLY, 10).unwrap();
+    let shutdown = Shutdown::manual();
+    let stats = Arc::new(ServiceStats::default());
+    let server = {
+        let (lcm, shutdown, stats, dir) =
+            (lcm.clone(), shutdown.clone(), stats.clone(), dir.clone());
+        std::thread::spawn(move || {
+            let svc = KbService::new(
+                Store::open(&dir).unwrap(),
+                LearnConfig::default(),
+                TaskConfig::default(),
+            )
+            .with_learn_budget(Some(Duration::from_millis(1)));
+            let mut kb = KbBus::new(svc, Arc::new(ManualClock::new(42)));
+            run(&lcm, &mut kb, &stats, &shutdown)
+        })
+    };
+    std::thread::sleep(Duration::from_millis(50));
+    let wait = Duration::from_secs(120);
+    for (id, mode) in [("big-a", "a"), ("big-b", "b")] {
+        lcm.publish_on(
+            channels::KB_DEMO,
+            &kb_demo_t {
+                header: header(id),
+                demo_json: big_demo(id, mode, 64).to_json().unwrap(),
+            },
+        )
+        .unwrap();
+        assert_eq!(replies.recv_timeout(wait).unwrap().msg.request_id, id);
+    }
+    for (id, mode) in [("learn-a", "a"), ("learn-b", "b")] {
+        lcm.publish_on(
+            channels::KB_LEARN_ENTRY,
+            &kb_learn_entry_t {
+                header: header(id),
+                object_type: "big".into(),
+                mode: mode.into(),
+                seed: 1,
+            },
+        )
+        .unwrap();
+        let e = errors.recv_timeout(wait).unwrap().msg;
+        assert_eq!(
+            (e.request_id.as_str(), e.code),
+            (id, error_reply_t::CODE_TIMEOUT)
+        );
+        let prefix = format!(
+            "TIMEOUT: learning big/{mode} (64 keyframes into 64 clusters) stopped after "
+        );
+        assert!(e.message.starts_with(&prefix), "{}", e.message);
+        assert!(
+            e.message.contains(", over the learn budget of 0.001 s; nothing stored"),
+            "{}",
+            e.message
+        );
+    }
+    // The worker is free again and the loop serves.
+    let deadline = std::time::Instant::now() + wait;
+    while stats.state().1 != "serving" {
+        assert!(std::time::Instant::now() < deadline, "{:?}", stats.state());
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    lcm.publish_on(
+        channels::KB_QUERY,
+        &kb_query_t {
+            header: header("q-after"),
+            kind: kb_query_t::KIND_ENTRY,
+            filter: String::new(),
+        },
+    )
+    .unwrap();
+    let q = replies.recv_timeout(wait).unwrap().msg;
+    assert_eq!(q.request_id, "q-after");
+    shutdown.request();
+    server.join().unwrap().unwrap();
+    let store = Store::open(&dir).unwrap();
+    assert!(store.entries().unwrap().is_empty());
+    assert_eq!(store.keys(apprentice_kb::store::Kind::Demo).len(), 2);
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -214,3 +214,105 @@ fn expired_requests_are_answered_expired_and_the_queue_serves_deadlines_first() 
     assert!(e.message.starts_with("EXPIRED"), "{}", e.message);
     assert!(e.message.contains("not planned"), "{}", e.message);
 }
+
+/// Issue 19, finding 9 (the planner's LCM input): a zero or 1e-13 quaternion as a goal, a
+/// constraint or a goal frame was taken as the identity and SOLVED. Over the bus now, each such
+/// plan_request_t is answered MALFORMED with the norm and the tolerance named, nothing planned,
+/// and the service answers the next good request.
+#[test]
+fn meaningless_quaternions_in_lcm_plan_requests_are_malformed_by_name() {
+    let lcm = Lcm::new("memq://planner-quaternions").unwrap();
+    let robot = Arc::new(Robot::load("iiwa14").unwrap());
+    let svc = Arc::new(PlannerService::new(
+        robot,
+        Arc::new(ManualClock::new(42)),
+        5.0,
+    ));
+    let stats = Arc::new(ServiceStats::default());
+    let shutdown = Shutdown::manual();
+    let plans = lcm.subscribe_on(channels::PLAN, 10).unwrap();
+    let errors = lcm.subscribe_on(channels::ERROR_REPLY, 10).unwrap();
+    let th = {
+        let (lcm, stats, shutdown) = (lcm.clone(), stats.clone(), shutdown.clone());
+        std::thread::spawn(move || run(&lcm, svc, stats, &shutdown, 1).unwrap())
+    };
+    std::thread::sleep(Duration::from_millis(50));
+    let good: serde_json::Value =
+        serde_json::to_value(support::request("pose_targets", 1)).unwrap();
+    let zero = serde_json::json!({"w": 0.0, "x": 0.0, "y": 0.0, "z": 0.0});
+    let tiny = serde_json::json!({"w": 1e-13, "x": 0.0, "y": 0.0, "z": 0.0});
+    let fixed_goal = |q: &serde_json::Value| {
+        serde_json::json!({"kind": "fixed", "pose": {"position": [0.0, 0.0, 0.0], "orientation": q}})
+    };
+    let cases: [(&str, &[&str], serde_json::Value, &str); 4] = [
+        (
+            "zero-target",
+            &["effectors", "0", "constraints", "0", "pose", "orientation"],
+            zero.clone(),
+            "has norm 0.000000",
+        ),
+        (
+            "tiny-target",
+            &["effectors", "0", "constraints", "0", "pose", "orientation"],
+            tiny,
+            "has norm 0.000000",
+        ),
+        (
+            "zero-nominal",
+            &["effectors", "0", "nominal_world", "orientation"],
+            zero.clone(),
+            "has norm 0.000000",
+        ),
+        (
+            "zero-goal-frame",
+            &["effectors", "0", "goal", "frame"],
+            fixed_goal(&zero),
+            "has norm 0.000000",
+        ),
+    ];
+    for (id, path, value, says) in &cases {
+        let mut req = good.clone();
+        let (last, parents) = path.split_last().unwrap();
+        let mut at = &mut req;
+        for p in parents {
+            at = match p.parse::<usize>() {
+                Ok(i) => &mut at[i],
+                Err(_) => &mut at[*p],
+            };
+        }
+        at[*last] = value.clone();
+        lcm.publish_on(
+            channels::PLAN_REQUEST,
+            &request(id, "iiwa14", req.to_string()),
+        )
+        .unwrap();
+        let e = errors.recv_timeout(Duration::from_secs(20)).unwrap().msg;
+        assert_eq!(
+            (e.request_id.as_str(), e.code),
+            (*id, error_reply_t::CODE_MALFORMED)
+        );
+        assert!(e.message.contains(says), "{id}: {}", e.message);
+        assert!(
+            e.message
+                .contains("an orientation must be a unit quaternion (norm 1 within 0.001)"),
+            "{id}: {}",
+            e.message
+        );
+    }
+    lcm.publish_on(
+        channels::PLAN_REQUEST,
+        &request("ok-after", "iiwa14", good.to_string()),
+    )
+    .unwrap();
+    let p = plans.recv_timeout(Duration::from_secs(20)).unwrap().msg;
+    assert_eq!(
+        (p.request_id.as_str(), p.status),
+        ("ok-after", plan_t::STATUS_SOLVED)
+    );
+    assert!(
+        plans.recv_timeout(Duration::from_millis(200)).is_err(),
+        "no plan for a malformed request"
+    );
+    shutdown.request();
+    th.join().unwrap();
+}
