@@ -123,8 +123,11 @@ pub fn kmeans<R: Rng>(
     max_iter: usize,
     rng: &mut R,
 ) -> Result<Clustering, KbError> {
-    Ok(kmeans_until(points, k, restarts, max_iter, rng, &|| false)?
-        .expect("a clustering that never expires ends"))
+    // (never expires, so `None` cannot come back: the error is the one for no clustering)
+    kmeans_until(points, k, restarts, max_iter, rng, &|| false)?.ok_or(KbError::TooFewPoints {
+        points: points.len(),
+        k,
+    })
 }
 
 /// [`kmeans`] that gives up (`Ok(None)`) as soon as `expired` says so; it is asked before every

@@ -415,12 +415,12 @@ fn a_learn_over_its_time_budget_stops_with_timeout_and_frees_the_worker() {
             (e.request_id.as_str(), e.code),
             (id, error_reply_t::CODE_TIMEOUT)
         );
-        let prefix = format!(
-            "TIMEOUT: learning big/{mode} (64 keyframes into 64 clusters) stopped after "
-        );
+        let prefix =
+            format!("TIMEOUT: learning big/{mode} (64 keyframes into 64 clusters) stopped after ");
         assert!(e.message.starts_with(&prefix), "{}", e.message);
         assert!(
-            e.message.contains(", over the learn budget of 0.001 s; nothing stored"),
+            e.message
+                .contains(", over the learn budget of 0.001 s; nothing stored"),
             "{}",
             e.message
         );

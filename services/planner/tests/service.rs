@@ -241,9 +241,7 @@ fn meaningless_quaternions_in_lcm_plan_requests_are_malformed_by_name() {
         serde_json::to_value(support::request("pose_targets", 1)).unwrap();
     let zero = serde_json::json!({"w": 0.0, "x": 0.0, "y": 0.0, "z": 0.0});
     let tiny = serde_json::json!({"w": 1e-13, "x": 0.0, "y": 0.0, "z": 0.0});
-    let fixed_goal = |q: &serde_json::Value| {
-        serde_json::json!({"kind": "fixed", "pose": {"position": [0.0, 0.0, 0.0], "orientation": q}})
-    };
+    let fixed_goal = |q: &serde_json::Value| serde_json::json!({"kind": "fixed", "pose": {"position": [0.0, 0.0, 0.0], "orientation": q}});
     let cases: [(&str, &[&str], serde_json::Value, &str); 4] = [
         (
             "zero-target",
