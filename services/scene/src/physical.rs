@@ -45,6 +45,15 @@ pub struct ContainerConfig {
     pub floor_z: f64,
     /// Rim height in the object frame, metres.
     pub rim_z: f64,
+    /// A 45° chamfer around the mouth, metres (the opening is `inner_radius + chamfer_m` wide at
+    /// the rim and narrows to `inner_radius` at `chamfer_m` below it; only the simulator's
+    /// contact model reads it). Default 0 (a sharp edge).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub chamfer_m: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 /// A cylindrical bore (the extraction task's box): axis = the object's z axis through its origin.
@@ -54,6 +63,9 @@ pub struct BoreConfig {
     pub radius: f64,
     /// Height of the bore's mouth in the object frame, metres.
     pub top_z: f64,
+    /// A 45° chamfer around the mouth, metres (as [`ContainerConfig::chamfer_m`]). Default 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub chamfer_m: f64,
 }
 
 /// A hinge: the object rotates about `axis` (object frame, at its initial pose) through `point`.

@@ -436,6 +436,22 @@ impl Scene {
                     "needs inner_radius > 0 and rim_z > floor_z",
                 ));
             }
+            if !(c.chamfer_m >= 0.0 && c.chamfer_m < c.rim_z - c.floor_z) {
+                return Err(bad(
+                    format!("objects.{}.container.chamfer_m", o.name),
+                    c.chamfer_m,
+                    "must be >= 0 and less than the depth rim_z - floor_z",
+                ));
+            }
+        }
+        if let Some(b) = &o.bore {
+            if !(b.chamfer_m >= 0.0 && b.chamfer_m.is_finite()) {
+                return Err(bad(
+                    format!("objects.{}.bore.chamfer_m", o.name),
+                    b.chamfer_m,
+                    "must be >= 0 and finite",
+                ));
+            }
         }
         Ok(())
     }
@@ -611,6 +627,32 @@ tags = [{ id = 1 }]
         assert!(matches!(
             parse(&render),
             Err(SceneError::Value { ref field, .. }) if field == "render.supersample"
+        ));
+        // A chamfer deeper than the container, or negative on a bore, names its field; a valid
+        // one round-trips and a zero one is not written.
+        let cup = |c: &str| {
+            format!(
+                "{MINIMAL}\n[[objects]]\nname = \"cup\"\ncontainer = {{ inner_radius = 0.01, \
+                 floor_z = 0.0, rim_z = 0.04{c} }}\n"
+            )
+        };
+        assert!(matches!(
+            parse(&cup(", chamfer_m = 0.04")),
+            Err(SceneError::Value { ref field, value, .. })
+                if field == "objects.cup.container.chamfer_m" && value == 0.04
+        ));
+        let ok = parse(&cup(", chamfer_m = 0.005")).unwrap();
+        assert_eq!(ok.objects[1].container.unwrap().chamfer_m, 0.005);
+        assert!(ok.to_toml().unwrap().contains("chamfer_m = 0.005"));
+        let sharp = parse(&cup("")).unwrap();
+        assert_eq!(sharp.objects[1].container.unwrap().chamfer_m, 0.0);
+        assert!(!sharp.to_toml().unwrap().contains("chamfer_m"));
+        let bore = format!(
+            "{MINIMAL}\n[[objects]]\nname = \"b\"\nbore = {{ radius = 0.01, top_z = 0.0, chamfer_m = -0.001 }}\n"
+        );
+        assert!(matches!(
+            parse(&bore),
+            Err(SceneError::Value { ref field, .. }) if field == "objects.b.bore.chamfer_m"
         ));
     }
 

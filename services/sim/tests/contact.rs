@@ -459,3 +459,92 @@ fn the_service_publishes_the_wrench_in_est_robot_state() {
     assert_eq!(rs.force_torque.r_hand_force, vec![0.0, 0.0, 0.0]);
     assert_eq!(rs.force_torque.l_hand_torque, vec![0.0, 0.0, 0.0]);
 }
+
+/// iiwa14 holding the `ppca_insert` peg (tip 10 cm along the flange's z axis), the plate's
+/// hole axis along the peg's, its face 1 mm beyond the tip and its axis `offset` to the side;
+/// `chamfer` replaces the scene's 5 mm. Returns the sim and the flange's z axis (the peg's
+/// "down").
+fn peg_over_hole(offset: f64, chamfer: f64) -> (Sim, Vector3<f64>, Isometry3<f64>) {
+    let mut s = sim("iiwa14", "ppca_insert");
+    s.set_contact(ContactConfig::default()).unwrap();
+    step_n(&mut s, 5);
+    let flange = s.effector_pose("flange").unwrap();
+    s.set_object_pose("peg", flange * Isometry3::translation(0.0, 0.0, 0.05));
+    gripper(&mut s, "flange", true);
+    assert_eq!(s.held_by("peg"), vec!["flange".to_string()]);
+    let down = flange.rotation * Vector3::z();
+    let side = flange.rotation * Vector3::x();
+    let tip = flange.translation.vector + down * 0.10;
+    let face = tip + down * 0.001 + side * offset;
+    // Plate frame: z against the peg's down, origin 25 mm below its face.
+    let rot = flange.rotation * UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
+    let plate = Isometry3::from_parts(Translation3::from(face + down * 0.025), rot);
+    s.set_object_pose("plate", plate);
+    s.scene_mut().objects[0]
+        .container
+        .as_mut()
+        .unwrap()
+        .chamfer_m = chamfer;
+    step_n(&mut s, 5);
+    assert_eq!(s.wrench("flange").unwrap().contacts, 0);
+    (s, down, plate)
+}
+
+/// The flange's setpoint moved `metres` along `down` in 0.5 mm steps (a controller's pace: a
+/// whole centimetre in one 10 ms step would jump the edge).
+fn press(s: &mut Sim, down: Vector3<f64>, metres: f64) {
+    let n = (metres / 0.0005).round() as usize;
+    for _ in 0..n {
+        shift_setpoint(s, "flange", down * (metres / n as f64));
+    }
+}
+
+/// The peg's tip in the plate's frame (z up out of the face, 0.025 at the face).
+fn tip_in_plate(s: &Sim, plate: &Isometry3<f64>) -> Vector3<f64> {
+    let f = s.effector_pose("flange").unwrap();
+    let tip = f.translation.vector + f.rotation * Vector3::z() * 0.10;
+    (plate.inverse() * nalgebra::Point3::from(tip)).coords
+}
+
+#[test]
+fn a_peg_3mm_off_the_hole_slides_down_the_chamfer_and_stands_on_a_sharp_edge() {
+    // 3 mm off axis, pushed 30 mm along its axis: with the 5 mm 45° chamfer the rim meets the
+    // cone, slides towards the axis and the peg goes in (no axial force left: the straight wall
+    // only pushes sideways), at most the 1 mm clearance off axis.
+    let (mut s, down, plate) = peg_over_hole(0.003, 0.005);
+    press(&mut s, down, 0.03);
+    step_n(&mut s, 50);
+    let t = tip_in_plate(&s, &plate);
+    let depth = 0.025 - t.z;
+    assert!((depth - 0.029).abs() < 1e-3, "tip {depth} m below the face");
+    let off = t.xy().norm();
+    assert!(off <= 0.001 + 1e-4, "tip {off} m off the axis");
+    let w = s.wrench("flange").unwrap();
+    let axial = w.force.dot(&down);
+    assert!(axial.abs() < 0.5, "axial force {axial} N");
+    // The wall holds the 2 mm of lateral setpoint offset: the arm spring's 2000 N/m x ~2 mm.
+    let lateral = (w.force - down * axial).norm();
+    assert!((2.0..8.0).contains(&lateral), "lateral {lateral} N");
+    // Without the chamfer the same peg stands on the face: the springs in series take the
+    // 29 mm of setpoint beyond it, along the axis, and the tip stays at the face.
+    let (mut s, down, plate) = peg_over_hole(0.003, 0.0);
+    press(&mut s, down, 0.03);
+    step_n(&mut s, 50);
+    let cfg = ContactConfig::default();
+    let series = cfg.arm.stiffness_n_per_m * cfg.hole_edge.stiffness_n_per_m
+        / (cfg.arm.stiffness_n_per_m + cfg.hole_edge.stiffness_n_per_m);
+    let w = s.wrench("flange").unwrap();
+    let axial = -w.force.dot(&down);
+    assert!(
+        (axial - 0.029 * series).abs() < 0.02 * 0.029 * series,
+        "axial {axial} N, want {}",
+        0.029 * series
+    );
+    let t = tip_in_plate(&s, &plate);
+    assert!((0.025 - t.z).abs() < 2e-3, "tip at {} m", t.z);
+    assert!(
+        (t.xy().norm() - 0.003).abs() < 5e-4,
+        "off axis {}",
+        t.xy().norm()
+    );
+}

@@ -44,7 +44,8 @@ enum PpcaCommand {
         #[arg(long, default_value_t = 5)]
         align: usize,
     },
-    /// Table II in process (kinematic): models from N demonstrations bent to 18 targets.
+    /// Table II in process: models from N demonstrations driven to 18 targets by the
+    /// controller (iiwa14 in the simulator), then the insertion by force.
     Experiment {
         /// Demonstration counts, e.g. 4,5,6.
         #[arg(long, value_delimiter = ',', default_value = "4,5,6")]
@@ -54,9 +55,13 @@ enum PpcaCommand {
         /// One JSON object instead of the table.
         #[arg(long)]
         json: bool,
-        /// The model's path bent alone (no robot, no simulator), as before the closed loop.
+        /// The model's path bent alone (no robot, no simulator, no insertion), as before the
+        /// closed loop.
         #[arg(long)]
         kinematic: bool,
+        /// Only the first N of the 18 targets (short runs).
+        #[arg(long)]
+        targets: Option<usize>,
     },
     /// Print a model's summary and plot its mean, variance and basis functions as a PNG.
     Show {
@@ -161,15 +166,34 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             seed,
             json,
             kinematic,
+            targets,
         } => {
             if demos.iter().any(|&n| n < 2) {
                 anyhow::bail!("--demos: every count must be >= 2");
             }
-            let res = crate::ppca_experiment::run(&demos, seed, kinematic)?;
-            // Insertion by force is not run in this version: nothing attempted.
+            if targets == Some(0) {
+                anyhow::bail!("--targets: must be >= 1");
+            }
+            let res = crate::ppca_experiment::run(&demos, seed, kinematic, targets)?;
+            let attempted: usize = res.iter().map(|r| r.insertions_attempted).sum();
+            let succeeded: usize = res.iter().map(|r| r.insertions_succeeded).sum();
+            let all: Vec<_> = res.iter().flat_map(|r| r.insertions.iter()).collect();
+            let max_of = |f: fn(&crate::ppca_experiment::Insertion) -> f64| {
+                all.iter().map(|(_, i)| f(i)).fold(0.0f64, f64::max)
+            };
             let out = serde_json::json!({
                 "models": res,
-                "insertions": {"attempted": 0, "succeeded": 0},
+                "insertions": {
+                    "attempted": attempted,
+                    "succeeded": succeeded,
+                    "perception_error_m": crate::ppca_experiment::PERCEPTION_ERROR_M,
+                    "force_n": crate::ppca_experiment::INSERT_FORCE_N,
+                    "force_limit_n": crate::ppca_experiment::INSERT_FORCE_LIMIT_N,
+                    "depth_m": crate::ppca_experiment::INSERT_DEPTH_M,
+                    "hole_depth_m": crate::ppca_experiment::HOLE_DEPTH_M,
+                    "max_force_n": max_of(|i| i.max_force_n),
+                    "max_seconds": max_of(|i| i.seconds),
+                },
             });
             if json {
                 println!("{out}");
@@ -185,17 +209,35 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 } else {
                     "closed loop"
                 };
-                println!("demos  targets  successes (ours, {how:>11})  paper (Table II)");
+                println!(
+                    "demos  targets  successes (ours, {how:>11})  paper (Table II)  insertions (succeeded / attempted)"
+                );
                 for r in &res {
+                    let ins = if kinematic {
+                        "-".to_string()
+                    } else {
+                        format!("{} / {}", r.insertions_succeeded, r.insertions_attempted)
+                    };
                     println!(
-                        "{:>5}  {:>7}  {:>29}  {:>16}",
+                        "{:>5}  {:>7}  {:>29}  {:>16}  {:>34}",
                         r.demos,
                         r.targets,
                         r.successes,
-                        paper(r.demos)
+                        paper(r.demos),
+                        ins
                     );
                 }
-                println!("insertions: not run in this version (0 attempted)");
+                if !kinematic {
+                    println!(
+                        "insertions: {succeeded} / {attempted} (100 N down, {} mm perception error; \
+                         tip {} mm deep, force <= {} N); max force {:.1} N, slowest {:.2} s",
+                        crate::ppca_experiment::PERCEPTION_ERROR_M * 1e3,
+                        crate::ppca_experiment::INSERT_DEPTH_M * 1e3,
+                        crate::ppca_experiment::INSERT_FORCE_LIMIT_N,
+                        max_of(|i| i.max_force_n),
+                        max_of(|i| i.seconds),
+                    );
+                }
             }
             Ok(())
         }

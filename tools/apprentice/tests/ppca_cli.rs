@@ -146,8 +146,9 @@ fn a_bad_demo_file_is_named() {
 
 #[test]
 fn the_table_ii_experiment_prints_its_json() {
-    // Short version of the README's run: seed 1, models from 4 and 6 demonstrations, closed
-    // loop (iiwa14 in the simulator through the controller).
+    // Short version of the README's run: seed 1, models from 4 and 6 demonstrations, the first
+    // 6 of the 18 targets, closed loop (iiwa14 in the simulator through the controller, the
+    // peg carried and inserted by force with 3 mm of perception error).
     let out = apprentice(&[
         "ppca",
         "experiment",
@@ -155,6 +156,8 @@ fn the_table_ii_experiment_prints_its_json() {
         "4,6",
         "--seed",
         "1",
+        "--targets",
+        "6",
         "--json",
     ]);
     assert!(
@@ -164,18 +167,45 @@ fn the_table_ii_experiment_prints_its_json() {
     );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let models = v["models"].as_array().unwrap();
-    let got: Vec<(u64, u64, u64)> = models
+    let got: Vec<(u64, u64, u64, u64, u64)> = models
         .iter()
         .map(|m| {
             (
                 m["demos"].as_u64().unwrap(),
                 m["targets"].as_u64().unwrap(),
                 m["successes"].as_u64().unwrap(),
+                m["insertions_attempted"].as_u64().unwrap(),
+                m["insertions_succeeded"].as_u64().unwrap(),
             )
         })
         .collect();
-    assert_eq!(got, vec![(4, 18, 18), (6, 18, 18)]);
-    assert_eq!(v["insertions"]["attempted"], 0);
+    assert_eq!(got, vec![(4, 6, 6, 6, 6), (6, 6, 6, 6, 6)]);
+    assert_eq!(v["insertions"]["attempted"], 12);
+    assert_eq!(v["insertions"]["succeeded"], 12);
+    assert_eq!(v["insertions"]["perception_error_m"], 0.003);
+    // Every insertion: the tip past 35 mm and on the floor (40 mm, 1-2 mm into its 50 kN/m
+    // spring at ~95 N), pressing 95-100 N, never above the 150 N limit, against the wall (1 mm
+    // clearance) at the end; it started up to 5 mm off the axis, more than the clearance in
+    // most runs: the chamfer took it in.
+    let mut wider = 0;
+    for m in models {
+        for pair in m["insertions"].as_array().unwrap() {
+            let i = &pair[1];
+            let f = |k: &str| i[k].as_f64().unwrap();
+            assert_eq!(i["succeeded"], true, "{i}");
+            assert_eq!(i["force_stop"], false, "{i}");
+            assert!((0.040..0.043).contains(&f("depth_m")), "{i}");
+            assert!((95.0..=100.0).contains(&f("final_force_n")), "{i}");
+            assert!(f("max_force_n") <= 100.0, "{i}");
+            assert!((0.0009..0.0012).contains(&f("final_offset_m")), "{i}");
+            assert!(f("start_offset_m") < 0.005, "{i}");
+            assert!(f("seconds") < 1.0, "{i}");
+            if f("start_offset_m") > 0.0012 {
+                wider += 1;
+            }
+        }
+    }
+    assert_eq!(wider, 12, "insertions that started beyond the clearance");
     // The model's path alone (--kinematic): seed 1 reaches every target too.
     let out = apprentice(&[
         "ppca",

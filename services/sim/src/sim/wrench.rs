@@ -121,6 +121,14 @@ impl Sim {
         Ok(())
     }
 
+    /// Remove every scripted push (a scripted hand that changes its force every step adds a
+    /// one-step push after this).
+    pub fn clear_pushes(&mut self) {
+        if let Some(c) = &mut self.compliance {
+            c.pushes.clear();
+        }
+    }
+
     /// The wrench on an end effector's tool at the last step (zero while the contact model and
     /// pushes are off).
     pub fn wrench(&self, effector: &str) -> Option<Wrench> {
@@ -260,14 +268,28 @@ impl Sim {
                 continue;
             }
             // Holes: a bore or a container.
-            let (radius, top, bottom, floor) = if let Some(b) = c.bore {
+            let (radius, top, bottom, floor, ch) = if let Some(b) = c.bore {
                 let vz = o.body.object_from_visual.translation.vector.z;
-                (b.radius, b.top_z, vz - o.body.size[2] / 2.0, None)
+                (
+                    b.radius,
+                    b.top_z,
+                    vz - o.body.size[2] / 2.0,
+                    None,
+                    b.chamfer_m,
+                )
             } else if let Some(k) = c.container {
-                (k.inner_radius, k.rim_z, k.floor_z, Some(k.floor_z))
+                (
+                    k.inner_radius,
+                    k.rim_z,
+                    k.floor_z,
+                    Some(k.floor_z),
+                    k.chamfer_m,
+                )
             } else {
                 continue;
             };
+            // The straight wall ends where the chamfer (45°, `ch` wide) begins.
+            let wall_top = top - ch;
             let hole = o.pose;
             let inv = hole.inverse();
             let v = o.body.object_from_visual.translation.vector;
@@ -288,7 +310,8 @@ impl Sim {
             // The tool point on the face around the hole.
             let lt = (inv * Point3::from(tool)).coords;
             let de = top - lt.z;
-            if radial(&lt).norm() > radius && in_footprint(&lt, 0.0) && de > 0.0 && de <= band {
+            if radial(&lt).norm() > radius + ch && in_footprint(&lt, 0.0) && de > 0.0 && de <= band
+            {
                 push(ContactKind::HoleEdge, 4, lt, de, Vector3::z());
             }
             let Some((i, pose)) = held_pose else { continue };
@@ -301,7 +324,7 @@ impl Sim {
             let (lo, hi) = if a0.z <= a1.z { (a0, a1) } else { (a1, a0) };
             // Walls: the axis segment clipped to the hole's height.
             let mut walls = Vec::new();
-            if hi.z >= bottom && lo.z <= top {
+            if hi.z >= bottom && lo.z <= wall_top {
                 let at = |z: f64| {
                     if (hi.z - lo.z).abs() < 1e-12 {
                         lo
@@ -311,7 +334,7 @@ impl Sim {
                 };
                 let ends = [
                     if lo.z < bottom { at(bottom) } else { lo },
-                    if hi.z > top { at(top) } else { hi },
+                    if hi.z > wall_top { at(wall_top) } else { hi },
                 ];
                 for (k, p) in ends.iter().enumerate() {
                     let r = radial(p).norm();
@@ -325,8 +348,25 @@ impl Sim {
             // Edge: the lower end's disk on the face around the hole.
             let rb = radial(&lo).norm();
             let de = top - lo.z;
-            let edge =
-                (rb + rc > radius && in_footprint(&lo, rc) && de > 0.0 && de <= band).then_some(de);
+            let edge = (rb + rc > radius + ch && in_footprint(&lo, rc) && de > 0.0 && de <= band)
+                .then_some(de);
+            // Chamfer: the lower end's rim (its point farthest from the hole axis, at rb + rc)
+            // inside the cone whose radius grows from `radius` at `wall_top` to `radius + ch` at
+            // `top`: horizontal overlap h, depth h / √2 along the cone's normal (up and towards
+            // the axis). With clearance (rc < radius) an overlap needs rb > 0.
+            let chamfer = (ch > 0.0 && rb > 1e-12 && lo.z > wall_top && lo.z <= top)
+                .then(|| {
+                    let h = rb + rc - (radius + lo.z - wall_top);
+                    let u = radial(&lo) / rb;
+                    (h > 0.0).then(|| {
+                        (
+                            lo + u * rc,
+                            h / std::f64::consts::SQRT_2,
+                            (Vector3::z() - u) / std::f64::consts::SQRT_2,
+                        )
+                    })
+                })
+                .flatten();
             let lower_wall = walls.iter().find(|w| w.0 == 0).map(|w| w.2);
             match edge {
                 Some(de) if lower_wall.is_none_or(|dw| de < dw) => {
@@ -346,6 +386,9 @@ impl Sim {
                 _ => {
                     for (k, p, d, n) in walls {
                         push(ContactKind::BoreWall, k, p, d, n);
+                    }
+                    if let Some((p, d, n)) = chamfer {
+                        push(ContactKind::HoleEdge, 5, p, d, n);
                     }
                 }
             }
