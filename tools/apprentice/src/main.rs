@@ -22,6 +22,7 @@ mod plan;
 mod ppca;
 mod ppca_experiment;
 mod ppca_plot;
+mod ppca_teach;
 mod replay;
 mod robot;
 mod robot_collision;

@@ -63,6 +63,25 @@ enum PpcaCommand {
         #[arg(long)]
         targets: Option<usize>,
     },
+    /// Guided kinesthetic teaching in simulation: the force that deviates the tool 1 cm at the
+    /// model's stiffest and softest sections, one demonstration taught by a scripted hand, the
+    /// model refitted with it.
+    Teach {
+        /// Demonstrations of the seed's set the model starts from.
+        #[arg(long, default_value_t = 5)]
+        demos: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// One JSON object instead of the text.
+        #[arg(long)]
+        json: bool,
+        /// Write the refitted model here (the contract's PpcaModel JSON).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Write the taught demonstration here (`{"points": [...]}`, as `learn --demos` reads).
+        #[arg(long)]
+        demo_out: Option<PathBuf>,
+    },
     /// Print a model's summary and plot its mean, variance and basis functions as a PNG.
     Show {
         model: PathBuf,
@@ -238,6 +257,66 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                         max_of(|i| i.seconds),
                     );
                 }
+            }
+            Ok(())
+        }
+        PpcaCommand::Teach {
+            demos,
+            seed,
+            json,
+            out,
+            demo_out,
+        } => {
+            if demos < 2 {
+                anyhow::bail!("--demos: must be >= 2");
+            }
+            let t = crate::ppca_teach::run(demos, seed)?;
+            if let Some(path) = &out {
+                let text = serde_json::to_string_pretty(&t.after)?;
+                std::fs::write(path, text)
+                    .with_context(|| format!("writing {}", path.display()))?;
+            }
+            if let Some(path) = &demo_out {
+                let text = serde_json::to_string(&serde_json::json!({"points": t.recorded}))?;
+                std::fs::write(path, text)
+                    .with_context(|| format!("writing {}", path.display()))?;
+            }
+            if json {
+                let v = serde_json::json!({
+                    "teach": t,
+                    "before": {"components": t.before.components(), "demos": t.before.demos,
+                               "explained_variance": t.before.explained_variance},
+                    "after": {"components": t.after.components(), "demos": t.after.demos,
+                              "explained_variance": t.after.explained_variance},
+                });
+                println!("{v}");
+            } else {
+                for (name, x) in [("low-variance", &t.low), ("high-variance", &t.high)] {
+                    println!(
+                        "{name} section s = {:.2} (model sd {:.1} mm across the path): 5 N deviates the \
+                         tool {:.2} mm; {:.2} N deviates it {:.2} mm -> {:.2} N for 1 cm",
+                        x.s,
+                        x.sd_m * 1e3,
+                        x.deviation_5n_m * 1e3,
+                        x.push_n,
+                        x.deviation_m * 1e3,
+                        x.force_per_cm_n
+                    );
+                }
+                println!(
+                    "taught demonstration to ({:.3}, {:.3}): {} points over {:.2} s, RMS {:.1} mm from the \
+                     hand's path, {:.1} mm from the model's mean, end {:.1} mm from the hole, hand force <= {:.1} N",
+                    t.hole[0],
+                    t.hole[1],
+                    t.recorded_points,
+                    t.seconds,
+                    t.rms_to_hand_m * 1e3,
+                    t.rms_to_mean_m * 1e3,
+                    t.end_to_hole_m * 1e3,
+                    t.max_hand_force_n
+                );
+                println!("before: {}", summary(&t.before));
+                println!("after:  {}", summary(&t.after));
             }
             Ok(())
         }

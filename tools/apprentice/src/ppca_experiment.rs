@@ -188,8 +188,8 @@ pub fn bent_path(
 }
 
 /// Control period of the closed loop (s) and the simulator's step (µs).
-const DT: f64 = 0.005;
-const DT_US: i64 = 5_000;
+pub(crate) const DT: f64 = 0.005;
+pub(crate) const DT_US: i64 = 5_000;
 
 /// The peg's tip below the flange along the tool axis (m): the peg (20 mm diameter, 100 mm
 /// long, `services/sim/scenes/ppca_insert.toml`) is held at its top end. The demonstrations
@@ -225,7 +225,7 @@ pub fn insertion_task() -> anyhow::Result<TaskConfig> {
     Ok(task)
 }
 
-fn axis_down() -> apprentice_control::task::AxisLockConfig {
+pub(crate) fn axis_down() -> apprentice_control::task::AxisLockConfig {
     apprentice_control::task::AxisLockConfig {
         effector: "flange".into(),
         goal: apprentice_contract::Pose::default(),
@@ -251,13 +251,13 @@ pub fn flange_model(model: &apprentice_contract::PpcaModel) -> apprentice_contra
 /// contact model on (`--contact on`'s defaults), the flange's z axis down at the start, the peg
 /// in the tool.
 pub struct Cell {
-    robot: Robot,
-    sim: Sim,
+    pub(crate) robot: Robot,
+    pub(crate) sim: Sim,
     /// The configuration every run starts from.
-    q0: Vec<f64>,
+    pub(crate) q0: Vec<f64>,
 }
 
-fn command(robot: &Robot, q: &[f64]) -> joint_command_t {
+pub(crate) fn command(robot: &Robot, q: &[f64]) -> joint_command_t {
     let dofs = robot.model.dofs();
     joint_command_t {
         num_joints: q.len() as i32,
@@ -524,6 +524,24 @@ pub struct ModelResult {
     pub insertions: Vec<(usize, Insertion)>,
 }
 
+/// The seed's 18 targets and `n` demonstrations (each to a hole drawn uniformly in the
+/// rectangle), and the random stream after them (the next draws are the same whatever `n`
+/// does not change).
+pub fn scenario(seed: u64, n: usize) -> (Vec<[f64; 2]>, Vec<Vec<Vec<f64>>>, ChaCha8Rng) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let tg = targets(&mut rng);
+    let demos = (0..n)
+        .map(|_| {
+            let hole = [
+                rng.gen_range(RECT.0[0]..RECT.0[1]),
+                rng.gen_range(RECT.1[0]..RECT.1[1]),
+            ];
+            demonstration(&mut rng, hole)
+        })
+        .collect();
+    (tg, demos, rng)
+}
+
 /// The hole position the controller gets for target `k` of `seed`: the true one plus an error
 /// uniform in a disc of [`PERCEPTION_ERROR_M`] (its own random stream, so the targets and the
 /// demonstrations do not change with it).
@@ -543,18 +561,8 @@ pub fn run(
     kinematic: bool,
     targets_used: Option<usize>,
 ) -> anyhow::Result<Vec<ModelResult>> {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut tg = targets(&mut rng);
     let max = counts.iter().copied().max().unwrap_or(0);
-    let demos: Vec<Vec<Vec<f64>>> = (0..max)
-        .map(|_| {
-            let hole = [
-                rng.gen_range(RECT.0[0]..RECT.0[1]),
-                rng.gen_range(RECT.1[0]..RECT.1[1]),
-            ];
-            demonstration(&mut rng, hole)
-        })
-        .collect();
+    let (mut tg, demos, _) = scenario(seed, max);
     if let Some(n) = targets_used {
         tg.truncate(n);
     }

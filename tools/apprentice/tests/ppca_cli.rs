@@ -224,3 +224,59 @@ fn the_table_ii_experiment_prints_its_json() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--demos: every count must be >= 2"));
 }
+
+#[test]
+fn guided_teaching_meets_a_stiff_and_a_soft_section_and_refits() {
+    // Seed 1, a model from 5 demonstrations: the force for 1 cm across the path at the
+    // least-variance section (the lift, s = 0.14) is the attachment's ~2000 N/m, at the
+    // most-variance one (s = 0.90, near the holes) a fraction of a newton; the scripted hand's
+    // path becomes the 6th demonstration.
+    let d = dir("teach");
+    let model = d.join("refit.json");
+    let demo = d.join("taught.json");
+    let out = apprentice(&[
+        "ppca",
+        "teach",
+        "--demos",
+        "5",
+        "--seed",
+        "1",
+        "--json",
+        "--out",
+        model.to_str().unwrap(),
+        "--demo-out",
+        demo.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let t = &v["teach"];
+    let f = |sec: &str, k: &str| t[sec][k].as_f64().unwrap();
+    assert!((f("low", "s") - 0.14).abs() < 1e-9 && (f("high", "s") - 0.90).abs() < 1e-9);
+    assert!((12.0..20.0).contains(&f("low", "force_per_cm_n")), "{t}");
+    assert!(f("high", "force_per_cm_n") < 0.5, "{t}");
+    assert!(f("low", "force_per_cm_n") > 30.0 * f("high", "force_per_cm_n"));
+    // The second push deviates the tool 1 cm (the rows are linear) within 1 mm.
+    for sec in ["low", "high"] {
+        assert!((f(sec, "deviation_m") - 0.01).abs() < 1e-3, "{t}");
+    }
+    assert!(f("low", "sd_m") < 0.01 && f("high", "sd_m") > 0.05, "{t}");
+    // The taught path ends near the hand's hole (the model is soft there) and the refit
+    // has six demonstrations.
+    assert!(t["end_to_hole_m"].as_f64().unwrap() < 0.04, "{t}");
+    assert!(t["max_hand_force_n"].as_f64().unwrap() <= 40.0 + 1e-9);
+    assert_eq!(v["before"]["demos"], 5);
+    assert_eq!(v["after"]["demos"], 6);
+    let refit: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&model).unwrap()).unwrap();
+    assert_eq!(refit["demos"], 6);
+    let taught: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&demo).unwrap()).unwrap();
+    assert_eq!(
+        taught["points"].as_array().unwrap().len() as u64,
+        t["recorded_points"].as_u64().unwrap()
+    );
+}
