@@ -1,7 +1,10 @@
 //! `apprentice ppca experiment`: the generalisation experiment of the paper's Table II, in
-//! process: iiwa14 in the simulator (lock step, 200 Hz) driven by the controller with the
-//! model inside its QP (`[[ppca]]`, the Table I task file); success measured on the executed
-//! tool path. `--kinematic` keeps the earlier version (the model's path bent alone).
+//! process: iiwa14 in the simulator (lock step, 200 Hz, scene `ppca_insert`, contact model on)
+//! carrying a peg, driven by the controller with the model inside its QP (`[[ppca]]`, the
+//! Table I task file) to the hole as perceived (3 mm error); success measured on the executed
+//! tip path; then, for every path that reached its cylinder, the insertion by force
+//! ([`insertion_task`]: 100 N down the axis, compliant across, into the plate's chamfered blind
+//! hole). `--kinematic` keeps the earlier version (the model's path bent alone).
 //!
 //! Scene (metres, robot base frame of iiwa14): a pick area around (0.45, -0.40, 0.20); a wall
 //! across y in [-0.05, 0.05] up to z = 0.32 between it and the workspace rectangle x in
@@ -524,10 +527,13 @@ pub struct ModelResult {
     pub insertions: Vec<(usize, Insertion)>,
 }
 
+/// One demonstration: its points, each `[x, y, z]`.
+pub type Demo = Vec<Vec<f64>>;
+
 /// The seed's 18 targets and `n` demonstrations (each to a hole drawn uniformly in the
 /// rectangle), and the random stream after them (the next draws are the same whatever `n`
 /// does not change).
-pub fn scenario(seed: u64, n: usize) -> (Vec<[f64; 2]>, Vec<Vec<Vec<f64>>>, ChaCha8Rng) {
+pub fn scenario(seed: u64, n: usize) -> (Vec<[f64; 2]>, Vec<Demo>, ChaCha8Rng) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let tg = targets(&mut rng);
     let demos = (0..n)
