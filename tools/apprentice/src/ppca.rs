@@ -44,7 +44,8 @@ enum PpcaCommand {
         #[arg(long, default_value_t = 5)]
         align: usize,
     },
-    /// Table II in process (kinematic): models from N demonstrations bent to 18 targets.
+    /// Table II in process: models from N demonstrations driven to 18 targets by the
+    /// controller (iiwa14 in the simulator), then the insertion by force.
     Experiment {
         /// Demonstration counts, e.g. 4,5,6.
         #[arg(long, value_delimiter = ',', default_value = "4,5,6")]
@@ -54,9 +55,32 @@ enum PpcaCommand {
         /// One JSON object instead of the table.
         #[arg(long)]
         json: bool,
-        /// The model's path bent alone (no robot, no simulator), as before the closed loop.
+        /// The model's path bent alone (no robot, no simulator, no insertion), as before the
+        /// closed loop.
         #[arg(long)]
         kinematic: bool,
+        /// Only the first N of the 18 targets (short runs).
+        #[arg(long)]
+        targets: Option<usize>,
+    },
+    /// Guided kinesthetic teaching in simulation: the force that deviates the tool 1 cm at the
+    /// model's stiffest and softest sections, one demonstration taught by a scripted hand, the
+    /// model refitted with it.
+    Teach {
+        /// Demonstrations of the seed's set the model starts from.
+        #[arg(long, default_value_t = 5)]
+        demos: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// One JSON object instead of the text.
+        #[arg(long)]
+        json: bool,
+        /// Write the refitted model here (the contract's PpcaModel JSON).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Write the taught demonstration here (`{"points": [...]}`, as `learn --demos` reads).
+        #[arg(long)]
+        demo_out: Option<PathBuf>,
     },
     /// Print a model's summary and plot its mean, variance and basis functions as a PNG.
     Show {
@@ -161,15 +185,34 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             seed,
             json,
             kinematic,
+            targets,
         } => {
             if demos.iter().any(|&n| n < 2) {
                 anyhow::bail!("--demos: every count must be >= 2");
             }
-            let res = crate::ppca_experiment::run(&demos, seed, kinematic)?;
-            // Insertion by force is not run in this version: nothing attempted.
+            if targets == Some(0) {
+                anyhow::bail!("--targets: must be >= 1");
+            }
+            let res = crate::ppca_experiment::run(&demos, seed, kinematic, targets)?;
+            let attempted: usize = res.iter().map(|r| r.insertions_attempted).sum();
+            let succeeded: usize = res.iter().map(|r| r.insertions_succeeded).sum();
+            let all: Vec<_> = res.iter().flat_map(|r| r.insertions.iter()).collect();
+            let max_of = |f: fn(&crate::ppca_experiment::Insertion) -> f64| {
+                all.iter().map(|(_, i)| f(i)).fold(0.0f64, f64::max)
+            };
             let out = serde_json::json!({
                 "models": res,
-                "insertions": {"attempted": 0, "succeeded": 0},
+                "insertions": {
+                    "attempted": attempted,
+                    "succeeded": succeeded,
+                    "perception_error_m": crate::ppca_experiment::PERCEPTION_ERROR_M,
+                    "force_n": crate::ppca_experiment::INSERT_FORCE_N,
+                    "force_limit_n": crate::ppca_experiment::INSERT_FORCE_LIMIT_N,
+                    "depth_m": crate::ppca_experiment::INSERT_DEPTH_M,
+                    "hole_depth_m": crate::ppca_experiment::HOLE_DEPTH_M,
+                    "max_force_n": max_of(|i| i.max_force_n),
+                    "max_seconds": max_of(|i| i.seconds),
+                },
             });
             if json {
                 println!("{out}");
@@ -185,17 +228,95 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 } else {
                     "closed loop"
                 };
-                println!("demos  targets  successes (ours, {how:>11})  paper (Table II)");
+                println!(
+                    "demos  targets  successes (ours, {how:>11})  paper (Table II)  insertions (succeeded / attempted)"
+                );
                 for r in &res {
+                    let ins = if kinematic {
+                        "-".to_string()
+                    } else {
+                        format!("{} / {}", r.insertions_succeeded, r.insertions_attempted)
+                    };
                     println!(
-                        "{:>5}  {:>7}  {:>29}  {:>16}",
+                        "{:>5}  {:>7}  {:>29}  {:>16}  {:>34}",
                         r.demos,
                         r.targets,
                         r.successes,
-                        paper(r.demos)
+                        paper(r.demos),
+                        ins
                     );
                 }
-                println!("insertions: not run in this version (0 attempted)");
+                if !kinematic {
+                    println!(
+                        "insertions: {succeeded} / {attempted} (100 N down, {} mm perception error; \
+                         tip {} mm deep, force <= {} N); max force {:.1} N, slowest {:.2} s",
+                        crate::ppca_experiment::PERCEPTION_ERROR_M * 1e3,
+                        crate::ppca_experiment::INSERT_DEPTH_M * 1e3,
+                        crate::ppca_experiment::INSERT_FORCE_LIMIT_N,
+                        max_of(|i| i.max_force_n),
+                        max_of(|i| i.seconds),
+                    );
+                }
+            }
+            Ok(())
+        }
+        PpcaCommand::Teach {
+            demos,
+            seed,
+            json,
+            out,
+            demo_out,
+        } => {
+            if demos < 2 {
+                anyhow::bail!("--demos: must be >= 2");
+            }
+            let t = crate::ppca_teach::run(demos, seed)?;
+            if let Some(path) = &out {
+                let text = serde_json::to_string_pretty(&t.after)?;
+                std::fs::write(path, text)
+                    .with_context(|| format!("writing {}", path.display()))?;
+            }
+            if let Some(path) = &demo_out {
+                let text = serde_json::to_string(&serde_json::json!({"points": t.recorded}))?;
+                std::fs::write(path, text)
+                    .with_context(|| format!("writing {}", path.display()))?;
+            }
+            if json {
+                let v = serde_json::json!({
+                    "teach": t,
+                    "before": {"components": t.before.components(), "demos": t.before.demos,
+                               "explained_variance": t.before.explained_variance},
+                    "after": {"components": t.after.components(), "demos": t.after.demos,
+                              "explained_variance": t.after.explained_variance},
+                });
+                println!("{v}");
+            } else {
+                for (name, x) in [("low-variance", &t.low), ("high-variance", &t.high)] {
+                    println!(
+                        "{name} section s = {:.2} (model sd {:.1} mm across the path): 5 N deviates the \
+                         tool {:.2} mm; {:.2} N deviates it {:.2} mm -> {:.2} N for 1 cm",
+                        x.s,
+                        x.sd_m * 1e3,
+                        x.deviation_5n_m * 1e3,
+                        x.push_n,
+                        x.deviation_m * 1e3,
+                        x.force_per_cm_n
+                    );
+                }
+                println!(
+                    "taught demonstration to ({:.3}, {:.3}): {} points over {:.2} s, RMS {:.1} mm from the \
+                     hand's path, {:.1} mm from the model's mean, end {:.1} mm from the hole, hand force <= {:.1} N",
+                    t.hole[0],
+                    t.hole[1],
+                    t.recorded_points,
+                    t.seconds,
+                    t.rms_to_hand_m * 1e3,
+                    t.rms_to_mean_m * 1e3,
+                    t.end_to_hole_m * 1e3,
+                    t.max_hand_force_n
+                );
+                println!("before: {}", summary(&t.before));
+                println!("after:  {}", summary(&t.after));
             }
             Ok(())
         }
