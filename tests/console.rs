@@ -1322,17 +1322,22 @@ fn object_pose(o: &apprentice_lcmtypes::apprentice::object_pose_t) -> nalgebra::
     nalgebra::Isometry3::from_parts(p.into(), q)
 }
 
-/// Teach mode on the page, then a task learned on the page and started from it. On `apprentice
-/// up` without `--task` (KB store: the generated KB demos and entries and one generated task
-/// demo): teach moves of the right hand (a nudge button in teach mode and the move fields) are
-/// planned by the console, previewed, approved and executed; two keyframes are marked (open,
-/// closed), named container / touch and sent: the KB stores the demo (its keyframes are the
-/// measured hand poses, in the canonical hand frame); the entry is learned from it on the page
-/// and previewed; cylinder/side-grasp is learned from its stored demos and its TSR boxes and axis
-/// cones are drawn on the perceived cylinder where the entry puts them. A task is learned from
-/// the stored task demo on the page, listed, started from the page (TASK_START: the launcher
-/// starts the sequencer), every preview approved on the page: it ends passing the simulator's
-/// checks.
+/// Teach mode on the page, then a task demonstrated on the page, learned from that demo and run
+/// from the page. On `apprentice up` without `--task` (KB store: the generated KB demos and
+/// entries, no task demo): teach moves of the right hand (a nudge button in teach mode and the
+/// move fields) are planned by the console, previewed, approved and executed; two keyframes are
+/// marked (open, closed: the console closes the gripper through the executor), named container /
+/// touch and sent: the KB stores the demo (its keyframes are the measured hand poses, in the
+/// canonical hand frame); the entry is learned from it on the page and previewed;
+/// cylinder/side-grasp is learned from its stored demos and its TSR boxes and axis cones are drawn
+/// on the perceived cylinder where the entry puts them. Stopped, the Open button's request is
+/// refused by the executor and the panel says why. Then pick-drop is demonstrated on the page:
+/// teach moves to the cylinder, keyframes marked (start, pre-grasp, grasp closed: the simulated
+/// hand holds the cylinder; lift; over the container; release: it falls in, the simulator's
+/// checks pass), sent as a task demo, the task learned from it (6 steps, the grasp matched to
+/// cylinder/side-grasp), the scene reset from the page, the task listed, started from the page
+/// (TASK_START: the launcher starts the sequencer), every preview approved on the page: it ends
+/// passing the simulator's checks.
 #[test]
 fn teach_mode_records_a_demo_into_the_kb_and_a_task_learned_on_the_page_is_started_from_it() {
     use apprentice_lcmtypes::apprentice::{
@@ -1346,14 +1351,14 @@ fn teach_mode_records_a_demo_into_the_kb_and_a_task_learned_on_the_page_is_start
     let dir = apprentice_tests::temp_dir("console-teach");
     let d = |p: &str| dir.join(p).to_str().unwrap().to_string();
     apprentice_tests::learn_pick_drop_task(&dir);
-    // the KB store the stack serves: the side-grasp demos, every entry, the task demo
+    // the KB store the stack serves: the side-grasp demos and every entry; no task demo (the task
+    // is demonstrated on the page)
     let mut files: Vec<String> = std::fs::read_dir(dir.join("demos/kb/cylinder__side-grasp"))
         .unwrap()
         .map(|e| e.unwrap().path().to_str().unwrap().to_string())
         .collect();
     assert_eq!(files.len(), 7, "{files:?}");
     files.push(d("kb.json"));
-    files.push(d("demos/tasks/pick-drop__000.json"));
     let mut args = vec!["kb", "import", "--store"];
     let store = d("logs/kb");
     args.push(&store);
@@ -1376,6 +1381,10 @@ fn teach_mode_records_a_demo_into_the_kb_and_a_task_learned_on_the_page_is_start
     let task_status = lcm.subscribe_on(channels::TASK_STATUS, 1000).unwrap();
     let seq_commands = lcm.subscribe_on(channels::SEQUENCER_COMMAND, 100).unwrap();
     let scene_states = lcm.subscribe_on(channels::SIM_SCENE_STATE, 100).unwrap();
+    let grip_requests = lcm.subscribe_on(channels::GRIPPER_REQUEST, 100).unwrap();
+    let grip_commands = lcm.subscribe_on(channels::GRIPPER_COMMAND, 100).unwrap();
+    let errors = lcm.subscribe_on(channels::ERROR_REPLY, 100).unwrap();
+    let task_models = lcm.subscribe_on(channels::KB_TASK_MODEL, 100).unwrap();
     let mut up = ChildGuard(Some(
         Command::new(workspace_bin("apprentice"))
             .args(["up", "--robot", "dual_arm", "--scene", "pick_drop"])
@@ -1509,7 +1518,29 @@ fn teach_mode_records_a_demo_into_the_kb_and_a_task_learned_on_the_page_is_start
     let moved = run_move(&mut b, &|b| b.click("#teach-move"));
     println!("teach move 3 cm in x, 10 degrees about z: the hand moved {moved:?}");
     assert!((moved - nalgebra::Vector3::new(0.03, 0.0, 0.0)).norm() < 0.003);
+    while grip_requests.recv_timeout(Duration::ZERO).is_ok() {}
     let kf2 = mark(&mut b, "closed", 2);
+    // the keyframe's gripper state: the console asks the executor to close the hand, which it
+    // forwards to the simulated robot
+    let g = grip_requests
+        .recv_timeout(Duration::from_secs(5))
+        .unwrap()
+        .msg;
+    assert_eq!(
+        (
+            g.header.sender.as_str(),
+            g.effector.as_str(),
+            g.close,
+            g.plan_id.as_str()
+        ),
+        ("console", "right", true, "")
+    );
+    let c = grip_commands
+        .recv_timeout(Duration::from_secs(5))
+        .unwrap()
+        .msg;
+    assert_eq!((c.effector.as_str(), c.close), ("right", true));
+    b.wait("__console.teach.grippers.right === 'closed'", 10_000);
     let turned = kf1.rotation.angle_to(&kf2.rotation);
     assert!(
         (turned - 10f64.to_radians()).abs() < 0.02,
@@ -1710,14 +1741,338 @@ fn teach_mode_records_a_demo_into_the_kb_and_a_task_learned_on_the_page_is_start
     b.wait("__console.frames > 3", 10_000);
     b.screenshot("teach-preview.png", Some("#view"));
 
-    // ---- a task learned on the page from the stored task demo, listed, started from the page
-    b.eval("document.getElementById('teach-learn-demo').value = 'pick-drop__000'");
+    // ---- the gripper through the executor: stopped, the Open button's request is refused by
+    // name, nothing reaches the hand
+    b.click("#stop");
+    b.wait(
+        "__console.exec && __console.exec.state === 'stopped'",
+        10_000,
+    );
+    while grip_requests.recv_timeout(Duration::ZERO).is_ok() {}
+    while grip_commands.recv_timeout(Duration::ZERO).is_ok() {}
+    b.click("#teach-open-right");
+    let g = grip_requests
+        .recv_timeout(Duration::from_secs(5))
+        .unwrap()
+        .msg;
+    assert_eq!(
+        (g.header.sender.as_str(), g.effector.as_str(), g.close),
+        ("console", "right", false)
+    );
+    let refusal = loop {
+        let e = errors.recv_timeout(Duration::from_secs(5)).unwrap().msg;
+        if e.request_id == g.header.request_id {
+            break e;
+        }
+    };
+    assert_eq!(refusal.service, "executor");
+    assert!(
+        refusal
+            .message
+            .contains("(right open) refused: executor is stopped"),
+        "{}",
+        refusal.message
+    );
+    b.wait("__console.teach.gripRefusals.length === 1", 10_000);
+    let shown = b.text("teach-result");
+    assert!(
+        shown.contains("right gripper open refused by the executor")
+            && shown.contains("send CLEAR_STOP first"),
+        "{shown}"
+    );
+    assert_eq!(b.text("teach-grip-state-right"), "closed (open refused)");
+    assert!(grip_commands
+        .recv_timeout(Duration::from_millis(500))
+        .is_err());
+    b.screenshot("teach-gripper-refused.png", Some("#teach-panel"));
+    b.click("#clear-stop");
+    b.wait(
+        "__console.exec && __console.exec.state !== 'stopped'",
+        10_000,
+    );
+
+    // ---- pick-drop demonstrated on the page: teach moves, the gripper closed and opened by the
+    // keyframes, the cylinder carried into the container by the simulated hand
+    let perceived = |name: &str| loop {
+        let m: object_poses_t = objects.recv_timeout(Duration::from_secs(10)).unwrap().msg;
+        if let Some(o) = m.objects.iter().find(|o| o.name == name) {
+            break object_pose(o);
+        }
+    };
+    let scene_now = || {
+        while scene_states.recv_timeout(Duration::ZERO).is_ok() {}
+        scene_states
+            .recv_timeout(Duration::from_secs(10))
+            .unwrap()
+            .msg
+    };
+    // Teach moves (the move fields, base frame) until the hand is at `goal` (canonical hand
+    // frame): each at most 0.24 m per axis and 0.9 rad, as an operator types them.
+    let teach_to = |b: &mut Browser, goal: nalgebra::Isometry3<f64>, what: &str| {
+        let goal_ee = goal * right.hand_to_ee.iso();
+        for n in 0..5 {
+            let ee = hand(&latest(Duration::from_secs(5))) * right.hand_to_ee.iso();
+            let d = goal_ee.translation.vector - ee.translation.vector;
+            let w = (goal_ee.rotation * ee.rotation.inverse()).scaled_axis();
+            if d.norm() < 0.002 && w.norm() < 0.01 {
+                println!("{what}: {n} teach moves");
+                return;
+            }
+            let scale = 1f64.max(d.amax() / 0.24).max(w.norm() / 0.9);
+            let (d, w) = (d / scale, w.map(f64::to_degrees) / scale);
+            for (f, v) in ["dx", "dy", "dz", "rx", "ry", "rz"]
+                .iter()
+                .zip(d.iter().chain(w.iter()))
+            {
+                b.eval(&format!(
+                    "document.getElementById('teach-{f}').value = '{v:.6}'"
+                ));
+            }
+            b.eval("document.getElementById('teach-frame').value = 'base'");
+            run_move(b, &|b| b.click("#teach-move"));
+        }
+        let h = hand(&latest(Duration::from_secs(5)));
+        panic!("{what}: the hand is at {h}, not at {goal} after 5 teach moves");
+    };
+    b.click("#teach-clear");
+    b.wait("__console.teach.keyframes === 0", 10_000);
+    b.eval("document.getElementById('teach-effector').value = 'right'");
+    // (the Open / Close buttons and a keyframe's gripper: GRIPPER_REQUEST, forwarded)
+    let grip = |close: bool| {
+        let g = grip_requests
+            .recv_timeout(Duration::from_secs(5))
+            .unwrap()
+            .msg;
+        assert_eq!(
+            (g.header.sender.as_str(), g.effector.as_str(), g.close),
+            ("console", "right", close)
+        );
+        let c = grip_commands
+            .recv_timeout(Duration::from_secs(5))
+            .unwrap()
+            .msg;
+        assert_eq!((c.effector.as_str(), c.close), ("right", close));
+    };
+    let mut marked = Vec::new();
+    // 0: where the hand is, open (it is closed: the keyframe opens it)
+    marked.push(mark(&mut b, "open", 1));
+    grip(false);
+    let cyl0 = perceived("cylinder");
+    // the side grasp as the entry has it: the hand 10 cm from the axis on the robot's side,
+    // approaching along +x (hand z), hand x up
+    let grasp_rot = nalgebra::UnitQuaternion::from_rotation_matrix(
+        &nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::from_columns(&[
+            nalgebra::Vector3::z(),
+            -nalgebra::Vector3::y(),
+            nalgebra::Vector3::x(),
+        ])),
+    );
+    let at = |p: nalgebra::Vector3<f64>| nalgebra::Isometry3::from_parts(p.into(), grasp_rot);
+    let c = cyl0.translation.vector;
+    teach_to(
+        &mut b,
+        at(c - nalgebra::Vector3::new(0.10, 0.0, 0.0)),
+        "to the pre-grasp",
+    );
+    marked.push(mark(&mut b, "open", 2));
+    teach_to(&mut b, at(c), "to the grasp");
+    marked.push(mark(&mut b, "closed", 3));
+    grip(true);
+    let deadline = Instant::now() + Duration::from_secs(20);
+    loop {
+        let s = scene_now();
+        if s.effectors
+            .iter()
+            .any(|e| e.name == "right" && e.holding == "cylinder")
+        {
+            break;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the right hand does not hold the cylinder: {:?}",
+            s.effectors
+        );
+    }
+    teach_to(
+        &mut b,
+        at(c + nalgebra::Vector3::new(0.0, 0.0, 0.15)),
+        "lift",
+    );
+    marked.push(mark(&mut b, "closed", 4));
+    let cont = perceived("container").translation.vector;
+    let over = nalgebra::Vector3::new(cont.x, cont.y, c.z + 0.15 + 0.08);
+    teach_to(&mut b, at(over), "over the container");
+    marked.push(mark(&mut b, "closed", 5));
+    marked.push(mark(&mut b, "open", 6));
+    grip(false);
+    // the demonstration itself passes the simulator's checks
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let demo_checks = loop {
+        let s = scene_now();
+        if s.success {
+            break s.checks;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the demonstration did not pass: {:?}",
+            s.checks
+        );
+    };
+    println!(
+        "demonstrated on the page: {:?}",
+        demo_checks
+            .iter()
+            .map(|c| (c.name.as_str(), c.value))
+            .collect::<Vec<_>>()
+    );
+    b.wait("__console.teach.grippers.right === 'open'", 10_000);
+    b.screenshot("teach-task-demo.png", Some("#teach-panel"));
+
+    // ---- sent as a task demo: the KB stores the measured hand poses and the gripper states
+    let task_demo = "pick-drop__page";
+    b.eval(&format!(
+        "document.getElementById('teach-id').value = '{task_demo}'"
+    ));
+    b.eval("document.getElementById('teach-kind').value = 'task'");
+    b.eval("document.getElementById('teach-task').value = 'pick-drop'");
+    b.eval("document.getElementById('teach-object').value = 'cylinder'");
+    b.eval("document.getElementById('teach-type').value = 'cylinder'");
+    b.eval("document.getElementById('teach-sym').checked = true");
+    b.eval("document.getElementById('teach-roles').value = 'right'");
+    while demos.recv_timeout(Duration::ZERO).is_ok() {}
+    b.click("#teach-send");
+    let sent = demos.recv_timeout(Duration::from_secs(5)).unwrap().msg;
+    let demo: Value = serde_json::from_str(&sent.demo_json).unwrap();
+    assert_eq!(
+        (demo["id"].as_str(), demo["task"].as_str()),
+        (Some(task_demo), Some("pick-drop"))
+    );
+    assert!(demo["label"].is_null(), "{}", demo["label"]);
+    let kfs = demo["keyframes"].as_array().unwrap();
+    assert_eq!(kfs.len(), 6);
+    let grippers: Vec<&str> = kfs
+        .iter()
+        .map(|k| k["effectors"]["right"]["gripper"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        grippers,
+        ["open", "open", "closed", "closed", "closed", "open"]
+    );
+    let mut worst = 0f64;
+    for (k, want) in kfs.iter().zip(&marked) {
+        assert!(k["effectors"].get("left").is_none());
+        let p: Vec<f64> = k["effectors"]["right"]["pose"]["position"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        let off = (nalgebra::Vector3::new(p[0], p[1], p[2]) - want.translation.vector).norm();
+        assert!(off < 1e-3, "keyframe hand {p:?} vs measured {want}");
+        worst = worst.max(off);
+        assert_eq!(
+            k["objects"]["cylinder"]["symmetry_axis"],
+            json!([0.0, 0.0, 1.0])
+        );
+        assert_eq!(k["objects"]["container"]["object_type"], "container");
+    }
+    println!(
+        "task demo: 6 keyframes, hands within {:.2} mm of the measured ones",
+        worst * 1e3
+    );
+    let stored = loop {
+        let r = replies.recv_timeout(Duration::from_secs(10)).unwrap().msg;
+        if r.request_id == sent.header.request_id {
+            break r;
+        }
+    };
+    assert_eq!(stored.keys, vec![task_demo.to_string()]);
+
+    // ---- the task learned on the page from that demo
+    b.wait(
+        &format!("document.getElementById('teach-learn-demo').value === '{task_demo}'"),
+        10_000,
+    );
     b.eval("document.getElementById('teach-learn-name').value = 'pick-page'");
+    while task_models.recv_timeout(Duration::ZERO).is_ok() {}
     b.click("#teach-learn-task");
+    let model: Value = loop {
+        let m = task_models
+            .recv_timeout(Duration::from_secs(30))
+            .unwrap()
+            .msg;
+        if m.name == "pick-page" {
+            break serde_json::from_str(&m.model_json).unwrap();
+        }
+    };
+    let learned_steps = model["steps"].as_array().unwrap();
+    assert_eq!(learned_steps.len(), 6, "{model}");
+    let matched = &model["matches"][0];
+    assert_eq!(
+        (
+            matched["entry"].as_str(),
+            matched["object"].as_str(),
+            matched["first_keyframe"].as_u64(),
+            matched["last_keyframe"].as_u64()
+        ),
+        (
+            Some("cylinder/side-grasp"),
+            Some("cylinder"),
+            Some(1),
+            Some(2)
+        ),
+        "{model}"
+    );
+    // the release is placed relative to the container
+    assert_eq!(
+        learned_steps[5]["effectors"][0]["goal"]["frame"],
+        json!({"kind": "object", "name": "container"}),
+        "{model}"
+    );
+    println!(
+        "learned pick-page from the page's demo: 6 steps, grasp matched to cylinder/side-grasp at {:.1} mm",
+        matched["distance_m"].as_f64().unwrap() * 1e3
+    );
     b.wait(
         "__console.teach.tasks.includes('pick-page') && __console.preview.key === 'pick-page'",
         30_000,
     );
+
+    // ---- the scene put back from the page (the cylinder is in the container)
+    b.click("#sim-reset");
+    b.wait("!!__console.simReset", 10_000);
+    let reset_id = b.eval("__console.simReset").as_str().unwrap().to_string();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let reset = loop {
+        let s = scene_now();
+        if s.last_reset_id == reset_id {
+            break s;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the simulator did not answer the reset"
+        );
+    };
+    assert!(!reset.success);
+    let cyl = reset.objects.iter().find(|o| o.name == "cylinder").unwrap();
+    assert!(
+        (nalgebra::Vector3::from_column_slice(&cyl.position)
+            - nalgebra::Vector3::new(0.62, -0.15, 0.86))
+        .norm()
+            < 1e-6,
+        "{:?}",
+        cyl.position
+    );
+    // perception sees it back
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while (perceived("cylinder").translation.vector - cyl0.translation.vector).norm() > 0.01 {
+        assert!(
+            Instant::now() < deadline,
+            "perception does not see the cylinder back"
+        );
+    }
+
+    // ---- the task learned from the page's demo: listed, loaded, started from the page
     b.click("#task-refresh");
     b.wait("(__console.taskList || []).includes('pick-page')", 10_000);
     b.eval("document.getElementById('task-list').value = 'pick-page'");

@@ -10,8 +10,9 @@
 //! seen, the digest must be that plan's, and a plan that is not solved needs `override_unsolved`.
 use apprentice_lcm::{Channel, Lcm, Message, RecvError};
 use apprentice_lcmtypes::apprentice::{
-    exec_control_t, kb_demo_t, kb_fetch_task_t, kb_learn_entry_t, kb_learn_task_t, kb_query_t,
-    plan_request_t, plan_t, sequencer_command_t,
+    exec_control_t, gripper_command_t, kb_demo_t, kb_fetch_task_t, kb_learn_entry_t,
+    kb_learn_task_t, kb_query_t, plan_request_t, plan_t, request_header_t, sequencer_command_t,
+    sim_reset_t,
 };
 use apprentice_lcmtypes::bot_core::image_t;
 use apprentice_lcmtypes::channels;
@@ -78,8 +79,16 @@ pub enum Action {
         #[serde(default)]
         frame: NudgeFrame,
     },
+    /// Teach mode: open or close the gripper of `effector` (a role or an end-effector name):
+    /// GRIPPER_REQUEST to the executor, which forwards it to the robot unless stopped or paused
+    /// (its refusal comes back on ERROR_REPLY with the request id).
+    TeachGripper {
+        effector: String,
+        close: bool,
+    },
     /// Teach mode: mark a keyframe (every hand's pose, `grippers[role]` = "open" | "closed",
-    /// default open; every perceived object's pose).
+    /// default open; every perceived object's pose); a hand not in the state given is then
+    /// opened or closed (GRIPPER_REQUEST, as [`Action::TeachGripper`]).
     TeachMark {
         #[serde(default)]
         grippers: BTreeMap<String, String>,
@@ -116,6 +125,13 @@ pub enum Action {
     /// Start the learned task `name` (TASK_START: `apprentice up` starts the sequencer for it).
     StartTask {
         name: String,
+    },
+    /// Put the simulated scene back as it started (SIM_RESET, objects not randomised), and the
+    /// robot too (nominal posture, grippers open) unless `keep_robot`: after a demonstration
+    /// moved the objects. A simulator only; a real robot's world is put back by hand.
+    SimReset {
+        #[serde(default)]
+        keep_robot: bool,
     },
 }
 
@@ -459,9 +475,34 @@ impl Bridge {
                     )
                     .map_err(bus)?
             }
+            Action::TeachGripper { effector, close } => {
+                let (name, role) = self.teacher()?.gripper_target(effector)?;
+                self.grip(h, &role, &name, *close)?;
+                self.emit_teach();
+            }
             Action::TeachMark { grippers } => {
                 let now = self.clock.now_utime();
-                self.teacher()?.mark(now, grippers)?;
+                let changes = {
+                    let mut t = self.teacher()?;
+                    t.mark(now, grippers)?;
+                    t.grip_changes(grippers)
+                };
+                // the keyframe is recorded: now the grips it asks for
+                let mut first = Some(h);
+                for (role, name, close) in changes {
+                    let h = first.take().unwrap_or_else(|| {
+                        operator::header(
+                            &*self.clock,
+                            &self.ids,
+                            crate::SERVICE,
+                            Duration::from_secs(5),
+                        )
+                    });
+                    if let Err(e) = self.grip(h, &role, &name, close) {
+                        self.emit_teach();
+                        return Err(e);
+                    }
+                }
                 self.emit_teach();
             }
             Action::TeachUndo => {
@@ -562,6 +603,18 @@ impl Bridge {
                     )
                     .map_err(bus)?
             }
+            Action::SimReset { keep_robot } => self
+                .lcm
+                .publish_on(
+                    channels::SIM_RESET,
+                    &sim_reset_t {
+                        header: h,
+                        randomize: false,
+                        seed: 0,
+                        reset_robot: !keep_robot,
+                    },
+                )
+                .map_err(bus)?,
             Action::FetchTask { name } => {
                 if name.trim().is_empty() {
                     return Err(ActionError::NoTaskName);
@@ -588,10 +641,35 @@ impl Bridge {
             .ok_or(ActionError::NoTeacher)
     }
 
-    /// The teach session as the page sees it (`TEACH`): the roles and the marked keyframes.
+    /// A GRIPPER_REQUEST from the console with `h`, remembered for the page.
+    fn grip(
+        &self,
+        h: request_header_t,
+        role: &str,
+        effector: &str,
+        close: bool,
+    ) -> Result<(), ActionError> {
+        let id = h.request_id.clone();
+        self.lcm
+            .publish_on(
+                channels::GRIPPER_REQUEST,
+                &operator::gripper(h, effector, close),
+            )
+            .map_err(|e| ActionError::Bus(e.to_string()))?;
+        self.teacher()?.sent_grip(&id, role, effector, close);
+        Ok(())
+    }
+
+    /// The teach session as the page sees it (`TEACH`): the roles, the marked keyframes, each
+    /// hand's gripper as the executor last commanded it and the gripper requests sent.
     fn emit_teach(&self) {
         let Ok(t) = self.teacher() else { return };
-        let msg = json!({"roles": t.roles(), "keyframes": t.keyframes()});
+        let msg = json!({
+            "roles": t.roles(),
+            "keyframes": t.keyframes(),
+            "grippers": t.grippers(),
+            "grip_requests": t.grip_requests().collect::<Vec<_>>(),
+        });
         drop(t);
         let text = json!({"channel": "TEACH", "type": "console.teach", "msg": msg});
         self.emit(Some("TEACH".into()), text.to_string());
@@ -605,6 +683,8 @@ impl Bridge {
             // every robot state and object list, for the keyframes and teach moves
             let states = self.lcm.subscribe_on(channels::ROBOT_STATE, 100)?;
             let objects = self.lcm.subscribe_on(channels::OBJECT_POSES, 100)?;
+            // what the executor forwarded to the grippers (the console's and the sequencer's)
+            let grips = self.lcm.subscribe_on(channels::GRIPPER_COMMAND, 100)?;
             let me = self.clone();
             let sd = shutdown.clone();
             spawn("console-teach", move || {
@@ -621,6 +701,17 @@ impl Bridge {
                         if let Ok(mut t) = me.teacher() {
                             t.on_objects(m.msg);
                         }
+                    }
+                    let mut gripped = false;
+                    while let Ok(m) = grips.recv_timeout(Duration::ZERO) {
+                        got = true;
+                        gripped = true;
+                        if let Ok(mut t) = me.teacher() {
+                            t.on_gripper_command(&m.msg);
+                        }
+                    }
+                    if gripped {
+                        me.emit_teach();
                     }
                     if !got {
                         std::thread::sleep(Duration::from_millis(10));
@@ -675,6 +766,22 @@ impl Bridge {
         self.forward(channels::PLAN_REQUEST, ms(0), shutdown, |_| None)?;
         self.forward(channels::PLAN_APPROVAL, ms(0), shutdown, |_| None)?;
         self.forward(channels::SEQUENCER_COMMAND, ms(0), shutdown, |_| None)?;
+        self.forward(channels::GRIPPER_REQUEST, ms(0), shutdown, |_| None)?;
+        // (without the command signature: the page has no use for it)
+        self.forward_as(
+            channels::GRIPPER_COMMAND,
+            ms(0),
+            shutdown,
+            |c| Some(format!("GRIPPER_COMMAND/{}", c.effector)),
+            |ch, c| {
+                let unsigned = gripper_command_t {
+                    auth_counter: 0,
+                    auth_tag: String::new(),
+                    ..c.clone()
+                };
+                envelope(ch, &unsigned, &[])
+            },
+        )?;
         // Every channel's rate, once a second.
         let all = self.lcm.subscribe_raw(".*", 20_000)?;
         let me = self.clone();

@@ -6,18 +6,25 @@
 //! type and the mode (or the task), and sends the demonstration to the KB (`KB_DEMO`, the same
 //! message `apprentice kb remote submit` sends).
 //!
+//! The grippers are actuated as the sequencer does it: a GRIPPER_REQUEST to the executor, the only
+//! sender of GRIPPER_COMMAND, which refuses while stopped or paused. The Open / Close buttons ask
+//! for one directly; a keyframe marked with a gripper state the hand is not in asks for that
+//! state right after the keyframe is recorded (the keyframe is the pose where the grip happens,
+//! as a demonstration's keyframes are). The state a hand is in is the last GRIPPER_COMMAND the
+//! executor forwarded for it (open until one is seen: the simulator and the robot start open).
+//!
 //! The keyframes are kept here, in the console, until they are sent or cleared: a page that
 //! reloads finds them again (`TEACH` envelope).
 use apprentice_contract::{
     Balance, DemoLabel, Demonstration, EffectorMap, EffectorRequest, EffectorState, Gripper,
     Keyframe, ObjectState, PlanRequest, Pose, Quat, SolverOptions,
 };
-use apprentice_lcmtypes::apprentice::object_poses_t;
+use apprentice_lcmtypes::apprentice::{gripper_command_t, object_poses_t};
 use apprentice_lcmtypes::bot_core::robot_state_t;
 use apprentice_robot::Robot;
 use nalgebra::{UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
 
 /// Largest teach move, m per axis.
 pub const MAX_MOVE_M: f64 = 0.25;
@@ -28,6 +35,8 @@ pub const TOOL_SPEED_MPS: f64 = 0.15;
 pub const MIN_DURATION_S: f64 = 1.5;
 /// Most keyframes one demonstration may have (the KB refuses larger learns anyway).
 pub const MAX_KEYFRAMES: usize = 64;
+/// Gripper requests kept for the page (it matches the executor's refusals by request id).
+pub const KEPT_GRIP_REQUESTS: usize = 8;
 
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum TeachError {
@@ -62,6 +71,9 @@ pub struct DemoSpec {
     pub label: Option<DemoLabel>,
     #[serde(default)]
     pub task: Option<String>,
+    /// The roles a task demo keeps (default every role; an entry demo keeps its label's).
+    #[serde(default)]
+    pub roles: Option<Vec<String>>,
     /// Per perceived object: its type and symmetry axis (object frame).
     #[serde(default)]
     pub objects: BTreeMap<String, ObjectInfo>,
@@ -83,6 +95,16 @@ pub struct Marked {
     pub objects: BTreeMap<String, Pose>,
 }
 
+/// A gripper request the console sent (GRIPPER_REQUEST).
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct GripRequest {
+    pub request_id: String,
+    pub role: String,
+    /// The end effector's name in the robot config (what the executor and the driver read).
+    pub effector: String,
+    pub close: bool,
+}
+
 /// The teach session of one console.
 pub struct Teacher {
     robot: Robot,
@@ -90,6 +112,9 @@ pub struct Teacher {
     state: Option<robot_state_t>,
     objects: Option<object_poses_t>,
     keyframes: Vec<Marked>,
+    /// Per role: the state of the last GRIPPER_COMMAND the executor forwarded.
+    grippers: BTreeMap<String, Gripper>,
+    requests: VecDeque<GripRequest>,
 }
 
 impl Teacher {
@@ -101,7 +126,94 @@ impl Teacher {
             state: None,
             objects: None,
             keyframes: Vec::new(),
+            grippers: BTreeMap::new(),
+            requests: VecDeque::new(),
         }
+    }
+
+    /// A GRIPPER_COMMAND on the bus (the executor forwarded a request, the console's or the
+    /// sequencer's): the hand is in that state from now on. Another robot's effector is ignored.
+    pub fn on_gripper_command(&mut self, c: &gripper_command_t) {
+        if let Ok((_, role)) = self.gripper_target(&c.effector) {
+            let g = if c.close {
+                Gripper::Closed
+            } else {
+                Gripper::Open
+            };
+            self.grippers.insert(role, g);
+        }
+    }
+
+    /// Every role's gripper as the executor last commanded it (open until a command is seen).
+    pub fn grippers(&self) -> BTreeMap<String, Gripper> {
+        self.map
+            .effectors
+            .keys()
+            .map(|r| {
+                (
+                    r.clone(),
+                    self.grippers.get(r).copied().unwrap_or(Gripper::Open),
+                )
+            })
+            .collect()
+    }
+
+    /// The gripper requests sent, oldest first (at most [`KEPT_GRIP_REQUESTS`]).
+    pub fn grip_requests(&self) -> impl Iterator<Item = &GripRequest> {
+        self.requests.iter()
+    }
+
+    /// The end effector a gripper request names (its name in the robot config) and its role,
+    /// for a role or an end-effector name.
+    pub fn gripper_target(&self, name: &str) -> Result<(String, String), TeachError> {
+        let (effector, frame) = self.effector(name)?;
+        let role = self
+            .map
+            .effectors
+            .iter()
+            .find(|(_, b)| b.frame == frame)
+            .map(|(r, _)| r.clone())
+            .ok_or_else(|| {
+                TeachError::UnknownEffector(
+                    name.into(),
+                    self.roles().into_keys().collect::<Vec<_>>().join(", "),
+                )
+            })?;
+        Ok((effector, role))
+    }
+
+    /// Remember a gripper request sent with `request_id`.
+    pub fn sent_grip(&mut self, request_id: &str, role: &str, effector: &str, close: bool) {
+        self.requests.push_back(GripRequest {
+            request_id: request_id.into(),
+            role: role.into(),
+            effector: effector.into(),
+            close,
+        });
+        while self.requests.len() > KEPT_GRIP_REQUESTS {
+            self.requests.pop_front();
+        }
+    }
+
+    /// The grips a keyframe marked with `grippers` asks for: (role, end effector, close) for every
+    /// role whose given state is not the state it is in. Call after [`Self::mark`] accepted them.
+    pub fn grip_changes(&self, grippers: &BTreeMap<String, String>) -> Vec<(String, String, bool)> {
+        let now = self.grippers();
+        grippers
+            .iter()
+            .filter_map(|(role, v)| {
+                let want = if v == "closed" {
+                    Gripper::Closed
+                } else {
+                    Gripper::Open
+                };
+                if now.get(role) == Some(&want) {
+                    return None;
+                }
+                let (effector, role) = self.gripper_target(role).ok()?;
+                Some((role, effector, want == Gripper::Closed))
+            })
+            .collect()
     }
 
     pub fn on_state(&mut self, s: robot_state_t) {
@@ -393,6 +505,23 @@ impl Teacher {
                 "name either an entry (object, type, mode) or a task, not both".into(),
             ));
         }
+        if spec.label.is_some() && spec.roles.is_some() {
+            return Err(TeachError::BadDemo(
+                "an entry demo names its roles in its label".into(),
+            ));
+        }
+        let kept = spec
+            .label
+            .as_ref()
+            .map(|l| &l.roles)
+            .or(spec.roles.as_ref());
+        if let Some(r) = kept.and_then(|k| k.iter().find(|r| !self.map.effectors.contains_key(*r)))
+        {
+            return Err(TeachError::BadDemo(format!(
+                "no role {r:?} (this robot has {})",
+                self.roles().into_keys().collect::<Vec<_>>().join(", ")
+            )));
+        }
         let keyframes = self
             .keyframes
             .iter()
@@ -401,7 +530,7 @@ impl Teacher {
                 effectors: k
                     .effectors
                     .iter()
-                    .filter(|(r, _)| spec.label.as_ref().is_none_or(|l| l.roles.contains(r)))
+                    .filter(|(r, _)| kept.is_none_or(|k| k.contains(r)))
                     .map(|(r, e)| (r.clone(), e.clone()))
                     .collect(),
                 objects: k
@@ -539,6 +668,7 @@ mod tests {
                 roles: vec!["right".into()],
             }),
             task: None,
+            roles: None,
             objects: BTreeMap::from([(
                 "cylinder".to_string(),
                 ObjectInfo {

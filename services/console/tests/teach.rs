@@ -1,6 +1,7 @@
 //! Teach mode and the KB actions through the bridge on an in-process bus (memq): keyframes from
 //! the robot state and perceived objects, the demo on KB_DEMO, teach moves on PLAN_REQUEST, the
-//! KB requests and TASK_START as the bus carries them.
+//! KB requests and TASK_START as the bus carries them; the gripper requests through the real
+//! executor (forwarded, or refused while stopped).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 use apprentice_console::bridge::{Action, ActionError, Bridge, NudgeFrame};
 use apprentice_console::teach::{DemoSpec, ObjectInfo, TeachError};
@@ -142,6 +143,7 @@ fn keyframes_from_the_live_state_go_to_the_kb_as_one_demonstration() {
             roles: vec!["right".into()],
         }),
         task: None,
+        roles: None,
         objects: BTreeMap::from([(
             "cylinder".into(),
             ObjectInfo {
@@ -178,6 +180,7 @@ fn keyframes_from_the_live_state_go_to_the_kb_as_one_demonstration() {
         id: "x".into(),
         label: None,
         task: Some("t".into()),
+        roles: None,
         objects: BTreeMap::new(),
     };
     assert_eq!(
@@ -293,5 +296,205 @@ fn a_console_without_the_robot_model_refuses_teach_actions() {
             grippers: BTreeMap::new()
         }),
         Err(ActionError::NoTeacher)
+    );
+}
+
+/// The Open / Close buttons and a keyframe's gripper state: GRIPPER_REQUEST to the executor (the
+/// real one, in process on the same bus), byte for byte the request the console names; the
+/// executor forwards it as GRIPPER_COMMAND and the console then knows the hand's state. While
+/// stopped the executor refuses it by name (ERROR_REPLY with the request id, code REFUSED), a
+/// keyframe is still recorded and the state stays; after CLEAR_STOP the keyframe's state is
+/// asked for again and forwarded; a keyframe in the state the hand is in asks for nothing.
+#[test]
+fn gripper_requests_reach_the_executor_and_are_refused_while_it_is_stopped() {
+    use apprentice_lcm::Message;
+    use apprentice_lcmtypes::apprentice::{error_reply_t, gripper_request_t, request_header_t};
+    let (lcm, b, sd) = bridge("console-teach-grip", true);
+    let robot = Robot::load("dual_arm").unwrap();
+    let raw = lcm.subscribe_raw("GRIPPER_REQUEST", 20).unwrap();
+    let commands = lcm.subscribe_on(channels::GRIPPER_COMMAND, 20).unwrap();
+    let errors = lcm.subscribe_on(channels::ERROR_REPLY, 20).unwrap();
+    let statuses = lcm.subscribe_on(channels::EXEC_STATUS, 1000).unwrap();
+    let mut ex = apprentice_executor::Executor::new(
+        robot.clone(),
+        apprentice_executor::ExecConfig::default(),
+    );
+    let (elcm, esd) = (lcm.clone(), sd.clone());
+    let exec = std::thread::spawn(move || {
+        apprentice_executor::service::run(
+            &elcm,
+            &mut ex,
+            &apprentice_service::SystemClock,
+            &ServiceStats::default(),
+            &esd,
+        )
+        .unwrap();
+    });
+    // the request on the bus, as bytes, and what it must be
+    let expect = |id: &str, close: bool| gripper_request_t {
+        header: request_header_t {
+            utime: 1_000_000,
+            request_id: id.into(),
+            sender: "console".into(),
+            timeout_us: 5_000_000,
+        },
+        plan_id: String::new(),
+        effector: "right".into(),
+        close,
+    };
+    let next_request = || {
+        let m = raw.recv_timeout(Duration::from_secs(2)).unwrap();
+        gripper_request_t::decode(&m.data).unwrap();
+        m.data
+    };
+    let grippers = |b: &Bridge| teach_snapshot(b)["msg"]["grippers"].clone();
+    assert_eq!(grippers(&b), json!({"left": "open", "right": "open"}));
+    // (the executor is serving once it reports its state)
+    statuses.recv_timeout(Duration::from_secs(5)).unwrap();
+
+    // Close (by role): forwarded
+    let id = b
+        .act(&Action::TeachGripper {
+            effector: "right".into(),
+            close: true,
+        })
+        .unwrap();
+    assert_eq!(*next_request(), expect(&id, true).encode().unwrap());
+    let c = commands.recv_timeout(Duration::from_secs(2)).unwrap().msg;
+    assert_eq!(
+        (c.effector.as_str(), c.close, c.plan_id.as_str()),
+        ("right", true, "")
+    );
+    let deadline = Instant::now() + Duration::from_secs(2);
+    while grippers(&b)["right"] != "closed" {
+        assert!(Instant::now() < deadline, "{}", grippers(&b));
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let t = teach_snapshot(&b);
+    assert_eq!(
+        t["msg"]["grip_requests"],
+        json!([{"request_id": id, "role": "right", "effector": "right", "close": true}])
+    );
+    assert!(matches!(
+        b.act(&Action::TeachGripper {
+            effector: "nose".into(),
+            close: true
+        }),
+        Err(ActionError::Teach(TeachError::UnknownEffector(..)))
+    ));
+
+    // Stopped: refused by name, nothing reaches the gripper
+    b.act(&Action::Stop).unwrap();
+    std::thread::sleep(Duration::from_millis(100));
+    let id = b
+        .act(&Action::TeachGripper {
+            effector: "right".into(),
+            close: false,
+        })
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(*next_request(), expect(&id, false).encode().unwrap());
+    let e = loop {
+        let e = errors.recv_timeout(Duration::from_secs(2)).unwrap().msg;
+        if e.request_id == id {
+            break e;
+        }
+    };
+    assert_eq!(
+        (e.service.as_str(), e.code),
+        ("executor", error_reply_t::CODE_REFUSED)
+    );
+    assert_eq!(
+        e.message,
+        format!(
+            "gripper request '{id}' (right open) refused: executor is stopped (stopped by operator): send CLEAR_STOP first"
+        )
+    );
+    assert!(commands.recv_timeout(Duration::from_millis(300)).is_err());
+    assert_eq!(grippers(&b)["right"], "closed");
+
+    // A keyframe marked open while stopped: recorded, its grip refused too
+    lcm.publish_on(channels::ROBOT_STATE, &state(&robot))
+        .unwrap();
+    lcm.publish_on(channels::OBJECT_POSES, &objects()).unwrap();
+    let open = BTreeMap::from([("right".to_string(), "open".to_string())]);
+    let id = act_when_ready(
+        &b,
+        &Action::TeachMark {
+            grippers: open.clone(),
+        },
+    );
+    assert_eq!(*next_request(), expect(&id, false).encode().unwrap());
+    let e = loop {
+        let e = errors.recv_timeout(Duration::from_secs(2)).unwrap().msg;
+        if e.request_id == id {
+            break e;
+        }
+    };
+    assert!(
+        e.message.contains("refused: executor is stopped"),
+        "{}",
+        e.message
+    );
+    assert_eq!(
+        teach_snapshot(&b)["msg"]["keyframes"]
+            .as_array()
+            .unwrap()
+            .len(),
+        1
+    );
+
+    // CLEAR_STOP: the same keyframe state asks again and is forwarded; then nothing to ask
+    b.act(&Action::ClearStop).unwrap();
+    std::thread::sleep(Duration::from_millis(100));
+    let id = b
+        .act(&Action::TeachMark {
+            grippers: open.clone(),
+        })
+        .unwrap();
+    assert_eq!(*next_request(), expect(&id, false).encode().unwrap());
+    let c = commands.recv_timeout(Duration::from_secs(2)).unwrap().msg;
+    assert_eq!((c.effector.as_str(), c.close), ("right", false));
+    let deadline = Instant::now() + Duration::from_secs(2);
+    while grippers(&b)["right"] != "open" {
+        assert!(Instant::now() < deadline, "{}", grippers(&b));
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    b.act(&Action::TeachMark { grippers: open }).unwrap();
+    assert!(raw.recv_timeout(Duration::from_millis(300)).is_err());
+    assert_eq!(
+        teach_snapshot(&b)["msg"]["keyframes"]
+            .as_array()
+            .unwrap()
+            .len(),
+        3
+    );
+    sd.request();
+    exec.join().unwrap();
+}
+
+/// The page's "Reset sim scene": SIM_RESET, objects not randomised, the robot too unless kept.
+#[test]
+fn the_scene_reset_goes_to_the_simulator() {
+    let (lcm, b, _sd) = bridge("console-sim-reset", false);
+    let resets = lcm.subscribe_on(channels::SIM_RESET, 10).unwrap();
+    let a: Action = serde_json::from_value(json!({"action": "sim_reset"})).unwrap();
+    let id = b.act(&a).unwrap();
+    let r = resets.recv_timeout(Duration::from_secs(2)).unwrap().msg;
+    assert_eq!(
+        (
+            r.header.request_id.as_str(),
+            r.header.sender.as_str(),
+            r.randomize,
+            r.reset_robot
+        ),
+        (id.as_str(), "console", false, true)
+    );
+    b.act(&Action::SimReset { keep_robot: true }).unwrap();
+    assert!(
+        !resets
+            .recv_timeout(Duration::from_secs(2))
+            .unwrap()
+            .msg
+            .reset_robot
     );
 }

@@ -3,7 +3,8 @@
 //! sequencer command, so that every operator's actions look the same in the log.
 use crate::{Clock, RequestIds};
 use apprentice_lcmtypes::apprentice::{
-    exec_control_t, exec_status_t, plan_approval_t, request_header_t, sequencer_command_t,
+    exec_control_t, exec_status_t, gripper_request_t, plan_approval_t, request_header_t,
+    sequencer_command_t,
 };
 use std::time::Duration;
 
@@ -76,6 +77,18 @@ pub fn nudge(
         rotation: rotation.to_vec(),
         nudge_frame: frame,
         ..sequencer(header, sequencer_command_t::NUDGE, effector, displacement)
+    }
+}
+
+/// Open (`close` false) or close the gripper of `effector` (its name in the robot config), a
+/// manual grip (no plan): GRIPPER_REQUEST to the executor, which forwards it to the robot unless
+/// it is stopped or a plan is paused.
+pub fn gripper(header: request_header_t, effector: &str, close: bool) -> gripper_request_t {
+    gripper_request_t {
+        header,
+        plan_id: String::new(),
+        effector: effector.into(),
+        close,
     }
 }
 

@@ -795,7 +795,9 @@ hook.handleScreen = () => {
 // Keyframes live in the console (TEACH); the KB's answers come back by request id.
 const kbWaiting = new Map(); // request id -> what the page does with the answer
 const kbEarly = new Map(); // answers that came before the action's reply
-hook.teach = { keyframes: 0, roles: [], sent: [], learned: [], tasks: [] };
+hook.teach = { keyframes: 0, roles: [], sent: [], learned: [], tasks: [], grippers: {}, gripRequests: [], gripRefusals: [], gripCommands: [] };
+// gripper requests the console sent (TEACH) -> {role, close}; their refusals come on ERROR_REPLY
+const gripWaiting = new Map();
 let teachRoles = null;
 function teachResult(text, ok) {
   $("teach-result").textContent = text;
@@ -826,6 +828,21 @@ function onTeach(m) {
       }
       l.append(sel);
       $("teach-grippers").append(l);
+      const g = document.createElement("span");
+      g.textContent = `${r}: `;
+      for (const [what, close] of [["Open", false], ["Close", true]]) {
+        const b = document.createElement("button");
+        b.id = `teach-${what.toLowerCase()}-${r}`;
+        b.textContent = what;
+        b.addEventListener("click", () =>
+          send({ action: "teach_gripper", effector: r, close }).then((x) => !x.ok && teachResult(`${r} ${what.toLowerCase()}: ${x.error}`, false)),
+        );
+        g.append(b);
+      }
+      const st = document.createElement("span");
+      st.id = `teach-grip-state-${r}`;
+      g.append(" ", st, " ");
+      $("teach-grip-buttons").append(g);
     }
     if (roles.length > 1) {
       const o = document.createElement("option");
@@ -845,6 +862,60 @@ function onTeach(m) {
   }
   $("teach-count").textContent = `${m.keyframes.length} keyframes`;
   hook.teach.keyframes = m.keyframes.length;
+  hook.teach.grippers = m.grippers || {};
+  for (const [r, g] of Object.entries(hook.teach.grippers)) {
+    const el = $(`teach-grip-state-${r}`);
+    if (el && !el.dataset.refused) el.textContent = g;
+  }
+  for (const q of m.grip_requests || []) {
+    if (hook.teach.gripRequests.includes(q.request_id)) continue;
+    hook.teach.gripRequests.push(q.request_id);
+    gripWaiting.set(q.request_id, q);
+    const el = $(`teach-grip-state-${q.role}`);
+    if (el) {
+      delete el.dataset.refused;
+      el.className = "";
+      el.textContent = `${q.close ? "closing" : "opening"}...`;
+    }
+    const early = kbEarly.get(q.request_id);
+    if (early && early.error) {
+      kbEarly.delete(q.request_id);
+      onGripRefusal(early.error);
+    }
+  }
+}
+// The executor refused a gripper request of the console (stopped, paused, unknown effector).
+function onGripRefusal(m) {
+  const q = gripWaiting.get(m.request_id);
+  if (!q) return false;
+  gripWaiting.delete(m.request_id);
+  const text = `${q.role} gripper ${q.close ? "close" : "open"} refused by the ${m.service}: ${m.message}`;
+  hook.teach.gripRefusals.push(m.message);
+  const el = $(`teach-grip-state-${q.role}`);
+  if (el) {
+    el.dataset.refused = "1";
+    el.textContent = `${hook.teach.grippers[q.role] ?? "?"} (${q.close ? "close" : "open"} refused)`;
+    el.className = "state-bad";
+  }
+  teachResult(text, false);
+  return true;
+}
+// The executor forwarded a gripper command to the robot (the console's or the sequencer's).
+function onGripCommand(m) {
+  hook.teach.gripCommands.push({ effector: m.effector, close: m.close });
+  for (const [id, q] of gripWaiting) {
+    if (q.effector === m.effector && q.close === m.close) {
+      gripWaiting.delete(id);
+      const el = $(`teach-grip-state-${q.role}`);
+      if (el) {
+        delete el.dataset.refused;
+        el.className = "state-ok";
+        el.textContent = m.close ? "closed" : "open";
+      }
+      teachResult(`${q.role} gripper ${m.close ? "closed" : "opened"}: the executor sent it to the robot`, true);
+      break;
+    }
+  }
 }
 function fillObjects() {
   const sel = $("teach-object");
@@ -928,7 +999,10 @@ $("teach-send").addEventListener("click", () => {
   const demo = { id, objects };
   if ($("teach-kind").value === "entry") {
     demo.label = { object_type: $("teach-type").value.trim(), mode: $("teach-mode-name").value.trim(), object, roles: $("teach-roles").value.split(",") };
-  } else demo.task = $("teach-task").value.trim();
+  } else {
+    demo.task = $("teach-task").value.trim();
+    demo.roles = $("teach-roles").value.split(",");
+  }
   kbAsk({ action: "teach_send", demo }, "send demo", (reply) => {
     const stored = reply.keys[0];
     teachResult(`the KB stored demo ${stored}`, true);
@@ -1011,6 +1085,13 @@ $("teach-preview-clear").addEventListener("click", () => {
   redraw();
 });
 
+$("sim-reset").addEventListener("click", () =>
+  send({ action: "sim_reset" }).then((r) => {
+    if (r.ok) hook.simReset = r.request_id;
+    logEvent(r.ok ? `scene reset asked (${r.request_id})` : `scene reset: ${r.error}`);
+  }),
+);
+
 // ---- tasks from the KB: list, load, start
 function addTaskName(name) {
   if ([...$("task-list").options].some((o) => o.value === name)) return;
@@ -1090,7 +1171,12 @@ function onBus(m) {
     case "KB_TASK_MODEL": onTaskModel(m.msg); return onKbAnswer(m.msg, false);
     case "CAMERA_IMAGE": return onCamera(m);
     case "TAG_DETECTIONS": lastTags = m.msg; return undefined;
-    case "ERROR_REPLY": logEvent(`error from ${m.msg.service}: ${m.msg.message}`); return onKbAnswer(m.msg, true);
+    case "ERROR_REPLY":
+      logEvent(`error from ${m.msg.service}: ${m.msg.message}`);
+      if (onGripRefusal(m.msg)) return undefined;
+      return onKbAnswer(m.msg, true);
+    case "GRIPPER_COMMAND": logEvent(`gripper ${m.msg.effector} ${m.msg.close ? "close" : "open"} sent to the robot`); return onGripCommand(m.msg);
+    case "GRIPPER_REQUEST": logEvent(`gripper request ${m.msg.header.request_id}: ${m.msg.effector} ${m.msg.close ? "close" : "open"} from ${m.msg.header.sender}`); return undefined;
     case "PLAN_APPROVAL": logEvent(`${m.msg.approve ? "approval" : "rejection"} of ${m.msg.plan_id} by ${m.msg.operator_name}`); return undefined;
     case "PLAN_REQUEST": logEvent(`plan request ${m.msg.header.request_id} for ${m.msg.robot}`); return undefined;
     default: return undefined;
