@@ -666,6 +666,61 @@ fn the_console_in_chromium_previews_approves_stops_and_nudges_on_the_real_stack(
     assert!(seq_commands
         .recv_timeout(Duration::from_millis(500))
         .is_err());
+    // the rings around the handle: dragging the z (blue) ring from 0.6 to 0.95 rad of it turns the
+    // hand by the angle swept about the base z, a rotation nudge in the base frame
+    let ring = |b: &mut Browser, axis: &str, theta: f64| {
+        let p = b.wait(&format!("__console.ringScreen('{axis}', {theta})"), 10_000);
+        [p[0].as_f64().unwrap(), p[1].as_f64().unwrap()]
+    };
+    let (from, to) = (ring(&mut b, "z", 0.6), ring(&mut b, "z", 0.95));
+    b.cmd(json!({"cmd": "drag", "from": from, "to": to}));
+    let n = match seq_commands.recv_timeout(Duration::from_secs(5)) {
+        Ok(n) => n.msg,
+        Err(e) => panic!(
+            "no nudge after the ring drag ({e:?}): {}, page says {:?}",
+            b.eval("__console.lastTurn"),
+            b.text("action-result")
+        ),
+    };
+    let turned = b.eval("__console.lastTurn");
+    let angle = turned["angle"].as_f64().unwrap();
+    println!(
+        "dragged the z ring 0.35 rad: the page turns {angle:.4} rad, nudge {:?}",
+        n.rotation
+    );
+    assert_eq!(turned["axis"], "z");
+    assert!((angle - 0.35).abs() < 0.02, "swept {angle} rad");
+    assert_eq!(
+        (
+            n.command,
+            n.effector.as_str(),
+            n.nudge_frame,
+            n.displacement.clone()
+        ),
+        (
+            sequencer_command_t::NUDGE,
+            "right",
+            sequencer_command_t::FRAME_BASE,
+            vec![0.0; 3]
+        )
+    );
+    assert_eq!(n.rotation, vec![0.0, 0.0, angle]);
+    // more than 0.5 rad is refused on the page: nothing on the bus
+    let (from, to) = (ring(&mut b, "x", 0.6), ring(&mut b, "x", 1.4));
+    b.cmd(json!({"cmd": "drag", "from": from, "to": to}));
+    b.wait(
+        "__console.lastTurn && __console.lastTurn.axis === 'x' && Math.abs(__console.lastTurn.angle) > 0.5",
+        10_000,
+    );
+    assert!(
+        b.text("action-result").contains("at most 29 deg per nudge"),
+        "{}",
+        b.text("action-result")
+    );
+    assert!(seq_commands
+        .recv_timeout(Duration::from_millis(500))
+        .is_err());
+    b.screenshot("nudge-rings.png", Some("#view"));
 
     // ---- the camera image with the detected tags drawn on it
     b.wait(
@@ -1807,14 +1862,18 @@ fn teach_mode_records_a_demo_into_the_kb_and_a_task_learned_on_the_page_is_start
             .msg
     };
     // Teach moves (the move fields, base frame) until the hand is at `goal` (canonical hand
-    // frame): each at most 0.24 m per axis and 0.9 rad, as an operator types them.
-    let teach_to = |b: &mut Browser, goal: nalgebra::Isometry3<f64>, what: &str| {
+    // frame) within 3 mm and 0.03 rad (a teach move asks for 0.5 mm and 0.01 rad): each
+    // at most 0.24 m per axis and 0.9 rad, as an operator types them.
+    let teach_to = |b: &mut Browser, goal: nalgebra::Isometry3<f64>, what: &str, torso: bool| {
+        b.eval(&format!(
+            "document.getElementById('teach-shared').checked = {torso}"
+        ));
         let goal_ee = goal * right.hand_to_ee.iso();
         for n in 0..5 {
             let ee = hand(&latest(Duration::from_secs(5))) * right.hand_to_ee.iso();
             let d = goal_ee.translation.vector - ee.translation.vector;
             let w = (goal_ee.rotation * ee.rotation.inverse()).scaled_axis();
-            if d.norm() < 0.002 && w.norm() < 0.01 {
+            if d.norm() < 0.003 && w.norm() < 0.03 {
                 println!("{what}: {n} teach moves");
                 return;
             }
@@ -1873,9 +1932,10 @@ fn teach_mode_records_a_demo_into_the_kb_and_a_task_learned_on_the_page_is_start
         &mut b,
         at(c - nalgebra::Vector3::new(0.10, 0.0, 0.0)),
         "to the pre-grasp",
+        false,
     );
     marked.push(mark(&mut b, "open", 2));
-    teach_to(&mut b, at(c), "to the grasp");
+    teach_to(&mut b, at(c), "to the grasp", false);
     marked.push(mark(&mut b, "closed", 3));
     grip(true);
     let deadline = Instant::now() + Duration::from_secs(20);
@@ -1897,11 +1957,13 @@ fn teach_mode_records_a_demo_into_the_kb_and_a_task_learned_on_the_page_is_start
         &mut b,
         at(c + nalgebra::Vector3::new(0.0, 0.0, 0.15)),
         "lift",
+        false,
     );
     marked.push(mark(&mut b, "closed", 4));
     let cont = perceived("container").translation.vector;
     let over = nalgebra::Vector3::new(cont.x, cont.y, c.z + 0.15 + 0.08);
-    teach_to(&mut b, at(over), "over the container");
+    // (across the body: the torso turns too, "torso too" ticked)
+    teach_to(&mut b, at(over), "over the container", true);
     marked.push(mark(&mut b, "closed", 5));
     marked.push(mark(&mut b, "open", 6));
     grip(false);

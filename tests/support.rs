@@ -38,6 +38,8 @@ pub fn isolated(test_name: &str) -> bool {
         stdout.contains("1 passed"),
         "{test_name} did not run inside the namespace:\n{stdout}\n{stderr}"
     );
+    // what the test printed there (its figures; shown with --no-capture)
+    print!("{stdout}");
     false
 }
 

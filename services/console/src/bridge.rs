@@ -78,6 +78,9 @@ pub enum Action {
         rotation: [f64; 3],
         #[serde(default)]
         frame: NudgeFrame,
+        /// Free the joints the hand shares with the other hands (a torso) as well.
+        #[serde(default)]
+        shared: bool,
     },
     /// Teach mode: open or close the gripper of `effector` (a role or an end-effector name):
     /// GRIPPER_REQUEST to the executor, which forwards it to the robot unless stopped or paused
@@ -455,12 +458,14 @@ impl Bridge {
                 displacement,
                 rotation,
                 frame,
+                shared,
             } => {
                 let req = self.teacher()?.move_request(
                     effector,
                     *displacement,
                     *rotation,
                     *frame == NudgeFrame::Tool,
+                    *shared,
                 )?;
                 let json = serde_json::to_string(&req)
                     .map_err(|e| ActionError::Bus(format!("request JSON: {e}")))?;

@@ -321,14 +321,17 @@ impl Teacher {
 
     /// A teach move: effector `name` moved by `displacement` (m) and turned by the rotation
     /// vector `rotation` (rad, about its tool point), both in the base frame or in the hand's tool
-    /// frame as it stands, from the measured state; the other arms held. The planner's answer is
-    /// previewed and approved like any plan.
+    /// frame as it stands, from the measured state; every other joint group held (the other arms,
+    /// the grippers, a torso), or with `shared` the joints the hand's chain shares with the others
+    /// free too (a torso: the other hands turn with it, their arms still held), which a reach
+    /// across the body needs. The planner's answer is previewed and approved like any plan.
     pub fn move_request(
         &self,
         name: &str,
         displacement: [f64; 3],
         rotation: [f64; 3],
         tool_frame: bool,
+        shared: bool,
     ) -> Result<PlanRequest, TeachError> {
         if let Some(d) = displacement
             .iter()
@@ -365,6 +368,15 @@ impl Teacher {
             .and_then(|e| e.group.clone());
         let balancing = !robot.support_contacts.is_empty();
         let floating = robot.model.floating_base();
+        let chain: Vec<usize> = if shared {
+            robot
+                .model
+                .frame_id(&frame)
+                .map(|f| robot.model.chain_dofs(f))
+                .unwrap_or_default()
+        } else {
+            Vec::new()
+        };
         let fixed_groups = if balancing {
             Vec::new()
         } else {
@@ -377,6 +389,7 @@ impl Teacher {
                         .iter()
                         .any(|d| floating.is_some_and(|f| f.contains(d)))
                 })
+                .filter(|g| !(shared && g.dofs.iter().all(|d| chain.contains(d))))
                 .map(|g| g.name.clone())
                 .collect()
         };
@@ -716,6 +729,24 @@ mod tests {
             t.demonstration(&task).unwrap().keyframes[0].effectors.len(),
             2
         );
+        // ... unless it names its roles
+        let one = DemoSpec {
+            roles: Some(vec!["right".into()]),
+            ..task.clone()
+        };
+        let d = t.demonstration(&one).unwrap();
+        assert_eq!(
+            d.keyframes[1].effectors.keys().collect::<Vec<_>>(),
+            vec!["right"]
+        );
+        assert_eq!(d.task.as_deref(), Some("pick"));
+        let nose = DemoSpec {
+            roles: Some(vec!["nose".into()]),
+            ..task
+        };
+        assert!(
+            matches!(t.demonstration(&nose), Err(TeachError::BadDemo(m)) if m.contains("\"nose\""))
+        );
         assert!(t.undo());
         assert_eq!(t.keyframes().len(), 1);
     }
@@ -725,13 +756,13 @@ mod tests {
         let robot = Robot::load("dual_arm").unwrap();
         let mut t = Teacher::new(robot.clone());
         assert_eq!(
-            t.move_request("right", [0.0, 0.0, 0.02], [0.0; 3], false)
+            t.move_request("right", [0.0, 0.0, 0.02], [0.0; 3], false, false)
                 .unwrap_err(),
             TeachError::NoRobotState
         );
         t.on_state(state(&robot, &robot.nominal));
         let r = t
-            .move_request("right", [0.0, 0.0, 0.1], [0.0, 0.0, 0.3], false)
+            .move_request("right", [0.0, 0.0, 0.1], [0.0, 0.0, 0.3], false, false)
             .unwrap();
         let e = &r.effectors[0];
         let mut fk = robot.model.new_state();
@@ -746,22 +777,34 @@ mod tests {
         let dz = p.pose.translation() - here.translation();
         assert!((dz - Vector3::new(0.0, 0.0, 0.1)).norm() < 1e-5, "{dz}");
         assert!((p.pose.rotation().angle_to(&here.rotation()) - 0.3).abs() < 1e-5);
-        assert!(!r.fixed_groups.is_empty());
+        assert_eq!(
+            r.fixed_groups,
+            ["left_arm", "left_gripper", "right_gripper", "torso"]
+        );
+        // the torso free too: it is on the right hand's chain; the left arm and the grippers
+        // are not
+        let with_torso = t
+            .move_request("right", [0.0, 0.0, 0.1], [0.0; 3], false, true)
+            .unwrap();
+        assert_eq!(
+            with_torso.fixed_groups,
+            ["left_arm", "left_gripper", "right_gripper"]
+        );
         assert!((r.duration_s.unwrap() - (0.1 / TOOL_SPEED_MPS).max(MIN_DURATION_S)).abs() < 1e-9);
         // the request the planner reads
         let json = serde_json::to_string(&r).unwrap();
         let back: PlanRequest = serde_json::from_str(&json).unwrap();
         assert_eq!(back, r);
         assert!(matches!(
-            t.move_request("right", [0.3, 0.0, 0.0], [0.0; 3], false),
+            t.move_request("right", [0.3, 0.0, 0.0], [0.0; 3], false, false),
             Err(TeachError::BadMove(_))
         ));
         assert!(matches!(
-            t.move_request("right", [0.0; 3], [0.0, 1.2, 0.0], true),
+            t.move_request("right", [0.0; 3], [0.0, 1.2, 0.0], true, false),
             Err(TeachError::BadMove(_))
         ));
         assert!(matches!(
-            t.move_request("nose", [0.0; 3], [0.0; 3], true),
+            t.move_request("nose", [0.0; 3], [0.0; 3], true, false),
             Err(TeachError::UnknownEffector(..))
         ));
     }

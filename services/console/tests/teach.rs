@@ -206,6 +206,7 @@ fn a_teach_move_is_a_plan_request_and_the_kb_requests_and_task_start_go_on_the_b
         displacement: [0.0, 0.0, 0.05],
         rotation: [0.0; 3],
         frame: NudgeFrame::Base,
+        shared: false,
     };
     let id = act_when_ready(&b, &mv);
     let r = requests.recv_timeout(Duration::from_secs(2)).unwrap().msg;
@@ -222,6 +223,7 @@ fn a_teach_move_is_a_plan_request_and_the_kb_requests_and_task_start_go_on_the_b
         displacement: [0.0, 0.0, 0.5],
         rotation: [0.0; 3],
         frame: NudgeFrame::Base,
+        shared: false,
     };
     assert!(matches!(
         b.act(&too_far),

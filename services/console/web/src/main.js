@@ -678,7 +678,8 @@ function drawTags(g, scale) {
 // In teach mode a nudge is a teach move: the console plans it from the measured state (no
 // sequencer needed), and its plan is previewed and approved like any other.
 function nudgeOrTeach(n) {
-  return send({ action: $("teach-mode").checked ? "teach_move" : "nudge", ...n });
+  if ($("teach-mode").checked) return send({ action: "teach_move", ...n, shared: $("teach-shared").checked });
+  return send({ action: "nudge", ...n });
 }
 const AXES = [["+x", [1, 0, 0]], ["-x", [-1, 0, 0]], ["+y", [0, 1, 0]], ["-y", [0, -1, 0]], ["+z", [0, 0, 1]], ["-z", [0, 0, -1]]];
 for (const [name, d] of AXES) {
@@ -717,6 +718,9 @@ $("task-pause").addEventListener("click", () => send({ action: "pause" }));
 // ---------------------------------------------------------------- drag handle
 // A sphere on the chosen end effector: drag it (in the plane facing the camera) and let go, and
 // the hand is nudged by the drag (base frame, at most 10 cm: a longer drag is refused here).
+// Three rings around it, about the base frame's x (red), y (green) and z (blue): drag one around
+// and let go, and the hand is turned about its tool point by the angle swept about that axis
+// (at most 0.5 rad, the sequencer's bound: more is refused here).
 const handle = new THREE.Mesh(
   new THREE.SphereGeometry(0.03, 16, 12),
   new THREE.MeshBasicMaterial({ color: 0xffd33d, transparent: true, opacity: 0.8, depthTest: false }),
@@ -724,21 +728,52 @@ const handle = new THREE.Mesh(
 handle.renderOrder = 10;
 handle.visible = false;
 scene.add(handle);
+const RING_RADIUS = 0.09;
+const MAX_RING_RAD = 0.5;
+// per axis: the unit axis and the ring's in-plane basis (u x v = axis), base frame
+const RING_AXES = {
+  x: [new THREE.Vector3(1, 0, 0), new THREE.Vector3(0, 1, 0), new THREE.Vector3(0, 0, 1), 0xff5555],
+  y: [new THREE.Vector3(0, 1, 0), new THREE.Vector3(0, 0, 1), new THREE.Vector3(1, 0, 0), 0x55dd55],
+  z: [new THREE.Vector3(0, 0, 1), new THREE.Vector3(1, 0, 0), new THREE.Vector3(0, 1, 0), 0x5599ff],
+};
+const rings = new THREE.Group();
+rings.visible = false;
+for (const [name, [axis, , , color]] of Object.entries(RING_AXES)) {
+  const ring = new THREE.Mesh(
+    new THREE.TorusGeometry(RING_RADIUS, 0.006, 8, 64),
+    new THREE.MeshBasicMaterial({ color, transparent: true, opacity: 0.85, depthTest: false }),
+  );
+  // a torus lies in its xy plane: turn its z onto the axis
+  ring.quaternion.setFromUnitVectors(new THREE.Vector3(0, 0, 1), axis);
+  ring.renderOrder = 10;
+  ring.userData.axis = name;
+  rings.add(ring);
+}
+scene.add(rings);
 const raycaster = new THREE.Raycaster();
 let drag = null; // { start, plane }
+let turn = null; // { axis, world, center, plane, v0, angle }
 function effectorFrame() {
   const e = robotInfo && robotInfo.end_effectors.find((x) => x.name === $("nudge-effector").value);
   return e ? e.frame : null;
 }
 function placeHandle() {
-  if (drag || !robot || !$("nudge-drag").checked) {
-    if (!$("nudge-drag").checked) handle.visible = false;
+  if (drag || turn || !robot || !$("nudge-drag").checked) {
+    if (!$("nudge-drag").checked) {
+      handle.visible = false;
+      rings.visible = false;
+    }
     return;
   }
   const f = effectorFrame();
   const p = f && robot.framePosition(f);
   handle.visible = !!p;
-  if (p) handle.position.copy(p);
+  rings.visible = !!p;
+  if (p) {
+    handle.position.copy(p);
+    rings.position.copy(p);
+    rings.quaternion.copy(robot.baseQuaternion());
+  }
   redraw();
 }
 $("nudge-drag").addEventListener("change", placeHandle);
@@ -752,7 +787,21 @@ function pointerRay(ev) {
 renderer.domElement.addEventListener("pointerdown", (ev) => {
   if (!handle.visible) return;
   const ray = pointerRay(ev);
-  if (!raycaster.intersectObject(handle).length) return;
+  if (!raycaster.intersectObject(handle).length) {
+    const hit = raycaster.intersectObjects(rings.children)[0];
+    if (!hit) return;
+    const name = hit.object.userData.axis;
+    const world = RING_AXES[name][0].clone().applyQuaternion(robot.baseQuaternion());
+    const center = rings.position.clone();
+    const plane = new THREE.Plane().setFromNormalAndCoplanarPoint(world, center);
+    const p = ray.intersectPlane(plane, new THREE.Vector3());
+    if (!p) return;
+    turn = { axis: name, world, center, plane, v0: p.sub(center), angle: 0, base: rings.quaternion.clone() };
+    controls.enabled = false;
+    renderer.domElement.setPointerCapture(ev.pointerId);
+    ev.stopImmediatePropagation();
+    return;
+  }
   const normal = camera.getWorldDirection(new THREE.Vector3());
   drag = { start: handle.position.clone(), plane: new THREE.Plane().setFromNormalAndCoplanarPoint(normal, handle.position) };
   controls.enabled = false;
@@ -760,12 +809,38 @@ renderer.domElement.addEventListener("pointerdown", (ev) => {
   ev.stopImmediatePropagation(); // the orbit controls do not see this press
 }, { capture: true });
 renderer.domElement.addEventListener("pointermove", (ev) => {
+  if (turn) {
+    const p = pointerRay(ev).intersectPlane(turn.plane, new THREE.Vector3());
+    if (!p) return;
+    const v1 = p.sub(turn.center);
+    turn.angle = Math.atan2(turn.world.dot(turn.v0.clone().cross(v1)), turn.v0.dot(v1));
+    rings.quaternion.copy(new THREE.Quaternion().setFromAxisAngle(turn.world, turn.angle).multiply(turn.base));
+    $("action-result").textContent = `turn about ${turn.axis}: ${((turn.angle * 180) / Math.PI).toFixed(1)} deg`;
+    $("action-result").className = "";
+    redraw();
+    return;
+  }
   if (!drag) return;
   const p = pointerRay(ev).intersectPlane(drag.plane, new THREE.Vector3());
   if (p) handle.position.copy(p);
   redraw();
 });
 renderer.domElement.addEventListener("pointerup", () => {
+  if (turn) {
+    const { axis, angle } = turn;
+    turn = null;
+    controls.enabled = true;
+    const rotation = RING_AXES[axis][0].toArray().map((a) => a * angle);
+    hook.lastTurn = { axis, angle, rotation };
+    if (Math.abs(angle) > MAX_RING_RAD) {
+      $("action-result").textContent = `turn of ${((angle * 180) / Math.PI).toFixed(1)} deg: at most ${((MAX_RING_RAD * 180) / Math.PI).toFixed(0)} deg per nudge`;
+      $("action-result").className = "state-bad";
+    } else if (Math.abs(angle) >= 0.0035) {
+      nudgeOrTeach({ effector: $("nudge-effector").value, displacement: [0, 0, 0], rotation, frame: "base" });
+    }
+    placeHandle();
+    return;
+  }
   if (!drag) return;
   const world = handle.position.clone().sub(drag.start);
   drag = null;
@@ -782,6 +857,16 @@ renderer.domElement.addEventListener("pointerup", () => {
   placeHandle();
 });
 hook.cameraDirection = () => camera.getWorldDirection(new THREE.Vector3()).toArray();
+// where the point at angle `theta` (rad, from the ring's u towards its v) of ring `axis` is on the
+// screen (CSS pixels), for the tests
+hook.ringScreen = (axis, theta) => {
+  if (!rings.visible) return null;
+  const [, u, v] = RING_AXES[axis];
+  const p = u.clone().multiplyScalar(Math.cos(theta)).addScaledVector(v, Math.sin(theta)).multiplyScalar(RING_RADIUS);
+  p.applyQuaternion(rings.quaternion).add(rings.position).project(camera);
+  const r = renderer.domElement.getBoundingClientRect();
+  return [r.left + ((p.x + 1) / 2) * r.width, r.top + ((1 - p.y) / 2) * r.height];
+};
 // where the handle is on the screen (CSS pixels), for the tests
 hook.handleScreen = () => {
   if (!handle.visible) return null;
@@ -943,6 +1028,7 @@ $("teach-move").addEventListener("click", () =>
     displacement: [num("teach-dx"), num("teach-dy"), num("teach-dz")],
     rotation: [num("teach-rx"), num("teach-ry"), num("teach-rz")].map((d) => (d * Math.PI) / 180),
     frame: $("teach-frame").value,
+    shared: $("teach-shared").checked,
   }),
 );
 $("teach-mark").addEventListener("click", () => {
