@@ -1142,7 +1142,13 @@ fn a_task_started_by_up_runs_from_the_page_with_one_nudge_and_passes_the_simulat
         .unwrap()
         .msg;
     let checks: Vec<(&str, bool)> = s.checks.iter().map(|c| (c.name.as_str(), c.ok)).collect();
-    println!("simulator checks: {checks:?}");
+    println!(
+        "simulator checks: {:?}",
+        s.checks
+            .iter()
+            .map(|c| (c.name.as_str(), c.ok, c.value))
+            .collect::<Vec<_>>()
+    );
     assert!(!checks.is_empty() && s.success, "checks: {checks:?}");
     b.wait(
         "document.getElementById('sim-checks').textContent.startsWith('SUCCESS')",
@@ -2039,7 +2045,7 @@ fn teach_mode_records_a_demo_into_the_kb_and_a_task_learned_on_the_page_is_start
         assert_eq!(k["objects"]["container"]["object_type"], "container");
     }
     println!(
-        "task demo: 6 keyframes, hands within {:.2} mm of the measured ones",
+        "task demo: 6 keyframes, hands within {:.4} mm of the measured ones",
         worst * 1e3
     );
     let stored = loop {
@@ -2211,13 +2217,23 @@ fn teach_mode_records_a_demo_into_the_kb_and_a_task_learned_on_the_page_is_start
         .unwrap()
         .msg;
     let checks: Vec<(&str, bool)> = s.checks.iter().map(|c| (c.name.as_str(), c.ok)).collect();
-    println!("simulator checks: {checks:?}");
+    println!(
+        "simulator checks: {:?}",
+        s.checks
+            .iter()
+            .map(|c| (c.name.as_str(), c.ok, c.value))
+            .collect::<Vec<_>>()
+    );
     assert!(!checks.is_empty() && s.success, "checks: {checks:?}");
     b.wait(
         "__console.task && __console.task.lastOutcome === 'finished'",
         30_000,
     );
     b.screenshot("task-started-from-page.png", Some("#task-panel"));
+    // the scene after the run of the task taught on the page: the cylinder in the container
+    b.click("[data-view='iso']");
+    std::thread::sleep(Duration::from_millis(500));
+    b.screenshot("task-taught-on-page.png", Some("#view"));
     let errors = b.cmd(json!({"cmd": "errors"}));
     assert_eq!(errors, json!([]), "the page logged errors");
     drop(b);
