@@ -39,6 +39,6 @@ pub enum PpcaError {
     BadFraction(f64),
     #[error("projection: {found} values, the model has {expected} (points x dim)")]
     WrongLength { expected: usize, found: usize },
-    #[error("faer's SVD did not converge")]
-    Svd,
+    #[error("faer's eigendecomposition of the demonstrations' Gram matrix did not converge")]
+    Eigen,
 }

@@ -9,9 +9,16 @@
 //! ```
 //!
 //! (the rotation `R` of the paper taken as `I`). `S` is never formed: with `N` demonstrations
-//! (`N << D`) the eigenpairs of `S` with non-zero eigenvalues are the right singular vectors of
-//! the centred `N x D` data matrix `X` and `s_j² / N` (faer's thin SVD, `O(N² D)`); the other
-//! `D - N` eigenvalues are exactly 0 and enter `σ²` only through `D - m`.
+//! (`N << D`) the eigenpairs of `S` with non-zero eigenvalues come from the `N x N` Gram matrix
+//! `G = X Xᵀ` of the centred `N x D` data matrix `X` (the "snapshot" method): with
+//! `G u_j = e_j u_j`, `λ_j = e_j / N` and `U_j = Xᵀ u_j / √e_j` (faer's self-adjoint
+//! eigendecomposition of `G`, `O(N² D)` for `G` and `O(m N D)` for the kept `U_j`); the other
+//! `D - N` eigenvalues are exactly 0 and enter `σ²` only through `D - m`. Forming `G` squares the
+//! singular values, so an eigenvalue below about `1e-15 λ_1` is rounding, not signal: it is
+//! clamped at 0, and a kept direction whose `e_j` is that small gets a zero basis function (its
+//! `√(λ_j - σ²)` is 0 to rounding anyway). It replaced faer's thin SVD of `X` (same results:
+//! the LASA comparison with scikit-learn's PCA and the hand-computed cases of `tests/model.rs`),
+//! which for these short, wide matrices cost more than NumPy's whole fit (services/ppca/README.md).
 
 use faer::Mat;
 use serde::{Deserialize, Serialize};
@@ -56,15 +63,21 @@ pub fn fit_aligned(
         *m /= n_demos as f64;
     }
     let x = Mat::from_fn(n_demos, d, |k, j| flat[k][j] - mean[j]);
-    let svd = x.thin_svd().map_err(|_| PpcaError::Svd)?;
-    let sv = svd.S().column_vector();
-    let mut lambda: Vec<f64> = (0..sv.nrows())
-        .map(|j| sv[j] * sv[j] / n_demos as f64)
+    let gram = &x * x.transpose();
+    let evd = gram
+        .self_adjoint_eigen(faer::Side::Lower)
+        .map_err(|_| PpcaError::Eigen)?;
+    let e = evd.S().column_vector();
+    let e_max = (0..e.nrows()).map(|j| e[j]).fold(0.0_f64, f64::max);
+    // (faer sorts them non-decreasing; the order is made explicit, largest first)
+    let mut order: Vec<usize> = (0..e.nrows()).collect();
+    order.sort_by(|&a, &b| e[b].total_cmp(&e[a]));
+    let floor = 1e-15 * e_max * n_demos as f64;
+    let e_sorted: Vec<f64> = order
+        .iter()
+        .map(|&j| if e[j] > floor { e[j] } else { 0.0 })
         .collect();
-    // faer sorts singular values in non-increasing order; keep the order explicit anyway.
-    let mut order: Vec<usize> = (0..lambda.len()).collect();
-    order.sort_by(|&a, &b| lambda[b].total_cmp(&lambda[a]));
-    lambda = order.iter().map(|&j| lambda[j]).collect();
+    let lambda: Vec<f64> = e_sorted.iter().map(|v| v / n_demos as f64).collect();
     let total: f64 = lambda.iter().sum();
     let scale = mean.iter().map(|m| m * m).sum::<f64>() / d as f64;
     if total <= 1e-24 * scale.max(1.0) {
@@ -100,13 +113,26 @@ pub fn fit_aligned(
         }
     };
     let sigma2 = lambda[m..].iter().sum::<f64>() / (d - m) as f64;
-    let v = svd.V();
+    let u = evd.U();
     let basis = (0..m)
         .map(|k| {
             let col = order[k];
             let a = (lambda[k] - sigma2).max(0.0).sqrt();
+            // U_k = Xᵀ u_k / √e_k, scaled by a; zero where e_k is rounding
+            let scale = if e_sorted[k] > 0.0 {
+                a / e_sorted[k].sqrt()
+            } else {
+                0.0
+            };
             (0..n)
-                .map(|i| (0..dim).map(|c| v[(i * dim + c, col)] * a).collect())
+                .map(|i| {
+                    (0..dim)
+                        .map(|c| {
+                            let j = i * dim + c;
+                            (0..n_demos).map(|r| x[(r, j)] * u[(r, col)]).sum::<f64>() * scale
+                        })
+                        .collect()
+                })
                 .collect()
         })
         .collect();
