@@ -219,6 +219,11 @@ pub struct SolverOptions {
     pub penalty_factor: f64,
     /// Largest penalty before declaring the request infeasible [1e6].
     pub max_penalty: f64,
+    /// Every knot after the start kept this far inside the joint limits (rad, or m for a
+    /// prismatic joint) [0]: room for a closed-loop executor to command past the plan where
+    /// the arm tracks short of it (a start within the margin bounds its coordinate instead). A
+    /// request that does not solve with the margin is solved again without it.
+    pub joint_limit_margin: f64,
 }
 
 impl Default for SolverOptions {
@@ -233,6 +238,7 @@ impl Default for SolverOptions {
             penalty: 100.0,
             penalty_factor: 10.0,
             max_penalty: 1e6,
+            joint_limit_margin: 0.0,
         }
     }
 }

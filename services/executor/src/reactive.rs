@@ -63,9 +63,13 @@ pub struct ReactiveConfig {
     pub deadline_s: Option<f64>,
     /// A measured contact force above this, N, on any effector the plan moves, stops the motion (50).
     pub force_limit_n: f64,
-    /// Lateral tolerance of a move-in-line's tube, m (0.01, the KB's learned default).
+    /// Lateral tolerance of a move-in-line's tube, m (0.008: 0.8 of the KB's learned default
+    /// of 1 cm, so that a hand pressed against the tube is still inside the learned constraint:
+    /// with the tube at the tolerance itself a hand riding it sat at 10.0 mm and the scripted
+    /// operator's watch at the tolerance corrected it).
     pub line_tolerance_m: f64,
-    /// Orientation tolerance of a move-in-line's tube, rad (0.05, the KB's default); None: none.
+    /// Orientation tolerance of a move-in-line's tube, rad (0.04: 0.8 of the KB's 0.05); None:
+    /// none.
     pub line_orientation_tolerance_rad: Option<f64>,
     /// Path and orientation task gains (1/s) and slack weights (5, 100).
     pub gain: f64,
@@ -96,8 +100,8 @@ impl Default for ReactiveConfig {
             rate_hz: 200.0,
             deadline_s: None,
             force_limit_n: 50.0,
-            line_tolerance_m: 0.01,
-            line_orientation_tolerance_rad: Some(0.05),
+            line_tolerance_m: 0.006,
+            line_orientation_tolerance_rad: Some(0.03),
             gain: 5.0,
             weight: 100.0,
             compliance_mps_per_n: 0.002,
@@ -472,6 +476,13 @@ fn task_for_plan(
             });
             if line && (pts[pts.len() - 1] - pts[0]).norm() > 1e-3 {
                 let (a, b) = (pts[0], pts[pts.len() - 1]);
+                log::debug!(
+                    "{}: tube of {} from {:.4?} to {:.4?}",
+                    plan.plan_id,
+                    e.name,
+                    a.as_slice(),
+                    b.as_slice()
+                );
                 task.line_tube.push(LineTubeConfig {
                     effector: e.name.clone(),
                     start: [a.x, a.y, a.z],
@@ -1105,6 +1116,30 @@ impl Executor {
             st.detail = format!("executing, progress {progress:.3}; {summary}");
         }
         if st.state == exec_status_t::STATE_DONE || st.state == exec_status_t::STATE_FAILED {
+            if log::log_enabled!(log::Level::Debug) {
+                let lo = robot.model.lower_limits();
+                let hi = robot.model.upper_limits();
+                let dofs = robot.model.dofs();
+                for (&d, s) in r.joints.iter().zip(&sp) {
+                    if *s <= lo[d] + 1e-6 || *s >= hi[d] - 1e-6 {
+                        log::debug!(
+                            "{plan_id}: setpoint of {} at its limit {:.4} (measured {:.4})",
+                            dofs[d].name,
+                            s,
+                            m[d]
+                        );
+                    }
+                }
+                for e in &r.ctl.report().soft {
+                    log::debug!(
+                        "{plan_id}: end {:?}[{}] residual {:.4} / {:.4} rad",
+                        e.kind,
+                        e.index,
+                        e.error,
+                        e.rotation
+                    );
+                }
+            }
             self.finish_reactive(false);
             self.last = st.clone();
             self.current = None;

@@ -93,6 +93,17 @@ impl<'r> Problem<'r> {
         let cost = Cost::eq1(&layout, &checked.nominal, &req.weights, checked.dt);
         let collision = CollisionTerm::new(robot, req)?;
         let m = &robot.model;
+        let (lo, hi) = limits::with_margin(
+            m.lower_limits(),
+            m.upper_limits(),
+            &req.start,
+            req.options.joint_limit_margin,
+            &robot
+                .gripper_dofs()
+                .into_iter()
+                .chain(m.floating_base().into_iter().flatten())
+                .collect::<Vec<usize>>(),
+        );
         Ok(Problem {
             robot,
             needs_com: terms.iter().any(|t| t.site == Site::CentreOfMass),
@@ -103,8 +114,8 @@ impl<'r> Problem<'r> {
             terms,
             cost,
             attractions,
-            lo: m.lower_limits().to_vec(),
-            hi: m.upper_limits().to_vec(),
+            lo,
+            hi,
             vmax: robot.velocity_limits().to_vec(),
             collision,
         })

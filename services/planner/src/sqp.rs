@@ -241,6 +241,29 @@ fn seed(prob: &Problem, i: usize, rng: &mut ChaCha8Rng) -> Vec<f64> {
 /// Solves one request on `robot`. `Err` only when the request is malformed; every solver outcome
 /// is a [`Status`] with the report.
 pub fn plan(robot: &Robot, req: &PlanRequest, clock: &dyn Stopwatch) -> Result<Plan, PlanError> {
+    let margin = req.options.joint_limit_margin;
+    let first = plan_once(robot, req, clock)?;
+    if margin == 0.0 || first.status.is_solved() {
+        return Ok(first);
+    }
+    // Without the margin (a goal that needs a joint near its limit, e.g. the door pulled open
+    // with the elbow bent to 2.05 of its 2.09 rad).
+    let mut bare = req.clone();
+    bare.options.joint_limit_margin = 0.0;
+    let second = plan_once(robot, &bare, clock)?;
+    log::debug!(
+        "not solved {margin} rad inside the joint limits; without the margin: {}",
+        if second.status.is_solved() {
+            "solved"
+        } else {
+            "not solved either"
+        }
+    );
+    Ok(second)
+}
+
+/// [`plan`] with the request's joint-limit margin as it is.
+fn plan_once(robot: &Robot, req: &PlanRequest, clock: &dyn Stopwatch) -> Result<Plan, PlanError> {
     let prob = Problem::new(robot, req)?;
     let mut ws = Workspace::new(robot);
     let mut rng = ChaCha8Rng::seed_from_u64(req.options.seed);

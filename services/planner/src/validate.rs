@@ -179,13 +179,15 @@ fn options(o: &SolverOptions) -> Result<(), PlanError> {
         && o.penalty_factor > 1.0
         && o.feasibility_tol > 0.0
         && o.max_penalty >= o.penalty
+        && o.joint_limit_margin.is_finite()
+        && (0.0..=0.5).contains(&o.joint_limit_margin)
     {
         Ok(())
     } else {
         Err(PlanError::Invalid {
             field: "options".into(),
             reason:
-                "budgets, radius, penalties and tolerance must be positive (penalty_factor > 1)"
+                "budgets, radius, penalties and tolerance must be positive (penalty_factor > 1), joint_limit_margin in [0, 0.5]"
                     .into(),
         })
     }

@@ -48,6 +48,13 @@ pub struct SequencerConfig {
     pub balance_knots: usize,
     pub tool_speed_mps: f64,
     pub min_duration_s: f64,
+    /// Every request asks the planner to keep the knots this far inside the joint limits [0
+    /// rad]: the reactive executor commands past the plan where the arm tracks short of it,
+    /// and cannot past a limit (a door-button grasp planned with the elbow 0.05 rad from its
+    /// limit under a 0.06 rad tracking error ended 16 mm outside its learned constraint; three
+    /// nudges to the same pose did not move it). The planner drops the margin for a request
+    /// that does not solve with it. `apprentice demo --executor reactive` uses 0.1.
+    pub joint_limit_margin_rad: f64,
     /// Planner time budget per request [5 s].
     pub plan_budget_s: f64,
     /// Seed of the planner's multi-start (plus the attempt number).
@@ -82,6 +89,7 @@ impl Default for SequencerConfig {
             balance_knots: 16,
             tool_speed_mps: 0.15,
             min_duration_s: 1.5,
+            joint_limit_margin_rad: 0.0,
             plan_budget_s: 5.0,
             plan_seed: 0,
             autostart: true,

@@ -594,6 +594,24 @@ impl Sequencer {
     /// Publish `req` and wait for its plan.
     fn request(&mut self, now: i64, req: &PlanRequest, purpose: Purpose, out: &mut Vec<Output>) {
         let id = self.new_id();
+        // The joint-limit margin only while every hand is open: a plan that moves a held object
+        // (the door on its hinge, the carried cylinder) keeps what the planner finds without it
+        // (with it, the door's pull changed and the torso's turn for the button then swung the
+        // held door back to 11 degrees: 3 of 10 door-button trials failed).
+        let holding = self
+            .progress
+            .segments
+            .get(self.progress.step)
+            .is_some_and(|s| {
+                s.effectors
+                    .iter()
+                    .any(|e| self.prev_gripper(&e.role) == Gripper::Closed)
+            });
+        let mut req = req.clone();
+        if holding {
+            req.options.joint_limit_margin = 0.0;
+        }
+        let req = &req;
         let json = match serde_json::to_string(req) {
             Ok(j) => j,
             Err(e) => {
@@ -676,6 +694,16 @@ impl Sequencer {
             self.phase = Phase::Finished;
             return;
         };
+        for e in &seg.effectors {
+            if let Some(l) = &e.line {
+                log::debug!(
+                    "step {step}: {} learned line from {:.4?} to {:.4?}",
+                    e.ee_frame,
+                    l.start.translation().as_slice(),
+                    l.end.translation().as_slice()
+                );
+            }
+        }
         let req = self.task.base_request(
             &self.cfg,
             measured,
@@ -806,10 +834,16 @@ impl Sequencer {
         let errors = checks::keyframe_errors(robot, measured, &self.progress.targets);
         for e in &errors {
             log::debug!(
-                "step {} {:?}: {} target - measured {:.4?} (learned violation {:?})",
+                "step {} {:?}: {} target {:.4?} - measured {:.4?} (learned violation {:?})",
                 self.progress.step,
                 purpose,
                 e.frame,
+                self.progress
+                    .targets
+                    .get(&e.frame)
+                    .map(|t| t.translation())
+                    .unwrap_or_default()
+                    .as_slice(),
                 e.offset,
                 checks::learned_violation(robot, measured, seg, &e.frame)
             );

@@ -53,6 +53,11 @@ struct Args {
     /// Shared operator: correct a move-in-line at this fraction of its lateral tolerance (0: off).
     #[arg(long, default_value_t = SequencerConfig::default().line_watch_fraction)]
     line_watch: f64,
+    /// Ask the planner to keep the knots this far inside the joint limits, rad (room for the
+    /// reactive executor to compensate a tracking error; 0.1 with it; dropped for a request
+    /// that does not solve with it).
+    #[arg(long, default_value_t = SequencerConfig::default().joint_limit_margin_rad)]
+    joint_limit_margin: f64,
     /// Sender name in request headers (request ids are SENDER-TASK-N).
     #[arg(long, default_value = SERVICE)]
     sender: String,
@@ -136,6 +141,7 @@ fn real_main() -> anyhow::Result<()> {
         autostart: !args.wait_start,
         plan_seed: args.plan_seed,
         line_watch_fraction: args.line_watch,
+        joint_limit_margin_rad: args.joint_limit_margin,
         sender: args.sender.clone(),
         ..Default::default()
     };

@@ -199,6 +199,7 @@ impl Task {
             options: SolverOptions {
                 seed: cfg.plan_seed + u64::from(attempt),
                 time_budget_s: cfg.plan_budget_s,
+                joint_limit_margin: cfg.joint_limit_margin_rad,
                 ..Default::default()
             },
             collision: None,

@@ -10,7 +10,7 @@ use anyhow::{bail, Context};
 use apprentice_contract::LearnConfig;
 use apprentice_executor::{ExecConfig, Executor};
 use apprentice_experiments::generator::PaperTask;
-use apprentice_experiments::lockstep::run_trial_tapped;
+use apprentice_experiments::lockstep::{run_trial_perceived, PerceptionNoise};
 use apprentice_experiments::paper::learn_paper_tasks;
 use apprentice_robot::Robot;
 use apprentice_sequencer::{kin, OperatorMode, Sequencer, SequencerConfig};
@@ -41,6 +41,10 @@ pub struct Args {
     task: String,
     #[arg(long, default_value_t = 10)]
     trials: usize,
+    /// The number of the first trial (1-based; trial N's scene, tracking field and planner
+    /// seed are the same whatever ran before it): `--first-trial 5 --trials 1` is trial 5 alone.
+    #[arg(long, default_value_t = 1)]
+    first_trial: usize,
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// No operator: a missed keyframe is not corrected (default).
@@ -56,6 +60,12 @@ pub struct Args {
     /// (every moving joint's origin off by MM mm and MRAD mrad, seeded; e.g. 5:5).
     #[arg(long, default_value = "none")]
     calibration_error: String,
+    /// Lock step: perception error on the object poses the sequencer and the planner see (not
+    /// on the simulator's truth): none | POS_M:ROT_RAD, per trial and object a constant error
+    /// of POS_M metres in a random direction and ROT_RAD about a random axis, seeded by the
+    /// trial (e.g. 0.005:0.02).
+    #[arg(long, default_value = "none", conflicts_with = "processes")]
+    perception_noise: String,
     /// Simulator contact and wrench model: none | on | PATH of a contact TOML file.
     #[arg(long, default_value = "none")]
     contact: String,
@@ -82,9 +92,16 @@ pub struct Args {
     #[arg(long, default_value = "attract")]
     planner: String,
     /// Shared mode: the scripted operator pauses and corrects a move-in-line once the hand is
-    /// this fraction of the line's lateral tolerance off it (0 = it does not watch lines).
-    #[arg(long, default_value_t = SequencerConfig::default().line_watch_fraction)]
-    line_watch: f64,
+    /// this fraction of the line's lateral tolerance off it (0 = it does not watch lines);
+    /// default 1 with `--executor reactive` (the controller's hard tube holds the line: the
+    /// operator corrects a hand that left it), 0.5 with `stream` (open loop: before it leaves).
+    #[arg(long)]
+    line_watch: Option<f64>,
+    /// The planner keeps every knot this far inside the joint limits (rad; dropped for a
+    /// request that does not solve with it): default 0.1 with `--executor reactive` (room to
+    /// command past the plan where the arm tracks short of it), 0 with `stream`.
+    #[arg(long)]
+    joint_limit_margin: Option<f64>,
     /// Scene directory suffix per robot (scenes are services/sim/scenes/<task>.toml).
     #[arg(long)]
     scene_dir: Option<PathBuf>,
@@ -153,7 +170,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "reactive" => Some(apprentice_executor::reactive::ReactiveConfig::default()),
         other => bail!("--executor {other}: stream | reactive"),
     };
+    let line_watch_fraction = args
+        .line_watch
+        .unwrap_or(if reactive.is_some() { 1.0 } else { 0.5 });
+    let joint_limit_margin =
+        args.joint_limit_margin
+            .unwrap_or(if reactive.is_some() { 0.1 } else { 0.0 });
+    if !(joint_limit_margin.is_finite() && (0.0..=0.5).contains(&joint_limit_margin)) {
+        bail!("--joint-limit-margin: 0 to 0.5 rad");
+    }
     let contact = ContactConfig::parse_spec(&args.contact)?;
+    // (checked before anything is learned; each trial draws its own error below)
+    PerceptionNoise::parse(&args.perception_noise, 0).map_err(anyhow::Error::msg)?;
     let tasks: Vec<(usize, PaperTask)> = match args.task.as_str() {
         "all" => PaperTask::ALL
             .iter()
@@ -169,6 +197,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             vec![(i, PaperTask::ALL[i - 1])]
         }
     };
+    if args.first_trial == 0 {
+        bail!("--first-trial: trials are numbered from 1");
+    }
+    let first0 = args.first_trial - 1;
     let mode = if args.shared { "shared" } else { "autonomous" };
     let robot = Robot::load(&args.robot).with_context(|| format!("robot {}", args.robot))?;
     let mut cfg = LearnConfig::default();
@@ -224,6 +256,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if contact.is_some() {
         stem.push_str("-contact");
     }
+    if args.perception_noise != "none" {
+        stem.push_str("-perc");
+        stem.push_str(&args.perception_noise.replace(':', "x"));
+    }
     if args.collision_check {
         stem.push_str("-collide");
     }
@@ -276,7 +312,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let (mut planned, mut successes, mut interventions, mut sim_s) = (0, 0, 0, 0.0);
         let mut trials = Vec::new();
         let sim_seed = args.seed * 7919 + *num as u64;
-        let line_watch = args.line_watch.to_string();
+        let line_watch = line_watch_fraction.to_string();
+        let margin = joint_limit_margin.to_string();
         let task_dir = bus_dir.join(format!("task{num}"));
         let model_path = task_dir.join("model.json");
         let mut stack = if args.processes {
@@ -300,7 +337,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         } else {
             None
         };
-        for trial in 0..args.trials {
+        for trial in first0..first0 + args.trials {
             let reset_seed = args.seed * 100_000 + (*num as u64) * 1000 + trial as u64;
             let r = if let Some(stack) = stack.as_mut() {
                 let mut seq_args: Vec<String> = [
@@ -310,6 +347,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     &trial.to_string(),
                     "--line-watch",
                     &line_watch,
+                    "--joint-limit-margin",
+                    &margin,
                     "--sender",
                     &format!("demo-trial{}", trial + 1),
                 ]
@@ -362,7 +401,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                         margin_m: args.collision_margin,
                         ..apprentice_sequencer::CollisionConfig::new(scene.clone())
                     }),
-                    line_watch_fraction: args.line_watch,
+                    line_watch_fraction,
+                    joint_limit_margin_rad: joint_limit_margin,
                     // Unique request ids across trials: the log pairs requests and plans by id.
                     sender: format!("demo-trial{}", trial + 1),
                     ..Default::default()
@@ -378,7 +418,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                         }
                     }
                 };
-                let r = run_trial_tapped(&mut sim, &mut ex, &mut seq, dt_us, 600.0, &mut tap);
+                let noise = PerceptionNoise::parse(&args.perception_noise, reset_seed)
+                    .map_err(anyhow::Error::msg)?;
+                let r = run_trial_perceived(
+                    &mut sim,
+                    &mut ex,
+                    &mut seq,
+                    dt_us,
+                    600.0,
+                    noise.as_ref(),
+                    &mut tap,
+                );
                 offset_us += (r.sim_s * 1e6) as i64 + 1_000_000;
                 Outcome {
                     success: r.success,
@@ -442,6 +492,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let result = serde_json::json!({
         "robot": args.robot, "mode": mode, "executor": args.executor, "seed": args.seed, "tracking_error": args.tracking_error,
         "calibration_error": args.calibration_error, "contact": args.contact,
+        "perception_noise": args.perception_noise,
+        "line_watch": line_watch_fraction, "joint_limit_margin": joint_limit_margin,
         "collision_check": args.collision_check,
         "collision_term": term,
         "collision_margin_m": term.then_some(args.collision_margin),

@@ -2,7 +2,8 @@
 //! and executor libraries exchange exactly the messages their services would publish (robot
 //! state, plans, approvals, joint and gripper commands, executor status), so a trial is
 //! deterministic and runs as fast as the CPU allows. Object poses are the simulator's ground
-//! truth (the bus stack uses perception instead).
+//! truth (the bus stack uses perception instead), or that truth with a seeded perception error
+//! ([`PerceptionNoise`], `apprentice demo --perception-noise`).
 //!
 //! The messages are the services' own: plans and planner error replies come from
 //! [`PlannerService::handle_with`] (timed by [`NoClock`]: no wall-clock budget, so the same
@@ -24,6 +25,9 @@ use apprentice_sequencer::service::scene_poses;
 use apprentice_sequencer::{Counts, Output, Sequencer};
 use apprentice_service::ManualClock;
 use apprentice_sim::Sim;
+use nalgebra::{Unit, UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
@@ -48,6 +52,108 @@ pub struct TrialResult {
 /// SIM_SCENE_STATE.
 pub fn ground_truth(sim: &Sim) -> BTreeMap<String, Pose> {
     scene_poses(&sim.scene_state())
+}
+
+/// A perception error on the object poses the sequencer sees (and through its requests the
+/// planner), never on the simulator's truth: per trial and per object a constant pose error,
+/// the position `position_m` off in a uniformly random direction and the orientation turned by
+/// `rotation_rad` about a uniformly random axis (through the object's origin), drawn from
+/// `seed` and the object's name. Constant, not fresh per reading: a fixed camera sees a static
+/// object with the same bias every frame (calibration, tag corner error), and the sequencer's
+/// goal frames keep the first poses anyway; a moving object (a door swinging open, a carried
+/// cylinder) keeps its error in the world frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PerceptionNoise {
+    pub position_m: f64,
+    pub rotation_rad: f64,
+    pub seed: u64,
+}
+
+/// RNG stream of the perception error (apart from the simulator's).
+const PERCEPTION_STREAM: u64 = 0x7065_7263;
+
+impl PerceptionNoise {
+    /// `none` or `POS_M:ROT_RAD` (e.g. `0.005:0.02`), both finite and >= 0; None for `none`
+    /// and `0:0`.
+    pub fn parse(spec: &str, seed: u64) -> Result<Option<PerceptionNoise>, String> {
+        if spec.is_empty() || spec == "none" {
+            return Ok(None);
+        }
+        let parts: Vec<&str> = spec.split(':').collect();
+        let bad = |why: &str| {
+            format!("--perception-noise {spec}: {why} (none | POS_M:ROT_RAD, e.g. 0.005:0.02)")
+        };
+        if parts.len() != 2 {
+            return Err(bad("expected two ':'-separated numbers"));
+        }
+        let num = |s: &str| {
+            s.parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite() && *v >= 0.0)
+                .ok_or_else(|| bad("not a finite number >= 0"))
+        };
+        let (position_m, rotation_rad) = (num(parts[0])?, num(parts[1])?);
+        if position_m > 0.1 || rotation_rad > 0.5 {
+            return Err(bad("at most 0.1 m and 0.5 rad"));
+        }
+        if position_m == 0.0 && rotation_rad == 0.0 {
+            return Ok(None);
+        }
+        Ok(Some(PerceptionNoise {
+            position_m,
+            rotation_rad,
+            seed,
+        }))
+    }
+
+    /// The pose error of `object` this trial: (translation, rotation), applied as
+    /// `p + dp`, `dR * R`.
+    pub fn error(&self, object: &str) -> (Vector3<f64>, UnitQuaternion<f64>) {
+        // FNV-1a of the name: a per-object stream that does not depend on which objects exist
+        let h = object.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+            (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3)
+        });
+        let mut rng = ChaCha8Rng::seed_from_u64(self.seed ^ h);
+        rng.set_stream(PERCEPTION_STREAM);
+        let mut unit = || loop {
+            let v = Vector3::new(
+                rng.gen_range(-1.0..1.0),
+                rng.gen_range(-1.0..1.0),
+                rng.gen_range(-1.0..1.0),
+            );
+            let n: f64 = v.norm();
+            if n > 1e-3 && n <= 1.0 {
+                return v / n;
+            }
+        };
+        let dp = unit() * self.position_m;
+        let axis = Unit::new_normalize(unit());
+        (
+            dp,
+            UnitQuaternion::from_axis_angle(&axis, self.rotation_rad),
+        )
+    }
+
+    /// `truth` as this perception sees it.
+    pub fn apply(&self, truth: BTreeMap<String, Pose>) -> BTreeMap<String, Pose> {
+        truth
+            .into_iter()
+            .map(|(name, p)| {
+                let (dp, dr) = self.error(&name);
+                let seen = Pose::from_parts(p.translation() + dp, dr * p.rotation());
+                (name, seen)
+            })
+            .collect()
+    }
+}
+
+/// What the sequencer is told about the objects: the truth, or the truth with `noise`.
+fn perceived(sim: &Sim, noise: Option<&PerceptionNoise>) -> BTreeMap<String, Pose> {
+    let truth = ground_truth(sim);
+    match noise {
+        Some(n) => n.apply(truth),
+        None => truth,
+    }
 }
 
 /// apprentice-planner in lock step: the planner service on the simulation clock (plans and error
@@ -100,6 +206,19 @@ pub fn run_trial_tapped(
     max_sim_s: f64,
     tap: &mut dyn FnMut(&str, &[u8], i64),
 ) -> TrialResult {
+    run_trial_perceived(sim, executor, seq, dt_us, max_sim_s, None, tap)
+}
+
+/// [`run_trial_tapped`] with the sequencer seeing the objects through `noise` (None: the truth).
+pub fn run_trial_perceived(
+    sim: &mut Sim,
+    executor: &mut Executor,
+    seq: &mut Sequencer,
+    dt_us: i64,
+    max_sim_s: f64,
+    noise: Option<&PerceptionNoise>,
+    tap: &mut dyn FnMut(&str, &[u8], i64),
+) -> TrialResult {
     fn send<T: Message>(
         tap: &mut dyn FnMut(&str, &[u8], i64),
         ch: apprentice_lcm::Channel<T>,
@@ -116,7 +235,7 @@ pub fn run_trial_tapped(
     let t0 = sim.utime();
     let mut steps = Vec::new();
     let mut pending_plans: Vec<plan_t> = Vec::new();
-    seq.on_object_poses(ground_truth(sim));
+    seq.on_object_poses(perceived(sim, noise));
     loop {
         let now = sim.utime();
         if seq.done() || (now - t0) as f64 * 1e-6 > max_sim_s {
@@ -130,7 +249,7 @@ pub fn run_trial_tapped(
         if step_no.is_multiple_of(TAP_STATE_EVERY) {
             // As perception keeps publishing on the bus: the sequencer's goal frames keep the
             // first poses, its collision requests follow the objects (a door that swung open).
-            seq.on_object_poses(ground_truth(sim));
+            seq.on_object_poses(perceived(sim, noise));
         }
         if let Err(e) = executor.on_robot_state(&rs) {
             log::warn!("executor: {e}");
@@ -225,6 +344,13 @@ pub fn run_trial_tapped(
         }
         let key = (st.state, st.plan_id.clone());
         if last_exec.as_ref() != Some(&key) {
+            log::debug!(
+                "executor {} state {}: {} (max tracking error {:.4})",
+                st.plan_id,
+                st.state,
+                st.detail,
+                st.max_tracking_error
+            );
             send(tap, channels::EXEC_STATUS, &st, now);
             last_exec = Some(key);
         }

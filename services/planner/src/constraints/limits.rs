@@ -17,6 +17,34 @@ pub fn excess(v: f64, lo: f64, hi: f64) -> f64 {
     }
 }
 
+/// The position bounds of the knots with `margin` inside the limits `lo`..`hi`: at most a
+/// quarter of a coordinate's range, none for the `exempt` coordinates (fingers: a gripper
+/// closes and opens to its limits; a floating base) nor for an unbounded side; a `start` already within the margin bounds that side of
+/// its coordinate (the plan may leave it there).
+pub fn with_margin(
+    lo: &[f64],
+    hi: &[f64],
+    start: &[f64],
+    margin: f64,
+    exempt: &[usize],
+) -> (Vec<f64>, Vec<f64>) {
+    let mut l = lo.to_vec();
+    let mut h = hi.to_vec();
+    if margin <= 0.0 {
+        return (l, h);
+    }
+    for i in 0..l.len() {
+        if exempt.contains(&i) || !(lo[i].is_finite() && hi[i].is_finite()) {
+            continue;
+        }
+        let m = margin.min(0.25 * (hi[i] - lo[i]));
+        let s = start.get(i).copied().unwrap_or(0.5 * (lo[i] + hi[i]));
+        l[i] = (lo[i] + m).min(s).max(lo[i]);
+        h[i] = (hi[i] - m).max(s).min(hi[i]);
+    }
+    (l, h)
+}
+
 /// Largest position-limit excess of `q` and the coordinate it occurs at.
 pub fn position_excess(q: &[f64], lo: &[f64], hi: &[f64]) -> (f64, usize) {
     let mut worst = (0.0, 0);
