@@ -48,11 +48,12 @@ fn a_20_n_push_across_a_move_in_line_yields_and_returns_to_the_line() {
     );
     // (the plan is a joint-space interpolation: its tool path bows 3 mm off the straight line)
     assert!(calm_max < 0.004, "{calm_max}");
-    // It yields (the 2000 N/m arm alone gives 10 mm) and comes back. The 1 cm tube is a
-    // first-order hard row (k_h = 10/s) on the measured tool, slower than the arm's 20 ms
-    // deflection under a step push: measured 11.75 mm at most, 1.75 mm past the tube for a moment.
+    // It yields (the 2000 N/m arm alone gives 10 mm) and comes back. The tube (6 mm: 0.6 of
+    // the learned 1 cm) is a first-order hard row (k_h = 10/s) on the measured tool, slower than
+    // the arm's 20 ms deflection under a step push: measured 10.32 mm at most (11.75 mm with
+    // the tube at 1 cm), past the tube for a moment.
     assert!(during > 0.004, "did not yield: {during}");
-    assert!(during < 0.013, "far out of the 1 cm tube: {during}");
+    assert!(during < 0.011, "far out of the tube: {during}");
     assert!(
         after < 0.003,
         "not back on the line 0.3 s after the push: {after}"

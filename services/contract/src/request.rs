@@ -222,8 +222,14 @@ pub struct SolverOptions {
     /// Every knot after the start kept this far inside the joint limits (rad, or m for a
     /// prismatic joint) [0]: room for a closed-loop executor to command past the plan where
     /// the arm tracks short of it (a start within the margin bounds its coordinate instead). A
-    /// request that does not solve with the margin is solved again without it.
+    /// request that does not solve with the margin is solved again without it. (Left out of
+    /// the JSON when 0, as requests were before it.)
+    #[serde(skip_serializing_if = "is_zero")]
     pub joint_limit_margin: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 impl Default for SolverOptions {

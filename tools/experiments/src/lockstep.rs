@@ -379,3 +379,70 @@ pub fn run_trial_perceived(
         steps,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    fn scene() -> BTreeMap<String, Pose> {
+        let mut m = BTreeMap::new();
+        m.insert(
+            "cylinder".to_string(),
+            Pose::from_parts(Vector3::new(0.6, -0.2, 0.8), UnitQuaternion::identity()),
+        );
+        m.insert(
+            "container".to_string(),
+            Pose::from_parts(
+                Vector3::new(0.5, 0.3, 0.75),
+                UnitQuaternion::from_euler_angles(0.0, 0.0, 0.7),
+            ),
+        );
+        m
+    }
+
+    #[test]
+    fn every_object_is_seen_exactly_the_magnitude_off_and_the_same_every_reading() {
+        let n = PerceptionNoise::parse("0.005:0.02", 42).unwrap().unwrap();
+        let truth = scene();
+        let seen = n.apply(truth.clone());
+        assert_eq!(seen, n.apply(truth.clone()));
+        let mut dirs = Vec::new();
+        for (name, t) in &truth {
+            let s = &seen[name];
+            let dp = s.translation() - t.translation();
+            assert!((dp.norm() - 0.005).abs() < 1e-12, "{name}: {}", dp.norm());
+            let a = s.rotation().angle_to(&t.rotation());
+            assert!((a - 0.02).abs() < 1e-12, "{name}: {a}");
+            dirs.push(dp / 0.005);
+        }
+        // different objects, different errors; another trial's seed, another error
+        assert!((dirs[0] - dirs[1]).norm() > 1e-3);
+        let other = PerceptionNoise::parse("0.005:0.02", 43).unwrap().unwrap();
+        let (a, _) = n.error("cylinder");
+        let (b, _) = other.error("cylinder");
+        assert!((a - b).norm() > 1e-4);
+        // the error does not depend on which other objects are seen
+        let mut one = BTreeMap::new();
+        one.insert("cylinder".to_string(), truth["cylinder"]);
+        assert_eq!(n.apply(one)["cylinder"], seen["cylinder"]);
+    }
+
+    #[test]
+    fn perception_noise_specs() {
+        assert_eq!(PerceptionNoise::parse("none", 1).unwrap(), None);
+        assert_eq!(PerceptionNoise::parse("0:0", 1).unwrap(), None);
+        assert_eq!(
+            PerceptionNoise::parse("0.005:0", 7).unwrap(),
+            Some(PerceptionNoise {
+                position_m: 0.005,
+                rotation_rad: 0.0,
+                seed: 7
+            })
+        );
+        for bad in ["5", "a:1", "-0.1:0", "0.2:0", "0:0.6", "1:2:3", "inf:0"] {
+            let e = PerceptionNoise::parse(bad, 1).unwrap_err();
+            assert!(e.starts_with(&format!("--perception-noise {bad}:")), "{e}");
+        }
+    }
+}

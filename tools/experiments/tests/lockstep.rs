@@ -127,3 +127,79 @@ fn shared_autonomy_corrects_an_extraction_that_drifts_into_the_wall() {
         .count();
     assert_eq!(nudges as u32, shared.counts.nudges);
 }
+
+/// Door-button trial 5 of `apprentice demo --shared --tracking-error field:0.02 --executor
+/// reactive` (seed 0: the demo's simulator seed 3, scene reset 3004, planner seed 4), lock step
+/// at 5 ms. Without a joint-limit margin the grasp plan of step 2 puts the left elbow 0.05 rad
+/// from its 2.0944 rad limit; the arm tracks 0.06 rad short of the command, the command stops
+/// at the limit, so the hand ends 28 mm from the plan (16 mm outside its learned constraint)
+/// and three nudges to the same pose do not move it. With the 0.1 rad margin the plan leaves
+/// the elbow room and no nudge is needed.
+fn door_button_trial5(margin: f64) -> TrialResult {
+    let robot = Robot::load("dual_arm").unwrap();
+    let model = learn_paper_tasks(&[PaperTask::DoorButton], 0, &LearnConfig::default())
+        .unwrap()
+        .remove(0);
+    let mut sim = Sim::new(
+        robot.clone(),
+        apprentice_sim::scene::load("door_button").unwrap(),
+        SimConfig {
+            tracking: TrackingModel::parse("field:0.02").unwrap(),
+            seed: 3,
+            start_utime: 0,
+        },
+    )
+    .unwrap();
+    sim.reset(Some(3004), true, "demo").unwrap();
+    let mut ex = Executor::new(
+        robot.clone(),
+        ExecConfig {
+            reactive: Some(apprentice_executor::reactive::ReactiveConfig::default()),
+            ..ExecConfig::default()
+        },
+    );
+    let cfg = SequencerConfig {
+        auto_approve: true,
+        operator: OperatorMode::Scripted,
+        plan_seed: 4,
+        line_watch_fraction: 1.0,
+        joint_limit_margin_rad: margin,
+        sender: "demo-trial5".into(),
+        ..Default::default()
+    };
+    let map = kin::effector_map(&robot);
+    let mut seq = Sequencer::new(robot, model, map, cfg).unwrap();
+    run_trial(&mut sim, &mut ex, &mut seq, 5_000, 600.0)
+}
+
+#[test]
+fn a_grasp_planned_at_the_elbow_limit_is_missed_and_the_margin_reaches_it() {
+    let before = door_button_trial5(0.0);
+    // step 2's check: 28 mm from the plan's last knot, three nudges, each ending as far
+    let checks: Vec<f64> = before
+        .steps
+        .iter()
+        .filter(|s| {
+            s.step == 2 && s.phase == apprentice_lcmtypes::apprentice::task_step_t::PHASE_CHECK
+        })
+        .map(|s| s.keyframe_error_m)
+        .collect();
+    assert_eq!(checks.len(), 4, "{checks:?}");
+    for e in &checks {
+        assert!((0.027..0.030).contains(e), "{checks:?}");
+    }
+    assert_eq!(before.counts.nudges, 3);
+    assert_eq!(before.counts.interventions(), 3);
+    let after = door_button_trial5(0.1);
+    assert!(after.success, "{:?}", after.checks);
+    assert_eq!(after.counts.interventions(), 0);
+    assert_eq!(after.counts.missed_keyframes, 0);
+    let step2 = after
+        .steps
+        .iter()
+        .rfind(|s| {
+            s.step == 2 && s.phase == apprentice_lcmtypes::apprentice::task_step_t::PHASE_CHECK
+        })
+        .unwrap();
+    assert!(step2.keyframe_error_m < 0.003, "{}", step2.keyframe_error_m);
+}

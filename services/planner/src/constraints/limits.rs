@@ -107,6 +107,28 @@ mod tests {
     }
 
     #[test]
+    fn the_margin_bounds_knots_inside_the_limits_but_never_past_the_start() {
+        let lo = [-2.0, -2.0, 0.0, f64::NEG_INFINITY, -2.0];
+        let hi = [2.0, 2.0, 0.04, f64::INFINITY, 2.0];
+        // joint 1 starts 0.05 inside its upper limit, joint 2 is a finger, 3 unbounded, 4 exempt
+        let start = [0.0, 1.95, 0.02, 5.0, 1.99];
+        let (l, h) = with_margin(&lo, &hi, &start, 0.1, &[4]);
+        assert_eq!(
+            (l[0], l[1], l[3], l[4]),
+            (-1.9, -1.9, f64::NEG_INFINITY, -2.0)
+        );
+        assert_eq!(h[0], 1.9);
+        assert_eq!(h[1], 1.95);
+        // a quarter of a 4 cm range
+        assert!((h[2] - 0.03).abs() < 1e-15 && (l[2] - 0.01).abs() < 1e-15);
+        assert_eq!((h[3], h[4]), (f64::INFINITY, 2.0));
+        assert_eq!(
+            with_margin(&lo, &hi, &start, 0.0, &[]),
+            (lo.to_vec(), hi.to_vec())
+        );
+    }
+
+    #[test]
     fn entries_name_the_coordinate_only_when_exceeded() {
         let e = entry("joint_velocity", 3, 0.25, "iiwa_joint_2");
         assert_eq!(
