@@ -53,13 +53,18 @@ fn closest_to_limit(r: &Robot, q: &[Vec<f64>]) -> (f64, usize) {
 #[test]
 fn knots_keep_the_margin_inside_the_limits() {
     let r = Robot::load("iiwa14").unwrap();
-    // the elbow 0.05 rad from its 2.0944 rad limit reaches this pose; other configurations
-    // (shoulder and wrist turned) reach it with the elbow further in
-    let goal = [0.3, 0.9, 0.2, -1.2, 0.1, 1.2, 0.3];
+    // the shoulder 0.054 rad from its 2.0944 rad limit reaches this pose; other configurations
+    // reach it with every joint further in
+    let goal = [0.3, 2.04, 0.35, -1.2, 0.1, 1.2, 0.3];
     let start = [0.0, 0.6, 0.0, -1.6, 0.0, 0.95, 0.0];
     let mut req = to_config(&r, &start, &goal);
     let bare = plan(&r, &req, &NoClock).unwrap();
     assert!(bare.status.is_solved(), "{:?}", bare.status);
+    let (d0, j0) = closest_to_limit(&r, &bare.q);
+    assert!(
+        d0 < 0.1,
+        "without the margin joint {j0} stays {d0:.4} rad inside"
+    );
     req.options.joint_limit_margin = 0.1;
     let kept = plan(&r, &req, &NoClock).unwrap();
     assert!(kept.status.is_solved(), "{:?}", kept.status);
