@@ -357,8 +357,11 @@ fn service_specs(a: &Args, session: &Path, url: &str) -> anyhow::Result<Vec<Spec
 /// simulator refuses unsigned ones).
 /// The sequencer's arguments. No command key: its gripper requests go through the executor,
 /// which signs what it forwards (issue 19).
+/// With `--executor reactive` the sequencer's line watch is at the line's tolerance and its
+/// requests keep 0.1 rad inside the joint limits, as `apprentice demo --executor reactive` runs
+/// them (README, "Reactive executor (issue 15)").
 fn sequencer_args(a: &Args, task: &str) -> Vec<String> {
-    [
+    let mut v: Vec<String> = [
         "--robot",
         &a.robot,
         "--task",
@@ -370,7 +373,15 @@ fn sequencer_args(a: &Args, task: &str) -> Vec<String> {
     ]
     .iter()
     .map(|x| x.to_string())
-    .collect()
+    .collect();
+    if a.executor == "reactive" {
+        v.extend(
+            ["--line-watch", "1", "--joint-limit-margin", "0.1"]
+                .iter()
+                .map(|x| x.to_string()),
+        );
+    }
+    v
 }
 
 /// A TASK_START from the operator console: (re)start the sequencer for that task, unless a task
@@ -906,6 +917,29 @@ mod tests {
             .map(|h| (h.instance.clone(), h))
             .collect();
         assert_eq!(duplicates(&seen), vec!["kb: 2 instances (pids 10, 11)"]);
+    }
+
+    #[test]
+    fn a_reactive_stack_runs_the_sequencer_with_the_reactive_watch_and_margin() {
+        #[derive(clap::Parser)]
+        struct W {
+            #[command(flatten)]
+            a: Args,
+        }
+        use clap::Parser;
+        let base = ["up", "--robot", "dual_arm", "--scene", "extract"];
+        let stream = W::try_parse_from(base).unwrap().a;
+        let args = sequencer_args(&stream, "extract");
+        assert!(!args
+            .iter()
+            .any(|x| x == "--line-watch" || x == "--joint-limit-margin"));
+        let reactive = W::try_parse_from(base.iter().chain(&["--executor", "reactive"]))
+            .unwrap()
+            .a;
+        let args = sequencer_args(&reactive, "extract");
+        let tail: Vec<&str> = args[args.len() - 4..].iter().map(|x| x.as_str()).collect();
+        assert_eq!(tail, ["--line-watch", "1", "--joint-limit-margin", "0.1"]);
+        assert_eq!(args[3], "extract");
     }
 
     #[test]
