@@ -79,8 +79,8 @@ fn an_object_with_a_zero_or_tiny_quaternion_is_refused_by_name() {
         );
         assert!(t.keyframes().is_empty());
     }
-    // a unit quaternion to four typed decimals is taken (and normalised)
-    t.on_objects(objects([0.7071, 0.0, 0.0, 0.7071]));
+    // a quaternion unit within the tolerance (norm 1.00032) is taken, normalised
+    t.on_objects(objects([0.6, 0.0, 0.0, 0.8004]));
     let k = t.mark(3, &BTreeMap::new()).unwrap();
     let q = k.objects["cylinder"].orientation;
     assert!((q.norm() - 1.0).abs() < 1e-12, "{q:?}");
