@@ -113,7 +113,8 @@ pub fn fit_aligned(
         }
     };
     let sigma2 = lambda[m..].iter().sum::<f64>() / (d - m) as f64;
-    let u = evd.U();
+    // Xᵀ u for every eigenvector at once (D x N): one product, not an indexed sum per value
+    let xt_u = x.transpose() * evd.U();
     let basis = (0..m)
         .map(|k| {
             let col = order[k];
@@ -127,10 +128,7 @@ pub fn fit_aligned(
             (0..n)
                 .map(|i| {
                     (0..dim)
-                        .map(|c| {
-                            let j = i * dim + c;
-                            (0..n_demos).map(|r| x[(r, j)] * u[(r, col)]).sum::<f64>() * scale
-                        })
+                        .map(|c| xt_u[(i * dim + c, col)] * scale)
                         .collect()
                 })
                 .collect()
