@@ -10,6 +10,26 @@
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
+/// A PPCA plan (issue 16), carried in `plan_t.report_json` ([`crate::PlanReport::ppca`]): the
+/// executor's reactive mode runs `model` inside the controller's QP (`[[ppca]]`, the Table I task
+/// of `apprentice-control`) with its end pulled to `target`, instead of a path through the knots.
+/// The knots are the controller's predicted motion (what the operator previews); the approval
+/// digest covers the plan's bytes, this included, so what runs is what was approved.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PpcaPlan {
+    /// The end effector (robot end-effector name) whose frame origin follows the model.
+    pub effector: String,
+    /// The model of that point, robot base frame, metres (`dim` 3).
+    pub model: PpcaModel,
+    /// Where the path's end goes (`f(1, χ) → target`), robot base frame, metres.
+    pub target: [f64; 3],
+    /// The tool's orientation: a hard axis lock (goal frame = the robot base), which leaves the
+    /// rotation about the axis free; None: Table I's soft orientation task (the start's held).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub axis_lock: Option<crate::AxisLock>,
+}
+
 /// A learned PPCA path model. `mean[i]` and `basis[k][i]` are the values at `s_i = i / (n - 1)`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]

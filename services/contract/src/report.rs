@@ -106,6 +106,10 @@ pub struct Plan {
 pub struct PlanReport {
     pub status: Status,
     pub report: Report,
+    /// A PPCA plan's model and target (issue 16), run by the executor's reactive mode; absent
+    /// for a planner's plan.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ppca: Option<crate::ppca::PpcaPlan>,
 }
 
 impl PlanReport {
@@ -113,6 +117,7 @@ impl PlanReport {
         PlanReport {
             status: plan.status.clone(),
             report: plan.report.clone(),
+            ppca: None,
         }
     }
 
@@ -158,6 +163,7 @@ mod tests {
                 }],
             },
             report: Report::default(),
+            ppca: None,
         }
     }
 

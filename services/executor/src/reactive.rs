@@ -22,6 +22,17 @@
 //!   in the two directions orthogonal to the line; along it nothing is pressed);
 //! - the force limit is [`ReactiveConfig::force_limit_n`].
 //!
+//! A **PPCA plan** (issue 16: its report carries `ppca`, [`apprentice_contract::PpcaPlan`]: the
+//! effector, the model, the target, optionally an axis lock) is not run through its knots: the
+//! controller gets [`ppca_task`], the Table I task of `apprentice-control` with the model inside
+//! its QP and its end pulled to the target (the orientation task replaced by the plan's axis
+//! lock, no posture task), over the effector's chain only. Its knots are the controller's
+//! predicted motion ([`ppca_plan`] builds such a plan: the same task on a perfectly tracking
+//! robot), what the operator previews; the approval digest covers the report, so the model and
+//! the target that run are the approved ones. A report that names `ppca` but does not read is
+//! refused (never run as a path). DONE as for a path (the model's path at its end, the tool
+//! within the tolerance of it).
+//!
 //! Per [`crate::Executor::tick`] the controller runs once on the measured joints and the
 //! measured wrist wrench (`robot_state_t.force_torque`); its joint velocities are integrated
 //! into the executor's own setpoint (never into the measured state, which carries the arm's
@@ -40,8 +51,8 @@
 
 use apprentice_contract::{MoveInLine, PlanReport, Pose, Quat};
 use apprentice_control::task::{
-    AdmittanceConfig, LimitsConfig, LineTubeConfig, PathConfig, PostureConfig, SolverConfig,
-    TargetConfig,
+    AdmittanceConfig, AxisLockConfig, LimitsConfig, LineTubeConfig, PathConfig, PostureConfig,
+    SolverConfig, TargetConfig,
 };
 use apprentice_control::{Controller, Outcome, SoftKind, Stop, TaskConfig, TickReport};
 use apprentice_lcmtypes::apprentice::{
@@ -167,6 +178,9 @@ enum Drive {
     Path { path: usize, cum: Vec<f64> },
     /// Target `target` follows the plan's pose at the plan time.
     Timed { target: usize },
+    /// A PPCA model's path (`[[ppca]]` 0) with its end pulled to the plan's target: no
+    /// per-tick reference (the model and the target are the controller's).
+    Ppca,
 }
 
 /// One reactive execution: the controller, the setpoint it integrates, counters.
@@ -388,7 +402,31 @@ fn task_for_plan(
     let names: Vec<String> = joints.iter().map(|&d| dofs[d].name.clone()).collect();
     let knots = knot_configs(plan, dof, measured);
     let duration = plan.t.last().copied().unwrap_or(0.0) - plan.t[0];
-    let report: Option<PlanReport> = serde_json::from_str(&plan.report_json).ok();
+    let report = plan_report(plan)?;
+    if let Some(pp) = report.as_ref().and_then(|r| r.ppca.as_ref()) {
+        let e = robot
+            .end_effectors
+            .iter()
+            .find(|e| e.name == pp.effector)
+            .ok_or_else(|| {
+                format!(
+                    "ppca effector '{}' is not an end effector of {}",
+                    pp.effector, robot.name
+                )
+            })?;
+        let chain = robot.model.chain_dofs(e.frame);
+        if let Some(&d) = joints.iter().find(|d| !chain.contains(d)) {
+            return Err(format!(
+                "a ppca plan moves only its effector's chain: {} is not in {}'s",
+                dofs[d].name, pp.effector
+            ));
+        }
+        let joints: Vec<usize> = chain.iter().copied().filter(|&d| own(d)).collect();
+        let names: Vec<String> = joints.iter().map(|&d| dofs[d].name.clone()).collect();
+        let task = ppca_task(cfg, pp, names)?;
+        let drives = vec![(e.name.clone(), e.frame, Drive::Ppca)];
+        return Ok((task, joints, streamed, drives, knots));
+    }
     let frame_name = |f: apprentice_robot::FrameId| {
         robot
             .model
@@ -543,6 +581,152 @@ fn task_for_plan(
     Ok((task, joints, streamed, drives, knots))
 }
 
+/// The plan's report: None when `report_json` is empty or not a [`PlanReport`] (a plan from a
+/// peer that carries no report runs through its knots); an error when it names a `ppca` model
+/// but does not read (a PPCA plan never silently runs as a path through its knots).
+fn plan_report(plan: &plan_t) -> Result<Option<PlanReport>, String> {
+    match serde_json::from_str::<PlanReport>(&plan.report_json) {
+        Ok(r) => Ok(Some(r)),
+        Err(e) => {
+            let names_ppca = serde_json::from_str::<serde_json::Value>(&plan.report_json)
+                .ok()
+                .is_some_and(|v| v.get("ppca").is_some());
+            if names_ppca {
+                Err(format!("the plan's ppca report does not read: {e}"))
+            } else {
+                Ok(None)
+            }
+        }
+    }
+}
+
+/// The controller task of a PPCA plan (issue 16): the Table I task file
+/// (`apprentice_control::ppca::TABLE_I_TOML`: tool attached to `f(s, χ)`, progress on the
+/// trapezoid, end to the target with τ = 0.125 s, χ to zero, orientation, joint and workspace
+/// limits) on `pp.effector` with `pp.model`; the orientation task replaced by the hard axis lock
+/// when the plan has one; the executor's force limit; the controller moves `joints` (names). No
+/// posture task: the model's path and the limits decide. The target goes in with
+/// [`ReactiveRun::new`].
+pub fn ppca_task(
+    cfg: &ReactiveConfig,
+    pp: &apprentice_contract::PpcaPlan,
+    joints: Vec<String>,
+) -> Result<TaskConfig, String> {
+    if pp.target.iter().any(|v| !v.is_finite()) {
+        return Err(format!("ppca target {:?} is not finite", pp.target));
+    }
+    let mut task = apprentice_control::ppca::default_task(pp.model.clone())
+        .map_err(|e| format!("ppca model {}: {e}", pp.model.name))?;
+    for p in &mut task.ppca {
+        p.effector = pp.effector.clone();
+    }
+    for o in &mut task.orientation {
+        o.effector = pp.effector.clone();
+    }
+    for w in &mut task.workspace {
+        w.effector = pp.effector.clone();
+    }
+    if let Some(lock) = &pp.axis_lock {
+        task.orientation.clear();
+        task.axis_lock.push(AxisLockConfig {
+            effector: pp.effector.clone(),
+            goal: Pose::default(),
+            constraint: lock.clone(),
+        });
+    }
+    task.limits.joints = joints;
+    task.limits.force_limit_n = cfg.force_limit_n;
+    Ok(task)
+}
+
+/// A PPCA plan from the full configuration `start` (model coordinates): the controller's
+/// predicted motion as knots, what the operator previews and approves. The same task as the
+/// reactive mode runs ([`ppca_task`]) is ticked at `cfg.rate_hz` on a perfectly tracking robot
+/// (no force) until the path's end (the tool within 1 mm of `f(1, χ)`), at most `max_s`
+/// seconds; every `knot_dt_s` (and the last tick) is a knot. The report carries `pp` (so the
+/// approval digest covers the model and the target).
+pub fn ppca_plan(
+    robot: &Robot,
+    cfg: &ReactiveConfig,
+    plan_id: &str,
+    start: &[f64],
+    pp: &apprentice_contract::PpcaPlan,
+    knot_dt_s: f64,
+    max_s: f64,
+) -> Result<plan_t, String> {
+    let e = robot
+        .end_effectors
+        .iter()
+        .find(|e| e.name == pp.effector)
+        .ok_or_else(|| format!("ppca effector '{}' is not an end effector", pp.effector))?;
+    if start.len() != robot.model.dof_count() {
+        return Err(format!(
+            "start has {} values, the robot {} coordinates",
+            start.len(),
+            robot.model.dof_count()
+        ));
+    }
+    let fingers = robot.gripper_dofs();
+    let joints: Vec<usize> = robot
+        .model
+        .chain_dofs(e.frame)
+        .into_iter()
+        .filter(|d| !fingers.contains(d))
+        .collect();
+    let dofs = robot.model.dofs();
+    let names: Vec<String> = joints.iter().map(|&d| dofs[d].name.clone()).collect();
+    let mut ctl = Controller::new(robot, ppca_task(cfg, pp, names.clone())?).map_err(err)?;
+    ctl.inputs.ppca_targets[0] = Some(pp.target);
+    let dt = 1.0 / cfg.rate_hz;
+    let every = (knot_dt_s / dt).round().max(1.0) as usize;
+    let mut q = start.to_vec();
+    let (lo, hi) = (robot.model.lower_limits(), robot.model.upper_limits());
+    let pick = |q: &[f64]| joints.iter().map(|&d| q[d]).collect::<Vec<f64>>();
+    let (mut t, mut qs) = (vec![0.0], vec![pick(&q)]);
+    let ticks = (max_s / dt).ceil() as usize;
+    let mut done = false;
+    for k in 1..=ticks {
+        match ctl.tick(&q, dt).map_err(err)? {
+            Outcome::Move => {}
+            Outcome::Stop(s) => return Err(format!("predicting the ppca motion: {s:?}")),
+        }
+        for &d in &joints {
+            q[d] = (q[d] + ctl.report().qdot[d] * dt).clamp(lo[d], hi[d]);
+        }
+        done = ctl.paths_done(1e-3);
+        if k % every == 0 || done {
+            t.push(k as f64 * dt);
+            qs.push(pick(&q));
+        }
+        if done {
+            break;
+        }
+    }
+    if !done {
+        return Err(format!(
+            "the predicted ppca motion did not reach the path's end within {max_s} s"
+        ));
+    }
+    let report = PlanReport {
+        status: apprentice_contract::Status::Solved,
+        report: apprentice_contract::Report::default(),
+        ppca: Some(pp.clone()),
+    };
+    Ok(plan_t {
+        request_id: format!("ppca-{plan_id}"),
+        status: plan_t::STATUS_SOLVED,
+        plan_id: plan_id.to_string(),
+        robot: robot.name.clone(),
+        num_joints: names.len() as i32,
+        joint_names: names,
+        num_knots: qs.len() as i32,
+        t,
+        q: qs,
+        report_json: serde_json::to_string(&report).map_err(err)?,
+        ..Default::default()
+    })
+}
+
 /// The left hand's force_torque fields serve effectors named `left*` / `l_*`; the right hand's
 /// the others (as the simulator reports them).
 fn is_left(name: &str) -> bool {
@@ -571,7 +755,11 @@ impl ReactiveRun {
     ) -> Result<ReactiveRun, String> {
         let (task, joints, streamed, drives, knots) =
             task_for_plan(robot, cfg, plan, dof, moving, measured)?;
-        let ctl = Controller::new(robot, task).map_err(err)?;
+        let mut ctl = Controller::new(robot, task).map_err(err)?;
+        // A PPCA plan's target: the latent rows keep it once given.
+        if let Some(pp) = plan_report(plan)?.and_then(|r| r.ppca) {
+            ctl.inputs.ppca_targets[0] = Some(pp.target);
+        }
         let mut out_drives = Vec::with_capacity(drives.len());
         for name in ctl.effectors() {
             let Some((_, f, d)) = drives.iter().find(|(n, _, _)| n == name) else {
@@ -608,7 +796,7 @@ impl ReactiveRun {
             .iter()
             .filter_map(|(_, d)| match d {
                 Drive::Path { path, cum } => Some((*path, cum)),
-                Drive::Timed { .. } => None,
+                Drive::Timed { .. } | Drive::Ppca => None,
             })
             .max_by(|a, b| {
                 let la = a.1.last().copied().unwrap_or(0.0);
@@ -644,7 +832,7 @@ impl ReactiveRun {
         let mut state = None;
         for (frame, d) in &self.drives {
             match d {
-                Drive::Path { .. } => {}
+                Drive::Path { .. } | Drive::Ppca => {}
                 Drive::Timed { target } => {
                     if state.is_none() {
                         let mut st = robot.model.new_state();

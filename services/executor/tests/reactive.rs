@@ -79,6 +79,7 @@ fn plan(id: &str, d: f64, secs: f64, line: bool) -> plan_t {
     let rep = PlanReport {
         status: Status::Solved,
         report,
+        ppca: None,
     };
     plan_t {
         utime: 0,
@@ -518,4 +519,127 @@ fn log_ticks_takes_all_or_a_rate_and_names_bad_values() {
         let e = log_every_for(bad, 200.0).unwrap_err();
         assert!(e.starts_with(&format!("--log-ticks {bad}:")), "{e}");
     }
+}
+
+/// A PPCA model of the flange from the nominal pose: a straight 20 cm mean path along +y with
+/// one basis function that bends its end along x (and the middle half as much).
+fn ppca_model() -> apprentice_contract::PpcaModel {
+    let p0 = tool(&robot().nominal);
+    let n = 21;
+    let mean: Vec<Vec<f64>> = (0..n)
+        .map(|i| {
+            let s = i as f64 / (n - 1) as f64;
+            vec![p0.x, p0.y + 0.2 * s, p0.z]
+        })
+        .collect();
+    let basis = vec![(0..n)
+        .map(|i| vec![0.05 * i as f64 / (n - 1) as f64, 0.0, 0.0])
+        .collect()];
+    apprentice_contract::PpcaModel {
+        name: "line".into(),
+        dim: 3,
+        mean,
+        basis,
+        sigma2: 1e-6,
+        eigenvalues: vec![0.0025, 1e-6],
+        demos: 2,
+        explained_variance: 0.99,
+    }
+}
+
+fn ppca_plan_from_nominal(id: &str, target: [f64; 3]) -> plan_t {
+    let r = robot();
+    let pp = apprentice_contract::PpcaPlan {
+        effector: "flange".into(),
+        model: ppca_model(),
+        target,
+        axis_lock: None,
+    };
+    apprentice_executor::reactive::ppca_plan(
+        &r,
+        &ReactiveConfig::default(),
+        id,
+        &r.nominal,
+        &pp,
+        0.1,
+        20.0,
+    )
+    .unwrap()
+}
+
+#[test]
+fn a_ppca_plan_runs_the_model_to_its_target_not_a_path_through_its_knots() {
+    let p0 = tool(&robot().nominal);
+    // The model's end bent 3 cm along x: χ ≈ 0.6 (W(1) = 5 cm per unit).
+    let target = [p0.x + 0.03, p0.y + 0.2, p0.z];
+    let p = ppca_plan_from_nominal("pp1", target);
+    let rep: PlanReport = serde_json::from_str(&p.report_json).unwrap();
+    assert_eq!(rep.ppca.as_ref().unwrap().target, target);
+    assert!(p.q.len() >= 5, "{} knots", p.q.len());
+    let last = tool(p.q.last().unwrap());
+    assert!(
+        (last - Vector3::from(target)).norm() < 0.002,
+        "predicted end {:.4} m from the target",
+        (last - Vector3::from(target)).norm()
+    );
+    let mut ex = reactive(ReactiveConfig::default());
+    ex.on_plan(p).unwrap();
+    let tr = run(&mut ex, "pp1", &|_| vec![0.0; 7], &|_| [0.0; 3], 20.0);
+    assert_eq!(tr.end.state, exec_status_t::STATE_DONE, "{}", tr.end.detail);
+    let end = tool(tr.q.last().unwrap());
+    assert!(
+        (end - Vector3::from(target)).norm() < 0.003,
+        "tool ends {:.4} m from the target",
+        (end - Vector3::from(target)).norm()
+    );
+    // The controller ran the model (its target residual is logged), not a path with a
+    // posture through the knots.
+    let log = ex.take_tick_log();
+    assert!(log
+        .iter()
+        .any(|t| t.soft.iter().any(|(k, _, _, _)| k == "PpcaTarget")));
+    assert!(!log
+        .iter()
+        .any(|t| t.soft.iter().any(|(k, _, _, _)| k == "Posture")));
+}
+
+#[test]
+fn a_ppca_report_that_does_not_read_or_names_another_effector_is_refused() {
+    let p0 = tool(&robot().nominal);
+    let good = ppca_plan_from_nominal("pp2", [p0.x, p0.y + 0.2, p0.z]);
+    let approve = |p: plan_t| {
+        let mut ex = reactive(ReactiveConfig::default());
+        ex.on_robot_state(&state_at(&robot().nominal[..7], 0, [0.0; 3]))
+            .unwrap();
+        ex.on_plan(p.clone()).unwrap();
+        let digest = ex.held_digest(&p.plan_id).unwrap().to_string();
+        ex.on_approval(&p.plan_id, &digest, true, 0).unwrap_err()
+    };
+    // A model whose dim is a string: the report does not read; refused, never run as a path.
+    let mut v: serde_json::Value = serde_json::from_str(&good.report_json).unwrap();
+    v["ppca"]["model"]["dim"] = serde_json::json!("three");
+    let mut bad = good.clone();
+    bad.report_json = v.to_string();
+    let e = approve(bad).to_string();
+    assert!(
+        e.contains("cannot run on the reactive controller")
+            && e.contains("the plan's ppca report does not read"),
+        "{e}"
+    );
+    let mut v: serde_json::Value = serde_json::from_str(&good.report_json).unwrap();
+    v["ppca"]["effector"] = serde_json::json!("left");
+    let mut other = good.clone();
+    other.report_json = v.to_string();
+    let e = approve(other).to_string();
+    assert!(
+        e.contains("ppca effector 'left' is not an end effector of iiwa14"),
+        "{e}"
+    );
+    // A model whose first mean point has two coordinates: the controller's model check.
+    let mut v: serde_json::Value = serde_json::from_str(&good.report_json).unwrap();
+    v["ppca"]["model"]["mean"][0] = serde_json::json!([0.5, 0.0]);
+    let mut short = good.clone();
+    short.report_json = v.to_string();
+    let e = approve(short).to_string();
+    assert!(e.contains("ppca model line"), "{e}");
 }

@@ -10,6 +10,7 @@ pub mod align;
 mod error;
 pub mod fit;
 pub mod resample;
+pub mod usecase;
 
 pub use apprentice_contract::PpcaModel;
 pub use error::PpcaError;

@@ -74,6 +74,7 @@ pub fn line_plan(robot: &Robot) -> Result<plan_t, String> {
         report_json: serde_json::to_string(&PlanReport {
             status: Status::Solved,
             report,
+            ppca: None,
         })
         .map_err(|e| e.to_string())?,
         ..Default::default()

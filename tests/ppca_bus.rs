@@ -1,0 +1,384 @@
+//! Issue 16, one use-case run over the bus: a PPCA model (5 demonstrations of seed 1's
+//! human-like generator, `apprentice_ppca::usecase`) bent to a hole it was not shown, run by the
+//! executor's reactive mode (`[[ppca]]`, the Table I task) on the simulated iiwa14, simulator and
+//! executor separate processes on udpm in a private namespace.
+//!
+//! The plan ([`apprentice_executor::reactive::ppca_plan`]) carries the model and the target in
+//! its report (`PlanReport::ppca`) and the controller's predicted motion as knots; the approval
+//! names the plan's digest, which covers the model and the target: an approval with the digest
+//! of the same plan bent to another hole is refused and runs nothing. Success as the paper
+//! defines it, on the executed tip path (the flange's frame 10 cm along its z axis, where the
+//! peg's tip is in the in-process experiment) from the robot states on the bus: it enters the
+//! cylinder h = 6 cm, r = 2 cm above the hole through its top face; the plan ends DONE.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use apprentice_contract::{AxisLock, AxisRelation, PpcaPlan};
+use apprentice_executor::reactive::{ppca_plan, ReactiveConfig};
+use apprentice_lcm::Lcm;
+use apprentice_lcmtypes::apprentice::{exec_status_t, plan_approval_t, plan_t};
+use apprentice_lcmtypes::bot_core::robot_state_t;
+use apprentice_lcmtypes::channels;
+use apprentice_ppca::usecase::{self, enters_through_top, P3, PEG_TIP, TABLE_Z};
+use apprentice_robot::nalgebra::{UnitQuaternion, Vector3};
+use apprentice_robot::Robot;
+use apprentice_tests::{approval, isolated, workspace_bin, ChildGuard};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+const URL: &str = "udpm://239.255.76.67:7667?ttl=0";
+const SEED: u64 = 1;
+const DEMOS: usize = 5;
+/// Target 7 of seed 1's 18 (mid rectangle), as perceived (3 mm error).
+const TARGET: usize = 7;
+
+fn spawn(name: &str, args: &[&str]) -> ChildGuard {
+    ChildGuard(Some(
+        Command::new(workspace_bin(name))
+            .args(args)
+            .env("LCM_DEFAULT_URL", URL)
+            .spawn()
+            .unwrap(),
+    ))
+}
+
+fn wait_heartbeats(lcm: &Lcm, services: &[&str]) {
+    let beats = lcm.subscribe_on(channels::HEARTBEAT, 100).unwrap();
+    let mut seen = std::collections::BTreeSet::new();
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while seen.len() < services.len() {
+        assert!(Instant::now() < deadline, "heartbeats seen: {seen:?}");
+        if let Ok(m) = beats.recv_timeout(Duration::from_millis(100)) {
+            let s = m.msg.service.trim_start_matches("apprentice-").to_string();
+            if services.contains(&s.as_str()) {
+                seen.insert(s);
+            }
+        }
+    }
+}
+
+/// The full model configuration from a robot state.
+fn full_q(robot: &Robot, s: &robot_state_t) -> Vec<f64> {
+    let mut q = robot.nominal.clone();
+    for (n, v) in s.joint_name.iter().zip(&s.joint_position) {
+        if let Some(d) = robot.model.dof_index(n) {
+            q[d] = f64::from(*v);
+        }
+    }
+    q
+}
+
+fn newest_q(lcm: &Lcm, robot: &Robot) -> Vec<f64> {
+    let states = lcm.subscribe_on(channels::ROBOT_STATE, 100).unwrap();
+    let s = states.recv_timeout(Duration::from_secs(5)).unwrap().msg;
+    full_q(robot, &s)
+}
+
+/// The tip (10 cm along the flange's z axis) at `q`.
+fn tip(robot: &Robot, q: &[f64]) -> P3 {
+    let mut st = robot.model.new_state();
+    robot.model.forward_kinematics(q, &mut st).unwrap();
+    let f = robot
+        .end_effectors
+        .iter()
+        .find(|e| e.name == "flange")
+        .unwrap();
+    let p = st
+        .pose(f.frame)
+        .unwrap()
+        .transform_point(&Vector3::new(0.0, 0.0, PEG_TIP));
+    [p.x, p.y, p.z]
+}
+
+/// Publishes `approve` for the held plan `p` and waits for the plan's end (or a refusal);
+/// returns the final status and every robot state seen meanwhile.
+fn approve_and_wait(
+    lcm: &Lcm,
+    p: &plan_t,
+    approve: &plan_approval_t,
+    secs: u64,
+) -> (exec_status_t, Vec<robot_state_t>) {
+    let statuses = lcm.subscribe_on(channels::EXEC_STATUS, 1000).unwrap();
+    let states = lcm.subscribe_on(channels::ROBOT_STATE, 10_000).unwrap();
+    lcm.publish_on(channels::PLAN_APPROVAL, approve).unwrap();
+    let deadline = Instant::now() + Duration::from_secs(secs);
+    let mut seen = Vec::new();
+    while Instant::now() < deadline {
+        while let Ok(m) = states.recv_timeout(Duration::ZERO) {
+            seen.push(m.msg);
+        }
+        if let Ok(m) = statuses.recv_timeout(Duration::from_millis(20)) {
+            let s = m.msg;
+            if s.plan_id == p.plan_id
+                && matches!(
+                    s.state,
+                    exec_status_t::STATE_DONE
+                        | exec_status_t::STATE_FAILED
+                        | exec_status_t::STATE_REFUSED
+                )
+            {
+                while let Ok(m) = states.recv_timeout(Duration::ZERO) {
+                    seen.push(m.msg);
+                }
+                return (s, seen);
+            }
+        }
+    }
+    panic!("plan {} did not end within {secs} s", p.plan_id);
+}
+
+/// A joint-space plan from `from` to `to` (the arm's 7 joints) over `secs`, 11 knots.
+fn joint_plan(id: &str, robot: &Robot, from: &[f64], to: &[f64], secs: f64) -> plan_t {
+    let g = robot.joint_group("arm").unwrap();
+    let names: Vec<String> = g
+        .dofs
+        .iter()
+        .map(|&d| robot.model.dofs()[d].name.clone())
+        .collect();
+    let n = 11;
+    plan_t {
+        request_id: format!("req-{id}"),
+        status: plan_t::STATUS_SOLVED,
+        plan_id: id.into(),
+        robot: "iiwa14".into(),
+        num_joints: names.len() as i32,
+        joint_names: names,
+        num_knots: n,
+        t: (0..n).map(|k| secs * k as f64 / (n - 1) as f64).collect(),
+        q: (0..n)
+            .map(|k| {
+                let a = k as f64 / (n - 1) as f64;
+                g.dofs
+                    .iter()
+                    .map(|&d| from[d] + a * (to[d] - from[d]))
+                    .collect()
+            })
+            .collect(),
+        ..Default::default()
+    }
+}
+
+/// A configuration with the flange at `p`, its z axis down (the controller's `[[target]]` task on
+/// a perfectly tracking robot from `q`).
+fn ik_down(robot: &Robot, q: &[f64], p: [f64; 3]) -> Vec<f64> {
+    let task = apprentice_control::TaskConfig::from_toml_str(
+        "[limits]\nvelocity_scale = 0.5\n[[target]]\neffector = \"flange\"\nmax_speed_mps = 0.2\n",
+    )
+    .unwrap();
+    let mut ctl = apprentice_control::Controller::new(robot, task).unwrap();
+    let down = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
+    let goal = apprentice_contract::Pose::from_parts(Vector3::from(p), down);
+    let mut q = q.to_vec();
+    for _ in 0..4000 {
+        ctl.inputs.targets[0] = Some(goal.clone());
+        ctl.tick(&q, 0.005).unwrap();
+        for (a, v) in q.iter_mut().zip(&ctl.report().qdot) {
+            *a += v * 0.005;
+        }
+        let e = ctl.report().soft[0];
+        if e.error < 1e-4 && e.rotation < 1e-3 {
+            return q;
+        }
+    }
+    panic!("no configuration with the flange at {p:?}");
+}
+
+#[test]
+fn a_ppca_plan_runs_over_the_bus_into_the_cylinder_of_a_hole_it_was_not_shown() {
+    if !isolated("a_ppca_plan_runs_over_the_bus_into_the_cylinder_of_a_hole_it_was_not_shown") {
+        return;
+    }
+    let t_test = Instant::now();
+    let robot = Robot::load("iiwa14").unwrap();
+    // The model: 5 demonstrations of seed 1, of the tip; the flange follows it 10 cm higher.
+    let (targets, demos, _) = usecase::scenario(SEED, DEMOS);
+    let model = apprentice_ppca::learn(
+        "transfer-5",
+        &demos,
+        &apprentice_ppca::LearnConfig {
+            components: apprentice_ppca::Components::ExplainedVariance(0.99),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let hole = targets[TARGET];
+    let seen = usecase::perceived(SEED, TARGET, hole);
+    let mut start = [0.0; 3];
+    for d in &demos {
+        for (c, v) in start.iter_mut().zip(&d[0]) {
+            *c += v / demos.len() as f64;
+        }
+    }
+    start[2] += PEG_TIP;
+    let axis_down = AxisLock {
+        effector_axis: [0.0, 0.0, 1.0],
+        frame_axis: [0.0, 0.0, -1.0],
+        relation: AxisRelation::Parallel,
+        tolerance_rad: 0.02,
+    };
+    let pp = PpcaPlan {
+        effector: "flange".into(),
+        model: usecase::flange_model(&model),
+        target: [seen[0], seen[1], TABLE_Z + PEG_TIP],
+        axis_lock: Some(axis_down),
+    };
+
+    let lcm = Lcm::new(URL).unwrap();
+    let mut sim = spawn(
+        "apprentice-sim",
+        &[
+            "--robot",
+            "iiwa14",
+            "--scene",
+            "ppca_insert",
+            "--rate-hz",
+            "200",
+            "--camera-hz",
+            "0",
+        ],
+    );
+    let mut ex = spawn(
+        "apprentice-executor",
+        &["--robot", "iiwa14", "--mode", "reactive"],
+    );
+    wait_heartbeats(&lcm, &["sim", "executor"]);
+
+    // To the demonstrations' mean start, the tool pointing down (a joint-space plan).
+    let q_now = newest_q(&lcm, &robot);
+    let q0 = ik_down(&robot, &q_now, start);
+    let to_start = joint_plan("to-start", &robot, &q_now, &q0, 4.0);
+    lcm.publish_on(channels::PLAN, &to_start).unwrap();
+    std::thread::sleep(Duration::from_millis(200));
+    let (st, _) = approve_and_wait(&lcm, &to_start, &approval(&to_start), 30);
+    assert_eq!(st.state, exec_status_t::STATE_DONE, "{}", st.detail);
+
+    // The PPCA plan from where the robot is: the controller's predicted motion as knots.
+    let q_start = newest_q(&lcm, &robot);
+    let cfg = ReactiveConfig::default();
+    let plan = ppca_plan(&robot, &cfg, "ppca-transfer", &q_start, &pp, 0.1, 30.0).unwrap();
+    let duration = *plan.t.last().unwrap();
+    let preview: Vec<P3> = plan
+        .q
+        .iter()
+        .map(|k| {
+            let mut q = q_start.clone();
+            for (n, v) in plan.joint_names.iter().zip(k) {
+                q[robot.model.dof_index(n).unwrap()] = *v;
+            }
+            tip(&robot, &q)
+        })
+        .collect();
+    assert!(enters_through_top(&preview, hole), "preview {preview:?}");
+    let report: apprentice_contract::PlanReport = serde_json::from_str(&plan.report_json).unwrap();
+    assert_eq!(report.ppca.as_ref(), Some(&pp));
+
+    // The same plan bent to another hole (5 cm away) has another digest: approving the held
+    // plan with it is refused, nothing moves.
+    let mut other = plan.clone();
+    let mut pp2 = pp.clone();
+    pp2.target[0] += 0.05;
+    other.report_json = serde_json::to_string(&apprentice_contract::PlanReport {
+        ppca: Some(pp2),
+        ..report.clone()
+    })
+    .unwrap();
+    let (d1, d2) = (
+        apprentice_service::plan_digest(&plan).unwrap(),
+        apprentice_service::plan_digest(&other).unwrap(),
+    );
+    assert_ne!(d1, d2);
+    lcm.publish_on(channels::PLAN, &plan).unwrap();
+    std::thread::sleep(Duration::from_millis(200));
+    let (st, moved) = approve_and_wait(&lcm, &plan, &approval(&other), 10);
+    assert_eq!(st.state, exec_status_t::STATE_REFUSED, "{}", st.detail);
+    assert!(
+        st.detail.contains(&d2) && st.detail.contains(&d1),
+        "{}",
+        st.detail
+    );
+    let q_after = moved.last().map_or(q_start.clone(), |s| full_q(&robot, s));
+    let still = q_after
+        .iter()
+        .zip(&q_start)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(still < 1e-3, "moved {still} rad on a refused approval");
+
+    // The approval of what was previewed: the executor runs the model to the hole.
+    let t_run = Instant::now();
+    let (st, states) = approve_and_wait(&lcm, &plan, &approval(&plan), 60);
+    let run_s = t_run.elapsed().as_secs_f64();
+    assert_eq!(st.state, exec_status_t::STATE_DONE, "{}", st.detail);
+    assert!(st.detail.contains("reactive: tick"), "{}", st.detail);
+    let path: Vec<P3> = states
+        .iter()
+        .map(|s| tip(&robot, &full_q(&robot, s)))
+        .collect();
+    assert!(path.len() > 100, "{} robot states", path.len());
+    assert!(
+        enters_through_top(&path, hole),
+        "executed tip path misses the cylinder"
+    );
+    let end = path[path.len() - 1];
+    let off = |p: &P3| ((p[0] - hole[0]).powi(2) + (p[1] - hole[1]).powi(2)).sqrt();
+    // At the hole's top (the model ends there), within the perception error and the tracking.
+    assert!(
+        off(&end) < 0.008,
+        "tip ends {:.4} m off the hole axis",
+        off(&end)
+    );
+    assert!(
+        (end[2] - TABLE_Z).abs() < 0.01,
+        "tip ends at z {:.4}",
+        end[2]
+    );
+    // ... and on the target it was given (the axis lock's 0.02 rad is 2 mm at the tip, the
+    // executor's goal tolerance 2 mm at the flange).
+    let aimed = ((end[0] - seen[0]).powi(2) + (end[1] - seen[1]).powi(2)).sqrt();
+    assert!(
+        aimed < 0.005,
+        "tip ends {aimed:.4} m off the perceived hole"
+    );
+    // Over the wall (y in [-0.05, 0.05]) the tip stays above its top (z = 0.32).
+    let over_wall = path
+        .iter()
+        .filter(|p| p[1].abs() < 0.05)
+        .map(|p| p[2])
+        .fold(f64::INFINITY, f64::min);
+    assert!(over_wall > 0.32, "lowest over the wall {over_wall:.4} m");
+    // The executed path follows the preview: every executed point near the previewed polyline.
+    let dist_to_preview = |p: &P3| {
+        preview
+            .windows(2)
+            .map(|w| {
+                let (a, b, x) = (Vector3::from(w[0]), Vector3::from(w[1]), Vector3::from(*p));
+                let ab = b - a;
+                let t = if ab.norm_squared() > 0.0 {
+                    ((x - a).dot(&ab) / ab.norm_squared()).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                (a + t * ab - x).norm()
+            })
+            .fold(f64::INFINITY, f64::min)
+    };
+    let dev = path.iter().map(dist_to_preview).fold(0.0, f64::max);
+    assert!(dev < 0.01, "executed tip up to {dev:.4} m from the preview");
+    eprintln!(
+        "ppca over the bus: hole ({:.3}, {:.3}), perceived {:.1} mm off; preview {} knots over {duration:.2} s; \
+         executed in {run_s:.1} s wall ({} robot states), tip ends {:.1} mm off the axis ({:.1} mm off the perceived hole) at z {:.4}, \
+         lowest over the wall {over_wall:.3} m, at most {:.1} mm from the preview; {}; test {:.1} s",
+        hole[0],
+        hole[1],
+        1e3 * ((seen[0] - hole[0]).powi(2) + (seen[1] - hole[1]).powi(2)).sqrt(),
+        plan.q.len(),
+        path.len(),
+        1e3 * off(&end),
+        1e3 * aimed,
+        end[2],
+        1e3 * dev,
+        st.detail,
+        t_test.elapsed().as_secs_f64()
+    );
+    ex.terminate(10).unwrap();
+    sim.terminate(10);
+}
