@@ -169,7 +169,7 @@ fn ik_down(robot: &Robot, q: &[f64], p: [f64; 3]) -> Vec<f64> {
     let goal = apprentice_contract::Pose::from_parts(Vector3::from(p), down);
     let mut q = q.to_vec();
     for _ in 0..4000 {
-        ctl.inputs.targets[0] = Some(goal.clone());
+        ctl.inputs.targets[0] = Some(goal);
         ctl.tick(&q, 0.005).unwrap();
         for (a, v) in q.iter_mut().zip(&ctl.report().qdot) {
             *a += v * 0.005;
