@@ -98,7 +98,7 @@ print(json.dumps(out))
     );
     let v: Value = serde_json::from_slice(&out.stdout).unwrap();
     let files = v.as_object().unwrap();
-    assert_eq!(files.len(), 7, "{v}");
+    assert_eq!(files.len(), 8, "{v}");
     for (f, errors) in files {
         assert_eq!(errors, &serde_json::json!([]), "{f}");
     }

@@ -51,7 +51,7 @@ fn every_payload_has_a_golden_example_and_every_example_a_payload() {
             path.display()
         );
     }
-    assert_eq!(ex.len(), 7, "{ex:?}");
+    assert_eq!(ex.len(), 8, "{ex:?}");
 }
 
 #[test]
