@@ -304,11 +304,50 @@ fn a_ppca_plan_runs_over_the_bus_into_the_cylinder_of_a_hole_it_was_not_shown() 
     assert!(still < 1e-3, "moved {still} rad on a refused approval");
 
     // The approval of what was previewed: the executor runs the model to the hole.
+    let ticks = lcm.subscribe_on(channels::CONTROL_TICK, 10_000).unwrap();
     let t_run = Instant::now();
     let (st, states) = approve_and_wait(&lcm, &plan, &approval(&plan), 60);
     let run_s = t_run.elapsed().as_secs_f64();
     assert_eq!(st.state, exec_status_t::STATE_DONE, "{}", st.detail);
     assert!(st.detail.contains("reactive: tick"), "{}", st.detail);
+    // The controller ran the model (its end-to-target and latent residuals on CONTROL_TICK),
+    // not a path through the knots with a posture task; the path's end reached the target.
+    std::thread::sleep(Duration::from_millis(300));
+    let mut logged = Vec::new();
+    while let Ok(m) = ticks.recv_timeout(Duration::ZERO) {
+        if m.msg.plan_id == plan.plan_id {
+            logged.push(m.msg);
+        }
+    }
+    assert!(logged.len() > 20, "{} CONTROL_TICK records", logged.len());
+    let kinds = |t: &apprentice_lcmtypes::apprentice::control_tick_t| -> Vec<String> {
+        t.soft.iter().map(|x| x.kind.clone()).collect()
+    };
+    for t in &logged {
+        let k = kinds(t);
+        assert!(
+            k.contains(&"PpcaTarget".to_string()) && k.contains(&"PpcaLatent".to_string()),
+            "tick {}: {k:?}",
+            t.tick
+        );
+        assert!(
+            !k.contains(&"Posture".to_string()),
+            "tick {}: {k:?}",
+            t.tick
+        );
+    }
+    let end_to_target = logged
+        .last()
+        .unwrap()
+        .soft
+        .iter()
+        .find(|x| x.kind == "PpcaTarget")
+        .unwrap()
+        .error;
+    assert!(
+        end_to_target < 1e-3,
+        "f(1, χ) {end_to_target} m from the target"
+    );
     let path: Vec<P3> = states
         .iter()
         .map(|s| tip(&robot, &full_q(&robot, s)))
@@ -366,7 +405,7 @@ fn a_ppca_plan_runs_over_the_bus_into_the_cylinder_of_a_hole_it_was_not_shown() 
     eprintln!(
         "ppca over the bus: hole ({:.3}, {:.3}), perceived {:.1} mm off; preview {} knots over {duration:.2} s; \
          executed in {run_s:.1} s wall ({} robot states), tip ends {:.1} mm off the axis ({:.1} mm off the perceived hole) at z {:.4}, \
-         lowest over the wall {over_wall:.3} m, at most {:.1} mm from the preview; {}; test {:.1} s",
+         lowest over the wall {over_wall:.3} m, at most {:.1} mm from the preview; {} CONTROL_TICK records, f(1, χ) {:.2} mm from the target at the last; {}; test {:.1} s",
         hole[0],
         hole[1],
         1e3 * ((seen[0] - hole[0]).powi(2) + (seen[1] - hole[1]).powi(2)).sqrt(),
@@ -376,6 +415,8 @@ fn a_ppca_plan_runs_over_the_bus_into_the_cylinder_of_a_hole_it_was_not_shown() 
         1e3 * aimed,
         end[2],
         1e3 * dev,
+        logged.len(),
+        1e3 * end_to_target,
         st.detail,
         t_test.elapsed().as_secs_f64()
     );
