@@ -288,20 +288,24 @@ fn a_ppca_plan_runs_over_the_bus_into_the_cylinder_of_a_hole_it_was_not_shown() 
     assert_ne!(d1, d2);
     lcm.publish_on(channels::PLAN, &plan).unwrap();
     std::thread::sleep(Duration::from_millis(200));
-    let (st, moved) = approve_and_wait(&lcm, &plan, &approval(&other), 10);
+    let (st, _) = approve_and_wait(&lcm, &plan, &approval(&other), 10);
     assert_eq!(st.state, exec_status_t::STATE_REFUSED, "{}", st.detail);
     assert!(
         st.detail.contains(&d2) && st.detail.contains(&d1),
         "{}",
         st.detail
     );
-    let q_after = moved.last().map_or(q_start.clone(), |s| full_q(&robot, s));
+    std::thread::sleep(Duration::from_secs(1));
+    let q_after = newest_q(&lcm, &robot);
     let still = q_after
         .iter()
         .zip(&q_start)
         .map(|(a, b)| (a - b).abs())
         .fold(0.0, f64::max);
-    assert!(still < 1e-3, "moved {still} rad on a refused approval");
+    assert!(
+        still < 1e-3,
+        "moved {still} rad in the second after a refused approval"
+    );
 
     // The approval of what was previewed: the executor runs the model to the hole.
     let ticks = lcm.subscribe_on(channels::CONTROL_TICK, 10_000).unwrap();
