@@ -668,10 +668,21 @@ fn the_console_in_chromium_previews_approves_stops_and_nudges_on_the_real_stack(
         .is_err());
     // the rings around the handle: dragging the z (blue) ring from 0.6 to 0.95 rad of it turns the
     // hand by the angle swept about the base z, a rotation nudge in the base frame
+    // (a point of a ring on the screen, which must be the 3D view's canvas there: a panel over
+    // it would take the press)
     let ring = |b: &mut Browser, axis: &str, theta: f64| {
         let p = b.wait(&format!("__console.ringScreen('{axis}', {theta})"), 10_000);
-        [p[0].as_f64().unwrap(), p[1].as_f64().unwrap()]
+        let (x, y) = (p[0].as_f64().unwrap(), p[1].as_f64().unwrap());
+        let on = b.eval(&format!(
+            "(() => {{ const e = document.elementFromPoint({x}, {y}); return e ? e.tagName : null; }})()"
+        ));
+        assert_eq!(
+            on, "CANVAS",
+            "the {axis} ring at {theta} rad is under {on} at ({x}, {y})"
+        );
+        [x, y]
     };
+    let replies_before = b.eval("__console.replies.length").as_u64().unwrap();
     let (from, to) = (ring(&mut b, "z", 0.6), ring(&mut b, "z", 0.95));
     b.cmd(json!({"cmd": "drag", "from": from, "to": to}));
     let n = match seq_commands.recv_timeout(Duration::from_secs(5)) {
@@ -705,7 +716,13 @@ fn the_console_in_chromium_previews_approves_stops_and_nudges_on_the_real_stack(
         )
     );
     assert_eq!(n.rotation, vec![0.0, 0.0, angle]);
-    // more than 0.5 rad is refused on the page: nothing on the bus
+    // more than 0.5 rad is refused on the page: nothing on the bus. First the page shows the
+    // reply to the z nudge (it changes the result line, and the layout with it), so the x ring's
+    // points are read off the page as it will be when the press comes.
+    b.wait(
+        &format!("__console.replies.length > {replies_before}"),
+        10_000,
+    );
     let (from, to) = (ring(&mut b, "x", 0.6), ring(&mut b, "x", 1.4));
     b.cmd(json!({"cmd": "drag", "from": from, "to": to}));
     b.wait(

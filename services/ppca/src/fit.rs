@@ -126,11 +126,7 @@ pub fn fit_aligned(
                 0.0
             };
             (0..n)
-                .map(|i| {
-                    (0..dim)
-                        .map(|c| xt_u[(i * dim + c, col)] * scale)
-                        .collect()
-                })
+                .map(|i| (0..dim).map(|c| xt_u[(i * dim + c, col)] * scale).collect())
                 .collect()
         })
         .collect();
