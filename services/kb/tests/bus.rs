@@ -3,7 +3,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use apprentice_contract::LearnConfig;
-use apprentice_kb::bus::{run, KbBus};
+use apprentice_kb::bus::KbBus;
 use apprentice_kb::service::KbService;
 use apprentice_kb::store::Store;
 use apprentice_kb::TaskConfig;
@@ -20,6 +20,40 @@ use std::time::Duration;
 mod support;
 use support::header;
 
+/// The KB service over a store in `dir`, on its own thread, answering on `lcm`: `tune` sets the
+/// service up, at most `queue` learns wait. Stop it with the returned shutdown, then join.
+fn serve(
+    lcm: &Lcm,
+    dir: &std::path::Path,
+    tune: impl FnOnce(KbService) -> KbService + Send + 'static,
+    queue: usize,
+) -> (
+    Shutdown,
+    Arc<ServiceStats>,
+    std::thread::JoinHandle<Result<(), apprentice_lcm::LcmError>>,
+) {
+    let shutdown = Shutdown::manual();
+    let stats = Arc::new(ServiceStats::default());
+    let server = {
+        let (lcm, shutdown, stats, dir) = (
+            lcm.clone(),
+            shutdown.clone(),
+            stats.clone(),
+            dir.to_path_buf(),
+        );
+        std::thread::spawn(move || {
+            let svc = tune(KbService::new(
+                Store::open(&dir).unwrap(),
+                LearnConfig::default(),
+                TaskConfig::default(),
+            ));
+            let mut kb = KbBus::new(svc, Arc::new(ManualClock::new(42)));
+            apprentice_kb::bus::run_with_queue(&lcm, &mut kb, &stats, &shutdown, queue)
+        })
+    };
+    (shutdown, stats, server)
+}
+
 #[test]
 fn every_request_kind_over_the_bus() {
     let dir = std::env::temp_dir().join(format!("apprentice-kb-bus-{}", std::process::id()));
@@ -28,21 +62,7 @@ fn every_request_kind_over_the_bus() {
     let replies = lcm.subscribe_on(channels::KB_REPLY, 1000).unwrap();
     let models = lcm.subscribe_on(channels::KB_TASK_MODEL, 10).unwrap();
     let errors = lcm.subscribe_on(channels::ERROR_REPLY, 10).unwrap();
-    let shutdown = Shutdown::manual();
-    let stats = Arc::new(ServiceStats::default());
-    let server = {
-        let (lcm, shutdown, stats, dir) =
-            (lcm.clone(), shutdown.clone(), stats.clone(), dir.clone());
-        std::thread::spawn(move || {
-            let svc = KbService::new(
-                Store::open(&dir).unwrap(),
-                LearnConfig::default(),
-                TaskConfig::default(),
-            );
-            let mut kb = KbBus::new(svc, Arc::new(ManualClock::new(42)));
-            run(&lcm, &mut kb, &stats, &shutdown)
-        })
-    };
+    let (shutdown, stats, server) = serve(&lcm, &dir, |s| s, apprentice_kb::bus::LEARN_QUEUE);
     std::thread::sleep(Duration::from_millis(50));
     let wait = Duration::from_secs(30);
 
@@ -248,28 +268,13 @@ fn big_demo(id: &str, mode: &str, n: usize) -> apprentice_contract::Demonstratio
 /// the keyframe limit is refused by name before any work.
 #[test]
 fn queries_are_answered_while_a_learn_runs() {
-    use apprentice_kb::bus::run_with_queue;
     let dir = std::env::temp_dir().join(format!("apprentice-kb-worker-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let lcm = Lcm::new("memq://kb-worker-test").unwrap();
     let replies = lcm.subscribe_on(channels::KB_REPLY, 1000).unwrap();
     let errors = lcm.subscribe_on(channels::ERROR_REPLY, 10).unwrap();
-    let shutdown = Shutdown::manual();
-    let stats = Arc::new(ServiceStats::default());
-    let server = {
-        let (lcm, shutdown, stats, dir) =
-            (lcm.clone(), shutdown.clone(), stats.clone(), dir.clone());
-        std::thread::spawn(move || {
-            let svc = KbService::new(
-                Store::open(&dir).unwrap(),
-                LearnConfig::default(),
-                TaskConfig::default(),
-            );
-            let mut kb = KbBus::new(svc, Arc::new(ManualClock::new(42)));
-            // one learn running, one waiting
-            run_with_queue(&lcm, &mut kb, &stats, &shutdown, 1)
-        })
-    };
+    // one learn running, one waiting
+    let (shutdown, stats, server) = serve(&lcm, &dir, |s| s, 1);
     std::thread::sleep(Duration::from_millis(50));
     let wait = Duration::from_secs(120);
     // Three entries of one 64-keyframe demo each (64 x 64 = 4096 of the 8192 limit: seconds in
@@ -370,22 +375,12 @@ fn a_learn_over_its_time_budget_stops_with_timeout_and_frees_the_worker() {
     let lcm = Lcm::new("memq://kb-budget-test").unwrap();
     let replies = lcm.subscribe_on(channels::KB_REPLY, 1000).unwrap();
     let errors = lcm.subscribe_on(channels::ERROR_REPLY, 10).unwrap();
-    let shutdown = Shutdown::manual();
-    let stats = Arc::new(ServiceStats::default());
-    let server = {
-        let (lcm, shutdown, stats, dir) =
-            (lcm.clone(), shutdown.clone(), stats.clone(), dir.clone());
-        std::thread::spawn(move || {
-            let svc = KbService::new(
-                Store::open(&dir).unwrap(),
-                LearnConfig::default(),
-                TaskConfig::default(),
-            )
-            .with_learn_budget(Some(Duration::from_millis(1)));
-            let mut kb = KbBus::new(svc, Arc::new(ManualClock::new(42)));
-            run(&lcm, &mut kb, &stats, &shutdown)
-        })
-    };
+    let (shutdown, stats, server) = serve(
+        &lcm,
+        &dir,
+        |s| s.with_learn_budget(Some(Duration::from_millis(1))),
+        apprentice_kb::bus::LEARN_QUEUE,
+    );
     std::thread::sleep(Duration::from_millis(50));
     let wait = Duration::from_secs(120);
     for (id, mode) in [("big-a", "a"), ("big-b", "b")] {

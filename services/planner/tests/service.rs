@@ -27,24 +27,32 @@ fn request(id: &str, robot: &str, json: String) -> plan_request_t {
     }
 }
 
+/// The planner service with `workers` on its own thread, answering on `lcm`; stop it with the
+/// returned shutdown, then join.
+fn serve(
+    lcm: &Lcm,
+    svc: PlannerService,
+    workers: usize,
+) -> (Arc<ServiceStats>, Shutdown, std::thread::JoinHandle<()>) {
+    let stats = Arc::new(ServiceStats::default());
+    let shutdown = Shutdown::manual();
+    let th = {
+        let (lcm, stats, shutdown, svc) =
+            (lcm.clone(), stats.clone(), shutdown.clone(), Arc::new(svc));
+        std::thread::spawn(move || run(&lcm, svc, stats, &shutdown, workers).unwrap())
+    };
+    std::thread::sleep(Duration::from_millis(50));
+    (stats, shutdown, th)
+}
+
 #[test]
 fn plans_and_error_replies_over_memq() {
     let lcm = Lcm::new("memq://").unwrap();
     let robot = Arc::new(Robot::load("iiwa14").unwrap());
-    let svc = Arc::new(PlannerService::new(
-        robot.clone(),
-        Arc::new(ManualClock::new(42)),
-        5.0,
-    ));
-    let stats = Arc::new(ServiceStats::default());
-    let shutdown = Shutdown::manual();
     let plans = lcm.subscribe_on(channels::PLAN, 10).unwrap();
     let errors = lcm.subscribe_on(channels::ERROR_REPLY, 10).unwrap();
-    let th = {
-        let (lcm, stats, shutdown) = (lcm.clone(), stats.clone(), shutdown.clone());
-        std::thread::spawn(move || run(&lcm, svc, stats, &shutdown, 2).unwrap())
-    };
-    std::thread::sleep(Duration::from_millis(50));
+    let svc = PlannerService::new(robot.clone(), Arc::new(ManualClock::new(42)), 5.0);
+    let (stats, shutdown, th) = serve(&lcm, svc, 2);
     let req = support::request("pose_targets", 1);
     lcm.publish_on(
         channels::PLAN_REQUEST,
@@ -136,19 +144,11 @@ fn with_timeout(mut r: plan_request_t, timeout_us: i64) -> plan_request_t {
 fn expired_requests_are_answered_expired_and_the_queue_serves_deadlines_first() {
     let lcm = Lcm::new("memq://planner-deadlines").unwrap();
     let robot = Arc::new(Robot::load("iiwa14").unwrap());
-    let svc = Arc::new(
-        PlannerService::new(robot.clone(), Arc::new(ManualClock::new(42)), 5.0)
-            .with_queue_capacity(2),
-    );
-    let stats = Arc::new(ServiceStats::default());
-    let shutdown = Shutdown::manual();
     let plans = lcm.subscribe_on(channels::PLAN, 100).unwrap();
     let errors = lcm.subscribe_on(channels::ERROR_REPLY, 100).unwrap();
-    let th = {
-        let (lcm, stats, shutdown) = (lcm.clone(), stats.clone(), shutdown.clone());
-        std::thread::spawn(move || run(&lcm, svc, stats, &shutdown, 1).unwrap())
-    };
-    std::thread::sleep(Duration::from_millis(50));
+    let svc = PlannerService::new(robot.clone(), Arc::new(ManualClock::new(42)), 5.0)
+        .with_queue_capacity(2);
+    let (_stats, shutdown, th) = serve(&lcm, svc, 1);
     let easy = serde_json::to_string(&support::request("pose_targets", 1)).unwrap();
     let send = |r: plan_request_t| lcm.publish_on(channels::PLAN_REQUEST, &r).unwrap();
     let collect = |n: usize| {
@@ -223,20 +223,10 @@ fn expired_requests_are_answered_expired_and_the_queue_serves_deadlines_first() 
 fn meaningless_quaternions_in_lcm_plan_requests_are_malformed_by_name() {
     let lcm = Lcm::new("memq://planner-quaternions").unwrap();
     let robot = Arc::new(Robot::load("iiwa14").unwrap());
-    let svc = Arc::new(PlannerService::new(
-        robot,
-        Arc::new(ManualClock::new(42)),
-        5.0,
-    ));
-    let stats = Arc::new(ServiceStats::default());
-    let shutdown = Shutdown::manual();
     let plans = lcm.subscribe_on(channels::PLAN, 10).unwrap();
     let errors = lcm.subscribe_on(channels::ERROR_REPLY, 10).unwrap();
-    let th = {
-        let (lcm, stats, shutdown) = (lcm.clone(), stats.clone(), shutdown.clone());
-        std::thread::spawn(move || run(&lcm, svc, stats, &shutdown, 1).unwrap())
-    };
-    std::thread::sleep(Duration::from_millis(50));
+    let svc = PlannerService::new(robot, Arc::new(ManualClock::new(42)), 5.0);
+    let (_stats, shutdown, th) = serve(&lcm, svc, 1);
     let good: serde_json::Value =
         serde_json::to_value(support::request("pose_targets", 1)).unwrap();
     let zero = serde_json::json!({"w": 0.0, "x": 0.0, "y": 0.0, "z": 0.0});
