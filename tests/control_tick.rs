@@ -9,8 +9,9 @@ use apprentice_lcm::{Lcm, Message};
 use apprentice_lcmtypes::apprentice::{control_tick_t, exec_status_t, plan_t};
 use apprentice_lcmtypes::channels;
 use apprentice_robot::Robot;
-use apprentice_tests::{approval, isolated, run_apprentice, temp_dir, workspace_bin, ChildGuard};
-use std::process::Command;
+use apprentice_tests::{
+    approval, isolated, run_apprentice, spawn_service, temp_dir, wait_heartbeats, ChildGuard,
+};
 use std::time::{Duration, Instant};
 
 const URL: &str = "udpm://239.255.76.67:7667?ttl=0";
@@ -45,29 +46,7 @@ fn plan(id: &str, robot: &Robot, from: &[f64], sign: f64) -> plan_t {
 }
 
 fn spawn(name: &str, args: &[&str]) -> ChildGuard {
-    ChildGuard(Some(
-        Command::new(workspace_bin(name))
-            .args(args)
-            .env("LCM_DEFAULT_URL", URL)
-            .spawn()
-            .unwrap(),
-    ))
-}
-
-/// Waits for a heartbeat of each of `services`.
-fn wait_heartbeats(lcm: &Lcm, services: &[&str]) {
-    let beats = lcm.subscribe_on(channels::HEARTBEAT, 100).unwrap();
-    let mut seen = std::collections::BTreeSet::new();
-    let deadline = Instant::now() + Duration::from_secs(30);
-    while seen.len() < services.len() {
-        assert!(Instant::now() < deadline, "heartbeats seen: {seen:?}");
-        if let Ok(m) = beats.recv_timeout(Duration::from_millis(100)) {
-            let s = m.msg.service.trim_start_matches("apprentice-").to_string();
-            if services.contains(&s.as_str()) {
-                seen.insert(s);
-            }
-        }
-    }
+    spawn_service(URL, name, args)
 }
 
 /// Sends `p` and its approval; returns the plan's final status.

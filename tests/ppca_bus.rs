@@ -21,8 +21,7 @@ use apprentice_lcmtypes::channels;
 use apprentice_ppca::usecase::{self, enters_through_top, P3, PEG_TIP, TABLE_Z};
 use apprentice_robot::nalgebra::{UnitQuaternion, Vector3};
 use apprentice_robot::Robot;
-use apprentice_tests::{approval, isolated, workspace_bin, ChildGuard};
-use std::process::Command;
+use apprentice_tests::{approval, isolated, spawn_service, wait_heartbeats, ChildGuard};
 use std::time::{Duration, Instant};
 
 const URL: &str = "udpm://239.255.76.67:7667?ttl=0";
@@ -32,28 +31,7 @@ const DEMOS: usize = 5;
 const TARGET: usize = 7;
 
 fn spawn(name: &str, args: &[&str]) -> ChildGuard {
-    ChildGuard(Some(
-        Command::new(workspace_bin(name))
-            .args(args)
-            .env("LCM_DEFAULT_URL", URL)
-            .spawn()
-            .unwrap(),
-    ))
-}
-
-fn wait_heartbeats(lcm: &Lcm, services: &[&str]) {
-    let beats = lcm.subscribe_on(channels::HEARTBEAT, 100).unwrap();
-    let mut seen = std::collections::BTreeSet::new();
-    let deadline = Instant::now() + Duration::from_secs(30);
-    while seen.len() < services.len() {
-        assert!(Instant::now() < deadline, "heartbeats seen: {seen:?}");
-        if let Ok(m) = beats.recv_timeout(Duration::from_millis(100)) {
-            let s = m.msg.service.trim_start_matches("apprentice-").to_string();
-            if services.contains(&s.as_str()) {
-                seen.insert(s);
-            }
-        }
-    }
+    spawn_service(URL, name, args)
 }
 
 /// The full model configuration from a robot state.

@@ -150,6 +150,37 @@ impl Drop for ChildGuard {
     }
 }
 
+/// Workspace binary `name` started with `LCM_DEFAULT_URL=url` (inside the test's namespace),
+/// killed if the test panics.
+pub fn spawn_service(url: &str, name: &str, args: &[&str]) -> ChildGuard {
+    ChildGuard(Some(
+        Command::new(workspace_bin(name))
+            .args(args)
+            .env("LCM_DEFAULT_URL", url)
+            .spawn()
+            .unwrap(),
+    ))
+}
+
+/// Waits (at most 30 s) for a heartbeat of each of `services`, named without `apprentice-`.
+pub fn wait_heartbeats(lcm: &apprentice_lcm::Lcm, services: &[&str]) {
+    use std::time::{Duration, Instant};
+    let beats = lcm
+        .subscribe_on(apprentice_lcmtypes::channels::HEARTBEAT, 100)
+        .unwrap();
+    let mut seen = std::collections::BTreeSet::new();
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while seen.len() < services.len() {
+        assert!(Instant::now() < deadline, "heartbeats seen: {seen:?}");
+        if let Ok(m) = beats.recv_timeout(Duration::from_millis(100)) {
+            let s = m.msg.service.trim_start_matches("apprentice-").to_string();
+            if services.contains(&s.as_str()) {
+                seen.insert(s);
+            }
+        }
+    }
+}
+
 /// `apprentice up --robot dual_arm --scene pick_drop --only ONLY --logs LOGS`, its stdout (the
 /// launcher's `[up] ...` lines) collected on a thread; join the thread after terminating `up`.
 pub fn spawn_up(
