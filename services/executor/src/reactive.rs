@@ -74,12 +74,13 @@ pub struct ReactiveConfig {
     pub deadline_s: Option<f64>,
     /// A measured contact force above this, N, on any effector the plan moves, stops the motion (50).
     pub force_limit_n: f64,
-    /// Lateral tolerance of a move-in-line's tube, m (0.008: 0.8 of the KB's learned default
+    /// Lateral tolerance of a move-in-line's tube, m (0.006: 0.6 of the KB's learned default
     /// of 1 cm, so that a hand pressed against the tube is still inside the learned constraint:
     /// with the tube at the tolerance itself a hand riding it sat at 10.0 mm and the scripted
-    /// operator's watch at the tolerance corrected it).
+    /// operator's watch at the tolerance corrected it; at 0.8 one tray trial still needed a
+    /// correction).
     pub line_tolerance_m: f64,
-    /// Orientation tolerance of a move-in-line's tube, rad (0.04: 0.8 of the KB's 0.05); None:
+    /// Orientation tolerance of a move-in-line's tube, rad (0.03: 0.6 of the KB's 0.05); None:
     /// none.
     pub line_orientation_tolerance_rad: Option<f64>,
     /// Path and orientation task gains (1/s) and slack weights (5, 100).
@@ -182,9 +183,9 @@ enum Drive {
     Path { path: usize, cum: Vec<f64> },
     /// Target `target` follows the plan's pose at the plan time.
     Timed { target: usize },
-    /// A PPCA model's path (`[[ppca]]` 0) with its end pulled to the plan's target: no
-    /// per-tick reference (the model and the target are the controller's).
-    Ppca,
+    /// A PPCA model's path (`[[ppca]]` 0) with its end pulled to the plan's `target`, given to
+    /// the controller once: no per-tick reference.
+    Ppca { target: [f64; 3] },
 }
 
 /// One reactive execution: the controller, the setpoint it integrates, counters.
@@ -408,16 +409,12 @@ fn task_for_plan(
     let duration = plan.t.last().copied().unwrap_or(0.0) - plan.t[0];
     let report = plan_report(plan)?;
     if let Some(pp) = report.as_ref().and_then(|r| r.ppca.as_ref()) {
-        let e = robot
-            .end_effectors
-            .iter()
-            .find(|e| e.name == pp.effector)
-            .ok_or_else(|| {
-                format!(
-                    "ppca effector '{}' is not an end effector of {}",
-                    pp.effector, robot.name
-                )
-            })?;
+        let e = robot.end_effector(&pp.effector).ok_or_else(|| {
+            format!(
+                "ppca effector '{}' is not an end effector of {}",
+                pp.effector, robot.name
+            )
+        })?;
         let chain = robot.model.chain_dofs(e.frame);
         if let Some(&d) = joints.iter().find(|d| !chain.contains(d)) {
             return Err(format!(
@@ -428,7 +425,7 @@ fn task_for_plan(
         let joints: Vec<usize> = chain.iter().copied().filter(|&d| own(d)).collect();
         let names: Vec<String> = joints.iter().map(|&d| dofs[d].name.clone()).collect();
         let task = ppca_task(cfg, pp, names)?;
-        let drives = vec![(e.name.clone(), e.frame, Drive::Ppca)];
+        let drives = vec![(e.name.clone(), e.frame, Drive::Ppca { target: pp.target })];
         return Ok((task, joints, streamed, drives, knots));
     }
     let frame_name = |f: apprentice_robot::FrameId| {
@@ -666,9 +663,7 @@ pub fn ppca_plan(
     max_s: f64,
 ) -> Result<plan_t, String> {
     let e = robot
-        .end_effectors
-        .iter()
-        .find(|e| e.name == pp.effector)
+        .end_effector(&pp.effector)
         .ok_or_else(|| format!("ppca effector '{}' is not an end effector", pp.effector))?;
     if start.len() != robot.model.dof_count() {
         return Err(format!(
@@ -767,16 +762,19 @@ impl ReactiveRun {
         let (task, joints, streamed, drives, knots) =
             task_for_plan(robot, cfg, plan, dof, moving, measured)?;
         let mut ctl = Controller::new(robot, task).map_err(err)?;
-        // A PPCA plan's target: the latent rows keep it once given.
-        if let Some(pp) = plan_report(plan)?.and_then(|r| r.ppca) {
-            ctl.inputs.ppca_targets[0] = Some(pp.target);
-        }
         let mut out_drives = Vec::with_capacity(drives.len());
         for name in ctl.effectors() {
             let Some((_, f, d)) = drives.iter().find(|(n, _, _)| n == name) else {
                 return Err(format!("controller effector {name} has no drive"));
             };
             out_drives.push((*f, d.clone()));
+        }
+        // A PPCA plan's target: the latent rows keep it once given.
+        if let Some(target) = drives.iter().find_map(|(_, _, d)| match d {
+            Drive::Ppca { target } => Some(*target),
+            _ => None,
+        }) {
+            ctl.inputs.ppca_targets[0] = Some(target);
         }
         let left = ctl.effectors().iter().map(|n| is_left(n)).collect();
         Ok(ReactiveRun {
@@ -807,7 +805,7 @@ impl ReactiveRun {
             .iter()
             .filter_map(|(_, d)| match d {
                 Drive::Path { path, cum } => Some((*path, cum)),
-                Drive::Timed { .. } | Drive::Ppca => None,
+                Drive::Timed { .. } | Drive::Ppca { .. } => None,
             })
             .max_by(|a, b| {
                 let la = a.1.last().copied().unwrap_or(0.0);
@@ -843,7 +841,7 @@ impl ReactiveRun {
         let mut state = None;
         for (frame, d) in &self.drives {
             match d {
-                Drive::Path { .. } | Drive::Ppca => {}
+                Drive::Path { .. } | Drive::Ppca { .. } => {}
                 Drive::Timed { target } => {
                     if state.is_none() {
                         let mut st = robot.model.new_state();
