@@ -33,28 +33,14 @@ pub enum CalibrationModel {
 impl CalibrationModel {
     /// `none` | `MM:MRAD` (both finite, >= 0; `0:0` is `None`, the URDF exactly).
     pub fn parse(spec: &str) -> Result<CalibrationModel, SimError> {
-        let err = |reason| SimError::Calibration {
-            spec: spec.to_string(),
-            reason,
-        };
-        if spec.is_empty() || spec == "none" {
-            return Ok(CalibrationModel::None);
+        match parse_magnitudes(spec) {
+            Ok(None) => Ok(CalibrationModel::None),
+            Ok(Some((mm, mrad))) => Ok(CalibrationModel::Offsets { mm, mrad }),
+            Err(reason) => Err(SimError::Calibration {
+                spec: spec.to_string(),
+                reason,
+            }),
         }
-        let parts: Vec<&str> = spec.split(':').collect();
-        if parts.len() != 2 {
-            return Err(err("expected two ':'-separated numbers"));
-        }
-        let num = |s: &str| {
-            s.parse::<f64>()
-                .ok()
-                .filter(|v| v.is_finite() && *v >= 0.0)
-                .ok_or_else(|| err("not a finite number >= 0"))
-        };
-        let (mm, mrad) = (num(parts[0])?, num(parts[1])?);
-        if mm == 0.0 && mrad == 0.0 {
-            return Ok(CalibrationModel::None);
-        }
-        Ok(CalibrationModel::Offsets { mm, mrad })
     }
 
     pub fn is_none(&self) -> bool {
@@ -62,7 +48,32 @@ impl CalibrationModel {
     }
 }
 
-fn unit<R: Rng>(rng: &mut R) -> Vector3<f64> {
+/// An error model's two magnitudes, `none` | `A:B` (both finite, >= 0): `None` for `none`, the
+/// empty string and `0:0`; otherwise the reason it does not read. Shared by the error models of
+/// the experiments (`--calibration-error`, `--perception-noise`).
+pub fn parse_magnitudes(spec: &str) -> Result<Option<(f64, f64)>, &'static str> {
+    if spec.is_empty() || spec == "none" {
+        return Ok(None);
+    }
+    let parts: Vec<&str> = spec.split(':').collect();
+    if parts.len() != 2 {
+        return Err("expected two ':'-separated numbers");
+    }
+    let num = |s: &str| {
+        s.parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite() && *v >= 0.0)
+            .ok_or("not a finite number >= 0")
+    };
+    let (a, b) = (num(parts[0])?, num(parts[1])?);
+    if a == 0.0 && b == 0.0 {
+        return Ok(None);
+    }
+    Ok(Some((a, b)))
+}
+
+/// A direction drawn uniformly on the unit sphere (rejection sampling in the cube).
+pub fn random_unit<R: Rng>(rng: &mut R) -> Vector3<f64> {
     loop {
         let v = Vector3::new(
             rng.gen_range(-1.0..1.0),
@@ -98,8 +109,8 @@ pub fn true_model(
         if !matches!(j.joint_type, T::Revolute | T::Continuous | T::Prismatic) {
             continue;
         }
-        let dp = unit(&mut rng) * (mm * 1e-3);
-        let axis = Unit::new_normalize(unit(&mut rng));
+        let dp = random_unit(&mut rng) * (mm * 1e-3);
+        let axis = Unit::new_normalize(random_unit(&mut rng));
         let o = &mut j.origin;
         for (k, v) in o.xyz.0.iter_mut().enumerate() {
             *v += dp[k];

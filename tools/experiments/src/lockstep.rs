@@ -26,7 +26,7 @@ use apprentice_sequencer::{Counts, Output, Sequencer};
 use apprentice_service::ManualClock;
 use apprentice_sim::Sim;
 use nalgebra::{Unit, UnitQuaternion, Vector3};
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -76,28 +76,16 @@ impl PerceptionNoise {
     /// `none` or `POS_M:ROT_RAD` (e.g. `0.005:0.02`), both finite and >= 0; None for `none`
     /// and `0:0`.
     pub fn parse(spec: &str, seed: u64) -> Result<Option<PerceptionNoise>, String> {
-        if spec.is_empty() || spec == "none" {
-            return Ok(None);
-        }
-        let parts: Vec<&str> = spec.split(':').collect();
         let bad = |why: &str| {
             format!("--perception-noise {spec}: {why} (none | POS_M:ROT_RAD, e.g. 0.005:0.02)")
         };
-        if parts.len() != 2 {
-            return Err(bad("expected two ':'-separated numbers"));
-        }
-        let num = |s: &str| {
-            s.parse::<f64>()
-                .ok()
-                .filter(|v| v.is_finite() && *v >= 0.0)
-                .ok_or_else(|| bad("not a finite number >= 0"))
+        let Some((position_m, rotation_rad)) =
+            apprentice_sim::calibration::parse_magnitudes(spec).map_err(bad)?
+        else {
+            return Ok(None);
         };
-        let (position_m, rotation_rad) = (num(parts[0])?, num(parts[1])?);
         if position_m > 0.1 || rotation_rad > 0.5 {
             return Err(bad("at most 0.1 m and 0.5 rad"));
-        }
-        if position_m == 0.0 && rotation_rad == 0.0 {
-            return Ok(None);
         }
         Ok(Some(PerceptionNoise {
             position_m,
@@ -115,19 +103,8 @@ impl PerceptionNoise {
         });
         let mut rng = ChaCha8Rng::seed_from_u64(self.seed ^ h);
         rng.set_stream(PERCEPTION_STREAM);
-        let mut unit = || loop {
-            let v = Vector3::new(
-                rng.gen_range(-1.0..1.0),
-                rng.gen_range(-1.0..1.0),
-                rng.gen_range(-1.0..1.0),
-            );
-            let n: f64 = v.norm();
-            if n > 1e-3 && n <= 1.0 {
-                return v / n;
-            }
-        };
-        let dp = unit() * self.position_m;
-        let axis = Unit::new_normalize(unit());
+        let dp = apprentice_sim::calibration::random_unit(&mut rng) * self.position_m;
+        let axis = Unit::new_normalize(apprentice_sim::calibration::random_unit(&mut rng));
         (
             dp,
             UnitQuaternion::from_axis_angle(&axis, self.rotation_rad),
