@@ -340,15 +340,20 @@ impl Bridge {
             .map(|(k, _)| k.clone())
     }
 
-    /// Check and publish an action; returns the request id it was sent with.
-    pub fn act(&self, a: &Action) -> Result<String, ActionError> {
-        self.stats.count_in();
-        let h = operator::header(
+    /// A new request header of this console (5 s timeout).
+    fn header(&self) -> request_header_t {
+        operator::header(
             &*self.clock,
             &self.ids,
             crate::SERVICE,
             Duration::from_secs(5),
-        );
+        )
+    }
+
+    /// Check and publish an action; returns the request id it was sent with.
+    pub fn act(&self, a: &Action) -> Result<String, ActionError> {
+        self.stats.count_in();
+        let h = self.header();
         let id = h.request_id.clone();
         let bus = |e: apprentice_lcm::LcmError| ActionError::Bus(e.to_string());
         match a {
@@ -495,14 +500,7 @@ impl Bridge {
                 // the keyframe is recorded: now the grips it asks for
                 let mut first = Some(h);
                 for (role, name, close) in changes {
-                    let h = first.take().unwrap_or_else(|| {
-                        operator::header(
-                            &*self.clock,
-                            &self.ids,
-                            crate::SERVICE,
-                            Duration::from_secs(5),
-                        )
-                    });
+                    let h = first.take().unwrap_or_else(|| self.header());
                     if let Err(e) = self.grip(h, &role, &name, close) {
                         self.emit_teach();
                         return Err(e);
