@@ -6,33 +6,11 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 use apprentice_console::teach::{TeachError, Teacher};
 use apprentice_lcmtypes::apprentice::{object_pose_t, object_poses_t};
-use apprentice_lcmtypes::bot_core::{position_3d_t, quaternion_t, robot_state_t};
 use apprentice_robot::Robot;
 use std::collections::BTreeMap;
 
-fn state(robot: &Robot, base: [f64; 4]) -> robot_state_t {
-    let names: Vec<String> = robot.model.dofs().iter().map(|d| d.name.clone()).collect();
-    // (a floating base's coordinates are among the dofs: its position and rotation also come
-    // from `pose`)
-    robot_state_t {
-        utime: 1,
-        pose: position_3d_t {
-            rotation: quaternion_t {
-                w: base[0],
-                x: base[1],
-                y: base[2],
-                z: base[3],
-            },
-            ..Default::default()
-        },
-        num_joints: names.len() as i16,
-        joint_position: robot.nominal.iter().map(|v| *v as f32).collect(),
-        joint_velocity: vec![0.0; names.len()],
-        joint_effort: vec![0.0; names.len()],
-        joint_name: names,
-        ..Default::default()
-    }
-}
+mod common;
+use common::robot_state as state;
 
 fn objects(cylinder: [f64; 4]) -> object_poses_t {
     let o = |name: &str, q: [f64; 4]| object_pose_t {

@@ -8,7 +8,7 @@ use apprentice_console::teach::{DemoSpec, ObjectInfo, TeachError};
 use apprentice_contract::{DemoLabel, Demonstration, Gripper, PlanRequest};
 use apprentice_lcm::Lcm;
 use apprentice_lcmtypes::apprentice::{kb_query_t, object_pose_t, object_poses_t};
-use apprentice_lcmtypes::bot_core::{position_3d_t, quaternion_t, robot_state_t};
+use apprentice_lcmtypes::bot_core::robot_state_t;
 use apprentice_lcmtypes::channels;
 use apprentice_robot::Robot;
 use apprentice_service::{ManualClock, ServiceStats, Shutdown};
@@ -16,6 +16,8 @@ use serde_json::{json, Value};
 use std::collections::BTreeMap;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
+
+mod common;
 
 fn bridge(bus: &str, teach: bool) -> (Lcm, Arc<Bridge>, Shutdown) {
     let lcm = Lcm::new(&format!("memq://{bus}")).unwrap();
@@ -33,23 +35,7 @@ fn bridge(bus: &str, teach: bool) -> (Lcm, Arc<Bridge>, Shutdown) {
 }
 
 fn state(robot: &Robot) -> robot_state_t {
-    let names: Vec<String> = robot.model.dofs().iter().map(|d| d.name.clone()).collect();
-    robot_state_t {
-        utime: 1,
-        pose: position_3d_t {
-            rotation: quaternion_t {
-                w: 1.0,
-                ..Default::default()
-            },
-            ..Default::default()
-        },
-        num_joints: names.len() as i16,
-        joint_position: robot.nominal.iter().map(|v| *v as f32).collect(),
-        joint_velocity: vec![0.0; names.len()],
-        joint_effort: vec![0.0; names.len()],
-        joint_name: names,
-        ..Default::default()
-    }
+    common::robot_state(robot, [1.0, 0.0, 0.0, 0.0])
 }
 
 fn objects() -> object_poses_t {
