@@ -18,6 +18,8 @@ pub enum SceneError {
         #[source]
         source: Box<toml::de::Error>,
     },
+    #[error("scene file {path}: extends {reason}")]
+    Extends { path: PathBuf, reason: String },
     #[error("scene cannot be written as TOML: {source}")]
     Write {
         #[source]

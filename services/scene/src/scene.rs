@@ -234,6 +234,62 @@ pub struct Scene {
     pub randomize: Vec<RandomizeGroup>,
 }
 
+/// How many `extends` a scene file may chain (a cycle is refused once this deep).
+pub const MAX_EXTENDS_DEPTH: usize = 4;
+
+fn read_scene_text(path: &Path) -> Result<String, SceneError> {
+    std::fs::read_to_string(path).map_err(|source| SceneError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// Whether a scene file's text has a top-level `extends` key (a text that does not parse has
+/// none: its error is then the plain parser's, with line and column).
+fn text_extends(text: &str) -> bool {
+    toml::from_str::<toml::Table>(text).is_ok_and(|t| t.contains_key("extends"))
+}
+
+/// The TOML table of a scene file with its `extends` chain resolved ([`Scene::load`]).
+fn load_table(path: &Path, depth: usize) -> Result<toml::Table, SceneError> {
+    let text = read_scene_text(path)?;
+    let mut table: toml::Table = toml::from_str(&text).map_err(|e| SceneError::Parse {
+        path: path.to_path_buf(),
+        source: Box::new(e),
+    })?;
+    let Some(base) = table.remove("extends") else {
+        return Ok(table);
+    };
+    let extends = |reason: String| SceneError::Extends {
+        path: path.to_path_buf(),
+        reason,
+    };
+    let base = base
+        .as_str()
+        .ok_or_else(|| extends(format!("must be a file name, not {}", base.type_str())))?;
+    if depth >= MAX_EXTENDS_DEPTH {
+        return Err(extends(format!(
+            "more than {MAX_EXTENDS_DEPTH} files deep (a cycle?) at {base:?}"
+        )));
+    }
+    let base_path = path.parent().unwrap_or(Path::new(".")).join(base);
+    let mut merged = load_table(&base_path, depth + 1)?;
+    merged.remove("name");
+    for (key, value) in table {
+        match (merged.get_mut(&key), value) {
+            (Some(toml::Value::Array(ours)), toml::Value::Array(more))
+                if key == "objects" || key == "randomize" =>
+            {
+                ours.extend(more)
+            }
+            (_, value) => {
+                merged.insert(key, value);
+            }
+        }
+    }
+    Ok(merged)
+}
+
 fn positive(field: &str, value: f64) -> Result<(), SceneError> {
     if value > 0.0 && value.is_finite() {
         Ok(())
@@ -266,13 +322,29 @@ impl Scene {
     }
 
     /// Read a scene file; an empty `name` becomes the file stem.
+    ///
+    /// A file may start from another: `extends = "base.toml"` (a path relative to the file's
+    /// directory) reads the base first; the file's `[[objects]]` and `[[randomize]]` are appended
+    /// to the base's and every other key replaces the base's (a whole table, e.g. `[camera]`, is
+    /// replaced, not merged key by key). The base's `name` is not inherited. Bases may extend
+    /// bases, at most [`MAX_EXTENDS_DEPTH`] deep. The obstacle scenes
+    /// (`services/sim/scenes/*_obstacle.toml`) are a task's scene plus one solid in the way.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, SceneError> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| SceneError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        let mut scene = Self::from_toml_str(&text, path)?;
+        let text = read_scene_text(path)?;
+        // Without `extends` the text is parsed as it is, so errors keep their line and column.
+        let mut scene = if text_extends(&text) {
+            let scene: Scene = load_table(path, 0)?
+                .try_into()
+                .map_err(|e| SceneError::Parse {
+                    path: path.to_path_buf(),
+                    source: Box::new(e),
+                })?;
+            scene.validate()?;
+            scene
+        } else {
+            Self::from_toml_str(&text, path)?
+        };
         if scene.name.is_empty() {
             scene.name = path
                 .file_stem()
@@ -574,6 +646,59 @@ tags = [{ id = 1 }]
 
     fn parse(text: &str) -> Result<Scene, SceneError> {
         Scene::from_toml_str(text, Path::new("t.toml"))
+    }
+
+    #[test]
+    fn a_scene_extends_another_adding_objects_and_replacing_keys() {
+        let dir = std::env::temp_dir().join(format!("scene-extends-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("base.toml"), format!("name = \"base\"\n{MINIMAL}")).unwrap();
+        let child = "extends = \"base.toml\"\ntag_size = 0.07\n\
+                     [[objects]]\nname = \"wall\"\nsize = [0.2, 0.02, 0.2]\n";
+        std::fs::write(dir.join("child.toml"), child).unwrap();
+        let s = Scene::load(dir.join("child.toml")).unwrap();
+        assert_eq!(s.name, "child", "the base's name is not inherited");
+        assert_eq!(s.tag_size, 0.07);
+        let names: Vec<&str> = s.objects.iter().map(|o| o.name.as_str()).collect();
+        assert_eq!(names, ["a", "wall"]);
+        assert_eq!(s.camera.width, 640);
+
+        // A duplicate name across the two files is the validator's named error.
+        std::fs::write(
+            dir.join("dup.toml"),
+            "extends = \"base.toml\"\n[[objects]]\nname = \"a\"\n",
+        )
+        .unwrap();
+        assert!(matches!(
+            Scene::load(dir.join("dup.toml")),
+            Err(SceneError::DuplicateObject { ref name }) if name == "a"
+        ));
+        // A cycle stops at the depth limit, naming the file.
+        std::fs::write(dir.join("loop.toml"), "extends = \"loop.toml\"\n").unwrap();
+        let e = Scene::load(dir.join("loop.toml")).unwrap_err();
+        assert!(matches!(e, SceneError::Extends { .. }), "{e}");
+        assert!(e.to_string().contains("more than 4 files deep"), "{e}");
+        // Not a string; a missing base is the I/O error naming the base.
+        std::fs::write(dir.join("num.toml"), "extends = 3\n").unwrap();
+        let e = Scene::load(dir.join("num.toml")).unwrap_err();
+        assert!(
+            e.to_string().contains("must be a file name, not integer"),
+            "{e}"
+        );
+        std::fs::write(dir.join("gone.toml"), "extends = \"nope.toml\"\n").unwrap();
+        assert!(matches!(
+            Scene::load(dir.join("gone.toml")),
+            Err(SceneError::Io { ref path, .. }) if path.ends_with("nope.toml")
+        ));
+        // Without extends, a parse error keeps its line.
+        std::fs::write(
+            dir.join("typo.toml"),
+            MINIMAL.replace("tag_size", "tagsize"),
+        )
+        .unwrap();
+        let e = Scene::load(dir.join("typo.toml")).unwrap_err();
+        assert!(e.to_string().contains("line"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

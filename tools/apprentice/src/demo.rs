@@ -105,6 +105,12 @@ pub struct Args {
     /// Scene directory suffix per robot (scenes are services/sim/scenes/<task>.toml).
     #[arg(long)]
     scene_dir: Option<PathBuf>,
+    /// Run each trial in its task's obstacle scene, `<scene>_obstacle.toml` (the task's scene
+    /// plus a wall in the reach or carry path, services/sim/scenes): with the collision term
+    /// the plans must go around it; with `--collision-check` a plan through it fails the trial.
+    /// The task is still learned from its demo in the plain scene.
+    #[arg(long)]
+    obstacles: bool,
     /// Run on the real stack: simulator, perception, planner, executor, logger and one sequencer
     /// per trial as separate processes on udpm, in a private network namespace (object poses
     /// from perception, planner budgets in wall time: figures may differ slightly from the
@@ -147,11 +153,16 @@ fn scene_name(t: PaperTask) -> &'static str {
     }
 }
 
-/// The scene file of `task`: `<scene_dir>/<scene>.toml`, or the shipped one.
+/// The scene file of `task`: `<scene_dir>/<scene>.toml`, or the shipped one; with
+/// `--obstacles`, `<scene>_obstacle.toml` in the same place.
 fn scene_file(args: &Args, task: PaperTask) -> anyhow::Result<PathBuf> {
+    let name = match args.obstacles {
+        true => format!("{}_obstacle", scene_name(task)),
+        false => scene_name(task).to_string(),
+    };
     Ok(match &args.scene_dir {
-        Some(d) => d.join(format!("{}.toml", scene_name(task))),
-        None => apprentice_sim::scene::resolve_scene(scene_name(task))?,
+        Some(d) => d.join(format!("{name}.toml")),
+        None => apprentice_sim::scene::resolve_scene(&name)?,
     })
 }
 
@@ -262,6 +273,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     if args.collision_check {
         stem.push_str("-collide");
+    }
+    if args.obstacles {
+        stem.push_str("-obstacles");
     }
     let term = args.collision && !args.no_collision;
     if term {
@@ -494,7 +508,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "calibration_error": args.calibration_error, "contact": args.contact,
         "perception_noise": args.perception_noise,
         "line_watch": line_watch_fraction, "joint_limit_margin": joint_limit_margin,
-        "collision_check": args.collision_check,
+        "collision_check": args.collision_check, "obstacles": args.obstacles,
         "collision_term": term,
         "collision_margin_m": term.then_some(args.collision_margin),
         "ablation": args.ablation, "planner": args.planner, "wall_s": wall.elapsed().as_secs_f64(),
