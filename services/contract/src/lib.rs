@@ -41,7 +41,7 @@ pub use constraints::{
 pub use demo::{DemoLabel, Demonstration, EffectorState, Keyframe, ObjectState};
 pub use error::ContractError;
 pub use pose::{Pose, Quat};
-pub use ppca::{PpcaModel, PpcaPlan};
+pub use ppca::{PpcaModel, PpcaModelRows, PpcaPlan};
 pub use report::{Plan, PlanReport, Report, ResidualEntry, SqpIteration, Status};
 pub use request::{
     Balance, EffectorRequest, KnotConstraint, LineRequest, PlanRequest, SegmentRequest,

@@ -46,11 +46,28 @@ impl SkillModel {
         }
     }
 
-    /// Reads a skill model, taking an untagged object as a C-LEARN task model.
+    /// Reads a skill model, taking an untagged object as a C-LEARN task model. A PPCA model whose
+    /// rows do not hold together (a row of another length than `dim`, a basis function of
+    /// another length than the mean) is [`ContractError::InvalidModel`] naming the field.
     pub fn from_value(mut v: serde_json::Value) -> Result<SkillModel, ContractError> {
         if let Some(obj) = v.as_object_mut() {
             if !obj.contains_key("family") {
                 obj.insert("family".into(), "clearn".into());
+            }
+            if obj.get("family").and_then(serde_json::Value::as_str) == Some("ppca") {
+                obj.remove("family");
+                let rows: crate::ppca::PpcaModelRows =
+                    serde_json::from_value(v).map_err(|e| ContractError::Json {
+                        what: "skill model".into(),
+                        message: e.to_string(),
+                    })?;
+                let name = rows.name.clone();
+                return PpcaModel::try_from(rows)
+                    .map(SkillModel::Ppca)
+                    .map_err(|message| ContractError::InvalidModel {
+                        model: name,
+                        message,
+                    });
             }
         }
         serde_json::from_value(v).map_err(|e| ContractError::Json {

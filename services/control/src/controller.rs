@@ -265,7 +265,7 @@ impl Controller {
                 find_effector(robot, format!("ppca[{j}].effector"), &pc.effector)?;
                 let pts = model.points();
                 let waypoints: Vec<[f64; 3]> =
-                    model.mean.iter().map(|p| [p[0], p[1], p[2]]).collect();
+                    model.mean_points().map(|p| [p[0], p[1], p[2]]).collect();
                 let orientations = if pc.orientations.len() == 2 {
                     let (a, b) = (pc.orientations[0].unit(), pc.orientations[1].unit());
                     (0..pts)

@@ -55,10 +55,11 @@ impl PpcaReference {
         model
             .validate()
             .map_err(|e| ControlError::Input(format!("ppca model {}: {e}", model.name)))?;
-        if model.dim != 3 {
+        if model.dim() != 3 {
             return Err(ControlError::Input(format!(
                 "ppca model {}: dim {} (tool positions need 3)",
-                model.name, model.dim
+                model.name,
+                model.dim()
             )));
         }
         let m = model.components();

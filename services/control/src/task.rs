@@ -672,21 +672,23 @@ fn check_ppca_model(i: usize, m: &PpcaModel) -> Result<(), TaskError> {
     let field = format!("ppca[{i}].model");
     m.validate()
         .map_err(|e| invalid(field.clone(), format!("model `{}`: {e}", m.name)))?;
-    if m.dim != 3 {
+    if m.dim() != 3 {
         return Err(invalid(
             field,
             format!(
                 "model `{}` has dim {} (tool positions need 3)",
-                m.name, m.dim
+                m.name,
+                m.dim()
             ),
         ));
     }
     let len: f64 = m
-        .mean
-        .windows(2)
+        .mean()
+        .windows(6)
+        .step_by(3)
         .map(|w| {
             (0..3)
-                .map(|k| (w[1][k] - w[0][k]).powi(2))
+                .map(|k| (w[3 + k] - w[k]).powi(2))
                 .sum::<f64>()
                 .sqrt()
         })

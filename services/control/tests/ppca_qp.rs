@@ -146,7 +146,7 @@ fn the_default_task_file_is_table_one_and_is_validated() {
         "{err}"
     );
     let mut nan = rig().model;
-    nan.mean[3][1] = f64::NAN;
+    nan.mean_mut()[3 * 3 + 1] = f64::NAN;
     let err = default_task(nan).unwrap_err().to_string();
     assert!(err.contains("ppca[0].model"), "{err}");
     // The QP: 7 joints, one progress, four latent columns, then the slacks.
@@ -215,8 +215,8 @@ fn chi_stays_at_zero_when_the_target_is_the_demonstrated_mean_end() {
     let path = ctl.ppca_path(0).unwrap();
     let dev = path
         .iter()
-        .zip(&r.model.mean)
-        .map(|(p, b)| (Vector3::from(*p) - Vector3::from_vec(b.clone())).norm())
+        .zip(r.model.mean_points())
+        .map(|(p, b)| (Vector3::from(*p) - Vector3::from_column_slice(b)).norm())
         .fold(0.0, f64::max);
     assert!(dev < 1e-3, "path {dev} m off the mean");
     let p = tool(&r.robot, &r.q);

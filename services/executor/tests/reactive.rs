@@ -526,25 +526,20 @@ fn log_ticks_takes_all_or_a_rate_and_names_bad_values() {
 fn ppca_model() -> apprentice_contract::PpcaModel {
     let p0 = tool(&robot().nominal);
     let n = 21;
-    let mean: Vec<Vec<f64>> = (0..n)
-        .map(|i| {
+    let mean: Vec<f64> = (0..n)
+        .flat_map(|i| {
             let s = i as f64 / (n - 1) as f64;
-            vec![p0.x, p0.y + 0.2 * s, p0.z]
+            [p0.x, p0.y + 0.2 * s, p0.z]
         })
         .collect();
-    let basis = vec![(0..n)
-        .map(|i| vec![0.05 * i as f64 / (n - 1) as f64, 0.0, 0.0])
-        .collect()];
-    apprentice_contract::PpcaModel {
-        name: "line".into(),
-        dim: 3,
-        mean,
-        basis,
-        sigma2: 1e-6,
-        eigenvalues: vec![0.0025, 1e-6],
-        demos: 2,
-        explained_variance: 0.99,
-    }
+    let basis: Vec<f64> = (0..n)
+        .flat_map(|i| [0.05 * i as f64 / (n - 1) as f64, 0.0, 0.0])
+        .collect();
+    let mut m = apprentice_contract::PpcaModel::from_flat("line", 3, mean, basis, 1e-6).unwrap();
+    m.eigenvalues = vec![0.0025, 1e-6];
+    m.demos = 2;
+    m.explained_variance = 0.99;
+    m
 }
 
 fn ppca_plan_from_nominal(id: &str, target: [f64; 3]) -> plan_t {
@@ -635,11 +630,25 @@ fn a_ppca_report_that_does_not_read_or_names_another_effector_is_refused() {
         e.contains("ppca effector 'left' is not an end effector of iiwa14"),
         "{e}"
     );
-    // A model whose first mean point has two coordinates: the controller's model check.
+    // A model whose first mean point has two coordinates: refused when the report is read (the
+    // flat model checks its rows' shapes), naming the row.
     let mut v: serde_json::Value = serde_json::from_str(&good.report_json).unwrap();
     v["ppca"]["model"]["mean"][0] = serde_json::json!([0.5, 0.0]);
     let mut short = good.clone();
     short.report_json = v.to_string();
     let e = approve(short).to_string();
-    assert!(e.contains("ppca model line"), "{e}");
+    assert!(
+        e.contains("the plan's ppca report does not read: mean[0]: has 2 values, dim is 3"),
+        "{e}"
+    );
+    // A negative σ²: the controller's model check (values, after the shapes).
+    let mut v: serde_json::Value = serde_json::from_str(&good.report_json).unwrap();
+    v["ppca"]["model"]["sigma2"] = serde_json::json!(-1.0);
+    let mut neg = good.clone();
+    neg.report_json = v.to_string();
+    let e = approve(neg).to_string();
+    assert!(
+        e.contains("ppca model line") && e.contains("sigma2: must be >= 0"),
+        "{e}"
+    );
 }

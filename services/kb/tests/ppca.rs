@@ -98,18 +98,19 @@ fn an_inconsistent_ppca_model_is_refused_by_name() {
     let SkillModel::Ppca(mut m) = model() else {
         unreachable!()
     };
-    m.basis[0].pop();
+    // The JSON form with one point short in basis[0] (the flat model cannot hold one).
+    let mut rows = apprentice_contract::PpcaModelRows::from(&m);
+    rows.basis[0].pop();
+    let mut ragged = serde_json::to_value(&rows).unwrap();
+    ragged["family"] = "ppca".into();
     let dir = store_dir("bad");
     let mut svc = service(&dir);
-    let err = svc
-        .submit_task(&serde_json::to_string(&SkillModel::Ppca(m.clone())).unwrap())
-        .unwrap_err();
+    let err = svc.submit_task(&ragged.to_string()).unwrap_err();
     assert!(
         matches!(&err, KbError::Contract(ContractError::InvalidModel { model, message })
             if model == "transfer" && message == "basis[0]: has 99 points, mean has 100"),
         "{err}"
     );
-    m.basis.clear();
     m.sigma2 = f64::NAN;
     // NaN is not JSON: serde writes null, the reader refuses it.
     let mut kb = KbBus::new(svc, Arc::new(ManualClock::new(7)));

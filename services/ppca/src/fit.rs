@@ -47,7 +47,10 @@ pub fn fit_aligned(
         return Err(PpcaError::TooFewDemos { found: n_demos });
     }
     let n = demos[0].len();
-    let dim = demos[0][0].len();
+    let dim = demos[0].first().map_or(0, Vec::len);
+    if dim == 0 {
+        return Err(PpcaError::EmptyPoint { demo: 0 });
+    }
     let d = n * dim;
     let flat: Vec<Vec<f64>> = demos
         .iter()
@@ -113,39 +116,33 @@ pub fn fit_aligned(
         }
     };
     let sigma2 = lambda[m..].iter().sum::<f64>() / (d - m) as f64;
-    // Xᵀ u for every eigenvector at once (D x N): one product, not an indexed sum per value
+    // Xᵀ u for every eigenvector at once (D x N, column-major: column `col` is the D values of
+    // one direction, point by point, as the model stores a basis function)
     let xt_u = x.transpose() * evd.U();
-    let basis = (0..m)
-        .map(|k| {
-            let col = order[k];
-            let a = (lambda[k] - sigma2).max(0.0).sqrt();
-            // U_k = Xᵀ u_k / √e_k, scaled by a; zero where e_k is rounding
-            let scale = if e_sorted[k] > 0.0 {
-                a / e_sorted[k].sqrt()
-            } else {
-                0.0
-            };
-            (0..n)
-                .map(|i| (0..dim).map(|c| xt_u[(i * dim + c, col)] * scale).collect())
-                .collect()
-        })
-        .collect();
-    let mean_rows = mean.chunks(dim).map(<[f64]>::to_vec).collect();
-    Ok(PpcaModel {
-        name: name.into(),
-        dim,
-        mean: mean_rows,
-        basis,
-        sigma2,
-        eigenvalues: lambda.iter().copied().take(n_demos).collect(),
-        demos: n_demos,
-        explained_variance: lambda[..m].iter().sum::<f64>() / total,
-    })
+    let mut basis = Vec::with_capacity(m * d);
+    for k in 0..m {
+        let col = order[k];
+        let a = (lambda[k] - sigma2).max(0.0).sqrt();
+        // U_k = Xᵀ u_k / √e_k, scaled by a; zero where e_k is rounding
+        let scale = if e_sorted[k] > 0.0 {
+            a / e_sorted[k].sqrt()
+        } else {
+            0.0
+        };
+        basis.extend(xt_u.col(col).iter().map(|v| v * scale));
+    }
+    // (shapes right by construction: dim >= 1, mean n · dim, basis m · n · dim)
+    let mut model = PpcaModel::from_flat(name, dim, mean, basis, sigma2)
+        .map_err(|_| PpcaError::EmptyPoint { demo: 0 })?;
+    model.eigenvalues = lambda.iter().copied().take(n_demos).collect();
+    model.demos = n_demos;
+    model.explained_variance = lambda[..m].iter().sum::<f64>() / total;
+    Ok(model)
 }
 
 fn flat_len(model: &PpcaModel, y: &[Vec<f64>]) -> Result<Vec<f64>, PpcaError> {
     let flat: Vec<f64> = y.iter().flatten().copied().collect();
-    let want = model.points() * model.dim;
+    let want = model.points() * model.dim();
     if flat.len() != want || y.len() != model.points() {
         return Err(PpcaError::WrongLength {
             expected: want,
@@ -159,23 +156,12 @@ fn flat_len(model: &PpcaModel, y: &[Vec<f64>]) -> Result<Vec<f64>, PpcaError> {
 fn normal_equations(model: &PpcaModel, y: &[Vec<f64>]) -> Result<(Mat<f64>, Vec<f64>), PpcaError> {
     let flat = flat_len(model, y)?;
     let m = model.components();
-    let w: Vec<Vec<f64>> = model
-        .basis
-        .iter()
-        .map(|b| b.iter().flatten().copied().collect())
-        .collect();
-    let mean: Vec<f64> = model.mean.iter().flatten().copied().collect();
-    let r: Vec<f64> = flat.iter().zip(&mean).map(|(a, b)| a - b).collect();
-    let wtw = Mat::from_fn(m, m, |a, b| {
-        w[a].iter().zip(&w[b]).map(|(x, y)| x * y).sum()
-    });
-    let wtr = w
-        .iter()
-        .map(|c| c.iter().zip(&r).map(|(x, y)| x * y).sum())
-        .collect();
+    let r: Vec<f64> = flat.iter().zip(model.mean()).map(|(a, b)| a - b).collect();
+    let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
+    let wtw = Mat::from_fn(m, m, |a, b| dot(model.basis_fn(a), model.basis_fn(b)));
+    let wtr = (0..m).map(|k| dot(model.basis_fn(k), &r)).collect();
     Ok((wtw, wtr))
 }
-
 fn solve(mut a: Mat<f64>, rhs: Vec<f64>, ridge: f64) -> Vec<f64> {
     let m = rhs.len();
     for k in 0..m {
@@ -214,20 +200,11 @@ pub fn posterior_mean(model: &PpcaModel, y: &[Vec<f64>]) -> Result<Vec<f64>, Ppc
 /// `W χ + b` at the model's points, `χ` the projection of `y`.
 pub fn reconstruct(model: &PpcaModel, y: &[Vec<f64>]) -> Result<Vec<Vec<f64>>, PpcaError> {
     let chi = project(model, y)?;
-    let n = model.points();
-    Ok((0..n)
-        .map(|i| {
-            (0..model.dim)
-                .map(|c| {
-                    model.mean[i][c]
-                        + model
-                            .basis
-                            .iter()
-                            .zip(&chi)
-                            .map(|(w, x)| w[i][c] * x)
-                            .sum::<f64>()
-                })
-                .collect()
-        })
-        .collect())
+    let mut flat = model.mean().to_vec();
+    for (k, x) in chi.iter().enumerate() {
+        for (o, w) in flat.iter_mut().zip(model.basis_fn(k)) {
+            *o += w * x;
+        }
+    }
+    Ok(flat.chunks(model.dim()).map(<[f64]>::to_vec).collect())
 }

@@ -12,7 +12,7 @@ pub mod fit;
 pub mod resample;
 pub mod usecase;
 
-pub use apprentice_contract::PpcaModel;
+pub use apprentice_contract::{PpcaModel, PpcaModelRows};
 pub use error::PpcaError;
 pub use fit::{fit_aligned, posterior_mean, project, reconstruct, Components};
 

@@ -177,7 +177,8 @@ pub const PERCEPTION_ERROR_M: f64 = 0.003;
 /// The model of the tip shifted to the flange (see [`PEG_TIP`]).
 pub fn flange_model(model: &PpcaModel) -> PpcaModel {
     let mut m = model.clone();
-    for p in &mut m.mean {
+    let dim = m.dim();
+    for p in m.mean_mut().chunks_exact_mut(dim) {
         p[2] += PEG_TIP;
     }
     m

@@ -9,7 +9,9 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use apprentice_ppca::{align, fit_aligned, prepare, reconstruct, Components, PpcaModel};
+use apprentice_ppca::{
+    align, fit_aligned, prepare, reconstruct, Components, PpcaModel, PpcaModelRows,
+};
 use serde_json::{json, Value};
 
 const SHAPES: [&str; 6] = ["Angle", "CShape", "GShape", "Sshape", "Worm", "Leaf_1"];
@@ -99,7 +101,7 @@ fn held_out_lasa_demos_reconstruct_as_scikit_learn_pca_does() {
             // The held-out demo goes through the same resampling and is warped onto the mean.
             let held =
                 prepare(&[demos[k].clone(), demos[k].clone()], POINTS).expect("held")[0].clone();
-            let held = align::warp_onto(&held, &model.mean);
+            let held = align::warp_onto(&held, &PpcaModelRows::from(&model).mean);
             let ours = flat(&reconstruct(&model, &held).expect("reconstruct"));
             cases.push(Case {
                 shape,
@@ -136,7 +138,7 @@ fn held_out_lasa_demos_reconstruct_as_scikit_learn_pca_does() {
                 serde_json::from_value(s["reconstruction"].clone()).expect("reconstruction");
             let e_ours = rms(&c.ours, &c.held);
             let e_sk = rms(&theirs, &c.held);
-            let e_mean = rms(&flat(&c.model.mean), &c.held);
+            let e_mean = rms(c.model.mean(), &c.held);
             // Same subspace, same projection: the errors agree to rounding.
             assert!(
                 (e_ours - e_sk).abs() <= 1e-9 * e_sk.max(1.0),

@@ -26,9 +26,9 @@ fn hand_computed_three_demos_of_two_points() {
     assert!((m.eigenvalues[0] - l1).abs() < 1e-12, "{:?}", m.eigenvalues);
     assert!((m.eigenvalues[1] - l2).abs() < 1e-12, "{:?}", m.eigenvalues);
     assert!((m.sigma2 - l2).abs() < 1e-12);
-    assert_eq!(m.mean, rows(&[&[1.0], &[1.0 / 3.0]]));
+    assert_eq!(m.mean(), &[1.0, 1.0 / 3.0]);
     // |W|² = λ1 - σ², along the top eigenvector of S.
-    let w = [m.basis[0][0][0], m.basis[0][1][0]];
+    let w = [m.basis_point(0, 0)[0], m.basis_point(0, 1)[0]];
     let norm2 = w[0] * w[0] + w[1] * w[1];
     assert!((norm2 - (l1 - l2)).abs() < 1e-12);
     // S w = λ1 w.
@@ -139,13 +139,13 @@ fn recovers_a_known_two_dimensional_latent_subspace_and_the_noise_variance() {
     let demos = synthetic(k, n, noise, 7);
     let m = fit_aligned("syn", &demos, Components::Fixed(2)).unwrap();
     let truth: Vec<Vec<f64>> = shapes(n).iter().map(|p| flat(p)).collect();
-    let got: Vec<Vec<f64>> = m.basis.iter().map(|p| flat(p)).collect();
+    let got: Vec<Vec<f64>> = (0..2).map(|k| m.basis_fn(k).to_vec()).collect();
     let angle = subspace_angle(&truth, &got);
     // Sampling error alone gives about σ √D / (|0.5 φ2| √N) = 0.01 · 7.7 / (0.2 · 20) ≈ 0.02 rad.
     assert!(angle < 0.05, "largest principal angle {angle} rad");
     // Only one direction cannot span both: the second is missed entirely.
     let one = fit_aligned("syn", &demos, Components::Fixed(1)).unwrap();
-    let got1: Vec<Vec<f64>> = vec![flat(&one.basis[0]), flat(&shapes(n)[1])];
+    let got1: Vec<Vec<f64>> = vec![one.basis_fn(0).to_vec(), flat(&shapes(n)[1])];
     assert!(subspace_angle(&truth, &got1) < 0.05);
     assert!(
         one.sigma2 > 5.0 * m.sigma2,

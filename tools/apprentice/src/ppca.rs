@@ -351,7 +351,7 @@ pub fn summary(m: &apprentice_contract::PpcaModel) -> String {
         m.name,
         m.demos,
         m.points(),
-        m.dim,
+        m.dim(),
         m.components(),
         100.0 * m.explained_variance,
         m.sigma2,

@@ -103,7 +103,7 @@ impl Panel {
 
 /// The RGB pixels and size of the plot.
 pub fn render(m: &PpcaModel) -> (usize, usize, Vec<u8>) {
-    let h = TOP + ROW_H * m.dim + 20;
+    let h = TOP + ROW_H * m.dim() + 20;
     let mut c = Canvas {
         w: W,
         h,
@@ -122,7 +122,7 @@ pub fn render(m: &PpcaModel) -> (usize, usize, Vec<u8>) {
     );
     let samples = 200;
     let ss: Vec<f64> = (0..=samples).map(|k| k as f64 / samples as f64).collect();
-    for d in 0..m.dim {
+    for d in 0..m.dim() {
         let top = (TOP + d * ROW_H) as f64;
         let mean: Vec<f64> = ss.iter().map(|&s| m.mean_at(s)[d]).collect();
         let sd: Vec<f64> = ss.iter().map(|&s| m.variance_at(s)[d].sqrt()).collect();

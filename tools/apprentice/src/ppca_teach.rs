@@ -345,7 +345,8 @@ pub fn run(n: usize, seed: u64) -> anyhow::Result<Teach> {
         .ok_or_else(|| anyhow::anyhow!("the recorded path has no length"))?;
     let hand_rs = apprentice_ppca::resample::by_arc_length(&hand_demo, n_rs)
         .ok_or_else(|| anyhow::anyhow!("the hand's demonstration has no length"))?;
-    let mean_rs = apprentice_ppca::resample::by_arc_length(&before.mean, n_rs)
+    let before_mean: Vec<Vec<f64>> = before.mean_points().map(<[f64]>::to_vec).collect();
+    let mean_rs = apprentice_ppca::resample::by_arc_length(&before_mean, n_rs)
         .ok_or_else(|| anyhow::anyhow!("the model's mean has no length"))?;
     let end = recorded.last().cloned().unwrap_or_default();
     demos.push(recorded.clone());
