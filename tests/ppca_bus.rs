@@ -1,27 +1,39 @@
 //! Issue 16, one use-case run over the bus: a PPCA model (5 demonstrations of seed 1's
-//! human-like generator, `apprentice_ppca::usecase`) bent to a hole it was not shown, run by the
-//! executor's reactive mode (`[[ppca]]`, the Table I task) on the simulated iiwa14, simulator and
-//! executor separate processes on udpm in a private namespace.
+//! human-like generator, `apprentice_ppca::usecase`, learned by `apprentice ppca learn`) bent to a
+//! hole it was not shown, planned by `apprentice ppca plan` and run by the executor's reactive mode
+//! (`[[ppca]]`, the Table I task) on the simulated iiwa14: simulator, executor and the two CLI runs
+//! separate processes on udpm in a private namespace.
 //!
-//! The plan ([`apprentice_executor::reactive::ppca_plan`]) carries the model and the target in
-//! its report (`PlanReport::ppca`) and the controller's predicted motion as knots; the approval
-//! names the plan's digest, which covers the model and the target: an approval with the digest
-//! of the same plan bent to another hole is refused and runs nothing. Success as the paper
-//! defines it, on the executed tip path (the flange's frame 10 cm along its z axis, where the
-//! peg's tip is in the in-process experiment) from the robot states on the bus: it enters the
-//! cylinder h = 6 cm, r = 2 cm above the hole through its top face; the plan ends DONE.
+//! `apprentice ppca plan` takes the hole's plate from OBJECT_POSES and the robot's configuration
+//! from ROBOT_STATE, makes the plan with the executor's prediction (the controller's predicted
+//! motion as knots, the model and the target in `PlanReport::ppca`) and publishes it on PLAN. The
+//! OBJECT_POSES messages are this test's (perception's message, the plate at the hole as seen with
+//! the use case's 3 mm perception error; the `ppca_insert` scene's plate carries no tags, so
+//! apprentice-perception does not run here). Without the plate on OBJECT_POSES the CLI fails
+//! naming it and publishes nothing. The approval names the plan's digest, which covers the model
+//! and the target: an approval with the digest of the same plan bent to another hole is refused
+//! and runs nothing. Success as the paper defines it, on the executed tip path (the flange's frame
+//! 10 cm along its z axis, where the peg's tip is in the in-process experiment) from the robot
+//! states on the bus: it enters the cylinder h = 6 cm, r = 2 cm above the hole through its top
+//! face; the plan ends DONE.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use apprentice_contract::{AxisLock, AxisRelation, PpcaPlan};
-use apprentice_executor::reactive::{ppca_plan, ReactiveConfig};
+use apprentice_contract::{AxisLock, AxisRelation, PpcaPlan, SkillModel};
 use apprentice_lcm::Lcm;
-use apprentice_lcmtypes::apprentice::{exec_status_t, plan_approval_t, plan_t};
+use apprentice_lcmtypes::apprentice::{
+    exec_status_t, kb_submit_task_t, object_pose_t, object_poses_t, plan_approval_t, plan_t,
+    request_header_t,
+};
 use apprentice_lcmtypes::bot_core::robot_state_t;
 use apprentice_lcmtypes::channels;
 use apprentice_ppca::usecase::{self, enters_through_top, P3, PEG_TIP, TABLE_Z};
 use apprentice_robot::nalgebra::{UnitQuaternion, Vector3};
 use apprentice_robot::Robot;
-use apprentice_tests::{approval, isolated, spawn_service, wait_heartbeats, ChildGuard};
+use apprentice_tests::{
+    approval, isolated, run_apprentice, spawn_service, wait_heartbeats, ChildGuard,
+};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 const URL: &str = "udpm://239.255.76.67:7667?ttl=0";
@@ -167,17 +179,40 @@ fn a_ppca_plan_runs_over_the_bus_into_the_cylinder_of_a_hole_it_was_not_shown() 
     }
     let t_test = Instant::now();
     let robot = Robot::load("iiwa14").unwrap();
-    // The model: 5 demonstrations of seed 1, of the tip; the flange follows it 10 cm higher.
+    // The model: 5 demonstrations of seed 1, of the tip, learned by `apprentice ppca learn`.
     let (targets, demos, _) = usecase::scenario(SEED, DEMOS);
-    let model = apprentice_ppca::learn(
-        "transfer-5",
-        &demos,
-        &apprentice_ppca::LearnConfig {
-            components: apprentice_ppca::Components::ExplainedVariance(0.99),
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let dir = std::env::temp_dir().join(format!("apprentice-ppca-bus-{}", std::process::id()));
+    let demo_dir = dir.join("transfer-5");
+    std::fs::create_dir_all(&demo_dir).unwrap();
+    for (i, d) in demos.iter().enumerate() {
+        std::fs::write(
+            demo_dir.join(format!("demo{i}.json")),
+            serde_json::json!({ "points": d }).to_string(),
+        )
+        .unwrap();
+    }
+    let model_path = dir.join("transfer-5.json");
+    let (dp, mp) = (demo_dir.to_str().unwrap(), model_path.to_str().unwrap());
+    let r = run_apprentice(
+        None,
+        &[
+            "ppca",
+            "learn",
+            "--demos",
+            dp,
+            "--out",
+            mp,
+            "--explained",
+            "0.99",
+        ],
+        None,
+    );
+    assert!(r.ok, "{}", r.stderr);
+    let model = SkillModel::from_json(&std::fs::read_to_string(&model_path).unwrap())
+        .unwrap()
+        .into_ppca()
+        .unwrap();
+    assert_eq!((model.name.as_str(), model.demos), ("transfer-5", DEMOS));
     let hole = targets[TARGET];
     let seen = usecase::perceived(SEED, TARGET, hole);
     let mut start = [0.0; 3];
@@ -193,12 +228,30 @@ fn a_ppca_plan_runs_over_the_bus_into_the_cylinder_of_a_hole_it_was_not_shown() 
         relation: AxisRelation::Parallel,
         tolerance_rad: 0.02,
     };
+    // What the plan must carry: the flange's model (the tip's raised 10 cm) and the perceived
+    // hole's mouth raised as much.
     let pp = PpcaPlan {
         effector: "flange".into(),
         model: usecase::flange_model(&model),
         target: [seen[0], seen[1], TABLE_Z + PEG_TIP],
         axis_lock: Some(axis_down),
     };
+    let plan_args = [
+        "ppca",
+        "plan",
+        "--model",
+        mp,
+        "--target-object",
+        "plate",
+        "--target-offset",
+        "0,0,0.025",
+        "--tip",
+        "0.10",
+        "--axis-down",
+        "--plan-id",
+        "ppca-transfer",
+        "--json",
+    ];
 
     let lcm = Lcm::new(URL).unwrap();
     let mut sim = spawn(
@@ -218,7 +271,43 @@ fn a_ppca_plan_runs_over_the_bus_into_the_cylinder_of_a_hole_it_was_not_shown() 
         "apprentice-executor",
         &["--robot", "iiwa14", "--mode", "reactive"],
     );
-    wait_heartbeats(&lcm, &["sim", "executor"]);
+    let store = dir.join("kb");
+    let mut kb = spawn(
+        "apprentice-kb",
+        &["--store", store.to_str().unwrap(), "--robot", "iiwa14"],
+    );
+    wait_heartbeats(&lcm, &["sim", "executor", "kb"]);
+    // The model stored in the KB (KB_TASK_SUBMIT, as `apprentice cclfd run --submit` does; sent
+    // again every 0.5 s until answered, a datagram can be lost).
+    let stored = lcm.subscribe_on(channels::KB_TASK_MODEL, 16).unwrap();
+    let errors = lcm.subscribe_on(channels::ERROR_REPLY, 16).unwrap();
+    let submit = kb_submit_task_t {
+        header: request_header_t {
+            utime: 0,
+            request_id: "submit-transfer-5".into(),
+            sender: "test".into(),
+            timeout_us: 0,
+        },
+        model_json: std::fs::read_to_string(&model_path).unwrap(),
+    };
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let m = loop {
+        assert!(
+            Instant::now() < deadline,
+            "no answer from the KB to the submit"
+        );
+        lcm.publish_on(channels::KB_TASK_SUBMIT, &submit).unwrap();
+        if let Ok(m) = stored.recv_timeout(Duration::from_millis(500)) {
+            break m.msg;
+        }
+        if let Ok(e) = errors.recv_timeout(Duration::ZERO) {
+            panic!("the KB refused the model: {}", e.msg.message);
+        }
+    };
+    assert_eq!(
+        (m.request_id.as_str(), m.name.as_str()),
+        ("submit-transfer-5", "transfer-5")
+    );
 
     // To the demonstrations' mean start, the tool pointing down (a joint-space plan).
     let q_now = newest_q(&lcm, &robot);
@@ -229,10 +318,86 @@ fn a_ppca_plan_runs_over_the_bus_into_the_cylinder_of_a_hole_it_was_not_shown() 
     let (st, _) = approve_and_wait(&lcm, &to_start, &approval(&to_start), 30);
     assert_eq!(st.state, exec_status_t::STATE_DONE, "{}", st.detail);
 
-    // The PPCA plan from where the robot is: the controller's predicted motion as knots.
+    // Named errors, nothing published: no plate on OBJECT_POSES (the model from its file), a KB
+    // entry the KB does not have, a tip offset without the axis lock that makes it exact.
+    let plans = lcm.subscribe_on(channels::PLAN, 16).unwrap();
+    let mut no_plate: Vec<&str> = plan_args.to_vec();
+    no_plate.extend(["--timeout", "1"]);
+    let r = run_apprentice(None, &no_plate, None);
+    assert!(!r.ok, "{}", r.stdout);
+    assert!(
+        r.stderr
+            .contains("no pose of 'plate' on OBJECT_POSES (not stale) within 1 s"),
+        "{}",
+        r.stderr
+    );
+    let mut unknown: Vec<&str> = plan_args.to_vec();
+    unknown.splice(2..4, ["--kb-entry", "nonesuch"]);
+    unknown.extend(["--timeout", "1"]);
+    let r = run_apprentice(None, &unknown, None);
+    assert!(!r.ok, "{}", r.stdout);
+    assert!(
+        r.stderr.contains("the KB refused task 'nonesuch'"),
+        "{}",
+        r.stderr
+    );
+    let loose: Vec<&str> = plan_args
+        .iter()
+        .copied()
+        .filter(|a| *a != "--axis-down")
+        .collect();
+    let r = run_apprentice(None, &loose, None);
+    assert!(!r.ok, "{}", r.stdout);
+    assert!(
+        r.stderr.contains("--tip 0.1: needs --axis-down"),
+        "{}",
+        r.stderr
+    );
+    assert!(plans.recv_timeout(Duration::from_millis(300)).is_err());
+
+    // The plate as perceived (its box centre 25 mm below the top face), at 10 Hz as perception
+    // publishes; a stale peg beside it is not used.
+    let stop = Arc::new(AtomicBool::new(false));
+    let perception = {
+        let stop = stop.clone();
+        let lcm = Lcm::new(URL).unwrap();
+        std::thread::spawn(move || {
+            let obj = |name: &str, p: [f64; 3], stale: bool| object_pose_t {
+                name: name.into(),
+                position: p.to_vec(),
+                orientation: vec![1.0, 0.0, 0.0, 0.0],
+                stale,
+                ..Default::default()
+            };
+            while !stop.load(Ordering::Relaxed) {
+                let msg = object_poses_t {
+                    frame: "base".into(),
+                    nobjects: 2,
+                    objects: vec![
+                        obj("plate", [seen[0], seen[1], TABLE_Z - 0.025], false),
+                        obj("peg", [0.45, -0.40, 0.25], true),
+                    ],
+                    ..Default::default()
+                };
+                lcm.publish_on(channels::OBJECT_POSES, &msg).unwrap();
+                std::thread::sleep(Duration::from_millis(100));
+            }
+        })
+    };
+    // The PPCA plan from where the robot is, made and published by `apprentice ppca plan`.
     let q_start = newest_q(&lcm, &robot);
-    let cfg = ReactiveConfig::default();
-    let plan = ppca_plan(&robot, &cfg, "ppca-transfer", &q_start, &pp, 0.1, 30.0).unwrap();
+    let mut from_kb: Vec<&str> = plan_args.to_vec();
+    from_kb.splice(2..4, ["--kb-entry", "transfer-5"]);
+    let r = run_apprentice(None, &from_kb, None);
+    assert!(r.ok, "{}", r.stderr);
+    let out: serde_json::Value = serde_json::from_str(r.stdout.trim()).unwrap();
+    let plan = plans.recv_timeout(Duration::from_secs(2)).unwrap().msg;
+    stop.store(true, Ordering::Relaxed);
+    perception.join().unwrap();
+    assert_eq!(plan.plan_id, "ppca-transfer");
+    let d1 = apprentice_service::plan_digest(&plan).unwrap();
+    assert_eq!(out["digest"].as_str(), Some(d1.as_str()));
+    assert_eq!(out["knots"].as_i64(), Some(i64::from(plan.num_knots)));
     let duration = *plan.t.last().unwrap();
     let preview: Vec<P3> = plan
         .q
@@ -247,7 +412,21 @@ fn a_ppca_plan_runs_over_the_bus_into_the_cylinder_of_a_hole_it_was_not_shown() 
         .collect();
     assert!(enters_through_top(&preview, hole), "preview {preview:?}");
     let report: apprentice_contract::PlanReport = serde_json::from_str(&plan.report_json).unwrap();
-    assert_eq!(report.ppca.as_ref(), Some(&pp));
+    let got = report.ppca.clone().unwrap();
+    assert_eq!(
+        (&got.effector, &got.model, &got.axis_lock),
+        (&pp.effector, &pp.model, &pp.axis_lock)
+    );
+    // (the plate's centre + 0.025 + 0.10: to rounding)
+    for (a, b) in got.target.iter().zip(&pp.target) {
+        assert!(
+            (a - b).abs() < 1e-12,
+            "target {:?} vs {:?}",
+            got.target,
+            pp.target
+        );
+    }
+    let pp = got;
 
     // The same plan bent to another hole (5 cm away) has another digest: approving the held
     // plan with it is refused, nothing moves.
@@ -259,13 +438,8 @@ fn a_ppca_plan_runs_over_the_bus_into_the_cylinder_of_a_hole_it_was_not_shown() 
         ..report.clone()
     })
     .unwrap();
-    let (d1, d2) = (
-        apprentice_service::plan_digest(&plan).unwrap(),
-        apprentice_service::plan_digest(&other).unwrap(),
-    );
+    let d2 = apprentice_service::plan_digest(&other).unwrap();
     assert_ne!(d1, d2);
-    lcm.publish_on(channels::PLAN, &plan).unwrap();
-    std::thread::sleep(Duration::from_millis(200));
     let (st, _) = approve_and_wait(&lcm, &plan, &approval(&other), 10);
     assert_eq!(st.state, exec_status_t::STATE_REFUSED, "{}", st.detail);
     assert!(
@@ -403,5 +577,7 @@ fn a_ppca_plan_runs_over_the_bus_into_the_cylinder_of_a_hole_it_was_not_shown() 
         t_test.elapsed().as_secs_f64()
     );
     ex.terminate(10).unwrap();
+    kb.terminate(10);
     sim.terminate(10);
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -233,14 +233,15 @@ impl PpcaModel {
         if dim == 0 {
             return Err("dim: must be >= 1".into());
         }
-        if mean.len() % dim != 0 {
+        if !mean.len().is_multiple_of(dim) {
             return Err(format!(
                 "mean: {} values is not a whole number of points of dim {dim}",
                 mean.len()
             ));
         }
         let n = mean.len() / dim;
-        if (n == 0 && !basis.is_empty()) || (n > 0 && basis.len() % mean.len() != 0) {
+        // (a multiple of 0 is 0 only: no basis values without a mean)
+        if !basis.len().is_multiple_of(mean.len()) {
             return Err(format!(
                 "basis: {} values is not a whole number of functions of {} values",
                 basis.len(),

@@ -176,10 +176,16 @@ pub const PERCEPTION_ERROR_M: f64 = 0.003;
 
 /// The model of the tip shifted to the flange (see [`PEG_TIP`]).
 pub fn flange_model(model: &PpcaModel) -> PpcaModel {
+    shifted_up(model, PEG_TIP)
+}
+
+/// `model` (3-D points) with its mean raised by `dz` along z: a tool tip's model as the model of
+/// the frame `dz` above it on a tool pointing straight down.
+pub fn shifted_up(model: &PpcaModel, dz: f64) -> PpcaModel {
     let mut m = model.clone();
     let dim = m.dim();
     for p in m.mean_mut().chunks_exact_mut(dim) {
-        p[2] += PEG_TIP;
+        p[2] += dz;
     }
     m
 }

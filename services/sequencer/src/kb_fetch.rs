@@ -40,6 +40,24 @@ pub fn fetch_task_model(
     timeout: Duration,
     resend: Duration,
 ) -> Result<TaskModel, KbFetchError> {
+    let model = fetch_skill_model(lcm, task, sender, clock, timeout, resend)?;
+    let family = model.family().to_string();
+    model.into_clearn().map_err(|_| KbFetchError::NotClearn {
+        task: task.into(),
+        family,
+    })
+}
+
+/// Fetch skill model `task` of any family from the KB on `lcm` (`apprentice ppca plan
+/// --kb-entry` takes a `ppca` one).
+pub fn fetch_skill_model(
+    lcm: &Lcm,
+    task: &str,
+    sender: &str,
+    clock: &dyn Clock,
+    timeout: Duration,
+    resend: Duration,
+) -> Result<SkillModel, KbFetchError> {
     let bus = |e: apprentice_lcm::LcmError| KbFetchError::Bus(e.to_string());
     let models = lcm.subscribe_on(channels::KB_TASK_MODEL, 16).map_err(bus)?;
     let errors = lcm.subscribe_on(channels::ERROR_REPLY, 64).map_err(bus)?;
@@ -63,16 +81,11 @@ pub fn fetch_task_model(
         }
         match models.recv_timeout(Duration::from_millis(50)) {
             Ok(m) if sent.contains(&m.msg.request_id) => {
-                let model = SkillModel::from_json(&m.msg.model_json).map_err(|e| {
+                return SkillModel::from_json(&m.msg.model_json).map_err(|e| {
                     KbFetchError::BadModel {
                         task: task.into(),
                         message: e.to_string(),
                     }
-                })?;
-                let family = model.family().to_string();
-                return model.into_clearn().map_err(|_| KbFetchError::NotClearn {
-                    task: task.into(),
-                    family,
                 });
             }
             Ok(_) | Err(RecvError::Timeout) => {}

@@ -21,6 +21,7 @@ mod perceive;
 mod plan;
 mod ppca;
 mod ppca_experiment;
+mod ppca_plan;
 mod ppca_plot;
 mod ppca_teach;
 mod replay;

@@ -2,6 +2,8 @@
 //!
 //! - `learn --demos DIR --out MODEL.json`: every `*.json` file of DIR (in name order), each
 //!   `{"points": [[x, y, z], ...]}`, -> a `SkillModel` of family `ppca`;
+//! - `plan --model MODEL.json|--kb-entry NAME --target-object OBJ`: a PPCA plan to a perceived
+//!   object published on PLAN (`crate::ppca_plan`);
 //! - `show MODEL [--png PLOT.png]`: the model's summary, and a plot of `b(s)` with the model's
 //!   ±2 standard deviations and the basis functions `W(s)`, per coordinate.
 use std::path::{Path, PathBuf};
@@ -82,6 +84,9 @@ enum PpcaCommand {
         #[arg(long)]
         demo_out: Option<PathBuf>,
     },
+    /// Make a PPCA plan to a perceived object (OBJECT_POSES) from the robot's state and publish
+    /// it on PLAN for the operator to approve (the executor's reactive mode runs it).
+    Plan(crate::ppca_plan::PlanArgs),
     /// Print a model's summary and plot its mean, variance and basis functions as a PNG.
     Show {
         model: PathBuf,
@@ -180,6 +185,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             println!("wrote {}", out.display());
             Ok(())
         }
+        PpcaCommand::Plan(a) => crate::ppca_plan::run(a),
         PpcaCommand::Experiment {
             demos,
             seed,
