@@ -647,6 +647,18 @@ pub fn ppca_task(
     Ok(task)
 }
 
+/// The coordinates a PPCA plan of the effector at `frame` moves: its chain without the
+/// gripper's fingers (model indices).
+pub fn ppca_joints(robot: &Robot, frame: apprentice_robot::FrameId) -> Vec<usize> {
+    let fingers = robot.gripper_dofs();
+    robot
+        .model
+        .chain_dofs(frame)
+        .into_iter()
+        .filter(|d| !fingers.contains(d))
+        .collect()
+}
+
 /// A PPCA plan from the full configuration `start` (model coordinates): the controller's
 /// predicted motion as knots, what the operator previews and approves. The same task as the
 /// reactive mode runs ([`ppca_task`]) is ticked at `cfg.rate_hz` on a perfectly tracking robot
@@ -672,13 +684,7 @@ pub fn ppca_plan(
             robot.model.dof_count()
         ));
     }
-    let fingers = robot.gripper_dofs();
-    let joints: Vec<usize> = robot
-        .model
-        .chain_dofs(e.frame)
-        .into_iter()
-        .filter(|d| !fingers.contains(d))
-        .collect();
+    let joints = ppca_joints(robot, e.frame);
     let dofs = robot.model.dofs();
     let names: Vec<String> = joints.iter().map(|&d| dofs[d].name.clone()).collect();
     let mut ctl = Controller::new(robot, ppca_task(cfg, pp, names.clone())?).map_err(err)?;

@@ -1,7 +1,7 @@
 //! `apprentice ppca experiment`: the generalisation experiment of the paper's Table II, in
 //! process: iiwa14 in the simulator (lock step, 200 Hz, scene `ppca_insert`, contact model on)
-//! carrying a peg, driven by the controller with the model inside its QP (`[[ppca]]`, the
-//! Table I task file) to the hole as perceived (3 mm error); success measured on the executed
+//! carrying a peg, driven by the controller with the model inside its QP (the executor's
+//! `reactive::ppca_task`: `[[ppca]]`, the Table I task file) to the hole as perceived (3 mm error); success measured on the executed
 //! tip path; then, for every path that reached its cylinder, the insertion by force
 //! ([`insertion_task`]: 100 N down the axis, compliant across, into the plate's chamfered blind
 //! hole). `--kinematic` keeps the earlier version (the model's path bent alone).
@@ -9,6 +9,7 @@
 //! The cell, the demonstration generator, the targets and the success test are in
 //! `apprentice_ppca::usecase` (shared with the run over the bus, `tests/ppca_bus.rs`).
 
+use anyhow::Context;
 use apprentice_control::ppca::PpcaReference;
 use apprentice_control::{Controller, Outcome, TaskConfig};
 use apprentice_lcmtypes::apprentice::joint_command_t;
@@ -65,6 +66,8 @@ pub fn insertion_task() -> anyhow::Result<TaskConfig> {
     Ok(task)
 }
 
+/// The tool pointing down: the flange's z axis parallel to the base's -z within 0.02 rad (a hard
+/// axis lock; the yaw free). Also `apprentice ppca plan --axis-down`'s.
 pub(crate) fn axis_down() -> apprentice_control::task::AxisLockConfig {
     apprentice_control::task::AxisLockConfig {
         effector: "flange".into(),
@@ -238,14 +241,35 @@ impl Cell {
         perceived: [f64; 2],
     ) -> anyhow::Result<RunResult> {
         self.prepare(hole)?;
-        // Table I, with the tool's axis (not its whole orientation) held down: a hard axis
-        // lock leaves the yaw free, which the sweep from the pick area (y = -0.4) to the
-        // rectangle needs (a fixed yaw drives the wrist into its joint limit half-way).
-        let mut task = apprentice_control::ppca::default_task(flange_model(model))?;
-        task.orientation.clear();
-        task.axis_lock.push(axis_down());
+        // The task the executor's reactive mode runs for a PPCA plan
+        // (`apprentice_executor::reactive::ppca_task`, its default configuration): Table I, with
+        // the tool's axis (not its whole orientation) held down: a hard axis lock leaves the yaw
+        // free, which the sweep from the pick area (y = -0.4) to the rectangle needs (a fixed
+        // yaw drives the wrist into its joint limit half-way).
+        let pp = apprentice_contract::PpcaPlan {
+            effector: "flange".into(),
+            model: flange_model(model),
+            target: [perceived[0], perceived[1], TABLE_Z + PEG_TIP],
+            axis_lock: Some(axis_down().constraint),
+        };
+        let frame = self
+            .robot
+            .end_effector("flange")
+            .context("iiwa14 has no flange")?
+            .frame;
+        let dofs = self.robot.model.dofs();
+        let joints = apprentice_executor::reactive::ppca_joints(&self.robot, frame)
+            .into_iter()
+            .map(|d| dofs[d].name.clone())
+            .collect();
+        let task = apprentice_executor::reactive::ppca_task(
+            &apprentice_executor::reactive::ReactiveConfig::default(),
+            &pp,
+            joints,
+        )
+        .map_err(anyhow::Error::msg)?;
         let mut ctl = Controller::new(&self.robot, task)?;
-        ctl.inputs.ppca_targets[0] = Some([perceived[0], perceived[1], TABLE_Z + PEG_TIP]);
+        ctl.inputs.ppca_targets[0] = Some(pp.target);
         // The controller's velocities are integrated into the commanded setpoint (as the
         // executor's reactive mode does), never into the measured (deflected) joints.
         let mut cmd = self.q0.clone();

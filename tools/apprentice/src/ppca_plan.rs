@@ -16,7 +16,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use apprentice_contract::{AxisLock, AxisRelation, PpcaModel, PpcaPlan};
+use apprentice_contract::{PpcaModel, PpcaPlan};
 use apprentice_executor::reactive::{ppca_plan, ReactiveConfig};
 use apprentice_lcm::Lcm;
 use apprentice_lcmtypes::channels;
@@ -83,16 +83,6 @@ pub struct PlanArgs {
     /// One JSON object instead of the text.
     #[arg(long)]
     json: bool,
-}
-
-/// The tool pointing down: the effector's z axis parallel to the base's -z (0.02 rad).
-pub fn axis_down() -> AxisLock {
-    AxisLock {
-        effector_axis: [0.0, 0.0, 1.0],
-        frame_axis: [0.0, 0.0, -1.0],
-        relation: AxisRelation::Parallel,
-        tolerance_rad: 0.02,
-    }
 }
 
 fn model_of(a: &PlanArgs, lcm: &Lcm) -> anyhow::Result<PpcaModel> {
@@ -212,7 +202,9 @@ pub fn run(a: PlanArgs) -> anyhow::Result<()> {
         effector: a.effector.clone(),
         model: apprentice_ppca::usecase::shifted_up(&model, a.tip),
         target: [at.x, at.y, at.z + a.tip],
-        axis_lock: a.axis_down.then(axis_down),
+        axis_lock: a
+            .axis_down
+            .then(|| crate::ppca_experiment::axis_down().constraint),
     };
     let id = a.plan_id.clone().unwrap_or_else(|| {
         let ms = std::time::SystemTime::now()
