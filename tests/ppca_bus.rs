@@ -277,8 +277,8 @@ fn a_ppca_plan_runs_over_the_bus_into_the_cylinder_of_a_hole_it_was_not_shown() 
         &["--store", store.to_str().unwrap(), "--robot", "iiwa14"],
     );
     wait_heartbeats(&lcm, &["sim", "executor", "kb"]);
-    // The model stored in the KB (KB_TASK_SUBMIT, as `apprentice cclfd run --submit` does; sent
-    // again every 0.5 s until answered, a datagram can be lost).
+    // The model stored in the KB (KB_TASK_SUBMIT, as `apprentice cclfd run --submit` does),
+    // sent once: the KB's heartbeat is OK only after it has subscribed.
     let stored = lcm.subscribe_on(channels::KB_TASK_MODEL, 16).unwrap();
     let errors = lcm.subscribe_on(channels::ERROR_REPLY, 16).unwrap();
     let submit = kb_submit_task_t {
@@ -290,19 +290,13 @@ fn a_ppca_plan_runs_over_the_bus_into_the_cylinder_of_a_hole_it_was_not_shown() 
         },
         model_json: std::fs::read_to_string(&model_path).unwrap(),
     };
-    let deadline = Instant::now() + Duration::from_secs(10);
-    let m = loop {
-        assert!(
-            Instant::now() < deadline,
-            "no answer from the KB to the submit"
-        );
-        lcm.publish_on(channels::KB_TASK_SUBMIT, &submit).unwrap();
-        if let Ok(m) = stored.recv_timeout(Duration::from_millis(500)) {
-            break m.msg;
-        }
-        if let Ok(e) = errors.recv_timeout(Duration::ZERO) {
-            panic!("the KB refused the model: {}", e.msg.message);
-        }
+    lcm.publish_on(channels::KB_TASK_SUBMIT, &submit).unwrap();
+    let m = match stored.recv_timeout(Duration::from_secs(10)) {
+        Ok(m) => m.msg,
+        Err(_) => match errors.recv_timeout(Duration::ZERO) {
+            Ok(e) => panic!("the KB refused the model: {}", e.msg.message),
+            Err(_) => panic!("no answer from the KB to the submit within 10 s"),
+        },
     };
     assert_eq!(
         (m.request_id.as_str(), m.name.as_str()),

@@ -162,7 +162,7 @@ pub fn spawn_service(url: &str, name: &str, args: &[&str]) -> ChildGuard {
     ))
 }
 
-/// Waits (at most 30 s) for a heartbeat of each of `services`, named without `apprentice-`.
+/// Waits (at most 30 s) for an OK heartbeat of each of `services`, named without `apprentice-`.
 pub fn wait_heartbeats(lcm: &apprentice_lcm::Lcm, services: &[&str]) {
     use std::time::{Duration, Instant};
     let beats = lcm
@@ -174,7 +174,10 @@ pub fn wait_heartbeats(lcm: &apprentice_lcm::Lcm, services: &[&str]) {
         assert!(Instant::now() < deadline, "heartbeats seen: {seen:?}");
         if let Ok(m) = beats.recv_timeout(Duration::from_millis(100)) {
             let s = m.msg.service.trim_start_matches("apprentice-").to_string();
-            if services.contains(&s.as_str()) {
+            // OK, not just alive: a service says OK once it has subscribed (a request sent on
+            // a STARTING heartbeat can go unheard).
+            let ok = m.msg.state == apprentice_lcmtypes::apprentice::heartbeat_t::STATE_OK;
+            if ok && services.contains(&s.as_str()) {
                 seen.insert(s);
             }
         }

@@ -50,10 +50,8 @@ fn real_main() -> anyhow::Result<()> {
     let workers = args
         .workers
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    stats.set_state(
-        heartbeat_t::STATE_OK,
-        format!("robot {}, {workers} workers", robot.name),
-    );
+    // OK once `run` has subscribed to PLAN_REQUEST.
+    stats.set_state(heartbeat_t::STATE_STARTING, "subscribing");
     let _hb = Heartbeat::start(lcm.clone(), SERVICE, stats.clone(), clock.clone());
     let service = Arc::new(
         PlannerService::new(Arc::new(robot), clock, args.max_budget_s)

@@ -13,7 +13,7 @@ use std::sync::{Arc, Condvar, Mutex};
 use std::time::{Duration, Instant};
 
 use apprentice_lcm::{Lcm, LcmError};
-use apprentice_lcmtypes::apprentice::{error_reply_t, plan_request_t, plan_t};
+use apprentice_lcmtypes::apprentice::{error_reply_t, heartbeat_t, plan_request_t, plan_t};
 use apprentice_lcmtypes::channels;
 use apprentice_robot::Robot;
 use apprentice_service::{error_reply, Clock, ServiceStats, Shutdown};
@@ -211,6 +211,11 @@ pub fn run(
     workers: usize,
 ) -> Result<(), LcmError> {
     let sub = lcm.subscribe_on(channels::PLAN_REQUEST, 256)?;
+    // OK only now: a peer that waits for an OK heartbeat knows its requests are heard.
+    stats.set_state(
+        heartbeat_t::STATE_OK,
+        format!("robot {}, {} workers", service.robot.name, workers.max(1)),
+    );
     let queue = Arc::new((Mutex::new(Queue::default()), Condvar::new()));
     let mut handles = Vec::new();
     for w in 0..workers.max(1) {

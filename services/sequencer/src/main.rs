@@ -2,6 +2,7 @@
 //! (from a file, or fetched by name from the running apprentice-kb).
 use anyhow::{bail, Context};
 use apprentice_contract::{SkillModel, TaskModel};
+use apprentice_lcmtypes::apprentice::heartbeat_t;
 use apprentice_robot::Robot;
 use apprentice_sequencer::kb_fetch::fetch_task_model;
 use apprentice_sequencer::service::{run, PoseSource};
@@ -88,6 +89,9 @@ fn real_main() -> anyhow::Result<()> {
     // (heartbeat from the start: fetching the model from the KB may take a while)
     let stats = Arc::new(ServiceStats::default());
     // named as `apprentice up` names it (its heartbeat watch)
+    // STARTING until its loop has subscribed (`service::run`): a peer that waits for OK knows
+    // its messages are heard.
+    stats.set_state(heartbeat_t::STATE_STARTING, "loading the task model");
     let _hb = Heartbeat::start(lcm.clone(), "sequencer", stats.clone(), clock.clone());
     let model: TaskModel = match (&args.model, args.kb) {
         (Some(_), true) => bail!("--model and --kb: give one"),

@@ -3,7 +3,7 @@
 use crate::{Output, Sequencer};
 use apprentice_contract::{Pose, Quat};
 use apprentice_lcm::Lcm;
-use apprentice_lcmtypes::apprentice::{object_poses_t, sim_scene_state_t};
+use apprentice_lcmtypes::apprentice::{heartbeat_t, object_poses_t, sim_scene_state_t};
 use apprentice_lcmtypes::channels;
 use apprentice_service::{Clock, ServiceStats, Shutdown};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
@@ -152,6 +152,7 @@ pub fn run(
     let errors = lcm.subscribe_on(channels::ERROR_REPLY, 16)?;
     let exec = lcm.subscribe_on(channels::EXEC_STATUS, 64)?;
     let commands = lcm.subscribe_on(channels::SEQUENCER_COMMAND, 16)?;
+    stats.set_state(heartbeat_t::STATE_OK, "running");
     let required = seq.required_objects();
     while !shutdown.requested() {
         // 5 ms of the clock's time (a simulation at 5x: 1 ms of wall time), so that the line
