@@ -117,6 +117,10 @@ pub struct TickReport {
     pub iterations: u32,
     /// Wall time of the QP solve alone (data update + Clarabel), s.
     pub solve_time_s: f64,
+    /// Clarabel solvers set up since the controller was made: 1 from the first tick on (one
+    /// solver kept, its data updated in place), one more per tick whose rows left the recorded
+    /// sparsity pattern.
+    pub solver_setups: u32,
 }
 
 /// What the controller reads besides `q` each tick.
@@ -816,6 +820,7 @@ impl Controller {
             self.lines[lat.path] = line;
         }
         self.report.iterations = self.qp.iterations;
+        self.report.solver_setups = self.qp.setups;
         self.report.active_hard.clear();
         for (k, h) in self.hard_rows.iter().enumerate() {
             if self.qp.z[self.qp.neq + k] > 1e-6 {
@@ -1312,8 +1317,8 @@ impl Rows<'_> {
         if self.declare {
             self.qp.declare(r, c);
         } else if !self.qp.is_declared(r, c) {
-            self.bad = Some(format!("entry ({r}, {c}) outside the recorded pattern"));
-            return;
+            // A structure change: the solve sets Clarabel up again (counted).
+            self.qp.widen(r, c);
         }
         let n = self.qp.n;
         self.qp.a[r * n + c] = v;
@@ -1341,5 +1346,132 @@ impl Rows<'_> {
                 + ang.z * col[5];
             self.set(r, c, v);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+    use super::*;
+
+    const DT: f64 = 0.005;
+
+    /// iiwa14: a 10 cm path down a line tube (second-order cone) with the orientation held, a
+    /// workspace box and a compliant translation; a 20 N side push from tick 50 to 100 (into the
+    /// tube wall).
+    fn setup() -> (Robot, Vec<f64>, Controller) {
+        let robot = Robot::load("iiwa14").unwrap();
+        let q = robot.nominal.clone();
+        let mut state = robot.model.new_state();
+        robot.model.forward_kinematics(&q, &mut state).unwrap();
+        let f = robot.end_effector("flange").unwrap().frame;
+        let p = state.pose(f).unwrap().translation;
+        let v = |v: Vector3<f64>| format!("[{}, {}, {}]", v.x, v.y, v.z);
+        let b = p + Vector3::new(0.0, 0.0, -0.1);
+        let toml = format!(
+            r#"
+[[path]]
+effector = "flange"
+waypoints = [{p}, {b}]
+max_speed_mps = 0.08
+max_accel_mps2 = 0.4
+weight = 1.0
+[[orientation]]
+effector = "flange"
+[[admittance]]
+effector = "flange"
+directions = []
+force_n = []
+gain_mps_per_n = 0.001
+compliance_mps_per_n = 0.002
+compliance_weight = 1.0
+[[workspace]]
+effector = "flange"
+min = {lo}
+max = {hi}
+[[line_tube]]
+effector = "flange"
+start = {p}
+end = {b}
+[line_tube.constraint]
+lateral_tolerance_m = 0.005
+"#,
+            p = v(p),
+            b = v(b),
+            lo = v(p - Vector3::new(0.3, 0.3, 0.3)),
+            hi = v(p + Vector3::new(0.3, 0.3, 0.3)),
+        );
+        let task = TaskConfig::from_toml_str(&toml).unwrap();
+        let ctl = Controller::new(&robot, task).unwrap();
+        (robot, q, ctl)
+    }
+
+    fn step(ctl: &mut Controller, q: &mut [f64], k: usize) {
+        let push = if (50..100).contains(&k) { 20.0 } else { 0.0 };
+        ctl.inputs.wrench[0] = [push, 0.0, 0.0, 0.0, 0.0, 0.0];
+        assert_eq!(ctl.tick(q, DT).unwrap(), Outcome::Move);
+        for (qi, v) in q.iter_mut().zip(&ctl.report().qdot) {
+            *qi += v * DT;
+        }
+    }
+
+    fn max_diff(a: &[f64], b: &[f64]) -> f64 {
+        assert_eq!(a.len(), b.len());
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn the_kept_solver_matches_a_fresh_one_on_every_tick() {
+        let (_robot, mut q, mut ctl) = setup();
+        assert_eq!(ctl.qp_size().3, 1, "the tube's cone is in the QP");
+        let mut worst = 0.0f64;
+        let mut active_tube = 0;
+        for k in 0..300 {
+            step(&mut ctl, &mut q, k);
+            let kept = ctl.qp.x.clone();
+            let (fresh, iters) = ctl.qp.solve_fresh().unwrap();
+            worst = worst.max(max_diff(&kept, &fresh));
+            assert_eq!(ctl.report().iterations, iters, "tick {k}: iterations");
+            assert_eq!(ctl.report().solver_setups, 1, "tick {k}: one solver kept");
+            active_tube += usize::from(ctl.report().active_hard.contains(&(HardKind::Tube, 0)));
+        }
+        assert!(worst <= 1e-9, "kept and fresh solutions {worst} apart");
+        assert!(active_tube > 0, "the push never reached the tube wall");
+        // The run did something: the path advanced.
+        assert!(ctl.progress(0).unwrap() > 0.05);
+    }
+
+    #[test]
+    fn a_row_leaving_the_pattern_sets_the_solver_up_again_and_is_counted() {
+        let (_robot, mut q, mut ctl) = setup();
+        let (_, _, mut twin) = setup();
+        let mut q_twin = q.clone();
+        for k in 0..20 {
+            step(&mut ctl, &mut q, k);
+            step(&mut twin, &mut q_twin, k);
+        }
+        assert_eq!(ctl.report().solver_setups, 1);
+        // The first path row's first entry leaves the recorded pattern: the next fill writes
+        // it again, a structure change.
+        let c = ctl.qp.first_declared(0).unwrap();
+        ctl.qp.forget(0, c);
+        step(&mut ctl, &mut q, 20);
+        step(&mut twin, &mut q_twin, 20);
+        assert_eq!(ctl.report().solver_setups, 2, "one more setup");
+        assert_eq!(twin.report().solver_setups, 1);
+        assert!(ctl.qp.is_declared(0, c), "the pattern has the entry again");
+        let d = max_diff(&ctl.report().qdot, &twin.report().qdot);
+        assert!(d <= 1e-9, "rebuilt and kept solvers {d} apart");
+        for k in 21..40 {
+            step(&mut ctl, &mut q, k);
+        }
+        assert_eq!(
+            ctl.report().solver_setups,
+            2,
+            "no setup while the pattern holds"
+        );
     }
 }

@@ -10,8 +10,18 @@
 //! `P` is diagonal and constant (regularisation and slack weights). `A` is filled per tick into a
 //! dense row-major buffer; the sparsity pattern (which entries a row may ever touch) is recorded
 //! once, so every tick hands Clarabel the same structure through its data-update calls and the
-//! KKT system's symbolic factorisation is reused. Clarabel 0.11 has no warm start (no API sets the
-//! initial iterate), so each tick starts its interior-point iterations afresh.
+//! KKT system's symbolic factorisation is reused: one solver lives across ticks. A tick that
+//! writes an entry outside the pattern widens it and sets the solver up again (counted in
+//! [`Qp::setups`], reported per tick). Clarabel 0.11 has no warm start (no API sets the initial
+//! iterate), so each tick starts its interior-point iterations afresh.
+//!
+//! Settings: Clarabel's defaults (tolerances 1e-8) except presolve, equilibration and the
+//! dropping of explicit zeros (all off, as the data-update API requires) and iterative
+//! refinement of the KKT solves (off: on the benchmark's QPs it took a third of the solve time
+//! and moved the solution by at most 2.5e-7; the termination test is on the true residuals,
+//! so the tolerances hold either way). Tolerances 1e-6 (the peers') were measured and not
+//! taken: one iteration fewer, but the solution 9e-4 away (the duality gap is a loose test
+//! when the objective is ~1e-5). See the crate README.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
@@ -52,8 +62,12 @@ pub(crate) struct Qp {
     colptr: Vec<usize>,
     rowval: Vec<usize>,
     cones: Vec<SupportedConeT<f64>>,
-    max_iter: u32,
+    settings: DefaultSettings<f64>,
     solver: Option<DefaultSolver<f64>>,
+    /// The pattern grew during this tick's fill (the solver is set up again).
+    widened: bool,
+    /// Clarabel solvers set up so far (1 after the first tick while the pattern holds).
+    pub setups: u32,
     pub x: Vec<f64>,
     pub z: Vec<f64>,
     pub iterations: u32,
@@ -100,8 +114,18 @@ impl Qp {
             colptr: Vec::new(),
             rowval: Vec::new(),
             cones,
-            max_iter,
+            settings: DefaultSettings {
+                verbose: false,
+                presolve_enable: false,
+                equilibrate_enable: false,
+                input_sparse_dropzeros: false,
+                iterative_refinement_enable: false,
+                max_iter,
+                ..DefaultSettings::default()
+            },
             solver: None,
+            widened: false,
+            setups: 0,
             x: vec![0.0; n],
             z: vec![0.0; m],
             iterations: 0,
@@ -119,6 +143,13 @@ impl Qp {
 
     pub fn is_declared(&self, r: usize, c: usize) -> bool {
         self.mask[r * self.n + c]
+    }
+
+    /// Adds entry (r, c) to a frozen pattern: the next solve freezes the wider pattern and sets
+    /// Clarabel up again.
+    pub fn widen(&mut self, r: usize, c: usize) {
+        self.mask[r * self.n + c] = true;
+        self.widened = true;
     }
 
     /// Freezes the pattern after the declaring pass.
@@ -139,6 +170,7 @@ impl Qp {
         }
         self.nz = vec![0.0; self.pattern.len()];
         self.solver = None;
+        self.widened = false;
     }
 
     /// Clears `A` and `b` before a tick's fill.
@@ -147,10 +179,64 @@ impl Qp {
         self.b.fill(0.0);
     }
 
-    pub fn solve(&mut self) -> Result<(), SolveFailure> {
+    /// A new Clarabel solver on the current data (pattern, values, settings).
+    fn setup(&self) -> Result<DefaultSolver<f64>, SolveFailure> {
+        let pm = CscMatrix::new(
+            self.n,
+            self.n,
+            (0..=self.n).collect(),
+            (0..self.n).collect(),
+            self.p_diag.clone(),
+        );
+        let am = CscMatrix::new(
+            self.rows(),
+            self.n,
+            self.colptr.clone(),
+            self.rowval.clone(),
+            self.nz.clone(),
+        );
+        DefaultSolver::new(
+            &pm,
+            &self.q,
+            &am,
+            &self.b,
+            &self.cones,
+            self.settings.clone(),
+        )
+        .map_err(|e| SolveFailure {
+            status: format!("setup: {e}"),
+        })
+    }
+
+    /// Solves the current data with a solver set up for it alone (what [`Qp::solve`] must
+    /// match): the solution and the iteration count.
+    #[cfg(test)]
+    pub fn solve_fresh(&mut self) -> Result<(Vec<f64>, u32), SolveFailure> {
+        self.gather();
+        let mut s = self.setup()?;
+        s.solve();
+        match s.solution.status {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => {
+                Ok((s.solution.x.clone(), s.solution.iterations))
+            }
+            other => Err(SolveFailure {
+                status: format!("{other:?}"),
+            }),
+        }
+    }
+
+    /// The pattern's values from the dense buffer.
+    fn gather(&mut self) {
         for (v, &k) in self.nz.iter_mut().zip(&self.pattern) {
             *v = self.a[k];
         }
+    }
+
+    pub fn solve(&mut self) -> Result<(), SolveFailure> {
+        if self.widened {
+            self.freeze();
+        }
+        self.gather();
         match self.solver.as_mut() {
             Some(s) => {
                 s.update_A(&self.nz).map_err(|e| SolveFailure {
@@ -161,33 +247,8 @@ impl Qp {
                 })?;
             }
             None => {
-                let pm = CscMatrix::new(
-                    self.n,
-                    self.n,
-                    (0..=self.n).collect(),
-                    (0..self.n).collect(),
-                    self.p_diag.clone(),
-                );
-                let am = CscMatrix::new(
-                    self.rows(),
-                    self.n,
-                    self.colptr.clone(),
-                    self.rowval.clone(),
-                    self.nz.clone(),
-                );
-                let settings = DefaultSettings {
-                    verbose: false,
-                    presolve_enable: false,
-                    equilibrate_enable: false,
-                    input_sparse_dropzeros: false,
-                    max_iter: self.max_iter,
-                    ..DefaultSettings::default()
-                };
-                let s = DefaultSolver::new(&pm, &self.q, &am, &self.b, &self.cones, settings)
-                    .map_err(|e| SolveFailure {
-                        status: format!("setup: {e}"),
-                    })?;
-                self.solver = Some(s);
+                self.solver = Some(self.setup()?);
+                self.setups += 1;
             }
         }
         let Some(s) = self.solver.as_mut() else {
@@ -223,5 +284,19 @@ impl Qp {
             soc_count: self.nsoc,
             x: self.x.clone(),
         }
+    }
+}
+
+#[cfg(test)]
+impl Qp {
+    /// Drops entry (r, c) from the declared pattern but not from the live solver: the next
+    /// fill that writes it is a structure change.
+    pub fn forget(&mut self, r: usize, c: usize) {
+        self.mask[r * self.n + c] = false;
+    }
+
+    /// The first declared entry of row `r`.
+    pub fn first_declared(&self, r: usize) -> Option<usize> {
+        (0..self.n).find(|&c| self.mask[r * self.n + c])
     }
 }

@@ -30,7 +30,7 @@ pub struct ControlArgs {
     /// Solves per exported QP for each peer.
     #[arg(long, default_value_t = 3)]
     repeat: usize,
-    /// Peers' absolute tolerance (Clarabel keeps its defaults, 1e-8).
+    /// Peers' absolute tolerance (Clarabel keeps its 1e-8: see services/control/README.md).
     #[arg(long, default_value_t = 1e-6)]
     eps: f64,
     /// Python virtualenv with qpsolvers, osqp and proxsuite (tools/python/requirements-bench.txt).
@@ -139,6 +139,7 @@ struct Run {
     tick_s: Vec<f64>,
     solve_s: Vec<f64>,
     iterations: Vec<u32>,
+    setups: u32,
     snapshots: Vec<QpSnapshot>,
     path_end_m: f64,
 }
@@ -170,6 +171,7 @@ fn run_robot(name: &str, effectors: &[&str], joints: &str, a: &ControlArgs) -> a
         tick_s: Vec::with_capacity(a.ticks),
         solve_s: Vec::with_capacity(a.ticks),
         iterations: Vec::with_capacity(a.ticks),
+        setups: 0,
         snapshots: Vec::new(),
         path_end_m: 0.0,
     };
@@ -186,6 +188,7 @@ fn run_robot(name: &str, effectors: &[&str], joints: &str, a: &ControlArgs) -> a
         let rep = ctl.report();
         run.solve_s.push(rep.solve_time_s);
         run.iterations.push(rep.iterations);
+        run.setups = rep.solver_setups;
         for (qi, v) in q.iter_mut().zip(&rep.qdot) {
             *qi += v * dt;
         }
@@ -257,7 +260,7 @@ pub fn run(a: ControlArgs) -> anyhow::Result<()> {
                     "tick_max_s": pct(&r.tick_s, 100.0),
                     "solve_p50_s": pct(&r.solve_s, 50.0), "solve_p99_s": pct(&r.solve_s, 99.0),
                     "iterations_p50": pct(&r.iterations.iter().map(|&i| f64::from(i)).collect::<Vec<_>>(), 50.0),
-                    "path_end_error_m": r.path_end_m,
+                    "path_end_error_m": r.path_end_m, "solver_setups": r.setups,
                     "exported": r.snapshots.len(),
                     "qpsolvers": p.qpsolvers, "osqp": p.osqp, "proxsuite": p.proxsuite,
                     "peers": [peer("qpsolvers+osqp", &p.qpsolvers_osqp),
@@ -276,7 +279,8 @@ pub fn run(a: ControlArgs) -> anyhow::Result<()> {
     if let Some(p) = results.first() {
         println!(
             "controller tick, 200 Hz closed loop, {} ticks per robot; peers on every {}-th tick's QP x {} \
-             (qpsolvers {}, osqp {}, proxsuite {}; eps {:e}; Clarabel 0.11.1 defaults)",
+             (qpsolvers {}, osqp {}, proxsuite {}; eps {:e}; Clarabel 0.11.1: tolerances 1e-8, \
+             iterative refinement off)",
             a.ticks, a.every, a.repeat, p.qpsolvers, p.osqp, p.proxsuite, a.eps
         );
     }
@@ -345,7 +349,7 @@ pub fn run(a: ControlArgs) -> anyhow::Result<()> {
             );
         }
         println!(
-            "{:<9} tick max {}, Clarabel iterations p50 {}, path end error {:.2e} m",
+            "{:<9} tick max {}, Clarabel iterations p50 {} (solver setups {}), path end error {:.2e} m",
             "",
             us(pct(&r.tick_s, 100.0)),
             pct(
@@ -355,6 +359,7 @@ pub fn run(a: ControlArgs) -> anyhow::Result<()> {
                     .collect::<Vec<_>>(),
                 50.0
             ),
+            r.setups,
             r.path_end_m
         );
     }
