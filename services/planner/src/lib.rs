@@ -30,6 +30,7 @@ pub mod geom;
 mod layout;
 mod problem;
 mod qp;
+mod reach;
 pub mod service;
 mod sqp;
 mod validate;

@@ -70,6 +70,8 @@ pub(crate) struct Problem<'r> {
     needs_com: bool,
     /// Collision avoidance, when the request asks for it.
     pub collision: Option<CollisionTerm>,
+    /// Position targets certified out of reach before any solve ([`crate::reach`]).
+    pub unreachable: Vec<ResidualEntry>,
 }
 
 impl<'r> Problem<'r> {
@@ -92,6 +94,7 @@ impl<'r> Problem<'r> {
             .collect();
         let cost = Cost::eq1(&layout, &checked.nominal, &req.weights, checked.dt);
         let collision = CollisionTerm::new(robot, req)?;
+        let unreachable = crate::reach::unreachable(robot, req, &checked)?;
         let m = &robot.model;
         let (lo, hi) = limits::with_margin(
             m.lower_limits(),
@@ -118,6 +121,7 @@ impl<'r> Problem<'r> {
             hi,
             vmax: robot.velocity_limits().to_vec(),
             collision,
+            unreachable,
         })
     }
 

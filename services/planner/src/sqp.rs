@@ -243,7 +243,9 @@ fn seed(prob: &Problem, i: usize, rng: &mut ChaCha8Rng) -> Vec<f64> {
 pub fn plan(robot: &Robot, req: &PlanRequest, clock: &dyn Stopwatch) -> Result<Plan, PlanError> {
     let margin = req.options.joint_limit_margin;
     let first = plan_once(robot, req, clock)?;
-    if margin == 0.0 || first.status.is_solved() {
+    // Out of reach by the bound: the joint limits play no part in it.
+    let certified = first.report.starts == 0;
+    if margin == 0.0 || first.status.is_solved() || certified {
         return Ok(first);
     }
     // Without the margin (a goal that needs a joint near its limit, e.g. the door pulled open
@@ -262,10 +264,49 @@ pub fn plan(robot: &Robot, req: &PlanRequest, clock: &dyn Stopwatch) -> Result<P
     Ok(second)
 }
 
+/// The answer to a request with a target out of reach ([`crate::reach`]): no start runs; the
+/// trajectory stays at the start, whose residuals are the report's; `Infeasible` names the
+/// targets, each with the distance it is at least missed by and why.
+fn unreachable(
+    robot: &Robot,
+    req: &PlanRequest,
+    prob: &Problem,
+    ws: &mut Workspace,
+) -> Result<Plan, PlanError> {
+    let x = seed(prob, 0, &mut ChaCha8Rng::seed_from_u64(req.options.seed));
+    let Evaluation {
+        report: residuals,
+        cost_rows,
+        ..
+    } = prob.evaluate(&x, ws, true)?;
+    Ok(Plan {
+        status: Status::Infeasible {
+            violated: prob.unreachable.clone(),
+        },
+        joint_names: robot.model.dofs().iter().map(|d| d.name.clone()).collect(),
+        q: prob.layout.trajectory(&x),
+        t: (0..prob.layout.knots).map(|k| k as f64 * prob.dt).collect(),
+        report: Report {
+            max_position_m: residuals.iter().map(|r| r.position_m).fold(0.0, f64::max),
+            max_rotation_rad: residuals.iter().map(|r| r.rotation_rad).fold(0.0, f64::max),
+            cost: prob.cost.value(&x, &cost_rows),
+            residuals,
+            starts: 0,
+            qp_solves: 0,
+            penalty_raises: 0,
+            seed: req.options.seed,
+            history: Vec::new(),
+        },
+    })
+}
+
 /// [`plan`] with the request's joint-limit margin as it is.
 fn plan_once(robot: &Robot, req: &PlanRequest, clock: &dyn Stopwatch) -> Result<Plan, PlanError> {
     let prob = Problem::new(robot, req)?;
     let mut ws = Workspace::new(robot);
+    if !prob.unreachable.is_empty() {
+        return unreachable(robot, req, &prob, &mut ws);
+    }
     let mut rng = ChaCha8Rng::seed_from_u64(req.options.seed);
     let mut ctr = Counters {
         qp_solves: 0,

@@ -18,29 +18,81 @@ fn request(constraints: Vec<Constraint>) -> PlanRequest {
     req
 }
 
+/// Out of reach by the reach bound: `Infeasible` before any subproblem (no start, no QP), the
+/// trajectory left at the start, the target named with how far it is missed at least and why.
 #[test]
-fn target_out_of_reach_names_the_pose_target() {
+fn target_out_of_reach_is_certified_before_any_solve() {
     let r = Robot::load("iiwa14").unwrap();
     let far = Pose::from_parts(Vector3::new(2.0, 0.0, 0.5), UnitQuaternion::identity());
-    let req = request(vec![Constraint::PoseTarget(PoseTarget {
+    let mut req = request(vec![Constraint::PoseTarget(PoseTarget {
         pose: far,
         position_tolerance_m: 0.001,
         orientation_tolerance_rad: None,
     })]);
+    req.options.max_starts = 3;
     let p = plan(&r, &req, &NoClock).unwrap();
     let Status::Infeasible { violated } = &p.status else {
         panic!("{:?}", p.status)
     };
+    assert_eq!(violated.len(), 1, "{violated:?}");
     assert_eq!(violated[0].constraint, "pose_target");
     assert_eq!(violated[0].target_frame, "goal:flange");
     assert_eq!(violated[0].knot, 1);
-    // The arm reaches about 0.82 m from the shoulder at z = 0.36: over a metre short.
+    // 2.005 m from the shoulder (0, 0, 0.36), which the flange never leaves by more than the
+    // sum of the offsets below it (0.2045 + 0.2155 + 0.1845 + 0.2155 + 0.081 + 0.045 m).
+    let from_shoulder = (2.0f64.powi(2) + 0.14f64.powi(2)).sqrt();
+    let reach = 0.2045 + 0.2155 + 0.1845 + 0.2155 + 0.081 + 0.045;
     assert!(
-        violated[0].position_m > 0.9 && violated[0].position_m < 1.3,
+        (violated[0].position_m - (from_shoulder - reach - 0.001)).abs() < 1e-9,
         "{:?}",
         violated[0]
     );
-    assert!(p.report.penalty_raises >= 4);
+    assert_eq!(
+        violated[0].detail,
+        format!(
+            "unreachable: target {from_shoulder:.3} m from iiwa_joint_2 (tolerance 0.001 m), the chain reaches {reach:.3} m from it"
+        )
+    );
+    assert_eq!(
+        (p.report.starts, p.report.qp_solves, p.report.penalty_raises),
+        (0, 0, 0)
+    );
+    assert!(p.q.iter().all(|q| *q == req.start));
+    // The report's residuals are the start's: the target 1.3+ m away there.
+    let at_start = p
+        .report
+        .residuals
+        .iter()
+        .find(|e| e.constraint == "pose_target")
+        .unwrap();
+    assert!(at_start.position_m > 1.3, "{at_start:?}");
+}
+
+/// A target the stretched-out arm just reaches is exactly at the bound (every offset in one
+/// line): not certified, and the solver reaches it.
+#[test]
+fn target_at_the_edge_of_reach_still_solves() {
+    let r = Robot::load("iiwa14").unwrap();
+    let m = &r.model;
+    let mut q = vec![0.0; 7];
+    q[1] = 1.3;
+    let mut st = m.new_state();
+    m.forward_kinematics(&q, &mut st).unwrap();
+    let ee = m.frame_id("iiwa_link_ee").unwrap();
+    let p_ee = st.pose(ee).unwrap().translation;
+    let shoulder = Vector3::new(0.0, 0.0, 0.36);
+    let reach = 0.2045 + 0.2155 + 0.1845 + 0.2155 + 0.081 + 0.045;
+    assert!(((p_ee - shoulder).norm() - reach).abs() < 1e-9);
+    let req = request(vec![Constraint::PoseTarget(PoseTarget {
+        pose: Pose::from_parts(p_ee, UnitQuaternion::identity()),
+        position_tolerance_m: 0.001,
+        orientation_tolerance_rad: None,
+    })]);
+    let p = plan(&r, &req, &NoClock).unwrap();
+    assert_eq!(p.status, Status::Solved, "{:?}", p.report.history.last());
+    assert_eq!(p.report.starts, 1);
+    assert!(p.report.qp_solves < 60, "{}", p.report.qp_solves);
+    assert!(p.report.max_position_m <= 1e-6);
 }
 
 #[test]

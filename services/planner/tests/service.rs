@@ -113,18 +113,21 @@ fn plans_and_error_replies_over_memq() {
     assert_eq!(stats.errors.load(std::sync::atomic::Ordering::Relaxed), 3);
 }
 
-/// A request that keeps one worker busy for a while: a target 2 m away (infeasible, 40 starts,
-/// every penalty raise tried).
+/// A request that keeps one worker busy for a while: two axis locks 90° apart (infeasible, 40
+/// starts, every penalty raise tried; an out-of-reach target would not do, the reach bound
+/// answers it before any start).
 fn blocker() -> String {
-    use apprentice_contract::constraints::{Constraint, PoseTarget};
-    use apprentice_contract::Pose;
-    use apprentice_robot::nalgebra::{UnitQuaternion, Vector3};
+    use apprentice_contract::constraints::{AxisLock, AxisRelation, Constraint};
+    let lock = |axis: [f64; 3]| {
+        Constraint::AxisLock(AxisLock {
+            effector_axis: [1.0, 0.0, 0.0],
+            frame_axis: axis,
+            relation: AxisRelation::Parallel,
+            tolerance_rad: 0.01,
+        })
+    };
     let mut req = support::request("pose_targets", 9);
-    req.effectors[0].constraints = vec![Constraint::PoseTarget(PoseTarget {
-        pose: Pose::from_parts(Vector3::new(2.0, 0.0, 0.5), UnitQuaternion::identity()),
-        position_tolerance_m: 0.001,
-        orientation_tolerance_rad: None,
-    })];
+    req.effectors[0].constraints = vec![lock([0.0, 0.0, -1.0]), lock([1.0, 0.0, 0.0])];
     // many starts, each infeasible: hundreds of milliseconds at least, capped by the budget
     req.options.max_starts = 40;
     req.options.time_budget_s = 3.0;

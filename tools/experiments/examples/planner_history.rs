@@ -1,5 +1,6 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
-//! Prints the SQP history of one generated problem: `cargo run -p apprentice-experiments --example planner_history -- pose 3`.
+//! Prints the SQP history of one generated problem: `cargo run -p apprentice-experiments --example planner_history -- pose 3 [SEED]`
+//! (SEED: of the problem set's RNG; planner-bench's are 101-104 for pose, axis, line, atlas).
 use apprentice_experiments::problem_sets::{self, seeded_rng};
 use apprentice_planner::plan;
 use apprentice_robot::Robot;
@@ -10,12 +11,13 @@ fn main() {
     let idx: usize = args.get(2).map_or(0, |s| s.parse().unwrap());
     let robot_name = if set == "atlas" { "atlas" } else { "iiwa14" };
     let r = Robot::load(robot_name).unwrap();
-    let mut rng = seeded_rng(match set {
+    let seed = args.get(3).map(|s| s.parse().unwrap());
+    let mut rng = seeded_rng(seed.unwrap_or(match set {
         "pose" => 1,
         "axis" => 2,
         "line" => 3,
         _ => 4,
-    });
+    }));
     let reqs = match set {
         "pose" => problem_sets::pose_targets(&r, idx + 1, &mut rng),
         "axis" => problem_sets::axis_targets(&r, idx + 1, &mut rng),

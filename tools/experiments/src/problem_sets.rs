@@ -8,6 +8,7 @@
 //!   limits on, goal pose at the last knot.
 //! - [`atlas_hand_targets`]: Atlas right-hand position, both feet fixed, centre of mass in the
 //!   support polygon shrunk by 2 cm, 2 knots.
+//! - [`unreachable_targets`]: iiwa14 pose targets out of reach (every one infeasible), 2 knots.
 
 use apprentice_contract::constraints::{
     AxisLock, AxisRelation, Constraint, FrameRef, GoalFrame, Gripper, MoveInLine, PoseTarget,
@@ -269,6 +270,44 @@ pub fn line_segments(
             },
         });
         r.effectors.push(e);
+        out.push(r);
+    }
+    Ok(out)
+}
+
+/// Pose targets of the iiwa14 flange out of its reach: 1.4-2.5 m from the shoulder (the arm reaches
+/// about 0.82 m from it), in a random direction and orientation. Every one is infeasible; the
+/// bench times how fast each solver says so.
+pub fn unreachable_targets(
+    robot: &Robot,
+    count: usize,
+    rng: &mut ChaCha8Rng,
+) -> Result<Vec<PlanRequest>, PlanError> {
+    let shoulder = Vector3::new(0.0, 0.0, 0.36);
+    let mut out = Vec::new();
+    while out.len() < count {
+        let dir = Vector3::new(
+            rng.gen_range(-1.0..1.0),
+            rng.gen_range(-1.0..1.0),
+            rng.gen_range(-1.0..1.0),
+        );
+        if dir.norm() < 0.1 || dir.norm() > 1.0 {
+            continue;
+        }
+        let p = shoulder + dir.normalize() * rng.gen_range(1.4..2.5);
+        let rot = random_config(robot, rng);
+        let target = Pose::from_parts(p, pose_of(robot, FLANGE, &rot)?.rotation());
+        let mut r = base_request(robot, robot.nominal.clone(), 2);
+        r.effectors.push(effector(
+            "flange",
+            FLANGE,
+            vec![Constraint::PoseTarget(PoseTarget {
+                pose: target,
+                position_tolerance_m: POSITION_TOL_M,
+                orientation_tolerance_rad: Some(ANGLE_TOL_RAD),
+            })],
+            target,
+        ));
         out.push(r);
     }
     Ok(out)

@@ -1,10 +1,13 @@
 //! `cargo run --release -p apprentice-experiments --bin planner-bench [-- OUT_DIR]`: writes the problem
 //! sets to OUT_DIR/problems.json once, solves them here and in Drake (tools/bench/planner_drake.py,
 //! SNOPT and IPOPT, run with .venv/bin/python in the same run) and prints median, p90, success
-//! count and max violation per set, with ratios.
+//! count and max violation per set, with ratios. `--ours-only` skips Drake; `--detail` prints
+//! each problem's time, status, starts, QP solves and penalty raises to stderr. The set
+//! `unreachable` has only infeasible targets: there "solved" counts the problems correctly
+//! reported infeasible (ours: `Infeasible`; Drake: the solver reports no success).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use apprentice_contract::PlanRequest;
+use apprentice_contract::{PlanRequest, Status};
 use apprentice_experiments::problem_sets::{self, seeded_rng};
 use apprentice_planner::plan;
 use apprentice_robot::Robot;
@@ -17,8 +20,13 @@ fn stats(mut t: Vec<f64>) -> (f64, f64) {
 }
 
 fn main() {
-    let out = std::env::args()
-        .nth(1)
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let flag = |f: &str| args.iter().any(|a| a == f);
+    let (ours_only, detail) = (flag("--ours-only"), flag("--detail"));
+    let out = args
+        .iter()
+        .find(|a| !a.starts_with("--"))
+        .cloned()
         .unwrap_or_else(|| "target/planner-bench".into());
     std::fs::create_dir_all(&out).unwrap();
     let iiwa = Robot::load("iiwa14").unwrap();
@@ -44,10 +52,16 @@ fn main() {
             &atlas,
             problem_sets::atlas_hand_targets(&atlas, 10, &mut seeded_rng(104)).unwrap(),
         ),
+        (
+            "unreachable",
+            &iiwa,
+            problem_sets::unreachable_targets(&iiwa, 10, &mut seeded_rng(105)).unwrap(),
+        ),
     ];
     let json = serde_json::json!({
         "sets": sets.iter().map(|(n, r, p)| serde_json::json!({
             "name": n, "robot": r.name, "urdf": r.urdf_path, "problems": p,
+            "expect_infeasible": *n == "unreachable",
         })).collect::<Vec<_>>()
     });
     let path = format!("{out}/problems.json");
@@ -57,10 +71,27 @@ fn main() {
     for (name, robot, probs) in &sets {
         let _ = plan(robot, &probs[0], &Instant::now());
         let (mut times, mut ok, mut viol) = (Vec::new(), 0, 0.0f64);
-        for p in probs {
+        let infeasible_set = *name == "unreachable";
+        for (i, p) in probs.iter().enumerate() {
             let t0 = Instant::now();
             let r = plan(robot, p, &t0).unwrap();
-            times.push(t0.elapsed().as_secs_f64() * 1e3);
+            let ms = t0.elapsed().as_secs_f64() * 1e3;
+            times.push(ms);
+            if detail {
+                eprintln!(
+                    "{name} {i:2}: {ms:8.2} ms status {} starts {} QPs {} raises {}",
+                    r.status.code(),
+                    r.report.starts,
+                    r.report.qp_solves,
+                    r.report.penalty_raises
+                );
+            }
+            if infeasible_set {
+                if matches!(r.status, Status::Infeasible { .. }) {
+                    ok += 1;
+                }
+                continue;
+            }
             if r.status.is_solved() {
                 ok += 1;
             }
@@ -72,7 +103,9 @@ fn main() {
         ours.push((name.to_string(), med, p90, ok, probs.len(), viol));
     }
     let py = std::path::Path::new(".venv/bin/python");
-    let drake: serde_json::Value = if py.exists() {
+    let drake: serde_json::Value = if ours_only {
+        serde_json::Value::Null
+    } else if py.exists() {
         let o = std::process::Command::new(py)
             .args(["tools/bench/planner_drake.py", &path])
             .output()
