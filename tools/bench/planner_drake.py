@@ -1,7 +1,9 @@
 """Drake peer of `planner-bench`: solves the planner's problem sets (problems.json) with Drake's
 InverseKinematics constraints (PositionConstraint, OrientationConstraint,
 AngleBetweenVectorsConstraint) and the eq. 1 cost, with SNOPT and with IPOPT, and prints JSON
-{set: {solver: {median_ms, p90_ms, solved, max_violation}}} on stdout. Violations are measured
+{set: {solver: {median_ms, p90_ms, solved, max_violation}}} on stdout (a set with
+"expect_infeasible": "solved" counts the problems the solver reports no success on). IPOPT runs
+with the tolerances of IPOPT_OPTIONS. Violations are measured
 with the planner's metrics (distance beyond tolerance, angle beyond tolerance) by Drake's FK.
 The atlas set is skipped (its rpy floating base has no direct counterpart in Drake's quaternion
 floating joint here)."""
@@ -40,6 +42,12 @@ def build(urdf, line=None):
 
 def angle(a, b):
     return float(np.arccos(np.clip(np.dot(a, b) / np.linalg.norm(a) / np.linalg.norm(b), -1, 1)))
+
+# IPOPT's defaults stop at constr_viol_tol 1e-4 and relax every bound by bound_relax_factor
+# 1e-8 (relative): OrientationConstraint is a bound on trace(R), where 3e-8 is ~3e-6 rad at the
+# 5e-3 rad tolerance, so its answers ended 2-3e-6 rad over the 1e-6 bar. Tightened so that the
+# bar measures the solver, not its options.
+IPOPT_OPTIONS = {"constr_viol_tol": 1e-9, "acceptable_constr_viol_tol": 1e-9, "bound_relax_factor": 1e-12}
 
 def solve(plant, ctx, req, solver):
     n = plant.num_positions()
@@ -101,6 +109,9 @@ def solve(plant, ctx, req, solver):
                     checks.append(("rot", k, R0, tol))
                 checks.append(("line", k, (s, f), L["constraint"]["lateral_tolerance_m"]))
     opts = SolverOptions()
+    if solver.solver_id() == IpoptSolver.id():
+        for k, v in IPOPT_OPTIONS.items():
+            opts.SetOption(IpoptSolver.id(), k, v)
     t0 = time.perf_counter()
     res = solver.Solve(prog, None, opts)
     ms = (time.perf_counter() - t0) * 1e3
@@ -132,6 +143,7 @@ def main():
         for name, solver in [("snopt", SnoptSolver()), ("ipopt", IpoptSolver())]:
             if not solver.available():
                 continue
+            infeasible = st.get("expect_infeasible", False)
             times, ok, viol = [], 0, 0.0
             for i, req in enumerate(st["problems"]):
                 plant = build(st["urdf"], line_frame(req)); ctx = plant.CreateDefaultContext()
@@ -139,7 +151,11 @@ def main():
                     ms, s, v = solve(plant, ctx, req, solver)
                 except Exception as e:  # noqa: BLE001
                     print(f"{st['name']} {i}: {e}", file=sys.stderr); continue
-                times.append(ms); ok += int(s and v <= 1e-6); viol = max(viol, v if s else 0.0)
+                times.append(ms)
+                if infeasible:
+                    ok += int(not s)  # correctly reported: no success
+                    continue
+                ok += int(s and v <= 1e-6); viol = max(viol, v if s else 0.0)
             if times:
                 out[st["name"]][name] = {"median_ms": float(np.median(times)), "p90_ms": float(np.percentile(times, 90)), "solved": ok, "max_violation": viol}
     print(json.dumps(out))
