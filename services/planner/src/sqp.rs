@@ -21,9 +21,12 @@ const SHRINK: f64 = 0.3;
 const GROW: f64 = 2.0;
 const MIN_TRUST: f64 = 1e-7;
 const MAX_TRUST: f64 = 1.0;
-const IMPROVE_REL: f64 = 1e-8;
+/// Converged at this penalty: predicted merit decrease below this fraction of the merit. Once
+/// feasible only the cost's last digits remain; while violated the penalty is raised next, so
+/// they are not worth subproblems either (1e-8 there cost 5-8 QPs per raise on the bench's IK
+/// sets, with the same plans).
+const IMPROVE_REL: f64 = 1e-6;
 const IMPROVE_ABS: f64 = 1e-11;
-const IMPROVE_REL_FEASIBLE: f64 = 1e-6;
 
 struct StartResult {
     x: Vec<f64>,
@@ -127,15 +130,8 @@ fn run_start(
                     + quad
                     + mu * pieces.iter().map(|p| p.model_violation(&dx)).sum::<f64>();
                 let predicted = merit - model;
-                // Converged: nothing left to gain at this penalty (loosely once feasible, where
-                // only the cost's last digits remain).
-                let feasible = max_violation(&pieces) <= o.feasibility_tol;
-                let rel = if feasible {
-                    IMPROVE_REL_FEASIBLE
-                } else {
-                    IMPROVE_REL
-                };
-                if predicted < IMPROVE_ABS + rel * merit.abs() {
+                // Converged: nothing left to gain at this penalty.
+                if predicted < IMPROVE_ABS + IMPROVE_REL * merit.abs() {
                     break 'sqp;
                 }
                 let mut xn: Vec<f64> = x.iter().zip(&dx).map(|(a, b)| a + b).collect();
@@ -193,7 +189,9 @@ fn run_start(
         }
         mu *= o.penalty_factor;
         ctr.penalty_raises += 1;
-        delta = delta.max(o.trust_radius * 0.1);
+        // The radius grown while converging (up to 1) overshoots at the new penalty: the
+        // first two or three steps after a raise were rejected. Back to at most the initial.
+        delta = delta.min(o.trust_radius).max(o.trust_radius * 0.1);
     }
 }
 
