@@ -3,7 +3,8 @@ InverseKinematics constraints (PositionConstraint, OrientationConstraint,
 AngleBetweenVectorsConstraint) and the eq. 1 cost, with SNOPT and with IPOPT, and prints JSON
 {set: {solver: {median_ms, p90_ms, solved, max_violation}}} on stdout (a set with
 "expect_infeasible": "solved" counts the problems the solver reports no success on). IPOPT runs
-with the tolerances of IPOPT_OPTIONS. Violations are measured
+with the tolerances of IPOPT_OPTIONS. Optional second argument: solve each problem so many times
+and keep the fastest. Violations are measured
 with the planner's metrics (distance beyond tolerance, angle beyond tolerance) by Drake's FK.
 The atlas set is skipped (its rpy floating base has no direct counterpart in Drake's quaternion
 floating joint here)."""
@@ -49,7 +50,7 @@ def angle(a, b):
 # bar measures the solver, not its options.
 IPOPT_OPTIONS = {"constr_viol_tol": 1e-9, "acceptable_constr_viol_tol": 1e-9, "bound_relax_factor": 1e-12}
 
-def solve(plant, ctx, req, solver):
+def solve(plant, ctx, req, solver, repeat=1):
     n = plant.num_positions()
     K = req["num_knots"]
     dt = req["duration_s"] / (K - 1) if req.get("duration_s") else 1.0
@@ -112,9 +113,11 @@ def solve(plant, ctx, req, solver):
     if solver.solver_id() == IpoptSolver.id():
         for k, v in IPOPT_OPTIONS.items():
             opts.SetOption(IpoptSolver.id(), k, v)
-    t0 = time.perf_counter()
-    res = solver.Solve(prog, None, opts)
-    ms = (time.perf_counter() - t0) * 1e3
+    ms = float("inf")
+    for _ in range(repeat):  # the fastest of `repeat` identical solves (load only adds time)
+        t0 = time.perf_counter()
+        res = solver.Solve(prog, None, opts)
+        ms = min(ms, (time.perf_counter() - t0) * 1e3)
     viol = 0.0
     for kind, k, tgt, tol in checks:
         q = res.GetSolution(Q[k])
@@ -135,6 +138,7 @@ def angle_rot(R, T):
 
 def main():
     data = json.load(open(sys.argv[1]))
+    repeat = int(sys.argv[2]) if len(sys.argv) > 2 else 1
     out = {}
     for st in data["sets"]:
         if st["robot"] != "iiwa14":
@@ -148,7 +152,7 @@ def main():
             for i, req in enumerate(st["problems"]):
                 plant = build(st["urdf"], line_frame(req)); ctx = plant.CreateDefaultContext()
                 try:
-                    ms, s, v = solve(plant, ctx, req, solver)
+                    ms, s, v = solve(plant, ctx, req, solver, repeat)
                 except Exception as e:  # noqa: BLE001
                     print(f"{st['name']} {i}: {e}", file=sys.stderr); continue
                 times.append(ms)

@@ -1,7 +1,9 @@
 //! `cargo run --release -p apprentice-experiments --bin planner-bench [-- OUT_DIR]`: writes the problem
 //! sets to OUT_DIR/problems.json once, solves them here and in Drake (tools/bench/planner_drake.py,
 //! SNOPT and IPOPT, run with .venv/bin/python in the same run) and prints median, p90, success
-//! count and max violation per set, with ratios. `--ours-only` skips Drake; `--detail` prints
+//! count and max violation per set, with ratios. `--repeat N` (default 1) solves every problem N
+//! times on both sides and takes each problem's fastest (a shared machine's load only ever adds
+//! time; the plans are deterministic). `--ours-only` skips Drake; `--detail` prints
 //! each problem's time, status, starts, QP solves and penalty raises to stderr. The set
 //! `unreachable` has only infeasible targets: there "solved" counts the problems correctly
 //! reported infeasible (ours: `Infeasible`; Drake: the solver reports no success).
@@ -23,9 +25,16 @@ fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let flag = |f: &str| args.iter().any(|a| a == f);
     let (ours_only, detail) = (flag("--ours-only"), flag("--detail"));
+    let repeat: usize = args
+        .iter()
+        .position(|a| a == "--repeat")
+        .and_then(|i| args.get(i + 1))
+        .map_or(1, |n| n.parse().expect("--repeat N"));
     let out = args
         .iter()
-        .find(|a| !a.starts_with("--"))
+        .enumerate()
+        .find(|(i, a)| !a.starts_with("--") && (*i == 0 || args[i - 1] != "--repeat"))
+        .map(|(_, a)| a)
         .cloned()
         .unwrap_or_else(|| "target/planner-bench".into());
     std::fs::create_dir_all(&out).unwrap();
@@ -73,9 +82,14 @@ fn main() {
         let (mut times, mut ok, mut viol) = (Vec::new(), 0, 0.0f64);
         let infeasible_set = *name == "unreachable";
         for (i, p) in probs.iter().enumerate() {
-            let t0 = Instant::now();
-            let r = plan(robot, p, &t0).unwrap();
-            let ms = t0.elapsed().as_secs_f64() * 1e3;
+            let mut ms = f64::INFINITY;
+            let mut r = None;
+            for _ in 0..repeat.max(1) {
+                let t0 = Instant::now();
+                r = Some(plan(robot, p, &t0).unwrap());
+                ms = ms.min(t0.elapsed().as_secs_f64() * 1e3);
+            }
+            let r = r.unwrap();
             times.push(ms);
             if detail {
                 eprintln!(
@@ -107,7 +121,7 @@ fn main() {
         serde_json::Value::Null
     } else if py.exists() {
         let o = std::process::Command::new(py)
-            .args(["tools/bench/planner_drake.py", &path])
+            .args(["tools/bench/planner_drake.py", &path, &repeat.to_string()])
             .output()
             .expect("run planner_drake.py");
         if !o.status.success() {
@@ -118,22 +132,23 @@ fn main() {
         eprintln!("no .venv: Drake columns skipped");
         serde_json::Value::Null
     };
-    println!("| set | ours median ms | ours p90 ms | ours solved | ours max viol | solver | Drake median ms | Drake p90 ms | Drake solved | Drake max viol | Drake/ours median |");
-    println!("|---|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|");
+    println!("| set | ours median ms | ours p90 ms | ours solved | ours max viol | solver | Drake median ms | Drake p90 ms | Drake solved | Drake max viol | Drake/ours median | Drake/ours p90 |");
+    println!("|---|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|");
     for (name, med, p90, ok, n, viol) in &ours {
         for solver in ["snopt", "ipopt"] {
             let d = &drake[name.as_str()][solver];
             if d.is_null() {
-                println!("| {name} | {med:.2} | {p90:.2} | {ok}/{n} | {viol:.1e} | {solver} | - | - | - | - | - |");
+                println!("| {name} | {med:.2} | {p90:.2} | {ok}/{n} | {viol:.1e} | {solver} | - | - | - | - | - | - |");
                 continue;
             }
             let dm = d["median_ms"].as_f64().unwrap_or(f64::NAN);
+            let dp = d["p90_ms"].as_f64().unwrap_or(f64::NAN);
             println!(
-                "| {name} | {med:.2} | {p90:.2} | {ok}/{n} | {viol:.1e} | {solver} | {dm:.2} | {:.2} | {}/{n} | {:.1e} | {:.2} |",
-                d["p90_ms"].as_f64().unwrap_or(f64::NAN),
+                "| {name} | {med:.2} | {p90:.2} | {ok}/{n} | {viol:.1e} | {solver} | {dm:.2} | {dp:.2} | {}/{n} | {:.1e} | {:.2} | {:.2} |",
                 d["solved"].as_u64().unwrap_or(0),
                 d["max_violation"].as_f64().unwrap_or(f64::NAN),
-                dm / med
+                dm / med,
+                dp / p90
             );
         }
     }
