@@ -134,10 +134,6 @@ pub(crate) fn solve(d: &QpData) -> Option<Vec<f64>> {
         verbose: false,
         time_limit: d.time_limit_s.max(1e-3),
         max_iter: 100,
-        // Off: on these small, well-scaled subproblems the refinement of each KKT solve (to
-        // 1e-13) was a third of the planner's CPU time and changed no step that mattered
-        // (same QP counts and costs on every bench set, planner-bench --detail).
-        iterative_refinement_enable: false,
         ..DefaultSettings::default()
     };
     let mut solver = DefaultSolver::new(&pm, &q, &am, &b, &cones, settings).ok()?;
