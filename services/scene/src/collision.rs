@@ -9,7 +9,11 @@
 //! - A **bore** (`bore`): four walls around a square hole of half-width `radius` through the whole
 //!   box (the bore's circle is inscribed in the square, so the walls never reach into it).
 //! - An object of type `cylinder`: a cylinder of the check radius and the box's height.
-//! - Everything else (door, button, tray, stand, ...): its box.
+//! - A **hinged** object (`hinge`, a door): its box as `object/panel`, and per grasp region a
+//!   handle bar `object/<grasp name>` (`object/handle`): the region's core box
+//!   (`point +- half_lengths`) thickened by [`HANDLE_RADIUS`] on every side. A hand may close on
+//!   the handle while the panel keeps the margin.
+//! - Everything else (button, tray, stand, ...): its box.
 //!
 //! Solids are named `object` for single solids and `object/part` otherwise
 //! (`container/floor`, `container/wall+x`, `box/wall-y`), so a planner's allowed-contact pattern
@@ -27,6 +31,20 @@ pub const TABLE_Y: [f64; 2] = [-0.8, 0.8];
 pub const TABLE_THICKNESS: f64 = 0.05;
 /// The table's name among the solids.
 pub const TABLE: &str = "table";
+/// Half-thickness of a hinged object's handle bar around its grasp region's core, metres.
+pub const HANDLE_RADIUS: f64 = 0.01;
+/// The name of a hinged object's panel solid (`door/panel`).
+pub const PANEL: &str = "panel";
+
+/// The name of a hinged object's handle solid for grasp region `grasp` (`door/handle`; an
+/// unnamed region is `door/grasp<index>`).
+pub fn handle_name(object: &str, grasp: &str, index: usize) -> String {
+    if grasp.is_empty() {
+        format!("{object}/grasp{index}")
+    } else {
+        format!("{object}/{grasp}")
+    }
+}
 
 /// A convex solid in its own frame (centred; a cylinder along its z axis).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -132,6 +150,25 @@ impl Scene {
         }
         if let Some(b) = &o.bore {
             return walls(name, b.radius, hx, hy, c.z - hz, c.z + hz);
+        }
+        if o.hinge.is_some() {
+            let mut out = vec![SceneSolid {
+                name: format!("{name}/{PANEL}"),
+                object: name.into(),
+                solid: Solid::Box { size },
+                object_from_solid: o.visual(),
+            }];
+            for (i, g) in o.grasps.iter().enumerate() {
+                out.push(SceneSolid {
+                    name: handle_name(name, &g.name, i),
+                    object: name.into(),
+                    solid: Solid::Box {
+                        size: g.half_lengths.map(|h| 2.0 * (h + HANDLE_RADIUS)),
+                    },
+                    object_from_solid: at(g.point[0], g.point[1], g.point[2]),
+                });
+            }
+            return out;
         }
         let solid = if o.object_type() == "cylinder" {
             Solid::Cylinder {
@@ -298,6 +335,48 @@ name = "tag_only"
             Some("cylinder")
         );
         assert_eq!(inside(&moved, Vector3::new(0.6, -0.15, 0.9)), None);
+    }
+
+    #[test]
+    fn a_door_is_a_panel_and_a_handle_bar_in_front_of_it() {
+        let text = format!(
+            "{SCENE}{}",
+            r#"
+[[objects]]
+name = "door"
+type = "door"
+size = [0.02, 0.45, 0.60]
+visual_offset = [-0.01, -0.225, 0.0]
+pose = { translation = [0.85, 0.05, 1.0], rpy_deg = [0.0, 0.0, 180.0] }
+hinge = { point = [0.0, 0.0, 0.0], axis = [0.0, 0.0, 1.0], max_angle_deg = 110.0 }
+grasps = [{ name = "handle", point = [0.04, -0.35, 0.0], half_lengths = [0.0, 0.0, 0.03], radius = 0.03 }]
+"#
+        );
+        let s = Scene::from_toml_str(&text, Path::new("t.toml")).unwrap();
+        let door = s.object("door").unwrap();
+        let solids = s.object_solids(door);
+        let names: Vec<&str> = solids.iter().map(|x| x.name.as_str()).collect();
+        assert_eq!(names, ["door/panel", "door/handle"]);
+        assert_eq!(
+            solids[1].solid,
+            Solid::Box {
+                size: [0.02, 0.02, 0.08]
+            }
+        );
+        // Door frame (turned 180 deg about z): its +x (the face side) points to base -x.
+        let all = s.collision_solids(&BTreeMap::new());
+        // The panel behind the face, the handle bar 4 cm in front of it, the gap between open.
+        assert_eq!(
+            inside(&all, Vector3::new(0.86, 0.05 + 0.2, 1.0)).as_deref(),
+            Some("door/panel")
+        );
+        assert_eq!(
+            inside(&all, Vector3::new(0.81, 0.05 + 0.35, 1.039)).as_deref(),
+            Some("door/handle")
+        );
+        assert_eq!(inside(&all, Vector3::new(0.835, 0.05 + 0.35, 1.0)), None);
+        assert_eq!(inside(&all, Vector3::new(0.81, 0.05 + 0.35, 1.041)), None);
+        assert_eq!(handle_name("door", "", 2), "door/grasp2");
     }
 
     #[test]

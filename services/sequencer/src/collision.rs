@@ -7,19 +7,22 @@
 //! - the hand (the nearest link with geometry above the tool frame and every link below it, as
 //!   the simulator's check counts it) against the objects the step's goals and the previous
 //!   step's goals refer to (grasping, releasing, the hand that starts at the object it left);
+//!   of a hinged object (a door) only its handles (`door/handle`), never its panel;
 //! - a hand against a button (the push);
-//! - a held object against the hand that holds it, against the table (it rests there when it
-//!   is picked up or put down), against an object with a bore (the cylinder in its bore) and
-//!   against the objects the step's goals refer to (a container it is dropped into).
+//! - a held object against the hand that holds it (not the other hand), against the table (it
+//!   rests there when it is picked up or put down), against an object with a bore (the cylinder
+//!   in its bore) and against the objects the step's goals refer to (a container it is dropped
+//!   into). A held hinged object is not attached to the hand (it turns about its hinge): it
+//!   stands in the world at its latest pose, its handle allowed to the hand holding it.
 //!
-//! Everything else (the other arm, the table, the door, the container walls the hand does not
-//! aim at) keeps the margin.
+//! Everything else (the other arm, the table, the door's panel, the container walls the hand
+//! does not aim at) keeps the margin.
 
 use apprentice_contract::{
     AllowedContact, CollisionObject, CollisionRequest, CollisionShape, Pose,
 };
 use apprentice_robot::{FrameId, Robot};
-use apprentice_scene::collision::TABLE;
+use apprentice_scene::collision::{handle_name, TABLE};
 use apprentice_scene::{Scene, SceneSolid, Solid};
 use nalgebra::Isometry3;
 use std::collections::{BTreeMap, BTreeSet};
@@ -133,8 +136,14 @@ pub fn step_collision(
     contacts: &[(String, String)],
 ) -> CollisionRequest {
     let scene = &cfg.scene;
-    let held_objects: BTreeMap<&str, &Held> =
-        held.values().map(|h| (h.object.as_str(), h)).collect();
+    let hinged = |o: &str| scene.object(o).is_some_and(|c| c.hinge.is_some());
+    // A hinged object (a door) turns about its hinge, not with the hand: it stays in the world
+    // at its latest pose seen; the hand holding it may touch its handle.
+    let held_objects: BTreeMap<&str, &Held> = held
+        .values()
+        .filter(|h| !hinged(&h.object))
+        .map(|h| (h.object.as_str(), h))
+        .collect();
     let isos: BTreeMap<String, Isometry3<f64>> =
         poses.iter().map(|(k, p)| (k.clone(), p.iso())).collect();
     let mut objects = Vec::new();
@@ -186,9 +195,22 @@ pub fn step_collision(
         .filter_map(|e| robot.model.frames().get(e.frame.index()))
         .flat_map(|f| hand_of(&f.name))
         .collect();
+    // What a hand may touch of an object: all of it, or of a hinged one its handles only (the
+    // panel keeps the margin).
+    let touchable = |object: &str| -> Vec<String> {
+        match scene.object(object) {
+            Some(o) if o.hinge.is_some() => o
+                .grasps
+                .iter()
+                .enumerate()
+                .map(|(i, g)| handle_name(object, &g.name, i))
+                .collect(),
+            _ => patterns(object).to_vec(),
+        }
+    };
     let add = |allowed: &mut Vec<AllowedContact>, links: &[String], object: &str| {
         for link in links {
-            for p in patterns(object) {
+            for p in touchable(object) {
                 if present(&p) {
                     allow(allowed, link, &p);
                 }
@@ -201,11 +223,12 @@ pub fn step_collision(
     for b in &buttons {
         add(&mut allowed, &all_hands, b);
     }
+    // A held object against the hand holding it (its root link, which it is attached to, is
+    // never checked against it; its fingers close on it). The other hand keeps the margin.
     for h in held.values() {
-        let links: Vec<String> = all_hands
-            .iter()
-            .filter(|l| **l != h.link)
-            .cloned()
+        let links: Vec<String> = hand_of(&h.link)
+            .into_iter()
+            .filter(|l| *l != h.link || hinged(&h.object))
             .collect();
         add(&mut allowed, &links, &h.object);
     }

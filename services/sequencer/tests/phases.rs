@@ -1324,9 +1324,120 @@ fn a_pick_steps_request_carries_the_scene_and_allows_the_grasp_then_the_held_obj
         cyl[0].pose
     );
     assert!(c.allowed.iter().any(|a| a.matches("cylinder", "table")));
+    // The fingers holding it may touch it; the other hand keeps the margin.
+    assert!(c
+        .allowed
+        .iter()
+        .any(|a| a.matches("right_gripper_left_finger", "cylinder")));
+    for l in hand_links(&robot, "left_gripper_tcp") {
+        assert!(
+            !c.allowed.iter().any(|a| a.matches(&l, "cylinder")),
+            "{l}: {:?}",
+            c.allowed
+        );
+    }
     assert!(!c
         .allowed
         .iter()
         .any(|a| a.matches("cylinder", "container/floor")));
     let _ = q2;
+}
+
+const DOOR_SCENE: &str = r#"
+tag_size = 0.05
+table_z = 0.8
+[camera]
+width = 640
+height = 480
+fx = 500.0
+fy = 500.0
+cx = 320.0
+cy = 240.0
+[[objects]]
+name = "door"
+type = "door"
+size = [0.02, 0.45, 0.60]
+visual_offset = [-0.01, -0.225, 0.0]
+pose = { translation = [0.85, 0.05, 1.0], rpy_deg = [0.0, 0.0, 180.0] }
+hinge = { point = [0.0, 0.0, 0.0], axis = [0.0, 0.0, 1.0], max_angle_deg = 110.0 }
+grasps = [{ name = "handle", point = [0.04, -0.35, 0.0], half_lengths = [0.0, 0.0, 0.03], radius = 0.03 }]
+"#;
+
+/// Grasp the door's handle with the right hand (configs[1] in the door's frame, closing), then
+/// pull (configs[2], world, closed).
+fn door_task(robot: &Robot) -> TaskModel {
+    let map = kin::effector_map(robot);
+    let [_, q1, q2] = configs(robot);
+    let door = FrameRef::Object {
+        name: "door".into(),
+    };
+    let mut m = model(vec![
+        step_to(robot, &map, &q1, Gripper::Closed, door, None),
+        step_to(robot, &map, &q2, Gripper::Closed, FrameRef::World, None),
+    ]);
+    m.objects = BTreeMap::from([("door".to_string(), "door".to_string())]);
+    m
+}
+
+#[test]
+fn a_door_step_allows_the_handle_not_the_panel_and_the_held_door_stays_where_it_was_seen() {
+    use apprentice_sequencer::collision::hand_links;
+    use apprentice_sequencer::CollisionConfig;
+    let scene =
+        apprentice_scene::Scene::from_toml_str(DOOR_SCENE, std::path::Path::new("door.toml"))
+            .unwrap();
+    // Perceived at the identity, as the pick test's cylinder: the steps' goals are in its frame.
+    let perceived = BTreeMap::from([("door".to_string(), Pose::IDENTITY)]);
+    let cfg = SequencerConfig {
+        collision: Some(CollisionConfig::new(scene)),
+        ..config(OperatorMode::Manual)
+    };
+    let (robot, mut seq) = sequencer_with(door_task, cfg, perceived);
+    let [_, q1, _] = configs(&robot);
+    let hand = hand_links(&robot, TCP);
+    let (id, req) = request(&seq.tick(0));
+    let c = req.collision.expect("collision request");
+    let names: Vec<&str> = c.objects.iter().map(|o| o.name.as_str()).collect();
+    assert_eq!(names, ["table", "door/panel", "door/handle"]);
+    let allowed = |c: &apprentice_contract::CollisionRequest, a: &str, b: &str| {
+        c.allowed.iter().any(|e| e.matches(a, b))
+    };
+    for l in &hand {
+        assert!(allowed(&c, l, "door/handle"), "{l}: {:?}", c.allowed);
+        assert!(!allowed(&c, l, "door/panel"), "{l}: {:?}", c.allowed);
+    }
+    assert!(!allowed(&c, "left_gripper_palm", "door/handle"));
+
+    // The hand closes on the handle; the door is then seen swung open by 45 degrees. The next
+    // step's door is not attached to the hand (it turns about its hinge, not with the palm): it
+    // stands where it was seen last, its handle allowed to the right hand only.
+    let plan_id = execute(&robot, &mut seq, &id, &q1, 10_000);
+    seq.on_robot_state(&state(&robot, &q1)).unwrap();
+    seq.on_exec_status(&exec(exec_status_t::STATE_DONE, &plan_id));
+    seq.tick(S);
+    let open = Pose::from_parts(
+        nalgebra::Vector3::zeros(),
+        nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, std::f64::consts::FRAC_PI_4),
+    );
+    seq.on_object_poses(BTreeMap::from([("door".to_string(), open)]));
+    let (_, req) = request(&seq.tick(S + 800_000));
+    assert_eq!(req.step, 1);
+    let c = req.collision.expect("collision request");
+    let panel = c.objects.iter().find(|o| o.name == "door/panel").unwrap();
+    assert_eq!(panel.attached_to, None);
+    // The panel's centre, 0.225 m from the hinge along door -y, turned with the door.
+    let expect = open.iso() * nalgebra::Point3::new(-0.01, -0.225, 0.0);
+    assert!(
+        (panel.pose.translation() - expect.coords).norm() < 1e-9,
+        "{:?} vs {expect:?}",
+        panel.pose
+    );
+    for l in &hand {
+        assert!(allowed(&c, l, "door/handle"), "{l}: {:?}", c.allowed);
+        assert!(!allowed(&c, l, "door/panel"), "{l}: {:?}", c.allowed);
+    }
+    for l in hand_links(&robot, "left_gripper_tcp") {
+        assert!(!allowed(&c, &l, "door/handle"), "{l}: {:?}", c.allowed);
+        assert!(!allowed(&c, &l, "door/panel"), "{l}: {:?}", c.allowed);
+    }
 }

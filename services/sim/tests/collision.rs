@@ -153,3 +153,37 @@ fn the_arms_driven_into_each_other_fail_on_a_self_collision() {
     assert!(link(&e.a) && link(&e.b), "{e:?}");
     assert!(!collision_check(&s).unwrap().0);
 }
+
+/// A door's handle and panel are separate solids: the left hand facing the door with its tool
+/// point on the handle (the approach the demonstrations teach: the tool's z axis into the
+/// face) touches nothing it may not; the same hand 5 mm into the panel, its tool point still
+/// within reach of the handle's grasp region, collides with `door/panel`.
+#[test]
+fn a_hand_at_the_doors_handle_may_touch_the_handle_but_not_the_panel() {
+    use nalgebra::{Matrix3, Rotation3};
+    let mut s = sim("door_button");
+    s.set_object_pose("button", at(Vector3::new(5.0, 0.0, 0.0)));
+    s.set_collision_check(true);
+    let tcp = s.effector_pose("left").unwrap();
+    let r = tcp.rotation.to_rotation_matrix().into_inner();
+    // Door axes: x = -tool z (the face towards the hand), y = tool y, z = tool x.
+    let door_rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(
+        Matrix3::from_columns(&[-r.column(2), r.column(1).into(), r.column(0).into()]),
+    ));
+    let door_at = |tool_in_door: Vector3<f64>| {
+        let t = tcp.translation.vector - door_rot * tool_in_door;
+        Isometry3::from_parts(Translation3::from(t), door_rot)
+    };
+    // On the handle (door_button.toml: the grasp point 4 cm in front of the face).
+    s.set_object_pose("door", door_at(Vector3::new(0.04, -0.35, 0.0)));
+    step_n(&mut s, 1);
+    assert_eq!(collision_check(&s), Some((true, 0.0, String::new())));
+    // 5 mm into the 2 cm panel, 4.5 mm from the handle's region (within its 3 cm radius + 2 cm).
+    s.set_object_pose("door", door_at(Vector3::new(-0.005, -0.35, 0.0)));
+    step_n(&mut s, 1);
+    let e = s.first_collision().cloned().expect("a collision");
+    assert!(e.a.starts_with("left_gripper_"), "{e:?}");
+    assert_eq!(e.b, "door/panel", "{e:?}");
+    assert!(e.depth_m > PENETRATION_TOLERANCE_M, "{e:?}");
+    assert!(!collision_check(&s).unwrap().0);
+}

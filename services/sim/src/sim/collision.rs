@@ -9,14 +9,16 @@
 //! Contacts the task needs are not collisions: an effector's hand (the nearest link with
 //! geometry above its tool frame and every link below that one) against an object it holds or
 //! whose grasp region its tool point is at (within the region's radius plus 2 cm), and against
-//! a button (the push). Objects not held are not checked against each other (they rest on the
-//! table, in a bore, on a stand).
+//! a button (the push); a hinged object's panel (`door/panel`) never, only its handle bar.
+//! Objects not held are not checked against each other (they rest on the table, in a bore, on
+//! a stand).
 
 use super::{pose_to_iso, Sim};
 use apprentice_lcmtypes::apprentice::sim_check_t;
 use apprentice_robot::collision::parry::shape::SharedShape;
 use apprentice_robot::collision::{proximity, Primitive};
 use apprentice_robot::{FrameId, Pose, Robot};
+use apprentice_scene::collision::PANEL;
 use apprentice_scene::{Scene, Solid};
 use nalgebra::{Isometry3, Point3};
 use std::collections::BTreeSet;
@@ -165,11 +167,15 @@ impl Sim {
         self.collision.as_ref().and_then(|w| w.deepest.as_ref())
     }
 
-    /// Whether effector `e`'s hand may touch object `i` now: it holds it, its tool point is at
-    /// one of the object's grasp regions, or the object is a button.
-    fn hand_may_touch(&self, e: usize, i: usize) -> bool {
+    /// Whether effector `e`'s hand may touch solid `part` of object `i` now: it holds it, its
+    /// tool point is at one of the object's grasp regions, or the object is a button. A hinged
+    /// object's panel is never touched: its hand closes on the handle.
+    fn hand_may_touch(&self, e: usize, i: usize, part: &str) -> bool {
         let cfg = &self.scene.objects[i];
         let obj = &self.objects[i];
+        if cfg.hinge.is_some() && part == format!("{}/{PANEL}", cfg.name) {
+            return false;
+        }
         if cfg.button.is_some() || obj.holders.iter().any(|h| h.effector == e) {
             return true;
         }
@@ -210,7 +216,7 @@ impl Sim {
                         .hands
                         .iter()
                         .enumerate()
-                        .any(|(e, h)| h.contains(&l) && self.hand_may_touch(e, i));
+                        .any(|(e, h)| h.contains(&l) && self.hand_may_touch(e, i, &part.name));
                     if allowed {
                         continue;
                     }
