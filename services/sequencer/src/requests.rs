@@ -11,7 +11,7 @@ use apprentice_contract::{
     KnotConstraint, PlanRequest, Pose, PoseTarget, SegmentRequest, SolverOptions, TaskModel,
 };
 use apprentice_robot::Robot;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 
 /// What is stepped: a task model, the robot that performs it, and how the robot realises the
 /// model's roles.
@@ -138,7 +138,7 @@ impl Task {
         // be kept there at every knot, or the object moves with the pelvis (atlas's held box
         // drifted 5-10 mm during extractions).
         let balancing = !robot.support_contacts.is_empty();
-        let knot_constraints = effectors
+        let knot_constraints: Vec<KnotConstraint> = effectors
             .iter()
             .filter(|e| {
                 balancing && e.hold && e.gripper == Gripper::Closed && e.constraints.is_empty()
@@ -153,7 +153,7 @@ impl Task {
         }
         let duration = (dist / cfg.tool_speed_mps).max(cfg.min_duration_s);
         let used: Vec<&str> = effectors.iter().map(|e| e.ee_frame.as_str()).collect();
-        let fixed_groups = robot
+        let idle: Vec<_> = robot
             .end_effectors
             .iter()
             .filter(|e| {
@@ -161,7 +161,30 @@ impl Task {
                     .iter()
                     .any(|u| robot.end_effector_at(u).is_some_and(|x| x.name == e.name))
             })
-            .filter_map(|e| e.group.clone())
+            .collect();
+        // With collision avoidance (and not balancing) an idle arm is free, its fingers held,
+        // instead of its group being held (issue 18): the torso is not in that group, and
+        // dual_arm's pick plans turn it by up to 1.2 rad, sweeping the idle left hand (parked
+        // 3 cm above the container's rim) through the container's walls, which made every such
+        // plan infeasible. Holding the torso too left the drop unreachable (pick-drop 1/10
+        // without the term; with it the right forearm 8-10 cm into the torso), and keeping the
+        // idle hand in place at every knot left it over the container the right hand drops
+        // into (step 4 infeasible by 10-11 cm). Free, the idle arm moves out of the way, the
+        // term keeping it clear of everything. Without the term the arm's group is held as
+        // before (and the fingers are free, as before).
+        let keep_idle = cfg.collision.is_some() && !balancing;
+        let mut fixed_groups = Vec::new();
+        let mut fixed = BTreeSet::new();
+        for e in &idle {
+            if keep_idle {
+                fixed.extend(e.gripper_dofs.iter().copied());
+            } else if let Some(g) = &e.group {
+                fixed_groups.push(g.clone());
+            }
+        }
+        let fixed_joints = fixed
+            .into_iter()
+            .filter_map(|i: usize| robot.model.dofs().get(i).map(|d| d.name.clone()))
             .collect();
         PlanRequest {
             robot: robot.name.clone(),
@@ -188,7 +211,7 @@ impl Task {
                 cfg.num_knots
             },
             duration_s: Some(duration),
-            fixed_joints: Vec::new(),
+            fixed_joints,
             fixed_groups,
             balance: balancing.then(|| Balance {
                 margin_m: 0.02,

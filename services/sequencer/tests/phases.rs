@@ -1228,7 +1228,11 @@ fn a_pick_steps_request_carries_the_scene_and_allows_the_grasp_then_the_held_obj
     let perceived = BTreeMap::from([("cylinder".to_string(), Pose::IDENTITY)]);
     // Without collision avoidance (the ablation) the request has none.
     let (_, mut off) = sequencer_with(pick_task, config(OperatorMode::Manual), perceived.clone());
-    assert!(request(&off.tick(0)).1.collision.is_none());
+    let plain = request(&off.tick(0)).1;
+    assert!(plain.collision.is_none());
+    // ... and holds the idle left arm's group, as before the term.
+    assert_eq!(plain.fixed_groups, ["left_arm"]);
+    assert!(plain.fixed_joints.is_empty());
 
     let cfg = SequencerConfig {
         collision: Some(CollisionConfig::new(scene)),
@@ -1238,6 +1242,16 @@ fn a_pick_steps_request_carries_the_scene_and_allows_the_grasp_then_the_held_obj
     let [_, q1, q2] = configs(&robot);
     let out = seq.tick(0);
     let (id, req) = request(&out);
+    // With the term the idle left arm is free to move out of the way (the torso turns it),
+    // its fingers held.
+    assert!(req.fixed_groups.is_empty(), "{:?}", req.fixed_groups);
+    assert_eq!(
+        req.fixed_joints,
+        [
+            "left_gripper_left_finger_joint",
+            "left_gripper_right_finger_joint"
+        ]
+    );
     let c = req.collision.expect("collision request");
     assert_eq!(c.margin_m, 0.005);
     let names: Vec<&str> = c.objects.iter().map(|o| o.name.as_str()).collect();

@@ -175,11 +175,13 @@ fn a_hand_at_the_doors_handle_may_touch_the_handle_but_not_the_panel() {
         Isometry3::from_parts(Translation3::from(t), door_rot)
     };
     // On the handle (door_button.toml: the grasp point 4 cm in front of the face).
-    s.set_object_pose("door", door_at(Vector3::new(0.04, -0.35, 0.0)));
+    let handle = Vector3::from(s.scene().object("door").unwrap().grasps[0].point);
+    assert_eq!(handle.x, 0.04);
+    s.set_object_pose("door", door_at(handle));
     step_n(&mut s, 1);
     assert_eq!(collision_check(&s), Some((true, 0.0, String::new())));
     // 5 mm into the 2 cm panel, 4.5 mm from the handle's region (within its 3 cm radius + 2 cm).
-    s.set_object_pose("door", door_at(Vector3::new(-0.005, -0.35, 0.0)));
+    s.set_object_pose("door", door_at(Vector3::new(-0.005, handle.y, handle.z)));
     step_n(&mut s, 1);
     let e = s.first_collision().cloned().expect("a collision");
     assert!(e.a.starts_with("left_gripper_"), "{e:?}");
