@@ -115,25 +115,57 @@ fn patterns(object: &str) -> [String; 2] {
 }
 
 fn allow(out: &mut Vec<AllowedContact>, a: &str, b: &str) {
-    let e = AllowedContact {
-        a: a.to_string(),
-        b: b.to_string(),
-        knots: Vec::new(),
-    };
-    if !out.contains(&e) {
-        out.push(e);
-    }
+    allow_at(out, a, b, Vec::new());
 }
 
-/// The collision request of a step against the object poses `poses` (base frame), with `held`
-/// per role; `contacts`: (tool frame, object) per effector of this step and the previous one whose
-/// goal is in that object's frame.
+fn allow_at(out: &mut Vec<AllowedContact>, a: &str, b: &str, knots: Vec<usize>) {
+    if let Some(e) = out.iter_mut().find(|e| e.a == a && e.b == b) {
+        // The whole segment already, or more knots.
+        if !e.knots.is_empty() {
+            if knots.is_empty() {
+                e.knots.clear();
+            } else {
+                e.knots.extend(knots);
+                e.knots.sort_unstable();
+                e.knots.dedup();
+            }
+        }
+        return;
+    }
+    out.push(AllowedContact {
+        a: a.to_string(),
+        b: b.to_string(),
+        knots,
+    });
+}
+
+/// Where a step's hand-object contact is allowed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ContactWhen {
+    /// This step's goal is in the object's frame (a grasp, a release): the last
+    /// [`CONTACT_KNOTS`] knots and the motion into them.
+    Arriving,
+    /// The previous step's goal was (the hand starts at the object): the first
+    /// [`CONTACT_KNOTS`] knots after the start and the motion into them.
+    Leaving,
+}
+
+/// How many knots at a step's end (or start) a hand may touch the object it arrives at (or
+/// leaves): with the contact allowed for the whole step the fingers swept through the cylinder on
+/// the approach (the simulator saw 2-3.5 mm, in 7 of 10 pick-drops), which it only allows near
+/// the grasp region.
+pub const CONTACT_KNOTS: usize = 2;
+
+/// The collision request of a step of `num_knots` knots against the object poses `poses` (base
+/// frame), with `held` per role; `contacts`: (tool frame, object, when) per effector of this step
+/// and the previous one whose goal is in that object's frame.
 pub fn step_collision(
     cfg: &CollisionConfig,
     robot: &Robot,
     poses: &BTreeMap<String, Pose>,
     held: &BTreeMap<String, Held>,
-    contacts: &[(String, String)],
+    contacts: &[(String, String, ContactWhen)],
+    num_knots: usize,
 ) -> CollisionRequest {
     let scene = &cfg.scene;
     let hinged = |o: &str| scene.object(o).is_some_and(|c| c.hinge.is_some());
@@ -175,7 +207,7 @@ pub fn step_collision(
         })
     };
     let mut allowed = Vec::new();
-    let goals: BTreeSet<&str> = contacts.iter().map(|(_, o)| o.as_str()).collect();
+    let goals: BTreeSet<&str> = contacts.iter().map(|(_, o, _)| o.as_str()).collect();
     let buttons: Vec<&str> = scene
         .objects
         .iter()
@@ -217,8 +249,21 @@ pub fn step_collision(
             }
         }
     };
-    for (tool, object) in contacts {
-        add(&mut allowed, &hand_of(tool), object);
+    let last = num_knots.saturating_sub(1);
+    for (tool, object, when) in contacts {
+        let knots: Vec<usize> = match when {
+            ContactWhen::Arriving => {
+                (last.saturating_sub(CONTACT_KNOTS - 1).max(1)..=last).collect()
+            }
+            ContactWhen::Leaving => (1..=CONTACT_KNOTS.min(last)).collect(),
+        };
+        for link in hand_of(tool) {
+            for p in touchable(object) {
+                if present(&p) {
+                    allow_at(&mut allowed, &link, &p, knots.clone());
+                }
+            }
+        }
     }
     for b in &buttons {
         add(&mut allowed, &all_hands, b);

@@ -3,6 +3,7 @@
 //! returns what to publish.
 
 use crate::checks::{self, EffectorError};
+use crate::collision::ContactWhen;
 use crate::config::SequencerConfig;
 use crate::kin::{self, Measured};
 use crate::messages::{header, KeyframeError, Output, Report};
@@ -745,7 +746,11 @@ impl Sequencer {
         };
         let step = self.progress.step;
         let mut contacts = Vec::new();
-        for s in [step.checked_sub(1), Some(step)].into_iter().flatten() {
+        let steps = [
+            step.checked_sub(1).map(|s| (s, ContactWhen::Leaving)),
+            Some((step, ContactWhen::Arriving)),
+        ];
+        for (s, when) in steps.into_iter().flatten() {
             for e in self
                 .task
                 .model
@@ -757,7 +762,7 @@ impl Sequencer {
                 if let (FrameRef::Object { name }, Some(b)) =
                     (&e.goal.frame, self.task.map.effectors.get(&e.role))
                 {
-                    contacts.push((b.frame.clone(), name.clone()));
+                    contacts.push((b.frame.clone(), name.clone(), when));
                 }
             }
         }
@@ -769,6 +774,7 @@ impl Sequencer {
             &poses,
             &self.progress.held,
             &contacts,
+            req.num_knots,
         ));
         req
     }

@@ -1280,8 +1280,10 @@ fn a_pick_steps_request_carries_the_scene_and_allows_the_grasp_then_the_held_obj
     };
     assert!((at("cylinder") - nalgebra::Vector3::new(0.0, 0.0, 0.0)).norm() < 1e-9);
     assert!((at("container/floor") - nalgebra::Vector3::new(0.6, 0.25, 0.805)).norm() < 1e-9);
-    // The grasp: every link of the right hand may touch the cylinder (this step only), nothing
-    // may touch the container or the table.
+    // The grasp: every link of the right hand may touch the cylinder (this step only, at its
+    // last two knots of 8 and the motion into them), nothing may touch the container or the
+    // table.
+    assert_eq!(req.num_knots, 8);
     let hand = hand_links(&robot, TCP);
     assert!(hand.len() >= 3, "{hand:?}");
     assert!(hand.iter().all(|l| l.starts_with("right_")), "{hand:?}");
@@ -1289,7 +1291,7 @@ fn a_pick_steps_request_carries_the_scene_and_allows_the_grasp_then_the_held_obj
         assert!(
             c.allowed
                 .iter()
-                .any(|a| a.a == *l && a.b == "cylinder" && a.knots.is_empty()),
+                .any(|a| a.a == *l && a.b == "cylinder" && a.knots == [6, 7]),
             "{l}: {:?}",
             c.allowed
         );
