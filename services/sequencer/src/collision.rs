@@ -7,19 +7,22 @@
 //! - the hand (the nearest link with geometry above the tool frame and every link below it, as
 //!   the simulator's check counts it) against the objects the step's goals and the previous
 //!   step's goals refer to (grasping, releasing, the hand that starts at the object it left);
+//!   of a hinged object (a door) only its handles (`door/handle`), never its panel;
 //! - a hand against a button (the push);
-//! - a held object against the hand that holds it, against the table (it rests there when it
-//!   is picked up or put down), against an object with a bore (the cylinder in its bore) and
-//!   against the objects the step's goals refer to (a container it is dropped into).
+//! - a held object against the hand that holds it (not the other hand), against the table (it
+//!   rests there when it is picked up or put down), against an object with a bore (the cylinder
+//!   in its bore) and against the objects the step's goals refer to (a container it is dropped
+//!   into). A held hinged object is not attached to the hand (it turns about its hinge): it
+//!   stands in the world at its latest pose, its handle allowed to the hand holding it.
 //!
-//! Everything else (the other arm, the table, the door, the container walls the hand does not
-//! aim at) keeps the margin.
+//! Everything else (the other arm, the table, the door's panel, the container walls the hand
+//! does not aim at) keeps the margin.
 
 use apprentice_contract::{
     AllowedContact, CollisionObject, CollisionRequest, CollisionShape, Pose,
 };
 use apprentice_robot::{FrameId, Robot};
-use apprentice_scene::collision::TABLE;
+use apprentice_scene::collision::{handle_name, TABLE};
 use apprentice_scene::{Scene, SceneSolid, Solid};
 use nalgebra::Isometry3;
 use std::collections::{BTreeMap, BTreeSet};
@@ -112,29 +115,67 @@ fn patterns(object: &str) -> [String; 2] {
 }
 
 fn allow(out: &mut Vec<AllowedContact>, a: &str, b: &str) {
-    let e = AllowedContact {
-        a: a.to_string(),
-        b: b.to_string(),
-        knots: Vec::new(),
-    };
-    if !out.contains(&e) {
-        out.push(e);
-    }
+    allow_at(out, a, b, Vec::new());
 }
 
-/// The collision request of a step against the object poses `poses` (base frame), with `held`
-/// per role; `contacts`: (tool frame, object) per effector of this step and the previous one whose
-/// goal is in that object's frame.
+fn allow_at(out: &mut Vec<AllowedContact>, a: &str, b: &str, knots: Vec<usize>) {
+    if let Some(e) = out.iter_mut().find(|e| e.a == a && e.b == b) {
+        // The whole segment already, or more knots.
+        if !e.knots.is_empty() {
+            if knots.is_empty() {
+                e.knots.clear();
+            } else {
+                e.knots.extend(knots);
+                e.knots.sort_unstable();
+                e.knots.dedup();
+            }
+        }
+        return;
+    }
+    out.push(AllowedContact {
+        a: a.to_string(),
+        b: b.to_string(),
+        knots,
+    });
+}
+
+/// Where a step's hand-object contact is allowed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ContactWhen {
+    /// This step's goal is in the object's frame (a grasp, a release): the last
+    /// [`CONTACT_KNOTS`] knots and the motion into them.
+    Arriving,
+    /// The previous step's goal was (the hand starts at the object): the first
+    /// [`CONTACT_KNOTS`] knots after the start and the motion into them.
+    Leaving,
+}
+
+/// How many knots at a step's end (or start) a hand may touch the object it arrives at (or
+/// leaves): with the contact allowed for the whole step the fingers swept through the cylinder on
+/// the approach (the simulator saw 2-3.5 mm, in 7 of 10 pick-drops), which it only allows near
+/// the grasp region.
+pub const CONTACT_KNOTS: usize = 2;
+
+/// The collision request of a step of `num_knots` knots against the object poses `poses` (base
+/// frame), with `held` per role; `contacts`: (tool frame, object, when) per effector of this step
+/// and the previous one whose goal is in that object's frame.
 pub fn step_collision(
     cfg: &CollisionConfig,
     robot: &Robot,
     poses: &BTreeMap<String, Pose>,
     held: &BTreeMap<String, Held>,
-    contacts: &[(String, String)],
+    contacts: &[(String, String, ContactWhen)],
+    num_knots: usize,
 ) -> CollisionRequest {
     let scene = &cfg.scene;
-    let held_objects: BTreeMap<&str, &Held> =
-        held.values().map(|h| (h.object.as_str(), h)).collect();
+    let hinged = |o: &str| scene.object(o).is_some_and(|c| c.hinge.is_some());
+    // A hinged object (a door) turns about its hinge, not with the hand: it stays in the world
+    // at its latest pose seen; the hand holding it may touch its handle.
+    let held_objects: BTreeMap<&str, &Held> = held
+        .values()
+        .filter(|h| !hinged(&h.object))
+        .map(|h| (h.object.as_str(), h))
+        .collect();
     let isos: BTreeMap<String, Isometry3<f64>> =
         poses.iter().map(|(k, p)| (k.clone(), p.iso())).collect();
     let mut objects = Vec::new();
@@ -166,7 +207,7 @@ pub fn step_collision(
         })
     };
     let mut allowed = Vec::new();
-    let goals: BTreeSet<&str> = contacts.iter().map(|(_, o)| o.as_str()).collect();
+    let goals: BTreeSet<&str> = contacts.iter().map(|(_, o, _)| o.as_str()).collect();
     let buttons: Vec<&str> = scene
         .objects
         .iter()
@@ -186,26 +227,53 @@ pub fn step_collision(
         .filter_map(|e| robot.model.frames().get(e.frame.index()))
         .flat_map(|f| hand_of(&f.name))
         .collect();
+    // What a hand may touch of an object: all of it, or of a hinged one its handles only (the
+    // panel keeps the margin).
+    let touchable = |object: &str| -> Vec<String> {
+        match scene.object(object) {
+            Some(o) if o.hinge.is_some() => o
+                .grasps
+                .iter()
+                .enumerate()
+                .map(|(i, g)| handle_name(object, &g.name, i))
+                .collect(),
+            _ => patterns(object).to_vec(),
+        }
+    };
     let add = |allowed: &mut Vec<AllowedContact>, links: &[String], object: &str| {
         for link in links {
-            for p in patterns(object) {
+            for p in touchable(object) {
                 if present(&p) {
                     allow(allowed, link, &p);
                 }
             }
         }
     };
-    for (tool, object) in contacts {
-        add(&mut allowed, &hand_of(tool), object);
+    let last = num_knots.saturating_sub(1);
+    for (tool, object, when) in contacts {
+        let knots: Vec<usize> = match when {
+            ContactWhen::Arriving => {
+                (last.saturating_sub(CONTACT_KNOTS - 1).max(1)..=last).collect()
+            }
+            ContactWhen::Leaving => (1..=CONTACT_KNOTS.min(last)).collect(),
+        };
+        for link in hand_of(tool) {
+            for p in touchable(object) {
+                if present(&p) {
+                    allow_at(&mut allowed, &link, &p, knots.clone());
+                }
+            }
+        }
     }
     for b in &buttons {
         add(&mut allowed, &all_hands, b);
     }
+    // A held object against the hand holding it (its root link, which it is attached to, is
+    // never checked against it; its fingers close on it). The other hand keeps the margin.
     for h in held.values() {
-        let links: Vec<String> = all_hands
-            .iter()
-            .filter(|l| **l != h.link)
-            .cloned()
+        let links: Vec<String> = hand_of(&h.link)
+            .into_iter()
+            .filter(|l| *l != h.link || hinged(&h.object))
             .collect();
         add(&mut allowed, &links, &h.object);
     }
