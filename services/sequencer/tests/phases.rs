@@ -1201,20 +1201,25 @@ pose = { translation = [0.6, 0.25, 0.8] }
 container = { inner_radius = 0.07, floor_z = 0.01, rim_z = 0.12 }
 "#;
 
-/// Grasp the cylinder (the right hand to configs[1] in the cylinder's frame, closing), then
-/// lift it (to configs[2], world, closed).
-fn pick_task(robot: &Robot) -> TaskModel {
+/// Grasp `object` (the right hand to configs[1] in the object's frame, closing), then move it
+/// (to configs[2], world, closed).
+fn grasp_then_move(robot: &Robot, object: &str) -> TaskModel {
     let map = kin::effector_map(robot);
     let [_, q1, q2] = configs(robot);
-    let cylinder = FrameRef::Object {
-        name: "cylinder".into(),
+    let frame = FrameRef::Object {
+        name: object.into(),
     };
     let mut m = model(vec![
-        step_to(robot, &map, &q1, Gripper::Closed, cylinder, None),
+        step_to(robot, &map, &q1, Gripper::Closed, frame, None),
         step_to(robot, &map, &q2, Gripper::Closed, FrameRef::World, None),
     ]);
-    m.objects = BTreeMap::from([("cylinder".to_string(), "cylinder".to_string())]);
+    m.objects = BTreeMap::from([(object.to_string(), object.to_string())]);
     m
+}
+
+/// Grasp the cylinder, then lift it.
+fn pick_task(robot: &Robot) -> TaskModel {
+    grasp_then_move(robot, "cylinder")
 }
 
 #[test]
@@ -1379,20 +1384,9 @@ hinge = { point = [0.0, 0.0, 0.0], axis = [0.0, 0.0, 1.0], max_angle_deg = 110.0
 grasps = [{ name = "handle", point = [0.04, -0.35, 0.0], half_lengths = [0.0, 0.0, 0.03], radius = 0.03 }]
 "#;
 
-/// Grasp the door's handle with the right hand (configs[1] in the door's frame, closing), then
-/// pull (configs[2], world, closed).
+/// Grasp the door's handle with the right hand, then pull.
 fn door_task(robot: &Robot) -> TaskModel {
-    let map = kin::effector_map(robot);
-    let [_, q1, q2] = configs(robot);
-    let door = FrameRef::Object {
-        name: "door".into(),
-    };
-    let mut m = model(vec![
-        step_to(robot, &map, &q1, Gripper::Closed, door, None),
-        step_to(robot, &map, &q2, Gripper::Closed, FrameRef::World, None),
-    ]);
-    m.objects = BTreeMap::from([("door".to_string(), "door".to_string())]);
-    m
+    grasp_then_move(robot, "door")
 }
 
 #[test]

@@ -74,6 +74,23 @@ fn effector(
     }
 }
 
+/// A two-knot request from the nominal posture: the flange to `target` (pose IK) within the
+/// sets' tolerances.
+fn flange_pose_request(robot: &Robot, target: Pose) -> PlanRequest {
+    let mut r = base_request(robot, robot.nominal.clone(), 2);
+    r.effectors.push(effector(
+        "flange",
+        FLANGE,
+        vec![Constraint::PoseTarget(PoseTarget {
+            pose: target,
+            position_tolerance_m: POSITION_TOL_M,
+            orientation_tolerance_rad: Some(ANGLE_TOL_RAD),
+        })],
+        target,
+    ));
+    r
+}
+
 fn base_request(robot: &Robot, start: Vec<f64>, knots: usize) -> PlanRequest {
     PlanRequest {
         robot: robot.name.clone(),
@@ -111,18 +128,7 @@ pub fn pose_targets(
     for _ in 0..count {
         let q = random_config(robot, rng);
         let target = pose_of(robot, FLANGE, &q)?;
-        let mut r = base_request(robot, robot.nominal.clone(), 2);
-        r.effectors.push(effector(
-            "flange",
-            FLANGE,
-            vec![Constraint::PoseTarget(PoseTarget {
-                pose: target,
-                position_tolerance_m: POSITION_TOL_M,
-                orientation_tolerance_rad: Some(ANGLE_TOL_RAD),
-            })],
-            target,
-        ));
-        out.push(r);
+        out.push(flange_pose_request(robot, target));
     }
     Ok(out)
 }
@@ -297,18 +303,7 @@ pub fn unreachable_targets(
         let p = shoulder + dir.normalize() * rng.gen_range(1.4..2.5);
         let rot = random_config(robot, rng);
         let target = Pose::from_parts(p, pose_of(robot, FLANGE, &rot)?.rotation());
-        let mut r = base_request(robot, robot.nominal.clone(), 2);
-        r.effectors.push(effector(
-            "flange",
-            FLANGE,
-            vec![Constraint::PoseTarget(PoseTarget {
-                pose: target,
-                position_tolerance_m: POSITION_TOL_M,
-                orientation_tolerance_rad: Some(ANGLE_TOL_RAD),
-            })],
-            target,
-        ));
-        out.push(r);
+        out.push(flange_pose_request(robot, target));
     }
     Ok(out)
 }
