@@ -208,6 +208,36 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             vec![(i, PaperTask::ALL[i - 1])]
         }
     };
+    // With --obstacles, `all` is every task that has an obstacle scene (said on stderr); a
+    // task asked for by number without one is refused by name, before anything is learned.
+    let tasks: Vec<(usize, PaperTask)> = if args.obstacles {
+        let mut kept = Vec::new();
+        for (i, t) in tasks {
+            let found = scene_file(&args, t)
+                .map_err(|e| e.to_string())
+                .and_then(|p| {
+                    p.exists()
+                        .then_some(())
+                        .ok_or_else(|| format!("{} does not exist", p.display()))
+                });
+            match found {
+                Ok(()) => kept.push((i, t)),
+                Err(_) if args.task == "all" => {
+                    eprintln!(
+                        "--obstacles: task {i} {} has no obstacle scene, not run",
+                        t.name()
+                    )
+                }
+                Err(e) => bail!(
+                    "--obstacles: task {i} {} has no obstacle scene: {e}",
+                    t.name()
+                ),
+            }
+        }
+        kept
+    } else {
+        tasks
+    };
     if args.first_trial == 0 {
         bail!("--first-trial: trials are numbered from 1");
     }

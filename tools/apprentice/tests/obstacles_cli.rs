@@ -57,3 +57,32 @@ fn the_obstacle_scene_needs_the_collision_term() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_task_without_an_obstacle_scene_is_refused_by_name() {
+    let dir = std::env::temp_dir().join(format!("apprentice-no-obstacle-{}", std::process::id()));
+    let run = Command::new(env!("CARGO_BIN_EXE_apprentice"))
+        .args([
+            "demo",
+            "--task",
+            "4",
+            "--trials",
+            "1",
+            "--obstacles",
+            "--out",
+        ])
+        .arg(&dir)
+        .env("RUST_BACKTRACE", "0")
+        .output()
+        .unwrap();
+    assert!(!run.status.success());
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        stderr.contains(
+            "--obstacles: task 4 tray has no obstacle scene: scene 'tray_obstacle' not found"
+        ),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("learned the KB"), "{stderr}");
+    assert!(!dir.exists(), "wrote {}", dir.display());
+}
