@@ -280,10 +280,30 @@ impl CollisionModel {
     ) -> Result<CollisionModel, ConfigError> {
         let mut shapes = Vec::new();
         let mut mesh_only = Vec::new();
+        for (i, name) in config.replace_urdf.iter().enumerate() {
+            let key = format!("collision.replace_urdf[{i}]");
+            if model.frame_id(name).is_none() {
+                return Err(ConfigError::UnknownLink {
+                    key,
+                    link: name.clone(),
+                });
+            }
+            if !config.shapes.iter().any(|s| &s.link == name) {
+                return Err(ConfigError::Invalid {
+                    key,
+                    detail: format!(
+                        "link `{name}` replaces its URDF primitives but has no [[collision.shapes]]"
+                    ),
+                });
+            }
+        }
         for link in &urdf.links {
             let Some(frame) = model.frame_id(&link.name) else {
                 continue;
             };
+            if config.replace_urdf.contains(&link.name) {
+                continue;
+            }
             let mut any_mesh = false;
             for (i, c) in link.collision.iter().enumerate() {
                 let key = format!("urdf link `{}` collision {i}", link.name);

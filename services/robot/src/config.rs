@@ -64,6 +64,11 @@ pub struct CollisionConfig {
     /// `[[collision.shapes]]`: one primitive on one link, added to the URDF's.
     #[serde(default)]
     pub shapes: Vec<ShapeConfig>,
+    /// `[collision] replace_urdf`: links whose URDF primitives are dropped and replaced by their
+    /// `[[collision.shapes]]` (for URDF envelopes much larger than the real link). Each must have
+    /// at least one TOML shape.
+    #[serde(default)]
+    pub replace_urdf: Vec<String>,
     /// `[[collision.allowed]]`: pairs of links whose contact is not a collision.
     #[serde(default)]
     pub allowed: Vec<AllowedPairConfig>,

@@ -8,7 +8,7 @@ use apprentice_robot::collision::{
     SETUP_BEGIN, SETUP_END,
 };
 use apprentice_robot::nalgebra::{Matrix3, Vector3};
-use apprentice_robot::{ConfigError, Pose, Primitive, Robot, RobotError};
+use apprentice_robot::{CollisionModel, ConfigError, Pose, Primitive, Robot, RobotError};
 
 fn at(x: f64, y: f64, z: f64) -> Pose {
     Pose {
@@ -21,8 +21,8 @@ fn at(x: f64, y: f64, z: f64) -> Pose {
 fn every_shipped_robot_has_collision_geometry() {
     // (robot, shapes, of which from the TOML)
     for (name, shapes, toml) in [
-        ("iiwa14", 8, 2),
-        ("dual_arm", 24, 4),
+        ("iiwa14", 11, 8),
+        ("dual_arm", 30, 16),
         ("sawyer", 17, 0),
         ("atlas", 19, 19),
     ] {
@@ -293,6 +293,30 @@ fn collision_config_errors_name_the_key() {
         let (key, detail) = config_error(&format!("{MESHY}{extra}"));
         assert_eq!(key, want, "{extra}: {detail}");
     }
+    // `replace_urdf`: the link's URDF cylinder is dropped for its TOML sphere; a link it names must
+    // exist and have TOML shapes.
+    let upper = "[[collision.shapes]]\nlink = \"upper\"\nkind = \"sphere\"\nsize = [0.02]\n";
+    let r = Robot::from_strs(
+        &format!("name = \"two\"\n[collision]\nreplace_urdf = [\"upper\"]\n{MESHY}{upper}"),
+        URDF,
+    )
+    .unwrap();
+    let f = r.model.frame_id("upper").unwrap();
+    let on_upper = r.collision.shapes_of(f);
+    assert_eq!(r.collision.shapes().len(), 3);
+    assert_eq!(on_upper.len(), 1);
+    assert_eq!(
+        r.collision.shapes()[on_upper[0]].primitive,
+        Primitive::Sphere { radius: 0.02 }
+    );
+    let (key, link) = config_error(&format!("[collision]\nreplace_urdf = [\"nope\"]\n{MESHY}"));
+    assert_eq!(
+        (key.as_str(), link.as_str()),
+        ("collision.replace_urdf[0]", "nope")
+    );
+    let (key, detail) = config_error(&format!("[collision]\nreplace_urdf = [\"upper\"]\n{MESHY}"));
+    assert_eq!(key, "collision.replace_urdf[0]");
+    assert!(detail.contains("no [[collision.shapes]]"), "{detail}");
     // Unknown keys are TOML errors naming the key.
     let (key, detail) = config_error(&format!("{MESHY}[collision]\nmargin = 1\n"));
     assert_eq!(key, "toml");
@@ -312,4 +336,34 @@ fn collision_config_errors_name_the_key() {
         r.collision.checked_pairs(),
         vec![(f("base"), f("meshy")), (f("upper"), f("meshy"))]
     );
+}
+
+/// dual_arm's iiwa links 0, 3 and 4 use `[[collision.shapes]]` fitted to the iiwa14 meshes
+/// (`replace_urdf`) instead of the upstream URDF's enveloping cylinders. At the last knot of the
+/// pick-drop step-3 plan that could not reach its target (trial 2, seed 0, with the term: the
+/// right arm's link 0 / link 3 held at the 5 mm margin, the hand 21.4 mm short), the URDF's
+/// cylinders are 5.0 mm apart; the fitted shapes leave more room.
+#[test]
+fn dual_arm_fitted_iiwa_shapes_free_the_pick_drop_blocking_pair() {
+    let r = Robot::load("dual_arm").unwrap();
+    #[rustfmt::skip]
+    let q = [
+        0.4921, -0.635, 1.875, -2.066, 1.469, 1.094, -0.482, 1.629, 0.04, 0.04,
+        0.4843, 2.0675, -1.2016, -2.0944, 1.1262, -1.7242, -3.0543, 0.0008, 0.0008,
+    ];
+    let mut st = r.model.new_state();
+    r.model.forward_kinematics(&q, &mut st).unwrap();
+    let f = |n: &str| r.model.frame_id(n).unwrap();
+    let (a, b) = (f("right_iiwa_link_0"), f("right_iiwa_link_3"));
+    let fitted = r.collision.link_proximity(&st, a, b, 1.0).unwrap().distance;
+    // The same robot with the URDF's primitives on the replaced links.
+    let urdf = urdf_rs::read_from_string(&r.urdf).unwrap();
+    let mut cfg = r.config.collision.clone();
+    let replaced = std::mem::take(&mut cfg.replace_urdf);
+    cfg.shapes.retain(|s| !replaced.contains(&s.link));
+    let upstream = CollisionModel::build(&urdf, &r.model, &cfg).unwrap();
+    let before = upstream.link_proximity(&st, a, b, 1.0).unwrap().distance;
+    println!("right link 0 / link 3: URDF cylinders {before:.4} m, fitted {fitted:.4} m");
+    assert!((before - 0.0050).abs() < 2e-4, "{before}");
+    assert!((fitted - 0.0520).abs() < 2e-4, "{fitted}");
 }
