@@ -367,3 +367,60 @@ fn dual_arm_fitted_iiwa_shapes_free_the_pick_drop_blocking_pair() {
     assert!((before - 0.0050).abs() < 2e-4, "{before}");
     assert!((fitted - 0.0520).abs() < 2e-4, "{fitted}");
 }
+
+/// The pick-drop drop (step 4) plans that miss their target hold the right forearm (link 5) at the
+/// margin against the torso with joint 5 at its limit (trial 8, last knot of the first request).
+#[test]
+fn dual_arm_pick_drop_drop_knot_torso_pair() {
+    let r = Robot::load("dual_arm").unwrap();
+    #[rustfmt::skip]
+    let q = [
+        -0.7327, -0.6406, 1.8735, -2.0662, 1.4661, 1.0947, -0.4822, 1.6292, 0.04, 0.04,
+        -0.3397, 1.8043, -0.0665, -1.7366, 2.9652, 0.4077, -1.7327, 0.0, 0.0,
+    ];
+    let mut st = r.model.new_state();
+    r.model.forward_kinematics(&q, &mut st).unwrap();
+    let f = |n: &str| r.model.frame_id(n).unwrap();
+    let d = |a: &str, b: &str| {
+        r.collision
+            .link_proximity(&st, f(a), f(b), 1.0)
+            .unwrap()
+            .distance
+    };
+    let urdf = urdf_rs::read_from_string(&r.urdf).unwrap();
+    let mut cfg = r.config.collision.clone();
+    let replaced = std::mem::take(&mut cfg.replace_urdf);
+    cfg.shapes.retain(|s| !replaced.contains(&s.link));
+    let upstream = CollisionModel::build(&urdf, &r.model, &cfg).unwrap();
+    let du = |a: &str, b: &str| {
+        upstream
+            .link_proximity(&st, f(a), f(b), 1.0)
+            .unwrap()
+            .distance
+    };
+    // Link 5 keeps the URDF's cylinder, which at this knot is on the torso's side already no
+    // larger than the mesh's bounds allow (a shape fitted to them, a 0.136 m tube plus the bounding
+    // box of its +y half, came 2.6 mm inside the torso here); the fitted links 0, 3, 4 and 6 are
+    // not involved. So the drop is held by the torso box (this project's design) with joint 5 at
+    // its limit, not by the iiwa primitives.
+    for (a, b, want) in [
+        ("torso", "right_iiwa_link_5", 0.0050),
+        ("torso", "right_iiwa_link_6", 0.0090),
+        ("torso", "right_gripper_palm", 0.0005),
+    ] {
+        println!(
+            "{a} / {b}: upstream {:.4} m, shipped {:.4} m",
+            du(a, b),
+            d(a, b)
+        );
+        assert!((d(a, b) - want).abs() < 2e-4, "{a} / {b}: {}", d(a, b));
+        assert!((du(a, b) - d(a, b)).abs() < 1e-9, "{a} / {b}");
+    }
+    let j5 = r
+        .model
+        .dofs()
+        .iter()
+        .position(|x| x.name == "right_iiwa_joint_5")
+        .unwrap();
+    assert!(r.model.dofs()[j5].upper - q[j5] < 2e-3);
+}
