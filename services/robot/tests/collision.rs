@@ -8,7 +8,9 @@ use apprentice_robot::collision::{
     SETUP_BEGIN, SETUP_END,
 };
 use apprentice_robot::nalgebra::{Matrix3, Vector3};
-use apprentice_robot::{CollisionModel, ConfigError, Pose, Primitive, Robot, RobotError};
+use apprentice_robot::{
+    CollisionModel, ConfigError, Pose, Primitive, Robot, RobotError, ShapeConfig,
+};
 
 fn at(x: f64, y: f64, z: f64) -> Pose {
     Pose {
@@ -423,4 +425,82 @@ fn dual_arm_pick_drop_drop_knot_torso_pair() {
         .position(|x| x.name == "right_iiwa_joint_5")
         .unwrap();
     assert!(r.model.dofs()[j5].upper - q[j5] < 2e-3);
+}
+
+/// The tray's two-hand grasp (step 1) plans end with the wrists and flanges at the margin against
+/// the table slab (trial 2, the last knot of the first request): the slab is the tray scene's
+/// `table_z` 0.84, the stand's top, over apprentice_scene's table extent (x 0.35..1.2, y
+/// -0.8..0.8, 0.05 thick). The fitted shapes move these distances by 2.5-3.3 mm either way (the
+/// wrist capsule slimmer, the flange cylinder and link 4's cap box larger) against a 28-36 mm
+/// miss: the grasp 1 cm above the slab is the layout, not the shapes.
+#[test]
+#[allow(clippy::approx_constant)] // the old TOML's 1.5708, as shipped
+fn dual_arm_tray_grasp_knot_wrists_against_the_table() {
+    let r = Robot::load("dual_arm").unwrap();
+    #[rustfmt::skip]
+    let q = [
+        -0.0233, -0.2385, 1.5426, -1.5587, 1.5093, -1.588, -1.4594, 2.8393, 0.04, 0.0101,
+        -0.5321, 1.2073, 0.2177, -1.0452, 2.7356, -0.987, -1.7815, 0.04, 0.0297,
+    ];
+    let mut st = r.model.new_state();
+    r.model.forward_kinematics(&q, &mut st).unwrap();
+    let (slab, fix) = Primitive::Box {
+        size: [0.85, 1.6, 0.05],
+    }
+    .parry_shape();
+    let pose = at(0.775, 0.0, 0.84 - 0.025).compose(&fix);
+    // The previous shapes: the URDF's cylinders on links 0, 3 and 4, the old wrist capsule and
+    // flange cylinder.
+    let urdf = urdf_rs::read_from_string(&r.urdf).unwrap();
+    let mut cfg = r.config.collision.clone();
+    let replaced = std::mem::take(&mut cfg.replace_urdf);
+    cfg.shapes.retain(|s| {
+        !replaced.contains(&s.link) && !s.link.ends_with("link_6") && !s.link.ends_with("link_7")
+    });
+    for side in ["left", "right"] {
+        cfg.shapes.push(ShapeConfig {
+            link: format!("{side}_iiwa_link_6"),
+            kind: "capsule".into(),
+            size: vec![0.07, 0.06],
+            xyz: [0.0, 0.02, 0.0],
+            rpy: [1.5708, 0.0, 0.0],
+        });
+        cfg.shapes.push(ShapeConfig {
+            link: format!("{side}_iiwa_link_7"),
+            kind: "cylinder".into(),
+            size: vec![0.05, 0.04],
+            xyz: [0.0, 0.0, 0.02],
+            rpy: [0.0; 3],
+        });
+    }
+    let before = CollisionModel::build(&urdf, &r.model, &cfg).unwrap();
+    let f = |n: &str| r.model.frame_id(n).unwrap();
+    let d = |cm: &CollisionModel, l: &str| {
+        cm.link_shape_proximity(&st, f(l), &slab, &pose, 2.0, 1.0)
+            .unwrap()
+            .distance
+    };
+    for (l, want_before, want_after) in [
+        ("right_iiwa_link_6", -0.0058, -0.0028),
+        ("right_iiwa_link_7", 0.0075, 0.0050),
+        ("left_iiwa_link_5", 0.0049, 0.0049),
+        ("left_iiwa_link_6", 0.0017, 0.0050),
+        ("right_iiwa_link_4", 0.0078, 0.0050),
+    ] {
+        println!(
+            "{l} / table: before {:.4} m, after {:.4} m",
+            d(&before, l),
+            d(&r.collision, l)
+        );
+        assert!(
+            (d(&before, l) - want_before).abs() < 2e-4,
+            "{l}: {}",
+            d(&before, l)
+        );
+        assert!(
+            (d(&r.collision, l) - want_after).abs() < 2e-4,
+            "{l}: {}",
+            d(&r.collision, l)
+        );
+    }
 }
