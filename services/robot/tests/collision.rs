@@ -8,7 +8,9 @@ use apprentice_robot::collision::{
     SETUP_BEGIN, SETUP_END,
 };
 use apprentice_robot::nalgebra::{Matrix3, Vector3};
-use apprentice_robot::{ConfigError, Pose, Primitive, Robot, RobotError};
+use apprentice_robot::{
+    CollisionModel, ConfigError, Pose, Primitive, Robot, RobotError, ShapeConfig,
+};
 
 fn at(x: f64, y: f64, z: f64) -> Pose {
     Pose {
@@ -21,8 +23,8 @@ fn at(x: f64, y: f64, z: f64) -> Pose {
 fn every_shipped_robot_has_collision_geometry() {
     // (robot, shapes, of which from the TOML)
     for (name, shapes, toml) in [
-        ("iiwa14", 8, 2),
-        ("dual_arm", 24, 4),
+        ("iiwa14", 11, 8),
+        ("dual_arm", 30, 16),
         ("sawyer", 17, 0),
         ("atlas", 19, 19),
     ] {
@@ -293,6 +295,30 @@ fn collision_config_errors_name_the_key() {
         let (key, detail) = config_error(&format!("{MESHY}{extra}"));
         assert_eq!(key, want, "{extra}: {detail}");
     }
+    // `replace_urdf`: the link's URDF cylinder is dropped for its TOML sphere; a link it names must
+    // exist and have TOML shapes.
+    let upper = "[[collision.shapes]]\nlink = \"upper\"\nkind = \"sphere\"\nsize = [0.02]\n";
+    let r = Robot::from_strs(
+        &format!("name = \"two\"\n[collision]\nreplace_urdf = [\"upper\"]\n{MESHY}{upper}"),
+        URDF,
+    )
+    .unwrap();
+    let f = r.model.frame_id("upper").unwrap();
+    let on_upper = r.collision.shapes_of(f);
+    assert_eq!(r.collision.shapes().len(), 3);
+    assert_eq!(on_upper.len(), 1);
+    assert_eq!(
+        r.collision.shapes()[on_upper[0]].primitive,
+        Primitive::Sphere { radius: 0.02 }
+    );
+    let (key, link) = config_error(&format!("[collision]\nreplace_urdf = [\"nope\"]\n{MESHY}"));
+    assert_eq!(
+        (key.as_str(), link.as_str()),
+        ("collision.replace_urdf[0]", "nope")
+    );
+    let (key, detail) = config_error(&format!("[collision]\nreplace_urdf = [\"upper\"]\n{MESHY}"));
+    assert_eq!(key, "collision.replace_urdf[0]");
+    assert!(detail.contains("no [[collision.shapes]]"), "{detail}");
     // Unknown keys are TOML errors naming the key.
     let (key, detail) = config_error(&format!("{MESHY}[collision]\nmargin = 1\n"));
     assert_eq!(key, "toml");
@@ -312,4 +338,169 @@ fn collision_config_errors_name_the_key() {
         r.collision.checked_pairs(),
         vec![(f("base"), f("meshy")), (f("upper"), f("meshy"))]
     );
+}
+
+/// dual_arm's iiwa links 0, 3 and 4 use `[[collision.shapes]]` fitted to the iiwa14 meshes
+/// (`replace_urdf`) instead of the upstream URDF's enveloping cylinders. At the last knot of the
+/// pick-drop step-3 plan that could not reach its target (trial 2, seed 0, with the term: the
+/// right arm's link 0 / link 3 held at the 5 mm margin, the hand 21.4 mm short), the URDF's
+/// cylinders are 5.0 mm apart; the fitted shapes leave more room.
+#[test]
+fn dual_arm_fitted_iiwa_shapes_free_the_pick_drop_blocking_pair() {
+    let r = Robot::load("dual_arm").unwrap();
+    #[rustfmt::skip]
+    let q = [
+        0.4921, -0.635, 1.875, -2.066, 1.469, 1.094, -0.482, 1.629, 0.04, 0.04,
+        0.4843, 2.0675, -1.2016, -2.0944, 1.1262, -1.7242, -3.0543, 0.0008, 0.0008,
+    ];
+    let mut st = r.model.new_state();
+    r.model.forward_kinematics(&q, &mut st).unwrap();
+    let f = |n: &str| r.model.frame_id(n).unwrap();
+    let (a, b) = (f("right_iiwa_link_0"), f("right_iiwa_link_3"));
+    let fitted = r.collision.link_proximity(&st, a, b, 1.0).unwrap().distance;
+    // The same robot with the URDF's primitives on the replaced links.
+    let urdf = urdf_rs::read_from_string(&r.urdf).unwrap();
+    let mut cfg = r.config.collision.clone();
+    let replaced = std::mem::take(&mut cfg.replace_urdf);
+    cfg.shapes.retain(|s| !replaced.contains(&s.link));
+    let upstream = CollisionModel::build(&urdf, &r.model, &cfg).unwrap();
+    let before = upstream.link_proximity(&st, a, b, 1.0).unwrap().distance;
+    println!("right link 0 / link 3: URDF cylinders {before:.4} m, fitted {fitted:.4} m");
+    assert!((before - 0.0050).abs() < 2e-4, "{before}");
+    assert!((fitted - 0.0520).abs() < 2e-4, "{fitted}");
+}
+
+/// The pick-drop drop (step 4) plans that miss their target hold the right forearm (link 5) at the
+/// margin against the torso with joint 5 at its limit (trial 8, last knot of the first request).
+#[test]
+fn dual_arm_pick_drop_drop_knot_torso_pair() {
+    let r = Robot::load("dual_arm").unwrap();
+    #[rustfmt::skip]
+    let q = [
+        -0.7327, -0.6406, 1.8735, -2.0662, 1.4661, 1.0947, -0.4822, 1.6292, 0.04, 0.04,
+        -0.3397, 1.8043, -0.0665, -1.7366, 2.9652, 0.4077, -1.7327, 0.0, 0.0,
+    ];
+    let mut st = r.model.new_state();
+    r.model.forward_kinematics(&q, &mut st).unwrap();
+    let f = |n: &str| r.model.frame_id(n).unwrap();
+    let d = |a: &str, b: &str| {
+        r.collision
+            .link_proximity(&st, f(a), f(b), 1.0)
+            .unwrap()
+            .distance
+    };
+    let urdf = urdf_rs::read_from_string(&r.urdf).unwrap();
+    let mut cfg = r.config.collision.clone();
+    let replaced = std::mem::take(&mut cfg.replace_urdf);
+    cfg.shapes.retain(|s| !replaced.contains(&s.link));
+    let upstream = CollisionModel::build(&urdf, &r.model, &cfg).unwrap();
+    let du = |a: &str, b: &str| {
+        upstream
+            .link_proximity(&st, f(a), f(b), 1.0)
+            .unwrap()
+            .distance
+    };
+    // Link 5 keeps the URDF's cylinder, which at this knot is on the torso's side already no
+    // larger than the mesh's bounds allow (a shape fitted to them, a 0.136 m tube plus the bounding
+    // box of its +y half, came 2.6 mm inside the torso here); the fitted links 0, 3, 4 and 6 are
+    // not involved. So the drop is held by the torso box (this project's design) with joint 5 at
+    // its limit, not by the iiwa primitives.
+    for (a, b, want) in [
+        ("torso", "right_iiwa_link_5", 0.0050),
+        ("torso", "right_iiwa_link_6", 0.0090),
+        ("torso", "right_gripper_palm", 0.0005),
+    ] {
+        println!(
+            "{a} / {b}: upstream {:.4} m, shipped {:.4} m",
+            du(a, b),
+            d(a, b)
+        );
+        assert!((d(a, b) - want).abs() < 2e-4, "{a} / {b}: {}", d(a, b));
+        assert!((du(a, b) - d(a, b)).abs() < 1e-9, "{a} / {b}");
+    }
+    let j5 = r
+        .model
+        .dofs()
+        .iter()
+        .position(|x| x.name == "right_iiwa_joint_5")
+        .unwrap();
+    assert!(r.model.dofs()[j5].upper - q[j5] < 2e-3);
+}
+
+/// The tray's two-hand grasp (step 1) plans end with the wrists and flanges at the margin against
+/// the table slab (trial 2, the last knot of the first request): the slab is the tray scene's
+/// `table_z` 0.84, the stand's top, over apprentice_scene's table extent (x 0.35..1.2, y
+/// -0.8..0.8, 0.05 thick). The fitted shapes move these distances by 2.5-3.3 mm either way (the
+/// wrist capsule slimmer, the flange cylinder and link 4's cap box larger) against a 28-36 mm
+/// miss: the grasp 1 cm above the slab is the layout, not the shapes.
+#[test]
+#[allow(clippy::approx_constant)] // the old TOML's 1.5708, as shipped
+fn dual_arm_tray_grasp_knot_wrists_against_the_table() {
+    let r = Robot::load("dual_arm").unwrap();
+    #[rustfmt::skip]
+    let q = [
+        -0.0233, -0.2385, 1.5426, -1.5587, 1.5093, -1.588, -1.4594, 2.8393, 0.04, 0.0101,
+        -0.5321, 1.2073, 0.2177, -1.0452, 2.7356, -0.987, -1.7815, 0.04, 0.0297,
+    ];
+    let mut st = r.model.new_state();
+    r.model.forward_kinematics(&q, &mut st).unwrap();
+    let (slab, fix) = Primitive::Box {
+        size: [0.85, 1.6, 0.05],
+    }
+    .parry_shape();
+    let pose = at(0.775, 0.0, 0.84 - 0.025).compose(&fix);
+    // The previous shapes: the URDF's cylinders on links 0, 3 and 4, the old wrist capsule and
+    // flange cylinder.
+    let urdf = urdf_rs::read_from_string(&r.urdf).unwrap();
+    let mut cfg = r.config.collision.clone();
+    let replaced = std::mem::take(&mut cfg.replace_urdf);
+    cfg.shapes.retain(|s| {
+        !replaced.contains(&s.link) && !s.link.ends_with("link_6") && !s.link.ends_with("link_7")
+    });
+    for side in ["left", "right"] {
+        cfg.shapes.push(ShapeConfig {
+            link: format!("{side}_iiwa_link_6"),
+            kind: "capsule".into(),
+            size: vec![0.07, 0.06],
+            xyz: [0.0, 0.02, 0.0],
+            rpy: [1.5708, 0.0, 0.0],
+        });
+        cfg.shapes.push(ShapeConfig {
+            link: format!("{side}_iiwa_link_7"),
+            kind: "cylinder".into(),
+            size: vec![0.05, 0.04],
+            xyz: [0.0, 0.0, 0.02],
+            rpy: [0.0; 3],
+        });
+    }
+    let before = CollisionModel::build(&urdf, &r.model, &cfg).unwrap();
+    let f = |n: &str| r.model.frame_id(n).unwrap();
+    let d = |cm: &CollisionModel, l: &str| {
+        cm.link_shape_proximity(&st, f(l), &slab, &pose, 2.0, 1.0)
+            .unwrap()
+            .distance
+    };
+    for (l, want_before, want_after) in [
+        ("right_iiwa_link_6", -0.0058, -0.0028),
+        ("right_iiwa_link_7", 0.0075, 0.0050),
+        ("left_iiwa_link_5", 0.0049, 0.0049),
+        ("left_iiwa_link_6", 0.0017, 0.0050),
+        ("right_iiwa_link_4", 0.0078, 0.0050),
+    ] {
+        println!(
+            "{l} / table: before {:.4} m, after {:.4} m",
+            d(&before, l),
+            d(&r.collision, l)
+        );
+        assert!(
+            (d(&before, l) - want_before).abs() < 2e-4,
+            "{l}: {}",
+            d(&before, l)
+        );
+        assert!(
+            (d(&r.collision, l) - want_after).abs() < 2e-4,
+            "{l}: {}",
+            d(&r.collision, l)
+        );
+    }
 }
