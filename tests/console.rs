@@ -615,8 +615,24 @@ fn the_console_in_chromium_previews_approves_stops_and_nudges_on_the_real_stack(
     // the drag handle on the right hand: a mouse drag of 16 px to the right and 8 up nudges the
     // hand by the drag (base frame), in the plane facing the camera
     b.click("#nudge-drag");
-    let from = b.wait("__console.handleScreen()", 10_000);
-    let (x, y) = (from[0].as_f64().unwrap(), from[1].as_f64().unwrap());
+    // The handle follows the hand, which may still be settling from the turn just nudged: press
+    // it once it stands still on the screen (two reads 300 ms apart within 0.5 px), or the press
+    // misses a handle that moved since its position was read.
+    let still = Instant::now() + Duration::from_secs(15);
+    let (x, y) = loop {
+        let a = b.wait("__console.handleScreen()", 10_000);
+        std::thread::sleep(Duration::from_millis(300));
+        let c = b.wait("__console.handleScreen()", 10_000);
+        let (ax, ay) = (a[0].as_f64().unwrap(), a[1].as_f64().unwrap());
+        let (cx, cy) = (c[0].as_f64().unwrap(), c[1].as_f64().unwrap());
+        if (ax - cx).hypot(ay - cy) < 0.5 {
+            break (cx, cy);
+        }
+        assert!(
+            Instant::now() < still,
+            "the drag handle kept moving: {a} then {c}"
+        );
+    };
     b.cmd(json!({"cmd": "drag", "from": [x, y], "to": [x + 16.0, y - 8.0]}));
     let n = match seq_commands.recv_timeout(Duration::from_secs(5)) {
         Ok(n) => n.msg,
