@@ -205,6 +205,19 @@ fn move_request(robot: &Robot, q: &[f64], d: [f64; 3], secs: f64, id: &str) -> p
     }
 }
 
+/// The KB's reply to request `id` (others skipped), each within 10 s.
+fn kb_reply_to(
+    replies: &apprentice_lcm::TypedSubscription<apprentice_lcmtypes::apprentice::kb_reply_t>,
+    id: &str,
+) -> apprentice_lcmtypes::apprentice::kb_reply_t {
+    loop {
+        let r = replies.recv_timeout(Duration::from_secs(10)).unwrap().msg;
+        if r.request_id == id {
+            return r;
+        }
+    }
+}
+
 #[test]
 fn the_console_in_chromium_previews_approves_stops_and_nudges_on_the_real_stack() {
     if !isolated("the_console_in_chromium_previews_approves_stops_and_nudges_on_the_real_stack") {
@@ -1678,12 +1691,7 @@ fn teach_mode_records_a_demo_into_the_kb_and_a_task_learned_on_the_page_is_start
         assert!(k["objects"]["container"]["pose"]["position"].is_array());
         assert!(k["effectors"].get("left").is_none());
     }
-    let stored = loop {
-        let r = replies.recv_timeout(Duration::from_secs(10)).unwrap().msg;
-        if r.request_id == sent.header.request_id {
-            break r;
-        }
-    };
+    let stored = kb_reply_to(&replies, &sent.header.request_id);
     assert_eq!(stored.keys, vec![id.to_string()]);
     b.wait(
         &format!("__console.teach.sent.includes('{id}') && __console.teach.keyframes === 0"),
@@ -1704,12 +1712,7 @@ fn teach_mode_records_a_demo_into_the_kb_and_a_task_learned_on_the_page_is_start
         },
     )
     .unwrap();
-    let listed = loop {
-        let r = replies.recv_timeout(Duration::from_secs(10)).unwrap().msg;
-        if r.request_id == "console-test-q1" {
-            break r;
-        }
-    };
+    let listed = kb_reply_to(&replies, "console-test-q1");
     assert_eq!(listed.keys, vec![id.to_string()]);
 
     // ---- the entry learned from it on the page, previewed
@@ -2081,12 +2084,7 @@ fn teach_mode_records_a_demo_into_the_kb_and_a_task_learned_on_the_page_is_start
         "task demo: 6 keyframes, hands within {:.4} mm of the measured ones",
         worst * 1e3
     );
-    let stored = loop {
-        let r = replies.recv_timeout(Duration::from_secs(10)).unwrap().msg;
-        if r.request_id == sent.header.request_id {
-            break r;
-        }
-    };
+    let stored = kb_reply_to(&replies, &sent.header.request_id);
     assert_eq!(stored.keys, vec![task_demo.to_string()]);
 
     // ---- the task learned on the page from that demo

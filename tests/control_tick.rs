@@ -10,7 +10,8 @@ use apprentice_lcmtypes::apprentice::{control_tick_t, exec_status_t, plan_t};
 use apprentice_lcmtypes::channels;
 use apprentice_robot::Robot;
 use apprentice_tests::{
-    approval, isolated, run_apprentice, spawn_service, temp_dir, wait_heartbeats, ChildGuard,
+    approval, isolated, plan_ended, run_apprentice, spawn_service, temp_dir, wait_heartbeats,
+    ChildGuard,
 };
 use std::time::{Duration, Instant};
 
@@ -60,14 +61,7 @@ fn run_plan(lcm: &Lcm, p: &plan_t) -> exec_status_t {
     while Instant::now() < deadline {
         if let Ok(m) = statuses.recv_timeout(Duration::from_millis(50)) {
             let s = m.msg;
-            if s.plan_id == p.plan_id
-                && matches!(
-                    s.state,
-                    exec_status_t::STATE_DONE
-                        | exec_status_t::STATE_FAILED
-                        | exec_status_t::STATE_REFUSED
-                )
-            {
+            if plan_ended(&s, &p.plan_id) {
                 return s;
             }
         }

@@ -30,7 +30,7 @@ use apprentice_ppca::usecase::{self, enters_through_top, P3, PEG_TIP, TABLE_Z};
 use apprentice_robot::nalgebra::{UnitQuaternion, Vector3};
 use apprentice_robot::Robot;
 use apprentice_tests::{
-    approval, isolated, run_apprentice, spawn_service, wait_heartbeats, ChildGuard,
+    approval, isolated, plan_ended, run_apprentice, spawn_service, wait_heartbeats, ChildGuard,
 };
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -98,14 +98,7 @@ fn approve_and_wait(
         }
         if let Ok(m) = statuses.recv_timeout(Duration::from_millis(20)) {
             let s = m.msg;
-            if s.plan_id == p.plan_id
-                && matches!(
-                    s.state,
-                    exec_status_t::STATE_DONE
-                        | exec_status_t::STATE_FAILED
-                        | exec_status_t::STATE_REFUSED
-                )
-            {
+            if plan_ended(&s, &p.plan_id) {
                 while let Ok(m) = states.recv_timeout(Duration::ZERO) {
                     seen.push(m.msg);
                 }

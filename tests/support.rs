@@ -162,6 +162,16 @@ pub fn spawn_service(url: &str, name: &str, args: &[&str]) -> ChildGuard {
     ))
 }
 
+/// Whether `s` says plan `plan_id` has ended (DONE, FAILED or REFUSED).
+pub fn plan_ended(s: &apprentice_lcmtypes::apprentice::exec_status_t, plan_id: &str) -> bool {
+    use apprentice_lcmtypes::apprentice::exec_status_t as st;
+    s.plan_id == plan_id
+        && matches!(
+            s.state,
+            st::STATE_DONE | st::STATE_FAILED | st::STATE_REFUSED
+        )
+}
+
 /// Waits (at most 30 s) for an OK heartbeat of each of `services`, named without `apprentice-`.
 pub fn wait_heartbeats(lcm: &apprentice_lcm::Lcm, services: &[&str]) {
     use std::time::{Duration, Instant};

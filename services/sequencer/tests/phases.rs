@@ -1176,18 +1176,20 @@ fn the_preview_carries_the_plan_digest_and_the_approval_names_it() {
     assert_eq!(a.plan_digest, apprentice_service::plan_digest(&p).unwrap());
 }
 
-/// A scene for [`pick_task`]: the table, the cylinder (its file pose away from where it is
-/// perceived) and a container (not perceived: at its file pose).
-const PICK_SCENE: &str = r#"
-tag_size = 0.05
-table_z = 0.8
-[camera]
-width = 640
-height = 480
-fx = 500.0
-fy = 500.0
-cx = 320.0
-cy = 240.0
+/// A scene of the camera, a table at 0.8 m and `objects` (TOML `[[objects]]` tables).
+fn scene_with(objects: &str) -> apprentice_scene::Scene {
+    let head = "tag_size = 0.05\ntable_z = 0.8\n[camera]\nwidth = 640\nheight = 480\n\
+                fx = 500.0\nfy = 500.0\ncx = 320.0\ncy = 240.0\n";
+    apprentice_scene::Scene::from_toml_str(
+        &format!("{head}{objects}"),
+        std::path::Path::new("t.toml"),
+    )
+    .unwrap()
+}
+
+/// Objects for [`pick_task`]: the cylinder (its file pose away from where it is perceived) and
+/// a container (not perceived: at its file pose).
+const PICK_OBJECTS: &str = r#"
 [[objects]]
 name = "cylinder"
 type = "cylinder"
@@ -1227,9 +1229,7 @@ fn a_pick_steps_request_carries_the_scene_and_allows_the_grasp_then_the_held_obj
 ) {
     use apprentice_sequencer::collision::hand_links;
     use apprentice_sequencer::CollisionConfig;
-    let scene =
-        apprentice_scene::Scene::from_toml_str(PICK_SCENE, std::path::Path::new("pick.toml"))
-            .unwrap();
+    let scene = scene_with(PICK_OBJECTS);
     let perceived = BTreeMap::from([("cylinder".to_string(), Pose::IDENTITY)]);
     // Without collision avoidance (the ablation) the request has none.
     let (_, mut off) = sequencer_with(pick_task, config(OperatorMode::Manual), perceived.clone());
@@ -1364,16 +1364,7 @@ fn a_pick_steps_request_carries_the_scene_and_allows_the_grasp_then_the_held_obj
     let _ = q2;
 }
 
-const DOOR_SCENE: &str = r#"
-tag_size = 0.05
-table_z = 0.8
-[camera]
-width = 640
-height = 480
-fx = 500.0
-fy = 500.0
-cx = 320.0
-cy = 240.0
+const DOOR_OBJECTS: &str = r#"
 [[objects]]
 name = "door"
 type = "door"
@@ -1393,9 +1384,7 @@ fn door_task(robot: &Robot) -> TaskModel {
 fn a_door_step_allows_the_handle_not_the_panel_and_the_held_door_stays_where_it_was_seen() {
     use apprentice_sequencer::collision::hand_links;
     use apprentice_sequencer::CollisionConfig;
-    let scene =
-        apprentice_scene::Scene::from_toml_str(DOOR_SCENE, std::path::Path::new("door.toml"))
-            .unwrap();
+    let scene = scene_with(DOOR_OBJECTS);
     // Perceived at the identity, as the pick test's cylinder: the steps' goals are in its frame.
     let perceived = BTreeMap::from([("door".to_string(), Pose::IDENTITY)]);
     let cfg = SequencerConfig {
