@@ -244,19 +244,21 @@ fn read_scene_text(path: &Path) -> Result<String, SceneError> {
     })
 }
 
-/// Whether a scene file's text has a top-level `extends` key (a text that does not parse has
-/// none: its error is then the plain parser's, with line and column).
-fn text_extends(text: &str) -> bool {
-    toml::from_str::<toml::Table>(text).is_ok_and(|t| t.contains_key("extends"))
-}
-
-/// The TOML table of a scene file with its `extends` chain resolved ([`Scene::load`]).
-fn load_table(path: &Path, depth: usize) -> Result<toml::Table, SceneError> {
-    let text = read_scene_text(path)?;
-    let mut table: toml::Table = toml::from_str(&text).map_err(|e| SceneError::Parse {
+/// A scene file's TOML table, parsed.
+fn table_of(path: &Path, text: &str) -> Result<toml::Table, SceneError> {
+    toml::from_str(text).map_err(|e| SceneError::Parse {
         path: path.to_path_buf(),
         source: Box::new(e),
-    })?;
+    })
+}
+
+/// `table` (the file `path`'s) with its `extends` chain resolved, `depth` files below the one
+/// loaded ([`Scene::load`]); a table without `extends` as it is.
+fn resolve_extends(
+    path: &Path,
+    mut table: toml::Table,
+    depth: usize,
+) -> Result<toml::Table, SceneError> {
     let Some(base) = table.remove("extends") else {
         return Ok(table);
     };
@@ -273,7 +275,8 @@ fn load_table(path: &Path, depth: usize) -> Result<toml::Table, SceneError> {
         )));
     }
     let base_path = path.parent().unwrap_or(Path::new(".")).join(base);
-    let mut merged = load_table(&base_path, depth + 1)?;
+    let base_table = table_of(&base_path, &read_scene_text(&base_path)?)?;
+    let mut merged = resolve_extends(&base_path, base_table, depth + 1)?;
     merged.remove("name");
     for (key, value) in table {
         match (merged.get_mut(&key), value) {
@@ -332,18 +335,21 @@ impl Scene {
     pub fn load(path: impl AsRef<Path>) -> Result<Self, SceneError> {
         let path = path.as_ref();
         let text = read_scene_text(path)?;
-        // Without `extends` the text is parsed as it is, so errors keep their line and column.
-        let mut scene = if text_extends(&text) {
-            let scene: Scene = load_table(path, 0)?
-                .try_into()
-                .map_err(|e| SceneError::Parse {
-                    path: path.to_path_buf(),
-                    source: Box::new(e),
-                })?;
-            scene.validate()?;
-            scene
-        } else {
-            Self::from_toml_str(&text, path)?
+        // Without `extends` the text is parsed as it is, so errors keep their line and column
+        // (a text that does not parse as TOML has no `extends`: its error is the plain parser's).
+        let mut scene = match toml::from_str::<toml::Table>(&text) {
+            Ok(table) if table.contains_key("extends") => {
+                let scene: Scene =
+                    resolve_extends(path, table, 0)?
+                        .try_into()
+                        .map_err(|e| SceneError::Parse {
+                            path: path.to_path_buf(),
+                            source: Box::new(e),
+                        })?;
+                scene.validate()?;
+                scene
+            }
+            _ => Self::from_toml_str(&text, path)?,
         };
         if scene.name.is_empty() {
             scene.name = path
