@@ -7,13 +7,25 @@ with the tolerances of IPOPT_OPTIONS. Optional second argument: solve each probl
 and keep the fastest. Violations are measured
 with the planner's metrics (distance beyond tolerance, angle beyond tolerance) by Drake's FK.
 The atlas set is skipped (its rpy floating base has no direct counterpart in Drake's quaternion
-floating joint here)."""
+floating joint here).
+
+A set with "collision_geometry" (the obstacle set) is solved on a plant whose URDF collision and
+visual elements are replaced by the planner's own primitives (the same shapes, so both sides
+check the same geometry), with the request's world objects as anchored geometry, every pair the
+planner does not check filtered out, and Drake's MinimumDistanceLowerBoundConstraint (bound: the
+request's margin; Drake's default influence offset and penalty) at every knot but the fixed first
+and at SUBDIVISIONS configurations between each two knots (auxiliary variables on the segment:
+Drake's constraint is per configuration, ours checks whole segments). The bench measures both
+sides' motions with one dense check of its own, from the knots each returns ("solutions")."""
 import json, sys, time
 import numpy as np
 from pydrake.all import (MultibodyPlant, Parser, RigidTransform, RotationMatrix, Quaternion,
                          MathematicalProgram, SnoptSolver, IpoptSolver, PositionConstraint,
                          OrientationConstraint, AngleBetweenVectorsConstraint, SolverOptions,
-                         FixedOffsetFrame)
+                         FixedOffsetFrame, DiagramBuilder, AddMultibodyPlantSceneGraph,
+                         MinimumDistanceLowerBoundConstraint, CollisionFilterDeclaration,
+                         GeometrySet, Box, Cylinder, Capsule, Sphere, CoulombFriction)
+import xml.etree.ElementTree as ET
 
 def quat(o):
     # the contract's quaternion: named components {"w", "x", "y", "z"}
@@ -41,6 +53,57 @@ def build(urdf, line=None):
     plant.Finalize()
     return plant
 
+def pose(p):
+    return RigidTransform(quat(p["orientation"]), np.array(p["position"], float))
+
+def drake_shape(s):
+    k = s["kind"]
+    if k == "box": return Box(*s["size"])
+    if k == "cylinder": return Cylinder(s["radius"], s["length"])
+    if k == "capsule": return Capsule(s["radius"], s["length"])
+    return Sphere(s["radius"])
+
+def build_with_geometry(urdf, geometry, req):
+    """(diagram, plant) with the planner's primitives on the links, the request's world objects
+    anchored, and only the planner's checked pairs (and link / object pairs) left unfiltered."""
+    root = ET.parse(urdf).getroot()
+    for link in root.iter("link"):
+        for child in list(link):
+            if child.tag in ("visual", "collision"):
+                link.remove(child)
+    b = DiagramBuilder()
+    plant, sg = AddMultibodyPlantSceneGraph(b, 0.0)
+    Parser(plant).AddModelsFromString(ET.tostring(root, encoding="unicode"), "urdf")
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("iiwa_link_0"))
+    ids = {}
+    for i, s in enumerate(geometry["shapes"]):
+        body = plant.GetBodyByName(s["link"])
+        gid = plant.RegisterCollisionGeometry(body, pose(s["origin"]), drake_shape(s["shape"]), f"{s['link']}#{i}", CoulombFriction(0.5, 0.5))
+        ids.setdefault(s["link"], []).append(gid)
+    coll = req["collision"]
+    for o in coll["objects"]:
+        if o.get("attached_to"):
+            raise ValueError("held objects are not in the obstacle set")
+        plant.RegisterCollisionGeometry(plant.world_body(), pose(o["pose"]), drake_shape(o["shape"]), o["name"], CoulombFriction(0.5, 0.5))
+    plant.Finalize()
+    diagram = b.Build()
+    # Every link pair the planner does not check is filtered (Drake filters only parent / child).
+    checked = {tuple(sorted(p)) for p in geometry["checked_pairs"]} if coll.get("self_collision", True) else set()
+    links = sorted(ids)
+    decl = CollisionFilterDeclaration()
+    for i, a in enumerate(links):
+        for bl in links[i + 1:]:
+            if (a, bl) not in checked:
+                decl.ExcludeBetween(GeometrySet(ids[a]), GeometrySet(ids[bl]))
+    sg.collision_filter_manager().Apply(decl)
+    return diagram, plant
+
+def min_distance(plant, ctx, q):
+    plant.SetPositions(ctx, q)
+    query = plant.get_geometry_query_input_port().Eval(ctx)
+    pairs = query.ComputeSignedDistancePairwiseClosestPoints(1.0)
+    return min((p.distance for p in pairs), default=float("inf"))
+
 def angle(a, b):
     return float(np.arccos(np.clip(np.dot(a, b) / np.linalg.norm(a) / np.linalg.norm(b), -1, 1)))
 
@@ -48,6 +111,10 @@ def angle(a, b):
 # 1e-8 (relative): OrientationConstraint is a bound on trace(R), where 3e-8 is ~3e-6 rad at the
 # 5e-3 rad tolerance, so its answers ended 2-3e-6 rad over the 1e-6 bar. Tightened so that the
 # bar measures the solver, not its options.
+# Configurations checked between two knots of a collision problem (Drake's constraint is per
+# configuration; ours checks the segment by conservative advancement).
+SUBDIVISIONS = 3
+
 IPOPT_OPTIONS = {"constr_viol_tol": 1e-9, "acceptable_constr_viol_tol": 1e-9, "bound_relax_factor": 1e-12}
 
 def solve(plant, ctx, req, solver, repeat=1):
@@ -80,6 +147,19 @@ def solve(plant, ctx, req, solver, repeat=1):
     prog.AddQuadraticCost(cost)
     W = plant.world_frame()
     checks = []
+    if req.get("collision"):
+        margin = req["collision"].get("margin_m", 0.01)
+        for k in range(1, K):
+            prog.AddConstraint(MinimumDistanceLowerBoundConstraint(plant, margin, ctx), Q[k])
+            checks.append(("dist", k, None, margin))
+            # Between knots: SUBDIVISIONS configurations on the joint-space segment, each an
+            # auxiliary variable tied to its two knots by a linear equality, the same constraint.
+            for j in range(1, SUBDIVISIONS + 1):
+                s = j / (SUBDIVISIONS + 1)
+                A = prog.NewContinuousVariables(n, f"s{k}_{j}")
+                prog.AddLinearEqualityConstraint(A - (1 - s) * qk(k - 1) - s * Q[k], np.zeros(n))
+                prog.SetInitialGuess(A, q0)
+                prog.AddConstraint(MinimumDistanceLowerBoundConstraint(plant, margin, ctx), A)
     for e in req["effectors"]:
         ee = plant.GetFrameByName(e["ee_frame"])
         for c in e["constraints"]:
@@ -121,6 +201,9 @@ def solve(plant, ctx, req, solver, repeat=1):
     viol = 0.0
     for kind, k, tgt, tol in checks:
         q = res.GetSolution(Q[k])
+        if kind == "dist":
+            viol = max(viol, tol - min_distance(plant, ctx, q))
+            continue
         plant.SetPositions(ctx, q)
         X = plant.CalcRelativeTransform(ctx, W, ee)
         if kind == "pos": v = np.linalg.norm(X.translation() - tgt) - tol
@@ -131,7 +214,8 @@ def solve(plant, ctx, req, solver, repeat=1):
             s, f = tgt; p = X.translation(); ab = f - s; t = np.clip(np.dot(p - s, ab) / ab.dot(ab), 0, 1)
             v = np.linalg.norm(p - (s + t * ab)) - tol
         viol = max(viol, v)
-    return ms, bool(res.is_success()), max(viol, 0.0)
+    knots = [q0.tolist()] + [res.GetSolution(Q[k]).tolist() for k in range(1, K)]
+    return ms, bool(res.is_success()), max(viol, 0.0), knots
 
 def angle_rot(R, T):
     return float(np.arccos(np.clip((np.trace(T.matrix().T @ R.matrix()) - 1) / 2, -1, 1)))
@@ -148,20 +232,31 @@ def main():
             if not solver.available():
                 continue
             infeasible = st.get("expect_infeasible", False)
-            times, ok, viol = [], 0, 0.0
+            times, ok, viol, sols = [], 0, 0.0, []
+            geometry = st.get("collision_geometry")
             for i, req in enumerate(st["problems"]):
-                plant = build(st["urdf"], line_frame(req)); ctx = plant.CreateDefaultContext()
+                if geometry is not None:
+                    diagram, plant = build_with_geometry(st["urdf"], geometry, req)
+                    dctx = diagram.CreateDefaultContext()
+                    ctx = plant.GetMyMutableContextFromRoot(dctx)
+                else:
+                    plant = build(st["urdf"], line_frame(req)); ctx = plant.CreateDefaultContext()
                 try:
-                    ms, s, v = solve(plant, ctx, req, solver, repeat)
+                    # IPOPT takes 5-60 s per collision problem: solved once there.
+                    slow = geometry is not None and name == "ipopt"
+                    ms, s, v, knots = solve(plant, ctx, req, solver, 1 if slow else repeat)
                 except Exception as e:  # noqa: BLE001
-                    print(f"{st['name']} {i}: {e}", file=sys.stderr); continue
+                    print(f"{st['name']} {i}: {e}", file=sys.stderr); sols.append(None); continue
                 times.append(ms)
+                sols.append({"q": knots, "success": s} if geometry is not None else None)
                 if infeasible:
                     ok += int(not s)  # correctly reported: no success
                     continue
                 ok += int(s and v <= 1e-6); viol = max(viol, v if s else 0.0)
             if times:
                 out[st["name"]][name] = {"median_ms": float(np.median(times)), "p90_ms": float(np.percentile(times, 90)), "solved": ok, "max_violation": viol}
+                if geometry is not None:
+                    out[st["name"]][name]["solutions"] = sols
     print(json.dumps(out))
 
 if __name__ == "__main__":

@@ -9,14 +9,18 @@
 //! - [`atlas_hand_targets`]: Atlas right-hand position, both feet fixed, centre of mass in the
 //!   support polygon shrunk by 2 cm, 2 knots.
 //! - [`unreachable_targets`]: iiwa14 pose targets out of reach (every one infeasible), 2 knots.
+//! - [`obstacle_reaches`]: iiwa14 pose targets, 8 knots, past a 6 cm cube on the path of the
+//!   plan without the term, with the collision term (1 cm margin, self collision on).
 
+use apprentice_contract::collision::{CollisionObject, CollisionRequest, CollisionShape};
 use apprentice_contract::constraints::{
     AxisLock, AxisRelation, Constraint, FrameRef, GoalFrame, Gripper, MoveInLine, PoseTarget,
 };
 use apprentice_contract::request::{EffectorRequest, LineRequest};
 use apprentice_contract::Pose;
+use apprentice_robot::collision::Primitive;
 use apprentice_robot::nalgebra::{UnitQuaternion, Vector3};
-use apprentice_robot::Robot;
+use apprentice_robot::{FrameId, KinematicState, Pose as RPose, Robot};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
@@ -342,6 +346,196 @@ pub fn atlas_hand_targets(
         out.push(r);
     }
     Ok(out)
+}
+
+/// Edge of the cube in [`obstacle_reaches`] (m).
+pub const OBSTACLE_EDGE_M: f64 = 0.06;
+/// Clearance the start and goal configurations keep from the cube (m).
+const OBSTACLE_CLEAR_M: f64 = 0.03;
+/// The collision margin the obstacle set asks for (m).
+pub const OBSTACLE_MARGIN_M: f64 = 0.01;
+
+/// The primitive of a request's shape.
+pub fn primitive(s: &CollisionShape) -> Primitive {
+    match *s {
+        CollisionShape::Box { size } => Primitive::Box { size },
+        CollisionShape::Cylinder { radius, length } => Primitive::Cylinder { radius, length },
+        CollisionShape::Capsule { radius, length } => Primitive::Capsule { radius, length },
+        CollisionShape::Sphere { radius } => Primitive::Sphere { radius },
+    }
+}
+
+fn shape_of(p: &Primitive) -> CollisionShape {
+    match *p {
+        Primitive::Box { size } => CollisionShape::Box { size },
+        Primitive::Cylinder { radius, length } => CollisionShape::Cylinder { radius, length },
+        Primitive::Capsule { radius, length } => CollisionShape::Capsule { radius, length },
+        Primitive::Sphere { radius } => CollisionShape::Sphere { radius },
+    }
+}
+
+/// The smallest signed distance at configuration `q` between any robot link and any world object
+/// of `objects`, and (with `self_pairs`) between the robot's checked pairs, with the pair's names
+/// (distances beyond 1 m are not looked for).
+pub fn clearance_at(
+    robot: &Robot,
+    st: &mut KinematicState,
+    q: &[f64],
+    objects: &[CollisionObject],
+    self_pairs: bool,
+) -> Result<(f64, String), PlanError> {
+    let m = &robot.model;
+    m.forward_kinematics(q, st)?;
+    let name = |f: FrameId| m.frame(f).map_or("?", |f| f.name.as_str()).to_string();
+    let mut best = (f64::INFINITY, String::new());
+    for o in objects.iter().filter(|o| o.attached_to.is_none()) {
+        let prim = primitive(&o.shape);
+        let (s, fix) = prim.parry_shape();
+        let iso = o.pose.iso();
+        let pose = RPose {
+            rotation: iso.rotation.to_rotation_matrix().into_inner(),
+            translation: iso.translation.vector,
+        }
+        .compose(&fix);
+        for &l in robot.collision.links() {
+            if let Some(p) =
+                robot
+                    .collision
+                    .link_shape_proximity(st, l, &s, &pose, prim.bounding_radius(), 1.0)
+            {
+                if p.distance < best.0 {
+                    best = (p.distance, format!("{} / {}", name(l), o.name));
+                }
+            }
+        }
+    }
+    if self_pairs {
+        for (a, b) in robot.collision.checked_pairs() {
+            if let Some(p) = robot.collision.link_proximity(st, a, b, 1.0) {
+                if p.distance < best.0 {
+                    best = (p.distance, format!("{} / {}", name(a), name(b)));
+                }
+            }
+        }
+    }
+    Ok(best)
+}
+
+/// The smallest clearance along the motion through the knots `q`, each segment interpolated
+/// linearly in joint space at `per_segment` steps: the plan's own check, independent of the
+/// planner that made it (whose between-knot checks may differ, or be absent).
+pub fn motion_clearance(
+    robot: &Robot,
+    q: &[Vec<f64>],
+    objects: &[CollisionObject],
+    self_pairs: bool,
+    per_segment: usize,
+) -> Result<(f64, String), PlanError> {
+    let mut st = robot.model.new_state();
+    let mut best = (f64::INFINITY, String::new());
+    for (k, w) in q.windows(2).enumerate() {
+        for i in usize::from(k > 0)..=per_segment {
+            let s = i as f64 / per_segment as f64;
+            let qq: Vec<f64> = w[0]
+                .iter()
+                .zip(&w[1])
+                .map(|(a, b)| a + s * (b - a))
+                .collect();
+            let c = clearance_at(robot, &mut st, &qq, objects, self_pairs)?;
+            if c.0 < best.0 {
+                best = c;
+            }
+        }
+    }
+    Ok(best)
+}
+
+/// Pose reaches of the iiwa14 flange past a box: 8 knots from the nominal posture to a full pose
+/// target (the sets' tolerances) with a [`OBSTACLE_EDGE_M`] cube centred where the planner's own
+/// plan without the term puts the flange at knot 4 (or 3, 5, 2, 6: the first where the start and
+/// the free plan's goal configuration are 3 cm clear of it; targets with none, or whose free plan
+/// does not solve, are drawn again). The collision term asks for a [`OBSTACLE_MARGIN_M`] margin
+/// with self collision on (the robot's checked pairs). So the plan without the term runs through
+/// the cube in every problem, and a plan with it has to go around.
+pub fn obstacle_reaches(
+    robot: &Robot,
+    count: usize,
+    rng: &mut ChaCha8Rng,
+) -> Result<Vec<PlanRequest>, PlanError> {
+    let m = &robot.model;
+    let ee = m.frame_id(FLANGE).ok_or_else(|| PlanError::UnknownFrame {
+        frame: FLANGE.into(),
+    })?;
+    let mut st = m.new_state();
+    let mut out = Vec::new();
+    while out.len() < count {
+        let q = random_config(robot, rng);
+        let target = pose_of(robot, FLANGE, &q)?;
+        let q0 = &robot.nominal;
+        let mut r = flange_pose_request(robot, target);
+        r.num_knots = 8;
+        // The plan without the term: the cube goes where its flange passes, so every problem
+        // is one the term has to change.
+        let free = apprentice_planner::plan(robot, &r, &std::time::Instant::now())?;
+        if !free.status.is_solved() {
+            continue;
+        }
+        let mut found = None;
+        for k in [4, 3, 5, 2, 6] {
+            m.forward_kinematics(&free.q[k], &mut st)?;
+            let cube = CollisionObject {
+                name: "box".into(),
+                shape: CollisionShape::Box {
+                    size: [OBSTACLE_EDGE_M; 3],
+                },
+                pose: Pose::from_parts(st.translation(ee)?, UnitQuaternion::identity()),
+                attached_to: None,
+            };
+            let one = std::slice::from_ref(&cube);
+            if clearance_at(robot, &mut st, q0, one, false)?.0 > OBSTACLE_CLEAR_M
+                && clearance_at(robot, &mut st, &free.q[7], one, false)?.0 > OBSTACLE_CLEAR_M
+            {
+                found = Some(cube);
+                break;
+            }
+        }
+        let Some(cube) = found else { continue };
+        r.collision = Some(CollisionRequest {
+            margin_m: OBSTACLE_MARGIN_M,
+            self_collision: true,
+            objects: vec![cube],
+            ..Default::default()
+        });
+        out.push(r);
+    }
+    Ok(out)
+}
+
+/// A robot's collision geometry as JSON, for a peer that builds the same model: every shape
+/// (`link`, `shape` as in a plan request, `origin` in the link's frame) and the pairs of links
+/// its self-collision check covers (`checked_pairs`; every other pair is allowed).
+pub fn collision_geometry_json(robot: &Robot) -> serde_json::Value {
+    let m = &robot.model;
+    let name = |f: FrameId| m.frame(f).map_or("?", |f| f.name.as_str()).to_string();
+    let shapes: Vec<_> = robot
+        .collision
+        .shapes()
+        .iter()
+        .map(|s| {
+            serde_json::json!({
+                "link": name(s.frame),
+                "shape": shape_of(&s.primitive),
+                "origin": Pose::from_iso(&s.origin.to_isometry()),
+            })
+        })
+        .collect();
+    let pairs: Vec<_> = robot
+        .collision
+        .checked_pairs()
+        .into_iter()
+        .map(|(a, b)| [name(a), name(b)])
+        .collect();
+    serde_json::json!({ "shapes": shapes, "checked_pairs": pairs })
 }
 
 /// The RNG the problem sets are drawn with, from a seed.

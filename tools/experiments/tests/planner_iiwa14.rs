@@ -54,3 +54,29 @@ fn ten_straight_line_constant_orientation_segments_solve() {
     // Every knot was checked: 7 optimised knots x (line + limits + velocity) + the goal.
     assert_eq!(plans[0].report.residuals.len(), 7 * 3 + 1);
 }
+
+#[test]
+fn five_reaches_past_a_cube_keep_the_margin_along_the_whole_motion() {
+    let r = Robot::load("iiwa14").unwrap();
+    let reqs = problem_sets::obstacle_reaches(&r, 5, &mut seeded_rng(7)).unwrap();
+    let plans = solve_all(&r, &reqs);
+    check("obstacle", &plans);
+    let margin = problem_sets::OBSTACLE_MARGIN_M;
+    for (i, (req, p)) in reqs.iter().zip(&plans).enumerate() {
+        let c = req.collision.as_ref().unwrap();
+        // With the term: 10 mm from the cube and from itself at every one of 32 configurations
+        // per segment (0.1 mm for the linearisation), not only at the knots.
+        let (d, pair) =
+            problem_sets::motion_clearance(&r, &p.q, &c.objects, c.self_collision, 32).unwrap();
+        assert!(d >= margin - 1e-4, "{i}: {:.2} mm ({pair})", d * 1e3);
+        // Without it, the same request's plan comes within the margin (the set puts the cube on
+        // its path): the term is what moved the motion.
+        let mut free = req.clone();
+        free.collision = None;
+        let fp = plan(&r, &free, &NoClock).unwrap();
+        assert!(fp.status.is_solved(), "{i}: {:?}", fp.status);
+        let (d, pair) =
+            problem_sets::motion_clearance(&r, &fp.q, &c.objects, c.self_collision, 32).unwrap();
+        assert!(d < margin, "{i}: free plan {:.2} mm ({pair})", d * 1e3);
+    }
+}

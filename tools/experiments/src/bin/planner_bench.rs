@@ -7,6 +7,14 @@
 //! each problem's time, status, starts, QP solves and penalty raises to stderr. The set
 //! `unreachable` has only infeasible targets: there "solved" counts the problems correctly
 //! reported infeasible (ours: `Infeasible`; Drake: the solver reports no success).
+//!
+//! The set `obstacle` (pose reaches past a cube, with the collision term; Drake with
+//! `MinimumDistanceLowerBoundConstraint` at the knots and at 3 configurations between each two)
+//! is also checked densely by [`problem_sets::motion_clearance`] on both sides' knots (32
+//! configurations per segment): the line after the table gives, per solver, how many solved
+//! motions keep the margin along the whole motion, how many touch, the smallest clearance, and
+//! how many of the plans without the term (the same requests, `collision` removed) come within
+//! the margin of the cube (all of them by construction: the set puts the cube on their path).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use apprentice_contract::{PlanRequest, Status};
@@ -66,18 +74,32 @@ fn main() {
             &iiwa,
             problem_sets::unreachable_targets(&iiwa, 10, &mut seeded_rng(105)).unwrap(),
         ),
+        (
+            "obstacle",
+            &iiwa,
+            problem_sets::obstacle_reaches(&iiwa, 10, &mut seeded_rng(106)).unwrap(),
+        ),
     ];
     let json = serde_json::json!({
-        "sets": sets.iter().map(|(n, r, p)| serde_json::json!({
-            "name": n, "robot": r.name, "urdf": r.urdf_path, "problems": p,
-            "expect_infeasible": *n == "unreachable",
-        })).collect::<Vec<_>>()
+        "sets": sets.iter().map(|(n, r, p)| {
+            let mut set = serde_json::json!({
+                "name": n, "robot": r.name, "urdf": r.urdf_path, "problems": p,
+                "expect_infeasible": *n == "unreachable",
+            });
+            if p.iter().any(|q| q.collision.is_some()) {
+                set["collision_geometry"] = problem_sets::collision_geometry_json(r);
+            }
+            set
+        }).collect::<Vec<_>>()
     });
     let path = format!("{out}/problems.json");
     std::fs::write(&path, serde_json::to_string(&json).unwrap()).unwrap();
     // Ours: one warm-up solve per set, then each problem once.
     let mut ours = Vec::new();
+    // Per set with the collision term: ours' solved plans' knots, for the dense check.
+    let mut our_knots: Vec<(String, Vec<Option<Vec<Vec<f64>>>>)> = Vec::new();
     for (name, robot, probs) in &sets {
+        let mut knots = Vec::new();
         let _ = plan(robot, &probs[0], &Instant::now());
         let (mut times, mut ok, mut viol) = (Vec::new(), 0, 0.0f64);
         let infeasible_set = *name == "unreachable";
@@ -91,6 +113,7 @@ fn main() {
             }
             let r = r.unwrap();
             times.push(ms);
+            knots.push(r.status.is_solved().then(|| r.q.clone()));
             if detail {
                 eprintln!(
                     "{name} {i:2}: {ms:8.2} ms status {} starts {} QPs {} raises {}",
@@ -115,6 +138,9 @@ fn main() {
         }
         let (med, p90) = stats(times);
         ours.push((name.to_string(), med, p90, ok, probs.len(), viol));
+        if probs.iter().any(|p| p.collision.is_some()) {
+            our_knots.push((name.to_string(), knots));
+        }
     }
     let py = std::path::Path::new(".venv/bin/python");
     let drake: serde_json::Value = if ours_only {
@@ -151,5 +177,65 @@ fn main() {
                 dp / p90
             );
         }
+    }
+    for (name, knots) in &our_knots {
+        let (robot, probs) = sets
+            .iter()
+            .find(|(n, _, _)| n == name)
+            .map(|(_, r, p)| (*r, p))
+            .unwrap();
+        let margin = problem_sets::OBSTACLE_MARGIN_M;
+        let clearance = |i: usize, q: &[Vec<f64>]| {
+            let c = probs[i].collision.as_ref().unwrap();
+            problem_sets::motion_clearance(robot, q, &c.objects, c.self_collision, 32).unwrap()
+        };
+        // Per solver: its solved motions, how many keep the margin along the dense check (within
+        // 0.1 mm), how many touch the cube or the robot itself, and the smallest clearance.
+        let summary = |sols: &mut dyn Iterator<Item = (usize, Vec<Vec<f64>>)>| {
+            let c: Vec<(f64, String)> = sols.map(|(i, q)| clearance(i, &q)).collect();
+            let keep = c.iter().filter(|(d, _)| *d >= margin - 1e-4).count();
+            let touch = c.iter().filter(|(d, _)| *d < 0.0).count();
+            c.iter().min_by(|a, b| a.0.total_cmp(&b.0)).map_or(
+                "no solved motion".to_string(),
+                |(d, pair)| {
+                    format!(
+                        "{keep}/{} keep the margin, {touch} touch, smallest {:.1} mm ({pair})",
+                        c.len(),
+                        d * 1e3
+                    )
+                },
+            )
+        };
+        let mut line = format!(
+            "{name}, dense check of the solved motions (32 configurations per segment, margin {:.0} mm): ours {}",
+            margin * 1e3,
+            summary(&mut knots.iter().enumerate().filter_map(|(i, q)| q.clone().map(|q| (i, q))))
+        );
+        for solver in ["snopt", "ipopt"] {
+            if let Some(sols) = drake[name.as_str()][solver]["solutions"].as_array() {
+                let mut it = sols.iter().enumerate().filter_map(|(i, s)| {
+                    (s["success"].as_bool() == Some(true))
+                        .then(|| serde_json::from_value(s["q"].clone()).ok())
+                        .flatten()
+                        .map(|q| (i, q))
+                });
+                line += &format!("; {solver} {}", summary(&mut it));
+            }
+        }
+        // How many of the problems the term has to change: the plan without it near the cube.
+        let near = probs
+            .iter()
+            .enumerate()
+            .filter(|(i, p)| {
+                let mut free = (*p).clone();
+                free.collision = None;
+                let r = plan(robot, &free, &Instant::now()).unwrap();
+                r.status.is_solved() && clearance(*i, &r.q).0 < margin
+            })
+            .count();
+        println!(
+            "{line}; plans without the term within the margin: {near}/{}",
+            probs.len()
+        );
     }
 }
