@@ -23,6 +23,9 @@ use apprentice_planner::plan;
 use apprentice_robot::Robot;
 use std::time::Instant;
 
+/// A plan's knots (one joint vector per knot).
+type Knots = Vec<Vec<f64>>;
+
 fn stats(mut t: Vec<f64>) -> (f64, f64) {
     t.sort_by(f64::total_cmp);
     let at = |p: f64| t[((t.len() as f64 - 1.0) * p).round() as usize];
@@ -97,7 +100,7 @@ fn main() {
     // Ours: one warm-up solve per set, then each problem once.
     let mut ours = Vec::new();
     // Per set with the collision term: ours' solved plans' knots, for the dense check.
-    let mut our_knots: Vec<(String, Vec<Option<Vec<Vec<f64>>>>)> = Vec::new();
+    let mut our_knots: Vec<(String, Vec<Option<Knots>>)> = Vec::new();
     for (name, robot, probs) in &sets {
         let mut knots = Vec::new();
         let _ = plan(robot, &probs[0], &Instant::now());
