@@ -6,8 +6,14 @@ AngleBetweenVectorsConstraint) and the eq. 1 cost, with SNOPT and with IPOPT, an
 with the tolerances of IPOPT_OPTIONS. Optional second argument: solve each problem so many times
 and keep the fastest. Violations are measured
 with the planner's metrics (distance beyond tolerance, angle beyond tolerance) by Drake's FK.
-The atlas set is skipped (its rpy floating base has no direct counterpart in Drake's quaternion
-floating joint here).
+The atlas set (a set with "balance") is solved on Drake's own model of the URDF: the pelvis a free
+body (a quaternion and a position, Drake's floating joint; ours has x, y, z, roll, pitch, yaw),
+the unit quaternion constrained, the hand's position box, each sole held by three points at their
+start positions (its origin and 0.1 m along its x and y: the pose, without OrientationConstraint's
+degenerate zero-angle bound), the centre of mass in the request's support polygon
+(ComInPolyhedronConstraint with the halfplanes the bench exports), the same quadratic cost on
+Drake's coordinates (the base rotation's weight on quaternion components, about a quarter of ours
+on angles).
 
 A set with "collision_geometry" (the obstacle set) is solved on a plant whose URDF collision and
 visual elements are replaced by the planner's own primitives (the same shapes, so both sides
@@ -24,7 +30,8 @@ from pydrake.all import (MultibodyPlant, Parser, RigidTransform, RotationMatrix,
                          OrientationConstraint, AngleBetweenVectorsConstraint, SolverOptions,
                          FixedOffsetFrame, DiagramBuilder, AddMultibodyPlantSceneGraph,
                          MinimumDistanceLowerBoundConstraint, CollisionFilterDeclaration,
-                         GeometrySet, Box, Cylinder, Capsule, Sphere, CoulombFriction)
+                         GeometrySet, Box, Cylinder, Capsule, Sphere, CoulombFriction,
+                         RollPitchYaw)
 import xml.etree.ElementTree as ET
 
 def quat(o):
@@ -217,6 +224,86 @@ def solve(plant, ctx, req, solver, repeat=1):
     knots = [q0.tolist()] + [res.GetSolution(Q[k]).tolist() for k in range(1, K)]
     return ms, bool(res.is_success()), max(viol, 0.0), knots
 
+def solve_atlas(urdf, balance, req, solver, repeat=1):
+    """One atlas CoM IK problem (2 knots): (ms, success, violation)."""
+    from pydrake.all import ComInPolyhedronConstraint, AddUnitQuaternionConstraintOnPlant
+    root = ET.parse(urdf).getroot()
+    for link in root.iter("link"):
+        for child in list(link):
+            if child.tag in ("visual", "collision"):
+                link.remove(child)
+    for joint in root.iter("joint"):  # Drake warns on each (unsupported); not a kinematic field
+        for child in list(joint):
+            if child.tag == "safety_controller":
+                joint.remove(child)
+    plant = MultibodyPlant(0.0)
+    Parser(plant).AddModelsFromString(ET.tostring(root, encoding="unicode"), "urdf")
+    plant.Finalize()
+    ctx = plant.CreateDefaultContext()
+    n = plant.num_positions()
+    # Ours (dof_names order) to Drake's positions: the floating base's six, then every joint.
+    names = balance["dof_names"]
+    fb = {k: names.index(f"floating_base_{k}") for k in ("x", "y", "z", "roll", "pitch", "yaw")}
+    base = [b for b in (plant.get_body(i) for i in plant.GetFloatingBaseBodies())][0]
+    def to_drake(q):
+        x = np.zeros(n)
+        plant.SetPositions(ctx, x)
+        R = RotationMatrix(RollPitchYaw(q[fb["roll"]], q[fb["pitch"]], q[fb["yaw"]]))
+        plant.SetFreeBodyPose(ctx, base, RigidTransform(R, [q[fb["x"]], q[fb["y"]], q[fb["z"]]]))
+        for i, nm in enumerate(names):
+            if not nm.startswith("floating_base_"):
+                plant.GetJointByName(nm).set_angle(ctx, q[i])
+        return plant.GetPositions(ctx).copy()
+    q0 = to_drake(np.array(req["start"])); qn = to_drake(np.array(req.get("nominal") or req["start"]))
+    prog = MathematicalProgram()
+    Q = prog.NewContinuousVariables(n, "q")
+    AddUnitQuaternionConstraintOnPlant(plant, Q, prog)
+    lo, hi = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
+    prog.AddBoundingBoxConstraint(lo, hi, Q)
+    w = req.get("weights", {}); wn, wv = w.get("nominal", 1.0), w.get("velocity", 1.0)
+    prog.AddQuadraticErrorCost(wn * np.eye(n), qn, Q)
+    prog.AddQuadraticErrorCost(wv * np.eye(n), q0, Q)
+    prog.SetInitialGuess(Q, q0)
+    W = plant.world_frame()
+    plant.SetPositions(ctx, q0)
+    checks = []
+    for sole in balance["soles"]:
+        F = plant.GetFrameByName(sole)
+        for pt in ([0, 0, 0], [0.1, 0, 0], [0, 0.1, 0]):
+            p = plant.CalcPointsPositions(ctx, F, np.array(pt, float), W)[:, 0]
+            prog.AddConstraint(PositionConstraint(plant, W, p, p, F, np.array(pt, float), ctx), Q)
+            checks.append(("point", F, np.array(pt, float), p))
+    H = np.array(balance["halfplanes"])
+    A = np.column_stack([H[:, 0], H[:, 1], np.zeros(len(H))])
+    prog.AddConstraint(ComInPolyhedronConstraint(plant, None, W, A, np.full(len(H), -np.inf), H[:, 2], ctx), Q)
+    for e in req["effectors"]:
+        ee = plant.GetFrameByName(e["ee_frame"])
+        for c in e["constraints"]:
+            p = np.array(c["pose"]["position"]); t = c["position_tolerance_m"] / np.sqrt(3)
+            prog.AddConstraint(PositionConstraint(plant, W, p - t, p + t, ee, np.zeros(3), ctx), Q)
+            checks.append(("pos", ee, p, c["position_tolerance_m"]))
+    opts = SolverOptions()
+    if solver.solver_id() == IpoptSolver.id():
+        for k, v in IPOPT_OPTIONS.items():
+            opts.SetOption(IpoptSolver.id(), k, v)
+    ms = float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        res = solver.Solve(prog, None, opts)
+        ms = min(ms, (time.perf_counter() - t0) * 1e3)
+    q = res.GetSolution(Q)
+    plant.SetPositions(ctx, q)
+    viol = 0.0
+    for kind, F, a, b in checks:
+        if kind == "point":
+            viol = max(viol, np.linalg.norm(plant.CalcPointsPositions(ctx, F, a, W)[:, 0] - b))
+        else:
+            viol = max(viol, np.linalg.norm(plant.CalcRelativeTransform(ctx, W, F).translation() - a) - b)
+    com = plant.CalcCenterOfMassPositionInWorld(ctx)
+    viol = max(viol, float(np.max(H[:, 0] * com[0] + H[:, 1] * com[1] - H[:, 2])))
+    viol = max(viol, abs(np.linalg.norm(q[base.floating_positions_start():base.floating_positions_start() + 4]) - 1))
+    return ms, bool(res.is_success()), max(viol, 0.0)
+
 def angle_rot(R, T):
     return float(np.arccos(np.clip((np.trace(T.matrix().T @ R.matrix()) - 1) / 2, -1, 1)))
 
@@ -225,7 +312,7 @@ def main():
     repeat = int(sys.argv[2]) if len(sys.argv) > 2 else 1
     out = {}
     for st in data["sets"]:
-        if st["robot"] != "iiwa14":
+        if st["robot"] != "iiwa14" and "balance" not in st:
             continue
         out[st["name"]] = {}
         for name, solver in [("snopt", SnoptSolver()), ("ipopt", IpoptSolver())]:
@@ -235,6 +322,14 @@ def main():
             times, ok, viol, sols = [], 0, 0.0, []
             geometry = st.get("collision_geometry")
             for i, req in enumerate(st["problems"]):
+                if "balance" in st:
+                    try:
+                        # IPOPT takes 5-20 s per atlas problem here: solved once.
+                        ms, s, v = solve_atlas(st["urdf"], st["balance"], req, solver, 1 if name == "ipopt" else repeat)
+                    except Exception as e:  # noqa: BLE001
+                        print(f"{st['name']} {i}: {e}", file=sys.stderr); continue
+                    times.append(ms); ok += int(s and v <= 1e-6); viol = max(viol, v if s else 0.0)
+                    continue
                 if geometry is not None:
                     diagram, plant = build_with_geometry(st["urdf"], geometry, req)
                     dctx = diagram.CreateDefaultContext()

@@ -538,6 +538,33 @@ pub fn collision_geometry_json(robot: &Robot) -> serde_json::Value {
     serde_json::json!({ "shapes": shapes, "checked_pairs": pairs })
 }
 
+/// A legged robot's balance constraint at `q` as JSON, for a peer that builds the same problem:
+/// the coordinates' names in `q`'s order (`dof_names`), the support contacts' frames (`soles`,
+/// held at their poses at `q`) and the support polygon's halfplanes `n·c_xy <= b` shrunk by
+/// `margin_m` (`halfplanes`: `[nx, ny, b]`), as the planner builds them for a request whose
+/// `balance.contacts` is empty (all of the robot's support contacts).
+pub fn balance_json(
+    robot: &Robot,
+    q: &[f64],
+    margin_m: f64,
+) -> Result<serde_json::Value, PlanError> {
+    let m = &robot.model;
+    let mut st = m.new_state();
+    m.forward_kinematics(q, &mut st)?;
+    let pts = robot.support_points(&robot.support_contacts, &st)?;
+    let poly = apprentice_robot::support::SupportPolygon::new(&pts, margin_m).ok_or_else(|| {
+        PlanError::NoSupport {
+            robot: robot.name.clone(),
+        }
+    })?;
+    let name = |f: FrameId| m.frame(f).map_or("?", |f| f.name.as_str()).to_string();
+    Ok(serde_json::json!({
+        "dof_names": m.dofs().iter().map(|d| d.name.clone()).collect::<Vec<_>>(),
+        "soles": robot.support_contacts.iter().map(|c| name(c.frame)).collect::<Vec<_>>(),
+        "halfplanes": poly.halfplanes.iter().map(|(n, b)| [n.x, n.y, *b]).collect::<Vec<_>>(),
+    }))
+}
+
 /// The RNG the problem sets are drawn with, from a seed.
 pub fn seeded_rng(seed: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(seed)

@@ -6,7 +6,10 @@
 //! time; the plans are deterministic). `--ours-only` skips Drake; `--detail` prints
 //! each problem's time, status, starts, QP solves and penalty raises to stderr. The set
 //! `unreachable` has only infeasible targets: there "solved" counts the problems correctly
-//! reported infeasible (ours: `Infeasible`; Drake: the solver reports no success).
+//! reported infeasible (ours: `Infeasible`; Drake: the solver reports no success). The atlas
+//! set carries its balance constraint as the planner builds it (`balance`: coordinate names, sole
+//! frames, the shrunk support polygon's halfplanes) so that Drake solves it on its quaternion
+//! floating base (tools/bench/planner_drake.py says how).
 //!
 //! The set `obstacle` (pose reaches past a cube, with the collision term; Drake with
 //! `MinimumDistanceLowerBoundConstraint` at the knots and at 3 configurations between each two)
@@ -91,6 +94,11 @@ fn main() {
             });
             if p.iter().any(|q| q.collision.is_some()) {
                 set["collision_geometry"] = problem_sets::collision_geometry_json(r);
+            }
+            if let Some(b) = p.first().and_then(|q| q.balance.as_ref().map(|b| (q, b))) {
+                // Every problem of a balance set starts at the same posture (the nominal).
+                assert!(p.iter().all(|q| q.start == b.0.start));
+                set["balance"] = problem_sets::balance_json(r, &b.0.start, b.1.margin_m).unwrap();
             }
             set
         }).collect::<Vec<_>>()
