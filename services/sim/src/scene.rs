@@ -72,6 +72,16 @@ impl Body {
         })
     }
 
+    /// Highest point of the box above the object origin along base z, for `base_from_object`.
+    pub fn top_above_origin(&self, base_from_object: &Isometry3<f64>) -> f64 {
+        let flipped = Isometry3::from_parts(
+            Default::default(),
+            nalgebra::UnitQuaternion::from_axis_angle(&nalgebra::Vector3::x_axis(), std::f64::consts::PI)
+                * base_from_object.rotation,
+        );
+        self.bottom_below_origin(&flipped)
+    }
+
     /// Lowest point of the box below the object origin along base z, for `base_from_object`.
     pub fn bottom_below_origin(&self, base_from_object: &Isometry3<f64>) -> f64 {
         let mut lo = f64::INFINITY;

@@ -696,7 +696,9 @@ impl Sim {
         }
     }
 
-    /// A free object nobody holds falls onto what is below it.
+    /// A free object nobody holds falls onto what is below it: the table (`table_z`), a
+    /// container's floor (when over its opening) or the top of a fixed box under its origin (a
+    /// stand).
     fn drop_object(&mut self, i: usize) {
         let cfg = &self.scene.objects[i];
         if cfg.fixed || cfg.hinge.is_some() {
@@ -716,6 +718,21 @@ impl Sim {
             let floor = (o.pose * Point3::new(0.0, 0.0, cont.floor_z)).z;
             if radial <= cont.inner_radius && p.z - bottom >= floor - 1e-6 {
                 support = Some(support.map_or(floor, |s: f64| s.max(floor)));
+            }
+        }
+        // A fixed box (a stand) under the object's origin holds it up at its top.
+        for (j, (c, o)) in self.scene.objects.iter().zip(&self.objects).enumerate() {
+            if j == i || !c.fixed || c.container.is_some() || c.bore.is_some() {
+                continue;
+            }
+            if c.hinge.is_some() || c.button.is_some() {
+                continue;
+            }
+            let local = o.body.object_from_visual.inverse() * (o.pose.inverse() * Point3::from(p));
+            let over = (0..2).all(|k| local[k].abs() <= o.body.size[k] / 2.0);
+            let top = o.pose.translation.vector.z + o.body.top_above_origin(&o.pose);
+            if over && p.z - bottom >= top - 1e-6 {
+                support = Some(support.map_or(top, |s: f64| s.max(top)));
             }
         }
         if let Some(s) = support {

@@ -9,7 +9,7 @@ use apprentice_sim::{Sim, PENETRATION_TOLERANCE_M};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 mod common;
-use common::{step_n, DT};
+use common::{gripper, step_n, DT};
 
 fn sim(scene: &str) -> Sim {
     common::sim("dual_arm", scene)
@@ -99,6 +99,44 @@ fn a_grasp_may_touch_its_object_and_the_held_object_collides() {
     );
     assert!(e.depth_m > 0.01, "{e:?}");
     assert!(!collision_check(&s).unwrap().0);
+}
+
+/// The two-hand tray grasp: the left hand closes a step before the right one. The tray, held by
+/// the left hand, is a held object then, and the right hand at its own grasp region may touch it
+/// (the hand-at-a-grasp-region rule): before, the held object's check counted only the holding
+/// hands, and the right finger in the tray's edge failed the trial.
+#[test]
+fn the_second_hand_of_a_two_hand_grasp_may_touch_the_held_tray() {
+    let mut s = sim("tray");
+    s.set_collision_check(true);
+    let l = s.effector_pose("left").unwrap().translation.vector;
+    let r = s.effector_pose("right").unwrap().translation.vector;
+    // The tray's right grasp point (2 cm inside its edge, in the plate's mid-plane) on the right
+    // tool point, so the plate runs between the right fingers; its left region moved onto the
+    // left tool point.
+    let tray = s.object_pose("tray").unwrap();
+    let right = Vector3::from(s.scene().object("tray").unwrap().grasps[1].point);
+    let pose = Isometry3::from_parts(Translation3::from(r - tray.rotation * right), tray.rotation);
+    s.set_object_pose("tray", pose);
+    let local = pose.inverse() * nalgebra::Point3::from(l);
+    s.scene_mut().objects[0].grasps[0].point = [local.x, local.y, local.z];
+    step_n(&mut s, 1);
+    assert_eq!(collision_check(&s), Some((true, 0.0, String::new())));
+    gripper(&mut s, "left", true);
+    assert_eq!(s.held_by("tray"), vec!["left".to_string()]);
+    assert_eq!(collision_check(&s), Some((true, 0.0, String::new())));
+    gripper(&mut s, "right", true);
+    assert_eq!(s.held_by("tray").len(), 2);
+    assert_eq!(collision_check(&s), Some((true, 0.0, String::new())));
+    // The right hand lets go and its region moves 10 cm away along the tray's x: the right hand
+    // is at no grasp region now, and the plate in its fingers is a collision.
+    gripper(&mut s, "right", false);
+    assert_eq!(s.held_by("tray"), vec!["left".to_string()]);
+    s.scene_mut().objects[0].grasps[1].point = [right.x + 0.10, right.y, right.z];
+    step_n(&mut s, 1);
+    let e = s.first_collision().cloned().expect("a collision");
+    assert!(e.a.starts_with("right_gripper_"), "{e:?}");
+    assert_eq!(e.b, "tray", "{e:?}");
 }
 
 /// The two arms driven into each other: the left palm onto the right one, at the configuration

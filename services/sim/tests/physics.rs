@@ -454,6 +454,39 @@ fn tray_lifted_level_passes_and_uneven_hands_tilt_it() {
     assert!(tilt < 1.0, "tilt {tilt}");
 }
 
+/// The tray scene's table is under the stand (`table_z` 0.80, the stand's foot; its top is at
+/// 0.84): a tray released over the stand lands on the stand's top, one released beside it on
+/// the table.
+#[test]
+fn a_released_tray_lands_on_the_stand_or_beside_it_on_the_table() {
+    let mut s = sim("dual_arm", "tray");
+    assert_eq!(s.scene().table_z, Some(0.80));
+    for (dy, want_bottom) in [(0.0, 0.84), (-0.15, 0.80)] {
+        s.reset(None, true, "r").unwrap();
+        let start = s.object_pose("tray").unwrap();
+        s.set_object_pose("tray", shifted(&start, [0.0, 0.0, 0.15]));
+        tray_at_hands(&mut s);
+        gripper(&mut s, "left", true);
+        assert_eq!(s.held_by("tray"), vec!["left".to_string()]);
+        let l = s.effector_pose("left").unwrap();
+        let z_held = s.object_pose("tray").unwrap().translation.z;
+        let stand = s.object_pose("stand").unwrap().translation.vector;
+        let tray = s.object_pose("tray").unwrap().translation.vector;
+        // Over the stand's centre (or 15 cm to its right, beyond its 8 cm half-width).
+        move_to(
+            &mut s,
+            "left",
+            &shifted(&l, [stand.x - tray.x, stand.y - tray.y + dy, 0.0]),
+        );
+        gripper(&mut s, "left", false);
+        assert!(s.held_by("tray").is_empty());
+        let z = s.object_pose("tray").unwrap().translation.z;
+        println!("dy {dy}: held at z = {z_held}, released onto z = {z}");
+        assert!(z < z_held - 0.01, "dropped from {z_held} to {z}");
+        assert!((z - (want_bottom + 0.01)).abs() < 1e-6, "dy {dy}: z = {z}");
+    }
+}
+
 #[test]
 fn extraction_coaxial_passes_and_sideways_touches_the_wall() {
     for (sideways, want) in [(0.0, true), (0.03, false)] {

@@ -8,7 +8,8 @@
 //!
 //! Contacts the task needs are not collisions: an effector's hand (the nearest link with
 //! geometry above its tool frame and every link below that one) against an object it holds or
-//! whose grasp region its tool point is at (within the region's radius plus 2 cm), and against
+//! whose grasp region its tool point is at (within the region's radius plus 2 cm; also when the
+//! other hand already holds it, as in a two-hand grasp), and against
 //! a button (the push); a hinged object's panel (`door/panel`) never, only its handle bar.
 //! Objects not held are not checked against each other (they rest on the table, in a bore, on
 //! a stand).
@@ -255,10 +256,11 @@ impl Sim {
                     }
                 }
                 for &l in cm.links() {
-                    let holding = obj
-                        .holders
-                        .iter()
-                        .any(|h| watch.hands.get(h.effector).is_some_and(|s| s.contains(&l)));
+                    // The hands holding it, and a hand at one of its grasp regions (the second
+                    // hand of a two-hand grasp closing a step after the first).
+                    let holding = watch.hands.iter().enumerate().any(|(e, h)| {
+                        h.contains(&l) && self.hand_may_touch(e, i, &a.name)
+                    });
                     if holding {
                         continue;
                     }
