@@ -9,7 +9,8 @@
 //!    Qualifying windows are accepted greedily, lowest distance first, without overlap.
 //! 2. Matched keyframes take the entry's learned keyframes (goal frame = the matched object).
 //!    Every other keyframe is expressed relative to the previous keyframe of the same effector (or, for
-//!    a release near an object, relative to that object), and an effector that does not move holds.
+//!    a release near an object and the keyframe that carries the held object there, relative to that
+//!    object), and an effector that does not move holds.
 //! 3. A later keyframe with constant orientation whose displacement runs along the hand's approach
 //!    axis or the world vertical (a push/pull, a lift, an extraction) gets a move-in-line path
 //!    constraint.
@@ -30,7 +31,7 @@ use apprentice_contract::clearn::{
 use apprentice_contract::constraints::{
     Constraint, FrameRef, GoalFrame, Gripper, Interval, MoveInLine, PoseTarget, Role, Tsr,
 };
-use apprentice_contract::demo::{Demonstration, ObjectState};
+use apprentice_contract::demo::{Demonstration, EffectorState, Keyframe, ObjectState};
 use apprentice_contract::pose::{angle_between, Pose};
 use apprentice_contract::ContractError;
 
@@ -139,6 +140,32 @@ fn window_distance(
         }
     }
     (n > 0).then(|| (acc / n as f64).sqrt())
+}
+
+/// The free object a hand releases near, from keyframe `prev` (gripper closed) to `kf` (open):
+/// the nearest within `place_radius_m` horizontally of the hand that is not the object it held
+/// (the one that kept its place relative to the hand).
+fn release_anchor<'a>(
+    prev: &Keyframe,
+    prev_state: &EffectorState,
+    kf: &'a Keyframe,
+    state: &EffectorState,
+    tc: &TaskConfig,
+) -> Option<(&'a String, &'a ObjectState)> {
+    let mut best: Option<(f64, &String, &ObjectState)> = None;
+    for (name, obj) in &kf.objects {
+        let held = prev.objects.get(name).is_some_and(|o_prev| {
+            let a = prev_state.pose.relative(&o_prev.pose).translation();
+            let b = state.pose.relative(&obj.pose).translation();
+            (a - b).norm() < 0.01 && a.norm() < 0.15
+        });
+        let d = state.pose.translation() - obj.pose.translation();
+        let horizontal = (d.x * d.x + d.y * d.y).sqrt();
+        if !held && horizontal < tc.place_radius_m && best.is_none_or(|b| horizontal < b.0) {
+            best = Some((horizontal, name, obj));
+        }
+    }
+    best.map(|(_, name, obj)| (name, obj))
 }
 
 fn is_straight(rel: &Pose, prev_world: &Pose, cur_world: &Pose, tc: &TaskConfig) -> bool {
@@ -342,36 +369,41 @@ pub fn learn_task(
                 effs.push(hold(state.gripper));
                 continue;
             }
-            // release near a free object: anchor to that object
+            // A release near a free object, and the carry that ends where the next keyframe
+            // releases (the drop over the container): anchored to that object. Relative to the
+            // previous keyframe, the carry's translation (40 cm to the container) would turn with
+            // the hand's spin about the held cylinder's axis, which the side grasp leaves free:
+            // a grasp 50 degrees off the demo's put the goal at the torso (issue 18).
             let mut goal = GoalFrame {
                 frame: FrameRef::PreviousKeyframe { role: role.clone() },
                 free_axis: None,
             };
             let mut nominal = rel;
-            if prev_state.gripper == Gripper::Closed && state.gripper == Gripper::Open {
-                let mut best: Option<(f64, &String, &ObjectState)> = None;
-                for (name, obj) in &kf.objects {
-                    let held = prev.objects.get(name).is_some_and(|o_prev| {
-                        let a = prev_state.pose.relative(&o_prev.pose).translation();
-                        let b = state.pose.relative(&obj.pose).translation();
-                        (a - b).norm() < 0.01 && a.norm() < 0.15
-                    });
-                    let d = state.pose.translation() - obj.pose.translation();
-                    let horizontal = (d.x * d.x + d.y * d.y).sqrt();
-                    if !held
-                        && horizontal < tc.place_radius_m
-                        && best.is_none_or(|b| horizontal < b.0)
-                    {
-                        best = Some((horizontal, name, obj));
-                    }
-                }
-                if let Some((_, name, obj)) = best {
-                    goal = GoalFrame {
-                        frame: FrameRef::Object { name: name.clone() },
-                        free_axis: obj.symmetry_axis,
-                    };
-                    nominal = obj.pose.relative(&state.pose);
-                }
+            let next = demo.keyframes.get(t + 1);
+            let releases_next = next.and_then(|n| n.effectors.get(role)).is_some_and(|n| {
+                let r = state.pose.relative(&n.pose);
+                state.gripper == Gripper::Closed
+                    && n.gripper == Gripper::Open
+                    && r.translation().norm() < tc.hold_position_m
+                    && r.rotation().angle() < tc.hold_rotation_rad
+            });
+            let anchor = if prev_state.gripper == Gripper::Closed && state.gripper == Gripper::Open
+            {
+                release_anchor(prev, prev_state, kf, state, tc)
+            } else if let (true, Some(n)) = (releases_next, next) {
+                n.effectors
+                    .get(role)
+                    .and_then(|ns| release_anchor(kf, state, n, ns, tc))
+                    .and_then(|(name, _)| kf.objects.get_key_value(name))
+            } else {
+                None
+            };
+            if let Some((name, obj)) = anchor {
+                goal = GoalFrame {
+                    frame: FrameRef::Object { name: name.clone() },
+                    free_axis: obj.symmetry_axis,
+                };
+                nominal = obj.pose.relative(&state.pose);
             }
             let line = (trajectory
                 && matches!(goal.frame, FrameRef::PreviousKeyframe { .. })
