@@ -337,3 +337,71 @@ fn a_held_objects_grasp_offset_moves_the_holding_roles_goals_until_release() {
     assert!(moved >= 1, "no held step moved");
     assert!(!holding, "pick-drop releases the cylinder");
 }
+
+/// The pick-drop carry (the keyframe before the release, closed, over the container) is anchored
+/// to the container it ends over, with the container's free axis: resolved from a hand turned
+/// about the vertical by +-0.9 rad at the grasp (the side grasp leaves that spin free, and the
+/// collision-aware plans grasp up to 50 degrees off the demo), it still goes over the container,
+/// to the same point. Relative to the previous keyframe, as before, the 40 cm carry turned with
+/// the hand (0.9 rad: 0.35 m off, towards the torso).
+#[test]
+fn the_pick_drop_carry_goes_over_the_container_however_the_grasp_turned() {
+    let cfg = LearnConfig::default();
+    let kb = learn_all(4, 7, &cfg);
+    let mut rng = ChaCha8Rng::seed_from_u64(77);
+    let demo =
+        generate_task_demo(PaperTask::PickDrop, 0, &NoiseModel::default(), &mut rng, 0).unwrap();
+    let model = learn_task(&demo, &kb, &cfg, &TaskConfig::default()).unwrap();
+    let (scene, start) = first_scene(&demo);
+    let right = |s: &apprentice_contract::TaskStep| {
+        s.effectors.iter().find(|e| e.role == "right").unwrap().clone()
+    };
+    let closed_at = model
+        .steps
+        .iter()
+        .position(|s| right(s).gripper == Gripper::Closed)
+        .unwrap();
+    let release = closed_at
+        + model.steps[closed_at..]
+            .iter()
+            .position(|s| right(s).gripper == Gripper::Open)
+            .unwrap();
+    let carry = release - 1;
+    assert!(carry > closed_at + 1, "a lift between the grasp and the carry");
+    let c = right(&model.steps[carry]);
+    assert_eq!(c.gripper, Gripper::Closed);
+    assert_eq!(
+        c.goal.frame,
+        FrameRef::Object {
+            name: "container".into()
+        }
+    );
+    assert!(c.goal.free_axis.is_some());
+    // The lift stays relative to the hand.
+    assert!(matches!(
+        right(&model.steps[carry - 1]).goal.frame,
+        FrameRef::PreviousKeyframe { .. }
+    ));
+    let a = robot_a();
+    let full = model.plan_requests(&scene, &start, &a).unwrap();
+    let grasp = full[closed_at].effectors[0].nominal_world;
+    let mut held = model.clone();
+    held.steps = held.steps.split_off(closed_at + 1);
+    let container = scene["container"].translation();
+    let mut ends = Vec::new();
+    for angle in [0.0, 0.9, -0.9] {
+        let turn = nalgebra::UnitQuaternion::from_axis_angle(&nalgebra::Vector3::z_axis(), angle);
+        let hand = Pose::from_parts(grasp.translation(), turn * grasp.rotation());
+        let hands = BTreeMap::from([("right".to_string(), hand)]);
+        let reqs = held.plan_requests(&scene, &hands, &a).unwrap();
+        let end = reqs[carry - closed_at - 1].effectors[0]
+            .nominal_world
+            .translation();
+        let off = end - container;
+        assert!(off.xy().norm() < 0.03, "{angle}: {off:?} from the container");
+        ends.push(end);
+    }
+    for e in &ends[1..] {
+        assert!((e - ends[0]).norm() < 1e-9, "{e:?} != {:?}", ends[0]);
+    }
+}
