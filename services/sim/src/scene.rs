@@ -76,8 +76,10 @@ impl Body {
     pub fn top_above_origin(&self, base_from_object: &Isometry3<f64>) -> f64 {
         let flipped = Isometry3::from_parts(
             Default::default(),
-            nalgebra::UnitQuaternion::from_axis_angle(&nalgebra::Vector3::x_axis(), std::f64::consts::PI)
-                * base_from_object.rotation,
+            nalgebra::UnitQuaternion::from_axis_angle(
+                &nalgebra::Vector3::x_axis(),
+                std::f64::consts::PI,
+            ) * base_from_object.rotation,
         );
         self.bottom_below_origin(&flipped)
     }

@@ -10,7 +10,15 @@ use std::process::Command;
 /// record.
 fn trial(task: &str, first: &str, term: &str, out: &std::path::Path) -> serde_json::Value {
     let run = Command::new(env!("CARGO_BIN_EXE_apprentice"))
-        .args(["demo", "--task", task, "--first-trial", first, "--trials", "1"])
+        .args([
+            "demo",
+            "--task",
+            task,
+            "--first-trial",
+            first,
+            "--trials",
+            "1",
+        ])
         .args(["--tracking-error", "none"])
         .args(["--obstacles", "--collision-check", term, "--json", "--out"])
         .arg(out)
@@ -85,7 +93,10 @@ fn a_task_without_an_obstacle_scene_is_refused_by_name() {
     let base = std::env::temp_dir().join(format!("apprentice-no-obstacle-{}", std::process::id()));
     let scenes = base.join("scenes");
     std::fs::create_dir_all(&scenes).unwrap();
-    let shipped = concat!(env!("CARGO_MANIFEST_DIR"), "/../../services/sim/scenes/tray.toml");
+    let shipped = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../services/sim/scenes/tray.toml"
+    );
     std::fs::copy(shipped, scenes.join("tray.toml")).unwrap();
     let out = base.join("out");
     let run = Command::new(env!("CARGO_BIN_EXE_apprentice"))

@@ -354,7 +354,11 @@ fn the_pick_drop_carry_goes_over_the_container_however_the_grasp_turned() {
     let model = learn_task(&demo, &kb, &cfg, &TaskConfig::default()).unwrap();
     let (scene, start) = first_scene(&demo);
     let right = |s: &apprentice_contract::TaskStep| {
-        s.effectors.iter().find(|e| e.role == "right").unwrap().clone()
+        s.effectors
+            .iter()
+            .find(|e| e.role == "right")
+            .unwrap()
+            .clone()
     };
     let closed_at = model
         .steps
@@ -367,7 +371,10 @@ fn the_pick_drop_carry_goes_over_the_container_however_the_grasp_turned() {
             .position(|s| right(s).gripper == Gripper::Open)
             .unwrap();
     let carry = release - 1;
-    assert!(carry > closed_at + 1, "a lift between the grasp and the carry");
+    assert!(
+        carry > closed_at + 1,
+        "a lift between the grasp and the carry"
+    );
     let c = right(&model.steps[carry]);
     assert_eq!(c.gripper, Gripper::Closed);
     assert_eq!(
@@ -398,7 +405,10 @@ fn the_pick_drop_carry_goes_over_the_container_however_the_grasp_turned() {
             .nominal_world
             .translation();
         let off = end - container;
-        assert!(off.xy().norm() < 0.03, "{angle}: {off:?} from the container");
+        assert!(
+            off.xy().norm() < 0.03,
+            "{angle}: {off:?} from the container"
+        );
         ends.push(end);
     }
     for e in &ends[1..] {

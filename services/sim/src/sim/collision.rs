@@ -258,9 +258,11 @@ impl Sim {
                 for &l in cm.links() {
                     // The hands holding it, and a hand at one of its grasp regions (the second
                     // hand of a two-hand grasp closing a step after the first).
-                    let holding = watch.hands.iter().enumerate().any(|(e, h)| {
-                        h.contains(&l) && self.hand_may_touch(e, i, &a.name)
-                    });
+                    let holding = watch
+                        .hands
+                        .iter()
+                        .enumerate()
+                        .any(|(e, h)| h.contains(&l) && self.hand_may_touch(e, i, &a.name));
                     if holding {
                         continue;
                     }
