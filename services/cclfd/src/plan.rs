@@ -303,6 +303,7 @@ pub fn plan_request(
             line: None,
         }],
         knot_constraints,
+        circles: Vec::new(),
         num_knots: 8,
         duration_s: Some(duration),
         fixed_joints,

@@ -401,6 +401,7 @@ impl Teacher {
             start: q,
             effectors: vec![EffectorRequest::to_world_pose(&frame, goal, Gripper::Open)],
             knot_constraints: Vec::new(),
+            circles: Vec::new(),
             num_knots: if balancing { 16 } else { 8 },
             duration_s: Some(duration),
             fixed_joints: Vec::new(),

@@ -44,7 +44,7 @@ pub use pose::{Pose, Quat};
 pub use ppca::{PpcaModel, PpcaModelRows, PpcaPlan};
 pub use report::{Plan, PlanReport, Report, ResidualEntry, SqpIteration, Status};
 pub use request::{
-    Balance, EffectorRequest, KnotConstraint, LineRequest, PlanRequest, SegmentRequest,
-    SolverOptions, Weights,
+    Balance, CircleConstraint, EffectorRequest, KnotConstraint, LineRequest, PlanRequest,
+    SegmentRequest, SolverOptions, Weights,
 };
 pub use skill::SkillModel;

@@ -8,7 +8,11 @@
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
-use crate::constraints::{Constraint, FrameRef, GoalFrame, Gripper, MoveInLine, PoseTarget, Role};
+use nalgebra::Vector3;
+
+use crate::constraints::{
+    Constraint, FrameRef, GoalFrame, Gripper, MoveInLine, PoseTarget, Residual, Role,
+};
 use crate::pose::Pose;
 
 /// Straight-line segment in the world for one effector frame.
@@ -92,6 +96,10 @@ pub struct PlanRequest {
     /// Further constraints at chosen knots (e.g. a TSR held along the whole segment).
     #[serde(default)]
     pub knot_constraints: Vec<KnotConstraint>,
+    /// Tool points kept on a circle about an axis at chosen knots (a hand holding a door on its
+    /// hinge). Left out of the JSON when empty, as requests were before it.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub circles: Vec<CircleConstraint>,
     /// Knots including the start (>= 2) [8].
     #[serde(default = "default_knots")]
     pub num_knots: usize,
@@ -137,6 +145,80 @@ pub struct KnotConstraint {
     /// Knot indices (1..num_knots); empty = every optimised knot.
     #[serde(default)]
     pub knots: Vec<usize>,
+}
+
+/// A frame's origin kept on a circle about an axis (world frame) at chosen knots: at
+/// `radius_m` from the axis and `height_m` along it (from `axis_point`, in the direction of
+/// `axis`), each within `tolerance_m` together (the distance to the circle). A hand holding a
+/// hinged object turns it about the hinge only while it stays where it grasped: a path that
+/// leaves the circle pulls the hand off the handle (the simulator lets go at 2 grasp radii + 2 cm
+/// from the handle).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct CircleConstraint {
+    /// Name of the target in the report (e.g. `hinge:door`).
+    pub target_frame: String,
+    pub ee_frame: String,
+    /// A point of the axis (world, m).
+    pub axis_point: [f64; 3],
+    /// The axis direction (world; normalised by the planner, must not be zero).
+    pub axis: [f64; 3],
+    /// Distance of the frame's origin from the axis (m, > 0).
+    pub radius_m: f64,
+    /// Its coordinate along the axis, from `axis_point` (m).
+    pub height_m: f64,
+    /// Distance to the circle accepted (m, >= 0).
+    pub tolerance_m: f64,
+    /// Knot indices (1..num_knots); empty = every optimised knot.
+    #[serde(default)]
+    pub knots: Vec<usize>,
+}
+
+impl CircleConstraint {
+    /// `(ρ − radius, h − height)` of the world point `p`: its radial distance `ρ` from the axis
+    /// and its coordinate `h` along it, against the circle's.
+    pub fn offsets(&self, p: &Vector3<f64>) -> (f64, f64) {
+        let a = Vector3::from(self.axis).normalize();
+        let v = p - Vector3::from(self.axis_point);
+        let h = a.dot(&v);
+        let rho = (v - a * h).norm();
+        (rho - self.radius_m, h - self.height_m)
+    }
+
+    /// Distance of `p` from the circle beyond the tolerance (0 on it).
+    pub fn residual(&self, p: &Vector3<f64>) -> Residual {
+        let (dr, dh) = self.offsets(p);
+        Residual {
+            position_m: ((dr * dr + dh * dh).sqrt() - self.tolerance_m).max(0.0),
+            rotation_rad: 0.0,
+        }
+    }
+
+    /// The circle through the world point `p` about the axis through `axis_point` along `axis`
+    /// (its radius and height those of `p`).
+    pub fn through(
+        target_frame: &str,
+        ee_frame: &str,
+        axis_point: [f64; 3],
+        axis: [f64; 3],
+        p: &Vector3<f64>,
+        tolerance_m: f64,
+    ) -> CircleConstraint {
+        let mut c = CircleConstraint {
+            target_frame: target_frame.to_string(),
+            ee_frame: ee_frame.to_string(),
+            axis_point,
+            axis,
+            radius_m: 0.0,
+            height_m: 0.0,
+            tolerance_m,
+            knots: Vec::new(),
+        };
+        let (r, h) = c.offsets(p);
+        c.radius_m = r;
+        c.height_m = h;
+        c
+    }
 }
 
 /// Feet fixed at their start poses and the centre of mass inside the support polygon.

@@ -70,6 +70,7 @@ pub fn request() -> PlanRequest {
                 },
             }),
         }],
+        circles: Vec::new(),
         knot_constraints: vec![KnotConstraint {
             target_frame: "cup".into(),
             ee_frame: "iiwa_link_7".into(),
@@ -109,6 +110,7 @@ pub fn standing(robot: &apprentice_robot::Robot) -> PlanRequest {
         start: robot.nominal.clone(),
         effectors: Vec::new(),
         knot_constraints: Vec::new(),
+        circles: Vec::new(),
         balance: Some(apprentice_contract::Balance {
             margin_m: 0.02,
             contacts: Vec::new(),

@@ -248,8 +248,8 @@ impl<'r> Problem<'r> {
 
 /// The constraint terms of a checked request, in this order: each effector's learned
 /// constraints (at the last knot, in its goal frame) and its line (every knot, world), each knot
-/// constraint's (at its knots, in its goal frame), the feet and the centre of mass. Goal indices
-/// follow [`Problem::goals`].
+/// constraint's (at its knots, in its goal frame), each circle (at its knots, world), the feet and
+/// the centre of mass. Goal indices follow [`Problem::goals`].
 fn constraint_terms(robot: &Robot, req: &PlanRequest, checked: &validate::Checked) -> Vec<Term> {
     let k = req.num_knots;
     let all_knots: Vec<usize> = (1..k).collect();
@@ -308,6 +308,19 @@ fn constraint_terms(robot: &Robot, req: &PlanRequest, checked: &validate::Checke
                 constraint: learned(c),
             });
         }
+    }
+    for (c, (frame, knots)) in req.circles.iter().zip(&checked.circles) {
+        terms.push(Term {
+            effector: c.ee_frame.clone(),
+            frame_name: c.ee_frame.clone(),
+            target: c.target_frame.clone(),
+            site: Site::Frame {
+                frame: *frame,
+                goal: None,
+            },
+            knots: knots.clone(),
+            constraint: Box::new(c.clone()),
+        });
     }
     if let Some(support) = &checked.balance {
         let m = &robot.model;

@@ -11,7 +11,9 @@
 use apprentice_contract::constraints::{
     AxisLock, Constraint, FrameRef, GoalFrame, PoseTarget, Tsr,
 };
-use apprentice_contract::request::{EffectorRequest, KnotConstraint, LineRequest};
+use apprentice_contract::request::{
+    CircleConstraint, EffectorRequest, KnotConstraint, LineRequest,
+};
 use apprentice_contract::{Balance, Pose};
 use apprentice_contract::{PlanRequest, SolverOptions, Weights};
 use apprentice_robot::nalgebra::{Isometry3, Unit, Vector3};
@@ -39,6 +41,8 @@ pub(crate) struct Checked<'r> {
     pub effectors: Vec<Target>,
     /// One per `req.knot_constraints`, in order.
     pub knot_constraints: Vec<KnotTarget>,
+    /// One per `req.circles`, in order: the frame and the knots (world frame, no goal).
+    pub circles: Vec<(FrameId, Vec<usize>)>,
     pub balance: Option<Support<'r>>,
 }
 
@@ -138,6 +142,12 @@ pub(crate) fn check<'r>(robot: &'r Robot, req: &PlanRequest) -> Result<Checked<'
         .enumerate()
         .map(|(i, kc)| knot_constraint(robot, i, kc, k))
         .collect::<Result<_, _>>()?;
+    let circles = req
+        .circles
+        .iter()
+        .enumerate()
+        .map(|(i, c)| circle(robot, i, c, k))
+        .collect::<Result<_, _>>()?;
     let balance = match &req.balance {
         Some(b) => Some(support(robot, b, &req.start)?),
         None => None,
@@ -149,6 +159,7 @@ pub(crate) fn check<'r>(robot: &'r Robot, req: &PlanRequest) -> Result<Checked<'
         fixed,
         effectors,
         knot_constraints,
+        circles,
         balance,
     })
 }
@@ -253,21 +264,57 @@ fn knot_constraint(
 ) -> Result<KnotTarget, PlanError> {
     let frame = frame(robot, &kc.ee_frame)?;
     let goal = goal(&kc.goal, &kc.target_frame)?;
-    let knots = if kc.knots.is_empty() {
-        (1..num_knots).collect()
-    } else {
-        if let Some(bad) = kc.knots.iter().find(|x| **x == 0 || **x >= num_knots) {
-            return Err(PlanError::Invalid {
-                field: format!("knot_constraints[{index}].knots"),
-                reason: format!("knot {bad} is not in 1..{num_knots}"),
-            });
-        }
-        kc.knots.clone()
-    };
+    let knots = knot_list(
+        &kc.knots,
+        num_knots,
+        format!("knot_constraints[{index}].knots"),
+    )?;
     for (ci, c) in kc.constraints.iter().enumerate() {
         constraint(c, &format!("knot_constraints[{index}] constraint {ci}"))?;
     }
     Ok(KnotTarget { frame, goal, knots })
+}
+
+/// Knot indices of a per-knot constraint: every optimised knot when none are named, else each
+/// in `1..num_knots`.
+fn knot_list(knots: &[usize], num_knots: usize, field: String) -> Result<Vec<usize>, PlanError> {
+    if knots.is_empty() {
+        return Ok((1..num_knots).collect());
+    }
+    if let Some(bad) = knots.iter().find(|x| **x == 0 || **x >= num_knots) {
+        return Err(PlanError::Invalid {
+            field,
+            reason: format!("knot {bad} is not in 1..{num_knots}"),
+        });
+    }
+    Ok(knots.to_vec())
+}
+
+fn circle(
+    robot: &Robot,
+    index: usize,
+    c: &CircleConstraint,
+    num_knots: usize,
+) -> Result<(FrameId, Vec<usize>), PlanError> {
+    let field = format!("circles[{index}]");
+    let frame = frame(robot, &c.ee_frame)?;
+    finite(&c.axis_point, &format!("{field}.axis_point"))?;
+    finite(&c.axis, &format!("{field}.axis"))?;
+    if Vector3::from(c.axis).norm() < 1e-9 {
+        return Err(invalid(&format!("{field}.axis"), "zero vector"));
+    }
+    if !(c.radius_m.is_finite() && c.radius_m > 0.0) {
+        return Err(invalid(
+            &format!("{field}.radius_m"),
+            &format!("{} is not a positive radius", c.radius_m),
+        ));
+    }
+    finite(&[c.height_m], &format!("{field}.height_m"))?;
+    if !nonneg(c.tolerance_m) {
+        return Err(invalid(&format!("{field}.tolerance_m"), "must be >= 0"));
+    }
+    let knots = knot_list(&c.knots, num_knots, format!("{field}.knots"))?;
+    Ok((frame, knots))
 }
 
 fn support<'r>(robot: &'r Robot, b: &Balance, start: &[f64]) -> Result<Support<'r>, PlanError> {

@@ -65,9 +65,23 @@ pub struct SequencerConfig {
     pub sender: String,
     /// Planner cost weights of every request [the planner's defaults].
     pub weights: apprentice_contract::Weights,
+    /// The scene the task runs in [None]: a hand that closes on a hinged object (a door) is then
+    /// kept on its circle about the hinge at every knot of the step plans while it holds it
+    /// (`PlanRequest.circles`, through the tool point where it grasped, within
+    /// [`crate::HINGE_CIRCLE_TOLERANCE_M`]). With `collision` its scene is used when this is None.
+    pub scene: Option<apprentice_scene::Scene>,
     /// Collision avoidance in step requests: the scene's solids, held objects and the step's
     /// allowed contacts (see [`crate::collision`]) [None: requests without `collision`].
     pub collision: Option<crate::collision::CollisionConfig>,
+}
+
+impl SequencerConfig {
+    /// The scene of the task: `scene`, else the collision term's.
+    pub fn task_scene(&self) -> Option<&apprentice_scene::Scene> {
+        self.scene
+            .as_ref()
+            .or(self.collision.as_ref().map(|c| &c.scene))
+    }
 }
 
 impl Default for SequencerConfig {
@@ -95,6 +109,7 @@ impl Default for SequencerConfig {
             autostart: true,
             sender: SERVICE.to_string(),
             weights: apprentice_contract::Weights::default(),
+            scene: None,
             collision: None,
         }
     }

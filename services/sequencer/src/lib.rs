@@ -34,6 +34,7 @@
 //! - `operator`: the manual, scripted and autonomous decisions, and SEQUENCER_COMMANDs;
 //! - `machine`: the phases and their transitions ([`Sequencer`], [`Phase`]);
 //! - [`messages`]: what is published and the run's counters;
+//! - [`hinge`]: the circle about a held door's hinge a hand keeps (`PlanRequest.circles`);
 //! - [`collision`]: a step's `PlanRequest.collision` (scene solids, held objects, the step's
 //!   allowed contacts);
 //! - [`kin`]: robot state to configuration, its forward kinematics once per state ([`kin::Measured`]).
@@ -41,6 +42,7 @@
 mod checks;
 pub mod collision;
 pub mod config;
+pub mod hinge;
 pub mod kb_fetch;
 pub mod kin;
 mod machine;
@@ -51,6 +53,7 @@ pub mod service;
 
 pub use collision::CollisionConfig;
 pub use config::{OperatorMode, SequencerConfig};
+pub use hinge::HINGE_CIRCLE_TOLERANCE_M;
 pub use machine::{worst_violation, Phase, Purpose, Sequencer};
 pub use messages::{Counts, KeyframeError, Output};
 

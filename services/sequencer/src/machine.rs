@@ -11,7 +11,8 @@ use crate::operator::{self, Decision};
 use crate::requests::{rest_of_step, Task};
 use crate::{Counts, SequencerError};
 use apprentice_contract::{
-    EffectorMap, FrameRef, Gripper, PlanReport, PlanRequest, Pose, SegmentRequest, TaskModel,
+    CircleConstraint, EffectorMap, FrameRef, Gripper, PlanReport, PlanRequest, Pose,
+    SegmentRequest, TaskModel,
 };
 use apprentice_lcmtypes::apprentice::{
     error_reply_t, exec_control_t, exec_status_t, gripper_request_t, plan_approval_t,
@@ -103,6 +104,9 @@ pub(crate) struct Progress {
     pub grasps: BTreeMap<String, [f64; 3]>,
     /// Per role holding an object: which, and where in its hand link (collision requests).
     pub held: BTreeMap<String, crate::collision::Held>,
+    /// Per role holding a hinged object: the circle about its hinge through the tool point
+    /// where the gripper closed ([`crate::hinge`]), asked of the step plans that move that hand.
+    pub circles: BTreeMap<String, CircleConstraint>,
 }
 
 /// Effort spent on the current step (reset when the next one starts).
@@ -712,7 +716,7 @@ impl Sequencer {
             self.effort.attempts,
             seg.effectors.clone(),
         );
-        let req = self.with_collision(req);
+        let req = self.with_collision(self.with_circles(req));
         self.request(now, &req, Purpose::Step, out);
     }
 
@@ -734,8 +738,19 @@ impl Sequencer {
             self.effort.attempts,
             rest.effectors,
         );
-        let req = self.with_collision(req);
+        let req = self.with_collision(self.with_circles(req));
         self.request(now, &req, Purpose::Step, out);
+    }
+
+    /// `req` with the circle about its hinge of every held hinged object whose hand the request
+    /// moves (an effector of the request): the hand stays where it grasped the handle.
+    fn with_circles(&self, mut req: PlanRequest) -> PlanRequest {
+        for c in self.progress.circles.values() {
+            if req.effectors.iter().any(|e| e.ee_frame == c.ee_frame) {
+                req.circles.push(c.clone());
+            }
+        }
+        req
     }
 
     /// `req` with the step's collision request when collision avoidance is on (the scene's
@@ -1063,11 +1078,21 @@ impl Sequencer {
     fn record_grasp(&mut self, role: &str, ee_frame: &str, gripper: Gripper, object: Option<&str>) {
         self.progress.grasps.remove(role);
         self.progress.held.remove(role);
+        self.progress.circles.remove(role);
         if gripper != Gripper::Closed {
             return;
         }
         if let Some(held) = object.and_then(|o| self.held_object(ee_frame, o)) {
             self.progress.held.insert(role.to_string(), held);
+        }
+        if let Some(c) = object.and_then(|o| self.hinge_circle(ee_frame, o)) {
+            log::debug!(
+                "{ee_frame} closed on {}: kept {:.4} m from its hinge axis, {:.4} m along it",
+                c.target_frame,
+                c.radius_m,
+                c.height_m
+            );
+            self.progress.circles.insert(role.to_string(), c);
         }
         let (Some(measured), Some(planned)) = (
             self.inbox.measured.as_ref(),
@@ -1086,7 +1111,7 @@ impl Sequencer {
     /// Object `object` grasped by the hand of tool frame `ee_frame`: its pose (perceived, else
     /// the scene file's) in the hand link's frame as measured now.
     fn held_object(&self, ee_frame: &str, object: &str) -> Option<crate::collision::Held> {
-        let cfg = self.cfg.collision.as_ref()?;
+        let scene = self.cfg.task_scene()?;
         let link = crate::collision::hand_links(&self.task.robot, ee_frame)
             .into_iter()
             .next()?;
@@ -1096,7 +1121,7 @@ impl Sequencer {
             .as_ref()
             .and_then(|p| p.get(object))
             .map(Pose::iso)
-            .or_else(|| cfg.scene.object(object)?.pose.map(|p| p.isometry()))?;
+            .or_else(|| scene.object(object)?.pose.map(|p| p.isometry()))?;
         let hand = self
             .inbox
             .measured
@@ -1109,6 +1134,28 @@ impl Sequencer {
             link,
             link_from_object: hand.inverse() * at,
         })
+    }
+
+    /// The circle about `object`'s hinge (at its pose perceived when the task started, else the
+    /// scene file's) through the tool point of `ee_frame` as measured now; None for an object
+    /// without a hinge, or without a scene.
+    fn hinge_circle(&self, ee_frame: &str, object: &str) -> Option<CircleConstraint> {
+        let scene = self.cfg.task_scene()?;
+        let at = self
+            .inbox
+            .poses
+            .as_ref()
+            .and_then(|p| p.get(object))
+            .map(Pose::iso)
+            .or_else(|| scene.object(object)?.pose.map(|p| p.isometry()))?;
+        let tool = self
+            .inbox
+            .measured
+            .as_ref()?
+            .pose(&self.task.robot, ee_frame)
+            .ok()?
+            .translation();
+        crate::hinge::circle_at_grasp(scene, object, &at, ee_frame, &tool)
     }
 
     fn prev_gripper(&self, role: &str) -> Gripper {

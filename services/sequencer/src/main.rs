@@ -63,10 +63,11 @@ struct Args {
     #[arg(long, default_value = SERVICE)]
     sender: String,
     /// The scene (TOML): step requests then avoid its solids at the perceived poses, with the
-    /// held objects and each step's allowed contacts (`PlanRequest.collision`).
+    /// held objects and each step's allowed contacts (`PlanRequest.collision`), and a hand
+    /// holding a hinged object keeps to its circle about the hinge (`PlanRequest.circles`).
     #[arg(long)]
     scene: Option<PathBuf>,
-    /// Plan without the collision term even with --scene (the ablation).
+    /// Plan without the collision term even with --scene (the ablation; the hinge circles stay).
     #[arg(long)]
     no_collision: bool,
     #[command(flatten)]
@@ -128,13 +129,18 @@ fn real_main() -> anyhow::Result<()> {
             args.task
         );
     }
-    let collision = match (&args.scene, args.no_collision) {
-        (Some(p), false) => Some(apprentice_sequencer::CollisionConfig::new(
+    let scene = match &args.scene {
+        Some(p) => Some(
             apprentice_scene::Scene::load(p).with_context(|| format!("scene {}", p.display()))?,
-        )),
+        ),
+        None => None,
+    };
+    let collision = match (&scene, args.no_collision) {
+        (Some(s), false) => Some(apprentice_sequencer::CollisionConfig::new(s.clone())),
         _ => None,
     };
     let cfg = SequencerConfig {
+        scene,
         collision,
         auto_approve: args.auto_approve,
         operator: match args.operator.as_str() {

@@ -205,6 +205,7 @@ impl Task {
                 .collect(),
             effectors,
             knot_constraints,
+            circles: Vec::new(),
             num_knots: if balancing {
                 cfg.balance_knots
             } else {

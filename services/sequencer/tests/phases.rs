@@ -1440,3 +1440,65 @@ fn a_door_step_allows_the_handle_not_the_panel_and_the_held_door_stays_where_it_
         assert!(!allowed(&c, &l, "door/panel"), "{l}: {:?}", c.allowed);
     }
 }
+
+/// With the scene (and no collision term) a hand that closes on a door's handle is kept on the
+/// circle about the door's hinge through where it closed, in every step plan that moves it
+/// while it holds the door; the steps before the grasp ask nothing of it, and neither does a
+/// run without the scene.
+#[test]
+fn a_hand_holding_a_door_keeps_to_its_circle_about_the_hinge() {
+    // The door perceived 10 cm to the right of the file's pose, turned by 180 degrees: the
+    // hinge axis is the perceived frame's z axis (the file's hinge, axis +z through the origin).
+    let seen = Pose::from_parts(
+        nalgebra::Vector3::new(0.85, -0.05, 1.0),
+        nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, std::f64::consts::PI),
+    );
+    let run = |scene: Option<apprentice_scene::Scene>| {
+        let cfg = SequencerConfig {
+            scene,
+            ..config(OperatorMode::Manual)
+        };
+        let perceived = BTreeMap::from([("door".to_string(), seen)]);
+        let (robot, mut seq) = sequencer_with(door_task, cfg, perceived);
+        let [_, q1, _] = configs(&robot);
+        let (id, first) = request(&seq.tick(0));
+        let plan_id = execute(&robot, &mut seq, &id, &q1, 10_000);
+        seq.on_robot_state(&state(&robot, &q1)).unwrap();
+        seq.on_exec_status(&exec(exec_status_t::STATE_DONE, &plan_id));
+        seq.tick(S);
+        let (_, second) = request(&seq.tick(S + 800_000));
+        (robot, first, second)
+    };
+    let (robot, first, second) = run(Some(scene_with(DOOR_OBJECTS)));
+    assert_eq!(first.step, 0);
+    assert!(first.circles.is_empty(), "{:?}", first.circles);
+    assert_eq!(second.step, 1);
+    assert!(second.collision.is_none());
+    assert_eq!(second.circles.len(), 1, "{:?}", second.circles);
+    let c = &second.circles[0];
+    assert_eq!(c.target_frame, "hinge:door");
+    assert_eq!(c.ee_frame, TCP);
+    assert!((nalgebra::Vector3::from(c.axis_point) - seen.translation()).norm() < 1e-12);
+    assert!((nalgebra::Vector3::from(c.axis) - nalgebra::Vector3::z()).norm() < 1e-12);
+    assert_eq!(
+        c.tolerance_m,
+        apprentice_sequencer::HINGE_CIRCLE_TOLERANCE_M
+    );
+    assert!(c.knots.is_empty());
+    // Through the tool point where the hand closed (the f32 robot state's q1): its distance
+    // from the axis and its height above the hinge point.
+    let [_, q1, _] = configs(&robot);
+    let q1: Vec<f64> = q1.iter().map(|v| f64::from(*v as f32)).collect();
+    let tool = kin::frame_pose(&robot, TCP, &q1).unwrap().translation();
+    let d = tool - seen.translation();
+    assert!(
+        (c.radius_m - d.x.hypot(d.y)).abs() < 1e-9,
+        "{} {d:?}",
+        c.radius_m
+    );
+    assert!((c.height_m - d.z).abs() < 1e-9, "{} {d:?}", c.height_m);
+    assert!(c.radius_m > 0.1);
+    // Without the scene: no circle.
+    let (_, _, second) = run(None);
+    assert!(second.circles.is_empty());
+}

@@ -406,7 +406,7 @@ fn tool_pushed_into_the_closed_door_reads_the_door_spring() {
     let door = s.scene().object("door").unwrap().clone();
     let vis = Vector3::from(door.visual_offset);
     let rot = UnitQuaternion::from_euler_angles(0.0, 0.0, std::f64::consts::PI);
-    // tool at door-local (-0.005, -0.225, 0): 5 mm inside the front face, mid-panel
+    // tool at door-local (-0.005, 0.225, 0): 5 mm inside the front face, mid-panel
     let local = Vector3::new(-0.005, vis.y, 0.0);
     let origin = tcp - rot * local;
     s.set_object_pose(

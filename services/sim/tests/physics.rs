@@ -344,7 +344,12 @@ fn door_turns_with_the_grasped_handle_and_clamps_closed() {
     gripper(&mut s, "left", true);
     assert_eq!(s.held_by("door"), vec!["left".to_string()]);
     let yaw0 = s.q()[s.robot().model.dof_index("torso_yaw").unwrap()];
-    s.command_joints(&joints(&["torso_yaw"], &[yaw0 + 0.7], &[0.0]))
+    // The torso turns the hand about base +z; the door opens about its hinge axis (base -z in
+    // door_button.toml: hinged on its left), so a turn of that axis' sign opens it.
+    let door = s.object_pose("door").unwrap();
+    let axis = door.rotation * Vector3::from(s.scene().objects[0].hinge.unwrap().axis);
+    let open = axis.z.signum();
+    s.command_joints(&joints(&["torso_yaw"], &[yaw0 + open * 0.7], &[0.0]))
         .unwrap();
     step_n(&mut s, 1000);
     let a = s.door_angle("door").unwrap();
@@ -352,7 +357,7 @@ fn door_turns_with_the_grasped_handle_and_clamps_closed() {
     assert_eq!(s.held_by("door"), vec!["left".to_string()]);
     assert!(check(&s, "door_angle_deg").0);
     // Pushing it past closed: it stops at 0 and the hand slips off.
-    s.command_joints(&joints(&["torso_yaw"], &[yaw0 - 0.3], &[0.0]))
+    s.command_joints(&joints(&["torso_yaw"], &[yaw0 - open * 0.3], &[0.0]))
         .unwrap();
     step_n(&mut s, 1000);
     assert_eq!(s.door_angle("door"), Some(0.0));

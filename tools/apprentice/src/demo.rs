@@ -399,8 +399,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 .iter()
                 .map(|s| s.to_string())
                 .collect();
-                if term {
-                    seq_args.extend(["--scene".to_string(), scene_spec.clone()]);
+                // The scene always (a held door's hand keeps to its hinge circle), its
+                // collision term only with --collision.
+                seq_args.extend(["--scene".to_string(), scene_spec.clone()]);
+                if !term {
+                    seq_args.push("--no-collision".to_string());
                 }
                 stack.trial(
                     &model_path,
@@ -441,6 +444,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     },
                     plan_seed: trial as u64,
                     weights: weights.clone(),
+                    scene: Some(scene.clone()),
                     collision: term.then(|| apprentice_sequencer::CollisionConfig {
                         margin_m: args.collision_margin,
                         ..apprentice_sequencer::CollisionConfig::new(scene.clone())

@@ -99,6 +99,7 @@ fn base_request(robot: &Robot, start: Vec<f64>, knots: usize) -> PlanRequest {
         start,
         effectors: Vec::new(),
         knot_constraints: Vec::new(),
+        circles: Vec::new(),
         num_knots: knots,
         duration_s: None,
         fixed_joints: Vec::new(),

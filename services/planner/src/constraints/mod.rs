@@ -9,6 +9,8 @@
 //! - [`tsr`]: Berenson's Task Space Region (position box + roll/pitch/yaw box).
 //! - [`axis_lock`]: CAD posture, an effector axis parallel / perpendicular to a frame axis.
 //! - [`move_in_line`]: lateral distance to a straight line and constant orientation.
+//! - [`circle`]: a frame's origin on a circle about an axis (a hand holding a door on its
+//!   hinge: distance to the axis and height along it).
 //! - [`balance`]: feet fixed, centre of mass inside the shrunk support polygon.
 //! - [`collision`]: signed distances of links, held and scene objects above a margin, at knots
 //!   and between them (its own entry point: a pair needs two frames and two knots).
@@ -18,6 +20,7 @@
 
 pub mod axis_lock;
 pub mod balance;
+pub mod circle;
 pub mod collision;
 pub mod limits;
 pub mod move_in_line;
@@ -32,8 +35,8 @@ use crate::geom::{left_jacobian_inv, rot_log, FrameEval};
 
 /// A constraint the SQP linearises at every iterate.
 pub trait Linearize {
-    /// Its name in the report (`pose_target`, `tsr`, `axis_lock`, `move_in_line`, `foot_fixed`,
-    /// `com_support`).
+    /// Its name in the report (`pose_target`, `tsr`, `axis_lock`, `move_in_line`, `circle`,
+    /// `foot_fixed`, `com_support`).
     fn name(&self) -> &'static str;
 
     /// The linearised pieces at `site` (columns: the site's Jacobian columns, i.e. the knot's

@@ -226,8 +226,8 @@ pub fn entry_specs() -> Vec<EntrySpec> {
             roles: r("left"),
             symmetry_axis: None,
             keyframes: vec![
-                vec![eff([0.16, -0.35, 0.0], [F, F, F], NX, Z, Loose, Open)],
-                vec![eff([0.04, -0.35, 0.0], [0.0, 0.0, F], NX, Z, Tight, Closed)],
+                vec![eff([0.16, 0.35, 0.0], [F, F, F], NX, Z, Loose, Open)],
+                vec![eff([0.04, 0.35, 0.0], [0.0, 0.0, F], NX, Z, Tight, Closed)],
             ],
         },
         EntrySpec {

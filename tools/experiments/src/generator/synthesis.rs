@@ -105,7 +105,7 @@ fn place_object<R: Rng>(ty: &str, noise: &NoiseModel, rng: &mut R) -> ObjectStat
         "cylinder" => ([0.62, -0.15, 0.86], 0.0, Some(Z)),
         "container" => ([0.60, 0.25, 0.80], 0.0, Some(Z)),
         "box" => ([0.65, 0.05, 0.85], std::f64::consts::PI, None),
-        "door" => ([0.85, 0.05, 1.0], std::f64::consts::PI, None),
+        "door" => ([0.85, 0.60, 1.0], std::f64::consts::PI, None),
         "button" => ([0.80, -0.20, 1.05], std::f64::consts::PI, None),
         _ => ([0.60, 0.0, 0.85], 0.0, None), // tray
     };
@@ -455,7 +455,7 @@ pub fn generate_task_demo<R: Rng>(
             let button = ObjectState {
                 object_type: "button".into(),
                 pose: door_frame.compose(&Pose::from_parts(
-                    Vector3::new(-0.15, -0.15, -0.05),
+                    Vector3::new(-0.15, 0.30, -0.05),
                     UnitQuaternion::identity(),
                 )),
                 symmetry_axis: None,
@@ -474,8 +474,9 @@ pub fn generate_task_demo<R: Rng>(
                 );
                 rec.snap();
             }
-            // pull the door open about its hinge (the door frame's z axis through its origin)
-            for angle in [0.6, 1.2] {
+            // pull the door open about its hinge (the door frame's -z axis through its origin:
+            // hinged on its left, it opens towards the robot turning clockwise seen from above)
+            for angle in [-0.6, -1.2] {
                 let step = angle * 0.5 + rng.gen_range(-0.05..0.05);
                 let hinge = Pose::from_parts(
                     rec.objects
