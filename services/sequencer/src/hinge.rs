@@ -10,9 +10,14 @@ use apprentice_scene::Scene;
 use nalgebra::{Isometry3, Point3, Vector3};
 
 /// Distance from the circle a planned knot may have (m): well under the simulator's slip
-/// distance (8 cm for the shipped handle), and room for a learned goal region that meets the
-/// circle only near its edge.
-pub const HINGE_CIRCLE_TOLERANCE_M: f64 = 0.005;
+/// distance (8 cm for the shipped handle), and room for the learned goal of a pull. A pull is
+/// learned relative to the hand (its keyframe's pose target, 1 cm, in the frame of the hand at
+/// the step's start), so a hand that grasped a few degrees turned from the demo's carries the
+/// demonstrated arc tilted: in door-button (seed 0) the second pull's target centre lies
+/// 1.3-1.9 cm off the trial's circle, mostly in height (1.1-1.8 cm; the handle is 6 cm tall).
+/// At 5 mm the circle and that target did not meet (the step infeasible by 2.7-3.7 mm in 8 of
+/// 10 trials).
+pub const HINGE_CIRCLE_TOLERANCE_M: f64 = 0.02;
 
 /// The circle about `object`'s hinge (the scene's hinge at the object's world pose `object_pose`)
 /// through the world point `tool` of frame `ee_frame`, or None when the object has no hinge or
