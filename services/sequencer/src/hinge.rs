@@ -46,6 +46,21 @@ pub fn circle_at_grasp(
     (c.radius_m > 1e-3).then_some(c)
 }
 
+/// The circle `c` (its axis, frames and tolerance) through the world point `tool` instead: its
+/// radius and height those of `tool`; None when `tool` is on the axis.
+pub fn through(c: &CircleConstraint, tool: &Vector3<f64>) -> Option<CircleConstraint> {
+    let mut at = CircleConstraint::through(
+        &c.target_frame,
+        &c.ee_frame,
+        c.axis_point,
+        c.axis,
+        tool,
+        c.tolerance_m,
+    );
+    at.knots.clone_from(&c.knots);
+    (at.radius_m > 1e-3).then_some(at)
+}
+
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used)]
@@ -113,5 +128,19 @@ pose = { translation = [0.5, 0.0, 0.9] }
         assert!(circle_at_grasp(&s, "nothing", &pose, "left_tool", &tool).is_none());
         let on_axis = Vector3::new(0.85, 0.60, 0.9);
         assert!(circle_at_grasp(&s, "door", &pose, "left_tool", &on_axis).is_none());
+        // The same circle through a point 3 cm further out and 1 cm lower: the axis kept, the
+        // radius and height the point's.
+        let out = Vector3::new(0.85, 0.60, 1.01)
+            + Vector3::new(-0.04, -0.35, 0.0).normalize() * (c.radius_m + 0.03);
+        let moved = through(&c, &out).unwrap();
+        assert_eq!((moved.axis_point, moved.axis), (c.axis_point, c.axis));
+        assert_eq!(moved.tolerance_m, c.tolerance_m);
+        assert!(
+            (moved.radius_m - (c.radius_m + 0.03)).abs() < 1e-12,
+            "{}",
+            moved.radius_m
+        );
+        assert!((moved.height_m - 0.09).abs() < 1e-12, "{}", moved.height_m);
+        assert!(through(&c, &on_axis).is_none());
     }
 }

@@ -742,12 +742,48 @@ impl Sequencer {
         self.request(now, &req, Purpose::Step, out);
     }
 
-    /// `req` with the circle about its hinge of every held hinged object whose hand the request
-    /// moves (an effector of the request): the hand stays where it grasped the handle.
+    /// `req` with the circles about its hinge of every held hinged object (a door) whose hand
+    /// the request moves (an effector of the request): the tool point's and the hand link's
+    /// origin's ([`crate::collision::hand_links`], the palm), each through where it is at the
+    /// step's start ([`crate::hinge::through`]: its distance from the axis and height along it
+    /// as measured now). Two points of the hand on their circles keep their angle about the
+    /// axis apart (their distance is fixed), so the hand turns with the door, as it does in the
+    /// demonstration, and its palm keeps its place against the panel.
+    ///
+    /// Only the tool point's circle, through the grasp point, failed twice: a pull that starts
+    /// off the circle (the hand's tracking error in the last pull, 1-2 cm under the 2 cm field)
+    /// and whose learned target is relative to that start could not meet it (8 of 10 second
+    /// pulls infeasible by 7-13 mm); and in the push (a step that asks nothing of the left hand)
+    /// the torso, turned by the right arm's reach, swung the free left hand along its circle
+    /// without turning it with the door: the panel, dragged from 52 to 79 degrees, went into
+    /// the left palm (10-25 mm deep in every trial with the simulator's collision check).
     fn with_circles(&self, mut req: PlanRequest) -> PlanRequest {
+        let Some(measured) = self.inbox.measured.as_ref() else {
+            return req;
+        };
+        let robot = &self.task.robot;
         for c in self.progress.circles.values() {
-            if req.effectors.iter().any(|e| e.ee_frame == c.ee_frame) {
-                req.circles.push(c.clone());
+            if !req.effectors.iter().any(|e| e.ee_frame == c.ee_frame) {
+                continue;
+            }
+            let palm = crate::collision::hand_links(robot, &c.ee_frame)
+                .into_iter()
+                .next()
+                .filter(|l| *l != c.ee_frame);
+            for frame in std::iter::once(c.ee_frame.clone()).chain(palm) {
+                let on = CircleConstraint {
+                    ee_frame: frame.clone(),
+                    ..c.clone()
+                };
+                let here = measured
+                    .pose(robot, &frame)
+                    .ok()
+                    .and_then(|p| crate::hinge::through(&on, &p.translation()));
+                if let Some(here) = here {
+                    req.circles.push(here);
+                } else if frame == c.ee_frame {
+                    req.circles.push(on);
+                }
             }
         }
         req
