@@ -73,3 +73,56 @@ fn a_quaternion_array_in_a_plan_request_is_refused_by_name() {
     let e = (payload("plan_request").unwrap().round_trip)(&v.to_string()).unwrap_err();
     assert!(e.contains("ambiguous"), "{e}");
 }
+
+/// `circles` (issue 18) is optional and left out when empty: the golden request, written before
+/// it, reads with none and writes back without the key; one with a circle keeps it, field by
+/// field, and a misspelt field in it is refused by name.
+#[test]
+fn a_plan_request_without_circles_reads_and_writes_back_as_before() {
+    use apprentice_contract::{CircleConstraint, PlanRequest};
+    let text = std::fs::read_to_string(schemas_dir().join("examples/plan_request.json")).unwrap();
+    let original: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert!(original.get("circles").is_none());
+    let req: PlanRequest = serde_json::from_str(&text).unwrap();
+    assert!(req.circles.is_empty());
+    let back = serde_json::to_value(&req).unwrap();
+    assert!(back.get("circles").is_none(), "{back}");
+    assert_eq!(back, original);
+
+    let mut with = req.clone();
+    with.circles = vec![CircleConstraint {
+        target_frame: "hinge:door".into(),
+        ee_frame: "left_gripper_tcp".into(),
+        axis_point: [0.85, 0.6, 1.0],
+        axis: [0.0, 0.0, -1.0],
+        radius_m: 0.352,
+        height_m: -0.003,
+        tolerance_m: 0.02,
+        knots: vec![1, 2],
+    }];
+    let v = serde_json::to_value(&with).unwrap();
+    assert_eq!(
+        v["circles"][0],
+        serde_json::json!({
+            "target_frame": "hinge:door", "ee_frame": "left_gripper_tcp",
+            "axis_point": [0.85, 0.6, 1.0], "axis": [0.0, 0.0, -1.0], "radius_m": 0.352,
+            "height_m": -0.003, "tolerance_m": 0.02, "knots": [1, 2]
+        })
+    );
+    let again: PlanRequest = serde_json::from_value(v.clone()).unwrap();
+    assert_eq!(again, with);
+    // knots default to none (every optimised knot)
+    let mut no_knots = v.clone();
+    no_knots["circles"][0]
+        .as_object_mut()
+        .unwrap()
+        .remove("knots");
+    let read: PlanRequest = serde_json::from_value(no_knots).unwrap();
+    assert!(read.circles[0].knots.is_empty());
+    let mut bad = v;
+    bad["circles"][0]["radius"] = serde_json::json!(0.3);
+    let e = serde_json::from_value::<PlanRequest>(bad)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("unknown field `radius`"), "{e}");
+}

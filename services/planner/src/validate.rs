@@ -688,6 +688,98 @@ mod tests {
         assert!(matches!(e, PlanError::UnknownContact { ref name } if name == "left_foot"));
     }
 
+    fn circle() -> CircleConstraint {
+        CircleConstraint {
+            target_frame: "hinge:door".into(),
+            ee_frame: "iiwa_link_ee".into(),
+            axis_point: [0.5, 0.0, 0.4],
+            axis: [0.0, 0.0, 2.0],
+            radius_m: 0.35,
+            height_m: 0.1,
+            tolerance_m: 0.0,
+            knots: Vec::new(),
+        }
+    }
+
+    /// A circle resolves its frame and its knots (none named: every optimised knot).
+    #[test]
+    fn a_circle_resolves_its_frame_and_knots() {
+        let r = iiwa();
+        let mut req = request();
+        req.circles = vec![
+            circle(),
+            CircleConstraint {
+                ee_frame: "iiwa_link_7".into(),
+                knots: vec![3, 1],
+                ..circle()
+            },
+        ];
+        let c = check(&r, &req).unwrap();
+        let ee = r.model.frame_id("iiwa_link_ee").unwrap();
+        let l7 = r.model.frame_id("iiwa_link_7").unwrap();
+        assert_eq!(c.circles, [(ee, vec![1, 2, 3]), (l7, vec![3, 1])]);
+    }
+
+    /// Every field of a circle the planner cannot use is refused by name and kind.
+    #[test]
+    fn a_malformed_circle_is_a_named_error() {
+        let r = iiwa();
+        let with = |change: &dyn Fn(&mut CircleConstraint)| {
+            error(&r, |q| {
+                let mut c = circle();
+                change(&mut c);
+                q.circles = vec![circle(), c];
+            })
+        };
+        let e = with(&|c| c.axis = [0.0; 3]);
+        assert!(
+            matches!(e, PlanError::Invalid { ref field, ref reason } if field == "circles[1].axis" && reason == "zero vector"),
+            "{e}"
+        );
+        for radius in [0.0, -0.1, f64::NAN, f64::INFINITY] {
+            let e = with(&|c| c.radius_m = radius);
+            assert!(
+                matches!(e, PlanError::Invalid { ref field, .. } if field == "circles[1].radius_m"),
+                "{radius}: {e}"
+            );
+        }
+        for tol in [-1e-3, f64::NAN] {
+            let e = with(&|c| c.tolerance_m = tol);
+            assert!(
+                matches!(e, PlanError::Invalid { ref field, ref reason } if field == "circles[1].tolerance_m" && reason == "must be >= 0"),
+                "{tol}: {e}"
+            );
+        }
+        // knots in 1..num_knots (4 here)
+        for bad in [0, 4, 9] {
+            let e = with(&|c| c.knots = vec![1, bad]);
+            assert!(
+                matches!(e, PlanError::Invalid { ref field, ref reason } if field == "circles[1].knots" && *reason == format!("knot {bad} is not in 1..4")),
+                "{bad}: {e}"
+            );
+        }
+        let e = with(&|c| c.axis_point[1] = f64::NAN);
+        assert!(
+            matches!(e, PlanError::NonFinite { ref field } if field == "circles[1].axis_point"),
+            "{e}"
+        );
+        let e = with(&|c| c.axis[2] = f64::INFINITY);
+        assert!(
+            matches!(e, PlanError::NonFinite { ref field } if field == "circles[1].axis"),
+            "{e}"
+        );
+        let e = with(&|c| c.height_m = f64::NAN);
+        assert!(
+            matches!(e, PlanError::NonFinite { ref field } if field == "circles[1].height_m"),
+            "{e}"
+        );
+        let e = with(&|c| c.ee_frame = "no_link".into());
+        assert!(
+            matches!(e, PlanError::UnknownFrame { ref frame } if frame == "no_link"),
+            "{e}"
+        );
+    }
+
     #[test]
     fn balance_resolves_contacts_start_poses_and_the_shrunk_polygon() {
         let r = Robot::load("atlas").unwrap();

@@ -1441,19 +1441,22 @@ fn a_door_step_allows_the_handle_not_the_panel_and_the_held_door_stays_where_it_
     }
 }
 
-/// With the scene (and no collision term) a hand that closes on a door's handle is kept on the
-/// circle about the door's hinge through where it closed, in every step plan that moves it
-/// while it holds the door; the steps before the grasp ask nothing of it, and neither does a
-/// run without the scene.
+/// With the scene (and no collision term) a hand that closes on a door's handle keeps its tool
+/// point and its palm (the hand link's origin) on their circles about the door's hinge in every
+/// step plan that moves it while it holds the door, each circle through where that point is at
+/// the step's start (not where the hand closed); the steps before the grasp ask nothing of it,
+/// and neither does a run without the scene.
 #[test]
 fn a_hand_holding_a_door_keeps_to_its_circle_about_the_hinge() {
+    use apprentice_sequencer::collision::hand_links;
     // The door perceived 10 cm to the right of the file's pose, turned by 180 degrees: the
     // hinge axis is the perceived frame's z axis (the file's hinge, axis +z through the origin).
     let seen = Pose::from_parts(
         nalgebra::Vector3::new(0.85, -0.05, 1.0),
         nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, std::f64::consts::PI),
     );
-    let run = |scene: Option<apprentice_scene::Scene>| {
+    // The hand closes at q1, then is measured at `start` when step 1's request is built.
+    let run = |scene: Option<apprentice_scene::Scene>, start: &[f64]| {
         let cfg = SequencerConfig {
             scene,
             ..config(OperatorMode::Manual)
@@ -1466,39 +1469,55 @@ fn a_hand_holding_a_door_keeps_to_its_circle_about_the_hinge() {
         seq.on_robot_state(&state(&robot, &q1)).unwrap();
         seq.on_exec_status(&exec(exec_status_t::STATE_DONE, &plan_id));
         seq.tick(S);
+        seq.on_robot_state(&state(&robot, start)).unwrap();
         let (_, second) = request(&seq.tick(S + 800_000));
-        (robot, first, second)
+        (first, second)
     };
-    let (robot, first, second) = run(Some(scene_with(DOOR_OBJECTS)));
-    assert_eq!(first.step, 0);
-    assert!(first.circles.is_empty(), "{:?}", first.circles);
-    assert_eq!(second.step, 1);
-    assert!(second.collision.is_none());
-    assert_eq!(second.circles.len(), 1, "{:?}", second.circles);
-    let c = &second.circles[0];
-    assert_eq!(c.target_frame, "hinge:door");
-    assert_eq!(c.ee_frame, TCP);
-    assert!((nalgebra::Vector3::from(c.axis_point) - seen.translation()).norm() < 1e-12);
-    assert!((nalgebra::Vector3::from(c.axis) - nalgebra::Vector3::z()).norm() < 1e-12);
-    assert_eq!(
-        c.tolerance_m,
-        apprentice_sequencer::HINGE_CIRCLE_TOLERANCE_M
-    );
-    assert!(c.knots.is_empty());
-    // Through the tool point where the hand closed (the f32 robot state's q1): its distance
-    // from the axis and its height above the hinge point.
+    let robot = Robot::load("dual_arm").unwrap();
     let [_, q1, _] = configs(&robot);
-    let q1: Vec<f64> = q1.iter().map(|v| f64::from(*v as f32)).collect();
-    let tool = kin::frame_pose(&robot, TCP, &q1).unwrap().translation();
-    let d = tool - seen.translation();
-    assert!(
-        (c.radius_m - d.x.hypot(d.y)).abs() < 1e-9,
-        "{} {d:?}",
-        c.radius_m
-    );
-    assert!((c.height_m - d.z).abs() < 1e-9, "{} {d:?}", c.height_m);
-    assert!(c.radius_m > 0.1);
+    // q1 with the right elbow bent 0.1 rad further: the tool point 1-2 cm off q1's circle.
+    let mut moved = q1.clone();
+    moved[robot.model.dof_index("right_iiwa_joint_4").unwrap()] += 0.1;
+    let palm = hand_links(&robot, TCP).remove(0);
+    assert_ne!(palm, TCP);
+    let f32s = |q: &[f64]| -> Vec<f64> { q.iter().map(|v| f64::from(*v as f32)).collect() };
+    let offsets = |frame: &str, q: &[f64]| {
+        let d = kin::frame_pose(&robot, frame, &f32s(q))
+            .unwrap()
+            .translation()
+            - seen.translation();
+        (d.x.hypot(d.y), d.z)
+    };
+    for start in [&q1, &moved] {
+        let (first, second) = run(Some(scene_with(DOOR_OBJECTS)), start);
+        assert_eq!(first.step, 0);
+        assert!(first.circles.is_empty(), "{:?}", first.circles);
+        assert_eq!(second.step, 1);
+        assert!(second.collision.is_none());
+        let frames: Vec<&str> = second.circles.iter().map(|c| c.ee_frame.as_str()).collect();
+        assert_eq!(frames, [TCP, palm.as_str()]);
+        for c in &second.circles {
+            assert_eq!(c.target_frame, "hinge:door");
+            assert!((nalgebra::Vector3::from(c.axis_point) - seen.translation()).norm() < 1e-12);
+            assert!((nalgebra::Vector3::from(c.axis) - nalgebra::Vector3::z()).norm() < 1e-12);
+            assert_eq!(
+                c.tolerance_m,
+                apprentice_sequencer::HINGE_CIRCLE_TOLERANCE_M
+            );
+            assert!(c.knots.is_empty());
+            // Through the point as measured at the step's start (the f32 robot state): its
+            // distance from the axis and its height above the hinge point.
+            let (r, h) = offsets(&c.ee_frame, start);
+            assert!((c.radius_m - r).abs() < 1e-9, "{} {r}", c.radius_m);
+            assert!((c.height_m - h).abs() < 1e-9, "{} {h}", c.height_m);
+            assert!(c.radius_m > 0.1);
+        }
+    }
+    // The moved start is a different circle from the grasp's.
+    let (r1, h1) = offsets(TCP, &q1);
+    let (r2, h2) = offsets(TCP, &moved);
+    assert!((r1 - r2).hypot(h1 - h2) > 0.01, "{r1} {h1} {r2} {h2}");
     // Without the scene: no circle.
-    let (_, _, second) = run(None);
+    let (_, second) = run(None, &q1);
     assert!(second.circles.is_empty());
 }
