@@ -743,12 +743,16 @@ impl Sequencer {
     }
 
     /// `req` with the circles about its hinge of every held hinged object (a door) whose hand
-    /// the request moves (an effector of the request): the tool point's and the hand link's
-    /// origin's ([`crate::collision::hand_links`], the palm), each through where it is at the
-    /// step's start ([`crate::hinge::through`]: its distance from the axis and height along it
-    /// as measured now). Two points of the hand on their circles keep their angle about the
-    /// axis apart (their distance is fixed), so the hand turns with the door, as it does in the
-    /// demonstration, and its palm keeps its place against the panel.
+    /// the request moves (an effector of the request): the tool point's, through where it is at
+    /// the step's start ([`crate::hinge::through`]: its distance from the axis and height along
+    /// it as measured now); and in a step that asks nothing of that hand (`hold`, closed, no
+    /// learned constraint: it holds the door open while the other hand works) the hand link's
+    /// origin's too ([`crate::collision::hand_links`], the palm). Two points of the hand on
+    /// their circles keep their angle about the axis apart (their distance is fixed), so the
+    /// hand turns with the door, and its palm keeps its place against the panel. A pull has a
+    /// learned orientation target that turns the hand with the door already; the palm's circle
+    /// there made the second pull a harder problem (3 of 10 under the 2 cm field infeasible by
+    /// 3-6 cm at every retry).
     ///
     /// Only the tool point's circle, through the grasp point, failed twice: a pull that starts
     /// off the circle (the hand's tracking error in the last pull, 1-2 cm under the 2 cm field)
@@ -763,13 +767,14 @@ impl Sequencer {
         };
         let robot = &self.task.robot;
         for c in self.progress.circles.values() {
-            if !req.effectors.iter().any(|e| e.ee_frame == c.ee_frame) {
+            let Some(e) = req.effectors.iter().find(|e| e.ee_frame == c.ee_frame) else {
                 continue;
-            }
+            };
+            let still = e.hold && e.gripper == Gripper::Closed && e.constraints.is_empty();
             let palm = crate::collision::hand_links(robot, &c.ee_frame)
                 .into_iter()
                 .next()
-                .filter(|l| *l != c.ee_frame);
+                .filter(|l| still && *l != c.ee_frame);
             for frame in std::iter::once(c.ee_frame.clone()).chain(palm) {
                 let on = CircleConstraint {
                     ee_frame: frame.clone(),

@@ -1441,61 +1441,63 @@ fn a_door_step_allows_the_handle_not_the_panel_and_the_held_door_stays_where_it_
     }
 }
 
+/// Grasp the door's handle with the right hand, then hold it where it is (a step that asks
+/// nothing of that hand: door-button's left hand while the right one pushes).
+fn door_hold_task(robot: &Robot) -> TaskModel {
+    let mut m = door_task(robot);
+    let e = &mut m.steps[1].effectors[0];
+    e.hold = true;
+    e.constraints.clear();
+    m
+}
+
 /// With the scene (and no collision term) a hand that closes on a door's handle keeps its tool
-/// point and its palm (the hand link's origin) on their circles about the door's hinge in every
-/// step plan that moves it while it holds the door, each circle through where that point is at
-/// the step's start (not where the hand closed); the steps before the grasp ask nothing of it,
-/// and neither does a run without the scene.
+/// point on its circle about the door's hinge in every step plan that moves it while it holds
+/// the door, and in a step that asks nothing of it its palm (the hand link's origin) too; each
+/// circle through where that point is at the step's start (here where the hand closed:
+/// `hinge::through`'s unit test has a moved point). The steps before the grasp ask nothing of
+/// it, and neither does a run without the scene.
 #[test]
 fn a_hand_holding_a_door_keeps_to_its_circle_about_the_hinge() {
     use apprentice_sequencer::collision::hand_links;
-    // The door perceived 10 cm to the right of the file's pose, turned by 180 degrees: the
-    // hinge axis is the perceived frame's z axis (the file's hinge, axis +z through the origin).
-    let seen = Pose::from_parts(
-        nalgebra::Vector3::new(0.85, -0.05, 1.0),
-        nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, std::f64::consts::PI),
-    );
-    // The hand closes at q1, then is measured at `start` when step 1's request is built.
-    let run = |scene: Option<apprentice_scene::Scene>, start: &[f64]| {
+    // The door perceived at the identity (the steps' goals are in its frame, as in the test
+    // above), not at the file's pose (0.85, 0.05, 1.0) turned by 180 degrees: the hinge axis is
+    // the perceived frame's z axis through its origin.
+    let seen = Pose::IDENTITY;
+    let run = |task: fn(&Robot) -> TaskModel, scene: Option<apprentice_scene::Scene>| {
         let cfg = SequencerConfig {
             scene,
             ..config(OperatorMode::Manual)
         };
         let perceived = BTreeMap::from([("door".to_string(), seen)]);
-        let (robot, mut seq) = sequencer_with(door_task, cfg, perceived);
+        let (robot, mut seq) = sequencer_with(task, cfg, perceived);
         let [_, q1, _] = configs(&robot);
         let (id, first) = request(&seq.tick(0));
         let plan_id = execute(&robot, &mut seq, &id, &q1, 10_000);
         seq.on_robot_state(&state(&robot, &q1)).unwrap();
         seq.on_exec_status(&exec(exec_status_t::STATE_DONE, &plan_id));
         seq.tick(S);
-        seq.on_robot_state(&state(&robot, start)).unwrap();
         let (_, second) = request(&seq.tick(S + 800_000));
         (first, second)
     };
     let robot = Robot::load("dual_arm").unwrap();
     let [_, q1, _] = configs(&robot);
-    // q1 with the right elbow bent 0.1 rad further: the tool point 1-2 cm off q1's circle.
-    let mut moved = q1.clone();
-    moved[robot.model.dof_index("right_iiwa_joint_4").unwrap()] += 0.1;
+    // The f32 robot state's q1: where the hand closed and where step 1 starts.
+    let q1: Vec<f64> = q1.iter().map(|v| f64::from(*v as f32)).collect();
     let palm = hand_links(&robot, TCP).remove(0);
     assert_ne!(palm, TCP);
-    let f32s = |q: &[f64]| -> Vec<f64> { q.iter().map(|v| f64::from(*v as f32)).collect() };
-    let offsets = |frame: &str, q: &[f64]| {
-        let d = kin::frame_pose(&robot, frame, &f32s(q))
-            .unwrap()
-            .translation()
-            - seen.translation();
-        (d.x.hypot(d.y), d.z)
-    };
-    for start in [&q1, &moved] {
-        let (first, second) = run(Some(scene_with(DOOR_OBJECTS)), start);
+    let cases: [(fn(&Robot) -> TaskModel, Vec<&str>); 2] = [
+        (door_task, vec![TCP]),
+        (door_hold_task, vec![TCP, palm.as_str()]),
+    ];
+    for (task, want) in cases {
+        let (first, second) = run(task, Some(scene_with(DOOR_OBJECTS)));
         assert_eq!(first.step, 0);
         assert!(first.circles.is_empty(), "{:?}", first.circles);
         assert_eq!(second.step, 1);
         assert!(second.collision.is_none());
         let frames: Vec<&str> = second.circles.iter().map(|c| c.ee_frame.as_str()).collect();
-        assert_eq!(frames, [TCP, palm.as_str()]);
+        assert_eq!(frames, want);
         for c in &second.circles {
             assert_eq!(c.target_frame, "hinge:door");
             assert!((nalgebra::Vector3::from(c.axis_point) - seen.translation()).norm() < 1e-12);
@@ -1505,19 +1507,22 @@ fn a_hand_holding_a_door_keeps_to_its_circle_about_the_hinge() {
                 apprentice_sequencer::HINGE_CIRCLE_TOLERANCE_M
             );
             assert!(c.knots.is_empty());
-            // Through the point as measured at the step's start (the f32 robot state): its
-            // distance from the axis and its height above the hinge point.
-            let (r, h) = offsets(&c.ee_frame, start);
-            assert!((c.radius_m - r).abs() < 1e-9, "{} {r}", c.radius_m);
-            assert!((c.height_m - h).abs() < 1e-9, "{} {h}", c.height_m);
+            // Through the point as measured at the step's start: its distance from the axis
+            // and its height above the hinge point.
+            let d = kin::frame_pose(&robot, &c.ee_frame, &q1)
+                .unwrap()
+                .translation()
+                - seen.translation();
+            assert!(
+                (c.radius_m - d.x.hypot(d.y)).abs() < 1e-9,
+                "{} {d:?}",
+                c.radius_m
+            );
+            assert!((c.height_m - d.z).abs() < 1e-9, "{} {d:?}", c.height_m);
             assert!(c.radius_m > 0.1);
         }
     }
-    // The moved start is a different circle from the grasp's.
-    let (r1, h1) = offsets(TCP, &q1);
-    let (r2, h2) = offsets(TCP, &moved);
-    assert!((r1 - r2).hypot(h1 - h2) > 0.01, "{r1} {h1} {r2} {h2}");
     // Without the scene: no circle.
-    let (_, second) = run(None, &q1);
+    let (_, second) = run(door_task, None);
     assert!(second.circles.is_empty());
 }
