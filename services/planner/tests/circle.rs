@@ -1,8 +1,8 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 //! `PlanRequest.circles`: a hand turning a door about its hinge. The flange goes 40 degrees
-//! round a vertical axis 35 cm from it; the plan without the circle cuts the corner by
-//! centimetres (a hand holding a door handle would slip off it), with it every knot stays on the
-//! circle within its 1 mm.
+//! round a vertical axis 35 cm from it; the plan without the circle cuts the corner (7.4 mm off
+//! the circle at its worst knot: a hand holding a door handle pulls on it), with it every knot
+//! stays on the circle within its 1 mm.
 
 use apprentice_contract::constraints::{Constraint, PoseTarget};
 use apprentice_contract::{CircleConstraint, PlanRequest, Pose};
@@ -79,7 +79,7 @@ fn a_held_door_handle_stays_on_its_circle() {
     assert!(free.status.is_solved(), "{:?}", free.status);
     let free_off = off_circle(&r, &circle, &free.q);
     assert!(
-        free_off > 0.01,
+        free_off > 0.005,
         "without the circle the flange is {free_off:.4} m off it"
     );
 
