@@ -1486,7 +1486,8 @@ fn a_hand_holding_a_door_keeps_to_its_circle_about_the_hinge() {
     let q1: Vec<f64> = q1.iter().map(|v| f64::from(*v as f32)).collect();
     let palm = hand_links(&robot, TCP).remove(0);
     assert_ne!(palm, TCP);
-    let cases: [(fn(&Robot) -> TaskModel, Vec<&str>); 2] = [
+    type Task = fn(&Robot) -> TaskModel;
+    let cases: [(Task, Vec<&str>); 2] = [
         (door_task, vec![TCP]),
         (door_hold_task, vec![TCP, palm.as_str()]),
     ];

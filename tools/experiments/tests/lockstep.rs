@@ -130,11 +130,19 @@ fn shared_autonomy_corrects_an_extraction_that_drifts_into_the_wall() {
 
 /// Door-button trial 5 of `apprentice demo --shared --tracking-error field:0.02 --executor
 /// reactive` (seed 0: the demo's simulator seed 3, scene reset 3004, planner seed 4), lock step
-/// at 5 ms. Without a joint-limit margin the grasp plan of step 2 puts the left elbow 0.05 rad
-/// from its 2.0944 rad limit; the arm tracks 0.06 rad short of the command, the command stops
-/// at the limit, so the hand ends 28 mm from the plan (16 mm outside its learned constraint)
-/// and three nudges to the same pose do not move it. With the 0.1 rad margin the plan leaves
-/// the elbow room and no nudge is needed.
+/// at 5 ms, with the scene as the demo gives it (a held door's hand keeps to its hinge circle).
+/// With the door hinged on its right (before issue 18's layout change) this trial's step-2
+/// grasp plan without a joint-limit margin put the left elbow 0.05 rad from its 2.0944 rad
+/// limit; the arm tracked 0.06 rad short, the command stopped at the limit, and the hand ended
+/// 28 mm from the plan with three nudges to the same pose not moving it; the 0.1 rad margin fixed
+/// it. Hinged on its left the handle is 15 cm nearer the left shoulder (world y 0.25 against
+/// 0.40) and the grasp no longer comes near the elbow's limit: without the margin step 2 ends
+/// 1.2 mm from its plan at the first check. No trial reproduces the miss today (door-button
+/// trials 1-22 and pick-drop trials 2 and 6 of the same command with `--joint-limit-margin 0`:
+/// no missed keyframe; the door moved 15-28 cm to the left in this trial: no miss either), so
+/// this asserts that the trial misses no keyframe with or without the margin (step 2 within 6 mm
+/// at its one check: 1.2 mm without the margin, 4.7 mm with it; without the margin the demo's and this trial have one line correction,
+/// not a miss), and the margin's own behaviour is `services/planner/tests/joint_limit_margin.rs`'s.
 fn door_button_trial5(margin: f64) -> TrialResult {
     let robot = Robot::load("dual_arm").unwrap();
     let model = learn_paper_tasks(&[PaperTask::DoorButton], 0, &LearnConfig::default())
@@ -165,6 +173,7 @@ fn door_button_trial5(margin: f64) -> TrialResult {
         line_watch_fraction: 1.0,
         joint_limit_margin_rad: margin,
         sender: "demo-trial5".into(),
+        scene: Some(apprentice_sim::scene::load("door_button").unwrap()),
         ..Default::default()
     };
     let map = kin::effector_map(&robot);
@@ -173,33 +182,21 @@ fn door_button_trial5(margin: f64) -> TrialResult {
 }
 
 #[test]
-fn a_grasp_planned_at_the_elbow_limit_is_missed_and_the_margin_reaches_it() {
-    let before = door_button_trial5(0.0);
-    // step 2's check: 28 mm from the plan's last knot, three nudges, each ending as far
-    let checks: Vec<f64> = before
-        .steps
-        .iter()
-        .filter(|s| {
-            s.step == 2 && s.phase == apprentice_lcmtypes::apprentice::task_step_t::PHASE_CHECK
-        })
-        .map(|s| s.keyframe_error_m)
-        .collect();
-    assert_eq!(checks.len(), 4, "{checks:?}");
-    for e in &checks {
-        assert!((0.027..0.030).contains(e), "{checks:?}");
+fn a_grasp_once_planned_at_the_elbow_limit_misses_no_keyframe_with_or_without_the_margin() {
+    for margin in [0.0, 0.1] {
+        let r = door_button_trial5(margin);
+        assert!(r.success, "margin {margin}: {:?}", r.checks);
+        assert_eq!(r.counts.missed_keyframes, 0, "margin {margin}");
+        // step 2's one check: the hand at the plan's last knot
+        let checks: Vec<f64> = r
+            .steps
+            .iter()
+            .filter(|s| {
+                s.step == 2 && s.phase == apprentice_lcmtypes::apprentice::task_step_t::PHASE_CHECK
+            })
+            .map(|s| s.keyframe_error_m)
+            .collect();
+        assert_eq!(checks.len(), 1, "margin {margin}: {checks:?}");
+        assert!(checks[0] < 0.006, "margin {margin}: {checks:?}");
     }
-    assert_eq!(before.counts.nudges, 3);
-    assert_eq!(before.counts.interventions(), 3);
-    let after = door_button_trial5(0.1);
-    assert!(after.success, "{:?}", after.checks);
-    assert_eq!(after.counts.interventions(), 0);
-    assert_eq!(after.counts.missed_keyframes, 0);
-    let step2 = after
-        .steps
-        .iter()
-        .rfind(|s| {
-            s.step == 2 && s.phase == apprentice_lcmtypes::apprentice::task_step_t::PHASE_CHECK
-        })
-        .unwrap();
-    assert!(step2.keyframe_error_m < 0.003, "{}", step2.keyframe_error_m);
 }
