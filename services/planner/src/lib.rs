@@ -23,6 +23,7 @@
 mod attraction;
 pub mod constraints;
 mod cost;
+mod curvature;
 pub mod eval;
 #[cfg(test)]
 mod fixtures;

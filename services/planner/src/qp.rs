@@ -28,8 +28,18 @@ pub(crate) struct QpData<'a> {
     pub time_limit_s: f64,
 }
 
-/// The step `dx`, or None when Clarabel did not solve the subproblem.
-pub(crate) fn solve(d: &QpData) -> Option<Vec<f64>> {
+/// A solved subproblem: the step and, per piece, the multipliers of its linearised rows as
+/// weights on the piece's functions (the Lagrangian's `Σ w_r c_r(x)`): for an inequality
+/// `g <= 0` its one multiplier (>= 0); for a cone `‖v‖ <= tol` the weight of each `v_r`, minus
+/// the cone dual's vector part (`z_v = -z_0 v/‖v‖` at an active cone, so `Σ w_r v_r` has
+/// gradient `z_0 ∇‖v‖`). [`crate::sqp`] weights the pieces' curvature with them.
+pub(crate) struct Step {
+    pub dx: Vec<f64>,
+    pub weights: Vec<Vec<f64>>,
+}
+
+/// The step with its multipliers, or None when Clarabel did not solve the subproblem.
+pub(crate) fn solve(d: &QpData) -> Option<Step> {
     let p = d.problem;
     let l = &p.layout;
     let nv = l.nvar;
@@ -97,8 +107,11 @@ pub(crate) fn solve(d: &QpData) -> Option<Vec<f64>> {
         }
     }
     // Linearised inequalities with their slacks, and slack signs.
+    // The first row of each piece (inequality: its row; cone: the row after its slack row).
+    let mut first_row = vec![0usize; ns];
     for (s, pc) in d.pieces.iter().enumerate() {
         if let Piece::Ineq { g, grad } = pc {
+            first_row[s] = row;
             for (v, a) in grad {
                 push(&mut ai, row, *v, *a);
             }
@@ -118,6 +131,7 @@ pub(crate) fn solve(d: &QpData) -> Option<Vec<f64>> {
             push(&mut ai, row, l.slack(s), -1.0);
             b.push(*tol);
             row += 1;
+            first_row[s] = row;
             for (vi, r) in v.iter().zip(rows) {
                 for (c, a) in r {
                     push(&mut ai, row, *c, -a);
@@ -140,7 +154,22 @@ pub(crate) fn solve(d: &QpData) -> Option<Vec<f64>> {
     solver.solve();
     match solver.solution.status {
         SolverStatus::Solved | SolverStatus::AlmostSolved => {
-            Some(solver.solution.x.get(..nv)?.to_vec())
+            let z = &solver.solution.z;
+            let weights = d
+                .pieces
+                .iter()
+                .zip(&first_row)
+                .map(|(pc, &r)| match pc {
+                    Piece::Ineq { .. } => z.get(r).map_or(vec![0.0], |w| vec![*w]),
+                    Piece::Cone { v, .. } => {
+                        (r..r + v.len()).map(|i| -z.get(i).copied().unwrap_or(0.0)).collect()
+                    }
+                })
+                .collect();
+            Some(Step {
+                dx: solver.solution.x.get(..nv)?.to_vec(),
+                weights,
+            })
         }
         _ => None,
     }

@@ -4,12 +4,15 @@
 //! tenth of the model's prediction, otherwise shrink the region; at convergence raise μ while
 //! constraints remain violated. Optional further starts within the time budget.
 
+use std::collections::BTreeMap;
+
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use apprentice_robot::Robot;
 
 use crate::cost::{add_hessian, CostRow};
+use crate::curvature;
 use crate::layout::Piece;
 use crate::problem::{Evaluation, Problem, Workspace};
 use crate::qp::{self, QpData};
@@ -66,6 +69,9 @@ fn run_start(
         cost_rows: mut nl,
         ..
     } = prob.evaluate(&x, ws, false)?;
+    // The constraints' curvature at the iterate, weighted by the multipliers of the subproblem
+    // that led to it (none at the seed).
+    let mut curv = BTreeMap::new();
     let mut mu = o.penalty;
     let mut delta = o.trust_radius;
     let qp_budget = ctr.qp_solves + o.max_qp_solves;
@@ -81,11 +87,14 @@ fn run_start(
         'sqp: loop {
             let grad = prob.cost.gradient(&x, &nl);
             let hess_nl;
-            let hess = if nl.is_empty() {
+            let hess = if nl.is_empty() && curv.is_empty() {
                 &hess0
             } else {
                 let mut h = hess0.clone();
                 add_hessian(&nl, &mut h);
+                for (ij, v) in &curv {
+                    *h.entry(*ij).or_insert(0.0) += v;
+                }
                 hess_nl = h;
                 &hess_nl
             };
@@ -107,7 +116,7 @@ fn run_start(
                     penalty: mu,
                     time_limit_s: o.time_budget_s - clock.elapsed_s(),
                 });
-                let Some(dx) = step else {
+                let Some(qp::Step { dx, weights }) = step else {
                     delta *= SHRINK;
                     if delta < MIN_TRUST {
                         break 'sqp;
@@ -138,13 +147,9 @@ fn run_start(
                 for (v, (_, j)) in prob.layout.q_vars.iter().enumerate() {
                     xn[v] = xn[v].clamp(prob.lo[*j], prob.hi[*j]);
                 }
-                let Evaluation {
-                    pieces: pn,
-                    cost_rows: nln,
-                    ..
-                } = prob.evaluate(&xn, ws, false)?;
-                let cost_n = prob.cost.value(&xn, &nln);
-                let merit_n = cost_n + mu * total_violation(&pn);
+                let ev = prob.evaluate(&xn, ws, false)?;
+                let cost_n = prob.cost.value(&xn, &ev.cost_rows);
+                let merit_n = cost_n + mu * total_violation(&ev.pieces);
                 let ratio = (merit - merit_n) / predicted;
                 let accepted = ratio > ACCEPT_RATIO;
                 ctr.history.push(SqpIteration {
@@ -152,16 +157,17 @@ fn run_start(
                     qp: ctr.qp_solves,
                     merit: merit_n,
                     cost: cost_n,
-                    violation: max_violation(&pn),
+                    violation: max_violation(&ev.pieces),
                     trust_radius: delta,
                     penalty: mu,
                     ratio,
                     accepted,
                 });
                 if accepted {
+                    curv = curvature::lagrangian(prob, ws, &xn, &ev, &weights)?;
                     x = xn;
-                    pieces = pn;
-                    nl = nln;
+                    pieces = ev.pieces;
+                    nl = ev.cost_rows;
                     merit = merit_n;
                     if ratio > 0.75 {
                         delta = (delta * GROW).min(MAX_TRUST);

@@ -3,7 +3,8 @@
 //! SNOPT and IPOPT, run with .venv/bin/python in the same run) and prints median, p90, success
 //! count and max violation per set, with ratios. `--repeat N` (default 1) solves every problem N
 //! times on both sides and takes each problem's fastest (a shared machine's load only ever adds
-//! time; the plans are deterministic). `--ours-only` skips Drake; `--detail` prints
+//! time; the plans are deterministic). `--sets a,b` runs only the named sets (on both sides:
+//! only they are written to problems.json). `--ours-only` skips Drake; `--detail` prints
 //! each problem's time, status, starts, QP solves and penalty raises to stderr. The set
 //! `unreachable` has only infeasible targets: there "solved" counts the problems correctly
 //! reported infeasible (ours: `Infeasible`; Drake: the solver reports no success).
@@ -41,48 +42,69 @@ fn main() {
         .position(|a| a == "--repeat")
         .and_then(|i| args.get(i + 1))
         .map_or(1, |n| n.parse().expect("--repeat N"));
+    let only: Option<Vec<String>> = args
+        .iter()
+        .position(|a| a == "--sets")
+        .map(|i| args.get(i + 1).expect("--sets a,b").split(',').map(String::from).collect());
     let out = args
         .iter()
         .enumerate()
-        .find(|(i, a)| !a.starts_with("--") && (*i == 0 || args[i - 1] != "--repeat"))
+        .find(|(i, a)| {
+            !a.starts_with("--") && (*i == 0 || !["--repeat", "--sets"].contains(&args[i - 1].as_str()))
+        })
         .map(|(_, a)| a)
         .cloned()
         .unwrap_or_else(|| "target/planner-bench".into());
     std::fs::create_dir_all(&out).unwrap();
     let iiwa = Robot::load("iiwa14").unwrap();
     let atlas = Robot::load("atlas").unwrap();
-    let sets: Vec<(&str, &Robot, Vec<PlanRequest>)> = vec![
+    let all: Vec<(&str, &Robot, fn(&Robot) -> Vec<PlanRequest>)> = vec![
         (
             "pose_ik",
             &iiwa,
-            problem_sets::pose_targets(&iiwa, 30, &mut seeded_rng(101)).unwrap(),
+            |r| problem_sets::pose_targets(r, 30, &mut seeded_rng(101)).unwrap(),
         ),
         (
             "axis_ik",
             &iiwa,
-            problem_sets::axis_targets(&iiwa, 30, &mut seeded_rng(102)).unwrap(),
+            |r| problem_sets::axis_targets(r, 30, &mut seeded_rng(102)).unwrap(),
         ),
         (
             "line_8_knots",
             &iiwa,
-            problem_sets::line_segments(&iiwa, 10, &mut seeded_rng(103)).unwrap(),
+            |r| problem_sets::line_segments(r, 10, &mut seeded_rng(103)).unwrap(),
         ),
         (
             "atlas_com_ik",
             &atlas,
-            problem_sets::atlas_hand_targets(&atlas, 10, &mut seeded_rng(104)).unwrap(),
+            |r| problem_sets::atlas_hand_targets(r, 10, &mut seeded_rng(104)).unwrap(),
         ),
         (
             "unreachable",
             &iiwa,
-            problem_sets::unreachable_targets(&iiwa, 10, &mut seeded_rng(105)).unwrap(),
+            |r| problem_sets::unreachable_targets(r, 10, &mut seeded_rng(105)).unwrap(),
         ),
         (
             "obstacle",
             &iiwa,
-            problem_sets::obstacle_reaches(&iiwa, 10, &mut seeded_rng(106)).unwrap(),
+            |r| problem_sets::obstacle_reaches(r, 10, &mut seeded_rng(106)).unwrap(),
         ),
     ];
+    if let Some(only) = &only {
+        for n in only {
+            assert!(
+                all.iter().any(|(s, _, _)| s == n),
+                "--sets: no set {n} (sets: {})",
+                all.iter().map(|(s, _, _)| *s).collect::<Vec<_>>().join(", ")
+            );
+        }
+    }
+    // Only the chosen sets are generated and written, so the Drake peer solves the same ones.
+    let sets: Vec<(&str, &Robot, Vec<PlanRequest>)> = all
+        .into_iter()
+        .filter(|(n, _, _)| only.as_ref().is_none_or(|o| o.iter().any(|s| s == n)))
+        .map(|(n, r, make)| (n, r, make(r)))
+        .collect();
     let json = serde_json::json!({
         "sets": sets.iter().map(|(n, r, p)| {
             let mut set = serde_json::json!({
