@@ -17,6 +17,9 @@ use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, S
 use crate::layout::Piece;
 use crate::problem::Problem;
 
+/// A slack above this is in use: the step leaves its piece violated.
+const SLACK_IN_USE: f64 = 1e-9;
+
 pub(crate) struct QpData<'a> {
     pub problem: &'a Problem<'a>,
     pub hessian: &'a BTreeMap<(usize, usize), f64>,
@@ -148,6 +151,10 @@ pub(crate) fn solve(d: &QpData) -> Option<Step> {
         verbose: false,
         time_limit: d.time_limit_s.max(1e-3),
         max_iter: 100,
+        equilibrate_enable: std::env::var("EQ").as_deref() != Ok("0"),
+        presolve_enable: std::env::var("PRE").as_deref() != Ok("0"),
+        iterative_refinement_max_iter: std::env::var("REF").ok().and_then(|v| v.parse().ok()).unwrap_or(10),
+        iterative_refinement_reltol: std::env::var("RTOL").ok().and_then(|v| v.parse().ok()).unwrap_or(1e-13),
         ..DefaultSettings::default()
     };
     let mut solver = DefaultSolver::new(&pm, &q, &am, &b, &cones, settings).ok()?;
@@ -155,11 +162,18 @@ pub(crate) fn solve(d: &QpData) -> Option<Step> {
     match solver.solution.status {
         SolverStatus::Solved | SolverStatus::AlmostSolved => {
             let z = &solver.solution.z;
+            let x = &solver.solution.x;
             let weights = d
                 .pieces
                 .iter()
                 .zip(&first_row)
-                .map(|(pc, &r)| match pc {
+                .enumerate()
+                .map(|(s, (pc, &r))| match pc {
+                    // Not met by the step (its slack in use): its multiplier is the penalty's,
+                    // not the constraint's.
+                    _ if std::env::var("CURV").as_deref() == Ok("2") && x.get(l.slack(s)).is_none_or(|v| *v > SLACK_IN_USE) => {
+                        vec![0.0; pc.rows()]
+                    }
                     Piece::Ineq { .. } => z.get(r).map_or(vec![0.0], |w| vec![*w]),
                     Piece::Cone { v, .. } => {
                         (r..r + v.len()).map(|i| -z.get(i).copied().unwrap_or(0.0)).collect()

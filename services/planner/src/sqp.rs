@@ -139,8 +139,29 @@ fn run_start(
                     + quad
                     + mu * pieces.iter().map(|p| p.model_violation(&dx)).sum::<f64>();
                 let predicted = merit - model;
+                // Steering: the step stops short of its trust region yet leaves the linearised
+                // constraints violated, so the penalty is below their multipliers: raise it now
+                // rather than converge to the penalty's infeasible minimum first.
+                if std::env::var("STEER").as_deref() == Ok("1") {
+                    let left: f64 = pieces.iter().map(|p| p.model_violation(&dx)).sum();
+                    let longest = dx.iter().fold(0.0f64, |a, d| a.max(d.abs()));
+                    if left > o.feasibility_tol
+                        && longest < 0.5 * delta
+                        && mu * o.penalty_factor <= o.max_penalty * (1.0 + 1e-12)
+                    {
+                        mu *= o.penalty_factor;
+                        ctr.penalty_raises += 1;
+                        merit = prob.cost.value(&x, &nl) + mu * total_violation(&pieces);
+                        continue;
+                    }
+                }
                 // Converged: nothing left to gain at this penalty.
-                if predicted < IMPROVE_ABS + IMPROVE_REL * merit.abs() {
+                let rel = if max_violation(&pieces) > o.feasibility_tol {
+                    std::env::var("VREL").ok().and_then(|v| v.parse().ok()).unwrap_or(IMPROVE_REL)
+                } else {
+                    IMPROVE_REL
+                };
+                if predicted < IMPROVE_ABS + rel * merit.abs() {
                     break 'sqp;
                 }
                 let mut xn: Vec<f64> = x.iter().zip(&dx).map(|(a, b)| a + b).collect();
@@ -164,7 +185,9 @@ fn run_start(
                     accepted,
                 });
                 if accepted {
-                    curv = curvature::lagrangian(prob, ws, &xn, &ev, &weights)?;
+                    if std::env::var("CURV").as_deref() != Ok("0") {
+                        curv = curvature::lagrangian(prob, ws, &xn, &ev, &weights)?;
+                    }
                     x = xn;
                     pieces = ev.pieces;
                     nl = ev.cost_rows;

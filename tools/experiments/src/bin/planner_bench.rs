@@ -141,11 +141,12 @@ fn main() {
             knots.push(r.status.is_solved().then(|| r.q.clone()));
             if detail {
                 eprintln!(
-                    "{name} {i:2}: {ms:8.2} ms status {} starts {} QPs {} raises {}",
+                    "{name} {i:2}: {ms:8.2} ms status {} starts {} QPs {} raises {} cost {:.6}",
                     r.status.code(),
                     r.report.starts,
                     r.report.qp_solves,
-                    r.report.penalty_raises
+                    r.report.penalty_raises,
+                    r.report.cost
                 );
             }
             if infeasible_set {
