@@ -179,14 +179,6 @@ pub(crate) enum Piece {
 }
 
 impl Piece {
-    /// Its rows: 1 for an inequality, the cone's dimension less one.
-    pub fn rows(&self) -> usize {
-        match self {
-            Piece::Ineq { .. } => 1,
-            Piece::Cone { v, .. } => v.len(),
-        }
-    }
-
     /// Violation at the linearisation point.
     pub fn violation(&self) -> f64 {
         match self {

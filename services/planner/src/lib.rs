@@ -23,7 +23,6 @@
 mod attraction;
 pub mod constraints;
 mod cost;
-mod curvature;
 pub mod eval;
 #[cfg(test)]
 mod fixtures;

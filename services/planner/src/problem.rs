@@ -45,9 +45,6 @@ pub(crate) struct Term {
 /// The constraint pieces and nonlinear cost rows linearised at an iterate, and the report.
 pub(crate) struct Evaluation {
     pub pieces: Vec<Piece>,
-    /// How many of `pieces` come first from terms at one knot each (the collision pieces, which
-    /// can span two knots and change in number between iterates, follow them).
-    pub local_pieces: usize,
     /// Gauss-Newton rows of the nonlinear cost terms: exact in value at the iterate.
     pub cost_rows: Vec<CostRow>,
     pub report: Vec<ResidualEntry>,
@@ -232,7 +229,6 @@ impl<'r> Problem<'r> {
                 }
             }
         }
-        let local_pieces = pieces.len();
         if let Some(c) = &self.collision {
             c.evaluate(
                 self.robot,
@@ -244,7 +240,6 @@ impl<'r> Problem<'r> {
         }
         Ok(Evaluation {
             pieces,
-            local_pieces,
             cost_rows,
             report,
         })

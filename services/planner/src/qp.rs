@@ -17,9 +17,6 @@ use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, S
 use crate::layout::Piece;
 use crate::problem::Problem;
 
-/// A slack above this is in use: the step leaves its piece violated.
-const SLACK_IN_USE: f64 = 1e-9;
-
 pub(crate) struct QpData<'a> {
     pub problem: &'a Problem<'a>,
     pub hessian: &'a BTreeMap<(usize, usize), f64>,
@@ -31,18 +28,8 @@ pub(crate) struct QpData<'a> {
     pub time_limit_s: f64,
 }
 
-/// A solved subproblem: the step and, per piece, the multipliers of its linearised rows as
-/// weights on the piece's functions (the Lagrangian's `Σ w_r c_r(x)`): for an inequality
-/// `g <= 0` its one multiplier (>= 0); for a cone `‖v‖ <= tol` the weight of each `v_r`, minus
-/// the cone dual's vector part (`z_v = -z_0 v/‖v‖` at an active cone, so `Σ w_r v_r` has
-/// gradient `z_0 ∇‖v‖`). [`crate::sqp`] weights the pieces' curvature with them.
-pub(crate) struct Step {
-    pub dx: Vec<f64>,
-    pub weights: Vec<Vec<f64>>,
-}
-
-/// The step with its multipliers, or None when Clarabel did not solve the subproblem.
-pub(crate) fn solve(d: &QpData) -> Option<Step> {
+/// The step `dx`, or None when Clarabel did not solve the subproblem.
+pub(crate) fn solve(d: &QpData) -> Option<Vec<f64>> {
     let p = d.problem;
     let l = &p.layout;
     let nv = l.nvar;
@@ -110,11 +97,8 @@ pub(crate) fn solve(d: &QpData) -> Option<Step> {
         }
     }
     // Linearised inequalities with their slacks, and slack signs.
-    // The first row of each piece (inequality: its row; cone: the row after its slack row).
-    let mut first_row = vec![0usize; ns];
     for (s, pc) in d.pieces.iter().enumerate() {
         if let Piece::Ineq { g, grad } = pc {
-            first_row[s] = row;
             for (v, a) in grad {
                 push(&mut ai, row, *v, *a);
             }
@@ -134,7 +118,6 @@ pub(crate) fn solve(d: &QpData) -> Option<Step> {
             push(&mut ai, row, l.slack(s), -1.0);
             b.push(*tol);
             row += 1;
-            first_row[s] = row;
             for (vi, r) in v.iter().zip(rows) {
                 for (c, a) in r {
                     push(&mut ai, row, *c, -a);
@@ -151,39 +134,13 @@ pub(crate) fn solve(d: &QpData) -> Option<Step> {
         verbose: false,
         time_limit: d.time_limit_s.max(1e-3),
         max_iter: 100,
-        equilibrate_enable: std::env::var("EQ").as_deref() != Ok("0"),
-        presolve_enable: std::env::var("PRE").as_deref() != Ok("0"),
-        iterative_refinement_max_iter: std::env::var("REF").ok().and_then(|v| v.parse().ok()).unwrap_or(10),
-        iterative_refinement_reltol: std::env::var("RTOL").ok().and_then(|v| v.parse().ok()).unwrap_or(1e-13),
         ..DefaultSettings::default()
     };
     let mut solver = DefaultSolver::new(&pm, &q, &am, &b, &cones, settings).ok()?;
     solver.solve();
     match solver.solution.status {
         SolverStatus::Solved | SolverStatus::AlmostSolved => {
-            let z = &solver.solution.z;
-            let x = &solver.solution.x;
-            let weights = d
-                .pieces
-                .iter()
-                .zip(&first_row)
-                .enumerate()
-                .map(|(s, (pc, &r))| match pc {
-                    // Not met by the step (its slack in use): its multiplier is the penalty's,
-                    // not the constraint's.
-                    _ if std::env::var("CURV").as_deref() == Ok("2") && x.get(l.slack(s)).is_none_or(|v| *v > SLACK_IN_USE) => {
-                        vec![0.0; pc.rows()]
-                    }
-                    Piece::Ineq { .. } => z.get(r).map_or(vec![0.0], |w| vec![*w]),
-                    Piece::Cone { v, .. } => {
-                        (r..r + v.len()).map(|i| -z.get(i).copied().unwrap_or(0.0)).collect()
-                    }
-                })
-                .collect();
-            Some(Step {
-                dx: solver.solution.x.get(..nv)?.to_vec(),
-                weights,
-            })
+            Some(solver.solution.x.get(..nv)?.to_vec())
         }
         _ => None,
     }

@@ -4,15 +4,12 @@
 //! tenth of the model's prediction, otherwise shrink the region; at convergence raise μ while
 //! constraints remain violated. Optional further starts within the time budget.
 
-use std::collections::BTreeMap;
-
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use apprentice_robot::Robot;
 
 use crate::cost::{add_hessian, CostRow};
-use crate::curvature;
 use crate::layout::Piece;
 use crate::problem::{Evaluation, Problem, Workspace};
 use crate::qp::{self, QpData};
@@ -69,9 +66,6 @@ fn run_start(
         cost_rows: mut nl,
         ..
     } = prob.evaluate(&x, ws, false)?;
-    // The constraints' curvature at the iterate, weighted by the multipliers of the subproblem
-    // that led to it (none at the seed).
-    let mut curv = BTreeMap::new();
     let mut mu = o.penalty;
     let mut delta = o.trust_radius;
     let qp_budget = ctr.qp_solves + o.max_qp_solves;
@@ -87,14 +81,11 @@ fn run_start(
         'sqp: loop {
             let grad = prob.cost.gradient(&x, &nl);
             let hess_nl;
-            let hess = if nl.is_empty() && curv.is_empty() {
+            let hess = if nl.is_empty() {
                 &hess0
             } else {
                 let mut h = hess0.clone();
                 add_hessian(&nl, &mut h);
-                for (ij, v) in &curv {
-                    *h.entry(*ij).or_insert(0.0) += v;
-                }
                 hess_nl = h;
                 &hess_nl
             };
@@ -116,7 +107,7 @@ fn run_start(
                     penalty: mu,
                     time_limit_s: o.time_budget_s - clock.elapsed_s(),
                 });
-                let Some(qp::Step { dx, weights }) = step else {
+                let Some(dx) = step else {
                     delta *= SHRINK;
                     if delta < MIN_TRUST {
                         break 'sqp;
@@ -139,38 +130,21 @@ fn run_start(
                     + quad
                     + mu * pieces.iter().map(|p| p.model_violation(&dx)).sum::<f64>();
                 let predicted = merit - model;
-                // Steering: the step stops short of its trust region yet leaves the linearised
-                // constraints violated, so the penalty is below their multipliers: raise it now
-                // rather than converge to the penalty's infeasible minimum first.
-                if std::env::var("STEER").as_deref() == Ok("1") {
-                    let left: f64 = pieces.iter().map(|p| p.model_violation(&dx)).sum();
-                    let longest = dx.iter().fold(0.0f64, |a, d| a.max(d.abs()));
-                    if left > o.feasibility_tol
-                        && longest < 0.5 * delta
-                        && mu * o.penalty_factor <= o.max_penalty * (1.0 + 1e-12)
-                    {
-                        mu *= o.penalty_factor;
-                        ctr.penalty_raises += 1;
-                        merit = prob.cost.value(&x, &nl) + mu * total_violation(&pieces);
-                        continue;
-                    }
-                }
                 // Converged: nothing left to gain at this penalty.
-                let rel = if max_violation(&pieces) > o.feasibility_tol {
-                    std::env::var("VREL").ok().and_then(|v| v.parse().ok()).unwrap_or(IMPROVE_REL)
-                } else {
-                    IMPROVE_REL
-                };
-                if predicted < IMPROVE_ABS + rel * merit.abs() {
+                if predicted < IMPROVE_ABS + IMPROVE_REL * merit.abs() {
                     break 'sqp;
                 }
                 let mut xn: Vec<f64> = x.iter().zip(&dx).map(|(a, b)| a + b).collect();
                 for (v, (_, j)) in prob.layout.q_vars.iter().enumerate() {
                     xn[v] = xn[v].clamp(prob.lo[*j], prob.hi[*j]);
                 }
-                let ev = prob.evaluate(&xn, ws, false)?;
-                let cost_n = prob.cost.value(&xn, &ev.cost_rows);
-                let merit_n = cost_n + mu * total_violation(&ev.pieces);
+                let Evaluation {
+                    pieces: pn,
+                    cost_rows: nln,
+                    ..
+                } = prob.evaluate(&xn, ws, false)?;
+                let cost_n = prob.cost.value(&xn, &nln);
+                let merit_n = cost_n + mu * total_violation(&pn);
                 let ratio = (merit - merit_n) / predicted;
                 let accepted = ratio > ACCEPT_RATIO;
                 ctr.history.push(SqpIteration {
@@ -178,19 +152,16 @@ fn run_start(
                     qp: ctr.qp_solves,
                     merit: merit_n,
                     cost: cost_n,
-                    violation: max_violation(&ev.pieces),
+                    violation: max_violation(&pn),
                     trust_radius: delta,
                     penalty: mu,
                     ratio,
                     accepted,
                 });
                 if accepted {
-                    if std::env::var("CURV").as_deref() != Ok("0") {
-                        curv = curvature::lagrangian(prob, ws, &xn, &ev, &weights)?;
-                    }
                     x = xn;
-                    pieces = ev.pieces;
-                    nl = ev.cost_rows;
+                    pieces = pn;
+                    nl = nln;
                     merit = merit_n;
                     if ratio > 0.75 {
                         delta = (delta * GROW).min(MAX_TRUST);
