@@ -5,7 +5,7 @@
 //! times on both sides and takes each problem's fastest (a shared machine's load only ever adds
 //! time; the plans are deterministic). `--sets a,b` runs only the named sets (on both sides:
 //! only they are written to problems.json). `--ours-only` skips Drake; `--detail` prints
-//! each problem's time, status, starts, QP solves and penalty raises to stderr. The set
+//! each problem's time, status, starts, QP solves, penalty raises and cost to stderr. The set
 //! `unreachable` has only infeasible targets: there "solved" counts the problems correctly
 //! reported infeasible (ours: `Infeasible`; Drake: the solver reports no success).
 //!
@@ -42,15 +42,19 @@ fn main() {
         .position(|a| a == "--repeat")
         .and_then(|i| args.get(i + 1))
         .map_or(1, |n| n.parse().expect("--repeat N"));
-    let only: Option<Vec<String>> = args
-        .iter()
-        .position(|a| a == "--sets")
-        .map(|i| args.get(i + 1).expect("--sets a,b").split(',').map(String::from).collect());
+    let only: Option<Vec<String>> = args.iter().position(|a| a == "--sets").map(|i| {
+        args.get(i + 1)
+            .expect("--sets a,b")
+            .split(',')
+            .map(String::from)
+            .collect()
+    });
     let out = args
         .iter()
         .enumerate()
         .find(|(i, a)| {
-            !a.starts_with("--") && (*i == 0 || !["--repeat", "--sets"].contains(&args[i - 1].as_str()))
+            !a.starts_with("--")
+                && (*i == 0 || !["--repeat", "--sets"].contains(&args[i - 1].as_str()))
         })
         .map(|(_, a)| a)
         .cloned()
@@ -59,43 +63,34 @@ fn main() {
     let iiwa = Robot::load("iiwa14").unwrap();
     let atlas = Robot::load("atlas").unwrap();
     let all: Vec<(&str, &Robot, fn(&Robot) -> Vec<PlanRequest>)> = vec![
-        (
-            "pose_ik",
-            &iiwa,
-            |r| problem_sets::pose_targets(r, 30, &mut seeded_rng(101)).unwrap(),
-        ),
-        (
-            "axis_ik",
-            &iiwa,
-            |r| problem_sets::axis_targets(r, 30, &mut seeded_rng(102)).unwrap(),
-        ),
-        (
-            "line_8_knots",
-            &iiwa,
-            |r| problem_sets::line_segments(r, 10, &mut seeded_rng(103)).unwrap(),
-        ),
-        (
-            "atlas_com_ik",
-            &atlas,
-            |r| problem_sets::atlas_hand_targets(r, 10, &mut seeded_rng(104)).unwrap(),
-        ),
-        (
-            "unreachable",
-            &iiwa,
-            |r| problem_sets::unreachable_targets(r, 10, &mut seeded_rng(105)).unwrap(),
-        ),
-        (
-            "obstacle",
-            &iiwa,
-            |r| problem_sets::obstacle_reaches(r, 10, &mut seeded_rng(106)).unwrap(),
-        ),
+        ("pose_ik", &iiwa, |r| {
+            problem_sets::pose_targets(r, 30, &mut seeded_rng(101)).unwrap()
+        }),
+        ("axis_ik", &iiwa, |r| {
+            problem_sets::axis_targets(r, 30, &mut seeded_rng(102)).unwrap()
+        }),
+        ("line_8_knots", &iiwa, |r| {
+            problem_sets::line_segments(r, 10, &mut seeded_rng(103)).unwrap()
+        }),
+        ("atlas_com_ik", &atlas, |r| {
+            problem_sets::atlas_hand_targets(r, 10, &mut seeded_rng(104)).unwrap()
+        }),
+        ("unreachable", &iiwa, |r| {
+            problem_sets::unreachable_targets(r, 10, &mut seeded_rng(105)).unwrap()
+        }),
+        ("obstacle", &iiwa, |r| {
+            problem_sets::obstacle_reaches(r, 10, &mut seeded_rng(106)).unwrap()
+        }),
     ];
     if let Some(only) = &only {
         for n in only {
             assert!(
                 all.iter().any(|(s, _, _)| s == n),
                 "--sets: no set {n} (sets: {})",
-                all.iter().map(|(s, _, _)| *s).collect::<Vec<_>>().join(", ")
+                all.iter()
+                    .map(|(s, _, _)| *s)
+                    .collect::<Vec<_>>()
+                    .join(", ")
             );
         }
     }
