@@ -27,6 +27,9 @@ use std::time::Instant;
 /// A plan's knots (one joint vector per knot).
 type Knots = Vec<Vec<f64>>;
 
+/// A problem set's generator (its seed and count inside).
+type MakeSet = fn(&Robot) -> Vec<PlanRequest>;
+
 fn stats(mut t: Vec<f64>) -> (f64, f64) {
     t.sort_by(f64::total_cmp);
     let at = |p: f64| t[((t.len() as f64 - 1.0) * p).round() as usize];
@@ -62,7 +65,7 @@ fn main() {
     std::fs::create_dir_all(&out).unwrap();
     let iiwa = Robot::load("iiwa14").unwrap();
     let atlas = Robot::load("atlas").unwrap();
-    let all: Vec<(&str, &Robot, fn(&Robot) -> Vec<PlanRequest>)> = vec![
+    let all: Vec<(&str, &Robot, MakeSet)> = vec![
         ("pose_ik", &iiwa, |r| {
             problem_sets::pose_targets(r, 30, &mut seeded_rng(101)).unwrap()
         }),
