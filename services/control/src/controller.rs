@@ -21,7 +21,8 @@ pub enum ControlError {
     /// Bad tick input (wrong length, not finite, dt <= 0).
     #[error("tick input: {0}")]
     Input(String),
-    /// Clarabel returned no usable solution (status named).
+    /// The QP backend returned no usable solution (status named with Clarabel's names:
+    /// `PrimalInfeasible`, `MaxIterations`, `NumericalError`, ...).
     #[error("QP not solved: {status}")]
     Solver { status: String },
     /// A row wrote outside the pattern recorded at the first tick (a bug, reported not hidden).
@@ -483,7 +484,17 @@ impl Controller {
             p_diag.extend(std::iter::repeat_n(pc.rate_weight, lat.chi.len()));
         }
         p_diag.extend(weights);
-        let qp = Qp::new(nvar, neq, nin, nsoc, p_diag, task.solver.max_iter);
+        let qp = Qp::new(
+            nvar,
+            neq,
+            nin,
+            nsoc,
+            p_diag,
+            task.solver.max_iter,
+            task.solver.backend,
+            task.solver.tube_facets as usize,
+        )
+        .map_err(|f| ControlError::Solver { status: f.status })?;
 
         let mut tube_basis = Vec::new();
         for (i, t) in task.line_tube.iter().enumerate() {
@@ -1353,6 +1364,7 @@ impl Rows<'_> {
 mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used)]
     use super::*;
+    use crate::task::Backend;
 
     const DT: f64 = 0.005;
 
@@ -1360,6 +1372,12 @@ mod tests {
     /// workspace box and a compliant translation; a 20 N side push from tick 50 to 100 (into the
     /// tube wall).
     fn setup() -> (Robot, Vec<f64>, Controller) {
+        setup_with("clarabel", Some(0.005), 0.3)
+    }
+
+    /// The scenario on `backend`, with a line tube of that half-width or none, and the
+    /// workspace box `box_dx` m from the start along the push (+x; 0.3 m in the others).
+    fn setup_with(backend: &str, tube: Option<f64>, box_dx: f64) -> (Robot, Vec<f64>, Controller) {
         let robot = Robot::load("iiwa14").unwrap();
         let q = robot.nominal.clone();
         let mut state = robot.model.new_state();
@@ -1368,8 +1386,10 @@ mod tests {
         let p = state.pose(f).unwrap().translation;
         let v = |v: Vector3<f64>| format!("[{}, {}, {}]", v.x, v.y, v.z);
         let b = p + Vector3::new(0.0, 0.0, -0.1);
-        let toml = format!(
+        let mut toml = format!(
             r#"
+[solver]
+backend = "{backend}"
 [[path]]
 effector = "flange"
 waypoints = [{p}, {b}]
@@ -1389,18 +1409,26 @@ compliance_weight = 1.0
 effector = "flange"
 min = {lo}
 max = {hi}
+"#,
+            p = v(p),
+            b = v(b),
+            lo = v(p - Vector3::new(0.3, 0.3, 0.3)),
+            hi = v(p + Vector3::new(box_dx, 0.3, 0.3)),
+        );
+        if let Some(tol) = tube {
+            toml += &format!(
+                r#"
 [[line_tube]]
 effector = "flange"
 start = {p}
 end = {b}
 [line_tube.constraint]
-lateral_tolerance_m = 0.005
+lateral_tolerance_m = {tol}
 "#,
-            p = v(p),
-            b = v(b),
-            lo = v(p - Vector3::new(0.3, 0.3, 0.3)),
-            hi = v(p + Vector3::new(0.3, 0.3, 0.3)),
-        );
+                p = v(p),
+                b = v(b),
+            );
+        }
         let task = TaskConfig::from_toml_str(&toml).unwrap();
         let ctl = Controller::new(&robot, task).unwrap();
         (robot, q, ctl)
@@ -1473,5 +1501,120 @@ lateral_tolerance_m = 0.005
             2,
             "no setup while the pattern holds"
         );
+    }
+
+    /// Lateral distance of the flange from the scenario's line (through its start, along -z).
+    fn lateral(robot: &Robot, q: &[f64], start: Vector3<f64>) -> f64 {
+        let mut state = robot.model.new_state();
+        robot.model.forward_kinematics(q, &mut state).unwrap();
+        let f = robot.end_effector("flange").unwrap().frame;
+        let d = state.pose(f).unwrap().translation - start;
+        (d.x * d.x + d.y * d.y).sqrt()
+    }
+
+    /// The active-set backend, warm started, over 300 ticks of the scenario with the workspace
+    /// box 2 mm from the start along the push (the push holds the tool on it for ~60 ticks): on
+    /// every tick its solution is the cold-started solve's (to 1e-12) and Clarabel's (on the
+    /// exported snapshot, afresh) to the bench's bar 5e-5 (measured 1.6e-5: Clarabel's 1e-8 gap
+    /// on an objective of ~1e-5, see the random-QP test in `qp.rs`), and the warm start saves
+    /// passes over the rows (the cold start scans once per inequality it adds).
+    #[test]
+    fn the_warm_started_active_set_matches_a_cold_start_and_clarabel_on_every_tick() {
+        let (_robot, mut q, mut ctl) = setup_with("active_set", None, 0.002);
+        let (mut cold_gap, mut clarabel_gap) = (0.0f64, 0.0f64);
+        let (mut active, mut warm_scans, mut cold_scans) = (0, 0, 0);
+        for k in 0..300 {
+            step(&mut ctl, &mut q, k);
+            let (cold, scans) = ctl.qp.solve_cold().unwrap();
+            cold_gap = cold_gap.max(max_diff(&ctl.qp.x, &cold));
+            warm_scans += ctl.qp.scans;
+            cold_scans += scans;
+            let clarabel = ctl.snapshot().solve(Backend::Clarabel).unwrap();
+            clarabel_gap = clarabel_gap.max(max_diff(&ctl.qp.x, &clarabel));
+            active += usize::from(
+                ctl.report()
+                    .active_hard
+                    .iter()
+                    .any(|h| h.0 == HardKind::Workspace),
+            );
+        }
+        assert!(cold_gap <= 1e-12, "warm and cold solutions {cold_gap:e} apart");
+        // Every solve (warm and cold) on the slack-free reduced QP.
+        assert_eq!(ctl.qp.dense_solves(), Some((600, 0)));
+        assert!(
+            clarabel_gap <= 5e-5,
+            "active-set and Clarabel solutions {clarabel_gap:e} apart"
+        );
+        assert!(active >= 20, "the box was active on {active} ticks only");
+        // Measured: warm 301 scans (one per tick, one tick two), cold 349 (one per inequality
+        // added, and the final one).
+        assert!(
+            warm_scans <= 305 && warm_scans < cold_scans,
+            "warm {warm_scans} scans, cold {cold_scans}"
+        );
+        assert!(ctl.progress(0).unwrap() > 0.05);
+    }
+
+    #[test]
+    fn on_the_active_set_backend_the_tube_polygon_holds_the_tool() {
+        // A 2 mm tube (the 20 N push takes the tool 3.7 mm off the line without one): on both
+        // backends the tube holds the tool, the active-set backend's inscribed 16-gon (apothem
+        // cos(π/16) = 0.981 of the radius) at most as far out as Clarabel's cone and not by more
+        // than the polygon's shrink.
+        let mut widest = Vec::new();
+        for backend in ["active_set", "clarabel"] {
+            let (robot, mut q, mut ctl) = setup_with(backend, Some(0.002), 0.3);
+            let start = Vector3::from(ctl.task().line_tube[0].start);
+            let mut worst = 0.0f64;
+            let mut active = 0;
+            for k in 0..300 {
+                step(&mut ctl, &mut q, k);
+                worst = worst.max(lateral(&robot, &q, start));
+                active += usize::from(ctl.report().active_hard.contains(&(HardKind::Tube, 0)));
+            }
+            assert!(
+                active >= 20,
+                "{backend}: the tube was active on {active} ticks only"
+            );
+            assert!(
+                worst < 0.002,
+                "{backend}: the tool left the tube by {worst} m"
+            );
+            widest.push(worst);
+        }
+        let apothem = (std::f64::consts::PI / 16.0).cos();
+        assert!(widest[0] <= widest[1] + 1e-7, "{widest:?}");
+        assert!(widest[0] >= widest[1] * apothem - 1e-7, "{widest:?}");
+    }
+    #[test]
+    fn an_infeasible_tick_is_the_same_error_on_both_backends() {
+        // A workspace box 1 m beside the tool: reaching it within one tick's bound needs more
+        // than the joints' velocity limits allow, so no q̇ satisfies the hard rows.
+        let robot = Robot::load("iiwa14").unwrap();
+        let q = robot.nominal.clone();
+        let mut state = robot.model.new_state();
+        robot.model.forward_kinematics(&q, &mut state).unwrap();
+        let f = robot.end_effector("flange").unwrap().frame;
+        let p = state.pose(f).unwrap().translation;
+        for backend in ["active_set", "clarabel"] {
+            let toml = format!(
+                "[solver]\nbackend = \"{backend}\"\n[[orientation]]\neffector = \"flange\"\n\
+                 [[workspace]]\neffector = \"flange\"\nmin = [{}, {}, {}]\nmax = [{}, {}, {}]\n",
+                p.x + 1.0,
+                p.y - 0.1,
+                p.z - 0.1,
+                p.x + 1.2,
+                p.y + 0.1,
+                p.z + 0.1
+            );
+            let mut ctl =
+                Controller::new(&robot, TaskConfig::from_toml_str(&toml).unwrap()).unwrap();
+            match ctl.tick(&q, DT) {
+                Err(ControlError::Solver { status }) => {
+                    assert_eq!(status, "PrimalInfeasible", "{backend}")
+                }
+                other => panic!("{backend}: expected an infeasible solve, got {other:?}"),
+            }
+        }
     }
 }

@@ -13,9 +13,11 @@
 //!   cones);
 //! - a measured contact force above the limit makes the tick return [`Outcome::Stop`].
 //!
-//! Weights, gains and limits come from a TOML task file ([`TaskConfig`]). The QP is solved by
-//! Clarabel with a structure fixed at the first tick (see [`qp`](crate::QpSnapshot)).
+//! Weights, gains and limits come from a TOML task file ([`TaskConfig`]). The QP is solved by a
+//! dense dual active-set solver (Goldfarb-Idnani, the default; line tubes as inscribed polygons)
+//! or by Clarabel with a structure fixed at the first tick (`[solver] backend`, [`Backend`]).
 
+mod active_set;
 mod controller;
 pub mod geometry;
 pub mod ppca;
@@ -27,4 +29,4 @@ pub use controller::{
     TickReport,
 };
 pub use qp::QpSnapshot;
-pub use task::{TaskConfig, TaskError};
+pub use task::{Backend, TaskConfig, TaskError};

@@ -140,10 +140,27 @@ pub struct PostureConfig {
     pub path: Option<usize>,
 }
 
-/// `[solver]`: the QP's regularisation and Clarabel's limits.
+/// `[solver] backend`: which solver the per-tick QP goes to.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Backend {
+    /// The dense dual active-set solver (Goldfarb-Idnani, `active_set.rs`); line tubes as an
+    /// inscribed polygon of `tube_facets` sides.
+    #[default]
+    ActiveSet,
+    /// Clarabel (interior point), line tubes as second-order cones.
+    Clarabel,
+}
+
+/// `[solver]`: the QP's backend, its regularisation and the backends' limits.
 #[derive(Debug, Clone, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct SolverConfig {
+    /// `"active_set"` (default) or `"clarabel"`.
+    pub backend: Backend,
+    /// Sides of the polygon inscribed in a line tube's disc on the active-set backend, in
+    /// [4, 256]: the tube's half-width is then `r cos(π / N)` in the worst direction (16: 0.981 r).
+    pub tube_facets: u32,
     /// Weight of `½ q̇ᵀ q̇` (keeps the redundancy at rest), > 0.
     pub joint_weight: f64,
     /// Weight of `½ χ̇ᵀ χ̇` for the feature variables, > 0.
@@ -155,6 +172,8 @@ pub struct SolverConfig {
 impl Default for SolverConfig {
     fn default() -> Self {
         SolverConfig {
+            backend: Backend::ActiveSet,
+            tube_facets: 16,
             joint_weight: 1e-3,
             feature_weight: 1e-3,
             max_iter: 50,
@@ -431,6 +450,12 @@ impl TaskConfig {
         positive("solver.feature_weight", s.feature_weight)?;
         if s.max_iter == 0 {
             return Err(invalid("solver.max_iter", "must be >= 1"));
+        }
+        if !(4..=256).contains(&s.tube_facets) {
+            return Err(invalid(
+                "solver.tube_facets",
+                format!("must be in [4, 256], got {}", s.tube_facets),
+            ));
         }
         let l = &self.limits;
         if !(l.velocity_scale > 0.0 && l.velocity_scale <= 1.0) {

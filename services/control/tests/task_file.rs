@@ -26,6 +26,8 @@ fn out_of_range_values_name_the_field() {
         ("[limits]\nvelocity_scale = 1.5\n", "limits.velocity_scale"),
         ("[solver]\nmax_iter = 0\n", "solver.max_iter"),
         ("[solver]\njoint_weight = 0.0\n", "solver.joint_weight"),
+        ("[solver]\ntube_facets = 3\n", "solver.tube_facets"),
+        ("[solver]\ntube_facets = 257\n", "solver.tube_facets"),
         (
             "[[path]]\neffector = \"f\"\nwaypoints = [[0,0,0],[1,0,0]]\nmax_speed_mps = -0.1\nmax_accel_mps2 = 1.0\n",
             "path[0].max_speed_mps",
@@ -71,6 +73,22 @@ fn out_of_range_values_name_the_field() {
         }
         assert!(e.to_string().contains(field), "{e}");
     }
+}
+
+#[test]
+fn the_solver_backend_is_one_of_two_names() {
+    use apprentice_control::Backend;
+    assert_eq!(
+        TaskConfig::from_toml_str("").unwrap().solver.backend,
+        Backend::ActiveSet
+    );
+    let t = TaskConfig::from_toml_str("[solver]\nbackend = \"clarabel\"\n").unwrap();
+    assert_eq!(t.solver.backend, Backend::Clarabel);
+    let e = err("[solver]\nbackend = \"osqp\"\n");
+    assert!(
+        e.contains("backend") && e.contains("osqp") && e.contains("active_set"),
+        "{e}"
+    );
 }
 
 #[test]

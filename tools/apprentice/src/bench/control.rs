@@ -3,16 +3,19 @@
 //! same QPs (exported matrices of every `--every`-th tick) solved by Python peers in the same run:
 //! qpsolvers with OSQP and with proxqp, and proxsuite's dense ProxQP called directly.
 //!
-//! Timed for ours: the whole tick (forward kinematics, Jacobians, task functions, the Clarabel
-//! data update and solve) and the solve alone; for the peers: one solve call per problem
-//! (`--repeat` times each). Each peer's solution is compared with Clarabel's (infinity norm).
+//! Ours runs twice per robot, on each QP backend (`[solver] backend`): the dense active-set
+//! solver (the default) and Clarabel. Timed for ours: the whole tick (forward kinematics,
+//! Jacobians, task functions, the solve) and the solve alone; for the peers: one solve call per
+//! problem (`--repeat` times each) on the active-set run's exported QPs. Each exported QP is also
+//! solved by Clarabel afresh in Rust: the active-set solution and each peer's are compared with
+//! that (infinity norm).
 //! The scenario: the tool follows a two-segment path (trapezoidal progress) with its orientation
 //! held, compliant translation, a workspace box, a TSR box around the path and an axis-lock cone,
 //! joint position and velocity limits; a scripted 5 N push along the path for 0.5 s.
 //! The peers have no second-order cones, so the scenario has no line tube.
 
 use anyhow::{bail, Context};
-use apprentice_control::{Controller, Outcome, QpSnapshot, TaskConfig};
+use apprentice_control::{Backend, Controller, Outcome, QpSnapshot, TaskConfig};
 use apprentice_robot::nalgebra::Vector3;
 use apprentice_robot::Robot;
 use serde::Deserialize;
@@ -144,12 +147,52 @@ struct Run {
     path_end_m: f64,
 }
 
-fn run_robot(name: &str, effectors: &[&str], joints: &str, a: &ControlArgs) -> anyhow::Result<Run> {
+/// Both backends' runs on one robot, and the exported QPs' Clarabel solutions.
+struct Pair {
+    active: Run,
+    clarabel: Run,
+    /// Clarabel's solution of each of `active.snapshots`.
+    reference: Vec<Vec<f64>>,
+    /// max |x_active - x_Clarabel| over them.
+    active_diff: f64,
+}
+
+fn run_pair(name: &str, effectors: &[&str], joints: &str, a: &ControlArgs) -> anyhow::Result<Pair> {
+    let active = run_robot(name, effectors, joints, a, "active_set")?;
+    let clarabel = run_robot(name, effectors, joints, a, "clarabel")?;
+    let mut reference = Vec::new();
+    let mut active_diff = 0.0f64;
+    for (k, s) in active.snapshots.iter().enumerate() {
+        let x = s
+            .solve(Backend::Clarabel)
+            .map_err(|e| anyhow::anyhow!("{name}: Clarabel on exported QP {k}: {e}"))?;
+        for (u, v) in x.iter().zip(&s.x) {
+            active_diff = active_diff.max((u - v).abs());
+        }
+        reference.push(x);
+    }
+    Ok(Pair {
+        active,
+        clarabel,
+        reference,
+        active_diff,
+    })
+}
+
+fn run_robot(
+    name: &str,
+    effectors: &[&str],
+    joints: &str,
+    a: &ControlArgs,
+    backend: &str,
+) -> anyhow::Result<Run> {
     let robot = Robot::load(name)?;
     let mut q = robot.nominal.clone();
     let mut state = robot.model.new_state();
     robot.model.forward_kinematics(&q, &mut state)?;
-    let mut toml = format!("[limits]\njoints = {joints}\nforce_limit_n = 60.0\n");
+    let mut toml = format!(
+        "[solver]\nbackend = \"{backend}\"\n[limits]\njoints = {joints}\nforce_limit_n = 60.0\n"
+    );
     let mut ends = Vec::new();
     for (k, e) in effectors.iter().enumerate() {
         let f = robot
@@ -213,9 +256,9 @@ pub fn run(a: ControlArgs) -> anyhow::Result<()> {
     );
     let root = super::lcm::repo_root()
         .context("cannot find the checkout (tools/bench/control_qp.py); run from it")?;
-    let runs = [
-        run_robot("iiwa14", &["flange"], "[\"arm\"]", &a)?,
-        run_robot(
+    let pairs = [
+        run_pair("iiwa14", &["flange"], "[\"arm\"]", &a)?,
+        run_pair(
             "dual_arm",
             &["left", "right"],
             "[\"left_arm\", \"right_arm\"]",
@@ -229,13 +272,15 @@ pub fn run(a: ControlArgs) -> anyhow::Result<()> {
         "qpsolvers, osqp and proxsuite",
     )?;
     let mut results = Vec::new();
-    for r in &runs {
+    for pr in &pairs {
+        let r = &pr.active;
         let problems: Vec<_> = r
             .snapshots
             .iter()
-            .map(|s| {
+            .zip(&pr.reference)
+            .map(|(s, x)| {
                 serde_json::json!({"n": s.n, "p_diag": s.p_diag, "a_eq": s.a_eq, "b_eq": s.b_eq,
-                                   "g": s.g, "h": s.h, "x": s.x})
+                                   "g": s.g, "h": s.h, "x": x})
             })
             .collect();
         let job = serde_json::json!({"repeat": a.repeat, "eps": a.eps, "problems": problems});
@@ -244,10 +289,12 @@ pub fn run(a: ControlArgs) -> anyhow::Result<()> {
     }
 
     if a.json {
-        let v: Vec<_> = runs
+        let v: Vec<_> = pairs
             .iter()
             .zip(&results)
-            .map(|(r, p)| {
+            .map(|(pair, p)| {
+                let r = &pair.active;
+                let c = &pair.clarabel;
                 let peer = |name: &str, pr: &PeerRun| {
                     serde_json::json!({"peer": name, "p50_s": pct(&pr.times_s, 50.0),
                         "p99_s": pct(&pr.times_s, 99.0), "max_abs_diff": pr.max_abs_diff,
@@ -262,6 +309,12 @@ pub fn run(a: ControlArgs) -> anyhow::Result<()> {
                     "iterations_p50": pct(&r.iterations.iter().map(|&i| f64::from(i)).collect::<Vec<_>>(), 50.0),
                     "path_end_error_m": r.path_end_m, "solver_setups": r.setups,
                     "exported": r.snapshots.len(),
+                    "active_set_max_abs_diff": pair.active_diff,
+                    "clarabel": {"tick_p50_s": pct(&c.tick_s, 50.0), "tick_p99_s": pct(&c.tick_s, 99.0),
+                        "tick_max_s": pct(&c.tick_s, 100.0),
+                        "solve_p50_s": pct(&c.solve_s, 50.0), "solve_p99_s": pct(&c.solve_s, 99.0),
+                        "iterations_p50": pct(&c.iterations.iter().map(|&i| f64::from(i)).collect::<Vec<_>>(), 50.0),
+                        "path_end_error_m": c.path_end_m, "solver_setups": c.setups},
                     "qpsolvers": p.qpsolvers, "osqp": p.osqp, "proxsuite": p.proxsuite,
                     "peers": [peer("qpsolvers+osqp", &p.qpsolvers_osqp),
                               peer("qpsolvers+proxqp", &p.qpsolvers_proxqp),
@@ -278,9 +331,10 @@ pub fn run(a: ControlArgs) -> anyhow::Result<()> {
     let us = |s: f64| format!("{:.1} us", s * 1e6);
     if let Some(p) = results.first() {
         println!(
-            "controller tick, 200 Hz closed loop, {} ticks per robot; peers on every {}-th tick's QP x {} \
-             (qpsolvers {}, osqp {}, proxsuite {}; eps {:e}; Clarabel 0.11.1: tolerances 1e-8, \
-             iterative refinement off)",
+            "controller tick, 200 Hz closed loop, {} ticks per robot and backend; peers on every \
+             {}-th tick's QP of the active-set run x {} (qpsolvers {}, osqp {}, proxsuite {}; eps {:e}; \
+             Clarabel 0.11.1: tolerances 1e-8, iterative refinement off; max |dx| against Clarabel \
+             on the same QPs)",
             a.ticks, a.every, a.repeat, p.qpsolvers, p.osqp, p.proxsuite, a.eps
         );
     }
@@ -296,34 +350,43 @@ pub fn run(a: ControlArgs) -> anyhow::Result<()> {
         "p99 ratio",
         "max |dx|"
     );
-    for (r, p) in runs.iter().zip(&results) {
+    for (pair, p) in pairs.iter().zip(&results) {
+        let r = &pair.active;
+        let c = &pair.clarabel;
         let size = format!("{}/{}/{}", r.size.0, r.size.1, r.size.2);
         let (t50, t99) = (pct(&r.tick_s, 50.0), pct(&r.tick_s, 99.0));
-        let (s50, s99) = (pct(&r.solve_s, 50.0), pct(&r.solve_s, 99.0));
-        println!(
-            "{:<9} {:>6} {:>13} {:<26} {:>10} {:>10} {:>9} {:>9} {:>10}",
-            r.robot,
-            r.dofs,
-            size,
-            "ours: whole tick",
-            us(t50),
-            us(t99),
+        let row = |robot: &str, dofs: &str, size: &str, what: &str, v: &[f64], dx: &str| {
+            println!(
+                "{:<9} {:>6} {:>13} {:<26} {:>10} {:>10} {:>9} {:>9} {:>10}",
+                robot,
+                dofs,
+                size,
+                what,
+                us(pct(v, 50.0)),
+                us(pct(v, 99.0)),
+                "",
+                "",
+                dx
+            );
+        };
+        row(
+            &r.robot,
+            &r.dofs.to_string(),
+            &size,
+            "ours: whole tick, act.set",
+            &r.tick_s,
             "",
-            "",
-            ""
         );
-        println!(
-            "{:<9} {:>6} {:>13} {:<26} {:>10} {:>10} {:>9} {:>9} {:>10}",
+        row(
             "",
             "",
             "",
-            "ours: Clarabel solve",
-            us(s50),
-            us(s99),
-            "",
-            "",
-            ""
+            "ours: active-set solve",
+            &r.solve_s,
+            &format!("{:.1e}", pair.active_diff),
         );
+        row("", "", "", "ours: whole tick, Clarabel", &c.tick_s, "");
+        row("", "", "", "ours: Clarabel solve", &c.solve_s, "");
         for (name, pr) in [
             ("qpsolvers + OSQP", &p.qpsolvers_osqp),
             ("qpsolvers + proxqp", &p.qpsolvers_proxqp),
@@ -348,21 +411,22 @@ pub fn run(a: ControlArgs) -> anyhow::Result<()> {
                 }
             );
         }
+        let it = |v: &[u32]| pct(&v.iter().map(|&i| f64::from(i)).collect::<Vec<_>>(), 50.0);
         println!(
-            "{:<9} tick max {}, Clarabel iterations p50 {} (solver setups {}), path end error {:.2e} m",
+            "{:<9} tick max {} (Clarabel run {}); active-set steps p50 {}, Clarabel iterations p50 {} \
+             (solver setups {}); path end error {:.2e} m (Clarabel run {:.2e} m)",
             "",
             us(pct(&r.tick_s, 100.0)),
-            pct(
-                &r.iterations
-                    .iter()
-                    .map(|&i| f64::from(i))
-                    .collect::<Vec<_>>(),
-                50.0
-            ),
-            r.setups,
-            r.path_end_m
+            us(pct(&c.tick_s, 100.0)),
+            it(&r.iterations),
+            it(&c.iterations),
+            c.setups,
+            r.path_end_m,
+            c.path_end_m
         );
     }
-    println!("ratios: our whole tick / the peer's solve alone (< 1: ours faster)");
+    println!(
+        "ratios: our whole tick on the active-set backend / the peer's solve alone (< 1: ours faster)"
+    );
     Ok(())
 }
