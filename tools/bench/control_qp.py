@@ -3,9 +3,10 @@
 (OSQP and proxqp) and with proxsuite's dense ProxQP directly, timing each solve.
 
 Input (argv[1], JSON): {"repeat": R, "eps": e, "problems": [{"n", "p_diag", "a_eq", "b_eq",
-"g", "h", "x"}]} with row-major matrices: min 1/2 x'Px s.t. A_eq x = b_eq, G x <= h (P diagonal,
-q = 0). Output (stdout, JSON): versions, per peer the list of solve times (s) and the largest
-distance of its solution from the controller's (Clarabel's) solution, infinity norm.
+"g", "h", "x", "x_ours"}]} with row-major matrices: min 1/2 x'Px s.t. A_eq x = b_eq, G x <= h
+(P diagonal, q = 0); "x" is Clarabel's solution of it, "x_ours" the controller's default
+backend's (the active-set solver). Output (stdout, JSON): versions, per peer the list of solve
+times (s) and the largest distance of its solution from each of the two, infinity norm.
 """
 
 import json
@@ -29,7 +30,7 @@ def unpack(p):
     b = np.asarray(p["b_eq"], dtype=float)
     G = np.asarray(p["g"], dtype=float).reshape(-1, n)
     h = np.asarray(p["h"], dtype=float)
-    return P, q, A, b, G, h, np.asarray(p["x"], dtype=float)
+    return P, q, A, b, G, h, (np.asarray(p["x"], dtype=float), np.asarray(p["x_ours"], dtype=float))
 
 
 def main():
@@ -46,8 +47,8 @@ def main():
     }
 
     def run(name, solve):
-        times, err, failed = [], 0.0, 0
-        for P, q, A, b, G, h, x_ref in probs:
+        times, err, err_ours, failed = [], 0.0, 0.0, 0
+        for P, q, A, b, G, h, (x_ref, x_ours) in probs:
             x = None
             for _ in range(repeat):
                 t0 = time.perf_counter()
@@ -57,7 +58,13 @@ def main():
                 failed += 1
             else:
                 err = max(err, float(np.max(np.abs(x - x_ref))))
-        out[name] = {"times_s": times, "max_abs_diff": err, "failed": failed}
+                err_ours = max(err_ours, float(np.max(np.abs(x - x_ours))))
+        out[name] = {
+            "times_s": times,
+            "max_abs_diff": err,
+            "max_abs_diff_ours": err_ours,
+            "failed": failed,
+        }
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

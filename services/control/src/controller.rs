@@ -115,12 +115,14 @@ pub struct TickReport {
     pub soft: Vec<SoftError>,
     /// Hard rows (kind, constraint index) whose multiplier is positive this tick.
     pub active_hard: Vec<(HardKind, usize)>,
+    /// Clarabel's interior-point iterations, or the active-set backend's add and drop steps
+    /// (its warm start's included).
     pub iterations: u32,
-    /// Wall time of the QP solve alone (data update + Clarabel), s.
+    /// Wall time of the QP solve alone (data update + the backend's solve), s.
     pub solve_time_s: f64,
     /// Clarabel solvers set up since the controller was made: 1 from the first tick on (one
     /// solver kept, its data updated in place), one more per tick whose rows left the recorded
-    /// sparsity pattern.
+    /// sparsity pattern. The active-set backend keeps one solver: 1.
     pub solver_setups: u32,
 }
 
@@ -1538,7 +1540,10 @@ lateral_tolerance_m = {tol}
                     .any(|h| h.0 == HardKind::Workspace),
             );
         }
-        assert!(cold_gap <= 1e-12, "warm and cold solutions {cold_gap:e} apart");
+        assert!(
+            cold_gap <= 1e-12,
+            "warm and cold solutions {cold_gap:e} apart"
+        );
         // Every solve (warm and cold) on the slack-free reduced QP.
         assert_eq!(ctl.qp.dense_solves(), Some((600, 0)));
         assert!(

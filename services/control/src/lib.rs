@@ -14,8 +14,9 @@
 //! - a measured contact force above the limit makes the tick return [`Outcome::Stop`].
 //!
 //! Weights, gains and limits come from a TOML task file ([`TaskConfig`]). The QP is solved by a
-//! dense dual active-set solver (Goldfarb-Idnani, the default; line tubes as inscribed polygons)
-//! or by Clarabel with a structure fixed at the first tick (`[solver] backend`, [`Backend`]).
+//! dense dual active-set solver (Goldfarb-Idnani, the default: warm started from the previous
+//! tick's active set, slacks eliminated, line tubes as inscribed polygons) or by Clarabel with a
+//! structure fixed at the first tick (`[solver] backend`, [`Backend`]).
 
 mod active_set;
 mod controller;

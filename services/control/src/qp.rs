@@ -1,4 +1,8 @@
-//! The per-tick QP, with a structure fixed at construction:
+//! The per-tick QP, with a structure fixed at construction, and its two backends
+//! (`[solver] backend`): the dense dual active-set solver of `active_set.rs` (the default; warm
+//! started from the last tick's active set, the slacks eliminated exactly, each line tube's cone
+//! as an inscribed polygon, see [`Qp::solve_dense`]) and Clarabel (below).
+//!
 //!
 //! ```text
 //! min_x  ½ xᵀ P x          x = [q̇ (active joints), χ̇ (feature variables), σ (slacks)]
@@ -485,7 +489,9 @@ impl Qp {
                 }
             }
             rd.solver.set_objective(&rd.p, &rd.q).map_err(fail)?;
-            fill_rows(a, b, n, nr, neq, nin, nsoc, &dn.dirs, apothem, &mut rd.c, &mut rd.d);
+            fill_rows(
+                a, b, n, nr, neq, nin, nsoc, &dn.dirs, apothem, &mut rd.c, &mut rd.d,
+            );
             let mr = nin + nf * nsoc;
             let res = rd.solver.solve(&rd.c[..mr * nr], &rd.d[..mr], 0);
             self.iterations = rd.solver.steps;
@@ -503,7 +509,16 @@ impl Qp {
                 // Stationarity in σᵢ: wᵢ σᵢ + cᵢ zᵢ = 0.
                 self.z[i] = -self.p_diag[nr + i] * sigma / rd.coef[i];
             }
-            set_ineq_duals(&mut self.z, &rd.solver.lambda, 0, neq, nin, nsoc, &dn.dirs, apothem);
+            set_ineq_duals(
+                &mut self.z,
+                &rd.solver.lambda,
+                0,
+                neq,
+                nin,
+                nsoc,
+                &dn.dirs,
+                apothem,
+            );
         } else {
             dn.full_solves += 1;
             dn.c[..neq * n].copy_from_slice(&a[..neq * n]);

@@ -47,9 +47,15 @@ pub struct ControlArgs {
 #[derive(Deserialize)]
 struct PeerRun {
     times_s: Vec<f64>,
+    /// Against Clarabel's solution of the same QP.
     max_abs_diff: f64,
+    /// Against the active-set backend's.
+    max_abs_diff_ours: f64,
     failed: usize,
 }
+
+/// The agreement every solution is held to (the peers run at 1e-6).
+const BAR: f64 = 5e-5;
 
 #[derive(Deserialize)]
 struct Peer {
@@ -280,7 +286,7 @@ pub fn run(a: ControlArgs) -> anyhow::Result<()> {
             .zip(&pr.reference)
             .map(|(s, x)| {
                 serde_json::json!({"n": s.n, "p_diag": s.p_diag, "a_eq": s.a_eq, "b_eq": s.b_eq,
-                                   "g": s.g, "h": s.h, "x": x})
+                                   "g": s.g, "h": s.h, "x": x, "x_ours": s.x})
             })
             .collect();
         let job = serde_json::json!({"repeat": a.repeat, "eps": a.eps, "problems": problems});
@@ -298,7 +304,7 @@ pub fn run(a: ControlArgs) -> anyhow::Result<()> {
                 let peer = |name: &str, pr: &PeerRun| {
                     serde_json::json!({"peer": name, "p50_s": pct(&pr.times_s, 50.0),
                         "p99_s": pct(&pr.times_s, 99.0), "max_abs_diff": pr.max_abs_diff,
-                        "failed": pr.failed})
+                        "max_abs_diff_active_set": pr.max_abs_diff_ours, "failed": pr.failed})
                 };
                 serde_json::json!({
                     "robot": r.robot, "joints": r.dofs, "variables": r.size.0,
@@ -332,32 +338,52 @@ pub fn run(a: ControlArgs) -> anyhow::Result<()> {
     if let Some(p) = results.first() {
         println!(
             "controller tick, 200 Hz closed loop, {} ticks per robot and backend; peers on every \
-             {}-th tick's QP of the active-set run x {} (qpsolvers {}, osqp {}, proxsuite {}; eps {:e}; \
-             Clarabel 0.11.1: tolerances 1e-8, iterative refinement off; max |dx| against Clarabel \
-             on the same QPs)",
+             {}-th tick's QP of the active-set run x {} (qpsolvers {}, osqp {}, proxsuite {}; eps {:e}); \
+             Clarabel 0.11.1: tolerances 1e-8, iterative refinement off; active set: Goldfarb-Idnani, \
+             warm started, slacks eliminated",
             a.ticks, a.every, a.repeat, p.qpsolvers, p.osqp, p.proxsuite, a.eps
         );
     }
-    println!(
-        "{:<9} {:>6} {:>13} {:<26} {:>10} {:>10} {:>9} {:>9} {:>10}",
+    let head = [
         "robot",
         "joints",
         "vars/eq/ineq",
-        "what",
+        "",
         "p50",
         "p99",
-        "p50 ratio",
-        "p99 ratio",
-        "max |dx|"
+        "AS p50 r",
+        "AS p99 r",
+        "Cl p50 r",
+        "Cl p99 r",
+        "|dx| Cl",
+        "|dx| AS",
+    ];
+    println!(
+        "{:<9} {:>6} {:>13} {:<27} {:>10} {:>10} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}",
+        head[0],
+        head[1],
+        head[2],
+        head[3],
+        head[4],
+        head[5],
+        head[6],
+        head[7],
+        head[8],
+        head[9],
+        head[10],
+        head[11]
     );
+    let mut worst = 0.0f64;
+    let mut failed = 0;
     for (pair, p) in pairs.iter().zip(&results) {
         let r = &pair.active;
         let c = &pair.clarabel;
         let size = format!("{}/{}/{}", r.size.0, r.size.1, r.size.2);
-        let (t50, t99) = (pct(&r.tick_s, 50.0), pct(&r.tick_s, 99.0));
-        let row = |robot: &str, dofs: &str, size: &str, what: &str, v: &[f64], dx: &str| {
+        let (a50, a99) = (pct(&r.tick_s, 50.0), pct(&r.tick_s, 99.0));
+        let (c50, c99) = (pct(&c.tick_s, 50.0), pct(&c.tick_s, 99.0));
+        let ours = |robot: &str, dofs: &str, size: &str, what: &str, v: &[f64], dx: &str| {
             println!(
-                "{:<9} {:>6} {:>13} {:<26} {:>10} {:>10} {:>9} {:>9} {:>10}",
+                "{:<9} {:>6} {:>13} {:<27} {:>10} {:>10} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}",
                 robot,
                 dofs,
                 size,
@@ -366,44 +392,53 @@ pub fn run(a: ControlArgs) -> anyhow::Result<()> {
                 us(pct(v, 99.0)),
                 "",
                 "",
-                dx
+                "",
+                "",
+                dx,
+                ""
             );
         };
-        row(
+        worst = worst.max(pair.active_diff);
+        ours(
             &r.robot,
             &r.dofs.to_string(),
             &size,
-            "ours: whole tick, act.set",
+            "ours AS: whole tick",
             &r.tick_s,
             "",
         );
-        row(
+        ours(
             "",
             "",
             "",
-            "ours: active-set solve",
+            "ours AS: active-set solve",
             &r.solve_s,
             &format!("{:.1e}", pair.active_diff),
         );
-        row("", "", "", "ours: whole tick, Clarabel", &c.tick_s, "");
-        row("", "", "", "ours: Clarabel solve", &c.solve_s, "");
+        ours("", "", "", "ours Cl: whole tick", &c.tick_s, "");
+        ours("", "", "", "ours Cl: Clarabel solve", &c.solve_s, "");
         for (name, pr) in [
             ("qpsolvers + OSQP", &p.qpsolvers_osqp),
             ("qpsolvers + proxqp", &p.qpsolvers_proxqp),
             ("proxsuite dense (direct)", &p.proxqp_dense),
         ] {
             let (p50, p99) = (pct(&pr.times_s, 50.0), pct(&pr.times_s, 99.0));
+            worst = worst.max(pr.max_abs_diff).max(pr.max_abs_diff_ours);
+            failed += pr.failed;
             println!(
-                "{:<9} {:>6} {:>13} {:<26} {:>10} {:>10} {:>9.2} {:>9.2} {:>10.1e}{}",
+                "{:<9} {:>6} {:>13} {:<27} {:>10} {:>10} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>8.1e} {:>8.1e}{}",
                 "",
                 "",
                 "",
                 name,
                 us(p50),
                 us(p99),
-                t50 / p50,
-                t99 / p99,
+                a50 / p50,
+                a99 / p99,
+                c50 / p50,
+                c99 / p99,
                 pr.max_abs_diff,
+                pr.max_abs_diff_ours,
                 if pr.failed > 0 {
                     format!("  ({} failed)", pr.failed)
                 } else {
@@ -413,8 +448,8 @@ pub fn run(a: ControlArgs) -> anyhow::Result<()> {
         }
         let it = |v: &[u32]| pct(&v.iter().map(|&i| f64::from(i)).collect::<Vec<_>>(), 50.0);
         println!(
-            "{:<9} tick max {} (Clarabel run {}); active-set steps p50 {}, Clarabel iterations p50 {} \
-             (solver setups {}); path end error {:.2e} m (Clarabel run {:.2e} m)",
+            "{:<9} tick max {} AS / {} Cl; active-set steps p50 {}, Clarabel iterations p50 {} \
+             (solver setups {}); path end error {:.2e} m AS / {:.2e} m Cl; {} QPs exported",
             "",
             us(pct(&r.tick_s, 100.0)),
             us(pct(&c.tick_s, 100.0)),
@@ -422,11 +457,21 @@ pub fn run(a: ControlArgs) -> anyhow::Result<()> {
             it(&c.iterations),
             c.setups,
             r.path_end_m,
-            c.path_end_m
+            c.path_end_m,
+            r.snapshots.len()
         );
     }
     println!(
-        "ratios: our whole tick on the active-set backend / the peer's solve alone (< 1: ours faster)"
+        "AS: the active-set backend (default), Cl: Clarabel. Ratios: our whole tick on that backend / \
+         the peer's solve alone (< 1: ours faster). |dx|: max |x - x_Clarabel| and |x - x_active_set| \
+         on the same exported QPs (Clarabel solving each afresh)."
     );
+    if worst <= BAR && failed == 0 {
+        println!("solutions: every one within {BAR:e} of the others (worst {worst:.1e})");
+    } else {
+        println!(
+            "solutions: NOT all within {BAR:e} of each other (worst {worst:.1e}, {failed} peer solves failed)"
+        );
+    }
     Ok(())
 }
