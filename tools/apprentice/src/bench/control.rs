@@ -373,7 +373,9 @@ pub fn run(a: ControlArgs) -> anyhow::Result<()> {
         head[10],
         head[11]
     );
-    let mut worst = 0.0f64;
+    // Worst distances: the peers from the active set, the peers from Clarabel, the active set
+    // from Clarabel.
+    let (mut peer_as, mut peer_cl, mut as_cl) = (0.0f64, 0.0f64, 0.0f64);
     let mut failed = 0;
     for (pair, p) in pairs.iter().zip(&results) {
         let r = &pair.active;
@@ -398,7 +400,7 @@ pub fn run(a: ControlArgs) -> anyhow::Result<()> {
                 ""
             );
         };
-        worst = worst.max(pair.active_diff);
+        as_cl = as_cl.max(pair.active_diff);
         ours(
             &r.robot,
             &r.dofs.to_string(),
@@ -423,7 +425,8 @@ pub fn run(a: ControlArgs) -> anyhow::Result<()> {
             ("proxsuite dense (direct)", &p.proxqp_dense),
         ] {
             let (p50, p99) = (pct(&pr.times_s, 50.0), pct(&pr.times_s, 99.0));
-            worst = worst.max(pr.max_abs_diff).max(pr.max_abs_diff_ours);
+            peer_cl = peer_cl.max(pr.max_abs_diff);
+            peer_as = peer_as.max(pr.max_abs_diff_ours);
             failed += pr.failed;
             println!(
                 "{:<9} {:>6} {:>13} {:<27} {:>10} {:>10} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>8.1e} {:>8.1e}{}",
@@ -466,12 +469,13 @@ pub fn run(a: ControlArgs) -> anyhow::Result<()> {
          the peer's solve alone (< 1: ours faster). |dx|: max |x - x_Clarabel| and |x - x_active_set| \
          on the same exported QPs (Clarabel solving each afresh)."
     );
-    if worst <= BAR && failed == 0 {
-        println!("solutions: every one within {BAR:e} of the others (worst {worst:.1e})");
-    } else {
-        println!(
-            "solutions: NOT all within {BAR:e} of each other (worst {worst:.1e}, {failed} peer solves failed)"
-        );
-    }
+    let verdict = |d: f64| if d <= BAR { "within" } else { "NOT within" };
+    println!(
+        "solutions (bar {BAR:e}): peers - active set {peer_as:.1e} ({}), peers - Clarabel \
+         {peer_cl:.1e} ({}), active set - Clarabel {as_cl:.1e} ({}); {failed} peer solves failed",
+        verdict(peer_as),
+        verdict(peer_cl),
+        verdict(as_cl)
+    );
     Ok(())
 }
