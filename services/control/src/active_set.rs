@@ -148,7 +148,7 @@ impl ActiveSet {
             for k in 0..c {
                 dg -= l[k * n + c] * l[k * n + c];
             }
-            if !(dg > 0.0) {
+            if dg.is_nan() || dg <= 0.0 {
                 return Err(Failure::NumericalError);
             }
             let dg = dg.sqrt();
@@ -174,9 +174,9 @@ impl ActiveSet {
                 }
                 col[r] = v / l[r * n + r];
             }
-            for r in k..n {
+            for (r, &v) in col.iter().enumerate().skip(k) {
                 // L⁻¹(r, k) = J₀(k, r).
-                self.j0[r * n + k] = col[r];
+                self.j0[r * n + k] = v;
             }
         }
         // x₀ = -J₀ J₀ᵀ q.

@@ -156,6 +156,7 @@ pub struct SolveFailure {
 }
 
 impl Qp {
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         n: usize,
         neq: usize,
@@ -482,8 +483,8 @@ impl Qp {
                         continue;
                     }
                     let wa = w * ac;
-                    for r in c..nr {
-                        rd.p[c * nr + r] += wa * ai[r];
+                    for (r, &ar) in ai.iter().enumerate().skip(c) {
+                        rd.p[c * nr + r] += wa * ar;
                     }
                     rd.q[c] -= wa * b[i];
                 }
