@@ -128,6 +128,26 @@ impl Browser {
     }
 }
 
+/// Where the drag handle is on the screen once it stands still (two reads 300 ms apart within
+/// 0.5 px; it follows the hand, which may still be settling from a nudge).
+fn handle_still(b: &mut Browser) -> (f64, f64) {
+    let still = Instant::now() + Duration::from_secs(15);
+    loop {
+        let a = b.wait("__console.handleScreen()", 10_000);
+        std::thread::sleep(Duration::from_millis(300));
+        let c = b.wait("__console.handleScreen()", 10_000);
+        let (ax, ay) = (a[0].as_f64().unwrap(), a[1].as_f64().unwrap());
+        let (cx, cy) = (c[0].as_f64().unwrap(), c[1].as_f64().unwrap());
+        if (ax - cx).hypot(ay - cy) < 0.5 {
+            break (cx, cy);
+        }
+        assert!(
+            Instant::now() < still,
+            "the drag handle kept moving: {a} then {c}"
+        );
+    }
+}
+
 impl Drop for Browser {
     fn drop(&mut self) {
         let _ = writeln!(self.stdin, "{}", json!({"cmd": "close"}));
@@ -631,21 +651,7 @@ fn the_console_in_chromium_previews_approves_stops_and_nudges_on_the_real_stack(
     // The handle follows the hand, which may still be settling from the turn just nudged: press
     // it once it stands still on the screen (two reads 300 ms apart within 0.5 px), or the press
     // misses a handle that moved since its position was read.
-    let still = Instant::now() + Duration::from_secs(15);
-    let (x, y) = loop {
-        let a = b.wait("__console.handleScreen()", 10_000);
-        std::thread::sleep(Duration::from_millis(300));
-        let c = b.wait("__console.handleScreen()", 10_000);
-        let (ax, ay) = (a[0].as_f64().unwrap(), a[1].as_f64().unwrap());
-        let (cx, cy) = (c[0].as_f64().unwrap(), c[1].as_f64().unwrap());
-        if (ax - cx).hypot(ay - cy) < 0.5 {
-            break (cx, cy);
-        }
-        assert!(
-            Instant::now() < still,
-            "the drag handle kept moving: {a} then {c}"
-        );
-    };
+    let (x, y) = handle_still(&mut b);
     b.cmd(json!({"cmd": "drag", "from": [x, y], "to": [x + 16.0, y - 8.0]}));
     let n = match seq_commands.recv_timeout(Duration::from_secs(5)) {
         Ok(n) => n.msg,
@@ -683,9 +689,9 @@ fn the_console_in_chromium_previews_approves_stops_and_nudges_on_the_real_stack(
         dot.abs() < 1e-6 * len.max(1.0),
         "drag along the view: {dot}"
     );
-    // a drag of more than 10 cm is refused on the page: nothing on the bus
-    let from = b.wait("__console.handleScreen()", 10_000);
-    let (x, y) = (from[0].as_f64().unwrap(), from[1].as_f64().unwrap());
+    // a drag of more than 10 cm is refused on the page: nothing on the bus (pressed once the
+    // handle stands still again: the hand moves with the nudge just sent)
+    let (x, y) = handle_still(&mut b);
     b.cmd(json!({"cmd": "drag", "from": [x, y], "to": [x + 80.0, y]}));
     b.wait(
         "(__console.lastDrag && Math.hypot(...__console.lastDrag.base) > 0.1)",

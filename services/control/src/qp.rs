@@ -683,15 +683,7 @@ mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used)]
     use super::*;
 
-    struct Rng(u64);
-    impl Rng {
-        fn next(&mut self) -> f64 {
-            self.0 ^= self.0 << 13;
-            self.0 ^= self.0 >> 7;
-            self.0 ^= self.0 << 17;
-            (self.0 >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        }
-    }
+    use crate::active_set::tests::Rng;
 
     fn snapshot(rng: &mut Rng, n: usize, neq: usize, nin: usize) -> QpSnapshot {
         let row = |rng: &mut Rng| (0..n).map(|_| rng.next()).collect::<Vec<f64>>();

@@ -1149,6 +1149,20 @@ impl Sequencer {
         }
     }
 
+    /// `object`'s pose as perceived when the task started, else the scene file's.
+    fn object_pose(
+        &self,
+        scene: &apprentice_scene::Scene,
+        object: &str,
+    ) -> Option<nalgebra::Isometry3<f64>> {
+        self.inbox
+            .poses
+            .as_ref()
+            .and_then(|p| p.get(object))
+            .map(Pose::iso)
+            .or_else(|| scene.object(object)?.pose.map(|p| p.isometry()))
+    }
+
     /// Object `object` grasped by the hand of tool frame `ee_frame`: its pose (perceived, else
     /// the scene file's) in the hand link's frame as measured now.
     fn held_object(&self, ee_frame: &str, object: &str) -> Option<crate::collision::Held> {
@@ -1156,13 +1170,7 @@ impl Sequencer {
         let link = crate::collision::hand_links(&self.task.robot, ee_frame)
             .into_iter()
             .next()?;
-        let at = self
-            .inbox
-            .poses
-            .as_ref()
-            .and_then(|p| p.get(object))
-            .map(Pose::iso)
-            .or_else(|| scene.object(object)?.pose.map(|p| p.isometry()))?;
+        let at = self.object_pose(scene, object)?;
         let hand = self
             .inbox
             .measured
@@ -1182,13 +1190,7 @@ impl Sequencer {
     /// without a hinge, or without a scene.
     fn hinge_circle(&self, ee_frame: &str, object: &str) -> Option<CircleConstraint> {
         let scene = self.cfg.task_scene()?;
-        let at = self
-            .inbox
-            .poses
-            .as_ref()
-            .and_then(|p| p.get(object))
-            .map(Pose::iso)
-            .or_else(|| scene.object(object)?.pose.map(|p| p.isometry()))?;
+        let at = self.object_pose(scene, object)?;
         let tool = self
             .inbox
             .measured
