@@ -356,16 +356,6 @@ const OBSTACLE_CLEAR_M: f64 = 0.03;
 /// The collision margin the obstacle set asks for (m).
 pub const OBSTACLE_MARGIN_M: f64 = 0.01;
 
-/// The primitive of a request's shape.
-pub fn primitive(s: &CollisionShape) -> Primitive {
-    match *s {
-        CollisionShape::Box { size } => Primitive::Box { size },
-        CollisionShape::Cylinder { radius, length } => Primitive::Cylinder { radius, length },
-        CollisionShape::Capsule { radius, length } => Primitive::Capsule { radius, length },
-        CollisionShape::Sphere { radius } => Primitive::Sphere { radius },
-    }
-}
-
 fn shape_of(p: &Primitive) -> CollisionShape {
     match *p {
         Primitive::Box { size } => CollisionShape::Box { size },
@@ -390,7 +380,7 @@ pub fn clearance_at(
     let name = |f: FrameId| m.frame(f).map_or("?", |f| f.name.as_str()).to_string();
     let mut best = (f64::INFINITY, String::new());
     for o in objects.iter().filter(|o| o.attached_to.is_none()) {
-        let prim = primitive(&o.shape);
+        let prim = apprentice_planner::constraints::collision::primitive(&o.shape);
         let (s, fix) = prim.parry_shape();
         let iso = o.pose.iso();
         let pose = RPose {

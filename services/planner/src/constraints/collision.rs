@@ -114,7 +114,8 @@ fn invalid(field: String, reason: impl Into<String>) -> PlanError {
     }
 }
 
-fn primitive(s: &CollisionShape) -> Primitive {
+/// The robot crate's primitive for a request's shape (the same solid).
+pub fn primitive(s: &CollisionShape) -> Primitive {
     match *s {
         CollisionShape::Box { size } => Primitive::Box { size },
         CollisionShape::Cylinder { radius, length } => Primitive::Cylinder { radius, length },
