@@ -240,17 +240,7 @@ impl ActiveSet {
                 }
                 continue;
             }
-            let t = -s / d2;
-            let k = self.act.len();
-            for (xi, zi) in self.x.iter_mut().zip(&self.z) {
-                *xi += t * zi;
-            }
-            for a in 0..k {
-                self.u[a] -= t * self.rv[a];
-            }
-            self.u[k] = t;
-            self.add(i)?;
-            self.steps += 1;
+            self.full_step(i, -s / d2)?;
         }
 
         if self.warm {
@@ -355,17 +345,7 @@ impl ActiveSet {
             if d2 <= WARM_DEPENDENT * dd {
                 continue;
             }
-            let t = -(dot(row, &self.x) - b[i]) / d2;
-            let k = self.act.len();
-            for (xi, zi) in self.x.iter_mut().zip(&self.z) {
-                *xi += t * zi;
-            }
-            for a in 0..k {
-                self.u[a] -= t * self.rv[a];
-            }
-            self.u[k] = t;
-            self.add(i)?;
-            self.steps += 1;
+            self.full_step(i, -(dot(row, &self.x) - b[i]) / d2)?;
             self.warm_added += 1;
         }
         loop {
@@ -435,6 +415,23 @@ impl ActiveSet {
             self.rv[a] = s / self.r[a * n + a];
         }
         (dd, d2)
+    }
+
+    /// A full step of length `t` along the last [`direction`](Self::direction) onto row `i`
+    /// with no partial step before it (the equalities, the warm start's rows): x and the active
+    /// multipliers move, row `i` joins the active set with multiplier `t`.
+    fn full_step(&mut self, i: usize, t: f64) -> Result<(), Failure> {
+        let k = self.act.len();
+        for (xi, zi) in self.x.iter_mut().zip(&self.z) {
+            *xi += t * zi;
+        }
+        for a in 0..k {
+            self.u[a] -= t * self.rv[a];
+        }
+        self.u[k] = t;
+        self.add(i)?;
+        self.steps += 1;
+        Ok(())
     }
 
     /// Adds constraint `i` (its `d = Jᵀ nᵢ` is in `self.d`): rotates `d₂` onto its first entry.

@@ -1382,10 +1382,7 @@ mod tests {
     fn setup_with(backend: &str, tube: Option<f64>, box_dx: f64) -> (Robot, Vec<f64>, Controller) {
         let robot = Robot::load("iiwa14").unwrap();
         let q = robot.nominal.clone();
-        let mut state = robot.model.new_state();
-        robot.model.forward_kinematics(&q, &mut state).unwrap();
-        let f = robot.end_effector("flange").unwrap().frame;
-        let p = state.pose(f).unwrap().translation;
+        let p = flange_at(&robot, &q);
         let v = |v: Vector3<f64>| format!("[{}, {}, {}]", v.x, v.y, v.z);
         let b = p + Vector3::new(0.0, 0.0, -0.1);
         let mut toml = format!(
@@ -1507,11 +1504,16 @@ lateral_tolerance_m = {tol}
 
     /// Lateral distance of the flange from the scenario's line (through its start, along -z).
     fn lateral(robot: &Robot, q: &[f64], start: Vector3<f64>) -> f64 {
+        let d = flange_at(robot, q) - start;
+        (d.x * d.x + d.y * d.y).sqrt()
+    }
+
+    /// The flange's world position at `q`.
+    fn flange_at(robot: &Robot, q: &[f64]) -> Vector3<f64> {
         let mut state = robot.model.new_state();
         robot.model.forward_kinematics(q, &mut state).unwrap();
         let f = robot.end_effector("flange").unwrap().frame;
-        let d = state.pose(f).unwrap().translation - start;
-        (d.x * d.x + d.y * d.y).sqrt()
+        state.pose(f).unwrap().translation
     }
 
     /// The active-set backend, warm started, over 300 ticks of the scenario with the workspace
@@ -1597,10 +1599,7 @@ lateral_tolerance_m = {tol}
         // than the joints' velocity limits allow, so no q̇ satisfies the hard rows.
         let robot = Robot::load("iiwa14").unwrap();
         let q = robot.nominal.clone();
-        let mut state = robot.model.new_state();
-        robot.model.forward_kinematics(&q, &mut state).unwrap();
-        let f = robot.end_effector("flange").unwrap().frame;
-        let p = state.pose(f).unwrap().translation;
+        let p = flange_at(&robot, &q);
         for backend in ["active_set", "clarabel"] {
             let toml = format!(
                 "[solver]\nbackend = \"{backend}\"\n[[orientation]]\neffector = \"flange\"\n\
