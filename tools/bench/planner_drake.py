@@ -70,17 +70,22 @@ def drake_shape(s):
     if k == "capsule": return Capsule(s["radius"], s["length"])
     return Sphere(s["radius"])
 
+def bare_urdf(urdf):
+    """The URDF's text without visual and collision elements (the bench registers its own shapes,
+    or none) and without safety_controller tags (Drake warns on each; not a kinematic field)."""
+    root = ET.parse(urdf).getroot()
+    for element in list(root.iter("link")) + list(root.iter("joint")):
+        for child in list(element):
+            if child.tag in ("visual", "collision", "safety_controller"):
+                element.remove(child)
+    return ET.tostring(root, encoding="unicode")
+
 def build_with_geometry(urdf, geometry, req):
     """(diagram, plant) with the planner's primitives on the links, the request's world objects
     anchored, and only the planner's checked pairs (and link / object pairs) left unfiltered."""
-    root = ET.parse(urdf).getroot()
-    for link in root.iter("link"):
-        for child in list(link):
-            if child.tag in ("visual", "collision"):
-                link.remove(child)
     b = DiagramBuilder()
     plant, sg = AddMultibodyPlantSceneGraph(b, 0.0)
-    Parser(plant).AddModelsFromString(ET.tostring(root, encoding="unicode"), "urdf")
+    Parser(plant).AddModelsFromString(bare_urdf(urdf), "urdf")
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("iiwa_link_0"))
     ids = {}
     for i, s in enumerate(geometry["shapes"]):
@@ -227,17 +232,8 @@ def solve(plant, ctx, req, solver, repeat=1):
 def solve_atlas(urdf, balance, req, solver, repeat=1):
     """One atlas CoM IK problem (2 knots): (ms, success, violation)."""
     from pydrake.all import ComInPolyhedronConstraint, AddUnitQuaternionConstraintOnPlant
-    root = ET.parse(urdf).getroot()
-    for link in root.iter("link"):
-        for child in list(link):
-            if child.tag in ("visual", "collision"):
-                link.remove(child)
-    for joint in root.iter("joint"):  # Drake warns on each (unsupported); not a kinematic field
-        for child in list(joint):
-            if child.tag == "safety_controller":
-                joint.remove(child)
     plant = MultibodyPlant(0.0)
-    Parser(plant).AddModelsFromString(ET.tostring(root, encoding="unicode"), "urdf")
+    Parser(plant).AddModelsFromString(bare_urdf(urdf), "urdf")
     plant.Finalize()
     ctx = plant.CreateDefaultContext()
     n = plant.num_positions()
