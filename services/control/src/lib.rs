@@ -18,7 +18,6 @@
 //! tick's active set, slacks eliminated, line tubes as inscribed polygons) or by Clarabel with a
 //! structure fixed at the first tick (`[solver] backend`, [`Backend`]).
 
-mod active_set;
 mod controller;
 pub mod geometry;
 pub mod ppca;

@@ -1,5 +1,5 @@
 //! The per-tick QP, with a structure fixed at construction, and its two backends
-//! (`[solver] backend`): the dense dual active-set solver of `active_set.rs` (the default; warm
+//! (`[solver] backend`): the dense dual active-set solver of `apprentice-qp` (the default; warm
 //! started from the last tick's active set, the slacks eliminated exactly, each line tube's cone
 //! as an inscribed polygon, see [`Qp::solve_dense`]) and Clarabel (below).
 //!
@@ -31,8 +31,8 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 use nalgebra::DMatrix;
 
-use crate::active_set::ActiveSet;
 use crate::task::Backend;
+use apprentice_qp::ActiveSet;
 
 /// A dense snapshot of one tick's QP (for the benchmark's peers and for replay).
 #[derive(Debug, Clone, PartialEq)]
@@ -459,7 +459,7 @@ impl Qp {
         let b = &self.b;
         let nf = dn.dirs.len();
         let apothem = dn.apothem;
-        let fail = |f: crate::active_set::Failure| SolveFailure {
+        let fail = |f: apprentice_qp::Failure| SolveFailure {
             status: f.status().into(),
         };
         let slack = dn
@@ -683,17 +683,17 @@ mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used)]
     use super::*;
 
-    use crate::active_set::tests::Rng;
+    use apprentice_qp::TestRng as Rng;
 
     fn snapshot(rng: &mut Rng, n: usize, neq: usize, nin: usize) -> QpSnapshot {
-        let row = |rng: &mut Rng| (0..n).map(|_| rng.next()).collect::<Vec<f64>>();
+        let row = |rng: &mut Rng| (0..n).map(|_| rng.next_f64()).collect::<Vec<f64>>();
         // Feasible: every row holds at x_f (the inequalities with a margin in [0, 0.3]), and
         // the optimum is not 0 (the right-hand sides are away from it).
-        let xf: Vec<f64> = (0..n).map(|_| 2.0 * rng.next()).collect();
+        let xf: Vec<f64> = (0..n).map(|_| 2.0 * rng.next_f64()).collect();
         let dot = |a: &[f64]| a.iter().zip(&xf).map(|(x, y)| x * y).sum::<f64>();
         let mut s = QpSnapshot {
             n,
-            p_diag: (0..n).map(|_| 0.01 + rng.next().abs()).collect(),
+            p_diag: (0..n).map(|_| 0.01 + rng.next_f64().abs()).collect(),
             a_eq: Vec::new(),
             b_eq: Vec::new(),
             g: Vec::new(),
@@ -708,7 +708,7 @@ mod tests {
         }
         for _ in 0..nin {
             let r = row(rng);
-            s.h.push(dot(&r) + 0.3 * rng.next().abs());
+            s.h.push(dot(&r) + 0.3 * rng.next_f64().abs());
             s.g.extend(r);
         }
         s

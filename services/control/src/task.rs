@@ -144,7 +144,7 @@ pub struct PostureConfig {
 #[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum Backend {
-    /// The dense dual active-set solver (Goldfarb-Idnani, `active_set.rs`); line tubes as an
+    /// The dense dual active-set solver (Goldfarb-Idnani, `apprentice-qp`); line tubes as an
     /// inscribed polygon of `tube_facets` sides.
     #[default]
     ActiveSet,

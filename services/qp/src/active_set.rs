@@ -514,20 +514,10 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 }
 
 #[cfg(test)]
-pub(crate) mod tests {
+mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used)]
     use super::*;
-
-    /// A small deterministic generator (xorshift) for the random problems (also qp.rs's tests).
-    pub(crate) struct Rng(pub(crate) u64);
-    impl Rng {
-        pub(crate) fn next(&mut self) -> f64 {
-            self.0 ^= self.0 << 13;
-            self.0 ^= self.0 >> 7;
-            self.0 ^= self.0 << 17;
-            (self.0 >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        }
-    }
+    use crate::TestRng as Rng;
 
     /// Dense SPD P, random rows: the KKT conditions hold at the solution to rounding.
     #[test]
@@ -537,19 +527,19 @@ pub(crate) mod tests {
             let n = 3 + trial % 12;
             let meq = trial % 4;
             let m = meq + 2 * n;
-            let a = DMatrix::from_fn(n, n, |_, _| rng.next());
+            let a = DMatrix::from_fn(n, n, |_, _| rng.next_f64());
             let p = &a * a.transpose() + DMatrix::identity(n, n) * 0.1;
-            let q: Vec<f64> = (0..n).map(|_| rng.next()).collect();
-            let c: Vec<f64> = (0..m * n).map(|_| rng.next()).collect();
+            let q: Vec<f64> = (0..n).map(|_| rng.next_f64()).collect();
+            let c: Vec<f64> = (0..m * n).map(|_| rng.next_f64()).collect();
             // Feasible by construction: every row holds at a random x_f (inequalities with margin).
-            let xf: Vec<f64> = (0..n).map(|_| rng.next()).collect();
+            let xf: Vec<f64> = (0..n).map(|_| rng.next_f64()).collect();
             let b: Vec<f64> = (0..m)
                 .map(|i| {
                     let v = dot(&c[i * n..(i + 1) * n], &xf);
                     if i < meq {
                         v
                     } else {
-                        v - 0.5 * rng.next().abs()
+                        v - 0.5 * rng.next_f64().abs()
                     }
                 })
                 .collect();
