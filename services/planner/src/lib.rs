@@ -1,6 +1,7 @@
 //! `apprentice-planner`: C-LEARN's trajectory optimisation (Pérez-D'Arpino & Shah, eq. 1) under the
 //! learned geometric constraints, solved by a trust-region SQP with l1 penalties (TrajOpt-style)
-//! whose convex subproblems (QPs with second-order cones) are solved by Clarabel.
+//! whose convex subproblems (QPs with second-order cones) are solved by a dense active-set
+//! method (small ones, cones by cutting planes) or Clarabel ([`SubproblemSolver`]).
 //!
 //! - `PlanRequest` (the contract's, JSON): start configuration, the effector requests exactly as
 //!   `apprentice_contract::TaskModel::plan_requests` produces them, knots, limits, balance, options.
@@ -15,7 +16,7 @@
 //! [`PlanError`], names resolved against the robot), `layout` (knots x coordinates, free goal
 //! angles θ, slacks), `cost` (eq. 1) and `attraction` (goal attraction, Gauss-Newton rows),
 //! `problem` (the terms assembled and evaluated through the trait), `sqp` (the trust-region loop)
-//! and `qp` (one Clarabel subproblem).
+//! and `qp` (one subproblem, active-set or Clarabel).
 //!
 //! Time and randomness are inputs: [`plan`] takes a [`Stopwatch`] and the request carries the
 //! seed; the same request and seed give the same plan unless the time budget runs out.
@@ -35,7 +36,8 @@ pub mod service;
 mod sqp;
 mod validate;
 
-pub use sqp::plan;
+pub use qp::{SubproblemSolver, DENSE_MAX_COLUMNS};
+pub use sqp::{plan, plan_with};
 
 /// Residuals at or below this (metres, radians) count as satisfied in the report.
 pub const REPORT_TOLERANCE: f64 = 1e-6;

@@ -12,7 +12,7 @@ use apprentice_robot::Robot;
 use crate::cost::{add_hessian, CostRow};
 use crate::layout::Piece;
 use crate::problem::{Evaluation, Problem, Workspace};
-use crate::qp::{self, QpData};
+use crate::qp::{self, QpData, SubproblemSolver};
 use crate::{PlanError, Stopwatch};
 use apprentice_contract::{Plan, PlanRequest, Report, SqpIteration, Status};
 
@@ -49,15 +49,27 @@ struct Counters {
     history: Vec<SqpIteration>,
 }
 
+/// What every start of one plan shares.
+struct Run<'a> {
+    prob: &'a Problem<'a>,
+    req: &'a PlanRequest,
+    clock: &'a dyn Stopwatch,
+    solver: SubproblemSolver,
+}
+
 fn run_start(
-    prob: &Problem,
-    req: &PlanRequest,
+    run: &Run,
     x0: Vec<f64>,
     start_no: usize,
     ws: &mut Workspace,
-    clock: &dyn Stopwatch,
     ctr: &mut Counters,
 ) -> Result<StartResult, PlanError> {
+    let Run {
+        prob,
+        req,
+        clock,
+        solver,
+    } = *run;
     let o = &req.options;
     let hess0 = prob.cost.hessian();
     let mut x = x0;
@@ -69,6 +81,7 @@ fn run_start(
     let mut mu = o.penalty;
     let mut delta = o.trust_radius;
     let qp_budget = ctr.qp_solves + o.max_qp_solves;
+    let mut memory = qp::Memory::default();
     let finish = |x: Vec<f64>, pieces: &[Piece], nl: &[CostRow], status: Status| StartResult {
         violation: max_violation(pieces),
         cost: prob.cost.value(&x, nl),
@@ -97,16 +110,20 @@ fn run_start(
                     return Ok(finish(x, &pieces, &nl, Status::IterationLimit));
                 }
                 ctr.qp_solves += 1;
-                let step = qp::solve(&QpData {
-                    problem: prob,
-                    hessian: hess,
-                    x: &x,
-                    grad: &grad,
-                    pieces: &pieces,
-                    trust_radius: delta,
-                    penalty: mu,
-                    time_limit_s: o.time_budget_s - clock.elapsed_s(),
-                });
+                let step = qp::solve(
+                    &QpData {
+                        problem: prob,
+                        hessian: hess,
+                        x: &x,
+                        grad: &grad,
+                        pieces: &pieces,
+                        trust_radius: delta,
+                        penalty: mu,
+                        time_limit_s: o.time_budget_s - clock.elapsed_s(),
+                        solver,
+                    },
+                    &mut memory,
+                );
                 let Some(dx) = step else {
                     delta *= SHRINK;
                     if delta < MIN_TRUST {
@@ -239,8 +256,18 @@ fn seed(prob: &Problem, i: usize, rng: &mut ChaCha8Rng) -> Vec<f64> {
 /// Solves one request on `robot`. `Err` only when the request is malformed; every solver outcome
 /// is a [`Status`] with the report.
 pub fn plan(robot: &Robot, req: &PlanRequest, clock: &dyn Stopwatch) -> Result<Plan, PlanError> {
+    plan_with(robot, req, clock, SubproblemSolver::Auto)
+}
+
+/// [`plan`] with the subproblems solved by `solver` (the bench compares them).
+pub fn plan_with(
+    robot: &Robot,
+    req: &PlanRequest,
+    clock: &dyn Stopwatch,
+    solver: SubproblemSolver,
+) -> Result<Plan, PlanError> {
     let margin = req.options.joint_limit_margin;
-    let first = plan_once(robot, req, clock)?;
+    let first = plan_once(robot, req, clock, solver)?;
     // Out of reach by the bound: the joint limits play no part in it.
     let certified = first.report.starts == 0;
     if margin == 0.0 || first.status.is_solved() || certified {
@@ -250,7 +277,7 @@ pub fn plan(robot: &Robot, req: &PlanRequest, clock: &dyn Stopwatch) -> Result<P
     // with the elbow bent to 2.05 of its 2.09 rad).
     let mut bare = req.clone();
     bare.options.joint_limit_margin = 0.0;
-    let second = plan_once(robot, &bare, clock)?;
+    let second = plan_once(robot, &bare, clock, solver)?;
     log::debug!(
         "not solved {margin} rad inside the joint limits; without the margin: {}",
         if second.status.is_solved() {
@@ -299,7 +326,12 @@ fn unreachable(
 }
 
 /// [`plan`] with the request's joint-limit margin as it is.
-fn plan_once(robot: &Robot, req: &PlanRequest, clock: &dyn Stopwatch) -> Result<Plan, PlanError> {
+fn plan_once(
+    robot: &Robot,
+    req: &PlanRequest,
+    clock: &dyn Stopwatch,
+    solver: SubproblemSolver,
+) -> Result<Plan, PlanError> {
     let prob = Problem::new(robot, req)?;
     let mut ws = Workspace::new(robot);
     if !prob.unreachable.is_empty() {
@@ -312,6 +344,12 @@ fn plan_once(robot: &Robot, req: &PlanRequest, clock: &dyn Stopwatch) -> Result<
         history: Vec::new(),
     };
     let mut best: Option<StartResult> = None;
+    let run = Run {
+        prob: &prob,
+        req,
+        clock,
+        solver,
+    };
     let starts = req.options.max_starts.max(1);
     let mut used = 0;
     for i in 0..starts {
@@ -320,7 +358,7 @@ fn plan_once(robot: &Robot, req: &PlanRequest, clock: &dyn Stopwatch) -> Result<
         }
         used += 1;
         let x0 = seed(&prob, i, &mut rng);
-        let r = run_start(&prob, req, x0, i, &mut ws, clock, &mut ctr)?;
+        let r = run_start(&run, x0, i, &mut ws, &mut ctr)?;
         let better = match &best {
             None => true,
             Some(b) => {

@@ -113,9 +113,10 @@ fn plans_and_error_replies_over_memq() {
     assert_eq!(stats.errors.load(std::sync::atomic::Ordering::Relaxed), 3);
 }
 
-/// A request that keeps one worker busy for a while: two axis locks 90° apart (infeasible, 40
-/// starts, every penalty raise tried; an out-of-reach target would not do, the reach bound
-/// answers it before any start).
+/// A request that keeps one worker busy for its whole time budget (1 s): two axis locks 90°
+/// apart (infeasible: every start runs every penalty raise, and there are more starts than the
+/// budget allows, so how long it takes does not depend on the solver's speed; an out-of-reach
+/// target would not do, the reach bound answers it before any start).
 fn blocker() -> String {
     use apprentice_contract::constraints::{AxisLock, AxisRelation, Constraint};
     let lock = |axis: [f64; 3]| {
@@ -128,9 +129,8 @@ fn blocker() -> String {
     };
     let mut req = support::request("pose_targets", 9);
     req.effectors[0].constraints = vec![lock([0.0, 0.0, -1.0]), lock([1.0, 0.0, 0.0])];
-    // many starts, each infeasible: hundreds of milliseconds at least, capped by the budget
-    req.options.max_starts = 40;
-    req.options.time_budget_s = 3.0;
+    req.options.max_starts = 1_000_000;
+    req.options.time_budget_s = 1.0;
     serde_json::to_string(&req).unwrap()
 }
 

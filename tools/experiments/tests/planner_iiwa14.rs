@@ -5,7 +5,7 @@
 use apprentice_contract::{Plan, PlanRequest};
 use apprentice_experiments::problem_sets;
 use apprentice_experiments::problem_sets::seeded_rng;
-use apprentice_planner::{plan, NoClock, REPORT_TOLERANCE};
+use apprentice_planner::{plan, plan_with, NoClock, SubproblemSolver, REPORT_TOLERANCE};
 use apprentice_robot::Robot;
 
 fn solve_all(robot: &Robot, reqs: &[PlanRequest]) -> Vec<Plan> {
@@ -43,6 +43,50 @@ fn thirty_position_and_two_axis_targets_solve() {
     let r = Robot::load("iiwa14").unwrap();
     let reqs = problem_sets::axis_targets(&r, 30, &mut seeded_rng(2)).unwrap();
     check("axis", &solve_all(&r, &reqs));
+}
+
+/// The dense active-set subproblems (the default for two-knot IK: cones by Newton rounds) and
+/// Clarabel's (second-order cones by an interior-point method) lead the SQP to the same plans:
+/// on 10 pose and 10 axis targets both solve everything, in about as many SQP iterations, with
+/// costs within 1e-5 (relative) and final configurations within 2e-3 rad of each other: the
+/// SQP stops when a step promises less than 1e-6 of the merit, so two exact subproblem
+/// solvers part at that level (measured 2.1e-6 and 8.7e-4 rad).
+#[test]
+fn active_set_and_clarabel_subproblems_give_the_same_ik_plans() {
+    let r = Robot::load("iiwa14").unwrap();
+    let mut reqs = problem_sets::pose_targets(&r, 10, &mut seeded_rng(11)).unwrap();
+    reqs.extend(problem_sets::axis_targets(&r, 10, &mut seeded_rng(12)).unwrap());
+    let (mut qps_a, mut qps_c, mut worst_q, mut worst_cost) = (0, 0, 0.0f64, 0.0f64);
+    for (i, req) in reqs.iter().enumerate() {
+        let a = plan_with(&r, req, &NoClock, SubproblemSolver::ActiveSet).unwrap();
+        let c = plan_with(&r, req, &NoClock, SubproblemSolver::Clarabel).unwrap();
+        assert!(
+            a.status.is_solved() && c.status.is_solved(),
+            "{i}: {:?} / {:?}",
+            a.status,
+            c.status
+        );
+        for res in &a.report.residuals {
+            assert!(res.satisfied, "{i}: {res:?}");
+        }
+        qps_a += a.report.qp_solves;
+        qps_c += c.report.qp_solves;
+        worst_cost = worst_cost.max((a.report.cost - c.report.cost).abs() / c.report.cost.max(1.0));
+        let (qa, qc) = (a.q.last().unwrap(), c.q.last().unwrap());
+        for (x, y) in qa.iter().zip(qc) {
+            worst_q = worst_q.max((x - y).abs());
+        }
+    }
+    eprintln!("QPs {qps_a} / {qps_c}, cost {worst_cost:.2e}, q {worst_q:.2e}");
+    assert!(worst_cost < 1e-5, "costs differ by {worst_cost:e}");
+    assert!(
+        worst_q < 2e-3,
+        "final configurations differ by {worst_q:e} rad"
+    );
+    assert!(
+        qps_a as f64 <= 1.2 * qps_c as f64,
+        "active set {qps_a} QPs, Clarabel {qps_c}"
+    );
 }
 
 #[test]

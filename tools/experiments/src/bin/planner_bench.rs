@@ -4,7 +4,9 @@
 //! count and max violation per set, with ratios. `--repeat N` (default 1) solves every problem N
 //! times on both sides and takes each problem's fastest (a shared machine's load only ever adds
 //! time; the plans are deterministic). `--sets a,b` runs only the named sets (on both sides:
-//! only they are written to problems.json). `--ours-only` skips Drake; `--detail` prints
+//! only they are written to problems.json). `--ours-only` skips Drake; `--no-clarabel-peer` skips the second solve of our side with
+//! Clarabel for every subproblem (by default printed in a second table, the same run's peer of
+//! the dense active-set subproblems); `--detail` prints
 //! each problem's time, status, starts, QP solves, penalty raises and cost to stderr. The set
 //! `unreachable` has only infeasible targets: there "solved" counts the problems correctly
 //! reported infeasible (ours: `Infeasible`; Drake: the solver reports no success). The atlas
@@ -23,7 +25,7 @@
 
 use apprentice_contract::{PlanRequest, Status};
 use apprentice_experiments::problem_sets::{self, seeded_rng};
-use apprentice_planner::plan;
+use apprentice_planner::{plan, plan_with, SubproblemSolver, DENSE_MAX_COLUMNS};
 use apprentice_robot::Robot;
 use std::time::Instant;
 
@@ -32,6 +34,70 @@ type Knots = Vec<Vec<f64>>;
 
 /// A problem set's generator (its seed and count inside).
 type MakeSet = fn(&Robot) -> Vec<PlanRequest>;
+
+/// One set's figures on our side: name, median and p90 ms, solved, problems, max violation.
+type Row = (String, f64, f64, usize, usize, f64);
+
+/// Per set with the collision term: its name and each problem's solved plan's knots.
+type SetKnots = (String, Vec<Option<Knots>>);
+
+/// Solves every set on our side with `solver` for the subproblems: the rows, and per set with
+/// the collision term the solved plans' knots (for the dense check).
+fn solve_ours(
+    sets: &[(&str, &Robot, Vec<PlanRequest>)],
+    repeat: usize,
+    detail: bool,
+    solver: SubproblemSolver,
+) -> (Vec<Row>, Vec<SetKnots>) {
+    let mut ours = Vec::new();
+    let mut our_knots = Vec::new();
+    for (name, robot, probs) in sets {
+        let mut knots = Vec::new();
+        let _ = plan_with(robot, &probs[0], &Instant::now(), solver);
+        let (mut times, mut ok, mut viol) = (Vec::new(), 0, 0.0f64);
+        let infeasible_set = *name == "unreachable";
+        for (i, p) in probs.iter().enumerate() {
+            let mut ms = f64::INFINITY;
+            let mut r = None;
+            for _ in 0..repeat.max(1) {
+                let t0 = Instant::now();
+                r = Some(plan_with(robot, p, &t0, solver).unwrap());
+                ms = ms.min(t0.elapsed().as_secs_f64() * 1e3);
+            }
+            let r = r.unwrap();
+            times.push(ms);
+            knots.push(r.status.is_solved().then(|| r.q.clone()));
+            if detail {
+                eprintln!(
+                    "{name} {i:2}: {ms:8.2} ms status {} starts {} QPs {} raises {} cost {:.6}",
+                    r.status.code(),
+                    r.report.starts,
+                    r.report.qp_solves,
+                    r.report.penalty_raises,
+                    r.report.cost
+                );
+            }
+            if infeasible_set {
+                if matches!(r.status, Status::Infeasible { .. }) {
+                    ok += 1;
+                }
+                continue;
+            }
+            if r.status.is_solved() {
+                ok += 1;
+            }
+            viol = viol
+                .max(r.report.max_position_m)
+                .max(r.report.max_rotation_rad);
+        }
+        let (med, p90) = stats(times);
+        ours.push((name.to_string(), med, p90, ok, probs.len(), viol));
+        if probs.iter().any(|p| p.collision.is_some()) {
+            our_knots.push((name.to_string(), knots));
+        }
+    }
+    (ours, our_knots)
+}
 
 fn stats(mut t: Vec<f64>) -> (f64, f64) {
     t.sort_by(f64::total_cmp);
@@ -43,6 +109,8 @@ fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let flag = |f: &str| args.iter().any(|a| a == f);
     let (ours_only, detail) = (flag("--ours-only"), flag("--detail"));
+    // Skips the second solve of our side with Clarabel subproblems.
+    let ours_only_auto = flag("--no-clarabel-peer");
     let repeat: usize = args
         .iter()
         .position(|a| a == "--repeat")
@@ -125,55 +193,15 @@ fn main() {
     });
     let path = format!("{out}/problems.json");
     std::fs::write(&path, serde_json::to_string(&json).unwrap()).unwrap();
-    // Ours: one warm-up solve per set, then each problem once.
-    let mut ours = Vec::new();
-    // Per set with the collision term: ours' solved plans' knots, for the dense check.
-    let mut our_knots: Vec<(String, Vec<Option<Knots>>)> = Vec::new();
-    for (name, robot, probs) in &sets {
-        let mut knots = Vec::new();
-        let _ = plan(robot, &probs[0], &Instant::now());
-        let (mut times, mut ok, mut viol) = (Vec::new(), 0, 0.0f64);
-        let infeasible_set = *name == "unreachable";
-        for (i, p) in probs.iter().enumerate() {
-            let mut ms = f64::INFINITY;
-            let mut r = None;
-            for _ in 0..repeat.max(1) {
-                let t0 = Instant::now();
-                r = Some(plan(robot, p, &t0).unwrap());
-                ms = ms.min(t0.elapsed().as_secs_f64() * 1e3);
-            }
-            let r = r.unwrap();
-            times.push(ms);
-            knots.push(r.status.is_solved().then(|| r.q.clone()));
-            if detail {
-                eprintln!(
-                    "{name} {i:2}: {ms:8.2} ms status {} starts {} QPs {} raises {} cost {:.6}",
-                    r.status.code(),
-                    r.report.starts,
-                    r.report.qp_solves,
-                    r.report.penalty_raises,
-                    r.report.cost
-                );
-            }
-            if infeasible_set {
-                if matches!(r.status, Status::Infeasible { .. }) {
-                    ok += 1;
-                }
-                continue;
-            }
-            if r.status.is_solved() {
-                ok += 1;
-            }
-            viol = viol
-                .max(r.report.max_position_m)
-                .max(r.report.max_rotation_rad);
-        }
-        let (med, p90) = stats(times);
-        ours.push((name.to_string(), med, p90, ok, probs.len(), viol));
-        if probs.iter().any(|p| p.collision.is_some()) {
-            our_knots.push((name.to_string(), knots));
-        }
-    }
+    // Ours: per set, one warm-up solve, then each problem `repeat` times; with the default
+    // subproblem solver, then with Clarabel for every subproblem (the same run's peer of the
+    // active-set subproblems).
+    let (ours, our_knots) = solve_ours(&sets, repeat, detail, SubproblemSolver::Auto);
+    let (clarabel, _) = if ours_only_auto {
+        (Vec::new(), Vec::new())
+    } else {
+        solve_ours(&sets, repeat, false, SubproblemSolver::Clarabel)
+    };
     let py = std::path::Path::new(".venv/bin/python");
     let drake: serde_json::Value = if ours_only {
         serde_json::Value::Null
@@ -209,6 +237,20 @@ fn main() {
                 dp / p90
             );
         }
+    }
+    if !clarabel.is_empty() {
+        println!();
+        println!("Our subproblems: the default (dense active set up to {DENSE_MAX_COLUMNS} columns, else Clarabel) against Clarabel for every subproblem, same run:");
+        println!("| set | default median ms | default p90 ms | default solved | Clarabel median ms | Clarabel p90 ms | Clarabel solved | Clarabel max viol | Clarabel/default median | Clarabel/default p90 |");
+        println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+        for ((name, med, p90, ok, n, _), (_, cm, cp, cok, _, cv)) in ours.iter().zip(&clarabel) {
+            println!(
+                "| {name} | {med:.2} | {p90:.2} | {ok}/{n} | {cm:.2} | {cp:.2} | {cok}/{n} | {cv:.1e} | {:.2} | {:.2} |",
+                cm / med,
+                cp / p90
+            );
+        }
+        println!();
     }
     for (name, knots) in &our_knots {
         let (robot, probs) = sets
