@@ -17,7 +17,8 @@
 //!   outer box `|w_i| <= tol + s` and the plane tangent at the origin's `v/‖v‖`, then rounds
 //!   of: solve; move each cone's plane to the tangent at the answer's `w/‖w‖` and put the cone's
 //!   curvature `ν Jᵀ(I - d dᵀ)J/‖w‖` (`ν` its multiplier), centred at the answer, into the
-//!   objective; until every cone's `w` is inside its ball to [`CUT_TOL`]. Each round is warm
+//!   objective; until every cone's `w` is inside its ball to [`CUT_TOL`] (a thousandth of the
+//!   iterate's worst violation while that is larger, at most 1e-5). Each round is warm
 //!   started from the last one's active set. The first round takes the curvature with the
 //!   multiplier of the previous SQP iteration's subproblem ([`Memory`]). Kept planes (Kelley's
 //!   cutting planes) gained a constant factor per round: 30-37 rounds on a pose IK against 2-7.
@@ -321,7 +322,12 @@ fn solve_dense(d: &QpData, rows: &[Row], mem: &mut Memory) -> Option<Vec<f64>> {
         }
         b.push(-rhs);
     }
-    let (z, _) = cone_qp(p, q, c, b, &cones, mem)?;
+    // Far from feasible the subproblem's step is one of many and need not be exact: the cones
+    // to a thousandth of the current worst violation, down to CUT_TOL (the ratio test uses
+    // the exact model either way; 14-15 % fewer instructions on the IK sets, the same plans).
+    let worst = d.pieces.iter().map(Piece::violation).fold(0.0, f64::max);
+    let cut_tol = (1e-3 * worst).clamp(CUT_TOL, 1e-5);
+    let (z, _) = cone_qp(p, q, c, b, &cones, mem, cut_tol)?;
     Some(z[..nv].to_vec())
 }
 
@@ -342,6 +348,7 @@ fn cone_qp(
     mut b: Vec<f64>,
     cones: &[DenseCone],
     mem: &mut Memory,
+    cut_tol: f64,
 ) -> Option<(Vec<f64>, ConeQpStats)> {
     let ncol = q.len();
     // The cone of each row (None: a linear row), and each cone's moving plane: the row that
@@ -405,7 +412,7 @@ fn cone_qp(
             }
             // Every cone moves its plane and gives its curvature, the satisfied ones too (left
             // out, a satisfied cone's answer moves off its ball in the next round).
-            added |= nrm - cone.tol - z[cone.slack] > CUT_TOL;
+            added |= nrm - cone.tol - z[cone.slack] > cut_tol;
             let dir: Vec<f64> = w.iter().map(|x| x / nrm).collect();
             if slot[ci] == usize::MAX {
                 slot[ci] = b.len();
@@ -509,7 +516,7 @@ mod tests {
                 v: &v,
                 rows: &rows,
             };
-            let (z, st) = cone_qp(p, q, c, b, &[cone], &mut Memory::default()).unwrap();
+            let (z, st) = cone_qp(p, q, c, b, &[cone], &mut Memory::default(), CUT_TOL).unwrap();
             // The exact answer x* = -v + r (a + v)/‖a + v‖: the answer is inside the ball to
             // CUT_TOL and its objective ½‖x‖² - aᵀx within 1e-9 of x*'s (Newton's last step
             // leaves an error along the sphere of the order of the root of the radial one).
