@@ -9,63 +9,17 @@ use apprentice_contract::collision::{
 use apprentice_contract::constraints::Constraint;
 use apprentice_contract::{Plan, PlanRequest, Pose, Status};
 use apprentice_planner::{plan, NoClock};
+use apprentice_robot::clearance::motion_clearance;
 use apprentice_robot::collision::Primitive;
 use apprentice_robot::nalgebra::{UnitQuaternion, Vector3};
 use apprentice_robot::{Pose as RPose, Robot};
 
 mod support;
 
-fn shape(s: &CollisionShape) -> Primitive {
-    match *s {
-        CollisionShape::Box { size } => Primitive::Box { size },
-        CollisionShape::Cylinder { radius, length } => Primitive::Cylinder { radius, length },
-        CollisionShape::Capsule { radius, length } => Primitive::Capsule { radius, length },
-        CollisionShape::Sphere { radius } => Primitive::Sphere { radius },
-    }
-}
-
-/// The smallest distance of any link to any world object along the plan, and the pair.
+/// The smallest distance of any link to any world object along the plan (200 configurations per
+/// segment, the robot crate's independent check), and the pair.
 fn clearance(robot: &Robot, q: &[Vec<f64>], objects: &[CollisionObject]) -> (f64, String) {
-    let m = &robot.model;
-    let mut st = m.new_state();
-    let mut best = (f64::INFINITY, String::new());
-    let mut check = |qq: &[f64]| {
-        m.forward_kinematics(qq, &mut st).unwrap();
-        for o in objects {
-            let (s, fix) = shape(&o.shape).parry_shape();
-            let iso = o.pose.iso();
-            let pose = RPose {
-                rotation: iso.rotation.to_rotation_matrix().into_inner(),
-                translation: iso.translation.vector,
-            }
-            .compose(&fix);
-            for &l in robot.collision.links() {
-                if let Some(p) = robot
-                    .collision
-                    .link_shape_proximity(&st, l, &s, &pose, 2.0, 1.0)
-                {
-                    if p.distance < best.0 {
-                        best = (
-                            p.distance,
-                            format!("{} / {}", m.frame(l).unwrap().name, o.name),
-                        );
-                    }
-                }
-            }
-        }
-    };
-    for w in q.windows(2) {
-        for i in 0..=200 {
-            let s = i as f64 / 200.0;
-            let qq: Vec<f64> = w[0]
-                .iter()
-                .zip(&w[1])
-                .map(|(a, b)| a + s * (b - a))
-                .collect();
-            check(&qq);
-        }
-    }
-    best
+    motion_clearance(robot, q, objects, false, 200).unwrap()
 }
 
 fn boxed(

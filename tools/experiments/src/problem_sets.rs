@@ -18,9 +18,10 @@ use apprentice_contract::constraints::{
 };
 use apprentice_contract::request::{EffectorRequest, LineRequest};
 use apprentice_contract::Pose;
-use apprentice_robot::collision::Primitive;
+use apprentice_robot::clearance::clearance_at;
+pub use apprentice_robot::clearance::motion_clearance;
 use apprentice_robot::nalgebra::{UnitQuaternion, Vector3};
-use apprentice_robot::{FrameId, KinematicState, Pose as RPose, Robot};
+use apprentice_robot::{FrameId, Robot};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
@@ -356,91 +357,6 @@ const OBSTACLE_CLEAR_M: f64 = 0.03;
 /// The collision margin the obstacle set asks for (m).
 pub const OBSTACLE_MARGIN_M: f64 = 0.01;
 
-fn shape_of(p: &Primitive) -> CollisionShape {
-    match *p {
-        Primitive::Box { size } => CollisionShape::Box { size },
-        Primitive::Cylinder { radius, length } => CollisionShape::Cylinder { radius, length },
-        Primitive::Capsule { radius, length } => CollisionShape::Capsule { radius, length },
-        Primitive::Sphere { radius } => CollisionShape::Sphere { radius },
-    }
-}
-
-/// The smallest signed distance at configuration `q` between any robot link and any world object
-/// of `objects`, and (with `self_pairs`) between the robot's checked pairs, with the pair's names
-/// (distances beyond 1 m are not looked for).
-pub fn clearance_at(
-    robot: &Robot,
-    st: &mut KinematicState,
-    q: &[f64],
-    objects: &[CollisionObject],
-    self_pairs: bool,
-) -> Result<(f64, String), PlanError> {
-    let m = &robot.model;
-    m.forward_kinematics(q, st)?;
-    let name = |f: FrameId| m.frame(f).map_or("?", |f| f.name.as_str()).to_string();
-    let mut best = (f64::INFINITY, String::new());
-    for o in objects.iter().filter(|o| o.attached_to.is_none()) {
-        let prim = apprentice_planner::constraints::collision::primitive(&o.shape);
-        let (s, fix) = prim.parry_shape();
-        let iso = o.pose.iso();
-        let pose = RPose {
-            rotation: iso.rotation.to_rotation_matrix().into_inner(),
-            translation: iso.translation.vector,
-        }
-        .compose(&fix);
-        for &l in robot.collision.links() {
-            if let Some(p) =
-                robot
-                    .collision
-                    .link_shape_proximity(st, l, &s, &pose, prim.bounding_radius(), 1.0)
-            {
-                if p.distance < best.0 {
-                    best = (p.distance, format!("{} / {}", name(l), o.name));
-                }
-            }
-        }
-    }
-    if self_pairs {
-        for (a, b) in robot.collision.checked_pairs() {
-            if let Some(p) = robot.collision.link_proximity(st, a, b, 1.0) {
-                if p.distance < best.0 {
-                    best = (p.distance, format!("{} / {}", name(a), name(b)));
-                }
-            }
-        }
-    }
-    Ok(best)
-}
-
-/// The smallest clearance along the motion through the knots `q`, each segment interpolated
-/// linearly in joint space at `per_segment` steps: the plan's own check, independent of the
-/// planner that made it (whose between-knot checks may differ, or be absent).
-pub fn motion_clearance(
-    robot: &Robot,
-    q: &[Vec<f64>],
-    objects: &[CollisionObject],
-    self_pairs: bool,
-    per_segment: usize,
-) -> Result<(f64, String), PlanError> {
-    let mut st = robot.model.new_state();
-    let mut best = (f64::INFINITY, String::new());
-    for (k, w) in q.windows(2).enumerate() {
-        for i in usize::from(k > 0)..=per_segment {
-            let s = i as f64 / per_segment as f64;
-            let qq: Vec<f64> = w[0]
-                .iter()
-                .zip(&w[1])
-                .map(|(a, b)| a + s * (b - a))
-                .collect();
-            let c = clearance_at(robot, &mut st, &qq, objects, self_pairs)?;
-            if c.0 < best.0 {
-                best = c;
-            }
-        }
-    }
-    Ok(best)
-}
-
 /// Pose reaches of the iiwa14 flange past a box: 8 knots from the nominal posture to a full pose
 /// target (the sets' tolerances) with a [`OBSTACLE_EDGE_M`] cube centred where the planner's own
 /// plan without the term puts the flange at knot 4 (or 3, 5, 2, 6: the first where the start and
@@ -515,7 +431,7 @@ pub fn collision_geometry_json(robot: &Robot) -> serde_json::Value {
         .map(|s| {
             serde_json::json!({
                 "link": name(s.frame),
-                "shape": shape_of(&s.primitive),
+                "shape": CollisionShape::from(&s.primitive),
                 "origin": Pose::from_iso(&s.origin.to_isometry()),
             })
         })

@@ -114,16 +114,6 @@ fn invalid(field: String, reason: impl Into<String>) -> PlanError {
     }
 }
 
-/// The robot crate's primitive for a request's shape (the same solid).
-pub fn primitive(s: &CollisionShape) -> Primitive {
-    match *s {
-        CollisionShape::Box { size } => Primitive::Box { size },
-        CollisionShape::Cylinder { radius, length } => Primitive::Cylinder { radius, length },
-        CollisionShape::Capsule { radius, length } => Primitive::Capsule { radius, length },
-        CollisionShape::Sphere { radius } => Primitive::Sphere { radius },
-    }
-}
-
 fn shape_ok(s: &CollisionShape) -> bool {
     let pos = |x: f64| x.is_finite() && x > 0.0;
     match *s {
@@ -189,7 +179,7 @@ impl CollisionTerm {
                 ),
                 None => None,
             };
-            let prim = primitive(&o.shape);
+            let prim = Primitive::from(&o.shape);
             let (shape, fix) = prim.parry_shape();
             let pose = pose.compose(&fix);
             objects.push(Object {
