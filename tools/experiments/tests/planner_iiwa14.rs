@@ -50,7 +50,7 @@ fn thirty_position_and_two_axis_targets_solve() {
 /// on 10 pose and 10 axis targets both solve everything, in about as many SQP iterations, with
 /// costs within 1e-5 (relative) and final configurations within 2e-3 rad of each other: the
 /// SQP stops when a step promises less than 1e-6 of the merit, so two exact subproblem
-/// solvers part at that level (measured 2.1e-6 and 8.7e-4 rad).
+/// solvers part at that level (measured 2.4e-6 and 1.05e-3 rad, 533 QPs against 586).
 #[test]
 fn active_set_and_clarabel_subproblems_give_the_same_ik_plans() {
     let r = Robot::load("iiwa14").unwrap();
@@ -87,6 +87,21 @@ fn active_set_and_clarabel_subproblems_give_the_same_ik_plans() {
         qps_a as f64 <= 1.2 * qps_c as f64,
         "active set {qps_a} QPs, Clarabel {qps_c}"
     );
+    // Forced onto larger subproblems (8 knots with velocity rows and the line's cones, beyond
+    // the default's 32 columns) the dense method solves them too, to the same costs.
+    let lines = problem_sets::line_segments(&r, 3, &mut seeded_rng(13)).unwrap();
+    for (i, req) in lines.iter().enumerate() {
+        let a = plan_with(&r, req, &NoClock, SubproblemSolver::ActiveSet).unwrap();
+        let c = plan_with(&r, req, &NoClock, SubproblemSolver::Clarabel).unwrap();
+        assert!(a.status.is_solved(), "line {i}: {:?}", a.status);
+        let rel = (a.report.cost - c.report.cost).abs() / c.report.cost.max(1.0);
+        assert!(
+            rel < 1e-5,
+            "line {i}: costs {} / {}",
+            a.report.cost,
+            c.report.cost
+        );
+    }
 }
 
 #[test]
