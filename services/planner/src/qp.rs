@@ -63,8 +63,8 @@ pub enum SubproblemSolver {
 pub const DENSE_MAX_COLUMNS: usize = 32;
 
 /// A cone's linearised `‖v + J dx‖` may exceed `tol + s` by this (metres or radians) in the
-/// dense method's answer (the planner's feasibility tolerance is 1e-7; 1e-11 cost a round more
-/// on the IK sets, the same plans).
+/// dense method's answer (the planner's feasibility tolerance is 1e-7; with 1e-11 the IK sets
+/// took about 6 rounds per subproblem against 3.9, the same plans).
 pub const CUT_TOL: f64 = 1e-9;
 
 /// Newton rounds per subproblem at most (the IK sets take 2-7).
