@@ -30,5 +30,5 @@ pub use apprentice_scene::{Scene, Task};
 pub use calibration::CalibrationModel;
 pub use contact::{ContactConfig, Push};
 pub use error::{CommandError, SimError};
-pub use sim::{CollisionEvent, Sim, SimConfig, Wrench, PENETRATION_TOLERANCE_M};
+pub use sim::{Clearance, CollisionEvent, Sim, SimConfig, Wrench, PENETRATION_TOLERANCE_M};
 pub use tracking::{TrackingField, TrackingModel};

@@ -33,7 +33,7 @@ mod place;
 mod pour;
 mod wrench;
 
-pub use collision::{CollisionEvent, PENETRATION_TOLERANCE_M};
+pub use collision::{Clearance, CollisionEvent, PENETRATION_TOLERANCE_M};
 pub use wrench::Wrench;
 
 use crate::calibration::{self, CalibrationModel};

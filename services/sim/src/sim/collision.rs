@@ -15,6 +15,7 @@
 //! a stand).
 
 use super::{pose_to_iso, Sim};
+use crate::error::SimError;
 use apprentice_lcmtypes::apprentice::sim_check_t;
 use apprentice_robot::collision::parry::shape::SharedShape;
 use apprentice_robot::collision::{proximity, Primitive};
@@ -41,6 +42,17 @@ struct Part {
     /// Parry shape in the object frame (the base frame for the table).
     object_from_shape: Isometry3<f64>,
     radius: f64,
+}
+
+/// A robot link's distance to its nearest scene solid ([`Sim::scene_clearances`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Clearance {
+    /// The link's frame name.
+    pub link: String,
+    /// The nearest solid (`table`, `container/wall+x`, `door/panel`, ...).
+    pub part: String,
+    /// Signed distance, m: the gap, negative when the two overlap (the penetration depth).
+    pub distance_m: f64,
 }
 
 /// The first collision since the reset and the deepest depth.
@@ -156,6 +168,59 @@ impl Sim {
     /// Turn the collision check on or off (off by default); the record starts empty.
     pub fn set_collision_check(&mut self, on: bool) {
         self.collision = on.then(|| Box::new(CollisionWatch::new(&self.robot, &self.scene)));
+    }
+
+    /// Every robot link with geometry and its nearest scene solid at the joint positions now
+    /// (the arm as it is, calibration error included), when nearer than `max_distance_m`; no
+    /// contact is exempt (the check's allowed contacts are not applied), sorted nearest first.
+    /// A measurement, e.g. of how far a standing robot's start posture clears the table; it
+    /// needs no collision check turned on.
+    pub fn scene_clearances(&self, max_distance_m: f64) -> Result<Vec<Clearance>, SimError> {
+        let model = self.true_model.as_ref().unwrap_or(&self.robot.model);
+        let mut fk = model.new_state();
+        model
+            .forward_kinematics(&self.q, &mut fk)
+            .map_err(|e| super::robot_err(&self.robot, e))?;
+        let cm = &self.robot.collision;
+        let parts = parts_of(&self.scene);
+        let world: Vec<Pose> = parts
+            .iter()
+            .map(|p| {
+                let base_from_object = p
+                    .object
+                    .map_or(Isometry3::identity(), |i| self.objects[i].pose);
+                iso_to_pose(&(base_from_object * p.object_from_shape))
+            })
+            .collect();
+        let frames = self.robot.model.frames();
+        let mut out: Vec<Clearance> = cm
+            .links()
+            .iter()
+            .filter_map(|&l| {
+                parts
+                    .iter()
+                    .zip(&world)
+                    .filter_map(|(part, pose)| {
+                        cm.link_shape_proximity(
+                            &fk,
+                            l,
+                            &part.shape,
+                            pose,
+                            part.radius,
+                            max_distance_m,
+                        )
+                        .map(|p| (part, p.distance))
+                    })
+                    .min_by(|a, b| a.1.total_cmp(&b.1))
+                    .map(|(part, d)| Clearance {
+                        link: frames[l.index()].name.clone(),
+                        part: part.name.clone(),
+                        distance_m: d,
+                    })
+            })
+            .collect();
+        out.sort_by(|a, b| a.distance_m.total_cmp(&b.distance_m));
+        Ok(out)
     }
 
     /// The first collision since the reset, when the check is on and one happened.
