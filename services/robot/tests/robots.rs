@@ -61,8 +61,23 @@ fn atlas_stands_on_its_soles_at_nominal() {
     assert_eq!(m.dofs()[0].name, "floating_base_x");
     assert_eq!(m.dofs()[5].name, "floating_base_yaw");
     let mut state = m.new_state();
-    for q in [&atlas.nominal, &atlas.pose("straight_legs").unwrap().q] {
+    // The nominal, the straight legs and the table scenes' start (`over_table`: arms raised).
+    for q in [
+        &atlas.nominal,
+        &atlas.pose("straight_legs").unwrap().q,
+        &atlas.pose("over_table").unwrap().q,
+    ] {
         m.forward_kinematics(q, &mut state).unwrap();
+        // No checked pair of links in contact (the nearest two pairs are 2.3 mm apart).
+        let close = atlas.collision.self_contacts(&state, 0.0);
+        assert!(
+            close.is_empty(),
+            "{:?}",
+            close
+                .iter()
+                .map(|(a, b, p)| (a, b, p.distance))
+                .collect::<Vec<_>>()
+        );
         let mut corners = Vec::new();
         for contact in &atlas.support_contacts {
             let pose = state.pose(contact.frame).unwrap();
