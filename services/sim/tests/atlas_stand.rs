@@ -66,7 +66,7 @@ fn the_table_scenes_stand_atlas_back_with_its_forearms_over_the_table() {
             let expect = if i == f[0] { p + 0.15 } else { *p };
             assert!((q - expect).abs() < 1e-12, "{scene}: coordinate {i}");
         }
-        // The arms: every arm link at least 150 mm from every solid (156 mm measured).
+        // The arms: every arm link at least 150 mm from every solid (156 mm in pick-drop).
         let arm = |l: &str| {
             ["clav", "scap", "uarm", "larm", "hand"]
                 .iter()
