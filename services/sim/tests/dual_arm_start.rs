@@ -19,7 +19,12 @@ fn nearest_left(sim: &Sim) -> Clearance {
 fn the_idle_left_hand_starts_clear_of_the_container_in_pick_drop() {
     let scene = apprentice_sim::scene::load("pick_drop").unwrap();
     assert_eq!(scene.start_pose["dual_arm"], "left_arm_raised");
-    let s = Sim::new(Robot::load("dual_arm").unwrap(), scene, SimConfig::default()).unwrap();
+    let s = Sim::new(
+        Robot::load("dual_arm").unwrap(),
+        scene,
+        SimConfig::default(),
+    )
+    .unwrap();
     let c = nearest_left(&s);
     assert!(
         c.link == "left_gripper_right_finger" && c.part == "container/wall+x",
@@ -41,7 +46,12 @@ fn at_the_nominal_posture_the_left_fingers_hang_over_the_container_wall() {
     // The regression this guards against.
     let mut scene = apprentice_sim::scene::load("pick_drop").unwrap();
     scene.start_pose.remove("dual_arm");
-    let s = Sim::new(Robot::load("dual_arm").unwrap(), scene, SimConfig::default()).unwrap();
+    let s = Sim::new(
+        Robot::load("dual_arm").unwrap(),
+        scene,
+        SimConfig::default(),
+    )
+    .unwrap();
     let c = nearest_left(&s);
     assert!(
         c.link == "left_gripper_left_finger" && c.part == "container/wall+y",
