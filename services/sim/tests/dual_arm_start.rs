@@ -7,6 +7,16 @@
 use apprentice_robot::Robot;
 use apprentice_sim::{Clearance, Sim, SimConfig};
 
+/// The dual-arm robot at the start of `scene`.
+fn start(scene: apprentice_sim::Scene) -> Sim {
+    Sim::new(
+        Robot::load("dual_arm").unwrap(),
+        scene,
+        SimConfig::default(),
+    )
+    .unwrap()
+}
+
 fn nearest_left(sim: &Sim) -> Clearance {
     sim.scene_clearances(1.0)
         .unwrap()
@@ -19,12 +29,7 @@ fn nearest_left(sim: &Sim) -> Clearance {
 fn the_idle_left_hand_starts_clear_of_the_container_in_pick_drop() {
     let scene = apprentice_sim::scene::load("pick_drop").unwrap();
     assert_eq!(scene.start_pose["dual_arm"], "left_arm_raised");
-    let s = Sim::new(
-        Robot::load("dual_arm").unwrap(),
-        scene,
-        SimConfig::default(),
-    )
-    .unwrap();
+    let s = start(scene);
     let c = nearest_left(&s);
     assert!(
         c.link == "left_gripper_right_finger" && c.part == "container/wall+x",
@@ -32,12 +37,7 @@ fn the_idle_left_hand_starts_clear_of_the_container_in_pick_drop() {
     );
     assert!((c.distance_m - 0.0561).abs() < 5e-4, "{c:?}");
     // The obstacle variant extends the scene and starts the same way.
-    let s = Sim::new(
-        Robot::load("dual_arm").unwrap(),
-        apprentice_sim::scene::load("pick_drop_obstacle").unwrap(),
-        SimConfig::default(),
-    )
-    .unwrap();
+    let s = start(apprentice_sim::scene::load("pick_drop_obstacle").unwrap());
     assert!(nearest_left(&s).distance_m > 0.05);
 }
 
@@ -46,12 +46,7 @@ fn at_the_nominal_posture_the_left_fingers_hang_over_the_container_wall() {
     // The regression this guards against.
     let mut scene = apprentice_sim::scene::load("pick_drop").unwrap();
     scene.start_pose.remove("dual_arm");
-    let s = Sim::new(
-        Robot::load("dual_arm").unwrap(),
-        scene,
-        SimConfig::default(),
-    )
-    .unwrap();
+    let s = start(scene);
     let c = nearest_left(&s);
     assert!(
         c.link == "left_gripper_left_finger" && c.part == "container/wall+y",
