@@ -149,6 +149,23 @@ fn robot_b() -> EffectorMap {
 }
 
 /// Object poses and hand poses at a demo's first keyframe.
+/// The pick-drop task learned from one generated demo (seed 77) with a knowledge base of 4
+/// demos per task, and the demo's first object and effector poses.
+fn learned_pick_drop() -> (
+    apprentice_contract::TaskModel,
+    BTreeMap<String, Pose>,
+    BTreeMap<String, Pose>,
+) {
+    let cfg = LearnConfig::default();
+    let kb = learn_all(4, 7, &cfg);
+    let mut rng = ChaCha8Rng::seed_from_u64(77);
+    let demo =
+        generate_task_demo(PaperTask::PickDrop, 0, &NoiseModel::default(), &mut rng, 0).unwrap();
+    let model = learn_task(&demo, &kb, &cfg, &TaskConfig::default()).unwrap();
+    let (scene, start) = first_scene(&demo);
+    (model, scene, start)
+}
+
 fn first_scene(
     demo: &apprentice_contract::Demonstration,
 ) -> (BTreeMap<String, Pose>, BTreeMap<String, Pose>) {
@@ -280,13 +297,7 @@ fn learning_is_deterministic_for_a_seed() {
 /// (not the hand) goes where it was shown; the other role and later steps are unchanged.
 #[test]
 fn a_held_objects_grasp_offset_moves_the_holding_roles_goals_until_release() {
-    let cfg = LearnConfig::default();
-    let kb = learn_all(4, 7, &cfg);
-    let mut rng = ChaCha8Rng::seed_from_u64(77);
-    let demo =
-        generate_task_demo(PaperTask::PickDrop, 0, &NoiseModel::default(), &mut rng, 0).unwrap();
-    let model = learn_task(&demo, &kb, &cfg, &TaskConfig::default()).unwrap();
-    let (scene, start) = first_scene(&demo);
+    let (model, scene, start) = learned_pick_drop();
     // From the step after the grasp closed (the first with a closed gripper before it).
     let closed_at = model
         .steps
@@ -346,13 +357,7 @@ fn a_held_objects_grasp_offset_moves_the_holding_roles_goals_until_release() {
 /// the hand (0.9 rad: 0.35 m off, towards the torso).
 #[test]
 fn the_pick_drop_carry_goes_over_the_container_however_the_grasp_turned() {
-    let cfg = LearnConfig::default();
-    let kb = learn_all(4, 7, &cfg);
-    let mut rng = ChaCha8Rng::seed_from_u64(77);
-    let demo =
-        generate_task_demo(PaperTask::PickDrop, 0, &NoiseModel::default(), &mut rng, 0).unwrap();
-    let model = learn_task(&demo, &kb, &cfg, &TaskConfig::default()).unwrap();
-    let (scene, start) = first_scene(&demo);
+    let (model, scene, start) = learned_pick_drop();
     let right = |s: &apprentice_contract::TaskStep| {
         s.effectors
             .iter()
