@@ -110,6 +110,17 @@ pub(crate) mod fd {
         goal.eval(theta, &st.pose(id).unwrap().to_isometry(), &j)
     }
 
+    /// The iiwa14 flange (`iiwa_link_ee`) at `q` in the world frame.
+    pub fn flange_eval(robot: &Robot, q: &[f64]) -> FrameEval {
+        frame_eval(
+            robot,
+            "iiwa_link_ee",
+            &Goal::fixed(Isometry3::identity()),
+            0.0,
+            q,
+        )
+    }
+
     fn values(l: &[Lin]) -> Vec<f64> {
         let mut out = Vec::new();
         for p in l {

@@ -12,15 +12,7 @@ use apprentice_robot::Robot;
 
 mod support;
 
-const FLANGE: &str = "iiwa_link_ee";
-
-fn flange(r: &Robot, q: &[f64]) -> Pose {
-    let m = &r.model;
-    let mut st = m.new_state();
-    m.forward_kinematics(q, &mut st).unwrap();
-    let f = m.frame_id(FLANGE).unwrap();
-    Pose::from_iso(&st.pose(f).unwrap().to_isometry())
-}
+use support::{flange, FLANGE};
 
 /// The flange turned by `angle` about the vertical axis through `centre`, from `start`; and the
 /// circle it starts on (1 mm).

@@ -4,21 +4,13 @@
 //! of it); a goal that needs a joint within the margin is solved without it.
 
 use apprentice_contract::constraints::{Constraint, PoseTarget};
-use apprentice_contract::{PlanRequest, Pose};
+use apprentice_contract::PlanRequest;
 use apprentice_planner::{plan, NoClock};
 use apprentice_robot::Robot;
 
 mod support;
 
-const FLANGE: &str = "iiwa_link_ee";
-
-fn flange(r: &Robot, q: &[f64]) -> Pose {
-    let m = &r.model;
-    let mut st = m.new_state();
-    m.forward_kinematics(q, &mut st).unwrap();
-    let f = m.frame_id(FLANGE).unwrap();
-    Pose::from_iso(&st.pose(f).unwrap().to_isometry())
-}
+use support::flange;
 
 /// The flange to the pose it has at configuration `goal` (0.5 mm, 0.005 rad), from `start`.
 fn to_config(r: &Robot, start: &[f64], goal: &[f64]) -> PlanRequest {

@@ -74,13 +74,7 @@ mod tests {
     fn violation_is_the_distance_to_the_circle_beyond_the_tolerance() {
         let r = fd::iiwa();
         let q = [0.3, 0.7, -0.2, -1.2, 0.4, 0.9, 0.1];
-        let fe = fd::frame_eval(
-            &r,
-            "iiwa_link_ee",
-            &Goal::fixed(Isometry3::identity()),
-            0.0,
-            &q,
-        );
+        let fe = fd::flange_eval(&r, &q);
         let p = fe.position();
         let on = CircleConstraint::through(
             "hinge:door",

@@ -85,13 +85,7 @@ mod tests {
     fn values_match_the_kb_residual() {
         let r = fd::iiwa();
         let q = [0.2, 0.6, 0.1, -1.5, 0.1, 0.9, 0.0];
-        let fe = fd::frame_eval(
-            &r,
-            "iiwa_link_ee",
-            &Goal::fixed(Isometry3::identity()),
-            0.0,
-            &q,
-        );
+        let fe = fd::flange_eval(&r, &q);
         let l = line();
         let pieces = l.linearize(&fe);
         let res = l.residual_at(&fe);

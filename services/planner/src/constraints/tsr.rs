@@ -104,13 +104,7 @@ mod tests {
     fn worst_bound_excess_matches_the_kb_residual_per_axis() {
         let r = fd::iiwa();
         let q = [0.1, 0.5, 0.3, -1.4, -0.2, 0.6, 0.4];
-        let fe = fd::frame_eval(
-            &r,
-            "iiwa_link_ee",
-            &Goal::fixed(Isometry3::identity()),
-            0.0,
-            &q,
-        );
+        let fe = fd::flange_eval(&r, &q);
         let c = tsr();
         let l = c.linearize(&fe);
         // 3 position axes x 2 bounds + 2 constrained angles x 2 bounds.
