@@ -110,7 +110,7 @@ fn main() {
     let flag = |f: &str| args.iter().any(|a| a == f);
     let (ours_only, detail) = (flag("--ours-only"), flag("--detail"));
     // Skips the second solve of our side with Clarabel subproblems.
-    let ours_only_auto = flag("--no-clarabel-peer");
+    let no_clarabel_peer = flag("--no-clarabel-peer");
     let repeat: usize = args
         .iter()
         .position(|a| a == "--repeat")
@@ -197,7 +197,7 @@ fn main() {
     // subproblem solver, then with Clarabel for every subproblem (the same run's peer of the
     // active-set subproblems).
     let (ours, our_knots) = solve_ours(&sets, repeat, detail, SubproblemSolver::Auto);
-    let (clarabel, _) = if ours_only_auto {
+    let (clarabel, _) = if no_clarabel_peer {
         (Vec::new(), Vec::new())
     } else {
         solve_ours(&sets, repeat, false, SubproblemSolver::Clarabel)
